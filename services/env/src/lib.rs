@@ -1,0 +1,39 @@
+//! The `adaptive_grid` world and the `assist` shared-autonomy MDP of the paper
+//! (DESIGN §2–§4): configuration, layouts, step rules, observations and
+//! features, the exact planner, simulated humans, and a vectorised form for
+//! training.
+//!
+//! This crate does no I/O; every service and the CLI build on it.
+
+mod action;
+mod assist;
+mod config;
+mod error;
+mod event;
+mod grid;
+pub mod human;
+mod layout;
+mod metrics;
+mod observation;
+mod planner;
+mod vec_env;
+
+pub use action::{
+    Action, HumanAction, angle_error, cosine, human_action_from_index, human_action_index,
+};
+pub use assist::{
+    AssistConfig, AssistStep, DEFAULT_OVERRIDE_P, HUMAN_ONEHOT_LEN, Z1_LEN, agreement_reward,
+    assist_feature_len, assist_step, write_assist_features,
+};
+pub use config::{GridConfig, MAX_CELLS, MAX_PAYLOAD};
+pub use error::{ConfigError, LayoutError, PlanError, StepError};
+pub use event::{Event, StepOutcome};
+pub use grid::{
+    BLOCKED_PENALTY, Blocked, CARRY_COST, GOAL_REWARD, GridWorld, MOVE_REWARD, Status,
+    TRAPPED_PENALTY, TREE_REWARD,
+};
+pub use layout::{Layout, sample_into};
+pub use metrics::EpisodeMetrics;
+pub use observation::{Observation, write_features, write_s3};
+pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan};
+pub use vec_env::VecEnv;

@@ -1,0 +1,450 @@
+//! The exact planner: the maximum-return action sequence for a layout.
+//!
+//! Every step's reward splits into a potential difference and a non-negative
+//! cost. With `Φ(s) = 40·trees_left + 20·payload + 400` (what cutting, storing
+//! and the goal can still pay), a step's reward is `Φ(s) − Φ(s') − cost` where
+//! the cost is `2 + 5·payload` for a move and `5·payload` for a cut or a store.
+//! Maximising the return is therefore a shortest-path problem with
+//! non-negative costs, solved exactly by Dijkstra's algorithm over the states
+//! `(end-effector cell, payload, remaining trees)` (DESIGN §2).
+//!
+//! [`Solution`] enumerates every state reachable from a start, then runs
+//! Dijkstra *backwards* from the goal, so it holds the optimal cost-to-go of all
+//! of them at once: a plan from the start, and also the optimal action from any
+//! state the episode wanders into — which is what the simulated expert human
+//! needs when the agent does not follow it. Ties prefer fewer steps, then the
+//! lower action index, so plans are deterministic. Blocked actions only cost and
+//! never change the state, so the planner never takes one.
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+
+use serde::Serialize;
+
+use crate::action::Action;
+use crate::config::GridConfig;
+use crate::error::PlanError;
+use crate::event::Event;
+use crate::grid::{GOAL_REWARD, GridWorld, TREE_REWARD};
+
+/// States the planner explores at most before refusing a layout. Sampled
+/// default layouts need at most a few hundred thousand.
+pub const DEFAULT_STATE_LIMIT: usize = 4_000_000;
+
+/// An optimal action sequence and its return.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Plan {
+    /// The grid return of the whole sequence.
+    #[serde(rename = "return")]
+    pub return_: i64,
+    /// The actions, in order; the last one reaches the goal.
+    pub actions: Vec<Action>,
+}
+
+/// Where one action leads from a state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Edge {
+    /// Blocked or trapped: never part of a plan.
+    Dead,
+    /// Reaches the goal with this cost.
+    Goal(u32),
+    /// Leads to state `next` with cost `cost`.
+    To { next: u32, cost: u32 },
+}
+
+/// Cost-to-go, then steps-to-go: ordered lexicographically.
+type Value = (u32, u32);
+const UNREACHABLE: Value = (u32::MAX, u32::MAX);
+
+/// The optimal cost-to-go of every state reachable from a start.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    config: GridConfig,
+    /// The tree cells of the start and their counts then: the mixed radix in
+    /// which remaining trees are encoded.
+    radix: Vec<(usize, u8)>,
+    start: u32,
+    start_potential: i64,
+    index: HashMap<u64, u32>,
+    edges: Vec<[Edge; 4]>,
+    value: Vec<Value>,
+}
+
+impl Solution {
+    /// Solves from the world's current state, exploring at most `limit` states.
+    ///
+    /// # Errors
+    /// [`PlanError::EpisodeOver`] if the episode has ended,
+    /// [`PlanError::TooLarge`] past `limit` states, [`PlanError::Unsolvable`]
+    /// when no sequence reaches the goal.
+    pub fn solve(world: &GridWorld, limit: usize) -> Result<Self, PlanError> {
+        if world.is_done() {
+            return Err(PlanError::EpisodeOver);
+        }
+        let mut config = *world.config();
+        // The planner optimises over an unbounded horizon.
+        config.max_steps = u32::MAX;
+        let radix: Vec<(usize, u8)> = world
+            .trees()
+            .iter()
+            .enumerate()
+            .filter(|&(_, &t)| t > 0)
+            .map(|(i, &t)| (i, t))
+            .collect();
+        let mut configs: u64 = 1;
+        for &(_, t) in &radix {
+            configs = configs
+                .checked_mul(u64::from(t) + 1)
+                .ok_or(PlanError::TooLarge { limit })?;
+        }
+        // Keys must fit in a u64: configs × cells × payloads.
+        configs
+            .checked_mul(config.cells() as u64 * (u64::from(config.p_max) + 1))
+            .ok_or(PlanError::TooLarge { limit })?;
+
+        let mut solution = Self {
+            config,
+            radix,
+            start: 0,
+            start_potential: potential(world),
+            index: HashMap::new(),
+            edges: Vec::new(),
+            value: Vec::new(),
+        };
+        solution.explore(world, limit)?;
+        solution.backward_dijkstra();
+        if solution.value[solution.start as usize] == UNREACHABLE {
+            return Err(PlanError::Unsolvable);
+        }
+        Ok(solution)
+    }
+
+    /// The optimal plan from the state this solution was solved from.
+    pub fn plan(&self) -> Plan {
+        let mut actions = Vec::new();
+        let mut state = self.start;
+        let mut cost: i64 = 0;
+        loop {
+            let (action, edge) = self
+                .best_edge(state)
+                .unwrap_or_else(|| unreachable!("the start reaches the goal"));
+            actions.push(action);
+            match edge {
+                Edge::Goal(c) => {
+                    cost += i64::from(c);
+                    break;
+                }
+                Edge::To { next, cost: c } => {
+                    cost += i64::from(c);
+                    state = next;
+                }
+                Edge::Dead => unreachable!("best edges are live"),
+            }
+        }
+        Plan {
+            return_: self.start_potential - cost,
+            actions,
+        }
+    }
+
+    /// The optimal action from the world's current state, or `None` when that
+    /// state is not among those reachable from this solution's start, or the
+    /// goal cannot be reached from it.
+    pub fn best_action(&self, world: &GridWorld) -> Option<Action> {
+        if world.is_done() || world.config().cells() != self.config.cells() {
+            return None;
+        }
+        let key = self.key_of_world(world)?;
+        let &state = self.index.get(&key)?;
+        self.best_edge(state).map(|(a, _)| a)
+    }
+
+    /// The optimal return-to-go from the start.
+    pub fn optimal_return(&self) -> i64 {
+        self.start_potential - i64::from(self.value[self.start as usize].0)
+    }
+
+    /// Number of states explored.
+    pub fn states(&self) -> usize {
+        self.edges.len()
+    }
+
+    fn best_edge(&self, state: u32) -> Option<(Action, Edge)> {
+        let mut best: Option<(Value, Action, Edge)> = None;
+        for (a, &edge) in Action::ALL.iter().zip(&self.edges[state as usize]) {
+            let v = match edge {
+                Edge::Dead => continue,
+                Edge::Goal(c) => (c, 1),
+                Edge::To { next, cost } => {
+                    let (vc, vs) = self.value[next as usize];
+                    if vc == u32::MAX {
+                        continue;
+                    }
+                    (vc + cost, vs + 1)
+                }
+            };
+            if best.is_none_or(|(bv, _, _)| v < bv) {
+                best = Some((v, *a, edge));
+            }
+        }
+        best.map(|(_, a, e)| (a, e))
+    }
+
+    fn key(&self, trees: &[u8], sector: u16, ring: u16, payload: u8) -> u64 {
+        let mut code: u64 = 0;
+        for &(cell, max) in self.radix.iter().rev() {
+            code = code * (u64::from(max) + 1) + u64::from(trees[cell]);
+        }
+        let cell = self.config.cell_index(sector, ring) as u64;
+        (code * self.config.cells() as u64 + cell) * (u64::from(self.config.p_max) + 1)
+            + u64::from(payload)
+    }
+
+    fn key_of_world(&self, world: &GridWorld) -> Option<u64> {
+        let trees = world.trees();
+        // Only states whose trees are a subset of the start's are encodable.
+        let mut counted = 0u32;
+        for &(cell, max) in &self.radix {
+            if trees[cell] > max {
+                return None;
+            }
+            counted += u32::from(trees[cell]);
+        }
+        if counted != world.trees_left() {
+            return None;
+        }
+        let (s, r) = world.position();
+        Some(self.key(trees, s, r, world.payload()))
+    }
+
+    fn decode(&self, key: u64, trees: &mut [u8]) -> (u16, u16, u8) {
+        let payloads = u64::from(self.config.p_max) + 1;
+        let payload = (key % payloads) as u8;
+        let rest = key / payloads;
+        let cell = (rest % self.config.cells() as u64) as usize;
+        let mut code = rest / self.config.cells() as u64;
+        trees.fill(0);
+        for &(c, max) in &self.radix {
+            let base = u64::from(max) + 1;
+            trees[c] = (code % base) as u8;
+            code /= base;
+        }
+        let n_r = usize::from(self.config.n_r);
+        ((cell / n_r) as u16, (cell % n_r) as u16, payload)
+    }
+
+    /// Breadth-first enumeration of the reachable states and their edges.
+    fn explore(&mut self, world: &GridWorld, limit: usize) -> Result<(), PlanError> {
+        let mut scratch = world.clone();
+        let (s0, r0) = world.position();
+        let mut trees = world.trees().to_vec();
+        let start_key = self.key(&trees, s0, r0, world.payload());
+        self.index.insert(start_key, 0);
+        let mut keys = vec![start_key];
+        let mut next = 0usize;
+        while next < keys.len() {
+            let key = keys[next];
+            let (s, r, p) = self.decode(key, &mut trees);
+            let from = potential_of(p, trees.iter().map(|&t| u32::from(t)).sum());
+            let mut edges = [Edge::Dead; 4];
+            for (edge, &action) in edges.iter_mut().zip(&Action::ALL) {
+                scratch.set_state(&trees, s, r, p);
+                let outcome = scratch
+                    .step(action)
+                    .unwrap_or_else(|_| unreachable!("scratch episodes are running"));
+                *edge = match outcome.event {
+                    Event::OutOfBounds | Event::Collision | Event::Trapped => Edge::Dead,
+                    Event::Goal => Edge::Goal(cost(from, 0, outcome.reward)),
+                    Event::Move | Event::Cut | Event::Store => {
+                        let to = potential(&scratch);
+                        let (ns, nr) = scratch.position();
+                        let next_key = self.key(scratch.trees(), ns, nr, scratch.payload());
+                        let id = match self.index.get(&next_key) {
+                            Some(&id) => id,
+                            None => {
+                                if keys.len() >= limit {
+                                    return Err(PlanError::TooLarge { limit });
+                                }
+                                let id = keys.len() as u32;
+                                self.index.insert(next_key, id);
+                                keys.push(next_key);
+                                id
+                            }
+                        };
+                        Edge::To {
+                            next: id,
+                            cost: cost(from, to, outcome.reward),
+                        }
+                    }
+                };
+            }
+            self.edges.push(edges);
+            next += 1;
+        }
+        self.start = 0;
+        Ok(())
+    }
+
+    /// Dijkstra from the goal over reversed edges: `value[s]` becomes the
+    /// least cost (then fewest steps) from `s` to the goal.
+    fn backward_dijkstra(&mut self) {
+        let n = self.edges.len();
+        // Reverse adjacency in compressed rows.
+        let mut offsets = vec![0u32; n + 1];
+        for edges in &self.edges {
+            for edge in edges {
+                if let Edge::To { next, .. } = edge {
+                    offsets[*next as usize + 1] += 1;
+                }
+            }
+        }
+        for i in 0..n {
+            offsets[i + 1] += offsets[i];
+        }
+        let mut fill = offsets.clone();
+        let mut preds = vec![(0u32, 0u32); offsets[n] as usize];
+        for (from, edges) in self.edges.iter().enumerate() {
+            for edge in edges {
+                if let &Edge::To { next, cost } = edge {
+                    let slot = &mut fill[next as usize];
+                    preds[*slot as usize] = (from as u32, cost);
+                    *slot += 1;
+                }
+            }
+        }
+
+        self.value = vec![UNREACHABLE; n];
+        let mut heap = BinaryHeap::new();
+        for (state, edges) in self.edges.iter().enumerate() {
+            for edge in edges {
+                if let &Edge::Goal(c) = edge {
+                    let v = (c, 1);
+                    if v < self.value[state] {
+                        self.value[state] = v;
+                    }
+                }
+            }
+            if self.value[state] != UNREACHABLE {
+                heap.push(Reverse((self.value[state], state as u32)));
+            }
+        }
+        while let Some(Reverse((v, state))) = heap.pop() {
+            if v > self.value[state as usize] {
+                continue;
+            }
+            let (lo, hi) = (offsets[state as usize], offsets[state as usize + 1]);
+            for &(pred, cost) in &preds[lo as usize..hi as usize] {
+                let candidate = (v.0 + cost, v.1 + 1);
+                if candidate < self.value[pred as usize] {
+                    self.value[pred as usize] = candidate;
+                    heap.push(Reverse((candidate, pred)));
+                }
+            }
+        }
+    }
+}
+
+/// `Φ` of DESIGN-derived potential: what cutting, storing and the goal can
+/// still pay from this state.
+fn potential_of(payload: u8, trees_left: u32) -> i64 {
+    2 * i64::from(TREE_REWARD) * i64::from(trees_left)
+        + i64::from(TREE_REWARD) * i64::from(payload)
+        + i64::from(GOAL_REWARD)
+}
+
+fn potential(world: &GridWorld) -> i64 {
+    potential_of(world.payload(), world.trees_left())
+}
+
+/// The non-negative cost of a step: `Φ(s) − Φ(s') − reward`.
+fn cost(from: i64, to: i64, reward: i32) -> u32 {
+    let c = from - to - i64::from(reward);
+    debug_assert!(c >= 0, "step costs are non-negative, got {c}");
+    c as u32
+}
+
+/// The optimal plan from the world's current state.
+///
+/// # Errors
+/// As [`Solution::solve`] with [`DEFAULT_STATE_LIMIT`].
+pub fn plan(world: &GridWorld) -> Result<Plan, PlanError> {
+    Solution::solve(world, DEFAULT_STATE_LIMIT).map(|s| s.plan())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Layout;
+
+    fn world(config: GridConfig, text: &str) -> GridWorld {
+        GridWorld::new(config, &Layout::from_json(&config, text).unwrap())
+    }
+
+    #[test]
+    fn single_tree_next_door() {
+        let w = world(
+            GridConfig::default(),
+            r#"{"trees": [[0,0,0],[3,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
+        );
+        let p = plan(&w).unwrap();
+        assert_eq!(p.actions, vec![Action::Left, Action::Right]);
+        // cut 3: +60; store 3 with payload 3: 60 - 15 + 400.
+        assert_eq!(p.return_, 60 + 60 - 15 + 400);
+    }
+
+    #[test]
+    fn shadowed_trees_are_cut_inner_first_and_capacity_forces_two_trips() {
+        let w = world(
+            GridConfig::default(),
+            r#"{"trees": [[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[3,3,0]]}"#,
+        );
+        let p = plan(&w).unwrap();
+        let mut replay = w.clone();
+        let mut total = 0i64;
+        for &a in &p.actions {
+            total += i64::from(replay.step(a).unwrap().reward);
+        }
+        assert_eq!(replay.status(), crate::Status::Terminated);
+        assert_eq!(total, p.return_);
+        // Right to (7,0) cuts 3; (7,1) still has room for 1; two stores needed.
+        assert_eq!(p.actions[0], Action::Right);
+        let stores = p
+            .actions
+            .iter()
+            .scan(w.clone(), |world, &a| Some(world.step(a).unwrap().event))
+            .filter(|e| matches!(e, Event::Store | Event::Goal))
+            .count();
+        assert_eq!(stores, 2);
+    }
+
+    #[test]
+    fn oversized_layouts_are_refused() {
+        let config = GridConfig {
+            n_c: 8,
+            n_r: 3,
+            ..GridConfig::default()
+        };
+        let text = r#"{"trees": [[0,200,200],[200,200,200],[200,200,200],[200,200,200],[200,200,200],[200,200,200],[200,200,200],[200,200,200]]}"#;
+        let w = world(config, text);
+        assert!(matches!(
+            Solution::solve(&w, 10_000),
+            Err(PlanError::TooLarge { .. })
+        ));
+    }
+
+    #[test]
+    fn best_action_follows_the_plan_and_recovers_after_a_detour() {
+        let w = world(
+            GridConfig::default(),
+            r#"{"trees": [[0,0,0],[2,0,0],[0,0,0],[1,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
+        );
+        let solution = Solution::solve(&w, DEFAULT_STATE_LIMIT).unwrap();
+        assert_eq!(solution.best_action(&w), Some(solution.plan().actions[0]));
+        // Wander off, then ask again: the answer is the optimum from there.
+        let mut detour = w.clone();
+        detour.step(Action::Front).unwrap();
+        detour.step(Action::Front).unwrap();
+        let from_here = plan(&detour).unwrap();
+        assert_eq!(solution.best_action(&detour), Some(from_here.actions[0]));
+    }
+}

@@ -1,0 +1,240 @@
+//! N grid worlds stepped together, for training.
+//!
+//! Results land in contiguous, preallocated buffers (row `i` of `features` is
+//! environment `i`), so a trainer can hand them to a network as one batch and a
+//! step allocates nothing. A finished episode is reset at once with a freshly
+//! sampled layout (auto-reset): `features` then already shows the new episode,
+//! and `terminal_features` keeps the last observation of the old one for value
+//! bootstrapping on truncation, as Stable-Baselines3 does.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::action::Action;
+use crate::config::GridConfig;
+use crate::grid::GridWorld;
+use crate::layout::{Layout, sample_into};
+use crate::observation::write_features;
+
+/// Vectorised grid worlds with auto-reset.
+#[derive(Debug, Clone)]
+pub struct VecEnv {
+    config: GridConfig,
+    feature_len: usize,
+    worlds: Vec<GridWorld>,
+    /// One random stream per environment, so results do not depend on how
+    /// environments are split across threads.
+    rngs: Vec<ChaCha8Rng>,
+    layout: Vec<u8>,
+    features: Vec<f32>,
+    terminal_features: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    running_return: Vec<f32>,
+    episode_return: Vec<f32>,
+    episode_length: Vec<u32>,
+    episode_success: Vec<bool>,
+}
+
+impl VecEnv {
+    /// `n` environments on `config`, seeded from `seed` (environment `i` uses
+    /// stream `i` of ChaCha8 with that seed).
+    ///
+    /// # Panics
+    /// If `n` is 0 or the configuration is invalid (validate it first).
+    pub fn new(config: GridConfig, n: usize, seed: u64) -> Self {
+        assert!(n > 0, "a VecEnv needs at least one environment");
+        assert!(config.validate().is_ok(), "invalid configuration {config:?}");
+        let feature_len = config.feature_len();
+        let mut rngs: Vec<ChaCha8Rng> = (0..n)
+            .map(|i| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(i as u64);
+                rng
+            })
+            .collect();
+        let worlds = rngs
+            .iter_mut()
+            .map(|rng| GridWorld::new(config, &Layout::sample(&config, rng)))
+            .collect();
+        let mut env = Self {
+            config,
+            feature_len,
+            worlds,
+            rngs,
+            layout: vec![0; config.cells()],
+            features: vec![0.0; n * feature_len],
+            terminal_features: vec![0.0; n * feature_len],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            running_return: vec![0.0; n],
+            episode_return: vec![0.0; n],
+            episode_length: vec![0; n],
+            episode_success: vec![false; n],
+        };
+        for (world, row) in env
+            .worlds
+            .iter()
+            .zip(env.features.chunks_exact_mut(feature_len))
+        {
+            write_features(world, row);
+        }
+        env
+    }
+
+    /// Steps every environment with its action.
+    ///
+    /// # Panics
+    /// If `actions.len()` is not the number of environments.
+    pub fn step(&mut self, actions: &[Action]) {
+        assert_eq!(actions.len(), self.worlds.len(), "one action per environment");
+        let f = self.feature_len;
+        for (i, &action) in actions.iter().enumerate() {
+            let world = &mut self.worlds[i];
+            let outcome = world
+                .step(action)
+                .unwrap_or_else(|_| unreachable!("finished episodes are reset at once"));
+            let reward = outcome.reward as f32;
+            self.rewards[i] = reward;
+            self.terminated[i] = outcome.terminated;
+            self.truncated[i] = outcome.truncated;
+            self.running_return[i] += reward;
+            let row = &mut self.features[i * f..(i + 1) * f];
+            if outcome.done() {
+                write_features(world, &mut self.terminal_features[i * f..(i + 1) * f]);
+                self.episode_return[i] = self.running_return[i];
+                self.episode_length[i] = world.steps();
+                self.episode_success[i] = outcome.success();
+                self.running_return[i] = 0.0;
+                sample_into(&self.config, &mut self.rngs[i], &mut self.layout);
+                world.reset_from(&self.layout);
+            }
+            write_features(world, row);
+        }
+    }
+
+    /// Number of environments.
+    pub fn len(&self) -> usize {
+        self.worlds.len()
+    }
+
+    /// Always false: a VecEnv has at least one environment.
+    pub fn is_empty(&self) -> bool {
+        self.worlds.is_empty()
+    }
+
+    /// Length of one feature row.
+    pub fn feature_len(&self) -> usize {
+        self.feature_len
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &GridConfig {
+        &self.config
+    }
+
+    /// Current observations, `len() × feature_len()` row-major.
+    pub fn features(&self) -> &[f32] {
+        &self.features
+    }
+
+    /// Last observations of episodes that ended in the latest step (rows of
+    /// other environments hold stale data).
+    pub fn terminal_features(&self) -> &[f32] {
+        &self.terminal_features
+    }
+
+    /// Rewards of the latest step.
+    pub fn rewards(&self) -> &[f32] {
+        &self.rewards
+    }
+
+    /// Which environments terminated (goal or trapped) in the latest step.
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+
+    /// Which environments were truncated in the latest step.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+
+    /// Return of the episode that ended most recently in each environment.
+    pub fn episode_returns(&self) -> &[f32] {
+        &self.episode_return
+    }
+
+    /// Length of the episode that ended most recently in each environment.
+    pub fn episode_lengths(&self) -> &[u32] {
+        &self.episode_length
+    }
+
+    /// Whether the episode that ended most recently in each environment succeeded.
+    pub fn episode_successes(&self) -> &[bool] {
+        &self.episode_success
+    }
+
+    /// The worlds, for inspection.
+    pub fn worlds(&self) -> &[GridWorld] {
+        &self.worlds
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vec_env_matches_single_worlds_and_auto_resets() {
+        let config = GridConfig::default();
+        let n = 4;
+        let mut env = VecEnv::new(config, n, 11);
+        let mut shadows: Vec<GridWorld> = env.worlds().to_vec();
+        let mut ended = 0;
+        for t in 0..500 {
+            let actions: Vec<Action> = (0..n).map(|i| Action::ALL[(i + t * 7 + t / 3) % 4]).collect();
+            env.step(&actions);
+            for i in 0..n {
+                let outcome = shadows[i].step(actions[i]).unwrap();
+                assert_eq!(env.rewards()[i], outcome.reward as f32);
+                assert_eq!(env.terminated()[i], outcome.terminated);
+                assert_eq!(env.truncated()[i], outcome.truncated);
+                let f = env.feature_len();
+                let mut want = vec![0.0; f];
+                write_features(&shadows[i], &mut want);
+                if outcome.done() {
+                    ended += 1;
+                    assert_eq!(&env.terminal_features()[i * f..(i + 1) * f], &want[..]);
+                    assert_eq!(env.episode_lengths()[i], shadows[i].steps());
+                    // The environment restarted on a new layout at the storage cell.
+                    shadows[i] = env.worlds()[i].clone();
+                    assert_eq!(shadows[i].steps(), 0);
+                    assert_eq!(shadows[i].position(), (0, 0));
+                    write_features(&shadows[i], &mut want);
+                }
+                assert_eq!(&env.features()[i * f..(i + 1) * f], &want[..]);
+            }
+        }
+        assert!(ended > 0, "episodes of at most 100 steps must end in 500");
+    }
+
+    #[test]
+    fn same_seed_same_rollout() {
+        let config = GridConfig::default();
+        let mut a = VecEnv::new(config, 3, 5);
+        let mut b = VecEnv::new(config, 3, 5);
+        let mut c = VecEnv::new(config, 3, 6);
+        let actions = [Action::Left, Action::Front, Action::Right];
+        let mut differs = false;
+        for _ in 0..300 {
+            a.step(&actions);
+            b.step(&actions);
+            c.step(&actions);
+            assert_eq!(a.features(), b.features());
+            differs |= a.features() != c.features();
+        }
+        assert!(differs, "another seed gives other layouts");
+    }
+}
