@@ -171,7 +171,14 @@ mod tests {
         assert_eq!(s.r2, -1.0);
         assert_eq!(s.reward, 10.0 * 40.0 - 10.0);
 
-        let s = assist_step(&mut w, &config, Some(Action::Front), Action::Front, &mut rng).unwrap();
+        let s = assist_step(
+            &mut w,
+            &config,
+            Some(Action::Front),
+            Action::Front,
+            &mut rng,
+        )
+        .unwrap();
         assert_eq!(s.r2, 1.0);
         let s = assist_step(&mut w, &config, None, Action::Back, &mut rng).unwrap();
         assert_eq!(s.r2, 0.0);
@@ -204,8 +211,8 @@ mod tests {
         let mut overridden = 0;
         for _ in 0..n {
             let mut w = world();
-            let s = assist_step(&mut w, &config, Some(Action::Front), Action::Left, &mut rng)
-                .unwrap();
+            let s =
+                assist_step(&mut w, &config, Some(Action::Front), Action::Left, &mut rng).unwrap();
             if s.overridden {
                 overridden += 1;
                 assert_eq!(s.executed, Action::Front);

@@ -107,7 +107,10 @@ mod tests {
     #[test]
     fn defaults_are_the_papers_and_valid() {
         let c = GridConfig::default();
-        assert_eq!((c.n_c, c.n_r, c.p_max, c.wrap, c.max_steps), (8, 3, 4, true, 100));
+        assert_eq!(
+            (c.n_c, c.n_r, c.p_max, c.wrap, c.max_steps),
+            (8, 3, 4, true, 100)
+        );
         assert!(c.validate().is_ok());
         assert_eq!(c.feature_len(), 40);
     }

@@ -198,7 +198,8 @@ mod tests {
     #[test]
     fn json_round_trip() {
         let config = GridConfig::default();
-        let text = r#"{"trees": [[0,0,0],[2,0,0],[0,0,0],[0,1,0],[0,0,0],[0,0,0],[0,0,0],[0,0,4]]}"#;
+        let text =
+            r#"{"trees": [[0,0,0],[2,0,0],[0,0,0],[0,1,0],[0,0,0],[0,0,0],[0,0,0],[0,0,4]]}"#;
         let layout = Layout::from_json(&config, text).unwrap();
         assert_eq!(layout.at(1, 0), 2);
         assert_eq!(layout.at(7, 2), 4);

@@ -74,6 +74,9 @@ mod tests {
         assert_eq!(m.return_, expected_return);
         // cut 1 (+20), move (-2-5), move (-2-5), store 1 + goal (20-5+400);
         // R2: +1, 0, -1, -1.
-        assert_eq!(m.return_, 10.0 * (20.0 - 7.0 - 7.0 + 415.0) + 10.0 * (1.0 - 1.0 - 1.0));
+        assert_eq!(
+            m.return_,
+            10.0 * (20.0 - 7.0 - 7.0 + 415.0) + 10.0 * (1.0 - 1.0 - 1.0)
+        );
     }
 }

@@ -142,7 +142,7 @@ mod tests {
         w.step(Action::Front).unwrap(); // (1,1), payload 2
         let mut f = vec![9.0f32; 40];
         write_features(&w, &mut f);
-        let mut want = vec![0.0f32; 16];
+        let mut want = [0.0f32; 16];
         want[1] = 1.0; // sector 1
         want[8 + 1] = 1.0; // ring 1
         want[8 + 3 + 2] = 1.0; // payload 2

@@ -430,6 +430,15 @@ mod tests {
             Solution::solve(&w, 10_000),
             Err(PlanError::TooLarge { .. })
         ));
+        // Encodable, but more reachable states than the budget.
+        let w = world(
+            GridConfig::default(),
+            r#"{"trees": [[0,4,4],[4,4,4],[0,0,0],[4,4,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
+        );
+        assert_eq!(
+            Solution::solve(&w, 1_000).unwrap_err(),
+            PlanError::TooLarge { limit: 1_000 }
+        );
     }
 
     #[test]

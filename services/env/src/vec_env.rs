@@ -45,7 +45,10 @@ impl VecEnv {
     /// If `n` is 0 or the configuration is invalid (validate it first).
     pub fn new(config: GridConfig, n: usize, seed: u64) -> Self {
         assert!(n > 0, "a VecEnv needs at least one environment");
-        assert!(config.validate().is_ok(), "invalid configuration {config:?}");
+        assert!(
+            config.validate().is_ok(),
+            "invalid configuration {config:?}"
+        );
         let feature_len = config.feature_len();
         let mut rngs: Vec<ChaCha8Rng> = (0..n)
             .map(|i| {
@@ -89,7 +92,11 @@ impl VecEnv {
     /// # Panics
     /// If `actions.len()` is not the number of environments.
     pub fn step(&mut self, actions: &[Action]) {
-        assert_eq!(actions.len(), self.worlds.len(), "one action per environment");
+        assert_eq!(
+            actions.len(),
+            self.worlds.len(),
+            "one action per environment"
+        );
         let f = self.feature_len;
         for (i, &action) in actions.iter().enumerate() {
             let world = &mut self.worlds[i];
@@ -194,7 +201,9 @@ mod tests {
         let mut shadows: Vec<GridWorld> = env.worlds().to_vec();
         let mut ended = 0;
         for t in 0..500 {
-            let actions: Vec<Action> = (0..n).map(|i| Action::ALL[(i + t * 7 + t / 3) % 4]).collect();
+            let actions: Vec<Action> = (0..n)
+                .map(|i| Action::ALL[(i + t * 7 + t / 3) % 4])
+                .collect();
             env.step(&actions);
             for i in 0..n {
                 let outcome = shadows[i].step(actions[i]).unwrap();

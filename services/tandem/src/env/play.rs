@@ -187,7 +187,11 @@ fn render(session: &Session) -> Result<()> {
     let ring_width = (12.0 / f64::from(session.config.n_r)).clamp(2.0, 4.0);
     let frame = draw(&session.world, ring_width);
     let mut out = stdout().lock();
-    queue!(out, terminal::Clear(terminal::ClearType::All), cursor::MoveTo(0, 0))?;
+    queue!(
+        out,
+        terminal::Clear(terminal::ClearType::All),
+        cursor::MoveTo(0, 0)
+    )?;
     for (y, row) in frame.iter().enumerate() {
         queue!(out, cursor::MoveTo(0, y as u16))?;
         for &(ch, ink) in row {
@@ -203,7 +207,11 @@ fn render(session: &Session) -> Result<()> {
     }
     queue!(out, ResetColor)?;
     for (i, line) in session.status_lines().iter().enumerate() {
-        queue!(out, cursor::MoveTo(0, (frame.len() + 1 + i) as u16), Print(line))?;
+        queue!(
+            out,
+            cursor::MoveTo(0, (frame.len() + 1 + i) as u16),
+            Print(line)
+        )?;
     }
     out.flush()?;
     Ok(())

@@ -37,9 +37,10 @@ pub fn draw(world: &GridWorld, ring_width: f64) -> Frame {
     let config = world.config();
     let (n_c, n_r) = (f64::from(config.n_c), f64::from(config.n_r));
     let radius = BASE + n_r * ring_width;
-    let rows = (2.0 * radius).ceil() as usize + 1;
-    let cols = (4.0 * radius).ceil() as usize + 1;
-    let (cy, cx) = (rows as f64 / 2.0 - 0.5, cols as f64 / 2.0 - 0.5);
+    // Odd sizes put the base on a character, so the 0° and 180° lines are drawn.
+    let half = radius.ceil() as usize;
+    let (rows, cols) = (2 * half + 1, 4 * half + 1);
+    let (cy, cx) = (half as f64, 2.0 * half as f64);
     let (ee_s, ee_r) = world.position();
     let mut frame = vec![vec![(' ', Ink::Plain); cols]; rows];
     for (y, row) in frame.iter_mut().enumerate() {
@@ -57,8 +58,15 @@ pub fn draw(world: &GridWorld, ring_width: f64) -> Frame {
             let theta = dy.atan2(dx).rem_euclid(TAU);
             let sector_f = theta / TAU * n_c;
             let ring_f = (rho - BASE) / ring_width;
-            let (s, r) = (sector_f as u16 % config.n_c, (ring_f as u16).min(config.n_r - 1));
-            let on_edge = sector_f.fract() < 0.06 || ring_f.fract() < 0.12;
+            let (s, r) = (
+                sector_f as u16 % config.n_c,
+                (ring_f as u16).min(config.n_r - 1),
+            );
+            // Distances to the nearest boundaries, in rows, so lines stay one
+            // character thick at every radius.
+            let to_sector_edge = sector_f.fract().min(1.0 - sector_f.fract()) * TAU / n_c * rho;
+            let to_ring_edge = (ring_f - ring_f.round()).abs() * ring_width;
+            let on_edge = to_sector_edge < 0.5 || to_ring_edge < 0.5;
             *px = if on_edge {
                 ('.', Ink::Plain)
             } else if (s, r) == (ee_s, ee_r) {
@@ -119,7 +127,13 @@ fn label(world: &GridWorld, s: u16, r: u16) -> (String, Ink) {
 pub fn to_lines(frame: &Frame) -> Vec<String> {
     frame
         .iter()
-        .map(|row| row.iter().map(|&(c, _)| c).collect::<String>().trim_end().to_owned())
+        .map(|row| {
+            row.iter()
+                .map(|&(c, _)| c)
+                .collect::<String>()
+                .trim_end()
+                .to_owned()
+        })
         .collect()
 }
 
