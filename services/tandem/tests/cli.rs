@@ -177,7 +177,10 @@ fn bad_layouts_and_configs_exit_non_zero_with_the_reason() {
     let dir = TempDir::new().unwrap();
     let cases = [
         (r#"{"trees": [[0,0,0]]}"#, "1 sectors"),
-        (r#"{"trees": [[0,0],[1,0],[0,0],[0,0],[0,0],[0,0],[0,0],[0,0]]}"#, "rings"),
+        (
+            r#"{"trees": [[0,0],[1,0],[0,0],[0,0],[0,0],[0,0],[0,0],[0,0]]}"#,
+            "rings",
+        ),
         (
             r#"{"trees": [[0,0,0],[-2,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
             "negative",
@@ -225,7 +228,7 @@ fn bad_layouts_and_configs_exit_non_zero_with_the_reason() {
 fn plan_refuses_layouts_too_large_to_plan() {
     let dir = TempDir::new().unwrap();
     let row = "[200,200,200]";
-    let text = format!(r#"{{"trees": [[0,200,200],{}]}}"#, vec![row; 7].join(","));
+    let text = format!(r#"{{"trees": [[0,200,200],{}]}}"#, [row; 7].join(","));
     let layout = write(&dir, "huge.json", &text);
     tandem()
         .args(["env", "plan", "--layout"])
