@@ -1,0 +1,22 @@
+//! Tandem's networks: the actor-critic policies of Stages I and III, the cVAE
+//! of Stage II, the fused MLP engine that trains the small policies fast, and
+//! checkpoints (safetensors + `manifest.json`) with greedy inference.
+//!
+//! `tch` (libtorch) is the reference implementation, the cVAE's engine and the
+//! GPU path; the fused engine is checked against its autograd.
+
+mod actor_critic;
+mod checkpoint;
+mod error;
+pub mod fused;
+mod init;
+mod manifest;
+mod policy;
+pub mod tch_ref;
+
+pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
+pub use checkpoint::{LoadedTensor, MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+pub use error::ModelError;
+pub use init::orthogonal;
+pub use manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
+pub use policy::{Policy, architecture, save_policy};

@@ -1,0 +1,178 @@
+//! Saved policies: writing a trained actor-critic with its manifest, loading
+//! and checking one, and greedy inference.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use tandem_env::Action;
+use tandem_env::human::GreedyPolicy;
+
+use crate::actor_critic::{ActorCritic, ActorCriticSpec, argmax};
+use crate::checkpoint::{MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+use crate::error::ModelError;
+use crate::fused::Tape;
+use crate::manifest::{FORMAT, Features, LayerEntry, Manifest, ModelKind};
+
+/// A loaded policy, ready for greedy inference.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    manifest: Manifest,
+    net: ActorCritic,
+    tape: Tape,
+}
+
+/// The manifest's layer list for a network.
+pub fn architecture(net: &ActorCritic) -> Vec<LayerEntry> {
+    net.actor()
+        .layers()
+        .iter()
+        .chain(net.critic().layers())
+        .map(|l| LayerEntry {
+            name: l.name.clone(),
+            inputs: l.inputs,
+            outputs: l.outputs,
+            activation: l.activation,
+        })
+        .collect()
+}
+
+/// Saves a policy to `dir` (created if missing).
+///
+/// # Errors
+/// [`ModelError::Io`] if the directory or files cannot be written.
+pub fn save_policy(
+    dir: &Path,
+    net: &ActorCritic,
+    features: Features,
+    training: serde_json::Value,
+    metrics: BTreeMap<String, f64>,
+) -> Result<Manifest, ModelError> {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
+    let manifest = Manifest {
+        format: FORMAT.to_owned(),
+        kind: ModelKind::Policy,
+        architecture: architecture(net),
+        features,
+        training,
+        metrics,
+    };
+    write_tensors(&dir.join(WEIGHTS_FILE), &net.tensors())?;
+    manifest.write(&dir.join(MANIFEST_FILE))?;
+    Ok(manifest)
+}
+
+impl Policy {
+    /// Loads a policy directory, checking the weights against the manifest's
+    /// architecture.
+    ///
+    /// # Errors
+    /// [`ModelError`] for missing or malformed files, a manifest that is not a
+    /// policy, or weights whose names or shapes disagree with it.
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        let manifest_path = dir.join(MANIFEST_FILE);
+        let manifest = Manifest::read(&manifest_path)?;
+        let bad = |message: String| ModelError::Manifest {
+            path: manifest_path.clone(),
+            message,
+        };
+        if manifest.kind != ModelKind::Policy {
+            return Err(bad(format!("a {:?} model is not a policy", manifest.kind)));
+        }
+        let actor: Vec<&LayerEntry> = manifest
+            .architecture
+            .iter()
+            .filter(|l| l.name.starts_with("actor."))
+            .collect();
+        let (Some(first), Some(last)) = (actor.first(), actor.last()) else {
+            return Err(bad("no actor layers".to_owned()));
+        };
+        let spec = ActorCriticSpec {
+            inputs: first.inputs,
+            hidden: actor[..actor.len() - 1].iter().map(|l| l.outputs).collect(),
+            actions: last.outputs,
+        };
+        let mut net = ActorCritic::zeros(spec);
+        if architecture(&net) != manifest.architecture {
+            return Err(bad(
+                "the architecture is not an actor-critic of tanh MLPs".to_owned()
+            ));
+        }
+        if manifest.features.len != net.spec().inputs {
+            return Err(bad(format!(
+                "features have length {}, the network reads {}",
+                manifest.features.len,
+                net.spec().inputs
+            )));
+        }
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let tensors = read_tensors(&weights_path)?;
+        let expected = net.tensors().len();
+        if tensors.len() != expected {
+            return Err(ModelError::Weights {
+                path: weights_path,
+                message: format!("{} tensors, the architecture has {expected}", tensors.len()),
+            });
+        }
+        for (name, (shape, data)) in tensors {
+            let Some((range, want)) = net.tensor_slot(&name) else {
+                return Err(ModelError::Weights {
+                    path: weights_path,
+                    message: format!("unexpected tensor {name}"),
+                });
+            };
+            if shape != want {
+                return Err(ModelError::Weights {
+                    path: weights_path,
+                    message: format!("tensor {name} has shape {shape:?}, expected {want:?}"),
+                });
+            }
+            net.params_mut()[range].copy_from_slice(&data);
+        }
+        Ok(Self {
+            manifest,
+            net,
+            tape: Tape::default(),
+        })
+    }
+
+    /// Wraps a network (e.g. one just trained) with its manifest.
+    pub fn from_parts(manifest: Manifest, net: ActorCritic) -> Self {
+        Self {
+            manifest,
+            net,
+            tape: Tape::default(),
+        }
+    }
+
+    /// The manifest.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// The network.
+    pub fn net(&self) -> &ActorCritic {
+        &self.net
+    }
+
+    /// Action logits for one feature row.
+    pub fn logits(&mut self, features: &[f32]) -> &[f32] {
+        self.net
+            .actor()
+            .forward(self.net.params(), features, 1, &mut self.tape)
+    }
+
+    /// The greedy action for one feature row.
+    pub fn act(&mut self, features: &[f32]) -> Action {
+        let i = argmax(self.logits(features));
+        Action::ALL[i]
+    }
+}
+
+impl GreedyPolicy for Policy {
+    fn greedy(&mut self, features: &[f32]) -> Action {
+        self.act(features)
+    }
+}
