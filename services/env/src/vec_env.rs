@@ -7,6 +7,9 @@
 //! and `terminal_features` keeps the last observation of the old one for value
 //! bootstrapping on truncation, as Stable-Baselines3 does.
 
+use std::collections::HashSet;
+use std::sync::Arc;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -35,6 +38,9 @@ pub struct VecEnv {
     episode_return: Vec<f32>,
     episode_length: Vec<u32>,
     episode_success: Vec<bool>,
+    /// Layouts never to train on (a held-out evaluation set); resets resample
+    /// until they draw a layout outside it.
+    excluded: Option<Arc<HashSet<Vec<u8>>>>,
 }
 
 impl VecEnv {
@@ -76,6 +82,7 @@ impl VecEnv {
             episode_return: vec![0.0; n],
             episode_length: vec![0; n],
             episode_success: vec![false; n],
+            excluded: None,
         };
         for (world, row) in env
             .worlds
@@ -116,10 +123,37 @@ impl VecEnv {
                 self.episode_success[i] = outcome.success();
                 self.running_return[i] = 0.0;
                 sample_into(&self.config, &mut self.rngs[i], &mut self.layout);
+                if let Some(excluded) = &self.excluded {
+                    while excluded.contains(&self.layout) {
+                        sample_into(&self.config, &mut self.rngs[i], &mut self.layout);
+                    }
+                }
                 world.reset_from(&self.layout);
             }
             write_features(world, row);
         }
+    }
+
+    /// Never trains on these layouts (flat tree counts): environments whose
+    /// current layout is among them restart on a fresh one, and every later
+    /// reset resamples until it draws one outside the set. The set must leave
+    /// some layouts to draw.
+    pub fn exclude_layouts(&mut self, excluded: Arc<HashSet<Vec<u8>>>) {
+        let f = self.feature_len;
+        for (i, world) in self.worlds.iter_mut().enumerate() {
+            if excluded.contains(world.initial_trees()) {
+                loop {
+                    sample_into(&self.config, &mut self.rngs[i], &mut self.layout);
+                    if !excluded.contains(&self.layout) {
+                        break;
+                    }
+                }
+                world.reset_from(&self.layout);
+                write_features(world, &mut self.features[i * f..(i + 1) * f]);
+                self.running_return[i] = 0.0;
+            }
+        }
+        self.excluded = Some(excluded);
     }
 
     /// Number of environments.
@@ -227,6 +261,35 @@ mod tests {
             }
         }
         assert!(ended > 0, "episodes of at most 100 steps must end in 500");
+    }
+
+    #[test]
+    fn excluded_layouts_are_never_played() {
+        let config = GridConfig::default();
+        // Exclude the 200 most likely first draws of many seeds: common layouts.
+        let mut excluded = HashSet::new();
+        for seed in 0..2_000u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            excluded.insert(Layout::sample(&config, &mut rng).trees().to_vec());
+        }
+        let excluded = Arc::new(excluded);
+        let mut env = VecEnv::new(config, 8, 1);
+        env.exclude_layouts(Arc::clone(&excluded));
+        let actions = [Action::Left; 8];
+        let mut resets = 0;
+        for _ in 0..2_000 {
+            for w in env.worlds() {
+                assert!(!excluded.contains(w.initial_trees()));
+            }
+            env.step(&actions);
+            resets += env
+                .terminated()
+                .iter()
+                .chain(env.truncated())
+                .filter(|&&d| d)
+                .count();
+        }
+        assert!(resets > 100);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 mod env;
 mod telemetry;
+mod train;
 
 use std::process::ExitCode;
 
@@ -23,6 +24,11 @@ enum Command {
     /// The grid world: sample layouts, trace and plan episodes, benchmark, play.
     #[command(subcommand)]
     Env(env::EnvCommand),
+    /// Train the paper's stages: pretrain (I), ….
+    #[command(subcommand)]
+    Train(train::TrainCommand),
+    /// Score a saved policy on sampled layouts against the exact planner.
+    Eval(train::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +36,8 @@ fn main() -> ExitCode {
     telemetry::init();
     let result = match cli.command {
         Command::Env(cmd) => env::run(cmd),
+        Command::Train(cmd) => train::run(cmd),
+        Command::Eval(args) => train::run_eval(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -125,7 +125,7 @@ impl Mlp {
             let output = &mut rest[0][..batch * layer.outputs];
             affine(params, layer, input, batch, output);
             if layer.activation == Activation::Tanh {
-                output.iter_mut().for_each(|v| *v = v.tanh());
+                output.iter_mut().for_each(|v| *v = tanh(*v));
             }
         }
         &tape.acts[self.layers.len()][..batch * self.outputs()]
@@ -210,6 +210,31 @@ impl Tape {
     }
 }
 
+/// `tanh` as a rational function, vectorisable (libm's `tanhf` is a call per
+/// element and was two thirds of a PPO update's time). The coefficients are
+/// Eigen's `ptanh_float`; the result is within a few ulp of `tanh` (tests
+/// check 5e-7 absolute), far inside the 1e-5 the gradient checks demand.
+#[inline]
+pub fn tanh(x: f32) -> f32 {
+    const CLAMP: f32 = 7.905_311;
+    const A1: f32 = 4.893_524_6e-3;
+    const A3: f32 = 6.372_619_3e-4;
+    const A5: f32 = 1.485_722_4e-5;
+    const A7: f32 = 5.122_297e-8;
+    const A9: f32 = -8.604_672e-11;
+    const A11: f32 = 2.000_188e-13;
+    const A13: f32 = -2.760_768_5e-16;
+    const B0: f32 = 4.893_525e-3;
+    const B2: f32 = 2.268_434_7e-3;
+    const B4: f32 = 1.185_347_1e-4;
+    const B6: f32 = 1.198_258_4e-6;
+    let x = x.clamp(-CLAMP, CLAMP);
+    let x2 = x * x;
+    let p = ((((((A13 * x2 + A11) * x2 + A9) * x2 + A7) * x2 + A5) * x2 + A3) * x2 + A1) * x;
+    let q = ((B6 * x2 + B4) * x2 + B2) * x2 + B0;
+    p / q
+}
+
 /// `out = x · Wᵀ + b` for `batch` rows.
 fn affine(params: &[f32], layer: &LayerSpec, x: &[f32], batch: usize, out: &mut [f32]) {
     let w = &params[layer.offset..layer.bias_offset()];
@@ -240,14 +265,8 @@ fn sgemm(
     beta: f32,
     c: &mut [f32],
 ) {
-    assert!(
-        a.0.len() >= (m - 1) * a.1 + (k - 1) * a.2 + 1,
-        "a is too short"
-    );
-    assert!(
-        b.0.len() >= (k - 1) * b.1 + (n - 1) * b.2 + 1,
-        "b is too short"
-    );
+    assert!(a.0.len() > (m - 1) * a.1 + (k - 1) * a.2, "a is too short");
+    assert!(b.0.len() > (k - 1) * b.1 + (n - 1) * b.2, "b is too short");
     assert!(c.len() >= m * n, "c is too short");
     // SAFETY: the assertions above bound every index matrixmultiply reads or
     // writes within the slices; the slices do not alias (c is exclusive).
@@ -269,5 +288,23 @@ fn sgemm(
             n as isize,
             1,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tanh;
+
+    #[test]
+    fn fast_tanh_matches_libm() {
+        let mut worst = 0.0f32;
+        let mut x = -12.0f32;
+        while x <= 12.0 {
+            worst = worst.max((tanh(x) - x.tanh()).abs());
+            x += 1e-3;
+        }
+        assert!(worst < 5e-7, "max error {worst}");
+        assert_eq!(tanh(0.0), 0.0);
+        assert!((tanh(20.0) - 1.0).abs() < 1e-6 && (tanh(-20.0) + 1.0).abs() < 1e-6);
     }
 }

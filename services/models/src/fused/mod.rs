@@ -14,4 +14,4 @@ mod adam;
 mod mlp;
 
 pub use adam::{Adam, AdamConfig};
-pub use mlp::{Activation, LayerSpec, Mlp, Tape};
+pub use mlp::{Activation, LayerSpec, Mlp, Tape, tanh};

@@ -49,6 +49,11 @@ pub struct ConfigArg {
 }
 
 impl ConfigArg {
+    /// Whether `--config` was given.
+    pub fn is_set(&self) -> bool {
+        self.config.is_some()
+    }
+
     /// The configuration from the file, or the defaults.
     pub fn load(&self) -> Result<GridConfig> {
         match &self.config {

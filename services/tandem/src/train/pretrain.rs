@@ -1,0 +1,127 @@
+//! `tandem train pretrain`: Stage I.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, ensure};
+use clap::Args;
+use serde::Serialize;
+use tandem_models::{Features, InputLayout, save_policy};
+use tandem_trainer::pretrain::{PretrainConfig, pretrain};
+use tandem_trainer::report::{plot_curves, write_csv};
+
+use super::progress;
+use crate::env::ConfigArg;
+
+/// Arguments of `tandem train pretrain`.
+#[derive(Debug, Args)]
+pub struct PretrainArgs {
+    /// Environment steps to train for.
+    #[arg(long, default_value_t = 1_000_000)]
+    steps: u64,
+    /// Seed of layouts, initialisation and sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output directory: model.safetensors, manifest.json, metrics.csv, curves.png.
+    #[arg(long)]
+    out: PathBuf,
+    /// Environments stepped together (the rollout stays 2048 samples).
+    #[arg(long, default_value_t = 8)]
+    envs: usize,
+    /// Held-out layouts for the final evaluation.
+    #[arg(long, default_value_t = 200)]
+    eval_layouts: usize,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    config: ConfigArg,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    steps: u64,
+    wall_s: f64,
+    spr: f64,
+    success_rate: f64,
+    return_ratio: f64,
+    mean_steps: f64,
+    eval_layouts: usize,
+    out: String,
+}
+
+/// Trains, evaluates on held-out layouts, and saves the policy.
+pub fn run(args: &PretrainArgs) -> Result<()> {
+    ensure!(
+        args.envs > 0 && 2048 % args.envs == 0,
+        "--envs must divide 2048"
+    );
+    ensure!(args.steps > 0, "--steps must be at least 1");
+    let grid = args.config.load()?;
+    let mut config = PretrainConfig {
+        grid,
+        steps: args.steps,
+        seed: args.seed,
+        eval_layouts: args.eval_layouts,
+        ..PretrainConfig::default()
+    };
+    config.ppo.n_envs = args.envs;
+    config.ppo.n_steps = 2048 / args.envs;
+    let bar = progress::bar(args.steps, "stage I");
+    let result = pretrain(&config, |p| {
+        progress::show(&bar, p);
+        true
+    });
+    bar.finish_and_clear();
+    let p = &result.progress;
+    let eval = &result.eval;
+    let metrics = BTreeMap::from([
+        ("success_rate".to_owned(), eval.success_rate),
+        ("return_ratio".to_owned(), eval.return_ratio),
+        ("mean_steps".to_owned(), eval.mean_steps),
+        ("eval_layouts".to_owned(), eval.episodes as f64),
+        ("steps".to_owned(), p.steps as f64),
+        ("wall_s".to_owned(), p.wall_s),
+        ("spr".to_owned(), p.spr),
+    ]);
+    let features = Features {
+        layout: InputLayout::Grid,
+        len: grid.feature_len(),
+        grid,
+    };
+    save_policy(
+        &args.out,
+        &result.net,
+        features,
+        serde_json::to_value(&config)?,
+        metrics,
+    )
+    .with_context(|| format!("saving to {}", args.out.display()))?;
+    write_csv(&args.out.join("metrics.csv"), &result.curve)?;
+    plot_curves(&args.out.join("curves.png"), "Stage I", &result.curve)?;
+    let summary = Summary {
+        steps: p.steps,
+        wall_s: p.wall_s,
+        spr: p.spr,
+        success_rate: eval.success_rate,
+        return_ratio: eval.return_ratio,
+        mean_steps: eval.mean_steps,
+        eval_layouts: eval.episodes,
+        out: args.out.display().to_string(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "Stage I: {} steps in {:.1} s ({:.0} samples/s); on {} held-out layouts: success {:.3}, return ratio {:.3}; saved to {}",
+            summary.steps,
+            summary.wall_s,
+            summary.spr,
+            summary.eval_layouts,
+            summary.success_rate,
+            summary.return_ratio,
+            summary.out
+        );
+    }
+    Ok(())
+}

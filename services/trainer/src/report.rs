@@ -1,0 +1,151 @@
+//! Training records: a CSV row per update and a PNG of the curves.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::ppo::Progress;
+
+/// Fonts tried for the plot's labels (Debian's fonts-dejavu-core first).
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Errors writing a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// Writing the CSV failed.
+    #[error("writing {path}: {message}")]
+    Write {
+        /// The file.
+        path: String,
+        /// What failed.
+        message: String,
+    },
+}
+
+/// One CSV row.
+#[derive(Debug, Serialize)]
+struct Row {
+    steps: u64,
+    wall_s: f64,
+    spr: f64,
+    episodes: u64,
+    mean_return: f32,
+    success_rate: f32,
+    mean_length: f32,
+    policy_loss: f32,
+    value_loss: f32,
+    entropy: f32,
+    approx_kl: f32,
+    clip_fraction: f32,
+}
+
+/// Writes `metrics.csv`-style rows, one per update.
+///
+/// # Errors
+/// [`ReportError::Write`] if the file cannot be written.
+pub fn write_csv(path: &Path, curve: &[Progress]) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(|e| err(&e))?;
+    for p in curve {
+        w.serialize(Row {
+            steps: p.steps,
+            wall_s: p.wall_s,
+            spr: p.spr,
+            episodes: p.episodes,
+            mean_return: p.mean_return,
+            success_rate: p.success_rate,
+            mean_length: p.mean_length,
+            policy_loss: p.loss.policy_loss,
+            value_loss: p.loss.value_loss,
+            entropy: p.loss.entropy,
+            approx_kl: p.loss.approx_kl,
+            clip_fraction: p.loss.clip_fraction,
+        })
+        .map_err(|e| err(&e))?;
+    }
+    w.flush().map_err(|e| err(&e))
+}
+
+/// Registers a system font for labels once; `false` if none was found (the
+/// plot is then drawn without text).
+fn font_available() -> bool {
+    static FONT: OnceLock<bool> = OnceLock::new();
+    *FONT.get_or_init(|| {
+        FONT_PATHS.iter().any(|path| {
+            std::fs::read(path).is_ok_and(|bytes| {
+                // The registry wants 'static bytes: one font, once per process.
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok()
+            })
+        })
+    })
+}
+
+/// Draws mean episode return and SPR against steps into a PNG.
+///
+/// # Errors
+/// [`ReportError::Write`] if drawing or encoding fails.
+pub fn plot_curves(path: &Path, title: &str, curve: &[Progress]) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let labels = font_available();
+    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let (top, bottom) = root.split_vertically(350);
+    let max_step = curve.last().map_or(1, |p| p.steps).max(1) as f64;
+    type Metric = fn(&Progress) -> f64;
+    let panels: [(_, &str, Metric, RGBColor); 2] = [
+        (
+            &top,
+            "mean episode return (last 100)",
+            |p| f64::from(p.mean_return),
+            RED,
+        ),
+        (&bottom, "samples per second (SPR)", |p| p.spr, BLUE),
+    ];
+    for (area, name, value, color) in panels {
+        let ys: Vec<f64> = curve.iter().map(value).collect();
+        let lo = ys.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+        let hi = ys
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .max(lo + 1.0);
+        let mut builder = ChartBuilder::on(area);
+        builder
+            .margin(15)
+            .x_label_area_size(35)
+            .y_label_area_size(70);
+        if labels {
+            builder.caption(format!("{title}: {name}"), ("sans-serif", 20));
+        }
+        let mut chart = builder
+            .build_cartesian_2d(0.0..max_step, lo..hi + 0.05 * (hi - lo))
+            .map_err(|e| err(&e))?;
+        if labels {
+            chart
+                .configure_mesh()
+                .x_desc("environment steps")
+                .draw()
+                .map_err(|e| err(&e))?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                curve.iter().map(|p| (p.steps as f64, value(p))),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))
+}
