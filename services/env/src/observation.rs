@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::GridConfig;
 use crate::grid::GridWorld;
 
 /// `s_RP`, as recorded in trials and keyed by replay humans.
@@ -31,6 +32,26 @@ impl Observation {
             pos: [s, r],
             payload: world.payload(),
             s3,
+        }
+    }
+}
+
+impl Observation {
+    /// The network features of this observation (the same vector
+    /// [`write_features`] computes from the world: features depend on `s_RP`
+    /// alone), e.g. for recorded trials.
+    pub fn write_features(&self, config: &GridConfig, out: &mut [f32]) {
+        let n_c = usize::from(config.n_c);
+        let n_r = usize::from(config.n_r);
+        let head = n_c + n_r + usize::from(config.p_max) + 1;
+        let (onehots, s3) = out.split_at_mut(head);
+        onehots.fill(0.0);
+        onehots[usize::from(self.pos[0])] = 1.0;
+        onehots[n_c + usize::from(self.pos[1])] = 1.0;
+        onehots[n_c + n_r + usize::from(self.payload)] = 1.0;
+        let scale = 1.0 / f32::from(config.n_c);
+        for (dst, &v) in s3.iter_mut().zip(&self.s3) {
+            *dst = if v < 0 { -1.0 } else { f32::from(v) * scale };
         }
     }
 }
@@ -153,5 +174,8 @@ mod tests {
             assert_eq!(f[16 + i], expect, "cell {i}");
         }
         assert_eq!(f[16], 7.0 / 8.0);
+        let mut from_obs = vec![0.0f32; 40];
+        Observation::of(&w).write_features(w.config(), &mut from_obs);
+        assert_eq!(from_obs, f, "features are a function of s_RP");
     }
 }

@@ -7,6 +7,7 @@
 
 mod actor_critic;
 mod checkpoint;
+mod cvae;
 mod error;
 pub mod fused;
 mod init;
@@ -16,6 +17,7 @@ pub mod tch_ref;
 
 pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
 pub use checkpoint::{LoadedTensor, MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+pub use cvae::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class};
 pub use error::ModelError;
 pub use init::orthogonal;
 pub use manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};

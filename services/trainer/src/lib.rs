@@ -1,7 +1,10 @@
 //! Tandem's trainer: PPO on the fused engine and the cVAE on tch, organised
 //! as the paper's four stages (DESIGN §5).
 
+pub mod cvae;
 pub mod eval;
 pub mod ppo;
 pub mod pretrain;
+pub mod record;
 pub mod report;
+pub mod shared;

@@ -39,8 +39,9 @@ pub struct PretrainConfig {
 impl Default for PretrainConfig {
     /// The paper's hyper-parameters; the rollout of 2048 samples per update is
     /// gathered from 8 environments × 256 steps (batched inference) rather
-    /// than SB3's 1 × 2048, and the learning rate decays linearly, which
-    /// steadies the greedy policy that is shipped.
+    /// than SB3's 1 × 2048, the learning rate decays linearly, and rewards are
+    /// scaled by 0.01 for learning (scores stay in grid units): together they
+    /// make the shipped greedy policy near-optimal on held-out layouts.
     fn default() -> Self {
         Self {
             grid: GridConfig::default(),
@@ -48,6 +49,7 @@ impl Default for PretrainConfig {
                 n_envs: 8,
                 n_steps: 256,
                 lr_schedule: LrSchedule::Linear,
+                reward_scale: 0.01,
                 ..PpoConfig::default()
             },
             steps: 1_000_000,

@@ -31,6 +31,9 @@ pub struct PretrainArgs {
     /// Held-out layouts for the final evaluation.
     #[arg(long, default_value_t = 200)]
     eval_layouts: usize,
+    /// Multiply rewards by this for learning (scores stay in grid units).
+    #[arg(long, default_value_t = 0.01)]
+    reward_scale: f32,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -67,6 +70,7 @@ pub fn run(args: &PretrainArgs) -> Result<()> {
     };
     config.ppo.n_envs = args.envs;
     config.ppo.n_steps = 2048 / args.envs;
+    config.ppo.reward_scale = args.reward_scale;
     let bar = progress::bar(args.steps, "stage I");
     let result = pretrain(&config, |p| {
         progress::show(&bar, p);

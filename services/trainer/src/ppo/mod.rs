@@ -62,6 +62,10 @@ pub struct PpoConfig {
     pub hidden: Vec<usize>,
     /// How the learning rate changes over training.
     pub lr_schedule: LrSchedule,
+    /// Rewards are multiplied by this before learning (1 in SB3). The grid's
+    /// rewards reach ±400, whose value-loss gradients would otherwise swamp
+    /// the policy's under the shared gradient-norm clip.
+    pub reward_scale: f32,
 }
 
 /// Learning-rate schedules (Stable-Baselines3's constant default, or linear
@@ -92,6 +96,7 @@ impl Default for PpoConfig {
             normalize_advantage: true,
             hidden: vec![64, 64],
             lr_schedule: LrSchedule::Constant,
+            reward_scale: 1.0,
         }
     }
 }
@@ -252,7 +257,7 @@ impl Ppo {
                 let (term, trunc) = (env.terminated(), env.truncated());
                 for e in 0..n {
                     let i = rows.start + e;
-                    rewards[i] = env.rewards()[e];
+                    rewards[i] = env.rewards()[e] * self.config.reward_scale;
                     dones[i] = term[e] || trunc[e];
                     if dones[i] {
                         if recent.len() == 100 {

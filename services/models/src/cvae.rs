@@ -1,0 +1,354 @@
+//! The cVAE of Stage II (DESIGN §5): encoder `q(z1 | ē, ā, s̄)` and decoder
+//! `p(ē, ā | s̄, z1)` over windows of `n_h = 2` steps.
+//!
+//! Both are tanh MLPs in the fused layout, so the trained encoder runs on the
+//! fused engine at inference (the encoder service needs no libtorch); training
+//! runs on `tch` (see the trainer crate). The encoder outputs `[μ | log σ²]`;
+//! inference uses `z1 = μ`.
+//!
+//! A window step is `onehot(e, 4) ++ onehot(a_H + 1, 5) ++ grid features`,
+//! where `e` is the human's angular error against the surrogate optimal action
+//! (0°, 90°, 180°, or "none" when the human took no action).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use std::ops::Range;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use tandem_env::{Action, GridConfig, HumanAction, Z1_LEN, angle_error};
+
+use crate::checkpoint::{MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+use crate::error::ModelError;
+use crate::fused::{LayerSpec, Mlp, Tape};
+use crate::init::orthogonal;
+use crate::manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
+
+/// Steps of history per window (`n_h`).
+pub const HISTORY: usize = 2;
+/// Error classes: 0°, 90°, 180°, none.
+pub const ERROR_CLASSES: usize = 4;
+/// Action classes: none, left, right, front, back.
+pub const ACTION_CLASSES: usize = 5;
+
+/// The error class of a human action against the surrogate optimum.
+pub fn error_class(human: HumanAction, surrogate: Action) -> usize {
+    match angle_error(human, surrogate) {
+        None => 3,
+        Some(deg) if deg < 45.0 => 0,
+        Some(deg) if deg < 135.0 => 1,
+        Some(_) => 2,
+    }
+}
+
+/// One step of a window: the error class, the human action, the grid features.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowStep {
+    /// [`error_class`].
+    pub error: usize,
+    /// The human's action.
+    pub human: HumanAction,
+    /// Grid features of the state the human acted in.
+    pub features: Vec<f32>,
+}
+
+/// The shape of a cVAE.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CvaeSpec {
+    /// Grid feature length per step.
+    pub grid_features: usize,
+    /// Latent size `d_z1`.
+    pub z_dim: usize,
+    /// Hidden widths of encoder and decoder.
+    pub hidden: Vec<usize>,
+}
+
+impl CvaeSpec {
+    /// The paper's cVAE for a grid: `d_z1 = 5`, 2×64 hidden.
+    pub fn paper(grid: &GridConfig) -> Self {
+        Self {
+            grid_features: grid.feature_len(),
+            z_dim: Z1_LEN,
+            hidden: vec![64, 64],
+        }
+    }
+
+    /// Per-step width of the encoder input.
+    pub fn step_len(&self) -> usize {
+        ERROR_CLASSES + ACTION_CLASSES + self.grid_features
+    }
+
+    /// Encoder input: the whole window.
+    pub fn encoder_inputs(&self) -> usize {
+        HISTORY * self.step_len()
+    }
+
+    /// Decoder input: the window's states and `z1`.
+    pub fn decoder_inputs(&self) -> usize {
+        HISTORY * self.grid_features + self.z_dim
+    }
+
+    /// Decoder output: logits of each step's error and action.
+    pub fn decoder_outputs(&self) -> usize {
+        HISTORY * (ERROR_CLASSES + ACTION_CLASSES)
+    }
+}
+
+/// Encoder and decoder in one parameter buffer.
+#[derive(Debug, Clone)]
+pub struct Cvae {
+    spec: CvaeSpec,
+    encoder: Mlp,
+    decoder: Mlp,
+    params: Vec<f32>,
+    tape: Tape,
+}
+
+impl Cvae {
+    /// A freshly initialised cVAE (orthogonal weights, gain √2 hidden, 1 out).
+    pub fn new<R: Rng + ?Sized>(spec: CvaeSpec, rng: &mut R) -> Self {
+        let sizes = |inputs: usize, outputs: usize| {
+            let mut s = vec![inputs];
+            s.extend(&spec.hidden);
+            s.push(outputs);
+            s
+        };
+        let encoder = Mlp::new("encoder", &sizes(spec.encoder_inputs(), 2 * spec.z_dim), 0);
+        let decoder = Mlp::new(
+            "decoder",
+            &sizes(spec.decoder_inputs(), spec.decoder_outputs()),
+            encoder.end(),
+        );
+        let mut params = vec![0.0; decoder.end()];
+        for mlp in [&encoder, &decoder] {
+            let last = mlp.layers().len() - 1;
+            for (i, l) in mlp.layers().iter().enumerate() {
+                let gain = if i == last { 1.0 } else { 2f32.sqrt() };
+                orthogonal(
+                    &mut params[l.offset..l.bias_offset()],
+                    l.outputs,
+                    l.inputs,
+                    gain,
+                    rng,
+                );
+            }
+        }
+        Self {
+            spec,
+            encoder,
+            decoder,
+            params,
+            tape: Tape::default(),
+        }
+    }
+
+    /// The shape.
+    pub fn spec(&self) -> &CvaeSpec {
+        &self.spec
+    }
+
+    /// The encoder MLP (output `[μ | log σ²]`).
+    pub fn encoder(&self) -> &Mlp {
+        &self.encoder
+    }
+
+    /// The decoder MLP (output: logits).
+    pub fn decoder(&self) -> &Mlp {
+        &self.decoder
+    }
+
+    /// All parameters.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+
+    /// All parameters, mutably (training copies its result back here).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+
+    /// Writes one window's encoder input into `out`.
+    ///
+    /// # Panics
+    /// If `steps` is not [`HISTORY`] long or features have the wrong length.
+    pub fn write_window(&self, steps: &[WindowStep], out: &mut [f32]) {
+        assert_eq!(steps.len(), HISTORY);
+        let step_len = self.spec.step_len();
+        for (step, row) in steps.iter().zip(out.chunks_exact_mut(step_len)) {
+            row.fill(0.0);
+            row[step.error] = 1.0;
+            row[ERROR_CLASSES + step.human.map_or(0, |a| a.index() + 1)] = 1.0;
+            row[ERROR_CLASSES + ACTION_CLASSES..].copy_from_slice(&step.features);
+        }
+    }
+
+    /// `z1 = μ` for a batch of encoder inputs (`batch × encoder_inputs`),
+    /// written to `out` (`batch × z_dim`).
+    pub fn encode_batch(&mut self, windows: &[f32], batch: usize, out: &mut [f32]) {
+        let z = self.spec.z_dim;
+        let enc = self
+            .encoder
+            .forward(&self.params, windows, batch, &mut self.tape);
+        for (row, dst) in enc.chunks_exact(2 * z).zip(out.chunks_exact_mut(z)) {
+            dst.copy_from_slice(&row[..z]);
+        }
+    }
+
+    /// `z1 = μ` for one window.
+    pub fn encode(&mut self, steps: &[WindowStep]) -> [f32; Z1_LEN] {
+        let mut input = vec![0.0; self.spec.encoder_inputs()];
+        self.write_window(steps, &mut input);
+        let mut z = [0.0; Z1_LEN];
+        self.encode_batch(&input, 1, &mut z);
+        z
+    }
+
+    fn layers(&self) -> impl Iterator<Item = &LayerSpec> {
+        self.encoder.layers().iter().chain(self.decoder.layers())
+    }
+
+    /// Every tensor's name, place in the buffer and shape.
+    fn slots(&self) -> Vec<(String, Range<usize>, Vec<usize>)> {
+        self.layers()
+            .flat_map(|l| {
+                let b = l.bias_offset();
+                [
+                    (
+                        format!("{}.weight", l.name),
+                        l.offset..b,
+                        vec![l.outputs, l.inputs],
+                    ),
+                    (
+                        format!("{}.bias", l.name),
+                        b..b + l.outputs,
+                        vec![l.outputs],
+                    ),
+                ]
+            })
+            .collect()
+    }
+
+    /// Every tensor as `(name, shape, data)`.
+    pub fn tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
+        self.slots()
+            .into_iter()
+            .map(|(name, range, shape)| (name, shape, &self.params[range]))
+            .collect()
+    }
+
+    fn architecture(&self) -> Vec<LayerEntry> {
+        self.layers()
+            .map(|l| LayerEntry {
+                name: l.name.clone(),
+                inputs: l.inputs,
+                outputs: l.outputs,
+                activation: l.activation,
+            })
+            .collect()
+    }
+
+    /// Saves to `dir` with a manifest.
+    ///
+    /// # Errors
+    /// [`ModelError::Io`] if files cannot be written.
+    pub fn save(
+        &self,
+        dir: &Path,
+        grid: &GridConfig,
+        training: serde_json::Value,
+        metrics: BTreeMap<String, f64>,
+    ) -> Result<Manifest, ModelError> {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+            path: dir.to_owned(),
+            source,
+        })?;
+        let manifest = Manifest {
+            format: FORMAT.to_owned(),
+            kind: ModelKind::Cvae,
+            architecture: self.architecture(),
+            features: Features {
+                layout: InputLayout::CvaeWindow,
+                len: self.spec.encoder_inputs(),
+                grid: *grid,
+            },
+            training,
+            metrics,
+        };
+        write_tensors(&dir.join(WEIGHTS_FILE), &self.tensors())?;
+        manifest.write(&dir.join(MANIFEST_FILE))?;
+        Ok(manifest)
+    }
+
+    /// Loads a cVAE saved by [`Cvae::save`], checking it against `grid`.
+    ///
+    /// # Errors
+    /// [`ModelError`] for missing or malformed files, another kind of model,
+    /// another grid, or weights that disagree with the architecture.
+    pub fn load(dir: &Path, grid: &GridConfig) -> Result<(Self, Manifest), ModelError> {
+        let manifest_path = dir.join(MANIFEST_FILE);
+        let manifest = Manifest::read(&manifest_path)?;
+        if manifest.kind != ModelKind::Cvae {
+            return Err(ModelError::Mismatch(format!(
+                "{} holds a {:?} model, not a cVAE",
+                dir.display(),
+                manifest.kind
+            )));
+        }
+        manifest.check(grid, InputLayout::CvaeWindow)?;
+        let encoder_layers: Vec<_> = manifest
+            .architecture
+            .iter()
+            .filter(|l| l.name.starts_with("encoder."))
+            .collect();
+        let spec = CvaeSpec {
+            grid_features: grid.feature_len(),
+            z_dim: encoder_layers.last().map_or(0, |l| l.outputs / 2),
+            hidden: encoder_layers[..encoder_layers.len().saturating_sub(1)]
+                .iter()
+                .map(|l| l.outputs)
+                .collect(),
+        };
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(0);
+        let mut cvae = Self::new(spec, &mut rng);
+        if cvae.architecture() != manifest.architecture {
+            return Err(ModelError::Manifest {
+                path: manifest_path,
+                message: "the architecture is not a tanh-MLP cVAE for this grid".to_owned(),
+            });
+        }
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let tensors = read_tensors(&weights_path)?;
+        let slots = cvae.slots();
+        if tensors.len() != slots.len() {
+            return Err(ModelError::Weights {
+                path: weights_path,
+                message: format!(
+                    "{} tensors, the architecture has {}",
+                    tensors.len(),
+                    slots.len()
+                ),
+            });
+        }
+        for (name, range, shape) in slots {
+            match tensors.get(&name) {
+                Some((got, data)) if *got == shape => {
+                    cvae.params[range].copy_from_slice(data);
+                }
+                Some((got, _)) => {
+                    return Err(ModelError::Weights {
+                        path: weights_path,
+                        message: format!("tensor {name} has shape {got:?}, expected {shape:?}"),
+                    });
+                }
+                None => {
+                    return Err(ModelError::Weights {
+                        path: weights_path,
+                        message: format!("missing tensor {name}"),
+                    });
+                }
+            }
+        }
+        Ok((cvae, manifest))
+    }
+}

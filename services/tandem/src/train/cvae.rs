@@ -1,0 +1,115 @@
+//! `tandem train cvae`: Stage II from recorded trials.
+
+use std::io::BufRead;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, ensure};
+use clap::Args;
+use serde::Serialize;
+use tandem_models::{InputLayout, Policy};
+use tandem_trainer::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
+use tandem_trainer::record::StepRecord;
+
+use crate::env::ConfigArg;
+
+/// Arguments of `tandem train cvae`.
+#[derive(Debug, Args)]
+pub struct CvaeArgs {
+    /// Recorded trials (JSONL, one step per line); repeat for several files.
+    #[arg(long, required = true)]
+    data: Vec<PathBuf>,
+    /// The Stage I policy: the surrogate optimum for the human's error.
+    #[arg(long, value_name = "DIR")]
+    surrogate: PathBuf,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Training epochs.
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    /// Seed of the split, shuffles and noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+    #[command(flatten)]
+    config: ConfigArg,
+}
+
+/// Reads a JSONL file of step records, naming the line of any bad one.
+pub fn read_records(path: &Path) -> Result<Vec<StepRecord>> {
+    let file =
+        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut out = Vec::new();
+    for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
+        let line = line.with_context(|| format!("reading {}", path.display()))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let record: StepRecord = serde_json::from_str(&line)
+            .with_context(|| format!("{} line {}: not a step record", path.display(), i + 1))?;
+        out.push(record);
+    }
+    Ok(out)
+}
+
+#[derive(Serialize)]
+struct Summary {
+    trials: usize,
+    windows: usize,
+    initial_val_loss: f64,
+    final_val_loss: f64,
+    probe_accuracy: Option<f64>,
+    out: String,
+}
+
+/// Trains the cVAE and saves it.
+pub fn run(args: &CvaeArgs) -> Result<()> {
+    let grid = args.config.load()?;
+    let mut records = Vec::new();
+    for path in &args.data {
+        records.extend(read_records(path)?);
+    }
+    ensure!(!records.is_empty(), "no records in {:?}", args.data);
+    let mut surrogate = Policy::load(&args.surrogate)
+        .with_context(|| format!("loading surrogate {}", args.surrogate.display()))?;
+    surrogate.manifest().check(&grid, InputLayout::Grid)?;
+    let windows = build_windows(&grid, &records, &mut surrogate)?;
+    let config = CvaeConfig {
+        epochs: args.epochs,
+        seed: args.seed,
+        ..CvaeConfig::default()
+    };
+    let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
+        tracing::info!(epoch, train, val, "cvae epoch");
+    })?;
+    let probe = linear_probe(&mut trained, &windows, "expert");
+    let training = serde_json::json!({ "stage": "cvae", "config": config, "data": args.data });
+    trained
+        .cvae
+        .save(&args.out, &grid, training, metrics(&trained, probe))
+        .with_context(|| format!("saving to {}", args.out.display()))?;
+    let summary = Summary {
+        trials: windows.trials.len(),
+        windows: windows.len(),
+        initial_val_loss: trained.initial_val_loss,
+        final_val_loss: trained.val_loss.last().copied().unwrap_or(f64::NAN),
+        probe_accuracy: probe,
+        out: args.out.display().to_string(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "Stage II: {} windows from {} trials; validation loss {:.3} -> {:.3}; expert-vs-random probe {}; saved to {}",
+            summary.windows,
+            summary.trials,
+            summary.initial_val_loss,
+            summary.final_val_loss,
+            probe.map_or("n/a".to_owned(), |p| format!("{p:.3}")),
+            summary.out
+        );
+    }
+    Ok(())
+}

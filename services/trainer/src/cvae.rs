@@ -1,0 +1,487 @@
+//! Stage II: the cVAE from recorded trials (DESIGN §5), trained on `tch`.
+//!
+//! Each window is two consecutive steps of one trial (the first step of a
+//! trial is paired with a padding step: no action, error "none", the same
+//! state). The error is the human's angle to the surrogate optimal action of
+//! the Stage I policy. Inputs get white noise while training (the paper's
+//! "white noise for better training"); the loss is the reconstruction
+//! cross-entropy of both steps' error and action plus the KL to `N(0, I)`.
+
+use std::collections::{BTreeMap, HashMap};
+
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tandem_env::human::GreedyPolicy;
+use tandem_env::{GridConfig, HumanAction, human_action_from_index};
+use tandem_models::fused::Mlp;
+use tandem_models::tch_ref::to_vec;
+use tandem_models::{
+    ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class,
+};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Device, Kind, Tensor};
+
+use crate::record::{StepRecord, trials};
+
+/// Stage II settings (the paper's: lr 5e-4, batch 5, 70/30 split).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CvaeConfig {
+    /// Passes over the training windows.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Fraction of trials used for training (the rest validate).
+    pub train_fraction: f64,
+    /// Standard deviation of the white noise added to inputs in training.
+    pub noise_std: f64,
+    /// Weight of the KL term.
+    pub kl_weight: f64,
+    /// Seed of the split, the shuffles and the noise.
+    pub seed: u64,
+}
+
+impl Default for CvaeConfig {
+    fn default() -> Self {
+        Self {
+            epochs: 20,
+            batch_size: 5,
+            learning_rate: 5e-4,
+            train_fraction: 0.7,
+            noise_std: 0.05,
+            kl_weight: 1.0,
+            seed: 0,
+        }
+    }
+}
+
+/// Windows built from recorded trials.
+#[derive(Debug, Clone)]
+pub struct Windows {
+    /// Encoder inputs, `n × encoder_inputs`.
+    pub inputs: Vec<f32>,
+    /// Decoder conditions (both steps' grid features), `n × 2F`.
+    pub states: Vec<f32>,
+    /// Targets: error and action class of each step, `n × 4`.
+    pub targets: Vec<i64>,
+    /// Index of each window's trial in `trials`.
+    pub trial: Vec<usize>,
+    /// Trial identifiers.
+    pub trials: Vec<String>,
+    /// Human label of each trial.
+    pub labels: Vec<String>,
+}
+
+impl Windows {
+    /// Number of windows.
+    pub fn len(&self) -> usize {
+        self.trial.len()
+    }
+
+    /// Whether there are no windows.
+    pub fn is_empty(&self) -> bool {
+        self.trial.is_empty()
+    }
+}
+
+/// Errors of Stage II.
+#[derive(Debug, thiserror::Error)]
+pub enum CvaeError {
+    /// A record does not fit the grid or is malformed.
+    #[error("record {index} (trial {trial}): {message}")]
+    BadRecord {
+        /// Line index.
+        index: usize,
+        /// Its trial.
+        trial: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Too little data to split into training and validation trials.
+    #[error("need at least 2 trials to split into training and validation, got {0}")]
+    TooFewTrials(usize),
+    /// libtorch failed.
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+}
+
+/// Builds the windows, labelling errors with the surrogate's greedy action.
+///
+/// # Errors
+/// [`CvaeError::BadRecord`] for records that do not fit `grid`.
+pub fn build_windows(
+    grid: &GridConfig,
+    records: &[StepRecord],
+    surrogate: &mut dyn GreedyPolicy,
+) -> Result<Windows, CvaeError> {
+    let spec = CvaeSpec::paper(grid);
+    let f = grid.feature_len();
+    let trial_ids = trials(records);
+    let trial_index: HashMap<&str, usize> = trial_ids
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.as_str(), i))
+        .collect();
+    let mut labels = vec![String::new(); trial_ids.len()];
+    let mut previous: Vec<Option<WindowStep>> = vec![None; trial_ids.len()];
+    let cvae = Cvae::new(spec.clone(), &mut ChaCha8Rng::seed_from_u64(0));
+    let mut out = Windows {
+        inputs: Vec::new(),
+        states: Vec::new(),
+        targets: Vec::new(),
+        trial: Vec::new(),
+        trials: trial_ids.clone(),
+        labels: Vec::new(),
+    };
+    let mut row = vec![0.0; spec.encoder_inputs()];
+    for (index, r) in records.iter().enumerate() {
+        let bad = |message: String| CvaeError::BadRecord {
+            index,
+            trial: r.trial.clone(),
+            message,
+        };
+        if r.s3.len() != grid.cells()
+            || r.pos[0] >= grid.n_c
+            || r.pos[1] >= grid.n_r
+            || r.payload > grid.p_max
+        {
+            return Err(bad(
+                "the state does not fit the grid configuration".to_owned()
+            ));
+        }
+        let human: HumanAction =
+            human_action_from_index(i64::from(r.a_h)).map_err(|e| bad(e.to_string()))?;
+        let mut features = vec![0.0; f];
+        r.observation().write_features(grid, &mut features);
+        let surrogate_action = surrogate.greedy(&features);
+        let step = WindowStep {
+            error: error_class(human, surrogate_action),
+            human,
+            features,
+        };
+        let t = trial_index[r.trial.as_str()];
+        labels[t] = r.human.clone();
+        let first = previous[t].take().unwrap_or_else(|| WindowStep {
+            error: 3,
+            human: None,
+            features: step.features.clone(),
+        });
+        let window = [first, step];
+        cvae.write_window(&window, &mut row);
+        out.inputs.extend_from_slice(&row);
+        for s in &window {
+            out.states.extend_from_slice(&s.features);
+        }
+        for s in &window {
+            out.targets.push(s.error as i64);
+            out.targets
+                .push(s.human.map_or(0, |a| a.index() as i64 + 1));
+        }
+        out.trial.push(t);
+        let [_, step] = window;
+        previous[t] = Some(step);
+    }
+    out.labels = labels;
+    Ok(out)
+}
+
+/// The outcome of Stage II.
+#[derive(Debug, Clone)]
+pub struct CvaeTrained {
+    /// The trained cVAE (fused layout, ready to save and encode).
+    pub cvae: Cvae,
+    /// Validation loss before training.
+    pub initial_val_loss: f64,
+    /// Training loss per epoch.
+    pub train_loss: Vec<f64>,
+    /// Validation loss per epoch.
+    pub val_loss: Vec<f64>,
+    /// Which trials trained (`true`) or validated.
+    pub train_trials: Vec<bool>,
+}
+
+/// The cVAE's networks as libtorch variables initialised from the fused buffer.
+struct TchCvae {
+    vs: nn::VarStore,
+    encoder: Vec<(Tensor, Tensor, bool)>,
+    decoder: Vec<(Tensor, Tensor, bool)>,
+}
+
+impl TchCvae {
+    fn new(cvae: &Cvae) -> Self {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let make = |mlp: &Mlp| {
+            let last = mlp.layers().len() - 1;
+            mlp.layers()
+                .iter()
+                .enumerate()
+                .map(|(i, l)| {
+                    let mut path = vs.root();
+                    for part in l.name.split('.') {
+                        path = path / part;
+                    }
+                    let w = Tensor::from_slice(&cvae.params()[l.offset..l.bias_offset()])
+                        .reshape([l.outputs as i64, l.inputs as i64]);
+                    let b = Tensor::from_slice(
+                        &cvae.params()[l.bias_offset()..l.bias_offset() + l.outputs],
+                    );
+                    (
+                        path.var_copy("weight", &w),
+                        path.var_copy("bias", &b),
+                        i != last,
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        let encoder = make(cvae.encoder());
+        let decoder = make(cvae.decoder());
+        Self {
+            vs,
+            encoder,
+            decoder,
+        }
+    }
+
+    fn mlp(layers: &[(Tensor, Tensor, bool)], x: &Tensor) -> Tensor {
+        let mut h = x.shallow_clone();
+        for (w, b, tanh) in layers {
+            h = h.matmul(&w.tr()) + b;
+            if *tanh {
+                h = h.tanh();
+            }
+        }
+        h
+    }
+
+    /// Loss of a batch; `sample` draws z (training), else z = μ.
+    fn loss(
+        &self,
+        spec: &CvaeSpec,
+        x: &Tensor,
+        s: &Tensor,
+        y: &Tensor,
+        sample: bool,
+        kl_weight: f64,
+    ) -> Tensor {
+        let z_dim = spec.z_dim as i64;
+        let enc = Self::mlp(&self.encoder, x);
+        let mu = enc.narrow(1, 0, z_dim);
+        let logvar = enc.narrow(1, z_dim, z_dim);
+        let z = if sample {
+            &mu + (&logvar * 0.5).exp() * mu.randn_like()
+        } else {
+            mu.shallow_clone()
+        };
+        let logits = Self::mlp(&self.decoder, &Tensor::cat(&[s, &z], 1));
+        let mut recon = Tensor::zeros([], (Kind::Float, Device::Cpu));
+        let mut col = 0i64;
+        for (head, classes) in [ERROR_CLASSES, ACTION_CLASSES, ERROR_CLASSES, ACTION_CLASSES]
+            .into_iter()
+            .enumerate()
+        {
+            let part = logits.narrow(1, col, classes as i64);
+            let target = y.narrow(1, head as i64, 1).squeeze_dim(1);
+            recon += part.cross_entropy_for_logits(&target);
+            col += classes as i64;
+        }
+        let kl = ((&logvar + 1.0) - mu.pow_tensor_scalar(2) - logvar.exp())
+            .sum_dim_intlist(1, false, Kind::Float)
+            .mean(Kind::Float)
+            * -0.5;
+        recon + kl * kl_weight
+    }
+
+    /// Copies the trained variables back into the fused buffer.
+    fn write_back(&self, cvae: &mut Cvae) {
+        let layers: Vec<_> = cvae
+            .encoder()
+            .layers()
+            .iter()
+            .chain(cvae.decoder().layers())
+            .cloned()
+            .collect();
+        for (l, (w, b, _)) in layers.iter().zip(self.encoder.iter().chain(&self.decoder)) {
+            cvae.params_mut()[l.offset..l.bias_offset()].copy_from_slice(&to_vec(w));
+            cvae.params_mut()[l.bias_offset()..l.bias_offset() + l.outputs]
+                .copy_from_slice(&to_vec(b));
+        }
+    }
+}
+
+fn gather(data: &[f32], width: usize, idx: &[usize]) -> Tensor {
+    let mut out = Vec::with_capacity(idx.len() * width);
+    for &i in idx {
+        out.extend_from_slice(&data[i * width..(i + 1) * width]);
+    }
+    Tensor::from_slice(&out).reshape([idx.len() as i64, width as i64])
+}
+
+fn gather_targets(targets: &[i64], idx: &[usize]) -> Tensor {
+    let w = 2 * HISTORY;
+    let mut out = Vec::with_capacity(idx.len() * w);
+    for &i in idx {
+        out.extend_from_slice(&targets[i * w..(i + 1) * w]);
+    }
+    Tensor::from_slice(&out).reshape([idx.len() as i64, w as i64])
+}
+
+/// Trains the cVAE, splitting by trial (70/30 by default). `on_epoch` gets
+/// `(epoch, train loss, validation loss)`.
+///
+/// # Errors
+/// [`CvaeError::TooFewTrials`] with fewer than two trials.
+pub fn train_cvae(
+    grid: &GridConfig,
+    windows: &Windows,
+    config: &CvaeConfig,
+    mut on_epoch: impl FnMut(usize, f64, f64),
+) -> Result<CvaeTrained, CvaeError> {
+    let n_trials = windows.trials.len();
+    if n_trials < 2 {
+        return Err(CvaeError::TooFewTrials(n_trials));
+    }
+    tch::manual_seed(config.seed as i64);
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let mut order: Vec<usize> = (0..n_trials).collect();
+    order.shuffle(&mut rng);
+    let n_train =
+        ((n_trials as f64 * config.train_fraction).round() as usize).clamp(1, n_trials - 1);
+    let mut train_trials = vec![false; n_trials];
+    for &t in &order[..n_train] {
+        train_trials[t] = true;
+    }
+    let (train_idx, val_idx): (Vec<usize>, Vec<usize>) =
+        (0..windows.len()).partition(|&i| train_trials[windows.trial[i]]);
+
+    let spec = CvaeSpec::paper(grid);
+    let mut cvae = Cvae::new(spec.clone(), &mut rng);
+    let net = TchCvae::new(&cvae);
+    let mut opt = nn::Adam::default().build(&net.vs, config.learning_rate)?;
+    let (xw, sw) = (spec.encoder_inputs(), HISTORY * spec.grid_features);
+    let val = (
+        gather(&windows.inputs, xw, &val_idx),
+        gather(&windows.states, sw, &val_idx),
+        gather_targets(&windows.targets, &val_idx),
+    );
+    let val_loss = |net: &TchCvae| -> f64 {
+        tch::no_grad(|| {
+            net.loss(&spec, &val.0, &val.1, &val.2, false, config.kl_weight)
+                .double_value(&[])
+        })
+    };
+    let initial_val_loss = val_loss(&net);
+    let mut train_curve = Vec::with_capacity(config.epochs);
+    let mut val_curve = Vec::with_capacity(config.epochs);
+    let mut shuffled = train_idx.clone();
+    for epoch in 0..config.epochs {
+        shuffled.shuffle(&mut rng);
+        let mut total = 0.0;
+        let mut batches = 0usize;
+        for batch in shuffled.chunks(config.batch_size) {
+            let x = gather(&windows.inputs, xw, batch);
+            let s = gather(&windows.states, sw, batch);
+            let y = gather_targets(&windows.targets, batch);
+            let x = &x + x.randn_like() * config.noise_std;
+            let s = &s + s.randn_like() * config.noise_std;
+            let loss = net.loss(&spec, &x, &s, &y, true, config.kl_weight);
+            opt.backward_step(&loss);
+            total += loss.double_value(&[]);
+            batches += 1;
+        }
+        let train = total / batches.max(1) as f64;
+        let val = val_loss(&net);
+        train_curve.push(train);
+        val_curve.push(val);
+        on_epoch(epoch, train, val);
+    }
+    net.write_back(&mut cvae);
+    Ok(CvaeTrained {
+        cvae,
+        initial_val_loss,
+        train_loss: train_curve,
+        val_loss: val_curve,
+        train_trials,
+    })
+}
+
+/// Accuracy of a logistic-regression probe on `z1` telling windows of humans
+/// whose label contains `positive` from the others, trained on the training
+/// trials' windows and scored on the validation trials'. `None` when either
+/// side lacks one of the classes.
+pub fn linear_probe(trained: &mut CvaeTrained, windows: &Windows, positive: &str) -> Option<f64> {
+    let z_dim = trained.cvae.spec().z_dim;
+    let mut z = vec![0.0f32; windows.len() * z_dim];
+    trained
+        .cvae
+        .encode_batch(&windows.inputs, windows.len(), &mut z);
+    let label = |i: usize| windows.labels[windows.trial[i]].contains(positive);
+    let (train, test): (Vec<usize>, Vec<usize>) =
+        (0..windows.len()).partition(|&i| trained.train_trials[windows.trial[i]]);
+    for side in [&train, &test] {
+        let pos = side.iter().filter(|&&i| label(i)).count();
+        if pos == 0 || pos == side.len() {
+            return None;
+        }
+    }
+    // Standardise, then full-batch gradient descent on the logistic loss.
+    let mut mean = vec![0.0f64; z_dim];
+    let mut sd = vec![0.0f64; z_dim];
+    for &i in &train {
+        for k in 0..z_dim {
+            mean[k] += f64::from(z[i * z_dim + k]) / train.len() as f64;
+        }
+    }
+    for &i in &train {
+        for k in 0..z_dim {
+            sd[k] += (f64::from(z[i * z_dim + k]) - mean[k]).powi(2) / train.len() as f64;
+        }
+    }
+    let feature =
+        |i: usize, k: usize| (f64::from(z[i * z_dim + k]) - mean[k]) / (sd[k].sqrt() + 1e-9);
+    let mut w = vec![0.0f64; z_dim + 1];
+    for _ in 0..2_000 {
+        let mut g = vec![0.0f64; z_dim + 1];
+        for &i in &train {
+            let logit = w[z_dim] + (0..z_dim).map(|k| w[k] * feature(i, k)).sum::<f64>();
+            let err = 1.0 / (1.0 + (-logit).exp()) - f64::from(u8::from(label(i)));
+            for (k, gk) in g.iter_mut().take(z_dim).enumerate() {
+                *gk += err * feature(i, k);
+            }
+            g[z_dim] += err;
+        }
+        for k in 0..=z_dim {
+            w[k] -= 0.5 * g[k] / train.len() as f64;
+        }
+    }
+    let correct = test
+        .iter()
+        .filter(|&&i| {
+            let logit = w[z_dim] + (0..z_dim).map(|k| w[k] * feature(i, k)).sum::<f64>();
+            (logit > 0.0) == label(i)
+        })
+        .count();
+    Some(correct as f64 / test.len() as f64)
+}
+
+/// Metrics for the manifest.
+pub fn metrics(trained: &CvaeTrained, probe: Option<f64>) -> BTreeMap<String, f64> {
+    let mut m = BTreeMap::from([
+        ("initial_val_loss".to_owned(), trained.initial_val_loss),
+        (
+            "final_val_loss".to_owned(),
+            trained.val_loss.last().copied().unwrap_or(f64::NAN),
+        ),
+        (
+            "final_train_loss".to_owned(),
+            trained.train_loss.last().copied().unwrap_or(f64::NAN),
+        ),
+    ]);
+    if let Some(p) = probe {
+        m.insert("probe_accuracy_expert_vs_random".to_owned(), p);
+    }
+    m
+}
