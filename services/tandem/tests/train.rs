@@ -1,0 +1,189 @@
+//! `tandem train …` and `tandem eval`, run as a real process.
+
+use std::path::PathBuf;
+
+use assert_cmd::Command;
+use predicates::str::contains;
+use serde_json::Value;
+use tempfile::TempDir;
+
+fn tandem() -> Command {
+    Command::cargo_bin("tandem").unwrap()
+}
+
+fn asset(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/assets")
+        .join(name)
+}
+
+fn stdout_json(cmd: &mut Command) -> Value {
+    let out = cmd.assert().success().get_output().stdout.clone();
+    serde_json::from_slice(&out).unwrap()
+}
+
+#[test]
+fn pretrain_writes_a_loadable_policy_and_a_json_summary() {
+    let dir = TempDir::new().unwrap();
+    let config = dir.path().join("grid.json");
+    std::fs::write(
+        &config,
+        r#"{"n_c": 4, "n_r": 2, "p_max": 2, "max_steps": 40}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("policy");
+    let summary = stdout_json(
+        tandem()
+            .args([
+                "train",
+                "pretrain",
+                "--steps",
+                "4096",
+                "--eval-layouts",
+                "10",
+                "--json",
+            ])
+            .arg("--config")
+            .arg(&config)
+            .arg("--out")
+            .arg(&out),
+    );
+    for key in ["steps", "wall_s", "spr", "success_rate", "return_ratio"] {
+        assert!(summary[key].is_number(), "{key} in {summary}");
+    }
+    assert_eq!(summary["steps"], 4096);
+    for file in [
+        "model.safetensors",
+        "manifest.json",
+        "metrics.csv",
+        "curves.png",
+    ] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(csv.starts_with("steps,wall_s,spr,"), "{csv}");
+    assert_eq!(csv.lines().count(), 3, "a header and one row per update");
+    // The saved policy evaluates on its own grid, and is refused on another.
+    let eval = stdout_json(
+        tandem()
+            .args(["eval", "--layouts", "5", "--json", "--policy"])
+            .arg(&out),
+    );
+    assert_eq!(eval["layouts"], 5);
+    tandem()
+        .args(["eval", "--policy"])
+        .arg(&out)
+        .arg("--config")
+        .arg(dir.path().join("default.json"))
+        .assert()
+        .failure()
+        .stderr(contains("cannot read"));
+    std::fs::write(dir.path().join("default.json"), "{}").unwrap();
+    tandem()
+        .args(["eval", "--policy"])
+        .arg(&out)
+        .arg("--config")
+        .arg(dir.path().join("default.json"))
+        .assert()
+        .failure()
+        .stderr(contains("does not fit"));
+}
+
+#[test]
+fn eval_scores_the_shipped_policies() {
+    let grid = stdout_json(
+        tandem()
+            .args(["eval", "--layouts", "50", "--json", "--policy"])
+            .arg(asset("pretrain")),
+    );
+    assert!(grid["success_rate"].as_f64().unwrap() >= 0.9, "{grid}");
+    let table = stdout_json(
+        tandem()
+            .args(["eval", "--tests", "5", "--json", "--policy"])
+            .arg(asset("shared"))
+            .arg("--surrogate")
+            .arg(asset("pretrain"))
+            .arg("--cvae")
+            .arg(asset("cvae")),
+    );
+    let rows = table.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0]["human"], "random");
+    assert_eq!(rows[1]["episodes"].as_array().unwrap().len(), 5);
+    tandem()
+        .args(["eval", "--policy"])
+        .arg(asset("shared"))
+        .assert()
+        .failure()
+        .stderr(contains("--surrogate"));
+    tandem()
+        .args(["eval", "--policy"])
+        .arg(asset("cvae"))
+        .assert()
+        .failure()
+        .stderr(contains("not a policy"));
+}
+
+#[test]
+fn record_then_cvae_and_bad_records_are_named() {
+    let dir = TempDir::new().unwrap();
+    let data = dir.path().join("trials.jsonl");
+    for (human, append) in [("expert", false), ("random", true)] {
+        let mut cmd = tandem();
+        cmd.args([
+            "train",
+            "record",
+            "--episodes",
+            "4",
+            "--human",
+            human,
+            "--out",
+        ])
+        .arg(&data);
+        if append {
+            cmd.arg("--append");
+        }
+        cmd.assert().success();
+    }
+    let text = std::fs::read_to_string(&data).unwrap();
+    let first: Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    for key in ["trial", "human", "step", "pos", "payload", "s3", "a_h"] {
+        assert!(!first[key].is_null(), "{key}");
+    }
+    let out = dir.path().join("cvae");
+    let summary = stdout_json(
+        tandem()
+            .args(["train", "cvae", "--epochs", "2", "--json", "--data"])
+            .arg(&data)
+            .arg("--surrogate")
+            .arg(asset("pretrain"))
+            .arg("--out")
+            .arg(&out),
+    );
+    assert_eq!(summary["trials"], 8);
+    assert!(
+        summary["final_val_loss"].as_f64().unwrap() < summary["initial_val_loss"].as_f64().unwrap()
+    );
+    let bad = dir.path().join("bad.jsonl");
+    std::fs::write(
+        &bad,
+        format!("{}\n{{\"trial\": 3}}\n", text.lines().next().unwrap()),
+    )
+    .unwrap();
+    tandem()
+        .args(["train", "cvae", "--data"])
+        .arg(&bad)
+        .arg("--surrogate")
+        .arg(asset("pretrain"))
+        .arg("--out")
+        .arg(dir.path().join("x"))
+        .assert()
+        .failure()
+        .stderr(contains("line 2"));
+    tandem()
+        .args(["train", "record", "--human", "sloppy", "--out"])
+        .arg(dir.path().join("y"))
+        .assert()
+        .failure()
+        .stderr(contains("unknown human preset"));
+}
