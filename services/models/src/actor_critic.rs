@@ -6,7 +6,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::fused::{Mlp, Tape};
+use crate::checkpoint::Slot;
+use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
 
 /// The shape of an actor-critic.
@@ -109,40 +110,27 @@ impl ActorCritic {
         &mut self.params
     }
 
-    /// Every tensor as `(name, shape, data)`: `{layer}.weight` `[out, in]` and
-    /// `{layer}.bias` `[out]`, the names PyTorch's `nn.Linear` would use.
+    /// Every tensor's name, place in the buffer and shape: `{layer}.weight`
+    /// `[out, in]` and `{layer}.bias` `[out]`, the names PyTorch's `nn.Linear`
+    /// would use.
+    pub fn slots(&self) -> Vec<Slot> {
+        layer_slots(self.actor.layers().iter().chain(self.critic.layers()))
+    }
+
+    /// Every tensor as `(name, shape, data)`.
     pub fn tensors(&self) -> Vec<(String, Vec<usize>, &[f32])> {
-        let mut out = Vec::new();
-        for layer in self.actor.layers().iter().chain(self.critic.layers()) {
-            out.push((
-                format!("{}.weight", layer.name),
-                vec![layer.outputs, layer.inputs],
-                &self.params[layer.offset..layer.bias_offset()],
-            ));
-            out.push((
-                format!("{}.bias", layer.name),
-                vec![layer.outputs],
-                &self.params[layer.bias_offset()..layer.bias_offset() + layer.outputs],
-            ));
-        }
-        out
+        self.slots()
+            .into_iter()
+            .map(|(name, range, shape)| (name, shape, &self.params[range]))
+            .collect()
     }
 
     /// Where tensor `name` lives in the buffer and its shape, if it exists.
     pub fn tensor_slot(&self, name: &str) -> Option<(std::ops::Range<usize>, Vec<usize>)> {
-        for layer in self.actor.layers().iter().chain(self.critic.layers()) {
-            if name == format!("{}.weight", layer.name) {
-                return Some((
-                    layer.offset..layer.bias_offset(),
-                    vec![layer.outputs, layer.inputs],
-                ));
-            }
-            if name == format!("{}.bias", layer.name) {
-                let b = layer.bias_offset();
-                return Some((b..b + layer.outputs, vec![layer.outputs]));
-            }
-        }
-        None
+        self.slots()
+            .into_iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, range, shape)| (range, shape))
     }
 
     /// The greedy action (arg-max logit, lowest index on ties) for one feature row.
@@ -161,4 +149,25 @@ pub fn argmax(values: &[f32]) -> usize {
         }
     }
     best
+}
+
+/// The weight and bias slots of a sequence of layers.
+pub(crate) fn layer_slots<'a>(layers: impl Iterator<Item = &'a LayerSpec>) -> Vec<Slot> {
+    layers
+        .flat_map(|l| {
+            let b = l.bias_offset();
+            [
+                (
+                    format!("{}.weight", l.name),
+                    l.offset..b,
+                    vec![l.outputs, l.inputs],
+                ),
+                (
+                    format!("{}.bias", l.name),
+                    b..b + l.outputs,
+                    vec![l.outputs],
+                ),
+            ]
+        })
+        .collect()
 }

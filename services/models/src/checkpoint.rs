@@ -7,6 +7,7 @@ use std::path::Path;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::error::ModelError;
+use crate::manifest::Manifest;
 
 /// The weights file of a checkpoint directory.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
@@ -77,4 +78,58 @@ pub fn read_tensors(path: &Path) -> Result<BTreeMap<String, LoadedTensor>, Model
         out.insert(name, (view.shape().to_vec(), data));
     }
     Ok(out)
+}
+
+/// A tensor's name, its place in a parameter buffer, and its shape.
+pub type Slot = (String, std::ops::Range<usize>, Vec<usize>);
+
+/// Writes a checkpoint directory (created if missing): the tensors and the
+/// manifest.
+///
+/// # Errors
+/// [`ModelError::Io`] if the directory or files cannot be written.
+pub fn save_checkpoint(
+    dir: &Path,
+    manifest: &Manifest,
+    tensors: &[(String, Vec<usize>, &[f32])],
+) -> Result<(), ModelError> {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
+    write_tensors(&dir.join(WEIGHTS_FILE), tensors)?;
+    manifest.write(&dir.join(MANIFEST_FILE))
+}
+
+/// Reads a checkpoint's weights into `params`, requiring exactly the tensors
+/// of `slots` with their shapes.
+///
+/// # Errors
+/// [`ModelError::Weights`] naming a missing, unexpected or misshapen tensor.
+pub fn load_weights(dir: &Path, slots: &[Slot], params: &mut [f32]) -> Result<(), ModelError> {
+    let path = dir.join(WEIGHTS_FILE);
+    let tensors = read_tensors(&path)?;
+    let weights = |message: String| ModelError::Weights {
+        path: path.clone(),
+        message,
+    };
+    if tensors.len() != slots.len() {
+        return Err(weights(format!(
+            "{} tensors, the architecture has {}",
+            tensors.len(),
+            slots.len()
+        )));
+    }
+    for (name, range, shape) in slots {
+        match tensors.get(name) {
+            Some((got, data)) if got == shape => params[range.clone()].copy_from_slice(data),
+            Some((got, _)) => {
+                return Err(weights(format!(
+                    "tensor {name} has shape {got:?}, expected {shape:?}"
+                )));
+            }
+            None => return Err(weights(format!("missing tensor {name}"))),
+        }
+    }
+    Ok(())
 }

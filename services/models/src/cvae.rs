@@ -13,13 +13,12 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use std::ops::Range;
-
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 use tandem_env::{Action, GridConfig, HumanAction, Z1_LEN, angle_error};
 
-use crate::checkpoint::{MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+use crate::actor_critic::layer_slots;
+use crate::checkpoint::{MANIFEST_FILE, Slot, load_weights, save_checkpoint};
 use crate::error::ModelError;
 use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
@@ -209,24 +208,8 @@ impl Cvae {
     }
 
     /// Every tensor's name, place in the buffer and shape.
-    fn slots(&self) -> Vec<(String, Range<usize>, Vec<usize>)> {
-        self.layers()
-            .flat_map(|l| {
-                let b = l.bias_offset();
-                [
-                    (
-                        format!("{}.weight", l.name),
-                        l.offset..b,
-                        vec![l.outputs, l.inputs],
-                    ),
-                    (
-                        format!("{}.bias", l.name),
-                        b..b + l.outputs,
-                        vec![l.outputs],
-                    ),
-                ]
-            })
-            .collect()
+    fn slots(&self) -> Vec<Slot> {
+        layer_slots(self.layers())
     }
 
     /// Every tensor as `(name, shape, data)`.
@@ -259,10 +242,6 @@ impl Cvae {
         training: serde_json::Value,
         metrics: BTreeMap<String, f64>,
     ) -> Result<Manifest, ModelError> {
-        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
-            path: dir.to_owned(),
-            source,
-        })?;
         let manifest = Manifest {
             format: FORMAT.to_owned(),
             kind: ModelKind::Cvae,
@@ -275,8 +254,7 @@ impl Cvae {
             training,
             metrics,
         };
-        write_tensors(&dir.join(WEIGHTS_FILE), &self.tensors())?;
-        manifest.write(&dir.join(MANIFEST_FILE))?;
+        save_checkpoint(dir, &manifest, &self.tensors())?;
         Ok(manifest)
     }
 
@@ -317,38 +295,8 @@ impl Cvae {
                 message: "the architecture is not a tanh-MLP cVAE for this grid".to_owned(),
             });
         }
-        let weights_path = dir.join(WEIGHTS_FILE);
-        let tensors = read_tensors(&weights_path)?;
         let slots = cvae.slots();
-        if tensors.len() != slots.len() {
-            return Err(ModelError::Weights {
-                path: weights_path,
-                message: format!(
-                    "{} tensors, the architecture has {}",
-                    tensors.len(),
-                    slots.len()
-                ),
-            });
-        }
-        for (name, range, shape) in slots {
-            match tensors.get(&name) {
-                Some((got, data)) if *got == shape => {
-                    cvae.params[range].copy_from_slice(data);
-                }
-                Some((got, _)) => {
-                    return Err(ModelError::Weights {
-                        path: weights_path,
-                        message: format!("tensor {name} has shape {got:?}, expected {shape:?}"),
-                    });
-                }
-                None => {
-                    return Err(ModelError::Weights {
-                        path: weights_path,
-                        message: format!("missing tensor {name}"),
-                    });
-                }
-            }
-        }
+        load_weights(dir, &slots, &mut cvae.params)?;
         Ok((cvae, manifest))
     }
 }

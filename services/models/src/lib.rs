@@ -16,7 +16,10 @@ mod policy;
 pub mod tch_ref;
 
 pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
-pub use checkpoint::{LoadedTensor, MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+pub use checkpoint::{
+    LoadedTensor, MANIFEST_FILE, Slot, WEIGHTS_FILE, load_weights, read_tensors, save_checkpoint,
+    write_tensors,
+};
 pub use cvae::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class};
 pub use error::ModelError;
 pub use init::orthogonal;

@@ -8,7 +8,7 @@ use tandem_env::Action;
 use tandem_env::human::GreedyPolicy;
 
 use crate::actor_critic::{ActorCritic, ActorCriticSpec, argmax};
-use crate::checkpoint::{MANIFEST_FILE, WEIGHTS_FILE, read_tensors, write_tensors};
+use crate::checkpoint::{MANIFEST_FILE, load_weights, save_checkpoint};
 use crate::error::ModelError;
 use crate::fused::Tape;
 use crate::manifest::{FORMAT, Features, LayerEntry, Manifest, ModelKind};
@@ -47,10 +47,6 @@ pub fn save_policy(
     training: serde_json::Value,
     metrics: BTreeMap<String, f64>,
 ) -> Result<Manifest, ModelError> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
-        path: dir.to_owned(),
-        source,
-    })?;
     let manifest = Manifest {
         format: FORMAT.to_owned(),
         kind: ModelKind::Policy,
@@ -59,8 +55,7 @@ pub fn save_policy(
         training,
         metrics,
     };
-    write_tensors(&dir.join(WEIGHTS_FILE), &net.tensors())?;
-    manifest.write(&dir.join(MANIFEST_FILE))?;
+    save_checkpoint(dir, &manifest, &net.tensors())?;
     Ok(manifest)
 }
 
@@ -107,30 +102,8 @@ impl Policy {
                 net.spec().inputs
             )));
         }
-        let weights_path = dir.join(WEIGHTS_FILE);
-        let tensors = read_tensors(&weights_path)?;
-        let expected = net.tensors().len();
-        if tensors.len() != expected {
-            return Err(ModelError::Weights {
-                path: weights_path,
-                message: format!("{} tensors, the architecture has {expected}", tensors.len()),
-            });
-        }
-        for (name, (shape, data)) in tensors {
-            let Some((range, want)) = net.tensor_slot(&name) else {
-                return Err(ModelError::Weights {
-                    path: weights_path,
-                    message: format!("unexpected tensor {name}"),
-                });
-            };
-            if shape != want {
-                return Err(ModelError::Weights {
-                    path: weights_path,
-                    message: format!("tensor {name} has shape {shape:?}, expected {want:?}"),
-                });
-            }
-            net.params_mut()[range].copy_from_slice(&data);
-        }
+        let slots = net.slots();
+        load_weights(dir, &slots, net.params_mut())?;
         Ok(Self {
             manifest,
             net,

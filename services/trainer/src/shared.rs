@@ -292,28 +292,26 @@ pub fn warm_start(pretrained: &ActorCritic, inputs: usize, value_scale: f32) -> 
         hidden: old.hidden.clone(),
         actions: old.actions,
     });
-    for ((name, shape, data), (new_name, new_shape, _)) in
-        pretrained.tensors().into_iter().zip(net.clone().tensors())
+    let value_layer = format!("critic.{}.", old.hidden.len());
+    for ((name, from, shape), (_, to, new_shape)) in pretrained.slots().into_iter().zip(net.slots())
     {
-        debug_assert_eq!(name, new_name);
-        let (range, _) = net
-            .tensor_slot(&name)
-            .unwrap_or_else(|| unreachable!("same layout"));
-        let dst = &mut net.params_mut()[range];
-        let value_layer = format!("critic.{}.", old.hidden.len());
-        let scale = if name.starts_with(&value_layer) {
-            value_scale
-        } else {
-            1.0
-        };
-        if shape.len() == 2 && shape[1] != new_shape[1] {
+        let data = &pretrained.params()[from];
+        let dst = &mut net.params_mut()[to];
+        if shape != new_shape {
             // First layer: copy the grid columns, zero the new ones.
-            let (rows, old_cols, new_cols) = (shape[0], shape[1], new_shape[1]);
-            for r in 0..rows {
-                dst[r * new_cols..r * new_cols + old_cols]
-                    .copy_from_slice(&data[r * old_cols..(r + 1) * old_cols]);
+            let (old_cols, new_cols) = (shape[1], new_shape[1]);
+            for (src, dst) in data
+                .chunks_exact(old_cols)
+                .zip(dst.chunks_exact_mut(new_cols))
+            {
+                dst[..old_cols].copy_from_slice(src);
             }
         } else {
+            let scale = if name.starts_with(&value_layer) {
+                value_scale
+            } else {
+                1.0
+            };
             for (d, &s) in dst.iter_mut().zip(data) {
                 *d = s * scale;
             }
@@ -450,4 +448,31 @@ pub fn table_metrics(rows: &[StageFourRow]) -> BTreeMap<String, f64> {
 /// The input length of `π_sh` on a grid.
 pub fn shared_inputs(grid: &GridConfig) -> usize {
     grid.feature_len() + Z1_LEN + tandem_env::HUMAN_ONEHOT_LEN
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warm_start_keeps_the_stage_one_policy_and_rescales_the_value() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let old = ActorCritic::new(ActorCriticSpec::paper(40), &mut rng);
+        let new = warm_start(&old, 50, 3.0);
+        let mut tape = Tape::default();
+        for i in 0..20 {
+            let grid: Vec<f32> = (0..40).map(|k| ((i * 7 + k) % 5) as f32 - 2.0).collect();
+            let mut shared = grid.clone();
+            shared.extend((0..10).map(|k| k as f32 * 0.3 - i as f32 * 0.1));
+            // Whatever z1 and a_H say, the warm-started actor acts as Stage I.
+            let a = old.actor().forward(old.params(), &grid, 1, &mut tape).to_vec();
+            let b = new.actor().forward(new.params(), &shared, 1, &mut tape).to_vec();
+            for (x, y) in a.iter().zip(&b) {
+                assert!((x - y).abs() < 1e-5);
+            }
+            let v_old = old.critic().forward(old.params(), &grid, 1, &mut tape)[0];
+            let v_new = new.critic().forward(new.params(), &shared, 1, &mut tape)[0];
+            assert!((3.0 * v_old - v_new).abs() < 1e-4, "{v_old} {v_new}");
+        }
+    }
 }

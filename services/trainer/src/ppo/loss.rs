@@ -38,8 +38,8 @@ pub struct LossConfig {
     pub vf_coef: f32,
 }
 
-/// The loss terms, for logging.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// The loss terms of a minibatch, or their means over an update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LossStats {
     /// `L_pg`.
     pub policy_loss: f32,

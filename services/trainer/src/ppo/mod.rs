@@ -121,24 +121,7 @@ pub struct Progress {
     /// Mean length of the last 100 episodes.
     pub mean_length: f32,
     /// Mean loss terms over the latest update.
-    pub loss: LossStatsMean,
-}
-
-/// [`LossStats`] averaged over an update's minibatches.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct LossStatsMean {
-    /// Policy loss.
-    pub policy_loss: f32,
-    /// Value loss.
-    pub value_loss: f32,
-    /// Entropy.
-    pub entropy: f32,
-    /// Total loss.
-    pub loss: f32,
-    /// Clipped fraction.
-    pub clip_fraction: f32,
-    /// Approximate KL to the rollout policy.
-    pub approx_kl: f32,
+    pub loss: LossStats,
 }
 
 /// A PPO learner: the network, its optimiser, and the rollout buffers.
@@ -327,7 +310,7 @@ impl Ppo {
         advantages: &[f32],
         returns: &[f32],
         f: usize,
-    ) -> LossStatsMean {
+    ) -> LossStats {
         let size = actions.len();
         let b = self.config.batch_size.min(size);
         let loss_config = LossConfig {
@@ -345,7 +328,7 @@ impl Ppo {
         );
         let mut d_logits = vec![0.0f32; b * 4];
         let mut d_values = vec![0.0f32; b];
-        let mut mean = LossStatsMean::default();
+        let mut mean = LossStats::default();
         let mut count = 0u32;
         for _ in 0..self.config.n_epochs {
             order.shuffle(&mut self.rng);
@@ -409,7 +392,7 @@ impl Ppo {
             }
         }
         let k = count.max(1) as f32;
-        LossStatsMean {
+        LossStats {
             policy_loss: mean.policy_loss / k,
             value_loss: mean.value_loss / k,
             entropy: mean.entropy / k,
