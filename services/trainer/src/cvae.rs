@@ -43,6 +43,9 @@ pub struct CvaeConfig {
     pub kl_weight: f64,
     /// Seed of the split, the shuffles and the noise.
     pub seed: u64,
+    /// Where libtorch trains: `cpu` (the default, and the fastest at batch
+    /// 5), `cuda`, or `auto` (CUDA when a GPU is present).
+    pub device: String,
 }
 
 impl Default for CvaeConfig {
@@ -55,6 +58,7 @@ impl Default for CvaeConfig {
             noise_std: 0.05,
             kl_weight: 1.0,
             seed: 0,
+            device: "cpu".to_owned(),
         }
     }
 }
@@ -101,6 +105,9 @@ pub enum CvaeError {
         /// What is wrong.
         message: String,
     },
+    /// The device is unknown or absent.
+    #[error("device {0:?}: expected cpu, cuda (with a GPU present) or auto")]
+    Device(String),
     /// Too little data to split into training and validation trials.
     #[error("need at least 2 trials to split into training and validation, got {0}")]
     TooFewTrials(usize),
@@ -212,8 +219,8 @@ struct TchCvae {
 }
 
 impl TchCvae {
-    fn new(cvae: &Cvae) -> Self {
-        let vs = nn::VarStore::new(Device::Cpu);
+    fn new(cvae: &Cvae, device: Device) -> Self {
+        let vs = nn::VarStore::new(device);
         let make = |mlp: &Mlp| {
             let last = mlp.layers().len() - 1;
             mlp.layers()
@@ -277,7 +284,7 @@ impl TchCvae {
             mu.shallow_clone()
         };
         let logits = Self::mlp(&self.decoder, &Tensor::cat(&[s, &z], 1));
-        let mut recon = Tensor::zeros([], (Kind::Float, Device::Cpu));
+        let mut recon = Tensor::zeros([], (Kind::Float, x.device()));
         let mut col = 0i64;
         for (head, classes) in [ERROR_CLASSES, ACTION_CLASSES, ERROR_CLASSES, ACTION_CLASSES]
             .into_iter()
@@ -312,21 +319,29 @@ impl TchCvae {
     }
 }
 
-fn gather(data: &[f32], width: usize, idx: &[usize]) -> Tensor {
+/// Rows `idx` of a row-major `[n × width]` buffer as a tensor on `device`.
+fn gather<T: tch::kind::Element + Copy>(
+    data: &[T],
+    width: usize,
+    idx: &[usize],
+    device: Device,
+) -> Tensor {
     let mut out = Vec::with_capacity(idx.len() * width);
     for &i in idx {
         out.extend_from_slice(&data[i * width..(i + 1) * width]);
     }
-    Tensor::from_slice(&out).reshape([idx.len() as i64, width as i64])
+    Tensor::from_slice(&out)
+        .reshape([idx.len() as i64, width as i64])
+        .to_device(device)
 }
 
-fn gather_targets(targets: &[i64], idx: &[usize]) -> Tensor {
-    let w = 2 * HISTORY;
-    let mut out = Vec::with_capacity(idx.len() * w);
-    for &i in idx {
-        out.extend_from_slice(&targets[i * w..(i + 1) * w]);
+fn device(name: &str) -> Result<Device, CvaeError> {
+    match name {
+        "cpu" => Ok(Device::Cpu),
+        "cuda" if tch::Cuda::is_available() => Ok(Device::Cuda(0)),
+        "auto" => Ok(Device::cuda_if_available()),
+        other => Err(CvaeError::Device(other.to_owned())),
     }
-    Tensor::from_slice(&out).reshape([idx.len() as i64, w as i64])
 }
 
 /// Trains the cVAE, splitting by trial (70/30 by default). `on_epoch` gets
@@ -344,6 +359,7 @@ pub fn train_cvae(
     if n_trials < 2 {
         return Err(CvaeError::TooFewTrials(n_trials));
     }
+    let device = device(&config.device)?;
     tch::manual_seed(config.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
     let mut order: Vec<usize> = (0..n_trials).collect();
@@ -359,13 +375,13 @@ pub fn train_cvae(
 
     let spec = CvaeSpec::paper(grid);
     let mut cvae = Cvae::new(spec.clone(), &mut rng);
-    let net = TchCvae::new(&cvae);
+    let net = TchCvae::new(&cvae, device);
     let mut opt = nn::Adam::default().build(&net.vs, config.learning_rate)?;
     let (xw, sw) = (spec.encoder_inputs(), HISTORY * spec.grid_features);
     let val = (
-        gather(&windows.inputs, xw, &val_idx),
-        gather(&windows.states, sw, &val_idx),
-        gather_targets(&windows.targets, &val_idx),
+        gather(&windows.inputs, xw, &val_idx, device),
+        gather(&windows.states, sw, &val_idx, device),
+        gather(&windows.targets, 2 * HISTORY, &val_idx, device),
     );
     let val_loss = |net: &TchCvae| -> f64 {
         tch::no_grad(|| {
@@ -382,9 +398,9 @@ pub fn train_cvae(
         let mut total = 0.0;
         let mut batches = 0usize;
         for batch in shuffled.chunks(config.batch_size) {
-            let x = gather(&windows.inputs, xw, batch);
-            let s = gather(&windows.states, sw, batch);
-            let y = gather_targets(&windows.targets, batch);
+            let x = gather(&windows.inputs, xw, batch, device);
+            let s = gather(&windows.states, sw, batch, device);
+            let y = gather(&windows.targets, 2 * HISTORY, batch, device);
             let x = &x + x.randn_like() * config.noise_std;
             let s = &s + s.randn_like() * config.noise_std;
             let loss = net.loss(&spec, &x, &s, &y, true, config.kl_weight);

@@ -6,7 +6,7 @@ use std::collections::HashSet;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tandem_env::human::{GreedyPolicy, Human};
+use tandem_env::human::{GreedyPolicy, Human, Replay};
 use tandem_env::{GridConfig, GridWorld, Layout, Observation, human_action_index, write_features};
 
 /// One recorded step of a trial.
@@ -98,6 +98,14 @@ pub fn record_manual(
         }
     }
     out
+}
+
+/// The replay human of DESIGN §4 built from recorded steps.
+pub fn replay_table(records: &[StepRecord]) -> Replay {
+    Replay::from_records(records.iter().map(|r| {
+        let action = tandem_env::human_action_from_index(i64::from(r.a_h)).unwrap_or(None);
+        (r.observation(), action)
+    }))
 }
 
 /// Distinct trial identifiers, in first-seen order.

@@ -4,6 +4,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use plotters::prelude::*;
+pub use plotters::style::{BLUE, RED, RGBColor};
 use serde::Serialize;
 
 use crate::ppo::Progress;
@@ -90,32 +91,59 @@ fn font_available() -> bool {
     })
 }
 
+/// One panel of a plot: a titled line.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// What the line shows.
+    pub title: String,
+    /// `(x, y)` points in order.
+    pub points: Vec<(f64, f64)>,
+    /// Line colour.
+    pub color: RGBColor,
+}
+
 /// Draws mean episode return and SPR against steps into a PNG.
 ///
 /// # Errors
 /// [`ReportError::Write`] if drawing or encoding fails.
 pub fn plot_curves(path: &Path, title: &str, curve: &[Progress]) -> Result<(), ReportError> {
+    let series = |f: fn(&Progress) -> f64| curve.iter().map(|p| (p.steps as f64, f(p))).collect();
+    let panels = [
+        Panel {
+            title: "mean episode return (last 100)".to_owned(),
+            points: series(|p| f64::from(p.mean_return)),
+            color: RED,
+        },
+        Panel {
+            title: "samples per second (SPR)".to_owned(),
+            points: series(|p| p.spr),
+            color: BLUE,
+        },
+    ];
+    plot(path, title, "environment steps", &panels)
+}
+
+/// Draws panels stacked vertically into a 1000-pixel-wide PNG.
+///
+/// # Errors
+/// [`ReportError::Write`] if drawing or encoding fails.
+pub fn plot(path: &Path, title: &str, x_desc: &str, panels: &[Panel]) -> Result<(), ReportError> {
     let err = |e: &dyn std::fmt::Display| ReportError::Write {
         path: path.display().to_string(),
         message: e.to_string(),
     };
     let labels = font_available();
-    let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
+    let height = 350 * panels.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (1000, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
-    let (top, bottom) = root.split_vertically(350);
-    let max_step = curve.last().map_or(1, |p| p.steps).max(1) as f64;
-    type Metric = fn(&Progress) -> f64;
-    let panels: [(_, &str, Metric, RGBColor); 2] = [
-        (
-            &top,
-            "mean episode return (last 100)",
-            |p| f64::from(p.mean_return),
-            RED,
-        ),
-        (&bottom, "samples per second (SPR)", |p| p.spr, BLUE),
-    ];
-    for (area, name, value, color) in panels {
-        let ys: Vec<f64> = curve.iter().map(value).collect();
+    for (area, panel) in root
+        .split_evenly((panels.len().max(1), 1))
+        .iter()
+        .zip(panels)
+    {
+        let xs = panel.points.iter().map(|p| p.0);
+        let x_hi = xs.fold(1.0f64, f64::max);
+        let ys: Vec<f64> = panel.points.iter().map(|p| p.1).collect();
         let lo = ys.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
         let hi = ys
             .iter()
@@ -128,24 +156,43 @@ pub fn plot_curves(path: &Path, title: &str, curve: &[Progress]) -> Result<(), R
             .x_label_area_size(35)
             .y_label_area_size(70);
         if labels {
-            builder.caption(format!("{title}: {name}"), ("sans-serif", 20));
+            builder.caption(format!("{title}: {}", panel.title), ("sans-serif", 20));
         }
         let mut chart = builder
-            .build_cartesian_2d(0.0..max_step, lo..hi + 0.05 * (hi - lo))
+            .build_cartesian_2d(0.0..x_hi, lo..hi + 0.05 * (hi - lo))
             .map_err(|e| err(&e))?;
         if labels {
             chart
                 .configure_mesh()
-                .x_desc("environment steps")
+                .x_desc(x_desc)
                 .draw()
                 .map_err(|e| err(&e))?;
         }
         chart
             .draw_series(LineSeries::new(
-                curve.iter().map(|p| (p.steps as f64, value(p))),
-                color.stroke_width(2),
+                panel.points.iter().copied(),
+                panel.color.stroke_width(2),
             ))
             .map_err(|e| err(&e))?;
     }
     root.present().map_err(|e| err(&e))
+}
+
+/// Writes the cVAE's losses per epoch.
+///
+/// # Errors
+/// [`ReportError::Write`] if the file cannot be written.
+pub fn write_loss_csv(path: &Path, train: &[f64], val: &[f64]) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(|e| err(&e))?;
+    w.write_record(["epoch", "train_loss", "val_loss"])
+        .map_err(|e| err(&e))?;
+    for (epoch, (t, v)) in train.iter().zip(val).enumerate() {
+        w.write_record([(epoch + 1).to_string(), t.to_string(), v.to_string()])
+            .map_err(|e| err(&e))?;
+    }
+    w.flush().map_err(|e| err(&e))
 }

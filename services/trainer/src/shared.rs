@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use tandem_env::human::{Human, Preset};
+use tandem_env::human::{Human, Preset, Replay};
 use tandem_env::{
     Action, AssistConfig, EpisodeMetrics, GridConfig, GridWorld, HumanAction, Layout, Z1_LEN,
     assist_step, write_assist_features, write_features,
@@ -46,8 +46,12 @@ pub struct SharedConfig {
     pub grid: GridConfig,
     /// `c1`, `c2` and the override.
     pub assist: AssistConfig,
-    /// The simulated human trained with.
+    /// The simulated human trained with, unless a replay table is given.
     pub human: Preset,
+    /// The recorded trials a replay human was built from (DESIGN §4: the
+    /// action most often taken in each state, none in unseen states), if
+    /// training used one instead of the preset.
+    pub replay: Option<String>,
     /// z1 on or zeroed.
     pub z1: Z1Mode,
     /// PPO hyper-parameters.
@@ -64,6 +68,7 @@ impl Default for SharedConfig {
             grid: GridConfig::default(),
             assist: AssistConfig::default(),
             human: Preset::Expert,
+            replay: None,
             z1: Z1Mode::On,
             ppo: PpoConfig {
                 n_envs: 8,
@@ -330,13 +335,15 @@ pub struct SharedTrained {
     pub curve: Vec<Progress>,
 }
 
-/// Runs Stage III. `pretrain_reward_scale` is the reward scale the Stage I
-/// critic learned under.
+/// Runs Stage III with the preset human, or with `replay` when given.
+/// `pretrain_reward_scale` is the reward scale the Stage I critic learned
+/// under.
 pub fn train_shared(
     config: &SharedConfig,
     pretrained: &ActorCritic,
     pretrain_reward_scale: f32,
     cvae: Option<Cvae>,
+    replay: Option<&Replay>,
     mut on_update: impl FnMut(&Progress) -> bool,
 ) -> SharedTrained {
     let preset = config.human;
@@ -347,7 +354,13 @@ pub fn train_shared(
         cvae,
         z1: config.z1,
     };
-    let mut env = AssistVecEnv::new(setup, config.ppo.n_envs, config.seed, || preset.build());
+    let make_human = || -> Box<dyn Human> {
+        match replay {
+            Some(table) => Box::new(table.clone()),
+            None => preset.build(),
+        }
+    };
+    let mut env = AssistVecEnv::new(setup, config.ppo.n_envs, config.seed, make_human);
     let inputs = env.feature_len();
     let value_scale = config.assist.c1 as f32 * config.ppo.reward_scale / pretrain_reward_scale;
     let net = warm_start(pretrained, inputs, value_scale);
@@ -465,8 +478,14 @@ mod tests {
             let mut shared = grid.clone();
             shared.extend((0..10).map(|k| k as f32 * 0.3 - i as f32 * 0.1));
             // Whatever z1 and a_H say, the warm-started actor acts as Stage I.
-            let a = old.actor().forward(old.params(), &grid, 1, &mut tape).to_vec();
-            let b = new.actor().forward(new.params(), &shared, 1, &mut tape).to_vec();
+            let a = old
+                .actor()
+                .forward(old.params(), &grid, 1, &mut tape)
+                .to_vec();
+            let b = new
+                .actor()
+                .forward(new.params(), &shared, 1, &mut tape)
+                .to_vec();
             for (x, y) in a.iter().zip(&b) {
                 assert!((x - y).abs() < 1e-5);
             }

@@ -9,6 +9,7 @@ use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
 use tandem_trainer::record::StepRecord;
+use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
 
 use crate::env::ConfigArg;
 
@@ -30,6 +31,9 @@ pub struct CvaeArgs {
     /// Seed of the split, shuffles and noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Where libtorch trains: cpu, cuda or auto.
+    #[arg(long, default_value = "cpu")]
+    device: String,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -79,6 +83,7 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
     let config = CvaeConfig {
         epochs: args.epochs,
         seed: args.seed,
+        device: args.device.clone(),
         ..CvaeConfig::default()
     };
     let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
@@ -90,6 +95,38 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
         .cvae
         .save(&args.out, &grid, training, metrics(&trained, probe))
         .with_context(|| format!("saving to {}", args.out.display()))?;
+    write_loss_csv(
+        &args.out.join("metrics.csv"),
+        &trained.train_loss,
+        &trained.val_loss,
+    )?;
+    let by_epoch = |losses: &[f64]| -> Vec<(f64, f64)> {
+        losses
+            .iter()
+            .enumerate()
+            .map(|(e, &l)| ((e + 1) as f64, l))
+            .collect()
+    };
+    let mut validation = vec![(0.0, trained.initial_val_loss)];
+    validation.extend(by_epoch(&trained.val_loss));
+    let panels = [
+        Panel {
+            title: "training loss".to_owned(),
+            points: by_epoch(&trained.train_loss),
+            color: RED,
+        },
+        Panel {
+            title: "validation loss (epoch 0: before training)".to_owned(),
+            points: validation,
+            color: BLUE,
+        },
+    ];
+    plot(
+        &args.out.join("curves.png"),
+        "Stage II cVAE",
+        "epoch",
+        &panels,
+    )?;
     let summary = Summary {
         trials: windows.trials.len(),
         windows: windows.len(),

@@ -8,12 +8,14 @@ use serde::Serialize;
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, GridConfig};
 use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
+use tandem_trainer::record::replay_table;
 use tandem_trainer::report::{plot_curves, write_csv};
 use tandem_trainer::shared::{
     Setup, SharedConfig, StageFourRow, Z1Mode, shared_inputs, stage_four, table_metrics,
     train_shared,
 };
 
+use super::cvae::read_records;
 use super::progress;
 use crate::env::ConfigArg;
 
@@ -32,6 +34,9 @@ pub struct SharedArgs {
     /// The simulated human to train with.
     #[arg(long, default_value = "expert")]
     human: Preset,
+    /// Train with a replay human built from recorded trials (JSONL) instead.
+    #[arg(long, value_name = "FILE", conflicts_with = "human")]
+    replay: Option<PathBuf>,
     /// Environment steps (the paper: 5e5).
     #[arg(long, default_value_t = 500_000)]
     steps: u64,
@@ -146,6 +151,7 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         grid,
         assist,
         human: args.human,
+        replay: args.replay.as_ref().map(|p| p.display().to_string()),
         z1,
         steps: args.steps,
         seed: args.seed,
@@ -153,11 +159,24 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     };
     let bar = progress::bar(args.steps, "stage III");
     let pretrain_scale = pretrain_reward_scale(&args.pretrained)?;
+    let replay = match &args.replay {
+        Some(path) => {
+            let table = replay_table(&read_records(path)?);
+            ensure!(
+                !table.is_empty(),
+                "{} holds no human actions to replay",
+                path.display()
+            );
+            Some(table)
+        }
+        None => None,
+    };
     let trained = train_shared(
         &config,
         &setup.surrogate,
         pretrain_scale,
         setup.cvae.clone(),
+        replay.as_ref(),
         |p| {
             progress::show(&bar, p);
             true
