@@ -1,0 +1,25 @@
+//! Compiles `tandem/v1/*.proto` with protoc (Debian's protobuf-compiler, which
+//! `./dev` installs; `PROTOC` overrides) and writes the file descriptor set
+//! that server reflection serves.
+
+use std::path::PathBuf;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let protos = [
+        "tandem/v1/common.proto",
+        "tandem/v1/orchestrator.proto",
+        "tandem/v1/datastore.proto",
+        "tandem/v1/agent.proto",
+        "tandem/v1/encoder.proto",
+        "tandem/v1/trainer.proto",
+        "tandem/v1/registry.proto",
+    ];
+    let out = PathBuf::from(std::env::var("OUT_DIR")?);
+    tonic_prost_build::configure()
+        .file_descriptor_set_path(out.join("tandem_descriptor.bin"))
+        .compile_protos(&protos, &["."])?;
+    for proto in protos {
+        println!("cargo:rerun-if-changed={proto}");
+    }
+    Ok(())
+}
