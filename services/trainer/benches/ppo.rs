@@ -21,16 +21,28 @@ use tch::{Device, Kind, Tensor};
 const BATCH: usize = 32;
 const INPUTS: usize = 40;
 
-fn data(rng: &mut ChaCha8Rng) -> (Vec<f32>, Vec<u8>, Vec<f32>, Vec<f32>, Vec<f32>) {
+/// One minibatch's inputs.
+struct Batch {
+    x: Vec<f32>,
+    actions: Vec<u8>,
+    old: Vec<f32>,
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+}
+
+fn data(rng: &mut ChaCha8Rng) -> Batch {
     let mut normal = |n: usize| -> Vec<f32> {
         (0..n)
             .map(|_| Distribution::<f32>::sample(&StandardNormal, rng))
             .collect()
     };
-    let x = normal(BATCH * INPUTS);
-    let actions = (0..BATCH).map(|i| (i % 4) as u8).collect();
-    let old = vec![0.25f32.ln(); BATCH];
-    (x, actions, old, normal(BATCH), normal(BATCH))
+    Batch {
+        x: normal(BATCH * INPUTS),
+        actions: (0..BATCH).map(|i| (i % 4) as u8).collect(),
+        old: vec![0.25f32.ln(); BATCH],
+        adv: normal(BATCH),
+        ret: normal(BATCH),
+    }
 }
 
 fn fused(c: &mut Criterion) {
@@ -51,7 +63,13 @@ fn fused(c: &mut Criterion) {
     };
     c.bench_function("ppo_minibatch_update/fused", |b| {
         b.iter(|| {
-            let (x, actions, _, adv, ret) = &pool[next % pool.len()];
+            let Batch {
+                x,
+                actions,
+                adv,
+                ret,
+                ..
+            } = &pool[next % pool.len()];
             next += 1;
             let logits = net.actor().forward(net.params(), x, BATCH, &mut ta);
             let values = net.critic().forward(net.params(), x, BATCH, &mut tc);
@@ -82,7 +100,13 @@ fn fused(c: &mut Criterion) {
 fn libtorch(c: &mut Criterion) {
     tch::set_num_threads(1);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let (x, actions, old, adv, ret) = data(&mut rng);
+    let Batch {
+        x,
+        actions,
+        old,
+        adv,
+        ret,
+    } = data(&mut rng);
     let vs = nn::VarStore::new(Device::Cpu);
     // The same ops every iteration: libtorch's cost is dispatch, not values.
     let mlp = |p: nn::Path, out: i64| {
