@@ -6,5 +6,6 @@ pub mod eval;
 pub mod ppo;
 pub mod pretrain;
 pub mod record;
+pub mod registry;
 pub mod report;
 pub mod shared;

@@ -1,0 +1,14 @@
+//! The model registry: versioned checkpoints on disk, and its gRPC service.
+//!
+//! A version lives in `ROOT/NAME/VERSION/` as `model.safetensors` and
+//! `manifest.json`, exactly a checkpoint directory, so `Policy::load` and
+//! `Cvae::load` read it directly. Versions count up from 1 per name; a
+//! publication is written to a temporary directory and renamed into place, so
+//! a crash never leaves a half-written version. Subscribers (the agent and
+//! encoder services) hear of every new version through a broadcast channel.
+
+mod service;
+mod store;
+
+pub use service::{CHUNK_BYTES, RegistryService};
+pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};

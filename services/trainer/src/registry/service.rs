@@ -1,0 +1,168 @@
+//! `tandem.v1.ModelRegistry` over a [`Registry`].
+
+use std::collections::HashMap;
+use std::pin::Pin;
+use std::sync::Arc;
+
+use tandem_models::{MANIFEST_FILE, WEIGHTS_FILE};
+use tandem_proto::v1::model_chunk::Kind;
+use tandem_proto::v1::model_registry_server::ModelRegistry;
+use tandem_proto::v1::{
+    GetModelRequest, ListModelsRequest, ListModelsResponse, ModelChunk, ModelHeader, ModelVersion,
+    WatchVersionsRequest,
+};
+use tokio_stream::wrappers::BroadcastStream;
+use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
+use tokio_stream::{Stream, StreamExt};
+use tonic::{Request, Response, Status, Streaming};
+
+use super::store::{MAX_MODEL_BYTES, Registry, RegistryError};
+
+/// Bytes per chunk sent by `Get`.
+pub const CHUNK_BYTES: usize = 64 << 10;
+
+impl From<RegistryError> for Status {
+    fn from(e: RegistryError) -> Self {
+        match &e {
+            RegistryError::InvalidName(_) | RegistryError::InvalidModel(_) => {
+                Status::invalid_argument(e.to_string())
+            }
+            RegistryError::TooLarge => Status::resource_exhausted(e.to_string()),
+            RegistryError::NotFound { .. } => Status::not_found(e.to_string()),
+            RegistryError::Io { .. } => {
+                tracing::error!(error = %e, "registry I/O");
+                Status::internal("the registry could not access its files")
+            }
+        }
+    }
+}
+
+/// The gRPC service.
+#[derive(Debug, Clone)]
+pub struct RegistryService {
+    registry: Arc<Registry>,
+}
+
+impl RegistryService {
+    /// Serves `registry`.
+    pub fn new(registry: Arc<Registry>) -> Self {
+        Self { registry }
+    }
+}
+
+type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl ModelRegistry for RegistryService {
+    async fn publish(
+        &self,
+        request: Request<Streaming<ModelChunk>>,
+    ) -> Result<Response<ModelVersion>, Status> {
+        let mut stream = request.into_inner();
+        let header = match stream.next().await {
+            Some(Ok(ModelChunk {
+                kind: Some(Kind::Header(h)),
+            })) => h,
+            Some(Err(status)) => return Err(status),
+            _ => {
+                return Err(Status::invalid_argument(
+                    "the first chunk must be the header",
+                ));
+            }
+        };
+        let mut weights = Vec::new();
+        while let Some(chunk) = stream.next().await {
+            match chunk?.kind {
+                Some(Kind::Data(bytes)) => {
+                    if weights.len() + bytes.len() > MAX_MODEL_BYTES {
+                        return Err(RegistryError::TooLarge.into());
+                    }
+                    weights.extend_from_slice(&bytes);
+                }
+                _ => {
+                    return Err(Status::invalid_argument(
+                        "only the first chunk may be a header",
+                    ));
+                }
+            }
+        }
+        let registry = Arc::clone(&self.registry);
+        let version = tokio::task::spawn_blocking(move || {
+            registry.publish(&header.name, &header.manifest_json, &weights)
+        })
+        .await
+        .map_err(|e| Status::internal(format!("publishing failed: {e}")))??;
+        tracing::info!(name = %version.name, version = version.version, "published");
+        Ok(Response::new(version))
+    }
+
+    type GetStream = BoxStream<ModelChunk>;
+
+    async fn get(
+        &self,
+        request: Request<GetModelRequest>,
+    ) -> Result<Response<Self::GetStream>, Status> {
+        let req = request.into_inner();
+        let (version, dir) = self.registry.get(&req.name, req.version)?;
+        let manifest = tokio::fs::read_to_string(dir.join(MANIFEST_FILE))
+            .await
+            .map_err(|e| Status::internal(format!("reading the manifest: {e}")))?;
+        let weights = tokio::fs::read(dir.join(WEIGHTS_FILE))
+            .await
+            .map_err(|e| Status::internal(format!("reading the weights: {e}")))?;
+        let header = ModelChunk {
+            kind: Some(Kind::Header(ModelHeader {
+                name: version.name,
+                manifest_json: manifest,
+                version: version.version,
+            })),
+        };
+        let data: Vec<_> = weights
+            .chunks(CHUNK_BYTES)
+            .map(|c| {
+                Ok(ModelChunk {
+                    kind: Some(Kind::Data(c.to_vec())),
+                })
+            })
+            .collect();
+        let stream = tokio_stream::iter(std::iter::once(Ok(header)).chain(data));
+        Ok(Response::new(Box::pin(stream)))
+    }
+
+    async fn list(
+        &self,
+        request: Request<ListModelsRequest>,
+    ) -> Result<Response<ListModelsResponse>, Status> {
+        let versions = self.registry.list(&request.into_inner().name);
+        Ok(Response::new(ListModelsResponse { versions }))
+    }
+
+    type WatchVersionsStream = BoxStream<ModelVersion>;
+
+    async fn watch_versions(
+        &self,
+        request: Request<WatchVersionsRequest>,
+    ) -> Result<Response<Self::WatchVersionsStream>, Status> {
+        let name = request.into_inner().name;
+        // Subscribe before listing, so no version falls between the two.
+        let events = self.registry.subscribe();
+        let current = self.registry.list(&name);
+        let last_seen: HashMap<String, u32> = current
+            .iter()
+            .map(|v| (v.name.clone(), v.version))
+            .collect();
+        let live = BroadcastStream::new(events).filter_map(move |event| match event {
+            Ok(v) if name.is_empty() || v.name == name => {
+                let newer = last_seen.get(&v.name).is_none_or(|&seen| v.version > seen);
+                newer.then_some(Ok(v))
+            }
+            Ok(_) => None,
+            Err(BroadcastStreamRecvError::Lagged(n)) => Some(Err(Status::data_loss(format!(
+                "this watcher fell {n} versions behind; watch again"
+            )))),
+        });
+        let stream: Self::WatchVersionsStream =
+            Box::pin(tokio_stream::iter(current.into_iter().map(Ok)).chain(live));
+        Ok(Response::new(stream))
+    }
+}
