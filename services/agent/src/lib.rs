@@ -1,0 +1,12 @@
+//! The agent service: greedy decisions of a policy version for the
+//! orchestrator (one call, or a long-lived stream whose waiting requests are
+//! answered as one batch), hot-swapping to new versions the model registry
+//! publishes.
+
+mod model;
+mod service;
+mod watch;
+
+pub use model::{AgentError, LoadedModel, ModelSlot};
+pub use service::{AgentService, serve};
+pub use watch::follow_registry;
