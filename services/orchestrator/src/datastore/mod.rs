@@ -1,0 +1,15 @@
+//! The datastore: every step of every recorded trial, durable.
+//!
+//! One implementation over sqlx's `Any` driver serves both backends, chosen
+//! by the URL: `sqlite://FILE` (the embedded default; opened in WAL mode, the
+//! file created if missing) or `postgres://…`. The migrations in
+//! `migrations/` are portable SQL and embedded in the binary. Steps are
+//! written in transactions, so a crash loses at most the batch in flight.
+
+mod error;
+mod records;
+mod store;
+
+pub use error::DatastoreError;
+pub use records::{StepRow, TrialFilter, TrialRow};
+pub use store::{Backend, Datastore};

@@ -1,0 +1,83 @@
+//! What the datastore keeps.
+
+use serde::{Deserialize, Serialize};
+use tandem_env::{EpisodeMetrics, Observation};
+
+/// A trial as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRow {
+    /// Trial id.
+    pub id: String,
+    /// `manual`, `shared` or `autonomous`.
+    pub kind: String,
+    /// The human's label (preset or operator name; empty without a human).
+    pub human: String,
+    /// The agent's model version (empty without an agent).
+    pub agent_version: String,
+    /// The trial's specification, as JSON.
+    pub spec_json: String,
+    /// The layout played, flat sector-major.
+    pub layout: Vec<u8>,
+    /// Start time, µs since the epoch.
+    pub started_us: i64,
+    /// End time, once ended.
+    pub ended_us: Option<i64>,
+    /// How it ended.
+    pub outcome: Option<String>,
+    /// The episode's metrics, once ended.
+    pub metrics: Option<EpisodeMetrics>,
+}
+
+/// One recorded step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRow {
+    /// The trial.
+    pub trial_id: String,
+    /// Step index from 0.
+    pub step: u32,
+    /// `s_RP` the actors acted in.
+    pub state: Observation,
+    /// Trees after the step, flat.
+    pub trees: Vec<u8>,
+    /// `a_H`, -1 for none.
+    pub human_action: i8,
+    /// `a_A`, if there was an agent.
+    pub agent_action: Option<i8>,
+    /// The executed action.
+    pub executed_action: i8,
+    /// Whether the human's action overrode the agent's.
+    pub overridden: bool,
+    /// `z1` the agent saw.
+    pub z1: Vec<f32>,
+    /// Grid reward `R1`.
+    pub r1: i32,
+    /// Agreement reward `R2`.
+    pub r2: f64,
+    /// `c1 R1 + c2 R2`.
+    pub reward: f64,
+    /// The event's wire name.
+    pub event: String,
+    /// The episode terminated at this step.
+    pub terminated: bool,
+    /// The episode was truncated at this step.
+    pub truncated: bool,
+    /// When the step happened, µs since the epoch.
+    pub time_us: i64,
+}
+
+/// Which trials to list; every set field must match.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrialFilter {
+    /// Started at or after (µs).
+    pub started_after_us: Option<i64>,
+    /// Started before (µs).
+    pub started_before_us: Option<i64>,
+    /// Trial kind.
+    pub kind: Option<String>,
+    /// Human label.
+    pub human: Option<String>,
+    /// Agent model version.
+    pub agent_version: Option<String>,
+    /// At most this many, newest first (all when `None`).
+    pub limit: Option<u32>,
+}

@@ -1,0 +1,314 @@
+//! The sqlx implementation.
+
+use sqlx::any::{AnyPoolOptions, AnyRow};
+use sqlx::{AnyPool, Row};
+
+use super::error::DatastoreError;
+use super::records::{StepRow, TrialFilter, TrialRow};
+
+/// Which database a datastore runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// An SQLite file (WAL).
+    Sqlite,
+    /// A PostgreSQL server.
+    Postgres,
+}
+
+/// A connection pool with the schema migrated.
+#[derive(Debug, Clone)]
+pub struct Datastore {
+    pool: AnyPool,
+    backend: Backend,
+}
+
+static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+
+fn json<T: serde::Serialize>(value: &T) -> String {
+    serde_json::to_string(value).unwrap_or_else(|e| unreachable!("records serialise: {e}"))
+}
+
+fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, DatastoreError> {
+    serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
+}
+
+fn conflict_or(e: sqlx::Error) -> DatastoreError {
+    match &e {
+        sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
+            DatastoreError::Conflict(db.message().to_owned())
+        }
+        _ => DatastoreError::Database(e),
+    }
+}
+
+impl Datastore {
+    /// Connects to `url` and migrates the schema.
+    ///
+    /// # Errors
+    /// [`DatastoreError::UnsupportedUrl`], or the database's error.
+    pub async fn connect(url: &str) -> Result<Self, DatastoreError> {
+        sqlx::any::install_default_drivers();
+        let (backend, url) = if let Some(rest) = url.strip_prefix("sqlite://") {
+            let sep = if rest.contains('?') { '&' } else { '?' };
+            let url = if rest.contains("mode=") {
+                url.to_owned()
+            } else {
+                format!("{url}{sep}mode=rwc")
+            };
+            (Backend::Sqlite, url)
+        } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+            (Backend::Postgres, url.to_owned())
+        } else {
+            return Err(DatastoreError::UnsupportedUrl(url.to_owned()));
+        };
+        let connections = if backend == Backend::Sqlite { 4 } else { 16 };
+        let sqlite = backend == Backend::Sqlite;
+        let pool = AnyPoolOptions::new()
+            .max_connections(connections)
+            .after_connect(move |conn, _| {
+                Box::pin(async move {
+                    if sqlite {
+                        // Per connection in SQLite: refuse steps of unknown trials.
+                        sqlx::query("PRAGMA foreign_keys = ON")
+                            .execute(conn)
+                            .await?;
+                    }
+                    Ok(())
+                })
+            })
+            .connect(&url)
+            .await?;
+        if backend == Backend::Sqlite {
+            // WAL persists in the file: readers do not block the writer.
+            sqlx::query("PRAGMA journal_mode=WAL")
+                .execute(&pool)
+                .await?;
+        }
+        MIGRATOR.run(&pool).await?;
+        Ok(Self { pool, backend })
+    }
+
+    /// The backend.
+    pub fn backend(&self) -> Backend {
+        self.backend
+    }
+
+    /// Records a new trial.
+    ///
+    /// # Errors
+    /// [`DatastoreError::Conflict`] if the id exists.
+    pub async fn insert_trial(&self, t: &TrialRow) -> Result<(), DatastoreError> {
+        sqlx::query(
+            "INSERT INTO trials (id, kind, human, agent_version, spec_json, layout_json, started_us, ended_us, outcome, metrics_json) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)",
+        )
+        .bind(&t.id)
+        .bind(&t.kind)
+        .bind(&t.human)
+        .bind(&t.agent_version)
+        .bind(&t.spec_json)
+        .bind(json(&t.layout))
+        .bind(t.started_us)
+        .bind(t.ended_us)
+        .bind(&t.outcome)
+        .bind(t.metrics.as_ref().map(json))
+        .execute(&self.pool)
+        .await
+        .map_err(conflict_or)?;
+        Ok(())
+    }
+
+    /// Appends steps in one transaction: all of them are stored, or none.
+    ///
+    /// # Errors
+    /// [`DatastoreError::Conflict`] for a step already recorded or an
+    /// unknown trial.
+    pub async fn append_steps(&self, steps: &[StepRow]) -> Result<(), DatastoreError> {
+        let mut tx = self.pool.begin().await?;
+        for s in steps {
+            sqlx::query(
+                "INSERT INTO steps (trial_id, step, state_json, trees_json, human_action, agent_action, executed_action, \
+                 overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16)",
+            )
+            .bind(&s.trial_id)
+            .bind(i64::from(s.step))
+            .bind(json(&s.state))
+            .bind(json(&s.trees))
+            .bind(i32::from(s.human_action))
+            .bind(s.agent_action.map(i32::from))
+            .bind(i32::from(s.executed_action))
+            .bind(i32::from(s.overridden))
+            .bind(json(&s.z1))
+            .bind(s.r1)
+            .bind(s.r2)
+            .bind(s.reward)
+            .bind(&s.event)
+            .bind(i32::from(s.terminated))
+            .bind(i32::from(s.truncated))
+            .bind(s.time_us)
+            .execute(&mut *tx)
+            .await
+            .map_err(conflict_or)?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Marks a trial ended.
+    ///
+    /// # Errors
+    /// [`DatastoreError::UnknownTrial`].
+    pub async fn end_trial(
+        &self,
+        id: &str,
+        ended_us: i64,
+        outcome: &str,
+        metrics: &tandem_env::EpisodeMetrics,
+    ) -> Result<(), DatastoreError> {
+        let done = sqlx::query(
+            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3 WHERE id = $4",
+        )
+        .bind(ended_us)
+        .bind(outcome)
+        .bind(json(metrics))
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(DatastoreError::UnknownTrial(id.to_owned()));
+        }
+        Ok(())
+    }
+
+    /// One trial.
+    ///
+    /// # Errors
+    /// [`DatastoreError::UnknownTrial`].
+    pub async fn trial(&self, id: &str) -> Result<TrialRow, DatastoreError> {
+        let row = sqlx::query("SELECT * FROM trials WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?
+            .ok_or_else(|| DatastoreError::UnknownTrial(id.to_owned()))?;
+        trial_from(&row)
+    }
+
+    /// Trials matching `filter`, newest first.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn list_trials(&self, filter: &TrialFilter) -> Result<Vec<TrialRow>, DatastoreError> {
+        // Unset filters compare against NULL and pass; one statement serves all.
+        let rows = sqlx::query(
+            "SELECT * FROM trials WHERE ($1 IS NULL OR started_us >= $1) AND ($2 IS NULL OR started_us < $2) \
+             AND ($3 IS NULL OR kind = $3) AND ($4 IS NULL OR human = $4) AND ($5 IS NULL OR agent_version = $5) \
+             ORDER BY started_us DESC, id LIMIT $6",
+        )
+        .bind(filter.started_after_us)
+        .bind(filter.started_before_us)
+        .bind(&filter.kind)
+        .bind(&filter.human)
+        .bind(&filter.agent_version)
+        .bind(filter.limit.map_or(i64::MAX, i64::from))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(trial_from).collect()
+    }
+
+    /// The steps of a trial from `from_step` on, in order.
+    ///
+    /// # Errors
+    /// The database's error, or [`DatastoreError::Corrupt`].
+    pub async fn steps(
+        &self,
+        trial_id: &str,
+        from_step: u32,
+    ) -> Result<Vec<StepRow>, DatastoreError> {
+        let rows =
+            sqlx::query("SELECT * FROM steps WHERE trial_id = $1 AND step >= $2 ORDER BY step")
+                .bind(trial_id)
+                .bind(i64::from(from_step))
+                .fetch_all(&self.pool)
+                .await?;
+        rows.iter().map(step_from).collect()
+    }
+
+    /// Deletes trials and their steps; returns how many trials went.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn delete_trials(&self, ids: &[String]) -> Result<u64, DatastoreError> {
+        let mut tx = self.pool.begin().await?;
+        let mut deleted = 0;
+        for id in ids {
+            sqlx::query("DELETE FROM steps WHERE trial_id = $1")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            deleted += sqlx::query("DELETE FROM trials WHERE id = $1")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+        }
+        tx.commit().await?;
+        Ok(deleted)
+    }
+
+    /// Closes the pool, waiting for in-flight work (a clean shutdown).
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}
+
+fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
+    let metrics: Option<String> = row.try_get("metrics_json")?;
+    let layout: String = row.try_get("layout_json")?;
+    Ok(TrialRow {
+        id: row.try_get("id")?,
+        kind: row.try_get("kind")?,
+        human: row.try_get("human")?,
+        agent_version: row.try_get("agent_version")?,
+        spec_json: row.try_get("spec_json")?,
+        layout: parse(&layout, "layout")?,
+        started_us: row.try_get("started_us")?,
+        ended_us: row.try_get("ended_us")?,
+        outcome: row.try_get("outcome")?,
+        metrics: metrics.map(|m| parse(&m, "metrics")).transpose()?,
+    })
+}
+
+fn small(v: i32, what: &str) -> Result<i8, DatastoreError> {
+    i8::try_from(v).map_err(|_| DatastoreError::Corrupt(format!("{what} {v}")))
+}
+
+fn flag(row: &AnyRow, column: &str) -> Result<bool, DatastoreError> {
+    Ok(row.try_get::<i32, _>(column)? != 0)
+}
+
+fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
+    let state: String = row.try_get("state_json")?;
+    let trees: String = row.try_get("trees_json")?;
+    let z1: String = row.try_get("z1_json")?;
+    let step: i32 = row.try_get("step")?;
+    let agent: Option<i32> = row.try_get("agent_action")?;
+    Ok(StepRow {
+        trial_id: row.try_get("trial_id")?,
+        step: u32::try_from(step).map_err(|_| DatastoreError::Corrupt(format!("step {step}")))?,
+        state: parse(&state, "state")?,
+        trees: parse(&trees, "trees")?,
+        human_action: small(row.try_get("human_action")?, "human action")?,
+        agent_action: agent.map(|a| small(a, "agent action")).transpose()?,
+        executed_action: small(row.try_get("executed_action")?, "executed action")?,
+        overridden: flag(row, "overridden")?,
+        z1: parse(&z1, "z1")?,
+        r1: row.try_get("r1")?,
+        r2: row.try_get("r2")?,
+        reward: row.try_get("reward")?,
+        event: row.try_get("event")?,
+        terminated: flag(row, "terminated")?,
+        truncated: flag(row, "truncated")?,
+        time_us: row.try_get("time_us")?,
+    })
+}

@@ -1,0 +1,229 @@
+//! The same datastore suite on SQLite and on a real PostgreSQL server.
+//!
+//! PostgreSQL comes from `TANDEM_TEST_POSTGRES_URL` (default
+//! `postgres://postgres@127.0.0.1:5432/postgres`, which `./dev test` makes
+//! sure is running); each test creates and drops its own database.
+
+use tandem_env::{EpisodeMetrics, Observation};
+use tandem_orchestrator::datastore::{
+    Backend, Datastore, DatastoreError, StepRow, TrialFilter, TrialRow,
+};
+use tempfile::TempDir;
+
+fn trial(id: &str, kind: &str, human: &str, started_us: i64) -> TrialRow {
+    TrialRow {
+        id: id.to_owned(),
+        kind: kind.to_owned(),
+        human: human.to_owned(),
+        agent_version: if kind == "manual" {
+            String::new()
+        } else {
+            "shared:1".to_owned()
+        },
+        spec_json: r#"{"seed": 3}"#.to_owned(),
+        layout: vec![0, 2, 0, 1],
+        started_us,
+        ended_us: None,
+        outcome: None,
+        metrics: None,
+    }
+}
+
+fn step(trial_id: &str, step: u32) -> StepRow {
+    StepRow {
+        trial_id: trial_id.to_owned(),
+        step,
+        state: Observation {
+            pos: [1, 0],
+            payload: 2,
+            s3: vec![-1, 3, -1, 7],
+        },
+        trees: vec![0, 1, 0, 1],
+        human_action: if step % 3 == 0 { -1 } else { (step % 4) as i8 },
+        agent_action: Some(2),
+        executed_action: 2,
+        overridden: step % 5 == 0,
+        z1: vec![0.5, -1.25, 0.0, 2.0, 1.0e-3],
+        r1: -7,
+        r2: -1.0,
+        reward: -80.0,
+        event: "move".to_owned(),
+        terminated: false,
+        truncated: step == 99,
+        time_us: 1_000_000 + i64::from(step),
+    }
+}
+
+async fn suite(store: &Datastore) {
+    store
+        .insert_trial(&trial("a", "manual", "alice", 100))
+        .await
+        .unwrap();
+    store
+        .insert_trial(&trial("b", "shared", "medium", 200))
+        .await
+        .unwrap();
+    store
+        .insert_trial(&trial("c", "shared", "alice", 300))
+        .await
+        .unwrap();
+    let dup = store
+        .insert_trial(&trial("a", "manual", "alice", 100))
+        .await
+        .unwrap_err();
+    assert!(matches!(dup, DatastoreError::Conflict(_)), "{dup}");
+
+    let steps: Vec<StepRow> = (0..100).map(|i| step("b", i)).collect();
+    store.append_steps(&steps[..60]).await.unwrap();
+    store.append_steps(&steps[60..]).await.unwrap();
+    // Everything comes back exactly, in order.
+    assert_eq!(store.steps("b", 0).await.unwrap(), steps);
+    assert_eq!(store.steps("b", 95).await.unwrap(), steps[95..].to_vec());
+    // A batch with a step already recorded is refused whole.
+    let retry = vec![step("b", 100), step("b", 50)];
+    assert!(matches!(
+        store.append_steps(&retry).await.unwrap_err(),
+        DatastoreError::Conflict(_)
+    ));
+    assert_eq!(store.steps("b", 100).await.unwrap(), vec![]);
+    // Steps of an unknown trial are refused, never silently attached.
+    let orphan = store.append_steps(&[step("nope", 0)]).await.unwrap_err();
+    assert!(matches!(orphan, DatastoreError::Conflict(_)), "{orphan}");
+
+    let metrics = EpisodeMetrics {
+        steps: 100,
+        ha_interactions: 66,
+        aa_followed: 40,
+        return_: -8000.0,
+        success: false,
+    };
+    store
+        .end_trial("b", 5_000, "truncated", &metrics)
+        .await
+        .unwrap();
+    let b = store.trial("b").await.unwrap();
+    assert_eq!(
+        (b.ended_us, b.outcome.as_deref(), b.metrics),
+        (Some(5_000), Some("truncated"), Some(metrics))
+    );
+    assert_eq!(b.layout, vec![0, 2, 0, 1]);
+    assert!(matches!(
+        store.end_trial("zz", 1, "goal", &metrics).await,
+        Err(DatastoreError::UnknownTrial(_))
+    ));
+    assert!(matches!(
+        store.trial("zz").await,
+        Err(DatastoreError::UnknownTrial(_))
+    ));
+
+    let ids = |rows: Vec<TrialRow>| rows.into_iter().map(|t| t.id).collect::<Vec<_>>();
+    let all = store.list_trials(&TrialFilter::default()).await.unwrap();
+    assert_eq!(ids(all), ["c", "b", "a"], "newest first");
+    let alice = TrialFilter {
+        human: Some("alice".into()),
+        ..TrialFilter::default()
+    };
+    assert_eq!(ids(store.list_trials(&alice).await.unwrap()), ["c", "a"]);
+    let shared_before_300 = TrialFilter {
+        kind: Some("shared".into()),
+        started_before_us: Some(300),
+        ..TrialFilter::default()
+    };
+    assert_eq!(
+        ids(store.list_trials(&shared_before_300).await.unwrap()),
+        ["b"]
+    );
+    let window = TrialFilter {
+        started_after_us: Some(150),
+        agent_version: Some("shared:1".into()),
+        limit: Some(1),
+        ..TrialFilter::default()
+    };
+    assert_eq!(ids(store.list_trials(&window).await.unwrap()), ["c"]);
+
+    assert_eq!(
+        store
+            .delete_trials(&["b".into(), "missing".into()])
+            .await
+            .unwrap(),
+        1
+    );
+    assert_eq!(store.steps("b", 0).await.unwrap(), vec![]);
+    assert_eq!(
+        ids(store.list_trials(&TrialFilter::default()).await.unwrap()),
+        ["c", "a"]
+    );
+}
+
+#[tokio::test]
+async fn sqlite_datastore() {
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    assert_eq!(store.backend(), Backend::Sqlite);
+    suite(&store).await;
+    sqlx::any::install_default_drivers();
+    let raw = sqlx::AnyPool::connect(&url).await.unwrap();
+    let mode: (String,) = sqlx::query_as("PRAGMA journal_mode")
+        .fetch_one(&raw)
+        .await
+        .unwrap();
+    assert_eq!(mode.0, "wal");
+    raw.close().await;
+    store
+        .append_steps(&[step("a", 0), step("a", 1)])
+        .await
+        .unwrap();
+    store.close().await;
+    // Durable: a new process (a new pool) sees everything.
+    let again = Datastore::connect(&url).await.unwrap();
+    assert_eq!(again.steps("a", 0).await.unwrap().len(), 2);
+    assert_eq!(
+        again
+            .list_trials(&TrialFilter::default())
+            .await
+            .unwrap()
+            .len(),
+        2
+    );
+}
+
+#[tokio::test]
+async fn postgres_datastore() {
+    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+    sqlx::any::install_default_drivers();
+    let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
+        panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
+    });
+    let name = format!(
+        "tandem_test_{}_{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    );
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    let url = match base.rsplit_once('/') {
+        Some((server, _)) => format!("{server}/{name}"),
+        None => unreachable!(),
+    };
+    let store = Datastore::connect(&url).await.unwrap();
+    assert_eq!(store.backend(), Backend::Postgres);
+    suite(&store).await;
+    store.close().await;
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+}
+
+#[tokio::test]
+async fn unsupported_urls_are_refused() {
+    let err = Datastore::connect("mysql://localhost/x").await.unwrap_err();
+    assert!(matches!(err, DatastoreError::UnsupportedUrl(_)), "{err}");
+}
