@@ -221,14 +221,7 @@ impl Cvae {
     }
 
     fn architecture(&self) -> Vec<LayerEntry> {
-        self.layers()
-            .map(|l| LayerEntry {
-                name: l.name.clone(),
-                inputs: l.inputs,
-                outputs: l.outputs,
-                activation: l.activation,
-            })
-            .collect()
+        self.layers().map(LayerEntry::from).collect()
     }
 
     /// Saves to `dir` with a manifest.

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use tandem_env::GridConfig;
 
 use crate::error::ModelError;
-use crate::fused::Activation;
+use crate::fused::{Activation, LayerSpec};
 
 /// The manifest format written by this version.
 pub const FORMAT: &str = "tandem.model/v1";
@@ -46,6 +46,17 @@ pub struct LayerEntry {
     pub outputs: usize,
     /// Activation after the layer.
     pub activation: Activation,
+}
+
+impl From<&LayerSpec> for LayerEntry {
+    fn from(l: &LayerSpec) -> Self {
+        Self {
+            name: l.name.clone(),
+            inputs: l.inputs,
+            outputs: l.outputs,
+            activation: l.activation,
+        }
+    }
 }
 
 /// The feature layout a model was trained on.

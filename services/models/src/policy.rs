@@ -27,12 +27,7 @@ pub fn architecture(net: &ActorCritic) -> Vec<LayerEntry> {
         .layers()
         .iter()
         .chain(net.critic().layers())
-        .map(|l| LayerEntry {
-            name: l.name.clone(),
-            inputs: l.inputs,
-            outputs: l.outputs,
-            activation: l.activation,
-        })
+        .map(LayerEntry::from)
         .collect()
 }
 
