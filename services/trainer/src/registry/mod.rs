@@ -7,8 +7,10 @@
 //! a crash never leaves a half-written version. Subscribers (the agent and
 //! encoder services) hear of every new version through a broadcast channel.
 
+mod client;
 mod service;
 mod store;
 
+pub use client::{fetch, follow};
 pub use service::{CHUNK_BYTES, RegistryService};
 pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};

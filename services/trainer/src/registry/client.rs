@@ -1,0 +1,73 @@
+//! Following the registry from another service: every new version of a name
+//! is fetched over gRPC into a local cache directory and handed over.
+
+use std::path::{Path, PathBuf};
+
+use tandem_models::{MANIFEST_FILE, WEIGHTS_FILE};
+use tandem_proto::v1::model_chunk::Kind;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_proto::v1::{GetModelRequest, ModelVersion, WatchVersionsRequest};
+use tokio_stream::StreamExt;
+use tonic::Status;
+use tonic::transport::Channel;
+
+/// Downloads `name` version `version` into `cache/name/version/`.
+///
+/// # Errors
+/// The registry's status, or INTERNAL if the cache cannot be written.
+pub async fn fetch(
+    client: &mut ModelRegistryClient<Channel>,
+    name: &str,
+    version: u32,
+    cache: &Path,
+) -> Result<PathBuf, Status> {
+    let mut stream = client
+        .get(GetModelRequest {
+            name: name.to_owned(),
+            version,
+        })
+        .await?
+        .into_inner();
+    let mut manifest = None;
+    let mut weights = Vec::new();
+    while let Some(chunk) = stream.next().await {
+        match chunk?.kind {
+            Some(Kind::Header(h)) => manifest = Some(h.manifest_json),
+            Some(Kind::Data(d)) => weights.extend(d),
+            None => {}
+        }
+    }
+    let manifest = manifest.ok_or_else(|| Status::data_loss("the registry sent no header"))?;
+    let dir = cache.join(name).join(version.to_string());
+    let write = |dir: &Path| -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join(MANIFEST_FILE), &manifest)?;
+        std::fs::write(dir.join(WEIGHTS_FILE), &weights)
+    };
+    write(&dir).map_err(|e| Status::internal(format!("caching {}: {e}", dir.display())))?;
+    Ok(dir)
+}
+
+/// Watches `name` and calls `on_version(dir, version)` for the current
+/// version and every new one, each fetched into `cache` first. Returns when
+/// the watch ends.
+///
+/// # Errors
+/// The status that ended the watch or a fetch.
+pub async fn follow(
+    mut client: ModelRegistryClient<Channel>,
+    name: String,
+    cache: PathBuf,
+    mut on_version: impl FnMut(PathBuf, ModelVersion),
+) -> Result<(), Status> {
+    let mut versions = client
+        .watch_versions(WatchVersionsRequest { name })
+        .await?
+        .into_inner();
+    while let Some(version) = versions.next().await {
+        let version = version?;
+        let dir = fetch(&mut client, &version.name, version.version, &cache).await?;
+        on_version(dir, version);
+    }
+    Ok(())
+}
