@@ -185,10 +185,16 @@ impl Cvae {
     /// `z1 = μ` for a batch of encoder inputs (`batch × encoder_inputs`),
     /// written to `out` (`batch × z_dim`).
     pub fn encode_batch(&mut self, windows: &[f32], batch: usize, out: &mut [f32]) {
+        let mut tape = std::mem::take(&mut self.tape);
+        self.encode_with(windows, batch, out, &mut tape);
+        self.tape = tape;
+    }
+
+    /// [`Cvae::encode_batch`] with the caller's tape, so one loaded model can
+    /// serve many requests at once.
+    pub fn encode_with(&self, windows: &[f32], batch: usize, out: &mut [f32], tape: &mut Tape) {
         let z = self.spec.z_dim;
-        let enc = self
-            .encoder
-            .forward(&self.params, windows, batch, &mut self.tape);
+        let enc = self.encoder.forward(&self.params, windows, batch, tape);
         for (row, dst) in enc.chunks_exact(2 * z).zip(out.chunks_exact_mut(z)) {
             dst.copy_from_slice(&row[..z]);
         }

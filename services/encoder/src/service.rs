@@ -1,0 +1,314 @@
+//! `tandem.v1.Encoder`.
+
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::sync::{Arc, RwLock};
+
+use futures_util::{Stream, StreamExt};
+use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
+use tandem_models::fused::Tape;
+use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
+use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
+use tandem_proto::{FILE_DESCRIPTOR_SET, action_index};
+use tandem_trainer::registry::follow;
+use tokio::net::TcpListener;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tonic::transport::Channel;
+use tonic::{Request, Response, Status, Streaming};
+
+/// Most requests answered as one batch on a stream.
+const MAX_BATCH: usize = 256;
+
+/// A loaded cVAE version.
+#[derive(Debug)]
+pub struct LoadedEncoder {
+    /// `name:version`.
+    pub version: String,
+    /// The grid its windows are computed on.
+    pub grid: GridConfig,
+    /// The cVAE.
+    pub cvae: Cvae,
+}
+
+impl LoadedEncoder {
+    /// Loads a cVAE checkpoint directory as `version`.
+    ///
+    /// # Errors
+    /// [`ModelError`] if it is not a loadable cVAE.
+    pub fn load(dir: &Path, version: String) -> Result<Self, ModelError> {
+        let grid = Manifest::read(&dir.join(MANIFEST_FILE))?.features.grid;
+        let (cvae, _) = Cvae::load(dir, &grid)?;
+        Ok(Self {
+            version,
+            grid,
+            cvae,
+        })
+    }
+
+    /// The encoder input for one request's history.
+    fn window(&self, history: &[HistoryStep]) -> Result<Vec<f32>, String> {
+        if history.is_empty() || history.len() > HISTORY {
+            return Err(format!(
+                "history has {} steps, expected 1 or {HISTORY}",
+                history.len()
+            ));
+        }
+        let g = &self.grid;
+        let mut steps = Vec::with_capacity(HISTORY);
+        for h in history {
+            let state = h.state.as_ref().ok_or("a history step has no state")?;
+            let s3: Vec<i16> = state
+                .s3
+                .iter()
+                .map(|&v| v.clamp(-1, i32::from(i16::MAX)) as i16)
+                .collect();
+            if state.sector >= u32::from(g.n_c)
+                || state.ring >= u32::from(g.n_r)
+                || state.payload > u32::from(g.p_max)
+                || s3.len() != g.cells()
+            {
+                return Err("a history state does not fit the model's grid".to_owned());
+            }
+            let obs = Observation {
+                pos: [state.sector as u16, state.ring as u16],
+                payload: state.payload as u8,
+                s3,
+            };
+            let mut features = vec![0.0; g.feature_len()];
+            obs.write_features(g, &mut features);
+            let human: HumanAction =
+                human_action_from_index(i64::from(action_index(h.human_action())))
+                    .map_err(|e| e.to_string())?;
+            let error = match (
+                human,
+                human_action_from_index(i64::from(action_index(h.surrogate_action()))),
+            ) {
+                (None, _) => 3,
+                (Some(_), Ok(Some(optimum))) => error_class(human, optimum),
+                (Some(_), _) => {
+                    return Err("a step with a human action needs the surrogate's action".to_owned());
+                }
+            };
+            steps.push(WindowStep {
+                error,
+                human,
+                features,
+            });
+        }
+        if steps.len() < HISTORY {
+            let first = WindowStep {
+                error: 3,
+                human: None,
+                features: steps[0].features.clone(),
+            };
+            steps.insert(0, first);
+        }
+        let mut input = vec![0.0; self.cvae.spec().encoder_inputs()];
+        self.cvae.write_window(&steps, &mut input);
+        Ok(input)
+    }
+
+    /// Answers a batch with one forward pass.
+    fn answer(&self, requests: &[EncodeRequest], tape: &mut Tape) -> Vec<EncodeResponse> {
+        let windows: Vec<Result<Vec<f32>, String>> =
+            requests.iter().map(|r| self.window(&r.history)).collect();
+        let good: Vec<f32> = windows
+            .iter()
+            .filter_map(|w| w.as_ref().ok())
+            .flatten()
+            .copied()
+            .collect();
+        let n = windows.iter().filter(|w| w.is_ok()).count();
+        let z_dim = self.cvae.spec().z_dim;
+        let mut z = vec![0.0; n * z_dim];
+        if n > 0 {
+            self.cvae.encode_with(&good, n, &mut z, tape);
+        }
+        let mut rows = z.chunks_exact(z_dim);
+        requests
+            .iter()
+            .zip(windows)
+            .map(|(r, w)| match w {
+                Ok(_) => EncodeResponse {
+                    id: r.id,
+                    z1: rows.next().map(<[f32]>::to_vec).unwrap_or_default(),
+                    model_version: self.version.clone(),
+                    error: String::new(),
+                },
+                Err(error) => EncodeResponse {
+                    id: r.id,
+                    error,
+                    ..EncodeResponse::default()
+                },
+            })
+            .collect()
+    }
+}
+
+/// The cVAE being served; swapping does not disturb requests in flight.
+#[derive(Debug, Default)]
+pub struct EncoderSlot {
+    current: RwLock<Option<Arc<LoadedEncoder>>>,
+}
+
+impl EncoderSlot {
+    fn get(&self) -> Result<Arc<LoadedEncoder>, Status> {
+        self.current
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+            .ok_or_else(|| Status::unavailable("no cVAE is loaded yet"))
+    }
+
+    /// Swaps in a new version.
+    pub fn set(&self, encoder: LoadedEncoder) {
+        tracing::info!(version = %encoder.version, "serving a new cVAE version");
+        *self.current.write().unwrap_or_else(|e| e.into_inner()) = Some(Arc::new(encoder));
+    }
+}
+
+/// The gRPC service.
+#[derive(Debug, Clone)]
+pub struct EncoderService {
+    slot: Arc<EncoderSlot>,
+}
+
+impl EncoderService {
+    /// Serves whatever `slot` holds.
+    pub fn new(slot: Arc<EncoderSlot>) -> Self {
+        Self { slot }
+    }
+}
+
+type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl Encoder for EncoderService {
+    async fn encode(
+        &self,
+        request: Request<EncodeRequest>,
+    ) -> Result<Response<EncodeResponse>, Status> {
+        let encoder = self.slot.get()?;
+        let mut answers = encoder.answer(&[request.into_inner()], &mut Tape::default());
+        let response = answers
+            .pop()
+            .unwrap_or_else(|| unreachable!("one answer per request"));
+        if response.error.is_empty() {
+            Ok(Response::new(response))
+        } else {
+            Err(Status::invalid_argument(response.error))
+        }
+    }
+
+    type EncodeStreamStream = BoxStream<EncodeResponse>;
+
+    async fn encode_stream(
+        &self,
+        request: Request<Streaming<EncodeRequest>>,
+    ) -> Result<Response<Self::EncodeStreamStream>, Status> {
+        let mut incoming = request.into_inner().ready_chunks(MAX_BATCH);
+        let slot = Arc::clone(&self.slot);
+        let (tx, rx) = mpsc::channel(MAX_BATCH);
+        tokio::spawn(async move {
+            let mut tape = Tape::default();
+            while let Some(received) = incoming.next().await {
+                let mut batch = Vec::with_capacity(received.len());
+                for r in received {
+                    match r {
+                        Ok(r) => batch.push(r),
+                        Err(status) => {
+                            let _ = tx.send(Err(status)).await;
+                            return;
+                        }
+                    }
+                }
+                let answers = match slot.get() {
+                    Ok(encoder) => encoder.answer(&batch, &mut tape),
+                    Err(status) => batch
+                        .iter()
+                        .map(|r| EncodeResponse {
+                            id: r.id,
+                            error: status.message().to_owned(),
+                            ..EncodeResponse::default()
+                        })
+                        .collect(),
+                };
+                for a in answers {
+                    if tx.send(Ok(a)).await.is_err() {
+                        return;
+                    }
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
+        let e = self.slot.get()?;
+        Ok(Response::new(ModelInfo {
+            version: e.version.clone(),
+            kind: "cvae".to_owned(),
+            input_len: e.cvae.spec().encoder_inputs() as u32,
+            grid: Some(tandem_proto::v1::GridConfig {
+                n_c: Some(u32::from(e.grid.n_c)),
+                n_r: Some(u32::from(e.grid.n_r)),
+                p_max: Some(u32::from(e.grid.p_max)),
+                wrap: Some(e.grid.wrap),
+                max_steps: Some(e.grid.max_steps),
+            }),
+        }))
+    }
+}
+
+/// Watches the registry for `name`, serving each version as it arrives.
+///
+/// # Errors
+/// The status that ended the watch.
+pub async fn follow_registry(
+    client: ModelRegistryClient<Channel>,
+    name: String,
+    cache: PathBuf,
+    slot: Arc<EncoderSlot>,
+) -> Result<(), Status> {
+    follow(
+        client,
+        name,
+        cache,
+        |dir, version| match LoadedEncoder::load(
+            &dir,
+            format!("{}:{}", version.name, version.version),
+        ) {
+            Ok(encoder) => slot.set(encoder),
+            Err(e) => tracing::warn!(error = %e, "skipping a cVAE version that does not load"),
+        },
+    )
+    .await
+}
+
+/// Serves the encoder, with gRPC health and reflection, until `shutdown`.
+///
+/// # Errors
+/// The transport's error if serving fails.
+pub async fn serve(
+    listener: TcpListener,
+    slot: Arc<EncoderSlot>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<EncoderServer<EncoderService>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"));
+    tonic::transport::Server::builder()
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(EncoderServer::new(EncoderService::new(slot)))
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await
+}
