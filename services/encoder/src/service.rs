@@ -90,7 +90,9 @@ impl LoadedEncoder {
                 (None, _) => 3,
                 (Some(_), Ok(Some(optimum))) => error_class(human, optimum),
                 (Some(_), _) => {
-                    return Err("a step with a human action needs the surrogate's action".to_owned());
+                    return Err(
+                        "a step with a human action needs the surrogate's action".to_owned()
+                    );
                 }
             };
             steps.push(WindowStep {
