@@ -1,23 +1,18 @@
 //! `tandem.v1.Agent`.
 
 use std::future::Future;
-use std::pin::Pin;
 use std::sync::Arc;
 
-use futures_util::{Stream, StreamExt};
 use tandem_models::fused::Tape;
+use tandem_proto::action_from_index;
+use tandem_proto::serving::{BoxStream, batched, reflection};
 use tandem_proto::v1::agent_server::{Agent, AgentServer};
 use tandem_proto::v1::{DecideRequest, DecideResponse, InfoRequest, ModelInfo};
-use tandem_proto::{FILE_DESCRIPTOR_SET, action_from_index};
 use tokio::net::TcpListener;
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::model::{AgentError, LoadedModel, ModelSlot};
-
-/// Most requests answered as one batch on a stream.
-const MAX_BATCH: usize = 256;
 
 impl From<AgentError> for Status {
     fn from(e: AgentError) -> Self {
@@ -96,8 +91,6 @@ fn answer(
         .collect()
 }
 
-type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
-
 #[tonic::async_trait]
 impl Agent for AgentService {
     async fn decide(
@@ -123,31 +116,12 @@ impl Agent for AgentService {
         &self,
         request: Request<Streaming<DecideRequest>>,
     ) -> Result<Response<Self::DecideStreamStream>, Status> {
-        // Requests already waiting on the stream are answered as one batch.
-        let mut incoming = request.into_inner().ready_chunks(MAX_BATCH);
         let slot = Arc::clone(&self.slot);
-        let (tx, rx) = mpsc::channel(MAX_BATCH);
-        tokio::spawn(async move {
-            let mut tape = Tape::default();
-            while let Some(received) = incoming.next().await {
-                let mut batch = Vec::with_capacity(received.len());
-                for r in received {
-                    match r {
-                        Ok(r) => batch.push(r),
-                        Err(status) => {
-                            let _ = tx.send(Err(status)).await;
-                            return;
-                        }
-                    }
-                }
-                for a in answer(slot.get(), &batch, &mut tape) {
-                    if tx.send(Ok(a)).await.is_err() {
-                        return;
-                    }
-                }
-            }
+        let mut tape = Tape::default();
+        let stream = batched(request.into_inner(), move |batch| {
+            answer(slot.get(), batch, &mut tape)
         });
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        Ok(Response::new(stream))
     }
 
     async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
@@ -166,14 +140,9 @@ pub async fn serve(
 ) -> Result<(), tonic::transport::Error> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<AgentServer<AgentService>>().await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"));
     tonic::transport::Server::builder()
         .add_service(health_service)
-        .add_service(reflection)
+        .add_service(reflection())
         .add_service(AgentServer::new(AgentService::new(slot)))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await

@@ -2,26 +2,21 @@
 
 use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::pin::Pin;
 use std::sync::{Arc, RwLock};
 
-use futures_util::{Stream, StreamExt};
 use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
 use tandem_models::fused::Tape;
 use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
+use tandem_proto::action_index;
+use tandem_proto::serving::{BoxStream, batched, reflection};
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
-use tandem_proto::{FILE_DESCRIPTOR_SET, action_index};
 use tandem_trainer::registry::follow;
 use tokio::net::TcpListener;
-use tokio::sync::mpsc;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::TcpListenerStream;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
-
-/// Most requests answered as one batch on a stream.
-const MAX_BATCH: usize = 256;
 
 /// A loaded cVAE version.
 #[derive(Debug)]
@@ -186,8 +181,6 @@ impl EncoderService {
     }
 }
 
-type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
-
 #[tonic::async_trait]
 impl Encoder for EncoderService {
     async fn encode(
@@ -212,41 +205,20 @@ impl Encoder for EncoderService {
         &self,
         request: Request<Streaming<EncodeRequest>>,
     ) -> Result<Response<Self::EncodeStreamStream>, Status> {
-        let mut incoming = request.into_inner().ready_chunks(MAX_BATCH);
         let slot = Arc::clone(&self.slot);
-        let (tx, rx) = mpsc::channel(MAX_BATCH);
-        tokio::spawn(async move {
-            let mut tape = Tape::default();
-            while let Some(received) = incoming.next().await {
-                let mut batch = Vec::with_capacity(received.len());
-                for r in received {
-                    match r {
-                        Ok(r) => batch.push(r),
-                        Err(status) => {
-                            let _ = tx.send(Err(status)).await;
-                            return;
-                        }
-                    }
-                }
-                let answers = match slot.get() {
-                    Ok(encoder) => encoder.answer(&batch, &mut tape),
-                    Err(status) => batch
-                        .iter()
-                        .map(|r| EncodeResponse {
-                            id: r.id,
-                            error: status.message().to_owned(),
-                            ..EncodeResponse::default()
-                        })
-                        .collect(),
-                };
-                for a in answers {
-                    if tx.send(Ok(a)).await.is_err() {
-                        return;
-                    }
-                }
-            }
+        let mut tape = Tape::default();
+        let stream = batched(request.into_inner(), move |batch| match slot.get() {
+            Ok(encoder) => encoder.answer(batch, &mut tape),
+            Err(status) => batch
+                .iter()
+                .map(|r| EncodeResponse {
+                    id: r.id,
+                    error: status.message().to_owned(),
+                    ..EncodeResponse::default()
+                })
+                .collect(),
         });
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        Ok(Response::new(stream))
     }
 
     async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
@@ -302,14 +274,9 @@ pub async fn serve(
 ) -> Result<(), tonic::transport::Error> {
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<EncoderServer<EncoderService>>().await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"));
     tonic::transport::Server::builder()
         .add_service(health_service)
-        .add_service(reflection)
+        .add_service(reflection())
         .add_service(EncoderServer::new(EncoderService::new(slot)))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await

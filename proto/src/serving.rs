@@ -1,0 +1,62 @@
+//! What every Tandem server shares: the reflection service over these protos
+//! (and gRPC health's), and long-lived request streams answered in batches.
+
+use std::pin::Pin;
+
+use futures_util::{Stream, StreamExt};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Status, Streaming};
+use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
+
+use crate::FILE_DESCRIPTOR_SET;
+
+/// Most requests answered as one batch on a stream.
+pub const MAX_BATCH: usize = 256;
+
+/// A boxed response stream, as tonic's server-streaming methods return.
+pub type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+/// Server reflection for `tandem.v1` and `grpc.health.v1`, so stock tools
+/// (grpcurl, grpc_cli) can list and call every service.
+pub fn reflection() -> ServerReflectionServer<impl ServerReflection> {
+    tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"))
+}
+
+/// Answers a long-lived request stream in batches: every request already
+/// waiting joins the batch (up to [`MAX_BATCH`]), `answer` returns one
+/// response per request, in order. A transport error ends the stream with
+/// that status; bad requests are for `answer` to report in its responses.
+pub fn batched<Req, Resp, F>(incoming: Streaming<Req>, mut answer: F) -> BoxStream<Resp>
+where
+    Req: Send + 'static,
+    Resp: Send + 'static,
+    F: FnMut(&[Req]) -> Vec<Resp> + Send + 'static,
+{
+    let mut incoming = incoming.ready_chunks(MAX_BATCH);
+    let (tx, rx) = mpsc::channel(MAX_BATCH);
+    tokio::spawn(async move {
+        while let Some(received) = incoming.next().await {
+            let mut batch = Vec::with_capacity(received.len());
+            for r in received {
+                match r {
+                    Ok(r) => batch.push(r),
+                    Err(status) => {
+                        let _ = tx.send(Err(status)).await;
+                        return;
+                    }
+                }
+            }
+            for response in answer(&batch) {
+                if tx.send(Ok(response)).await.is_err() {
+                    return;
+                }
+            }
+        }
+    });
+    Box::pin(ReceiverStream::new(rx))
+}
