@@ -8,5 +8,5 @@ mod service;
 mod watch;
 
 pub use model::{AgentError, LoadedModel, ModelSlot};
-pub use service::{AgentService, serve};
+pub use service::{AgentService, RegistrySource, serve};
 pub use watch::follow_registry;

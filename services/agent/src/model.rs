@@ -1,6 +1,7 @@
 //! The policy being served, swappable while requests are in flight.
 
 use std::path::Path;
+use std::collections::HashMap;
 use std::sync::{Arc, RwLock};
 
 use tandem_models::fused::Tape;
@@ -16,6 +17,9 @@ pub enum AgentError {
     /// The model could not be loaded.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// A request named a version that was not prepared.
+    #[error("model version {0:?} is not loaded: call Prepare first")]
+    NotPrepared(String),
 }
 
 /// A loaded policy version.
@@ -90,10 +94,12 @@ impl LoadedModel {
     }
 }
 
-/// The current model; replacing it does not disturb requests holding the old one.
+/// The current model, and versions pinned by trials; replacing the current
+/// one does not disturb requests holding the old one.
 #[derive(Debug, Default)]
 pub struct ModelSlot {
     current: RwLock<Option<Arc<LoadedModel>>>,
+    pinned: RwLock<HashMap<String, Arc<LoadedModel>>>,
 }
 
 impl ModelSlot {
@@ -107,6 +113,38 @@ impl ModelSlot {
             .unwrap_or_else(|e| e.into_inner())
             .clone()
             .ok_or(AgentError::NoModel)
+    }
+
+    /// `version` (`name:version`), or the current model when it is empty.
+    ///
+    /// # Errors
+    /// [`AgentError::NoModel`] before the first load, or
+    /// [`AgentError::NotPrepared`] for a version nobody prepared.
+    pub fn get_version(&self, version: &str) -> Result<Arc<LoadedModel>, AgentError> {
+        if version.is_empty() {
+            return self.get();
+        }
+        if let Ok(current) = self.get()
+            && current.version == version
+        {
+            return Ok(current);
+        }
+        self.pinned
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(version)
+            .cloned()
+            .ok_or_else(|| AgentError::NotPrepared(version.to_owned()))
+    }
+
+    /// Keeps `model` loaded for requests that name its version.
+    pub fn pin(&self, model: LoadedModel) -> Arc<LoadedModel> {
+        let model = Arc::new(model);
+        self.pinned
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(model.version.clone(), Arc::clone(&model));
+        model
     }
 
     /// Swaps in a new model.

@@ -1,13 +1,19 @@
 //! `tandem.v1.Agent`.
 
 use std::future::Future;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use tandem_models::fused::Tape;
 use tandem_proto::action_from_index;
 use tandem_proto::serving::{BoxStream, batched, reflection};
 use tandem_proto::v1::agent_server::{Agent, AgentServer};
-use tandem_proto::v1::{DecideRequest, DecideResponse, InfoRequest, ModelInfo};
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_proto::v1::{
+    DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
+};
+use tandem_trainer::registry::fetch;
+use tonic::transport::Channel;
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Response, Status, Streaming};
@@ -19,20 +25,77 @@ impl From<AgentError> for Status {
         match e {
             AgentError::NoModel => Status::unavailable(e.to_string()),
             AgentError::Model(m) => Status::failed_precondition(m.to_string()),
+            AgentError::NotPrepared(_) => Status::failed_precondition(e.to_string()),
         }
     }
+}
+
+/// Where `Prepare` fetches versions from.
+#[derive(Debug, Clone)]
+pub struct RegistrySource {
+    /// The registry.
+    pub client: ModelRegistryClient<Channel>,
+    /// Local cache directory for fetched versions.
+    pub cache: PathBuf,
 }
 
 /// The gRPC service over a swappable model.
 #[derive(Debug, Clone)]
 pub struct AgentService {
     slot: Arc<ModelSlot>,
+    registry: Option<RegistrySource>,
 }
 
 impl AgentService {
-    /// Serves whatever `slot` holds.
-    pub fn new(slot: Arc<ModelSlot>) -> Self {
-        Self { slot }
+    /// Serves whatever `slot` holds; `registry` is where `Prepare` loads
+    /// pinned versions from (without one, `Prepare` is UNAVAILABLE).
+    pub fn new(slot: Arc<ModelSlot>, registry: Option<RegistrySource>) -> Self {
+        Self { slot, registry }
+    }
+
+    /// The tonic server for this service.
+    pub fn into_server(self) -> AgentServer<Self> {
+        AgentServer::new(self)
+    }
+}
+
+/// Answers a batch whose requests may name different versions: each version's
+/// requests are one forward pass; answers keep the requests' order.
+fn answer_mixed(slot: &ModelSlot, requests: &[DecideRequest], tape: &mut Tape) -> Vec<DecideResponse> {
+    if requests.iter().all(|r| r.model_version == requests[0].model_version) {
+        return answer(slot.get_version(&requests[0].model_version), requests, tape);
+    }
+    let mut out: Vec<Option<DecideResponse>> = vec![None; requests.len()];
+    let mut versions: Vec<&str> = requests.iter().map(|r| r.model_version.as_str()).collect();
+    versions.sort_unstable();
+    versions.dedup();
+    for version in versions {
+        let (index, group): (Vec<usize>, Vec<DecideRequest>) = requests
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.model_version == version)
+            .map(|(i, r)| (i, r.clone()))
+            .unzip();
+        for (i, response) in index.into_iter().zip(answer(slot.get_version(version), &group, tape)) {
+            out[i] = Some(response);
+        }
+    }
+    out.into_iter()
+        .map(|r| r.unwrap_or_else(|| unreachable!("every request is in one group")))
+        .collect()
+}
+
+/// Splits `name:version` (or `name`, the latest).
+fn parse_version(text: &str) -> Result<(&str, Option<u32>), Status> {
+    match text.split_once(':') {
+        None if !text.is_empty() => Ok((text, None)),
+        Some((name, v)) if !name.is_empty() => v
+            .parse()
+            .map(|v| (name, Some(v)))
+            .map_err(|_| Status::invalid_argument(format!("model version {text:?}: expected name:NUMBER"))),
+        _ => Err(Status::invalid_argument(format!(
+            "model version {text:?}: expected name or name:version"
+        ))),
     }
 }
 
@@ -97,9 +160,10 @@ impl Agent for AgentService {
         &self,
         request: Request<DecideRequest>,
     ) -> Result<Response<DecideResponse>, Status> {
-        let model = self.slot.get()?;
+        let request = request.into_inner();
+        let model = self.slot.get_version(&request.model_version)?;
         let mut tape = Tape::default();
-        let mut answers = answer(Ok(model), &[request.into_inner()], &mut tape);
+        let mut answers = answer(Ok(model), &[request], &mut tape);
         let response = answers
             .pop()
             .unwrap_or_else(|| unreachable!("one answer per request"));
@@ -119,13 +183,52 @@ impl Agent for AgentService {
         let slot = Arc::clone(&self.slot);
         let mut tape = Tape::default();
         let stream = batched(request.into_inner(), move |batch| {
-            answer(slot.get(), batch, &mut tape)
+            answer_mixed(&slot, batch, &mut tape)
         });
         Ok(Response::new(stream))
     }
 
     async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
         Ok(Response::new(self.slot.get()?.info()))
+    }
+
+    async fn prepare(
+        &self,
+        request: Request<PrepareRequest>,
+    ) -> Result<Response<ModelInfo>, Status> {
+        let wanted = request.into_inner().model_version;
+        let (name, version) = parse_version(&wanted)?;
+        if let Some(v) = version
+            && let Ok(model) = self.slot.get_version(&format!("{name}:{v}"))
+        {
+            return Ok(Response::new(model.info()));
+        }
+        let source = self
+            .registry
+            .clone()
+            .ok_or_else(|| Status::unavailable("this agent has no registry to load versions from"))?;
+        let mut client = source.client;
+        let listed = client
+            .list(ListModelsRequest {
+                name: name.to_owned(),
+            })
+            .await?
+            .into_inner()
+            .versions;
+        let found = match version {
+            Some(v) => listed.iter().find(|m| m.version == v),
+            None => listed.iter().max_by_key(|m| m.version),
+        }
+        .ok_or_else(|| Status::not_found(format!("the registry has no model version {wanted:?}")))?;
+        let label = format!("{}:{}", found.name, found.version);
+        if let Ok(model) = self.slot.get_version(&label) {
+            return Ok(Response::new(model.info()));
+        }
+        let dir = fetch(&mut client, &found.name, found.version, &source.cache).await?;
+        let model = tokio::task::spawn_blocking(move || LoadedModel::load(&dir, label))
+            .await
+            .map_err(|e| Status::internal(format!("loading the model: {e}")))??;
+        Ok(Response::new(self.slot.pin(model).info()))
     }
 }
 
@@ -135,7 +238,7 @@ impl Agent for AgentService {
 /// The transport's error if serving fails.
 pub async fn serve(
     listener: TcpListener,
-    slot: Arc<ModelSlot>,
+    service: AgentService,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -143,7 +246,7 @@ pub async fn serve(
     tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection())
-        .add_service(AgentServer::new(AgentService::new(slot)))
+        .add_service(service.into_server())
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await
 }

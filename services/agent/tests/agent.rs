@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use rand::SeedableRng;
-use tandem_agent::{ModelSlot, follow_registry, serve};
+use tandem_agent::{AgentService, ModelSlot, RegistrySource, follow_registry, serve};
 use tandem_env::{GridConfig, GridWorld, Layout, write_features};
 use tandem_models::{ActorCritic, ActorCriticSpec, Features, InputLayout, Policy, save_policy};
 use tandem_proto::action_index;
@@ -14,7 +14,7 @@ use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
-use tandem_proto::v1::{DecideRequest, InfoRequest, ModelChunk, ModelHeader};
+use tandem_proto::v1::{DecideRequest, InfoRequest, ModelChunk, ModelHeader, PrepareRequest};
 use tandem_trainer::registry::{Registry, RegistryService};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -93,7 +93,11 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let agent_addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(serve(listener, Arc::clone(&slot), async {
+    let source = RegistrySource {
+        client: registry.clone(),
+        cache: root.path().join("pinned"),
+    };
+    tokio::spawn(serve(listener, AgentService::new(Arc::clone(&slot), Some(source)), async {
         let _ = stopped.await;
     }));
     let mut agent = AgentClient::connect(format!("http://{agent_addr}"))
@@ -129,6 +133,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         .decide(DecideRequest {
             id: 7,
             features: rows[0].clone(),
+            ..DecideRequest::default()
         })
         .await
         .unwrap()
@@ -148,6 +153,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         .map(|(i, f)| DecideRequest {
             id: i as u64,
             features: f.clone(),
+            ..DecideRequest::default()
         })
         .collect();
     requests.insert(
@@ -155,6 +161,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         DecideRequest {
             id: 999,
             features: vec![1.0; 3],
+            ..DecideRequest::default()
         },
     );
     let (tx, rx) = tokio::sync::mpsc::channel(64);
@@ -184,6 +191,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         .decide(DecideRequest {
             id: 1,
             features: vec![],
+            ..DecideRequest::default()
         })
         .await
         .unwrap_err();
@@ -213,6 +221,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     tx.send(DecideRequest {
         id: 1000,
         features: rows[1].clone(),
+        ..DecideRequest::default()
     })
     .await
     .unwrap();
@@ -227,6 +236,55 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         i64::from(action_index(a.action())),
         new_local.act(&rows[1]) as i64
     );
+
+    // A trial can pin the old version: prepared, it is served beside the
+    // current one, in the same batch.
+    let unprepared = DecideRequest {
+        id: 2000,
+        features: rows[2].clone(),
+        model_version: "pretrain:1".into(),
+    };
+    tx.send(unprepared.clone()).await.unwrap();
+    let a = answers.next().await.unwrap().unwrap();
+    assert!(a.error.contains("Prepare"), "{a:?}");
+    let missing = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:9".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(missing.code(), Code::NotFound, "{missing}");
+    let bad_name = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:x".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad_name.code(), Code::InvalidArgument, "{bad_name}");
+    let info = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:1".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(info.version, "pretrain:1");
+    tx.send(unprepared).await.unwrap();
+    tx.send(DecideRequest {
+        id: 2001,
+        features: rows[2].clone(),
+        ..DecideRequest::default()
+    })
+    .await
+    .unwrap();
+    let old = answers.next().await.unwrap().unwrap();
+    let new = answers.next().await.unwrap().unwrap();
+    assert_eq!((old.id, old.model_version.as_str()), (2000, "pretrain:1"));
+    assert_eq!(
+        i64::from(action_index(old.action())),
+        local.act(&rows[2]) as i64
+    );
+    assert_eq!((new.id, new.model_version.as_str()), (2001, "pretrain:2"));
 
     // Health checking with the standard protocol.
     let channel = tonic::transport::Endpoint::from_shared(format!("http://{agent_addr}"))

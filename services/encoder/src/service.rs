@@ -179,6 +179,11 @@ impl EncoderService {
     pub fn new(slot: Arc<EncoderSlot>) -> Self {
         Self { slot }
     }
+
+    /// The tonic server for this service.
+    pub fn into_server(self) -> EncoderServer<Self> {
+        EncoderServer::new(self)
+    }
 }
 
 #[tonic::async_trait]

@@ -1,4 +1,27 @@
-//! The orchestrator: trial lifecycle and the datastore. This crate holds the
-//! datastore so far; the trial runner and its gRPC service build on it.
+//! The orchestrator: runs trials of the shared-autonomy MDP (each its own
+//! task), asks the encoder and agent services over long-lived streams,
+//! streams every step to watchers and the client actor, and records it in
+//! the datastore (SQLite by default, PostgreSQL beyond one machine).
+//!
+//! [`Trials`] is the trial lifecycle; [`OrchestratorService`] and
+//! [`DatastoreService`] are its gRPC faces.
 
+mod config;
+mod convert;
 pub mod datastore;
+mod datastore_service;
+mod mux;
+mod peers;
+mod recorder;
+mod service;
+mod trial;
+mod trials;
+
+pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
+pub use convert::{micros, now_us, step_to_proto, timestamp};
+pub use datastore_service::{DatastoreService, recorded_trial};
+pub use peers::{AgentPeer, EncoderPeer, Peers};
+pub use recorder::Recorder;
+pub use service::{OrchestratorService, trial_from_row};
+pub use trial::outcome_name;
+pub use trials::{KEEP_ENDED, Trials};

@@ -4,6 +4,7 @@
 //! any error into a message on stderr and a non-zero exit.
 
 mod env;
+mod platform;
 mod telemetry;
 mod train;
 
@@ -29,6 +30,44 @@ enum Command {
     Train(train::TrainCommand),
     /// Score a saved policy on sampled layouts against the exact planner.
     Eval(train::EvalArgs),
+    /// Run every service in one process (SQLite datastore, shipped models).
+    Up(platform::UpArgs),
+    /// Run the orchestrator and datastore services alone.
+    Orchestrator(platform::OrchestratorArgs),
+    /// Run the agent service alone.
+    Agent(platform::ModelServiceArgs),
+    /// Run the encoder service alone.
+    Encoder(platform::ModelServiceArgs),
+    /// Run the trainer and model registry alone.
+    Trainer(platform::TrainerArgs),
+    /// Start, list, watch and stop trials.
+    Trial {
+        #[command(subcommand)]
+        command: platform::TrialCommand,
+        #[command(flatten)]
+        server: platform::ServerArg,
+    },
+    /// Recorded trials: list and export.
+    Data {
+        #[command(subcommand)]
+        command: platform::DataCommand,
+        #[command(flatten)]
+        server: platform::ServerArg,
+    },
+    /// Training jobs: start, watch, list, cancel.
+    Job {
+        #[command(subcommand)]
+        command: platform::JobCommand,
+        #[command(flatten)]
+        server: platform::ServerArg,
+    },
+    /// The model registry.
+    Model {
+        #[command(subcommand)]
+        command: platform::ModelCommand,
+        #[command(flatten)]
+        server: platform::ServerArg,
+    },
 }
 
 fn main() -> ExitCode {
@@ -38,6 +77,24 @@ fn main() -> ExitCode {
         Command::Env(cmd) => env::run(cmd),
         Command::Train(cmd) => train::run(cmd),
         Command::Eval(args) => train::run_eval(&args),
+        Command::Up(a) => platform::run(platform::PlatformCommand::Up(a)),
+        Command::Orchestrator(a) => platform::run(platform::PlatformCommand::Orchestrator(a)),
+        Command::Agent(a) => platform::run(platform::PlatformCommand::Agent(a)),
+        Command::Encoder(a) => platform::run(platform::PlatformCommand::Encoder(a)),
+        Command::Trainer(a) => platform::run(platform::PlatformCommand::Trainer(a)),
+        Command::Trial { command, server } => {
+            platform::run(platform::PlatformCommand::Trial(command, server))
+        }
+        Command::Data { command, server } => {
+            platform::run(platform::PlatformCommand::Data(command, server))
+        }
+        Command::Job { command, server } => {
+            platform::run(platform::PlatformCommand::Job(command, server))
+        }
+        Command::Model {
+            command: platform::ModelCommand::List { name },
+            server,
+        } => platform::run(platform::PlatformCommand::Models(name, server)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 
 pub mod cvae;
 pub mod eval;
+pub mod jobs;
 pub mod ppo;
 pub mod pretrain;
 pub mod record;

@@ -1,0 +1,375 @@
+//! A trial's specification, validated: what `StartTrial` accepts, and what
+//! the datastore keeps as the trial's `spec_json`.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use tandem_env::human::Preset;
+use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
+use tandem_proto::v1;
+use tonic::Status;
+
+use crate::convert::{grid_from_proto, grid_to_proto};
+
+/// Who proposes `a_H`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HumanConfig {
+    /// No human: an autonomous trial.
+    None,
+    /// A client actor joins with `JoinTrial`.
+    Client {
+        /// The operator's name for the recordings.
+        name: String,
+    },
+    /// A simulated human of DESIGN §4.
+    Preset(Preset),
+    /// A replay table of recorded trials.
+    Replay {
+        /// The recorded trials.
+        trial_ids: Vec<String>,
+    },
+}
+
+impl HumanConfig {
+    /// The label recorded with the trial: the preset or operator name.
+    pub fn label(&self) -> String {
+        match self {
+            HumanConfig::None => String::new(),
+            HumanConfig::Client { name } => name.clone(),
+            HumanConfig::Preset(p) => p.name().to_owned(),
+            HumanConfig::Replay { .. } => "replay".to_owned(),
+        }
+    }
+}
+
+/// Who proposes `a_A`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentConfig {
+    /// No agent: a manual trial.
+    None,
+    /// A model version the agent service serves (`latest` follows it).
+    Model {
+        /// `name:version`, `name`, or `latest`.
+        version: String,
+    },
+    /// The exact planner.
+    Planner,
+}
+
+/// The trial kinds of the datastore.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TrialKind {
+    /// Human only (Stage II recordings).
+    Manual,
+    /// Human and agent.
+    Shared,
+    /// Agent only.
+    Autonomous,
+}
+
+impl TrialKind {
+    /// The datastore's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrialKind::Manual => "manual",
+            TrialKind::Shared => "shared",
+            TrialKind::Autonomous => "autonomous",
+        }
+    }
+}
+
+/// A validated trial specification.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialConfig {
+    /// The grid world.
+    pub grid: GridConfig,
+    /// An explicit layout, flat sector-major; sampled from `seed` when absent.
+    pub layout: Option<Vec<u8>>,
+    /// Seeds the layout, the simulated human and the override draws.
+    pub seed: u64,
+    /// The human actor.
+    pub human: HumanConfig,
+    /// The agent.
+    pub agent: AgentConfig,
+    /// `c1`, `c2` and override.
+    pub assist: AssistConfig,
+    /// After this long without a client's action, `a_H = -1`; zero waits.
+    pub human_timeout_ms: u64,
+    /// Write every step to the datastore.
+    pub record: bool,
+    /// Record the surrogate optimum's suggestion in manual trials.
+    pub record_suggestion: bool,
+    /// Free-form labels.
+    pub labels: BTreeMap<String, String>,
+}
+
+/// Longest accepted human timeout.
+const MAX_HUMAN_TIMEOUT: Duration = Duration::from_secs(3600);
+
+impl TrialConfig {
+    /// Validates a wire specification; `seed` is used when it names none.
+    ///
+    /// # Errors
+    /// INVALID_ARGUMENT saying what is wrong.
+    pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, Status> {
+        let grid = grid_from_proto(spec.grid.as_ref())?;
+        let layout = match &spec.layout {
+            Some(l) => {
+                let trees = l
+                    .trees
+                    .iter()
+                    .map(|&t| {
+                        u8::try_from(t).map_err(|_| {
+                            Status::invalid_argument(format!("layout: {t} trees in one cell"))
+                        })
+                    })
+                    .collect::<Result<Vec<u8>, Status>>()?;
+                Layout::from_flat(&grid, trees.clone())
+                    .map_err(|e| Status::invalid_argument(format!("layout: {e}")))?;
+                Some(trees)
+            }
+            None => None,
+        };
+        let human = match spec.human.as_ref().and_then(|h| h.kind.as_ref()) {
+            None => HumanConfig::None,
+            Some(v1::human_spec::Kind::Client(c)) => HumanConfig::Client {
+                name: c.name.clone(),
+            },
+            Some(v1::human_spec::Kind::Preset(p)) => {
+                HumanConfig::Preset(match v1::HumanPreset::try_from(*p) {
+                    Ok(v1::HumanPreset::Expert) => Preset::Expert,
+                    Ok(v1::HumanPreset::LeastNoisy) => Preset::LeastNoisy,
+                    Ok(v1::HumanPreset::Medium) => Preset::Medium,
+                    Ok(v1::HumanPreset::Random) => Preset::Random,
+                    _ => {
+                        return Err(Status::invalid_argument(format!(
+                            "human.preset {p} is not a preset (1 expert, 2 least-noisy, 3 medium, 4 random)"
+                        )));
+                    }
+                })
+            }
+            Some(v1::human_spec::Kind::Replay(r)) => {
+                if r.trial_ids.is_empty() {
+                    return Err(Status::invalid_argument(
+                        "human.replay needs at least one recorded trial id",
+                    ));
+                }
+                HumanConfig::Replay {
+                    trial_ids: r.trial_ids.clone(),
+                }
+            }
+        };
+        let agent = match spec.agent.as_ref().and_then(|a| a.kind.as_ref()) {
+            None => AgentConfig::None,
+            Some(v1::agent_spec::Kind::Planner(true)) => AgentConfig::Planner,
+            Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
+            Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
+                version: if v.is_empty() { "latest".to_owned() } else { v.clone() },
+            },
+        };
+        if human == HumanConfig::None && agent == AgentConfig::None {
+            return Err(Status::invalid_argument(
+                "a trial needs a human, an agent, or both",
+            ));
+        }
+        let assist = match &spec.assist {
+            None => AssistConfig::default(),
+            Some(a) => AssistConfig {
+                c1: a.c1,
+                c2: a.c2,
+                override_p: a.override_enabled.then_some(if a.override_probability == 0.0 {
+                    DEFAULT_OVERRIDE_P
+                } else {
+                    a.override_probability
+                }),
+            },
+        };
+        assist
+            .validate()
+            .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
+        let timeout = match &spec.human_timeout {
+            None => Duration::ZERO,
+            Some(d) if d.seconds < 0 || d.nanos < 0 => {
+                return Err(Status::invalid_argument("human_timeout is negative"));
+            }
+            Some(d) => Duration::new(d.seconds as u64, d.nanos as u32),
+        };
+        if timeout > MAX_HUMAN_TIMEOUT {
+            return Err(Status::invalid_argument(format!(
+                "human_timeout {timeout:?} is longer than {MAX_HUMAN_TIMEOUT:?}"
+            )));
+        }
+        Ok(Self {
+            grid,
+            layout,
+            seed: spec.seed.unwrap_or(fresh_seed),
+            human,
+            agent,
+            assist,
+            human_timeout_ms: timeout.as_millis() as u64,
+            record: spec.record,
+            record_suggestion: spec.record_suggestion,
+            labels: spec.labels.clone().into_iter().collect(),
+        })
+    }
+
+    /// The trial's kind.
+    pub fn kind(&self) -> TrialKind {
+        match (&self.human, &self.agent) {
+            (_, AgentConfig::None) => TrialKind::Manual,
+            (HumanConfig::None, _) => TrialKind::Autonomous,
+            _ => TrialKind::Shared,
+        }
+    }
+
+    /// The human timeout, `None` for lockstep.
+    pub fn human_timeout(&self) -> Option<Duration> {
+        (self.human_timeout_ms > 0).then(|| Duration::from_millis(self.human_timeout_ms))
+    }
+
+    /// The wire form (the layout as given, the seed as used).
+    pub fn to_proto(&self) -> v1::TrialSpec {
+        let human = match &self.human {
+            HumanConfig::None => None,
+            HumanConfig::Client { name } => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                name: name.clone(),
+            })),
+            HumanConfig::Preset(p) => Some(v1::human_spec::Kind::Preset(
+                match p {
+                    Preset::Expert => v1::HumanPreset::Expert,
+                    Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
+                    Preset::Medium => v1::HumanPreset::Medium,
+                    Preset::Random => v1::HumanPreset::Random,
+                } as i32,
+            )),
+            HumanConfig::Replay { trial_ids } => {
+                Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
+                    trial_ids: trial_ids.clone(),
+                }))
+            }
+        };
+        let agent = match &self.agent {
+            AgentConfig::None => None,
+            AgentConfig::Model { version } => {
+                Some(v1::agent_spec::Kind::ModelVersion(version.clone()))
+            }
+            AgentConfig::Planner => Some(v1::agent_spec::Kind::Planner(true)),
+        };
+        v1::TrialSpec {
+            grid: Some(grid_to_proto(&self.grid)),
+            layout: self.layout.as_ref().map(|t| v1::Layout {
+                trees: t.iter().map(|&v| u32::from(v)).collect(),
+            }),
+            seed: Some(self.seed),
+            human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
+            agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+            assist: Some(v1::AssistSettings {
+                c1: self.assist.c1,
+                c2: self.assist.c2,
+                override_enabled: self.assist.override_p.is_some(),
+                override_probability: self.assist.override_p.unwrap_or(0.0),
+            }),
+            human_timeout: self.human_timeout().map(|d| prost_types::Duration {
+                seconds: d.as_secs() as i64,
+                nanos: d.subsec_nanos() as i32,
+            }),
+            record: self.record,
+            record_suggestion: self.record_suggestion,
+            labels: self.labels.clone().into_iter().collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tonic::Code;
+
+    fn shared() -> v1::TrialSpec {
+        v1::TrialSpec {
+            human: Some(v1::HumanSpec {
+                kind: Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32)),
+            }),
+            agent: Some(v1::AgentSpec {
+                kind: Some(v1::agent_spec::Kind::ModelVersion(String::new())),
+            }),
+            assist: Some(v1::AssistSettings {
+                c1: 10.0,
+                c2: 5.0,
+                override_enabled: true,
+                override_probability: 0.0,
+            }),
+            ..v1::TrialSpec::default()
+        }
+    }
+
+    #[test]
+    fn a_shared_spec_round_trips_with_defaults_filled_in() {
+        let c = TrialConfig::from_proto(&shared(), 42).unwrap();
+        assert_eq!(c.kind(), TrialKind::Shared);
+        assert_eq!(c.seed, 42);
+        assert_eq!(
+            c.agent,
+            AgentConfig::Model {
+                version: "latest".into()
+            }
+        );
+        assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));
+        let again = TrialConfig::from_proto(&c.to_proto(), 7).unwrap();
+        assert_eq!(again, c, "the seed used is kept");
+        let json = serde_json::to_string(&c).unwrap();
+        assert_eq!(serde_json::from_str::<TrialConfig>(&json).unwrap(), c);
+    }
+
+    #[test]
+    fn nonsense_specs_are_invalid_arguments_naming_the_field() {
+        let cases: Vec<(v1::TrialSpec, &str)> = vec![
+            (v1::TrialSpec::default(), "a human, an agent"),
+            (
+                v1::TrialSpec {
+                    layout: Some(v1::Layout { trees: vec![1, 2] }),
+                    ..shared()
+                },
+                "layout",
+            ),
+            (
+                v1::TrialSpec {
+                    human: Some(v1::HumanSpec {
+                        kind: Some(v1::human_spec::Kind::Preset(9)),
+                    }),
+                    ..shared()
+                },
+                "preset",
+            ),
+            (
+                v1::TrialSpec {
+                    assist: Some(v1::AssistSettings {
+                        override_enabled: true,
+                        override_probability: 1.5,
+                        ..v1::AssistSettings::default()
+                    }),
+                    ..shared()
+                },
+                "override",
+            ),
+            (
+                v1::TrialSpec {
+                    human_timeout: Some(prost_types::Duration {
+                        seconds: -1,
+                        nanos: 0,
+                    }),
+                    ..shared()
+                },
+                "human_timeout",
+            ),
+        ];
+        for (spec, needle) in cases {
+            let err = TrialConfig::from_proto(&spec, 0).unwrap_err();
+            assert_eq!(err.code(), Code::InvalidArgument);
+            assert!(err.message().contains(needle), "{needle}: {err}");
+        }
+    }
+}

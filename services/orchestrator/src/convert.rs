@@ -1,0 +1,197 @@
+//! Between the wire types of `tandem.v1` and the environment's own.
+
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use prost_types::Timestamp;
+use tandem_env::{Action, EpisodeMetrics, GridConfig, HumanAction, Observation};
+use tandem_proto::v1;
+use tonic::Status;
+
+use crate::datastore::StepRow;
+
+/// Microseconds since the Unix epoch, now.
+pub fn now_us() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
+}
+
+/// A timestamp from microseconds since the epoch.
+pub fn timestamp(us: i64) -> Timestamp {
+    Timestamp {
+        seconds: us.div_euclid(1_000_000),
+        nanos: (us.rem_euclid(1_000_000) * 1000) as i32,
+    }
+}
+
+/// Microseconds since the epoch of a timestamp.
+pub fn micros(t: &Timestamp) -> i64 {
+    t.seconds
+        .saturating_mul(1_000_000)
+        .saturating_add(i64::from(t.nanos) / 1000)
+}
+
+/// The wire form of a grid configuration (every field set).
+pub fn grid_to_proto(g: &GridConfig) -> v1::GridConfig {
+    v1::GridConfig {
+        n_c: Some(u32::from(g.n_c)),
+        n_r: Some(u32::from(g.n_r)),
+        p_max: Some(u32::from(g.p_max)),
+        wrap: Some(g.wrap),
+        max_steps: Some(g.max_steps),
+    }
+}
+
+/// A grid configuration from the wire, unset fields at their defaults,
+/// validated.
+///
+/// # Errors
+/// INVALID_ARGUMENT naming what makes no sense.
+pub fn grid_from_proto(g: Option<&v1::GridConfig>) -> Result<GridConfig, Status> {
+    let d = GridConfig::default();
+    let Some(g) = g else { return Ok(d) };
+    let narrow = |v: Option<u32>, default: u16, what: &str| -> Result<u16, Status> {
+        v.map_or(Ok(default), |v| {
+            u16::try_from(v).map_err(|_| Status::invalid_argument(format!("grid.{what} {v} is too large")))
+        })
+    };
+    let config = GridConfig {
+        n_c: narrow(g.n_c, d.n_c, "n_c")?,
+        n_r: narrow(g.n_r, d.n_r, "n_r")?,
+        p_max: g.p_max.map_or(Ok(d.p_max), |v| {
+            u8::try_from(v).map_err(|_| Status::invalid_argument(format!("grid.p_max {v} is too large")))
+        })?,
+        wrap: g.wrap.unwrap_or(d.wrap),
+        max_steps: g.max_steps.unwrap_or(d.max_steps),
+    };
+    config
+        .validate()
+        .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
+    Ok(config)
+}
+
+/// The wire form of an observation.
+pub fn observation_to_proto(o: &Observation) -> v1::Observation {
+    v1::Observation {
+        sector: u32::from(o.pos[0]),
+        ring: u32::from(o.pos[1]),
+        payload: u32::from(o.payload),
+        s3: o.s3.iter().map(|&v| i32::from(v)).collect(),
+    }
+}
+
+/// The wire enum of an action.
+pub fn action_to_proto(a: Action) -> v1::Action {
+    tandem_proto::action_from_index(a.index() as i64)
+        .unwrap_or_else(|_| unreachable!("every action has a wire value"))
+}
+
+/// The wire enum of a human action (UNSPECIFIED for none).
+pub fn human_to_proto(a: HumanAction) -> v1::Action {
+    a.map_or(v1::Action::Unspecified, action_to_proto)
+}
+
+/// The human action of a wire value; `None` for a value outside the enum.
+pub fn human_from_wire(value: i32) -> Option<HumanAction> {
+    let action = v1::Action::try_from(value).ok()?;
+    let index = tandem_proto::action_index(action);
+    tandem_env::human_action_from_index(i64::from(index)).ok()
+}
+
+/// The wire enum of an event name (`StepRow::event`).
+pub fn event_to_proto(name: &str) -> v1::Event {
+    match name {
+        "move" => v1::Event::Move,
+        "cut" => v1::Event::Cut,
+        "store" => v1::Event::Store,
+        "goal" => v1::Event::Goal,
+        "out_of_bounds" => v1::Event::OutOfBounds,
+        "collision" => v1::Event::Collision,
+        "trapped" => v1::Event::Trapped,
+        "idle" => v1::Event::Idle,
+        _ => v1::Event::Unspecified,
+    }
+}
+
+fn small_to_proto(index: i8) -> v1::Action {
+    tandem_proto::action_from_index(i64::from(index)).unwrap_or_default()
+}
+
+/// The wire form of a recorded step.
+pub fn step_to_proto(s: &StepRow) -> v1::Step {
+    v1::Step {
+        trial_id: s.trial_id.clone(),
+        step: s.step,
+        state: Some(observation_to_proto(&s.state)),
+        trees: s.trees.iter().map(|&t| u32::from(t)).collect(),
+        human_action: small_to_proto(s.human_action) as i32,
+        agent_action: s.agent_action.map_or(v1::Action::Unspecified, small_to_proto) as i32,
+        executed_action: small_to_proto(s.executed_action) as i32,
+        overridden: s.overridden,
+        z1: s.z1.clone(),
+        r1: s.r1,
+        r2: s.r2,
+        reward: s.reward,
+        event: event_to_proto(&s.event) as i32,
+        terminated: s.terminated,
+        truncated: s.truncated,
+        time: Some(timestamp(s.time_us)),
+    }
+}
+
+/// The wire form of episode metrics.
+pub fn metrics_to_proto(m: &EpisodeMetrics) -> v1::EpisodeMetrics {
+    v1::EpisodeMetrics {
+        steps: m.steps,
+        ha_interactions: m.ha_interactions,
+        aa_followed: m.aa_followed,
+        r#return: m.return_,
+        success: m.success,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timestamps_round_trip_including_before_the_epoch() {
+        for us in [0, 1, 999_999, 1_765_000_000_123_456, -1, -1_500_000] {
+            let t = timestamp(us);
+            assert!((0..1_000_000_000).contains(&t.nanos));
+            assert_eq!(micros(&t), us);
+        }
+    }
+
+    #[test]
+    fn unset_grid_fields_take_defaults_and_bad_ones_are_refused() {
+        assert_eq!(grid_from_proto(None).unwrap(), GridConfig::default());
+        let g = grid_from_proto(Some(&v1::GridConfig {
+            n_c: Some(6),
+            ..v1::GridConfig::default()
+        }))
+        .unwrap();
+        assert_eq!((g.n_c, g.n_r), (6, 3));
+        let err = grid_from_proto(Some(&v1::GridConfig {
+            n_c: Some(1),
+            ..v1::GridConfig::default()
+        }))
+        .unwrap_err();
+        assert_eq!(err.code(), tonic::Code::InvalidArgument);
+        let err = grid_from_proto(Some(&v1::GridConfig {
+            p_max: Some(300),
+            ..v1::GridConfig::default()
+        }))
+        .unwrap_err();
+        assert!(err.message().contains("p_max"), "{err}");
+    }
+
+    #[test]
+    fn wire_actions_outside_the_enum_are_not_actions() {
+        assert_eq!(human_from_wire(0), Some(None));
+        assert_eq!(human_from_wire(1), Some(Some(Action::Left)));
+        assert_eq!(human_from_wire(4), Some(Some(Action::Back)));
+        assert_eq!(human_from_wire(5), None);
+        assert_eq!(human_from_wire(-1), None);
+    }
+}

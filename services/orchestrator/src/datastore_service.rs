@@ -1,0 +1,196 @@
+//! `tandem.v1.Datastore`: recorded trials for researchers and trainers.
+
+use std::time::Duration;
+
+use tandem_proto::serving::BoxStream;
+use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
+use tandem_proto::v1::{
+    DeleteTrialsRequest, DeleteTrialsResponse, ListRecordedTrialsRequest,
+    ListRecordedTrialsResponse, RecordedTrial, RetrieveSamplesRequest, Step, TrialKind,
+};
+use tokio::sync::{mpsc, watch};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+use crate::convert::{metrics_to_proto, micros, step_to_proto, timestamp};
+use crate::datastore::{Datastore, TrialFilter, TrialRow};
+
+/// How often a follower looks for new steps when no commit wakes it (the
+/// writer runs in another process).
+const POLL: Duration = Duration::from_millis(200);
+
+/// Largest page of `ListTrials`.
+const MAX_PAGE: u32 = 1000;
+
+/// The gRPC service over a [`Datastore`].
+#[derive(Debug, Clone)]
+pub struct DatastoreService {
+    store: Datastore,
+    commits: Option<watch::Receiver<u64>>,
+}
+
+impl DatastoreService {
+    /// Serves `store`; `commits` (from the in-process writer) wakes
+    /// followers of running trials at once instead of at the next poll.
+    pub fn new(store: Datastore, commits: Option<watch::Receiver<u64>>) -> Self {
+        Self { store, commits }
+    }
+
+    /// The tonic server for this service.
+    pub fn into_server(self) -> DatastoreServer<Self> {
+        DatastoreServer::new(self)
+    }
+}
+
+fn kind_name(kind: TrialKind) -> Option<&'static str> {
+    match kind {
+        TrialKind::Manual => Some("manual"),
+        TrialKind::Shared => Some("shared"),
+        TrialKind::Autonomous => Some("autonomous"),
+        TrialKind::Unspecified => None,
+    }
+}
+
+fn kind_of(name: &str) -> TrialKind {
+    match name {
+        "manual" => TrialKind::Manual,
+        "shared" => TrialKind::Shared,
+        "autonomous" => TrialKind::Autonomous,
+        _ => TrialKind::Unspecified,
+    }
+}
+
+/// The wire form of a recorded trial.
+pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
+    let labels = serde_json::from_str::<crate::config::TrialConfig>(&row.spec_json)
+        .map(|c| c.labels.into_iter().collect())
+        .unwrap_or_default();
+    RecordedTrial {
+        id: row.id.clone(),
+        kind: kind_of(&row.kind) as i32,
+        human: row.human.clone(),
+        agent_version: row.agent_version.clone(),
+        steps: row.metrics.map_or(0, |m| m.steps),
+        ended: row.ended_us.is_some(),
+        metrics: row.metrics.as_ref().map(metrics_to_proto),
+        started: Some(timestamp(row.started_us)),
+        labels,
+    }
+}
+
+fn non_empty(s: String) -> Option<String> {
+    (!s.is_empty()).then_some(s)
+}
+
+#[tonic::async_trait]
+impl DatastoreApi for DatastoreService {
+    async fn list_trials(
+        &self,
+        request: Request<ListRecordedTrialsRequest>,
+    ) -> Result<Response<ListRecordedTrialsResponse>, Status> {
+        let r = request.into_inner();
+        let kind = TrialKind::try_from(r.kind)
+            .map_err(|_| Status::invalid_argument(format!("kind {} is not a trial kind", r.kind)))?;
+        let offset: usize = if r.page_token.is_empty() {
+            0
+        } else {
+            r.page_token
+                .parse()
+                .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
+        };
+        let size = if r.page_size == 0 { MAX_PAGE } else { r.page_size.min(MAX_PAGE) };
+        let filter = TrialFilter {
+            started_after_us: r.started_after.as_ref().map(micros),
+            started_before_us: r.started_before.as_ref().map(micros),
+            kind: kind_name(kind).map(str::to_owned),
+            human: non_empty(r.human),
+            agent_version: non_empty(r.agent_version),
+            limit: Some((offset as u32).saturating_add(size).saturating_add(1)),
+        };
+        let rows = self.store.list_trials(&filter).await?;
+        let page: Vec<RecordedTrial> = rows
+            .iter()
+            .skip(offset)
+            .take(size as usize)
+            .map(recorded_trial)
+            .collect();
+        let more = rows.len() > offset + size as usize;
+        Ok(Response::new(ListRecordedTrialsResponse {
+            trials: page,
+            next_page_token: if more {
+                (offset + size as usize).to_string()
+            } else {
+                String::new()
+            },
+        }))
+    }
+
+    type RetrieveSamplesStream = BoxStream<Step>;
+
+    async fn retrieve_samples(
+        &self,
+        request: Request<RetrieveSamplesRequest>,
+    ) -> Result<Response<Self::RetrieveSamplesStream>, Status> {
+        let r = request.into_inner();
+        if r.trial_ids.is_empty() {
+            return Err(Status::invalid_argument("trial_ids is empty"));
+        }
+        for id in &r.trial_ids {
+            self.store.trial(id).await?;
+        }
+        let (tx, rx) = mpsc::channel(1024);
+        let store = self.store.clone();
+        let mut commits = self.commits.clone();
+        tokio::spawn(async move {
+            for id in r.trial_ids {
+                let mut next = 0u32;
+                loop {
+                    let ended = match store.trial(&id).await {
+                        Ok(t) => t.ended_us.is_some(),
+                        Err(e) => {
+                            let _ = tx.send(Err(Status::from(e))).await;
+                            return;
+                        }
+                    };
+                    let steps = match store.steps(&id, next).await {
+                        Ok(steps) => steps,
+                        Err(e) => {
+                            let _ = tx.send(Err(Status::from(e))).await;
+                            return;
+                        }
+                    };
+                    for step in &steps {
+                        next = step.step + 1;
+                        if tx.send(Ok(step_to_proto(step))).await.is_err() {
+                            return;
+                        }
+                    }
+                    // Read `ended` before the steps: a trial seen ended has
+                    // had all its steps read.
+                    if ended || !r.follow {
+                        break;
+                    }
+                    match &mut commits {
+                        Some(c) => {
+                            let _ = tokio::time::timeout(POLL, c.changed()).await;
+                        }
+                        None => tokio::time::sleep(POLL).await,
+                    }
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn delete_trials(
+        &self,
+        request: Request<DeleteTrialsRequest>,
+    ) -> Result<Response<DeleteTrialsResponse>, Status> {
+        let ids = request.into_inner().trial_ids;
+        let deleted = self.store.delete_trials(&ids).await?;
+        Ok(Response::new(DeleteTrialsResponse {
+            deleted: deleted as u32,
+        }))
+    }
+}
+

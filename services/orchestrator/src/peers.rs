@@ -1,0 +1,216 @@
+//! The orchestrator's peers: the agent and encoder services (each one shared
+//! long-lived stream, see [`crate::mux`]) and the surrogate optimum (the
+//! Stage I policy, evaluated in process: it labels the human's error in the
+//! encoder's history and is the suggestion recorded in manual trials).
+
+use std::sync::Arc;
+
+use tandem_agent::ModelSlot;
+use tandem_env::{Action, GridConfig, GridWorld, HUMAN_ONEHOT_LEN, Z1_LEN, write_features};
+use tandem_models::fused::Tape;
+use tandem_proto::v1::agent_client::AgentClient;
+use tandem_proto::v1::encoder_client::EncoderClient;
+use tandem_proto::v1::{
+    DecideRequest, DecideResponse, EncodeRequest, EncodeResponse, HistoryStep, InfoRequest,
+    ModelInfo, PrepareRequest,
+};
+use tonic::Status;
+use tonic::transport::Channel;
+
+use crate::convert::grid_to_proto;
+use crate::mux::Mux;
+
+/// The agent service: a client for setup calls and the shared stream.
+#[derive(Debug, Clone)]
+pub struct AgentPeer {
+    client: AgentClient<Channel>,
+    stream: Mux<DecideRequest, DecideResponse>,
+}
+
+impl AgentPeer {
+    /// Talks to the agent over `channel`.
+    pub fn new(channel: Channel) -> Self {
+        let client = AgentClient::new(channel);
+        let opener = client.clone();
+        let stream = Mux::new(
+            "agent",
+            Box::new(move |requests| {
+                let mut client = opener.clone();
+                Box::pin(async move { Ok(client.decide_stream(requests).await?.into_inner()) })
+            }),
+        );
+        Self { client, stream }
+    }
+}
+
+/// The encoder service, like [`AgentPeer`].
+#[derive(Debug, Clone)]
+pub struct EncoderPeer {
+    client: EncoderClient<Channel>,
+    stream: Mux<EncodeRequest, EncodeResponse>,
+}
+
+impl EncoderPeer {
+    /// Talks to the encoder over `channel`.
+    pub fn new(channel: Channel) -> Self {
+        let client = EncoderClient::new(channel);
+        let opener = client.clone();
+        let stream = Mux::new(
+            "encoder",
+            Box::new(move |requests| {
+                let mut client = opener.clone();
+                Box::pin(async move { Ok(client.encode_stream(requests).await?.into_inner()) })
+            }),
+        );
+        Self { client, stream }
+    }
+}
+
+/// The policy a trial's agent runs, resolved at its start.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResolvedModel {
+    /// `name:version` served when the trial started.
+    pub version: String,
+    /// What each request names: empty to follow the agent's current
+    /// version, else the pinned version.
+    pub pin: String,
+    /// Whether the policy reads `z1` and `a_H` (a shared policy) or only
+    /// the grid (a Stage I policy).
+    pub shared: bool,
+}
+
+/// Everything a trial asks outside itself.
+#[derive(Debug, Clone)]
+pub struct Peers {
+    /// The agent service, if configured.
+    pub agent: Option<AgentPeer>,
+    /// The encoder service, if configured.
+    pub encoder: Option<EncoderPeer>,
+    /// The surrogate optimum.
+    pub surrogate: Arc<ModelSlot>,
+}
+
+fn check_grid(info: &ModelInfo, grid: &GridConfig, what: &str) -> Result<(), Status> {
+    if info.grid.as_ref() != Some(&grid_to_proto(grid)) {
+        return Err(Status::invalid_argument(format!(
+            "the {what} {} was trained on grid {:?}, the trial's is {grid:?}",
+            info.version, info.grid
+        )));
+    }
+    Ok(())
+}
+
+impl Peers {
+    /// Resolves a trial's model version with the agent (NOT_FOUND if the
+    /// registry lacks it) and checks it fits the trial's grid and, for a
+    /// shared policy, that the encoder serves a cVAE for it.
+    ///
+    /// # Errors
+    /// UNAVAILABLE without an agent (or encoder); NOT_FOUND; INVALID_ARGUMENT
+    /// for a model of another grid.
+    pub async fn resolve(&self, version: &str, grid: &GridConfig) -> Result<ResolvedModel, Status> {
+        let agent = self
+            .agent
+            .as_ref()
+            .ok_or_else(|| Status::unavailable("this orchestrator has no agent service"))?;
+        let mut client = agent.client.clone();
+        let (info, pin) = if version == "latest" {
+            let info = client.info(InfoRequest {}).await?.into_inner();
+            (info, String::new())
+        } else {
+            let info = client
+                .prepare(PrepareRequest {
+                    model_version: version.to_owned(),
+                })
+                .await?
+                .into_inner();
+            let pin = info.version.clone();
+            (info, pin)
+        };
+        check_grid(&info, grid, "model")?;
+        let plain = grid.feature_len();
+        let shared = match info.input_len as usize {
+            n if n == plain => false,
+            n if n == plain + Z1_LEN + HUMAN_ONEHOT_LEN => true,
+            n => {
+                return Err(Status::invalid_argument(format!(
+                    "the model {} reads {n} inputs: neither a Stage I nor a shared policy for this grid",
+                    info.version
+                )));
+            }
+        };
+        if shared {
+            let encoder = self.encoder.as_ref().ok_or_else(|| {
+                Status::unavailable("a shared policy needs z1, and there is no encoder service")
+            })?;
+            let cvae = encoder.client.clone().info(InfoRequest {}).await?.into_inner();
+            check_grid(&cvae, grid, "cVAE")?;
+        }
+        Ok(ResolvedModel {
+            version: info.version,
+            pin,
+            shared,
+        })
+    }
+
+    /// `z1` for a window of history.
+    ///
+    /// # Errors
+    /// UNAVAILABLE without an encoder, or the encoder's error.
+    pub async fn encode(&self, history: Vec<HistoryStep>) -> Result<[f32; Z1_LEN], Status> {
+        let encoder = self
+            .encoder
+            .as_ref()
+            .ok_or_else(|| Status::unavailable("no encoder service"))?;
+        let answer = encoder
+            .stream
+            .call(EncodeRequest { id: 0, history })
+            .await?;
+        if !answer.error.is_empty() {
+            return Err(Status::internal(format!("encoder: {}", answer.error)));
+        }
+        answer
+            .z1
+            .as_slice()
+            .try_into()
+            .map_err(|_| Status::internal(format!("encoder: z1 has {} values", answer.z1.len())))
+    }
+
+    /// The agent's action for `features`.
+    ///
+    /// # Errors
+    /// UNAVAILABLE without an agent, or the agent's error.
+    pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<Action, Status> {
+        let agent = self
+            .agent
+            .as_ref()
+            .ok_or_else(|| Status::unavailable("no agent service"))?;
+        let answer = agent
+            .stream
+            .call(DecideRequest {
+                id: 0,
+                features,
+                model_version: pin.to_owned(),
+            })
+            .await?;
+        if !answer.error.is_empty() {
+            return Err(Status::internal(format!("agent: {}", answer.error)));
+        }
+        let index = tandem_proto::action_index(answer.action());
+        Action::from_index(i64::from(index))
+            .map_err(|_| Status::internal("agent: the answer has no action"))
+    }
+
+    /// The surrogate optimum's action in `world`, if a Stage I policy for
+    /// its grid is loaded.
+    pub fn surrogate(&self, world: &GridWorld, tape: &mut Tape) -> Option<Action> {
+        let model = self.surrogate.get().ok()?;
+        let mut features = vec![0.0; world.config().feature_len()];
+        if model.input_len() != features.len() {
+            return None;
+        }
+        write_features(world, &mut features);
+        let (index, _) = model.decide(&features, 1, tape)[0];
+        Action::from_index(index as i64).ok()
+    }
+}

@@ -1,0 +1,325 @@
+//! `tandem.v1.Orchestrator`.
+
+use std::sync::Arc;
+
+use tandem_proto::serving::BoxStream;
+use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
+use tandem_proto::v1::{
+    self, GetTrialRequest, JoinTrialRequest, JoinTrialResponse, ListTrialsRequest,
+    ListTrialsResponse, StartTrialRequest, TerminateTrialRequest, Trial, TrialEvent,
+    WatchTrialRequest, join_trial_request, trial_event,
+};
+use tokio::sync::mpsc;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status, Streaming};
+
+use crate::convert::{metrics_to_proto, step_to_proto, timestamp};
+use crate::datastore::TrialRow;
+use crate::trial::{ClientEvent, JoinRefused};
+use crate::trials::Trials;
+
+/// Frames buffered per watcher or client.
+const STREAM_BUFFER: usize = 256;
+
+/// Largest page of `ListTrials`.
+const MAX_PAGE: usize = 1000;
+
+/// The gRPC service over [`Trials`].
+#[derive(Debug, Clone)]
+pub struct OrchestratorService {
+    trials: Arc<Trials>,
+}
+
+impl OrchestratorService {
+    /// Serves `trials`.
+    pub fn new(trials: Arc<Trials>) -> Self {
+        Self { trials }
+    }
+
+    /// The tonic server for this service.
+    pub fn into_server(self) -> OrchestratorServer<Self> {
+        OrchestratorServer::new(self)
+    }
+
+    /// A trial no longer in memory, from the datastore.
+    async fn recorded(&self, id: &str) -> Result<(Trial, TrialRow), Status> {
+        let unknown = || Status::not_found(format!("no trial {id:?}"));
+        let store = self.trials.datastore().ok_or_else(unknown)?;
+        let row = store.trial(id).await.map_err(|_| unknown())?;
+        Ok((trial_from_row(&row), row))
+    }
+}
+
+fn outcome_from_name(name: Option<&str>) -> v1::TrialOutcome {
+    match name {
+        Some("goal") => v1::TrialOutcome::Goal,
+        Some("trapped") => v1::TrialOutcome::Trapped,
+        Some("truncated") => v1::TrialOutcome::Truncated,
+        Some("terminated") => v1::TrialOutcome::Terminated,
+        _ => v1::TrialOutcome::Unspecified,
+    }
+}
+
+/// The wire form of a recorded trial. A trial the datastore never saw end
+/// (its process stopped) is reported ENDED with no outcome.
+pub fn trial_from_row(row: &TrialRow) -> Trial {
+    let config: Option<crate::config::TrialConfig> = serde_json::from_str(&row.spec_json).ok();
+    Trial {
+        id: row.id.clone(),
+        spec: config.as_ref().map(crate::config::TrialConfig::to_proto),
+        state: v1::TrialState::Ended as i32,
+        outcome: outcome_from_name(row.outcome.as_deref()) as i32,
+        layout: Some(v1::Layout {
+            trees: row.layout.iter().map(|&t| u32::from(t)).collect(),
+        }),
+        steps: row.metrics.map_or(0, |m| m.steps),
+        metrics: row.metrics.as_ref().map(metrics_to_proto),
+        created: Some(timestamp(row.started_us)),
+        ended: row.ended_us.map(timestamp),
+        agent_version: row.agent_version.clone(),
+        seed: config.map_or(0, |c| c.seed),
+        error: String::new(),
+        client: String::new(),
+    }
+}
+
+fn step_event(step: v1::Step) -> Result<TrialEvent, Status> {
+    Ok(TrialEvent {
+        kind: Some(trial_event::Kind::Step(step)),
+    })
+}
+
+#[tonic::async_trait]
+impl Orchestrator for OrchestratorService {
+    async fn start_trial(
+        &self,
+        request: Request<StartTrialRequest>,
+    ) -> Result<Response<Trial>, Status> {
+        let spec = request
+            .into_inner()
+            .spec
+            .ok_or_else(|| Status::invalid_argument("StartTrialRequest.spec is missing"))?;
+        let handle = self.trials.start(&spec).await?;
+        Ok(Response::new(handle.to_proto()))
+    }
+
+    async fn get_trial(&self, request: Request<GetTrialRequest>) -> Result<Response<Trial>, Status> {
+        let id = request.into_inner().id;
+        match self.trials.get(&id) {
+            Some(handle) => Ok(Response::new(handle.to_proto())),
+            None => Ok(Response::new(self.recorded(&id).await?.0)),
+        }
+    }
+
+    async fn list_trials(
+        &self,
+        request: Request<ListTrialsRequest>,
+    ) -> Result<Response<ListTrialsResponse>, Status> {
+        let r = request.into_inner();
+        let wanted = v1::TrialState::try_from(r.state)
+            .map_err(|_| Status::invalid_argument(format!("state {} is not a trial state", r.state)))?;
+        let offset: usize = if r.page_token.is_empty() {
+            0
+        } else {
+            r.page_token
+                .parse()
+                .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
+        };
+        let size = if r.page_size == 0 {
+            MAX_PAGE
+        } else {
+            (r.page_size as usize).min(MAX_PAGE)
+        };
+        let matching: Vec<Trial> = self
+            .trials
+            .list()
+            .into_iter()
+            .filter(|t| wanted == v1::TrialState::Unspecified || t.state() == wanted)
+            .skip(offset)
+            .take(size + 1)
+            .map(|t| t.to_proto())
+            .collect();
+        let more = matching.len() > size;
+        let trials: Vec<Trial> = matching.into_iter().take(size).collect();
+        Ok(Response::new(ListTrialsResponse {
+            next_page_token: if more {
+                (offset + size).to_string()
+            } else {
+                String::new()
+            },
+            trials,
+        }))
+    }
+
+    type WatchTrialStream = BoxStream<TrialEvent>;
+
+    async fn watch_trial(
+        &self,
+        request: Request<WatchTrialRequest>,
+    ) -> Result<Response<Self::WatchTrialStream>, Status> {
+        let id = request.into_inner().id;
+        let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        match self.trials.get(&id) {
+            Some(handle) => {
+                let mut changed = handle.subscribe();
+                tokio::spawn(async move {
+                    let mut next = 0;
+                    loop {
+                        changed.borrow_and_update();
+                        let (steps, ended) = handle.steps_since(next);
+                        next += steps.len();
+                        for step in steps {
+                            if tx.send(step_event(step)).await.is_err() {
+                                return;
+                            }
+                        }
+                        if ended {
+                            let end = TrialEvent {
+                                kind: Some(trial_event::Kind::Ended(handle.to_proto())),
+                            };
+                            let _ = tx.send(Ok(end)).await;
+                            return;
+                        }
+                        if changed.changed().await.is_err() {
+                            return;
+                        }
+                    }
+                });
+            }
+            None => {
+                let (trial, _) = self.recorded(&id).await?;
+                let store = self
+                    .trials
+                    .datastore()
+                    .cloned()
+                    .ok_or_else(|| Status::not_found(format!("no trial {id:?}")))?;
+                let steps = store.steps(&id, 0).await?;
+                tokio::spawn(async move {
+                    for step in &steps {
+                        if tx.send(step_event(step_to_proto(step))).await.is_err() {
+                            return;
+                        }
+                    }
+                    let end = TrialEvent {
+                        kind: Some(trial_event::Kind::Ended(trial)),
+                    };
+                    let _ = tx.send(Ok(end)).await;
+                });
+            }
+        }
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn terminate_trial(
+        &self,
+        request: Request<TerminateTrialRequest>,
+    ) -> Result<Response<Trial>, Status> {
+        let id = request.into_inner().id;
+        let handle = match self.trials.get(&id) {
+            Some(handle) => handle,
+            None => return Ok(Response::new(self.recorded(&id).await?.0)),
+        };
+        handle.terminate();
+        let mut changed = handle.subscribe();
+        while !handle.ended() {
+            if changed.changed().await.is_err() {
+                break;
+            }
+        }
+        Ok(Response::new(handle.to_proto()))
+    }
+
+    type JoinTrialStream = BoxStream<JoinTrialResponse>;
+
+    async fn join_trial(
+        &self,
+        request: Request<Streaming<JoinTrialRequest>>,
+    ) -> Result<Response<Self::JoinTrialStream>, Status> {
+        let mut incoming = request.into_inner();
+        let join = match incoming.next().await {
+            Some(Ok(JoinTrialRequest {
+                kind: Some(join_trial_request::Kind::Join(join)),
+            })) => join,
+            Some(Err(status)) => return Err(status),
+            _ => {
+                return Err(Status::invalid_argument(
+                    "the first JoinTrial frame must be `join`",
+                ));
+            }
+        };
+        let handle = self
+            .trials
+            .get(&join.trial_id)
+            .ok_or_else(|| Status::not_found(format!("no running trial {:?}", join.trial_id)))?;
+        let session = self.trials.session();
+        let events = handle.claim(session).map_err(|refused| match refused {
+            JoinRefused::NotAClientTrial => Status::failed_precondition(format!(
+                "trial {} has no client human to join as",
+                handle.id
+            )),
+            JoinRefused::Occupied => Status::already_exists(format!(
+                "another client holds the human slot of trial {}",
+                handle.id
+            )),
+            JoinRefused::Ended => {
+                Status::failed_precondition(format!("trial {} has ended", handle.id))
+            }
+        })?;
+        let (frames, rx) = mpsc::channel(STREAM_BUFFER);
+        let errors = frames.clone();
+        if events
+            .send(ClientEvent::Joined {
+                session,
+                name: join.name,
+                frames,
+            })
+            .await
+            .is_err()
+        {
+            handle.release(session);
+            return Err(Status::failed_precondition(format!(
+                "trial {} has ended",
+                handle.id
+            )));
+        }
+        tracing::info!(trial = %handle.id, session, "client joined");
+        tokio::spawn(async move {
+            while let Some(frame) = incoming.next().await {
+                let action = match frame {
+                    Ok(JoinTrialRequest {
+                        kind: Some(join_trial_request::Kind::Action(action)),
+                    }) => action,
+                    // A second join or an empty frame: an error frame, and
+                    // the stream stays open.
+                    Ok(_) => {
+                        let error = v1::ErrorFrame {
+                            code: tonic::Code::InvalidArgument as i32,
+                            message: "after `join`, only `action` frames are accepted".to_owned(),
+                        };
+                        let frame = JoinTrialResponse {
+                            kind: Some(v1::join_trial_response::Kind::Error(error)),
+                        };
+                        let _ = errors.try_send(Ok(frame));
+                        continue;
+                    }
+                    Err(_) => break,
+                };
+                if events
+                    .send(ClientEvent::Action {
+                        session,
+                        frame: action,
+                    })
+                    .await
+                    .is_err()
+                {
+                    break;
+                }
+            }
+            handle.release(session);
+            let _ = events.send(ClientEvent::Left { session }).await;
+            tracing::info!(trial = %handle.id, session, "client left");
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+}

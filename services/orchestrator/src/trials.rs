@@ -1,0 +1,236 @@
+//! The trials an orchestrator runs: starting one (validating its spec
+//! against the peers), finding, listing, and ending them all at shutdown.
+
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, RwLock};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tandem_env::human::{Human, Replay};
+use tandem_env::{DEFAULT_STATE_LIMIT, GridWorld, Layout, Solution, human_action_from_index};
+use tandem_proto::v1;
+use tokio::sync::mpsc;
+use tokio_util::task::TaskTracker;
+use tonic::Status;
+use tracing::Instrument;
+
+use crate::config::{AgentConfig, HumanConfig, TrialConfig};
+use crate::datastore::{Datastore, DatastoreError};
+use crate::peers::Peers;
+use crate::recorder::Recorder;
+use crate::trial::{AgentSource, HumanSource, Runner, TrialHandle};
+
+/// Ended trials kept in memory (steps included); older ones are served from
+/// the datastore.
+pub const KEEP_ENDED: usize = 256;
+
+/// Client events queued per trial.
+const CLIENT_QUEUE: usize = 64;
+
+impl From<DatastoreError> for Status {
+    fn from(e: DatastoreError) -> Self {
+        match e {
+            DatastoreError::UnknownTrial(_) => Status::not_found(e.to_string()),
+            DatastoreError::Conflict(_) => Status::already_exists(e.to_string()),
+            DatastoreError::UnsupportedUrl(_) => Status::invalid_argument(e.to_string()),
+            _ => {
+                tracing::error!(error = %e, "datastore");
+                Status::internal(format!("datastore: {e}"))
+            }
+        }
+    }
+}
+
+/// Every trial of one orchestrator.
+#[derive(Debug)]
+pub struct Trials {
+    live: RwLock<HashMap<String, Arc<TrialHandle>>>,
+    ended: Mutex<VecDeque<String>>,
+    peers: Peers,
+    recorder: Option<Recorder>,
+    datastore: Option<Datastore>,
+    tasks: TaskTracker,
+    sessions: AtomicU64,
+    closing: AtomicBool,
+}
+
+impl Trials {
+    /// Trials that ask `peers` and record through `recorder` into `datastore`.
+    pub fn new(peers: Peers, datastore: Option<Datastore>, recorder: Option<Recorder>) -> Self {
+        Self {
+            live: RwLock::new(HashMap::new()),
+            ended: Mutex::new(VecDeque::new()),
+            peers,
+            recorder,
+            datastore,
+            tasks: TaskTracker::new(),
+            sessions: AtomicU64::new(0),
+            closing: AtomicBool::new(false),
+        }
+    }
+
+    /// The datastore, if there is one.
+    pub fn datastore(&self) -> Option<&Datastore> {
+        self.datastore.as_ref()
+    }
+
+    /// A fresh client session number.
+    pub fn session(&self) -> u64 {
+        self.sessions.fetch_add(1, Ordering::Relaxed) + 1
+    }
+
+    /// Starts a trial.
+    ///
+    /// # Errors
+    /// INVALID_ARGUMENT for a spec that makes no sense, NOT_FOUND for a model
+    /// version or replay trial that does not exist, UNAVAILABLE for a peer
+    /// that is needed and missing, FAILED_PRECONDITION for a recorded trial
+    /// without a datastore or during shutdown.
+    pub async fn start(self: &Arc<Self>, spec: &v1::TrialSpec) -> Result<Arc<TrialHandle>, Status> {
+        if self.closing.load(Ordering::Acquire) {
+            return Err(Status::unavailable("the orchestrator is shutting down"));
+        }
+        let config = TrialConfig::from_proto(spec, rand::random())?;
+        if config.record && self.datastore.is_none() {
+            return Err(Status::failed_precondition(
+                "the trial asks to be recorded, and this orchestrator has no datastore",
+            ));
+        }
+        let layout = match &config.layout {
+            Some(trees) => Layout::from_flat(&config.grid, trees.clone())
+                .map_err(|e| Status::invalid_argument(format!("layout: {e}")))?,
+            None => Layout::sample(&config.grid, &mut ChaCha8Rng::seed_from_u64(config.seed)),
+        };
+        let world = GridWorld::new(config.grid, &layout);
+        let agent = match &config.agent {
+            AgentConfig::None => AgentSource::None,
+            AgentConfig::Planner => {
+                let w = world.clone();
+                let solution = tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
+                    .await
+                    .map_err(|e| Status::internal(format!("planner: {e}")))?
+                    .map_err(|e| Status::invalid_argument(format!("the planner cannot solve this layout: {e}")))?;
+                AgentSource::Planner(Box::new(solution))
+            }
+            AgentConfig::Model { version } => {
+                let model = self.peers.resolve(version, &config.grid).await?;
+                if model.shared && self.peers.surrogate(&world, &mut Default::default()).is_none() {
+                    return Err(Status::unavailable(
+                        "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
+                    ));
+                }
+                AgentSource::Model(model)
+            }
+        };
+        let agent_version = match &agent {
+            AgentSource::Model(m) => m.version.clone(),
+            AgentSource::Planner(_) => "planner".to_owned(),
+            AgentSource::None => String::new(),
+        };
+        let (human, client_events) = match &config.human {
+            HumanConfig::None => (HumanSource::None, None),
+            HumanConfig::Preset(p) => (HumanSource::Simulated(Mutex::new(p.build())), None),
+            HumanConfig::Replay { trial_ids } => {
+                (HumanSource::Simulated(Mutex::new(self.replay(trial_ids).await?)), None)
+            }
+            HumanConfig::Client { .. } => {
+                let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
+                (HumanSource::Client(rx), Some(tx))
+            }
+        };
+        let id = uuid::Uuid::now_v7().to_string();
+        let handle = Arc::new(TrialHandle::new(
+            id.clone(),
+            config.clone(),
+            layout.trees().to_vec(),
+            agent_version,
+            client_events,
+        ));
+        let runner = Runner {
+            handle: Arc::clone(&handle),
+            world,
+            peers: self.peers.clone(),
+            recorder: config.record.then(|| self.recorder.clone()).flatten(),
+            human,
+            agent,
+        };
+        self.live
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id.clone(), Arc::clone(&handle));
+        let span = tracing::info_span!("trial", id = %id, kind = config.kind().name());
+        let trials = Arc::clone(self);
+        self.tasks.spawn(
+            async move {
+                tracing::info!("trial started");
+                runner.run().await;
+                trials.retire(id);
+            }
+            .instrument(span),
+        );
+        Ok(handle)
+    }
+
+    /// A replay human from recorded trials.
+    async fn replay(&self, trial_ids: &[String]) -> Result<Box<dyn Human>, Status> {
+        let store = self.datastore.as_ref().ok_or_else(|| {
+            Status::failed_precondition("a replay human needs the datastore, and there is none")
+        })?;
+        let mut table = Replay::default();
+        for id in trial_ids {
+            store.trial(id).await?;
+            for step in store.steps(id, 0).await? {
+                let action = human_action_from_index(i64::from(step.human_action)).unwrap_or(None);
+                table.record(step.state, action);
+            }
+        }
+        Ok(Box::new(table))
+    }
+
+    fn retire(&self, id: String) {
+        let mut ended = self.ended.lock().unwrap_or_else(|e| e.into_inner());
+        ended.push_back(id);
+        while ended.len() > KEEP_ENDED {
+            if let Some(old) = ended.pop_front() {
+                self.live
+                    .write()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .remove(&old);
+            }
+        }
+    }
+
+    /// A trial still in memory.
+    pub fn get(&self, id: &str) -> Option<Arc<TrialHandle>> {
+        self.live
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(id)
+            .cloned()
+    }
+
+    /// Trials in memory, newest first.
+    pub fn list(&self) -> Vec<Arc<TrialHandle>> {
+        let mut all: Vec<Arc<TrialHandle>> = self
+            .live
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .cloned()
+            .collect();
+        all.sort_by(|a, b| b.created_us.cmp(&a.created_us).then(b.id.cmp(&a.id)));
+        all
+    }
+
+    /// Ends every running trial (outcome TERMINATED) and waits for them to
+    /// finish and hand their records to the writer; refuses new trials.
+    pub async fn shutdown(&self) {
+        self.closing.store(true, Ordering::Release);
+        for trial in self.list() {
+            trial.terminate();
+        }
+        self.tasks.close();
+        self.tasks.wait().await;
+    }
+}

@@ -1,0 +1,198 @@
+//! `tandem up` and the single-service commands (`tandem orchestrator`,
+//! `tandem agent`, `tandem encoder`, `tandem trainer`).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use super::stack::{
+    OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
+    publish_shipped, shutdown_signal, trainer,
+};
+
+/// Arguments of `tandem up`.
+#[derive(Debug, Args)]
+pub struct UpArgs {
+    /// Where every gRPC service listens.
+    #[arg(long, default_value = "127.0.0.1:50051", env = "TANDEM_GRPC")]
+    grpc: SocketAddr,
+    /// Data directory: the SQLite datastore, the model registry, caches.
+    #[arg(long, default_value = "tandem-data", env = "TANDEM_DATA")]
+    data: PathBuf,
+    /// A datastore URL instead of the SQLite file in --data
+    /// (`postgres://…` beyond one machine).
+    #[arg(long, env = "TANDEM_DATASTORE")]
+    datastore: Option<String>,
+}
+
+/// Every service in one process, on one port.
+pub async fn up(args: &UpArgs) -> Result<()> {
+    std::fs::create_dir_all(&args.data)
+        .with_context(|| format!("cannot create {}", args.data.display()))?;
+    let listener = bind(args.grpc).await?;
+    let addr = listener.local_addr()?;
+    let registry = open_registry(&args.data.join("registry"))?;
+    publish_shipped(&registry)?;
+    let url = args.datastore.clone().unwrap_or_else(|| {
+        format!("sqlite://{}", args.data.join("tandem.db").display())
+    });
+    // The services reach each other over gRPC on the shared port, as they
+    // would across machines.
+    let own = channel(&addr.to_string())?;
+    let cache = cache_dir(&args.data);
+    let stack = Stack {
+        registry: Some(registry.clone()),
+        agent: Some(agent(own.clone(), "shared", &cache)),
+        encoder: Some(encoder(own.clone(), "cvae", &cache)),
+        orchestrator: Some(
+            OrchestratorPart::new(
+                &url,
+                Some(own.clone()),
+                Some(own.clone()),
+                Some(own.clone()),
+                &cache,
+            )
+            .await?,
+        ),
+        trainer: Some(trainer(registry, Some(own))),
+    };
+    println!("tandem: gRPC on {addr} (every service), data in {}", args.data.display());
+    stack.serve(listener, shutdown_signal()).await?;
+    println!("tandem: stopped");
+    Ok(())
+}
+
+/// Arguments of `tandem orchestrator`.
+#[derive(Debug, Args)]
+pub struct OrchestratorArgs {
+    /// Listen address.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// The agent service.
+    #[arg(long, env = "TANDEM_AGENT")]
+    agent: Option<String>,
+    /// The encoder service.
+    #[arg(long, env = "TANDEM_ENCODER")]
+    encoder: Option<String>,
+    /// The model registry (for the surrogate optimum).
+    #[arg(long, env = "TANDEM_REGISTRY")]
+    registry: Option<String>,
+    /// Datastore URL: `sqlite://FILE` or `postgres://…`.
+    #[arg(long, env = "TANDEM_DATASTORE", default_value = "sqlite://tandem.db")]
+    datastore: String,
+    /// Cache directory for fetched models.
+    #[arg(long, default_value = "tandem-cache")]
+    cache: PathBuf,
+}
+
+/// The orchestrator and datastore services alone.
+pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let part = OrchestratorPart::new(
+        &args.datastore,
+        args.agent.as_deref().map(channel).transpose()?,
+        args.encoder.as_deref().map(channel).transpose()?,
+        args.registry.as_deref().map(channel).transpose()?,
+        &args.cache,
+    )
+    .await?;
+    println!("tandem orchestrator: on {}", listener.local_addr()?);
+    Stack {
+        orchestrator: Some(part),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}
+
+/// Arguments of `tandem agent` and `tandem encoder`.
+#[derive(Debug, Args)]
+pub struct ModelServiceArgs {
+    /// Listen address.
+    #[arg(long, default_value = "127.0.0.1:50052")]
+    listen: SocketAddr,
+    /// The model registry.
+    #[arg(long, env = "TANDEM_REGISTRY")]
+    registry: String,
+    /// The model name to follow (default: `shared` for the agent, `cvae`
+    /// for the encoder).
+    #[arg(long)]
+    model: Option<String>,
+    /// Cache directory for fetched models.
+    #[arg(long, default_value = "tandem-cache")]
+    cache: PathBuf,
+}
+
+/// The agent service alone.
+pub async fn agent_alone(args: &ModelServiceArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let service = agent(
+        channel(&args.registry)?,
+        args.model.as_deref().unwrap_or("shared"),
+        &args.cache,
+    );
+    println!("tandem agent: on {}", listener.local_addr()?);
+    Stack {
+        agent: Some(service),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}
+
+/// The encoder service alone.
+pub async fn encoder_alone(args: &ModelServiceArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let service = encoder(
+        channel(&args.registry)?,
+        args.model.as_deref().unwrap_or("cvae"),
+        &args.cache,
+    );
+    println!("tandem encoder: on {}", listener.local_addr()?);
+    Stack {
+        encoder: Some(service),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}
+
+/// Arguments of `tandem trainer`.
+#[derive(Debug, Args)]
+pub struct TrainerArgs {
+    /// Listen address.
+    #[arg(long, default_value = "127.0.0.1:50053")]
+    listen: SocketAddr,
+    /// The registry's directory (the registry is served here too).
+    #[arg(long, default_value = "tandem-registry")]
+    registry_dir: PathBuf,
+    /// The orchestrator (for recorded trials and test trials).
+    #[arg(long, env = "TANDEM_ORCHESTRATOR")]
+    orchestrator: Option<String>,
+    /// Do not publish the shipped models into an empty registry.
+    #[arg(long)]
+    no_shipped_models: bool,
+}
+
+/// The trainer and model registry alone.
+pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let registry = open_registry(&args.registry_dir)?;
+    if !args.no_shipped_models {
+        publish_shipped(&registry)?;
+    }
+    let jobs = trainer(
+        registry.clone(),
+        args.orchestrator.as_deref().map(channel).transpose()?,
+    );
+    println!("tandem trainer: on {}", listener.local_addr()?);
+    Stack {
+        registry: Some(registry),
+        trainer: Some(jobs),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}

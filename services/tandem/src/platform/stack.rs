@@ -1,0 +1,366 @@
+//! Assembling services into one gRPC server: all of them for `tandem up`,
+//! one for `tandem agent`, `tandem orchestrator`, …. Every server has gRPC
+//! health (each service it hosts marked SERVING) and reflection, and shuts
+//! down gracefully: running trials end (outcome TERMINATED), their steps are
+//! flushed to the datastore, then the server stops.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use tandem_agent::{AgentService, ModelSlot, RegistrySource};
+use tandem_encoder::{EncoderService, EncoderSlot};
+use tandem_orchestrator::datastore::Datastore;
+use tandem_orchestrator::{
+    AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials,
+};
+use tandem_proto::serving::reflection;
+use tandem_proto::v1::agent_server::AgentServer;
+use tandem_proto::v1::datastore_server::DatastoreServer;
+use tandem_proto::v1::encoder_server::EncoderServer;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_proto::v1::model_registry_server::ModelRegistryServer;
+use tandem_proto::v1::orchestrator_server::OrchestratorServer;
+use tandem_proto::v1::trainer_server::TrainerServer;
+use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
+use tandem_trainer::registry::{Registry, RegistryService};
+use tokio::net::TcpListener;
+use tokio::task::JoinHandle;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::{Channel, Endpoint};
+
+/// The models `tandem up` publishes on first start (DESIGN §5's three
+/// stages, as shipped in `services/models/assets`).
+const SHIPPED: [(&str, &str, &[u8]); 3] = [
+    (
+        "pretrain",
+        include_str!("../../../models/assets/pretrain/manifest.json"),
+        include_bytes!("../../../models/assets/pretrain/model.safetensors"),
+    ),
+    (
+        "cvae",
+        include_str!("../../../models/assets/cvae/manifest.json"),
+        include_bytes!("../../../models/assets/cvae/model.safetensors"),
+    ),
+    (
+        "shared",
+        include_str!("../../../models/assets/shared/manifest.json"),
+        include_bytes!("../../../models/assets/shared/model.safetensors"),
+    ),
+];
+
+/// How long the server may take to close its connections after the trials
+/// have ended.
+const DRAIN: Duration = Duration::from_secs(3);
+
+/// Publishes the shipped models under names the registry does not have yet.
+///
+/// # Errors
+/// The registry's error.
+pub fn publish_shipped(registry: &Registry) -> Result<()> {
+    for (name, manifest, weights) in SHIPPED {
+        if registry.list(name).is_empty() {
+            let v = registry
+                .publish(name, manifest, weights)
+                .with_context(|| format!("publishing the shipped {name} model"))?;
+            tracing::info!(name, version = v.version, "published a shipped model");
+        }
+    }
+    Ok(())
+}
+
+/// A lazily connecting channel to `url` (`http://host:port`).
+///
+/// # Errors
+/// If `url` is not a URL.
+pub fn channel(url: &str) -> Result<Channel> {
+    let url = if url.contains("://") {
+        url.to_owned()
+    } else {
+        format!("http://{url}")
+    };
+    Ok(Endpoint::from_shared(url.clone())
+        .with_context(|| format!("{url:?} is not a service address"))?
+        .tcp_nodelay(true)
+        .connect_lazy())
+}
+
+/// The orchestrator's part of a server.
+pub struct OrchestratorPart {
+    trials: Arc<Trials>,
+    store: Datastore,
+    recorder: Recorder,
+    writer: JoinHandle<()>,
+}
+
+impl OrchestratorPart {
+    /// Connects the datastore at `url` and makes the trial lifecycle over
+    /// the agent and encoder at `agent`/`encoder`; the surrogate follows the
+    /// registry's `pretrain` model.
+    ///
+    /// # Errors
+    /// If the datastore cannot be opened.
+    pub async fn new(
+        url: &str,
+        agent: Option<Channel>,
+        encoder: Option<Channel>,
+        registry: Option<Channel>,
+        cache: &Path,
+    ) -> Result<Self> {
+        let store = Datastore::connect(url)
+            .await
+            .with_context(|| format!("opening the datastore {url}"))?;
+        let (recorder, writer) = Recorder::start(store.clone());
+        let surrogate = Arc::new(ModelSlot::default());
+        if let Some(registry) = registry {
+            let client = ModelRegistryClient::new(registry);
+            let (dir, slot) = (cache.join("surrogate"), Arc::clone(&surrogate));
+            follow("surrogate", move || {
+                tandem_agent::follow_registry(
+                    client.clone(),
+                    "pretrain".to_owned(),
+                    dir.clone(),
+                    Arc::clone(&slot),
+                )
+            });
+        }
+        let peers = Peers {
+            agent: agent.map(AgentPeer::new),
+            encoder: encoder.map(EncoderPeer::new),
+            surrogate,
+        };
+        let trials = Arc::new(Trials::new(peers, Some(store.clone()), Some(recorder.clone())));
+        Ok(Self {
+            trials,
+            store,
+            recorder,
+            writer,
+        })
+    }
+}
+
+/// Keeps following the registry: when the watch ends (the registry is not
+/// up yet, or restarted), it starts again after a pause.
+fn follow<F, Fut>(what: &'static str, watch: F)
+where
+    F: Fn() -> Fut + Send + 'static,
+    Fut: Future<Output = Result<(), tonic::Status>> + Send + 'static,
+{
+    tokio::spawn(async move {
+        loop {
+            match watch().await {
+                Ok(()) => tracing::info!(what, "the registry ended the watch; watching again"),
+                Err(status) => tracing::warn!(what, %status, "cannot follow the registry; retrying"),
+            }
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+    });
+}
+
+/// Which services one server hosts.
+#[derive(Default)]
+pub struct Stack {
+    /// The model registry (on disk).
+    pub registry: Option<Arc<Registry>>,
+    /// The agent.
+    pub agent: Option<AgentService>,
+    /// The encoder.
+    pub encoder: Option<EncoderService>,
+    /// The orchestrator and datastore.
+    pub orchestrator: Option<OrchestratorPart>,
+    /// The trainer.
+    pub trainer: Option<Arc<Jobs>>,
+}
+
+/// An agent service following `model` in the registry at `registry`.
+pub fn agent(registry: Channel, model: &str, cache: &Path) -> AgentService {
+    let slot = Arc::new(ModelSlot::default());
+    let client = ModelRegistryClient::new(registry);
+    let (watcher, name, dir, followed) = (
+        client.clone(),
+        model.to_owned(),
+        cache.join("agent"),
+        Arc::clone(&slot),
+    );
+    follow("agent", move || {
+        tandem_agent::follow_registry(
+            watcher.clone(),
+            name.clone(),
+            dir.clone(),
+            Arc::clone(&followed),
+        )
+    });
+    AgentService::new(
+        slot,
+        Some(RegistrySource {
+            client,
+            cache: cache.join("agent-pinned"),
+        }),
+    )
+}
+
+/// An encoder service following `model` in the registry at `registry`.
+pub fn encoder(registry: Channel, model: &str, cache: &Path) -> EncoderService {
+    let slot = Arc::new(EncoderSlot::default());
+    let (client, name, dir, followed) = (
+        ModelRegistryClient::new(registry),
+        model.to_owned(),
+        cache.join("encoder"),
+        Arc::clone(&slot),
+    );
+    follow("encoder", move || {
+        tandem_encoder::follow_registry(
+            client.clone(),
+            name.clone(),
+            dir.clone(),
+            Arc::clone(&followed),
+        )
+    });
+    EncoderService::new(slot)
+}
+
+/// A trainer whose jobs publish to `registry` and read trials from the
+/// orchestrator at `orchestrator`.
+pub fn trainer(registry: Arc<Registry>, orchestrator: Option<Channel>) -> Arc<Jobs> {
+    Arc::new(Jobs::new(JobContext {
+        registry,
+        orchestrator,
+    }))
+}
+
+/// Opens (creating) the registry under `dir`.
+///
+/// # Errors
+/// If the directory cannot be used.
+pub fn open_registry(dir: &Path) -> Result<Arc<Registry>> {
+    Ok(Arc::new(Registry::open(dir).with_context(|| {
+        format!("opening the model registry in {}", dir.display())
+    })?))
+}
+
+/// Binds `addr`.
+///
+/// # Errors
+/// If the address is taken or invalid.
+pub async fn bind(addr: SocketAddr) -> Result<TcpListener> {
+    TcpListener::bind(addr)
+        .await
+        .with_context(|| format!("cannot listen on {addr}"))
+}
+
+/// Resolves when SIGINT or SIGTERM arrives.
+pub async fn shutdown_signal() {
+    let interrupt = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(term) => term,
+                Err(_) => {
+                    let _ = interrupt.await;
+                    return;
+                }
+            };
+        tokio::select! {
+            _ = interrupt => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = interrupt.await;
+    }
+}
+
+impl Stack {
+    /// Serves every part on `listener` until `stop` resolves, then shuts
+    /// down gracefully.
+    ///
+    /// # Errors
+    /// The transport's error.
+    pub async fn serve(self, listener: TcpListener, stop: impl Future<Output = ()>) -> Result<()> {
+        let (health, health_service) = tonic_health::server::health_reporter();
+        let Stack {
+            registry,
+            agent,
+            encoder,
+            orchestrator,
+            trainer,
+        } = self;
+        if registry.is_some() {
+            health.set_serving::<ModelRegistryServer<RegistryService>>().await;
+        }
+        if agent.is_some() {
+            health.set_serving::<AgentServer<AgentService>>().await;
+        }
+        if encoder.is_some() {
+            health.set_serving::<EncoderServer<EncoderService>>().await;
+        }
+        if orchestrator.is_some() {
+            health.set_serving::<OrchestratorServer<OrchestratorService>>().await;
+            health.set_serving::<DatastoreServer<DatastoreService>>().await;
+        }
+        if trainer.is_some() {
+            health.set_serving::<TrainerServer<TrainerService>>().await;
+        }
+        let (orchestrator_service, datastore_service, lifecycle) = match orchestrator {
+            Some(part) => (
+                Some(OrchestratorService::new(Arc::clone(&part.trials)).into_server()),
+                Some(
+                    DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
+                        .into_server(),
+                ),
+                Some(part),
+            ),
+            None => (None, None, None),
+        };
+        let (closed, closing) = tokio::sync::oneshot::channel::<()>();
+        let server = tonic::transport::Server::builder()
+            .tcp_nodelay(true)
+            .add_service(health_service)
+            .add_service(reflection())
+            .add_optional_service(registry.map(|r| ModelRegistryServer::new(RegistryService::new(r))))
+            .add_optional_service(agent.map(AgentService::into_server))
+            .add_optional_service(encoder.map(EncoderService::into_server))
+            .add_optional_service(orchestrator_service)
+            .add_optional_service(datastore_service)
+            .add_optional_service(trainer.map(|j| TrainerService::new(j).into_server()))
+            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+                let _ = closing.await;
+            });
+        let mut server = tokio::spawn(server);
+        tokio::select! {
+            () = stop => {}
+            result = &mut server => {
+                return result.context("the server task failed")?.context("serving gRPC");
+            }
+        }
+        tracing::info!("shutting down: ending running trials");
+        if let Some(part) = &lifecycle {
+            part.trials.shutdown().await;
+        }
+        let _ = closed.send(());
+        if tokio::time::timeout(DRAIN, &mut server).await.is_err() {
+            tracing::info!("connections still open after {DRAIN:?}; closing them");
+            server.abort();
+        }
+        if let Some(part) = lifecycle {
+            let OrchestratorPart {
+                store,
+                recorder,
+                writer,
+                ..
+            } = part;
+            recorder.close(writer).await;
+            store.close().await;
+        }
+        Ok(())
+    }
+}
+
+/// The cache directory for fetched models under `data`.
+pub fn cache_dir(data: &Path) -> PathBuf {
+    data.join("cache")
+}

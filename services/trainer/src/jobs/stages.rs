@@ -1,0 +1,497 @@
+//! What each stage's job does.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use serde::Deserialize;
+use tandem_env::GridConfig;
+use tandem_env::human::Preset;
+use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
+use tandem_proto::v1::datastore_client::DatastoreClient;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::{
+    self, JobProgress, ListRecordedTrialsRequest, RetrieveSamplesRequest, Stage, StartTrialRequest,
+    TrialKind, WatchTrialRequest, trial_event,
+};
+use tokio_stream::StreamExt;
+use tonic::Status;
+use tonic::transport::Channel;
+
+use super::{JobContext, JobHandle, Outcome, stage_name};
+use crate::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
+use crate::pretrain::{PretrainConfig, pretrain};
+use crate::record::{StepRecord, replay_table};
+use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
+
+/// Stage IV settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// The model version under test (`latest`, `shared`, `shared:3`).
+    pub model_version: String,
+    /// Tests per human.
+    pub tests: usize,
+    /// The humans (the paper's three).
+    pub humans: Vec<Preset>,
+    /// Seed of the first test's layout; test `i` uses `seed + i`.
+    pub seed: u64,
+    /// Record the test trials in the datastore.
+    pub record: bool,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            model_version: "latest".to_owned(),
+            tests: 10,
+            humans: vec![Preset::Random, Preset::Medium, Preset::LeastNoisy],
+            seed: 1000,
+            record: true,
+        }
+    }
+}
+
+/// A validated job.
+#[derive(Debug, Clone)]
+pub struct JobRequest {
+    /// The stage.
+    pub stage: Stage,
+    settings: Settings,
+    trial_ids: Vec<String>,
+    publish_as: String,
+}
+
+#[derive(Debug, Clone)]
+enum Settings {
+    Pretrain(Box<PretrainConfig>),
+    Cvae(CvaeConfig),
+    Shared(Box<SharedConfig>),
+    Eval(EvalConfig),
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(config: serde_json::Value, stage: Stage) -> Result<T, Status> {
+    serde_json::from_value(config).map_err(|e| {
+        Status::invalid_argument(format!("{} job config: {e}", stage_name(stage)))
+    })
+}
+
+/// JSON of a `google.protobuf.Struct`.
+pub fn struct_to_json(s: &prost_types::Struct) -> serde_json::Value {
+    serde_json::Value::Object(
+        s.fields
+            .iter()
+            .map(|(k, v)| (k.clone(), value_to_json(v)))
+            .collect(),
+    )
+}
+
+fn value_to_json(v: &prost_types::Value) -> serde_json::Value {
+    use prost_types::value::Kind;
+    match &v.kind {
+        None | Some(Kind::NullValue(_)) => serde_json::Value::Null,
+        Some(Kind::BoolValue(b)) => serde_json::Value::Bool(*b),
+        Some(Kind::StringValue(s)) => serde_json::Value::String(s.clone()),
+        Some(Kind::StructValue(s)) => struct_to_json(s),
+        Some(Kind::ListValue(l)) => {
+            serde_json::Value::Array(l.values.iter().map(value_to_json).collect())
+        }
+        // Struct numbers are doubles; whole ones become integers so that
+        // integer settings (steps, seed) parse.
+        Some(Kind::NumberValue(n)) if n.fract() == 0.0 && n.abs() < 9.0e15 => {
+            serde_json::Value::from(*n as i64)
+        }
+        Some(Kind::NumberValue(n)) => serde_json::Value::from(*n),
+    }
+}
+
+impl JobRequest {
+    /// Validates a `StartJob` request.
+    ///
+    /// # Errors
+    /// INVALID_ARGUMENT naming what is wrong.
+    pub fn from_proto(r: &v1::StartJobRequest) -> Result<Self, Status> {
+        let stage = Stage::try_from(r.stage)
+            .ok()
+            .filter(|s| *s != Stage::Unspecified)
+            .ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "stage {} is not one of 1 pretrain, 2 cvae, 3 shared, 4 eval",
+                    r.stage
+                ))
+            })?;
+        let config = r
+            .config
+            .as_ref()
+            .map_or(serde_json::json!({}), struct_to_json);
+        let settings = match stage {
+            Stage::Pretrain => {
+                let c: PretrainConfig = parse(config, stage)?;
+                c.grid
+                    .validate()
+                    .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
+                if c.steps == 0 || c.ppo.n_envs == 0 {
+                    return Err(Status::invalid_argument("steps and ppo.n_envs must be positive"));
+                }
+                Settings::Pretrain(Box::new(c))
+            }
+            Stage::Cvae => Settings::Cvae(parse(config, stage)?),
+            Stage::Shared => {
+                let c: SharedConfig = parse(config, stage)?;
+                c.assist
+                    .validate()
+                    .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
+                if c.steps == 0 || c.ppo.n_envs == 0 {
+                    return Err(Status::invalid_argument("steps and ppo.n_envs must be positive"));
+                }
+                Settings::Shared(Box::new(c))
+            }
+            Stage::Eval => {
+                let c: EvalConfig = parse(config, stage)?;
+                if c.tests == 0 || c.humans.is_empty() {
+                    return Err(Status::invalid_argument("eval needs tests > 0 and at least one human"));
+                }
+                Settings::Eval(c)
+            }
+            Stage::Unspecified => unreachable!("refused above"),
+        };
+        let publish_as = if r.publish_as.is_empty() {
+            match stage {
+                Stage::Pretrain => "pretrain",
+                Stage::Cvae => "cvae",
+                _ => "shared",
+            }
+            .to_owned()
+        } else {
+            r.publish_as.clone()
+        };
+        Ok(Self {
+            stage,
+            settings,
+            trial_ids: r.trial_ids.clone(),
+            publish_as,
+        })
+    }
+}
+
+/// Runs a job to its end.
+pub async fn run(request: JobRequest, context: &JobContext, job: &JobHandle) -> Result<Outcome, String> {
+    let result = match request.settings.clone() {
+        Settings::Pretrain(c) => run_pretrain(*c, &request, context, job).await,
+        Settings::Cvae(c) => run_cvae(c, &request, context, job).await,
+        Settings::Shared(c) => run_shared(*c, &request, context, job).await,
+        Settings::Eval(c) => run_eval(c, context, job).await,
+    };
+    result.map_err(|e| e.to_string())
+}
+
+type BoxError = Box<dyn std::error::Error + Send + Sync>;
+type JobResult = Result<Outcome, BoxError>;
+
+fn progress_of(p: &crate::ppo::Progress) -> JobProgress {
+    JobProgress {
+        step: p.steps,
+        total_steps: p.total_steps,
+        mean_reward: f64::from(p.mean_return),
+        spr: p.spr,
+        loss: f64::from(p.loss.loss),
+        ..JobProgress::default()
+    }
+}
+
+/// A scratch directory for a model before it is published.
+fn scratch() -> std::io::Result<tempfile::TempDir> {
+    tempfile::Builder::new().prefix("tandem-job-").tempdir()
+}
+
+fn latest(context: &JobContext, name: &str) -> Result<PathBuf, String> {
+    let versions = context.registry.list(name);
+    let newest = versions
+        .iter()
+        .map(|v| v.version)
+        .max()
+        .ok_or_else(|| format!("the registry has no {name:?} model"))?;
+    context
+        .registry
+        .get(name, newest)
+        .map(|(_, dir)| dir)
+        .map_err(|e| e.to_string())
+}
+
+fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, String> {
+    let v = context
+        .registry
+        .publish_dir(name, dir)
+        .map_err(|e| e.to_string())?;
+    Ok(format!("{}:{}", v.name, v.version))
+}
+
+async fn run_pretrain(config: PretrainConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
+    let dir = scratch()?;
+    let out = dir.path().to_owned();
+    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+        let r = pretrain(&config, |p| {
+            job.report(progress_of(p));
+            !job.is_cancelled()
+        });
+        let metrics = BTreeMap::from([
+            ("success_rate".to_owned(), r.eval.success_rate),
+            ("return_ratio".to_owned(), r.eval.return_ratio),
+            ("spr".to_owned(), r.progress.spr),
+            ("steps".to_owned(), r.progress.steps as f64),
+        ]);
+        let features = Features {
+            layout: InputLayout::Grid,
+            len: config.grid.feature_len(),
+            grid: config.grid,
+        };
+        save_policy(&out, &r.net, features, serde_json::to_value(&config)?, metrics.clone())?;
+        Ok(metrics)
+    })?;
+    finish(context, request, job, dir.path(), metrics)
+}
+
+/// Publishes the trained model unless the job was cancelled.
+fn finish(
+    context: &JobContext,
+    request: &JobRequest,
+    job: &JobHandle,
+    dir: &std::path::Path,
+    metrics: BTreeMap<String, f64>,
+) -> JobResult {
+    if job.is_cancelled() {
+        return Ok(Outcome::default());
+    }
+    Ok(Outcome {
+        model_version: publish(context, &request.publish_as, dir)?,
+        metrics,
+    })
+}
+
+fn orchestrator(context: &JobContext) -> Result<Channel, String> {
+    context
+        .orchestrator
+        .clone()
+        .ok_or_else(|| "this trainer has no orchestrator to read recorded trials from".to_owned())
+}
+
+/// Recorded steps of trials, pulled from the datastore over gRPC.
+async fn pull_records(channel: Channel, trial_ids: &[String], kind: TrialKind) -> Result<Vec<StepRecord>, Status> {
+    let mut client = DatastoreClient::new(channel);
+    let listed = client
+        .list_trials(ListRecordedTrialsRequest {
+            kind: kind as i32,
+            ..ListRecordedTrialsRequest::default()
+        })
+        .await?
+        .into_inner()
+        .trials;
+    let ids: Vec<String> = if trial_ids.is_empty() {
+        listed.iter().filter(|t| t.ended).map(|t| t.id.clone()).collect()
+    } else {
+        trial_ids.to_vec()
+    };
+    if ids.is_empty() {
+        return Err(Status::failed_precondition("no recorded trials to learn from"));
+    }
+    let human_of = |id: &str| {
+        listed
+            .iter()
+            .find(|t| t.id == id)
+            .map(|t| t.human.clone())
+            .unwrap_or_default()
+    };
+    let mut stream = client
+        .retrieve_samples(RetrieveSamplesRequest {
+            trial_ids: ids,
+            follow: false,
+        })
+        .await?
+        .into_inner();
+    let mut records = Vec::new();
+    while let Some(step) = stream.next().await {
+        let step = step?;
+        let state = step.state.clone().unwrap_or_default();
+        let index = |a: i32| {
+            v1::Action::try_from(a)
+                .map(tandem_proto::action_index)
+                .unwrap_or(-1)
+        };
+        let executed = index(step.executed_action);
+        records.push(StepRecord {
+            human: human_of(&step.trial_id),
+            trial: step.trial_id.clone(),
+            step: step.step,
+            pos: [state.sector as u16, state.ring as u16],
+            payload: state.payload as u8,
+            s3: state.s3.iter().map(|&v| v as i16).collect(),
+            a_h: index(step.human_action),
+            a_a: (step.agent_action != 0).then(|| index(step.agent_action)),
+            executed: (executed >= 0).then_some(executed),
+            reward: Some(step.r1),
+            event: None,
+        });
+    }
+    Ok(records)
+}
+
+fn grid_of(policy: &Policy) -> GridConfig {
+    policy.manifest().features.grid
+}
+
+async fn run_cvae(config: CvaeConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
+    let records = pull_records(orchestrator(context)?, &request.trial_ids, TrialKind::Manual).await?;
+    let surrogate_dir = latest(context, "pretrain")?;
+    let dir = scratch()?;
+    let epochs = config.epochs as u64;
+    let trial_count = crate::record::trials(&records).len();
+    let out = dir.path().to_owned();
+    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+        let mut surrogate = Policy::load(&surrogate_dir)?;
+        let grid = grid_of(&surrogate);
+        let windows = build_windows(&grid, &records, &mut surrogate)?;
+        let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
+            job.report(JobProgress {
+                step: epoch as u64,
+                total_steps: epochs,
+                loss: val,
+                mean_reward: train,
+                ..JobProgress::default()
+            });
+        })?;
+        let probe = linear_probe(&mut trained, &windows, "expert");
+        let mut m = metrics(&trained, probe);
+        m.insert("trials".to_owned(), trial_count as f64);
+        m.insert("windows".to_owned(), windows.len() as f64);
+        let training = serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
+        trained.cvae.save(&out, &grid, training, m.clone())?;
+        Ok(m)
+    })?;
+    finish(context, request, job, dir.path(), metrics)
+}
+
+async fn run_shared(mut config: SharedConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
+    let replay = if request.trial_ids.is_empty() {
+        None
+    } else {
+        let records = pull_records(orchestrator(context)?, &request.trial_ids, TrialKind::Unspecified).await?;
+        config.replay = Some(request.trial_ids.join(","));
+        Some(replay_table(&records))
+    };
+    let pretrained = Policy::load(&latest(context, "pretrain")?)?;
+    let grid = grid_of(&pretrained);
+    config.grid = grid;
+    let (cvae, _) = Cvae::load(&latest(context, "cvae")?, &grid)?;
+    let scale = pretrained.manifest().training["ppo"]["reward_scale"]
+        .as_f64()
+        .map_or(1.0, |s| s as f32);
+    let dir = scratch()?;
+    let out = dir.path().to_owned();
+    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+        let setup = Setup {
+            grid,
+            assist: config.assist,
+            surrogate: pretrained.net().clone(),
+            cvae: Some(cvae),
+            z1: config.z1,
+        };
+        let trained = train_shared(&config, &setup.surrogate, scale, setup.cvae.clone(), replay.as_ref(), |p| {
+            job.report(progress_of(p));
+            !job.is_cancelled()
+        });
+        let m = BTreeMap::from([
+            ("spr".to_owned(), trained.progress.spr),
+            ("steps".to_owned(), trained.progress.steps as f64),
+            ("mean_return".to_owned(), f64::from(trained.progress.mean_return)),
+        ]);
+        let features = Features {
+            layout: InputLayout::Assist,
+            len: shared_inputs(&grid),
+            grid,
+        };
+        save_policy(&out, &trained.net, features, serde_json::to_value(&config)?, m.clone())?;
+        Ok(m)
+    })?;
+    finish(context, request, job, dir.path(), metrics)
+}
+
+/// Stage IV: test trials launched on the orchestrator, watched to the end.
+async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> JobResult {
+    let channel = orchestrator(context)?;
+    let total = (config.tests * config.humans.len()) as u64;
+    let mut metrics = BTreeMap::new();
+    let mut done = 0u64;
+    let mut version = String::new();
+    for &human in &config.humans {
+        let preset = match human {
+            Preset::Expert => v1::HumanPreset::Expert,
+            Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
+            Preset::Medium => v1::HumanPreset::Medium,
+            Preset::Random => v1::HumanPreset::Random,
+        };
+        let mut tests = Vec::new();
+        for i in 0..config.tests {
+            let spec = v1::TrialSpec {
+                seed: Some(config.seed + i as u64),
+                human: Some(v1::HumanSpec {
+                    kind: Some(v1::human_spec::Kind::Preset(preset as i32)),
+                }),
+                agent: Some(v1::AgentSpec {
+                    kind: Some(v1::agent_spec::Kind::ModelVersion(config.model_version.clone())),
+                }),
+                record: config.record,
+                labels: [("job".to_owned(), job.job().id)].into_iter().collect(),
+                ..v1::TrialSpec::default()
+            };
+            tests.push(test_trial(channel.clone(), spec));
+        }
+        let results = futures_util::future::try_join_all(tests).await?;
+        let n = results.len() as f64;
+        let (mut success, mut ha, mut followed, mut ret) = (0.0, 0.0, 0.0, 0.0);
+        for (trial, m) in &results {
+            version.clone_from(&trial.agent_version);
+            success += f64::from(u8::from(m.success));
+            ha += f64::from(m.ha_interactions);
+            followed += f64::from(m.aa_followed);
+            ret += m.r#return;
+        }
+        done += results.len() as u64;
+        job.report(JobProgress {
+            step: done,
+            total_steps: total,
+            mean_reward: ret / n,
+            ..JobProgress::default()
+        });
+        metrics.insert(format!("{}_success_rate", human.name()), success / n);
+        metrics.insert(
+            format!("{}_follow_rate", human.name()),
+            if ha > 0.0 { followed / ha } else { 0.0 },
+        );
+        metrics.insert(format!("{}_mean_return", human.name()), ret / n);
+        if job.is_cancelled() {
+            break;
+        }
+    }
+    Ok(Outcome {
+        model_version: version,
+        metrics,
+    })
+}
+
+async fn test_trial(channel: Channel, spec: v1::TrialSpec) -> Result<(v1::Trial, v1::EpisodeMetrics), Status> {
+    let mut client = OrchestratorClient::new(channel);
+    let trial = client
+        .start_trial(StartTrialRequest { spec: Some(spec) })
+        .await?
+        .into_inner();
+    let mut events = client
+        .watch_trial(WatchTrialRequest { id: trial.id.clone() })
+        .await?
+        .into_inner();
+    while let Some(event) = events.next().await {
+        if let Some(trial_event::Kind::Ended(t)) = event?.kind {
+            let m = t.metrics.clone().unwrap_or_default();
+            return Ok((t, m));
+        }
+    }
+    Err(Status::data_loss(format!("trial {} ended without its metrics", trial.id)))
+}
