@@ -17,13 +17,27 @@ pub const MAX_BATCH: usize = 256;
 /// A boxed response stream, as tonic's server-streaming methods return.
 pub type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
-/// Server reflection for `tandem.v1` and `grpc.health.v1`, so stock tools
-/// (grpcurl, grpc_cli) can list and call every service.
-pub fn reflection() -> ServerReflectionServer<impl ServerReflection> {
+fn reflection_builder() -> tonic_reflection::server::Builder<'static> {
     tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+}
+
+/// Server reflection (`grpc.reflection.v1`) for `tandem.v1` and
+/// `grpc.health.v1`, so stock tools (grpcurl, grpc_cli, Python's grpcio) can
+/// list and call every service.
+pub fn reflection() -> ServerReflectionServer<impl ServerReflection> {
+    reflection_builder()
         .build_v1()
+        .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"))
+}
+
+/// The same under `grpc.reflection.v1alpha`, which many tools still ask for.
+pub fn reflection_v1alpha() -> tonic_reflection::server::v1alpha::ServerReflectionServer<
+    impl tonic_reflection::server::v1alpha::ServerReflection,
+> {
+    reflection_builder()
+        .build_v1alpha()
         .unwrap_or_else(|e| unreachable!("the descriptor sets are compiled in: {e}"))
 }
 

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use tandem_models::fused::Tape;
 use tandem_proto::action_from_index;
-use tandem_proto::serving::{BoxStream, batched, reflection};
+use tandem_proto::serving::{BoxStream, batched, reflection, reflection_v1alpha};
 use tandem_proto::v1::agent_server::{Agent, AgentServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
@@ -246,6 +246,7 @@ pub async fn serve(
     tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection())
+        .add_service(reflection_v1alpha())
         .add_service(service.into_server())
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await

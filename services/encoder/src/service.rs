@@ -8,7 +8,7 @@ use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
 use tandem_models::fused::Tape;
 use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
 use tandem_proto::action_index;
-use tandem_proto::serving::{BoxStream, batched, reflection};
+use tandem_proto::serving::{BoxStream, batched, reflection, reflection_v1alpha};
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
@@ -282,6 +282,7 @@ pub async fn serve(
     tonic::transport::Server::builder()
         .add_service(health_service)
         .add_service(reflection())
+        .add_service(reflection_v1alpha())
         .add_service(EncoderServer::new(EncoderService::new(slot)))
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await

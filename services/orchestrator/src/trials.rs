@@ -123,6 +123,14 @@ impl Trials {
                 AgentSource::Model(model)
             }
         };
+        if config.record_suggestion
+            && matches!(agent, AgentSource::None)
+            && self.peers.surrogate(&world, &mut Default::default()).is_none()
+        {
+            return Err(Status::unavailable(
+                "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
+            ));
+        }
         let agent_version = match &agent {
             AgentSource::Model(m) => m.version.clone(),
             AgentSource::Planner(_) => "planner".to_owned(),

@@ -44,8 +44,8 @@ pub async fn up(args: &UpArgs) -> Result<()> {
     let cache = cache_dir(&args.data);
     let stack = Stack {
         registry: Some(registry.clone()),
-        agent: Some(agent(own.clone(), "shared", &cache)),
-        encoder: Some(encoder(own.clone(), "cvae", &cache)),
+        agent: Some(agent(own.clone(), "shared", &cache, Some(&registry))?),
+        encoder: Some(encoder(own.clone(), "cvae", &cache, Some(&registry))?),
         orchestrator: Some(
             OrchestratorPart::new(
                 &url,
@@ -53,6 +53,7 @@ pub async fn up(args: &UpArgs) -> Result<()> {
                 Some(own.clone()),
                 Some(own.clone()),
                 &cache,
+                Some(&registry),
             )
             .await?,
         ),
@@ -96,6 +97,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
         args.encoder.as_deref().map(channel).transpose()?,
         args.registry.as_deref().map(channel).transpose()?,
         &args.cache,
+        None,
     )
     .await?;
     println!("tandem orchestrator: on {}", listener.local_addr()?);
@@ -132,7 +134,8 @@ pub async fn agent_alone(args: &ModelServiceArgs) -> Result<()> {
         channel(&args.registry)?,
         args.model.as_deref().unwrap_or("shared"),
         &args.cache,
-    );
+        None,
+    )?;
     println!("tandem agent: on {}", listener.local_addr()?);
     Stack {
         agent: Some(service),
@@ -149,7 +152,8 @@ pub async fn encoder_alone(args: &ModelServiceArgs) -> Result<()> {
         channel(&args.registry)?,
         args.model.as_deref().unwrap_or("cvae"),
         &args.cache,
-    );
+        None,
+    )?;
     println!("tandem encoder: on {}", listener.local_addr()?);
     Stack {
         encoder: Some(service),

@@ -16,7 +16,7 @@ use tandem_orchestrator::datastore::Datastore;
 use tandem_orchestrator::{
     AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials,
 };
-use tandem_proto::serving::reflection;
+use tandem_proto::serving::{reflection, reflection_v1alpha};
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;
@@ -108,12 +108,16 @@ impl OrchestratorPart {
         encoder: Option<Channel>,
         registry: Option<Channel>,
         cache: &Path,
+        local: Option<&Registry>,
     ) -> Result<Self> {
         let store = Datastore::connect(url)
             .await
             .with_context(|| format!("opening the datastore {url}"))?;
         let (recorder, writer) = Recorder::start(store.clone());
         let surrogate = Arc::new(ModelSlot::default());
+        if let Some((label, dir)) = local.and_then(|r| latest(r, "pretrain")) {
+            surrogate.set(tandem_agent::LoadedModel::load(&dir, label)?);
+        }
         if let Some(registry) = registry {
             let client = ModelRegistryClient::new(registry);
             let (dir, slot) = (cache.join("surrogate"), Arc::clone(&surrogate));
@@ -174,9 +178,22 @@ pub struct Stack {
     pub trainer: Option<Arc<Jobs>>,
 }
 
-/// An agent service following `model` in the registry at `registry`.
-pub fn agent(registry: Channel, model: &str, cache: &Path) -> AgentService {
+/// The latest version of `name` in a local registry: its label and directory.
+fn latest(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
+    let (v, dir) = registry.get(name, 0).ok()?;
+    Some((format!("{}:{}", v.name, v.version), dir))
+}
+
+/// An agent service following `model` in the registry at `registry`; with
+/// the `local` registry at hand it serves the latest version from the start.
+///
+/// # Errors
+/// If the local latest version does not load.
+pub fn agent(registry: Channel, model: &str, cache: &Path, local: Option<&Registry>) -> Result<AgentService> {
     let slot = Arc::new(ModelSlot::default());
+    if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
+        slot.set(tandem_agent::LoadedModel::load(&dir, label)?);
+    }
     let client = ModelRegistryClient::new(registry);
     let (watcher, name, dir, followed) = (
         client.clone(),
@@ -192,18 +209,25 @@ pub fn agent(registry: Channel, model: &str, cache: &Path) -> AgentService {
             Arc::clone(&followed),
         )
     });
-    AgentService::new(
+    Ok(AgentService::new(
         slot,
         Some(RegistrySource {
             client,
             cache: cache.join("agent-pinned"),
         }),
-    )
+    ))
 }
 
-/// An encoder service following `model` in the registry at `registry`.
-pub fn encoder(registry: Channel, model: &str, cache: &Path) -> EncoderService {
+/// An encoder service following `model` in the registry at `registry`
+/// (serving the `local` registry's latest from the start, as [`agent`]).
+///
+/// # Errors
+/// If the local latest version does not load.
+pub fn encoder(registry: Channel, model: &str, cache: &Path, local: Option<&Registry>) -> Result<EncoderService> {
     let slot = Arc::new(EncoderSlot::default());
+    if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
+        slot.set(tandem_encoder::LoadedEncoder::load(&dir, label)?);
+    }
     let (client, name, dir, followed) = (
         ModelRegistryClient::new(registry),
         model.to_owned(),
@@ -218,7 +242,7 @@ pub fn encoder(registry: Channel, model: &str, cache: &Path) -> EncoderService {
             Arc::clone(&followed),
         )
     });
-    EncoderService::new(slot)
+    Ok(EncoderService::new(slot))
 }
 
 /// A trainer whose jobs publish to `registry` and read trials from the
@@ -321,6 +345,7 @@ impl Stack {
             .tcp_nodelay(true)
             .add_service(health_service)
             .add_service(reflection())
+            .add_service(reflection_v1alpha())
             .add_optional_service(registry.map(|r| ModelRegistryServer::new(RegistryService::new(r))))
             .add_optional_service(agent.map(AgentService::into_server))
             .add_optional_service(encoder.map(EncoderService::into_server))

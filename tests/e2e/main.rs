@@ -1,0 +1,612 @@
+//! End-to-end: real `tandem` processes on port 0, driven over gRPC the way
+//! a browser gateway, a researcher or a trainer would. Each trial's recorded
+//! steps are checked against its own stream.
+
+mod support;
+
+use std::net::TcpListener;
+use std::time::Duration;
+
+use support::{Process, assert_same_steps, metrics_of, model, preset, recorded, run_watched, watch};
+use tandem_env::{GridConfig, GridWorld, Layout, plan};
+use tandem_proto::v1::agent_client::AgentClient;
+use tandem_proto::v1::datastore_client::DatastoreClient;
+use tandem_proto::v1::encoder_client::EncoderClient;
+use tandem_proto::v1::model_chunk::Kind as Chunk;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::trainer_client::TrainerClient;
+use tandem_proto::v1::{
+    self, GetTrialRequest, InfoRequest, JoinTrialRequest, ListJobsRequest,
+    ListRecordedTrialsRequest, ModelChunk, ModelHeader, StartJobRequest, StartTrialRequest,
+    TerminateTrialRequest, WatchJobRequest, join_trial_request, join_trial_response,
+};
+use tempfile::TempDir;
+use tokio::sync::mpsc;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::Code;
+use tonic::transport::Channel;
+
+const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/assets");
+
+fn client_spec(record: bool) -> v1::TrialSpec {
+    v1::TrialSpec {
+        seed: Some(11),
+        human: Some(v1::HumanSpec {
+            kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                name: "ada".into(),
+            })),
+        }),
+        record,
+        record_suggestion: true,
+        ..v1::TrialSpec::default()
+    }
+}
+
+fn join(trial_id: &str) -> JoinTrialRequest {
+    JoinTrialRequest {
+        kind: Some(join_trial_request::Kind::Join(v1::Join {
+            trial_id: trial_id.to_owned(),
+            name: "ada".into(),
+        })),
+    }
+}
+
+fn act(step: u32, action: i32) -> JoinTrialRequest {
+    JoinTrialRequest {
+        kind: Some(join_trial_request::Kind::Action(v1::HumanActionFrame {
+            step,
+            action,
+        })),
+    }
+}
+
+/// Opens a JoinTrial stream, sending `first`.
+async fn open_join(
+    channel: &Channel,
+    first: JoinTrialRequest,
+) -> Result<
+    (
+        mpsc::Sender<JoinTrialRequest>,
+        tonic::Streaming<v1::JoinTrialResponse>,
+    ),
+    tonic::Status,
+> {
+    let (tx, rx) = mpsc::channel(16);
+    tx.send(first).await.unwrap();
+    let frames = OrchestratorClient::new(channel.clone())
+        .join_trial(ReceiverStream::new(rx))
+        .await?
+        .into_inner();
+    Ok((tx, frames))
+}
+
+async fn next_frame(frames: &mut tonic::Streaming<v1::JoinTrialResponse>) -> join_trial_response::Kind {
+    tokio::time::timeout(Duration::from_secs(10), frames.next())
+        .await
+        .expect("a frame within 10 s")
+        .expect("the stream is open")
+        .expect("a frame, not an error")
+        .kind
+        .expect("a frame kind")
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    let mut orchestrator = OrchestratorClient::new(channel.clone());
+    let trial = orchestrator
+        .start_trial(StartTrialRequest {
+            spec: Some(v1::TrialSpec {
+                agent: None,
+                ..client_spec(true)
+            }),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(trial.state(), v1::TrialState::WaitingForHuman);
+
+    // Join, then misbehave: an action for the wrong step and one out of
+    // range get error frames with their codes; the stream stays open.
+    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+    let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await else {
+        panic!("an observation first")
+    };
+    assert_eq!(first.step, 0);
+    tx.send(act(5, 1)).await.unwrap();
+    let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
+        panic!("an error frame for the wrong step")
+    };
+    assert_eq!(e.code, Code::FailedPrecondition as i32, "{}", e.message);
+    assert!(e.message.contains("step 5"), "{}", e.message);
+    tx.send(act(0, 9)).await.unwrap();
+    let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
+        panic!("an error frame for a bad action")
+    };
+    assert_eq!(e.code, Code::InvalidArgument as i32, "{}", e.message);
+    // The human slot is taken.
+    let second = open_join(&channel, join(&trial.id)).await.unwrap_err();
+    assert_eq!(second.code(), Code::AlreadyExists, "{second}");
+
+    // Play the optimal plan for the trial's layout.
+    let grid = GridConfig::default();
+    let trees: Vec<u8> = trial.layout.unwrap().trees.iter().map(|&t| t as u8).collect();
+    let world = GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap());
+    let actions = plan(&world).unwrap().actions;
+    let mut streamed = Vec::new();
+    tx.send(act(0, actions[0].index() as i32 + 1)).await.unwrap();
+    let ended = loop {
+        match next_frame(&mut frames).await {
+            join_trial_response::Kind::Observation(o) => {
+                let a = actions[o.step as usize];
+                tx.send(act(o.step, a.index() as i32 + 1)).await.unwrap();
+            }
+            join_trial_response::Kind::Step(s) => streamed.push(s),
+            join_trial_response::Kind::Ended(t) => break t,
+            join_trial_response::Kind::Error(e) => panic!("unexpected error frame {e:?}"),
+        }
+    };
+    assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
+    assert_eq!(streamed.len(), actions.len());
+    for (s, a) in streamed.iter().zip(&actions) {
+        assert_eq!(s.human_action, a.index() as i32 + 1);
+        assert_eq!(s.executed_action, s.human_action, "manual: the human's action is executed");
+        assert_ne!(s.agent_action, 0, "the surrogate's suggestion is recorded");
+    }
+    assert_eq!(ended.metrics.unwrap(), metrics_of(&streamed));
+    assert_same_steps(&streamed, &recorded(&channel, &trial.id).await);
+    let listed = DatastoreClient::new(channel.clone())
+        .list_trials(ListRecordedTrialsRequest {
+            kind: v1::TrialKind::Manual as i32,
+            human: "ada".into(),
+            ..ListRecordedTrialsRequest::default()
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .trials;
+    assert_eq!(listed.len(), 1);
+    assert!(listed[0].ended);
+    assert!(up.stop().success());
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn shared_and_autonomous_trials_record_what_they_stream() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    // Shared: a simulated human, the shipped π_sh with z1 from the encoder.
+    let (started, steps, ended) = run_watched(
+        &channel,
+        v1::TrialSpec {
+            seed: Some(5),
+            human: preset(v1::HumanPreset::Medium),
+            agent: model("latest"),
+            record: true,
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await;
+    assert_eq!(started.agent_version, "shared:1");
+    assert!(!steps.is_empty());
+    assert!(steps.iter().all(|s| s.z1.len() == 5 && s.agent_action != 0));
+    assert!(
+        steps.windows(2).any(|w| w[0].z1 != w[1].z1),
+        "z1 follows the human"
+    );
+    assert_eq!(ended.metrics.clone().unwrap(), metrics_of(&steps));
+    assert_same_steps(&steps, &recorded(&channel, &started.id).await);
+    let got = OrchestratorClient::new(channel.clone())
+        .get_trial(GetTrialRequest {
+            id: started.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(got.metrics, ended.metrics);
+
+    // Autonomous, with the exact planner: the optimum, every step.
+    let (planned, steps, ended) = run_watched(
+        &channel,
+        v1::TrialSpec {
+            seed: Some(5),
+            agent: Some(v1::AgentSpec {
+                kind: Some(v1::agent_spec::Kind::Planner(true)),
+            }),
+            record: true,
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await;
+    assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
+    assert!(steps.iter().all(|s| s.human_action == 0 && s.z1.is_empty()));
+    let grid = GridConfig::default();
+    let trees: Vec<u8> = planned.layout.unwrap().trees.iter().map(|&t| t as u8).collect();
+    let optimum = plan(&GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap())).unwrap();
+    assert_eq!(steps.len(), optimum.actions.len());
+    assert_same_steps(&steps, &recorded(&channel, &planned.id).await);
+
+    // Autonomous with the Stage I policy, pinned by version.
+    let (pinned, steps, _) = run_watched(
+        &channel,
+        v1::TrialSpec {
+            seed: Some(6),
+            agent: model("pretrain:1"),
+            record: true,
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await;
+    assert_eq!(pinned.agent_version, "pretrain:1");
+    assert_same_steps(&steps, &recorded(&channel, &pinned.id).await);
+    assert!(up.stop().success());
+}
+
+async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
+    let dir = std::path::Path::new(SHIPPED).join(dir);
+    let chunks = vec![
+        ModelChunk {
+            kind: Some(Chunk::Header(ModelHeader {
+                name: name.into(),
+                manifest_json: std::fs::read_to_string(dir.join("manifest.json")).unwrap(),
+                version: 0,
+            })),
+        },
+        ModelChunk {
+            kind: Some(Chunk::Data(std::fs::read(dir.join("model.safetensors")).unwrap())),
+        },
+    ];
+    ModelRegistryClient::new(channel.clone())
+        .publish(tokio_stream::iter(chunks))
+        .await
+        .unwrap()
+        .into_inner()
+        .version
+}
+
+async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
+    for _ in 0..200 {
+        let info = if agent {
+            AgentClient::new(channel.clone()).info(InfoRequest {}).await
+        } else {
+            EncoderClient::new(channel.clone()).info(InfoRequest {}).await
+        };
+        if info.is_ok_and(|i| i.into_inner().version == version) {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    panic!("{version} was never served");
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    wait_for_version(&channel, true, "shared:1").await;
+    assert_eq!(publish(&channel, "shared", "shared").await, 2);
+    wait_for_version(&channel, true, "shared:2").await;
+    let spec = |version: &str| v1::TrialSpec {
+        seed: Some(3),
+        human: preset(v1::HumanPreset::Expert),
+        agent: model(version),
+        ..v1::TrialSpec::default()
+    };
+    let (latest, steps, _) = run_watched(&channel, spec("latest")).await;
+    assert_eq!(latest.agent_version, "shared:2");
+    // The old version can still be pinned; the same weights act the same.
+    let (old, old_steps, _) = run_watched(&channel, spec("shared:1")).await;
+    assert_eq!(old.agent_version, "shared:1");
+    assert_eq!(steps, {
+        let mut s = old_steps.clone();
+        for (a, b) in s.iter_mut().zip(&steps) {
+            a.trial_id.clone_from(&b.trial_id);
+            a.time = b.time;
+        }
+        s
+    });
+    let missing = OrchestratorClient::new(channel.clone())
+        .start_trial(StartTrialRequest {
+            spec: Some(spec("shared:9")),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(missing.code(), Code::NotFound, "{missing}");
+    assert!(missing.message().contains("shared:9"), "{missing}");
+    assert!(up.stop().success());
+}
+
+async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, tonic::Status> {
+    OrchestratorClient::new(channel.clone())
+        .start_trial(StartTrialRequest { spec: Some(spec) })
+        .await
+        .map(tonic::Response::into_inner)
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    let mut orchestrator = OrchestratorClient::new(channel.clone());
+    let bad_grid = start(
+        &channel,
+        v1::TrialSpec {
+            grid: Some(v1::GridConfig {
+                n_c: Some(1),
+                ..v1::GridConfig::default()
+            }),
+            ..client_spec(false)
+        },
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(bad_grid.code(), Code::InvalidArgument, "{bad_grid}");
+    let nobody = start(&channel, v1::TrialSpec::default()).await.unwrap_err();
+    assert_eq!(nobody.code(), Code::InvalidArgument, "{nobody}");
+    let other_grid = start(
+        &channel,
+        v1::TrialSpec {
+            grid: Some(v1::GridConfig {
+                n_c: Some(6),
+                ..v1::GridConfig::default()
+            }),
+            agent: model("latest"),
+            ..client_spec(false)
+        },
+    )
+    .await
+    .unwrap_err();
+    assert_eq!(other_grid.code(), Code::InvalidArgument, "{other_grid}");
+    for status in [
+        orchestrator
+            .get_trial(GetTrialRequest { id: "nope".into() })
+            .await
+            .unwrap_err(),
+        orchestrator
+            .terminate_trial(TerminateTrialRequest { id: "nope".into() })
+            .await
+            .unwrap_err(),
+        open_join(&channel, join("nope")).await.unwrap_err(),
+    ] {
+        assert_eq!(status.code(), Code::NotFound, "{status}");
+    }
+    let simulated = start(
+        &channel,
+        v1::TrialSpec {
+            human: preset(v1::HumanPreset::Random),
+            agent: model("latest"),
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await
+    .unwrap();
+    let refused = open_join(&channel, join(&simulated.id)).await.unwrap_err();
+    assert!(
+        matches!(refused.code(), Code::FailedPrecondition | Code::NotFound),
+        "{refused}"
+    );
+    let no_join = open_join(&channel, act(0, 1)).await.unwrap_err();
+    assert_eq!(no_join.code(), Code::InvalidArgument, "{no_join}");
+    let bad_job = TrainerClient::new(channel.clone())
+        .start_job(StartJobRequest {
+            stage: 9,
+            ..StartJobRequest::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad_job.code(), Code::InvalidArgument, "{bad_job}");
+    // Still serving, and healthy by the standard protocol.
+    let waiting = start(&channel, client_spec(false)).await.unwrap();
+    let ended = orchestrator
+        .terminate_trial(TerminateTrialRequest {
+            id: waiting.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
+    for service in [
+        "tandem.v1.Orchestrator",
+        "tandem.v1.Datastore",
+        "tandem.v1.Agent",
+        "tandem.v1.Encoder",
+        "tandem.v1.Trainer",
+        "tandem.v1.ModelRegistry",
+    ] {
+        let status = health
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: service.into(),
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .status();
+        assert_eq!(
+            status,
+            tonic_health::pb::health_check_response::ServingStatus::Serving,
+            "{service}"
+        );
+    }
+    assert!(up.stop().success());
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    let trial = start(&channel, client_spec(true)).await.unwrap();
+    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+    let mut played = 0;
+    while played < 3 {
+        match next_frame(&mut frames).await {
+            join_trial_response::Kind::Observation(o) => tx.send(act(o.step, 3)).await.unwrap(),
+            join_trial_response::Kind::Step(_) => played += 1,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert!(up.stop().success(), "a clean exit on SIGTERM");
+    // The client saw the end.
+    let mut saw_end = false;
+    while let Some(Ok(frame)) = frames.next().await {
+        if let Some(join_trial_response::Kind::Ended(t)) = frame.kind {
+            assert_eq!(t.outcome(), v1::TrialOutcome::Terminated);
+            saw_end = true;
+        }
+    }
+    assert!(saw_end, "the client actor is told the trial ended");
+    let again = Process::up(data.path());
+    let channel = again.channel().await;
+    let got = OrchestratorClient::new(channel.clone())
+        .get_trial(GetTrialRequest {
+            id: trial.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(got.outcome(), v1::TrialOutcome::Terminated);
+    let (steps, _) = watch(&channel, &trial.id).await;
+    assert_eq!(steps.len(), 3, "every step made before the stop is kept");
+    assert_eq!(recorded(&channel, &trial.id).await.len(), 3);
+    assert!(again.stop().success());
+}
+
+fn free_port() -> String {
+    let l = TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().to_string()
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() {
+    let dir = TempDir::new().unwrap();
+    let path = |p: &str| dir.path().join(p).to_str().unwrap().to_owned();
+    let (trainer_addr, orchestrator_addr) = (free_port(), free_port());
+    let trainer = Process::start(&[
+        "trainer",
+        "--listen",
+        &trainer_addr,
+        "--registry-dir",
+        &path("registry"),
+        "--orchestrator",
+        &orchestrator_addr,
+    ]);
+    let agent = Process::start(&[
+        "agent", "--listen", "127.0.0.1:0", "--registry", &trainer.addr, "--cache", &path("a"),
+    ]);
+    let encoder = Process::start(&[
+        "encoder", "--listen", "127.0.0.1:0", "--registry", &trainer.addr, "--cache", &path("e"),
+    ]);
+    let datastore = format!("sqlite://{}", path("trials.db"));
+    let orchestrator = Process::start(&[
+        "orchestrator",
+        "--listen",
+        &orchestrator_addr,
+        "--agent",
+        &agent.addr,
+        "--encoder",
+        &encoder.addr,
+        "--registry",
+        &trainer.addr,
+        "--datastore",
+        &datastore,
+        "--cache",
+        &path("o"),
+    ]);
+    let channel = orchestrator.channel().await;
+    let trainer_channel = trainer.channel().await;
+    wait_for_version(&agent.channel().await, true, "shared:1").await;
+    wait_for_version(&encoder.channel().await, false, "cvae:1").await;
+
+    // Stage II data: manual trials of an expert and a random human.
+    let mut ids = Vec::new();
+    let mut total_steps = 0;
+    for (i, human) in [v1::HumanPreset::Expert, v1::HumanPreset::Random]
+        .into_iter()
+        .cycle()
+        .take(8)
+        .enumerate()
+    {
+        let (t, steps, _) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                seed: Some(100 + i as u64),
+                human: preset(human),
+                record: true,
+                record_suggestion: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_same_steps(&steps, &recorded(&channel, &t.id).await);
+        total_steps += steps.len();
+        ids.push(t.id);
+    }
+    let mut trainer_client = TrainerClient::new(trainer_channel.clone());
+    let config = prost_types::Struct {
+        fields: [(
+            "epochs".to_owned(),
+            prost_types::Value {
+                kind: Some(prost_types::value::Kind::NumberValue(2.0)),
+            },
+        )]
+        .into_iter()
+        .collect(),
+    };
+    let job = trainer_client
+        .start_job(StartJobRequest {
+            stage: v1::Stage::Cvae as i32,
+            config: Some(config),
+            trial_ids: ids,
+            publish_as: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut progress = trainer_client
+        .watch_job(WatchJobRequest { id: job.id.clone() })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut reports = Vec::new();
+    while let Some(p) = progress.next().await {
+        reports.push(p.unwrap());
+    }
+    assert_eq!(reports.last().unwrap().state(), v1::JobState::Succeeded);
+    assert_eq!(reports.iter().filter(|p| p.total_steps == 2).count(), 2, "one report per epoch");
+    let done = trainer_client
+        .list_jobs(ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs
+        .into_iter()
+        .find(|j| j.id == job.id)
+        .unwrap();
+    assert_eq!(done.model_version, "cvae:2", "{}", done.error);
+    assert_eq!(done.metrics["windows"], total_steps as f64, "one window per recorded step");
+    assert_eq!(done.metrics["trials"], 8.0);
+    // The encoder (another process) picks the new cVAE up.
+    wait_for_version(&encoder.channel().await, false, "cvae:2").await;
+    // A shared trial still runs across the four processes.
+    let (t, steps, _) = run_watched(
+        &channel,
+        v1::TrialSpec {
+            human: preset(v1::HumanPreset::LeastNoisy),
+            agent: model("latest"),
+            record: true,
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await;
+    assert_same_steps(&steps, &recorded(&channel, &t.id).await);
+    for p in [orchestrator, encoder, agent, trainer] {
+        assert!(p.stop().success());
+    }
+}

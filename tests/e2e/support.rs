@@ -1,0 +1,193 @@
+//! Starting real Tandem processes on port 0 and talking to them over gRPC.
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use tandem_proto::v1::datastore_client::DatastoreClient;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::{self, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest};
+use tokio_stream::StreamExt;
+use tonic::transport::{Channel, Endpoint};
+
+/// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
+pub struct Process {
+    child: Child,
+    /// The gRPC address it printed.
+    pub addr: String,
+}
+
+impl Process {
+    /// Runs `tandem ARGS…` and waits for the line announcing its address
+    /// (`… on HOST:PORT …`).
+    pub fn start(args: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tandem"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("tandem starts");
+        let stdout = child.stdout.take().expect("piped stdout");
+        let mut lines = BufReader::new(stdout).lines();
+        let line = lines
+            .next()
+            .expect("tandem prints its address")
+            .expect("readable stdout");
+        let addr = line
+            .split_whitespace()
+            .skip_while(|w| *w != "on")
+            .nth(1)
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .to_owned();
+        // Keep draining stdout so the process never blocks on a full pipe.
+        std::thread::spawn(move || for _ in lines {});
+        Self { child, addr }
+    }
+
+    /// `tandem up` on port 0 with its data in `data`.
+    pub fn up(data: &Path) -> Self {
+        Self::start(&["up", "--grpc", "127.0.0.1:0", "--data", data.to_str().unwrap()])
+    }
+
+    /// A channel to it.
+    pub async fn channel(&self) -> Channel {
+        let endpoint = Endpoint::from_shared(format!("http://{}", self.addr)).unwrap();
+        for _ in 0..100 {
+            if let Ok(c) = endpoint.connect().await {
+                return c;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        panic!("cannot connect to {}", self.addr);
+    }
+
+    /// Sends SIGTERM and waits for a clean exit.
+    pub fn stop(mut self) -> std::process::ExitStatus {
+        let status = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        for _ in 0..200 {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("tandem did not stop within 10 s of SIGTERM");
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if self.child.try_wait().ok().flatten().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// A preset human.
+pub fn preset(p: v1::HumanPreset) -> Option<v1::HumanSpec> {
+    Some(v1::HumanSpec {
+        kind: Some(v1::human_spec::Kind::Preset(p as i32)),
+    })
+}
+
+/// An agent of a model version.
+pub fn model(version: &str) -> Option<v1::AgentSpec> {
+    Some(v1::AgentSpec {
+        kind: Some(v1::agent_spec::Kind::ModelVersion(version.to_owned())),
+    })
+}
+
+/// Starts a trial and collects its `WatchTrial` stream to the end.
+pub async fn run_watched(
+    channel: &Channel,
+    spec: v1::TrialSpec,
+) -> (v1::Trial, Vec<v1::Step>, v1::Trial) {
+    let mut client = OrchestratorClient::new(channel.clone());
+    // Services started alone load their models over gRPC a moment after
+    // they start; until then a trial that needs one is UNAVAILABLE.
+    let mut attempts = 0;
+    let started = loop {
+        match client
+            .start_trial(StartTrialRequest {
+                spec: Some(spec.clone()),
+            })
+            .await
+        {
+            Ok(t) => break t.into_inner(),
+            Err(s) if s.code() == tonic::Code::Unavailable && attempts < 100 => {
+                attempts += 1;
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            Err(s) => panic!("StartTrial: {s}"),
+        }
+    };
+    let (steps, ended) = watch(channel, &started.id).await;
+    (started, steps, ended)
+}
+
+/// A trial's `WatchTrial` stream: its steps and the final trial.
+pub async fn watch(channel: &Channel, id: &str) -> (Vec<v1::Step>, v1::Trial) {
+    let mut client = OrchestratorClient::new(channel.clone());
+    let mut events = client
+        .watch_trial(WatchTrialRequest { id: id.to_owned() })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut steps = Vec::new();
+    while let Some(event) = events.next().await {
+        match event.unwrap().kind.unwrap() {
+            v1::trial_event::Kind::Step(s) => steps.push(s),
+            v1::trial_event::Kind::Ended(t) => return (steps, t),
+        }
+    }
+    panic!("the watch ended without the trial's end");
+}
+
+/// The recorded steps of a trial, following it until it has ended.
+pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
+    let mut client = DatastoreClient::new(channel.clone());
+    let mut stream = client
+        .retrieve_samples(RetrieveSamplesRequest {
+            trial_ids: vec![id.to_owned()],
+            follow: true,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut steps = Vec::new();
+    while let Some(s) = stream.next().await {
+        steps.push(s.unwrap());
+    }
+    steps
+}
+
+/// Asserts the recorded steps are the streamed ones (timestamps are
+/// microseconds in the datastore, so they are compared at that precision).
+pub fn assert_same_steps(streamed: &[v1::Step], stored: &[v1::Step]) {
+    assert_eq!(streamed.len(), stored.len(), "as many steps recorded as streamed");
+    for (a, b) in streamed.iter().zip(stored) {
+        assert_eq!(a, b, "step {} differs", a.step);
+    }
+}
+
+/// The metrics a trial's steps add up to.
+pub fn metrics_of(steps: &[v1::Step]) -> v1::EpisodeMetrics {
+    let mut m = v1::EpisodeMetrics::default();
+    for s in steps {
+        m.steps += 1;
+        if s.human_action != 0 {
+            m.ha_interactions += 1;
+            if s.agent_action == s.human_action {
+                m.aa_followed += 1;
+            }
+        }
+        m.r#return += s.reward;
+        m.success |= s.event == v1::Event::Goal as i32;
+    }
+    m
+}
