@@ -610,3 +610,61 @@ async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_g
         assert!(p.stop().success());
     }
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
+    // Python's grpcio, installed by ./dev (TANDEM_GRPC_PYTHON names it).
+    let python = std::env::var("TANDEM_GRPC_PYTHON").expect(
+        "TANDEM_GRPC_PYTHON is not set: run the tests with ./dev test (it installs grpcio)",
+    );
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let addr = up.addr.clone();
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/e2e/stock_client.py");
+    let out = tokio::task::spawn_blocking(move || {
+        std::process::Command::new(python)
+            .arg(script)
+            .arg(addr)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let services: Vec<&str> = summary["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    for s in [
+        "grpc.health.v1.Health",
+        "tandem.v1.Agent",
+        "tandem.v1.Datastore",
+        "tandem.v1.Encoder",
+        "tandem.v1.ModelRegistry",
+        "tandem.v1.Orchestrator",
+        "tandem.v1.Trainer",
+    ] {
+        assert!(services.contains(&s), "{s} in {services:?}");
+        if s.starts_with("tandem") {
+            assert_eq!(summary["serving"][s], "SERVING", "{s}");
+        }
+    }
+    assert_eq!(
+        summary["models"],
+        serde_json::json!(["cvae:1", "pretrain:1", "shared:1"])
+    );
+    assert_eq!(summary["agent"], "shared:1");
+    assert_eq!(summary["encoder"], "cvae:1");
+    assert!(summary["steps"].as_u64().unwrap() > 0);
+    assert_eq!(summary["recorded"], summary["steps"]);
+    assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
+    assert_eq!(summary["unknown_trial"], "NOT_FOUND");
+    assert!(up.stop().success());
+}

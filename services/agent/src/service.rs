@@ -15,7 +15,6 @@ use tandem_proto::v1::{
 use tandem_trainer::registry::fetch;
 use tonic::transport::Channel;
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::model::{AgentError, LoadedModel, ModelSlot};
@@ -248,6 +247,6 @@ pub async fn serve(
         .add_service(reflection())
         .add_service(reflection_v1alpha())
         .add_service(service.into_server())
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
         .await
 }

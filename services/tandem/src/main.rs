@@ -61,6 +61,9 @@ enum Command {
         #[command(flatten)]
         server: platform::ServerArg,
     },
+    /// Benchmarks of the running platform.
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// The model registry.
     Model {
         #[command(subcommand)]
@@ -68,6 +71,12 @@ enum Command {
         #[command(flatten)]
         server: platform::ServerArg,
     },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Step latency, throughput and idle memory of `tandem up`, over gRPC.
+    Platform(platform::PlatformBenchArgs),
 }
 
 fn main() -> ExitCode {
@@ -90,6 +99,9 @@ fn main() -> ExitCode {
         }
         Command::Job { command, server } => {
             platform::run(platform::PlatformCommand::Job(command, server))
+        }
+        Command::Bench(BenchCommand::Platform(a)) => {
+            platform::run(platform::PlatformCommand::Bench(a))
         }
         Command::Model {
             command: platform::ModelCommand::List { name },

@@ -1,6 +1,7 @@
 //! The platform's commands: `tandem up` (every service in one process),
 //! each service alone, and the researcher's client commands.
 
+mod bench;
 mod client;
 mod serve;
 mod stack;
@@ -8,6 +9,7 @@ mod stack;
 use anyhow::{Context, Result};
 use clap::Subcommand;
 
+pub use bench::PlatformBenchArgs;
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use serve::{ModelServiceArgs, OrchestratorArgs, TrainerArgs, UpArgs};
 
@@ -32,6 +34,8 @@ pub enum PlatformCommand {
     Job(JobCommand, ServerArg),
     /// `tandem model list`.
     Models(String, ServerArg),
+    /// `tandem bench platform`.
+    Bench(PlatformBenchArgs),
 }
 
 /// `tandem model …`.
@@ -69,6 +73,7 @@ pub fn run(command: PlatformCommand) -> Result<()> {
             PlatformCommand::Data(c, s) => client::data(&c, &s).await,
             PlatformCommand::Job(c, s) => client::job(&c, &s).await,
             PlatformCommand::Models(name, s) => client::models(&name, &s).await,
+            PlatformCommand::Bench(a) => bench::run(&a).await,
         };
         result.map_err(|e| match (e.downcast_ref::<tonic::Status>(), server) {
             (Some(status), Some(server)) if status.code() == tonic::Code::Unavailable => {

@@ -28,7 +28,6 @@ use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
 use tandem_trainer::registry::{Registry, RegistryService};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::transport::{Channel, Endpoint};
 
 /// The models `tandem up` publishes on first start (DESIGN §5's three
@@ -352,7 +351,7 @@ impl Stack {
             .add_optional_service(orchestrator_service)
             .add_optional_service(datastore_service)
             .add_optional_service(trainer.map(|j| TrainerService::new(j).into_server()))
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
+            .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), async {
                 let _ = closing.await;
             });
         let mut server = tokio::spawn(server);

@@ -1,0 +1,346 @@
+//! `tandem bench platform`: the platform's speed, measured end to end.
+//!
+//! It starts `tandem up` as a child process (all services in it, talking
+//! over gRPC on loopback, SQLite datastore in a temporary directory), then
+//! measures from this process as a client:
+//! - **client step**: a client actor's action in → the step it caused
+//!   streamed back (encoder, agent, MDP and the datastore queue on the way);
+//! - **cycle**: a client's action in → the next observation (includes the
+//!   encoder and agent calls for the next step);
+//! - **simulated step**: the interval between steps of one trial with a
+//!   simulated human (each step asks the encoder, then the agent);
+//! - **throughput**: steps per second over 256 concurrent simulated trials,
+//!   each recorded and watched;
+//! - **idle memory**: the server's RSS growth for 1,000 open trials waiting
+//!   for their human.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use serde::Serialize;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::{
+    self, JoinTrialRequest, StartTrialRequest, TerminateTrialRequest, WatchTrialRequest,
+    join_trial_request, join_trial_response, trial_event,
+};
+use tokio::sync::mpsc;
+use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
+
+use super::stack::channel;
+
+/// Arguments of `tandem bench platform`.
+#[derive(Debug, Args)]
+pub struct PlatformBenchArgs {
+    /// Client-actor steps to time.
+    #[arg(long, default_value_t = 3000)]
+    steps: usize,
+    /// Concurrent simulated trials for the throughput figure.
+    #[arg(long, default_value_t = 256)]
+    concurrent: usize,
+    /// Seconds of the throughput run.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Idle open trials for the memory figure.
+    #[arg(long, default_value_t = 1000)]
+    idle: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Percentiles {
+    samples: usize,
+    p50_us: f64,
+    p99_us: f64,
+    mean_us: f64,
+}
+
+fn percentiles(mut v: Vec<f64>) -> Percentiles {
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() as f64 - 1.0) * q).round() as usize];
+    Percentiles {
+        samples: v.len(),
+        p50_us: at(0.5),
+        p99_us: at(0.99),
+        mean_us: v.iter().sum::<f64>() / v.len() as f64,
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    client_step: Percentiles,
+    cycle: Percentiles,
+    simulated_step: Percentiles,
+    throughput_steps_per_s: f64,
+    throughput_trials: usize,
+    idle_trials: usize,
+    idle_rss_growth_mb: f64,
+    machine: String,
+}
+
+struct Server {
+    child: Child,
+    addr: String,
+    _data: tempfile::TempDir,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_server() -> Result<Server> {
+    use std::io::{BufRead, BufReader};
+    let data = tempfile::tempdir()?;
+    let mut child = Command::new(std::env::current_exe()?)
+        .args(["up", "--grpc", "127.0.0.1:0", "--data"])
+        .arg(data.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .context("starting tandem up")?;
+    let mut lines = BufReader::new(child.stdout.take().context("stdout")?).lines();
+    let line = lines.next().context("tandem up printed nothing")??;
+    let addr = line
+        .split_whitespace()
+        .skip_while(|w| *w != "on")
+        .nth(1)
+        .context("no address")?
+        .to_owned();
+    std::thread::spawn(move || for _ in lines {});
+    Ok(Server {
+        child,
+        addr,
+        _data: data,
+    })
+}
+
+fn rss_kb(pid: u32) -> Result<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status"))?;
+    let line = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .context("no VmRSS")?;
+    Ok(line
+        .split_whitespace()
+        .nth(1)
+        .context("VmRSS")?
+        .parse()?)
+}
+
+fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
+    v1::TrialSpec {
+        seed: Some(seed),
+        human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
+        agent: Some(v1::AgentSpec {
+            kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+        }),
+        record: true,
+        ..v1::TrialSpec::default()
+    }
+}
+
+fn client() -> Option<v1::human_spec::Kind> {
+    Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+        name: "bench".into(),
+    }))
+}
+
+fn medium() -> Option<v1::human_spec::Kind> {
+    Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32))
+}
+
+async fn start(c: &mut OrchestratorClient<Channel>, spec: v1::TrialSpec) -> Result<v1::Trial> {
+    Ok(c.start_trial(StartTrialRequest { spec: Some(spec) })
+        .await?
+        .into_inner())
+}
+
+/// Client-actor latencies: (action → step, action → next observation).
+async fn client_steps(ch: &Channel, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
+    let mut c = OrchestratorClient::new(ch.clone());
+    let (mut steps, mut cycles) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut seed = 0;
+    while steps.len() < n {
+        seed += 1;
+        let trial = start(&mut c, shared(client(), seed)).await?;
+        let (tx, rx) = mpsc::channel(4);
+        tx.send(JoinTrialRequest {
+            kind: Some(join_trial_request::Kind::Join(v1::Join {
+                trial_id: trial.id,
+                name: "bench".into(),
+            })),
+        })
+        .await?;
+        let mut frames = c.join_trial(ReceiverStream::new(rx)).await?.into_inner();
+        let mut sent: Option<Instant> = None;
+        while let Some(frame) = frames.next().await {
+            match frame?.kind {
+                Some(join_trial_response::Kind::Observation(o)) => {
+                    if let Some(t) = sent {
+                        cycles.push(t.elapsed().as_secs_f64() * 1e6);
+                    }
+                    // Cycle through the four directions.
+                    let action = (o.step % 4) as i32 + 1;
+                    sent = Some(Instant::now());
+                    tx.send(JoinTrialRequest {
+                        kind: Some(join_trial_request::Kind::Action(v1::HumanActionFrame {
+                            step: o.step,
+                            action,
+                        })),
+                    })
+                    .await?;
+                }
+                Some(join_trial_response::Kind::Step(_)) => {
+                    if let Some(t) = sent {
+                        steps.push(t.elapsed().as_secs_f64() * 1e6);
+                    }
+                }
+                Some(join_trial_response::Kind::Ended(_)) => break,
+                Some(join_trial_response::Kind::Error(e)) => bail!("error frame: {}", e.message),
+                None => {}
+            }
+        }
+    }
+    Ok((steps, cycles))
+}
+
+/// Runs a trial and returns its steps' times (µs).
+async fn watched(ch: &Channel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
+    let mut c = OrchestratorClient::new(ch.clone());
+    let trial = start(&mut c, spec).await?;
+    let mut events = c
+        .watch_trial(WatchTrialRequest { id: trial.id })
+        .await?
+        .into_inner();
+    let mut times = Vec::new();
+    while let Some(e) = events.next().await {
+        match e?.kind {
+            Some(trial_event::Kind::Step(s)) => {
+                times.push(s.time.as_ref().map_or(0, tandem_orchestrator::micros));
+            }
+            Some(trial_event::Kind::Ended(_)) => break,
+            None => {}
+        }
+    }
+    Ok(times)
+}
+
+async fn simulated_steps(ch: &Channel, trials: u64) -> Result<Vec<f64>> {
+    let mut out = Vec::new();
+    for seed in 0..trials {
+        let times = watched(ch, shared(medium(), seed)).await?;
+        out.extend(times.windows(2).map(|w| (w[1] - w[0]) as f64));
+    }
+    Ok(out)
+}
+
+async fn throughput(ch: &Channel, concurrent: usize, seconds: f64) -> Result<(f64, usize)> {
+    let deadline = Instant::now() + Duration::from_secs_f64(seconds);
+    let began = Instant::now();
+    let mut workers = Vec::new();
+    for w in 0..concurrent {
+        let ch = ch.clone();
+        workers.push(tokio::spawn(async move {
+            let (mut steps, mut trials) = (0usize, 0usize);
+            let mut seed = w as u64 * 1_000_000;
+            while Instant::now() < deadline {
+                seed += 1;
+                steps += watched(&ch, shared(medium(), seed)).await?.len();
+                trials += 1;
+            }
+            Ok::<_, anyhow::Error>((steps, trials))
+        }));
+    }
+    let (mut steps, mut trials) = (0, 0);
+    for w in workers {
+        let (s, t) = w.await??;
+        steps += s;
+        trials += t;
+    }
+    Ok((steps as f64 / began.elapsed().as_secs_f64(), trials))
+}
+
+async fn idle_memory(ch: &Channel, pid: u32, n: usize) -> Result<f64> {
+    let mut c = OrchestratorClient::new(ch.clone());
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let before = rss_kb(pid)?;
+    let mut ids = Vec::with_capacity(n);
+    for seed in 0..n {
+        ids.push(start(&mut c, shared(client(), seed as u64)).await?.id);
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let after = rss_kb(pid)?;
+    for id in ids {
+        c.terminate_trial(TerminateTrialRequest { id }).await?;
+    }
+    Ok((after - before) / 1024.0)
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_owned());
+    format!(
+        "{cpu}, {} cores",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    )
+}
+
+/// Runs the benchmark.
+pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
+    let server = start_server()?;
+    let ch = channel(&server.addr)?;
+    // Warm up: connections, streams, the datastore file.
+    client_steps(&ch, 200).await?;
+    let (steps, cycles) = client_steps(&ch, args.steps).await?;
+    let simulated = simulated_steps(&ch, 30).await?;
+    let (rate, trials) = throughput(&ch, args.concurrent, args.seconds).await?;
+    let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
+    let report = Report {
+        client_step: percentiles(steps),
+        cycle: percentiles(cycles),
+        simulated_step: percentiles(simulated),
+        throughput_steps_per_s: rate,
+        throughput_trials: trials,
+        idle_trials: args.idle,
+        idle_rss_growth_mb: growth,
+        machine: machine(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        let p = |name: &str, q: &Percentiles| {
+            println!(
+                "{name:<16} p50 {:>7.0} µs  p99 {:>7.0} µs  mean {:>7.0} µs  ({} samples)",
+                q.p50_us, q.p99_us, q.mean_us, q.samples
+            );
+        };
+        p("client step", &report.client_step);
+        p("cycle", &report.cycle);
+        p("simulated step", &report.simulated_step);
+        println!(
+            "throughput       {:.0} steps/s over {} concurrent trials ({} trials)",
+            report.throughput_steps_per_s, args.concurrent, report.throughput_trials
+        );
+        println!(
+            "idle trials      {} open trials: +{:.1} MB RSS",
+            report.idle_trials, report.idle_rss_growth_mb
+        );
+        println!("machine          {}", report.machine);
+    }
+    Ok(())
+}
