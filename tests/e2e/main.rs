@@ -7,7 +7,9 @@ mod support;
 use std::net::TcpListener;
 use std::time::Duration;
 
-use support::{Process, assert_same_steps, metrics_of, model, preset, recorded, run_watched, watch};
+use support::{
+    Process, assert_same_steps, metrics_of, model, preset, recorded, run_watched, watch,
+};
 use tandem_env::{GridConfig, GridWorld, Layout, plan};
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::datastore_client::DatastoreClient;
@@ -82,7 +84,9 @@ async fn open_join(
     Ok((tx, frames))
 }
 
-async fn next_frame(frames: &mut tonic::Streaming<v1::JoinTrialResponse>) -> join_trial_response::Kind {
+async fn next_frame(
+    frames: &mut tonic::Streaming<v1::JoinTrialResponse>,
+) -> join_trial_response::Kind {
     tokio::time::timeout(Duration::from_secs(10), frames.next())
         .await
         .expect("a frame within 10 s")
@@ -134,11 +138,19 @@ async fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() 
 
     // Play the optimal plan for the trial's layout.
     let grid = GridConfig::default();
-    let trees: Vec<u8> = trial.layout.unwrap().trees.iter().map(|&t| t as u8).collect();
+    let trees: Vec<u8> = trial
+        .layout
+        .unwrap()
+        .trees
+        .iter()
+        .map(|&t| t as u8)
+        .collect();
     let world = GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap());
     let actions = plan(&world).unwrap().actions;
     let mut streamed = Vec::new();
-    tx.send(act(0, actions[0].index() as i32 + 1)).await.unwrap();
+    tx.send(act(0, actions[0].index() as i32 + 1))
+        .await
+        .unwrap();
     let ended = loop {
         match next_frame(&mut frames).await {
             join_trial_response::Kind::Observation(o) => {
@@ -154,7 +166,10 @@ async fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() 
     assert_eq!(streamed.len(), actions.len());
     for (s, a) in streamed.iter().zip(&actions) {
         assert_eq!(s.human_action, a.index() as i32 + 1);
-        assert_eq!(s.executed_action, s.human_action, "manual: the human's action is executed");
+        assert_eq!(
+            s.executed_action, s.human_action,
+            "manual: the human's action is executed"
+        );
         assert_ne!(s.agent_action, 0, "the surrogate's suggestion is recorded");
     }
     assert_eq!(ended.metrics.unwrap(), metrics_of(&streamed));
@@ -198,7 +213,7 @@ async fn shared_and_autonomous_trials_record_what_they_stream() {
         steps.windows(2).any(|w| w[0].z1 != w[1].z1),
         "z1 follows the human"
     );
-    assert_eq!(ended.metrics.clone().unwrap(), metrics_of(&steps));
+    assert_eq!(ended.metrics.unwrap(), metrics_of(&steps));
     assert_same_steps(&steps, &recorded(&channel, &started.id).await);
     let got = OrchestratorClient::new(channel.clone())
         .get_trial(GetTrialRequest {
@@ -225,8 +240,18 @@ async fn shared_and_autonomous_trials_record_what_they_stream() {
     assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
     assert!(steps.iter().all(|s| s.human_action == 0 && s.z1.is_empty()));
     let grid = GridConfig::default();
-    let trees: Vec<u8> = planned.layout.unwrap().trees.iter().map(|&t| t as u8).collect();
-    let optimum = plan(&GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap())).unwrap();
+    let trees: Vec<u8> = planned
+        .layout
+        .unwrap()
+        .trees
+        .iter()
+        .map(|&t| t as u8)
+        .collect();
+    let optimum = plan(&GridWorld::new(
+        grid,
+        &Layout::from_flat(&grid, trees).unwrap(),
+    ))
+    .unwrap();
     assert_eq!(steps.len(), optimum.actions.len());
     assert_same_steps(&steps, &recorded(&channel, &planned.id).await);
 
@@ -257,7 +282,9 @@ async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
             })),
         },
         ModelChunk {
-            kind: Some(Chunk::Data(std::fs::read(dir.join("model.safetensors")).unwrap())),
+            kind: Some(Chunk::Data(
+                std::fs::read(dir.join("model.safetensors")).unwrap(),
+            )),
         },
     ];
     ModelRegistryClient::new(channel.clone())
@@ -273,7 +300,9 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
         let info = if agent {
             AgentClient::new(channel.clone()).info(InfoRequest {}).await
         } else {
-            EncoderClient::new(channel.clone()).info(InfoRequest {}).await
+            EncoderClient::new(channel.clone())
+                .info(InfoRequest {})
+                .await
         };
         if info.is_ok_and(|i| i.into_inner().version == version) {
             return;
@@ -498,10 +527,22 @@ async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_g
         &orchestrator_addr,
     ]);
     let agent = Process::start(&[
-        "agent", "--listen", "127.0.0.1:0", "--registry", &trainer.addr, "--cache", &path("a"),
+        "agent",
+        "--listen",
+        "127.0.0.1:0",
+        "--registry",
+        &trainer.addr,
+        "--cache",
+        &path("a"),
     ]);
     let encoder = Process::start(&[
-        "encoder", "--listen", "127.0.0.1:0", "--registry", &trainer.addr, "--cache", &path("e"),
+        "encoder",
+        "--listen",
+        "127.0.0.1:0",
+        "--registry",
+        &trainer.addr,
+        "--cache",
+        &path("e"),
     ]);
     let datastore = format!("sqlite://{}", path("trials.db"));
     let orchestrator = Process::start(&[
@@ -579,7 +620,11 @@ async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_g
         reports.push(p.unwrap());
     }
     assert_eq!(reports.last().unwrap().state(), v1::JobState::Succeeded);
-    assert_eq!(reports.iter().filter(|p| p.total_steps == 2).count(), 2, "one report per epoch");
+    assert_eq!(
+        reports.iter().filter(|p| p.total_steps == 2).count(),
+        2,
+        "one report per epoch"
+    );
     let done = trainer_client
         .list_jobs(ListJobsRequest {})
         .await
@@ -590,7 +635,10 @@ async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_g
         .find(|j| j.id == job.id)
         .unwrap();
     assert_eq!(done.model_version, "cvae:2", "{}", done.error);
-    assert_eq!(done.metrics["windows"], total_steps as f64, "one window per recorded step");
+    assert_eq!(
+        done.metrics["windows"], total_steps as f64,
+        "one window per recorded step"
+    );
     assert_eq!(done.metrics["trials"], 8.0);
     // The encoder (another process) picks the new cVAE up.
     wait_for_version(&encoder.channel().await, false, "cvae:2").await;
@@ -620,7 +668,10 @@ async fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() 
     let data = TempDir::new().unwrap();
     let up = Process::up(data.path());
     let addr = up.addr.clone();
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/e2e/stock_client.py");
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/e2e/stock_client.py"
+    );
     let out = tokio::task::spawn_blocking(move || {
         std::process::Command::new(python)
             .arg(script)

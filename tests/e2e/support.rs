@@ -47,7 +47,13 @@ impl Process {
 
     /// `tandem up` on port 0 with its data in `data`.
     pub fn up(data: &Path) -> Self {
-        Self::start(&["up", "--grpc", "127.0.0.1:0", "--data", data.to_str().unwrap()])
+        Self::start(&[
+            "up",
+            "--grpc",
+            "127.0.0.1:0",
+            "--data",
+            data.to_str().unwrap(),
+        ])
     }
 
     /// A channel to it.
@@ -169,7 +175,11 @@ pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
 /// Asserts the recorded steps are the streamed ones (timestamps are
 /// microseconds in the datastore, so they are compared at that precision).
 pub fn assert_same_steps(streamed: &[v1::Step], stored: &[v1::Step]) {
-    assert_eq!(streamed.len(), stored.len(), "as many steps recorded as streamed");
+    assert_eq!(
+        streamed.len(),
+        stored.len(),
+        "as many steps recorded as streamed"
+    );
     for (a, b) in streamed.iter().zip(stored) {
         assert_eq!(a, b, "step {} differs", a.step);
     }

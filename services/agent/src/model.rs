@@ -1,7 +1,7 @@
 //! The policy being served, swappable while requests are in flight.
 
-use std::path::Path;
 use std::collections::HashMap;
+use std::path::Path;
 use std::sync::{Arc, RwLock};
 
 use tandem_models::fused::Tape;

@@ -13,8 +13,8 @@ use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
 use tandem_trainer::registry::fetch;
-use tonic::transport::Channel;
 use tokio::net::TcpListener;
+use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::model::{AgentError, LoadedModel, ModelSlot};
@@ -60,8 +60,15 @@ impl AgentService {
 
 /// Answers a batch whose requests may name different versions: each version's
 /// requests are one forward pass; answers keep the requests' order.
-fn answer_mixed(slot: &ModelSlot, requests: &[DecideRequest], tape: &mut Tape) -> Vec<DecideResponse> {
-    if requests.iter().all(|r| r.model_version == requests[0].model_version) {
+fn answer_mixed(
+    slot: &ModelSlot,
+    requests: &[DecideRequest],
+    tape: &mut Tape,
+) -> Vec<DecideResponse> {
+    if requests
+        .iter()
+        .all(|r| r.model_version == requests[0].model_version)
+    {
         return answer(slot.get_version(&requests[0].model_version), requests, tape);
     }
     let mut out: Vec<Option<DecideResponse>> = vec![None; requests.len()];
@@ -75,7 +82,10 @@ fn answer_mixed(slot: &ModelSlot, requests: &[DecideRequest], tape: &mut Tape) -
             .filter(|(_, r)| r.model_version == version)
             .map(|(i, r)| (i, r.clone()))
             .unzip();
-        for (i, response) in index.into_iter().zip(answer(slot.get_version(version), &group, tape)) {
+        for (i, response) in index
+            .into_iter()
+            .zip(answer(slot.get_version(version), &group, tape))
+        {
             out[i] = Some(response);
         }
     }
@@ -88,10 +98,9 @@ fn answer_mixed(slot: &ModelSlot, requests: &[DecideRequest], tape: &mut Tape) -
 fn parse_version(text: &str) -> Result<(&str, Option<u32>), Status> {
     match text.split_once(':') {
         None if !text.is_empty() => Ok((text, None)),
-        Some((name, v)) if !name.is_empty() => v
-            .parse()
-            .map(|v| (name, Some(v)))
-            .map_err(|_| Status::invalid_argument(format!("model version {text:?}: expected name:NUMBER"))),
+        Some((name, v)) if !name.is_empty() => v.parse().map(|v| (name, Some(v))).map_err(|_| {
+            Status::invalid_argument(format!("model version {text:?}: expected name:NUMBER"))
+        }),
         _ => Err(Status::invalid_argument(format!(
             "model version {text:?}: expected name or name:version"
         ))),
@@ -202,10 +211,9 @@ impl Agent for AgentService {
         {
             return Ok(Response::new(model.info()));
         }
-        let source = self
-            .registry
-            .clone()
-            .ok_or_else(|| Status::unavailable("this agent has no registry to load versions from"))?;
+        let source = self.registry.clone().ok_or_else(|| {
+            Status::unavailable("this agent has no registry to load versions from")
+        })?;
         let mut client = source.client;
         let listed = client
             .list(ListModelsRequest {
@@ -218,7 +226,9 @@ impl Agent for AgentService {
             Some(v) => listed.iter().find(|m| m.version == v),
             None => listed.iter().max_by_key(|m| m.version),
         }
-        .ok_or_else(|| Status::not_found(format!("the registry has no model version {wanted:?}")))?;
+        .ok_or_else(|| {
+            Status::not_found(format!("the registry has no model version {wanted:?}"))
+        })?;
         let label = format!("{}:{}", found.name, found.version);
         if let Ok(model) = self.slot.get_version(&label) {
             return Ok(Response::new(model.info()));
@@ -247,6 +257,9 @@ pub async fn serve(
         .add_service(reflection())
         .add_service(reflection_v1alpha())
         .add_service(service.into_server())
-        .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            shutdown,
+        )
         .await
 }

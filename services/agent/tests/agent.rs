@@ -97,9 +97,13 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         client: registry.clone(),
         cache: root.path().join("pinned"),
     };
-    tokio::spawn(serve(listener, AgentService::new(Arc::clone(&slot), Some(source)), async {
-        let _ = stopped.await;
-    }));
+    tokio::spawn(serve(
+        listener,
+        AgentService::new(Arc::clone(&slot), Some(source)),
+        async {
+            let _ = stopped.await;
+        },
+    ));
     let mut agent = AgentClient::connect(format!("http://{agent_addr}"))
         .await
         .unwrap();

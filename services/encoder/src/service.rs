@@ -283,6 +283,9 @@ pub async fn serve(
         .add_service(reflection())
         .add_service(reflection_v1alpha())
         .add_service(EncoderServer::new(EncoderService::new(slot)))
-        .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), shutdown)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            shutdown,
+        )
         .await
 }

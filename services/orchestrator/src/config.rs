@@ -167,7 +167,11 @@ impl TrialConfig {
             Some(v1::agent_spec::Kind::Planner(true)) => AgentConfig::Planner,
             Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
             Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
-                version: if v.is_empty() { "latest".to_owned() } else { v.clone() },
+                version: if v.is_empty() {
+                    "latest".to_owned()
+                } else {
+                    v.clone()
+                },
             },
         };
         if human == HumanConfig::None && agent == AgentConfig::None {
@@ -180,11 +184,13 @@ impl TrialConfig {
             Some(a) => AssistConfig {
                 c1: a.c1,
                 c2: a.c2,
-                override_p: a.override_enabled.then_some(if a.override_probability == 0.0 {
-                    DEFAULT_OVERRIDE_P
-                } else {
-                    a.override_probability
-                }),
+                override_p: a
+                    .override_enabled
+                    .then_some(if a.override_probability == 0.0 {
+                        DEFAULT_OVERRIDE_P
+                    } else {
+                        a.override_probability
+                    }),
             },
         };
         assist
@@ -237,14 +243,12 @@ impl TrialConfig {
             HumanConfig::Client { name } => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
                 name: name.clone(),
             })),
-            HumanConfig::Preset(p) => Some(v1::human_spec::Kind::Preset(
-                match p {
-                    Preset::Expert => v1::HumanPreset::Expert,
-                    Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
-                    Preset::Medium => v1::HumanPreset::Medium,
-                    Preset::Random => v1::HumanPreset::Random,
-                } as i32,
-            )),
+            HumanConfig::Preset(p) => Some(v1::human_spec::Kind::Preset(match p {
+                Preset::Expert => v1::HumanPreset::Expert,
+                Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
+                Preset::Medium => v1::HumanPreset::Medium,
+                Preset::Random => v1::HumanPreset::Random,
+            } as i32)),
             HumanConfig::Replay { trial_ids } => {
                 Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
                     trial_ids: trial_ids.clone(),

@@ -52,14 +52,16 @@ pub fn grid_from_proto(g: Option<&v1::GridConfig>) -> Result<GridConfig, Status>
     let Some(g) = g else { return Ok(d) };
     let narrow = |v: Option<u32>, default: u16, what: &str| -> Result<u16, Status> {
         v.map_or(Ok(default), |v| {
-            u16::try_from(v).map_err(|_| Status::invalid_argument(format!("grid.{what} {v} is too large")))
+            u16::try_from(v)
+                .map_err(|_| Status::invalid_argument(format!("grid.{what} {v} is too large")))
         })
     };
     let config = GridConfig {
         n_c: narrow(g.n_c, d.n_c, "n_c")?,
         n_r: narrow(g.n_r, d.n_r, "n_r")?,
         p_max: g.p_max.map_or(Ok(d.p_max), |v| {
-            u8::try_from(v).map_err(|_| Status::invalid_argument(format!("grid.p_max {v} is too large")))
+            u8::try_from(v)
+                .map_err(|_| Status::invalid_argument(format!("grid.p_max {v} is too large")))
         })?,
         wrap: g.wrap.unwrap_or(d.wrap),
         max_steps: g.max_steps.unwrap_or(d.max_steps),
@@ -125,7 +127,9 @@ pub fn step_to_proto(s: &StepRow) -> v1::Step {
         state: Some(observation_to_proto(&s.state)),
         trees: s.trees.iter().map(|&t| u32::from(t)).collect(),
         human_action: small_to_proto(s.human_action) as i32,
-        agent_action: s.agent_action.map_or(v1::Action::Unspecified, small_to_proto) as i32,
+        agent_action: s
+            .agent_action
+            .map_or(v1::Action::Unspecified, small_to_proto) as i32,
         executed_action: small_to_proto(s.executed_action) as i32,
         overridden: s.overridden,
         z1: s.z1.clone(),

@@ -89,8 +89,9 @@ impl DatastoreApi for DatastoreService {
         request: Request<ListRecordedTrialsRequest>,
     ) -> Result<Response<ListRecordedTrialsResponse>, Status> {
         let r = request.into_inner();
-        let kind = TrialKind::try_from(r.kind)
-            .map_err(|_| Status::invalid_argument(format!("kind {} is not a trial kind", r.kind)))?;
+        let kind = TrialKind::try_from(r.kind).map_err(|_| {
+            Status::invalid_argument(format!("kind {} is not a trial kind", r.kind))
+        })?;
         let offset: usize = if r.page_token.is_empty() {
             0
         } else {
@@ -98,7 +99,11 @@ impl DatastoreApi for DatastoreService {
                 .parse()
                 .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
         };
-        let size = if r.page_size == 0 { MAX_PAGE } else { r.page_size.min(MAX_PAGE) };
+        let size = if r.page_size == 0 {
+            MAX_PAGE
+        } else {
+            r.page_size.min(MAX_PAGE)
+        };
         let filter = TrialFilter {
             started_after_us: r.started_after.as_ref().map(micros),
             started_before_us: r.started_before.as_ref().map(micros),
@@ -193,4 +198,3 @@ impl DatastoreApi for DatastoreService {
         }))
     }
 }
-

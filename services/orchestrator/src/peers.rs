@@ -143,7 +143,12 @@ impl Peers {
             let encoder = self.encoder.as_ref().ok_or_else(|| {
                 Status::unavailable("a shared policy needs z1, and there is no encoder service")
             })?;
-            let cvae = encoder.client.clone().info(InfoRequest {}).await?.into_inner();
+            let cvae = encoder
+                .client
+                .clone()
+                .info(InfoRequest {})
+                .await?
+                .into_inner();
             check_grid(&cvae, grid, "cVAE")?;
         }
         Ok(ResolvedModel {

@@ -104,7 +104,10 @@ impl Orchestrator for OrchestratorService {
         Ok(Response::new(handle.to_proto()))
     }
 
-    async fn get_trial(&self, request: Request<GetTrialRequest>) -> Result<Response<Trial>, Status> {
+    async fn get_trial(
+        &self,
+        request: Request<GetTrialRequest>,
+    ) -> Result<Response<Trial>, Status> {
         let id = request.into_inner().id;
         match self.trials.get(&id) {
             Some(handle) => Ok(Response::new(handle.to_proto())),
@@ -117,8 +120,9 @@ impl Orchestrator for OrchestratorService {
         request: Request<ListTrialsRequest>,
     ) -> Result<Response<ListTrialsResponse>, Status> {
         let r = request.into_inner();
-        let wanted = v1::TrialState::try_from(r.state)
-            .map_err(|_| Status::invalid_argument(format!("state {} is not a trial state", r.state)))?;
+        let wanted = v1::TrialState::try_from(r.state).map_err(|_| {
+            Status::invalid_argument(format!("state {} is not a trial state", r.state))
+        })?;
         let offset: usize = if r.page_token.is_empty() {
             0
         } else {

@@ -30,8 +30,8 @@ use tonic::Code;
 
 use crate::config::TrialConfig;
 use crate::convert::{
-    human_from_wire, human_to_proto, metrics_to_proto, now_us, observation_to_proto,
-    step_to_proto, timestamp,
+    human_from_wire, human_to_proto, metrics_to_proto, now_us, observation_to_proto, step_to_proto,
+    timestamp,
 };
 use crate::datastore::StepRow;
 use crate::peers::{Peers, ResolvedModel};
@@ -347,7 +347,9 @@ impl Runner {
             config.grid.max_steps
         };
         if let Some(recorder) = &self.recorder {
-            recorder.send(Record::Trial(Box::new(self.trial_row()))).await;
+            recorder
+                .send(Record::Trial(Box::new(self.trial_row())))
+                .await;
         }
         let mut tick = 0u32;
         let (outcome, error) = loop {
@@ -392,7 +394,10 @@ impl Runner {
                         agent_action: human_to_proto(shown.agent) as i32,
                         z1: shown.z1,
                     };
-                    match self.wait_for_client(tick, frame, &mut client, &mut cancel).await {
+                    match self
+                        .wait_for_client(tick, frame, &mut client, &mut cancel)
+                        .await
+                    {
                         Wait::Cancelled => break (v1::TrialOutcome::Terminated, String::new()),
                         Wait::Action(a) => {
                             started = Instant::now();
@@ -406,7 +411,16 @@ impl Runner {
                 Ok(d) => d,
                 Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
             };
-            let row = self.execute(tick, &obs, human, decision, surrogate, &config.assist, &mut rng, &mut metrics);
+            let row = self.execute(
+                tick,
+                &obs,
+                human,
+                decision,
+                surrogate,
+                &config.assist,
+                &mut rng,
+                &mut metrics,
+            );
             let step = step_to_proto(&row);
             handle.push(step.clone(), metrics);
             if let Some(frames) = &client.frames
@@ -506,9 +520,9 @@ impl Runner {
                     // suggestion is recorded when asked for.
                     let suggestion = surrogate.filter(|_| self.handle.config.record_suggestion);
                     let outcome = human.map(|a| {
-                        self.world
-                            .step(a)
-                            .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"))
+                        self.world.step(a).unwrap_or_else(|_| {
+                            unreachable!("the loop stops when the episode ends")
+                        })
                     });
                     let r1 = outcome.map_or(0, |o| o.reward);
                     let r2 = suggestion.map_or(0.0, |s| agreement_reward(s, human));
@@ -701,7 +715,6 @@ impl Runner {
             }
         }
     }
-
 }
 
 fn outcome_of(world: &GridWorld, success: bool) -> v1::TrialOutcome {

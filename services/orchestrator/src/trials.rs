@@ -107,15 +107,25 @@ impl Trials {
             AgentConfig::None => AgentSource::None,
             AgentConfig::Planner => {
                 let w = world.clone();
-                let solution = tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
-                    .await
-                    .map_err(|e| Status::internal(format!("planner: {e}")))?
-                    .map_err(|e| Status::invalid_argument(format!("the planner cannot solve this layout: {e}")))?;
+                let solution =
+                    tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
+                        .await
+                        .map_err(|e| Status::internal(format!("planner: {e}")))?
+                        .map_err(|e| {
+                            Status::invalid_argument(format!(
+                                "the planner cannot solve this layout: {e}"
+                            ))
+                        })?;
                 AgentSource::Planner(Box::new(solution))
             }
             AgentConfig::Model { version } => {
                 let model = self.peers.resolve(version, &config.grid).await?;
-                if model.shared && self.peers.surrogate(&world, &mut Default::default()).is_none() {
+                if model.shared
+                    && self
+                        .peers
+                        .surrogate(&world, &mut Default::default())
+                        .is_none()
+                {
                     return Err(Status::unavailable(
                         "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
                     ));
@@ -125,7 +135,10 @@ impl Trials {
         };
         if config.record_suggestion
             && matches!(agent, AgentSource::None)
-            && self.peers.surrogate(&world, &mut Default::default()).is_none()
+            && self
+                .peers
+                .surrogate(&world, &mut Default::default())
+                .is_none()
         {
             return Err(Status::unavailable(
                 "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
@@ -139,9 +152,10 @@ impl Trials {
         let (human, client_events) = match &config.human {
             HumanConfig::None => (HumanSource::None, None),
             HumanConfig::Preset(p) => (HumanSource::Simulated(Mutex::new(p.build())), None),
-            HumanConfig::Replay { trial_ids } => {
-                (HumanSource::Simulated(Mutex::new(self.replay(trial_ids).await?)), None)
-            }
+            HumanConfig::Replay { trial_ids } => (
+                HumanSource::Simulated(Mutex::new(self.replay(trial_ids).await?)),
+                None,
+            ),
             HumanConfig::Client { .. } => {
                 let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
                 (HumanSource::Client(rx), Some(tx))

@@ -128,11 +128,7 @@ fn rss_kb(pid: u32) -> Result<f64> {
         .lines()
         .find(|l| l.starts_with("VmRSS:"))
         .context("no VmRSS")?;
-    Ok(line
-        .split_whitespace()
-        .nth(1)
-        .context("VmRSS")?
-        .parse()?)
+    Ok(line.split_whitespace().nth(1).context("VmRSS")?.parse()?)
 }
 
 fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
@@ -304,12 +300,14 @@ fn machine() -> String {
 pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
     let server = start_server()?;
     let ch = channel(&server.addr)?;
-    // Warm up: connections, streams, the datastore file.
+    // One trial opens the connections and the datastore; the idle figure
+    // comes first, before the other runs grow the allocator's pools.
+    simulated_steps(&ch, 1).await?;
+    let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
     client_steps(&ch, 200).await?;
     let (steps, cycles) = client_steps(&ch, args.steps).await?;
     let simulated = simulated_steps(&ch, 30).await?;
     let (rate, trials) = throughput(&ch, args.concurrent, args.seconds).await?;
-    let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
     let report = Report {
         client_step: percentiles(steps),
         cycle: percentiles(cycles),

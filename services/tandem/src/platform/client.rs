@@ -28,7 +28,12 @@ use super::stack::channel;
 #[derive(Debug, Args)]
 pub struct ServerArg {
     /// The Tandem gRPC address (`tandem up`'s, or the orchestrator's).
-    #[arg(long, global = true, default_value = "127.0.0.1:50051", env = "TANDEM_SERVER")]
+    #[arg(
+        long,
+        global = true,
+        default_value = "127.0.0.1:50051",
+        env = "TANDEM_SERVER"
+    )]
     server: String,
     /// One JSON object per line instead of text.
     #[arg(long, global = true)]
@@ -142,14 +147,12 @@ fn parse_label(s: &str) -> Result<(String, String), String> {
 impl StartArgs {
     fn spec(&self) -> v1::TrialSpec {
         let preset = |p: Preset| {
-            Some(v1::human_spec::Kind::Preset(
-                match p {
-                    Preset::Expert => v1::HumanPreset::Expert,
-                    Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
-                    Preset::Medium => v1::HumanPreset::Medium,
-                    Preset::Random => v1::HumanPreset::Random,
-                } as i32,
-            ))
+            Some(v1::human_spec::Kind::Preset(match p {
+                Preset::Expert => v1::HumanPreset::Expert,
+                Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
+                Preset::Medium => v1::HumanPreset::Medium,
+                Preset::Random => v1::HumanPreset::Random,
+            } as i32))
         };
         let human = if self.replay.is_empty() {
             match self.human {
@@ -232,7 +235,7 @@ fn event_name(e: i32) -> String {
 }
 
 fn trial_json(t: &v1::Trial) -> serde_json::Value {
-    let m = t.metrics.clone().unwrap_or_default();
+    let m = t.metrics.unwrap_or_default();
     json!({
         "id": t.id,
         "state": state_name(t.state),
@@ -274,7 +277,7 @@ fn print_trial(t: &v1::Trial, json: bool) {
         println!("{}", trial_json(t));
         return;
     }
-    let m = t.metrics.clone().unwrap_or_default();
+    let m = t.metrics.unwrap_or_default();
     println!(
         "{}  {:<17} {:<10} steps {:>3}  return {:>8.1}  success {}  agent {}",
         t.id,
@@ -283,7 +286,11 @@ fn print_trial(t: &v1::Trial, json: bool) {
         t.steps,
         m.r#return,
         m.success,
-        if t.agent_version.is_empty() { "-" } else { &t.agent_version },
+        if t.agent_version.is_empty() {
+            "-"
+        } else {
+            &t.agent_version
+        },
     );
     if !t.error.is_empty() {
         println!("  error: {}", t.error);
@@ -349,7 +356,11 @@ pub async fn trial(command: &TrialCommand, server: &ServerArg) -> Result<()> {
             loop {
                 let page = client
                     .list_trials(ListTrialsRequest {
-                        state: if *running { v1::TrialState::Running as i32 } else { 0 },
+                        state: if *running {
+                            v1::TrialState::Running as i32
+                        } else {
+                            0
+                        },
                         page_size: 500,
                         page_token: token.clone(),
                     })
@@ -422,9 +433,26 @@ pub struct ExportArgs {
 }
 
 const CSV_COLUMNS: [&str; 20] = [
-    "trial_id", "step", "sector", "ring", "payload", "s3", "human_action", "agent_action",
-    "executed_action", "overridden", "z1", "r1", "r2", "reward", "event", "terminated",
-    "truncated", "time_us", "trees", "human",
+    "trial_id",
+    "step",
+    "sector",
+    "ring",
+    "payload",
+    "s3",
+    "human_action",
+    "agent_action",
+    "executed_action",
+    "overridden",
+    "z1",
+    "r1",
+    "r2",
+    "reward",
+    "event",
+    "terminated",
+    "truncated",
+    "time_us",
+    "trees",
+    "human",
 ];
 
 fn kind_of(name: Option<&str>) -> TrialKind {
@@ -462,7 +490,10 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
                     println!(
                         "{}  {:<10} human {:<12} agent {:<10} steps {:>3}{}",
                         t.id,
-                        t.kind().as_str_name().trim_start_matches("TRIAL_KIND_").to_ascii_lowercase(),
+                        t.kind()
+                            .as_str_name()
+                            .trim_start_matches("TRIAL_KIND_")
+                            .to_ascii_lowercase(),
                         t.human,
                         t.agent_version,
                         t.steps,
@@ -514,7 +545,7 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
                 Format::Csv => {
                     let mut w = csv::Writer::from_writer(out);
                     w.write_record(CSV_COLUMNS)?;
-                    Sink::Csv(w)
+                    Sink::Csv(Box::new(w))
                 }
                 Format::Jsonl => Sink::Json(out),
             };
@@ -549,7 +580,7 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
 /// Where exported rows go.
 enum Sink {
     Json(Box<dyn Write>),
-    Csv(csv::Writer<Box<dyn Write>>),
+    Csv(Box<csv::Writer<Box<dyn Write>>>),
 }
 
 /// `tandem job …`.
@@ -623,10 +654,17 @@ fn print_job(j: &v1::Job, json: bool) {
         println!(
             "{}  {:<14} {:<10} {}{}",
             j.id,
-            j.stage().as_str_name().trim_start_matches("STAGE_").to_ascii_lowercase(),
+            j.stage()
+                .as_str_name()
+                .trim_start_matches("STAGE_")
+                .to_ascii_lowercase(),
             job_state(j.state),
             j.model_version,
-            if j.error.is_empty() { String::new() } else { format!("  error: {}", j.error) }
+            if j.error.is_empty() {
+                String::new()
+            } else {
+                format!("  error: {}", j.error)
+            }
         );
         for (k, v) in metrics {
             println!("  {k:<24} {v:.4}");
@@ -731,7 +769,12 @@ pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
         }
         JobCommand::Watch { id } => watch_job(&mut client, id, server.json).await?,
         JobCommand::List => {
-            for j in client.list_jobs(ListJobsRequest {}).await?.into_inner().jobs {
+            for j in client
+                .list_jobs(ListJobsRequest {})
+                .await?
+                .into_inner()
+                .jobs
+            {
                 print_job(&j, server.json);
             }
         }
@@ -764,7 +807,10 @@ pub async fn models(name: &str, server: &ServerArg) -> Result<()> {
                        "created_us": v.created.as_ref().map(tandem_orchestrator::micros)})
             );
         } else {
-            println!("{}:{}  {:<7} {:>8} bytes", v.name, v.version, v.kind, v.size_bytes);
+            println!(
+                "{}:{}  {:<7} {:>8} bytes",
+                v.name, v.version, v.kind, v.size_bytes
+            );
         }
     }
     Ok(())

@@ -77,7 +77,10 @@ pub fn run(command: PlatformCommand) -> Result<()> {
         };
         result.map_err(|e| match (e.downcast_ref::<tonic::Status>(), server) {
             (Some(status), Some(server)) if status.code() == tonic::Code::Unavailable => {
-                anyhow::anyhow!("cannot reach Tandem at {server} (is `tandem up` running?): {}", status.message())
+                anyhow::anyhow!(
+                    "cannot reach Tandem at {server} (is `tandem up` running?): {}",
+                    status.message()
+                )
             }
             (Some(status), _) => anyhow::anyhow!("{:?}: {}", status.code(), status.message()),
             (None, _) => e,

@@ -35,9 +35,10 @@ pub async fn up(args: &UpArgs) -> Result<()> {
     let addr = listener.local_addr()?;
     let registry = open_registry(&args.data.join("registry"))?;
     publish_shipped(&registry)?;
-    let url = args.datastore.clone().unwrap_or_else(|| {
-        format!("sqlite://{}", args.data.join("tandem.db").display())
-    });
+    let url = args
+        .datastore
+        .clone()
+        .unwrap_or_else(|| format!("sqlite://{}", args.data.join("tandem.db").display()));
     // The services reach each other over gRPC on the shared port, as they
     // would across machines.
     let own = channel(&addr.to_string())?;
@@ -59,7 +60,10 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         ),
         trainer: Some(trainer(registry, Some(own))),
     };
-    println!("tandem: gRPC on {addr} (every service), data in {}", args.data.display());
+    println!(
+        "tandem: gRPC on {addr} (every service), data in {}",
+        args.data.display()
+    );
     stack.serve(listener, shutdown_signal()).await?;
     println!("tandem: stopped");
     Ok(())

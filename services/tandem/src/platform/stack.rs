@@ -134,7 +134,11 @@ impl OrchestratorPart {
             encoder: encoder.map(EncoderPeer::new),
             surrogate,
         };
-        let trials = Arc::new(Trials::new(peers, Some(store.clone()), Some(recorder.clone())));
+        let trials = Arc::new(Trials::new(
+            peers,
+            Some(store.clone()),
+            Some(recorder.clone()),
+        ));
         Ok(Self {
             trials,
             store,
@@ -155,7 +159,9 @@ where
         loop {
             match watch().await {
                 Ok(()) => tracing::info!(what, "the registry ended the watch; watching again"),
-                Err(status) => tracing::warn!(what, %status, "cannot follow the registry; retrying"),
+                Err(status) => {
+                    tracing::warn!(what, %status, "cannot follow the registry; retrying")
+                }
             }
             tokio::time::sleep(Duration::from_secs(1)).await;
         }
@@ -188,7 +194,12 @@ fn latest(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
 ///
 /// # Errors
 /// If the local latest version does not load.
-pub fn agent(registry: Channel, model: &str, cache: &Path, local: Option<&Registry>) -> Result<AgentService> {
+pub fn agent(
+    registry: Channel,
+    model: &str,
+    cache: &Path,
+    local: Option<&Registry>,
+) -> Result<AgentService> {
     let slot = Arc::new(ModelSlot::default());
     if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
         slot.set(tandem_agent::LoadedModel::load(&dir, label)?);
@@ -222,7 +233,12 @@ pub fn agent(registry: Channel, model: &str, cache: &Path, local: Option<&Regist
 ///
 /// # Errors
 /// If the local latest version does not load.
-pub fn encoder(registry: Channel, model: &str, cache: &Path, local: Option<&Registry>) -> Result<EncoderService> {
+pub fn encoder(
+    registry: Channel,
+    model: &str,
+    cache: &Path,
+    local: Option<&Registry>,
+) -> Result<EncoderService> {
     let slot = Arc::new(EncoderSlot::default());
     if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
         slot.set(tandem_encoder::LoadedEncoder::load(&dir, label)?);
@@ -313,7 +329,9 @@ impl Stack {
             trainer,
         } = self;
         if registry.is_some() {
-            health.set_serving::<ModelRegistryServer<RegistryService>>().await;
+            health
+                .set_serving::<ModelRegistryServer<RegistryService>>()
+                .await;
         }
         if agent.is_some() {
             health.set_serving::<AgentServer<AgentService>>().await;
@@ -322,8 +340,12 @@ impl Stack {
             health.set_serving::<EncoderServer<EncoderService>>().await;
         }
         if orchestrator.is_some() {
-            health.set_serving::<OrchestratorServer<OrchestratorService>>().await;
-            health.set_serving::<DatastoreServer<DatastoreService>>().await;
+            health
+                .set_serving::<OrchestratorServer<OrchestratorService>>()
+                .await;
+            health
+                .set_serving::<DatastoreServer<DatastoreService>>()
+                .await;
         }
         if trainer.is_some() {
             health.set_serving::<TrainerServer<TrainerService>>().await;
@@ -345,15 +367,20 @@ impl Stack {
             .add_service(health_service)
             .add_service(reflection())
             .add_service(reflection_v1alpha())
-            .add_optional_service(registry.map(|r| ModelRegistryServer::new(RegistryService::new(r))))
+            .add_optional_service(
+                registry.map(|r| ModelRegistryServer::new(RegistryService::new(r))),
+            )
             .add_optional_service(agent.map(AgentService::into_server))
             .add_optional_service(encoder.map(EncoderService::into_server))
             .add_optional_service(orchestrator_service)
             .add_optional_service(datastore_service)
             .add_optional_service(trainer.map(|j| TrainerService::new(j).into_server()))
-            .serve_with_incoming_shutdown(tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)), async {
-                let _ = closing.await;
-            });
+            .serve_with_incoming_shutdown(
+                tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+                async {
+                    let _ = closing.await;
+                },
+            );
         let mut server = tokio::spawn(server);
         tokio::select! {
             () = stop => {}

@@ -239,4 +239,3 @@ pub fn stage_name(stage: Stage) -> &'static str {
         Stage::Unspecified => "unspecified",
     }
 }
-

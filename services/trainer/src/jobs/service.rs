@@ -93,7 +93,10 @@ impl Trainer for TrainerService {
         }))
     }
 
-    async fn cancel_job(&self, request: Request<CancelJobRequest>) -> Result<Response<Job>, Status> {
+    async fn cancel_job(
+        &self,
+        request: Request<CancelJobRequest>,
+    ) -> Result<Response<Job>, Status> {
         let handle = self.find(&request.into_inner().id)?;
         self.jobs.cancel(&handle);
         Ok(Response::new(handle.job()))

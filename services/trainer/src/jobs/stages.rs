@@ -69,10 +69,12 @@ enum Settings {
     Eval(EvalConfig),
 }
 
-fn parse<T: for<'de> Deserialize<'de>>(config: serde_json::Value, stage: Stage) -> Result<T, Status> {
-    serde_json::from_value(config).map_err(|e| {
-        Status::invalid_argument(format!("{} job config: {e}", stage_name(stage)))
-    })
+fn parse<T: for<'de> Deserialize<'de>>(
+    config: serde_json::Value,
+    stage: Stage,
+) -> Result<T, Status> {
+    serde_json::from_value(config)
+        .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", stage_name(stage))))
 }
 
 /// JSON of a `google.protobuf.Struct`.
@@ -130,7 +132,9 @@ impl JobRequest {
                     .validate()
                     .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
                 if c.steps == 0 || c.ppo.n_envs == 0 {
-                    return Err(Status::invalid_argument("steps and ppo.n_envs must be positive"));
+                    return Err(Status::invalid_argument(
+                        "steps and ppo.n_envs must be positive",
+                    ));
                 }
                 Settings::Pretrain(Box::new(c))
             }
@@ -141,14 +145,18 @@ impl JobRequest {
                     .validate()
                     .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
                 if c.steps == 0 || c.ppo.n_envs == 0 {
-                    return Err(Status::invalid_argument("steps and ppo.n_envs must be positive"));
+                    return Err(Status::invalid_argument(
+                        "steps and ppo.n_envs must be positive",
+                    ));
                 }
                 Settings::Shared(Box::new(c))
             }
             Stage::Eval => {
                 let c: EvalConfig = parse(config, stage)?;
                 if c.tests == 0 || c.humans.is_empty() {
-                    return Err(Status::invalid_argument("eval needs tests > 0 and at least one human"));
+                    return Err(Status::invalid_argument(
+                        "eval needs tests > 0 and at least one human",
+                    ));
                 }
                 Settings::Eval(c)
             }
@@ -174,7 +182,11 @@ impl JobRequest {
 }
 
 /// Runs a job to its end.
-pub async fn run(request: JobRequest, context: &JobContext, job: &JobHandle) -> Result<Outcome, String> {
+pub async fn run(
+    request: JobRequest,
+    context: &JobContext,
+    job: &JobHandle,
+) -> Result<Outcome, String> {
     let result = match request.settings.clone() {
         Settings::Pretrain(c) => run_pretrain(*c, &request, context, job).await,
         Settings::Cvae(c) => run_cvae(c, &request, context, job).await,
@@ -225,7 +237,12 @@ fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<St
     Ok(format!("{}:{}", v.name, v.version))
 }
 
-async fn run_pretrain(config: PretrainConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
+async fn run_pretrain(
+    config: PretrainConfig,
+    request: &JobRequest,
+    context: &JobContext,
+    job: &JobHandle,
+) -> JobResult {
     let dir = scratch()?;
     let out = dir.path().to_owned();
     let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
@@ -244,7 +261,13 @@ async fn run_pretrain(config: PretrainConfig, request: &JobRequest, context: &Jo
             len: config.grid.feature_len(),
             grid: config.grid,
         };
-        save_policy(&out, &r.net, features, serde_json::to_value(&config)?, metrics.clone())?;
+        save_policy(
+            &out,
+            &r.net,
+            features,
+            serde_json::to_value(&config)?,
+            metrics.clone(),
+        )?;
         Ok(metrics)
     })?;
     finish(context, request, job, dir.path(), metrics)
@@ -275,7 +298,11 @@ fn orchestrator(context: &JobContext) -> Result<Channel, String> {
 }
 
 /// Recorded steps of trials, pulled from the datastore over gRPC.
-async fn pull_records(channel: Channel, trial_ids: &[String], kind: TrialKind) -> Result<Vec<StepRecord>, Status> {
+async fn pull_records(
+    channel: Channel,
+    trial_ids: &[String],
+    kind: TrialKind,
+) -> Result<Vec<StepRecord>, Status> {
     let mut client = DatastoreClient::new(channel);
     let listed = client
         .list_trials(ListRecordedTrialsRequest {
@@ -286,12 +313,18 @@ async fn pull_records(channel: Channel, trial_ids: &[String], kind: TrialKind) -
         .into_inner()
         .trials;
     let ids: Vec<String> = if trial_ids.is_empty() {
-        listed.iter().filter(|t| t.ended).map(|t| t.id.clone()).collect()
+        listed
+            .iter()
+            .filter(|t| t.ended)
+            .map(|t| t.id.clone())
+            .collect()
     } else {
         trial_ids.to_vec()
     };
     if ids.is_empty() {
-        return Err(Status::failed_precondition("no recorded trials to learn from"));
+        return Err(Status::failed_precondition(
+            "no recorded trials to learn from",
+        ));
     }
     let human_of = |id: &str| {
         listed
@@ -338,8 +371,18 @@ fn grid_of(policy: &Policy) -> GridConfig {
     policy.manifest().features.grid
 }
 
-async fn run_cvae(config: CvaeConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
-    let records = pull_records(orchestrator(context)?, &request.trial_ids, TrialKind::Manual).await?;
+async fn run_cvae(
+    config: CvaeConfig,
+    request: &JobRequest,
+    context: &JobContext,
+    job: &JobHandle,
+) -> JobResult {
+    let records = pull_records(
+        orchestrator(context)?,
+        &request.trial_ids,
+        TrialKind::Manual,
+    )
+    .await?;
     let surrogate_dir = latest(context, "pretrain")?;
     let dir = scratch()?;
     let epochs = config.epochs as u64;
@@ -362,18 +405,29 @@ async fn run_cvae(config: CvaeConfig, request: &JobRequest, context: &JobContext
         let mut m = metrics(&trained, probe);
         m.insert("trials".to_owned(), trial_count as f64);
         m.insert("windows".to_owned(), windows.len() as f64);
-        let training = serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
+        let training =
+            serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
         trained.cvae.save(&out, &grid, training, m.clone())?;
         Ok(m)
     })?;
     finish(context, request, job, dir.path(), metrics)
 }
 
-async fn run_shared(mut config: SharedConfig, request: &JobRequest, context: &JobContext, job: &JobHandle) -> JobResult {
+async fn run_shared(
+    mut config: SharedConfig,
+    request: &JobRequest,
+    context: &JobContext,
+    job: &JobHandle,
+) -> JobResult {
     let replay = if request.trial_ids.is_empty() {
         None
     } else {
-        let records = pull_records(orchestrator(context)?, &request.trial_ids, TrialKind::Unspecified).await?;
+        let records = pull_records(
+            orchestrator(context)?,
+            &request.trial_ids,
+            TrialKind::Unspecified,
+        )
+        .await?;
         config.replay = Some(request.trial_ids.join(","));
         Some(replay_table(&records))
     };
@@ -394,21 +448,37 @@ async fn run_shared(mut config: SharedConfig, request: &JobRequest, context: &Jo
             cvae: Some(cvae),
             z1: config.z1,
         };
-        let trained = train_shared(&config, &setup.surrogate, scale, setup.cvae.clone(), replay.as_ref(), |p| {
-            job.report(progress_of(p));
-            !job.is_cancelled()
-        });
+        let trained = train_shared(
+            &config,
+            &setup.surrogate,
+            scale,
+            setup.cvae.clone(),
+            replay.as_ref(),
+            |p| {
+                job.report(progress_of(p));
+                !job.is_cancelled()
+            },
+        );
         let m = BTreeMap::from([
             ("spr".to_owned(), trained.progress.spr),
             ("steps".to_owned(), trained.progress.steps as f64),
-            ("mean_return".to_owned(), f64::from(trained.progress.mean_return)),
+            (
+                "mean_return".to_owned(),
+                f64::from(trained.progress.mean_return),
+            ),
         ]);
         let features = Features {
             layout: InputLayout::Assist,
             len: shared_inputs(&grid),
             grid,
         };
-        save_policy(&out, &trained.net, features, serde_json::to_value(&config)?, m.clone())?;
+        save_policy(
+            &out,
+            &trained.net,
+            features,
+            serde_json::to_value(&config)?,
+            m.clone(),
+        )?;
         Ok(m)
     })?;
     finish(context, request, job, dir.path(), metrics)
@@ -436,7 +506,9 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
                     kind: Some(v1::human_spec::Kind::Preset(preset as i32)),
                 }),
                 agent: Some(v1::AgentSpec {
-                    kind: Some(v1::agent_spec::Kind::ModelVersion(config.model_version.clone())),
+                    kind: Some(v1::agent_spec::Kind::ModelVersion(
+                        config.model_version.clone(),
+                    )),
                 }),
                 record: config.record,
                 labels: [("job".to_owned(), job.job().id)].into_iter().collect(),
@@ -477,21 +549,29 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
     })
 }
 
-async fn test_trial(channel: Channel, spec: v1::TrialSpec) -> Result<(v1::Trial, v1::EpisodeMetrics), Status> {
+async fn test_trial(
+    channel: Channel,
+    spec: v1::TrialSpec,
+) -> Result<(v1::Trial, v1::EpisodeMetrics), Status> {
     let mut client = OrchestratorClient::new(channel);
     let trial = client
         .start_trial(StartTrialRequest { spec: Some(spec) })
         .await?
         .into_inner();
     let mut events = client
-        .watch_trial(WatchTrialRequest { id: trial.id.clone() })
+        .watch_trial(WatchTrialRequest {
+            id: trial.id.clone(),
+        })
         .await?
         .into_inner();
     while let Some(event) = events.next().await {
         if let Some(trial_event::Kind::Ended(t)) = event?.kind {
-            let m = t.metrics.clone().unwrap_or_default();
+            let m = t.metrics.unwrap_or_default();
             return Ok((t, m));
         }
     }
-    Err(Status::data_loss(format!("trial {} ended without its metrics", trial.id)))
+    Err(Status::data_loss(format!(
+        "trial {} ended without its metrics",
+        trial.id
+    )))
 }
