@@ -4,7 +4,8 @@
 //! trial waits when the database falls behind, so nothing is dropped); the
 //! writer commits whatever has queued up as one transaction, so 256 trials
 //! stepping at once cost a few commits, not thousands. Order is kept: a
-//! trial's row is written before its steps, its end after them. A failed
+//! trial's end is written after its steps (its row is written by
+//! `StartTrial` itself, before any step). A failed
 //! write is retried; when the queue closes (shutdown), the writer drains it
 //! before returning.
 
@@ -14,13 +15,11 @@ use tandem_env::EpisodeMetrics;
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use crate::datastore::{Datastore, DatastoreError, StepRow, TrialRow};
+use crate::datastore::{Datastore, DatastoreError, StepRow};
 
 /// One write.
 #[derive(Debug)]
 pub enum Record {
-    /// A new trial.
-    Trial(Box<TrialRow>),
     /// A step.
     Step(Box<StepRow>),
     /// A trial ended.
@@ -117,7 +116,6 @@ async fn flush(store: &Datastore, steps: &mut Vec<StepRow>) {
 
 async fn apply(store: &Datastore, record: &Record) -> Result<(), DatastoreError> {
     match record {
-        Record::Trial(row) => store.insert_trial(row).await,
         Record::End {
             id,
             ended_us,

@@ -301,7 +301,8 @@ pub struct Runner {
     pub world: GridWorld,
     /// Peers.
     pub peers: Peers,
-    /// The datastore writer, when the trial records.
+    /// The datastore writer, when the trial records (its trial row is
+    /// written before the runner starts).
     pub recorder: Option<Recorder>,
     /// The human.
     pub human: HumanSource,
@@ -346,11 +347,6 @@ impl Runner {
         } else {
             config.grid.max_steps
         };
-        if let Some(recorder) = &self.recorder {
-            recorder
-                .send(Record::Trial(Box::new(self.trial_row())))
-                .await;
-        }
         let mut tick = 0u32;
         let (outcome, error) = loop {
             if *cancel.borrow() {
@@ -464,23 +460,6 @@ impl Runner {
                     metrics,
                 })
                 .await;
-        }
-    }
-
-    fn trial_row(&self) -> crate::datastore::TrialRow {
-        let h = &self.handle;
-        crate::datastore::TrialRow {
-            id: h.id.clone(),
-            kind: h.config.kind().name().to_owned(),
-            human: h.config.human.label(),
-            agent_version: h.agent_version.clone(),
-            spec_json: serde_json::to_string(&h.config)
-                .unwrap_or_else(|e| unreachable!("a trial config serialises: {e}")),
-            layout: h.layout.clone(),
-            started_us: h.created_us,
-            ended_us: None,
-            outcome: None,
-            metrics: None,
         }
     }
 

@@ -16,7 +16,7 @@ use tonic::Status;
 use tracing::Instrument;
 
 use crate::config::{AgentConfig, HumanConfig, TrialConfig};
-use crate::datastore::{Datastore, DatastoreError};
+use crate::datastore::{Datastore, DatastoreError, TrialRow};
 use crate::peers::Peers;
 use crate::recorder::Recorder;
 use crate::trial::{AgentSource, HumanSource, Runner, TrialHandle};
@@ -169,6 +169,15 @@ impl Trials {
             agent_version,
             client_events,
         ));
+        if config.record {
+            // Written now, so the trial is in the datastore once StartTrial
+            // answers; its steps follow through the writer.
+            let store = self
+                .datastore
+                .as_ref()
+                .ok_or_else(|| Status::failed_precondition("recording needs a datastore"))?;
+            store.insert_trial(&trial_row(&handle)).await?;
+        }
         let runner = Runner {
             handle: Arc::clone(&handle),
             world,
@@ -254,5 +263,22 @@ impl Trials {
         }
         self.tasks.close();
         self.tasks.wait().await;
+    }
+}
+
+/// The datastore's row of a new trial.
+fn trial_row(h: &TrialHandle) -> TrialRow {
+    TrialRow {
+        id: h.id.clone(),
+        kind: h.config.kind().name().to_owned(),
+        human: h.config.human.label(),
+        agent_version: h.agent_version.clone(),
+        spec_json: serde_json::to_string(&h.config)
+            .unwrap_or_else(|e| unreachable!("a trial config serialises: {e}")),
+        layout: h.layout.clone(),
+        started_us: h.created_us,
+        ended_us: None,
+        outcome: None,
+        metrics: None,
     }
 }
