@@ -719,3 +719,39 @@ async fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() 
     assert_eq!(summary["unknown_trial"], "NOT_FOUND");
     assert!(up.stop().success());
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn a_silent_client_gets_no_action_after_the_human_timeout() {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path());
+    let channel = up.channel().await;
+    let trial = start(
+        &channel,
+        v1::TrialSpec {
+            agent: model("latest"),
+            human_timeout: Some(prost_types::Duration {
+                seconds: 0,
+                nanos: 20_000_000,
+            }),
+            ..client_spec(true)
+        },
+    )
+    .await
+    .unwrap();
+    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+    // Say nothing: every step times out with a_H = -1 and the agent acts alone.
+    let mut steps = Vec::new();
+    let ended = loop {
+        match next_frame(&mut frames).await {
+            join_trial_response::Kind::Step(s) => steps.push(s),
+            join_trial_response::Kind::Ended(t) => break t,
+            _ => {}
+        }
+    };
+    drop(tx);
+    assert!(!steps.is_empty());
+    assert!(steps.iter().all(|s| s.human_action == 0 && s.agent_action != 0));
+    assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
+    assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
+    assert!(up.stop().success());
+}
