@@ -750,7 +750,11 @@ async fn a_silent_client_gets_no_action_after_the_human_timeout() {
     };
     drop(tx);
     assert!(!steps.is_empty());
-    assert!(steps.iter().all(|s| s.human_action == 0 && s.agent_action != 0));
+    assert!(
+        steps
+            .iter()
+            .all(|s| s.human_action == 0 && s.agent_action != 0)
+    );
     assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
     assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
     assert!(up.stop().success());

@@ -31,6 +31,29 @@ pub fn micros(t: &Timestamp) -> i64 {
         .saturating_add(i64::from(t.nanos) / 1000)
 }
 
+/// Largest page of a `List…` call.
+pub const MAX_PAGE: usize = 1000;
+
+/// A `List…` page from its request fields: the offset the token encodes
+/// and the page size (0 and anything over [`MAX_PAGE`] mean [`MAX_PAGE`]).
+///
+/// # Errors
+/// INVALID_ARGUMENT for a token this service did not give.
+pub fn page(token: &str, size: u32) -> Result<(usize, usize), Status> {
+    let offset = if token.is_empty() {
+        0
+    } else {
+        token
+            .parse()
+            .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
+    };
+    let size = match size as usize {
+        0 => MAX_PAGE,
+        n => n.min(MAX_PAGE),
+    };
+    Ok((offset, size))
+}
+
 /// The wire form of a grid configuration (every field set).
 pub fn grid_to_proto(g: &GridConfig) -> v1::GridConfig {
     v1::GridConfig {
@@ -188,6 +211,15 @@ mod tests {
         }))
         .unwrap_err();
         assert!(err.message().contains("p_max"), "{err}");
+    }
+
+    #[test]
+    fn pages_default_to_the_largest_and_refuse_foreign_tokens() {
+        assert_eq!(page("", 0).unwrap(), (0, MAX_PAGE));
+        assert_eq!(page("40", 20).unwrap(), (40, 20));
+        assert_eq!(page("", 5000).unwrap(), (0, MAX_PAGE));
+        let err = page("abc", 10).unwrap_err();
+        assert_eq!(err.code(), tonic::Code::InvalidArgument);
     }
 
     #[test]

@@ -12,15 +12,12 @@ use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-use crate::convert::{metrics_to_proto, micros, step_to_proto, timestamp};
+use crate::convert::{metrics_to_proto, micros, page, step_to_proto, timestamp};
 use crate::datastore::{Datastore, TrialFilter, TrialRow};
 
 /// How often a follower looks for new steps when no commit wakes it (the
 /// writer runs in another process).
 const POLL: Duration = Duration::from_millis(200);
-
-/// Largest page of `ListTrials`.
-const MAX_PAGE: u32 = 1000;
 
 /// The gRPC service over a [`Datastore`].
 #[derive(Debug, Clone)]
@@ -92,38 +89,27 @@ impl DatastoreApi for DatastoreService {
         let kind = TrialKind::try_from(r.kind).map_err(|_| {
             Status::invalid_argument(format!("kind {} is not a trial kind", r.kind))
         })?;
-        let offset: usize = if r.page_token.is_empty() {
-            0
-        } else {
-            r.page_token
-                .parse()
-                .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
-        };
-        let size = if r.page_size == 0 {
-            MAX_PAGE
-        } else {
-            r.page_size.min(MAX_PAGE)
-        };
+        let (offset, size) = page(&r.page_token, r.page_size)?;
         let filter = TrialFilter {
             started_after_us: r.started_after.as_ref().map(micros),
             started_before_us: r.started_before.as_ref().map(micros),
             kind: kind_name(kind).map(str::to_owned),
             human: non_empty(r.human),
             agent_version: non_empty(r.agent_version),
-            limit: Some((offset as u32).saturating_add(size).saturating_add(1)),
+            limit: Some((offset + size + 1).try_into().unwrap_or(u32::MAX)),
         };
         let rows = self.store.list_trials(&filter).await?;
         let page: Vec<RecordedTrial> = rows
             .iter()
             .skip(offset)
-            .take(size as usize)
+            .take(size)
             .map(recorded_trial)
             .collect();
-        let more = rows.len() > offset + size as usize;
+        let more = rows.len() > offset + size;
         Ok(Response::new(ListRecordedTrialsResponse {
             trials: page,
             next_page_token: if more {
-                (offset + size as usize).to_string()
+                (offset + size).to_string()
             } else {
                 String::new()
             },

@@ -14,16 +14,13 @@ use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
-use crate::convert::{metrics_to_proto, step_to_proto, timestamp};
+use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
 use crate::datastore::TrialRow;
 use crate::trial::{ClientEvent, JoinRefused};
 use crate::trials::Trials;
 
 /// Frames buffered per watcher or client.
 const STREAM_BUFFER: usize = 256;
-
-/// Largest page of `ListTrials`.
-const MAX_PAGE: usize = 1000;
 
 /// The gRPC service over [`Trials`].
 #[derive(Debug, Clone)]
@@ -123,18 +120,7 @@ impl Orchestrator for OrchestratorService {
         let wanted = v1::TrialState::try_from(r.state).map_err(|_| {
             Status::invalid_argument(format!("state {} is not a trial state", r.state))
         })?;
-        let offset: usize = if r.page_token.is_empty() {
-            0
-        } else {
-            r.page_token
-                .parse()
-                .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
-        };
-        let size = if r.page_size == 0 {
-            MAX_PAGE
-        } else {
-            (r.page_size as usize).min(MAX_PAGE)
-        };
+        let (offset, size) = page(&r.page_token, r.page_size)?;
         let matching: Vec<Trial> = self
             .trials
             .list()

@@ -216,17 +216,11 @@ fn scratch() -> std::io::Result<tempfile::TempDir> {
 }
 
 fn latest(context: &JobContext, name: &str) -> Result<PathBuf, String> {
-    let versions = context.registry.list(name);
-    let newest = versions
-        .iter()
-        .map(|v| v.version)
-        .max()
-        .ok_or_else(|| format!("the registry has no {name:?} model"))?;
     context
         .registry
-        .get(name, newest)
+        .get(name, 0)
         .map(|(_, dir)| dir)
-        .map_err(|e| e.to_string())
+        .map_err(|_| format!("the registry has no {name:?} model"))
 }
 
 fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, String> {
