@@ -759,3 +759,71 @@ async fn a_silent_client_gets_no_action_after_the_human_timeout() {
     assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
     assert!(up.stop().success());
 }
+
+#[tokio::test(flavor = "multi_thread")]
+async fn tandem_up_records_into_postgresql_when_the_url_says_so() {
+    // A fresh database on the test server (./dev test ensures one runs).
+    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+    sqlx::any::install_default_drivers();
+    let admin = sqlx::AnyPool::connect(&base)
+        .await
+        .unwrap_or_else(|e| panic!("PostgreSQL at {base} is needed (./dev test starts one): {e}"));
+    let name = format!("tandem_e2e_{}", std::process::id());
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "DROP DATABASE IF EXISTS {name}"
+    )))
+    .execute(&admin)
+    .await
+    .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
+    let data = TempDir::new().unwrap();
+    let up = Process::start(&[
+        "up",
+        "--grpc",
+        "127.0.0.1:0",
+        "--data",
+        data.path().to_str().unwrap(),
+        "--datastore",
+        &url,
+    ]);
+    let channel = up.channel().await;
+    let (trial, steps, _) = run_watched(
+        &channel,
+        v1::TrialSpec {
+            human: preset(v1::HumanPreset::LeastNoisy),
+            agent: model("latest"),
+            record: true,
+            ..v1::TrialSpec::default()
+        },
+    )
+    .await;
+    assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
+    let mut datastore = DatastoreClient::new(channel.clone());
+    let deleted = datastore
+        .delete_trials(v1::DeleteTrialsRequest {
+            trial_ids: vec![trial.id.clone()],
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .deleted;
+    assert_eq!(deleted, 1);
+    let gone = datastore
+        .retrieve_samples(v1::RetrieveSamplesRequest {
+            trial_ids: vec![trial.id],
+            follow: false,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(gone.code(), Code::NotFound, "{gone}");
+    assert!(up.stop().success());
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+}
