@@ -9,8 +9,8 @@
 //!   encoder and agent calls for the next step);
 //! - **simulated step**: the interval between steps of one trial with a
 //!   simulated human (each step asks the encoder, then the agent);
-//! - **throughput**: steps per second over 256 concurrent simulated trials,
-//!   each recorded and watched;
+//! - **throughput**: steps per second over 256 concurrent simulated trials
+//!   (`--human`, default medium), each recorded and watched;
 //! - **idle memory**: the server's RSS growth for 1,000 open trials waiting
 //!   for their human.
 
@@ -44,6 +44,9 @@ pub struct PlatformBenchArgs {
     /// Seconds of the throughput run.
     #[arg(long, default_value_t = 10.0)]
     seconds: f64,
+    /// The simulated human of the throughput and simulated-step runs.
+    #[arg(long, value_parser = ["expert", "least-noisy", "medium", "random"], default_value = "medium")]
+    human: String,
     /// Idle open trials for the memory figure.
     #[arg(long, default_value_t = 1000)]
     idle: usize,
@@ -78,6 +81,7 @@ struct Report {
     simulated_step: Percentiles,
     throughput_steps_per_s: f64,
     throughput_trials: usize,
+    human: String,
     idle_trials: usize,
     idle_rss_growth_mb: f64,
     machine: String,
@@ -149,8 +153,14 @@ fn client() -> Option<v1::human_spec::Kind> {
     }))
 }
 
-fn medium() -> Option<v1::human_spec::Kind> {
-    Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32))
+fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
+    let preset = match name {
+        "expert" => v1::HumanPreset::Expert,
+        "least-noisy" => v1::HumanPreset::LeastNoisy,
+        "random" => v1::HumanPreset::Random,
+        _ => v1::HumanPreset::Medium,
+    };
+    Some(v1::human_spec::Kind::Preset(preset as i32))
 }
 
 async fn start(c: &mut OrchestratorClient<Channel>, spec: v1::TrialSpec) -> Result<v1::Trial> {
@@ -229,27 +239,32 @@ async fn watched(ch: &Channel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
     Ok(times)
 }
 
-async fn simulated_steps(ch: &Channel, trials: u64) -> Result<Vec<f64>> {
+async fn simulated_steps(ch: &Channel, human: &str, trials: u64) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for seed in 0..trials {
-        let times = watched(ch, shared(medium(), seed)).await?;
+        let times = watched(ch, shared(simulated(human), seed)).await?;
         out.extend(times.windows(2).map(|w| (w[1] - w[0]) as f64));
     }
     Ok(out)
 }
 
-async fn throughput(ch: &Channel, concurrent: usize, seconds: f64) -> Result<(f64, usize)> {
+async fn throughput(
+    ch: &Channel,
+    human: &str,
+    concurrent: usize,
+    seconds: f64,
+) -> Result<(f64, usize)> {
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let began = Instant::now();
     let mut workers = Vec::new();
     for w in 0..concurrent {
-        let ch = ch.clone();
+        let (ch, human) = (ch.clone(), human.to_owned());
         workers.push(tokio::spawn(async move {
             let (mut steps, mut trials) = (0usize, 0usize);
             let mut seed = w as u64 * 1_000_000;
             while Instant::now() < deadline {
                 seed += 1;
-                steps += watched(&ch, shared(medium(), seed)).await?.len();
+                steps += watched(&ch, shared(simulated(&human), seed)).await?.len();
                 trials += 1;
             }
             Ok::<_, anyhow::Error>((steps, trials))
@@ -302,18 +317,19 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
     let ch = channel(&server.addr)?;
     // One trial opens the connections and the datastore; the idle figure
     // comes first, before the other runs grow the allocator's pools.
-    simulated_steps(&ch, 1).await?;
+    simulated_steps(&ch, &args.human, 1).await?;
     let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
     client_steps(&ch, 200).await?;
     let (steps, cycles) = client_steps(&ch, args.steps).await?;
-    let simulated = simulated_steps(&ch, 30).await?;
-    let (rate, trials) = throughput(&ch, args.concurrent, args.seconds).await?;
+    let simulated = simulated_steps(&ch, &args.human, 30).await?;
+    let (rate, trials) = throughput(&ch, &args.human, args.concurrent, args.seconds).await?;
     let report = Report {
         client_step: percentiles(steps),
         cycle: percentiles(cycles),
         simulated_step: percentiles(simulated),
         throughput_steps_per_s: rate,
         throughput_trials: trials,
+        human: args.human.clone(),
         idle_trials: args.idle,
         idle_rss_growth_mb: growth,
         machine: machine(),
@@ -331,8 +347,8 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
         p("cycle", &report.cycle);
         p("simulated step", &report.simulated_step);
         println!(
-            "throughput       {:.0} steps/s over {} concurrent trials ({} trials)",
-            report.throughput_steps_per_s, args.concurrent, report.throughput_trials
+            "throughput       {:.0} steps/s over {} concurrent trials, {} humans ({} trials)",
+            report.throughput_steps_per_s, args.concurrent, args.human, report.throughput_trials
         );
         println!(
             "idle trials      {} open trials: +{:.1} MB RSS",
