@@ -340,6 +340,13 @@ impl Runner {
             joined_once: false,
         };
         let manual = matches!(self.agent, AgentSource::None);
+        // The surrogate labels the encoder's history (shared policies) and is
+        // the suggestion a manual trial records; other trials skip it.
+        let uses_surrogate = match &self.agent {
+            AgentSource::Model(m) => m.shared,
+            AgentSource::None => config.record_suggestion,
+            AgentSource::Planner(_) => false,
+        };
         // In a manual trial an idle human moves nothing and the tick counts:
         // the trial ends after 2 · max_steps ticks (as Stage II recordings).
         let max_ticks = if manual {
@@ -356,7 +363,11 @@ impl Runner {
                 break (outcome_of(&self.world, metrics.success), String::new());
             }
             let obs = Observation::of(&self.world);
-            let surrogate = self.peers.surrogate(&self.world, &mut tape);
+            let surrogate = if uses_surrogate {
+                self.peers.surrogate(&self.world, &mut tape)
+            } else {
+                None
+            };
             let current = v1::HistoryStep {
                 state: Some(observation_to_proto(&obs)),
                 human_action: 0,
