@@ -4,6 +4,7 @@
 //! holds what every server shares (reflection, batched streams).
 
 pub mod serving;
+pub mod wire;
 
 /// The `tandem.v1` package.
 #[allow(missing_docs, clippy::all, unused_qualifications)]

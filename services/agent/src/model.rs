@@ -6,7 +6,8 @@ use std::sync::{Arc, RwLock};
 
 use tandem_models::fused::Tape;
 use tandem_models::{ModelError, Policy, argmax};
-use tandem_proto::v1::{GridConfig, ModelInfo};
+use tandem_proto::v1::ModelInfo;
+use tandem_proto::wire::grid_to_wire;
 
 /// Why the agent cannot answer.
 #[derive(Debug, thiserror::Error)]
@@ -78,18 +79,11 @@ impl LoadedModel {
     /// The model's description for `Info`.
     pub fn info(&self) -> ModelInfo {
         let m = self.policy.manifest();
-        let g = &m.features.grid;
         ModelInfo {
             version: self.version.clone(),
             kind: "policy".to_owned(),
             input_len: self.input_len() as u32,
-            grid: Some(GridConfig {
-                n_c: Some(u32::from(g.n_c)),
-                n_r: Some(u32::from(g.n_r)),
-                p_max: Some(u32::from(g.p_max)),
-                wrap: Some(g.wrap),
-                max_steps: Some(g.max_steps),
-            }),
+            grid: Some(grid_to_wire(&m.features.grid)),
         }
     }
 }

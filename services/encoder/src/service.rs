@@ -12,6 +12,7 @@ use tandem_proto::serving::{BoxStream, batched, reflection, reflection_v1alpha};
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
+use tandem_proto::wire::grid_to_wire;
 use tandem_trainer::registry::follow;
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
@@ -231,13 +232,7 @@ impl Encoder for EncoderService {
             version: e.version.clone(),
             kind: "cvae".to_owned(),
             input_len: e.cvae.spec().encoder_inputs() as u32,
-            grid: Some(tandem_proto::v1::GridConfig {
-                n_c: Some(u32::from(e.grid.n_c)),
-                n_r: Some(u32::from(e.grid.n_r)),
-                p_max: Some(u32::from(e.grid.p_max)),
-                wrap: Some(e.grid.wrap),
-                max_steps: Some(e.grid.max_steps),
-            }),
+            grid: Some(grid_to_wire(&e.grid)),
         }))
     }
 }

@@ -8,9 +8,10 @@ use serde::{Deserialize, Serialize};
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
 use tandem_proto::v1;
+use tandem_proto::wire::{grid_to_wire, preset_from_wire, preset_to_wire};
 use tonic::Status;
 
-use crate::convert::{grid_from_proto, grid_to_proto};
+use crate::convert::grid_from_proto;
 
 /// Who proposes `a_H`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,17 +140,11 @@ impl TrialConfig {
                 name: c.name.clone(),
             },
             Some(v1::human_spec::Kind::Preset(p)) => {
-                HumanConfig::Preset(match v1::HumanPreset::try_from(*p) {
-                    Ok(v1::HumanPreset::Expert) => Preset::Expert,
-                    Ok(v1::HumanPreset::LeastNoisy) => Preset::LeastNoisy,
-                    Ok(v1::HumanPreset::Medium) => Preset::Medium,
-                    Ok(v1::HumanPreset::Random) => Preset::Random,
-                    _ => {
-                        return Err(Status::invalid_argument(format!(
-                            "human.preset {p} is not a preset (1 expert, 2 least-noisy, 3 medium, 4 random)"
-                        )));
-                    }
-                })
+                HumanConfig::Preset(preset_from_wire(*p).ok_or_else(|| {
+                    Status::invalid_argument(format!(
+                        "human.preset {p} is not a preset (1 expert, 2 least-noisy, 3 medium, 4 random)"
+                    ))
+                })?)
             }
             Some(v1::human_spec::Kind::Replay(r)) => {
                 if r.trial_ids.is_empty() {
@@ -243,12 +238,7 @@ impl TrialConfig {
             HumanConfig::Client { name } => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
                 name: name.clone(),
             })),
-            HumanConfig::Preset(p) => Some(v1::human_spec::Kind::Preset(match p {
-                Preset::Expert => v1::HumanPreset::Expert,
-                Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
-                Preset::Medium => v1::HumanPreset::Medium,
-                Preset::Random => v1::HumanPreset::Random,
-            } as i32)),
+            HumanConfig::Preset(p) => Some(v1::human_spec::Kind::Preset(preset_to_wire(*p) as i32)),
             HumanConfig::Replay { trial_ids } => {
                 Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
                     trial_ids: trial_ids.clone(),
@@ -263,7 +253,7 @@ impl TrialConfig {
             AgentConfig::Planner => Some(v1::agent_spec::Kind::Planner(true)),
         };
         v1::TrialSpec {
-            grid: Some(grid_to_proto(&self.grid)),
+            grid: Some(grid_to_wire(&self.grid)),
             layout: self.layout.as_ref().map(|t| v1::Layout {
                 trees: t.iter().map(|&v| u32::from(v)).collect(),
             }),

@@ -54,17 +54,6 @@ pub fn page(token: &str, size: u32) -> Result<(usize, usize), Status> {
     Ok((offset, size))
 }
 
-/// The wire form of a grid configuration (every field set).
-pub fn grid_to_proto(g: &GridConfig) -> v1::GridConfig {
-    v1::GridConfig {
-        n_c: Some(u32::from(g.n_c)),
-        n_r: Some(u32::from(g.n_r)),
-        p_max: Some(u32::from(g.p_max)),
-        wrap: Some(g.wrap),
-        max_steps: Some(g.max_steps),
-    }
-}
-
 /// A grid configuration from the wire, unset fields at their defaults,
 /// validated.
 ///

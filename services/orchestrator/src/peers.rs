@@ -14,10 +14,10 @@ use tandem_proto::v1::{
     DecideRequest, DecideResponse, EncodeRequest, EncodeResponse, HistoryStep, InfoRequest,
     ModelInfo, PrepareRequest,
 };
+use tandem_proto::wire::grid_to_wire;
 use tonic::Status;
 use tonic::transport::Channel;
 
-use crate::convert::grid_to_proto;
 use crate::mux::Mux;
 
 /// The agent service: a client for setup calls and the shared stream.
@@ -91,7 +91,7 @@ pub struct Peers {
 }
 
 fn check_grid(info: &ModelInfo, grid: &GridConfig, what: &str) -> Result<(), Status> {
-    if info.grid.as_ref() != Some(&grid_to_proto(grid)) {
+    if info.grid.as_ref() != Some(&grid_to_wire(grid)) {
         return Err(Status::invalid_argument(format!(
             "the {what} {} was trained on grid {:?}, the trial's is {grid:?}",
             info.version, info.grid

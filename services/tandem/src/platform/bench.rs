@@ -154,13 +154,11 @@ fn client() -> Option<v1::human_spec::Kind> {
 }
 
 fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
-    let preset = match name {
-        "expert" => v1::HumanPreset::Expert,
-        "least-noisy" => v1::HumanPreset::LeastNoisy,
-        "random" => v1::HumanPreset::Random,
-        _ => v1::HumanPreset::Medium,
-    };
-    Some(v1::human_spec::Kind::Preset(preset as i32))
+    // `--human` only accepts preset names.
+    let preset = name.parse().unwrap_or(tandem_env::human::Preset::Medium);
+    Some(v1::human_spec::Kind::Preset(
+        tandem_proto::wire::preset_to_wire(preset) as i32,
+    ))
 }
 
 async fn start(c: &mut OrchestratorClient<Channel>, spec: v1::TrialSpec) -> Result<v1::Trial> {

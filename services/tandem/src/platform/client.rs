@@ -19,6 +19,7 @@ use tandem_proto::v1::{
     StartTrialRequest, TerminateTrialRequest, TrialKind, WatchJobRequest, WatchTrialRequest,
     trial_event,
 };
+use tandem_proto::wire::preset_to_wire;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
@@ -146,14 +147,7 @@ fn parse_label(s: &str) -> Result<(String, String), String> {
 
 impl StartArgs {
     fn spec(&self) -> v1::TrialSpec {
-        let preset = |p: Preset| {
-            Some(v1::human_spec::Kind::Preset(match p {
-                Preset::Expert => v1::HumanPreset::Expert,
-                Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
-                Preset::Medium => v1::HumanPreset::Medium,
-                Preset::Random => v1::HumanPreset::Random,
-            } as i32))
-        };
+        let preset = |p: Preset| Some(v1::human_spec::Kind::Preset(preset_to_wire(p) as i32));
         let human = if self.replay.is_empty() {
             match self.human {
                 HumanArg::None => None,

@@ -13,6 +13,7 @@ use tandem_proto::v1::{
     self, JobProgress, ListRecordedTrialsRequest, RetrieveSamplesRequest, Stage, StartTrialRequest,
     TrialKind, WatchTrialRequest, trial_event,
 };
+use tandem_proto::wire::preset_to_wire;
 use tokio_stream::StreamExt;
 use tonic::Status;
 use tonic::transport::Channel;
@@ -486,12 +487,7 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
     let mut done = 0u64;
     let mut version = String::new();
     for &human in &config.humans {
-        let preset = match human {
-            Preset::Expert => v1::HumanPreset::Expert,
-            Preset::LeastNoisy => v1::HumanPreset::LeastNoisy,
-            Preset::Medium => v1::HumanPreset::Medium,
-            Preset::Random => v1::HumanPreset::Random,
-        };
+        let preset = preset_to_wire(human);
         let mut tests = Vec::new();
         for i in 0..config.tests {
             let spec = v1::TrialSpec {
