@@ -1,5 +1,5 @@
-//! Conversions between the environment's types and their wire forms, in one
-//! place for every service and client.
+//! Conversions between the environment's types (and JSON settings) and
+//! their wire forms, in one place for every service and client.
 
 use tandem_env::GridConfig;
 use tandem_env::human::Preset;
@@ -39,9 +39,79 @@ pub fn preset_from_wire(value: i32) -> Option<Preset> {
     }
 }
 
+/// JSON of a `google.protobuf.Struct` (how jobs receive their settings).
+pub fn struct_to_json(s: &prost_types::Struct) -> serde_json::Value {
+    serde_json::Value::Object(
+        s.fields
+            .iter()
+            .map(|(k, v)| (k.clone(), value_to_json(v)))
+            .collect(),
+    )
+}
+
+fn value_to_json(v: &prost_types::Value) -> serde_json::Value {
+    use prost_types::value::Kind;
+    match &v.kind {
+        None | Some(Kind::NullValue(_)) => serde_json::Value::Null,
+        Some(Kind::BoolValue(b)) => serde_json::Value::Bool(*b),
+        Some(Kind::StringValue(s)) => serde_json::Value::String(s.clone()),
+        Some(Kind::StructValue(s)) => struct_to_json(s),
+        Some(Kind::ListValue(l)) => {
+            serde_json::Value::Array(l.values.iter().map(value_to_json).collect())
+        }
+        // Struct numbers are doubles; whole ones become integers so that
+        // integer settings (steps, seed) parse.
+        Some(Kind::NumberValue(n)) if n.fract() == 0.0 && n.abs() < 9.0e15 => {
+            serde_json::Value::from(*n as i64)
+        }
+        Some(Kind::NumberValue(n)) => serde_json::Value::from(*n),
+    }
+}
+
+/// A `google.protobuf.Struct` of a JSON object; `None` for any other JSON.
+pub fn json_to_struct(value: serde_json::Value) -> Option<prost_types::Struct> {
+    fn convert(v: serde_json::Value) -> prost_types::Value {
+        use prost_types::value::Kind;
+        let kind = match v {
+            serde_json::Value::Null => Kind::NullValue(0),
+            serde_json::Value::Bool(b) => Kind::BoolValue(b),
+            serde_json::Value::Number(n) => Kind::NumberValue(n.as_f64().unwrap_or(0.0)),
+            serde_json::Value::String(s) => Kind::StringValue(s),
+            serde_json::Value::Array(a) => Kind::ListValue(prost_types::ListValue {
+                values: a.into_iter().map(convert).collect(),
+            }),
+            serde_json::Value::Object(o) => Kind::StructValue(prost_types::Struct {
+                fields: o.into_iter().map(|(k, v)| (k, convert(v))).collect(),
+            }),
+        };
+        prost_types::Value { kind: Some(kind) }
+    }
+    match value {
+        serde_json::Value::Object(o) => Some(prost_types::Struct {
+            fields: o.into_iter().map(|(k, v)| (k, convert(v))).collect(),
+        }),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn job_settings_survive_the_struct_round_trip() {
+        let settings = serde_json::json!({
+            "steps": 200000, "seed": 1, "lr": 0.5, "name": "x",
+            "humans": ["random", "medium"], "ppo": {"n_envs": 8}, "none": null, "on": true
+        });
+        let s = json_to_struct(settings.clone()).unwrap();
+        assert_eq!(
+            struct_to_json(&s),
+            settings,
+            "whole numbers come back as integers"
+        );
+        assert!(json_to_struct(serde_json::json!([1, 2])).is_none());
+    }
 
     #[test]
     fn presets_round_trip_and_unknown_values_are_none() {

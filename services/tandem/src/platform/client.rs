@@ -19,7 +19,7 @@ use tandem_proto::v1::{
     StartTrialRequest, TerminateTrialRequest, TrialKind, WatchJobRequest, WatchTrialRequest,
     trial_event,
 };
-use tandem_proto::wire::preset_to_wire;
+use tandem_proto::wire::{json_to_struct, preset_to_wire};
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
@@ -703,31 +703,6 @@ async fn watch_job(client: &mut TrainerClient<Channel>, id: &str, json: bool) ->
     Ok(())
 }
 
-fn to_struct(value: serde_json::Value) -> Result<prost_types::Struct> {
-    fn convert(v: serde_json::Value) -> prost_types::Value {
-        use prost_types::value::Kind;
-        let kind = match v {
-            serde_json::Value::Null => Kind::NullValue(0),
-            serde_json::Value::Bool(b) => Kind::BoolValue(b),
-            serde_json::Value::Number(n) => Kind::NumberValue(n.as_f64().unwrap_or(0.0)),
-            serde_json::Value::String(s) => Kind::StringValue(s),
-            serde_json::Value::Array(a) => Kind::ListValue(prost_types::ListValue {
-                values: a.into_iter().map(convert).collect(),
-            }),
-            serde_json::Value::Object(o) => Kind::StructValue(prost_types::Struct {
-                fields: o.into_iter().map(|(k, v)| (k, convert(v))).collect(),
-            }),
-        };
-        prost_types::Value { kind: Some(kind) }
-    }
-    match value {
-        serde_json::Value::Object(o) => Ok(prost_types::Struct {
-            fields: o.into_iter().map(|(k, v)| (k, convert(v))).collect(),
-        }),
-        other => bail!("--config must be a JSON object, got {other}"),
-    }
-}
-
 /// Runs a `tandem job` command.
 pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
     let mut client = TrainerClient::new(server.channel()?);
@@ -750,7 +725,9 @@ pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
             let job = client
                 .start_job(StartJobRequest {
                     stage: stage as i32,
-                    config: Some(to_struct(config)?),
+                    config: Some(json_to_struct(config.clone()).with_context(|| {
+                        format!("--config must be a JSON object, got {config}")
+                    })?),
                     trial_ids: trials.clone(),
                     publish_as: publish_as.clone(),
                 })

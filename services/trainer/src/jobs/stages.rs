@@ -13,7 +13,7 @@ use tandem_proto::v1::{
     self, JobProgress, ListRecordedTrialsRequest, RetrieveSamplesRequest, Stage, StartTrialRequest,
     TrialKind, WatchTrialRequest, trial_event,
 };
-use tandem_proto::wire::preset_to_wire;
+use tandem_proto::wire::{preset_to_wire, struct_to_json};
 use tokio_stream::StreamExt;
 use tonic::Status;
 use tonic::transport::Channel;
@@ -76,35 +76,6 @@ fn parse<T: for<'de> Deserialize<'de>>(
 ) -> Result<T, Status> {
     serde_json::from_value(config)
         .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", stage_name(stage))))
-}
-
-/// JSON of a `google.protobuf.Struct`.
-pub fn struct_to_json(s: &prost_types::Struct) -> serde_json::Value {
-    serde_json::Value::Object(
-        s.fields
-            .iter()
-            .map(|(k, v)| (k.clone(), value_to_json(v)))
-            .collect(),
-    )
-}
-
-fn value_to_json(v: &prost_types::Value) -> serde_json::Value {
-    use prost_types::value::Kind;
-    match &v.kind {
-        None | Some(Kind::NullValue(_)) => serde_json::Value::Null,
-        Some(Kind::BoolValue(b)) => serde_json::Value::Bool(*b),
-        Some(Kind::StringValue(s)) => serde_json::Value::String(s.clone()),
-        Some(Kind::StructValue(s)) => struct_to_json(s),
-        Some(Kind::ListValue(l)) => {
-            serde_json::Value::Array(l.values.iter().map(value_to_json).collect())
-        }
-        // Struct numbers are doubles; whole ones become integers so that
-        // integer settings (steps, seed) parse.
-        Some(Kind::NumberValue(n)) if n.fract() == 0.0 && n.abs() < 9.0e15 => {
-            serde_json::Value::from(*n as i64)
-        }
-        Some(Kind::NumberValue(n)) => serde_json::Value::from(*n),
-    }
 }
 
 impl JobRequest {
