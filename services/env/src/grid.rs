@@ -98,10 +98,12 @@ impl GridWorld {
         self.recount();
     }
 
-    /// Puts the world into an arbitrary state (for the planner's search):
-    /// `trees` now, the end effector at `(sector, ring)` carrying `payload`.
-    /// The step counter restarts at 0 and the episode is running.
-    pub(crate) fn set_state(&mut self, trees: &[u8], sector: u16, ring: u16, payload: u8) {
+    /// Puts the world into an arbitrary state (for the planner's search, and
+    /// for mirrors of a remote trial such as the gateway's): `trees` now,
+    /// the end effector at `(sector, ring)` carrying `payload`. The step
+    /// counter restarts at 0 and the episode is running. The counts must fit
+    /// this configuration and the position must be on the grid.
+    pub fn set_state(&mut self, trees: &[u8], sector: u16, ring: u16, payload: u8) {
         self.trees.copy_from_slice(trees);
         self.sector = sector;
         self.ring = ring;

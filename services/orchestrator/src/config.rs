@@ -8,10 +8,8 @@ use serde::{Deserialize, Serialize};
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
 use tandem_proto::v1;
-use tandem_proto::wire::{grid_to_wire, preset_from_wire, preset_to_wire};
+use tandem_proto::wire::{grid_from_wire, grid_to_wire, preset_from_wire, preset_to_wire};
 use tonic::Status;
-
-use crate::convert::grid_from_proto;
 
 /// Who proposes `a_H`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -105,6 +103,9 @@ pub struct TrialConfig {
     pub record_suggestion: bool,
     /// Free-form labels.
     pub labels: BTreeMap<String, String>,
+    /// The joined client may change `assist` during the trial.
+    #[serde(default)]
+    pub operator_assist: bool,
 }
 
 /// Longest accepted human timeout.
@@ -116,7 +117,7 @@ impl TrialConfig {
     /// # Errors
     /// INVALID_ARGUMENT saying what is wrong.
     pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, Status> {
-        let grid = grid_from_proto(spec.grid.as_ref())?;
+        let grid = grid_from_wire(spec.grid.as_ref())?;
         let layout = match &spec.layout {
             Some(l) => {
                 let trees = l
@@ -176,21 +177,8 @@ impl TrialConfig {
         }
         let assist = match &spec.assist {
             None => AssistConfig::default(),
-            Some(a) => AssistConfig {
-                c1: a.c1,
-                c2: a.c2,
-                override_p: a
-                    .override_enabled
-                    .then_some(if a.override_probability == 0.0 {
-                        DEFAULT_OVERRIDE_P
-                    } else {
-                        a.override_probability
-                    }),
-            },
+            Some(a) => assist_from_proto(a)?,
         };
-        assist
-            .validate()
-            .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
         let timeout = match &spec.human_timeout {
             None => Duration::ZERO,
             Some(d) if d.seconds < 0 || d.nanos < 0 => {
@@ -214,6 +202,7 @@ impl TrialConfig {
             record: spec.record,
             record_suggestion: spec.record_suggestion,
             labels: spec.labels.clone().into_iter().collect(),
+            operator_assist: spec.operator_assist,
         })
     }
 
@@ -260,12 +249,7 @@ impl TrialConfig {
             seed: Some(self.seed),
             human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
             agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
-            assist: Some(v1::AssistSettings {
-                c1: self.assist.c1,
-                c2: self.assist.c2,
-                override_enabled: self.assist.override_p.is_some(),
-                override_probability: self.assist.override_p.unwrap_or(0.0),
-            }),
+            assist: Some(assist_to_proto(&self.assist)),
             human_timeout: self.human_timeout().map(|d| prost_types::Duration {
                 seconds: d.as_secs() as i64,
                 nanos: d.subsec_nanos() as i32,
@@ -273,7 +257,41 @@ impl TrialConfig {
             record: self.record,
             record_suggestion: self.record_suggestion,
             labels: self.labels.clone().into_iter().collect(),
+            operator_assist: self.operator_assist,
         }
+    }
+}
+
+/// Validated autonomy settings from the wire; an enabled override with
+/// probability 0 takes the default probability (DESIGN §3).
+///
+/// # Errors
+/// INVALID_ARGUMENT saying what is wrong.
+pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, Status> {
+    let assist = AssistConfig {
+        c1: a.c1,
+        c2: a.c2,
+        override_p: a
+            .override_enabled
+            .then_some(if a.override_probability == 0.0 {
+                DEFAULT_OVERRIDE_P
+            } else {
+                a.override_probability
+            }),
+    };
+    assist
+        .validate()
+        .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
+    Ok(assist)
+}
+
+/// The wire form of autonomy settings.
+pub fn assist_to_proto(a: &AssistConfig) -> v1::AssistSettings {
+    v1::AssistSettings {
+        c1: a.c1,
+        c2: a.c2,
+        override_enabled: a.override_p.is_some(),
+        override_probability: a.override_p.unwrap_or(0.0),
     }
 }
 

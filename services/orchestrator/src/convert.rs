@@ -3,7 +3,7 @@
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use prost_types::Timestamp;
-use tandem_env::{Action, EpisodeMetrics, GridConfig, HumanAction, Observation};
+use tandem_env::{Action, EpisodeMetrics, HumanAction, Observation};
 use tandem_proto::v1;
 use tonic::Status;
 
@@ -52,36 +52,6 @@ pub fn page(token: &str, size: u32) -> Result<(usize, usize), Status> {
         n => n.min(MAX_PAGE),
     };
     Ok((offset, size))
-}
-
-/// A grid configuration from the wire, unset fields at their defaults,
-/// validated.
-///
-/// # Errors
-/// INVALID_ARGUMENT naming what makes no sense.
-pub fn grid_from_proto(g: Option<&v1::GridConfig>) -> Result<GridConfig, Status> {
-    let d = GridConfig::default();
-    let Some(g) = g else { return Ok(d) };
-    let narrow = |v: Option<u32>, default: u16, what: &str| -> Result<u16, Status> {
-        v.map_or(Ok(default), |v| {
-            u16::try_from(v)
-                .map_err(|_| Status::invalid_argument(format!("grid.{what} {v} is too large")))
-        })
-    };
-    let config = GridConfig {
-        n_c: narrow(g.n_c, d.n_c, "n_c")?,
-        n_r: narrow(g.n_r, d.n_r, "n_r")?,
-        p_max: g.p_max.map_or(Ok(d.p_max), |v| {
-            u8::try_from(v)
-                .map_err(|_| Status::invalid_argument(format!("grid.p_max {v} is too large")))
-        })?,
-        wrap: g.wrap.unwrap_or(d.wrap),
-        max_steps: g.max_steps.unwrap_or(d.max_steps),
-    };
-    config
-        .validate()
-        .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
-    Ok(config)
 }
 
 /// The wire form of an observation.
@@ -177,29 +147,6 @@ mod tests {
             assert!((0..1_000_000_000).contains(&t.nanos));
             assert_eq!(micros(&t), us);
         }
-    }
-
-    #[test]
-    fn unset_grid_fields_take_defaults_and_bad_ones_are_refused() {
-        assert_eq!(grid_from_proto(None).unwrap(), GridConfig::default());
-        let g = grid_from_proto(Some(&v1::GridConfig {
-            n_c: Some(6),
-            ..v1::GridConfig::default()
-        }))
-        .unwrap();
-        assert_eq!((g.n_c, g.n_r), (6, 3));
-        let err = grid_from_proto(Some(&v1::GridConfig {
-            n_c: Some(1),
-            ..v1::GridConfig::default()
-        }))
-        .unwrap_err();
-        assert_eq!(err.code(), tonic::Code::InvalidArgument);
-        let err = grid_from_proto(Some(&v1::GridConfig {
-            p_max: Some(300),
-            ..v1::GridConfig::default()
-        }))
-        .unwrap_err();
-        assert!(err.message().contains("p_max"), "{err}");
     }
 
     #[test]

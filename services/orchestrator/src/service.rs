@@ -276,16 +276,20 @@ impl Orchestrator for OrchestratorService {
         tracing::info!(trial = %handle.id, session, "client joined");
         tokio::spawn(async move {
             while let Some(frame) = incoming.next().await {
-                let action = match frame {
+                let event = match frame {
                     Ok(JoinTrialRequest {
-                        kind: Some(join_trial_request::Kind::Action(action)),
-                    }) => action,
+                        kind: Some(join_trial_request::Kind::Action(frame)),
+                    }) => ClientEvent::Action { session, frame },
+                    Ok(JoinTrialRequest {
+                        kind: Some(join_trial_request::Kind::Assist(settings)),
+                    }) => ClientEvent::Assist { session, settings },
                     // A second join or an empty frame: an error frame, and
                     // the stream stays open.
                     Ok(_) => {
                         let error = v1::ErrorFrame {
                             code: tonic::Code::InvalidArgument as i32,
-                            message: "after `join`, only `action` frames are accepted".to_owned(),
+                            message: "after `join`, only `action` and `assist` frames are accepted"
+                                .to_owned(),
                         };
                         let frame = JoinTrialResponse {
                             kind: Some(v1::join_trial_response::Kind::Error(error)),
@@ -295,14 +299,7 @@ impl Orchestrator for OrchestratorService {
                     }
                     Err(_) => break,
                 };
-                if events
-                    .send(ClientEvent::Action {
-                        session,
-                        frame: action,
-                    })
-                    .await
-                    .is_err()
-                {
+                if events.send(event).await.is_err() {
                     break;
                 }
             }

@@ -28,7 +28,7 @@ use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
 use tokio::sync::{mpsc, watch};
 use tonic::Code;
 
-use crate::config::TrialConfig;
+use crate::config::{TrialConfig, assist_from_proto, assist_to_proto};
 use crate::convert::{
     human_from_wire, human_to_proto, metrics_to_proto, now_us, observation_to_proto, step_to_proto,
     timestamp,
@@ -63,6 +63,13 @@ pub enum ClientEvent {
         session: u64,
         /// The frame.
         frame: v1::HumanActionFrame,
+    },
+    /// New autonomy settings (trials with `operator_assist`).
+    Assist {
+        /// The sending session.
+        session: u64,
+        /// The settings asked for.
+        settings: v1::AssistSettings,
     },
 }
 
@@ -315,6 +322,8 @@ struct ClientState {
     session: Option<u64>,
     frames: Option<FrameSender>,
     joined_once: bool,
+    /// The autonomy settings in force (the operator may change them).
+    assist: AssistConfig,
 }
 
 enum Wait {
@@ -338,6 +347,7 @@ impl Runner {
             session: None,
             frames: None,
             joined_once: false,
+            assist: config.assist,
         };
         let manual = matches!(self.agent, AgentSource::None);
         // The surrogate labels the encoder's history (shared policies) and is
@@ -424,7 +434,7 @@ impl Runner {
                 human,
                 decision,
                 surrogate,
-                &config.assist,
+                &client.assist,
                 &mut rng,
                 &mut metrics,
             );
@@ -699,6 +709,30 @@ impl Runner {
                         };
                         if let Some(frames) = &client.frames {
                             let _ = frames.try_send(Ok(reply));
+                        }
+                    }
+                    Some(ClientEvent::Assist { session, settings }) => {
+                        if client.session != Some(session) {
+                            continue;
+                        }
+                        let reply = if self.handle.config.operator_assist {
+                            match assist_from_proto(&settings) {
+                                Ok(assist) => {
+                                    tracing::info!(trial = %self.handle.id, c1 = assist.c1, c2 = assist.c2, "operator changed the autonomy settings");
+                                    let frame = Frame::Assist(assist_to_proto(&assist));
+                                    client.assist = assist;
+                                    frame
+                                }
+                                Err(status) => Frame::Error(v1::ErrorFrame { code: status.code() as i32, message: status.message().to_owned() }),
+                            }
+                        } else {
+                            Frame::Error(v1::ErrorFrame {
+                                code: Code::FailedPrecondition as i32,
+                                message: format!("trial {} does not let its operator change the autonomy settings", self.handle.id),
+                            })
+                        };
+                        if let Some(frames) = &client.frames {
+                            let _ = frames.try_send(Ok(v1::JoinTrialResponse { kind: Some(reply) }));
                         }
                     }
                 }

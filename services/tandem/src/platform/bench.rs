@@ -209,7 +209,7 @@ async fn client_steps(ch: &Channel, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
                 }
                 Some(join_trial_response::Kind::Ended(_)) => break,
                 Some(join_trial_response::Kind::Error(e)) => bail!("error frame: {}", e.message),
-                None => {}
+                Some(join_trial_response::Kind::Assist(_)) | None => {}
             }
         }
     }
