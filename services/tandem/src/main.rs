@@ -40,6 +40,8 @@ enum Command {
     Encoder(platform::ModelServiceArgs),
     /// Run the trainer and model registry alone.
     Trainer(platform::TrainerArgs),
+    /// Run the operator web UI (the human-actor gateway) alone.
+    Gateway(platform::GatewayArgs),
     /// Start, list, watch and stop trials.
     Trial {
         #[command(subcommand)]
@@ -91,6 +93,7 @@ fn main() -> ExitCode {
         Command::Agent(a) => platform::run(platform::PlatformCommand::Agent(a)),
         Command::Encoder(a) => platform::run(platform::PlatformCommand::Encoder(a)),
         Command::Trainer(a) => platform::run(platform::PlatformCommand::Trainer(a)),
+        Command::Gateway(a) => platform::run(platform::PlatformCommand::Gateway(a)),
         Command::Trial { command, server } => {
             platform::run(platform::PlatformCommand::Trial(command, server))
         }

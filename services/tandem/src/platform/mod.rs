@@ -11,7 +11,7 @@ use clap::Subcommand;
 
 pub use bench::PlatformBenchArgs;
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
-pub use serve::{ModelServiceArgs, OrchestratorArgs, TrainerArgs, UpArgs};
+pub use serve::{GatewayArgs, ModelServiceArgs, OrchestratorArgs, TrainerArgs, UpArgs};
 
 /// The commands that need the async runtime.
 #[derive(Debug)]
@@ -26,6 +26,8 @@ pub enum PlatformCommand {
     Encoder(ModelServiceArgs),
     /// `tandem trainer`.
     Trainer(TrainerArgs),
+    /// `tandem gateway`.
+    Gateway(GatewayArgs),
     /// `tandem trial …`.
     Trial(TrialCommand, ServerArg),
     /// `tandem data …`.
@@ -69,6 +71,7 @@ pub fn run(command: PlatformCommand) -> Result<()> {
             PlatformCommand::Agent(a) => serve::agent_alone(&a).await,
             PlatformCommand::Encoder(a) => serve::encoder_alone(&a).await,
             PlatformCommand::Trainer(a) => serve::trainer_alone(&a).await,
+            PlatformCommand::Gateway(a) => serve::gateway_alone(&a).await,
             PlatformCommand::Trial(c, s) => client::trial(&c, &s).await,
             PlatformCommand::Data(c, s) => client::data(&c, &s).await,
             PlatformCommand::Job(c, s) => client::job(&c, &s).await,

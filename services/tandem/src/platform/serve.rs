@@ -1,11 +1,13 @@
 //! `tandem up` and the single-service commands (`tandem orchestrator`,
-//! `tandem agent`, `tandem encoder`, `tandem trainer`).
+//! `tandem agent`, `tandem encoder`, `tandem trainer`, `tandem gateway`).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use tandem_gateway::Gateway;
+use tokio::sync::watch;
 
 use super::stack::{
     OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
@@ -18,6 +20,9 @@ pub struct UpArgs {
     /// Where every gRPC service listens.
     #[arg(long, default_value = "127.0.0.1:50051", env = "TANDEM_GRPC")]
     grpc: SocketAddr,
+    /// Where the operator web UI listens.
+    #[arg(long, default_value = "127.0.0.1:8080", env = "TANDEM_HTTP")]
+    http: SocketAddr,
     /// Data directory: the SQLite datastore, the model registry, caches.
     #[arg(long, default_value = "tandem-data", env = "TANDEM_DATA")]
     data: PathBuf,
@@ -33,6 +38,8 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         .with_context(|| format!("cannot create {}", args.data.display()))?;
     let listener = bind(args.grpc).await?;
     let addr = listener.local_addr()?;
+    let web = bind(args.http).await?;
+    let web_addr = web.local_addr()?;
     let registry = open_registry(&args.data.join("registry"))?;
     publish_shipped(&registry)?;
     let url = args
@@ -58,15 +65,64 @@ pub async fn up(args: &UpArgs) -> Result<()> {
             )
             .await?,
         ),
-        trainer: Some(trainer(registry, Some(own))),
+        trainer: Some(trainer(registry, Some(own.clone()))),
     };
+    // The gateway, too, is a client of the orchestrator over gRPC.
+    let gateway = Gateway::new(own.clone(), Some(own));
     println!(
-        "tandem: gRPC on {addr} (every service), data in {}",
+        "tandem: gRPC on {addr} (every service), web UI on http://{web_addr}, data in {}",
         args.data.display()
     );
-    stack.serve(listener, shutdown_signal()).await?;
+    let stop = stop_on_signal();
+    tokio::try_join!(stack.serve(listener, stopped(stop.clone())), async {
+        tandem_gateway::serve(web, gateway, stopped(stop))
+            .await
+            .context("web UI")
+    },)?;
     println!("tandem: stopped");
     Ok(())
+}
+
+/// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
+fn stop_on_signal() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        shutdown_signal().await;
+        tx.send_replace(true);
+    });
+    rx
+}
+
+/// Resolves once `stop` turns `true`.
+async fn stopped(mut stop: watch::Receiver<bool>) {
+    let _ = stop.wait_for(|s| *s).await;
+}
+
+/// Arguments of `tandem gateway`.
+#[derive(Debug, Args)]
+pub struct GatewayArgs {
+    /// Where the web UI listens.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: SocketAddr,
+    /// The orchestrator.
+    #[arg(long, env = "TANDEM_ORCHESTRATOR")]
+    orchestrator: String,
+    /// The trainer (for the research page's jobs).
+    #[arg(long, env = "TANDEM_TRAINER")]
+    trainer: Option<String>,
+}
+
+/// The operator web UI alone.
+pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let gateway = Gateway::new(
+        channel(&args.orchestrator)?,
+        args.trainer.as_deref().map(channel).transpose()?,
+    );
+    println!("tandem gateway: on http://{}", listener.local_addr()?);
+    tandem_gateway::serve(listener, gateway, shutdown_signal())
+        .await
+        .context("web UI")
 }
 
 /// Arguments of `tandem orchestrator`.

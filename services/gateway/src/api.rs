@@ -1,0 +1,522 @@
+//! The lobby's JSON API: list, start, claim and stop trials.
+//!
+//! Errors are `{"error": {"status": 400, "message": "…"}}` with the HTTP
+//! status the orchestrator's gRPC code maps to.
+
+use std::collections::HashMap;
+
+use axum::Json;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use tandem_proto::v1;
+use tonic::Code;
+
+use crate::Gateway;
+use crate::claims::ClaimError;
+use crate::protocol::Timing;
+use crate::view::{Mode, TrialView};
+
+/// Longest operator name.
+pub const MAX_NAME: usize = 64;
+/// The real-time step period's bounds (ms).
+pub const TICK_MS: std::ops::RangeInclusive<u64> = 100..=5000;
+/// How long past a real-time tick the orchestrator waits before it counts
+/// no action by itself (a page that dropped), ms.
+const REALTIME_GRACE_MS: u64 = 2000;
+
+/// An API error: an HTTP status and a message for people.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    /// An error with `status`.
+    pub fn new(status: StatusCode, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            message: message.into(),
+        }
+    }
+
+    fn bad_request(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::BAD_REQUEST, message)
+    }
+}
+
+impl From<tonic::Status> for ApiError {
+    fn from(s: tonic::Status) -> Self {
+        let status = match s.code() {
+            Code::InvalidArgument | Code::OutOfRange => StatusCode::BAD_REQUEST,
+            Code::NotFound => StatusCode::NOT_FOUND,
+            Code::AlreadyExists | Code::FailedPrecondition | Code::Aborted => StatusCode::CONFLICT,
+            Code::PermissionDenied => StatusCode::FORBIDDEN,
+            Code::ResourceExhausted => StatusCode::TOO_MANY_REQUESTS,
+            Code::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+            Code::DeadlineExceeded => StatusCode::GATEWAY_TIMEOUT,
+            _ => StatusCode::BAD_GATEWAY,
+        };
+        Self::new(status, s.message().to_owned())
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(r: JsonRejection) -> Self {
+        Self::new(r.status(), r.body_text())
+    }
+}
+
+impl From<ClaimError> for ApiError {
+    fn from(e: ClaimError) -> Self {
+        let status = match e {
+            ClaimError::Taken(_) => StatusCode::CONFLICT,
+            ClaimError::NotYours(_) => StatusCode::FORBIDDEN,
+        };
+        Self::new(status, e.to_string())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = serde_json::json!({
+            "error": { "status": self.status.as_u16(), "message": self.message }
+        });
+        (self.status, Json(body)).into_response()
+    }
+}
+
+/// Any unknown path.
+pub async fn not_found() -> ApiError {
+    ApiError::new(StatusCode::NOT_FOUND, "no such page or API")
+}
+
+/// A trial with whether an operator of this gateway holds it.
+#[derive(Debug, Serialize)]
+pub struct ListedTrial {
+    /// The trial.
+    #[serde(flatten)]
+    pub trial: TrialView,
+    /// An operator holds its human slot through this gateway.
+    pub claimed: bool,
+}
+
+/// `GET /api/v1/trials`: open, running and recent trials, newest first.
+pub async fn list_trials(
+    State(gw): State<Gateway>,
+) -> Result<Json<HashMap<&'static str, Vec<ListedTrial>>>, ApiError> {
+    let mut trials = Vec::new();
+    let mut page_token = String::new();
+    let mut orchestrator = gw.orchestrator();
+    loop {
+        let page = orchestrator
+            .list_trials(v1::ListTrialsRequest {
+                page_size: 500,
+                page_token,
+                ..v1::ListTrialsRequest::default()
+            })
+            .await?
+            .into_inner();
+        trials.extend(page.trials);
+        if page.next_page_token.is_empty() || trials.len() >= 1000 {
+            break;
+        }
+        page_token = page.next_page_token;
+    }
+    let mut listed: Vec<ListedTrial> = trials
+        .iter()
+        .map(|t| ListedTrial {
+            claimed: gw.claims().is_claimed(&t.id),
+            trial: TrialView::new(t),
+        })
+        .collect();
+    listed.sort_by_key(|t| std::cmp::Reverse(t.trial.created_ms));
+    Ok(Json(HashMap::from([("trials", listed)])))
+}
+
+/// `GET /api/v1/trials/{id}`.
+pub async fn get_trial(
+    State(gw): State<Gateway>,
+    Path(id): Path<String>,
+) -> Result<Json<ListedTrial>, ApiError> {
+    let trial = gw
+        .orchestrator()
+        .get_trial(v1::GetTrialRequest { id: id.clone() })
+        .await?
+        .into_inner();
+    Ok(Json(ListedTrial {
+        claimed: gw.claims().is_claimed(&id),
+        trial: TrialView::new(&trial),
+    }))
+}
+
+/// What the lobby asks for.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartTrial {
+    /// `manual`, `shared`, `simulated` or `autonomous`.
+    pub mode: Mode,
+    /// The operator (required for manual and shared trials).
+    #[serde(default)]
+    pub operator: String,
+    /// Lockstep (default) or real time.
+    #[serde(default)]
+    pub timing: Option<Timing>,
+    /// Lockstep: after this long without an action, no action is the
+    /// action (0 waits; default 0).
+    #[serde(default)]
+    pub human_timeout_ms: Option<u64>,
+    /// The layout's seed (default: a fresh one).
+    #[serde(default)]
+    pub seed: Option<u64>,
+    /// A model version, or `planner` (default: `latest`, the agent
+    /// service's shared policy; for autonomous trials `pretrain`, the newest
+    /// Stage I policy: the paper's autonomous agent).
+    #[serde(default)]
+    pub agent: Option<String>,
+    /// The simulated human of a simulated trial (default `medium`).
+    #[serde(default)]
+    pub human: Option<String>,
+    /// Autonomy settings (default c1 = c2 = 10, no override).
+    #[serde(default)]
+    pub c1: Option<f64>,
+    /// See `c1`.
+    #[serde(default)]
+    pub c2: Option<f64>,
+    /// Whether a human action may override the agent's.
+    #[serde(default)]
+    pub override_enabled: Option<bool>,
+    /// The override probability (default 0.8).
+    #[serde(default)]
+    pub override_probability: Option<f64>,
+    /// Whether the operator may change the autonomy settings while playing
+    /// (default: yes in shared trials).
+    #[serde(default)]
+    pub adjustable: Option<bool>,
+    /// Record the steps (default yes).
+    #[serde(default)]
+    pub record: Option<bool>,
+}
+
+/// A started trial, with the operator's token when it has an operator.
+#[derive(Debug, Serialize)]
+pub struct Started {
+    /// The trial.
+    pub trial: TrialView,
+    /// Opens the trial's human slot (`join`); keep it to rejoin.
+    pub token: Option<String>,
+}
+
+fn operator_name(name: &str) -> Result<String, ApiError> {
+    let name = name.trim();
+    if name.is_empty() {
+        return Err(ApiError::bad_request(
+            "an operator name is needed: it labels the recordings",
+        ));
+    }
+    if name.chars().count() > MAX_NAME || name.chars().any(char::is_control) {
+        return Err(ApiError::bad_request(format!(
+            "the operator name must be at most {MAX_NAME} printable characters"
+        )));
+    }
+    Ok(name.to_owned())
+}
+
+fn timing_of(t: Option<Timing>) -> Result<Timing, ApiError> {
+    let timing = t.unwrap_or(Timing::Lockstep);
+    if let Timing::Realtime { tick_ms } = timing
+        && !TICK_MS.contains(&tick_ms)
+    {
+        return Err(ApiError::bad_request(format!(
+            "tick_ms {tick_ms} is outside {}..={}",
+            TICK_MS.start(),
+            TICK_MS.end()
+        )));
+    }
+    Ok(timing)
+}
+
+fn preset_of(name: &str) -> Result<v1::HumanPreset, ApiError> {
+    v1::HumanPreset::from_str_name(&format!(
+        "HUMAN_PRESET_{}",
+        name.to_uppercase().replace('-', "_")
+    ))
+    .filter(|p| *p != v1::HumanPreset::Unspecified)
+    .ok_or_else(|| {
+        ApiError::bad_request(format!(
+            "unknown simulated human {name:?} (expert, least-noisy, medium, random)"
+        ))
+    })
+}
+
+fn millis(ms: u64) -> prost_types::Duration {
+    prost_types::Duration {
+        seconds: (ms / 1000) as i64,
+        nanos: ((ms % 1000) * 1_000_000) as i32,
+    }
+}
+
+/// The orchestrator's specification of what the lobby asked for.
+///
+/// # Errors
+/// 400 naming the field that makes no sense.
+pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timing), ApiError> {
+    let with_operator = matches!(req.mode, Mode::Manual | Mode::Shared);
+    let operator = if with_operator {
+        Some(operator_name(&req.operator)?)
+    } else if req.operator.trim().is_empty() {
+        None
+    } else {
+        Some(operator_name(&req.operator)?)
+    };
+    let timing = timing_of(req.timing)?;
+    if !with_operator && req.timing.is_some() {
+        return Err(ApiError::bad_request(
+            "timing is for trials with an operator (manual, shared)",
+        ));
+    }
+    let human = match req.mode {
+        Mode::Manual | Mode::Shared => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+            name: operator.clone().unwrap_or_default(),
+        })),
+        Mode::Simulated => Some(v1::human_spec::Kind::Preset(preset_of(
+            req.human.as_deref().unwrap_or("medium"),
+        )? as i32)),
+        Mode::Autonomous => None,
+    };
+    if req.human.is_some() && req.mode != Mode::Simulated {
+        return Err(ApiError::bad_request(
+            "human (a simulated preset) is for simulated trials",
+        ));
+    }
+    let agent = match (req.mode, req.agent.as_deref()) {
+        (Mode::Manual, None) => None,
+        (Mode::Manual, Some(_)) => {
+            return Err(ApiError::bad_request(
+                "a manual trial has no agent (its suggestion is recorded)",
+            ));
+        }
+        (_, Some("planner")) => Some(v1::agent_spec::Kind::Planner(true)),
+        (_, Some(v)) if !v.trim().is_empty() => {
+            Some(v1::agent_spec::Kind::ModelVersion(v.trim().to_owned()))
+        }
+        (Mode::Autonomous, _) => Some(v1::agent_spec::Kind::ModelVersion("pretrain".to_owned())),
+        _ => Some(v1::agent_spec::Kind::ModelVersion("latest".to_owned())),
+    };
+    let human_timeout = match timing {
+        Timing::Realtime { tick_ms } => Some(millis(tick_ms + REALTIME_GRACE_MS)),
+        Timing::Lockstep => req.human_timeout_ms.filter(|&ms| ms > 0).map(millis),
+    };
+    let mut labels = HashMap::from([("source".to_owned(), "web".to_owned())]);
+    if let Some(name) = &operator {
+        labels.insert("operator".to_owned(), name.clone());
+    }
+    let spec = v1::TrialSpec {
+        seed: req.seed,
+        human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
+        agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+        assist: Some(v1::AssistSettings {
+            c1: req.c1.unwrap_or(10.0),
+            c2: req.c2.unwrap_or(10.0),
+            override_enabled: req.override_enabled.unwrap_or(false),
+            override_probability: req.override_probability.unwrap_or(0.0),
+        }),
+        human_timeout,
+        record: req.record.unwrap_or(true),
+        record_suggestion: req.mode == Mode::Manual,
+        labels,
+        operator_assist: req.mode == Mode::Shared && req.adjustable.unwrap_or(true),
+        ..v1::TrialSpec::default()
+    };
+    Ok((spec, operator, timing))
+}
+
+/// `POST /api/v1/trials`: starts a trial; manual and shared trials come with
+/// the operator's token.
+pub async fn start_trial(
+    State(gw): State<Gateway>,
+    body: Result<Json<StartTrial>, JsonRejection>,
+) -> Result<(StatusCode, Json<Started>), ApiError> {
+    let Json(req) = body?;
+    let (spec, operator, timing) = spec_of(&req)?;
+    let trial = gw
+        .orchestrator()
+        .start_trial(v1::StartTrialRequest { spec: Some(spec) })
+        .await?
+        .into_inner();
+    let token = match (req.mode, operator) {
+        (Mode::Manual | Mode::Shared, Some(name)) => {
+            Some(gw.claims().grant(&trial.id, &name, timing)?)
+        }
+        _ => None,
+    };
+    tracing::info!(trial = %trial.id, mode = ?req.mode, "trial started from the web");
+    Ok((
+        StatusCode::CREATED,
+        Json(Started {
+            trial: TrialView::new(&trial),
+            token,
+        }),
+    ))
+}
+
+/// Who claims a trial.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimTrial {
+    /// The operator.
+    pub operator: String,
+    /// Lockstep (default) or real time.
+    #[serde(default)]
+    pub timing: Option<Timing>,
+}
+
+/// `POST /api/v1/trials/{id}/claim`: takes an open trial that waits for a
+/// client human (started by a researcher, say) for this operator.
+pub async fn claim_trial(
+    State(gw): State<Gateway>,
+    Path(id): Path<String>,
+    body: Result<Json<ClaimTrial>, JsonRejection>,
+) -> Result<Json<Started>, ApiError> {
+    let Json(req) = body?;
+    let operator = operator_name(&req.operator)?;
+    let timing = timing_of(req.timing)?;
+    let trial = gw
+        .orchestrator()
+        .get_trial(v1::GetTrialRequest { id: id.clone() })
+        .await?
+        .into_inner();
+    let view = TrialView::new(&trial);
+    if !matches!(view.mode, Mode::Manual | Mode::Shared) {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!(
+                "trial {id} has no operator to play as (it is {:?})",
+                view.mode
+            ),
+        ));
+    }
+    if view.state == "ended" {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!("trial {id} has ended"),
+        ));
+    }
+    if view.joined {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!("another client is playing trial {id}"),
+        ));
+    }
+    if let Timing::Realtime { tick_ms } = timing
+        && view.human_timeout_ms <= tick_ms
+    {
+        return Err(ApiError::bad_request(format!(
+            "trial {id} has a human timeout of {} ms, too short for real-time steps of {tick_ms} ms",
+            view.human_timeout_ms
+        )));
+    }
+    let token = gw.claims().grant(&id, &operator, timing)?;
+    Ok(Json(Started {
+        trial: view,
+        token: Some(token),
+    }))
+}
+
+/// Who stops a trial.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopTrial {
+    /// The operator's token, for a claimed trial.
+    #[serde(default)]
+    pub token: Option<String>,
+}
+
+/// `POST /api/v1/trials/{id}/stop`: ends a trial (its recorded steps stay).
+/// A claimed trial only with its operator's token.
+pub async fn stop_trial(
+    State(gw): State<Gateway>,
+    Path(id): Path<String>,
+    body: Result<Json<StopTrial>, JsonRejection>,
+) -> Result<Json<TrialView>, ApiError> {
+    let Json(req) = body?;
+    if gw.claims().is_claimed(&id) {
+        gw.claims()
+            .check(&id, req.token.as_deref().unwrap_or_default())?;
+    }
+    let trial = gw
+        .orchestrator()
+        .terminate_trial(v1::TerminateTrialRequest { id: id.clone() })
+        .await?
+        .into_inner();
+    gw.claims().forget(&id);
+    Ok(Json(TrialView::new(&trial)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(mode: Mode) -> StartTrial {
+        serde_json::from_value(serde_json::json!({
+            "mode": match mode {
+                Mode::Manual => "manual",
+                Mode::Shared => "shared",
+                Mode::Simulated => "simulated",
+                Mode::Autonomous => "autonomous",
+            },
+            "operator": "ada"
+        }))
+        .unwrap()
+    }
+
+    #[test]
+    fn modes_become_the_right_actors() {
+        let (spec, op, timing) = spec_of(&req(Mode::Manual)).unwrap();
+        assert_eq!(op.as_deref(), Some("ada"));
+        assert_eq!(timing, Timing::Lockstep);
+        assert!(spec.agent.is_none() && spec.record && spec.record_suggestion);
+        assert!(!spec.operator_assist);
+        assert_eq!(spec.labels["operator"], "ada");
+        let (spec, _, _) = spec_of(&req(Mode::Shared)).unwrap();
+        assert_eq!(
+            spec.agent.unwrap().kind,
+            Some(v1::agent_spec::Kind::ModelVersion("latest".into()))
+        );
+        assert!(spec.operator_assist);
+        let (spec, _, _) = spec_of(&req(Mode::Simulated)).unwrap();
+        assert_eq!(
+            spec.human.unwrap().kind,
+            Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32))
+        );
+        let (spec, _, _) = spec_of(&req(Mode::Autonomous)).unwrap();
+        assert!(spec.human.is_none());
+    }
+
+    #[test]
+    fn realtime_trials_get_a_timeout_beyond_the_tick() {
+        let mut r = req(Mode::Shared);
+        r.timing = Some(Timing::Realtime { tick_ms: 300 });
+        let (spec, _, _) = spec_of(&r).unwrap();
+        assert_eq!(spec.human_timeout, Some(millis(2300)));
+        r.timing = Some(Timing::Realtime { tick_ms: 10 });
+        assert_eq!(spec_of(&r).unwrap_err().status, StatusCode::BAD_REQUEST);
+    }
+
+    #[test]
+    fn bad_requests_say_what_is_wrong() {
+        let mut r = req(Mode::Manual);
+        r.operator = "  ".into();
+        assert!(spec_of(&r).unwrap_err().message.contains("operator name"));
+        let mut r = req(Mode::Simulated);
+        r.human = Some("wizard".into());
+        assert!(spec_of(&r).unwrap_err().message.contains("wizard"));
+        let mut r = req(Mode::Manual);
+        r.agent = Some("latest".into());
+        assert!(spec_of(&r).unwrap_err().message.contains("no agent"));
+        assert!(serde_json::from_value::<StartTrial>(serde_json::json!({"mode": "fly"})).is_err());
+    }
+}

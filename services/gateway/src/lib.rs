@@ -1,0 +1,128 @@
+//! The human-actor gateway (DESIGN §6): the operator web UI and the bridge
+//! between browsers and the orchestrator.
+//!
+//! - `GET /` serves the page (`web/`, embedded at build time, so `tandem up`
+//!   needs no files at run time).
+//! - `/api/v1/…` is a small JSON API for the lobby and the research page:
+//!   list, start, claim and stop trials; list, start and follow training
+//!   jobs (server-sent events from the trainer's `WatchJob`).
+//! - `/api/v1/ws` is the WebSocket of a play or watch session
+//!   ([`protocol`], documented in `web/PROTOCOL.md`): an operator's session
+//!   is one `JoinTrial` stream to the orchestrator, a watcher's one
+//!   `WatchTrial` stream.
+//!
+//! The gateway holds no trial state beyond which operator may act in which
+//! trial ([`claims`]); the orchestrator keeps the human slot and its timeout,
+//! so a page that reloads within the human timeout rejoins the same step.
+
+pub mod api;
+mod assets;
+pub mod claims;
+pub mod jobs;
+pub mod protocol;
+mod session;
+pub mod view;
+
+use std::sync::Arc;
+
+use axum::Router;
+use axum::routing::{get, post};
+use axum::serve::ListenerExt;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::trainer_client::TrainerClient;
+use tokio::net::TcpListener;
+use tokio::sync::watch;
+use tonic::transport::Channel;
+
+use crate::claims::Claims;
+
+/// One gateway: its peers and its operators' claims. Cheap to clone.
+#[derive(Clone)]
+pub struct Gateway {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    orchestrator: OrchestratorClient<Channel>,
+    trainer: Option<TrainerClient<Channel>>,
+    claims: Claims,
+    stop: watch::Sender<bool>,
+}
+
+impl Gateway {
+    /// A gateway in front of the orchestrator at `orchestrator`, and the
+    /// trainer (for the research page's jobs) when there is one.
+    pub fn new(orchestrator: Channel, trainer: Option<Channel>) -> Self {
+        Self {
+            inner: Arc::new(Inner {
+                orchestrator: OrchestratorClient::new(orchestrator),
+                trainer: trainer.map(TrainerClient::new),
+                claims: Claims::default(),
+                stop: watch::channel(false).0,
+            }),
+        }
+    }
+
+    /// The HTTP routes: the page, the JSON API and the WebSocket.
+    pub fn router(&self) -> Router {
+        Router::new()
+            .route("/", get(assets::index))
+            .route("/assets/{file}", get(assets::file))
+            .route("/healthz", get(|| async { "ok" }))
+            .route(
+                "/api/v1/trials",
+                get(api::list_trials).post(api::start_trial),
+            )
+            .route("/api/v1/trials/{id}", get(api::get_trial))
+            .route("/api/v1/trials/{id}/claim", post(api::claim_trial))
+            .route("/api/v1/trials/{id}/stop", post(api::stop_trial))
+            .route("/api/v1/jobs", get(jobs::list_jobs).post(jobs::start_job))
+            .route("/api/v1/jobs/{id}/progress", get(jobs::job_progress))
+            .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
+            .route("/api/v1/ws", get(session::upgrade))
+            .fallback(api::not_found)
+            .with_state(self.clone())
+    }
+
+    fn orchestrator(&self) -> OrchestratorClient<Channel> {
+        self.inner.orchestrator.clone()
+    }
+
+    fn trainer(&self) -> Option<TrainerClient<Channel>> {
+        self.inner.trainer.clone()
+    }
+
+    fn claims(&self) -> &Claims {
+        &self.inner.claims
+    }
+
+    /// Changes to `true` when the gateway shuts down.
+    fn stopping(&self) -> watch::Receiver<bool> {
+        self.inner.stop.subscribe()
+    }
+}
+
+/// Serves the gateway on `listener` until `shutdown` resolves; open
+/// WebSocket sessions then close (their trials keep their human timeout).
+///
+/// # Errors
+/// When the listener fails.
+pub async fn serve(
+    listener: TcpListener,
+    gateway: Gateway,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let stop = gateway.inner.stop.clone();
+    // Each step is a few small WebSocket frames: send them at once.
+    let listener = listener.tap_io(|tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!(error = %e, "cannot set TCP_NODELAY");
+        }
+    });
+    axum::serve(listener, gateway.router())
+        .with_graceful_shutdown(async move {
+            shutdown.await;
+            stop.send_replace(true);
+        })
+        .await
+}

@@ -1,0 +1,559 @@
+//! What the page draws, computed here so the browser holds no game rules:
+//! each frame says, per cell, whether it is a subgoal, a tree cell shadowed
+//! by the arm, or a tree cell the full head cannot take (an obstacle), and a
+//! [`Mirror`] of the trial's world gives the state *after* each step (the
+//! orchestrator streams the state before it and the trees after).
+
+use serde::Serialize;
+use tandem_env::{Action, GridConfig, GridWorld, Layout};
+use tandem_proto::v1;
+use tandem_proto::wire::grid_from_wire;
+
+use crate::protocol::AssistView;
+
+/// What one cell looks like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CellKind {
+    /// No trees.
+    Empty,
+    /// The storage key point (a subgoal while the head carries trees).
+    Storage,
+    /// Trees the end effector can cut now.
+    Subgoal,
+    /// Trees behind trees nearer the base: the arm cannot reach them.
+    Shadowed,
+    /// Reachable trees, but the head is full: an obstacle until it unloads.
+    Full,
+}
+
+/// The world at one instant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Frame {
+    /// The end effector's sector.
+    pub sector: u16,
+    /// The end effector's ring.
+    pub ring: u16,
+    /// Trees in the head.
+    pub payload: u8,
+    /// Trees per cell, sector-major.
+    pub trees: Vec<u8>,
+    /// What each cell is, sector-major.
+    pub cells: Vec<CellKind>,
+}
+
+impl Frame {
+    /// The frame of a world.
+    pub fn of(world: &GridWorld) -> Self {
+        let config = world.config();
+        let (sector, ring) = world.position();
+        let mut cells = Vec::with_capacity(config.cells());
+        for s in 0..config.n_c {
+            for r in 0..config.n_r {
+                let kind = if (s, r) == (0, 0) {
+                    CellKind::Storage
+                } else if world.trees_at(s, r) == 0 {
+                    CellKind::Empty
+                } else if world.arm_blocked(s, r) {
+                    CellKind::Shadowed
+                } else if world.is_subgoal(s, r) {
+                    CellKind::Subgoal
+                } else {
+                    CellKind::Full
+                };
+                cells.push(kind);
+            }
+        }
+        Self {
+            sector,
+            ring,
+            payload: world.payload(),
+            trees: world.trees().to_vec(),
+            cells,
+        }
+    }
+}
+
+/// Why a trial's data cannot be mirrored.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MirrorError {
+    /// The trial's grid configuration or layout is not one the world takes.
+    #[error("the trial's {0}")]
+    Invalid(String),
+}
+
+/// A copy of a trial's world that follows its observations and steps.
+#[derive(Debug, Clone)]
+pub struct Mirror {
+    world: GridWorld,
+}
+
+impl Mirror {
+    /// The world of `trial` at its start.
+    ///
+    /// # Errors
+    /// When the trial's grid or layout do not fit together.
+    pub fn new(trial: &v1::Trial) -> Result<Self, MirrorError> {
+        let spec = trial.spec.clone().unwrap_or_default();
+        let config = grid_from_wire(spec.grid.as_ref())
+            .map_err(|e| MirrorError::Invalid(e.message().to_owned()))?;
+        let trees = trial
+            .layout
+            .as_ref()
+            .map(|l| {
+                l.trees
+                    .iter()
+                    .map(|&t| u8::try_from(t).unwrap_or(u8::MAX))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let layout = Layout::from_flat(&config, trees)
+            .map_err(|e| MirrorError::Invalid(format!("layout: {e}")))?;
+        Ok(Self {
+            world: GridWorld::new(config, &layout),
+        })
+    }
+
+    /// The grid configuration.
+    pub fn config(&self) -> &GridConfig {
+        self.world.config()
+    }
+
+    /// The frame now.
+    pub fn frame(&self) -> Frame {
+        Frame::of(&self.world)
+    }
+
+    /// Moves the mirror to an observation's state.
+    pub fn observe(&mut self, o: &v1::ObservationFrame) -> Frame {
+        let state = o.state.clone().unwrap_or_default();
+        let trees = self.fit(&o.trees);
+        self.set(&trees, &state);
+        self.frame()
+    }
+
+    /// Plays a step from the state it was taken in and returns the world
+    /// after it (the step's own tree counts win if they ever disagree).
+    pub fn step(&mut self, step: &v1::Step) -> Frame {
+        let state = step.state.clone().unwrap_or_default();
+        let trees = self.world.trees().to_vec();
+        self.set(&trees, &state);
+        let idle = step.event == v1::Event::Idle as i32;
+        if let (false, Some(action)) = (idle, action_of(step.executed_action)) {
+            // A step the orchestrator took is legal in the same state.
+            let _ = self.world.step(action);
+        }
+        let after = self.fit(&step.trees);
+        if after != self.world.trees() {
+            let (s, r) = self.world.position();
+            let payload = self.world.payload();
+            self.world.set_state(&after, s, r, payload);
+        }
+        self.frame()
+    }
+
+    fn set(&mut self, trees: &[u8], state: &v1::Observation) {
+        let c = *self.world.config();
+        let sector = u16::try_from(state.sector).unwrap_or(0).min(c.n_c - 1);
+        let ring = u16::try_from(state.ring).unwrap_or(0).min(c.n_r - 1);
+        let payload = u8::try_from(state.payload).unwrap_or(0).min(c.p_max);
+        self.world.set_state(trees, sector, ring, payload);
+    }
+
+    /// Tree counts of the wire, or the mirror's own if they do not fit.
+    fn fit(&self, trees: &[u32]) -> Vec<u8> {
+        if trees.len() == self.world.config().cells() {
+            trees
+                .iter()
+                .map(|&t| u8::try_from(t).unwrap_or(u8::MAX))
+                .collect()
+        } else {
+            self.world.trees().to_vec()
+        }
+    }
+}
+
+/// The environment action of a wire action (none for "no action").
+pub fn action_of(wire: i32) -> Option<Action> {
+    let index = usize::try_from(wire.checked_sub(1)?).ok()?;
+    Action::ALL.get(index).copied()
+}
+
+/// The page's index of a wire action (0 left … 3 back), none for "no action".
+fn index_of(wire: i32) -> Option<u8> {
+    action_of(wire).map(|a| a.index() as u8)
+}
+
+/// One step as the page shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepView {
+    /// Step number, from 0.
+    pub step: u32,
+    /// The operator's (or simulated human's) action; none when idle.
+    pub human_action: Option<u8>,
+    /// The agent's action; none in manual trials (there: the suggestion).
+    pub agent_action: Option<u8>,
+    /// What the machine did; none when nothing moved (manual idle tick).
+    pub executed_action: Option<u8>,
+    /// The agent chose what the human proposed.
+    pub followed: bool,
+    /// The human's action was executed instead of the agent's.
+    pub overridden: bool,
+    /// Grid reward.
+    pub r1: i32,
+    /// Agreement reward.
+    pub r2: f64,
+    /// `c1 R1 + c2 R2`.
+    pub reward: f64,
+    /// `move`, `cut`, `store`, `goal`, `out_of_bounds`, `collision`,
+    /// `trapped` or `idle`.
+    pub event: &'static str,
+    /// The episode ended here (goal or trapped).
+    pub terminated: bool,
+    /// The episode ran out of steps here.
+    pub truncated: bool,
+    /// The latent code the agent saw.
+    pub z1: Vec<f32>,
+    /// The world after the step.
+    pub frame: Frame,
+}
+
+impl StepView {
+    /// The view of `step`, moving the mirror past it.
+    pub fn new(step: &v1::Step, mirror: &mut Mirror) -> Self {
+        let human = index_of(step.human_action);
+        let agent = index_of(step.agent_action);
+        Self {
+            step: step.step,
+            human_action: human,
+            agent_action: agent,
+            executed_action: if step.event == v1::Event::Idle as i32 {
+                None
+            } else {
+                index_of(step.executed_action)
+            },
+            followed: human.is_some() && human == agent,
+            overridden: step.overridden,
+            r1: step.r1,
+            r2: step.r2,
+            reward: step.reward,
+            event: event_name(step.event),
+            terminated: step.terminated,
+            truncated: step.truncated,
+            z1: step.z1.clone(),
+            frame: mirror.step(step),
+        }
+    }
+}
+
+/// The event's name in the protocol.
+pub fn event_name(event: i32) -> &'static str {
+    match v1::Event::try_from(event).unwrap_or_default() {
+        v1::Event::Move => "move",
+        v1::Event::Cut => "cut",
+        v1::Event::Store => "store",
+        v1::Event::Goal => "goal",
+        v1::Event::OutOfBounds => "out_of_bounds",
+        v1::Event::Collision => "collision",
+        v1::Event::Trapped => "trapped",
+        v1::Event::Idle => "idle",
+        v1::Event::Unspecified => "",
+    }
+}
+
+/// A trial's mode, from who acts in it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// An operator alone (Stage II recordings).
+    Manual,
+    /// An operator and the agent.
+    Shared,
+    /// A simulated human and the agent.
+    Simulated,
+    /// The agent alone.
+    Autonomous,
+}
+
+/// The Stage IV metrics of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MetricsView {
+    /// Steps taken.
+    pub steps: u32,
+    /// Steps with a human action.
+    pub ha_interactions: u32,
+    /// Steps where the agent chose the human's action.
+    pub aa_followed: u32,
+    /// `aa_followed / ha_interactions` (0 without interactions).
+    pub follow_rate: f64,
+    /// The episode's return.
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// Whether the goal was reached.
+    pub success: bool,
+}
+
+/// A trial in the lobby, the research page and the play page.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialView {
+    /// Trial id.
+    pub id: String,
+    /// Who acts.
+    pub mode: Mode,
+    /// `waiting`, `running` or `ended`.
+    pub state: &'static str,
+    /// `goal`, `trapped`, `truncated`, `terminated`, or empty while running.
+    pub outcome: &'static str,
+    /// The operator (client name, or the `operator` label).
+    pub operator: String,
+    /// A client is joined to the human slot now.
+    pub joined: bool,
+    /// The simulated human, for simulated trials.
+    pub human: String,
+    /// The agent: a model version, `planner`, or empty.
+    pub agent: String,
+    /// Steps so far.
+    pub steps: u32,
+    /// The episode's metrics so far.
+    pub metrics: MetricsView,
+    /// Milliseconds since the Unix epoch.
+    pub created_ms: i64,
+    /// The grid: sectors.
+    pub n_c: u32,
+    /// The grid: rings.
+    pub n_r: u32,
+    /// The grid: the head's capacity.
+    pub p_max: u32,
+    /// The grid: step limit.
+    pub max_steps: u32,
+    /// The human timeout (0: the trial waits for the operator).
+    pub human_timeout_ms: u64,
+    /// The autonomy settings.
+    pub assist: AssistView,
+    /// Whether the steps are recorded.
+    pub record: bool,
+    /// Why it ended early, if a peer failed.
+    pub error: String,
+}
+
+impl TrialView {
+    /// The view of a wire trial.
+    pub fn new(t: &v1::Trial) -> Self {
+        let spec = t.spec.clone().unwrap_or_default();
+        let grid = spec.grid.unwrap_or_default();
+        let human = spec.human.and_then(|h| h.kind);
+        let agent = spec.agent.and_then(|a| a.kind);
+        let mode = match (&human, &agent) {
+            (Some(v1::human_spec::Kind::Client(_)), None) => Mode::Manual,
+            (Some(v1::human_spec::Kind::Client(_)), Some(_)) => Mode::Shared,
+            (None, _) => Mode::Autonomous,
+            // A replay or preset without an agent is a simulated manual trial.
+            (Some(_), _) => Mode::Simulated,
+        };
+        let human_name = match &human {
+            Some(v1::human_spec::Kind::Preset(p)) => v1::HumanPreset::try_from(*p)
+                .map(|p| {
+                    p.as_str_name()
+                        .trim_start_matches("HUMAN_PRESET_")
+                        .to_lowercase()
+                        .replace('_', "-")
+                })
+                .unwrap_or_default(),
+            Some(v1::human_spec::Kind::Replay(_)) => "replay".to_owned(),
+            Some(v1::human_spec::Kind::Client(c)) => c.name.clone(),
+            None => String::new(),
+        };
+        let agent_name = match &agent {
+            Some(v1::agent_spec::Kind::Planner(_)) => "planner".to_owned(),
+            Some(v1::agent_spec::Kind::ModelVersion(_)) if !t.agent_version.is_empty() => {
+                t.agent_version.clone()
+            }
+            Some(v1::agent_spec::Kind::ModelVersion(v)) => v.clone(),
+            None => String::new(),
+        };
+        let operator = if !t.client.is_empty() {
+            t.client.clone()
+        } else if let Some(name) = spec.labels.get("operator") {
+            name.clone()
+        } else if let Some(v1::human_spec::Kind::Client(c)) = &human {
+            c.name.clone()
+        } else {
+            String::new()
+        };
+        let m = t.metrics.unwrap_or_default();
+        let a = spec.assist.unwrap_or_default();
+        let d = GridConfig::default();
+        Self {
+            id: t.id.clone(),
+            mode,
+            state: match v1::TrialState::try_from(t.state).unwrap_or_default() {
+                v1::TrialState::WaitingForHuman => "waiting",
+                v1::TrialState::Running => "running",
+                v1::TrialState::Ended | v1::TrialState::Unspecified => "ended",
+            },
+            outcome: match v1::TrialOutcome::try_from(t.outcome).unwrap_or_default() {
+                v1::TrialOutcome::Goal => "goal",
+                v1::TrialOutcome::Trapped => "trapped",
+                v1::TrialOutcome::Truncated => "truncated",
+                v1::TrialOutcome::Terminated => "terminated",
+                v1::TrialOutcome::Unspecified => "",
+            },
+            operator,
+            joined: !t.client.is_empty(),
+            human: human_name,
+            agent: agent_name,
+            steps: t.steps,
+            metrics: MetricsView {
+                steps: m.steps,
+                ha_interactions: m.ha_interactions,
+                aa_followed: m.aa_followed,
+                follow_rate: if m.ha_interactions == 0 {
+                    0.0
+                } else {
+                    f64::from(m.aa_followed) / f64::from(m.ha_interactions)
+                },
+                ret: m.r#return,
+                success: m.success,
+            },
+            created_ms: t
+                .created
+                .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
+            n_c: grid.n_c.unwrap_or(u32::from(d.n_c)),
+            n_r: grid.n_r.unwrap_or(u32::from(d.n_r)),
+            p_max: grid.p_max.unwrap_or(u32::from(d.p_max)),
+            max_steps: grid.max_steps.unwrap_or(d.max_steps),
+            human_timeout_ms: spec.human_timeout.map_or(0, |d| {
+                (d.seconds.max(0) as u64) * 1000 + (d.nanos.max(0) as u64) / 1_000_000
+            }),
+            assist: AssistView {
+                c1: a.c1,
+                c2: a.c2,
+                override_enabled: a.override_enabled,
+                override_probability: a.override_probability,
+                adjustable: spec.operator_assist,
+            },
+            record: spec.record,
+            error: t.error.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Trees at (1, 0) shadow (1, 1); (2, 0) is free.
+    fn trial() -> v1::Trial {
+        // 8 sectors × 3 rings, sector-major.
+        let mut trees = vec![0; 24];
+        trees[3] = 2; // (1, 0)
+        trees[4] = 1; // (1, 1)
+        trees[6] = 3; // (2, 0)
+        v1::Trial {
+            id: "t".into(),
+            spec: Some(v1::TrialSpec {
+                human: Some(v1::HumanSpec {
+                    kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                        name: "ada".into(),
+                    })),
+                }),
+                ..v1::TrialSpec::default()
+            }),
+            layout: Some(v1::Layout { trees }),
+            ..v1::Trial::default()
+        }
+    }
+
+    #[test]
+    fn cells_say_what_the_arm_can_reach() {
+        let m = Mirror::new(&trial()).unwrap();
+        let f = m.frame();
+        assert_eq!((f.sector, f.ring, f.payload), (0, 0, 0));
+        assert_eq!(f.cells[0], CellKind::Storage);
+        assert_eq!(f.cells[3], CellKind::Subgoal);
+        assert_eq!(f.cells[4], CellKind::Shadowed);
+        assert_eq!(f.cells[6], CellKind::Subgoal);
+        assert_eq!(f.cells[1], CellKind::Empty);
+    }
+
+    #[test]
+    fn the_mirror_plays_steps_and_marks_a_full_head() {
+        let mut m = Mirror::new(&trial()).unwrap();
+        // left (sector 0 → 1) cuts the 2 trees at (1, 0).
+        let step = v1::Step {
+            state: Some(v1::Observation::default()),
+            executed_action: v1::Action::Left as i32,
+            event: v1::Event::Cut as i32,
+            trees: {
+                let mut t = trial().layout.unwrap().trees;
+                t[3] = 0;
+                t
+            },
+            ..v1::Step::default()
+        };
+        let f = m.step(&step);
+        assert_eq!((f.sector, f.ring, f.payload), (1, 0, 2));
+        assert_eq!(f.trees[3], 0);
+        // (1, 1) is no longer shadowed; two more fill the head (p_max 4).
+        assert_eq!(f.cells[4], CellKind::Subgoal);
+        let mut full = Mirror::new(&trial()).unwrap();
+        let mut trees = trial().layout.unwrap().trees;
+        trees[3] = 0;
+        let f = full.observe(&v1::ObservationFrame {
+            state: Some(v1::Observation {
+                sector: 1,
+                ring: 0,
+                payload: 4,
+                ..v1::Observation::default()
+            }),
+            trees,
+            ..v1::ObservationFrame::default()
+        });
+        assert_eq!(f.cells[4], CellKind::Full);
+        assert_eq!(f.cells[6], CellKind::Full);
+    }
+
+    #[test]
+    fn idle_ticks_move_nothing_and_blocked_actions_stay() {
+        let mut m = Mirror::new(&trial()).unwrap();
+        let layout = trial().layout.unwrap().trees;
+        let idle = v1::Step {
+            state: Some(v1::Observation::default()),
+            executed_action: v1::Action::Front as i32,
+            event: v1::Event::Idle as i32,
+            trees: layout.clone(),
+            ..v1::Step::default()
+        };
+        let view = StepView::new(&idle, &mut m);
+        assert_eq!(view.executed_action, None);
+        assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
+        let back = v1::Step {
+            executed_action: v1::Action::Back as i32,
+            event: v1::Event::OutOfBounds as i32,
+            human_action: v1::Action::Back as i32,
+            agent_action: v1::Action::Back as i32,
+            trees: layout,
+            ..idle
+        };
+        let view = StepView::new(&back, &mut m);
+        assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
+        assert_eq!(view.event, "out_of_bounds");
+        assert!(view.followed);
+        assert_eq!(view.executed_action, Some(3));
+    }
+
+    #[test]
+    fn trial_views_name_the_mode_and_the_operator() {
+        let v = TrialView::new(&trial());
+        assert_eq!(v.mode, Mode::Manual);
+        assert_eq!(v.operator, "ada");
+        assert_eq!((v.n_c, v.n_r, v.p_max), (8, 3, 4));
+        let mut shared = trial();
+        shared.spec.as_mut().unwrap().agent = Some(v1::AgentSpec {
+            kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+        });
+        shared.agent_version = "shared:1".into();
+        let v = TrialView::new(&shared);
+        assert_eq!((v.mode, v.agent.as_str()), (Mode::Shared, "shared:1"));
+    }
+}
