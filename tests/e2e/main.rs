@@ -2,7 +2,10 @@
 //! a browser gateway, a researcher or a trainer would. Each trial's recorded
 //! steps are checked against its own stream.
 
+mod browser;
+mod browser_support;
 mod support;
+mod web;
 
 use std::net::TcpListener;
 use std::time::Duration;
@@ -159,7 +162,7 @@ async fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() 
             }
             join_trial_response::Kind::Step(s) => streamed.push(s),
             join_trial_response::Kind::Ended(t) => break t,
-            join_trial_response::Kind::Error(e) => panic!("unexpected error frame {e:?}"),
+            other => panic!("unexpected frame {other:?}"),
         }
     };
     assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
@@ -785,6 +788,8 @@ async fn tandem_up_records_into_postgresql_when_the_url_says_so() {
     let up = Process::start(&[
         "up",
         "--grpc",
+        "127.0.0.1:0",
+        "--http",
         "127.0.0.1:0",
         "--data",
         data.path().to_str().unwrap(),

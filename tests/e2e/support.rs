@@ -16,6 +16,8 @@ pub struct Process {
     child: Child,
     /// The gRPC address it printed.
     pub addr: String,
+    /// The web UI's address (`HOST:PORT`), when it printed one.
+    pub http: Option<String>,
 }
 
 impl Process {
@@ -40,9 +42,18 @@ impl Process {
             .nth(1)
             .unwrap_or_else(|| panic!("no address in {line:?}"))
             .to_owned();
+        let http = line
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("http://"))
+            .map(|a| a.trim_end_matches(',').to_owned());
         // Keep draining stdout so the process never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
-        Self { child, addr }
+        Self { child, addr, http }
+    }
+
+    /// The web UI's address.
+    pub fn web(&self) -> &str {
+        self.http.as_deref().expect("the process serves the web UI")
     }
 
     /// `tandem up` on port 0 with its data in `data`.
@@ -50,6 +61,8 @@ impl Process {
         Self::start(&[
             "up",
             "--grpc",
+            "127.0.0.1:0",
+            "--http",
             "127.0.0.1:0",
             "--data",
             data.to_str().unwrap(),
@@ -200,4 +213,25 @@ pub fn metrics_of(steps: &[v1::Step]) -> v1::EpisodeMetrics {
         m.success |= s.event == v1::Event::Goal as i32;
     }
     m
+}
+
+/// Starts a recorded manual trial whose human is a client actor (as a
+/// researcher would, for an operator to claim); its id.
+pub async fn start_client_trial(channel: &Channel) -> String {
+    OrchestratorClient::new(channel.clone())
+        .start_trial(StartTrialRequest {
+            spec: Some(v1::TrialSpec {
+                human: Some(v1::HumanSpec {
+                    kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                        name: String::new(),
+                    })),
+                }),
+                record: true,
+                ..v1::TrialSpec::default()
+            }),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .id
 }

@@ -1,0 +1,242 @@
+//! A headless Chromium (Debian's `chromium` and `chromium-driver`, which
+//! `./dev test` installs) driven over WebDriver, for the browser tests and
+//! the keypress-latency benchmark.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use fantoccini::actions::{InputSource, KeyAction, KeyActions};
+use fantoccini::key::Key;
+use fantoccini::{Client, ClientBuilder, Locator};
+use hyper_util::client::legacy::connect::HttpConnector;
+use serde_json::{Value, json};
+
+/// Where a run's screenshots and figures go.
+pub fn artefacts() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("web");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn program(var: &str, candidates: &[&str]) -> String {
+    if let Ok(p) = std::env::var(var) {
+        return p;
+    }
+    candidates
+        .iter()
+        .find(|c| std::path::Path::new(c).exists())
+        .map(|c| (*c).to_owned())
+        .unwrap_or_else(|| {
+            panic!(
+                "none of {candidates:?} exists (set {var}); `./dev test` installs Debian's chromium and chromium-driver"
+            )
+        })
+}
+
+/// A chromedriver process and a headless Chromium session at 1280×800.
+pub struct Browser {
+    driver: Child,
+    /// The WebDriver session.
+    pub client: Client,
+}
+
+impl Browser {
+    /// Starts chromedriver on a free port and opens a session.
+    pub async fn start() -> Self {
+        let driver_bin = program(
+            "TANDEM_CHROMEDRIVER",
+            &["/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver"],
+        );
+        let chromium = program(
+            "TANDEM_CHROMIUM",
+            &["/usr/bin/chromium", "/usr/bin/chromium-browser"],
+        );
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let driver = Command::new(driver_bin)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver starts");
+        let caps: serde_json::Map<String, Value> = serde_json::from_value(json!({
+            "goog:chromeOptions": {
+                "binary": chromium,
+                "args": [
+                    "--headless=new", "--no-sandbox", "--disable-gpu",
+                    "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", "--no-first-run", "--disable-dev-shm-usage",
+                    "--window-size=1280,800"
+                ]
+            }
+        }))
+        .unwrap();
+        let mut last = None;
+        for _ in 0..100 {
+            match ClientBuilder::new(HttpConnector::new())
+                .capabilities(caps.clone())
+                .connect(&format!("http://127.0.0.1:{port}"))
+                .await
+            {
+                Ok(client) => return Self { driver, client },
+                Err(e) => last = Some(e),
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        panic!("no WebDriver session: {last:?}");
+    }
+
+    /// Evaluates a JavaScript expression in the page.
+    pub async fn eval(&self, expression: &str) -> Value {
+        self.client
+            .execute(&format!("return ({expression});"), vec![])
+            .await
+            .unwrap_or_else(|e| panic!("{expression}: {e}"))
+    }
+
+    /// Waits until `expression` is truthy (10 s at most).
+    pub async fn until(&self, expression: &str) -> Value {
+        for _ in 0..200 {
+            let v = self.eval(expression).await;
+            if !(v.is_null() || v == false || v == "" || v == 0) {
+                return v;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        self.screenshot("timeout").await;
+        panic!("never true: {expression}");
+    }
+
+    /// An element's text.
+    pub async fn text(&self, id: &str) -> String {
+        self.client
+            .find(Locator::Id(id))
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap()
+    }
+
+    /// Clicks the element with `id`.
+    pub async fn click(&self, id: &str) {
+        self.client
+            .find(Locator::Id(id))
+            .await
+            .unwrap()
+            .click()
+            .await
+            .unwrap();
+    }
+
+    /// Waits for the page's `event` unless `ready` (a JavaScript
+    /// expression) already holds; no polling.
+    pub async fn wait_event(&self, event: &str, ready: &str) {
+        let script = "const [ready, name, done] = [arguments[0], arguments[1], arguments[arguments.length - 1]];\n\
+             const check = () => Function('return (' + ready + ')')();\n\
+             if (check()) { done(true); return; }\n\
+             const on = () => { if (check()) { window.removeEventListener(name, on); done(true); } };\n\
+             window.addEventListener(name, on);";
+        if let Err(e) = self
+            .client
+            .execute_async(script, vec![json!(ready), json!(event)])
+            .await
+        {
+            self.screenshot("timeout").await;
+            panic!("no {event} with {ready}: {e}");
+        }
+    }
+
+    /// Presses and releases a key.
+    pub async fn press(&self, key: Key) {
+        let actions = KeyActions::new("keyboard".to_owned())
+            .then(KeyAction::Down { value: key.into() })
+            .then(KeyAction::Up { value: key.into() });
+        self.client.perform_actions(actions).await.unwrap();
+    }
+
+    /// Saves a screenshot as `NAME.png` among the artefacts.
+    pub async fn screenshot(&self, name: &str) {
+        if let Ok(png) = self.client.screenshot().await {
+            let _ = std::fs::write(artefacts().join(format!("{name}.png")), png);
+        }
+    }
+
+    /// Ends the session and the driver.
+    pub async fn close(mut self) {
+        let _ = self.client.clone().close().await;
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+/// The `p` quantile of sorted samples (nearest rank).
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i]
+}
+
+/// Plays `presses` lockstep key presses (alternating → and ←, always legal
+/// around the storage cell), starting another manual episode whenever one
+/// ends; returns the page's keypress-to-frame latencies (ms). The page
+/// announces its frames with events, so nothing polls it while a step is
+/// on its way.
+pub async fn play_presses(b: &Browser, presses: usize) -> Vec<f64> {
+    b.eval("(window.tandemLatencies = [], window.tandemBreakdown = [])")
+        .await;
+    let mut key = Key::Right;
+    for n in 0..presses {
+        if b.eval("!document.getElementById('summary').hidden").await == true {
+            b.click("sum-again").await;
+        }
+        b.wait_event(
+            "tandem:observation",
+            "document.getElementById('summary').hidden && Play.waiting !== null && Play.acted !== Play.waiting",
+        )
+        .await;
+        b.press(key).await;
+        key = if matches!(key, Key::Right) {
+            Key::Left
+        } else {
+            Key::Right
+        };
+        b.wait_event(
+            "tandem:step",
+            &format!("window.tandemLatencies.length > {n}"),
+        )
+        .await;
+    }
+    let v = b.eval("window.tandemLatencies").await;
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// p50/p95 and the samples of keypress-to-frame latencies, as JSON, with
+/// the page's breakdown (key event to handler, handler to the step's
+/// message, drawing).
+pub async fn latency_report(b: &Browser, latencies: &[f64]) -> Value {
+    let mut sorted = latencies.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let breakdown = b.eval("window.tandemBreakdown").await;
+    let mean = |k: &str| {
+        let items = breakdown.as_array().map(Vec::as_slice).unwrap_or_default();
+        items.iter().filter_map(|i| i[k].as_f64()).sum::<f64>() / items.len().max(1) as f64
+    };
+    json!({
+        "n": sorted.len(),
+        "p50_ms": percentile(&sorted, 0.5),
+        "p95_ms": percentile(&sorted, 0.95),
+        "max_ms": sorted.last().copied().unwrap_or_default(),
+        "mean_input_ms": mean("input"),
+        "mean_network_ms": mean("network"),
+        "mean_draw_ms": mean("draw"),
+        "samples_ms": latencies,
+    })
+}
