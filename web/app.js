@@ -261,6 +261,7 @@ const Play = {
     const ws = new WebSocket(url);
     this.socket = ws;
     this.setConn("connecting", "");
+    this.role = null;
     ws.onopen = () => {
       const token = store.token(this.id);
       if (!this.watchOnly && token) this.send({ type: "join", trial: this.id, token });
@@ -380,11 +381,21 @@ const Play = {
   },
   error(m) {
     if (m.code === "already_acted" || m.code === "wrong_step") return; // a late or repeated key
-    if (m.code === "not_your_trial" || m.code === "occupied") {
-      toast(m.message + " — watching instead");
+    // Joining did not work (another operator's trial, an ended one), or
+    // another page of ours took the trial over: follow it instead.
+    const refused = this.role === null && ["not_your_trial", "occupied", "not_allowed"].includes(m.code);
+    if (m.code === "replaced") {
+      this.streamDone = true; // the gateway closes this socket; do not rejoin
+      this.stopTimer();
+      this.setConn("opened elsewhere", "bad");
+      toast(m.message);
+      return;
+    }
+    if (refused) {
       this.watchOnly = true;
       $("panel-keys").hidden = true;
       this.send({ type: "watch", trial: this.id });
+      toast(m.message + " — watching instead");
       return;
     }
     toast(m.message);
@@ -471,17 +482,14 @@ document.addEventListener("keydown", (e) => {
   if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement) return;
   e.preventDefault();
   if (e.repeat) return; // a held key's auto-repeat is not a new action
-  const a = KEYS[e.key];
-  Play.act(a, e.timeStamp);
+  // Nothing in the page changes before the step arrives: a change here would
+  // have the browser render a frame before it delivers the step's message.
+  Play.act(KEYS[e.key], e.timeStamp);
 });
 document.addEventListener("keyup", (e) => {
   if (!(e.key in KEYS)) return;
   Play.release(KEYS[e.key]);
 });
-function pressButton(a, on) {
-  const b = document.querySelector(`#pad button[data-a="${a}"]`);
-  if (b) b.classList.toggle("pressed", on);
-}
 $("pad").addEventListener("pointerdown", (e) => {
   const b = e.target.closest("button");
   if (b) Play.act(Number(b.dataset.a), e.timeStamp);

@@ -233,37 +233,31 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     assert_eq!(step["frame"]["sector"], 1);
     assert_eq!(step["frame"]["ring"], 0);
 
-    // A second tab of the same operator: the slot is taken while the first
-    // holds it; after the first drops, it rejoins at the waiting step.
+    // The same operator's page again (a reload, or a drop the gateway has
+    // not noticed): it takes the human slot over at the waiting step, and
+    // the old session is told and closed.
     let mut second = socket(&web).await;
     say(
         &mut second,
         json!({"v": 1, "type": "join", "trial": id, "token": token}),
     )
     .await;
-    expect_error(&mut second, "occupied").await;
-    ws.close(None).await.unwrap();
-    drop(ws);
-    let mut rejoined = None;
-    for _ in 0..50 {
-        say(
-            &mut second,
-            json!({"v": 1, "type": "join", "trial": id, "token": token}),
-        )
-        .await;
-        let m = hear(&mut second).await;
-        if m["type"] == "welcome" {
-            rejoined = Some(m);
-            break;
-        }
-        assert_eq!(m["code"], "occupied", "{m}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    let welcome = rejoined.expect("the page rejoins once the old socket is gone");
+    let welcome = hear_type(&mut second, "welcome").await;
     assert_eq!(welcome["trial"]["steps"], 1);
     let obs = hear_type(&mut second, "observation").await;
     assert_eq!(obs["step"], 1);
     assert_eq!(obs["frame"]["sector"], 1);
+    expect_error(&mut ws, "replaced").await;
+    let closed = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            match ws.next().await {
+                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                Some(Ok(_)) => {}
+            }
+        }
+    })
+    .await;
+    assert!(closed.is_ok(), "the replaced session closes");
 
     // Anyone may watch; a watcher cannot act.
     let mut watcher = socket(&web).await;

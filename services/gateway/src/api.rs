@@ -126,6 +126,13 @@ pub async fn list_trials(
         }
         page_token = page.next_page_token;
     }
+    // Claims of trials that ended while no page was there to see it.
+    for t in trials
+        .iter()
+        .filter(|t| t.state == v1::TrialState::Ended as i32)
+    {
+        gw.claims().forget(&t.id);
+    }
     let mut listed: Vec<ListedTrial> = trials
         .iter()
         .map(|t| ListedTrial {

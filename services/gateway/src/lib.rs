@@ -23,7 +23,8 @@ pub mod protocol;
 mod session;
 pub mod view;
 
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 use axum::Router;
 use axum::routing::{get, post};
@@ -31,7 +32,7 @@ use axum::serve::ListenerExt;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tokio::net::TcpListener;
-use tokio::sync::watch;
+use tokio::sync::{oneshot, watch};
 use tonic::transport::Channel;
 
 use crate::claims::Claims;
@@ -46,6 +47,10 @@ struct Inner {
     orchestrator: OrchestratorClient<Channel>,
     trainer: Option<TrainerClient<Channel>>,
     claims: Claims,
+    /// Per trial, how to end the operator session that holds it now, so a
+    /// page that comes back (a reload, a dropped network the gateway has not
+    /// noticed yet) takes the human slot over.
+    operators: Mutex<HashMap<String, oneshot::Sender<()>>>,
     stop: watch::Sender<bool>,
 }
 
@@ -58,6 +63,7 @@ impl Gateway {
                 orchestrator: OrchestratorClient::new(orchestrator),
                 trainer: trainer.map(TrainerClient::new),
                 claims: Claims::default(),
+                operators: Mutex::new(HashMap::new()),
                 stop: watch::channel(false).0,
             }),
         }
@@ -94,6 +100,31 @@ impl Gateway {
 
     fn claims(&self) -> &Claims {
         &self.inner.claims
+    }
+
+    /// Ends the session holding `trial`'s human slot, if any, and registers
+    /// a new one; the receiver fires when a later session takes over.
+    fn take_over(&self, trial: &str) -> oneshot::Receiver<()> {
+        let (tx, rx) = oneshot::channel();
+        let old = self
+            .inner
+            .operators
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(trial.to_owned(), tx);
+        if let Some(old) = old {
+            let _ = old.send(());
+        }
+        rx
+    }
+
+    /// Forgets the session of an ended trial.
+    fn forget_operator(&self, trial: &str) {
+        self.inner
+            .operators
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(trial);
     }
 
     /// Changes to `true` when the gateway shuts down.

@@ -89,6 +89,9 @@ pub enum ErrorCode {
     NotFound,
     /// Someone (another tab) holds the human slot now.
     Occupied,
+    /// The operator's trial was opened on another page, which now holds
+    /// the human slot; this session ends (a page should not rejoin).
+    Replaced,
     /// The trial does not allow it (e.g. changing the autonomy settings).
     NotAllowed,
     /// The settings make no sense.

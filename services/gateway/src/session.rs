@@ -8,7 +8,9 @@
 //! session itself sends, every `tick_ms`, the arrow the page says is held.
 //! Dropping the socket ends the `JoinTrial` stream, which frees the human
 //! slot: the operator's page can join again while the trial waits (within
-//! its human timeout).
+//! its human timeout). A join with the operator's token while an older
+//! session still holds the slot (a second tab, a dropped network not yet
+//! noticed) takes it over: the old session is told `replaced` and ends.
 
 use std::time::Duration;
 
@@ -21,6 +23,7 @@ use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
+use tonic::transport::Channel;
 
 use crate::Gateway;
 use crate::claims::Claim;
@@ -225,20 +228,14 @@ async fn play(
     let view = TrialView::new(&trial);
     let adjustable = view.assist.adjustable;
     let timeout_ms = (view.human_timeout_ms > 0).then_some(view.human_timeout_ms);
-    let (requests, outgoing) = mpsc::channel(16);
     let join = v1::JoinTrialRequest {
         kind: Some(v1::join_trial_request::Kind::Join(v1::Join {
             trial_id: trial_id.to_owned(),
             name: claim.operator.clone(),
         })),
     };
-    // The channel is fresh: there is room.
-    let _ = requests.try_send(join);
-    let mut frames = orchestrator
-        .join_trial(ReceiverStream::new(outgoing))
-        .await
-        .map_err(|s| from_status(&s))?
-        .into_inner();
+    let mut replaced = gw.take_over(trial_id);
+    let (mut frames, requests) = join_when_free(&mut orchestrator, join).await?;
     let welcome = ServerMessage::Welcome {
         role: Role::Operator,
         trial: Box::new(view),
@@ -266,6 +263,15 @@ async fn play(
         };
         let reply: Option<ServerMessage> = tokio::select! {
             _ = stop.changed() => return Ok(Exit::Closed),
+            _ = &mut replaced => {
+                let gone = ProtocolError::new(
+                    ErrorCode::Replaced,
+                    "this trial was opened on another page, which plays it now",
+                );
+                send(socket, &gone.into()).await;
+                tracing::info!(trial = %trial_id, "operator session taken over");
+                return Ok(Exit::Done);
+            }
             () = timer => {
                 next_tick = None;
                 last_tick = Instant::now();
@@ -312,6 +318,7 @@ async fn play(
                     Frame::Error(e) => Some(from_frame(&e).into()),
                     Frame::Ended(t) => {
                         gw.claims().forget(&t.id);
+                        gw.forget_operator(&t.id);
                         let ended = ServerMessage::Ended { trial: Box::new(TrialView::new(&t)) };
                         send(socket, &ended).await;
                         tracing::info!(trial = %trial_id, "operator's trial ended");
@@ -339,6 +346,37 @@ async fn play(
             && !send(socket, &reply).await
         {
             return Ok(Exit::Closed);
+        }
+    }
+}
+
+/// How long a taking-over session waits for the old one's `JoinTrial`
+/// stream to free the human slot.
+const TAKE_OVER: Duration = Duration::from_secs(3);
+
+/// The frames of a `JoinTrial` stream and where to send the client's.
+type Joined = (
+    tonic::Streaming<v1::JoinTrialResponse>,
+    mpsc::Sender<v1::JoinTrialRequest>,
+);
+
+/// Opens `JoinTrial`, retrying while the slot is still held by a session
+/// that was just told to end.
+async fn join_when_free(
+    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<Channel>,
+    join: v1::JoinTrialRequest,
+) -> Result<Joined, ProtocolError> {
+    let deadline = Instant::now() + TAKE_OVER;
+    loop {
+        let (requests, outgoing) = mpsc::channel(16);
+        // The channel is fresh: there is room.
+        let _ = requests.try_send(join.clone());
+        match orchestrator.join_trial(ReceiverStream::new(outgoing)).await {
+            Ok(frames) => return Ok((frames.into_inner(), requests)),
+            Err(s) if s.code() == Code::AlreadyExists && Instant::now() < deadline => {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            Err(s) => return Err(from_status(&s)),
         }
     }
 }

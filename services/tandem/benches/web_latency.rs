@@ -1,0 +1,52 @@
+//! Keypress to the next frame drawn, measured in the browser: `tandem up`
+//! (this build) with every service on loopback, the operator UI in headless
+//! Chromium, 200 lockstep arrow-key presses in manual trials. Prints one JSON
+//! object (p50, p95, max, where the time went) and keeps it with the last
+//! screenshot under `$CARGO_TARGET_TMPDIR/web/`.
+//!
+//! `cargo bench -p tandem --bench web_latency` (needs Debian's chromium and
+//! chromium-driver, which `./dev test` installs).
+
+// The e2e tests' helpers: this benchmark uses a part of them.
+#[allow(dead_code)]
+#[path = "../../../tests/e2e/browser_support.rs"]
+mod browser_support;
+#[allow(dead_code)]
+#[path = "../../../tests/e2e/support.rs"]
+mod support;
+
+use browser_support::{Browser, artefacts, latency_report, play_presses};
+use support::Process;
+
+const PRESSES: usize = 200;
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let data = tempfile::TempDir::new().expect("a temporary data directory");
+    let up = Process::up(data.path());
+    let web = up.web().to_owned();
+    let b = Browser::start().await;
+    b.client
+        .goto(&format!("http://{web}/#/lobby"))
+        .await
+        .expect("the lobby loads");
+    b.until("!document.getElementById('view-lobby').hidden")
+        .await;
+    b.eval("(document.getElementById('operator').value = 'bench')")
+        .await;
+    b.click("start-manual").await;
+    b.until("document.getElementById('st-conn').textContent === 'playing'")
+        .await;
+    let latencies = play_presses(&b, PRESSES).await;
+    let report = latency_report(&b, &latencies).await;
+    b.screenshot("bench").await;
+    std::fs::write(artefacts().join("bench-latency.json"), report.to_string())
+        .expect("the report is written");
+    let mut summary = report.clone();
+    if let Some(o) = summary.as_object_mut() {
+        o.remove("samples_ms");
+    }
+    println!("{summary}");
+    b.close().await;
+    drop(up);
+}
