@@ -177,6 +177,13 @@ function drawBars(canvas, values) {
   ctx.clearRect(0, 0, w, h);
   ctx.strokeStyle = "#ccc";
   ctx.beginPath(); ctx.moveTo(0, mid); ctx.lineTo(w, mid); ctx.stroke();
+  if (values.length === 0) {
+    ctx.fillStyle = "#999";
+    ctx.font = "12px system-ui, sans-serif";
+    ctx.textAlign = "center";
+    ctx.fillText("no z1 (the encoder speaks in shared trials)", w / 2, mid - 8);
+    return;
+  }
   const n = Math.max(values.length, 5), bw = w / n;
   ctx.font = "10px system-ui, sans-serif";
   ctx.textAlign = "center";
@@ -349,7 +356,7 @@ const Play = {
     $("ls-human").textContent = actionName(m.human_action);
     $("ls-agent").textContent = this.trial.mode === "manual" ? `(suggests) ${actionName(m.agent_action)}` : actionName(m.agent_action);
     $("ls-exec").textContent = m.executed_action === null ? "nothing moved" : actionName(m.executed_action) + (m.overridden ? " (override)" : "");
-    $("ls-followed").textContent = m.human_action === null ? "—" : (m.followed ? "yes" : "no");
+    $("ls-followed").textContent = m.human_action === null || this.trial.mode === "manual" ? "—" : (m.followed ? "yes" : "no");
     $("ls-reward").textContent = `${fmt(m.reward)} · R1 ${m.r1} · R2 ${fmt(m.r2, 2)}`;
     $("ls-event").textContent = m.event.replace(/_/g, " ");
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
