@@ -169,11 +169,17 @@ pub async fn watch(channel: &Channel, id: &str) -> (Vec<v1::Step>, v1::Trial) {
 
 /// The recorded steps of a trial, following it until it has ended.
 pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
+    samples(channel, id, true).await
+}
+
+/// The datastore's steps of trial `id`: those recorded so far, or (with
+/// `follow`) every one until the trial ends.
+pub async fn samples(channel: &Channel, id: &str, follow: bool) -> Vec<v1::Step> {
     let mut client = DatastoreClient::new(channel.clone());
     let mut stream = client
         .retrieve_samples(RetrieveSamplesRequest {
             trial_ids: vec![id.to_owned()],
-            follow: true,
+            follow,
         })
         .await
         .unwrap()

@@ -11,15 +11,14 @@ use http_body_util::{BodyExt, Full};
 use hyper_util::client::legacy::Client;
 use hyper_util::rt::TokioExecutor;
 use serde_json::{Value, json};
-use tandem_proto::v1::datastore_client::DatastoreClient;
-use tandem_proto::v1::{self, RetrieveSamplesRequest};
+use tandem_proto::v1;
 use tempfile::TempDir;
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::Process;
+use crate::support::{Process, samples};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
@@ -97,27 +96,11 @@ async fn expect_error(ws: &mut Socket, code: &str) {
     assert!(!m["message"].as_str().unwrap().is_empty());
 }
 
-async fn samples(channel: &Channel, id: &str) -> Vec<v1::Step> {
-    let mut stream = DatastoreClient::new(channel.clone())
-        .retrieve_samples(RetrieveSamplesRequest {
-            trial_ids: vec![id.to_owned()],
-            follow: false,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut steps = Vec::new();
-    while let Some(s) = stream.next().await {
-        steps.push(s.unwrap());
-    }
-    steps
-}
-
 /// Waits until the datastore holds `n` steps of trial `id` (writes are
 /// batched off the step path).
 pub async fn wait_for_samples(channel: &Channel, id: &str, n: usize) -> Vec<v1::Step> {
     for _ in 0..100 {
-        let steps = samples(channel, id).await;
+        let steps = samples(channel, id, false).await;
         if steps.len() >= n {
             return steps;
         }

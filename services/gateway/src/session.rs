@@ -161,17 +161,29 @@ fn assist_view(a: &v1::AssistSettings, adjustable: bool) -> AssistView {
 
 /// The wire action of a page action index (-1 none, 0..=3).
 fn wire_action(index: i8) -> Result<v1::Action, ProtocolError> {
-    match index {
-        -1 => Ok(v1::Action::Unspecified),
-        0 => Ok(v1::Action::Left),
-        1 => Ok(v1::Action::Right),
-        2 => Ok(v1::Action::Front),
-        3 => Ok(v1::Action::Back),
-        other => Err(ProtocolError::new(
+    tandem_proto::action_from_index(i64::from(index)).map_err(|other| {
+        ProtocolError::new(
             ErrorCode::BadAction,
             format!("action {other} is not one (0 left, 1 right, 2 front, 3 back, -1 none)"),
-        )),
-    }
+        )
+    })
+}
+
+/// A trial and a mirror of its world at the start.
+async fn load(
+    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<Channel>,
+    trial_id: &str,
+) -> Result<(v1::Trial, Mirror), ProtocolError> {
+    let trial = orchestrator
+        .get_trial(v1::GetTrialRequest {
+            id: trial_id.to_owned(),
+        })
+        .await
+        .map_err(|s| from_status(&s))?
+        .into_inner();
+    let mirror = Mirror::new(&trial)
+        .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
+    Ok((trial, mirror))
 }
 
 /// Where an operator's session stands between messages.
@@ -216,15 +228,7 @@ async fn play(
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
-    let trial = orchestrator
-        .get_trial(v1::GetTrialRequest {
-            id: trial_id.to_owned(),
-        })
-        .await
-        .map_err(|s| from_status(&s))?
-        .into_inner();
-    let mut mirror = Mirror::new(&trial)
-        .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
+    let (trial, mut mirror) = load(&mut orchestrator, trial_id).await?;
     let view = TrialView::new(&trial);
     let adjustable = view.assist.adjustable;
     let timeout_ms = (view.human_timeout_ms > 0).then_some(view.human_timeout_ms);
@@ -464,15 +468,7 @@ async fn watch_trial(
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
-    let trial = orchestrator
-        .get_trial(v1::GetTrialRequest {
-            id: trial_id.to_owned(),
-        })
-        .await
-        .map_err(|s| from_status(&s))?
-        .into_inner();
-    let mut mirror = Mirror::new(&trial)
-        .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
+    let (trial, mut mirror) = load(&mut orchestrator, trial_id).await?;
     let mut events = orchestrator
         .watch_trial(v1::WatchTrialRequest {
             id: trial_id.to_owned(),
