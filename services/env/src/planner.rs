@@ -17,7 +17,9 @@
 //! never change the state, so the planner never takes one.
 
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::BinaryHeap;
+
+use rustc_hash::FxHashMap;
 
 use serde::Serialize;
 
@@ -65,7 +67,7 @@ pub struct Solution {
     radix: Vec<(usize, u8)>,
     start: u32,
     start_potential: i64,
-    index: HashMap<u64, u32>,
+    index: FxHashMap<u64, u32>,
     edges: Vec<[Edge; 4]>,
     value: Vec<Value>,
 }
@@ -107,7 +109,7 @@ impl Solution {
             radix,
             start: 0,
             start_potential: potential(world),
-            index: HashMap::new(),
+            index: FxHashMap::default(),
             edges: Vec::new(),
             value: Vec::new(),
         };

@@ -21,7 +21,7 @@ pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
 pub use convert::{micros, now_us, step_to_proto, timestamp};
 pub use datastore_service::{DatastoreService, recorded_trial};
 pub use peers::{AgentPeer, EncoderPeer, Peers};
-pub use recorder::Recorder;
+pub use recorder::{Record, Recorder};
 pub use service::{OrchestratorService, trial_from_row};
 pub use trial::outcome_name;
 pub use trials::{KEEP_ENDED, Trials};

@@ -9,30 +9,23 @@
 //! write is retried; when the queue closes (shutdown), the writer drains it
 //! before returning.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
-use tandem_env::EpisodeMetrics;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
 
-use crate::datastore::{Datastore, DatastoreError, StepRow};
+use crate::datastore::{Datastore, DatastoreError, StepRow, TrialEnd, TrialRow};
 
 /// One write.
 #[derive(Debug)]
 pub enum Record {
+    /// A new trial; the sender learns once it is committed.
+    Trial(Box<TrialRow>, oneshot::Sender<Result<(), DatastoreError>>),
     /// A step.
     Step(Box<StepRow>),
     /// A trial ended.
-    End {
-        /// The trial.
-        id: String,
-        /// When.
-        ended_us: i64,
-        /// How.
-        outcome: String,
-        /// Its metrics.
-        metrics: EpisodeMetrics,
-    },
+    End(TrialEnd),
     /// Everything before this is written; then the writer stops.
     Close,
 }
@@ -68,6 +61,21 @@ impl Recorder {
         }
     }
 
+    /// Writes a new trial's row with the next batch and waits for its
+    /// commit (one writer, one connection: trial rows never wait on the
+    /// database's write lock behind the steps).
+    ///
+    /// # Errors
+    /// The datastore's refusal, or [`DatastoreError::Stopped`].
+    pub async fn insert_trial(&self, row: TrialRow) -> Result<(), DatastoreError> {
+        let (done, committed) = oneshot::channel();
+        self.queue
+            .send(Record::Trial(Box::new(row), done))
+            .await
+            .map_err(|_| DatastoreError::Stopped)?;
+        committed.await.map_err(|_| DatastoreError::Stopped)?
+    }
+
     /// Writes everything queued so far and stops the writer (at shutdown,
     /// after the trials have ended); `writer` is the handle from
     /// [`Recorder::start`].
@@ -84,70 +92,93 @@ impl Recorder {
     }
 }
 
+/// The writer: everything queued at once is one transaction (steps, then
+/// the ends of trials), retried when the database fails. If the batch is
+/// refused (a step of a trial whose records were deleted meanwhile, say), it
+/// is written again trial by trial, so only that trial's records are lost.
 async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch::Sender<u64>) {
     let mut batch = Vec::with_capacity(BATCH);
     while rx.recv_many(&mut batch, BATCH).await > 0 {
-        let mut steps = Vec::new();
+        let (mut trials, mut acks) = (Vec::new(), Vec::new());
+        let (mut steps, mut ends, mut close) = (Vec::new(), Vec::new(), false);
         for record in batch.drain(..) {
             match record {
-                Record::Step(step) => steps.push(*step),
-                Record::Close => {
-                    flush(&store, &mut steps).await;
-                    commits.send_modify(|n| *n += 1);
-                    return;
+                Record::Trial(row, ack) => {
+                    trials.push(*row);
+                    acks.push(ack);
                 }
-                other => {
-                    flush(&store, &mut steps).await;
-                    retry("trial", || apply(&store, &other)).await;
+                Record::Step(step) => steps.push(*step),
+                Record::End(end) => ends.push(end),
+                Record::Close => close = true,
+            }
+        }
+        if !trials.is_empty() || !steps.is_empty() || !ends.is_empty() {
+            match retry(|| store.write(&trials, &steps, &ends)).await {
+                Ok(()) => {
+                    for ack in acks {
+                        let _ = ack.send(Ok(()));
+                    }
+                }
+                Err(e) => {
+                    tracing::warn!(error = %e, "a batch of records was refused; writing it trial by trial");
+                    write_each(&store, trials, acks, steps, ends).await;
                 }
             }
         }
-        flush(&store, &mut steps).await;
         commits.send_modify(|n| *n += 1);
+        if close {
+            return;
+        }
     }
 }
 
-async fn flush(store: &Datastore, steps: &mut Vec<StepRow>) {
-    if !steps.is_empty() {
-        retry("steps", || store.append_steps(steps)).await;
-        steps.clear();
+/// Writes a refused batch again: each new trial alone (its starter learns
+/// the answer), then each trial's steps and end, so only the trial at fault
+/// loses its records.
+async fn write_each(
+    store: &Datastore,
+    trials: Vec<TrialRow>,
+    acks: Vec<oneshot::Sender<Result<(), DatastoreError>>>,
+    steps: Vec<StepRow>,
+    ends: Vec<TrialEnd>,
+) {
+    for (row, ack) in trials.into_iter().zip(acks) {
+        let _ = ack.send(retry(|| store.write(std::slice::from_ref(&row), &[], &[])).await);
+    }
+    let mut by_trial: BTreeMap<String, (Vec<StepRow>, Vec<TrialEnd>)> = BTreeMap::new();
+    for s in steps {
+        by_trial.entry(s.trial_id.clone()).or_default().0.push(s);
+    }
+    for e in ends {
+        by_trial.entry(e.id.clone()).or_default().1.push(e);
+    }
+    for (trial, (steps, ends)) in by_trial {
+        if let Err(e) = retry(|| store.write(&[], &steps, &ends)).await {
+            tracing::error!(%trial, error = %e, steps = steps.len(), "the trial's records were not written");
+        }
     }
 }
 
-async fn apply(store: &Datastore, record: &Record) -> Result<(), DatastoreError> {
-    match record {
-        Record::End {
-            id,
-            ended_us,
-            outcome,
-            metrics,
-        } => store.end_trial(id, *ended_us, outcome, metrics).await,
-        Record::Step(step) => store.append_steps(std::slice::from_ref(step)).await,
-        Record::Close => Ok(()),
-    }
-}
-
-async fn retry<F, Fut>(what: &str, mut attempt: F)
+async fn retry<F, Fut>(mut attempt: F) -> Result<(), DatastoreError>
 where
     F: FnMut() -> Fut,
     Fut: Future<Output = Result<(), DatastoreError>>,
 {
     let mut delay = Duration::from_millis(50);
-    for n in 1..=ATTEMPTS {
+    let mut n = 1;
+    loop {
         match attempt().await {
-            Ok(()) => return,
-            // A conflict will not go away by retrying.
-            Err(e @ DatastoreError::Conflict(_)) => {
-                tracing::error!(what, error = %e, "datastore write refused");
-                return;
+            Ok(()) => return Ok(()),
+            // A refusal will not go away by retrying.
+            Err(e @ (DatastoreError::Conflict(_) | DatastoreError::UnknownTrial(_))) => {
+                return Err(e);
             }
-            Err(e) if n == ATTEMPTS => {
-                tracing::error!(what, error = %e, "datastore write failed; giving up");
-            }
+            Err(e) if n == ATTEMPTS => return Err(e),
             Err(e) => {
-                tracing::warn!(what, error = %e, attempt = n, "datastore write failed; retrying");
+                tracing::warn!(error = %e, attempt = n, "datastore write failed; retrying");
                 tokio::time::sleep(delay).await;
                 delay *= 2;
+                n += 1;
             }
         }
     }

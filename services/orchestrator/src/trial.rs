@@ -33,7 +33,7 @@ use crate::convert::{
     human_from_wire, human_to_proto, metrics_to_proto, now_us, observation_to_proto, step_to_proto,
     timestamp,
 };
-use crate::datastore::StepRow;
+use crate::datastore::{StepRow, TrialEnd};
 use crate::peers::{Peers, ResolvedModel};
 use crate::recorder::{Record, Recorder};
 
@@ -474,12 +474,12 @@ impl Runner {
         }
         if let Some(recorder) = &self.recorder {
             recorder
-                .send(Record::End {
+                .send(Record::End(TrialEnd {
                     id: handle.id.clone(),
                     ended_us,
                     outcome: outcome_name(outcome).to_owned(),
                     metrics,
-                })
+                }))
                 .await;
         }
     }

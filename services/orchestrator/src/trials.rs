@@ -34,6 +34,7 @@ impl From<DatastoreError> for Status {
             DatastoreError::UnknownTrial(_) => Status::not_found(e.to_string()),
             DatastoreError::Conflict(_) => Status::already_exists(e.to_string()),
             DatastoreError::UnsupportedUrl(_) => Status::invalid_argument(e.to_string()),
+            DatastoreError::Stopped => Status::unavailable(e.to_string()),
             _ => {
                 tracing::error!(error = %e, "datastore");
                 Status::internal(format!("datastore: {e}"))
@@ -172,11 +173,11 @@ impl Trials {
         if config.record {
             // Written now, so the trial is in the datastore once StartTrial
             // answers; its steps follow through the writer.
-            let store = self
-                .datastore
+            let recorder = self
+                .recorder
                 .as_ref()
                 .ok_or_else(|| Status::failed_precondition("recording needs a datastore"))?;
-            store.insert_trial(&trial_row(&handle)).await?;
+            recorder.insert_trial(trial_row(&handle)).await?;
         }
         let runner = Runner {
             handle: Arc::clone(&handle),

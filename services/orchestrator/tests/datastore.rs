@@ -227,3 +227,61 @@ async fn unsupported_urls_are_refused() {
     let err = Datastore::connect("mysql://localhost/x").await.unwrap_err();
     assert!(matches!(err, DatastoreError::UnsupportedUrl(_)), "{err}");
 }
+
+#[tokio::test]
+async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial() {
+    use tandem_orchestrator::{Record, Recorder};
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("w.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    let (recorder, writer) = Recorder::start(store.clone());
+    // Trial rows go through the writer and are committed when this returns.
+    recorder
+        .insert_trial(trial("a", "shared", "medium", 1))
+        .await
+        .unwrap();
+    recorder
+        .insert_trial(trial("b", "shared", "medium", 2))
+        .await
+        .unwrap();
+    assert_eq!(store.trial("a").await.unwrap().id, "a");
+    let again = recorder
+        .insert_trial(trial("a", "shared", "medium", 3))
+        .await
+        .unwrap_err();
+    assert!(matches!(again, DatastoreError::Conflict(_)), "{again}");
+    // Steps of a, of a trial that is not recorded, and of b, then both
+    // ends: whatever batches they fall into, a and b keep everything.
+    for i in 0..150 {
+        recorder.send(Record::Step(Box::new(step("a", i)))).await;
+        recorder
+            .send(Record::Step(Box::new(step("ghost", i))))
+            .await;
+        recorder.send(Record::Step(Box::new(step("b", i)))).await;
+    }
+    let metrics = EpisodeMetrics {
+        steps: 150,
+        ..EpisodeMetrics::default()
+    };
+    for id in ["a", "b"] {
+        recorder
+            .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
+                id: id.to_owned(),
+                ended_us: 9,
+                outcome: "truncated".to_owned(),
+                metrics,
+            }))
+            .await;
+    }
+    recorder.close(writer).await;
+    for id in ["a", "b"] {
+        let steps = store.steps(id, 0).await.unwrap();
+        assert_eq!(steps, (0..150).map(|i| step(id, i)).collect::<Vec<_>>());
+        let t = store.trial(id).await.unwrap();
+        assert_eq!(
+            (t.ended_us, t.outcome.as_deref()),
+            (Some(9), Some("truncated"))
+        );
+    }
+    assert!(store.steps("ghost", 0).await.unwrap().is_empty());
+}

@@ -12,6 +12,12 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// Every service's messages are small and short-lived, allocated and freed
+/// on different threads: mimalloc's thread-local pages cost a fraction of
+/// glibc malloc's there (measured in `tandem bench platform`).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Tandem: human-in-the-loop shared autonomy for articulated machines.
 #[derive(Debug, Parser)]
 #[command(name = "tandem", version, about, long_about = None)]

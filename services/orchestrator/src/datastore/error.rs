@@ -18,6 +18,9 @@ pub enum DatastoreError {
     /// The database failed.
     #[error("database: {0}")]
     Database(#[from] sqlx::Error),
+    /// The datastore writer has stopped (the service is shutting down).
+    #[error("the datastore writer has stopped")]
+    Stopped,
     /// Migrating the schema failed.
     #[error("migration: {0}")]
     Migration(#[from] sqlx::migrate::MigrateError),

@@ -11,5 +11,5 @@ mod records;
 mod store;
 
 pub use error::DatastoreError;
-pub use records::{StepRow, TrialFilter, TrialRow};
+pub use records::{StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use store::{Backend, Datastore};

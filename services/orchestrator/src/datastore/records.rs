@@ -28,6 +28,19 @@ pub struct TrialRow {
     pub metrics: Option<EpisodeMetrics>,
 }
 
+/// How a recorded trial ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialEnd {
+    /// Trial id.
+    pub id: String,
+    /// When it ended (µs since the Unix epoch).
+    pub ended_us: i64,
+    /// `goal`, `trapped`, `truncated` or `terminated`.
+    pub outcome: String,
+    /// Its episode metrics.
+    pub metrics: EpisodeMetrics,
+}
+
 /// One recorded step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepRow {

@@ -4,7 +4,7 @@ use sqlx::any::{AnyPoolOptions, AnyRow};
 use sqlx::{AnyPool, Row};
 
 use super::error::DatastoreError;
-use super::records::{StepRow, TrialFilter, TrialRow};
+use super::records::{StepRow, TrialEnd, TrialFilter, TrialRow};
 
 /// Which database a datastore runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,6 +30,66 @@ fn json<T: serde::Serialize>(value: &T) -> String {
 
 fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, DatastoreError> {
     serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
+}
+
+/// Step rows per multi-row `INSERT` (16 parameters each, well under
+/// SQLite's 32,766 and PostgreSQL's 65,535 bound parameters).
+pub const ROWS_PER_INSERT: usize = 64;
+
+/// The columns of a step row, in the order [`insert_steps`] binds them.
+const STEP_COLUMNS: &str = "trial_id, step, state_json, trees_json, human_action, agent_action, \
+     executed_action, overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us";
+const STEP_PARAMS: usize = 16;
+
+/// One multi-row `INSERT` of `rows`. SQLite gets positional `?`
+/// placeholders: with numbered ones, binding looks every name up in a list
+/// as long as the statement (quadratic in its rows).
+async fn insert_steps(
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    backend: Backend,
+    rows: &[StepRow],
+) -> Result<(), DatastoreError> {
+    use std::fmt::Write;
+    let mut sql = format!("INSERT INTO steps ({STEP_COLUMNS}) VALUES ");
+    for r in 0..rows.len() {
+        sql.push_str(if r == 0 { "(" } else { ", (" });
+        for c in 0..STEP_PARAMS {
+            let sep = if c == 0 { "" } else { ", " };
+            match backend {
+                Backend::Sqlite => {
+                    sql.push_str(sep);
+                    sql.push('?');
+                }
+                Backend::Postgres => {
+                    let _ = write!(sql, "{sep}${}", r * STEP_PARAMS + c + 1);
+                }
+            }
+        }
+        sql.push(')');
+    }
+    // Only placeholders are generated; every value is bound.
+    let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
+    for s in rows {
+        query = query
+            .bind(&s.trial_id)
+            .bind(i64::from(s.step))
+            .bind(json(&s.state))
+            .bind(json(&s.trees))
+            .bind(i32::from(s.human_action))
+            .bind(s.agent_action.map(i32::from))
+            .bind(i32::from(s.executed_action))
+            .bind(i32::from(s.overridden))
+            .bind(json(&s.z1))
+            .bind(s.r1)
+            .bind(s.r2)
+            .bind(s.reward)
+            .bind(&s.event)
+            .bind(i32::from(s.terminated))
+            .bind(i32::from(s.truncated))
+            .bind(s.time_us);
+    }
+    query.execute(&mut **tx).await.map_err(conflict_or)?;
+    Ok(())
 }
 
 fn conflict_or(e: sqlx::Error) -> DatastoreError {
@@ -70,6 +130,14 @@ impl Datastore {
                     if sqlite {
                         // Per connection in SQLite: refuse steps of unknown trials.
                         sqlx::query("PRAGMA foreign_keys = ON")
+                            .execute(&mut *conn)
+                            .await?;
+                        // In WAL mode NORMAL keeps every committed transaction
+                        // through a crash of the process (what "nothing is
+                        // lost when a process stops" asks); only a power cut
+                        // can take the last ones. FULL fsyncs every commit,
+                        // which was a twentieth of the server's time at load.
+                        sqlx::query("PRAGMA synchronous = NORMAL")
                             .execute(conn)
                             .await?;
                     }
@@ -98,24 +166,7 @@ impl Datastore {
     /// # Errors
     /// [`DatastoreError::Conflict`] if the id exists.
     pub async fn insert_trial(&self, t: &TrialRow) -> Result<(), DatastoreError> {
-        sqlx::query(
-            "INSERT INTO trials (id, kind, human, agent_version, spec_json, layout_json, started_us, ended_us, outcome, metrics_json) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)",
-        )
-        .bind(&t.id)
-        .bind(&t.kind)
-        .bind(&t.human)
-        .bind(&t.agent_version)
-        .bind(&t.spec_json)
-        .bind(json(&t.layout))
-        .bind(t.started_us)
-        .bind(t.ended_us)
-        .bind(&t.outcome)
-        .bind(t.metrics.as_ref().map(json))
-        .execute(&self.pool)
-        .await
-        .map_err(conflict_or)?;
-        Ok(())
+        self.write(std::slice::from_ref(t), &[], &[]).await
     }
 
     /// Appends steps in one transaction: all of them are stored, or none.
@@ -124,32 +175,66 @@ impl Datastore {
     /// [`DatastoreError::Conflict`] for a step already recorded or an
     /// unknown trial.
     pub async fn append_steps(&self, steps: &[StepRow]) -> Result<(), DatastoreError> {
+        self.write(&[], steps, &[]).await
+    }
+
+    /// New trials, their steps, then trial ends, in one transaction (what
+    /// the trial writer commits for everything queued at once). Steps go in as multi-row
+    /// inserts: one statement per [`ROWS_PER_INSERT`] rows, not one per row,
+    /// which is what lets one writer keep up with hundreds of trials.
+    ///
+    /// # Errors
+    /// [`DatastoreError::Conflict`] as [`Datastore::insert_trial`] and
+    /// [`Datastore::append_steps`]; [`DatastoreError::UnknownTrial`] for an
+    /// end of a trial not recorded. Nothing is written then.
+    pub async fn write(
+        &self,
+        trials: &[TrialRow],
+        steps: &[StepRow],
+        ends: &[TrialEnd],
+    ) -> Result<(), DatastoreError> {
         let mut tx = self.pool.begin().await?;
-        for s in steps {
+        for t in trials {
             sqlx::query(
-                "INSERT INTO steps (trial_id, step, state_json, trees_json, human_action, agent_action, executed_action, \
-                 overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us) \
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16)",
+                "INSERT INTO trials (id, kind, human, agent_version, spec_json, layout_json, started_us, ended_us, outcome, metrics_json) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)",
             )
-            .bind(&s.trial_id)
-            .bind(i64::from(s.step))
-            .bind(json(&s.state))
-            .bind(json(&s.trees))
-            .bind(i32::from(s.human_action))
-            .bind(s.agent_action.map(i32::from))
-            .bind(i32::from(s.executed_action))
-            .bind(i32::from(s.overridden))
-            .bind(json(&s.z1))
-            .bind(s.r1)
-            .bind(s.r2)
-            .bind(s.reward)
-            .bind(&s.event)
-            .bind(i32::from(s.terminated))
-            .bind(i32::from(s.truncated))
-            .bind(s.time_us)
+            .bind(&t.id)
+            .bind(&t.kind)
+            .bind(&t.human)
+            .bind(&t.agent_version)
+            .bind(&t.spec_json)
+            .bind(json(&t.layout))
+            .bind(t.started_us)
+            .bind(t.ended_us)
+            .bind(&t.outcome)
+            .bind(t.metrics.as_ref().map(json))
             .execute(&mut *tx)
             .await
             .map_err(conflict_or)?;
+        }
+        // Two statement shapes only (full chunks, single rows), both kept
+        // prepared by the connection.
+        let mut chunks = steps.chunks_exact(ROWS_PER_INSERT);
+        for rows in &mut chunks {
+            insert_steps(&mut tx, self.backend, rows).await?;
+        }
+        for row in chunks.remainder() {
+            insert_steps(&mut tx, self.backend, std::slice::from_ref(row)).await?;
+        }
+        for end in ends {
+            let done = sqlx::query(
+                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3 WHERE id = $4",
+            )
+            .bind(end.ended_us)
+            .bind(&end.outcome)
+            .bind(json(&end.metrics))
+            .bind(&end.id)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 0 {
+                return Err(DatastoreError::UnknownTrial(end.id.clone()));
+            }
         }
         tx.commit().await?;
         Ok(())
@@ -166,19 +251,13 @@ impl Datastore {
         outcome: &str,
         metrics: &tandem_env::EpisodeMetrics,
     ) -> Result<(), DatastoreError> {
-        let done = sqlx::query(
-            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3 WHERE id = $4",
-        )
-        .bind(ended_us)
-        .bind(outcome)
-        .bind(json(metrics))
-        .bind(id)
-        .execute(&self.pool)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(DatastoreError::UnknownTrial(id.to_owned()));
-        }
-        Ok(())
+        let end = TrialEnd {
+            id: id.to_owned(),
+            ended_us,
+            outcome: outcome.to_owned(),
+            metrics: *metrics,
+        };
+        self.write(&[], &[], std::slice::from_ref(&end)).await
     }
 
     /// One trial.

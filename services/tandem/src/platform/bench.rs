@@ -104,7 +104,14 @@ fn start_server() -> Result<Server> {
     use std::io::{BufRead, BufReader};
     let data = tempfile::tempdir()?;
     let mut child = Command::new(std::env::current_exe()?)
-        .args(["up", "--grpc", "127.0.0.1:0", "--data"])
+        .args([
+            "up",
+            "--grpc",
+            "127.0.0.1:0",
+            "--http",
+            "127.0.0.1:0",
+            "--data",
+        ])
         .arg(data.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
@@ -142,7 +149,7 @@ fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
         agent: Some(v1::AgentSpec {
             kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
         }),
-        record: true,
+        record: std::env::var_os("NOREC").is_none(),
         ..v1::TrialSpec::default()
     }
 }
