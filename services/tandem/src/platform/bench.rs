@@ -149,7 +149,7 @@ fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
         agent: Some(v1::AgentSpec {
             kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
         }),
-        record: std::env::var_os("NOREC").is_none(),
+        record: true,
         ..v1::TrialSpec::default()
     }
 }
