@@ -2,12 +2,15 @@
 //!
 //! Trials hand their records to one writer task through a bounded queue (a
 //! trial waits when the database falls behind, so nothing is dropped); the
-//! writer commits whatever has queued up as one transaction, so 256 trials
-//! stepping at once cost a few commits, not thousands. Order is kept: a
-//! trial's end is written after its steps (its row is written by
-//! `StartTrial` itself, before any step). A failed
-//! write is retried; when the queue closes (shutdown), the writer drains it
-//! before returning.
+//! writer commits whatever has queued up as one transaction — new trial
+//! rows, then steps, then ends — so 256 trials stepping at once cost a few
+//! commits, not thousands, and every write goes through one connection
+//! (SQLite has one write lock: trial rows written beside the writer waited
+//! behind it). Order is kept: `StartTrial` waits until its trial's row is
+//! committed, before any step; a trial's end is written with or after its
+//! steps. A failed write is retried; a refused batch is written again trial
+//! by trial; when the queue closes (shutdown), the writer drains it before
+//! returning.
 
 use std::collections::BTreeMap;
 use std::time::Duration;

@@ -171,8 +171,8 @@ impl Trials {
             client_events,
         ));
         if config.record {
-            // Written now, so the trial is in the datastore once StartTrial
-            // answers; its steps follow through the writer.
+            // Committed (through the writer, with whatever else is queued)
+            // before StartTrial answers; its steps follow the same way.
             let recorder = self
                 .recorder
                 .as_ref()
