@@ -64,6 +64,24 @@ async fn say(ws: &mut Socket, message: Value) {
     ws.send(Message::text(message.to_string())).await.unwrap();
 }
 
+/// Sends an `action` message.
+async fn act(ws: &mut Socket, step: u32, action: i64) {
+    say(
+        ws,
+        json!({"v": 1, "type": "action", "step": step, "action": action}),
+    )
+    .await;
+}
+
+/// Sends a `join` message.
+async fn join(ws: &mut Socket, trial: &str, token: &str) {
+    say(
+        ws,
+        json!({"v": 1, "type": "join", "trial": trial, "token": token}),
+    )
+    .await;
+}
+
 async fn say_raw(ws: &mut Socket, text: &str) {
     ws.send(Message::text(text.to_owned())).await.unwrap();
 }
@@ -129,28 +147,16 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     expect_error(&mut ws, "bad_message").await;
     say(&mut ws, json!({"v": 2, "type": "ping"})).await;
     expect_error(&mut ws, "unsupported_version").await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 0, 0).await;
     expect_error(&mut ws, "out_of_order").await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "join", "trial": id, "token": "guess"}),
-    )
-    .await;
+    join(&mut ws, &id, "guess").await;
     expect_error(&mut ws, "not_your_trial").await;
     ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
     expect_error(&mut ws, "bad_message").await;
     say(&mut ws, json!({"v": 1, "type": "ping"})).await;
     hear_type(&mut ws, "pong").await;
 
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "join", "trial": id, "token": token}),
-    )
-    .await;
+    join(&mut ws, &id, &token).await;
     let welcome = hear_type(&mut ws, "welcome").await;
     assert_eq!(welcome["role"], "operator");
     assert_eq!(welcome["timing"]["mode"], "lockstep");
@@ -166,17 +172,9 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     assert_eq!(obs["step"], 0);
     assert!(obs["timeout_ms"].is_null(), "lockstep waits: {obs}");
 
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 3, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 3, 0).await;
     expect_error(&mut ws, "wrong_step").await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 9}),
-    )
-    .await;
+    act(&mut ws, 0, 9).await;
     expect_error(&mut ws, "bad_action").await;
     say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
     expect_error(&mut ws, "out_of_order").await;
@@ -184,20 +182,14 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     expect_error(&mut ws, "not_allowed").await;
     // Left from the storage cell always moves to sector 1 (ring 0 is never
     // shadowed and an empty head takes any trees there).
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 0, 0).await;
     // A repeated key for the same step goes no further.
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 0, 0).await;
     let mut saw_step = None;
-    let mut saw_repeat = false;
-    while saw_step.is_none() || !saw_repeat {
+    let (mut saw_repeat, mut saw_next) = (false, false);
+    // The step, the refusal of the repeat and the next observation, in
+    // whatever order they cross.
+    while saw_step.is_none() || !saw_repeat || !saw_next {
         let m = hear(&mut ws).await;
         match m["type"].as_str().unwrap() {
             "step" => saw_step = Some(m),
@@ -205,7 +197,10 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
                 assert_eq!(m["code"], "already_acted", "{m}");
                 saw_repeat = true;
             }
-            "observation" => assert_eq!(m["step"], 1),
+            "observation" => {
+                assert_eq!(m["step"], 1);
+                saw_next = true;
+            }
             other => panic!("unexpected {other}: {m}"),
         }
     }
@@ -220,11 +215,7 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     // not noticed): it takes the human slot over at the waiting step, and
     // the old session is told and closed.
     let mut second = socket(&web).await;
-    say(
-        &mut second,
-        json!({"v": 1, "type": "join", "trial": id, "token": token}),
-    )
-    .await;
+    join(&mut second, &id, &token).await;
     let welcome = hear_type(&mut second, "welcome").await;
     assert_eq!(welcome["trial"]["steps"], 1);
     let obs = hear_type(&mut second, "observation").await;
@@ -250,28 +241,16 @@ async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered()
     let first = hear_type(&mut watcher, "step").await;
     assert_eq!(first["step"], 0);
     assert_eq!(first["frame"], step["frame"]);
-    say(
-        &mut watcher,
-        json!({"v": 1, "type": "action", "step": 1, "action": 1}),
-    )
-    .await;
+    act(&mut watcher, 1, 1).await;
     expect_error(&mut watcher, "out_of_order").await;
 
     // Another operator's trial: ada's token does not open it.
     let (bobs, bob_token) = start(&web, json!({"mode": "manual", "operator": "bob"})).await;
     let bob_id = bobs["id"].as_str().unwrap();
-    say(
-        &mut second,
-        json!({"v": 1, "type": "join", "trial": bob_id, "token": token}),
-    )
-    .await;
+    join(&mut second, bob_id, &token).await;
     expect_error(&mut second, "out_of_order").await;
     let mut third = socket(&web).await;
-    say(
-        &mut third,
-        json!({"v": 1, "type": "join", "trial": bob_id, "token": token}),
-    )
-    .await;
+    join(&mut third, bob_id, &token).await;
     expect_error(&mut third, "not_your_trial").await;
     let (status, body) = http(
         &web,
@@ -321,11 +300,7 @@ async fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_setting
     let id = trial["id"].as_str().unwrap();
     assert_eq!(trial["assist"]["adjustable"], true);
     let mut ws = socket(&web).await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "join", "trial": id, "token": token.unwrap()}),
-    )
-    .await;
+    join(&mut ws, id, &token.unwrap()).await;
     let welcome = hear_type(&mut ws, "welcome").await;
     assert_eq!(welcome["trial"]["mode"], "shared");
     assert_eq!(welcome["trial"]["agent"], "shared:1");
@@ -345,11 +320,7 @@ async fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_setting
     say(&mut ws, json!({"v": 1, "type": "assist", "c1": 10, "c2": 5, "override_enabled": true, "override_probability": 3.0})).await;
     expect_error(&mut ws, "invalid_settings").await;
     // With override at probability 1 the operator's action is executed.
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 0, 0).await;
     let step = hear_type(&mut ws, "step").await;
     assert_eq!(step["human_action"], 0);
     assert!(step["agent_action"].is_u64(), "{step}");
@@ -380,22 +351,14 @@ async fn a_real_time_trial_steps_with_the_held_arrow() {
     assert_eq!(trial["human_timeout_ms"], 2150);
     let id = trial["id"].as_str().unwrap();
     let mut ws = socket(&web).await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "join", "trial": id, "token": token.unwrap()}),
-    )
-    .await;
+    join(&mut ws, id, &token.unwrap()).await;
     let welcome = hear_type(&mut ws, "welcome").await;
     assert_eq!(
         welcome["timing"],
         json!({"mode": "realtime", "tick_ms": 150})
     );
     hear_type(&mut ws, "observation").await;
-    say(
-        &mut ws,
-        json!({"v": 1, "type": "action", "step": 0, "action": 0}),
-    )
-    .await;
+    act(&mut ws, 0, 0).await;
     expect_error(&mut ws, "out_of_order").await;
     say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
     let started = std::time::Instant::now();
