@@ -282,7 +282,9 @@ async fn play(
                 match turn.waiting {
                     Some(step) => {
                         let _ = turn.act(step);
-                        let action = held.map_or(Ok(v1::Action::Unspecified), wire_action)
+                        // `hold` was validated when it came in.
+                        let action = held
+                            .and_then(|a| wire_action(a).ok())
                             .unwrap_or(v1::Action::Unspecified);
                         let frame = v1::JoinTrialRequest {
                             kind: Some(v1::join_trial_request::Kind::Action(v1::HumanActionFrame {
