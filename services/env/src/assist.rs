@@ -17,6 +17,68 @@ pub const HUMAN_ONEHOT_LEN: usize = 5;
 /// The override probability used when a trial enables override without one.
 pub const DEFAULT_OVERRIDE_P: f64 = 0.8;
 
+/// The unit in which `R1` enters the shared reward (DESIGN §3: an explicit,
+/// recorded setting of every trial and every training run).
+///
+/// At the literal scale `c1·R1` per step is −20 for a move, −220 for a
+/// blocked action, +200 a tree and +4000 for the goal, while `c2·R2` is in
+/// {−10, 0, +10}: R2 only breaks ties between equally good actions. The
+/// normalised scale counts R1 in trees (`R1 / 20`): a move is −1, a blocked
+/// action −11, a tree +10 and the goal +200 under `c1 = 10`, the same order as
+/// one step's `c2·R2`. Which one the platform defaults to is decided by the
+/// reproduction's evidence (README, "Policy shaping").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum R1Scale {
+    /// `R1` as the grid world pays it (DESIGN §2).
+    #[default]
+    Literal,
+    /// `R1 / 20`: one tree cut or stored is worth 1.
+    Normalised,
+}
+
+impl R1Scale {
+    /// Both scales.
+    pub const ALL: [R1Scale; 2] = [R1Scale::Literal, R1Scale::Normalised];
+
+    /// The factor `R1` is multiplied by.
+    pub fn factor(self) -> f64 {
+        match self {
+            R1Scale::Literal => 1.0,
+            R1Scale::Normalised => 1.0 / f64::from(crate::grid::TREE_REWARD),
+        }
+    }
+
+    /// The scale's name, as accepted by [`std::str::FromStr`].
+    pub fn name(self) -> &'static str {
+        match self {
+            R1Scale::Literal => "literal",
+            R1Scale::Normalised => "normalised",
+        }
+    }
+}
+
+impl std::fmt::Display for R1Scale {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for R1Scale {
+    type Err = ConfigError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        R1Scale::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| {
+                ConfigError::Json(format!(
+                    "unknown R1 scale {s:?}: expected literal or normalised"
+                ))
+            })
+    }
+}
+
 /// The sliding level of autonomy and the override switch of one trial.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -28,6 +90,8 @@ pub struct AssistConfig {
     /// Probability that a human action overrides the agent's; `None` disables
     /// override (pure policy shaping).
     pub override_p: Option<f64>,
+    /// The unit of `R1` in `R = c1·R1 + c2·R2`.
+    pub r1_scale: R1Scale,
 }
 
 impl Default for AssistConfig {
@@ -36,6 +100,7 @@ impl Default for AssistConfig {
             c1: 10.0,
             c2: 10.0,
             override_p: None,
+            r1_scale: R1Scale::default(),
         }
     }
 }
@@ -79,8 +144,15 @@ pub struct AssistStep {
     pub grid: StepOutcome,
     /// `R2 = cos ∠(v(a_A), v(a_H))`, 0 without a human action.
     pub r2: f64,
-    /// `R = c1 R1 + c2 R2`.
+    /// `R = c1 R1 + c2 R2`, with `R1` in the trial's [`R1Scale`].
     pub reward: f64,
+}
+
+impl AssistConfig {
+    /// `R = c1·R1 + c2·R2` for a grid reward and an agreement reward.
+    pub fn reward(&self, r1: i32, r2: f64) -> f64 {
+        self.c1 * self.r1_scale.factor() * f64::from(r1) + self.c2 * r2
+    }
 }
 
 /// `R2` of DESIGN §3.
@@ -117,7 +189,7 @@ pub fn assist_step<R: Rng + ?Sized>(
         overridden,
         grid,
         r2,
-        reward: config.c1 * f64::from(grid.reward) + config.c2 * r2,
+        reward: config.reward(grid.reward, r2),
     })
 }
 
@@ -193,11 +265,41 @@ mod tests {
         let config = AssistConfig {
             c1: 10.0,
             c2: 5.0,
-            override_p: None,
+            ..AssistConfig::default()
         };
         let mut w = world();
         let s = assist_step(&mut w, &config, Some(Action::Left), Action::Left, &mut rng).unwrap();
         assert_eq!(s.reward, 10.0 * 40.0 + 5.0);
+    }
+
+    #[test]
+    fn the_normalised_scale_counts_r1_in_trees() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let config = AssistConfig {
+            r1_scale: R1Scale::Normalised,
+            ..AssistConfig::default()
+        };
+        let mut w = world();
+        // Cut 2 trees (R1 = 40 = two trees) while disagreeing with the human.
+        let s = assist_step(&mut w, &config, Some(Action::Right), Action::Left, &mut rng).unwrap();
+        assert_eq!(s.grid.reward, 40);
+        assert_eq!(s.reward, 10.0 * 2.0 - 10.0);
+        // A move with 2 trees on board: R1 = -2 - 10 = -12, i.e. -0.6 trees.
+        let s = assist_step(
+            &mut w,
+            &config,
+            Some(Action::Front),
+            Action::Front,
+            &mut rng,
+        )
+        .unwrap();
+        assert_eq!(s.grid.reward, -12);
+        assert!((s.reward - (10.0 * -0.6 + 10.0)).abs() < 1e-12);
+        assert_eq!(
+            "normalised".parse::<R1Scale>().unwrap(),
+            R1Scale::Normalised
+        );
+        assert!("huge".parse::<R1Scale>().is_err());
     }
 
     #[test]

@@ -22,8 +22,8 @@ pub use action::{
     Action, HumanAction, angle_error, cosine, human_action_from_index, human_action_index,
 };
 pub use assist::{
-    AssistConfig, AssistStep, DEFAULT_OVERRIDE_P, HUMAN_ONEHOT_LEN, Z1_LEN, agreement_reward,
-    assist_feature_len, assist_step, write_assist_features,
+    AssistConfig, AssistStep, DEFAULT_OVERRIDE_P, HUMAN_ONEHOT_LEN, R1Scale, Z1_LEN,
+    agreement_reward, assist_feature_len, assist_step, write_assist_features,
 };
 pub use config::{GridConfig, MAX_CELLS, MAX_PAYLOAD};
 pub use error::{ConfigError, LayoutError, PlanError, StepError};
@@ -35,5 +35,5 @@ pub use grid::{
 pub use layout::{Layout, sample_into};
 pub use metrics::EpisodeMetrics;
 pub use observation::{Observation, write_features, write_s3};
-pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan};
+pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan, potential};
 pub use vec_env::VecEnv;

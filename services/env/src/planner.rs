@@ -108,7 +108,7 @@ impl Solution {
             config,
             radix,
             start: 0,
-            start_potential: potential(world),
+            start_potential: potential_raw(world),
             index: FxHashMap::default(),
             edges: Vec::new(),
             value: Vec::new(),
@@ -159,6 +159,29 @@ impl Solution {
         let key = self.key_of_world(world)?;
         let &state = self.index.get(&key)?;
         self.best_edge(state).map(|(a, _)| a)
+    }
+
+    /// Which actions reach the optimal return-to-go from the world's current
+    /// state: every action whose cost plus the cost-to-go of its successor is
+    /// the least (ties all count, whatever their step counts). `None` when the
+    /// state is not among those reachable from this solution's start, or the
+    /// goal cannot be reached from it.
+    pub fn optimal_actions(&self, world: &GridWorld) -> Option<[bool; 4]> {
+        if world.is_done() || world.config().cells() != self.config.cells() {
+            return None;
+        }
+        let key = self.key_of_world(world)?;
+        let &state = self.index.get(&key)?;
+        let costs = self.edges[state as usize].map(|edge| match edge {
+            Edge::Dead => None,
+            Edge::Goal(c) => Some(c),
+            Edge::To { next, cost } => {
+                let (vc, _) = self.value[next as usize];
+                (vc != u32::MAX).then_some(vc + cost)
+            }
+        });
+        let best = costs.iter().flatten().min()?;
+        Some(costs.map(|c| c == Some(*best)))
     }
 
     /// The optimal return-to-go from the start.
@@ -258,7 +281,7 @@ impl Solution {
                     Event::OutOfBounds | Event::Collision | Event::Trapped => Edge::Dead,
                     Event::Goal => Edge::Goal(cost(from, 0, outcome.reward)),
                     Event::Move | Event::Cut | Event::Store => {
-                        let to = potential(&scratch);
+                        let to = potential_raw(&scratch);
                         let (ns, nr) = scratch.position();
                         let next_key = self.key(scratch.trees(), ns, nr, scratch.payload());
                         let id = match self.index.get(&next_key) {
@@ -354,7 +377,21 @@ fn potential_of(payload: u8, trees_left: u32) -> i64 {
         + i64::from(GOAL_REWARD)
 }
 
-fn potential(world: &GridWorld) -> i64 {
+/// The planner's potential `Φ(s) = 40·trees_left + 20·payload + 400` of the
+/// world's state (0 once the episode has terminated): every step's reward is
+/// `Φ(s) − Φ(s') − cost` with a non-negative cost, so `γΦ(s') − Φ(s)` is a
+/// potential-based shaping term (Ng, Harada and Russell, 1999) that leaves
+/// every optimal policy as it is. Terminal states (goal or trapped) have
+/// `Φ = 0`, as the theorem needs; a truncated state keeps its potential.
+pub fn potential(world: &GridWorld) -> i64 {
+    if world.status() == crate::grid::Status::Terminated {
+        return 0;
+    }
+    potential_raw(world)
+}
+
+/// `Φ` of the world's trees and payload, whatever its status.
+fn potential_raw(world: &GridWorld) -> i64 {
     potential_of(world.payload(), world.trees_left())
 }
 
@@ -457,5 +494,34 @@ mod tests {
         detour.step(Action::Front).unwrap();
         let from_here = plan(&detour).unwrap();
         assert_eq!(solution.best_action(&detour), Some(from_here.actions[0]));
+    }
+
+    #[test]
+    fn optimal_actions_are_every_tie_and_include_the_plan() {
+        let config = GridConfig::default();
+        // One tree diagonal from storage: left-then-front and front-then-left tie.
+        let layout = Layout::from_json(
+            &config,
+            r#"{"trees": [[0,0,0],[0,1,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
+        )
+        .unwrap();
+        let world = GridWorld::new(config, &layout);
+        let solution = Solution::solve(&world, DEFAULT_STATE_LIMIT).unwrap();
+        let best = solution.optimal_actions(&world).unwrap();
+        assert_eq!(
+            best,
+            [true, false, true, false],
+            "left and front tie, right and back do not"
+        );
+        let planned = solution.best_action(&world).unwrap();
+        assert!(best[planned.index()]);
+        // Once the head holds the tree, only the way back to storage is optimal.
+        let mut w = world.clone();
+        w.step(Action::Left).unwrap();
+        w.step(Action::Front).unwrap();
+        assert_eq!(w.payload(), 1);
+        let best = solution.optimal_actions(&w).unwrap();
+        assert_eq!(best.iter().filter(|&&b| b).count(), 2, "{best:?}");
+        assert!(best[Action::Back.index()] && best[Action::Right.index()]);
     }
 }

@@ -330,6 +330,7 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
             c2: req.c2.unwrap_or(10.0),
             override_enabled: req.override_enabled.unwrap_or(false),
             override_probability: req.override_probability.unwrap_or(0.0),
+            r1_scale: v1::R1Scale::Unspecified as i32,
         }),
         human_timeout,
         record: req.record.unwrap_or(true),

@@ -452,6 +452,7 @@ async fn operator_message(
             c2,
             override_enabled,
             override_probability,
+            r1_scale: v1::R1Scale::Unspecified as i32,
         }),
     };
     // The orchestrator answers (or the trial's end closes the stream).

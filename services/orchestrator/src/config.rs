@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
+use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout, R1Scale};
 use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, grid_to_wire, preset_from_wire, preset_to_wire};
 use tonic::Status;
@@ -278,6 +278,17 @@ pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, Status>
             } else {
                 a.override_probability
             }),
+        r1_scale: match v1::R1Scale::try_from(a.r1_scale) {
+            Ok(v1::R1Scale::Unspecified) => R1Scale::default(),
+            Ok(v1::R1Scale::Literal) => R1Scale::Literal,
+            Ok(v1::R1Scale::Normalised) => R1Scale::Normalised,
+            Err(_) => {
+                return Err(Status::invalid_argument(format!(
+                    "assist: unknown r1_scale {}",
+                    a.r1_scale
+                )));
+            }
+        },
     };
     assist
         .validate()
@@ -292,6 +303,10 @@ pub fn assist_to_proto(a: &AssistConfig) -> v1::AssistSettings {
         c2: a.c2,
         override_enabled: a.override_p.is_some(),
         override_probability: a.override_p.unwrap_or(0.0),
+        r1_scale: match a.r1_scale {
+            R1Scale::Literal => v1::R1Scale::Literal,
+            R1Scale::Normalised => v1::R1Scale::Normalised,
+        } as i32,
     }
 }
 
@@ -313,6 +328,7 @@ mod tests {
                 c2: 5.0,
                 override_enabled: true,
                 override_probability: 0.0,
+                r1_scale: v1::R1Scale::Normalised as i32,
             }),
             ..v1::TrialSpec::default()
         }
@@ -330,6 +346,7 @@ mod tests {
             }
         );
         assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));
+        assert_eq!(c.assist.r1_scale, R1Scale::Normalised);
         let again = TrialConfig::from_proto(&c.to_proto(), 7).unwrap();
         assert_eq!(again, c, "the seed used is kept");
         let json = serde_json::to_string(&c).unwrap();
@@ -366,6 +383,16 @@ mod tests {
                     ..shared()
                 },
                 "override",
+            ),
+            (
+                v1::TrialSpec {
+                    assist: Some(v1::AssistSettings {
+                        r1_scale: 7,
+                        ..v1::AssistSettings::default()
+                    }),
+                    ..shared()
+                },
+                "r1_scale",
             ),
             (
                 v1::TrialSpec {

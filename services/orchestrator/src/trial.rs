@@ -717,7 +717,11 @@ impl Runner {
                         }
                         let reply = if self.handle.config.operator_assist {
                             match assist_from_proto(&settings) {
-                                Ok(assist) => {
+                                Ok(mut assist) => {
+                                    // The R1 scale is the trial's unless the operator names one.
+                                    if settings.r1_scale == v1::R1Scale::Unspecified as i32 {
+                                        assist.r1_scale = client.assist.r1_scale;
+                                    }
                                     tracing::info!(trial = %self.handle.id, c1 = assist.c1, c2 = assist.c2, "operator changed the autonomy settings");
                                     let frame = Frame::Assist(assist_to_proto(&assist));
                                     client.assist = assist;

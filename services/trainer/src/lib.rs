@@ -3,10 +3,12 @@
 
 pub mod cvae;
 pub mod eval;
+pub mod humans;
 pub mod jobs;
 pub mod ppo;
 pub mod pretrain;
 pub mod record;
 pub mod registry;
 pub mod report;
+pub mod shaping;
 pub mod shared;

@@ -8,9 +8,11 @@ use tandem_env::human::Preset;
 use tandem_models::{Cvae, InputLayout, Policy};
 use tandem_trainer::cvae::{CvaeConfig, build_windows, linear_probe, train_cvae};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
+use tandem_trainer::humans::HumanSource;
 use tandem_trainer::pretrain::PretrainConfig;
 use tandem_trainer::record::record_manual;
-use tandem_trainer::shared::{Setup, SharedConfig, stage_four};
+use tandem_trainer::shaping::{Referee, ShapingRow, Team, score, test_episodes};
+use tandem_trainer::shared::{Setup, SharedConfig, train_shared};
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -77,8 +79,7 @@ fn the_shipped_stage_one_policy_meets_its_targets_on_held_out_layouts() {
     assert!(summary.return_ratio >= 0.95, "{summary:?}");
 }
 
-#[test]
-fn the_shipped_shared_policy_reaches_the_goal_and_follows_better_humans_more() {
+fn shipped_shared_setup() -> (Policy, Setup) {
     let shared = Policy::load(&asset("shared")).unwrap();
     let config: SharedConfig = serde_json::from_value(shared.manifest().training.clone()).unwrap();
     let (cvae, _) = Cvae::load(&asset("cvae"), &config.grid).unwrap();
@@ -89,17 +90,130 @@ fn the_shipped_shared_policy_reaches_the_goal_and_follows_better_humans_more() {
         cvae: Some(cvae),
         z1: config.z1,
     };
-    let rows = stage_four(
-        &setup,
-        shared.net(),
-        &[Preset::Random, Preset::Medium, Preset::LeastNoisy],
-        100,
-        77,
-    );
-    let (random, medium, least) = (&rows[0], &rows[1], &rows[2]);
-    assert!(medium.success_rate >= 0.95, "{medium:?}");
+    (shared, setup)
+}
+
+fn rate(rows: &[ShapingRow], human: Preset) -> f64 {
+    let row = rows.iter().find(|r| r.human == human).unwrap();
+    row.follow_optimal.unwrap()
+}
+
+/// A policy that ignores `a_H` follows optimal proposals exactly as often as
+/// its masked twin; the shipped `π_sh` must follow them clearly more often
+/// than that twin and than the human-blind Stage I policy, on the same
+/// episodes, without taking bad advice or losing the goal.
+#[test]
+fn the_shipped_shared_policy_takes_good_advice_that_blind_policies_do_not() {
+    let (shared, setup) = shipped_shared_setup();
+    let layouts = distinct_layouts(&setup.grid, 60, 4242);
+    let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Medium], 9);
+    let mut referee = Referee::new(&setup);
+    let with = score(&mut referee, "shared", Team::Shared(shared.net()), &tests);
+    let masked = score(&mut referee, "masked", Team::Masked(shared.net()), &tests);
+    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
+    for human in [Preset::Expert, Preset::Medium] {
+        let (w, m, b) = (
+            rate(&with, human),
+            rate(&masked, human),
+            rate(&blind, human),
+        );
+        assert!(w > m + 0.05, "{human}: follow|optimal {w} vs masked {m}");
+        assert!(w > b + 0.05, "{human}: follow|optimal {w} vs Stage I {b}");
+    }
+    for row in &with {
+        assert!(row.success_rate >= 0.95, "{row:?}");
+        if let Some(bad) = row.follow_not_optimal {
+            assert!(bad <= 0.1, "{}: follows bad advice {bad}", row.human);
+        }
+    }
+}
+
+/// The human alone with the random preset rarely finishes, the expert
+/// alone always does: the baseline teams measure what they say.
+#[test]
+fn the_baselines_behave_as_their_definitions_say() {
+    let (_, setup) = shipped_shared_setup();
+    let layouts = distinct_layouts(&setup.grid, 30, 99);
+    let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Random], 3);
+    let mut referee = Referee::new(&setup);
+    let alone = score(&mut referee, "human alone", Team::HumanAlone, &tests);
+    let (expert, random) = (&alone[0], &alone[1]);
+    assert_eq!(expert.success_rate, 1.0, "{expert:?}");
+    // The expert alone reaches the optimum of every layout (idle ticks move nothing).
+    assert!((expert.r1_ratio - 1.0).abs() < 1e-9, "{expert:?}");
+    assert!(random.success_rate < 0.5, "{random:?}");
+    assert_eq!(expert.follow_optimal, None);
+    // The copilot with α → 0 keeps only the best action: the Stage I policy.
+    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
+    let strict = score(&mut referee, "copilot", Team::Copilot(1e-9), &tests);
+    for (b, c) in blind.iter().zip(&strict) {
+        assert_eq!(b.mean_r1, c.mean_r1);
+        assert_eq!(b.follow_optimal, c.follow_optimal);
+    }
+    // With α → 1 every action is kept and the human's is executed.
+    let loose = score(&mut referee, "copilot", Team::Copilot(1.0), &tests);
+    assert_eq!(loose[0].follow_optimal, Some(1.0));
+    assert_eq!(loose[1].follow_not_optimal, Some(1.0));
+}
+
+/// Stage III learns to take the human's good advice: a short run from the
+/// Stage I policy follows optimal proposals more often than the Stage I
+/// policy does on the same episodes (the warm start begins exactly there).
+#[test]
+fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
+    let (_, mut setup) = shipped_shared_setup();
+    let surrogate = shipped_stage_one();
+    let config = SharedConfig {
+        humans: vec![
+            HumanSource::Preset(Preset::Expert),
+            HumanSource::Preset(Preset::Medium),
+        ],
+        steps: 150_000,
+        seed: 11,
+        ..SharedConfig::default()
+    };
+    let trained = train_shared(
+        &config,
+        surrogate.net(),
+        0.01,
+        setup.cvae.clone(),
+        None,
+        |_, _| true,
+    )
+    .unwrap();
+    setup.z1 = config.z1;
+    let layouts = distinct_layouts(&setup.grid, 60, 777);
+    let tests = test_episodes(&layouts, &[Preset::Expert], 5);
+    let mut referee = Referee::new(&setup);
+    let shared = score(&mut referee, "shared", Team::Shared(&trained.net), &tests);
+    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
+    let (s, b) = (rate(&shared, Preset::Expert), rate(&blind, Preset::Expert));
     assert!(
-        least.follow_rate > random.follow_rate,
-        "{least:?} vs {random:?}"
+        s > b + 0.03,
+        "follow|optimal after training {s}, Stage I {b}"
     );
+    assert!(shared[0].success_rate >= 0.95, "{:?}", shared[0]);
+}
+
+/// DESIGN §5's hyper-parameters are the defaults of each stage.
+#[test]
+fn the_design_hyper_parameters_are_the_defaults() {
+    let stage_one = PretrainConfig::default();
+    let p = &stage_one.ppo;
+    assert_eq!((p.batch_size, p.learning_rate, p.gamma), (32, 1e-3, 0.99));
+    assert_eq!(p.hidden, [64, 64]);
+    assert_eq!((p.gae_lambda, p.clip_range, p.n_epochs), (0.95, 0.2, 10));
+    assert_eq!(p.n_envs * p.n_steps, 2048);
+    assert_eq!(p.max_grad_norm, 0.5);
+    let cvae = CvaeConfig::default();
+    assert_eq!((cvae.batch_size, cvae.learning_rate), (5, 5e-4));
+    assert_eq!(cvae.train_fraction, 0.7);
+    let spec = tandem_models::CvaeSpec::paper(&GridConfig::default());
+    assert_eq!((tandem_models::HISTORY, spec.z_dim), (2, 5));
+    let shared = SharedConfig::default();
+    let p = &shared.ppo;
+    assert_eq!((p.batch_size, p.learning_rate), (64, 1e-4));
+    assert_eq!(shared.steps, 500_000);
+    assert_eq!(shared.assist, tandem_env::AssistConfig::default());
+    assert_eq!((shared.assist.c1, shared.assist.c2), (10.0, 10.0));
 }

@@ -122,6 +122,10 @@ pub struct StartArgs {
     /// Human override probability (enables override).
     #[arg(long = "override")]
     override_p: Option<f64>,
+    /// The unit of R1 in the reward: literal or normalised (R1 / 20); the
+    /// platform's default when absent.
+    #[arg(long)]
+    r1_scale: Option<tandem_env::R1Scale>,
     /// Seed (layout, simulated human, override); random when absent.
     #[arg(long)]
     seed: Option<u64>,
@@ -178,6 +182,11 @@ impl StartArgs {
                 c2: self.c2,
                 override_enabled: self.override_p.is_some(),
                 override_probability: self.override_p.unwrap_or(0.0),
+                r1_scale: match self.r1_scale {
+                    None => v1::R1Scale::Unspecified,
+                    Some(tandem_env::R1Scale::Literal) => v1::R1Scale::Literal,
+                    Some(tandem_env::R1Scale::Normalised) => v1::R1Scale::Normalised,
+                } as i32,
             }),
             human_timeout: (self.timeout_ms > 0).then(|| prost_types::Duration {
                 seconds: (self.timeout_ms / 1000) as i64,

@@ -5,10 +5,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 use tandem_models::{InputLayout, Policy};
+use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::pretrain::evaluate_policy;
-use tandem_trainer::shared::{SharedConfig, stage_four as run_stage_four};
+use tandem_trainer::shaping::{compare, test_episodes};
+use tandem_trainer::shared::{SharedConfig, Z1Mode};
 
-use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_table};
+use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_rows};
 
 use crate::env::ConfigArg;
 
@@ -30,9 +32,9 @@ pub struct EvalArgs {
     /// For a shared policy (Stage IV): the cVAE.
     #[arg(long, value_name = "DIR")]
     cvae: Option<PathBuf>,
-    /// For a shared policy: tests per human (the paper: 10).
-    #[arg(long, default_value_t = 10)]
-    tests: usize,
+    /// For a shared policy: zero z1 before the policy sees it.
+    #[arg(long)]
+    zero_z1: bool,
     /// Print JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -75,27 +77,36 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// Stage IV for a shared policy: each human of the paper, `--tests` episodes.
+/// A shared policy on `--layouts` held-out layouts per human, beside the
+/// human alone, the Stage I policy and the copilot on the same episodes.
 fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -> Result<()> {
     policy.manifest().check(grid, InputLayout::Assist)?;
     let (Some(surrogate), Some(cvae)) = (&args.surrogate, &args.cvae) else {
         anyhow::bail!("a shared policy needs --surrogate DIR (Stage I) and --cvae DIR (Stage II)");
     };
-    ensure!(args.tests > 0, "--tests must be at least 1");
     let trained: SharedConfig = serde_json::from_value(policy.manifest().training.clone())
         .context("the shared policy's manifest lacks its Stage III configuration")?;
-    let setup = load_setup(grid, trained.assist, surrogate, cvae, trained.z1)?;
-    let rows = run_stage_four(
-        &setup,
-        policy.net(),
-        &STAGE_FOUR_HUMANS,
-        args.tests,
-        args.seed,
-    );
-    if args.json {
-        println!("{}", serde_json::to_string(&rows)?);
+    let z1 = if args.zero_z1 {
+        Z1Mode::Zeroed
     } else {
-        print_table(&rows);
+        trained.z1
+    };
+    let setup = load_setup(grid, trained.assist, surrogate, cvae, z1)?;
+    let layouts = distinct_layouts(grid, args.layouts, args.seed);
+    let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed);
+    let comparison = compare(&setup, policy.net(), &tests);
+    if args.json {
+        println!("{}", serde_json::to_string(&comparison)?);
+    } else {
+        println!(
+            "{} layouts per human, R1 {}, c = [{}, {}]; copilot α = {}",
+            layouts.len(),
+            setup.assist.r1_scale,
+            setup.assist.c1,
+            setup.assist.c2,
+            comparison.copilot_alpha
+        );
+        print_rows(&comparison.rows);
     }
     Ok(())
 }

@@ -6,21 +6,27 @@ use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, GridConfig};
+use tandem_env::{AssistConfig, GridConfig, R1Scale};
 use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
+use tandem_trainer::eval::distinct_layouts;
+use tandem_trainer::humans::HumanSource;
 use tandem_trainer::record::replay_table;
 use tandem_trainer::report::{plot_curves, write_csv};
-use tandem_trainer::shared::{
-    Setup, SharedConfig, StageFourRow, Z1Mode, shared_inputs, stage_four, table_metrics,
-    train_shared,
-};
+use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes};
+use tandem_trainer::shared::{Init, Setup, SharedConfig, Z1Mode, shared_inputs, train_shared};
 
 use super::cvae::read_records;
 use super::progress;
 use crate::env::ConfigArg;
 
-/// The humans of the paper's Stage IV.
-pub const STAGE_FOUR_HUMANS: [Preset; 3] = [Preset::Random, Preset::Medium, Preset::LeastNoisy];
+/// The humans every shared policy is scored with: the paper's Stage IV three
+/// and the expert.
+pub const STAGE_FOUR_HUMANS: [Preset; 4] = [
+    Preset::Expert,
+    Preset::LeastNoisy,
+    Preset::Medium,
+    Preset::Random,
+];
 
 /// Arguments of `tandem train shared`.
 #[derive(Debug, Args)]
@@ -31,12 +37,30 @@ pub struct SharedArgs {
     /// The Stage II cVAE whose encoder gives z1.
     #[arg(long, value_name = "DIR")]
     cvae: PathBuf,
-    /// The simulated human to train with.
-    #[arg(long, default_value = "expert")]
-    human: Preset,
-    /// Train with a replay human built from recorded trials (JSONL) instead.
-    #[arg(long, value_name = "FILE", conflicts_with = "human")]
+    /// The training humans, comma-separated, one drawn for every episode:
+    /// expert, least-noisy, medium, random, replay, noisy-replay:P.
+    #[arg(
+        long,
+        default_value = "expert,least-noisy,medium,random",
+        value_delimiter = ','
+    )]
+    humans: Vec<HumanSource>,
+    /// Recorded trials (JSONL) the replay humans play from; given alone, the
+    /// replay is the only training human.
+    #[arg(long, value_name = "FILE")]
     replay: Option<PathBuf>,
+    /// The unit of R1 in the shared reward: literal or normalised (R1 / 20).
+    #[arg(long, default_value = "literal")]
+    r1_scale: R1Scale,
+    /// Start from the Stage I policy (warm) or from scratch.
+    #[arg(long, default_value = "warm", value_parser = parse_init)]
+    init: Init,
+    /// The warm start's logits are divided by this.
+    #[arg(long, default_value_t = 3.0)]
+    init_temperature: f32,
+    /// Learn from the reward plus the planner's potential-based shaping.
+    #[arg(long)]
+    potential_shaping: bool,
     /// Environment steps (the paper: 5e5).
     #[arg(long, default_value_t = 500_000)]
     steps: u64,
@@ -50,14 +74,19 @@ pub struct SharedArgs {
     /// (`--override` alone: 0.8).
     #[arg(long = "override", num_args = 0..=1, default_missing_value = "0.8")]
     override_p: Option<f64>,
+    /// PPO settings over Stage III's defaults, as JSON (e.g.
+    /// `{"lr_schedule": "constant"}`); unknown fields are an error.
+    #[arg(long, value_name = "JSON")]
+    ppo: Option<String>,
     /// Zero z1 before the policy sees it (the paper's ablation).
     #[arg(long)]
     zero_z1: bool,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Stage IV tests per human after training.
-    #[arg(long, default_value_t = 10)]
+    /// Held-out layouts per human scored after training (shaping metrics
+    /// beside the baselines).
+    #[arg(long, default_value_t = 50)]
     tests: usize,
     /// Output directory.
     #[arg(long)]
@@ -100,25 +129,68 @@ fn pretrain_reward_scale(dir: &Path) -> Result<f32> {
         .map_or(1.0, |s| s as f32))
 }
 
-/// Prints a Stage IV table for people.
-pub fn print_table(rows: &[StageFourRow]) {
+/// Parses `warm` or `scratch`.
+fn parse_init(s: &str) -> Result<Init, String> {
+    match s {
+        "warm" => Ok(Init::Warm),
+        "scratch" => Ok(Init::Scratch),
+        _ => Err(format!("expected warm or scratch, got {s:?}")),
+    }
+}
+
+fn rate(r: Option<f64>) -> String {
+    r.map_or_else(|| "—".to_owned(), |r| format!("{r:.3}"))
+}
+
+/// Prints shaping rows for people.
+pub fn print_rows(rows: &[ShapingRow]) {
     println!(
-        "{:<12} {:>5} {:>8} {:>7} {:>9} {:>9} {:>8} {:>10}",
-        "human", "tests", "success", "steps", "ha_inter", "aa_follow", "follow%", "return"
+        "{:<20} {:<12} {:>5} {:>8} {:>6} {:>8} {:>8} {:>9} {:>8} {:>8}",
+        "team", "human", "eps", "success", "steps", "f|opt", "f|¬opt", "ΣR1", "ΣR2", "return"
     );
     for r in rows {
         println!(
-            "{:<12} {:>5} {:>8.2} {:>7.1} {:>9.1} {:>9.1} {:>7.1}% {:>10.1}",
+            "{:<20} {:<12} {:>5} {:>8.3} {:>6.1} {:>8} {:>8} {:>9.1} {:>8.2} {:>8.1}",
+            r.team,
             r.human.name(),
-            r.tests,
+            r.episodes,
             r.success_rate,
             r.mean_steps,
-            r.mean_ha_interactions,
-            r.mean_aa_followed,
-            100.0 * r.follow_rate,
+            rate(r.follow_optimal),
+            rate(r.follow_not_optimal),
+            r.mean_r1,
+            r.mean_r2,
             r.mean_return
         );
     }
+}
+
+/// Manifest metrics of a comparison: the shared policy's and the baselines'
+/// shaping figures per human.
+pub fn comparison_metrics(c: &Comparison) -> std::collections::BTreeMap<String, f64> {
+    let mut m = std::collections::BTreeMap::new();
+    m.insert("copilot_alpha".to_owned(), c.copilot_alpha);
+    for r in &c.rows {
+        let team = match r.team.as_str() {
+            "shared" => "shared",
+            "shared, a_H masked" => "masked",
+            "human alone" => "human_alone",
+            "agent alone" => "agent_alone",
+            _ => "copilot",
+        };
+        let key = |what: &str| format!("{team}.{}.{what}", r.human.name());
+        m.insert(key("success_rate"), r.success_rate);
+        m.insert(key("mean_return"), r.mean_return);
+        m.insert(key("mean_r1"), r.mean_r1);
+        m.insert(key("mean_r2"), r.mean_r2);
+        if let Some(f) = r.follow_optimal {
+            m.insert(key("follow_optimal"), f);
+        }
+        if let Some(f) = r.follow_not_optimal {
+            m.insert(key("follow_not_optimal"), f);
+        }
+    }
+    m
 }
 
 #[derive(Serialize)]
@@ -126,11 +198,11 @@ struct Summary<'a> {
     steps: u64,
     wall_s: f64,
     spr: f64,
-    stage_four: &'a [StageFourRow],
+    comparison: &'a Comparison,
     out: String,
 }
 
-/// Trains `π_sh`, runs Stage IV, saves.
+/// Trains `π_sh`, scores it beside the baselines, saves.
 pub fn run(args: &SharedArgs) -> Result<()> {
     ensure!(args.steps > 0, "--steps must be at least 1");
     ensure!(args.tests > 0, "--tests must be at least 1");
@@ -139,6 +211,7 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         c1: args.c1,
         c2: args.c2,
         override_p: args.override_p,
+        r1_scale: args.r1_scale,
     };
     assist.validate()?;
     let z1 = if args.zero_z1 {
@@ -147,15 +220,31 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         Z1Mode::On
     };
     let setup = load_setup(&grid, assist, &args.pretrained, &args.cvae, z1)?;
+    let mut humans = args.humans.clone();
+    if args.replay.is_some() && !humans.iter().any(|h| h.needs_replay()) {
+        humans = vec![HumanSource::Replay];
+    }
+    let mut ppo = serde_json::to_value(SharedConfig::default().ppo)?;
+    if let Some(json) = &args.ppo {
+        let changes: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(json).context("--ppo must be a JSON object")?;
+        for (k, v) in changes {
+            ppo[k] = v;
+        }
+    }
+    let ppo = serde_json::from_value(ppo).context("--ppo")?;
     let config = SharedConfig {
         grid,
         assist,
-        human: args.human,
+        humans,
+        ppo,
         replay: args.replay.as_ref().map(|p| p.display().to_string()),
         z1,
+        init: args.init,
+        init_temperature: args.init_temperature,
+        potential_shaping: args.potential_shaping,
         steps: args.steps,
         seed: args.seed,
-        ..SharedConfig::default()
     };
     let bar = progress::bar(args.steps, "stage III");
     let pretrain_scale = pretrain_reward_scale(&args.pretrained)?;
@@ -177,20 +266,17 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         pretrain_scale,
         setup.cvae.clone(),
         replay.as_ref(),
-        |p| {
+        |p, _| {
             progress::show(&bar, p);
             true
         },
-    );
+    )?;
     bar.finish_and_clear();
-    let rows = stage_four(
-        &setup,
-        &trained.net,
-        &STAGE_FOUR_HUMANS,
-        args.tests,
-        args.seed + 1,
-    );
-    let mut metrics = table_metrics(&rows);
+    // Held-out layouts: a stream the training never samples from.
+    let layouts = distinct_layouts(&grid, args.tests, 1_000_000 + args.seed);
+    let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed + 1);
+    let comparison = compare(&setup, &trained.net, &tests);
+    let mut metrics = comparison_metrics(&comparison);
     metrics.insert("spr".to_owned(), trained.progress.spr);
     metrics.insert("steps".to_owned(), trained.progress.steps as f64);
     let features = Features {
@@ -213,7 +299,7 @@ pub fn run(args: &SharedArgs) -> Result<()> {
             steps: trained.progress.steps,
             wall_s: trained.progress.wall_s,
             spr: trained.progress.spr,
-            stage_four: &rows,
+            comparison: &comparison,
             out: args.out.display().to_string(),
         };
         println!("{}", serde_json::to_string(&summary)?);
@@ -225,7 +311,7 @@ pub fn run(args: &SharedArgs) -> Result<()> {
             trained.progress.spr,
             args.out.display()
         );
-        print_table(&rows);
+        print_rows(&comparison.rows);
     }
     Ok(())
 }

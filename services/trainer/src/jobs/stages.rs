@@ -20,6 +20,7 @@ use tonic::transport::Channel;
 
 use super::{JobContext, JobHandle, Outcome, stage_name};
 use crate::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
+use crate::humans::HumanSource;
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::{StepRecord, replay_table};
 use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
@@ -119,6 +120,11 @@ impl JobRequest {
                 if c.steps == 0 || c.ppo.n_envs == 0 {
                     return Err(Status::invalid_argument(
                         "steps and ppo.n_envs must be positive",
+                    ));
+                }
+                if c.humans.is_empty() {
+                    return Err(Status::invalid_argument(
+                        "shared training needs at least one human",
                     ));
                 }
                 Settings::Shared(Box::new(c))
@@ -385,6 +391,13 @@ async fn run_shared(
     context: &JobContext,
     job: &JobHandle,
 ) -> JobResult {
+    let needs_replay = config.humans.iter().any(|h| h.needs_replay());
+    if needs_replay && request.trial_ids.is_empty() {
+        return Err(Status::invalid_argument(
+            "a replay human needs the recorded trials to replay (trial_ids)",
+        )
+        .into());
+    }
     let replay = if request.trial_ids.is_empty() {
         None
     } else {
@@ -395,6 +408,9 @@ async fn run_shared(
         )
         .await?;
         config.replay = Some(request.trial_ids.join(","));
+        if !needs_replay {
+            config.humans = vec![HumanSource::Replay];
+        }
         Some(replay_table(&records))
     };
     let pretrained = Policy::load(&latest(context, "pretrain")?)?;
@@ -420,11 +436,11 @@ async fn run_shared(
             scale,
             setup.cvae.clone(),
             replay.as_ref(),
-            |p| {
+            |p, _| {
                 job.report(progress_of(p));
                 !job.is_cancelled()
             },
-        );
+        )?;
         let m = BTreeMap::from([
             ("spr".to_owned(), trained.progress.spr),
             ("steps".to_owned(), trained.progress.steps as f64),

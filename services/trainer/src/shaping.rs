@@ -1,0 +1,448 @@
+//! Scoring shared autonomy (DESIGN §3, §5 Stage IV): who decides the executed
+//! action, and how much of the human's good advice it takes.
+//!
+//! A follow rate alone mostly measures how often a human happens to agree with
+//! any good policy, so every shared policy is scored with the *shaping
+//! metrics* — `follow | optimal` (on steps whose `a_H` the exact planner calls
+//! optimal, ties included, the share where `a_A == a_H`) and `follow | not
+//! optimal` — and ΣR1, ΣR2 apart, beside three teams on the same episodes
+//! (same layouts, same human seeds):
+//! - the human alone (its actions executed; an idle step moves nothing and
+//!   counts, as in a manual trial, up to `2 · max_steps` ticks; the machine
+//!   does what the human asks, so `R2 = 1` on every proposal),
+//! - the human-blind Stage I policy (the agent alone),
+//! - the copilot of Reddy, Dragan and Levine (RSS 2018): of the Stage I
+//!   policy's actions keep those whose probability is at least `(1 − α)` times
+//!   the best one's and execute the kept action closest to the human's (no
+//!   proposal: the best); no training, `α` swept and the best reported.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use tandem_env::human::Preset;
+use tandem_env::{
+    Action, DEFAULT_STATE_LIMIT, GridWorld, HumanAction, Layout, Solution, cosine,
+    human_action_index, write_features,
+};
+use tandem_models::ActorCritic;
+use tandem_models::fused::Tape;
+
+use crate::ppo::log_softmax;
+use crate::shared::{Observer, Seat, Setup, greedy};
+
+/// The α values the copilot is tried with.
+pub const COPILOT_ALPHAS: [f64; 8] = [0.1, 0.3, 0.5, 0.7, 0.9, 0.97, 0.99, 0.999];
+
+/// Who decides the executed action.
+#[derive(Debug, Clone, Copy)]
+pub enum Team<'a> {
+    /// A shared policy `π_sh` (greedy) on `features ++ z1 ++ onehot(a_H + 1)`.
+    Shared(&'a ActorCritic),
+    /// The same shared policy shown "no action" whatever the human proposes:
+    /// what the policy does without `a_H` (a human-blind twin on the same
+    /// episodes).
+    Masked(&'a ActorCritic),
+    /// The human's actions are executed.
+    HumanAlone,
+    /// The Stage I policy, blind to the human.
+    AgentAlone,
+    /// Reddy et al.'s copilot over the Stage I policy with this `α`.
+    Copilot(f64),
+}
+
+impl Team<'_> {
+    /// Whether the team has an agent whose following can be measured.
+    fn has_agent(&self) -> bool {
+        !matches!(self, Team::HumanAlone)
+    }
+}
+
+/// One played episode.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct EpisodeResult {
+    /// Steps (ticks, for the human alone).
+    pub steps: u32,
+    /// Steps with a proposal.
+    pub ha_interactions: u32,
+    /// Steps where the executed agent action was the human's.
+    pub aa_followed: u32,
+    /// Proposals the exact planner calls optimal, and how many were followed.
+    pub optimal_proposals: u32,
+    /// … of which followed.
+    pub followed_optimal: u32,
+    /// Proposals that are not optimal.
+    pub other_proposals: u32,
+    /// … of which followed.
+    pub followed_other: u32,
+    /// ΣR1, literal grid reward.
+    pub r1: i64,
+    /// ΣR2.
+    pub r2: f64,
+    /// Σ(c1·R1 + c2·R2) under the setup's scale.
+    #[serde(rename = "return")]
+    pub return_: f64,
+    /// The exact planner's optimal grid return of the layout.
+    pub optimum: i64,
+    /// Reached the goal.
+    pub success: bool,
+    /// The agent's actions (the paper's AA sequence; the human's for the
+    /// human alone).
+    pub aa: Vec<i8>,
+    /// The human's proposals (HA sequence, -1 for none).
+    pub ha: Vec<i8>,
+    /// The executed actions (-1 when nothing moved).
+    pub executed: Vec<i8>,
+}
+
+/// One test: a layout, the human, and the seed of its randomness.
+#[derive(Debug, Clone)]
+pub struct TestEpisode {
+    /// The start layout.
+    pub layout: Layout,
+    /// The human.
+    pub human: Preset,
+    /// Seeds the human and the override.
+    pub seed: u64,
+}
+
+/// Plays episodes of one setup, with the layouts' solutions cached.
+pub struct Referee<'s> {
+    setup: &'s Setup,
+    observer: Observer,
+    tape: Tape,
+    features: Vec<f32>,
+    grid_features: Vec<f32>,
+    solved: Vec<(Vec<u8>, Option<Solution>)>,
+}
+
+impl<'s> Referee<'s> {
+    /// A referee for `setup`.
+    pub fn new(setup: &'s Setup) -> Self {
+        Self {
+            setup,
+            observer: Observer::new(setup),
+            tape: Tape::default(),
+            features: vec![0.0; setup.feature_len()],
+            grid_features: vec![0.0; setup.grid.feature_len()],
+            solved: Vec::new(),
+        }
+    }
+
+    fn solution(&mut self, world: &GridWorld) -> Option<Solution> {
+        let trees = world.initial_trees();
+        if let Some((_, s)) = self.solved.iter().find(|(t, _)| t == trees) {
+            return s.clone();
+        }
+        let s = Solution::solve(world, DEFAULT_STATE_LIMIT).ok();
+        if self.solved.len() >= 512 {
+            self.solved.clear();
+        }
+        self.solved.push((trees.to_vec(), s.clone()));
+        s
+    }
+
+    /// Plays one episode with `team`.
+    pub fn play(&mut self, team: Team<'_>, test: &TestEpisode) -> EpisodeResult {
+        let setup = self.setup;
+        let grid = setup.grid;
+        let mut rng = ChaCha8Rng::seed_from_u64(test.seed);
+        rng.set_stream(7);
+        let mut seat = Seat::new(grid, &test.layout, test.human.build(), rng);
+        let solution = self.solution(&seat.world);
+        let mut out = EpisodeResult {
+            optimum: solution.as_ref().map_or(0, Solution::optimal_return),
+            ..EpisodeResult::default()
+        };
+        let mut ticks = 0u32;
+        while !seat.world.is_done() && ticks < 2 * grid.max_steps {
+            ticks += 1;
+            self.observer.observe(&mut seat, &mut self.features);
+            let human = seat.pending();
+            let optimal = solution
+                .as_ref()
+                .and_then(|s| s.optimal_actions(&seat.world));
+            let agent = match team {
+                Team::HumanAlone => {
+                    out.ha.push(human_action_index(human));
+                    let Some(a) = human else {
+                        out.aa.push(-1);
+                        out.executed.push(-1);
+                        continue;
+                    };
+                    let grid_step = seat
+                        .world
+                        .step(a)
+                        .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+                    out.aa.push(a as i8);
+                    out.executed.push(a as i8);
+                    out.ha_interactions += 1;
+                    out.r1 += i64::from(grid_step.reward);
+                    out.r2 += 1.0;
+                    out.return_ += setup.assist.reward(grid_step.reward, 1.0);
+                    out.success |= grid_step.success();
+                    continue;
+                }
+                Team::Shared(net) => greedy(net, &mut self.tape, &self.features),
+                Team::Masked(net) => {
+                    let onehot = self.features.len() - tandem_env::HUMAN_ONEHOT_LEN;
+                    self.features[onehot..].fill(0.0);
+                    self.features[onehot] = 1.0;
+                    greedy(net, &mut self.tape, &self.features)
+                }
+                Team::AgentAlone => {
+                    write_features(&seat.world, &mut self.grid_features);
+                    greedy(&setup.surrogate, &mut self.tape, &self.grid_features)
+                }
+                Team::Copilot(alpha) => {
+                    write_features(&seat.world, &mut self.grid_features);
+                    copilot(
+                        &setup.surrogate,
+                        &mut self.tape,
+                        &self.grid_features,
+                        human,
+                        alpha,
+                    )
+                }
+            };
+            if let (Some(h), Some(best)) = (human, optimal) {
+                let followed = u32::from(agent == h);
+                if best[h.index()] {
+                    out.optimal_proposals += 1;
+                    out.followed_optimal += followed;
+                } else {
+                    out.other_proposals += 1;
+                    out.followed_other += followed;
+                }
+            }
+            let step = seat.step(&setup.assist, agent);
+            out.aa.push(agent as i8);
+            out.ha.push(human_action_index(human));
+            out.executed.push(step.executed as i8);
+            out.r1 += i64::from(step.grid.reward);
+            out.r2 += step.r2;
+        }
+        if team.has_agent() {
+            let m = seat.metrics();
+            out.steps = m.steps;
+            out.ha_interactions = m.ha_interactions;
+            out.aa_followed = m.aa_followed;
+            out.return_ = m.return_;
+            out.success = m.success;
+        } else {
+            out.steps = ticks;
+            out.aa_followed = out.ha_interactions;
+        }
+        out
+    }
+}
+
+/// The copilot's action: the kept action of the Stage I policy closest to
+/// the human's (cosine, then probability), the best one without a proposal.
+pub fn copilot(
+    surrogate: &ActorCritic,
+    tape: &mut Tape,
+    grid_features: &[f32],
+    human: HumanAction,
+    alpha: f64,
+) -> Action {
+    let logits = surrogate
+        .actor()
+        .forward(surrogate.params(), grid_features, 1, tape);
+    let mut lp = [0.0f32; 4];
+    log_softmax(logits, &mut lp);
+    let best = (0..4).fold(0, |b, i| if lp[i] > lp[b] { i } else { b });
+    let Some(h) = human else {
+        return Action::ALL[best];
+    };
+    let floor = f64::from(lp[best]) + (1.0 - alpha).max(1e-12).ln();
+    let score = |i: usize| (cosine(Action::ALL[i], h), lp[i]);
+    let mut choice = best;
+    for (i, &l) in lp.iter().enumerate() {
+        if f64::from(l) >= floor {
+            let (c, p) = score(i);
+            let (bc, bp) = score(choice);
+            if c > bc || (c == bc && p > bp) {
+                choice = i;
+            }
+        }
+    }
+    Action::ALL[choice]
+}
+
+/// Means over the episodes of one team with one human.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShapingRow {
+    /// Who decided (`shared`, `human alone`, `agent alone`, `copilot α=…`).
+    pub team: String,
+    /// The human.
+    pub human: Preset,
+    /// Episodes played.
+    pub episodes: usize,
+    /// Fraction that reached the goal.
+    pub success_rate: f64,
+    /// Mean steps.
+    pub mean_steps: f64,
+    /// Mean proposals per episode.
+    pub mean_ha_interactions: f64,
+    /// Mean steps the agent followed.
+    pub mean_aa_followed: f64,
+    /// Σ followed optimal / Σ optimal proposals; `None` without an agent or
+    /// without such proposals.
+    pub follow_optimal: Option<f64>,
+    /// Σ followed non-optimal / Σ non-optimal proposals.
+    pub follow_not_optimal: Option<f64>,
+    /// Optimal proposals seen.
+    pub optimal_proposals: u64,
+    /// Non-optimal proposals seen.
+    pub other_proposals: u64,
+    /// Mean ΣR1 (literal).
+    pub mean_r1: f64,
+    /// Mean ΣR2.
+    pub mean_r2: f64,
+    /// Mean Σ(c1·R1 + c2·R2).
+    pub mean_return: f64,
+    /// Standard deviation of the return over episodes.
+    pub sd_return: f64,
+    /// Mean ΣR1 / optimum.
+    pub r1_ratio: f64,
+    /// Every episode.
+    pub results: Vec<EpisodeResult>,
+}
+
+impl ShapingRow {
+    /// Summarises `results`.
+    pub fn new(team: &str, human: Preset, has_agent: bool, results: Vec<EpisodeResult>) -> Self {
+        let n = results.len().max(1) as f64;
+        let sum = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>();
+        let count = |f: &dyn Fn(&EpisodeResult) -> u32| -> u64 {
+            results.iter().map(|r| u64::from(f(r))).sum()
+        };
+        let (opt, fopt) = (
+            count(&|r| r.optimal_proposals),
+            count(&|r| r.followed_optimal),
+        );
+        let (other, fother) = (count(&|r| r.other_proposals), count(&|r| r.followed_other));
+        let rate = |k: u64, n: u64| (has_agent && n > 0).then(|| k as f64 / n as f64);
+        let mean_return = sum(&|r| r.return_) / n;
+        let var = sum(&|r| (r.return_ - mean_return).powi(2)) / (n - 1.0).max(1.0);
+        Self {
+            team: team.to_owned(),
+            human,
+            episodes: results.len(),
+            success_rate: sum(&|r| f64::from(u8::from(r.success))) / n,
+            mean_steps: sum(&|r| f64::from(r.steps)) / n,
+            mean_ha_interactions: sum(&|r| f64::from(r.ha_interactions)) / n,
+            mean_aa_followed: sum(&|r| f64::from(r.aa_followed)) / n,
+            follow_optimal: rate(fopt, opt),
+            follow_not_optimal: rate(fother, other),
+            optimal_proposals: opt,
+            other_proposals: other,
+            mean_r1: sum(&|r| r.r1 as f64) / n,
+            mean_r2: sum(&|r| r.r2) / n,
+            mean_return,
+            sd_return: var.sqrt(),
+            r1_ratio: sum(&|r| {
+                if r.optimum > 0 {
+                    r.r1 as f64 / r.optimum as f64
+                } else {
+                    0.0
+                }
+            }) / n,
+            results,
+        }
+    }
+}
+
+/// The test episodes: every layout once per human, each with its own seed.
+pub fn test_episodes(layouts: &[Layout], humans: &[Preset], seed: u64) -> Vec<TestEpisode> {
+    let mut out = Vec::with_capacity(layouts.len() * humans.len());
+    for (h, &human) in humans.iter().enumerate() {
+        for (i, layout) in layouts.iter().enumerate() {
+            out.push(TestEpisode {
+                layout: layout.clone(),
+                human,
+                seed: seed
+                    .wrapping_mul(1_000_003)
+                    .wrapping_add((h * 100_000 + i) as u64),
+            });
+        }
+    }
+    out
+}
+
+/// Plays `tests` with `team` and summarises them per human, in the order the
+/// humans first appear.
+pub fn score(
+    referee: &mut Referee<'_>,
+    name: &str,
+    team: Team<'_>,
+    tests: &[TestEpisode],
+) -> Vec<ShapingRow> {
+    let mut humans: Vec<Preset> = Vec::new();
+    for t in tests {
+        if !humans.contains(&t.human) {
+            humans.push(t.human);
+        }
+    }
+    humans
+        .into_iter()
+        .map(|human| {
+            let results = tests
+                .iter()
+                .filter(|t| t.human == human)
+                .map(|t| referee.play(team, t))
+                .collect();
+            ShapingRow::new(name, human, team.has_agent(), results)
+        })
+        .collect()
+}
+
+/// The copilot's α with the highest mean return over all `tests`, and its
+/// rows.
+pub fn best_copilot(referee: &mut Referee<'_>, tests: &[TestEpisode]) -> (f64, Vec<ShapingRow>) {
+    let mut best: Option<(f64, f64, Vec<ShapingRow>)> = None;
+    for alpha in COPILOT_ALPHAS {
+        let rows = score(
+            referee,
+            &format!("copilot α={alpha}"),
+            Team::Copilot(alpha),
+            tests,
+        );
+        let total: f64 = rows.iter().map(|r| r.mean_return * r.episodes as f64).sum();
+        if best.as_ref().is_none_or(|(_, t, _)| total > *t) {
+            best = Some((alpha, total, rows));
+        }
+    }
+    let (alpha, _, rows) = best.unwrap_or_else(|| unreachable!("COPILOT_ALPHAS is not empty"));
+    (alpha, rows)
+}
+
+/// A shared policy beside its three baselines on the same tests.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// The copilot's best α.
+    pub copilot_alpha: f64,
+    /// Rows: the shared policy, the same policy with `a_H` masked, the human
+    /// alone, the agent alone, the copilot; each per human.
+    pub rows: Vec<ShapingRow>,
+}
+
+/// Scores `policy` and the three baselines on `tests`.
+pub fn compare(setup: &Setup, policy: &ActorCritic, tests: &[TestEpisode]) -> Comparison {
+    let mut referee = Referee::new(setup);
+    let mut rows = score(&mut referee, "shared", Team::Shared(policy), tests);
+    rows.extend(score(
+        &mut referee,
+        "shared, a_H masked",
+        Team::Masked(policy),
+        tests,
+    ));
+    rows.extend(score(&mut referee, "human alone", Team::HumanAlone, tests));
+    rows.extend(score(&mut referee, "agent alone", Team::AgentAlone, tests));
+    let (copilot_alpha, copilot) = best_copilot(&mut referee, tests);
+    rows.extend(copilot);
+    Comparison {
+        copilot_alpha,
+        rows,
+    }
+}
