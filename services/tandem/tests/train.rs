@@ -99,17 +99,23 @@ fn eval_scores_the_shipped_policies() {
     assert!(grid["success_rate"].as_f64().unwrap() >= 0.9, "{grid}");
     let table = stdout_json(
         tandem()
-            .args(["eval", "--tests", "5", "--json", "--policy"])
+            .args(["eval", "--layouts", "5", "--json", "--policy"])
             .arg(asset("shared"))
             .arg("--surrogate")
             .arg(asset("pretrain"))
             .arg("--cvae")
             .arg(asset("cvae")),
     );
-    let rows = table.as_array().unwrap();
-    assert_eq!(rows.len(), 3);
-    assert_eq!(rows[0]["human"], "random");
-    assert_eq!(rows[1]["episodes"].as_array().unwrap().len(), 5);
+    // π_sh, its masked twin, the human alone, Stage I, the copilot: four humans each.
+    let rows = table["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 5 * 4);
+    assert_eq!(rows[0]["team"], "shared");
+    assert_eq!(rows[0]["human"], "expert");
+    assert_eq!(rows[1]["results"].as_array().unwrap().len(), 5);
+    assert!(rows[0]["follow_optimal"].as_f64().is_some(), "{}", rows[0]);
+    assert!(rows[0]["follow_not_optimal"].is_null(), "the expert is never wrong");
+    let alpha = table["copilot_alpha"].as_f64().unwrap();
+    assert!(alpha > 0.0 && alpha < 1.0);
     tandem()
         .args(["eval", "--policy"])
         .arg(asset("shared"))

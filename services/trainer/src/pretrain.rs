@@ -173,3 +173,13 @@ pub fn evaluate_policy(
     let set = EvalSet::new(grid, distinct_layouts(grid, layouts, seed));
     evaluate(policy, &set)
 }
+
+/// The Stage I configuration a policy was trained with, read from its
+/// manifest.
+///
+/// # Errors
+/// The manifest's training section is not a Stage I configuration.
+pub fn trained_config(policy: &Policy) -> Result<PretrainConfig, serde_json::Error> {
+    serde_json::from_value(policy.manifest().training.clone())
+}
+

@@ -120,13 +120,12 @@ pub fn load_setup(
     })
 }
 
-/// The reward scale the Stage I policy was trained with (its manifest), 1 if
-/// the manifest does not say.
+/// The reward scale the Stage I policy was trained with (its manifest).
 fn pretrain_reward_scale(dir: &Path) -> Result<f32> {
     let policy = Policy::load(dir)?;
-    Ok(policy.manifest().training["ppo"]["reward_scale"]
-        .as_f64()
-        .map_or(1.0, |s| s as f32))
+    let config = tandem_trainer::pretrain::trained_config(&policy)
+        .with_context(|| format!("{}: not a Stage I manifest", dir.display()))?;
+    Ok(config.ppo.reward_scale)
 }
 
 /// Parses `warm` or `scratch`.

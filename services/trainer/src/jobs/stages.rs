@@ -417,9 +417,10 @@ async fn run_shared(
     let grid = grid_of(&pretrained);
     config.grid = grid;
     let (cvae, _) = Cvae::load(&latest(context, "cvae")?, &grid)?;
-    let scale = pretrained.manifest().training["ppo"]["reward_scale"]
-        .as_f64()
-        .map_or(1.0, |s| s as f32);
+    let scale = crate::pretrain::trained_config(&pretrained)
+        .map_err(|e| Status::failed_precondition(format!("the pretrain model's manifest: {e}")))?
+        .ppo
+        .reward_scale;
     let dir = scratch()?;
     let out = dir.path().to_owned();
     let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
