@@ -113,7 +113,10 @@ fn eval_scores_the_shipped_policies() {
     assert_eq!(rows[0]["human"], "expert");
     assert_eq!(rows[1]["results"].as_array().unwrap().len(), 5);
     assert!(rows[0]["follow_optimal"].as_f64().is_some(), "{}", rows[0]);
-    assert!(rows[0]["follow_not_optimal"].is_null(), "the expert is never wrong");
+    assert!(
+        rows[0]["follow_not_optimal"].is_null(),
+        "the expert is never wrong"
+    );
     let alpha = table["copilot_alpha"].as_f64().unwrap();
     assert!(alpha > 0.0 && alpha < 1.0);
     tandem()

@@ -182,4 +182,3 @@ pub fn evaluate_policy(
 pub fn trained_config(policy: &Policy) -> Result<PretrainConfig, serde_json::Error> {
     serde_json::from_value(policy.manifest().training.clone())
 }
-
