@@ -1,8 +1,8 @@
 //! Conversions between the environment's types (and JSON settings) and
 //! their wire forms, in one place for every service and client.
 
-use tandem_env::GridConfig;
 use tandem_env::human::Preset;
+use tandem_env::{GridConfig, R1Scale};
 
 use crate::v1;
 
@@ -68,6 +68,25 @@ pub fn preset_from_wire(value: i32) -> Option<Preset> {
         v1::HumanPreset::Medium => Some(Preset::Medium),
         v1::HumanPreset::Random => Some(Preset::Random),
         v1::HumanPreset::Unspecified => None,
+    }
+}
+
+/// The wire enum of an R1 scale; `None` asks for the platform default.
+pub fn r1_scale_to_wire(scale: Option<R1Scale>) -> v1::R1Scale {
+    match scale {
+        None => v1::R1Scale::Unspecified,
+        Some(R1Scale::Literal) => v1::R1Scale::Literal,
+        Some(R1Scale::Normalised) => v1::R1Scale::Normalised,
+    }
+}
+
+/// The R1 scale of a wire value: `Ok(None)` for UNSPECIFIED, `Err` with the
+/// value for one outside the enum.
+pub fn r1_scale_from_wire(value: i32) -> Result<Option<R1Scale>, i32> {
+    match v1::R1Scale::try_from(value).map_err(|_| value)? {
+        v1::R1Scale::Unspecified => Ok(None),
+        v1::R1Scale::Literal => Ok(Some(R1Scale::Literal)),
+        v1::R1Scale::Normalised => Ok(Some(R1Scale::Normalised)),
     }
 }
 
@@ -151,6 +170,17 @@ mod tests {
         }))
         .unwrap_err();
         assert!(err.message().contains("p_max"), "{err}");
+    }
+
+    #[test]
+    fn r1_scales_round_trip_and_unknown_values_are_refused() {
+        for scale in [None, Some(R1Scale::Literal), Some(R1Scale::Normalised)] {
+            assert_eq!(
+                r1_scale_from_wire(r1_scale_to_wire(scale) as i32),
+                Ok(scale)
+            );
+        }
+        assert_eq!(r1_scale_from_wire(9), Err(9));
     }
 
     #[test]

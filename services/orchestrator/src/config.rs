@@ -6,9 +6,12 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout, R1Scale};
+use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
 use tandem_proto::v1;
-use tandem_proto::wire::{grid_from_wire, grid_to_wire, preset_from_wire, preset_to_wire};
+use tandem_proto::wire::{
+    grid_from_wire, grid_to_wire, preset_from_wire, preset_to_wire, r1_scale_from_wire,
+    r1_scale_to_wire,
+};
 use tonic::Status;
 
 /// Who proposes `a_H`.
@@ -278,17 +281,9 @@ pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, Status>
             } else {
                 a.override_probability
             }),
-        r1_scale: match v1::R1Scale::try_from(a.r1_scale) {
-            Ok(v1::R1Scale::Unspecified) => R1Scale::default(),
-            Ok(v1::R1Scale::Literal) => R1Scale::Literal,
-            Ok(v1::R1Scale::Normalised) => R1Scale::Normalised,
-            Err(_) => {
-                return Err(Status::invalid_argument(format!(
-                    "assist: unknown r1_scale {}",
-                    a.r1_scale
-                )));
-            }
-        },
+        r1_scale: r1_scale_from_wire(a.r1_scale)
+            .map_err(|v| Status::invalid_argument(format!("assist: unknown r1_scale {v}")))?
+            .unwrap_or_default(),
     };
     assist
         .validate()
@@ -303,16 +298,14 @@ pub fn assist_to_proto(a: &AssistConfig) -> v1::AssistSettings {
         c2: a.c2,
         override_enabled: a.override_p.is_some(),
         override_probability: a.override_p.unwrap_or(0.0),
-        r1_scale: match a.r1_scale {
-            R1Scale::Literal => v1::R1Scale::Literal,
-            R1Scale::Normalised => v1::R1Scale::Normalised,
-        } as i32,
+        r1_scale: r1_scale_to_wire(Some(a.r1_scale)) as i32,
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tandem_env::R1Scale;
     use tonic::Code;
 
     fn shared() -> v1::TrialSpec {

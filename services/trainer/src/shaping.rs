@@ -16,6 +16,8 @@
 //!   the best one's and execute the kept action closest to the human's (no
 //!   proposal: the best); no training, `α` swept and the best reported.
 
+use std::sync::Arc;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -54,6 +56,29 @@ impl Team<'_> {
     /// Whether the team has an agent whose following can be measured.
     fn has_agent(&self) -> bool {
         !matches!(self, Team::HumanAlone)
+    }
+
+    /// A stable name: `shared`, `masked`, `human_alone`, `agent_alone`,
+    /// `copilot`.
+    pub fn key(&self) -> &'static str {
+        match self {
+            Team::Shared(_) => "shared",
+            Team::Masked(_) => "masked",
+            Team::HumanAlone => "human_alone",
+            Team::AgentAlone => "agent_alone",
+            Team::Copilot(_) => "copilot",
+        }
+    }
+
+    /// A name for people (the copilot's with its α).
+    pub fn label(&self) -> String {
+        match self {
+            Team::Shared(_) => "π_sh".to_owned(),
+            Team::Masked(_) => "π_sh, a_H masked".to_owned(),
+            Team::HumanAlone => "human alone".to_owned(),
+            Team::AgentAlone => "agent alone".to_owned(),
+            Team::Copilot(alpha) => format!("copilot α={alpha}"),
+        }
     }
 }
 
@@ -112,7 +137,7 @@ pub struct Referee<'s> {
     tape: Tape,
     features: Vec<f32>,
     grid_features: Vec<f32>,
-    solved: Vec<(Vec<u8>, Option<Solution>)>,
+    solved: Vec<(Vec<u8>, Option<Arc<Solution>>)>,
 }
 
 impl<'s> Referee<'s> {
@@ -128,12 +153,16 @@ impl<'s> Referee<'s> {
         }
     }
 
-    fn solution(&mut self, world: &GridWorld) -> Option<Solution> {
+    /// The layout's solution, solved once however many teams and humans
+    /// play it.
+    fn solution(&mut self, world: &GridWorld) -> Option<Arc<Solution>> {
         let trees = world.initial_trees();
         if let Some((_, s)) = self.solved.iter().find(|(t, _)| t == trees) {
             return s.clone();
         }
-        let s = Solution::solve(world, DEFAULT_STATE_LIMIT).ok();
+        let s = Solution::solve(world, DEFAULT_STATE_LIMIT)
+            .ok()
+            .map(Arc::new);
         if self.solved.len() >= 512 {
             self.solved.clear();
         }
@@ -143,45 +172,65 @@ impl<'s> Referee<'s> {
 
     /// Plays one episode with `team`.
     pub fn play(&mut self, team: Team<'_>, test: &TestEpisode) -> EpisodeResult {
-        let setup = self.setup;
-        let grid = setup.grid;
         let mut rng = ChaCha8Rng::seed_from_u64(test.seed);
         rng.set_stream(7);
-        let mut seat = Seat::new(grid, &test.layout, test.human.build(), rng);
+        let mut seat = Seat::new(self.setup.grid, &test.layout, test.human.build(), rng);
         let solution = self.solution(&seat.world);
         let mut out = EpisodeResult {
-            optimum: solution.as_ref().map_or(0, Solution::optimal_return),
+            optimum: solution.as_ref().map_or(0, |s| s.optimal_return()),
             ..EpisodeResult::default()
         };
-        let mut ticks = 0u32;
-        while !seat.world.is_done() && ticks < 2 * grid.max_steps {
-            ticks += 1;
-            self.observer.observe(&mut seat, &mut self.features);
+        match team {
+            Team::HumanAlone => self.play_alone(&mut seat, &mut out),
+            _ => self.play_team(team, solution.as_deref(), &mut seat, &mut out),
+        }
+        out
+    }
+
+    /// The human's actions executed; an idle tick moves nothing and counts.
+    fn play_alone(&mut self, seat: &mut Seat, out: &mut EpisodeResult) {
+        let setup = self.setup;
+        while !seat.world.is_done() && out.steps < 2 * setup.grid.max_steps {
+            out.steps += 1;
+            self.observer.observe(seat, &mut self.features);
             let human = seat.pending();
-            let optimal = solution
-                .as_ref()
-                .and_then(|s| s.optimal_actions(&seat.world));
+            out.ha.push(human_action_index(human));
+            let Some(a) = human else {
+                out.aa.push(-1);
+                out.executed.push(-1);
+                continue;
+            };
+            let grid_step = seat
+                .world
+                .step(a)
+                .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+            out.aa.push(a as i8);
+            out.executed.push(a as i8);
+            out.ha_interactions += 1;
+            out.aa_followed += 1;
+            out.r1 += i64::from(grid_step.reward);
+            out.r2 += 1.0;
+            out.return_ += setup.assist.reward(grid_step.reward, 1.0);
+            out.success |= grid_step.success();
+        }
+    }
+
+    /// An agent decides each step; its following is scored against the
+    /// optimal actions of `solution`.
+    fn play_team(
+        &mut self,
+        team: Team<'_>,
+        solution: Option<&Solution>,
+        seat: &mut Seat,
+        out: &mut EpisodeResult,
+    ) {
+        let setup = self.setup;
+        while !seat.world.is_done() {
+            self.observer.observe(seat, &mut self.features);
+            let human = seat.pending();
+            let optimal = solution.and_then(|s| s.optimal_actions(&seat.world));
             let agent = match team {
-                Team::HumanAlone => {
-                    out.ha.push(human_action_index(human));
-                    let Some(a) = human else {
-                        out.aa.push(-1);
-                        out.executed.push(-1);
-                        continue;
-                    };
-                    let grid_step = seat
-                        .world
-                        .step(a)
-                        .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
-                    out.aa.push(a as i8);
-                    out.executed.push(a as i8);
-                    out.ha_interactions += 1;
-                    out.r1 += i64::from(grid_step.reward);
-                    out.r2 += 1.0;
-                    out.return_ += setup.assist.reward(grid_step.reward, 1.0);
-                    out.success |= grid_step.success();
-                    continue;
-                }
+                Team::HumanAlone => unreachable!("played by play_alone"),
                 Team::Shared(net) => greedy(net, &mut self.tape, &self.features),
                 Team::Masked(net) => {
                     let onehot = self.features.len() - tandem_env::HUMAN_ONEHOT_LEN;
@@ -221,18 +270,12 @@ impl<'s> Referee<'s> {
             out.r1 += i64::from(step.grid.reward);
             out.r2 += step.r2;
         }
-        if team.has_agent() {
-            let m = seat.metrics();
-            out.steps = m.steps;
-            out.ha_interactions = m.ha_interactions;
-            out.aa_followed = m.aa_followed;
-            out.return_ = m.return_;
-            out.success = m.success;
-        } else {
-            out.steps = ticks;
-            out.aa_followed = out.ha_interactions;
-        }
-        out
+        let m = seat.metrics();
+        out.steps = m.steps;
+        out.ha_interactions = m.ha_interactions;
+        out.aa_followed = m.aa_followed;
+        out.return_ = m.return_;
+        out.success = m.success;
     }
 }
 
@@ -272,8 +315,10 @@ pub fn copilot(
 /// Means over the episodes of one team with one human.
 #[derive(Debug, Clone, Serialize)]
 pub struct ShapingRow {
-    /// Who decided (`shared`, `human alone`, `agent alone`, `copilot α=…`).
-    pub team: String,
+    /// Who decided ([`Team::key`]).
+    pub team: &'static str,
+    /// The same for people ([`Team::label`]).
+    pub label: String,
     /// The human.
     pub human: Preset,
     /// Episodes played.
@@ -311,7 +356,8 @@ pub struct ShapingRow {
 
 impl ShapingRow {
     /// Summarises `results`.
-    pub fn new(team: &str, human: Preset, has_agent: bool, results: Vec<EpisodeResult>) -> Self {
+    pub fn new(team: Team<'_>, human: Preset, results: Vec<EpisodeResult>) -> Self {
+        let has_agent = team.has_agent();
         let n = results.len().max(1) as f64;
         let sum = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>();
         let count = |f: &dyn Fn(&EpisodeResult) -> u32| -> u64 {
@@ -326,7 +372,8 @@ impl ShapingRow {
         let mean_return = sum(&|r| r.return_) / n;
         let var = sum(&|r| (r.return_ - mean_return).powi(2)) / (n - 1.0).max(1.0);
         Self {
-            team: team.to_owned(),
+            team: team.key(),
+            label: team.label(),
             human,
             episodes: results.len(),
             success_rate: sum(&|r| f64::from(u8::from(r.success))) / n,
@@ -372,12 +419,7 @@ pub fn test_episodes(layouts: &[Layout], humans: &[Preset], seed: u64) -> Vec<Te
 
 /// Plays `tests` with `team` and summarises them per human, in the order the
 /// humans first appear.
-pub fn score(
-    referee: &mut Referee<'_>,
-    name: &str,
-    team: Team<'_>,
-    tests: &[TestEpisode],
-) -> Vec<ShapingRow> {
+pub fn score(referee: &mut Referee<'_>, team: Team<'_>, tests: &[TestEpisode]) -> Vec<ShapingRow> {
     let mut humans: Vec<Preset> = Vec::new();
     for t in tests {
         if !humans.contains(&t.human) {
@@ -392,7 +434,7 @@ pub fn score(
                 .filter(|t| t.human == human)
                 .map(|t| referee.play(team, t))
                 .collect();
-            ShapingRow::new(name, human, team.has_agent(), results)
+            ShapingRow::new(team, human, results)
         })
         .collect()
 }
@@ -402,12 +444,7 @@ pub fn score(
 pub fn best_copilot(referee: &mut Referee<'_>, tests: &[TestEpisode]) -> (f64, Vec<ShapingRow>) {
     let mut best: Option<(f64, f64, Vec<ShapingRow>)> = None;
     for alpha in COPILOT_ALPHAS {
-        let rows = score(
-            referee,
-            &format!("copilot α={alpha}"),
-            Team::Copilot(alpha),
-            tests,
-        );
+        let rows = score(referee, Team::Copilot(alpha), tests);
         let total: f64 = rows.iter().map(|r| r.mean_return * r.episodes as f64).sum();
         if best.as_ref().is_none_or(|(_, t, _)| total > *t) {
             best = Some((alpha, total, rows));
@@ -430,15 +467,15 @@ pub struct Comparison {
 /// Scores `policy` and the three baselines on `tests`.
 pub fn compare(setup: &Setup, policy: &ActorCritic, tests: &[TestEpisode]) -> Comparison {
     let mut referee = Referee::new(setup);
-    let mut rows = score(&mut referee, "shared", Team::Shared(policy), tests);
-    rows.extend(score(
-        &mut referee,
-        "shared, a_H masked",
+    let mut rows = Vec::new();
+    for team in [
+        Team::Shared(policy),
         Team::Masked(policy),
-        tests,
-    ));
-    rows.extend(score(&mut referee, "human alone", Team::HumanAlone, tests));
-    rows.extend(score(&mut referee, "agent alone", Team::AgentAlone, tests));
+        Team::HumanAlone,
+        Team::AgentAlone,
+    ] {
+        rows.extend(score(&mut referee, team, tests));
+    }
     let (copilot_alpha, copilot) = best_copilot(&mut referee, tests);
     rows.extend(copilot);
     Comparison {

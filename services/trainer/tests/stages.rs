@@ -108,9 +108,9 @@ fn the_shipped_shared_policy_takes_good_advice_that_blind_policies_do_not() {
     let layouts = distinct_layouts(&setup.grid, 60, 4242);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Medium], 9);
     let mut referee = Referee::new(&setup);
-    let with = score(&mut referee, "shared", Team::Shared(shared.net()), &tests);
-    let masked = score(&mut referee, "masked", Team::Masked(shared.net()), &tests);
-    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
+    let with = score(&mut referee, Team::Shared(shared.net()), &tests);
+    let masked = score(&mut referee, Team::Masked(shared.net()), &tests);
+    let blind = score(&mut referee, Team::AgentAlone, &tests);
     for human in [Preset::Expert, Preset::Medium] {
         let (w, m, b) = (
             rate(&with, human),
@@ -136,7 +136,7 @@ fn the_baselines_behave_as_their_definitions_say() {
     let layouts = distinct_layouts(&setup.grid, 30, 99);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Random], 3);
     let mut referee = Referee::new(&setup);
-    let alone = score(&mut referee, "human alone", Team::HumanAlone, &tests);
+    let alone = score(&mut referee, Team::HumanAlone, &tests);
     let (expert, random) = (&alone[0], &alone[1]);
     assert_eq!(expert.success_rate, 1.0, "{expert:?}");
     // The expert alone reaches the optimum of every layout (idle ticks move nothing).
@@ -144,14 +144,14 @@ fn the_baselines_behave_as_their_definitions_say() {
     assert!(random.success_rate < 0.5, "{random:?}");
     assert_eq!(expert.follow_optimal, None);
     // The copilot with α → 0 keeps only the best action: the Stage I policy.
-    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
-    let strict = score(&mut referee, "copilot", Team::Copilot(1e-9), &tests);
+    let blind = score(&mut referee, Team::AgentAlone, &tests);
+    let strict = score(&mut referee, Team::Copilot(1e-9), &tests);
     for (b, c) in blind.iter().zip(&strict) {
         assert_eq!(b.mean_r1, c.mean_r1);
         assert_eq!(b.follow_optimal, c.follow_optimal);
     }
     // With α → 1 every action is kept and the human's is executed.
-    let loose = score(&mut referee, "copilot", Team::Copilot(1.0), &tests);
+    let loose = score(&mut referee, Team::Copilot(1.0), &tests);
     assert_eq!(loose[0].follow_optimal, Some(1.0));
     assert_eq!(loose[1].follow_not_optimal, Some(1.0));
 }
@@ -185,8 +185,8 @@ fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
     let layouts = distinct_layouts(&setup.grid, 60, 777);
     let tests = test_episodes(&layouts, &[Preset::Expert], 5);
     let mut referee = Referee::new(&setup);
-    let shared = score(&mut referee, "shared", Team::Shared(&trained.net), &tests);
-    let blind = score(&mut referee, "agent alone", Team::AgentAlone, &tests);
+    let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
+    let blind = score(&mut referee, Team::AgentAlone, &tests);
     let (s, b) = (rate(&shared, Preset::Expert), rate(&blind, Preset::Expert));
     assert!(
         s > b + 0.03,

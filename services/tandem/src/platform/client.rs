@@ -182,11 +182,7 @@ impl StartArgs {
                 c2: self.c2,
                 override_enabled: self.override_p.is_some(),
                 override_probability: self.override_p.unwrap_or(0.0),
-                r1_scale: match self.r1_scale {
-                    None => v1::R1Scale::Unspecified,
-                    Some(tandem_env::R1Scale::Literal) => v1::R1Scale::Literal,
-                    Some(tandem_env::R1Scale::Normalised) => v1::R1Scale::Normalised,
-                } as i32,
+                r1_scale: tandem_proto::wire::r1_scale_to_wire(self.r1_scale) as i32,
             }),
             human_timeout: (self.timeout_ms > 0).then(|| prost_types::Duration {
                 seconds: (self.timeout_ms / 1000) as i64,

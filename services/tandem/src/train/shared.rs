@@ -150,7 +150,7 @@ pub fn print_rows(rows: &[ShapingRow]) {
     for r in rows {
         println!(
             "{:<20} {:<12} {:>5} {:>8.3} {:>6.1} {:>8} {:>8} {:>9.1} {:>8.2} {:>8.1}",
-            r.team,
+            r.label,
             r.human.name(),
             r.episodes,
             r.success_rate,
@@ -170,13 +170,7 @@ pub fn comparison_metrics(c: &Comparison) -> std::collections::BTreeMap<String, 
     let mut m = std::collections::BTreeMap::new();
     m.insert("copilot_alpha".to_owned(), c.copilot_alpha);
     for r in &c.rows {
-        let team = match r.team.as_str() {
-            "shared" => "shared",
-            "shared, a_H masked" => "masked",
-            "human alone" => "human_alone",
-            "agent alone" => "agent_alone",
-            _ => "copilot",
-        };
+        let team = r.team;
         let key = |what: &str| format!("{team}.{}.{what}", r.human.name());
         m.insert(key("success_rate"), r.success_rate);
         m.insert(key("mean_return"), r.mean_return);
@@ -219,10 +213,6 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         Z1Mode::On
     };
     let setup = load_setup(&grid, assist, &args.pretrained, &args.cvae, z1)?;
-    let mut humans = args.humans.clone();
-    if args.replay.is_some() && !humans.iter().any(|h| h.needs_replay()) {
-        humans = vec![HumanSource::Replay];
-    }
     let mut ppo = serde_json::to_value(SharedConfig::default().ppo)?;
     if let Some(json) = &args.ppo {
         let changes: serde_json::Map<String, serde_json::Value> =
@@ -232,12 +222,12 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         }
     }
     let ppo = serde_json::from_value(ppo).context("--ppo")?;
-    let config = SharedConfig {
+    let mut config = SharedConfig {
         grid,
         assist,
-        humans,
+        humans: args.humans.clone(),
         ppo,
-        replay: args.replay.as_ref().map(|p| p.display().to_string()),
+        replay: None,
         z1,
         init: args.init,
         init_temperature: args.init_temperature,
@@ -245,6 +235,9 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         steps: args.steps,
         seed: args.seed,
     };
+    if let Some(path) = &args.replay {
+        config.use_replay(path.display().to_string());
+    }
     let bar = progress::bar(args.steps, "stage III");
     let pretrain_scale = pretrain_reward_scale(&args.pretrained)?;
     let replay = match &args.replay {

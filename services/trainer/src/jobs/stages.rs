@@ -20,7 +20,6 @@ use tonic::transport::Channel;
 
 use super::{JobContext, JobHandle, Outcome, stage_name};
 use crate::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
-use crate::humans::HumanSource;
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::{StepRecord, replay_table};
 use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
@@ -407,10 +406,7 @@ async fn run_shared(
             TrialKind::Unspecified,
         )
         .await?;
-        config.replay = Some(request.trial_ids.join(","));
-        if !needs_replay {
-            config.humans = vec![HumanSource::Replay];
-        }
+        config.use_replay(request.trial_ids.join(","));
         Some(replay_table(&records))
     };
     let pretrained = Policy::load(&latest(context, "pretrain")?)?;

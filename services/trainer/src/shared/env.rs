@@ -22,16 +22,13 @@ use crate::humans::HumanPool;
 use crate::ppo::VecEnvironment;
 
 /// How `z1` reaches the policy.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Z1Mode {
     /// The encoder's `z1`.
     On,
     /// Encoded but zeroed before the policy sees it (the paper's ablation).
     Zeroed,
-    /// A fixed code whatever the human does: the mean `z1` of another human
-    /// (a mismatched `z1`, as the paper's Scenario 2 uses the expert-tuned one).
-    Fixed([f32; Z1_LEN]),
 }
 
 /// The greedy action of a network on one feature row.
@@ -50,14 +47,14 @@ pub struct Setup {
     pub surrogate: ActorCritic,
     /// The Stage II encoder; without one `z1` is zero.
     pub cvae: Option<Cvae>,
-    /// z1 on, zeroed or fixed.
+    /// z1 on or zeroed.
     pub z1: Z1Mode,
 }
 
 impl Setup {
     /// Length of the shared policy's input.
     pub fn feature_len(&self) -> usize {
-        self.grid.feature_len() + Z1_LEN + tandem_env::HUMAN_ONEHOT_LEN
+        super::shared_inputs(&self.grid)
     }
 }
 
@@ -166,7 +163,6 @@ impl Observer {
             seat.z1 = match self.z1 {
                 Z1Mode::On => z,
                 Z1Mode::Zeroed => [0.0; Z1_LEN],
-                Z1Mode::Fixed(z) => z,
             };
         }
         seat.previous = Some(step);

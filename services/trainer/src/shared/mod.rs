@@ -51,7 +51,7 @@ pub struct SharedConfig {
     /// Where the replay table of the replay sources came from (a file or
     /// trial ids), if any of them is used.
     pub replay: Option<String>,
-    /// z1 on, zeroed or fixed.
+    /// z1 on or zeroed.
     pub z1: Z1Mode,
     /// Warm start or from scratch.
     pub init: Init,
@@ -102,6 +102,16 @@ impl Default for SharedConfig {
 }
 
 impl SharedConfig {
+    /// Trains with the replay of recorded trials from `source` (a file or
+    /// trial ids): the replay becomes the only training human unless the
+    /// humans already name a replay source.
+    pub fn use_replay(&mut self, source: String) {
+        self.replay = Some(source);
+        if !self.humans.iter().any(|h| h.needs_replay()) {
+            self.humans = vec![HumanSource::Replay];
+        }
+    }
+
     /// The PPO configuration the learner runs with (reward scale per unit of
     /// the configured `R1`).
     pub fn learner(&self) -> PpoConfig {
