@@ -119,6 +119,27 @@ fn eval_scores_the_shipped_policies() {
     );
     let alpha = table["copilot_alpha"].as_f64().unwrap();
     assert!(alpha > 0.0 && alpha < 1.0);
+    // The paper's tables: every test of every team on one start layout.
+    let fixed = stdout_json(
+        tandem()
+            .args(["eval", "--tests", "4", "--json", "--policy"])
+            .arg(asset("shared"))
+            .arg("--surrogate")
+            .arg(asset("pretrain"))
+            .arg("--cvae")
+            .arg(asset("cvae")),
+    );
+    let rows = fixed["rows"].as_array().unwrap();
+    let optima: std::collections::HashSet<i64> = rows
+        .iter()
+        .flat_map(|r| r["results"].as_array().unwrap())
+        .map(|e| e["optimum"].as_i64().unwrap())
+        .collect();
+    assert_eq!(optima.len(), 1, "one start layout: {optima:?}");
+    let first = &rows[0]["results"].as_array().unwrap()[0];
+    let steps = first["steps"].as_u64().unwrap() as usize;
+    assert_eq!(first["aa"].as_array().unwrap().len(), steps);
+    assert_eq!(first["ha"].as_array().unwrap().len(), steps);
     tandem()
         .args(["eval", "--policy"])
         .arg(asset("shared"))

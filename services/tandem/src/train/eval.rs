@@ -7,12 +7,12 @@ use clap::Args;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::pretrain::evaluate_policy;
-use tandem_trainer::shaping::{compare, test_episodes};
+use tandem_trainer::shaping::{Comparison, compare, test_episodes};
 use tandem_trainer::shared::{SharedConfig, Z1Mode};
 
 use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_rows};
 
-use crate::env::ConfigArg;
+use crate::env::{ConfigArg, load_layout};
 
 /// Arguments of `tandem eval`.
 #[derive(Debug, Args)]
@@ -35,6 +35,15 @@ pub struct EvalArgs {
     /// For a shared policy: zero z1 before the policy sees it.
     #[arg(long)]
     zero_z1: bool,
+    /// For a shared policy: the paper's Stage IV tables instead — this many
+    /// tests per human on one fixed start layout (`--layout`, else the first
+    /// held-out layout of `--seed`), each test listed, with the AA/HA/executed
+    /// sequences of the first.
+    #[arg(long, value_name = "N")]
+    tests: Option<usize>,
+    /// The fixed start layout of `--tests` (JSON).
+    #[arg(long, value_name = "FILE", requires = "tests")]
+    layout: Option<PathBuf>,
     /// Print JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -92,6 +101,23 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
         trained.z1
     };
     let setup = load_setup(grid, trained.assist, surrogate, cvae, z1)?;
+    if let Some(n) = args.tests {
+        ensure!(n > 0, "--tests must be at least 1");
+        let layout = match &args.layout {
+            Some(path) => load_layout(grid, path)?,
+            None => distinct_layouts(grid, 1, args.seed).remove(0),
+        };
+        let tests = test_episodes(&vec![layout.clone(); n], &STAGE_FOUR_HUMANS, args.seed);
+        let comparison = compare(&setup, policy.net(), &tests);
+        if args.json {
+            println!("{}", serde_json::to_string(&comparison)?);
+        } else {
+            println!("start layout {}", serde_json::to_string(&layout)?);
+            print_paper_tables(&comparison);
+            print_rows(&comparison.rows);
+        }
+        return Ok(());
+    }
     let layouts = distinct_layouts(grid, args.layouts, args.seed);
     let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed);
     let comparison = compare(&setup, policy.net(), &tests);
@@ -110,3 +136,43 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
     }
     Ok(())
 }
+
+/// The paper's Tables 2–7 for `π_sh`: per human, the first test's sequences,
+/// then every test and the averages.
+fn print_paper_tables(c: &Comparison) {
+    let seq = |v: &[i8]| format!("{v:?}");
+    for row in c.rows.iter().filter(|r| r.team == "shared") {
+        println!("\n{} human", row.human.name());
+        if let Some(first) = row.results.first() {
+            println!("  AA sequence   {}", seq(&first.aa));
+            println!("  HA sequence   {}", seq(&first.ha));
+            println!("  executed      {}", seq(&first.executed));
+        }
+        println!(
+            "  {:>4} {:>6} {:>8} {:>9} {:>9} {:>8}",
+            "test", "steps", "HA inter", "AA follow", "reward", "success"
+        );
+        for (i, r) in row.results.iter().enumerate() {
+            println!(
+                "  {:>4} {:>6} {:>8} {:>9} {:>9.1} {:>8}",
+                i,
+                r.steps,
+                r.ha_interactions,
+                r.aa_followed,
+                r.return_,
+                u8::from(r.success)
+            );
+        }
+        println!(
+            "  {:>4} {:>6.1} {:>8.1} {:>9.1} {:>9.1} {:>8.2}",
+            "avg.",
+            row.mean_steps,
+            row.mean_ha_interactions,
+            row.mean_aa_followed,
+            row.mean_return,
+            row.success_rate
+        );
+    }
+    println!();
+}
+
