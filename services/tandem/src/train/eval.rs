@@ -175,4 +175,3 @@ fn print_paper_tables(c: &Comparison) {
     }
     println!();
 }
-
