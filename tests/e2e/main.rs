@@ -832,3 +832,67 @@ async fn tandem_up_records_into_postgresql_when_the_url_says_so() {
         .await
         .unwrap();
 }
+
+/// The Stage IV job scores its test trials with the shaping metrics, from
+/// each streamed step against the exact planner. Cross-checks that need no
+/// planner: every expert proposal is optimal, so the expert's follow |
+/// optimal is its plain follow rate and it has no follow | not optimal; the
+/// random human's plain follow rate lies between its two shaping rates.
+#[tokio::test(flavor = "multi_thread")]
+async fn the_stage_four_job_reports_the_shaping_metrics() {
+    tokio::time::timeout(Duration::from_secs(300), async {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        let mut trainer = TrainerClient::new(channel.clone());
+        let config = tandem_proto::wire::json_to_struct(serde_json::json!({
+            "tests": 8, "humans": ["expert", "random"], "record": false
+        }));
+        let job = trainer
+            .start_job(StartJobRequest {
+                stage: v1::Stage::Eval as i32,
+                config,
+                ..StartJobRequest::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut progress = trainer
+            .watch_job(WatchJobRequest { id: job.id.clone() })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut last = None;
+        while let Some(p) = progress.next().await {
+            last = Some(p.unwrap());
+        }
+        assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
+        let done = trainer
+            .list_jobs(ListJobsRequest {})
+            .await
+            .unwrap()
+            .into_inner()
+            .jobs
+            .into_iter()
+            .find(|j| j.id == job.id)
+            .unwrap();
+        let m = &done.metrics;
+        let expert = m["expert_follow_optimal"];
+        assert!(expert > 0.0 && expert <= 1.0, "{m:?}");
+        assert!((expert - m["expert_follow_rate"]).abs() < 1e-12, "{m:?}");
+        assert!(!m.contains_key("expert_follow_not_optimal"), "{m:?}");
+        let (good, bad, all) = (
+            m["random_follow_optimal"],
+            m["random_follow_not_optimal"],
+            m["random_follow_rate"],
+        );
+        assert!(good.min(bad) <= all && all <= good.max(bad), "{m:?}");
+        assert!(
+            good > bad,
+            "π_sh takes good advice more often than bad: {m:?}"
+        );
+        assert!(up.stop().success());
+    })
+    .await
+    .expect("the Stage IV job finishes within 5 minutes");
+}

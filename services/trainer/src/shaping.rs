@@ -82,6 +82,90 @@ impl Team<'_> {
     }
 }
 
+/// How often an agent took the human's proposals, split by whether the
+/// exact planner calls them optimal (ties count).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FollowCounts {
+    /// Proposals the exact planner calls optimal.
+    pub optimal_proposals: u32,
+    /// … of which followed.
+    pub followed_optimal: u32,
+    /// Proposals that are not optimal.
+    pub other_proposals: u32,
+    /// … of which followed.
+    pub followed_other: u32,
+}
+
+impl FollowCounts {
+    /// Counts one step with a proposal, given the state's optimal actions.
+    pub fn record(&mut self, optimal: [bool; 4], human: Action, agent: Action) {
+        let followed = u32::from(agent == human);
+        if optimal[human.index()] {
+            self.optimal_proposals += 1;
+            self.followed_optimal += followed;
+        } else {
+            self.other_proposals += 1;
+            self.followed_other += followed;
+        }
+    }
+
+    /// Adds another episode's counts.
+    pub fn add(&mut self, other: &FollowCounts) {
+        self.optimal_proposals += other.optimal_proposals;
+        self.followed_optimal += other.followed_optimal;
+        self.other_proposals += other.other_proposals;
+        self.followed_other += other.followed_other;
+    }
+
+    /// `follow | optimal`, `None` without optimal proposals.
+    pub fn follow_optimal(&self) -> Option<f64> {
+        (self.optimal_proposals > 0)
+            .then(|| f64::from(self.followed_optimal) / f64::from(self.optimal_proposals))
+    }
+
+    /// `follow | not optimal`, `None` without such proposals.
+    pub fn follow_not_optimal(&self) -> Option<f64> {
+        (self.other_proposals > 0)
+            .then(|| f64::from(self.followed_other) / f64::from(self.other_proposals))
+    }
+}
+
+/// One step of a trial played elsewhere (an orchestrator's), as its record
+/// tells it: the state the actors acted in, the trees after, the actions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlayedStep {
+    /// End effector `(sector, ring)` before the step.
+    pub position: (u16, u16),
+    /// Payload before the step.
+    pub payload: u8,
+    /// Trees per cell after the step.
+    pub trees_after: Vec<u8>,
+    /// `a_H`.
+    pub human: HumanAction,
+    /// `a_A`, if the trial had an agent.
+    pub agent: Option<Action>,
+}
+
+/// The follow counts of a played trial from its start layout and its steps;
+/// `None` when the layout cannot be planned.
+pub fn trial_follow_counts(start: &GridWorld, steps: &[PlayedStep]) -> Option<FollowCounts> {
+    let solution = Solution::solve(start, DEFAULT_STATE_LIMIT).ok()?;
+    let mut world = start.clone();
+    let mut trees = start.trees().to_vec();
+    let mut counts = FollowCounts::default();
+    for step in steps {
+        let (s, r) = step.position;
+        world.set_state(&trees, s, r, step.payload);
+        if let (Some(h), Some(a), Some(best)) =
+            (step.human, step.agent, solution.optimal_actions(&world))
+        {
+            counts.record(best, h, a);
+        }
+        trees.clone_from(&step.trees_after);
+    }
+    Some(counts)
+}
+
 /// One played episode.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct EpisodeResult {
@@ -91,14 +175,9 @@ pub struct EpisodeResult {
     pub ha_interactions: u32,
     /// Steps where the executed agent action was the human's.
     pub aa_followed: u32,
-    /// Proposals the exact planner calls optimal, and how many were followed.
-    pub optimal_proposals: u32,
-    /// … of which followed.
-    pub followed_optimal: u32,
-    /// Proposals that are not optimal.
-    pub other_proposals: u32,
-    /// … of which followed.
-    pub followed_other: u32,
+    /// Following, by whether the proposal was optimal.
+    #[serde(flatten)]
+    pub follow: FollowCounts,
     /// ΣR1, literal grid reward.
     pub r1: i64,
     /// ΣR2.
@@ -254,14 +333,7 @@ impl<'s> Referee<'s> {
                 }
             };
             if let (Some(h), Some(best)) = (human, optimal) {
-                let followed = u32::from(agent == h);
-                if best[h.index()] {
-                    out.optimal_proposals += 1;
-                    out.followed_optimal += followed;
-                } else {
-                    out.other_proposals += 1;
-                    out.followed_other += followed;
-                }
+                out.follow.record(best, h, agent);
             }
             let step = seat.step(&setup.assist, agent);
             out.aa.push(agent as i8);
@@ -337,9 +409,9 @@ pub struct ShapingRow {
     /// Σ followed non-optimal / Σ non-optimal proposals.
     pub follow_not_optimal: Option<f64>,
     /// Optimal proposals seen.
-    pub optimal_proposals: u64,
+    pub optimal_proposals: u32,
     /// Non-optimal proposals seen.
-    pub other_proposals: u64,
+    pub other_proposals: u32,
     /// Mean ΣR1 (literal).
     pub mean_r1: f64,
     /// Mean ΣR2.
@@ -360,15 +432,10 @@ impl ShapingRow {
         let has_agent = team.has_agent();
         let n = results.len().max(1) as f64;
         let sum = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>();
-        let count = |f: &dyn Fn(&EpisodeResult) -> u32| -> u64 {
-            results.iter().map(|r| u64::from(f(r))).sum()
-        };
-        let (opt, fopt) = (
-            count(&|r| r.optimal_proposals),
-            count(&|r| r.followed_optimal),
-        );
-        let (other, fother) = (count(&|r| r.other_proposals), count(&|r| r.followed_other));
-        let rate = |k: u64, n: u64| (has_agent && n > 0).then(|| k as f64 / n as f64);
+        let mut follow = FollowCounts::default();
+        for r in &results {
+            follow.add(&r.follow);
+        }
         let mean_return = sum(&|r| r.return_) / n;
         let var = sum(&|r| (r.return_ - mean_return).powi(2)) / (n - 1.0).max(1.0);
         Self {
@@ -380,10 +447,10 @@ impl ShapingRow {
             mean_steps: sum(&|r| f64::from(r.steps)) / n,
             mean_ha_interactions: sum(&|r| f64::from(r.ha_interactions)) / n,
             mean_aa_followed: sum(&|r| f64::from(r.aa_followed)) / n,
-            follow_optimal: rate(fopt, opt),
-            follow_not_optimal: rate(fother, other),
-            optimal_proposals: opt,
-            other_proposals: other,
+            follow_optimal: follow.follow_optimal().filter(|_| has_agent),
+            follow_not_optimal: follow.follow_not_optimal().filter(|_| has_agent),
+            optimal_proposals: follow.optimal_proposals,
+            other_proposals: follow.other_proposals,
             mean_r1: sum(&|r| r.r1 as f64) / n,
             mean_r2: sum(&|r| r.r2) / n,
             mean_return,

@@ -4,16 +4,17 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use serde::Deserialize;
-use tandem_env::GridConfig;
 use tandem_env::human::Preset;
+use tandem_env::{Action, GridConfig, GridWorld, Layout};
 use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
+use tandem_proto::action_index;
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{
     self, JobProgress, ListRecordedTrialsRequest, RetrieveSamplesRequest, Stage, StartTrialRequest,
     TrialKind, WatchTrialRequest, trial_event,
 };
-use tandem_proto::wire::{preset_to_wire, struct_to_json};
+use tandem_proto::wire::{grid_from_wire, preset_to_wire, struct_to_json};
 use tokio_stream::StreamExt;
 use tonic::Status;
 use tonic::transport::Channel;
@@ -22,6 +23,7 @@ use super::{JobContext, JobHandle, Outcome, stage_name};
 use crate::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::{StepRecord, replay_table};
+use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
 use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
 
 /// Stage IV settings.
@@ -315,11 +317,7 @@ async fn pull_records(
     while let Some(step) = stream.next().await {
         let step = step?;
         let state = step.state.clone().unwrap_or_default();
-        let index = |a: i32| {
-            v1::Action::try_from(a)
-                .map(tandem_proto::action_index)
-                .unwrap_or(-1)
-        };
+        let index = |a: i32| v1::Action::try_from(a).map(action_index).unwrap_or(-1);
         let executed = index(step.executed_action);
         records.push(StepRecord {
             human: human_of(&step.trial_id),
@@ -493,7 +491,11 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
         let results = futures_util::future::try_join_all(tests).await?;
         let n = results.len() as f64;
         let (mut success, mut ha, mut followed, mut ret) = (0.0, 0.0, 0.0, 0.0);
-        for (trial, m) in &results {
+        let mut follow = FollowCounts::default();
+        for (trial, m, counts) in &results {
+            if let Some(c) = counts {
+                follow.add(c);
+            }
             version.clone_from(&trial.agent_version);
             success += f64::from(u8::from(m.success));
             ha += f64::from(m.ha_interactions);
@@ -513,6 +515,13 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
             if ha > 0.0 { followed / ha } else { 0.0 },
         );
         metrics.insert(format!("{}_mean_return", human.name()), ret / n);
+        // The shaping metrics (DESIGN §3), from each step against the plan.
+        if let Some(f) = follow.follow_optimal() {
+            metrics.insert(format!("{}_follow_optimal", human.name()), f);
+        }
+        if let Some(f) = follow.follow_not_optimal() {
+            metrics.insert(format!("{}_follow_not_optimal", human.name()), f);
+        }
         if job.is_cancelled() {
             break;
         }
@@ -523,10 +532,13 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> 
     })
 }
 
+/// A test trial started on the orchestrator and watched to its end: the
+/// trial, its metrics, and its follow counts against the exact planner
+/// (`None` when its layout cannot be planned).
 async fn test_trial(
     channel: Channel,
     spec: v1::TrialSpec,
-) -> Result<(v1::Trial, v1::EpisodeMetrics), Status> {
+) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), Status> {
     let mut client = OrchestratorClient::new(channel);
     let trial = client
         .start_trial(StartTrialRequest { spec: Some(spec) })
@@ -538,14 +550,44 @@ async fn test_trial(
         })
         .await?
         .into_inner();
+    let mut steps = Vec::new();
     while let Some(event) = events.next().await {
-        if let Some(trial_event::Kind::Ended(t)) = event?.kind {
-            let m = t.metrics.unwrap_or_default();
-            return Ok((t, m));
+        match event?.kind {
+            Some(trial_event::Kind::Step(step)) => steps.push(played_step(&step)),
+            Some(trial_event::Kind::Ended(t)) => {
+                let m = t.metrics.unwrap_or_default();
+                let counts = start_world(&t).and_then(|w| trial_follow_counts(&w, &steps));
+                return Ok((t, m, counts));
+            }
+            None => {}
         }
     }
     Err(Status::data_loss(format!(
         "trial {} ended without its metrics",
         trial.id
     )))
+}
+
+/// The world a trial started from, if its grid and layout are well formed.
+fn start_world(trial: &v1::Trial) -> Option<GridWorld> {
+    let grid = grid_from_wire(trial.spec.as_ref()?.grid.as_ref()).ok()?;
+    let trees = trial.layout.as_ref()?.trees.iter();
+    let trees = trees
+        .map(|&t| u8::try_from(t).ok())
+        .collect::<Option<Vec<u8>>>()?;
+    let layout = Layout::from_flat(&grid, trees).ok()?;
+    Some(GridWorld::new(grid, &layout))
+}
+
+/// What the follow counts need of a streamed step.
+fn played_step(step: &v1::Step) -> PlayedStep {
+    let state = step.state.clone().unwrap_or_default();
+    let action = |a: v1::Action| Action::from_index(i64::from(action_index(a))).ok();
+    PlayedStep {
+        position: (state.sector as u16, state.ring as u16),
+        payload: state.payload as u8,
+        trees_after: step.trees.iter().map(|&t| t as u8).collect(),
+        human: action(step.human_action()),
+        agent: action(step.agent_action()),
+    }
 }
