@@ -608,7 +608,7 @@ async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_g
             stage: v1::Stage::Cvae as i32,
             config: Some(config),
             trial_ids: ids,
-            publish_as: String::new(),
+            ..StartJobRequest::default()
         })
         .await
         .unwrap()

@@ -132,6 +132,10 @@ pub struct StartJob {
     /// Publish under this model name.
     #[serde(default)]
     pub publish_as: String,
+    /// The models the job builds on, by role (`pretrain`, `cvae`): a name or
+    /// `name:version` (default: the latest of the role's own name).
+    #[serde(default)]
+    pub inputs: HashMap<String, String>,
 }
 
 /// `POST /api/v1/jobs`.
@@ -163,6 +167,7 @@ pub async fn start_job(
             config,
             trial_ids: req.trial_ids,
             publish_as: req.publish_as,
+            inputs: req.inputs,
         })
         .await?
         .into_inner();

@@ -5,6 +5,7 @@
 
 mod env;
 mod platform;
+mod reproduce;
 mod telemetry;
 mod train;
 
@@ -36,6 +37,9 @@ enum Command {
     Train(train::TrainCommand),
     /// Score a saved policy on sampled layouts against the exact planner.
     Eval(train::EvalArgs),
+    /// Reproduce the paper: all four stages over several seeds through the
+    /// platform, into a report with H1–H4's verdicts.
+    Reproduce(reproduce::ReproduceArgs),
     /// Run every service in one process (SQLite datastore, shipped models).
     Up(platform::UpArgs),
     /// Run the orchestrator and datastore services alone.
@@ -94,6 +98,7 @@ fn main() -> ExitCode {
         Command::Env(cmd) => env::run(cmd),
         Command::Train(cmd) => train::run(cmd),
         Command::Eval(args) => train::run_eval(&args),
+        Command::Reproduce(args) => reproduce::run(&args),
         Command::Up(a) => platform::run(platform::PlatformCommand::Up(a)),
         Command::Orchestrator(a) => platform::run(platform::PlatformCommand::Orchestrator(a)),
         Command::Agent(a) => platform::run(platform::PlatformCommand::Agent(a)),

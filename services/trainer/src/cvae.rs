@@ -429,14 +429,140 @@ pub fn train_cvae(
 /// trials' windows and scored on the validation trials'. `None` when either
 /// side lacks one of the classes.
 pub fn linear_probe(trained: &mut CvaeTrained, windows: &Windows, positive: &str) -> Option<f64> {
-    let z_dim = trained.cvae.spec().z_dim;
-    let mut z = vec![0.0f32; windows.len() * z_dim];
-    trained
-        .cvae
-        .encode_batch(&windows.inputs, windows.len(), &mut z);
+    let z = encode_windows(&mut trained.cvae, windows);
+    probe(
+        &z,
+        trained.cvae.spec().z_dim,
+        windows,
+        &trained.train_trials,
+        positive,
+    )
+}
+
+/// `z1` (the encoder's mean) of every window, row-major `n × z_dim`.
+pub fn encode_windows(cvae: &mut Cvae, windows: &Windows) -> Vec<f32> {
+    let mut z = vec![0.0f32; windows.len() * cvae.spec().z_dim];
+    cvae.encode_batch(&windows.inputs, windows.len(), &mut z);
+    z
+}
+
+/// What a linear probe reads, beside the trained `z1`: the references that
+/// say whether `z1` carries anything about who the human is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProbeReport {
+    /// On the trained encoder's `z1`.
+    pub trained: Option<f64>,
+    /// On the `z1` of an untrained encoder of the same shape.
+    pub untrained: Option<f64>,
+    /// On the window's raw error classes (one-hot, both steps).
+    pub error_classes: Option<f64>,
+    /// On the trained `z1` averaged over the last 5 windows of the trial (a
+    /// longer history through the same `n_h = 2` encoder).
+    pub mean_z1_5: Option<f64>,
+    /// The same over the last 10 windows.
+    pub mean_z1_10: Option<f64>,
+}
+
+impl ProbeReport {
+    /// Probes `positive` against the rest with the trained encoder and the
+    /// references.
+    pub fn new(trained: &mut CvaeTrained, windows: &Windows, positive: &str) -> Self {
+        let z_dim = trained.cvae.spec().z_dim;
+        let split = &trained.train_trials;
+        let z = encode_windows(&mut trained.cvae, windows);
+        let mut fresh = Cvae::new(
+            trained.cvae.spec().clone(),
+            &mut ChaCha8Rng::seed_from_u64(UNTRAINED_SEED),
+        );
+        let untrained = encode_windows(&mut fresh, windows);
+        let errors = error_onehots(windows);
+        Self {
+            trained: probe(&z, z_dim, windows, split, positive),
+            untrained: probe(&untrained, z_dim, windows, split, positive),
+            error_classes: probe(&errors, 2 * ERROR_CLASSES, windows, split, positive),
+            mean_z1_5: probe(
+                &running_mean(&z, z_dim, windows, 5),
+                z_dim,
+                windows,
+                split,
+                positive,
+            ),
+            mean_z1_10: probe(
+                &running_mean(&z, z_dim, windows, 10),
+                z_dim,
+                windows,
+                split,
+                positive,
+            ),
+        }
+    }
+
+    /// The manifest's metric names and values (absent probes left out).
+    pub fn metrics(&self) -> Vec<(&'static str, f64)> {
+        [
+            ("probe_accuracy_expert_vs_random", self.trained),
+            ("probe_untrained_expert_vs_random", self.untrained),
+            ("probe_error_classes_expert_vs_random", self.error_classes),
+            ("probe_mean_z1_5_expert_vs_random", self.mean_z1_5),
+            ("probe_mean_z1_10_expert_vs_random", self.mean_z1_10),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| v.map(|v| (k, v)))
+        .collect()
+    }
+}
+
+/// Seed of the untrained reference encoder.
+const UNTRAINED_SEED: u64 = 0x5EED;
+
+/// One-hot error classes of both steps of every window.
+fn error_onehots(windows: &Windows) -> Vec<f32> {
+    let mut out = vec![0.0f32; windows.len() * 2 * ERROR_CLASSES];
+    for i in 0..windows.len() {
+        for step in 0..HISTORY {
+            let class = windows.targets[i * 2 * HISTORY + 2 * step] as usize;
+            out[i * 2 * ERROR_CLASSES + step * ERROR_CLASSES + class] = 1.0;
+        }
+    }
+    out
+}
+
+/// Each window's `z` averaged with the previous `k − 1` windows of its
+/// trial (fewer at a trial's start); windows are in step order per trial.
+fn running_mean(z: &[f32], dim: usize, windows: &Windows, k: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; z.len()];
+    let mut recent: HashMap<usize, Vec<usize>> = HashMap::new();
+    for i in 0..windows.len() {
+        let last = recent.entry(windows.trial[i]).or_default();
+        last.push(i);
+        if last.len() > k {
+            last.remove(0);
+        }
+        for &j in last.iter() {
+            for d in 0..dim {
+                out[i * dim + d] += z[j * dim + d] / last.len() as f32;
+            }
+        }
+    }
+    out
+}
+
+/// Accuracy of a logistic-regression probe on row-major `features` (`dim`
+/// wide) telling windows of humans whose label contains `positive` from the
+/// others, trained on the windows of the trials `train_trials` marks and
+/// scored on the rest. `None` when either side lacks one of the classes.
+pub fn probe(
+    features: &[f32],
+    dim: usize,
+    windows: &Windows,
+    train_trials: &[bool],
+    positive: &str,
+) -> Option<f64> {
+    let z = features;
+    let z_dim = dim;
     let label = |i: usize| windows.labels[windows.trial[i]].contains(positive);
     let (train, test): (Vec<usize>, Vec<usize>) =
-        (0..windows.len()).partition(|&i| trained.train_trials[windows.trial[i]]);
+        (0..windows.len()).partition(|&i| train_trials[windows.trial[i]]);
     for side in [&train, &test] {
         let pos = side.iter().filter(|&&i| label(i)).count();
         if pos == 0 || pos == side.len() {
@@ -484,7 +610,7 @@ pub fn linear_probe(trained: &mut CvaeTrained, windows: &Windows, positive: &str
 }
 
 /// Metrics for the manifest.
-pub fn metrics(trained: &CvaeTrained, probe: Option<f64>) -> BTreeMap<String, f64> {
+pub fn metrics(trained: &CvaeTrained, probes: &ProbeReport) -> BTreeMap<String, f64> {
     let mut m = BTreeMap::from([
         ("initial_val_loss".to_owned(), trained.initial_val_loss),
         (
@@ -496,8 +622,8 @@ pub fn metrics(trained: &CvaeTrained, probe: Option<f64>) -> BTreeMap<String, f6
             trained.train_loss.last().copied().unwrap_or(f64::NAN),
         ),
     ]);
-    if let Some(p) = probe {
-        m.insert("probe_accuracy_expert_vs_random".to_owned(), p);
+    for (k, v) in probes.metrics() {
+        m.insert(k.to_owned(), v);
     }
     m
 }

@@ -196,3 +196,177 @@ pub fn write_loss_csv(path: &Path, train: &[f64], val: &[f64]) -> Result<(), Rep
     }
     w.flush().map_err(|e| err(&e))
 }
+
+/// One line of a multi-line plot: a mean with a band of ± one standard
+/// deviation around it.
+#[derive(Debug, Clone)]
+pub struct Band {
+    /// The legend's label.
+    pub label: String,
+    /// Colour of the line (the band is a light shade of it).
+    pub color: RGBColor,
+    /// `(x, mean, sd)` points in order.
+    pub points: Vec<(f64, f64, f64)>,
+}
+
+/// Draws bands over one axis into a 1000 × 450 PNG, with a legend.
+///
+/// # Errors
+/// [`ReportError::Write`] if drawing or encoding fails.
+pub fn plot_bands(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    bands: &[Band],
+) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let labels = font_available();
+    let all = || bands.iter().flat_map(|b| b.points.iter());
+    let x_hi = all().map(|p| p.0).fold(1.0f64, f64::max);
+    let x_lo = all().map(|p| p.0).fold(x_hi, f64::min).min(0.0);
+    let lo = all()
+        .map(|p| p.1 - p.2)
+        .filter(|v| v.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    let hi = all()
+        .map(|p| p.1 + p.2)
+        .filter(|v| v.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+        (lo, hi.max(lo + 1e-6))
+    } else {
+        (0.0, 1.0)
+    };
+    let pad = 0.05 * (hi - lo);
+    let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(80);
+    if labels {
+        builder.caption(title, ("sans-serif", 20));
+    }
+    let mut chart = builder
+        .build_cartesian_2d(x_lo..x_hi, (lo - pad)..(hi + pad))
+        .map_err(|e| err(&e))?;
+    if labels {
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    for band in bands {
+        let shade = band.color.mix(0.2);
+        let upper = band.points.iter().map(|p| (p.0, p.1 + p.2));
+        let lower = band.points.iter().rev().map(|p| (p.0, p.1 - p.2));
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                upper.chain(lower).collect::<Vec<_>>(),
+                shade.filled(),
+            )))
+            .map_err(|e| err(&e))?;
+        let color = band.color;
+        let series = chart
+            .draw_series(LineSeries::new(
+                band.points.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| err(&e))?;
+        if labels {
+            series
+                .label(band.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+    }
+    if labels {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))
+}
+
+/// Draws labelled groups of points into an 800 × 700 PNG, with a legend.
+///
+/// # Errors
+/// [`ReportError::Write`] if drawing or encoding fails.
+pub fn plot_scatter(
+    path: &Path,
+    title: &str,
+    axes: (&str, &str),
+    groups: &[(String, RGBColor, Vec<(f64, f64)>)],
+) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let labels = font_available();
+    let all = || groups.iter().flat_map(|g| g.2.iter());
+    let range = |f: fn(&(f64, f64)) -> f64| {
+        let lo = all().map(f).fold(f64::INFINITY, f64::min);
+        let hi = all().map(f).fold(f64::NEG_INFINITY, f64::max);
+        if lo.is_finite() && hi > lo {
+            let pad = 0.05 * (hi - lo);
+            (lo - pad)..(hi + pad)
+        } else {
+            -1.0..1.0
+        }
+    };
+    let root = BitMapBackend::new(path, (800, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut builder = ChartBuilder::on(&root);
+    builder
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60);
+    if labels {
+        builder.caption(title, ("sans-serif", 20));
+    }
+    let mut chart = builder
+        .build_cartesian_2d(range(|p| p.0), range(|p| p.1))
+        .map_err(|e| err(&e))?;
+    if labels {
+        chart
+            .configure_mesh()
+            .x_desc(axes.0)
+            .y_desc(axes.1)
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    for (label, color, points) in groups {
+        let color = *color;
+        let series = chart
+            .draw_series(
+                points
+                    .iter()
+                    .map(move |&p| Circle::new(p, 2, color.mix(0.5).filled())),
+            )
+            .map_err(|e| err(&e))?;
+        if labels {
+            series
+                .label(label.clone())
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+        }
+    }
+    if labels {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))
+}

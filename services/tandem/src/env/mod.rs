@@ -3,7 +3,7 @@
 mod bench;
 mod plan;
 mod play;
-mod render;
+pub mod render;
 mod sample;
 mod trace;
 

@@ -122,8 +122,7 @@ fn label(world: &GridWorld, s: u16, r: u16) -> (String, Ink) {
     (text, ink)
 }
 
-/// The frame as plain lines, for tests.
-#[cfg(test)]
+/// The frame as plain lines (tests, and the reproduction report's drawings).
 pub fn to_lines(frame: &Frame) -> Vec<String> {
     frame
         .iter()

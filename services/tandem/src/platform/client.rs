@@ -599,6 +599,10 @@ pub enum JobCommand {
         /// Publish the model under this name.
         #[arg(long, default_value = "")]
         publish_as: String,
+        /// A model the job builds on, ROLE=NAME[:VERSION] with ROLE
+        /// `pretrain` or `cvae` (default: the latest of the role's name).
+        #[arg(long = "input", value_name = "ROLE=NAME", value_parser = parse_input)]
+        inputs: Vec<(String, String)>,
         /// Follow its progress until it ends.
         #[arg(long)]
         watch: bool,
@@ -708,6 +712,14 @@ async fn watch_job(client: &mut TrainerClient<Channel>, id: &str, json: bool) ->
     Ok(())
 }
 
+/// Parses `--input ROLE=NAME`.
+fn parse_input(s: &str) -> Result<(String, String), String> {
+    s.split_once('=')
+        .filter(|(role, name)| !role.is_empty() && !name.is_empty())
+        .map(|(role, name)| (role.to_owned(), name.to_owned()))
+        .ok_or_else(|| format!("{s:?} is not ROLE=NAME"))
+}
+
 /// Runs a `tandem job` command.
 pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
     let mut client = TrainerClient::new(server.channel()?);
@@ -717,6 +729,7 @@ pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
             config,
             trials,
             publish_as,
+            inputs,
             watch,
         } => {
             let config: serde_json::Value =
@@ -735,6 +748,7 @@ pub async fn job(command: &JobCommand, server: &ServerArg) -> Result<()> {
                     })?),
                     trial_ids: trials.clone(),
                     publish_as: publish_as.clone(),
+                    inputs: inputs.iter().cloned().collect(),
                 })
                 .await?
                 .into_inner();

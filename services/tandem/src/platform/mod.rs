@@ -11,7 +11,10 @@ use clap::Subcommand;
 
 pub use bench::PlatformBenchArgs;
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
-pub use serve::{GatewayArgs, ModelServiceArgs, OrchestratorArgs, TrainerArgs, UpArgs};
+pub use serve::{
+    GatewayArgs, LocalPlatform, ModelServiceArgs, OrchestratorArgs, TrainerArgs, UpArgs,
+};
+pub use stack::channel;
 
 /// The commands that need the async runtime.
 #[derive(Debug)]

@@ -83,6 +83,62 @@ pub async fn up(args: &UpArgs) -> Result<()> {
     Ok(())
 }
 
+/// Every gRPC service of `tandem up` (no web UI, no shipped models) in this
+/// process, on a free loopback port, with its data in `data`: the platform
+/// `tandem reproduce` runs on when no `--server` is given.
+pub struct LocalPlatform {
+    /// Where the services listen.
+    pub addr: SocketAddr,
+    stop: watch::Sender<bool>,
+    task: tokio::task::JoinHandle<Result<()>>,
+}
+
+impl LocalPlatform {
+    /// Starts the services.
+    ///
+    /// # Errors
+    /// If the data directory, the registry or the datastore cannot be opened.
+    pub async fn start(data: &std::path::Path) -> Result<Self> {
+        std::fs::create_dir_all(data)
+            .with_context(|| format!("cannot create {}", data.display()))?;
+        let listener = bind(SocketAddr::from(([127, 0, 0, 1], 0))).await?;
+        let addr = listener.local_addr()?;
+        let registry = open_registry(&data.join("registry"))?;
+        let url = format!("sqlite://{}", data.join("tandem.db").display());
+        let own = channel(&addr.to_string())?;
+        let cache = cache_dir(data);
+        let stack = Stack {
+            registry: Some(registry.clone()),
+            agent: Some(agent(own.clone(), "shared", &cache, Some(&registry))?),
+            encoder: Some(encoder(own.clone(), "cvae", &cache, Some(&registry))?),
+            orchestrator: Some(
+                OrchestratorPart::new(
+                    &url,
+                    Some(own.clone()),
+                    Some(own.clone()),
+                    Some(own.clone()),
+                    &cache,
+                    Some(&registry),
+                )
+                .await?,
+            ),
+            trainer: Some(trainer(registry, Some(own))),
+        };
+        let (stop, stopping) = watch::channel(false);
+        let task = tokio::spawn(stack.serve(listener, stopped(stopping)));
+        Ok(Self { addr, stop, task })
+    }
+
+    /// Stops the services gracefully (recorded steps flushed).
+    ///
+    /// # Errors
+    /// The server's error.
+    pub async fn stop(self) -> Result<()> {
+        self.stop.send_replace(true);
+        self.task.await.context("the platform task failed")?
+    }
+}
+
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
 fn stop_on_signal() -> watch::Receiver<bool> {
     let (tx, rx) = watch::channel(false);

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
-use tandem_trainer::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
+use tandem_trainer::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
 use tandem_trainer::record::StepRecord;
 use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
 
@@ -89,11 +89,11 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
     let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
         tracing::info!(epoch, train, val, "cvae epoch");
     })?;
-    let probe = linear_probe(&mut trained, &windows, "expert");
+    let probes = ProbeReport::new(&mut trained, &windows, "expert");
     let training = serde_json::json!({ "stage": "cvae", "config": config, "data": args.data });
     trained
         .cvae
-        .save(&args.out, &grid, training, metrics(&trained, probe))
+        .save(&args.out, &grid, training, metrics(&trained, &probes))
         .with_context(|| format!("saving to {}", args.out.display()))?;
     write_loss_csv(
         &args.out.join("metrics.csv"),
@@ -132,7 +132,7 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
         windows: windows.len(),
         initial_val_loss: trained.initial_val_loss,
         final_val_loss: trained.val_loss.last().copied().unwrap_or(f64::NAN),
-        probe_accuracy: probe,
+        probe_accuracy: probes.trained,
         out: args.out.display().to_string(),
     };
     if args.json {
@@ -144,7 +144,9 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
             summary.trials,
             summary.initial_val_loss,
             summary.final_val_loss,
-            probe.map_or("n/a".to_owned(), |p| format!("{p:.3}")),
+            probes
+                .trained
+                .map_or("n/a".to_owned(), |p| format!("{p:.3}")),
             summary.out
         );
     }

@@ -19,6 +19,7 @@ use tonic::transport::Channel;
 use crate::registry::Registry;
 
 pub use service::TrainerService;
+pub use stages::pull_records;
 
 /// What a job reports.
 #[derive(Debug, Default)]

@@ -20,7 +20,7 @@ use tonic::Status;
 use tonic::transport::Channel;
 
 use super::{JobContext, JobHandle, Outcome, stage_name};
-use crate::cvae::{CvaeConfig, build_windows, linear_probe, metrics, train_cvae};
+use crate::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::{StepRecord, replay_table};
 use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
@@ -62,7 +62,11 @@ pub struct JobRequest {
     settings: Settings,
     trial_ids: Vec<String>,
     publish_as: String,
+    inputs: BTreeMap<String, String>,
 }
+
+/// The roles a job's `inputs` may name.
+const INPUT_ROLES: [&str; 2] = ["pretrain", "cvae"];
 
 #[derive(Debug, Clone)]
 enum Settings {
@@ -151,11 +155,22 @@ impl JobRequest {
         } else {
             r.publish_as.clone()
         };
+        if let Some(role) = r.inputs.keys().find(|k| !INPUT_ROLES.contains(&k.as_str())) {
+            return Err(Status::invalid_argument(format!(
+                "input {role:?} is not one of {INPUT_ROLES:?}"
+            )));
+        }
+        let inputs: BTreeMap<String, String> = r
+            .inputs
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
         Ok(Self {
             stage,
             settings,
             trial_ids: r.trial_ids.clone(),
             publish_as,
+            inputs,
         })
     }
 }
@@ -194,12 +209,24 @@ fn scratch() -> std::io::Result<tempfile::TempDir> {
     tempfile::Builder::new().prefix("tandem-job-").tempdir()
 }
 
-fn latest(context: &JobContext, name: &str) -> Result<PathBuf, String> {
+/// The directory of the model a job builds on in `role`: the version its
+/// request names (`name` or `name:version`), else the latest of `role`.
+fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathBuf, Status> {
+    let named = request.inputs.get(role).map_or(role, String::as_str);
+    let (name, version) = match named.rsplit_once(':') {
+        Some((name, v)) => (
+            name,
+            v.parse::<u32>().map_err(|_| {
+                Status::invalid_argument(format!("input {role}: {named:?} is not name:version"))
+            })?,
+        ),
+        None => (named, 0),
+    };
     context
         .registry
-        .get(name, 0)
+        .get(name, version)
         .map(|(_, dir)| dir)
-        .map_err(|_| format!("the registry has no {name:?} model"))
+        .map_err(|_| Status::not_found(format!("the registry has no {named:?} model ({role})")))
 }
 
 fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, String> {
@@ -270,8 +297,12 @@ fn orchestrator(context: &JobContext) -> Result<Channel, String> {
         .ok_or_else(|| "this trainer has no orchestrator to read recorded trials from".to_owned())
 }
 
-/// Recorded steps of trials, pulled from the datastore over gRPC.
-async fn pull_records(
+/// Recorded steps of trials (`trial_ids`, or every ended trial of `kind`),
+/// pulled from the datastore over gRPC.
+///
+/// # Errors
+/// The datastore's status; FAILED_PRECONDITION when there is nothing to pull.
+pub async fn pull_records(
     channel: Channel,
     trial_ids: &[String],
     kind: TrialKind,
@@ -352,7 +383,7 @@ async fn run_cvae(
         TrialKind::Manual,
     )
     .await?;
-    let surrogate_dir = latest(context, "pretrain")?;
+    let surrogate_dir = input(context, request, "pretrain")?;
     let dir = scratch()?;
     let epochs = config.epochs as u64;
     let trial_count = crate::record::trials(&records).len();
@@ -370,8 +401,8 @@ async fn run_cvae(
                 ..JobProgress::default()
             });
         })?;
-        let probe = linear_probe(&mut trained, &windows, "expert");
-        let mut m = metrics(&trained, probe);
+        let probes = ProbeReport::new(&mut trained, &windows, "expert");
+        let mut m = metrics(&trained, &probes);
         m.insert("trials".to_owned(), trial_count as f64);
         m.insert("windows".to_owned(), windows.len() as f64);
         let training =
@@ -407,10 +438,10 @@ async fn run_shared(
         config.use_replay(request.trial_ids.join(","));
         Some(replay_table(&records))
     };
-    let pretrained = Policy::load(&latest(context, "pretrain")?)?;
+    let pretrained = Policy::load(&input(context, request, "pretrain")?)?;
     let grid = grid_of(&pretrained);
     config.grid = grid;
-    let (cvae, _) = Cvae::load(&latest(context, "cvae")?, &grid)?;
+    let (cvae, _) = Cvae::load(&input(context, request, "cvae")?, &grid)?;
     let scale = crate::pretrain::trained_config(&pretrained)
         .map_err(|e| Status::failed_precondition(format!("the pretrain model's manifest: {e}")))?
         .ppo

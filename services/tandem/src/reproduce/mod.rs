@@ -1,0 +1,172 @@
+//! `tandem reproduce`: the paper's four stages, over several seeds, through
+//! the platform, into a self-contained report with H1–H4's verdicts.
+
+mod client;
+mod pipeline;
+mod report;
+mod stats;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, ensure};
+use clap::Args;
+
+use crate::platform::{LocalPlatform, channel};
+use client::Platform;
+use pipeline::{Budget, run_seed};
+use report::RunInfo;
+
+/// Arguments of `tandem reproduce`.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// The whole chain with tiny budgets (a few minutes): the report's
+    /// shape, not the science.
+    #[arg(long)]
+    quick: bool,
+    /// How many seeds (default 3; 2 with --quick).
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// The first seed; the others follow it.
+    #[arg(long, default_value_t = 1)]
+    first_seed: u64,
+    /// Where the report goes.
+    #[arg(long, default_value = "reproduction")]
+    out: PathBuf,
+    /// A running platform (`tandem up`) to run on; default: its own
+    /// in-process platform with a fresh datastore and registry.
+    #[arg(long, env = "TANDEM_SERVER")]
+    server: Option<String>,
+}
+
+/// Runs the reproduction and writes the report.
+pub fn run(args: &ReproduceArgs) -> Result<()> {
+    let seeds = args.seeds.unwrap_or(if args.quick { 2 } else { 3 });
+    ensure!(seeds > 0, "--seeds must be at least 1");
+    let budget = if args.quick {
+        Budget::QUICK
+    } else {
+        Budget::FULL
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(reproduce(args, seeds, budget))
+}
+
+async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<()> {
+    let started = Instant::now();
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let scratch = tempfile::Builder::new()
+        .prefix("tandem-reproduce-")
+        .tempdir()
+        .context("creating a scratch directory")?;
+    let (local, address, where_) = match &args.server {
+        Some(server) => (None, server.clone(), format!("the platform at {server}")),
+        None => {
+            let local = LocalPlatform::start(&scratch.path().join("platform")).await?;
+            let addr = local.addr.to_string();
+            (
+                Some(local),
+                addr.clone(),
+                format!(
+                    "its own in-process platform on {addr}: SQLite datastore, on-disk registry, every service over gRPC"
+                ),
+            )
+        }
+    };
+    let platform = Platform::new(channel(&address)?, &scratch.path().join("models"));
+    let say = |line: &str| {
+        eprintln!(
+            "[reproduce {:>6.1} s] {line}",
+            started.elapsed().as_secs_f64()
+        )
+    };
+    let mut runs = Vec::with_capacity(seeds as usize);
+    let mut failure = None;
+    for seed in args.first_seed..args.first_seed + seeds {
+        match run_seed(&platform, &budget, seed, &say).await {
+            Ok(run) => runs.push(run),
+            Err(e) => {
+                failure = Some(e.context(format!("seed {seed}")));
+                break;
+            }
+        }
+    }
+    if let Some(local) = local {
+        local.stop().await?;
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let info = RunInfo {
+        command: std::iter::once("tandem".to_owned())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
+        machine: machine(),
+        platform: where_,
+        wall_s: started.elapsed().as_secs_f64(),
+        budget,
+        quick: args.quick,
+        date: date(),
+    };
+    let hypotheses = report::write(&args.out, &info, &runs)?;
+    for h in &hypotheses {
+        println!(
+            "{}: {} (effect {:+.4}, 95 % CI {})",
+            h.id,
+            h.verdict.label(),
+            h.effect.mean,
+            h.effect.interval()
+        );
+    }
+    println!(
+        "report: {} ({:.0} s)",
+        args.out.join("report.md").display(),
+        info.wall_s
+    );
+    Ok(())
+}
+
+/// The CPU, its cores and the memory, from /proc (Linux), else the OS name.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_owned())
+        })
+        .unwrap_or_else(|| std::env::consts::OS.to_owned());
+    let cores = std::thread::available_parallelism().map_or(0, usize::from);
+    let memory = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            let kb: f64 = s
+                .lines()
+                .find(|l| l.starts_with("MemTotal"))?
+                .split_whitespace()
+                .nth(1)?
+                .parse()
+                .ok()?;
+            Some(format!(", {:.0} GiB", kb / 1024.0 / 1024.0))
+        })
+        .unwrap_or_default();
+    format!("{cpu}, {cores} cores{memory}")
+}
+
+/// Today's date and time, UTC, from the system clock.
+fn date() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    prost_types::Timestamp {
+        seconds: secs as i64,
+        nanos: 0,
+    }
+    .to_string()
+}

@@ -1,0 +1,581 @@
+//! One seed of the reproduction: the paper's four stages run as trainer jobs
+//! on the platform, then every published model fetched back from the
+//! registry and scored on held-out layouts beside its baselines.
+
+use anyhow::{Context, Result};
+use serde_json::json;
+use tandem_env::human::Preset;
+use tandem_env::{AssistConfig, GridConfig, GridWorld, Layout, Observation, R1Scale};
+use tandem_models::{Cvae, Policy};
+use tandem_proto::v1::Stage;
+use tandem_trainer::cvae::{CvaeConfig, build_windows, encode_windows};
+use tandem_trainer::eval::{EvalSummary, distinct_layouts};
+use tandem_trainer::pretrain::{PretrainConfig, evaluate_policy};
+use tandem_trainer::shaping::{
+    Comparison, Referee, ShapingRow, Team, compare, score, test_episodes,
+};
+use tandem_trainer::shared::{Setup, SharedConfig, Z1Mode};
+
+use super::client::{FinishedJob, JobSpec, Platform};
+use super::stats::pca2;
+use crate::env::render::{draw, to_lines};
+
+/// The humans of the paper's Stage IV tables (and of the held-out scoring).
+pub const STAGE_FOUR_HUMANS: [Preset; 4] = [
+    Preset::Expert,
+    Preset::LeastNoisy,
+    Preset::Medium,
+    Preset::Random,
+];
+
+/// Seed of the held-out layouts (the one `tandem eval` uses by default).
+pub const HELD_OUT_SEED: u64 = 7;
+
+/// How much of everything a run does.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct Budget {
+    /// Stage I environment steps.
+    pub pretrain_steps: u64,
+    /// Stage II recorded trials per human (expert and random).
+    pub trials_per_human: usize,
+    /// Stage II epochs.
+    pub cvae_epochs: usize,
+    /// Stage III environment steps per run (the paper's N).
+    pub shared_steps: u64,
+    /// Stage IV tests per human on the fixed start layout (the paper's 10).
+    pub tests: usize,
+    /// Held-out layouts every model is scored on, per human.
+    pub held_out: usize,
+    /// Stage IV test trials per human run on the orchestrator by the
+    /// trainer's eval job.
+    pub platform_tests: usize,
+}
+
+impl Budget {
+    /// The paper's budgets (N = 5·10⁵ per Stage III run) and the shipped
+    /// models' recipe for Stages I and II.
+    pub const FULL: Budget = Budget {
+        pretrain_steps: 1_000_000,
+        trials_per_human: 40,
+        cvae_epochs: 20,
+        shared_steps: 500_000,
+        tests: 10,
+        held_out: 200,
+        platform_tests: 20,
+    };
+
+    /// The whole chain in a few minutes: every stage, tiny budgets.
+    pub const QUICK: Budget = Budget {
+        pretrain_steps: 30_720,
+        trials_per_human: 10,
+        cvae_epochs: 3,
+        shared_steps: 8_192,
+        tests: 3,
+        held_out: 10,
+        platform_tests: 2,
+    };
+}
+
+/// Which Stage II encoder a Stage III run reads `z1` from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoder {
+    /// Trained on expert and random trials.
+    Mixed,
+    /// Trained on the expert's trials only (the paper's "fine-tuned to the
+    /// expert human"; mismatched for a noisy human).
+    Expert,
+}
+
+/// A Stage III run of the report.
+#[derive(Debug)]
+pub struct Scenario {
+    /// Stable key (CSV, file names).
+    pub key: &'static str,
+    /// For people.
+    pub title: &'static str,
+    /// The training humans, drawn per episode.
+    pub humans: &'static [Preset],
+    /// z1 on or zeroed.
+    pub z1: Z1Mode,
+    /// The encoder.
+    pub encoder: Encoder,
+    /// `c2` (`c1` is 10).
+    pub c2: f64,
+    /// The override probability, if any.
+    pub override_p: Option<f64>,
+    /// The R1 scale.
+    pub r1_scale: R1Scale,
+    /// The human it is scored with on held-out layouts.
+    pub eval_human: Preset,
+}
+
+impl Scenario {
+    /// Its `c`, override and scale.
+    pub fn assist(&self) -> AssistConfig {
+        AssistConfig {
+            c1: 10.0,
+            c2: self.c2,
+            override_p: self.override_p,
+            r1_scale: self.r1_scale,
+        }
+    }
+}
+
+const EXPERT: &[Preset] = &[Preset::Expert];
+const NOISY: &[Preset] = &[Preset::Medium];
+const ALL_PRESETS: &[Preset] = &Preset::ALL;
+
+/// Every Stage III run, per seed: the paper's three scenarios with their
+/// ablations, and the shipped recipe (four presets) at both R1 scales.
+pub const SCENARIOS: [Scenario; 8] = [
+    Scenario {
+        key: "s1_z1",
+        title: "Scenario 1: expert, c = [10, 10], z1 on",
+        humans: EXPERT,
+        z1: Z1Mode::On,
+        encoder: Encoder::Expert,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Expert,
+    },
+    Scenario {
+        key: "s1_no_z1",
+        title: "Scenario 1: expert, c = [10, 10], z1 zeroed",
+        humans: EXPERT,
+        z1: Z1Mode::Zeroed,
+        encoder: Encoder::Expert,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Expert,
+    },
+    Scenario {
+        key: "s2_mismatched",
+        title: "Scenario 2: noisy (medium), expert-tuned (mismatched) z1",
+        humans: NOISY,
+        z1: Z1Mode::On,
+        encoder: Encoder::Expert,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+    },
+    Scenario {
+        key: "s2_no_z1",
+        title: "Scenario 2: noisy (medium), z1 zeroed",
+        humans: NOISY,
+        z1: Z1Mode::Zeroed,
+        encoder: Encoder::Expert,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+    },
+    Scenario {
+        key: "s2_c5",
+        title: "Scenario 2: noisy (medium), mismatched z1, c = [10, 5]",
+        humans: NOISY,
+        z1: Z1Mode::On,
+        encoder: Encoder::Expert,
+        c2: 5.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+    },
+    Scenario {
+        key: "s3_override",
+        title: "Scenario 3: expert with an 80 % override",
+        humans: EXPERT,
+        z1: Z1Mode::On,
+        encoder: Encoder::Expert,
+        c2: 10.0,
+        override_p: Some(0.8),
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Expert,
+    },
+    Scenario {
+        key: "mix_literal",
+        title: "Shipped recipe: four presets, literal R1",
+        humans: ALL_PRESETS,
+        z1: Z1Mode::On,
+        encoder: Encoder::Mixed,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+    },
+    Scenario {
+        key: "mix_normalised",
+        title: "Shipped recipe: four presets, normalised R1 (R1/20)",
+        humans: ALL_PRESETS,
+        z1: Z1Mode::On,
+        encoder: Encoder::Mixed,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Normalised,
+        eval_human: Preset::Medium,
+    },
+];
+
+/// The key of the policy Stage IV's tables are about.
+pub const MAIN: &str = "mix_literal";
+/// The key of its normalised twin (the reward-scale section).
+pub const NORMALISED: &str = "mix_normalised";
+
+/// A Stage I example episode (the paper's sparse and crowded examples).
+#[derive(Debug, Clone)]
+pub struct Example {
+    /// `sparse` or `crowded`.
+    pub kind: &'static str,
+    /// Trees on the layout.
+    pub trees: u32,
+    /// The start state drawn as text.
+    pub drawing: String,
+    /// The greedy policy's actions.
+    pub actions: Vec<usize>,
+    /// Whether it reached the goal.
+    pub success: bool,
+    /// Its ΣR1 and the exact planner's optimum.
+    pub r1: i64,
+    /// The optimum.
+    pub optimum: i64,
+}
+
+/// Stage I of one seed.
+#[derive(Debug)]
+pub struct StageOne {
+    /// The trainer's job.
+    pub job: FinishedJob,
+    /// The published policy on the held-out layouts.
+    pub held_out: EvalSummary,
+    /// Two example episodes.
+    pub examples: Vec<Example>,
+}
+
+/// Stage II of one seed.
+#[derive(Debug)]
+pub struct StageTwo {
+    /// The cVAE on expert and random trials.
+    pub mixed: FinishedJob,
+    /// The cVAE on the expert's trials only.
+    pub expert: FinishedJob,
+    /// Windows the mixed cVAE saw.
+    pub windows: usize,
+    /// `z1` of every window on its first two principal components, with
+    /// the window's human.
+    pub pca: Vec<(String, f64, f64)>,
+    /// Variance share of the two components.
+    pub pca_share: [f64; 2],
+}
+
+/// A Stage III run, trained and scored.
+#[derive(Debug)]
+pub struct ScenarioRun {
+    /// Which.
+    pub scenario: &'static Scenario,
+    /// The trainer's job.
+    pub job: FinishedJob,
+    /// `π_sh` with the scenario's human on the held-out layouts.
+    pub shared: ShapingRow,
+    /// The Stage I policy on the same episodes.
+    pub stage_one: ShapingRow,
+}
+
+/// Stage IV of one seed.
+#[derive(Debug)]
+pub struct StageFour {
+    /// The trainer's eval job (test trials on the orchestrator).
+    pub platform: FinishedJob,
+    /// The fixed start layout.
+    pub layout: Layout,
+    /// The paper's tests on it, beside the baselines.
+    pub fixed: Comparison,
+    /// The held-out layouts, beside the baselines.
+    pub held_out: Comparison,
+}
+
+/// Everything one seed produced.
+#[derive(Debug)]
+pub struct SeedRun {
+    /// The seed.
+    pub seed: u64,
+    /// Stage I.
+    pub stage1: StageOne,
+    /// Stage II.
+    pub stage2: StageTwo,
+    /// Stage III, in [`SCENARIOS`] order.
+    pub stage3: Vec<ScenarioRun>,
+    /// Stage IV.
+    pub stage4: StageFour,
+}
+
+impl SeedRun {
+    /// The Stage III run of `key`.
+    pub fn run(&self, key: &str) -> &ScenarioRun {
+        self.stage3
+            .iter()
+            .find(|r| r.scenario.key == key)
+            .unwrap_or_else(|| unreachable!("every scenario runs"))
+    }
+}
+
+/// Runs one seed through the platform.
+///
+/// # Errors
+/// A job that fails, or a platform call that does.
+pub async fn run_seed(
+    platform: &Platform,
+    budget: &Budget,
+    seed: u64,
+    say: &dyn Fn(&str),
+) -> Result<SeedRun> {
+    say(&format!("seed {seed}: Stage I (pretrain job)"));
+    let pretrain_config = PretrainConfig {
+        steps: budget.pretrain_steps,
+        seed,
+        ..PretrainConfig::default()
+    };
+    let stage1_job = platform
+        .run_job(JobSpec {
+            stage: Stage::Pretrain,
+            config: serde_json::to_value(&pretrain_config)?,
+            trial_ids: &[],
+            publish_as: "pretrain",
+            inputs: &[],
+        })
+        .await?;
+    let pretrain_version = stage1_job.job.model_version.clone();
+    let pretrain_dir = platform.fetch(&pretrain_version).await?;
+
+    say(&format!(
+        "seed {seed}: Stage II (recording trials, cVAE jobs)"
+    ));
+    let label = format!("seed-{seed}");
+    let expert_ids = platform
+        .record_trials(
+            Preset::Expert,
+            budget.trials_per_human,
+            seed * 10_000,
+            &label,
+        )
+        .await?;
+    let random_ids = platform
+        .record_trials(
+            Preset::Random,
+            budget.trials_per_human,
+            seed * 10_000 + 5_000,
+            &label,
+        )
+        .await?;
+    let all_ids: Vec<String> = expert_ids.iter().chain(&random_ids).cloned().collect();
+    let cvae_config = json!(CvaeConfig {
+        epochs: budget.cvae_epochs,
+        seed,
+        ..CvaeConfig::default()
+    });
+    let inputs = [("pretrain", pretrain_version.as_str())];
+    let mixed = platform
+        .run_job(JobSpec {
+            stage: Stage::Cvae,
+            config: cvae_config.clone(),
+            trial_ids: &all_ids,
+            publish_as: "cvae",
+            inputs: &inputs,
+        })
+        .await?;
+    let expert = platform
+        .run_job(JobSpec {
+            stage: Stage::Cvae,
+            config: cvae_config,
+            trial_ids: &expert_ids,
+            publish_as: "cvae-expert",
+            inputs: &inputs,
+        })
+        .await?;
+    let mixed_dir = platform.fetch(&mixed.job.model_version).await?;
+    let expert_dir = platform.fetch(&expert.job.model_version).await?;
+    let mut surrogate = Policy::load(&pretrain_dir)?;
+    let grid = surrogate.manifest().features.grid;
+    let (mut mixed_cvae, _) = Cvae::load(&mixed_dir, &grid)?;
+    let (expert_cvae, _) = Cvae::load(&expert_dir, &grid)?;
+    let records = platform.records(&all_ids).await?;
+    let windows = build_windows(&grid, &records, &mut surrogate)?;
+    let z = encode_windows(&mut mixed_cvae, &windows);
+    let (points, pca_share) = pca2(&z, mixed_cvae.spec().z_dim);
+    let pca = points
+        .into_iter()
+        .enumerate()
+        .map(|(i, (x, y))| (windows.labels[windows.trial[i]].clone(), x, y))
+        .collect();
+    let stage2 = StageTwo {
+        mixed,
+        expert,
+        windows: windows.len(),
+        pca,
+        pca_share,
+    };
+
+    let layouts = distinct_layouts(&grid, budget.held_out, HELD_OUT_SEED);
+    let stage1 = StageOne {
+        held_out: evaluate_policy(&mut surrogate, &grid, budget.held_out, HELD_OUT_SEED),
+        examples: examples(&mut surrogate, &grid, &layouts),
+        job: stage1_job,
+    };
+
+    let mut stage3 = Vec::with_capacity(SCENARIOS.len());
+    let mut main_policy = None;
+    for scenario in &SCENARIOS {
+        say(&format!("seed {seed}: Stage III {}", scenario.key));
+        let (cvae_version, cvae) = match scenario.encoder {
+            Encoder::Mixed => (&stage2.mixed.job.model_version, &mixed_cvae),
+            Encoder::Expert => (&stage2.expert.job.model_version, &expert_cvae),
+        };
+        let config = SharedConfig {
+            assist: scenario.assist(),
+            humans: scenario
+                .humans
+                .iter()
+                .map(|&p| tandem_trainer::humans::HumanSource::Preset(p))
+                .collect(),
+            z1: scenario.z1,
+            steps: budget.shared_steps,
+            seed,
+            ..SharedConfig::default()
+        };
+        let job = platform
+            .run_job(JobSpec {
+                stage: Stage::Shared,
+                config: serde_json::to_value(&config)?,
+                trial_ids: &[],
+                publish_as: &format!("shared-{}", scenario.key.replace('_', "-")),
+                inputs: &[
+                    ("pretrain", pretrain_version.as_str()),
+                    ("cvae", cvae_version.as_str()),
+                ],
+            })
+            .await?;
+        let policy = Policy::load(&platform.fetch(&job.job.model_version).await?)?;
+        let setup = Setup {
+            grid,
+            assist: scenario.assist(),
+            surrogate: surrogate.net().clone(),
+            cvae: Some(cvae.clone()),
+            z1: scenario.z1,
+        };
+        let tests = test_episodes(&layouts, &[scenario.eval_human], seed);
+        let mut referee = Referee::new(&setup);
+        let shared = first(score(&mut referee, Team::Shared(policy.net()), &tests))?;
+        let stage_one = first(score(&mut referee, Team::AgentAlone, &tests))?;
+        if scenario.key == MAIN {
+            main_policy = Some((policy, setup, job.job.model_version.clone()));
+        }
+        stage3.push(ScenarioRun {
+            scenario,
+            job,
+            shared,
+            stage_one,
+        });
+    }
+
+    say(&format!("seed {seed}: Stage IV"));
+    let (policy, setup, version) = main_policy.context("the main scenario ran")?;
+    platform
+        .await_encoder(&stage2.mixed.job.model_version)
+        .await?;
+    let platform_eval = platform
+        .run_job(JobSpec {
+            stage: Stage::Eval,
+            config: json!({
+                "model_version": version,
+                "tests": budget.platform_tests,
+                "humans": STAGE_FOUR_HUMANS,
+                "seed": 100_000 * seed,
+                "record": false,
+            }),
+            trial_ids: &[],
+            publish_as: "",
+            inputs: &[],
+        })
+        .await?;
+    // The fixed start layout: the first held-out layout (the same for every
+    // seed, as the paper's one start layout).
+    let layout = layouts.first().context("no held-out layouts")?.clone();
+    let fixed_tests = test_episodes(
+        &vec![layout.clone(); budget.tests],
+        &STAGE_FOUR_HUMANS[1..],
+        seed,
+    );
+    let fixed = compare(&setup, policy.net(), &fixed_tests);
+    let held_out = compare(
+        &setup,
+        policy.net(),
+        &test_episodes(&layouts, &STAGE_FOUR_HUMANS, seed + 1),
+    );
+    Ok(SeedRun {
+        seed,
+        stage1,
+        stage2,
+        stage3,
+        stage4: StageFour {
+            platform: platform_eval,
+            layout,
+            fixed,
+            held_out,
+        },
+    })
+}
+
+fn first(rows: Vec<ShapingRow>) -> Result<ShapingRow> {
+    rows.into_iter().next().context("no episodes were scored")
+}
+
+/// The greedy Stage I policy on the sparsest and the most crowded held-out
+/// layout.
+fn examples(policy: &mut Policy, grid: &GridConfig, layouts: &[Layout]) -> Vec<Example> {
+    let sparse = layouts.iter().min_by_key(|l| l.total());
+    let crowded = layouts.iter().max_by_key(|l| l.total());
+    [("sparse", sparse), ("crowded", crowded)]
+        .into_iter()
+        .filter_map(|(kind, layout)| Some(example(policy, grid, kind, layout?)))
+        .collect()
+}
+
+fn example(policy: &mut Policy, grid: &GridConfig, kind: &'static str, layout: &Layout) -> Example {
+    use tandem_env::human::GreedyPolicy;
+    let mut world = GridWorld::new(*grid, layout);
+    let drawing = to_lines(&draw(&world, 2.0)).join("\n");
+    let optimum = tandem_env::Solution::solve(&world, tandem_env::DEFAULT_STATE_LIMIT)
+        .map_or(0, |s| s.optimal_return());
+    let mut features = vec![0.0; grid.feature_len()];
+    let (mut actions, mut r1, mut success) = (Vec::new(), 0i64, false);
+    while !world.is_done() {
+        Observation::of(&world).write_features(grid, &mut features);
+        let action = policy.greedy(&features);
+        let Ok(outcome) = world.step(action) else {
+            break;
+        };
+        actions.push(action.index());
+        r1 += i64::from(outcome.reward);
+        success |= outcome.success();
+    }
+    Example {
+        kind,
+        trees: layout.total(),
+        drawing,
+        actions,
+        success,
+        r1,
+        optimum,
+    }
+}
+
+/// Fixed-layout tests of one seed as the paper's Stage IV rows.
+pub fn shared_rows(c: &Comparison) -> impl Iterator<Item = &ShapingRow> {
+    c.rows.iter().filter(|r| r.team == "shared")
+}
+
+/// The episodes of a comparison's rows for one team and human.
+pub fn row<'c>(c: &'c Comparison, team: &str, human: Preset) -> Option<&'c ShapingRow> {
+    c.rows.iter().find(|r| r.team == team && r.human == human)
+}
