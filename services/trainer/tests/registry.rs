@@ -240,3 +240,37 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     assert_eq!((v.version, v.kind.as_str()), (1, "cvae"));
     let _ = stop.send(());
 }
+
+/// Concurrent fetches of one version into one cache (many trials pinning
+/// the same version at once): every fetch sees the whole model.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    client
+        .publish(tokio_stream::iter(chunks(
+            "pretrain",
+            &asset("pretrain"),
+            10_000,
+        )))
+        .await
+        .unwrap();
+    let cache = TempDir::new().unwrap();
+    let fetches = (0..16).map(|_| {
+        let mut client = client.clone();
+        let cache = cache.path().to_owned();
+        tokio::spawn(async move {
+            let dir = tandem_trainer::registry::fetch(&mut client, "pretrain", 1, &cache)
+                .await
+                .unwrap();
+            Policy::load(&dir).unwrap();
+        })
+    });
+    for f in fetches {
+        tokio::time::timeout(std::time::Duration::from_secs(120), f)
+            .await
+            .expect("a fetch hung")
+            .unwrap();
+    }
+    let _ = stop.send(());
+}

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use tandem_env::GridConfig;
 use tandem_env::human::Preset;
 use tandem_models::{Cvae, InputLayout, Policy};
-use tandem_trainer::cvae::{CvaeConfig, build_windows, linear_probe, train_cvae};
+use tandem_trainer::cvae::{CvaeConfig, ProbeReport, build_windows, linear_probe, train_cvae};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
 use tandem_trainer::humans::HumanSource;
 use tandem_trainer::pretrain::PretrainConfig;
@@ -57,6 +57,19 @@ fn the_cvae_learns_and_z1_tells_expert_from_random_humans() {
     // Held-out trials: the probe is fitted on the training trials' z1 only.
     let accuracy = linear_probe(&mut trained, &windows, "expert").unwrap();
     assert!(accuracy >= 0.8, "probe accuracy {accuracy}");
+    // The references the reproduction reports beside it: the raw error
+    // classes tell the humans apart (the expert's error is 0° wherever it
+    // acts), and every probe is scored on the same held-out trials.
+    let probes = ProbeReport::new(&mut trained, &windows, "expert");
+    assert_eq!(probes.trained, Some(accuracy));
+    let errors = probes.error_classes.unwrap();
+    assert!(errors >= 0.7, "error-class probe {errors}");
+    for p in [probes.untrained, probes.mean_z1_5, probes.mean_z1_10] {
+        let p = p.unwrap();
+        assert!((0.0..=1.0).contains(&p), "{probes:?}");
+    }
+    let keys: Vec<&str> = probes.metrics().iter().map(|(k, _)| *k).collect();
+    assert_eq!(keys.len(), 5, "{keys:?}");
 }
 
 #[test]
@@ -191,6 +204,56 @@ fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
     assert!(
         s > b + 0.03,
         "follow|optimal after training {s}, Stage I {b}"
+    );
+    assert!(shared[0].success_rate >= 0.95, "{:?}", shared[0]);
+}
+
+/// Planner guidance teaches the human's role: a short guided run from the
+/// Stage I policy follows a noisy human's optimal proposals far more often
+/// than the Stage I policy does on the same episodes, and takes its bad
+/// proposals hardly more often (a policy that just copied `a_H` would take
+/// them all).
+#[test]
+fn a_short_guided_stage_three_run_follows_good_advice_and_refuses_bad_advice() {
+    let (_, mut setup) = shipped_shared_setup();
+    let surrogate = shipped_stage_one();
+    let config = SharedConfig {
+        humans: vec![
+            HumanSource::Preset(Preset::Expert),
+            HumanSource::Preset(Preset::Medium),
+        ],
+        steps: 100_000,
+        seed: 12,
+        ..SharedConfig::default().guided()
+    };
+    let trained = train_shared(
+        &config,
+        surrogate.net(),
+        0.01,
+        setup.cvae.clone(),
+        None,
+        |_, _| true,
+    )
+    .unwrap();
+    assert!(trained.progress.loss.guide > 0.0, "the guidance term ran");
+    setup.z1 = config.z1;
+    let layouts = distinct_layouts(&setup.grid, 60, 778);
+    let tests = test_episodes(&layouts, &[Preset::Medium], 6);
+    let mut referee = Referee::new(&setup);
+    let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
+    let blind = score(&mut referee, Team::AgentAlone, &tests);
+    let (s, b) = (rate(&shared, Preset::Medium), rate(&blind, Preset::Medium));
+    assert!(
+        s > b + 0.15,
+        "follow|optimal after guided training {s}, Stage I {b}"
+    );
+    let (bad, blind_bad) = (
+        shared[0].follow_not_optimal.unwrap(),
+        blind[0].follow_not_optimal.unwrap(),
+    );
+    assert!(
+        bad <= blind_bad + 0.08,
+        "follows bad advice {bad}, Stage I {blind_bad}"
     );
     assert!(shared[0].success_rate >= 0.95, "{:?}", shared[0]);
 }

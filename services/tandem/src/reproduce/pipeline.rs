@@ -107,6 +107,8 @@ pub struct Scenario {
     pub r1_scale: R1Scale,
     /// The human it is scored with on held-out layouts.
     pub eval_human: Preset,
+    /// Planner-guided PPO ([`SharedConfig::guided`]) instead of the paper's.
+    pub guided: bool,
 }
 
 impl Scenario {
@@ -126,8 +128,9 @@ const NOISY: &[Preset] = &[Preset::Medium];
 const ALL_PRESETS: &[Preset] = &Preset::ALL;
 
 /// Every Stage III run, per seed: the paper's three scenarios with their
-/// ablations, and the shipped recipe (four presets) at both R1 scales.
-pub const SCENARIOS: [Scenario; 8] = [
+/// ablations, the four-preset recipe at both R1 scales, and the shipped
+/// recipe (four presets, planner-guided) with z1 and without.
+pub const SCENARIOS: [Scenario; 10] = [
     Scenario {
         key: "s1_z1",
         title: "Scenario 1: expert, c = [10, 10], z1 on",
@@ -138,6 +141,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Expert,
+        guided: false,
     },
     Scenario {
         key: "s1_no_z1",
@@ -149,6 +153,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Expert,
+        guided: false,
     },
     Scenario {
         key: "s2_mismatched",
@@ -160,6 +165,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Medium,
+        guided: false,
     },
     Scenario {
         key: "s2_no_z1",
@@ -171,6 +177,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Medium,
+        guided: false,
     },
     Scenario {
         key: "s2_c5",
@@ -182,6 +189,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Medium,
+        guided: false,
     },
     Scenario {
         key: "s3_override",
@@ -193,6 +201,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: Some(0.8),
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Expert,
+        guided: false,
     },
     Scenario {
         key: "mix_literal",
@@ -204,6 +213,7 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Literal,
         eval_human: Preset::Medium,
+        guided: false,
     },
     Scenario {
         key: "mix_normalised",
@@ -215,12 +225,39 @@ pub const SCENARIOS: [Scenario; 8] = [
         override_p: None,
         r1_scale: R1Scale::Normalised,
         eval_human: Preset::Medium,
+        guided: false,
+    },
+    Scenario {
+        key: "guided",
+        title: "Shipped recipe: four presets, literal R1, planner-guided PPO",
+        humans: ALL_PRESETS,
+        z1: Z1Mode::On,
+        encoder: Encoder::Mixed,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+        guided: true,
+    },
+    Scenario {
+        key: "guided_no_z1",
+        title: "Shipped recipe, z1 zeroed",
+        humans: ALL_PRESETS,
+        z1: Z1Mode::Zeroed,
+        encoder: Encoder::Mixed,
+        c2: 10.0,
+        override_p: None,
+        r1_scale: R1Scale::Literal,
+        eval_human: Preset::Medium,
+        guided: true,
     },
 ];
 
-/// The key of the policy Stage IV's tables are about.
-pub const MAIN: &str = "mix_literal";
-/// The key of its normalised twin (the reward-scale section).
+/// The key of the policy Stage IV's tables are about (the shipped recipe).
+pub const MAIN: &str = "guided";
+/// The four-preset recipe with the paper's PPO (the reward-scale section).
+pub const LITERAL: &str = "mix_literal";
+/// Its normalised twin.
 pub const NORMALISED: &str = "mix_normalised";
 
 /// A Stage I example episode (the paper's sparse and crowded examples).
@@ -431,6 +468,11 @@ pub async fn run_seed(
             Encoder::Mixed => (&stage2.mixed.job.model_version, &mixed_cvae),
             Encoder::Expert => (&stage2.expert.job.model_version, &expert_cvae),
         };
+        let base = if scenario.guided {
+            SharedConfig::default().guided()
+        } else {
+            SharedConfig::default()
+        };
         let config = SharedConfig {
             assist: scenario.assist(),
             humans: scenario
@@ -441,7 +483,7 @@ pub async fn run_seed(
             z1: scenario.z1,
             steps: budget.shared_steps,
             seed,
-            ..SharedConfig::default()
+            ..base
         };
         let job = platform
             .run_job(JobSpec {

@@ -10,7 +10,9 @@ use tandem_proto::v1::JobProgress;
 use tandem_trainer::report::{Band, RGBColor, plot_bands, plot_scatter};
 use tandem_trainer::shaping::ShapingRow;
 
-use super::pipeline::{Budget, MAIN, NORMALISED, SCENARIOS, STAGE_FOUR_HUMANS, SeedRun, row};
+use super::pipeline::{
+    Budget, LITERAL, MAIN, NORMALISED, SCENARIOS, STAGE_FOUR_HUMANS, SeedRun, row,
+};
 use super::stats::{Effect, Verdict, mean_sd, pm};
 
 /// The paper's Stage IV rewards per test (its Tables 5–7 averages), for the
@@ -579,7 +581,7 @@ fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
     writeln!(md, "## Stage III: shared training\n")?;
     writeln!(
         md,
-        "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said). Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
+        "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said); the `guided` runs (the shipped recipe) add a cross-entropy term towards the exact planner's advice for the human's proposal — follow it when it is optimal, else the optimal action closest to it — at lr 3e-4; the reward and the MDP are the same. Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
     )?;
     let mut csv = Csv::create(
         dir,
@@ -600,7 +602,7 @@ fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
         }
     }
     csv.finish()?;
-    let figures: [(&str, &str, &[&str]); 4] = [
+    let figures: [(&str, &str, &[&str]); 5] = [
         (
             "stage3_scenario1",
             "Scenario 1 (expert): with and without z1",
@@ -619,7 +621,12 @@ fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
         (
             "stage3_recipe",
             "Four presets: literal against normalised R1",
-            &[MAIN, NORMALISED],
+            &[LITERAL, NORMALISED],
+        ),
+        (
+            "stage3_guided",
+            "Four presets: the paper's PPO against planner-guided PPO (with and without z1)",
+            &[LITERAL, MAIN, "guided_no_z1"],
         ),
     ];
     for (file, title, keys) in figures {
@@ -773,7 +780,7 @@ const SHAPING_HEADER: [&str; 14] = [
 fn stage_four(md: &mut String, dir: &Path, runs: &[SeedRun], platform_tests: usize) -> Result<()> {
     writeln!(
         md,
-        "## Stage IV: shared testing of the four-preset π_sh (`{MAIN}`)\n"
+        "## Stage IV: shared testing of the shipped recipe's π_sh (`{MAIN}`)\n"
     )?;
     let Some(first) = runs.first() else {
         return Ok(());
@@ -1015,7 +1022,7 @@ fn reward_scale(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
         md,
         "| R1 scale | follow \\| optimal | follow \\| not optimal | success | ΣR1 | return per episode |\n| --- | --- | --- | --- | --- | --- |"
     )?;
-    for key in [MAIN, NORMALISED] {
+    for key in [LITERAL, NORMALISED] {
         for r in runs {
             let s = &r.run(key).shared;
             csv.row([

@@ -81,6 +81,11 @@ pub struct SharedArgs {
     /// Zero z1 before the policy sees it (the paper's ablation).
     #[arg(long)]
     zero_z1: bool,
+    /// Planner-guided PPO (the shipped recipe): a cross-entropy term
+    /// towards the exact planner's advice for the human's proposal, at a
+    /// supervised learning rate; `--ppo` still overrides.
+    #[arg(long)]
+    guided: bool,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -213,7 +218,12 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         Z1Mode::On
     };
     let setup = load_setup(&grid, assist, &args.pretrained, &args.cvae, z1)?;
-    let mut ppo = serde_json::to_value(SharedConfig::default().ppo)?;
+    let base = if args.guided {
+        SharedConfig::default().guided()
+    } else {
+        SharedConfig::default()
+    };
+    let mut ppo = serde_json::to_value(base.ppo)?;
     if let Some(json) = &args.ppo {
         let changes: serde_json::Map<String, serde_json::Value> =
             serde_json::from_str(json).context("--ppo must be a JSON object")?;

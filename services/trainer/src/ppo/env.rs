@@ -23,6 +23,12 @@ pub trait VecEnvironment {
     fn terminal_features(&self) -> &[f32];
     /// Return, length and success of the episode that just ended in env `i`.
     fn finished_episode(&self, i: usize) -> (f32, u32, bool);
+    /// The actions advised for the current observations, one bitmask per
+    /// environment (bit `k`: action `k`; `0`: no advice), for PPO's guidance
+    /// term; `None` (the default) when the environment gives no advice.
+    fn advice(&self) -> Option<&[u8]> {
+        None
+    }
 }
 
 impl VecEnvironment for VecEnv {

@@ -53,6 +53,9 @@ pub struct LossStats {
     pub clip_fraction: f32,
     /// `mean((ratio − 1) − log ratio)`, SB3's approximate KL.
     pub approx_kl: f32,
+    /// Guidance: mean `−log π(advised)` over the advised samples (0
+    /// without guidance).
+    pub guide: f32,
 }
 
 /// Computes the loss and writes `∂L/∂logits` and `∂L/∂values`.
@@ -112,6 +115,50 @@ pub fn ppo_loss(
     stats.loss =
         stats.policy_loss - config.ent_coef * stats.entropy + config.vf_coef * stats.value_loss;
     stats
+}
+
+/// Guidance towards advised actions: adds `coef/B · Σ −log π(T_i|s_i)` to
+/// the loss, where `T_i` is the set of actions bitmask `advice[i]` names
+/// (`0`: no advice, no term), and its gradient to `d_logits`; returns the
+/// term's mean over the advised samples. With `q` the policy renormalised
+/// on `T`, `∂/∂z_k = coef/B · (π_k − q_k)`.
+pub fn guide_loss(logits: &[f32], advice: &[u8], coef: f32, d_logits: &mut [f32]) -> f32 {
+    let batch = advice.len();
+    let n_actions = logits.len() / batch.max(1);
+    let inv_b = 1.0 / batch.max(1) as f32;
+    let mut log_probs = [0.0f32; 16];
+    let (mut total, mut advised) = (0.0f32, 0u32);
+    for (i, &mask) in advice.iter().enumerate() {
+        if mask == 0 {
+            continue;
+        }
+        log_softmax(
+            &logits[i * n_actions..(i + 1) * n_actions],
+            &mut log_probs[..n_actions],
+        );
+        let on = |k: usize| mask & (1 << k) != 0;
+        let p_t: f32 = (0..n_actions)
+            .filter(|&k| on(k))
+            .map(|k| log_probs[k].exp())
+            .sum();
+        total -= p_t.max(f32::MIN_POSITIVE).ln();
+        advised += 1;
+        let row = &mut d_logits[i * n_actions..(i + 1) * n_actions];
+        for (k, d) in row.iter_mut().enumerate() {
+            let p = log_probs[k].exp();
+            let q = if on(k) {
+                p / p_t.max(f32::MIN_POSITIVE)
+            } else {
+                0.0
+            };
+            *d += coef * inv_b * (p - q);
+        }
+    }
+    if advised == 0 {
+        0.0
+    } else {
+        total / advised as f32
+    }
 }
 
 /// Numerically stable `log softmax`.
@@ -178,6 +225,32 @@ mod tests {
         let mut d = [0.0; 2];
         let mut dv = [0.0];
         (ppo_loss(&mb, &config, &mut d, &mut dv), d)
+    }
+
+    #[test]
+    fn the_guidance_gradient_matches_finite_differences() {
+        let logits = [0.3f32, -0.2, 1.1, 0.0, 0.5, 0.5, -1.0, 2.0];
+        let advice = [0b0101u8, 0b1000];
+        let loss = |z: &[f32]| {
+            let mut d = [0.0; 8];
+            guide_loss(z, &advice, 1.0, &mut d)
+        };
+        let mut d = [0.0f32; 8];
+        guide_loss(&logits, &advice, 0.5, &mut d);
+        for k in 0..8 {
+            let mut up = logits;
+            let mut down = logits;
+            up[k] += 1e-3;
+            down[k] -= 1e-3;
+            // The term is coef/B · Σ, the returned value the mean per advised
+            // sample; here both samples are advised, so coef/B·Σ = coef·mean.
+            let numeric = 0.5 * (loss(&up) - loss(&down)) / 2e-3;
+            assert!((numeric - d[k]).abs() < 1e-3, "{k}: {numeric} vs {}", d[k]);
+        }
+        // No advice: no gradient, no loss.
+        let mut none = [0.0f32; 8];
+        assert_eq!(guide_loss(&logits, &[0, 0], 1.0, &mut none), 0.0);
+        assert_eq!(none, [0.0; 8]);
     }
 
     #[test]

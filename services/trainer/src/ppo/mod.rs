@@ -26,7 +26,7 @@ use tandem_models::{ActorCritic, ActorCriticSpec};
 pub use env::VecEnvironment;
 pub use gae::{Discount, gae};
 pub use loss::{
-    LossConfig, LossStats, Minibatch, clip_grad_norm, log_softmax, normalize, ppo_loss,
+    LossConfig, LossStats, Minibatch, clip_grad_norm, guide_loss, log_softmax, normalize, ppo_loss,
 };
 
 /// PPO hyper-parameters. Defaults are the paper's Stage I values (batch 32,
@@ -66,6 +66,9 @@ pub struct PpoConfig {
     /// rewards reach ±400, whose value-loss gradients would otherwise swamp
     /// the policy's under the shared gradient-norm clip.
     pub reward_scale: f32,
+    /// Weight of the guidance term (`guide_loss`) towards the actions the
+    /// environment advises (`VecEnvironment::advice`); 0: plain PPO.
+    pub guide_coef: f32,
 }
 
 /// Learning-rate schedules (Stable-Baselines3's constant default, or linear
@@ -97,6 +100,7 @@ impl Default for PpoConfig {
             hidden: vec![64, 64],
             lr_schedule: LrSchedule::Constant,
             reward_scale: 1.0,
+            guide_coef: 0.0,
         }
     }
 }
@@ -200,6 +204,7 @@ impl Ppo {
         let mut dones = vec![false; size];
         let mut advantages = vec![0.0f32; size];
         let mut returns = vec![0.0f32; size];
+        let mut advice = vec![0u8; size];
         let mut step_actions = vec![Action::Left; n];
         let mut recent: VecDeque<(f32, u32, bool)> = VecDeque::with_capacity(100);
         let mut progress = Progress {
@@ -218,6 +223,9 @@ impl Ppo {
             for t in 0..t_max {
                 let rows = t * n..(t + 1) * n;
                 obs[rows.start * f..rows.end * f].copy_from_slice(env.features());
+                if let Some(a) = env.advice() {
+                    advice[rows.clone()].copy_from_slice(a);
+                }
                 let x = &obs[rows.start * f..rows.end * f];
                 let logits =
                     self.net
@@ -283,7 +291,15 @@ impl Ppo {
             );
 
             // 3. Update: several epochs of shuffled minibatches.
-            progress.loss = self.update(&obs, &actions, &log_probs, &advantages, &returns, f);
+            progress.loss = self.update(
+                &obs,
+                &actions,
+                &log_probs,
+                &advantages,
+                &returns,
+                &advice,
+                f,
+            );
 
             // 4. Logging.
             progress.steps += size as u64;
@@ -309,6 +325,7 @@ impl Ppo {
         log_probs: &[f32],
         advantages: &[f32],
         returns: &[f32],
+        advice: &[u8],
         f: usize,
     ) -> LossStats {
         let size = actions.len();
@@ -320,11 +337,12 @@ impl Ppo {
         };
         let mut order: Vec<usize> = (0..size).collect();
         let mut x = vec![0.0f32; b * f];
-        let (mut mb_a, mut mb_lp, mut mb_adv, mut mb_ret) = (
+        let (mut mb_a, mut mb_lp, mut mb_adv, mut mb_ret, mut mb_advice) = (
             vec![0u8; b],
             vec![0.0f32; b],
             vec![0.0f32; b],
             vec![0.0f32; b],
+            vec![0u8; b],
         );
         let mut d_logits = vec![0.0f32; b * 4];
         let mut d_values = vec![0.0f32; b];
@@ -340,6 +358,7 @@ impl Ppo {
                     mb_lp[j] = log_probs[i];
                     mb_adv[j] = advantages[i];
                     mb_ret[j] = returns[i];
+                    mb_advice[j] = advice[i];
                 }
                 if self.config.normalize_advantage {
                     normalize(&mut mb_adv[..m]);
@@ -353,7 +372,7 @@ impl Ppo {
                     self.net
                         .critic()
                         .forward(params, &x[..m * f], m, &mut self.critic_tape);
-                let stats = ppo_loss(
+                let mut stats = ppo_loss(
                     &Minibatch {
                         logits,
                         values,
@@ -366,6 +385,15 @@ impl Ppo {
                     &mut d_logits[..m * 4],
                     &mut d_values[..m],
                 );
+                if self.config.guide_coef > 0.0 {
+                    stats.guide = guide_loss(
+                        logits,
+                        &mb_advice[..m],
+                        self.config.guide_coef,
+                        &mut d_logits[..m * 4],
+                    );
+                    stats.loss += self.config.guide_coef * stats.guide;
+                }
                 self.grads.fill(0.0);
                 let params = self.net.params();
                 self.net.actor().backward(
@@ -388,6 +416,7 @@ impl Ppo {
                 mean.loss += stats.loss;
                 mean.clip_fraction += stats.clip_fraction;
                 mean.approx_kl += stats.approx_kl;
+                mean.guide += stats.guide;
                 count += 1;
             }
         }
@@ -399,6 +428,7 @@ impl Ppo {
             loss: mean.loss / k,
             clip_fraction: mean.clip_fraction / k,
             approx_kl: mean.approx_kl / k,
+            guide: mean.guide / k,
         }
     }
 }

@@ -39,12 +39,24 @@ pub async fn fetch(
     }
     let manifest = manifest.ok_or_else(|| Status::data_loss("the registry sent no header"))?;
     let dir = cache.join(name).join(version.to_string());
-    let write = |dir: &Path| -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join(MANIFEST_FILE), &manifest)?;
-        std::fs::write(dir.join(WEIGHTS_FILE), &weights)
+    // Written whole into a scratch directory, then renamed into place: a
+    // version is immutable, so when several fetches of it race (concurrent
+    // `Prepare`s), one rename wins and nobody reads a half-written file.
+    let write = || -> std::io::Result<()> {
+        let parent = cache.join(name);
+        std::fs::create_dir_all(&parent)?;
+        let scratch = tempfile::Builder::new()
+            .prefix(".fetching-")
+            .tempdir_in(&parent)?;
+        std::fs::write(scratch.path().join(MANIFEST_FILE), &manifest)?;
+        std::fs::write(scratch.path().join(WEIGHTS_FILE), &weights)?;
+        match std::fs::rename(scratch.path(), &dir) {
+            Ok(()) => Ok(()),
+            Err(_) if dir.join(WEIGHTS_FILE).is_file() => Ok(()),
+            Err(e) => Err(e),
+        }
     };
-    write(&dir).map_err(|e| Status::internal(format!("caching {}: {e}", dir.display())))?;
+    write().map_err(|e| Status::internal(format!("caching {}: {e}", dir.display())))?;
     Ok(dir)
 }
 

@@ -7,17 +7,21 @@
 //! reads `features ++ z1 ++ onehot(a_H + 1)`. The error is measured against
 //! the Stage I policy, the surrogate optimum.
 
+use std::sync::Arc;
+
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tandem_env::human::Human;
 use tandem_env::{
-    Action, AssistConfig, AssistStep, EpisodeMetrics, GridConfig, GridWorld, HumanAction, Layout,
-    Z1_LEN, assist_step, potential, write_assist_features, write_features,
+    Action, AssistConfig, AssistStep, DEFAULT_STATE_LIMIT, EpisodeMetrics, GridConfig, GridWorld,
+    HumanAction, Layout, Solution, Z1_LEN, assist_step, potential, write_assist_features,
+    write_features,
 };
 use tandem_models::fused::Tape;
 use tandem_models::{ActorCritic, Cvae, WindowStep, error_class};
 
+use super::guide::advice;
 use crate::humans::HumanPool;
 use crate::ppo::VecEnvironment;
 
@@ -186,6 +190,9 @@ pub struct AssistVecEnv {
     terminated: Vec<bool>,
     truncated: Vec<bool>,
     finished: Vec<EpisodeMetrics>,
+    /// With guidance: each seat's layout solved, and the advice for the
+    /// current observations.
+    guide: Option<(Vec<Option<Arc<Solution>>>, Vec<u8>)>,
 }
 
 impl AssistVecEnv {
@@ -193,8 +200,17 @@ impl AssistVecEnv {
     /// With `shaping: Some(γ)` the rewards PPO learns from get the
     /// potential-based term `c1·(γΦ(s') − Φ(s))` of the planner's potential
     /// (in the trial's R1 scale), which changes no optimal policy; episode
-    /// returns stay the MDP's own.
-    pub fn new(setup: &Setup, n: usize, seed: u64, pool: HumanPool, shaping: Option<f32>) -> Self {
+    /// returns stay the MDP's own. With `guided`, every layout is solved by
+    /// the exact planner and [`VecEnvironment::advice`] gives the planner's
+    /// advice ([`super::guide::advice`]).
+    pub fn new(
+        setup: &Setup,
+        n: usize,
+        seed: u64,
+        pool: HumanPool,
+        shaping: Option<f32>,
+        guided: bool,
+    ) -> Self {
         let feature_len = setup.feature_len();
         let mut seats = Vec::with_capacity(n);
         for i in 0..n {
@@ -218,17 +234,35 @@ impl AssistVecEnv {
             terminated: vec![false; n],
             truncated: vec![false; n],
             finished: vec![EpisodeMetrics::default(); n],
+            guide: guided.then(|| (vec![None; n], vec![0u8; n])),
         };
         for i in 0..n {
+            env.solve(i);
             env.observe(i);
         }
         env
     }
 
+    /// Solves seat `i`'s new layout, when guided.
+    fn solve(&mut self, i: usize) {
+        if let Some((solutions, _)) = &mut self.guide {
+            solutions[i] = Solution::solve(&self.seats[i].world, DEFAULT_STATE_LIMIT)
+                .ok()
+                .map(Arc::new);
+        }
+    }
+
     fn observe(&mut self, i: usize) {
         let f = self.feature_len;
+        let seat = &mut self.seats[i];
         self.observer
-            .observe(&mut self.seats[i], &mut self.features[i * f..(i + 1) * f]);
+            .observe(seat, &mut self.features[i * f..(i + 1) * f]);
+        if let Some((solutions, masks)) = &mut self.guide {
+            masks[i] = solutions[i]
+                .as_ref()
+                .and_then(|s| s.optimal_actions(&seat.world))
+                .map_or(0, |optimal| advice(optimal, seat.pending));
+        }
     }
 }
 
@@ -268,6 +302,7 @@ impl VecEnvironment for AssistVecEnv {
                 let layout = Layout::sample(&self.grid, &mut seat.rng);
                 let human = self.pool.draw(&mut seat.rng);
                 seat.reset(&layout, human);
+                self.solve(i);
             }
             self.observe(i);
         }
@@ -287,5 +322,8 @@ impl VecEnvironment for AssistVecEnv {
     fn finished_episode(&self, i: usize) -> (f32, u32, bool) {
         let m = &self.finished[i];
         (m.return_ as f32, m.steps, m.success)
+    }
+    fn advice(&self) -> Option<&[u8]> {
+        self.guide.as_ref().map(|(_, masks)| masks.as_slice())
     }
 }

@@ -8,6 +8,7 @@
 //! both are offered and the report compares them.
 
 mod env;
+pub mod guide;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -102,6 +103,16 @@ impl Default for SharedConfig {
 }
 
 impl SharedConfig {
+    /// The same run with planner guidance ([`guide`]): the guidance term at
+    /// [`guide::GUIDE_COEF`] and Adam at [`guide::GUIDED_LEARNING_RATE`]
+    /// (the guidance is supervised, and learns at a supervised rate). The
+    /// shipped `π_sh`'s recipe; without it Stage III is the paper's PPO.
+    pub fn guided(mut self) -> Self {
+        self.ppo.guide_coef = guide::GUIDE_COEF;
+        self.ppo.learning_rate = guide::GUIDED_LEARNING_RATE;
+        self
+    }
+
     /// Trains with the replay of recorded trials from `source` (a file or
     /// trial ids): the replay becomes the only training human unless the
     /// humans already name a replay source.
@@ -209,7 +220,8 @@ pub fn train_shared(
     };
     let learner = config.learner();
     let shaping = config.potential_shaping.then_some(learner.gamma);
-    let mut env = AssistVecEnv::new(&setup, learner.n_envs, config.seed, pool, shaping);
+    let guided = learner.guide_coef > 0.0;
+    let mut env = AssistVecEnv::new(&setup, learner.n_envs, config.seed, pool, shaping, guided);
     let inputs = env.feature_len();
     let mut ppo = match config.init {
         Init::Warm => {
