@@ -177,7 +177,9 @@ impl Solution {
             Edge::Goal(c) => Some(c),
             Edge::To { next, cost } => {
                 let (vc, _) = self.value[next as usize];
-                (vc != u32::MAX).then_some(vc + cost)
+                // Unreachable successors (u32::MAX) and sums past u32 are
+                // no plan.
+                vc.checked_add(cost)
             }
         });
         let best = costs.iter().flatten().min()?;

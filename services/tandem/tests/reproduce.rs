@@ -68,6 +68,21 @@ fn quick_reproduction_writes_the_whole_report_with_seed_dependent_numbers() {
     ] {
         assert!(md.contains(section), "report.md lacks {section:?}");
     }
+    // Every Markdown table row has as many cells as its header.
+    let cells = |line: &str| line.replace("\\|", "").matches('|').count();
+    let mut header: Option<usize> = None;
+    for line in md.lines() {
+        if line.starts_with('|') {
+            let n = cells(line);
+            let h = *header.get_or_insert(n);
+            assert_eq!(
+                n, h,
+                "a table row with {n} separators under a header with {h}: {line}"
+            );
+        } else {
+            header = None;
+        }
+    }
     // Every figure the report shows exists as a PNG, and every linked CSV.
     for link in md.split("](").skip(1) {
         let target = &link[..link.find(')').unwrap()];

@@ -298,6 +298,17 @@ pub fn plot_bands(
     root.present().map_err(|e| err(&e))
 }
 
+/// Points of one colour and legend entry in a scatter plot.
+#[derive(Debug, Clone)]
+pub struct Group {
+    /// The legend's label.
+    pub label: String,
+    /// Their colour.
+    pub color: RGBColor,
+    /// `(x, y)` points.
+    pub points: Vec<(f64, f64)>,
+}
+
 /// Draws labelled groups of points into an 800 × 700 PNG, with a legend.
 ///
 /// # Errors
@@ -306,14 +317,14 @@ pub fn plot_scatter(
     path: &Path,
     title: &str,
     axes: (&str, &str),
-    groups: &[(String, RGBColor, Vec<(f64, f64)>)],
+    groups: &[Group],
 ) -> Result<(), ReportError> {
     let err = |e: &dyn std::fmt::Display| ReportError::Write {
         path: path.display().to_string(),
         message: e.to_string(),
     };
     let labels = font_available();
-    let all = || groups.iter().flat_map(|g| g.2.iter());
+    let all = || groups.iter().flat_map(|g| g.points.iter());
     let range = |f: fn(&(f64, f64)) -> f64| {
         let lo = all().map(f).fold(f64::INFINITY, f64::min);
         let hi = all().map(f).fold(f64::NEG_INFINITY, f64::max);
@@ -345,7 +356,12 @@ pub fn plot_scatter(
             .draw()
             .map_err(|e| err(&e))?;
     }
-    for (label, color, points) in groups {
+    for Group {
+        label,
+        color,
+        points,
+    } in groups
+    {
         let color = *color;
         let series = chart
             .draw_series(

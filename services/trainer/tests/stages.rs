@@ -131,7 +131,7 @@ fn the_shipped_shared_policy_takes_good_advice_that_blind_policies_do_not() {
             rate(&blind, human),
         );
         assert!(w > m + 0.05, "{human}: follow|optimal {w} vs masked {m}");
-        assert!(w > b + 0.05, "{human}: follow|optimal {w} vs Stage I {b}");
+        assert!(w > b + 0.2, "{human}: follow|optimal {w} vs Stage I {b}");
     }
     for row in &with {
         assert!(row.success_rate >= 0.95, "{row:?}");

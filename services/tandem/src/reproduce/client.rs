@@ -200,9 +200,9 @@ impl Platform {
             .and_then(|(n, v)| Some((n, v.parse::<u32>().ok()?)))
             .with_context(|| format!("{label:?} is not a model version name:version"))?;
         let mut client = ModelRegistryClient::new(self.channel.clone());
-        Ok(fetch(&mut client, name, version, &self.cache)
+        fetch(&mut client, name, version, &self.cache)
             .await
-            .with_context(|| format!("fetching {label} from the registry"))?)
+            .with_context(|| format!("fetching {label} from the registry"))
     }
 
     /// Waits until the encoder serves `label` (it follows the registry).

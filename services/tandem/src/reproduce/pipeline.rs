@@ -205,7 +205,7 @@ pub const SCENARIOS: [Scenario; 10] = [
     },
     Scenario {
         key: "mix_literal",
-        title: "Shipped recipe: four presets, literal R1",
+        title: "Four presets, literal R1 (the paper's PPO)",
         humans: ALL_PRESETS,
         z1: Z1Mode::On,
         encoder: Encoder::Mixed,
@@ -217,7 +217,7 @@ pub const SCENARIOS: [Scenario; 10] = [
     },
     Scenario {
         key: "mix_normalised",
-        title: "Shipped recipe: four presets, normalised R1 (R1/20)",
+        title: "Four presets, normalised R1 (R1/20; the paper's PPO)",
         humans: ALL_PRESETS,
         z1: Z1Mode::On,
         encoder: Encoder::Mixed,
@@ -229,7 +229,7 @@ pub const SCENARIOS: [Scenario; 10] = [
     },
     Scenario {
         key: "guided",
-        title: "Shipped recipe: four presets, literal R1, planner-guided PPO",
+        title: "Four presets, literal R1, planner-guided PPO (the shipped recipe, at N = 5·10⁵)",
         humans: ALL_PRESETS,
         z1: Z1Mode::On,
         encoder: Encoder::Mixed,
@@ -241,7 +241,7 @@ pub const SCENARIOS: [Scenario; 10] = [
     },
     Scenario {
         key: "guided_no_z1",
-        title: "Shipped recipe, z1 zeroed",
+        title: "The shipped recipe with z1 zeroed",
         humans: ALL_PRESETS,
         z1: Z1Mode::Zeroed,
         encoder: Encoder::Mixed,

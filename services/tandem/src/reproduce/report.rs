@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use tandem_proto::v1::JobProgress;
-use tandem_trainer::report::{Band, RGBColor, plot_bands, plot_scatter};
+use tandem_trainer::report::{Band, Group, RGBColor, plot_bands, plot_scatter};
 use tandem_trainer::shaping::ShapingRow;
 
 use super::pipeline::{
@@ -207,6 +207,11 @@ fn band(
     }
 }
 
+/// Text for a Markdown table cell (a `|` would end the cell).
+fn cell(text: &str) -> String {
+    text.replace('|', "\\|")
+}
+
 fn sequence(v: &[i8]) -> String {
     v.iter().map(i8::to_string).collect::<Vec<_>>().join(" ")
 }
@@ -309,8 +314,8 @@ fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis]) -> Result<
             "| {} | {} | {}{} | {} | {} | {:+.4} | {} | **{}** |",
             h.id,
             h.claim,
-            h.measure,
-            condition,
+            cell(h.measure),
+            cell(&condition),
             pm(&h.a, 4),
             pm(&h.b, 4),
             h.effect.mean,
@@ -554,7 +559,11 @@ fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
                     .filter(|p| &p.0 == h)
                     .map(|p| (p.1, p.2))
                     .collect();
-                (h.clone(), PALETTE[i % PALETTE.len()], points)
+                Group {
+                    label: h.clone(),
+                    color: PALETTE[i % PALETTE.len()],
+                    points,
+                }
             })
             .collect();
         plot_scatter(

@@ -9,9 +9,11 @@ mod service;
 mod stages;
 
 use std::collections::{BTreeMap, HashMap};
+use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 
+use futures_util::FutureExt;
 use tandem_proto::v1::{Job, JobProgress, JobState, Stage};
 use tokio::sync::{Semaphore, watch};
 use tonic::transport::Channel;
@@ -191,7 +193,12 @@ impl Jobs {
                 }
                 job.update(|j| j.state = JobState::Running as i32);
                 tracing::info!("job started");
-                let result = stages::run(request, &context, &job).await;
+                // A bug that panics fails the job instead of leaving it
+                // RUNNING forever under its watchers.
+                let result = AssertUnwindSafe(stages::run(request, &context, &job))
+                    .catch_unwind()
+                    .await
+                    .unwrap_or_else(|panic| Err(format!("the job panicked: {}", message(&*panic))));
                 job.update(|j| match result {
                     _ if job.is_cancelled() => j.state = JobState::Cancelled as i32,
                     Ok(outcome) => {
@@ -216,6 +223,15 @@ impl Jobs {
         handle.cancelled.store(true, Ordering::Release);
         handle.changed.send_modify(|n| *n += 1);
     }
+}
+
+/// The text of a panic's payload.
+fn message(panic: &(dyn std::any::Any + Send)) -> &str {
+    panic
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(no message)")
 }
 
 fn now() -> prost_types::Timestamp {

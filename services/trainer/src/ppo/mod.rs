@@ -292,12 +292,14 @@ impl Ppo {
 
             // 3. Update: several epochs of shuffled minibatches.
             progress.loss = self.update(
-                &obs,
-                &actions,
-                &log_probs,
-                &advantages,
-                &returns,
-                &advice,
+                &Rollout {
+                    obs: &obs,
+                    actions: &actions,
+                    log_probs: &log_probs,
+                    advantages: &advantages,
+                    returns: &returns,
+                    advice: &advice,
+                },
                 f,
             );
 
@@ -318,16 +320,15 @@ impl Ppo {
         progress
     }
 
-    fn update(
-        &mut self,
-        obs: &[f32],
-        actions: &[u8],
-        log_probs: &[f32],
-        advantages: &[f32],
-        returns: &[f32],
-        advice: &[u8],
-        f: usize,
-    ) -> LossStats {
+    fn update(&mut self, rollout: &Rollout<'_>, f: usize) -> LossStats {
+        let Rollout {
+            obs,
+            actions,
+            log_probs,
+            advantages,
+            returns,
+            advice,
+        } = *rollout;
         let size = actions.len();
         let b = self.config.batch_size.min(size);
         let loss_config = LossConfig {
@@ -431,6 +432,18 @@ impl Ppo {
             guide: mean.guide / k,
         }
     }
+}
+
+/// One rollout's buffers, `n_envs × n_steps` rows each.
+#[derive(Clone, Copy)]
+struct Rollout<'a> {
+    obs: &'a [f32],
+    actions: &'a [u8],
+    log_probs: &'a [f32],
+    advantages: &'a [f32],
+    returns: &'a [f32],
+    /// Advised actions per row (bitmasks, 0: none).
+    advice: &'a [u8],
 }
 
 /// Samples an index from log-probabilities.

@@ -190,9 +190,16 @@ pub struct AssistVecEnv {
     terminated: Vec<bool>,
     truncated: Vec<bool>,
     finished: Vec<EpisodeMetrics>,
-    /// With guidance: each seat's layout solved, and the advice for the
-    /// current observations.
-    guide: Option<(Vec<Option<Arc<Solution>>>, Vec<u8>)>,
+    /// With guidance: each seat's layout solved, and the advice.
+    guide: Option<Guidance>,
+}
+
+/// What guided training keeps per seat.
+struct Guidance {
+    /// The exact planner's solution of the seat's layout.
+    solutions: Vec<Option<Arc<Solution>>>,
+    /// The advice for the current observations ([`advice`]).
+    advice: Vec<u8>,
 }
 
 impl AssistVecEnv {
@@ -234,7 +241,10 @@ impl AssistVecEnv {
             terminated: vec![false; n],
             truncated: vec![false; n],
             finished: vec![EpisodeMetrics::default(); n],
-            guide: guided.then(|| (vec![None; n], vec![0u8; n])),
+            guide: guided.then(|| Guidance {
+                solutions: vec![None; n],
+                advice: vec![0u8; n],
+            }),
         };
         for i in 0..n {
             env.solve(i);
@@ -245,7 +255,7 @@ impl AssistVecEnv {
 
     /// Solves seat `i`'s new layout, when guided.
     fn solve(&mut self, i: usize) {
-        if let Some((solutions, _)) = &mut self.guide {
+        if let Some(Guidance { solutions, .. }) = &mut self.guide {
             solutions[i] = Solution::solve(&self.seats[i].world, DEFAULT_STATE_LIMIT)
                 .ok()
                 .map(Arc::new);
@@ -257,7 +267,11 @@ impl AssistVecEnv {
         let seat = &mut self.seats[i];
         self.observer
             .observe(seat, &mut self.features[i * f..(i + 1) * f]);
-        if let Some((solutions, masks)) = &mut self.guide {
+        if let Some(Guidance {
+            solutions,
+            advice: masks,
+        }) = &mut self.guide
+        {
             masks[i] = solutions[i]
                 .as_ref()
                 .and_then(|s| s.optimal_actions(&seat.world))
@@ -324,6 +338,6 @@ impl VecEnvironment for AssistVecEnv {
         (m.return_ as f32, m.steps, m.success)
     }
     fn advice(&self) -> Option<&[u8]> {
-        self.guide.as_ref().map(|(_, masks)| masks.as_slice())
+        self.guide.as_ref().map(|g| g.advice.as_slice())
     }
 }
