@@ -138,7 +138,8 @@ pub struct AssistStep {
     pub agent: Action,
     /// The action the machine executed.
     pub executed: Action,
-    /// Whether the human's action overrode the agent's.
+    /// Whether the human's action overrode a different agent action (the
+    /// override drawn and `a_H ≠ a_A`).
     pub overridden: bool,
     /// The grid step of the executed action (`R1` is its reward).
     pub grid: StepOutcome,
@@ -172,14 +173,16 @@ pub fn assist_step<R: Rng + ?Sized>(
     agent: Action,
     rng: &mut R,
 ) -> Result<AssistStep, StepError> {
-    let overridden = match (human, config.override_p) {
+    let drawn = match (human, config.override_p) {
         (Some(_), Some(p)) => rng.random_bool(p),
         _ => false,
     };
     let executed = match human {
-        Some(h) if overridden => h,
+        Some(h) if drawn => h,
         _ => agent,
     };
+    // Overridden only when the human's action replaced a different one.
+    let overridden = drawn && executed != agent;
     let grid = world.step(executed)?;
     let r2 = agreement_reward(agent, human);
     Ok(AssistStep {
@@ -329,6 +332,16 @@ mod tests {
         // 5 standard deviations of a binomial proportion.
         let bound = 5.0 * (0.8f64 * 0.2 / f64::from(n)).sqrt();
         assert!((p - 0.8).abs() < bound, "override rate {p}");
+
+        // The override drawn for the agent's own action changes nothing.
+        let always = AssistConfig {
+            override_p: Some(1.0),
+            ..AssistConfig::default()
+        };
+        let mut w = world();
+        let s = assist_step(&mut w, &always, Some(Action::Left), Action::Left, &mut rng).unwrap();
+        assert!(!s.overridden);
+        assert_eq!(s.executed, Action::Left);
 
         // No human action: nothing to override with.
         let mut w = world();
