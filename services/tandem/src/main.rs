@@ -4,6 +4,7 @@
 //! any error into a message on stderr and a non-zero exit.
 
 mod env;
+mod machine;
 mod platform;
 mod reproduce;
 mod telemetry;

@@ -300,22 +300,6 @@ async fn idle_memory(ch: &Channel, pid: u32, n: usize) -> Result<f64> {
     Ok((after - before) / 1024.0)
 }
 
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_owned())
-        })
-        .unwrap_or_else(|| "unknown CPU".to_owned());
-    format!(
-        "{cpu}, {} cores",
-        std::thread::available_parallelism().map_or(0, |n| n.get())
-    )
-}
-
 /// Runs the benchmark.
 pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
     let server = start_server()?;
@@ -337,7 +321,7 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
         human: args.human.clone(),
         idle_trials: args.idle,
         idle_rss_growth_mb: growth,
-        machine: machine(),
+        machine: crate::machine::cpu_and_cores(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);

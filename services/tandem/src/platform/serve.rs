@@ -2,12 +2,15 @@
 //! `tandem agent`, `tandem encoder`, `tandem trainer`, `tandem gateway`).
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::Args;
 use tandem_gateway::Gateway;
+use tandem_trainer::registry::Registry;
 use tokio::sync::watch;
+use tonic::transport::Channel;
 
 use super::stack::{
     OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
@@ -50,23 +53,7 @@ pub async fn up(args: &UpArgs) -> Result<()> {
     // would across machines.
     let own = channel(&addr.to_string())?;
     let cache = cache_dir(&args.data);
-    let stack = Stack {
-        registry: Some(registry.clone()),
-        agent: Some(agent(own.clone(), "shared", &cache, Some(&registry))?),
-        encoder: Some(encoder(own.clone(), "cvae", &cache, Some(&registry))?),
-        orchestrator: Some(
-            OrchestratorPart::new(
-                &url,
-                Some(own.clone()),
-                Some(own.clone()),
-                Some(own.clone()),
-                &cache,
-                Some(&registry),
-            )
-            .await?,
-        ),
-        trainer: Some(trainer(registry, Some(own.clone()))),
-    };
+    let stack = every_service(registry, &url, &own, &cache).await?;
     // The gateway, too, is a client of the orchestrator over gRPC.
     let gateway = Gateway::new(own.clone(), Some(own));
     println!(
@@ -98,7 +85,7 @@ impl LocalPlatform {
     ///
     /// # Errors
     /// If the data directory, the registry or the datastore cannot be opened.
-    pub async fn start(data: &std::path::Path) -> Result<Self> {
+    pub async fn start(data: &Path) -> Result<Self> {
         std::fs::create_dir_all(data)
             .with_context(|| format!("cannot create {}", data.display()))?;
         let listener = bind(SocketAddr::from(([127, 0, 0, 1], 0))).await?;
@@ -107,23 +94,7 @@ impl LocalPlatform {
         let url = format!("sqlite://{}", data.join("tandem.db").display());
         let own = channel(&addr.to_string())?;
         let cache = cache_dir(data);
-        let stack = Stack {
-            registry: Some(registry.clone()),
-            agent: Some(agent(own.clone(), "shared", &cache, Some(&registry))?),
-            encoder: Some(encoder(own.clone(), "cvae", &cache, Some(&registry))?),
-            orchestrator: Some(
-                OrchestratorPart::new(
-                    &url,
-                    Some(own.clone()),
-                    Some(own.clone()),
-                    Some(own.clone()),
-                    &cache,
-                    Some(&registry),
-                )
-                .await?,
-            ),
-            trainer: Some(trainer(registry, Some(own))),
-        };
+        let stack = every_service(registry, &url, &own, &cache).await?;
         let (stop, stopping) = watch::channel(false);
         let task = tokio::spawn(stack.serve(listener, stopped(stopping)));
         Ok(Self { addr, stop, task })
@@ -137,6 +108,35 @@ impl LocalPlatform {
         self.stop.send_replace(true);
         self.task.await.context("the platform task failed")?
     }
+}
+
+/// Every gRPC service in one stack (`tandem up` and [`LocalPlatform`]):
+/// they reach each other over gRPC on `own`, the stack's own address, as
+/// they would across machines; the agent follows `shared`, the encoder
+/// `cvae`, the orchestrator's surrogate `pretrain`.
+async fn every_service(
+    registry: Arc<Registry>,
+    url: &str,
+    own: &Channel,
+    cache: &Path,
+) -> Result<Stack> {
+    Ok(Stack {
+        registry: Some(Arc::clone(&registry)),
+        agent: Some(agent(own.clone(), "shared", cache, Some(&registry))?),
+        encoder: Some(encoder(own.clone(), "cvae", cache, Some(&registry))?),
+        orchestrator: Some(
+            OrchestratorPart::new(
+                url,
+                Some(own.clone()),
+                Some(own.clone()),
+                Some(own.clone()),
+                cache,
+                Some(&registry),
+            )
+            .await?,
+        ),
+        trainer: Some(trainer(registry, Some(own.clone()))),
+    })
 }
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).

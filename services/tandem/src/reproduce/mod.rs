@@ -131,32 +131,10 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
     Ok(())
 }
 
-/// The CPU, its cores and the memory, from /proc (Linux), else the OS name.
+/// The CPU, its cores and the memory.
 fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, v)| v.trim().to_owned())
-        })
-        .unwrap_or_else(|| std::env::consts::OS.to_owned());
-    let cores = std::thread::available_parallelism().map_or(0, usize::from);
-    let memory = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            let kb: f64 = s
-                .lines()
-                .find(|l| l.starts_with("MemTotal"))?
-                .split_whitespace()
-                .nth(1)?
-                .parse()
-                .ok()?;
-            Some(format!(", {:.0} GiB", kb / 1024.0 / 1024.0))
-        })
-        .unwrap_or_default();
-    format!("{cpu}, {cores} cores{memory}")
+    let memory = crate::machine::memory_gib().map_or_else(String::new, |g| format!(", {g:.0} GiB"));
+    format!("{}{memory}", crate::machine::cpu_and_cores())
 }
 
 /// Today's date and time, UTC, from the system clock.
