@@ -12,19 +12,25 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
-use tandem_trainer::registry::fetch;
+use tandem_registry::{SlotError, fetch};
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
-use crate::model::{AgentError, LoadedModel, ModelSlot};
+use crate::model::{AgentError, LoadedModel, ModelSlot, info, load};
 
 impl From<AgentError> for Status {
     fn from(e: AgentError) -> Self {
         match e {
-            AgentError::NoModel => Status::unavailable(e.to_string()),
-            AgentError::Model(m) => Status::failed_precondition(m.to_string()),
-            AgentError::NotPrepared(_) => Status::failed_precondition(e.to_string()),
+            AgentError::Slot(SlotError::Empty) => Status::unavailable(e.to_string()),
+            AgentError::Slot(SlotError::NotPrepared(_)) => {
+                Status::failed_precondition(e.to_string())
+            }
+            // The detail names files on this machine: logged, not sent.
+            AgentError::Model(m) => {
+                tracing::warn!(error = %m, "a model version does not load");
+                Status::failed_precondition("the model version does not load as a policy")
+            }
         }
     }
 }
@@ -110,7 +116,7 @@ fn parse_version(text: &str) -> Result<(&str, Option<u32>), Status> {
 /// Answers a batch of requests with one forward pass; requests that cannot
 /// be answered get an `error` instead of an action.
 fn answer(
-    model: Result<Arc<LoadedModel>, AgentError>,
+    model: Result<Arc<LoadedModel>, SlotError>,
     requests: &[DecideRequest],
     tape: &mut Tape,
 ) -> Vec<DecideResponse> {
@@ -123,7 +129,7 @@ fn answer(
         Ok(model) => model,
         Err(e) => return requests.iter().map(|r| failed(r, e.to_string())).collect(),
     };
-    let n = model.input_len();
+    let n = model.model.input_len();
     let good: Vec<&DecideRequest> = requests.iter().filter(|r| r.features.len() == n).collect();
     let mut features = Vec::with_capacity(good.len() * n);
     for r in &good {
@@ -132,7 +138,7 @@ fn answer(
     let mut decisions = if good.is_empty() {
         Vec::new()
     } else {
-        model.decide(&features, good.len(), tape)
+        model.model.decide(&features, good.len(), tape)
     }
     .into_iter();
     requests
@@ -169,7 +175,10 @@ impl Agent for AgentService {
         request: Request<DecideRequest>,
     ) -> Result<Response<DecideResponse>, Status> {
         let request = request.into_inner();
-        let model = self.slot.get_version(&request.model_version)?;
+        let model = self
+            .slot
+            .get_version(&request.model_version)
+            .map_err(AgentError::from)?;
         let mut tape = Tape::default();
         let mut answers = answer(Ok(model), &[request], &mut tape);
         let response = answers
@@ -197,7 +206,8 @@ impl Agent for AgentService {
     }
 
     async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
-        Ok(Response::new(self.slot.get()?.info()))
+        let model = self.slot.get().map_err(AgentError::from)?;
+        Ok(Response::new(info(&model)))
     }
 
     async fn prepare(
@@ -209,7 +219,7 @@ impl Agent for AgentService {
         if let Some(v) = version
             && let Ok(model) = self.slot.get_version(&format!("{name}:{v}"))
         {
-            return Ok(Response::new(model.info()));
+            return Ok(Response::new(info(&model)));
         }
         let source = self.registry.clone().ok_or_else(|| {
             Status::unavailable("this agent has no registry to load versions from")
@@ -231,13 +241,13 @@ impl Agent for AgentService {
         })?;
         let label = format!("{}:{}", found.name, found.version);
         if let Ok(model) = self.slot.get_version(&label) {
-            return Ok(Response::new(model.info()));
+            return Ok(Response::new(info(&model)));
         }
         let dir = fetch(&mut client, &found.name, found.version, &source.cache).await?;
-        let model = tokio::task::spawn_blocking(move || LoadedModel::load(&dir, label))
+        let model = tokio::task::spawn_blocking(move || load(&dir, label))
             .await
             .map_err(|e| Status::internal(format!("loading the model: {e}")))??;
-        Ok(Response::new(self.slot.pin(model).info()))
+        Ok(Response::new(info(&self.slot.pin(model))))
     }
 }
 

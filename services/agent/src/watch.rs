@@ -3,12 +3,13 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use tandem_models::Policy;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_trainer::registry::follow;
+use tandem_registry::follow_into;
 use tonic::Status;
 use tonic::transport::Channel;
 
-use crate::model::{LoadedModel, ModelSlot};
+use crate::model::ModelSlot;
 
 /// Watches the registry for `name` and serves each new version as it
 /// arrives (the current one first). A version that fails to load is logged
@@ -22,12 +23,5 @@ pub async fn follow_registry(
     cache: PathBuf,
     slot: Arc<ModelSlot>,
 ) -> Result<(), Status> {
-    follow(client, name, cache, |dir, version| {
-        let label = format!("{}:{}", version.name, version.version);
-        match LoadedModel::load(&dir, label) {
-            Ok(model) => slot.set(model),
-            Err(e) => tracing::warn!(error = %e, "skipping a version that does not load"),
-        }
-    })
-    .await
+    follow_into(client, name, cache, slot, Policy::load).await
 }

@@ -15,7 +15,7 @@ use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{DecideRequest, InfoRequest, ModelChunk, ModelHeader, PrepareRequest};
-use tandem_trainer::registry::{Registry, RegistryService};
+use tandem_registry::{Registry, RegistryService};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;

@@ -4,4 +4,6 @@
 
 mod service;
 
-pub use service::{EncoderService, EncoderSlot, LoadedEncoder, follow_registry, serve};
+pub use service::{
+    EncoderModel, EncoderService, EncoderSlot, LoadedEncoder, follow_registry, serve,
+};

@@ -2,7 +2,7 @@
 
 use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, RwLock};
+use std::sync::Arc;
 
 use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
 use tandem_models::fused::Tape;
@@ -13,35 +13,35 @@ use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
 use tandem_proto::wire::grid_to_wire;
-use tandem_trainer::registry::follow;
+use tandem_registry::{Loaded, ModelSlot, follow_into};
 use tokio::net::TcpListener;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
-/// A loaded cVAE version.
+/// A cVAE with the grid its windows are computed on.
 #[derive(Debug)]
-pub struct LoadedEncoder {
-    /// `name:version`.
-    pub version: String,
-    /// The grid its windows are computed on.
+pub struct EncoderModel {
+    /// The grid.
     pub grid: GridConfig,
     /// The cVAE.
     pub cvae: Cvae,
 }
 
-impl LoadedEncoder {
-    /// Loads a cVAE checkpoint directory as `version`.
+/// A loaded cVAE version.
+pub type LoadedEncoder = Loaded<EncoderModel>;
+
+/// The cVAE being served; swapping does not disturb requests in flight.
+pub type EncoderSlot = ModelSlot<EncoderModel>;
+
+impl EncoderModel {
+    /// Loads a cVAE checkpoint directory.
     ///
     /// # Errors
     /// [`ModelError`] if it is not a loadable cVAE.
-    pub fn load(dir: &Path, version: String) -> Result<Self, ModelError> {
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
         let grid = Manifest::read(&dir.join(MANIFEST_FILE))?.features.grid;
         let (cvae, _) = Cvae::load(dir, &grid)?;
-        Ok(Self {
-            version,
-            grid,
-            cvae,
-        })
+        Ok(Self { grid, cvae })
     }
 
     /// The encoder input for one request's history.
@@ -109,8 +109,13 @@ impl LoadedEncoder {
         Ok(input)
     }
 
-    /// Answers a batch with one forward pass.
-    fn answer(&self, requests: &[EncodeRequest], tape: &mut Tape) -> Vec<EncodeResponse> {
+    /// Answers a batch with one forward pass, as `version`.
+    fn answer(
+        &self,
+        version: &str,
+        requests: &[EncodeRequest],
+        tape: &mut Tape,
+    ) -> Vec<EncodeResponse> {
         let windows: Vec<Result<Vec<f32>, String>> =
             requests.iter().map(|r| self.window(&r.history)).collect();
         let good: Vec<f32> = windows
@@ -133,7 +138,7 @@ impl LoadedEncoder {
                 Ok(_) => EncodeResponse {
                     id: r.id,
                     z1: rows.next().map(<[f32]>::to_vec).unwrap_or_default(),
-                    model_version: self.version.clone(),
+                    model_version: version.to_owned(),
                     error: String::new(),
                 },
                 Err(error) => EncodeResponse {
@@ -146,26 +151,10 @@ impl LoadedEncoder {
     }
 }
 
-/// The cVAE being served; swapping does not disturb requests in flight.
-#[derive(Debug, Default)]
-pub struct EncoderSlot {
-    current: RwLock<Option<Arc<LoadedEncoder>>>,
-}
-
-impl EncoderSlot {
-    fn get(&self) -> Result<Arc<LoadedEncoder>, Status> {
-        self.current
-            .read()
-            .unwrap_or_else(|e| e.into_inner())
-            .clone()
-            .ok_or_else(|| Status::unavailable("no cVAE is loaded yet"))
-    }
-
-    /// Swaps in a new version.
-    pub fn set(&self, encoder: LoadedEncoder) {
-        tracing::info!(version = %encoder.version, "serving a new cVAE version");
-        *self.current.write().unwrap_or_else(|e| e.into_inner()) = Some(Arc::new(encoder));
-    }
+/// The model now, or UNAVAILABLE before the first version arrives.
+fn current(slot: &EncoderSlot) -> Result<Arc<LoadedEncoder>, Status> {
+    slot.get()
+        .map_err(|_| Status::unavailable("no cVAE is loaded yet"))
 }
 
 /// The gRPC service.
@@ -192,8 +181,12 @@ impl Encoder for EncoderService {
         &self,
         request: Request<EncodeRequest>,
     ) -> Result<Response<EncodeResponse>, Status> {
-        let encoder = self.slot.get()?;
-        let mut answers = encoder.answer(&[request.into_inner()], &mut Tape::default());
+        let encoder = current(&self.slot)?;
+        let mut answers = encoder.model.answer(
+            &encoder.version,
+            &[request.into_inner()],
+            &mut Tape::default(),
+        );
         let response = answers
             .pop()
             .unwrap_or_else(|| unreachable!("one answer per request"));
@@ -212,8 +205,8 @@ impl Encoder for EncoderService {
     ) -> Result<Response<Self::EncodeStreamStream>, Status> {
         let slot = Arc::clone(&self.slot);
         let mut tape = Tape::default();
-        let stream = batched(request.into_inner(), move |batch| match slot.get() {
-            Ok(encoder) => encoder.answer(batch, &mut tape),
+        let stream = batched(request.into_inner(), move |batch| match current(&slot) {
+            Ok(encoder) => encoder.model.answer(&encoder.version, batch, &mut tape),
             Err(status) => batch
                 .iter()
                 .map(|r| EncodeResponse {
@@ -227,12 +220,12 @@ impl Encoder for EncoderService {
     }
 
     async fn info(&self, _request: Request<InfoRequest>) -> Result<Response<ModelInfo>, Status> {
-        let e = self.slot.get()?;
+        let e = current(&self.slot)?;
         Ok(Response::new(ModelInfo {
             version: e.version.clone(),
             kind: "cvae".to_owned(),
-            input_len: e.cvae.spec().encoder_inputs() as u32,
-            grid: Some(grid_to_wire(&e.grid)),
+            input_len: e.model.cvae.spec().encoder_inputs() as u32,
+            grid: Some(grid_to_wire(&e.model.grid)),
         }))
     }
 }
@@ -247,19 +240,7 @@ pub async fn follow_registry(
     cache: PathBuf,
     slot: Arc<EncoderSlot>,
 ) -> Result<(), Status> {
-    follow(
-        client,
-        name,
-        cache,
-        |dir, version| match LoadedEncoder::load(
-            &dir,
-            format!("{}:{}", version.name, version.version),
-        ) {
-            Ok(encoder) => slot.set(encoder),
-            Err(e) => tracing::warn!(error = %e, "skipping a cVAE version that does not load"),
-        },
-    )
-    .await
+    follow_into(client, name, cache, slot, EncoderModel::load).await
 }
 
 /// Serves the encoder, with gRPC health and reflection, until `shutdown`.

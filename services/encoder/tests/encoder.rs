@@ -12,7 +12,7 @@ use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
-use tandem_trainer::registry::{Registry, RegistryService};
+use tandem_registry::{Registry, RegistryService};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;

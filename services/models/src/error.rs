@@ -34,7 +34,4 @@ pub enum ModelError {
     /// The model was trained for another environment or input layout.
     #[error("model does not fit: {0}")]
     Mismatch(String),
-    /// A libtorch operation failed.
-    #[error("libtorch: {0}")]
-    Torch(#[from] tch::TchError),
 }

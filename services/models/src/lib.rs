@@ -2,8 +2,9 @@
 //! of Stage II, the fused MLP engine that trains the small policies fast, and
 //! checkpoints (safetensors + `manifest.json`) with greedy inference.
 //!
-//! `tch` (libtorch) is the reference implementation, the cVAE's engine and the
-//! GPU path; the fused engine is checked against its autograd.
+//! No libtorch here: every service that serves links this crate. The trainer
+//! holds the libtorch reference the fused engine is checked against
+//! (`tandem_trainer::tch_ref`) and trains the cVAE with it.
 
 mod actor_critic;
 mod checkpoint;
@@ -13,7 +14,6 @@ pub mod fused;
 mod init;
 mod manifest;
 mod policy;
-pub mod tch_ref;
 
 pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
 pub use checkpoint::{

@@ -125,6 +125,33 @@ impl Policy {
         &self.net
     }
 
+    /// Input length the policy reads.
+    pub fn input_len(&self) -> usize {
+        self.net.spec().inputs
+    }
+
+    /// Greedy actions and their log-probabilities for `batch` feature rows,
+    /// on the caller's tape (a served policy answers many tasks at once).
+    pub fn decide(
+        &self,
+        features: &[f32],
+        batch: usize,
+        tape: &mut Tape,
+    ) -> Vec<(usize, [f32; 4])> {
+        let logits = self
+            .net
+            .actor()
+            .forward(self.net.params(), features, batch, tape);
+        logits
+            .chunks_exact(4)
+            .map(|row| {
+                let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                let log_sum = row.iter().map(|&z| (z - max).exp()).sum::<f32>().ln() + max;
+                (argmax(row), std::array::from_fn(|i| row[i] - log_sum))
+            })
+            .collect()
+    }
+
     /// Action logits for one feature row.
     pub fn logits(&mut self, features: &[f32]) -> &[f32] {
         self.net

@@ -5,8 +5,8 @@
 
 use std::sync::Arc;
 
-use tandem_agent::ModelSlot;
 use tandem_env::{Action, GridConfig, GridWorld, HUMAN_ONEHOT_LEN, Z1_LEN, write_features};
+use tandem_models::Policy;
 use tandem_models::fused::Tape;
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::encoder_client::EncoderClient;
@@ -15,6 +15,7 @@ use tandem_proto::v1::{
     ModelInfo, PrepareRequest,
 };
 use tandem_proto::wire::grid_to_wire;
+use tandem_registry::ModelSlot;
 use tonic::Status;
 use tonic::transport::Channel;
 
@@ -87,7 +88,7 @@ pub struct Peers {
     /// The encoder service, if configured.
     pub encoder: Option<EncoderPeer>,
     /// The surrogate optimum.
-    pub surrogate: Arc<ModelSlot>,
+    pub surrogate: Arc<ModelSlot<Policy>>,
 }
 
 fn check_grid(info: &ModelInfo, grid: &GridConfig, what: &str) -> Result<(), Status> {
@@ -211,11 +212,11 @@ impl Peers {
     pub fn surrogate(&self, world: &GridWorld, tape: &mut Tape) -> Option<Action> {
         let model = self.surrogate.get().ok()?;
         let mut features = vec![0.0; world.config().feature_len()];
-        if model.input_len() != features.len() {
+        if model.model.input_len() != features.len() {
             return None;
         }
         write_features(world, &mut features);
-        let (index, _) = model.decide(&features, 1, tape)[0];
+        let (index, _) = model.model.decide(&features, 1, tape)[0];
         Action::from_index(index as i64).ok()
     }
 }

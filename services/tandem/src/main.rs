@@ -7,7 +7,6 @@ mod env;
 mod machine;
 mod platform;
 mod reproduce;
-mod telemetry;
 mod train;
 
 use std::process::ExitCode;
@@ -43,47 +42,13 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Run every service in one process (SQLite datastore, shipped models).
     Up(platform::UpArgs),
-    /// Run the orchestrator and datastore services alone.
-    Orchestrator(platform::OrchestratorArgs),
-    /// Run the agent service alone.
-    Agent(platform::ModelServiceArgs),
-    /// Run the encoder service alone.
-    Encoder(platform::ModelServiceArgs),
     /// Run the trainer and model registry alone.
     Trainer(platform::TrainerArgs),
-    /// Run the operator web UI (the human-actor gateway) alone.
-    Gateway(platform::GatewayArgs),
-    /// Start, list, watch and stop trials.
-    Trial {
-        #[command(subcommand)]
-        command: platform::TrialCommand,
-        #[command(flatten)]
-        server: platform::ServerArg,
-    },
-    /// Recorded trials: list and export.
-    Data {
-        #[command(subcommand)]
-        command: platform::DataCommand,
-        #[command(flatten)]
-        server: platform::ServerArg,
-    },
-    /// Training jobs: start, watch, list, cancel.
-    Job {
-        #[command(subcommand)]
-        command: platform::JobCommand,
-        #[command(flatten)]
-        server: platform::ServerArg,
-    },
     /// Benchmarks of the running platform.
     #[command(subcommand)]
     Bench(BenchCommand),
-    /// The model registry.
-    Model {
-        #[command(subcommand)]
-        command: platform::ModelCommand,
-        #[command(flatten)]
-        server: platform::ServerArg,
-    },
+    #[command(flatten)]
+    Serving(tandem_serve::Command),
 }
 
 #[derive(Debug, Subcommand)]
@@ -94,34 +59,18 @@ enum BenchCommand {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    telemetry::init();
+    tandem_serve::init_tracing();
     let result = match cli.command {
         Command::Env(cmd) => env::run(cmd),
         Command::Train(cmd) => train::run(cmd),
         Command::Eval(args) => train::run_eval(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Up(a) => platform::run(platform::PlatformCommand::Up(a)),
-        Command::Orchestrator(a) => platform::run(platform::PlatformCommand::Orchestrator(a)),
-        Command::Agent(a) => platform::run(platform::PlatformCommand::Agent(a)),
-        Command::Encoder(a) => platform::run(platform::PlatformCommand::Encoder(a)),
         Command::Trainer(a) => platform::run(platform::PlatformCommand::Trainer(a)),
-        Command::Gateway(a) => platform::run(platform::PlatformCommand::Gateway(a)),
-        Command::Trial { command, server } => {
-            platform::run(platform::PlatformCommand::Trial(command, server))
-        }
-        Command::Data { command, server } => {
-            platform::run(platform::PlatformCommand::Data(command, server))
-        }
-        Command::Job { command, server } => {
-            platform::run(platform::PlatformCommand::Job(command, server))
-        }
         Command::Bench(BenchCommand::Platform(a)) => {
             platform::run(platform::PlatformCommand::Bench(a))
         }
-        Command::Model {
-            command: platform::ModelCommand::List { name },
-            server,
-        } => platform::run(platform::PlatformCommand::Models(name, server)),
+        Command::Serving(command) => command.run(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -9,6 +9,7 @@
 
 use std::collections::{BTreeMap, HashMap};
 
+use crate::tch_ref::to_vec;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +17,6 @@ use serde::{Deserialize, Serialize};
 use tandem_env::human::GreedyPolicy;
 use tandem_env::{GridConfig, HumanAction, human_action_from_index};
 use tandem_models::fused::Mlp;
-use tandem_models::tch_ref::to_vec;
 use tandem_models::{
     ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class,
 };

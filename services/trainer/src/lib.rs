@@ -8,7 +8,7 @@ pub mod jobs;
 pub mod ppo;
 pub mod pretrain;
 pub mod record;
-pub mod registry;
 pub mod report;
 pub mod shaping;
 pub mod shared;
+pub mod tch_ref;

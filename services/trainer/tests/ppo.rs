@@ -6,11 +6,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tandem_env::GridConfig;
 use tandem_models::fused::Tape;
-use tandem_models::tch_ref::TchActorCritic;
 use tandem_models::{ActorCritic, ActorCriticSpec};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
 use tandem_trainer::ppo::{LossConfig, Minibatch, PpoConfig, log_softmax, ppo_loss};
 use tandem_trainer::pretrain::{PretrainConfig, pretrain};
+use tandem_trainer::tch_ref::TchActorCritic;
 use tch::{Device, Kind, Tensor};
 
 fn normal(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<f32> {

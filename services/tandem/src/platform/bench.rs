@@ -30,7 +30,7 @@ use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
 
-use super::stack::channel;
+use tandem_serve::channel;
 
 /// Arguments of `tandem bench platform`.
 #[derive(Debug, Args)]

@@ -16,9 +16,9 @@ use tandem_proto::v1::{
     TrialKind, WatchJobRequest, WatchTrialRequest, trial_event,
 };
 use tandem_proto::wire::{json_to_struct, preset_to_wire};
+use tandem_registry::fetch;
 use tandem_trainer::jobs::pull_records;
 use tandem_trainer::record::StepRecord;
-use tandem_trainer::registry::fetch;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 

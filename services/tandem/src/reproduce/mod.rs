@@ -12,7 +12,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 
-use crate::platform::{LocalPlatform, channel};
+use tandem_serve::channel;
+
+use crate::platform::LocalPlatform;
 use client::Platform;
 use pipeline::{Budget, run_seed};
 use report::RunInfo;

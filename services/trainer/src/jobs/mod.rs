@@ -18,7 +18,7 @@ use tandem_proto::v1::{Job, JobProgress, JobState, Stage};
 use tokio::sync::{Semaphore, watch};
 use tonic::transport::Channel;
 
-use crate::registry::Registry;
+use tandem_registry::Registry;
 
 pub use service::TrainerService;
 pub use stages::pull_records;

@@ -630,7 +630,7 @@ mod tests {
     use tonic::Code;
 
     use super::*;
-    use crate::registry::Registry;
+    use tandem_registry::Registry;
 
     fn request(inputs: &[(&str, &str)]) -> Result<JobRequest, Status> {
         JobRequest::from_proto(&v1::StartJobRequest {

@@ -1,4 +1,5 @@
-//! The model registry: versioned checkpoints on disk, and its gRPC service.
+//! The model registry: versioned checkpoints on disk, its gRPC service, the
+//! client that follows it, and the slot a serving service loads versions into.
 //!
 //! A version lives in `ROOT/NAME/VERSION/` as `model.safetensors` and
 //! `manifest.json`, exactly a checkpoint directory, so `Policy::load` and
@@ -9,8 +10,10 @@
 
 mod client;
 mod service;
+mod slot;
 mod store;
 
 pub use client::{fetch, follow};
 pub use service::{CHUNK_BYTES, RegistryService};
+pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};

@@ -10,7 +10,7 @@ use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
 };
-use tandem_trainer::registry::{CHUNK_BYTES, Registry, RegistryService};
+use tandem_registry::{CHUNK_BYTES, Registry, RegistryService};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
@@ -260,7 +260,7 @@ async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
         let mut client = client.clone();
         let cache = cache.path().to_owned();
         tokio::spawn(async move {
-            let dir = tandem_trainer::registry::fetch(&mut client, "pretrain", 1, &cache)
+            let dir = tandem_registry::fetch(&mut client, "pretrain", 1, &cache)
                 .await
                 .unwrap();
             Policy::load(&dir).unwrap();

@@ -1,11 +1,11 @@
-//! The actor-critic in `tch`: the reference for the fused engine (tests
+//! The actor-critic in `tch`: the reference for `tandem-models`' fused engine (tests
 //! compare forward passes and gradients with libtorch autograd) and the path
 //! to a GPU when one is present.
 
 use tch::{Device, Kind, Tensor};
 
-use crate::actor_critic::ActorCritic;
-use crate::fused::{Activation, Mlp};
+use tandem_models::ActorCritic;
+use tandem_models::fused::{Activation, Mlp};
 
 /// One linear layer as libtorch tensors (leaf tensors that track gradients).
 #[derive(Debug)]

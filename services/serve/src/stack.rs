@@ -1,5 +1,6 @@
 //! Assembling services into one gRPC server: all of them for `tandem up`,
-//! one for `tandem agent`, `tandem orchestrator`, …. Every server has gRPC
+//! one for `tandem agent`, `tandem orchestrator`, …; a service this crate
+//! does not link (the trainer's jobs) joins as an [`Extra`]. Every server has gRPC
 //! health (each service it hosts marked SERVING) and reflection, and shuts
 //! down gracefully: running trials end (outcome TERMINATED), their steps are
 //! flushed to the datastore, then the server stops.
@@ -23,11 +24,10 @@ use tandem_proto::v1::encoder_server::EncoderServer;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
-use tandem_proto::v1::trainer_server::TrainerServer;
-use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
-use tandem_trainer::registry::{Registry, RegistryService};
+use tandem_registry::{Registry, RegistryService};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
+use tonic::service::RoutesBuilder;
 use tonic::transport::{Channel, Endpoint};
 
 /// The models `tandem up` publishes on first start (DESIGN §5's three
@@ -35,18 +35,18 @@ use tonic::transport::{Channel, Endpoint};
 const SHIPPED: [(&str, &str, &[u8]); 3] = [
     (
         "pretrain",
-        include_str!("../../../models/assets/pretrain/manifest.json"),
-        include_bytes!("../../../models/assets/pretrain/model.safetensors"),
+        include_str!("../../models/assets/pretrain/manifest.json"),
+        include_bytes!("../../models/assets/pretrain/model.safetensors"),
     ),
     (
         "cvae",
-        include_str!("../../../models/assets/cvae/manifest.json"),
-        include_bytes!("../../../models/assets/cvae/model.safetensors"),
+        include_str!("../../models/assets/cvae/manifest.json"),
+        include_bytes!("../../models/assets/cvae/model.safetensors"),
     ),
     (
         "shared",
-        include_str!("../../../models/assets/shared/manifest.json"),
-        include_bytes!("../../../models/assets/shared/model.safetensors"),
+        include_str!("../../models/assets/shared/manifest.json"),
+        include_bytes!("../../models/assets/shared/model.safetensors"),
     ),
 ];
 
@@ -115,7 +115,7 @@ impl OrchestratorPart {
         let (recorder, writer) = Recorder::start(store.clone());
         let surrogate = Arc::new(ModelSlot::default());
         if let Some((label, dir)) = local.and_then(|r| latest(r, "pretrain")) {
-            surrogate.set(tandem_agent::LoadedModel::load(&dir, label)?);
+            surrogate.set(tandem_agent::load(&dir, label)?);
         }
         if let Some(registry) = registry {
             let client = ModelRegistryClient::new(registry);
@@ -179,8 +179,17 @@ pub struct Stack {
     pub encoder: Option<EncoderService>,
     /// The orchestrator and datastore.
     pub orchestrator: Option<OrchestratorPart>,
-    /// The trainer.
-    pub trainer: Option<Arc<Jobs>>,
+    /// Services from crates the serving binary does not link (the trainer).
+    pub extra: Vec<Extra>,
+}
+
+/// A service added to a [`Stack`] from outside: its gRPC name (marked
+/// SERVING in health) and how to route it.
+pub struct Extra {
+    /// The fully qualified service name, e.g. `tandem.v1.Trainer`.
+    pub name: &'static str,
+    /// Adds the service to the server's routes.
+    pub add: Box<dyn FnOnce(&mut RoutesBuilder) + Send + Sync>,
 }
 
 /// The latest version of `name` in a local registry: its label and directory.
@@ -202,7 +211,7 @@ pub fn agent(
 ) -> Result<AgentService> {
     let slot = Arc::new(ModelSlot::default());
     if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
-        slot.set(tandem_agent::LoadedModel::load(&dir, label)?);
+        slot.set(tandem_agent::load(&dir, label)?);
     }
     let client = ModelRegistryClient::new(registry);
     let (watcher, name, dir, followed) = (
@@ -241,7 +250,10 @@ pub fn encoder(
 ) -> Result<EncoderService> {
     let slot = Arc::new(EncoderSlot::default());
     if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
-        slot.set(tandem_encoder::LoadedEncoder::load(&dir, label)?);
+        slot.set(tandem_registry::Loaded {
+            version: label,
+            model: tandem_encoder::EncoderModel::load(&dir)?,
+        });
     }
     let (client, name, dir, followed) = (
         ModelRegistryClient::new(registry),
@@ -258,15 +270,6 @@ pub fn encoder(
         )
     });
     Ok(EncoderService::new(slot))
-}
-
-/// A trainer whose jobs publish to `registry` and read trials from the
-/// orchestrator at `orchestrator`.
-pub fn trainer(registry: Arc<Registry>, orchestrator: Option<Channel>) -> Arc<Jobs> {
-    Arc::new(Jobs::new(JobContext {
-        registry,
-        orchestrator,
-    }))
 }
 
 /// Opens (creating) the registry under `dir`.
@@ -326,7 +329,7 @@ impl Stack {
             agent,
             encoder,
             orchestrator,
-            trainer,
+            extra,
         } = self;
         if registry.is_some() {
             health
@@ -347,8 +350,10 @@ impl Stack {
                 .set_serving::<DatastoreServer<DatastoreService>>()
                 .await;
         }
-        if trainer.is_some() {
-            health.set_serving::<TrainerServer<TrainerService>>().await;
+        for e in &extra {
+            health
+                .set_service_status(e.name, tonic_health::ServingStatus::Serving)
+                .await;
         }
         let (orchestrator_service, datastore_service, lifecycle) = match orchestrator {
             Some(part) => (
@@ -362,19 +367,32 @@ impl Stack {
             None => (None, None, None),
         };
         let (closed, closing) = tokio::sync::oneshot::channel::<()>();
-        let server = tonic::transport::Server::builder()
-            .tcp_nodelay(true)
+        let mut routes = RoutesBuilder::default();
+        routes
             .add_service(health_service)
             .add_service(reflection())
-            .add_service(reflection_v1alpha())
-            .add_optional_service(
-                registry.map(|r| ModelRegistryServer::new(RegistryService::new(r))),
-            )
-            .add_optional_service(agent.map(AgentService::into_server))
-            .add_optional_service(encoder.map(EncoderService::into_server))
-            .add_optional_service(orchestrator_service)
-            .add_optional_service(datastore_service)
-            .add_optional_service(trainer.map(|j| TrainerService::new(j).into_server()))
+            .add_service(reflection_v1alpha());
+        if let Some(r) = registry {
+            routes.add_service(ModelRegistryServer::new(RegistryService::new(r)));
+        }
+        if let Some(agent) = agent {
+            routes.add_service(agent.into_server());
+        }
+        if let Some(encoder) = encoder {
+            routes.add_service(encoder.into_server());
+        }
+        if let Some(s) = orchestrator_service {
+            routes.add_service(s);
+        }
+        if let Some(s) = datastore_service {
+            routes.add_service(s);
+        }
+        for e in extra {
+            (e.add)(&mut routes);
+        }
+        let server = tonic::transport::Server::builder()
+            .tcp_nodelay(true)
+            .add_routes(routes.routes())
             .serve_with_incoming_shutdown(
                 tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
                 async {

@@ -5,8 +5,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tandem_models::fused::{Adam, AdamConfig, Tape};
-use tandem_models::tch_ref::{TchActorCritic, to_vec};
 use tandem_models::{ActorCritic, ActorCriticSpec};
+use tandem_trainer::tch_ref::{TchActorCritic, to_vec};
 use tch::{Device, Tensor};
 
 fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {

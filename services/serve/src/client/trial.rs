@@ -1,0 +1,283 @@
+//! `tandem trial …`: start, list, watch, stop and get trials.
+
+use anyhow::Result;
+use clap::{Args, Subcommand, ValueEnum};
+use tandem_env::human::Preset;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::{
+    self, GetTrialRequest, ListTrialsRequest, StartTrialRequest, TerminateTrialRequest,
+    WatchTrialRequest, trial_event,
+};
+use tandem_proto::wire::preset_to_wire;
+use tokio_stream::StreamExt;
+use tonic::transport::Channel;
+
+use super::ServerArg;
+use super::names;
+use super::rows::{StepRow, TrialRow};
+
+/// `tandem trial …`.
+#[derive(Debug, Subcommand)]
+pub enum TrialCommand {
+    /// Start a trial.
+    Start(StartArgs),
+    /// List the orchestrator's trials.
+    List {
+        /// Only running ones.
+        #[arg(long)]
+        running: bool,
+    },
+    /// Stream a trial's steps as they happen, then its metrics.
+    Watch {
+        /// Trial id.
+        id: String,
+    },
+    /// End a running trial.
+    Stop {
+        /// Trial id.
+        id: String,
+    },
+    /// Show one trial.
+    Get {
+        /// Trial id.
+        id: String,
+    },
+}
+
+/// Who the human is, on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum HumanArg {
+    /// No human (an autonomous trial).
+    None,
+    /// A client actor joins with JoinTrial (the browser, or a program).
+    Client,
+    /// idle(0.2, expert).
+    Expert,
+    /// idle(0.2, noisy(0.1, expert)).
+    LeastNoisy,
+    /// idle(0.2, noisy(0.5, expert)).
+    Medium,
+    /// idle(0.3, random).
+    Random,
+}
+
+/// Arguments of `tandem trial start`.
+#[derive(Debug, Args)]
+pub struct StartArgs {
+    /// The human.
+    #[arg(long, value_enum, default_value = "medium")]
+    human: HumanArg,
+    /// The operator's name (client humans).
+    #[arg(long, default_value = "")]
+    name: String,
+    /// The agent: `latest`, a model version (`shared:2`, `pretrain`),
+    /// `planner`, or `none` (a manual trial).
+    #[arg(long, default_value = "latest")]
+    agent: String,
+    /// Replay the human actions of these recorded trials instead of --human.
+    #[arg(long, value_delimiter = ',')]
+    replay: Vec<String>,
+    /// Weight of R1.
+    #[arg(long, default_value_t = 10.0)]
+    c1: f64,
+    /// Weight of R2.
+    #[arg(long, default_value_t = 10.0)]
+    c2: f64,
+    /// Human override probability (enables override).
+    #[arg(long = "override")]
+    override_p: Option<f64>,
+    /// The unit of R1 in the reward: literal or normalised (R1 / 20); the
+    /// platform's default when absent.
+    #[arg(long)]
+    r1_scale: Option<tandem_env::R1Scale>,
+    /// Seed (layout, simulated human, override); random when absent.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Human timeout in milliseconds (0: wait for the client).
+    #[arg(long, default_value_t = 0)]
+    timeout_ms: u64,
+    /// Do not record the trial in the datastore.
+    #[arg(long)]
+    no_record: bool,
+    /// Free-form label KEY=VALUE; repeat.
+    #[arg(long = "label", value_parser = parse_label)]
+    labels: Vec<(String, String)>,
+    /// Stream the trial's steps until it ends.
+    #[arg(long)]
+    watch: bool,
+}
+
+fn parse_label(s: &str) -> Result<(String, String), String> {
+    s.split_once('=')
+        .map(|(k, v)| (k.to_owned(), v.to_owned()))
+        .ok_or_else(|| format!("{s:?} is not KEY=VALUE"))
+}
+
+impl StartArgs {
+    fn spec(&self) -> v1::TrialSpec {
+        let preset = |p: Preset| Some(v1::human_spec::Kind::Preset(preset_to_wire(p) as i32));
+        let human = if self.replay.is_empty() {
+            match self.human {
+                HumanArg::None => None,
+                HumanArg::Client => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                    name: self.name.clone(),
+                })),
+                HumanArg::Expert => preset(Preset::Expert),
+                HumanArg::LeastNoisy => preset(Preset::LeastNoisy),
+                HumanArg::Medium => preset(Preset::Medium),
+                HumanArg::Random => preset(Preset::Random),
+            }
+        } else {
+            Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
+                trial_ids: self.replay.clone(),
+            }))
+        };
+        let agent = match self.agent.as_str() {
+            "none" => None,
+            "planner" => Some(v1::agent_spec::Kind::Planner(true)),
+            v => Some(v1::agent_spec::Kind::ModelVersion(v.to_owned())),
+        };
+        v1::TrialSpec {
+            seed: self.seed,
+            human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
+            agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+            assist: Some(v1::AssistSettings {
+                c1: self.c1,
+                c2: self.c2,
+                override_enabled: self.override_p.is_some(),
+                override_probability: self.override_p.unwrap_or(0.0),
+                r1_scale: tandem_proto::wire::r1_scale_to_wire(self.r1_scale) as i32,
+            }),
+            human_timeout: (self.timeout_ms > 0).then(|| prost_types::Duration {
+                seconds: (self.timeout_ms / 1000) as i64,
+                nanos: ((self.timeout_ms % 1000) * 1_000_000) as i32,
+            }),
+            record: !self.no_record,
+            record_suggestion: true,
+            labels: self.labels.iter().cloned().collect(),
+            ..v1::TrialSpec::default()
+        }
+    }
+}
+
+fn print_trial(t: &v1::Trial, json: bool) {
+    if json {
+        println!("{}", serde_json::json!(TrialRow::new(t)));
+        return;
+    }
+    let m = t.metrics.unwrap_or_default();
+    println!(
+        "{}  {:<17} {:<10} steps {:>3}  return {:>8.1}  success {}  agent {}",
+        t.id,
+        names::state(t.state),
+        names::outcome(t.outcome),
+        t.steps,
+        m.r#return,
+        m.success,
+        if t.agent_version.is_empty() {
+            "-"
+        } else {
+            &t.agent_version
+        },
+    );
+    if !t.error.is_empty() {
+        println!("  error: {}", t.error);
+    }
+}
+
+fn print_step(s: &v1::Step, json: bool) {
+    if json {
+        println!("{}", serde_json::json!(StepRow::new(s, "", |l| l)));
+        return;
+    }
+    let state = s.state.clone().unwrap_or_default();
+    println!(
+        "step {:>3}  at ({},{}) payload {}  human {:<5} agent {:<5} executed {:<5}{}  R1 {:>4}  R2 {:>5.2}  R {:>7.1}  {}",
+        s.step,
+        state.sector,
+        state.ring,
+        state.payload,
+        names::action(s.human_action),
+        names::action(s.agent_action),
+        names::action(s.executed_action),
+        if s.overridden { " (override)" } else { "" },
+        s.r1,
+        s.r2,
+        s.reward,
+        names::event(s.event),
+    );
+}
+
+async fn watch(client: &mut OrchestratorClient<Channel>, id: &str, json: bool) -> Result<()> {
+    let mut events = client
+        .watch_trial(WatchTrialRequest { id: id.to_owned() })
+        .await?
+        .into_inner();
+    while let Some(event) = events.next().await {
+        match event?.kind {
+            Some(trial_event::Kind::Step(s)) => print_step(&s, json),
+            Some(trial_event::Kind::Ended(t)) => print_trial(&t, json),
+            None => {}
+        }
+    }
+    Ok(())
+}
+
+/// Runs a `tandem trial` command.
+pub async fn trial(command: &TrialCommand, server: &ServerArg) -> Result<()> {
+    let mut client = OrchestratorClient::new(server.channel()?);
+    match command {
+        TrialCommand::Start(args) => {
+            let trial = client
+                .start_trial(StartTrialRequest {
+                    spec: Some(args.spec()),
+                })
+                .await?
+                .into_inner();
+            print_trial(&trial, server.json);
+            if args.watch {
+                watch(&mut client, &trial.id, server.json).await?;
+            }
+        }
+        TrialCommand::List { running } => {
+            let mut token = String::new();
+            loop {
+                let page = client
+                    .list_trials(ListTrialsRequest {
+                        state: if *running {
+                            v1::TrialState::Running as i32
+                        } else {
+                            0
+                        },
+                        page_size: 500,
+                        page_token: token.clone(),
+                    })
+                    .await?
+                    .into_inner();
+                for t in &page.trials {
+                    print_trial(t, server.json);
+                }
+                if page.next_page_token.is_empty() {
+                    break;
+                }
+                token = page.next_page_token;
+            }
+        }
+        TrialCommand::Watch { id } => watch(&mut client, id, server.json).await?,
+        TrialCommand::Stop { id } => {
+            let t = client
+                .terminate_trial(TerminateTrialRequest { id: id.clone() })
+                .await?
+                .into_inner();
+            print_trial(&t, server.json);
+        }
+        TrialCommand::Get { id } => {
+            let t = client
+                .get_trial(GetTrialRequest { id: id.clone() })
+                .await?
+                .into_inner();
+            print_trial(&t, server.json);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,139 @@
+//! The serving half of Tandem: every service but the trainer — orchestrator
+//! and datastore, agent, encoder, model registry, the operator web UI — and
+//! the researcher's client commands, in a crate that does not link libtorch.
+//!
+//! `tandem-serve` (this crate's binary) is what a serving machine runs; the
+//! full `tandem` CLI adds the trainer, `tandem up` and the training tools on
+//! top of the same [`Command`]s and [`Stack`].
+
+mod client;
+mod serve;
+mod stack;
+mod telemetry;
+
+use anyhow::{Context, Result};
+use clap::Subcommand;
+
+pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
+pub use serve::{GatewayArgs, ModelServiceArgs, OrchestratorArgs, stop_on_signal, stopped};
+pub use stack::{
+    Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
+    publish_shipped, shutdown_signal,
+};
+pub use telemetry::init as init_tracing;
+
+/// The commands both binaries have.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the orchestrator and datastore services alone.
+    Orchestrator(OrchestratorArgs),
+    /// Run the agent service alone.
+    Agent(ModelServiceArgs),
+    /// Run the encoder service alone.
+    Encoder(ModelServiceArgs),
+    /// Run the operator web UI (the human-actor gateway) alone.
+    Gateway(GatewayArgs),
+    /// Start, list, watch and stop trials.
+    Trial {
+        /// What to do.
+        #[command(subcommand)]
+        command: TrialCommand,
+        /// Where the platform is.
+        #[command(flatten)]
+        server: ServerArg,
+    },
+    /// Recorded trials: list and export.
+    Data {
+        /// What to do.
+        #[command(subcommand)]
+        command: DataCommand,
+        /// Where the platform is.
+        #[command(flatten)]
+        server: ServerArg,
+    },
+    /// Training jobs: start, watch, list, cancel.
+    Job {
+        /// What to do.
+        #[command(subcommand)]
+        command: JobCommand,
+        /// Where the platform is.
+        #[command(flatten)]
+        server: ServerArg,
+    },
+    /// The model registry.
+    Model {
+        /// What to do.
+        #[command(subcommand)]
+        command: ModelCommand,
+        /// Where the platform is.
+        #[command(flatten)]
+        server: ServerArg,
+    },
+}
+
+/// `tandem model …`.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// List the registry's model versions.
+    List {
+        /// Only this name.
+        #[arg(long, default_value = "")]
+        name: String,
+    },
+}
+
+impl Command {
+    /// Runs the command on a multi-threaded runtime.
+    ///
+    /// # Errors
+    /// The command's error; for a client command a platform that cannot be
+    /// reached is said so, with the address.
+    pub fn run(self) -> Result<()> {
+        let server = match &self {
+            Self::Trial { server, .. }
+            | Self::Data { server, .. }
+            | Self::Job { server, .. }
+            | Self::Model { server, .. } => Some(server.address().to_owned()),
+            _ => None,
+        };
+        block_on(server, async move {
+            match self {
+                Self::Orchestrator(a) => serve::orchestrator(&a).await,
+                Self::Agent(a) => serve::agent_alone(&a).await,
+                Self::Encoder(a) => serve::encoder_alone(&a).await,
+                Self::Gateway(a) => serve::gateway_alone(&a).await,
+                Self::Trial { command, server } => client::trial(&command, &server).await,
+                Self::Data { command, server } => client::data(&command, &server).await,
+                Self::Job { command, server } => client::job(&command, &server).await,
+                Self::Model {
+                    command: ModelCommand::List { name },
+                    server,
+                } => client::models(&name, &server).await,
+            }
+        })
+    }
+}
+
+/// Runs `work` on a multi-threaded runtime; a gRPC status in its error is
+/// made readable (`server`: the address a client command talked to).
+///
+/// # Errors
+/// `work`'s error, or the runtime's.
+pub fn block_on(server: Option<String>, work: impl Future<Output = Result<()>>) -> Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime
+        .block_on(work)
+        .map_err(|e| match (e.downcast_ref::<tonic::Status>(), server) {
+            (Some(status), Some(server)) if status.code() == tonic::Code::Unavailable => {
+                anyhow::anyhow!(
+                    "cannot reach Tandem at {server} (is `tandem up` running?): {}",
+                    status.message()
+                )
+            }
+            (Some(status), _) => anyhow::anyhow!("{:?}: {}", status.code(), status.message()),
+            (None, _) => e,
+        })
+}

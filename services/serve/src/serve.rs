@@ -1,0 +1,152 @@
+//! The serving services alone: `orchestrator`, `agent`, `encoder`,
+//! `gateway` (of `tandem` and `tandem-serve` alike).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use tandem_gateway::Gateway;
+use tokio::sync::watch;
+
+use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
+
+/// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
+pub fn stop_on_signal() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        shutdown_signal().await;
+        tx.send_replace(true);
+    });
+    rx
+}
+
+/// Resolves once `stop` turns `true`.
+pub async fn stopped(mut stop: watch::Receiver<bool>) {
+    let _ = stop.wait_for(|s| *s).await;
+}
+
+/// Arguments of `tandem gateway`.
+#[derive(Debug, Args)]
+pub struct GatewayArgs {
+    /// Where the web UI listens.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: SocketAddr,
+    /// The orchestrator.
+    #[arg(long, env = "TANDEM_ORCHESTRATOR")]
+    orchestrator: String,
+    /// The trainer (for the research page's jobs).
+    #[arg(long, env = "TANDEM_TRAINER")]
+    trainer: Option<String>,
+}
+
+/// The operator web UI alone.
+pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let gateway = Gateway::new(
+        channel(&args.orchestrator)?,
+        args.trainer.as_deref().map(channel).transpose()?,
+    );
+    println!("tandem gateway: on http://{}", listener.local_addr()?);
+    tandem_gateway::serve(listener, gateway, shutdown_signal())
+        .await
+        .context("web UI")
+}
+
+/// Arguments of `tandem orchestrator`.
+#[derive(Debug, Args)]
+pub struct OrchestratorArgs {
+    /// Listen address.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// The agent service.
+    #[arg(long, env = "TANDEM_AGENT")]
+    agent: Option<String>,
+    /// The encoder service.
+    #[arg(long, env = "TANDEM_ENCODER")]
+    encoder: Option<String>,
+    /// The model registry (for the surrogate optimum).
+    #[arg(long, env = "TANDEM_REGISTRY")]
+    registry: Option<String>,
+    /// Datastore URL: `sqlite://FILE` or `postgres://…`.
+    #[arg(long, env = "TANDEM_DATASTORE", default_value = "sqlite://tandem.db")]
+    datastore: String,
+    /// Cache directory for fetched models.
+    #[arg(long, default_value = "tandem-cache")]
+    cache: PathBuf,
+}
+
+/// The orchestrator and datastore services alone.
+pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let part = OrchestratorPart::new(
+        &args.datastore,
+        args.agent.as_deref().map(channel).transpose()?,
+        args.encoder.as_deref().map(channel).transpose()?,
+        args.registry.as_deref().map(channel).transpose()?,
+        &args.cache,
+        None,
+    )
+    .await?;
+    println!("tandem orchestrator: on {}", listener.local_addr()?);
+    Stack {
+        orchestrator: Some(part),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}
+
+/// Arguments of `tandem agent` and `tandem encoder`.
+#[derive(Debug, Args)]
+pub struct ModelServiceArgs {
+    /// Listen address.
+    #[arg(long, default_value = "127.0.0.1:50052")]
+    listen: SocketAddr,
+    /// The model registry.
+    #[arg(long, env = "TANDEM_REGISTRY")]
+    registry: String,
+    /// The model name to follow (default: `shared` for the agent, `cvae`
+    /// for the encoder).
+    #[arg(long)]
+    model: Option<String>,
+    /// Cache directory for fetched models.
+    #[arg(long, default_value = "tandem-cache")]
+    cache: PathBuf,
+}
+
+/// The agent service alone.
+pub async fn agent_alone(args: &ModelServiceArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let service = agent(
+        channel(&args.registry)?,
+        args.model.as_deref().unwrap_or("shared"),
+        &args.cache,
+        None,
+    )?;
+    println!("tandem agent: on {}", listener.local_addr()?);
+    Stack {
+        agent: Some(service),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}
+
+/// The encoder service alone.
+pub async fn encoder_alone(args: &ModelServiceArgs) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    let service = encoder(
+        channel(&args.registry)?,
+        args.model.as_deref().unwrap_or("cvae"),
+        &args.cache,
+        None,
+    )?;
+    println!("tandem encoder: on {}", listener.local_addr()?);
+    Stack {
+        encoder: Some(service),
+        ..Stack::default()
+    }
+    .serve(listener, shutdown_signal())
+    .await
+}

@@ -1,0 +1,55 @@
+//! The serving binary is the serving half only: it starts, offers the
+//! serving and client commands and nothing that trains, and links no
+//! libtorch (checked on the binary cargo built, with the system's `ldd`).
+
+use std::process::Command;
+
+/// The binary cargo built for these tests.
+const BIN: &str = env!("CARGO_BIN_EXE_tandem-serve");
+
+#[test]
+fn the_serving_binary_links_no_libtorch() {
+    let out = Command::new("ldd").arg(BIN).output().expect("running ldd");
+    assert!(out.status.success(), "ldd failed: {out:?}");
+    let libs = String::from_utf8_lossy(&out.stdout);
+    // ldd really read a dynamic binary: it lists the C library.
+    assert!(libs.contains("libc.so"), "{libs}");
+    for torch in ["libtorch", "libc10", "libtorch_cpu"] {
+        assert!(!libs.contains(torch), "tandem-serve links {torch}:\n{libs}");
+    }
+}
+
+#[test]
+fn the_serving_binary_offers_the_serving_commands_and_no_training() {
+    let out = Command::new(BIN)
+        .arg("--help")
+        .output()
+        .expect("running tandem-serve");
+    assert!(out.status.success(), "{out:?}");
+    let help = String::from_utf8_lossy(&out.stdout);
+    let commands: Vec<&str> = help
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    for wanted in [
+        "orchestrator",
+        "agent",
+        "encoder",
+        "gateway",
+        "trial",
+        "data",
+        "job",
+        "model",
+    ] {
+        assert!(
+            commands.contains(&wanted),
+            "{wanted} missing from {commands:?}"
+        );
+    }
+    for absent in ["up", "trainer", "train", "reproduce"] {
+        assert!(!commands.contains(&absent), "{absent} in {commands:?}");
+    }
+}
