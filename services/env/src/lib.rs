@@ -13,6 +13,7 @@ mod event;
 mod grid;
 pub mod human;
 mod layout;
+mod manual;
 mod metrics;
 mod observation;
 mod planner;
@@ -33,6 +34,7 @@ pub use grid::{
     TRAPPED_PENALTY, TREE_REWARD,
 };
 pub use layout::{Layout, sample_into};
+pub use manual::{ManualStep, manual_step, manual_tick_limit};
 pub use metrics::EpisodeMetrics;
 pub use observation::{Observation, write_features, write_s3};
 pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan, potential};

@@ -7,7 +7,10 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tandem_env::human::{GreedyPolicy, Human, Replay};
-use tandem_env::{GridConfig, GridWorld, Layout, Observation, human_action_index, write_features};
+use tandem_env::{
+    GridConfig, GridWorld, Layout, Observation, human_action_index, manual_step, manual_tick_limit,
+    write_features,
+};
 
 /// One recorded step of a trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,9 +50,8 @@ impl StepRecord {
     }
 }
 
-/// Runs `episodes` manual trials: the human's action is executed; when the
-/// human takes none, nothing moves and the tick still counts, so an idle human
-/// ends the trial after `2 · max_steps` ticks. The agent's greedy suggestion
+/// Runs `episodes` manual trials by the rules of `tandem_env::manual_step`
+/// (an idle human moves nothing; the trial ends at the tick limit). The agent's greedy suggestion
 /// is recorded alongside when a policy is given. Layouts are sampled from
 /// `seed`; the human's randomness uses the same seed's second stream.
 pub fn record_manual(
@@ -69,18 +71,16 @@ pub fn record_manual(
         let trial = format!("{label}-{seed}-{episode}");
         let mut world = GridWorld::new(*grid, &Layout::sample(grid, &mut layouts));
         let mut tick = 0u32;
-        while !world.is_done() && tick < 2 * grid.max_steps {
+        while !world.is_done() && tick < manual_tick_limit(grid) {
             let obs = Observation::of(&world);
             let a_h = human.act(&world, &mut rng);
             let a_a = agent.as_deref_mut().map(|policy| {
                 write_features(&world, &mut features);
                 policy.greedy(&features) as i8
             });
-            let outcome = a_h.map(|a| {
-                world
-                    .step(a)
-                    .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"))
-            });
+            let outcome = manual_step(&mut world, a_h, tick)
+                .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"))
+                .outcome;
             out.push(StepRecord {
                 trial: trial.clone(),
                 human: label.to_owned(),

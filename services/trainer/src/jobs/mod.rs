@@ -5,6 +5,8 @@
 //! trials from the datastore over gRPC, Stage IV launches its test trials on
 //! the orchestrator over gRPC — the paper's "trainer collects data remotely".
 
+mod platform;
+mod request;
 mod service;
 mod stages;
 
@@ -20,8 +22,8 @@ use tonic::transport::Channel;
 
 use tandem_registry::Registry;
 
+pub use platform::pull_records;
 pub use service::TrainerService;
-pub use stages::pull_records;
 
 /// What a job reports.
 #[derive(Debug, Default)]
@@ -244,7 +246,7 @@ fn now() -> prost_types::Timestamp {
     }
 }
 
-pub use stages::JobRequest;
+pub use request::{EvalConfig, JobRequest};
 
 /// The stage of a wire value, for messages.
 pub fn stage_name(stage: Stage) -> &'static str {

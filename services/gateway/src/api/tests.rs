@@ -1,0 +1,63 @@
+//! Unit tests of `api`.
+
+use super::*;
+
+fn req(mode: Mode) -> StartTrial {
+    serde_json::from_value(serde_json::json!({
+        "mode": match mode {
+            Mode::Manual => "manual",
+            Mode::Shared => "shared",
+            Mode::Simulated => "simulated",
+            Mode::Autonomous => "autonomous",
+        },
+        "operator": "ada"
+    }))
+    .unwrap()
+}
+
+#[test]
+fn modes_become_the_right_actors() {
+    let (spec, op, timing) = spec_of(&req(Mode::Manual)).unwrap();
+    assert_eq!(op.as_deref(), Some("ada"));
+    assert_eq!(timing, Timing::Lockstep);
+    assert!(spec.agent.is_none() && spec.record && spec.record_suggestion);
+    assert!(!spec.operator_assist);
+    assert_eq!(spec.labels["operator"], "ada");
+    let (spec, _, _) = spec_of(&req(Mode::Shared)).unwrap();
+    assert_eq!(
+        spec.agent.unwrap().kind,
+        Some(v1::agent_spec::Kind::ModelVersion("latest".into()))
+    );
+    assert!(spec.operator_assist);
+    let (spec, _, _) = spec_of(&req(Mode::Simulated)).unwrap();
+    assert_eq!(
+        spec.human.unwrap().kind,
+        Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32))
+    );
+    let (spec, _, _) = spec_of(&req(Mode::Autonomous)).unwrap();
+    assert!(spec.human.is_none());
+}
+
+#[test]
+fn realtime_trials_get_a_timeout_beyond_the_tick() {
+    let mut r = req(Mode::Shared);
+    r.timing = Some(Timing::Realtime { tick_ms: 300 });
+    let (spec, _, _) = spec_of(&r).unwrap();
+    assert_eq!(spec.human_timeout, Some(millis(2300)));
+    r.timing = Some(Timing::Realtime { tick_ms: 10 });
+    assert_eq!(spec_of(&r).unwrap_err().status, StatusCode::BAD_REQUEST);
+}
+
+#[test]
+fn bad_requests_say_what_is_wrong() {
+    let mut r = req(Mode::Manual);
+    r.operator = "  ".into();
+    assert!(spec_of(&r).unwrap_err().message.contains("operator name"));
+    let mut r = req(Mode::Simulated);
+    r.human = Some("wizard".into());
+    assert!(spec_of(&r).unwrap_err().message.contains("wizard"));
+    let mut r = req(Mode::Manual);
+    r.agent = Some("latest".into());
+    assert!(spec_of(&r).unwrap_err().message.contains("no agent"));
+    assert!(serde_json::from_value::<StartTrial>(serde_json::json!({"mode": "fly"})).is_err());
+}

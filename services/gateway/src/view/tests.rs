@@ -1,0 +1,118 @@
+//! Unit tests of `view`.
+
+use super::*;
+
+/// Trees at (1, 0) shadow (1, 1); (2, 0) is free.
+fn trial() -> v1::Trial {
+    // 8 sectors × 3 rings, sector-major.
+    let mut trees = vec![0; 24];
+    trees[3] = 2; // (1, 0)
+    trees[4] = 1; // (1, 1)
+    trees[6] = 3; // (2, 0)
+    v1::Trial {
+        id: "t".into(),
+        spec: Some(v1::TrialSpec {
+            human: Some(v1::HumanSpec {
+                kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                    name: "ada".into(),
+                })),
+            }),
+            ..v1::TrialSpec::default()
+        }),
+        layout: Some(v1::Layout { trees }),
+        ..v1::Trial::default()
+    }
+}
+
+#[test]
+fn cells_say_what_the_arm_can_reach() {
+    let m = Mirror::new(&trial()).unwrap();
+    let f = m.frame();
+    assert_eq!((f.sector, f.ring, f.payload), (0, 0, 0));
+    assert_eq!(f.cells[0], CellKind::Storage);
+    assert_eq!(f.cells[3], CellKind::Subgoal);
+    assert_eq!(f.cells[4], CellKind::Shadowed);
+    assert_eq!(f.cells[6], CellKind::Subgoal);
+    assert_eq!(f.cells[1], CellKind::Empty);
+}
+
+#[test]
+fn the_mirror_plays_steps_and_marks_a_full_head() {
+    let mut m = Mirror::new(&trial()).unwrap();
+    // left (sector 0 → 1) cuts the 2 trees at (1, 0).
+    let step = v1::Step {
+        state: Some(v1::Observation::default()),
+        executed_action: v1::Action::Left as i32,
+        event: v1::Event::Cut as i32,
+        trees: {
+            let mut t = trial().layout.unwrap().trees;
+            t[3] = 0;
+            t
+        },
+        ..v1::Step::default()
+    };
+    let f = m.step(&step);
+    assert_eq!((f.sector, f.ring, f.payload), (1, 0, 2));
+    assert_eq!(f.trees[3], 0);
+    // (1, 1) is no longer shadowed; two more fill the head (p_max 4).
+    assert_eq!(f.cells[4], CellKind::Subgoal);
+    let mut full = Mirror::new(&trial()).unwrap();
+    let mut trees = trial().layout.unwrap().trees;
+    trees[3] = 0;
+    let f = full.observe(&v1::ObservationFrame {
+        state: Some(v1::Observation {
+            sector: 1,
+            ring: 0,
+            payload: 4,
+            ..v1::Observation::default()
+        }),
+        trees,
+        ..v1::ObservationFrame::default()
+    });
+    assert_eq!(f.cells[4], CellKind::Full);
+    assert_eq!(f.cells[6], CellKind::Full);
+}
+
+#[test]
+fn idle_ticks_move_nothing_and_blocked_actions_stay() {
+    let mut m = Mirror::new(&trial()).unwrap();
+    let layout = trial().layout.unwrap().trees;
+    let idle = v1::Step {
+        state: Some(v1::Observation::default()),
+        executed_action: v1::Action::Front as i32,
+        event: v1::Event::Idle as i32,
+        trees: layout.clone(),
+        ..v1::Step::default()
+    };
+    let view = StepView::new(&idle, &mut m);
+    assert_eq!(view.executed_action, None);
+    assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
+    let back = v1::Step {
+        executed_action: v1::Action::Back as i32,
+        event: v1::Event::OutOfBounds as i32,
+        human_action: v1::Action::Back as i32,
+        agent_action: v1::Action::Back as i32,
+        trees: layout,
+        ..idle
+    };
+    let view = StepView::new(&back, &mut m);
+    assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
+    assert_eq!(view.event, "out_of_bounds");
+    assert!(view.followed);
+    assert_eq!(view.executed_action, Some(3));
+}
+
+#[test]
+fn trial_views_name_the_mode_and_the_operator() {
+    let v = TrialView::new(&trial());
+    assert_eq!(v.mode, Mode::Manual);
+    assert_eq!(v.operator, "ada");
+    assert_eq!((v.n_c, v.n_r, v.p_max), (8, 3, 4));
+    let mut shared = trial();
+    shared.spec.as_mut().unwrap().agent = Some(v1::AgentSpec {
+        kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+    });
+    shared.agent_version = "shared:1".into();
+    let v = TrialView::new(&shared);
+    assert_eq!((v.mode, v.agent.as_str()), (Mode::Shared, "shared:1"));
+}

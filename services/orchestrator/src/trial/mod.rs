@@ -1,0 +1,284 @@
+//! One trial: its shared state (read by the service, watchers and the client
+//! actor) and the task that runs it, step by step.
+//!
+//! Each step: the human's proposal (a simulated human's, or the client
+//! actor's, or none after the human timeout), `z1` from the encoder over the
+//! last two steps, `a_A` from the agent, the `assist` step, then the step is
+//! kept for watchers, sent to the client and queued for the datastore.
+//!
+//! A client actor is a person: the trial computes `z1` and `a_A` for all
+//! five possible proposals *before* it shows the observation (the policy is
+//! greedy, so the answer is the same as asking afterwards), and the step
+//! happens the moment the action arrives, with no service hop on the path.
+
+mod client;
+mod runner;
+
+use std::sync::Mutex;
+
+use tandem_env::human::Human;
+use tandem_env::{EpisodeMetrics, Solution};
+use tandem_proto::v1::{self};
+use tokio::sync::{mpsc, watch};
+
+use crate::config::TrialConfig;
+use crate::convert::{metrics_to_proto, now_us, timestamp};
+use crate::peers::ResolvedModel;
+
+pub use runner::{Runner, outcome_name};
+
+/// Frames to a joined client actor.
+pub type FrameSender = mpsc::Sender<Result<v1::JoinTrialResponse, tonic::Status>>;
+
+/// What the client side of `JoinTrial` tells the trial task.
+#[derive(Debug)]
+pub enum ClientEvent {
+    /// A client took the human slot.
+    Joined {
+        /// Its session.
+        session: u64,
+        /// The name it joined as.
+        name: String,
+        /// Where its frames go.
+        frames: FrameSender,
+    },
+    /// The client's stream ended.
+    Left {
+        /// Its session.
+        session: u64,
+    },
+    /// An action frame.
+    Action {
+        /// The sending session.
+        session: u64,
+        /// The frame.
+        frame: v1::HumanActionFrame,
+    },
+    /// New autonomy settings (trials with `operator_assist`).
+    Assist {
+        /// The sending session.
+        session: u64,
+        /// The settings asked for.
+        settings: v1::AssistSettings,
+    },
+}
+
+/// Where `a_H` comes from.
+pub enum HumanSource {
+    /// An autonomous trial.
+    None,
+    /// A simulated human (behind a mutex only so the runner is `Sync`).
+    Simulated(Mutex<Box<dyn Human>>),
+    /// A client actor, through `JoinTrial`.
+    Client(mpsc::Receiver<ClientEvent>),
+}
+
+/// Where `a_A` comes from.
+#[derive(Debug)]
+pub enum AgentSource {
+    /// A manual trial.
+    None,
+    /// The agent service.
+    Model(ResolvedModel),
+    /// The exact planner, solved at the start.
+    Planner(Box<Solution>),
+}
+
+/// What a trial's status says now.
+#[derive(Debug, Clone, Default)]
+struct Progress {
+    state: v1::TrialState,
+    outcome: v1::TrialOutcome,
+    steps: u32,
+    metrics: EpisodeMetrics,
+    ended_us: Option<i64>,
+    error: String,
+    client: String,
+}
+
+/// A trial as the service, its watchers and its client actor see it.
+#[derive(Debug)]
+pub struct TrialHandle {
+    /// Trial id.
+    pub id: String,
+    /// Its specification.
+    pub config: TrialConfig,
+    /// The layout played, flat sector-major.
+    pub layout: Vec<u8>,
+    /// When it was started (µs).
+    pub created_us: i64,
+    /// The model version resolved at the start (empty without one).
+    pub agent_version: String,
+    progress: Mutex<Progress>,
+    steps: Mutex<Vec<v1::Step>>,
+    changed: watch::Sender<u64>,
+    cancel: watch::Sender<bool>,
+    client_events: Option<mpsc::Sender<ClientEvent>>,
+    slot: Mutex<Option<u64>>,
+}
+
+/// Why a client cannot take the human slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JoinRefused {
+    /// The trial's human is not a client actor.
+    NotAClientTrial,
+    /// Another client holds the slot.
+    Occupied,
+    /// The trial has ended.
+    Ended,
+}
+
+impl TrialHandle {
+    /// A new trial's handle; `client_events` when its human is a client.
+    pub fn new(
+        id: String,
+        config: TrialConfig,
+        layout: Vec<u8>,
+        agent_version: String,
+        client_events: Option<mpsc::Sender<ClientEvent>>,
+    ) -> Self {
+        let state = if client_events.is_some() {
+            v1::TrialState::WaitingForHuman
+        } else {
+            v1::TrialState::Running
+        };
+        Self {
+            id,
+            config,
+            layout,
+            created_us: now_us(),
+            agent_version,
+            progress: Mutex::new(Progress {
+                state,
+                ..Progress::default()
+            }),
+            steps: Mutex::new(Vec::new()),
+            changed: watch::channel(0).0,
+            cancel: watch::channel(false).0,
+            client_events,
+            slot: Mutex::new(None),
+        }
+    }
+
+    fn progress(&self) -> std::sync::MutexGuard<'_, Progress> {
+        self.progress.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The wire form.
+    pub fn to_proto(&self) -> v1::Trial {
+        let p = self.progress().clone();
+        v1::Trial {
+            id: self.id.clone(),
+            spec: Some(self.config.to_proto()),
+            state: p.state as i32,
+            outcome: p.outcome as i32,
+            layout: Some(v1::Layout {
+                trees: self.layout.iter().map(|&t| u32::from(t)).collect(),
+            }),
+            steps: p.steps,
+            metrics: Some(metrics_to_proto(&p.metrics)),
+            created: Some(timestamp(self.created_us)),
+            ended: p.ended_us.map(timestamp),
+            agent_version: self.agent_version.clone(),
+            seed: self.config.seed,
+            error: p.error,
+            client: p.client,
+        }
+    }
+
+    /// Whether the trial has ended.
+    pub fn ended(&self) -> bool {
+        self.progress().state == v1::TrialState::Ended
+    }
+
+    /// The trial's state.
+    pub fn state(&self) -> v1::TrialState {
+        self.progress().state
+    }
+
+    /// Asks the trial to end (outcome TERMINATED, if it has not ended).
+    pub fn terminate(&self) {
+        self.cancel.send_replace(true);
+    }
+
+    /// Steps from `from` on, and whether the trial has ended (read together,
+    /// so a watcher that sees `ended` has seen every step).
+    pub fn steps_since(&self, from: usize) -> (Vec<v1::Step>, bool) {
+        let steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        let ended = self.ended();
+        (steps.get(from..).unwrap_or_default().to_vec(), ended)
+    }
+
+    /// Changes with every step and at the end.
+    pub fn subscribe(&self) -> watch::Receiver<u64> {
+        self.changed.subscribe()
+    }
+
+    /// Takes the human slot for `session`.
+    ///
+    /// # Errors
+    /// Why it cannot.
+    pub fn claim(&self, session: u64) -> Result<mpsc::Sender<ClientEvent>, JoinRefused> {
+        let events = self
+            .client_events
+            .clone()
+            .ok_or(JoinRefused::NotAClientTrial)?;
+        if self.ended() {
+            return Err(JoinRefused::Ended);
+        }
+        let mut slot = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        if slot.is_some() {
+            return Err(JoinRefused::Occupied);
+        }
+        *slot = Some(session);
+        Ok(events)
+    }
+
+    /// Frees the human slot if `session` holds it.
+    pub fn release(&self, session: u64) {
+        let mut slot = self.slot.lock().unwrap_or_else(|e| e.into_inner());
+        if *slot == Some(session) {
+            *slot = None;
+        }
+    }
+
+    fn set_client(&self, name: String) {
+        let mut p = self.progress();
+        p.client = name;
+        if p.state == v1::TrialState::WaitingForHuman {
+            p.state = v1::TrialState::Running;
+        }
+    }
+
+    fn push(&self, step: v1::Step, metrics: EpisodeMetrics) {
+        let mut steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        steps.push(step);
+        let mut p = self.progress();
+        p.steps = steps.len() as u32;
+        p.metrics = metrics;
+        drop(p);
+        drop(steps);
+        self.changed.send_modify(|n| *n += 1);
+    }
+
+    fn finish(&self, outcome: v1::TrialOutcome, error: String) -> i64 {
+        let ended = now_us();
+        {
+            let _steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+            let mut p = self.progress();
+            p.state = v1::TrialState::Ended;
+            p.outcome = outcome;
+            p.ended_us = Some(ended);
+            p.error = error;
+            p.client.clear();
+        }
+        self.changed.send_modify(|n| *n += 1);
+        ended
+    }
+
+    /// Drops the in-memory steps of an ended trial (they are in the
+    /// datastore if it was recorded).
+    pub fn forget_steps(&self) {
+        self.steps.lock().unwrap_or_else(|e| e.into_inner()).clear();
+    }
+}

@@ -1,0 +1,385 @@
+//! The task that runs a trial, tick by tick (see the module above).
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use futures_util::future::try_join_all;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tandem_env::human::Human;
+use tandem_env::{
+    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, Status,
+    agreement_reward, assist_feature_len, assist_step, human_action_index, manual_step,
+    manual_tick_limit, write_assist_features, write_features,
+};
+use tandem_models::fused::Tape;
+use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
+
+use super::client::{ClientState, Wait};
+use super::{AgentSource, HumanSource, TrialHandle};
+use crate::convert::{human_to_proto, now_us, observation_to_proto, step_to_proto};
+use crate::datastore::{StepRow, TrialEnd};
+use crate::peers::Peers;
+use crate::recorder::{Record, Recorder};
+
+/// What a candidate proposal leads to.
+#[derive(Debug, Clone)]
+struct Decision {
+    agent: Option<Action>,
+    z1: Vec<f32>,
+}
+
+/// One tick's inputs to [`Runner::execute`].
+struct Tick<'a> {
+    tick: u32,
+    obs: &'a Observation,
+    human: HumanAction,
+    decision: Decision,
+    surrogate: Option<Action>,
+    assist: &'a AssistConfig,
+}
+
+/// What a tick did, for its record.
+struct Executed {
+    /// The agent's action (manual trials: the surrogate's suggestion).
+    agent: Option<Action>,
+    executed: HumanAction,
+    overridden: bool,
+    r1: i32,
+    r2: f64,
+    reward: f64,
+    event: &'static str,
+    terminated: bool,
+    truncated: bool,
+}
+
+/// Everything a running trial needs besides its handle.
+pub struct Runner {
+    /// The trial.
+    pub handle: Arc<TrialHandle>,
+    /// The world, at its start.
+    pub world: GridWorld,
+    /// Peers.
+    pub peers: Peers,
+    /// The datastore writer, when the trial records (its trial row is
+    /// written before the runner starts).
+    pub recorder: Option<Recorder>,
+    /// The human.
+    pub human: HumanSource,
+    /// The agent.
+    pub agent: AgentSource,
+}
+
+impl Runner {
+    /// Runs the trial to its end (goal, trapped, truncated, terminated, or a
+    /// peer failure) and records it.
+    pub async fn run(mut self) {
+        let handle = Arc::clone(&self.handle);
+        let config = handle.config.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        rng.set_stream(1);
+        let mut cancel = handle.cancel.subscribe();
+        let mut tape = Tape::default();
+        let mut metrics = EpisodeMetrics::default();
+        let mut previous: Option<v1::HistoryStep> = None;
+        let mut client = ClientState {
+            session: None,
+            frames: None,
+            joined_once: false,
+            assist: config.assist,
+        };
+        let manual = matches!(self.agent, AgentSource::None);
+        // The surrogate labels the encoder's history (shared policies) and is
+        // the suggestion a manual trial records; other trials skip it.
+        let uses_surrogate = match &self.agent {
+            AgentSource::Model(m) => m.shared,
+            AgentSource::None => config.record_suggestion,
+            AgentSource::Planner(_) => false,
+        };
+        // In a manual trial an idle human moves nothing and the tick counts:
+        // the trial ends after 2 · max_steps ticks (as Stage II recordings).
+        let max_ticks = if manual {
+            manual_tick_limit(&config.grid)
+        } else {
+            config.grid.max_steps
+        };
+        let mut tick = 0u32;
+        let (outcome, error) = loop {
+            if *cancel.borrow() {
+                break (v1::TrialOutcome::Terminated, String::new());
+            }
+            if self.world.is_done() || tick >= max_ticks {
+                break (outcome_of(&self.world, metrics.success), String::new());
+            }
+            let obs = Observation::of(&self.world);
+            let surrogate = if uses_surrogate {
+                self.peers.surrogate(&self.world, &mut tape)
+            } else {
+                None
+            };
+            let current = v1::HistoryStep {
+                state: Some(observation_to_proto(&obs)),
+                human_action: 0,
+                surrogate_action: human_to_proto(surrogate) as i32,
+            };
+            let started;
+            let (human, decision) = match &mut self.human {
+                HumanSource::None => {
+                    started = Instant::now();
+                    (None, self.decide(None, &previous, &current).await)
+                }
+                HumanSource::Simulated(h) => {
+                    let a = h
+                        .get_mut()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .act(&self.world, &mut rng);
+                    started = Instant::now();
+                    (a, self.decide(a, &previous, &current).await)
+                }
+                HumanSource::Client(_) => {
+                    let options = self.decide_all(&previous, &current).await;
+                    let options = match options {
+                        Ok(o) => o,
+                        Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
+                    };
+                    let shown = options[0].clone();
+                    let frame = v1::ObservationFrame {
+                        step: tick,
+                        state: current.state.clone(),
+                        trees: self.world.trees().iter().map(|&t| u32::from(t)).collect(),
+                        agent_action: human_to_proto(shown.agent) as i32,
+                        z1: shown.z1,
+                    };
+                    match self
+                        .wait_for_client(tick, frame, &mut client, &mut cancel)
+                        .await
+                    {
+                        Wait::Cancelled => break (v1::TrialOutcome::Terminated, String::new()),
+                        Wait::Action(a) => {
+                            started = Instant::now();
+                            let i = a.map_or(0, |a| a.index() + 1);
+                            (a, Ok(options[i].clone()))
+                        }
+                    }
+                }
+            };
+            let decision = match decision {
+                Ok(d) => d,
+                Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
+            };
+            let row = self.execute(
+                Tick {
+                    tick,
+                    obs: &obs,
+                    human,
+                    decision,
+                    surrogate,
+                    assist: &client.assist,
+                },
+                &mut rng,
+                &mut metrics,
+            );
+            let step = step_to_proto(&row);
+            handle.push(step.clone(), metrics);
+            if let Some(frames) = &client.frames
+                && frames
+                    .send(Ok(v1::JoinTrialResponse {
+                        kind: Some(Frame::Step(step)),
+                    }))
+                    .await
+                    .is_err()
+            {
+                client.frames = None;
+            }
+            if let Some(recorder) = &self.recorder {
+                recorder.send(Record::Step(Box::new(row))).await;
+            }
+            tracing::trace!(trial = %handle.id, step = tick, micros = started.elapsed().as_micros() as u64, "step");
+            previous = Some(v1::HistoryStep {
+                human_action: human_to_proto(human) as i32,
+                ..current
+            });
+            tick += 1;
+        };
+        let ended_us = handle.finish(outcome, error.clone());
+        if !error.is_empty() {
+            tracing::warn!(trial = %handle.id, %error, "trial ended by a failure");
+        }
+        tracing::info!(trial = %handle.id, steps = metrics.steps, success = metrics.success, outcome = ?outcome, "trial ended");
+        if let Some(frames) = &client.frames {
+            let _ = frames
+                .send(Ok(v1::JoinTrialResponse {
+                    kind: Some(Frame::Ended(handle.to_proto())),
+                }))
+                .await;
+        }
+        if let Some(recorder) = &self.recorder {
+            recorder
+                .send(Record::End(TrialEnd {
+                    id: handle.id.clone(),
+                    ended_us,
+                    outcome: outcome_name(outcome).to_owned(),
+                    metrics,
+                }))
+                .await;
+        }
+    }
+
+    /// Steps the world and builds the step's record.
+    fn execute(
+        &mut self,
+        tick: Tick<'_>,
+        rng: &mut ChaCha8Rng,
+        metrics: &mut EpisodeMetrics,
+    ) -> StepRow {
+        let Tick {
+            tick,
+            obs,
+            human,
+            decision,
+            surrogate,
+            assist,
+        } = tick;
+        let done = match decision.agent {
+            Some(agent) => {
+                let s = assist_step(&mut self.world, assist, human, agent, rng)
+                    .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+                metrics.record(&s);
+                Executed {
+                    agent: Some(agent),
+                    executed: Some(s.executed),
+                    overridden: s.overridden,
+                    r1: s.grid.reward,
+                    r2: s.r2,
+                    reward: s.reward,
+                    event: s.grid.event.name(),
+                    terminated: s.grid.terminated,
+                    truncated: s.grid.truncated,
+                }
+            }
+            None => {
+                // Manual: the human's action is executed; the surrogate's
+                // suggestion is recorded when asked for.
+                let suggestion = surrogate.filter(|_| self.handle.config.record_suggestion);
+                let s = manual_step(&mut self.world, human, tick)
+                    .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+                let r1 = s.outcome.map_or(0, |o| o.reward);
+                let r2 = suggestion.map_or(0.0, |a| agreement_reward(a, human));
+                let reward = assist.c1 * f64::from(r1);
+                metrics.record_manual(&s, suggestion, reward);
+                Executed {
+                    agent: suggestion,
+                    executed: human,
+                    overridden: false,
+                    r1,
+                    r2,
+                    reward,
+                    event: s.outcome.map_or("idle", |o| o.event.name()),
+                    terminated: s.outcome.is_some_and(|o| o.terminated),
+                    truncated: s.truncated,
+                }
+            }
+        };
+        StepRow {
+            trial_id: self.handle.id.clone(),
+            step: tick,
+            state: obs.clone(),
+            trees: self.world.trees().to_vec(),
+            human_action: human_action_index(human),
+            agent_action: done.agent.map(|a| a.index() as i8),
+            executed_action: human_action_index(done.executed),
+            overridden: done.overridden,
+            z1: decision.z1,
+            r1: done.r1,
+            r2: done.r2,
+            reward: done.reward,
+            event: done.event.to_owned(),
+            terminated: done.terminated,
+            truncated: done.truncated,
+            time_us: now_us(),
+        }
+    }
+
+    /// `z1` and `a_A` for one proposal.
+    async fn decide(
+        &self,
+        human: HumanAction,
+        previous: &Option<v1::HistoryStep>,
+        current: &v1::HistoryStep,
+    ) -> Result<Decision, tonic::Status> {
+        match &self.agent {
+            AgentSource::None => Ok(Decision {
+                agent: None,
+                z1: Vec::new(),
+            }),
+            AgentSource::Planner(solution) => Ok(Decision {
+                agent: solution.best_action(&self.world),
+                z1: Vec::new(),
+            }),
+            AgentSource::Model(model) if !model.shared => {
+                let mut features = vec![0.0; self.world.config().feature_len()];
+                write_features(&self.world, &mut features);
+                Ok(Decision {
+                    agent: Some(self.peers.decide(features, &model.pin).await?),
+                    z1: Vec::new(),
+                })
+            }
+            AgentSource::Model(model) => {
+                let mut history = Vec::with_capacity(2);
+                history.extend(previous.iter().cloned());
+                history.push(v1::HistoryStep {
+                    human_action: human_to_proto(human) as i32,
+                    ..current.clone()
+                });
+                let z1 = self.peers.encode(history).await?;
+                let mut features = vec![0.0; assist_feature_len(&self.world)];
+                write_assist_features(&self.world, &z1, human, &mut features);
+                Ok(Decision {
+                    agent: Some(self.peers.decide(features, &model.pin).await?),
+                    z1: z1.to_vec(),
+                })
+            }
+        }
+    }
+
+    /// Decisions for each possible proposal, indexed by `a_H + 1`.
+    async fn decide_all(
+        &self,
+        previous: &Option<v1::HistoryStep>,
+        current: &v1::HistoryStep,
+    ) -> Result<Vec<Decision>, tonic::Status> {
+        let candidates: Vec<HumanAction> =
+            std::iter::once(None).chain(Action::ALL.map(Some)).collect();
+        if matches!(&self.agent, AgentSource::Model(m) if m.shared) {
+            try_join_all(
+                candidates
+                    .into_iter()
+                    .map(|h| self.decide(h, previous, current)),
+            )
+            .await
+        } else {
+            // The action does not depend on the proposal.
+            let d = self.decide(None, previous, current).await?;
+            Ok(vec![d; 5])
+        }
+    }
+}
+
+fn outcome_of(world: &GridWorld, success: bool) -> v1::TrialOutcome {
+    match world.status() {
+        Status::Terminated if success => v1::TrialOutcome::Goal,
+        Status::Terminated => v1::TrialOutcome::Trapped,
+        _ => v1::TrialOutcome::Truncated,
+    }
+}
+
+/// The datastore's outcome name.
+pub fn outcome_name(o: v1::TrialOutcome) -> &'static str {
+    match o {
+        v1::TrialOutcome::Goal => "goal",
+        v1::TrialOutcome::Trapped => "trapped",
+        v1::TrialOutcome::Truncated => "truncated",
+        v1::TrialOutcome::Terminated => "terminated",
+        v1::TrialOutcome::Unspecified => "",
+    }
+}

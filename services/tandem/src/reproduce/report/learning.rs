@@ -1,0 +1,260 @@
+//! Stages I and II in the report: pretraining curves, the cVAE's losses,
+//! probes and latent maps.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Result;
+use tandem_proto::v1::JobProgress;
+use tandem_trainer::report::{Group, plot_bands, plot_scatter};
+
+use crate::reproduce::pipeline::SeedRun;
+use crate::reproduce::stats::pm;
+
+
+use super::*;
+
+pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+    writeln!(
+        md,
+        "## Stage I: the pre-trained (surrogate optimal) policy\n"
+    )?;
+    let mut csv = Csv::create(
+        dir,
+        "stage1_curve.csv",
+        &["seed", "step", "mean_reward", "spr"],
+    )?;
+    for r in runs {
+        for p in &r.stage1.job.curve {
+            csv.row([
+                r.seed.to_string(),
+                p.step.to_string(),
+                num(p.mean_reward),
+                num(p.spr),
+            ])?;
+        }
+    }
+    csv.finish()?;
+    let curves: Vec<&[JobProgress]> = runs.iter().map(|r| r.stage1.job.curve.as_slice()).collect();
+    plot_bands(
+        &dir.join("stage1_curve.png"),
+        "Stage I: mean episode return (mean ± SD over seeds)",
+        "environment steps",
+        "mean return (last 100 episodes)",
+        &[band(
+            "PPO, paper hyper-parameters",
+            PALETTE[0],
+            &curves,
+            |p| p.mean_reward,
+        )],
+    )?;
+    writeln!(
+        md,
+        "![Stage I learning curve](stage1_curve.png) ([CSV](stage1_curve.csv))\n"
+    )?;
+    let mut csv = Csv::create(
+        dir,
+        "stage1_held_out.csv",
+        &[
+            "seed",
+            "layouts",
+            "success_rate",
+            "return_ratio",
+            "mean_steps",
+            "spr",
+        ],
+    )?;
+    for r in runs {
+        let h = &r.stage1.held_out;
+        csv.row([
+            r.seed.to_string(),
+            h.episodes.to_string(),
+            num(h.success_rate),
+            num(h.return_ratio),
+            num(h.mean_steps),
+            num(r.stage1.job.metric("spr")),
+        ])?;
+    }
+    csv.finish()?;
+    let f = |g: fn(&SeedRun) -> f64| pm(&per_seed(runs, g), 3);
+    writeln!(
+        md,
+        "On {} held-out layouts (never trained on): success **{}**, return / exact optimum **{}**, {} steps; SPR {} samples/s ([CSV](stage1_held_out.csv)).\n",
+        runs.first().map_or(0, |r| r.stage1.held_out.episodes),
+        f(|r| r.stage1.held_out.success_rate),
+        f(|r| r.stage1.held_out.return_ratio),
+        f(|r| r.stage1.held_out.mean_steps),
+        pm(&per_seed(runs, |r| r.stage1.job.metric("spr")), 0),
+    )?;
+    if let Some(first) = runs.first() {
+        writeln!(
+            md,
+            "Two example episodes of seed {}'s policy (the paper's sparse and crowded examples). Drawing: `S` storage, `@` the end effector, `T`n n accessible trees, `x` trees blocked by a full head, `%` trees shadowed under the arm; actions 0 left, 1 right, 2 front, 3 back.\n",
+            first.seed
+        )?;
+        for e in &first.stage1.examples {
+            writeln!(
+                md,
+                "**{}** layout ({} trees): {} in {} steps, ΣR1 {} of the optimum {}.\n\n```text\n{}\n```\nactions: `{}`\n",
+                e.kind,
+                e.trees,
+                if e.success {
+                    "goal reached"
+                } else {
+                    "goal not reached"
+                },
+                e.actions.len(),
+                e.r1,
+                e.optimum,
+                e.drawing,
+                e.actions
+                    .iter()
+                    .map(usize::to_string)
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )?;
+        }
+    }
+    Ok(())
+}
+
+pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+    writeln!(
+        md,
+        "## Stage II: the cVAE and what z1 knows about the human\n"
+    )?;
+    let mut csv = Csv::create(
+        dir,
+        "stage2_loss.csv",
+        &["seed", "encoder", "epoch", "train_loss", "val_loss"],
+    )?;
+    for r in runs {
+        for (name, job) in [("mixed", &r.stage2.mixed), ("expert", &r.stage2.expert)] {
+            for p in &job.curve {
+                csv.row([
+                    r.seed.to_string(),
+                    name.to_owned(),
+                    (p.step + 1).to_string(),
+                    num(p.mean_reward),
+                    num(p.loss),
+                ])?;
+            }
+        }
+    }
+    csv.finish()?;
+    let curves: Vec<&[JobProgress]> = runs
+        .iter()
+        .map(|r| r.stage2.mixed.curve.as_slice())
+        .collect();
+    plot_bands(
+        &dir.join("stage2_loss.png"),
+        "Stage II: cVAE loss on expert + random trials (mean ± SD over seeds)",
+        "epoch (from 0)",
+        "loss (reconstruction + KL)",
+        &[
+            band("training", PALETTE[0], &curves, |p| p.mean_reward),
+            band("validation (held-out trials)", PALETTE[1], &curves, |p| {
+                p.loss
+            }),
+        ],
+    )?;
+    writeln!(
+        md,
+        "![Stage II losses](stage2_loss.png) ([CSV](stage2_loss.csv))\n"
+    )?;
+    let probes = [
+        (
+            "probe_accuracy_expert_vs_random",
+            "trained encoder's z1 (n_h = 2)",
+        ),
+        (
+            "probe_untrained_expert_vs_random",
+            "untrained encoder of the same shape",
+        ),
+        (
+            "probe_error_classes_expert_vs_random",
+            "the window's raw error classes",
+        ),
+        (
+            "probe_mean_z1_5_expert_vs_random",
+            "trained z1 averaged over the last 5 windows",
+        ),
+        (
+            "probe_mean_z1_10_expert_vs_random",
+            "trained z1 averaged over the last 10 windows",
+        ),
+    ];
+    let mut csv = Csv::create(dir, "stage2_probe.csv", &["seed", "probe", "accuracy"])?;
+    writeln!(
+        md,
+        "A linear probe (logistic regression) tells expert from random windows; trained on the cVAE's training trials, scored on its held-out trials. {} windows per seed.\n",
+        pm(&per_seed(runs, |r| r.stage2.windows as f64), 0)
+    )?;
+    writeln!(md, "| probe on | accuracy |\n| --- | --- |")?;
+    for (key, label) in probes {
+        for r in runs {
+            csv.row([
+                r.seed.to_string(),
+                key.to_owned(),
+                num(r.stage2.mixed.metric(key)),
+            ])?;
+        }
+        writeln!(
+            md,
+            "| {label} | {} |",
+            pm(&per_seed(runs, |r| r.stage2.mixed.metric(key)), 3)
+        )?;
+    }
+    csv.finish()?;
+    writeln!(
+        md,
+        "\nThe encoder's n_h stays the paper's 2 (the platform's encoder, policy inputs and wire format are built for it); the longer-history rows average its z1 over more windows of the same trial — a longer history through the same encoder, not a retrained one.\n"
+    )?;
+    let mut csv = Csv::create(dir, "stage2_pca.csv", &["seed", "human", "pc1", "pc2"])?;
+    for r in runs {
+        for (h, x, y) in &r.stage2.pca {
+            csv.row([r.seed.to_string(), h.clone(), num(*x), num(*y)])?;
+        }
+    }
+    csv.finish()?;
+    if let Some(first) = runs.first() {
+        let mut humans: Vec<String> = first.stage2.pca.iter().map(|p| p.0.clone()).collect();
+        humans.sort();
+        humans.dedup();
+        let groups: Vec<_> = humans
+            .iter()
+            .enumerate()
+            .map(|(i, h)| {
+                let points = first
+                    .stage2
+                    .pca
+                    .iter()
+                    .filter(|p| &p.0 == h)
+                    .map(|p| (p.1, p.2))
+                    .collect();
+                Group {
+                    label: h.clone(),
+                    color: PALETTE[i % PALETTE.len()],
+                    points,
+                }
+            })
+            .collect();
+        plot_scatter(
+            &dir.join("stage2_pca.png"),
+            &format!(
+                "Stage II: z1 of every window, first two principal components (seed {})",
+                first.seed
+            ),
+            ("PC1", "PC2"),
+            &groups,
+        )?;
+        writeln!(
+            md,
+            "![z1 PCA](stage2_pca.png) ([CSV](stage2_pca.csv)): the two components explain {:.0} % and {:.0} % of z1's variance (seed {}).\n",
+            100.0 * first.stage2.pca_share[0],
+            100.0 * first.stage2.pca_share[1],
+            first.seed
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,198 @@
+//! The reproduction report: `report.md`, a PNG per figure, the CSV behind
+//! every figure and table, and `report.json` (the figures a program reads).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use tandem_proto::v1::JobProgress;
+use tandem_trainer::report::{Band, RGBColor};
+
+use super::pipeline::{
+    Budget, SCENARIOS, SeedRun,
+};
+mod hypotheses;
+mod learning;
+mod shaping;
+mod testing;
+
+use super::stats::mean_sd;
+
+pub use hypotheses::{Hypothesis, hypotheses};
+use hypotheses::{auc, hypotheses_section, per_seed, rate};
+use learning::{stage_one, stage_two};
+use shaping::stage_three;
+use shaping::{SHAPING_HEADER, shaping_csv_row};
+use testing::{reward_scale, stage_four};
+
+/// The paper's Stage IV rewards per test (its Tables 5–7 averages), for the
+/// reward-scale section.
+const PAPER_TEST_REWARDS: (f64, f64) = (12.5, 24.3);
+
+/// Colours of the lines, in order.
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// What produced the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunInfo {
+    /// The command line.
+    pub command: String,
+    /// The machine, in words.
+    pub machine: String,
+    /// Where the platform ran.
+    pub platform: String,
+    /// Wall seconds of the whole run.
+    pub wall_s: f64,
+    /// The budgets.
+    pub budget: Budget,
+    /// Whether `--quick`.
+    pub quick: bool,
+    /// When, UTC.
+    pub date: String,
+}
+
+/// A CSV file under the report.
+struct Csv {
+    writer: csv::Writer<std::fs::File>,
+    path: String,
+}
+
+impl Csv {
+    fn create(dir: &Path, name: &str, header: &[&str]) -> Result<Self> {
+        let path = dir.join(name);
+        let mut writer = csv::Writer::from_path(&path)
+            .with_context(|| format!("creating {}", path.display()))?;
+        writer.write_record(header)?;
+        Ok(Self {
+            writer,
+            path: path.display().to_string(),
+        })
+    }
+
+    fn row<I: IntoIterator<Item = String>>(&mut self, fields: I) -> Result<()> {
+        self.writer
+            .write_record(fields.into_iter().collect::<Vec<_>>())
+            .with_context(|| format!("writing {}", self.path))
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .with_context(|| format!("writing {}", self.path))
+    }
+}
+
+fn num(v: f64) -> String {
+    if v.is_nan() {
+        String::new()
+    } else {
+        format!("{v}")
+    }
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(String::new, num)
+}
+
+/// Mean and SD over seeds of curves with the same update schedule.
+fn band(
+    label: &str,
+    color: RGBColor,
+    curves: &[&[JobProgress]],
+    f: fn(&JobProgress) -> f64,
+) -> Band {
+    let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+    let points = (0..len)
+        .map(|i| {
+            let ys: Vec<f64> = curves.iter().map(|c| f(&c[i])).collect();
+            let (m, s) = mean_sd(&ys);
+            (curves[0][i].step as f64, m, s)
+        })
+        .collect();
+    Band {
+        label: label.to_owned(),
+        color,
+        points,
+    }
+}
+
+/// Text for a Markdown table cell (a `|` would end the cell).
+fn cell(text: &str) -> String {
+    text.replace('|', "\\|")
+}
+
+fn sequence(v: &[i8]) -> String {
+    v.iter().map(i8::to_string).collect::<Vec<_>>().join(" ")
+}
+
+/// Writes the whole report into `dir`.
+///
+/// # Errors
+/// If a file cannot be written.
+pub fn write(dir: &Path, info: &RunInfo, runs: &[SeedRun]) -> Result<Vec<Hypothesis>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let hypotheses = hypotheses(runs);
+    let mut md = String::new();
+    let seeds: Vec<String> = runs.iter().map(|r| r.seed.to_string()).collect();
+    writeln!(md, "# Tandem: a reproduction of the paper's four stages\n")?;
+    writeln!(
+        md,
+        "Produced by `{}` on {} ({}), {} seeds ({}), in **{:.0} s** of wall time{}.\n",
+        info.command,
+        info.machine,
+        info.date,
+        runs.len(),
+        seeds.join(", "),
+        info.wall_s,
+        if info.quick {
+            " — a `--quick` run: tiny budgets, the chain and the report's shape, not the science"
+        } else {
+            ""
+        }
+    )?;
+    writeln!(
+        md,
+        "Every stage ran on the platform ({}): Stage I–III as trainer jobs started and watched over gRPC, Stage II's trials as simulated trials on the orchestrator recorded in its datastore and pulled back by the job, every model published to the registry and fetched back from it for the scoring below; Stage IV also as the trainer's eval job, whose test trials ran on the orchestrator. Budgets: {}. Every number with ± is a mean ± standard deviation over the seeds; every figure has its CSV beside it.\n",
+        info.platform,
+        serde_json::to_string(&info.budget)?
+    )?;
+
+    hypotheses_section(&mut md, dir, &hypotheses)?;
+    stage_one(&mut md, dir, runs)?;
+    stage_two(&mut md, dir, runs)?;
+    stage_three(&mut md, dir, runs)?;
+    stage_four(&mut md, dir, runs, info.budget.platform_tests)?;
+    reward_scale(&mut md, dir, runs)?;
+    std::fs::write(dir.join("report.md"), md).context("writing report.md")?;
+    let json = serde_json::json!({
+        "info": info,
+        "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        "hypotheses": hypotheses,
+        "per_seed": runs.iter().map(|r| serde_json::json!({
+            "seed": r.seed,
+            "stage1_success_rate": r.stage1.held_out.success_rate,
+            "stage1_return_ratio": r.stage1.held_out.return_ratio,
+            "stage1_final_mean_reward": r.stage1.job.curve.last().map(|p| p.mean_reward),
+            "stage2_final_val_loss": r.stage2.mixed.metric("final_val_loss"),
+            "stage2_probe": r.stage2.mixed.metric("probe_accuracy_expert_vs_random"),
+            "stage3_auc": SCENARIOS.iter().map(|s| (s.key, auc(&r.run(s.key).job.curve))).collect::<std::collections::BTreeMap<_, _>>(),
+            "stage4_platform": r.stage4.platform.job.metrics,
+        })).collect::<Vec<_>>(),
+    });
+    std::fs::write(
+        dir.join("report.json"),
+        serde_json::to_string_pretty(&json)?,
+    )
+    .context("writing report.json")?;
+    Ok(hypotheses)
+}

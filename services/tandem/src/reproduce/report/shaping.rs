@@ -1,0 +1,217 @@
+//! Stage III in the report: the shared policies' curves and follow rates.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Result;
+use tandem_proto::v1::JobProgress;
+use tandem_trainer::report::{Band, plot_bands};
+use tandem_trainer::shaping::ShapingRow;
+
+use crate::reproduce::pipeline::{
+    LITERAL, MAIN, NORMALISED, SCENARIOS, SeedRun,
+};
+use crate::reproduce::stats::pm;
+
+
+use super::*;
+
+pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+    writeln!(md, "## Stage III: shared training\n")?;
+    writeln!(
+        md,
+        "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said); the `guided` runs (the shipped recipe) add a cross-entropy term towards the exact planner's advice for the human's proposal — follow it when it is optimal, else the optimal action closest to it — at lr 3e-4; the reward and the MDP are the same. Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
+    )?;
+    let mut csv = Csv::create(
+        dir,
+        "stage3_curves.csv",
+        &["scenario", "seed", "step", "mean_reward", "spr"],
+    )?;
+    for r in runs {
+        for s in &SCENARIOS {
+            for p in &r.run(s.key).job.curve {
+                csv.row([
+                    s.key.to_owned(),
+                    r.seed.to_string(),
+                    p.step.to_string(),
+                    num(p.mean_reward),
+                    num(p.spr),
+                ])?;
+            }
+        }
+    }
+    csv.finish()?;
+    let figures: [(&str, &str, &[&str]); 5] = [
+        (
+            "stage3_scenario1",
+            "Scenario 1 (expert): with and without z1",
+            &["s1_z1", "s1_no_z1"],
+        ),
+        (
+            "stage3_scenario2",
+            "Scenario 2 (noisy): mismatched z1, zeroed, c = [10, 5]",
+            &["s2_mismatched", "s2_no_z1", "s2_c5"],
+        ),
+        (
+            "stage3_scenario3",
+            "Scenario 3: expert with and without an 80 % override",
+            &["s1_z1", "s3_override"],
+        ),
+        (
+            "stage3_recipe",
+            "Four presets: literal against normalised R1",
+            &[LITERAL, NORMALISED],
+        ),
+        (
+            "stage3_guided",
+            "Four presets: the paper's PPO against planner-guided PPO (with and without z1)",
+            &[LITERAL, MAIN, "guided_no_z1"],
+        ),
+    ];
+    for (file, title, keys) in figures {
+        for (what, f, y) in [
+            (
+                "reward",
+                (|p: &JobProgress| p.mean_reward) as fn(&JobProgress) -> f64,
+                "mean training return",
+            ),
+            ("spr", |p: &JobProgress| p.spr, "samples per second (SPR)"),
+        ] {
+            let bands: Vec<Band> = keys
+                .iter()
+                .enumerate()
+                .map(|(i, key)| {
+                    let curves: Vec<&[JobProgress]> = runs
+                        .iter()
+                        .map(|r| r.run(key).job.curve.as_slice())
+                        .collect();
+                    band(key, PALETTE[i], &curves, f)
+                })
+                .collect();
+            plot_bands(
+                &dir.join(format!("{file}_{what}.png")),
+                &format!("{title}: {y}"),
+                "environment steps",
+                y,
+                &bands,
+            )?;
+        }
+        writeln!(
+            md,
+            "**{title}**\n\n![{title}]({file}_reward.png)\n![{title}, SPR]({file}_spr.png)\n"
+        )?;
+    }
+    writeln!(md, "([CSV of every curve](stage3_curves.csv))\n")?;
+    let mut csv = Csv::create(
+        dir,
+        "stage3_runs.csv",
+        &[
+            "scenario",
+            "seed",
+            "model_version",
+            "mean_training_reward",
+            "final_training_reward",
+            "spr",
+            "eval_human",
+            "follow_optimal",
+            "follow_not_optimal",
+            "success_rate",
+            "mean_r1",
+            "mean_r2",
+            "mean_return",
+            "stage1_follow_optimal",
+            "stage1_follow_not_optimal",
+            "stage1_success_rate",
+            "stage1_mean_r1",
+        ],
+    )?;
+    writeln!(
+        md,
+        "| run | mean training reward | SPR | held-out human | follow \\| optimal | (Stage I) | follow \\| not optimal | (Stage I) | success | ΣR1 |"
+    )?;
+    writeln!(
+        md,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    )?;
+    for s in &SCENARIOS {
+        for r in runs {
+            let run = r.run(s.key);
+            csv.row([
+                s.key.to_owned(),
+                r.seed.to_string(),
+                run.job.job.model_version.clone(),
+                num(auc(&run.job.curve)),
+                num(run.job.curve.last().map_or(f64::NAN, |p| p.mean_reward)),
+                num(run.job.metric("spr")),
+                s.eval_human.name().to_owned(),
+                opt(run.shared.follow_optimal),
+                opt(run.shared.follow_not_optimal),
+                num(run.shared.success_rate),
+                num(run.shared.mean_r1),
+                num(run.shared.mean_r2),
+                num(run.shared.mean_return),
+                opt(run.stage_one.follow_optimal),
+                opt(run.stage_one.follow_not_optimal),
+                num(run.stage_one.success_rate),
+                num(run.stage_one.mean_r1),
+            ])?;
+        }
+        let v = |f: &dyn Fn(&SeedRun) -> f64, d| pm(&per_seed(runs, f), d);
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            s.title,
+            v(&|r| auc(&r.run(s.key).job.curve), 1),
+            v(&|r| r.run(s.key).job.metric("spr"), 0),
+            s.eval_human.name(),
+            v(&|r| rate(r.run(s.key).shared.follow_optimal), 3),
+            v(&|r| rate(r.run(s.key).stage_one.follow_optimal), 3),
+            v(&|r| rate(r.run(s.key).shared.follow_not_optimal), 3),
+            v(&|r| rate(r.run(s.key).stage_one.follow_not_optimal), 3),
+            v(&|r| r.run(s.key).shared.success_rate, 3),
+            v(&|r| r.run(s.key).shared.mean_r1, 0),
+        )?;
+    }
+    csv.finish()?;
+    writeln!(
+        md,
+        "\n([CSV](stage3_runs.csv)) Training rewards are only comparable between runs with the same c and scale.\n"
+    )?;
+    Ok(())
+}
+
+pub(super) fn shaping_csv_row(seed: u64, r: &ShapingRow) -> Vec<String> {
+    vec![
+        seed.to_string(),
+        r.team.to_owned(),
+        r.label.clone(),
+        r.human.name().to_owned(),
+        r.episodes.to_string(),
+        num(r.success_rate),
+        opt(r.follow_optimal),
+        opt(r.follow_not_optimal),
+        num(r.mean_steps),
+        num(r.mean_r1),
+        num(r.mean_r2),
+        num(r.mean_return),
+        num(r.sd_return),
+        num(r.r1_ratio),
+    ]
+}
+
+pub(super) const SHAPING_HEADER: [&str; 14] = [
+    "seed",
+    "team",
+    "label",
+    "human",
+    "episodes",
+    "success_rate",
+    "follow_optimal",
+    "follow_not_optimal",
+    "mean_steps",
+    "mean_r1",
+    "mean_r2",
+    "mean_return",
+    "sd_return",
+    "r1_ratio",
+];
