@@ -2,10 +2,12 @@
 //! on the platform, then every published model fetched back from the
 //! registry and scored on held-out layouts beside its baselines.
 
+mod scenarios;
+
 use anyhow::{Context, Result};
 use serde_json::json;
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, GridConfig, GridWorld, Layout, Observation, R1Scale};
+use tandem_env::{GridConfig, GridWorld, Layout, Observation};
 use tandem_models::{Cvae, Policy};
 use tandem_proto::v1::Stage;
 use tandem_trainer::cvae::{CvaeConfig, build_windows, encode_windows};
@@ -14,251 +16,16 @@ use tandem_trainer::pretrain::{PretrainConfig, evaluate_policy};
 use tandem_trainer::shaping::{
     Comparison, Referee, ShapingRow, Team, compare, score, test_episodes,
 };
-use tandem_trainer::shared::{Setup, SharedConfig, Z1Mode};
+use tandem_trainer::shared::{Setup, SharedConfig};
 
 use super::client::{FinishedJob, JobSpec, Platform};
 use super::stats::pca2;
 use crate::env::render::{draw, to_lines};
 
-/// The humans of the paper's Stage IV tables (and of the held-out scoring).
-pub const STAGE_FOUR_HUMANS: [Preset; 4] = [
-    Preset::Expert,
-    Preset::LeastNoisy,
-    Preset::Medium,
-    Preset::Random,
-];
-
-/// Seed of the held-out layouts (the one `tandem eval` uses by default).
-pub const HELD_OUT_SEED: u64 = 7;
-
-/// How much of everything a run does.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub struct Budget {
-    /// Stage I environment steps.
-    pub pretrain_steps: u64,
-    /// Stage II recorded trials per human (expert and random).
-    pub trials_per_human: usize,
-    /// Stage II epochs.
-    pub cvae_epochs: usize,
-    /// Stage III environment steps per run (the paper's N).
-    pub shared_steps: u64,
-    /// Stage IV tests per human on the fixed start layout (the paper's 10).
-    pub tests: usize,
-    /// Held-out layouts every model is scored on, per human.
-    pub held_out: usize,
-    /// Stage IV test trials per human run on the orchestrator by the
-    /// trainer's eval job.
-    pub platform_tests: usize,
-}
-
-impl Budget {
-    /// The paper's budgets (N = 5·10⁵ per Stage III run) and the shipped
-    /// models' recipe for Stages I and II.
-    pub const FULL: Budget = Budget {
-        pretrain_steps: 1_000_000,
-        trials_per_human: 40,
-        cvae_epochs: 20,
-        shared_steps: 500_000,
-        tests: 10,
-        held_out: 200,
-        platform_tests: 20,
-    };
-
-    /// The whole chain in a few minutes: every stage, tiny budgets.
-    pub const QUICK: Budget = Budget {
-        pretrain_steps: 30_720,
-        trials_per_human: 10,
-        cvae_epochs: 3,
-        shared_steps: 8_192,
-        tests: 3,
-        held_out: 10,
-        platform_tests: 2,
-    };
-}
-
-/// Which Stage II encoder a Stage III run reads `z1` from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Encoder {
-    /// Trained on expert and random trials.
-    Mixed,
-    /// Trained on the expert's trials only (the paper's "fine-tuned to the
-    /// expert human"; mismatched for a noisy human).
-    Expert,
-}
-
-/// A Stage III run of the report.
-#[derive(Debug)]
-pub struct Scenario {
-    /// Stable key (CSV, file names).
-    pub key: &'static str,
-    /// For people.
-    pub title: &'static str,
-    /// The training humans, drawn per episode.
-    pub humans: &'static [Preset],
-    /// z1 on or zeroed.
-    pub z1: Z1Mode,
-    /// The encoder.
-    pub encoder: Encoder,
-    /// `c2` (`c1` is 10).
-    pub c2: f64,
-    /// The override probability, if any.
-    pub override_p: Option<f64>,
-    /// The R1 scale.
-    pub r1_scale: R1Scale,
-    /// The human it is scored with on held-out layouts.
-    pub eval_human: Preset,
-    /// Planner-guided PPO ([`SharedConfig::guided`]) instead of the paper's.
-    pub guided: bool,
-}
-
-impl Scenario {
-    /// Its `c`, override and scale.
-    pub fn assist(&self) -> AssistConfig {
-        AssistConfig {
-            c1: 10.0,
-            c2: self.c2,
-            override_p: self.override_p,
-            r1_scale: self.r1_scale,
-        }
-    }
-}
-
-const EXPERT: &[Preset] = &[Preset::Expert];
-const NOISY: &[Preset] = &[Preset::Medium];
-const ALL_PRESETS: &[Preset] = &Preset::ALL;
-
-/// Every Stage III run, per seed: the paper's three scenarios with their
-/// ablations, the four-preset recipe at both R1 scales, and the shipped
-/// recipe (four presets, planner-guided) with z1 and without.
-pub const SCENARIOS: [Scenario; 10] = [
-    Scenario {
-        key: "s1_z1",
-        title: "Scenario 1: expert, c = [10, 10], z1 on",
-        humans: EXPERT,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
-    },
-    Scenario {
-        key: "s1_no_z1",
-        title: "Scenario 1: expert, c = [10, 10], z1 zeroed",
-        humans: EXPERT,
-        z1: Z1Mode::Zeroed,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
-    },
-    Scenario {
-        key: "s2_mismatched",
-        title: "Scenario 2: noisy (medium), expert-tuned (mismatched) z1",
-        humans: NOISY,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
-    Scenario {
-        key: "s2_no_z1",
-        title: "Scenario 2: noisy (medium), z1 zeroed",
-        humans: NOISY,
-        z1: Z1Mode::Zeroed,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
-    Scenario {
-        key: "s2_c5",
-        title: "Scenario 2: noisy (medium), mismatched z1, c = [10, 5]",
-        humans: NOISY,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 5.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
-    Scenario {
-        key: "s3_override",
-        title: "Scenario 3: expert with an 80 % override",
-        humans: EXPERT,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: Some(0.8),
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
-    },
-    Scenario {
-        key: "mix_literal",
-        title: "Four presets, literal R1 (the paper's PPO)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
-    Scenario {
-        key: "mix_normalised",
-        title: "Four presets, normalised R1 (R1/20; the paper's PPO)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Normalised,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
-    Scenario {
-        key: "guided",
-        title: "Four presets, literal R1, planner-guided PPO (the shipped recipe, at N = 5·10⁵)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: true,
-    },
-    Scenario {
-        key: "guided_no_z1",
-        title: "The shipped recipe with z1 zeroed",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::Zeroed,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: true,
-    },
-];
-
-/// The key of the policy Stage IV's tables are about (the shipped recipe).
-pub const MAIN: &str = "guided";
-/// The four-preset recipe with the paper's PPO (the reward-scale section).
-pub const LITERAL: &str = "mix_literal";
-/// Its normalised twin.
-pub const NORMALISED: &str = "mix_normalised";
+pub use scenarios::{
+    Budget, Encoder, HELD_OUT_SEED, LITERAL, MAIN, NORMALISED, SCENARIOS, STAGE_FOUR_HUMANS,
+    Scenario,
+};
 
 /// A Stage I example episode (the paper's sparse and crowded examples).
 #[derive(Debug, Clone)]

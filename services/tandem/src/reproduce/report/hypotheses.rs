@@ -11,7 +11,6 @@ use tandem_proto::v1::JobProgress;
 use crate::reproduce::pipeline::SeedRun;
 use crate::reproduce::stats::{Effect, Verdict, mean_sd, pm};
 
-
 use super::*;
 
 /// One hypothesis with its evidence and verdict.
@@ -105,7 +104,6 @@ pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
         ),
     ]
 }
-
 
 pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis]) -> Result<()> {
     writeln!(md, "## Hypotheses\n")?;

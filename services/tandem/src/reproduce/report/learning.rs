@@ -11,7 +11,6 @@ use tandem_trainer::report::{Group, plot_bands, plot_scatter};
 use crate::reproduce::pipeline::SeedRun;
 use crate::reproduce::stats::pm;
 
-
 use super::*;
 
 pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {

@@ -9,9 +9,7 @@ use serde::Serialize;
 use tandem_proto::v1::JobProgress;
 use tandem_trainer::report::{Band, RGBColor};
 
-use super::pipeline::{
-    Budget, SCENARIOS, SeedRun,
-};
+use super::pipeline::{Budget, SCENARIOS, SeedRun};
 mod hypotheses;
 mod learning;
 mod shaping;

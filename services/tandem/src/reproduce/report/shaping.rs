@@ -8,11 +8,8 @@ use tandem_proto::v1::JobProgress;
 use tandem_trainer::report::{Band, plot_bands};
 use tandem_trainer::shaping::ShapingRow;
 
-use crate::reproduce::pipeline::{
-    LITERAL, MAIN, NORMALISED, SCENARIOS, SeedRun,
-};
+use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, SCENARIOS, SeedRun};
 use crate::reproduce::stats::pm;
-
 
 use super::*;
 

@@ -6,15 +6,17 @@ use std::path::Path;
 use anyhow::Result;
 use tandem_trainer::shaping::ShapingRow;
 
-use crate::reproduce::pipeline::{
-    LITERAL, MAIN, NORMALISED, STAGE_FOUR_HUMANS, SeedRun, row,
-};
+use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, STAGE_FOUR_HUMANS, SeedRun, row};
 use crate::reproduce::stats::{mean_sd, pm};
-
 
 use super::*;
 
-pub(super) fn stage_four(md: &mut String, dir: &Path, runs: &[SeedRun], platform_tests: usize) -> Result<()> {
+pub(super) fn stage_four(
+    md: &mut String,
+    dir: &Path,
+    runs: &[SeedRun],
+    platform_tests: usize,
+) -> Result<()> {
     writeln!(
         md,
         "## Stage IV: shared testing of the shipped recipe's π_sh (`{MAIN}`)\n"
