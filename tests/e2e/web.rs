@@ -391,9 +391,13 @@ async fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
     let (status, page) = http(&web, "GET", "/", None).await;
     assert_eq!(status, 200);
     assert!(page.as_str().unwrap().contains("<title>Tandem"), "{page}");
-    let (status, js) = http(&web, "GET", "/assets/app.js", None).await;
+    let (status, js) = http(&web, "GET", "/assets/main.js", None).await;
     assert_eq!(status, 200);
-    assert!(js.as_str().unwrap().contains("PROTOCOL = 1"));
+    assert!(js.as_str().unwrap().contains("from \"./play.js\""), "{js}");
+    // Every module main.js imports, directly or not, is served.
+    let (status, play) = http(&web, "GET", "/assets/play.js", None).await;
+    assert_eq!(status, 200);
+    assert!(play.as_str().unwrap().contains("PROTOCOL = 1"));
     let (status, body) = http(&web, "GET", "/assets/nope.js", None).await;
     assert_eq!(status, 404, "{body}");
     let (status, body) = http(&web, "GET", "/no/such/page", None).await;

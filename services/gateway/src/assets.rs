@@ -9,13 +9,28 @@ use crate::api::ApiError;
 
 const INDEX: &str = include_str!("../../../web/index.html");
 
+/// A module of `web/js/`, served flat under `/assets/` (the modules import
+/// each other as `./NAME.js`).
+macro_rules! js {
+    ($name:literal) => {
+        (
+            concat!($name, ".js"),
+            "text/javascript; charset=utf-8",
+            include_str!(concat!("../../../web/js/", $name, ".js")),
+        )
+    };
+}
+
 /// The page's other files: name, content type, body.
 const FILES: &[(&str, &str, &str)] = &[
-    (
-        "app.js",
-        "text/javascript; charset=utf-8",
-        include_str!("../../../web/app.js"),
-    ),
+    js!("api"),
+    js!("grid"),
+    js!("lobby"),
+    js!("main"),
+    js!("play"),
+    js!("research"),
+    js!("router"),
+    js!("util"),
     (
         "style.css",
         "text/css; charset=utf-8",
@@ -40,5 +55,29 @@ pub async fn file(Path(name): Path<String>) -> Response {
         )
             .into_response(),
         None => ApiError::new(StatusCode::NOT_FOUND, format!("no asset {name:?}")).into_response(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FILES;
+
+    #[test]
+    fn every_module_a_module_imports_is_served() {
+        let served: Vec<&str> = FILES.iter().map(|(name, _, _)| *name).collect();
+        for (name, _, body) in FILES {
+            for line in body.lines().filter(|l| l.starts_with("import ")) {
+                let target = line
+                    .split("from \"./")
+                    .nth(1)
+                    .and_then(|rest| rest.split('"').next())
+                    .unwrap_or_else(|| panic!("{name}: an import not of ./NAME.js: {line}"));
+                assert!(
+                    served.contains(&target),
+                    "{name} imports {target}, which is not served"
+                );
+            }
+        }
+        assert!(served.contains(&"main.js"));
     }
 }

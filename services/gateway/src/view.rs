@@ -5,7 +5,7 @@
 //! orchestrator streams the state before it and the trees after).
 
 use serde::Serialize;
-use tandem_env::{Action, GridConfig, GridWorld, Layout};
+use tandem_env::{Action, GridConfig, GridWorld, Layout, manual_tick_limit};
 use tandem_proto::v1;
 use tandem_proto::wire::grid_from_wire;
 
@@ -208,6 +208,8 @@ pub struct StepView {
     /// `move`, `cut`, `store`, `goal`, `out_of_bounds`, `collision`,
     /// `trapped` or `idle`.
     pub event: &'static str,
+    /// The event is a bad one: the move was blocked, or the machine is trapped.
+    pub bad: bool,
     /// The episode ended here (goal or trapped).
     pub terminated: bool,
     /// The episode ran out of steps here.
@@ -238,6 +240,10 @@ impl StepView {
             r2: step.r2,
             reward: step.reward,
             event: event_name(step.event),
+            bad: matches!(
+                v1::Event::try_from(step.event),
+                Ok(v1::Event::Collision | v1::Event::OutOfBounds | v1::Event::Trapped)
+            ),
             terminated: step.terminated,
             truncated: step.truncated,
             z1: step.z1.clone(),
@@ -326,6 +332,9 @@ pub struct TrialView {
     pub p_max: u32,
     /// The grid: step limit.
     pub max_steps: u32,
+    /// Ticks the trial may last: the step limit, or a manual trial's longer
+    /// limit (an idle operator's ticks count too).
+    pub tick_limit: u32,
     /// The human timeout (0: the trial waits for the operator).
     pub human_timeout_ms: u64,
     /// The autonomy settings.
@@ -383,6 +392,12 @@ impl TrialView {
         let m = t.metrics.unwrap_or_default();
         let a = spec.assist.unwrap_or_default();
         let d = GridConfig::default();
+        let config = grid_from_wire(Some(&grid)).unwrap_or(d);
+        let tick_limit = if agent.is_none() {
+            manual_tick_limit(&config)
+        } else {
+            config.max_steps
+        };
         Self {
             id: t.id.clone(),
             mode,
@@ -422,6 +437,7 @@ impl TrialView {
             n_r: grid.n_r.unwrap_or(u32::from(d.n_r)),
             p_max: grid.p_max.unwrap_or(u32::from(d.p_max)),
             max_steps: grid.max_steps.unwrap_or(d.max_steps),
+            tick_limit,
             human_timeout_ms: spec.human_timeout.map_or(0, |d| {
                 (d.seconds.max(0) as u64) * 1000 + (d.nanos.max(0) as u64) / 1_000_000
             }),

@@ -86,6 +86,7 @@ fn idle_ticks_move_nothing_and_blocked_actions_stay() {
     };
     let view = StepView::new(&idle, &mut m);
     assert_eq!(view.executed_action, None);
+    assert!(!view.bad, "an idle tick is not a bad event");
     assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
     let back = v1::Step {
         executed_action: v1::Action::Back as i32,
@@ -98,6 +99,7 @@ fn idle_ticks_move_nothing_and_blocked_actions_stay() {
     let view = StepView::new(&back, &mut m);
     assert_eq!((view.frame.sector, view.frame.ring), (0, 0));
     assert_eq!(view.event, "out_of_bounds");
+    assert!(view.bad);
     assert!(view.followed);
     assert_eq!(view.executed_action, Some(3));
 }
@@ -108,6 +110,8 @@ fn trial_views_name_the_mode_and_the_operator() {
     assert_eq!(v.mode, Mode::Manual);
     assert_eq!(v.operator, "ada");
     assert_eq!((v.n_c, v.n_r, v.p_max), (8, 3, 4));
+    // A manual trial lasts twice its steps in ticks (idle ticks count).
+    assert_eq!(v.tick_limit, 2 * v.max_steps);
     let mut shared = trial();
     shared.spec.as_mut().unwrap().agent = Some(v1::AgentSpec {
         kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
@@ -115,4 +119,5 @@ fn trial_views_name_the_mode_and_the_operator() {
     shared.agent_version = "shared:1".into();
     let v = TrialView::new(&shared);
     assert_eq!((v.mode, v.agent.as_str()), (Mode::Shared, "shared:1"));
+    assert_eq!(v.tick_limit, v.max_steps);
 }

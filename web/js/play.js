@@ -1,0 +1,305 @@
+// Play and watch: one WebSocket per page (protocol v1, web/PROTOCOL.md),
+// the operator's keys and pad, the step panel, the replay of watched trials.
+
+import { $, actionName, fmt, shortId, store, toast } from "./util.js";
+import { Grid, drawBars } from "./grid.js";
+import { Lobby, startTrial } from "./lobby.js";
+import { route } from "./router.js";
+
+const PROTOCOL = 1;
+const KEYS = { ArrowLeft: 0, ArrowRight: 1, ArrowUp: 2, ArrowDown: 3, " ": -1 };
+
+// Keypress-to-frame latencies (ms): from the key event to the end of drawing
+// the frame of the step it caused, and where the time went (the key event
+// to its handler, the handler to the step's message, drawing). The
+// benchmark reads them.
+window.tandemLatencies = [];
+window.tandemBreakdown = [];
+
+export const Play = {
+  socket: null, trial: null, frame: null, role: null, timing: null,
+  waiting: null, acted: null, ended: false, held: null, pressed: null, streamDone: false, seen: 0,
+  replay: { queue: [], timer: null, paused: false, shown: 0 },
+  countdown: null, deadline: null, retries: 0, id: null, watchOnly: false,
+
+  open(id, watchOnly) {
+    this.close();
+    Object.assign(this, { id, watchOnly, ended: false, streamDone: false, seen: 0, waiting: null, acted: null, held: null, pressed: null, retries: 0 });
+    this.replay = { queue: [], timer: null, paused: false, shown: 0 };
+    $("summary").hidden = true;
+    $("log").innerHTML = "";
+    $("panel-replay").hidden = !watchOnly;
+    $("panel-keys").hidden = watchOnly;
+    $("rp-play").textContent = "Pause";
+    // Keys belong to the grid, not to the lobby button that led here.
+    if (document.activeElement instanceof HTMLElement) document.activeElement.blur();
+    this.clearStep();
+    this.connect();
+  },
+  close() {
+    if (this.socket) { this.socket.onclose = null; this.socket.close(); this.socket = null; }
+    this.setConn("closed", "");
+    clearInterval(this.countdown);
+    clearTimeout(this.replay.timer);
+    this.id = null;
+  },
+  connect() {
+    const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/v1/ws`;
+    const ws = new WebSocket(url);
+    this.socket = ws;
+    this.setConn("connecting", "");
+    this.role = null;
+    ws.onopen = () => {
+      const token = store.token(this.id);
+      if (!this.watchOnly && token) this.send({ type: "join", trial: this.id, token });
+      else this.send({ type: "watch", trial: this.id });
+    };
+    ws.onmessage = (e) => this.onMessage(JSON.parse(e.data), performance.now());
+    ws.onclose = () => {
+      this.socket = null;
+      if (this.ended || this.streamDone || this.id === null) return;
+      // Dropped: rejoin (the trial keeps the human slot's step for us
+      // within its human timeout).
+      this.setConn("reconnecting", "bad");
+      const delay = Math.min(200 * 2 ** this.retries++, 3000);
+      setTimeout(() => { if (this.id !== null && !this.socket) this.connect(); }, delay);
+    };
+  },
+  send(msg) {
+    if (this.socket && this.socket.readyState === WebSocket.OPEN) this.socket.send(JSON.stringify({ v: PROTOCOL, ...msg }));
+  },
+  setConn(text, cls) { const c = $("st-conn"); c.textContent = text; c.className = "pill conn " + cls; },
+
+  onMessage(m, received) {
+    switch (m.type) {
+      case "welcome": return this.welcome(m);
+      case "observation": return this.observation(m);
+      case "step":
+        if (this.role === "watcher") {
+          // A rejoined watch starts from the first step again: skip what is here.
+          if (m.step < this.seen) return;
+          this.seen = m.step + 1;
+          this.replay.queue.push(m); this.pump(); return;
+        }
+        return this.step(m, received);
+      case "assist": this.showAssist(m); this.log(`autonomy now c1 ${m.c1}, c2 ${m.c2}, override ${m.override_enabled ? "on" : "off"}`); return;
+      case "ended":
+        this.streamDone = true;
+        if (this.role === "watcher") { this.replay.queue.push(m); this.pump(); return; }
+        return this.finish(m.trial);
+      case "error": return this.error(m);
+      case "pong": return;
+    }
+  },
+  welcome(m) {
+    this.retries = 0;
+    this.role = m.role;
+    this.trial = m.trial;
+    this.timing = m.timing;
+    this.frame = m.frame;
+    this.setConn(m.role === "operator" ? "playing" : "watching", "ok");
+    $("st-mode").textContent = m.trial.mode + (m.timing && m.timing.mode === "realtime" ? " · real time" : "");
+    $("st-trial").textContent = shortId(m.trial.id);
+    $("st-trial").dataset.trialId = m.trial.id;
+    $("st-max").textContent = m.trial.tick_limit;
+    $("st-step").textContent = m.trial.steps;
+    this.showAssist(m.trial.assist);
+    if (m.role === "operator" || this.seen === 0) this.render(null);
+    $("panel-assist").hidden = m.trial.mode === "manual";
+  },
+  observation(m) {
+    this.waiting = m.step;
+    this.frame = m.frame;
+    $("st-step").textContent = m.step;
+    $("agent-now").textContent = this.trial.mode === "manual" ? "—" : actionName(m.agent_action);
+    if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
+    this.render(this.trial.mode === "shared" ? m.agent_action : null);
+    this.startTimer(m.timeout_ms);
+    window.dispatchEvent(new Event("tandem:observation"));
+  },
+  step(m, received) {
+    this.frame = m.frame;
+    this.waiting = null;
+    this.stopTimer();
+    this.render(null);
+    this.showStep(m);
+    if (this.pressed && this.pressed.step === m.step) {
+      const drawn = performance.now(), p = this.pressed;
+      window.tandemLatencies.push(drawn - p.at);
+      window.tandemBreakdown.push({ input: p.sent - p.at, network: received - p.sent, draw: drawn - received });
+      this.pressed = null;
+    }
+    window.dispatchEvent(new Event("tandem:step"));
+  },
+  showStep(m) {
+    $("st-step").textContent = m.step + 1;
+    $("ls-human").textContent = actionName(m.human_action);
+    $("ls-agent").textContent = this.trial.mode === "manual" ? `(suggests) ${actionName(m.agent_action)}` : actionName(m.agent_action);
+    $("ls-exec").textContent = m.executed_action === null ? "nothing moved" : actionName(m.executed_action) + (m.overridden ? " (override)" : "");
+    $("ls-followed").textContent = m.human_action === null || this.trial.mode === "manual" ? "—" : (m.followed ? "yes" : "no");
+    $("ls-reward").textContent = `${fmt(m.reward)} · R1 ${m.r1} · R2 ${fmt(m.r2, 2)}`;
+    $("ls-event").textContent = m.event.replace(/_/g, " ");
+    if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
+    const bad = m.bad;
+    this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})`, bad ? "bad" : (m.event === "goal" ? "good" : ""));
+  },
+  render(hint) {
+    Grid.draw($("grid"), this.trial, this.frame, hint);
+    const boxes = $("payload-boxes");
+    if (boxes.childElementCount !== this.trial.p_max) boxes.innerHTML = "<i></i>".repeat(this.trial.p_max);
+    [...boxes.children].forEach((b, i) => b.classList.toggle("on", i < this.frame.payload));
+    boxes.classList.toggle("full", this.frame.payload >= this.trial.p_max);
+    $("payload-text").textContent = `${this.frame.payload} / ${this.trial.p_max}`;
+    $("grid").dataset.ee = `${this.frame.sector},${this.frame.ring}`;
+  },
+  clearStep() {
+    for (const id of ["ls-human", "ls-agent", "ls-exec", "ls-followed", "ls-reward", "ls-event", "agent-now"]) $(id).textContent = "—";
+    drawBars($("z1"), []);
+    $("st-timer").textContent = "";
+  },
+  log(text, cls) {
+    const li = document.createElement("li");
+    li.textContent = text;
+    if (cls) li.className = cls;
+    const log = $("log");
+    log.appendChild(li);
+    while (log.childElementCount > 200) log.removeChild(log.firstChild);
+    log.scrollTop = log.scrollHeight;
+  },
+  error(m) {
+    if (m.code === "already_acted" || m.code === "wrong_step") return; // a late or repeated key
+    // Joining did not work (another operator's trial, an ended one), or
+    // another page of ours took the trial over: follow it instead.
+    const refused = this.role === null && ["not_your_trial", "occupied", "not_allowed"].includes(m.code);
+    if (m.code === "replaced") {
+      this.streamDone = true; // the gateway closes this socket; do not rejoin
+      this.stopTimer();
+      this.setConn("opened elsewhere", "bad");
+      toast(m.message);
+      return;
+    }
+    if (refused) {
+      this.watchOnly = true;
+      $("panel-keys").hidden = true;
+      this.send({ type: "watch", trial: this.id });
+      toast(m.message + " — watching instead");
+      return;
+    }
+    toast(m.message);
+    this.log(`error: ${m.message}`, "bad");
+  },
+  finish(trial) {
+    this.ended = true;
+    window.dispatchEvent(new Event("tandem:ended"));
+    this.stopTimer();
+    store.dropToken(trial.id);
+    const m = trial.metrics;
+    $("sum-title").textContent = m.success ? "Goal reached" : "Episode over";
+    $("sum-outcome").textContent = trial.outcome || trial.state;
+    $("sum-steps").textContent = m.steps;
+    $("sum-ha").textContent = m.ha_interactions;
+    $("sum-aa").textContent = `${m.aa_followed} (${(100 * m.follow_rate).toFixed(1)} %)`;
+    $("sum-return").textContent = fmt(m.return);
+    $("sum-success").textContent = m.success ? "yes" : "no";
+    $("summary").hidden = false;
+    $("summary").dataset.trialId = trial.id;
+    this.setConn("ended", "");
+  },
+
+  // Watchers: steps arrive at once; show them one at a time.
+  pump() {
+    const r = this.replay;
+    if (r.timer || r.paused || r.queue.length === 0) return;
+    r.timer = setTimeout(() => { r.timer = null; this.advance(); this.pump(); }, Number($("rp-speed").value));
+  },
+  advance() {
+    const m = this.replay.queue.shift();
+    if (!m) return;
+    if (m.type === "ended") { this.finish(m.trial); return; }
+    this.frame = m.frame;
+    this.render(null);
+    this.showStep(m);
+    this.replay.shown++;
+    $("rp-pos").textContent = `${this.replay.shown} shown, ${this.replay.queue.length} queued`;
+  },
+
+  startTimer(ms) {
+    this.stopTimer();
+    if (!ms || (this.timing && this.timing.mode === "realtime")) return;
+    this.deadline = performance.now() + ms;
+    const tick = () => { $("st-timer").textContent = Math.max(0, (this.deadline - performance.now()) / 1000).toFixed(1) + " s"; };
+    tick();
+    this.countdown = setInterval(tick, 100);
+  },
+  stopTimer() { clearInterval(this.countdown); this.countdown = null; $("st-timer").textContent = ""; },
+
+  // One action per observed step; auto-repeat never reaches here.
+  act(action, at) {
+    if (this.role !== "operator" || this.ended) return;
+    if (this.timing && this.timing.mode === "realtime") return this.hold(action);
+    if (this.waiting === null || this.acted === this.waiting) return;
+    this.acted = this.waiting;
+    this.pressed = { step: this.waiting, at, sent: performance.now() };
+    this.send({ type: "action", step: this.waiting, action });
+  },
+  hold(action) {
+    if (this.held === action) return;
+    this.held = action;
+    this.send({ type: "hold", action: action < 0 ? null : action });
+  },
+  release(action) {
+    if (this.timing && this.timing.mode === "realtime" && this.held === action) {
+      this.held = null;
+      this.send({ type: "hold", action: null });
+    }
+  },
+  showAssist(a) {
+    $("as-c1").value = a.c1; $("as-c1-v").textContent = fmt(a.c1);
+    $("as-c2").value = a.c2; $("as-c2-v").textContent = fmt(a.c2);
+    $("as-ov").checked = a.override_enabled;
+    $("as-p").textContent = a.override_enabled ? fmt(a.override_probability || 0.8, 2) : "—";
+    const adjustable = this.trial && this.trial.assist.adjustable && this.role === "operator";
+    for (const id of ["as-c1", "as-c2", "as-ov", "as-apply"]) $(id).disabled = !adjustable;
+    $("assist-note").textContent = adjustable ? "you may change it" : "fixed for this trial";
+  },
+};
+
+document.addEventListener("keydown", (e) => {
+  if (!(e.key in KEYS) || route().name !== "play") return;
+  if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement) return;
+  e.preventDefault();
+  if (e.repeat) return; // a held key's auto-repeat is not a new action
+  // Nothing in the page changes before the step arrives: a change here would
+  // have the browser render a frame before it delivers the step's message.
+  Play.act(KEYS[e.key], e.timeStamp);
+});
+document.addEventListener("keyup", (e) => {
+  if (!(e.key in KEYS)) return;
+  Play.release(KEYS[e.key]);
+});
+$("pad").addEventListener("pointerdown", (e) => {
+  const b = e.target.closest("button");
+  if (b) Play.act(Number(b.dataset.a), e.timeStamp);
+});
+$("pad").addEventListener("pointerup", (e) => {
+  const b = e.target.closest("button");
+  if (b) Play.release(Number(b.dataset.a));
+});
+for (const [id, out] of [["as-c1", "as-c1-v"], ["as-c2", "as-c2-v"]]) {
+  $(id).addEventListener("input", () => { $(out).textContent = fmt($(id).value); });
+}
+$("as-apply").addEventListener("click", () => {
+  Play.send({
+    type: "assist", c1: Number($("as-c1").value), c2: Number($("as-c2").value),
+    override_enabled: $("as-ov").checked, override_probability: 0,
+  });
+});
+$("rp-play").addEventListener("click", () => {
+  const r = Play.replay;
+  r.paused = !r.paused;
+  $("rp-play").textContent = r.paused ? "Play" : "Pause";
+  Play.pump();
+});
+$("rp-step").addEventListener("click", () => { Play.advance(); });
+$("sum-lobby").addEventListener("click", () => { location.hash = "#/lobby"; });
+$("sum-again").addEventListener("click", () => { startTrial(Lobby.lastMode || "manual"); });

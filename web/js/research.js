@@ -1,0 +1,74 @@
+// The research page: recorded trials, training jobs and their live curves.
+
+import { $, fmt, shortId, toast } from "./util.js";
+import { api } from "./api.js";
+import { drawCurve } from "./grid.js";
+import { button } from "./lobby.js";
+
+export const Research = {
+  source: null,
+  async refresh() {
+    this.trials();
+    try {
+      const { jobs } = await api("/api/v1/jobs");
+      const body = $("job-table").tBodies[0];
+      body.innerHTML = "";
+      for (const j of jobs) {
+        const tr = body.insertRow();
+        tr.insertCell().innerHTML = `<span class="mono">${shortId(j.id)}</span>`;
+        tr.insertCell().textContent = j.stage;
+        tr.insertCell().textContent = j.state + (j.error ? `: ${j.error}` : "");
+        tr.insertCell().textContent = j.model_version || "—";
+        const act = tr.insertCell();
+        act.appendChild(button("Curves", () => this.follow(j.id), "secondary"));
+        if (j.state === "running" || j.state === "queued") act.appendChild(button("Cancel", () => api(`/api/v1/jobs/${j.id}/cancel`, {}).then(() => this.refresh(), (e) => toast(e.message))));
+      }
+      if (!this.source && jobs.length) this.follow(jobs[0].id);
+    } catch (e) { toast("jobs: " + e.message); }
+  },
+  async trials() {
+    try {
+      const { trials } = await api("/api/v1/trials");
+      const body = $("research-trials").tBodies[0];
+      body.innerHTML = "";
+      for (const t of trials.slice(0, 300)) {
+        const tr = body.insertRow();
+        const cells = [shortId(t.id), t.mode, t.operator || t.human || "—", t.agent || "—", t.outcome || t.state,
+          t.metrics.steps, t.metrics.ha_interactions, t.metrics.aa_followed, fmt(t.metrics.return)];
+        cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i >= 5) td.className = "num"; });
+        tr.insertCell().appendChild(button("Watch", () => { location.hash = `#/watch/${t.id}`; }, "secondary"));
+      }
+    } catch (e) { toast("trials: " + e.message); }
+  },
+  follow(id) {
+    if (this.source) this.source.close();
+    const reward = [], spr = [];
+    $("curve-job").textContent = shortId(id);
+    drawCurve($("curve-reward"), reward, "#1d6fa5");
+    drawCurve($("curve-spr"), spr, "#2f7d32");
+    const src = new EventSource(`/api/v1/jobs/${id}/progress`);
+    this.source = src;
+    src.addEventListener("progress", (e) => {
+      const p = JSON.parse(e.data);
+      if (p.step === 0 && p.total_steps === 0) return; // the closing state message
+      reward.push([p.step, p.mean_reward]);
+      spr.push([p.step, p.spr]);
+      drawCurve($("curve-reward"), reward, "#1d6fa5");
+      drawCurve($("curve-spr"), spr, "#2f7d32");
+    });
+    src.addEventListener("end", () => { src.close(); this.refresh(); });
+    src.onerror = () => src.close();
+  },
+};
+
+$("jobs-refresh").addEventListener("click", () => Research.refresh());
+$("job-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  let config;
+  try { config = JSON.parse($("job-config").value || "{}"); } catch { toast("settings are not JSON"); return; }
+  try {
+    const job = await api("/api/v1/jobs", { stage: $("job-stage").value, config });
+    await Research.refresh();
+    Research.follow(job.id);
+  } catch (err) { toast(err.message); }
+});
