@@ -3,6 +3,7 @@
 //! `proto/tandem/v1/*.proto`. Generated code is not committed. [`serving`]
 //! holds what every server shares (reflection, batched streams).
 
+pub mod names;
 pub mod serving;
 pub mod wire;
 

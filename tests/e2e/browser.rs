@@ -57,7 +57,7 @@ async fn operators_play_share_and_watch_in_a_real_browser() {
     b.screenshot("lobby-manual-start").await;
 
     // ← moves the end effector from the storage cell to sector 1.
-    b.until("Play.waiting === 0").await;
+    b.until("tandem.Play.waiting === 0").await;
     b.press(Key::Left).await;
     b.until("document.getElementById('grid').dataset.ee === '1,0'")
         .await;
@@ -76,7 +76,7 @@ async fn operators_play_share_and_watch_in_a_real_browser() {
 
     // A reload rejoins the same trial at the step it waits for.
     b.client.refresh().await.unwrap();
-    b.until("document.getElementById('st-conn').textContent === 'playing' && Play.waiting === 1")
+    b.until("document.getElementById('st-conn').textContent === 'playing' && tandem.Play.waiting === 1")
         .await;
     assert_eq!(
         b.eval("document.getElementById('grid').dataset.ee").await,
@@ -101,7 +101,7 @@ async fn operators_play_share_and_watch_in_a_real_browser() {
     assert_ne!(shared, id);
     let agent_now = b.until("document.getElementById('agent-now').textContent !== '—' && document.getElementById('agent-now').textContent").await;
     assert!(agent_now.as_str().unwrap().contains(' '), "{agent_now}");
-    b.until("Play.waiting === 0").await;
+    b.until("tandem.Play.waiting === 0").await;
     b.press(Key::Up).await;
     let agent = b.until("document.getElementById('ls-agent').textContent !== '—' && document.getElementById('ls-agent').textContent").await;
     assert!(

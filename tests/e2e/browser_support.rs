@@ -195,7 +195,7 @@ pub async fn play_presses(b: &Browser, presses: usize) -> Vec<f64> {
         }
         b.wait_event(
             "tandem:observation",
-            "document.getElementById('summary').hidden && Play.waiting !== null && Play.acted !== Play.waiting",
+            "document.getElementById('summary').hidden && tandem.Play.waiting !== null && tandem.Play.acted !== tandem.Play.waiting",
         )
         .await;
         b.press(key).await;

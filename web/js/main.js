@@ -21,6 +21,10 @@ function show() {
   if (r.name === "research") Research.refresh();
 }
 
+// The page's state, for the browser tests and benchmarks to wait on (as
+// window.tandemLatencies): modules keep their names to themselves.
+window.tandem = { Play };
+
 window.addEventListener("hashchange", show);
 $("operator").value = store.operator();
 operatorName();

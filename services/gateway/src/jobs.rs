@@ -12,6 +12,7 @@ use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
+use tandem_proto::names::name_of;
 use tandem_proto::v1;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::wire::json_to_struct;
@@ -26,9 +27,9 @@ pub struct JobView {
     /// Job id.
     pub id: String,
     /// `pretrain`, `cvae`, `shared` or `eval`.
-    pub stage: &'static str,
+    pub stage: String,
     /// `queued`, `running`, `succeeded`, `failed` or `cancelled`.
-    pub state: &'static str,
+    pub state: String,
     /// Milliseconds since the Unix epoch.
     pub created_ms: i64,
     /// The published version, once succeeded.
@@ -39,33 +40,12 @@ pub struct JobView {
     pub metrics: HashMap<String, f64>,
 }
 
-fn stage_name(stage: i32) -> &'static str {
-    match v1::Stage::try_from(stage).unwrap_or_default() {
-        v1::Stage::Pretrain => "pretrain",
-        v1::Stage::Cvae => "cvae",
-        v1::Stage::Shared => "shared",
-        v1::Stage::Eval => "eval",
-        v1::Stage::Unspecified => "",
-    }
-}
-
-fn state_name(state: i32) -> &'static str {
-    match v1::JobState::try_from(state).unwrap_or_default() {
-        v1::JobState::Queued => "queued",
-        v1::JobState::Running => "running",
-        v1::JobState::Succeeded => "succeeded",
-        v1::JobState::Failed => "failed",
-        v1::JobState::Cancelled => "cancelled",
-        v1::JobState::Unspecified => "",
-    }
-}
-
 impl JobView {
     fn new(j: &v1::Job) -> Self {
         Self {
             id: j.id.clone(),
-            stage: stage_name(j.stage),
-            state: state_name(j.state),
+            stage: name_of::<v1::Stage>(j.stage),
+            state: name_of::<v1::JobState>(j.state),
             created_ms: j
                 .created
                 .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
@@ -90,7 +70,7 @@ pub struct ProgressView {
     /// Loss of the update.
     pub loss: f64,
     /// The job's state.
-    pub state: &'static str,
+    pub state: String,
 }
 
 fn trainer(gw: &Gateway) -> Result<TrainerClient<Channel>, ApiError> {
@@ -206,7 +186,7 @@ pub async fn job_progress(
                         mean_reward: p.mean_reward,
                         spr: p.spr,
                         loss: p.loss,
-                        state: state_name(p.state),
+                        state: name_of::<v1::JobState>(p.state),
                     };
                     Event::default()
                         .event("progress")

@@ -6,6 +6,7 @@
 
 use serde::Serialize;
 use tandem_env::{Action, GridConfig, GridWorld, Layout, manual_tick_limit};
+use tandem_proto::names::name_of;
 use tandem_proto::v1;
 use tandem_proto::wire::grid_from_wire;
 
@@ -207,7 +208,7 @@ pub struct StepView {
     pub reward: f64,
     /// `move`, `cut`, `store`, `goal`, `out_of_bounds`, `collision`,
     /// `trapped` or `idle`.
-    pub event: &'static str,
+    pub event: String,
     /// The event is a bad one: the move was blocked, or the machine is trapped.
     pub bad: bool,
     /// The episode ended here (goal or trapped).
@@ -239,7 +240,7 @@ impl StepView {
             r1: step.r1,
             r2: step.r2,
             reward: step.reward,
-            event: event_name(step.event),
+            event: name_of::<v1::Event>(step.event),
             bad: matches!(
                 v1::Event::try_from(step.event),
                 Ok(v1::Event::Collision | v1::Event::OutOfBounds | v1::Event::Trapped)
@@ -249,21 +250,6 @@ impl StepView {
             z1: step.z1.clone(),
             frame: mirror.step(step),
         }
-    }
-}
-
-/// The event's name in the protocol.
-pub fn event_name(event: i32) -> &'static str {
-    match v1::Event::try_from(event).unwrap_or_default() {
-        v1::Event::Move => "move",
-        v1::Event::Cut => "cut",
-        v1::Event::Store => "store",
-        v1::Event::Goal => "goal",
-        v1::Event::OutOfBounds => "out_of_bounds",
-        v1::Event::Collision => "collision",
-        v1::Event::Trapped => "trapped",
-        v1::Event::Idle => "idle",
-        v1::Event::Unspecified => "",
     }
 }
 
@@ -309,7 +295,7 @@ pub struct TrialView {
     /// `waiting`, `running` or `ended`.
     pub state: &'static str,
     /// `goal`, `trapped`, `truncated`, `terminated`, or empty while running.
-    pub outcome: &'static str,
+    pub outcome: String,
     /// The operator (client name, or the `operator` label).
     pub operator: String,
     /// A client is joined to the human slot now.
@@ -406,13 +392,7 @@ impl TrialView {
                 v1::TrialState::Running => "running",
                 v1::TrialState::Ended | v1::TrialState::Unspecified => "ended",
             },
-            outcome: match v1::TrialOutcome::try_from(t.outcome).unwrap_or_default() {
-                v1::TrialOutcome::Goal => "goal",
-                v1::TrialOutcome::Trapped => "trapped",
-                v1::TrialOutcome::Truncated => "truncated",
-                v1::TrialOutcome::Terminated => "terminated",
-                v1::TrialOutcome::Unspecified => "",
-            },
+            outcome: name_of::<v1::TrialOutcome>(t.outcome),
             operator,
             joined: !t.client.is_empty(),
             human: human_name,

@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use tandem_proto::names::{from_name, name};
 use tandem_proto::serving::BoxStream;
 use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
 use tandem_proto::v1::{
@@ -39,24 +40,6 @@ impl DatastoreService {
     }
 }
 
-fn kind_name(kind: TrialKind) -> Option<&'static str> {
-    match kind {
-        TrialKind::Manual => Some("manual"),
-        TrialKind::Shared => Some("shared"),
-        TrialKind::Autonomous => Some("autonomous"),
-        TrialKind::Unspecified => None,
-    }
-}
-
-fn kind_of(name: &str) -> TrialKind {
-    match name {
-        "manual" => TrialKind::Manual,
-        "shared" => TrialKind::Shared,
-        "autonomous" => TrialKind::Autonomous,
-        _ => TrialKind::Unspecified,
-    }
-}
-
 /// The wire form of a recorded trial.
 pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
     let labels = serde_json::from_str::<crate::config::TrialConfig>(&row.spec_json)
@@ -64,7 +47,7 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         .unwrap_or_default();
     RecordedTrial {
         id: row.id.clone(),
-        kind: kind_of(&row.kind) as i32,
+        kind: from_name::<TrialKind>(&row.kind) as i32,
         human: row.human.clone(),
         agent_version: row.agent_version.clone(),
         steps: row.metrics.map_or(0, |m| m.steps),
@@ -93,7 +76,7 @@ impl DatastoreApi for DatastoreService {
         let filter = TrialFilter {
             started_after_us: r.started_after.as_ref().map(micros),
             started_before_us: r.started_before.as_ref().map(micros),
-            kind: kind_name(kind).map(str::to_owned),
+            kind: Some(name(kind)).filter(|k| !k.is_empty()),
             human: non_empty(r.human),
             agent_version: non_empty(r.agent_version),
             limit: Some((offset + size + 1).try_into().unwrap_or(u32::MAX)),

@@ -23,5 +23,4 @@ pub use datastore_service::{DatastoreService, recorded_trial};
 pub use peers::{AgentPeer, EncoderPeer, Peers};
 pub use recorder::{Record, Recorder};
 pub use service::{OrchestratorService, trial_from_row};
-pub use trial::outcome_name;
 pub use trials::{KEEP_ENDED, Trials};

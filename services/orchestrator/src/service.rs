@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use tandem_proto::names::from_name;
 use tandem_proto::serving::BoxStream;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
 use tandem_proto::v1::{
@@ -48,16 +49,6 @@ impl OrchestratorService {
     }
 }
 
-fn outcome_from_name(name: Option<&str>) -> v1::TrialOutcome {
-    match name {
-        Some("goal") => v1::TrialOutcome::Goal,
-        Some("trapped") => v1::TrialOutcome::Trapped,
-        Some("truncated") => v1::TrialOutcome::Truncated,
-        Some("terminated") => v1::TrialOutcome::Terminated,
-        _ => v1::TrialOutcome::Unspecified,
-    }
-}
-
 /// The wire form of a recorded trial. A trial the datastore never saw end
 /// (its process stopped) is reported ENDED with no outcome.
 pub fn trial_from_row(row: &TrialRow) -> Trial {
@@ -66,7 +57,7 @@ pub fn trial_from_row(row: &TrialRow) -> Trial {
         id: row.id.clone(),
         spec: config.as_ref().map(crate::config::TrialConfig::to_proto),
         state: v1::TrialState::Ended as i32,
-        outcome: outcome_from_name(row.outcome.as_deref()) as i32,
+        outcome: from_name::<v1::TrialOutcome>(row.outcome.as_deref().unwrap_or_default()) as i32,
         layout: Some(v1::Layout {
             trees: row.layout.iter().map(|&t| u32::from(t)).collect(),
         }),

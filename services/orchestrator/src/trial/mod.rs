@@ -25,7 +25,7 @@ use crate::config::TrialConfig;
 use crate::convert::{metrics_to_proto, now_us, timestamp};
 use crate::peers::ResolvedModel;
 
-pub use runner::{Runner, outcome_name};
+pub use runner::Runner;
 
 /// Frames to a joined client actor.
 pub type FrameSender = mpsc::Sender<Result<v1::JoinTrialResponse, tonic::Status>>;

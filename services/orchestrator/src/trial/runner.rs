@@ -13,6 +13,7 @@ use tandem_env::{
     manual_tick_limit, write_assist_features, write_features,
 };
 use tandem_models::fused::Tape;
+use tandem_proto::names::name;
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
 
 use super::client::{ClientState, Wait};
@@ -218,7 +219,7 @@ impl Runner {
                 .send(Record::End(TrialEnd {
                     id: handle.id.clone(),
                     ended_us,
-                    outcome: outcome_name(outcome).to_owned(),
+                    outcome: name(outcome),
                     metrics,
                 }))
                 .await;
@@ -370,16 +371,5 @@ fn outcome_of(world: &GridWorld, success: bool) -> v1::TrialOutcome {
         Status::Terminated if success => v1::TrialOutcome::Goal,
         Status::Terminated => v1::TrialOutcome::Trapped,
         _ => v1::TrialOutcome::Truncated,
-    }
-}
-
-/// The datastore's outcome name.
-pub fn outcome_name(o: v1::TrialOutcome) -> &'static str {
-    match o {
-        v1::TrialOutcome::Goal => "goal",
-        v1::TrialOutcome::Trapped => "trapped",
-        v1::TrialOutcome::Truncated => "truncated",
-        v1::TrialOutcome::Terminated => "terminated",
-        v1::TrialOutcome::Unspecified => "",
     }
 }

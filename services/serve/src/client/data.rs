@@ -10,8 +10,8 @@ use tandem_proto::v1::{ListRecordedTrialsRequest, RetrieveSamplesRequest, TrialK
 use tokio_stream::StreamExt;
 
 use super::ServerArg;
-use super::names;
 use super::rows::{StepRow, csv_header};
+use tandem_proto::names::name_of;
 
 /// `tandem data …`.
 #[derive(Debug, Subcommand)]
@@ -86,7 +86,7 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
                     println!(
                         "{}  {:<10} human {:<12} agent {:<10} steps {:>3}{}",
                         t.id,
-                        names::kind(t.kind),
+                        name_of::<TrialKind>(t.kind),
                         t.human,
                         t.agent_version,
                         t.steps,

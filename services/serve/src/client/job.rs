@@ -11,7 +11,7 @@ use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
 use super::ServerArg;
-use super::names;
+use tandem_proto::names::name_of;
 
 /// `tandem job …`.
 #[derive(Debug, Subcommand)]
@@ -70,15 +70,15 @@ fn print_job(j: &v1::Job, json: bool) {
     if json {
         println!(
             "{}",
-            serde_json::json!({"id": j.id, "stage": j.stage().as_str_name(), "state": names::job_state(j.state),
+            serde_json::json!({"id": j.id, "stage": j.stage().as_str_name(), "state": name_of::<v1::JobState>(j.state),
                    "model_version": j.model_version, "error": j.error, "metrics": metrics})
         );
     } else {
         println!(
             "{}  {:<14} {:<10} {}{}",
             j.id,
-            names::stage(j.stage),
-            names::job_state(j.state),
+            name_of::<Stage>(j.stage),
+            name_of::<v1::JobState>(j.state),
             j.model_version,
             if j.error.is_empty() {
                 String::new()
@@ -104,7 +104,7 @@ async fn watch_job(client: &mut TrainerClient<Channel>, id: &str, json: bool) ->
                 "{}",
                 serde_json::json!({"job_id": p.job_id, "step": p.step, "total_steps": p.total_steps,
                        "mean_reward": p.mean_reward, "spr": p.spr, "loss": p.loss,
-                       "state": names::job_state(p.state)})
+                       "state": name_of::<v1::JobState>(p.state)})
             );
         } else if p.total_steps > 0 {
             println!(

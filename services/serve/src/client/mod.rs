@@ -5,7 +5,6 @@
 mod data;
 mod job;
 mod model;
-mod names;
 mod rows;
 mod trial;
 

@@ -4,7 +4,7 @@
 use serde::Serialize;
 use tandem_proto::v1;
 
-use super::names;
+use tandem_proto::names::name_of;
 
 /// A trial, as `tandem trial … --json` prints it.
 #[derive(Debug, Serialize)]
@@ -36,8 +36,8 @@ impl<'a> TrialRow<'a> {
         let m = t.metrics.unwrap_or_default();
         Self {
             id: &t.id,
-            state: names::state(t.state),
-            outcome: names::outcome(t.outcome),
+            state: name_of::<v1::TrialState>(t.state),
+            outcome: name_of::<v1::TrialOutcome>(t.outcome),
             steps: t.steps,
             agent_version: &t.agent_version,
             seed: t.seed,
@@ -100,7 +100,7 @@ impl<L> StepRow<L> {
             r1: s.r1,
             r2: s.r2,
             reward: s.reward,
-            event: names::event(s.event),
+            event: name_of::<v1::Event>(s.event),
             terminated: s.terminated,
             truncated: s.truncated,
             time_us: s.time.as_ref().map(tandem_orchestrator::micros),

@@ -13,8 +13,8 @@ use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
 use super::ServerArg;
-use super::names;
 use super::rows::{StepRow, TrialRow};
+use tandem_proto::names::name_of;
 
 /// `tandem trial …`.
 #[derive(Debug, Subcommand)]
@@ -169,8 +169,8 @@ fn print_trial(t: &v1::Trial, json: bool) {
     println!(
         "{}  {:<17} {:<10} steps {:>3}  return {:>8.1}  success {}  agent {}",
         t.id,
-        names::state(t.state),
-        names::outcome(t.outcome),
+        name_of::<v1::TrialState>(t.state),
+        name_of::<v1::TrialOutcome>(t.outcome),
         t.steps,
         m.r#return,
         m.success,
@@ -182,6 +182,16 @@ fn print_trial(t: &v1::Trial, json: bool) {
     );
     if !t.error.is_empty() {
         println!("  error: {}", t.error);
+    }
+}
+
+/// An action's name, `-` for none.
+fn action(a: i32) -> String {
+    let name = name_of::<v1::Action>(a);
+    if name.is_empty() {
+        "-".to_owned()
+    } else {
+        name
     }
 }
 
@@ -197,14 +207,14 @@ fn print_step(s: &v1::Step, json: bool) {
         state.sector,
         state.ring,
         state.payload,
-        names::action(s.human_action),
-        names::action(s.agent_action),
-        names::action(s.executed_action),
+        action(s.human_action),
+        action(s.agent_action),
+        action(s.executed_action),
         if s.overridden { " (override)" } else { "" },
         s.r1,
         s.r2,
         s.reward,
-        names::event(s.event),
+        name_of::<v1::Event>(s.event),
     );
 }
 

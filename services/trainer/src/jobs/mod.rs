@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 
 use futures_util::FutureExt;
-use tandem_proto::v1::{Job, JobProgress, JobState, Stage};
+use tandem_proto::v1::{Job, JobProgress, JobState};
 use tokio::sync::{Semaphore, watch};
 use tonic::transport::Channel;
 
@@ -247,14 +247,3 @@ fn now() -> prost_types::Timestamp {
 }
 
 pub use request::{EvalConfig, JobRequest};
-
-/// The stage of a wire value, for messages.
-pub fn stage_name(stage: Stage) -> &'static str {
-    match stage {
-        Stage::Pretrain => "pretrain",
-        Stage::Cvae => "cvae",
-        Stage::Shared => "shared",
-        Stage::Eval => "eval",
-        Stage::Unspecified => "unspecified",
-    }
-}

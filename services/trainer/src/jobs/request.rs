@@ -9,10 +9,10 @@ use tandem_proto::v1::{self, Stage};
 use tandem_proto::wire::struct_to_json;
 use tonic::Status;
 
-use super::stage_name;
 use crate::cvae::CvaeConfig;
 use crate::pretrain::PretrainConfig;
 use crate::shared::SharedConfig;
+use tandem_proto::names::name;
 
 /// Stage IV settings.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -69,7 +69,7 @@ fn parse<T: for<'de> Deserialize<'de>>(
     stage: Stage,
 ) -> Result<T, Status> {
     serde_json::from_value(config)
-        .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", stage_name(stage))))
+        .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", name(stage))))
 }
 
 impl JobRequest {
