@@ -76,8 +76,10 @@ async fn operators_play_share_and_watch_in_a_real_browser() {
 
     // A reload rejoins the same trial at the step it waits for.
     b.client.refresh().await.unwrap();
-    b.until("document.getElementById('st-conn').textContent === 'playing' && tandem.Play.waiting === 1")
-        .await;
+    b.until(
+        "document.getElementById('st-conn').textContent === 'playing' && tandem.Play.waiting === 1",
+    )
+    .await;
     assert_eq!(
         b.eval("document.getElementById('grid').dataset.ee").await,
         "1,0"

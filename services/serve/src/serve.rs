@@ -117,36 +117,52 @@ pub struct ModelServiceArgs {
 
 /// The agent service alone.
 pub async fn agent_alone(args: &ModelServiceArgs) -> Result<()> {
-    let listener = bind(args.listen).await?;
     let service = agent(
         channel(&args.registry)?,
-        args.model.as_deref().unwrap_or("shared"),
+        args.model("shared"),
         &args.cache,
         None,
     )?;
-    println!("tandem agent: on {}", listener.local_addr()?);
-    Stack {
-        agent: Some(service),
-        ..Stack::default()
-    }
-    .serve(listener, shutdown_signal())
+    model_service_alone(
+        args,
+        "agent",
+        Stack {
+            agent: Some(service),
+            ..Stack::default()
+        },
+    )
     .await
 }
 
 /// The encoder service alone.
 pub async fn encoder_alone(args: &ModelServiceArgs) -> Result<()> {
-    let listener = bind(args.listen).await?;
     let service = encoder(
         channel(&args.registry)?,
-        args.model.as_deref().unwrap_or("cvae"),
+        args.model("cvae"),
         &args.cache,
         None,
     )?;
-    println!("tandem encoder: on {}", listener.local_addr()?);
-    Stack {
-        encoder: Some(service),
-        ..Stack::default()
-    }
-    .serve(listener, shutdown_signal())
+    model_service_alone(
+        args,
+        "encoder",
+        Stack {
+            encoder: Some(service),
+            ..Stack::default()
+        },
+    )
     .await
+}
+
+/// Serves one model service's `stack` on `--listen` until a signal.
+async fn model_service_alone(args: &ModelServiceArgs, what: &str, stack: Stack) -> Result<()> {
+    let listener = bind(args.listen).await?;
+    println!("tandem {what}: on {}", listener.local_addr()?);
+    stack.serve(listener, shutdown_signal()).await
+}
+
+impl ModelServiceArgs {
+    /// `--model`, or the service's default name.
+    fn model<'a>(&'a self, default: &'a str) -> &'a str {
+        self.model.as_deref().unwrap_or(default)
+    }
 }

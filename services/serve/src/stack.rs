@@ -11,8 +11,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use tandem_agent::{AgentService, ModelSlot, RegistrySource};
-use tandem_encoder::{EncoderService, EncoderSlot};
+use tandem_agent::{AgentService, RegistrySource};
+use tandem_encoder::{EncoderModel, EncoderService};
+use tandem_models::Policy;
 use tandem_orchestrator::datastore::Datastore;
 use tandem_orchestrator::{
     AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials,
@@ -24,7 +25,7 @@ use tandem_proto::v1::encoder_server::EncoderServer;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
-use tandem_registry::{Registry, RegistryService};
+use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 use tonic::service::RoutesBuilder;
@@ -113,22 +114,14 @@ impl OrchestratorPart {
             .await
             .with_context(|| format!("opening the datastore {url}"))?;
         let (recorder, writer) = Recorder::start(store.clone());
-        let surrogate = Arc::new(ModelSlot::default());
-        if let Some((label, dir)) = local.and_then(|r| latest(r, "pretrain")) {
-            surrogate.set(tandem_agent::load(&dir, label)?);
-        }
-        if let Some(registry) = registry {
-            let client = ModelRegistryClient::new(registry);
-            let (dir, slot) = (cache.join("surrogate"), Arc::clone(&surrogate));
-            follow("surrogate", move || {
-                tandem_agent::follow_registry(
-                    client.clone(),
-                    "pretrain".to_owned(),
-                    dir.clone(),
-                    Arc::clone(&slot),
-                )
-            });
-        }
+        let surrogate = followed(
+            "surrogate",
+            registry,
+            "pretrain",
+            cache,
+            local,
+            Policy::load,
+        )?;
         let peers = Peers {
             agent: agent.map(AgentPeer::new),
             encoder: encoder.map(EncoderPeer::new),
@@ -198,8 +191,52 @@ fn latest(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
     Some((format!("{}:{}", v.name, v.version), dir))
 }
 
-/// An agent service following `model` in the registry at `registry`; with
-/// the `local` registry at hand it serves the latest version from the start.
+/// A slot serving `model`: the `local` registry's latest version from the
+/// start when one is at hand, then every version the registry at `registry`
+/// publishes (fetched into `cache/what`), loaded by `load`.
+///
+/// # Errors
+/// If the local latest version does not load.
+fn followed<M, E>(
+    what: &'static str,
+    registry: Option<Channel>,
+    model: &str,
+    cache: &Path,
+    local: Option<&Registry>,
+    load: fn(&Path) -> Result<M, E>,
+) -> Result<Arc<ModelSlot<M>>>
+where
+    M: Send + Sync + 'static,
+    E: std::fmt::Display + 'static,
+{
+    let slot = Arc::new(ModelSlot::default());
+    if let Some((version, dir)) = local.and_then(|r| latest(r, model)) {
+        let model = load(&dir).map_err(|e| anyhow::anyhow!("loading {version}: {e}"))?;
+        slot.set(Loaded { version, model });
+    }
+    if let Some(registry) = registry {
+        let (client, name, dir, followed) = (
+            ModelRegistryClient::new(registry),
+            model.to_owned(),
+            cache.join(what),
+            Arc::clone(&slot),
+        );
+        follow(what, move || {
+            follow_into(
+                client.clone(),
+                name.clone(),
+                dir.clone(),
+                Arc::clone(&followed),
+                load,
+            )
+        });
+    }
+    Ok(slot)
+}
+
+/// An agent service following `model` in the registry at `registry` (and
+/// serving the `local` registry's latest from the start, see [`followed`]);
+/// `Prepare` pins versions fetched from the same registry.
 ///
 /// # Errors
 /// If the local latest version does not load.
@@ -209,36 +246,25 @@ pub fn agent(
     cache: &Path,
     local: Option<&Registry>,
 ) -> Result<AgentService> {
-    let slot = Arc::new(ModelSlot::default());
-    if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
-        slot.set(tandem_agent::load(&dir, label)?);
-    }
-    let client = ModelRegistryClient::new(registry);
-    let (watcher, name, dir, followed) = (
-        client.clone(),
-        model.to_owned(),
-        cache.join("agent"),
-        Arc::clone(&slot),
-    );
-    follow("agent", move || {
-        tandem_agent::follow_registry(
-            watcher.clone(),
-            name.clone(),
-            dir.clone(),
-            Arc::clone(&followed),
-        )
-    });
+    let slot = followed(
+        "agent",
+        Some(registry.clone()),
+        model,
+        cache,
+        local,
+        Policy::load,
+    )?;
     Ok(AgentService::new(
         slot,
         Some(RegistrySource {
-            client,
+            client: ModelRegistryClient::new(registry),
             cache: cache.join("agent-pinned"),
         }),
     ))
 }
 
-/// An encoder service following `model` in the registry at `registry`
-/// (serving the `local` registry's latest from the start, as [`agent`]).
+/// An encoder service following `model` in the registry at `registry`, as
+/// [`agent`].
 ///
 /// # Errors
 /// If the local latest version does not load.
@@ -248,27 +274,14 @@ pub fn encoder(
     cache: &Path,
     local: Option<&Registry>,
 ) -> Result<EncoderService> {
-    let slot = Arc::new(EncoderSlot::default());
-    if let Some((label, dir)) = local.and_then(|r| latest(r, model)) {
-        slot.set(tandem_registry::Loaded {
-            version: label,
-            model: tandem_encoder::EncoderModel::load(&dir)?,
-        });
-    }
-    let (client, name, dir, followed) = (
-        ModelRegistryClient::new(registry),
-        model.to_owned(),
-        cache.join("encoder"),
-        Arc::clone(&slot),
-    );
-    follow("encoder", move || {
-        tandem_encoder::follow_registry(
-            client.clone(),
-            name.clone(),
-            dir.clone(),
-            Arc::clone(&followed),
-        )
-    });
+    let slot = followed(
+        "encoder",
+        Some(registry),
+        model,
+        cache,
+        local,
+        EncoderModel::load,
+    )?;
     Ok(EncoderService::new(slot))
 }
 
