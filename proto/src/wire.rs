@@ -2,7 +2,7 @@
 //! their wire forms, in one place for every service and client.
 
 use tandem_env::human::Preset;
-use tandem_env::{GridConfig, R1Scale};
+use tandem_env::{ConfigError, GridConfig, R1Scale};
 
 use crate::v1;
 
@@ -17,35 +17,48 @@ pub fn grid_to_wire(g: &GridConfig) -> v1::GridConfig {
     }
 }
 
+/// Why a wire message does not convert to the environment's types. Each
+/// service maps it to its gRPC status in one place.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    /// A grid field does not fit the environment's integer type.
+    #[error("grid.{field} {value} is too large")]
+    TooLarge {
+        /// The field, e.g. `n_c`.
+        field: &'static str,
+        /// The value sent.
+        value: u32,
+    },
+    /// The grid's fields do not make a valid grid.
+    #[error("grid: {0}")]
+    Grid(#[from] ConfigError),
+}
+
 /// A grid configuration from the wire, unset fields at their defaults,
 /// validated.
 ///
 /// # Errors
-/// INVALID_ARGUMENT naming what makes no sense.
-pub fn grid_from_wire(g: Option<&v1::GridConfig>) -> Result<GridConfig, tonic::Status> {
+/// [`WireError`] naming what makes no sense.
+pub fn grid_from_wire(g: Option<&v1::GridConfig>) -> Result<GridConfig, WireError> {
     let d = GridConfig::default();
     let Some(g) = g else { return Ok(d) };
-    let narrow = |v: Option<u32>, default: u16, what: &str| -> Result<u16, tonic::Status> {
-        v.map_or(Ok(default), |v| {
-            u16::try_from(v).map_err(|_| {
-                tonic::Status::invalid_argument(format!("grid.{what} {v} is too large"))
-            })
+    fn narrow<T: TryFrom<u32>>(
+        v: Option<u32>,
+        default: T,
+        field: &'static str,
+    ) -> Result<T, WireError> {
+        v.map_or(Ok(default), |value| {
+            T::try_from(value).map_err(|_| WireError::TooLarge { field, value })
         })
-    };
+    }
     let config = GridConfig {
         n_c: narrow(g.n_c, d.n_c, "n_c")?,
         n_r: narrow(g.n_r, d.n_r, "n_r")?,
-        p_max: g.p_max.map_or(Ok(d.p_max), |v| {
-            u8::try_from(v).map_err(|_| {
-                tonic::Status::invalid_argument(format!("grid.p_max {v} is too large"))
-            })
-        })?,
+        p_max: narrow(g.p_max, d.p_max, "p_max")?,
         wrap: g.wrap.unwrap_or(d.wrap),
         max_steps: g.max_steps.unwrap_or(d.max_steps),
     };
-    config
-        .validate()
-        .map_err(|e| tonic::Status::invalid_argument(format!("grid: {e}")))?;
+    config.validate()?;
     Ok(config)
 }
 
@@ -163,13 +176,19 @@ mod tests {
             ..v1::GridConfig::default()
         }))
         .unwrap_err();
-        assert_eq!(err.code(), tonic::Code::InvalidArgument);
+        assert!(matches!(err, WireError::Grid(_)), "{err}");
         let err = grid_from_wire(Some(&v1::GridConfig {
             p_max: Some(300),
             ..v1::GridConfig::default()
         }))
         .unwrap_err();
-        assert!(err.message().contains("p_max"), "{err}");
+        assert_eq!(
+            err,
+            WireError::TooLarge {
+                field: "p_max",
+                value: 300
+            }
+        );
     }
 
     #[test]

@@ -6,14 +6,15 @@ use std::sync::Arc;
 
 use tandem_models::fused::Tape;
 use tandem_proto::action_from_index;
-use tandem_proto::serving::{BoxStream, batched, reflection, reflection_v1alpha};
 use tandem_proto::v1::agent_server::{Agent, AgentServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
 use tandem_registry::{SlotError, fetch};
+use tandem_serving::{BoxStream, batched, standard_routes};
 use tokio::net::TcpListener;
+use tonic::server::NamedService;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
@@ -260,16 +261,7 @@ pub async fn serve(
     service: AgentService,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health.set_serving::<AgentServer<AgentService>>().await;
-    tonic::transport::Server::builder()
-        .add_service(health_service)
-        .add_service(reflection())
-        .add_service(reflection_v1alpha())
-        .add_service(service.into_server())
-        .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
-            shutdown,
-        )
-        .await
+    let mut routes = standard_routes(&[<AgentServer<AgentService> as NamedService>::NAME]).await;
+    routes.add_service(service.into_server());
+    tandem_serving::serve(listener, routes.routes(), shutdown).await
 }

@@ -8,13 +8,14 @@ use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
 use tandem_models::fused::Tape;
 use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
 use tandem_proto::action_index;
-use tandem_proto::serving::{BoxStream, batched, reflection, reflection_v1alpha};
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
 use tandem_proto::wire::grid_to_wire;
 use tandem_registry::{Loaded, ModelSlot, follow_into};
+use tandem_serving::{BoxStream, batched, standard_routes};
 use tokio::net::TcpListener;
+use tonic::server::NamedService;
 use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
@@ -252,16 +253,8 @@ pub async fn serve(
     slot: Arc<EncoderSlot>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
-    let (health, health_service) = tonic_health::server::health_reporter();
-    health.set_serving::<EncoderServer<EncoderService>>().await;
-    tonic::transport::Server::builder()
-        .add_service(health_service)
-        .add_service(reflection())
-        .add_service(reflection_v1alpha())
-        .add_service(EncoderServer::new(EncoderService::new(slot)))
-        .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
-            shutdown,
-        )
-        .await
+    let mut routes =
+        standard_routes(&[<EncoderServer<EncoderService> as NamedService>::NAME]).await;
+    routes.add_service(EncoderService::new(slot).into_server());
+    tandem_serving::serve(listener, routes.routes(), shutdown).await
 }

@@ -96,8 +96,8 @@ impl Mirror {
     /// When the trial's grid or layout do not fit together.
     pub fn new(trial: &v1::Trial) -> Result<Self, MirrorError> {
         let spec = trial.spec.clone().unwrap_or_default();
-        let config = grid_from_wire(spec.grid.as_ref())
-            .map_err(|e| MirrorError::Invalid(e.message().to_owned()))?;
+        let config =
+            grid_from_wire(spec.grid.as_ref()).map_err(|e| MirrorError::Invalid(e.to_string()))?;
         let trees = trial
             .layout
             .as_ref()

@@ -120,7 +120,8 @@ impl TrialConfig {
     /// # Errors
     /// INVALID_ARGUMENT saying what is wrong.
     pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, Status> {
-        let grid = grid_from_wire(spec.grid.as_ref())?;
+        let grid = grid_from_wire(spec.grid.as_ref())
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
         let layout = match &spec.layout {
             Some(l) => {
                 let trees = l

@@ -3,12 +3,12 @@
 use std::time::Duration;
 
 use tandem_proto::names::{from_name, name};
-use tandem_proto::serving::BoxStream;
 use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
 use tandem_proto::v1::{
     DeleteTrialsRequest, DeleteTrialsResponse, ListRecordedTrialsRequest,
     ListRecordedTrialsResponse, RecordedTrial, RetrieveSamplesRequest, Step, TrialKind,
 };
+use tandem_serving::BoxStream;
 use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};

@@ -3,13 +3,13 @@
 use std::sync::Arc;
 
 use tandem_proto::names::from_name;
-use tandem_proto::serving::BoxStream;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
 use tandem_proto::v1::{
     self, GetTrialRequest, JoinTrialRequest, JoinTrialResponse, ListTrialsRequest,
     ListTrialsResponse, StartTrialRequest, TerminateTrialRequest, Trial, TrialEvent,
     WatchTrialRequest, join_trial_request, trial_event,
 };
+use tandem_serving::BoxStream;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;

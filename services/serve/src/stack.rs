@@ -18,7 +18,6 @@ use tandem_orchestrator::datastore::Datastore;
 use tandem_orchestrator::{
     AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials,
 };
-use tandem_proto::serving::{reflection, reflection_v1alpha};
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;
@@ -26,8 +25,10 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
+use tandem_serving::standard_routes;
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
+use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
 use tonic::transport::{Channel, Endpoint};
 
@@ -336,7 +337,6 @@ impl Stack {
     /// # Errors
     /// The transport's error.
     pub async fn serve(self, listener: TcpListener, stop: impl Future<Output = ()>) -> Result<()> {
-        let (health, health_service) = tonic_health::server::health_reporter();
         let Stack {
             registry,
             agent,
@@ -344,47 +344,21 @@ impl Stack {
             orchestrator,
             extra,
         } = self;
+        let mut serving: Vec<&str> = extra.iter().map(|e| e.name).collect();
         if registry.is_some() {
-            health
-                .set_serving::<ModelRegistryServer<RegistryService>>()
-                .await;
+            serving.push(<ModelRegistryServer<RegistryService> as NamedService>::NAME);
         }
         if agent.is_some() {
-            health.set_serving::<AgentServer<AgentService>>().await;
+            serving.push(<AgentServer<AgentService> as NamedService>::NAME);
         }
         if encoder.is_some() {
-            health.set_serving::<EncoderServer<EncoderService>>().await;
+            serving.push(<EncoderServer<EncoderService> as NamedService>::NAME);
         }
         if orchestrator.is_some() {
-            health
-                .set_serving::<OrchestratorServer<OrchestratorService>>()
-                .await;
-            health
-                .set_serving::<DatastoreServer<DatastoreService>>()
-                .await;
+            serving.push(<OrchestratorServer<OrchestratorService> as NamedService>::NAME);
+            serving.push(<DatastoreServer<DatastoreService> as NamedService>::NAME);
         }
-        for e in &extra {
-            health
-                .set_service_status(e.name, tonic_health::ServingStatus::Serving)
-                .await;
-        }
-        let (orchestrator_service, datastore_service, lifecycle) = match orchestrator {
-            Some(part) => (
-                Some(OrchestratorService::new(Arc::clone(&part.trials)).into_server()),
-                Some(
-                    DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
-                        .into_server(),
-                ),
-                Some(part),
-            ),
-            None => (None, None, None),
-        };
-        let (closed, closing) = tokio::sync::oneshot::channel::<()>();
-        let mut routes = RoutesBuilder::default();
-        routes
-            .add_service(health_service)
-            .add_service(reflection())
-            .add_service(reflection_v1alpha());
+        let mut routes = standard_routes(&serving).await;
         if let Some(r) = registry {
             routes.add_service(ModelRegistryServer::new(RegistryService::new(r)));
         }
@@ -394,24 +368,21 @@ impl Stack {
         if let Some(encoder) = encoder {
             routes.add_service(encoder.into_server());
         }
-        if let Some(s) = orchestrator_service {
-            routes.add_service(s);
-        }
-        if let Some(s) = datastore_service {
-            routes.add_service(s);
+        if let Some(part) = &orchestrator {
+            routes.add_service(OrchestratorService::new(Arc::clone(&part.trials)).into_server());
+            routes.add_service(
+                DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
+                    .into_server(),
+            );
         }
         for e in extra {
             (e.add)(&mut routes);
         }
-        let server = tonic::transport::Server::builder()
-            .tcp_nodelay(true)
-            .add_routes(routes.routes())
-            .serve_with_incoming_shutdown(
-                tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
-                async {
-                    let _ = closing.await;
-                },
-            );
+        let lifecycle = orchestrator;
+        let (closed, closing) = tokio::sync::oneshot::channel::<()>();
+        let server = tandem_serving::serve(listener, routes.routes(), async {
+            let _ = closing.await;
+        });
         let mut server = tokio::spawn(server);
         tokio::select! {
             () = stop => {}

@@ -2,12 +2,12 @@
 
 use std::sync::Arc;
 
-use tandem_proto::serving::BoxStream;
 use tandem_proto::v1::trainer_server::{Trainer, TrainerServer};
 use tandem_proto::v1::{
     CancelJobRequest, Job, JobProgress, ListJobsRequest, ListJobsResponse, StartJobRequest,
     WatchJobRequest,
 };
+use tandem_serving::BoxStream;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};

@@ -1,15 +1,22 @@
-//! What every Tandem server shares: the reflection service over these protos
-//! (and gRPC health's), and long-lived request streams answered in batches.
+//! What every Tandem gRPC server shares: gRPC health and reflection over
+//! `tandem.v1` (and health's own protos), serving on a listener until a
+//! shutdown, and long-lived request streams answered in batches. Kept out of
+//! `tandem-proto`, which is the wire and nothing else.
 
 use std::pin::Pin;
 
 use futures_util::{Stream, StreamExt};
+use std::future::Future;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
+
+use tokio::net::TcpListener;
+use tonic::service::{Routes, RoutesBuilder};
 use tonic::{Status, Streaming};
+use tonic_health::ServingStatus;
 use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
 
-use crate::FILE_DESCRIPTOR_SET;
+use tandem_proto::FILE_DESCRIPTOR_SET;
 
 /// Most requests answered as one batch on a stream.
 pub const MAX_BATCH: usize = 256;
@@ -73,4 +80,40 @@ where
         }
     });
     Box::pin(ReceiverStream::new(rx))
+}
+
+/// A server's routes to start from: gRPC health, with each service named in
+/// `serving` (e.g. `tandem.v1.Agent`) marked SERVING, and reflection.
+pub async fn standard_routes(serving: &[&str]) -> RoutesBuilder {
+    let (health, health_service) = tonic_health::server::health_reporter();
+    for name in serving {
+        health
+            .set_service_status(*name, ServingStatus::Serving)
+            .await;
+    }
+    let mut routes = RoutesBuilder::default();
+    routes
+        .add_service(health_service)
+        .add_service(reflection())
+        .add_service(reflection_v1alpha());
+    routes
+}
+
+/// Serves `routes` on `listener` (TCP_NODELAY) until `shutdown` resolves.
+///
+/// # Errors
+/// The transport's error if serving fails.
+pub async fn serve(
+    listener: TcpListener,
+    routes: Routes,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    tonic::transport::Server::builder()
+        .tcp_nodelay(true)
+        .add_routes(routes)
+        .serve_with_incoming_shutdown(
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            shutdown,
+        )
+        .await
 }
