@@ -32,12 +32,16 @@ impl From<DatastoreError> for Status {
     fn from(e: DatastoreError) -> Self {
         match e {
             DatastoreError::UnknownTrial(_) => Status::not_found(e.to_string()),
-            DatastoreError::Conflict(_) => Status::already_exists(e.to_string()),
+            // The database's own text (SQL, constraint names) stays in the log.
+            DatastoreError::Conflict(_) => {
+                tracing::warn!(error = %e, "datastore conflict");
+                Status::already_exists("the record conflicts with one already stored")
+            }
             DatastoreError::UnsupportedUrl(_) => Status::invalid_argument(e.to_string()),
             DatastoreError::Stopped => Status::unavailable(e.to_string()),
             _ => {
                 tracing::error!(error = %e, "datastore");
-                Status::internal(format!("datastore: {e}"))
+                Status::internal("the datastore failed (see the orchestrator's log)")
             }
         }
     }

@@ -56,7 +56,10 @@ pub async fn fetch(
             Err(e) => Err(e),
         }
     };
-    write().map_err(|e| Status::internal(format!("caching {}: {e}", dir.display())))?;
+    write().map_err(|e| {
+        tracing::error!(dir = %dir.display(), error = %e, "cannot cache a fetched model");
+        Status::internal(format!("caching {name}:{version} failed: {e}"))
+    })?;
     Ok(dir)
 }
 

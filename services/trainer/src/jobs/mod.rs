@@ -5,6 +5,7 @@
 //! trials from the datastore over gRPC, Stage IV launches its test trials on
 //! the orchestrator over gRPC — the paper's "trainer collects data remotely".
 
+mod error;
 mod platform;
 mod request;
 mod service;
@@ -22,6 +23,7 @@ use tonic::transport::Channel;
 
 use tandem_registry::Registry;
 
+pub use error::JobError;
 pub use platform::pull_records;
 pub use service::TrainerService;
 
@@ -200,7 +202,13 @@ impl Jobs {
                 let result = AssertUnwindSafe(stages::run(request, &context, &job))
                     .catch_unwind()
                     .await
-                    .unwrap_or_else(|panic| Err(format!("the job panicked: {}", message(&*panic))));
+                    .unwrap_or_else(|panic| Err(JobError::Panicked(message(&*panic).to_owned())))
+                    .map_err(|e| {
+                        // The whole chain (file paths included) goes to the
+                        // log; watchers read the error's own message.
+                        tracing::warn!(error = ?e, "job failed");
+                        e.to_string()
+                    });
                 job.update(|j| match result {
                     _ if job.is_cancelled() => j.state = JobState::Cancelled as i32,
                     Ok(outcome) => {

@@ -18,11 +18,10 @@ use super::JobContext;
 use crate::record::StepRecord;
 use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
 
-pub(super) fn orchestrator(context: &JobContext) -> Result<Channel, String> {
-    context
-        .orchestrator
-        .clone()
-        .ok_or_else(|| "this trainer has no orchestrator to read recorded trials from".to_owned())
+pub(super) fn orchestrator(context: &JobContext) -> Result<Channel, Status> {
+    context.orchestrator.clone().ok_or_else(|| {
+        Status::failed_precondition("this trainer has no orchestrator to read recorded trials from")
+    })
 }
 
 /// Recorded steps of trials (`trial_ids`, or every ended trial of `kind`),

@@ -2,6 +2,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use tandem_env::GridConfig;
 use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
@@ -11,7 +12,7 @@ use tonic::Status;
 
 use super::platform::{orchestrator, pull_records, test_trial};
 use super::request::{EvalConfig, JobRequest, Settings};
-use super::{JobContext, JobHandle, Outcome};
+use super::{JobContext, JobError, JobHandle, Outcome};
 use crate::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::replay_table;
@@ -19,22 +20,35 @@ use crate::shaping::FollowCounts;
 use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
 
 /// Runs a job to its end.
+///
+/// # Errors
+/// Why the job failed.
 pub async fn run(
     request: JobRequest,
     context: &JobContext,
-    job: &JobHandle,
-) -> Result<Outcome, String> {
-    let result = match request.settings.clone() {
+    job: &Arc<JobHandle>,
+) -> Result<Outcome, JobError> {
+    match request.settings.clone() {
         Settings::Pretrain(c) => run_pretrain(*c, &request, context, job).await,
         Settings::Cvae(c) => run_cvae(c, &request, context, job).await,
         Settings::Shared(c) => run_shared(*c, &request, context, job).await,
         Settings::Eval(c) => run_eval(c, context, job).await,
-    };
-    result.map_err(|e| e.to_string())
+    }
 }
 
-type BoxError = Box<dyn std::error::Error + Send + Sync>;
-type JobResult = Result<Outcome, BoxError>;
+type JobResult = Result<Outcome, JobError>;
+
+/// Runs CPU-bound training on the blocking pool, off the runtime's worker
+/// threads (a panic there is re-raised here, where the job catches it).
+async fn blocking<T: Send + 'static>(
+    work: impl FnOnce() -> Result<T, JobError> + Send + 'static,
+) -> Result<T, JobError> {
+    match tokio::task::spawn_blocking(work).await {
+        Ok(result) => result,
+        Err(e) if e.is_panic() => std::panic::resume_unwind(e.into_panic()),
+        Err(_) => Err(JobError::Stopped),
+    }
+}
 
 fn progress_of(p: &crate::ppo::Progress) -> JobProgress {
     JobProgress {
@@ -72,11 +86,8 @@ fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathB
         .map_err(|_| Status::not_found(format!("the registry has no {named:?} model ({role})")))
 }
 
-fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, String> {
-    let v = context
-        .registry
-        .publish_dir(name, dir)
-        .map_err(|e| e.to_string())?;
+fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, JobError> {
+    let v = context.registry.publish_dir(name, dir)?;
     Ok(format!("{}:{}", v.name, v.version))
 }
 
@@ -84,11 +95,12 @@ async fn run_pretrain(
     config: PretrainConfig,
     request: &JobRequest,
     context: &JobContext,
-    job: &JobHandle,
+    job: &Arc<JobHandle>,
 ) -> JobResult {
     let dir = scratch()?;
-    let out = dir.path().to_owned();
-    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+    let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
+    let metrics = blocking(move || {
+        let job = trainer;
         let r = pretrain(&config, |p| {
             job.report(progress_of(p));
             !job.is_cancelled()
@@ -112,7 +124,8 @@ async fn run_pretrain(
             metrics.clone(),
         )?;
         Ok(metrics)
-    })?;
+    })
+    .await?;
     finish(context, request, job, dir.path(), metrics)
 }
 
@@ -141,7 +154,7 @@ async fn run_cvae(
     config: CvaeConfig,
     request: &JobRequest,
     context: &JobContext,
-    job: &JobHandle,
+    job: &Arc<JobHandle>,
 ) -> JobResult {
     let records = pull_records(
         orchestrator(context)?,
@@ -153,8 +166,9 @@ async fn run_cvae(
     let dir = scratch()?;
     let epochs = config.epochs as u64;
     let trial_count = crate::record::trials(&records).len();
-    let out = dir.path().to_owned();
-    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+    let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
+    let metrics = blocking(move || {
+        let job = trainer;
         let mut surrogate = Policy::load(&surrogate_dir)?;
         let grid = grid_of(&surrogate);
         let windows = build_windows(&grid, &records, &mut surrogate)?;
@@ -175,7 +189,8 @@ async fn run_cvae(
             serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
         trained.cvae.save(&out, &grid, training, m.clone())?;
         Ok(m)
-    })?;
+    })
+    .await?;
     finish(context, request, job, dir.path(), metrics)
 }
 
@@ -183,7 +198,7 @@ async fn run_shared(
     mut config: SharedConfig,
     request: &JobRequest,
     context: &JobContext,
-    job: &JobHandle,
+    job: &Arc<JobHandle>,
 ) -> JobResult {
     let needs_replay = config.humans.iter().any(|h| h.needs_replay());
     if needs_replay && request.trial_ids.is_empty() {
@@ -213,8 +228,10 @@ async fn run_shared(
         .ppo
         .reward_scale;
     let dir = scratch()?;
-    let out = dir.path().to_owned();
-    let metrics = tokio::task::block_in_place(|| -> Result<BTreeMap<String, f64>, BoxError> {
+    let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
+    let shared = config.clone();
+    let metrics = blocking(move || {
+        let (job, config) = (trainer, shared);
         let setup = Setup {
             grid,
             assist: config.assist,
@@ -254,12 +271,13 @@ async fn run_shared(
             m.clone(),
         )?;
         Ok(m)
-    })?;
+    })
+    .await?;
     finish(context, request, job, dir.path(), metrics)
 }
 
 /// Stage IV: test trials launched on the orchestrator, watched to the end.
-async fn run_eval(config: EvalConfig, context: &JobContext, job: &JobHandle) -> JobResult {
+async fn run_eval(config: EvalConfig, context: &JobContext, job: &Arc<JobHandle>) -> JobResult {
     let channel = orchestrator(context)?;
     let total = (config.tests * config.humans.len()) as u64;
     let mut metrics = BTreeMap::new();
