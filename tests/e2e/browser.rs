@@ -10,7 +10,7 @@ use fantoccini::key::Key;
 use tempfile::TempDir;
 
 use crate::browser_support::{Browser, artefacts, latency_report, play_presses};
-use crate::support::Process;
+use crate::support::{Process, e2e};
 use crate::web::wait_for_samples;
 
 /// Starts a trial from the lobby with the mode button `button`, and waits
@@ -34,109 +34,111 @@ async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> 
         .to_owned()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn operators_play_share_and_watch_in_a_real_browser() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let web = up.web().to_owned();
-    let channel = up.channel().await;
-    let b = Browser::start().await;
+#[test]
+fn operators_play_share_and_watch_in_a_real_browser() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let web = up.web().to_owned();
+        let channel = up.channel().await;
+        let b = Browser::start().await;
 
-    // The lobby: a name, then a manual trial.
-    b.client.goto(&format!("http://{web}/")).await.unwrap();
-    b.until("document.title.startsWith('Tandem')").await;
-    let name = b.client.find(Locator::Id("operator")).await.unwrap();
-    name.send_keys("Ada").await.unwrap();
-    b.screenshot("lobby").await;
-    let id = start_from_lobby(&b, &web, "start-manual", "playing").await;
-    assert_eq!(
-        b.eval("document.getElementById('grid').dataset.ee").await,
-        "0,0"
-    );
-    assert_eq!(b.text("st-mode").await, "manual");
-    b.screenshot("lobby-manual-start").await;
+        // The lobby: a name, then a manual trial.
+        b.client.goto(&format!("http://{web}/")).await.unwrap();
+        b.until("document.title.startsWith('Tandem')").await;
+        let name = b.client.find(Locator::Id("operator")).await.unwrap();
+        name.send_keys("Ada").await.unwrap();
+        b.screenshot("lobby").await;
+        let id = start_from_lobby(&b, &web, "start-manual", "playing").await;
+        assert_eq!(
+            b.eval("document.getElementById('grid').dataset.ee").await,
+            "0,0"
+        );
+        assert_eq!(b.text("st-mode").await, "manual");
+        b.screenshot("lobby-manual-start").await;
 
-    // ← moves the end effector from the storage cell to sector 1.
-    b.until("tandem.Play.waiting === 0").await;
-    b.press(Key::Left).await;
-    b.until("document.getElementById('grid').dataset.ee === '1,0'")
-        .await;
-    assert!(
-        b.text("ls-exec").await.contains("left"),
-        "{}",
-        b.text("ls-exec").await
-    );
-    assert!(b.text("ls-human").await.contains("left"));
-    let recorded = wait_for_samples(&channel, &id, 1).await;
-    assert_eq!(
-        recorded[0].executed_action,
-        tandem_proto::v1::Action::Left as i32
-    );
-    b.screenshot("manual").await;
+        // ← moves the end effector from the storage cell to sector 1.
+        b.until("tandem.Play.waiting === 0").await;
+        b.press(Key::Left).await;
+        b.until("document.getElementById('grid').dataset.ee === '1,0'")
+            .await;
+        assert!(
+            b.text("ls-exec").await.contains("left"),
+            "{}",
+            b.text("ls-exec").await
+        );
+        assert!(b.text("ls-human").await.contains("left"));
+        let recorded = wait_for_samples(&channel, &id, 1).await;
+        assert_eq!(
+            recorded[0].executed_action,
+            tandem_proto::v1::Action::Left as i32
+        );
+        b.screenshot("manual").await;
 
-    // A reload rejoins the same trial at the step it waits for.
-    b.client.refresh().await.unwrap();
-    b.until(
+        // A reload rejoins the same trial at the step it waits for.
+        b.client.refresh().await.unwrap();
+        b.until(
         "document.getElementById('st-conn').textContent === 'playing' && tandem.Play.waiting === 1",
     )
     .await;
-    assert_eq!(
-        b.eval("document.getElementById('grid').dataset.ee").await,
-        "1,0"
-    );
-    assert_eq!(
-        b.eval("document.getElementById('st-trial').dataset.trialId")
-            .await,
-        id.as_str()
-    );
+        assert_eq!(
+            b.eval("document.getElementById('grid').dataset.ee").await,
+            "1,0"
+        );
+        assert_eq!(
+            b.eval("document.getElementById('st-trial').dataset.trialId")
+                .await,
+            id.as_str()
+        );
 
-    // Keypress to frame, measured in the page.
-    let latencies = play_presses(&b, 30).await;
-    let report = latency_report(&b, &latencies).await;
-    println!("keypress to frame: {report}");
-    std::fs::write(artefacts().join("latency.json"), report.to_string()).unwrap();
-    assert_eq!(latencies.len(), 30, "every press drew its step");
-    assert!(latencies.iter().all(|&ms| ms > 0.0));
+        // Keypress to frame, measured in the page.
+        let latencies = play_presses(&b, 30).await;
+        let report = latency_report(&b, &latencies).await;
+        println!("keypress to frame: {report}");
+        std::fs::write(artefacts().join("latency.json"), report.to_string()).unwrap();
+        assert_eq!(latencies.len(), 30, "every press drew its step");
+        assert!(latencies.iter().all(|&ms| ms > 0.0));
 
-    // A shared trial shows the agent's action, before and after a step.
-    let shared = start_from_lobby(&b, &web, "start-shared", "playing").await;
-    assert_ne!(shared, id);
-    let agent_now = b.until("document.getElementById('agent-now').textContent !== '—' && document.getElementById('agent-now').textContent").await;
-    assert!(agent_now.as_str().unwrap().contains(' '), "{agent_now}");
-    b.until("tandem.Play.waiting === 0").await;
-    b.press(Key::Up).await;
-    let agent = b.until("document.getElementById('ls-agent').textContent !== '—' && document.getElementById('ls-agent').textContent").await;
-    assert!(
-        ["left", "right", "front", "back"]
-            .iter()
-            .any(|a| agent.as_str().unwrap().contains(a)),
-        "{agent}"
-    );
-    assert!(b.text("ls-human").await.contains("front"));
-    b.screenshot("shared").await;
+        // A shared trial shows the agent's action, before and after a step.
+        let shared = start_from_lobby(&b, &web, "start-shared", "playing").await;
+        assert_ne!(shared, id);
+        let agent_now = b.until("document.getElementById('agent-now').textContent !== '—' && document.getElementById('agent-now').textContent").await;
+        assert!(agent_now.as_str().unwrap().contains(' '), "{agent_now}");
+        b.until("tandem.Play.waiting === 0").await;
+        b.press(Key::Up).await;
+        let agent = b.until("document.getElementById('ls-agent').textContent !== '—' && document.getElementById('ls-agent').textContent").await;
+        assert!(
+            ["left", "right", "front", "back"]
+                .iter()
+                .any(|a| agent.as_str().unwrap().contains(a)),
+            "{agent}"
+        );
+        assert!(b.text("ls-human").await.contains("front"));
+        b.screenshot("shared").await;
 
-    // Watching the agent alone: the steps replay to the summary.
-    start_from_lobby(&b, &web, "start-autonomous", "watching").await;
-    b.eval("(document.getElementById('rp-speed').value = '40')")
-        .await;
-    b.until("!document.getElementById('summary').hidden").await;
-    assert!(!b.text("sum-steps").await.is_empty());
-    b.screenshot("watch").await;
+        // Watching the agent alone: the steps replay to the summary.
+        start_from_lobby(&b, &web, "start-autonomous", "watching").await;
+        b.eval("(document.getElementById('rp-speed').value = '40')")
+            .await;
+        b.until("!document.getElementById('summary').hidden").await;
+        assert!(!b.text("sum-steps").await.is_empty());
+        b.screenshot("watch").await;
 
-    // The research page lists the trials just played.
-    b.client
-        .goto(&format!("http://{web}/#/research"))
-        .await
-        .unwrap();
-    b.until("[...document.querySelectorAll('#research-trials tbody tr')].length >= 3")
-        .await;
-    // A short Stage I job started here draws its curves live.
-    b.eval("(document.getElementById('job-config').value = '{\"steps\": 6144, \"seed\": 3}')")
-        .await;
-    b.click("job-form-start").await;
-    b.until("Number(document.getElementById('curve-spr').dataset.points) >= 2")
-        .await;
-    b.until("[...document.querySelectorAll('#job-table tbody tr')].some(r => r.textContent.includes('succeeded'))").await;
-    b.screenshot("research").await;
-    b.close().await;
+        // The research page lists the trials just played.
+        b.client
+            .goto(&format!("http://{web}/#/research"))
+            .await
+            .unwrap();
+        b.until("[...document.querySelectorAll('#research-trials tbody tr')].length >= 3")
+            .await;
+        // A short Stage I job started here draws its curves live.
+        b.eval("(document.getElementById('job-config').value = '{\"steps\": 6144, \"seed\": 3}')")
+            .await;
+        b.click("job-form-start").await;
+        b.until("Number(document.getElementById('curve-spr').dataset.points) >= 2")
+            .await;
+        b.until("[...document.querySelectorAll('#job-table tbody tr')].some(r => r.textContent.includes('succeeded'))").await;
+        b.screenshot("research").await;
+        b.close().await;
+    });
 }

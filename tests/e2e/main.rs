@@ -11,7 +11,7 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    Process, assert_same_steps, metrics_of, model, preset, recorded, run_watched, watch,
+    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched, watch,
 };
 use tandem_env::{GridConfig, GridWorld, Layout, plan};
 use tandem_proto::v1::agent_client::AgentClient;
@@ -99,179 +99,183 @@ async fn next_frame(
         .expect("a frame kind")
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    let mut orchestrator = OrchestratorClient::new(channel.clone());
-    let trial = orchestrator
-        .start_trial(StartTrialRequest {
-            spec: Some(v1::TrialSpec {
-                agent: None,
-                ..client_spec(true)
-            }),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(trial.state(), v1::TrialState::WaitingForHuman);
+#[test]
+fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        let mut orchestrator = OrchestratorClient::new(channel.clone());
+        let trial = orchestrator
+            .start_trial(StartTrialRequest {
+                spec: Some(v1::TrialSpec {
+                    agent: None,
+                    ..client_spec(true)
+                }),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(trial.state(), v1::TrialState::WaitingForHuman);
 
-    // Join, then misbehave: an action for the wrong step and one out of
-    // range get error frames with their codes; the stream stays open.
-    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
-    let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await else {
-        panic!("an observation first")
-    };
-    assert_eq!(first.step, 0);
-    tx.send(act(5, 1)).await.unwrap();
-    let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
-        panic!("an error frame for the wrong step")
-    };
-    assert_eq!(e.code, Code::FailedPrecondition as i32, "{}", e.message);
-    assert!(e.message.contains("step 5"), "{}", e.message);
-    tx.send(act(0, 9)).await.unwrap();
-    let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
-        panic!("an error frame for a bad action")
-    };
-    assert_eq!(e.code, Code::InvalidArgument as i32, "{}", e.message);
-    // The human slot is taken.
-    let second = open_join(&channel, join(&trial.id)).await.unwrap_err();
-    assert_eq!(second.code(), Code::AlreadyExists, "{second}");
+        // Join, then misbehave: an action for the wrong step and one out of
+        // range get error frames with their codes; the stream stays open.
+        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+        let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await else {
+            panic!("an observation first")
+        };
+        assert_eq!(first.step, 0);
+        tx.send(act(5, 1)).await.unwrap();
+        let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
+            panic!("an error frame for the wrong step")
+        };
+        assert_eq!(e.code, Code::FailedPrecondition as i32, "{}", e.message);
+        assert!(e.message.contains("step 5"), "{}", e.message);
+        tx.send(act(0, 9)).await.unwrap();
+        let join_trial_response::Kind::Error(e) = next_frame(&mut frames).await else {
+            panic!("an error frame for a bad action")
+        };
+        assert_eq!(e.code, Code::InvalidArgument as i32, "{}", e.message);
+        // The human slot is taken.
+        let second = open_join(&channel, join(&trial.id)).await.unwrap_err();
+        assert_eq!(second.code(), Code::AlreadyExists, "{second}");
 
-    // Play the optimal plan for the trial's layout.
-    let grid = GridConfig::default();
-    let trees: Vec<u8> = trial
-        .layout
-        .unwrap()
-        .trees
-        .iter()
-        .map(|&t| t as u8)
-        .collect();
-    let world = GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap());
-    let actions = plan(&world).unwrap().actions;
-    let mut streamed = Vec::new();
-    tx.send(act(0, actions[0].index() as i32 + 1))
-        .await
-        .unwrap();
-    let ended = loop {
-        match next_frame(&mut frames).await {
-            join_trial_response::Kind::Observation(o) => {
-                let a = actions[o.step as usize];
-                tx.send(act(o.step, a.index() as i32 + 1)).await.unwrap();
+        // Play the optimal plan for the trial's layout.
+        let grid = GridConfig::default();
+        let trees: Vec<u8> = trial
+            .layout
+            .unwrap()
+            .trees
+            .iter()
+            .map(|&t| t as u8)
+            .collect();
+        let world = GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap());
+        let actions = plan(&world).unwrap().actions;
+        let mut streamed = Vec::new();
+        tx.send(act(0, actions[0].index() as i32 + 1))
+            .await
+            .unwrap();
+        let ended = loop {
+            match next_frame(&mut frames).await {
+                join_trial_response::Kind::Observation(o) => {
+                    let a = actions[o.step as usize];
+                    tx.send(act(o.step, a.index() as i32 + 1)).await.unwrap();
+                }
+                join_trial_response::Kind::Step(s) => streamed.push(s),
+                join_trial_response::Kind::Ended(t) => break t,
+                other => panic!("unexpected frame {other:?}"),
             }
-            join_trial_response::Kind::Step(s) => streamed.push(s),
-            join_trial_response::Kind::Ended(t) => break t,
-            other => panic!("unexpected frame {other:?}"),
+        };
+        assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
+        assert_eq!(streamed.len(), actions.len());
+        for (s, a) in streamed.iter().zip(&actions) {
+            assert_eq!(s.human_action, a.index() as i32 + 1);
+            assert_eq!(
+                s.executed_action, s.human_action,
+                "manual: the human's action is executed"
+            );
+            assert_ne!(s.agent_action, 0, "the surrogate's suggestion is recorded");
         }
-    };
-    assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
-    assert_eq!(streamed.len(), actions.len());
-    for (s, a) in streamed.iter().zip(&actions) {
-        assert_eq!(s.human_action, a.index() as i32 + 1);
-        assert_eq!(
-            s.executed_action, s.human_action,
-            "manual: the human's action is executed"
-        );
-        assert_ne!(s.agent_action, 0, "the surrogate's suggestion is recorded");
-    }
-    assert_eq!(ended.metrics.unwrap(), metrics_of(&streamed));
-    assert_same_steps(&streamed, &recorded(&channel, &trial.id).await);
-    let listed = DatastoreClient::new(channel.clone())
-        .list_trials(ListRecordedTrialsRequest {
-            kind: v1::TrialKind::Manual as i32,
-            human: "ada".into(),
-            ..ListRecordedTrialsRequest::default()
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .trials;
-    assert_eq!(listed.len(), 1);
-    assert!(listed[0].ended);
-    assert!(up.stop().success());
+        assert_eq!(ended.metrics.unwrap(), metrics_of(&streamed));
+        assert_same_steps(&streamed, &recorded(&channel, &trial.id).await);
+        let listed = DatastoreClient::new(channel.clone())
+            .list_trials(ListRecordedTrialsRequest {
+                kind: v1::TrialKind::Manual as i32,
+                human: "ada".into(),
+                ..ListRecordedTrialsRequest::default()
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .trials;
+        assert_eq!(listed.len(), 1);
+        assert!(listed[0].ended);
+        assert!(up.stop().success());
+    });
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn shared_and_autonomous_trials_record_what_they_stream() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    // Shared: a simulated human, the shipped π_sh with z1 from the encoder.
-    let (started, steps, ended) = run_watched(
-        &channel,
-        v1::TrialSpec {
-            seed: Some(5),
-            human: preset(v1::HumanPreset::Medium),
-            agent: model("latest"),
-            record: true,
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await;
-    assert_eq!(started.agent_version, "shared:1");
-    assert!(!steps.is_empty());
-    assert!(steps.iter().all(|s| s.z1.len() == 5 && s.agent_action != 0));
-    assert!(
-        steps.windows(2).any(|w| w[0].z1 != w[1].z1),
-        "z1 follows the human"
-    );
-    assert_eq!(ended.metrics.unwrap(), metrics_of(&steps));
-    assert_same_steps(&steps, &recorded(&channel, &started.id).await);
-    let got = OrchestratorClient::new(channel.clone())
-        .get_trial(GetTrialRequest {
-            id: started.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(got.metrics, ended.metrics);
+#[test]
+fn shared_and_autonomous_trials_record_what_they_stream() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        // Shared: a simulated human, the shipped π_sh with z1 from the encoder.
+        let (started, steps, ended) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                seed: Some(5),
+                human: preset(v1::HumanPreset::Medium),
+                agent: model("latest"),
+                record: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_eq!(started.agent_version, "shared:1");
+        assert!(!steps.is_empty());
+        assert!(steps.iter().all(|s| s.z1.len() == 5 && s.agent_action != 0));
+        assert!(
+            steps.windows(2).any(|w| w[0].z1 != w[1].z1),
+            "z1 follows the human"
+        );
+        assert_eq!(ended.metrics.unwrap(), metrics_of(&steps));
+        assert_same_steps(&steps, &recorded(&channel, &started.id).await);
+        let got = OrchestratorClient::new(channel.clone())
+            .get_trial(GetTrialRequest {
+                id: started.id.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(got.metrics, ended.metrics);
 
-    // Autonomous, with the exact planner: the optimum, every step.
-    let (planned, steps, ended) = run_watched(
-        &channel,
-        v1::TrialSpec {
-            seed: Some(5),
-            agent: Some(v1::AgentSpec {
-                kind: Some(v1::agent_spec::Kind::Planner(true)),
-            }),
-            record: true,
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await;
-    assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
-    assert!(steps.iter().all(|s| s.human_action == 0 && s.z1.is_empty()));
-    let grid = GridConfig::default();
-    let trees: Vec<u8> = planned
-        .layout
-        .unwrap()
-        .trees
-        .iter()
-        .map(|&t| t as u8)
-        .collect();
-    let optimum = plan(&GridWorld::new(
-        grid,
-        &Layout::from_flat(&grid, trees).unwrap(),
-    ))
-    .unwrap();
-    assert_eq!(steps.len(), optimum.actions.len());
-    assert_same_steps(&steps, &recorded(&channel, &planned.id).await);
+        // Autonomous, with the exact planner: the optimum, every step.
+        let (planned, steps, ended) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                seed: Some(5),
+                agent: Some(v1::AgentSpec {
+                    kind: Some(v1::agent_spec::Kind::Planner(true)),
+                }),
+                record: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
+        assert!(steps.iter().all(|s| s.human_action == 0 && s.z1.is_empty()));
+        let grid = GridConfig::default();
+        let trees: Vec<u8> = planned
+            .layout
+            .unwrap()
+            .trees
+            .iter()
+            .map(|&t| t as u8)
+            .collect();
+        let optimum = plan(&GridWorld::new(
+            grid,
+            &Layout::from_flat(&grid, trees).unwrap(),
+        ))
+        .unwrap();
+        assert_eq!(steps.len(), optimum.actions.len());
+        assert_same_steps(&steps, &recorded(&channel, &planned.id).await);
 
-    // Autonomous with the Stage I policy, pinned by version.
-    let (pinned, steps, _) = run_watched(
-        &channel,
-        v1::TrialSpec {
-            seed: Some(6),
-            agent: model("pretrain:1"),
-            record: true,
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await;
-    assert_eq!(pinned.agent_version, "pretrain:1");
-    assert_same_steps(&steps, &recorded(&channel, &pinned.id).await);
-    assert!(up.stop().success());
+        // Autonomous with the Stage I policy, pinned by version.
+        let (pinned, steps, _) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                seed: Some(6),
+                agent: model("pretrain:1"),
+                record: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_eq!(pinned.agent_version, "pretrain:1");
+        assert_same_steps(&steps, &recorded(&channel, &pinned.id).await);
+        assert!(up.stop().success());
+    });
 }
 
 async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
@@ -315,42 +319,44 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
     panic!("{version} was never served");
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    wait_for_version(&channel, true, "shared:1").await;
-    assert_eq!(publish(&channel, "shared", "shared").await, 2);
-    wait_for_version(&channel, true, "shared:2").await;
-    let spec = |version: &str| v1::TrialSpec {
-        seed: Some(3),
-        human: preset(v1::HumanPreset::Expert),
-        agent: model(version),
-        ..v1::TrialSpec::default()
-    };
-    let (latest, steps, _) = run_watched(&channel, spec("latest")).await;
-    assert_eq!(latest.agent_version, "shared:2");
-    // The old version can still be pinned; the same weights act the same.
-    let (old, old_steps, _) = run_watched(&channel, spec("shared:1")).await;
-    assert_eq!(old.agent_version, "shared:1");
-    assert_eq!(steps, {
-        let mut s = old_steps.clone();
-        for (a, b) in s.iter_mut().zip(&steps) {
-            a.trial_id.clone_from(&b.trial_id);
-            a.time = b.time;
-        }
-        s
+#[test]
+fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        wait_for_version(&channel, true, "shared:1").await;
+        assert_eq!(publish(&channel, "shared", "shared").await, 2);
+        wait_for_version(&channel, true, "shared:2").await;
+        let spec = |version: &str| v1::TrialSpec {
+            seed: Some(3),
+            human: preset(v1::HumanPreset::Expert),
+            agent: model(version),
+            ..v1::TrialSpec::default()
+        };
+        let (latest, steps, _) = run_watched(&channel, spec("latest")).await;
+        assert_eq!(latest.agent_version, "shared:2");
+        // The old version can still be pinned; the same weights act the same.
+        let (old, old_steps, _) = run_watched(&channel, spec("shared:1")).await;
+        assert_eq!(old.agent_version, "shared:1");
+        assert_eq!(steps, {
+            let mut s = old_steps.clone();
+            for (a, b) in s.iter_mut().zip(&steps) {
+                a.trial_id.clone_from(&b.trial_id);
+                a.time = b.time;
+            }
+            s
+        });
+        let missing = OrchestratorClient::new(channel.clone())
+            .start_trial(StartTrialRequest {
+                spec: Some(spec("shared:9")),
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(missing.code(), Code::NotFound, "{missing}");
+        assert!(missing.message().contains("shared:9"), "{missing}");
+        assert!(up.stop().success());
     });
-    let missing = OrchestratorClient::new(channel.clone())
-        .start_trial(StartTrialRequest {
-            spec: Some(spec("shared:9")),
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(missing.code(), Code::NotFound, "{missing}");
-    assert!(missing.message().contains("shared:9"), "{missing}");
-    assert!(up.stop().success());
 }
 
 async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, tonic::Status> {
@@ -360,154 +366,158 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
         .map(tonic::Response::into_inner)
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    let mut orchestrator = OrchestratorClient::new(channel.clone());
-    let bad_grid = start(
-        &channel,
-        v1::TrialSpec {
-            grid: Some(v1::GridConfig {
-                n_c: Some(1),
-                ..v1::GridConfig::default()
-            }),
-            ..client_spec(false)
-        },
-    )
-    .await
-    .unwrap_err();
-    assert_eq!(bad_grid.code(), Code::InvalidArgument, "{bad_grid}");
-    let nobody = start(&channel, v1::TrialSpec::default()).await.unwrap_err();
-    assert_eq!(nobody.code(), Code::InvalidArgument, "{nobody}");
-    let other_grid = start(
-        &channel,
-        v1::TrialSpec {
-            grid: Some(v1::GridConfig {
-                n_c: Some(6),
-                ..v1::GridConfig::default()
-            }),
-            agent: model("latest"),
-            ..client_spec(false)
-        },
-    )
-    .await
-    .unwrap_err();
-    assert_eq!(other_grid.code(), Code::InvalidArgument, "{other_grid}");
-    for status in [
-        orchestrator
-            .get_trial(GetTrialRequest { id: "nope".into() })
-            .await
-            .unwrap_err(),
-        orchestrator
-            .terminate_trial(TerminateTrialRequest { id: "nope".into() })
-            .await
-            .unwrap_err(),
-        open_join(&channel, join("nope")).await.unwrap_err(),
-    ] {
-        assert_eq!(status.code(), Code::NotFound, "{status}");
-    }
-    let simulated = start(
-        &channel,
-        v1::TrialSpec {
-            human: preset(v1::HumanPreset::Random),
-            agent: model("latest"),
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await
-    .unwrap();
-    let refused = open_join(&channel, join(&simulated.id)).await.unwrap_err();
-    assert!(
-        matches!(refused.code(), Code::FailedPrecondition | Code::NotFound),
-        "{refused}"
-    );
-    let no_join = open_join(&channel, act(0, 1)).await.unwrap_err();
-    assert_eq!(no_join.code(), Code::InvalidArgument, "{no_join}");
-    let bad_job = TrainerClient::new(channel.clone())
-        .start_job(StartJobRequest {
-            stage: 9,
-            ..StartJobRequest::default()
-        })
+#[test]
+fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        let mut orchestrator = OrchestratorClient::new(channel.clone());
+        let bad_grid = start(
+            &channel,
+            v1::TrialSpec {
+                grid: Some(v1::GridConfig {
+                    n_c: Some(1),
+                    ..v1::GridConfig::default()
+                }),
+                ..client_spec(false)
+            },
+        )
         .await
         .unwrap_err();
-    assert_eq!(bad_job.code(), Code::InvalidArgument, "{bad_job}");
-    // Still serving, and healthy by the standard protocol.
-    let waiting = start(&channel, client_spec(false)).await.unwrap();
-    let ended = orchestrator
-        .terminate_trial(TerminateTrialRequest {
-            id: waiting.id.clone(),
-        })
+        assert_eq!(bad_grid.code(), Code::InvalidArgument, "{bad_grid}");
+        let nobody = start(&channel, v1::TrialSpec::default()).await.unwrap_err();
+        assert_eq!(nobody.code(), Code::InvalidArgument, "{nobody}");
+        let other_grid = start(
+            &channel,
+            v1::TrialSpec {
+                grid: Some(v1::GridConfig {
+                    n_c: Some(6),
+                    ..v1::GridConfig::default()
+                }),
+                agent: model("latest"),
+                ..client_spec(false)
+            },
+        )
         .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
-    let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
-    for service in [
-        "tandem.v1.Orchestrator",
-        "tandem.v1.Datastore",
-        "tandem.v1.Agent",
-        "tandem.v1.Encoder",
-        "tandem.v1.Trainer",
-        "tandem.v1.ModelRegistry",
-    ] {
-        let status = health
-            .check(tonic_health::pb::HealthCheckRequest {
-                service: service.into(),
+        .unwrap_err();
+        assert_eq!(other_grid.code(), Code::InvalidArgument, "{other_grid}");
+        for status in [
+            orchestrator
+                .get_trial(GetTrialRequest { id: "nope".into() })
+                .await
+                .unwrap_err(),
+            orchestrator
+                .terminate_trial(TerminateTrialRequest { id: "nope".into() })
+                .await
+                .unwrap_err(),
+            open_join(&channel, join("nope")).await.unwrap_err(),
+        ] {
+            assert_eq!(status.code(), Code::NotFound, "{status}");
+        }
+        let simulated = start(
+            &channel,
+            v1::TrialSpec {
+                human: preset(v1::HumanPreset::Random),
+                agent: model("latest"),
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await
+        .unwrap();
+        let refused = open_join(&channel, join(&simulated.id)).await.unwrap_err();
+        assert!(
+            matches!(refused.code(), Code::FailedPrecondition | Code::NotFound),
+            "{refused}"
+        );
+        let no_join = open_join(&channel, act(0, 1)).await.unwrap_err();
+        assert_eq!(no_join.code(), Code::InvalidArgument, "{no_join}");
+        let bad_job = TrainerClient::new(channel.clone())
+            .start_job(StartJobRequest {
+                stage: 9,
+                ..StartJobRequest::default()
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(bad_job.code(), Code::InvalidArgument, "{bad_job}");
+        // Still serving, and healthy by the standard protocol.
+        let waiting = start(&channel, client_spec(false)).await.unwrap();
+        let ended = orchestrator
+            .terminate_trial(TerminateTrialRequest {
+                id: waiting.id.clone(),
             })
             .await
             .unwrap()
-            .into_inner()
-            .status();
-        assert_eq!(
-            status,
-            tonic_health::pb::health_check_response::ServingStatus::Serving,
-            "{service}"
-        );
-    }
-    assert!(up.stop().success());
+            .into_inner();
+        assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
+        let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
+        for service in [
+            "tandem.v1.Orchestrator",
+            "tandem.v1.Datastore",
+            "tandem.v1.Agent",
+            "tandem.v1.Encoder",
+            "tandem.v1.Trainer",
+            "tandem.v1.ModelRegistry",
+        ] {
+            let status = health
+                .check(tonic_health::pb::HealthCheckRequest {
+                    service: service.into(),
+                })
+                .await
+                .unwrap()
+                .into_inner()
+                .status();
+            assert_eq!(
+                status,
+                tonic_health::pb::health_check_response::ServingStatus::Serving,
+                "{service}"
+            );
+        }
+        assert!(up.stop().success());
+    });
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    let trial = start(&channel, client_spec(true)).await.unwrap();
-    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
-    let mut played = 0;
-    while played < 3 {
-        match next_frame(&mut frames).await {
-            join_trial_response::Kind::Observation(o) => tx.send(act(o.step, 3)).await.unwrap(),
-            join_trial_response::Kind::Step(_) => played += 1,
-            other => panic!("unexpected {other:?}"),
+#[test]
+fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        let trial = start(&channel, client_spec(true)).await.unwrap();
+        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+        let mut played = 0;
+        while played < 3 {
+            match next_frame(&mut frames).await {
+                join_trial_response::Kind::Observation(o) => tx.send(act(o.step, 3)).await.unwrap(),
+                join_trial_response::Kind::Step(_) => played += 1,
+                other => panic!("unexpected {other:?}"),
+            }
         }
-    }
-    assert!(up.stop().success(), "a clean exit on SIGTERM");
-    // The client saw the end.
-    let mut saw_end = false;
-    while let Some(Ok(frame)) = frames.next().await {
-        if let Some(join_trial_response::Kind::Ended(t)) = frame.kind {
-            assert_eq!(t.outcome(), v1::TrialOutcome::Terminated);
-            saw_end = true;
+        assert!(up.stop().success(), "a clean exit on SIGTERM");
+        // The client saw the end.
+        let mut saw_end = false;
+        while let Some(Ok(frame)) = frames.next().await {
+            if let Some(join_trial_response::Kind::Ended(t)) = frame.kind {
+                assert_eq!(t.outcome(), v1::TrialOutcome::Terminated);
+                saw_end = true;
+            }
         }
-    }
-    assert!(saw_end, "the client actor is told the trial ended");
-    let again = Process::up(data.path());
-    let channel = again.channel().await;
-    let got = OrchestratorClient::new(channel.clone())
-        .get_trial(GetTrialRequest {
-            id: trial.id.clone(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(got.outcome(), v1::TrialOutcome::Terminated);
-    let (steps, _) = watch(&channel, &trial.id).await;
-    assert_eq!(steps.len(), 3, "every step made before the stop is kept");
-    assert_eq!(recorded(&channel, &trial.id).await.len(), 3);
-    assert!(again.stop().success());
+        assert!(saw_end, "the client actor is told the trial ended");
+        let again = Process::up(data.path());
+        let channel = again.channel().await;
+        let got = OrchestratorClient::new(channel.clone())
+            .get_trial(GetTrialRequest {
+                id: trial.id.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(got.outcome(), v1::TrialOutcome::Terminated);
+        let (steps, _) = watch(&channel, &trial.id).await;
+        assert_eq!(steps.len(), 3, "every step made before the stop is kept");
+        assert_eq!(recorded(&channel, &trial.id).await.len(), 3);
+        assert!(again.stop().success());
+    });
 }
 
 fn free_port() -> String {
@@ -515,359 +525,121 @@ fn free_port() -> String {
     l.local_addr().unwrap().to_string()
 }
 
-#[tokio::test(flavor = "multi_thread")]
-async fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() {
-    let dir = TempDir::new().unwrap();
-    let path = |p: &str| dir.path().join(p).to_str().unwrap().to_owned();
-    let (trainer_addr, orchestrator_addr) = (free_port(), free_port());
-    let trainer = Process::start(&[
-        "trainer",
-        "--listen",
-        &trainer_addr,
-        "--registry-dir",
-        &path("registry"),
-        "--orchestrator",
-        &orchestrator_addr,
-    ]);
-    let agent = Process::start(&[
-        "agent",
-        "--listen",
-        "127.0.0.1:0",
-        "--registry",
-        &trainer.addr,
-        "--cache",
-        &path("a"),
-    ]);
-    let encoder = Process::start(&[
-        "encoder",
-        "--listen",
-        "127.0.0.1:0",
-        "--registry",
-        &trainer.addr,
-        "--cache",
-        &path("e"),
-    ]);
-    let datastore = format!("sqlite://{}", path("trials.db"));
-    let orchestrator = Process::start(&[
-        "orchestrator",
-        "--listen",
-        &orchestrator_addr,
-        "--agent",
-        &agent.addr,
-        "--encoder",
-        &encoder.addr,
-        "--registry",
-        &trainer.addr,
-        "--datastore",
-        &datastore,
-        "--cache",
-        &path("o"),
-    ]);
-    let channel = orchestrator.channel().await;
-    let trainer_channel = trainer.channel().await;
-    wait_for_version(&agent.channel().await, true, "shared:1").await;
-    wait_for_version(&encoder.channel().await, false, "cvae:1").await;
+#[test]
+fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() {
+    e2e(async move {
+        let dir = TempDir::new().unwrap();
+        let path = |p: &str| dir.path().join(p).to_str().unwrap().to_owned();
+        let (trainer_addr, orchestrator_addr) = (free_port(), free_port());
+        let trainer = Process::start(&[
+            "trainer",
+            "--listen",
+            &trainer_addr,
+            "--registry-dir",
+            &path("registry"),
+            "--orchestrator",
+            &orchestrator_addr,
+        ]);
+        let agent = Process::start(&[
+            "agent",
+            "--listen",
+            "127.0.0.1:0",
+            "--registry",
+            &trainer.addr,
+            "--cache",
+            &path("a"),
+        ]);
+        let encoder = Process::start(&[
+            "encoder",
+            "--listen",
+            "127.0.0.1:0",
+            "--registry",
+            &trainer.addr,
+            "--cache",
+            &path("e"),
+        ]);
+        let datastore = format!("sqlite://{}", path("trials.db"));
+        let orchestrator = Process::start(&[
+            "orchestrator",
+            "--listen",
+            &orchestrator_addr,
+            "--agent",
+            &agent.addr,
+            "--encoder",
+            &encoder.addr,
+            "--registry",
+            &trainer.addr,
+            "--datastore",
+            &datastore,
+            "--cache",
+            &path("o"),
+        ]);
+        let channel = orchestrator.channel().await;
+        let trainer_channel = trainer.channel().await;
+        wait_for_version(&agent.channel().await, true, "shared:1").await;
+        wait_for_version(&encoder.channel().await, false, "cvae:1").await;
 
-    // Stage II data: manual trials of an expert and a random human.
-    let mut ids = Vec::new();
-    let mut total_steps = 0;
-    for (i, human) in [v1::HumanPreset::Expert, v1::HumanPreset::Random]
-        .into_iter()
-        .cycle()
-        .take(8)
-        .enumerate()
-    {
-        let (t, steps, _) = run_watched(
-            &channel,
-            v1::TrialSpec {
-                seed: Some(100 + i as u64),
-                human: preset(human),
-                record: true,
-                record_suggestion: true,
-                ..v1::TrialSpec::default()
-            },
-        )
-        .await;
-        assert_same_steps(&steps, &recorded(&channel, &t.id).await);
-        total_steps += steps.len();
-        ids.push(t.id);
-    }
-    let mut trainer_client = TrainerClient::new(trainer_channel.clone());
-    let config = prost_types::Struct {
-        fields: [(
-            "epochs".to_owned(),
-            prost_types::Value {
-                kind: Some(prost_types::value::Kind::NumberValue(2.0)),
-            },
-        )]
-        .into_iter()
-        .collect(),
-    };
-    let job = trainer_client
-        .start_job(StartJobRequest {
-            stage: v1::Stage::Cvae as i32,
-            config: Some(config),
-            trial_ids: ids,
-            ..StartJobRequest::default()
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut progress = trainer_client
-        .watch_job(WatchJobRequest { id: job.id.clone() })
-        .await
-        .unwrap()
-        .into_inner();
-    let mut reports = Vec::new();
-    while let Some(p) = progress.next().await {
-        reports.push(p.unwrap());
-    }
-    assert_eq!(reports.last().unwrap().state(), v1::JobState::Succeeded);
-    assert_eq!(
-        reports.iter().filter(|p| p.total_steps == 2).count(),
-        2,
-        "one report per epoch"
-    );
-    let done = trainer_client
-        .list_jobs(ListJobsRequest {})
-        .await
-        .unwrap()
-        .into_inner()
-        .jobs
-        .into_iter()
-        .find(|j| j.id == job.id)
-        .unwrap();
-    assert_eq!(done.model_version, "cvae:2", "{}", done.error);
-    assert_eq!(
-        done.metrics["windows"], total_steps as f64,
-        "one window per recorded step"
-    );
-    assert_eq!(done.metrics["trials"], 8.0);
-    // The encoder (another process) picks the new cVAE up.
-    wait_for_version(&encoder.channel().await, false, "cvae:2").await;
-    // A shared trial still runs across the four processes.
-    let (t, steps, _) = run_watched(
-        &channel,
-        v1::TrialSpec {
-            human: preset(v1::HumanPreset::LeastNoisy),
-            agent: model("latest"),
-            record: true,
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await;
-    assert_same_steps(&steps, &recorded(&channel, &t.id).await);
-    for p in [orchestrator, encoder, agent, trainer] {
-        assert!(p.stop().success());
-    }
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
-    // Python's grpcio, installed by ./dev (TANDEM_GRPC_PYTHON names it).
-    let python = std::env::var("TANDEM_GRPC_PYTHON").expect(
-        "TANDEM_GRPC_PYTHON is not set: run the tests with ./dev test (it installs grpcio)",
-    );
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let addr = up.addr.clone();
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/e2e/stock_client.py"
-    );
-    let out = tokio::task::spawn_blocking(move || {
-        std::process::Command::new(python)
-            .arg(script)
-            .arg(addr)
-            .output()
-            .unwrap()
-    })
-    .await
-    .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let services: Vec<&str> = summary["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s.as_str().unwrap())
-        .collect();
-    for s in [
-        "grpc.health.v1.Health",
-        "tandem.v1.Agent",
-        "tandem.v1.Datastore",
-        "tandem.v1.Encoder",
-        "tandem.v1.ModelRegistry",
-        "tandem.v1.Orchestrator",
-        "tandem.v1.Trainer",
-    ] {
-        assert!(services.contains(&s), "{s} in {services:?}");
-        if s.starts_with("tandem") {
-            assert_eq!(summary["serving"][s], "SERVING", "{s}");
+        // Stage II data: manual trials of an expert and a random human.
+        let mut ids = Vec::new();
+        let mut total_steps = 0;
+        for (i, human) in [v1::HumanPreset::Expert, v1::HumanPreset::Random]
+            .into_iter()
+            .cycle()
+            .take(8)
+            .enumerate()
+        {
+            let (t, steps, _) = run_watched(
+                &channel,
+                v1::TrialSpec {
+                    seed: Some(100 + i as u64),
+                    human: preset(human),
+                    record: true,
+                    record_suggestion: true,
+                    ..v1::TrialSpec::default()
+                },
+            )
+            .await;
+            assert_same_steps(&steps, &recorded(&channel, &t.id).await);
+            total_steps += steps.len();
+            ids.push(t.id);
         }
-    }
-    assert_eq!(
-        summary["models"],
-        serde_json::json!(["cvae:1", "pretrain:1", "shared:1"])
-    );
-    assert_eq!(summary["agent"], "shared:1");
-    assert_eq!(summary["encoder"], "cvae:1");
-    assert!(summary["steps"].as_u64().unwrap() > 0);
-    assert_eq!(summary["recorded"], summary["steps"]);
-    assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
-    assert_eq!(summary["unknown_trial"], "NOT_FOUND");
-    assert!(up.stop().success());
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn a_silent_client_gets_no_action_after_the_human_timeout() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let channel = up.channel().await;
-    let trial = start(
-        &channel,
-        v1::TrialSpec {
-            agent: model("latest"),
-            human_timeout: Some(prost_types::Duration {
-                seconds: 0,
-                nanos: 20_000_000,
-            }),
-            ..client_spec(true)
-        },
-    )
-    .await
-    .unwrap();
-    let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
-    // Say nothing: every step times out with a_H = -1 and the agent acts alone.
-    let mut steps = Vec::new();
-    let ended = loop {
-        match next_frame(&mut frames).await {
-            join_trial_response::Kind::Step(s) => steps.push(s),
-            join_trial_response::Kind::Ended(t) => break t,
-            _ => {}
-        }
-    };
-    drop(tx);
-    assert!(!steps.is_empty());
-    assert!(
-        steps
-            .iter()
-            .all(|s| s.human_action == 0 && s.agent_action != 0)
-    );
-    assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
-    assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
-    assert!(up.stop().success());
-}
-
-#[tokio::test(flavor = "multi_thread")]
-async fn tandem_up_records_into_postgresql_when_the_url_says_so() {
-    // A fresh database on the test server (./dev test ensures one runs).
-    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
-        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
-    sqlx::any::install_default_drivers();
-    let admin = sqlx::AnyPool::connect(&base)
-        .await
-        .unwrap_or_else(|e| panic!("PostgreSQL at {base} is needed (./dev test starts one): {e}"));
-    let name = format!("tandem_e2e_{}", std::process::id());
-    sqlx::query(sqlx::AssertSqlSafe(format!(
-        "DROP DATABASE IF EXISTS {name}"
-    )))
-    .execute(&admin)
-    .await
-    .unwrap();
-    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .unwrap();
-    let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
-    let data = TempDir::new().unwrap();
-    let up = Process::start(&[
-        "up",
-        "--grpc",
-        "127.0.0.1:0",
-        "--http",
-        "127.0.0.1:0",
-        "--data",
-        data.path().to_str().unwrap(),
-        "--datastore",
-        &url,
-    ]);
-    let channel = up.channel().await;
-    let (trial, steps, _) = run_watched(
-        &channel,
-        v1::TrialSpec {
-            human: preset(v1::HumanPreset::LeastNoisy),
-            agent: model("latest"),
-            record: true,
-            ..v1::TrialSpec::default()
-        },
-    )
-    .await;
-    assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
-    let mut datastore = DatastoreClient::new(channel.clone());
-    let deleted = datastore
-        .delete_trials(v1::DeleteTrialsRequest {
-            trial_ids: vec![trial.id.clone()],
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .deleted;
-    assert_eq!(deleted, 1);
-    let gone = datastore
-        .retrieve_samples(v1::RetrieveSamplesRequest {
-            trial_ids: vec![trial.id],
-            follow: false,
-        })
-        .await
-        .unwrap_err();
-    assert_eq!(gone.code(), Code::NotFound, "{gone}");
-    assert!(up.stop().success());
-    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .unwrap();
-}
-
-/// The Stage IV job scores its test trials with the shaping metrics, from
-/// each streamed step against the exact planner. Cross-checks that need no
-/// planner: every expert proposal is optimal, so the expert's follow |
-/// optimal is its plain follow rate and it has no follow | not optimal; the
-/// random human's plain follow rate lies between its two shaping rates.
-#[tokio::test(flavor = "multi_thread")]
-async fn the_stage_four_job_reports_the_shaping_metrics() {
-    tokio::time::timeout(Duration::from_secs(300), async {
-        let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
-        let channel = up.channel().await;
-        let mut trainer = TrainerClient::new(channel.clone());
-        let config = tandem_proto::wire::json_to_struct(serde_json::json!({
-            "tests": 8, "humans": ["expert", "random"], "record": false
-        }));
-        let job = trainer
+        let mut trainer_client = TrainerClient::new(trainer_channel.clone());
+        let config = prost_types::Struct {
+            fields: [(
+                "epochs".to_owned(),
+                prost_types::Value {
+                    kind: Some(prost_types::value::Kind::NumberValue(2.0)),
+                },
+            )]
+            .into_iter()
+            .collect(),
+        };
+        let job = trainer_client
             .start_job(StartJobRequest {
-                stage: v1::Stage::Eval as i32,
-                config,
+                stage: v1::Stage::Cvae as i32,
+                config: Some(config),
+                trial_ids: ids,
                 ..StartJobRequest::default()
             })
             .await
             .unwrap()
             .into_inner();
-        let mut progress = trainer
+        let mut progress = trainer_client
             .watch_job(WatchJobRequest { id: job.id.clone() })
             .await
             .unwrap()
             .into_inner();
-        let mut last = None;
+        let mut reports = Vec::new();
         while let Some(p) = progress.next().await {
-            last = Some(p.unwrap());
+            reports.push(p.unwrap());
         }
-        assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
-        let done = trainer
+        assert_eq!(reports.last().unwrap().state(), v1::JobState::Succeeded);
+        assert_eq!(
+            reports.iter().filter(|p| p.total_steps == 2).count(),
+            2,
+            "one report per epoch"
+        );
+        let done = trainer_client
             .list_jobs(ListJobsRequest {})
             .await
             .unwrap()
@@ -876,23 +648,271 @@ async fn the_stage_four_job_reports_the_shaping_metrics() {
             .into_iter()
             .find(|j| j.id == job.id)
             .unwrap();
-        let m = &done.metrics;
-        let expert = m["expert_follow_optimal"];
-        assert!(expert > 0.0 && expert <= 1.0, "{m:?}");
-        assert!((expert - m["expert_follow_rate"]).abs() < 1e-12, "{m:?}");
-        assert!(!m.contains_key("expert_follow_not_optimal"), "{m:?}");
-        let (good, bad, all) = (
-            m["random_follow_optimal"],
-            m["random_follow_not_optimal"],
-            m["random_follow_rate"],
+        assert_eq!(done.model_version, "cvae:2", "{}", done.error);
+        assert_eq!(
+            done.metrics["windows"], total_steps as f64,
+            "one window per recorded step"
         );
-        assert!(good.min(bad) <= all && all <= good.max(bad), "{m:?}");
+        assert_eq!(done.metrics["trials"], 8.0);
+        // The encoder (another process) picks the new cVAE up.
+        wait_for_version(&encoder.channel().await, false, "cvae:2").await;
+        // A shared trial still runs across the four processes.
+        let (t, steps, _) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                human: preset(v1::HumanPreset::LeastNoisy),
+                agent: model("latest"),
+                record: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_same_steps(&steps, &recorded(&channel, &t.id).await);
+        for p in [orchestrator, encoder, agent, trainer] {
+            assert!(p.stop().success());
+        }
+    });
+}
+
+#[test]
+fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
+    e2e(async move {
+        // Python's grpcio, installed by ./dev (TANDEM_GRPC_PYTHON names it).
+        let python = std::env::var("TANDEM_GRPC_PYTHON").expect(
+            "TANDEM_GRPC_PYTHON is not set: run the tests with ./dev test (it installs grpcio)",
+        );
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let addr = up.addr.clone();
+        let script = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../tests/e2e/stock_client.py"
+        );
+        let out = tokio::task::spawn_blocking(move || {
+            std::process::Command::new(python)
+                .arg(script)
+                .arg(addr)
+                .output()
+                .unwrap()
+        })
+        .await
+        .unwrap();
         assert!(
-            good > bad,
-            "π_sh takes good advice more often than bad: {m:?}"
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
         );
+        let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let services: Vec<&str> = summary["services"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s.as_str().unwrap())
+            .collect();
+        for s in [
+            "grpc.health.v1.Health",
+            "tandem.v1.Agent",
+            "tandem.v1.Datastore",
+            "tandem.v1.Encoder",
+            "tandem.v1.ModelRegistry",
+            "tandem.v1.Orchestrator",
+            "tandem.v1.Trainer",
+        ] {
+            assert!(services.contains(&s), "{s} in {services:?}");
+            if s.starts_with("tandem") {
+                assert_eq!(summary["serving"][s], "SERVING", "{s}");
+            }
+        }
+        assert_eq!(
+            summary["models"],
+            serde_json::json!(["cvae:1", "pretrain:1", "shared:1"])
+        );
+        assert_eq!(summary["agent"], "shared:1");
+        assert_eq!(summary["encoder"], "cvae:1");
+        assert!(summary["steps"].as_u64().unwrap() > 0);
+        assert_eq!(summary["recorded"], summary["steps"]);
+        assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
+        assert_eq!(summary["unknown_trial"], "NOT_FOUND");
         assert!(up.stop().success());
-    })
-    .await
-    .expect("the Stage IV job finishes within 5 minutes");
+    });
+}
+
+#[test]
+fn a_silent_client_gets_no_action_after_the_human_timeout() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let channel = up.channel().await;
+        let trial = start(
+            &channel,
+            v1::TrialSpec {
+                agent: model("latest"),
+                human_timeout: Some(prost_types::Duration {
+                    seconds: 0,
+                    nanos: 20_000_000,
+                }),
+                ..client_spec(true)
+            },
+        )
+        .await
+        .unwrap();
+        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+        // Say nothing: every step times out with a_H = -1 and the agent acts alone.
+        let mut steps = Vec::new();
+        let ended = loop {
+            match next_frame(&mut frames).await {
+                join_trial_response::Kind::Step(s) => steps.push(s),
+                join_trial_response::Kind::Ended(t) => break t,
+                _ => {}
+            }
+        };
+        drop(tx);
+        assert!(!steps.is_empty());
+        assert!(
+            steps
+                .iter()
+                .all(|s| s.human_action == 0 && s.agent_action != 0)
+        );
+        assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
+        assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
+        assert!(up.stop().success());
+    });
+}
+
+#[test]
+fn tandem_up_records_into_postgresql_when_the_url_says_so() {
+    e2e(async move {
+        // A fresh database on the test server (./dev test ensures one runs).
+        let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+            .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+        sqlx::any::install_default_drivers();
+        let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
+            panic!("PostgreSQL at {base} is needed (./dev test starts one): {e}")
+        });
+        let name = format!("tandem_e2e_{}", std::process::id());
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DROP DATABASE IF EXISTS {name}"
+        )))
+        .execute(&admin)
+        .await
+        .unwrap();
+        sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+            .execute(&admin)
+            .await
+            .unwrap();
+        let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
+        let data = TempDir::new().unwrap();
+        let up = Process::start(&[
+            "up",
+            "--grpc",
+            "127.0.0.1:0",
+            "--http",
+            "127.0.0.1:0",
+            "--data",
+            data.path().to_str().unwrap(),
+            "--datastore",
+            &url,
+        ]);
+        let channel = up.channel().await;
+        let (trial, steps, _) = run_watched(
+            &channel,
+            v1::TrialSpec {
+                human: preset(v1::HumanPreset::LeastNoisy),
+                agent: model("latest"),
+                record: true,
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await;
+        assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
+        let mut datastore = DatastoreClient::new(channel.clone());
+        let deleted = datastore
+            .delete_trials(v1::DeleteTrialsRequest {
+                trial_ids: vec![trial.id.clone()],
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .deleted;
+        assert_eq!(deleted, 1);
+        let gone = datastore
+            .retrieve_samples(v1::RetrieveSamplesRequest {
+                trial_ids: vec![trial.id],
+                follow: false,
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(gone.code(), Code::NotFound, "{gone}");
+        assert!(up.stop().success());
+        sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+            .execute(&admin)
+            .await
+            .unwrap();
+    });
+}
+
+/// The Stage IV job scores its test trials with the shaping metrics, from
+/// each streamed step against the exact planner. Cross-checks that need no
+/// planner: every expert proposal is optimal, so the expert's follow |
+/// optimal is its plain follow rate and it has no follow | not optimal; the
+/// random human's plain follow rate lies between its two shaping rates.
+#[test]
+fn the_stage_four_job_reports_the_shaping_metrics() {
+    e2e(async move {
+        tokio::time::timeout(Duration::from_secs(300), async {
+            let data = TempDir::new().unwrap();
+            let up = Process::up(data.path());
+            let channel = up.channel().await;
+            let mut trainer = TrainerClient::new(channel.clone());
+            let config = tandem_proto::wire::json_to_struct(serde_json::json!({
+                "tests": 8, "humans": ["expert", "random"], "record": false
+            }));
+            let job = trainer
+                .start_job(StartJobRequest {
+                    stage: v1::Stage::Eval as i32,
+                    config,
+                    ..StartJobRequest::default()
+                })
+                .await
+                .unwrap()
+                .into_inner();
+            let mut progress = trainer
+                .watch_job(WatchJobRequest { id: job.id.clone() })
+                .await
+                .unwrap()
+                .into_inner();
+            let mut last = None;
+            while let Some(p) = progress.next().await {
+                last = Some(p.unwrap());
+            }
+            assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
+            let done = trainer
+                .list_jobs(ListJobsRequest {})
+                .await
+                .unwrap()
+                .into_inner()
+                .jobs
+                .into_iter()
+                .find(|j| j.id == job.id)
+                .unwrap();
+            let m = &done.metrics;
+            let expert = m["expert_follow_optimal"];
+            assert!(expert > 0.0 && expert <= 1.0, "{m:?}");
+            assert!((expert - m["expert_follow_rate"]).abs() < 1e-12, "{m:?}");
+            assert!(!m.contains_key("expert_follow_not_optimal"), "{m:?}");
+            let (good, bad, all) = (
+                m["random_follow_optimal"],
+                m["random_follow_not_optimal"],
+                m["random_follow_rate"],
+            );
+            assert!(good.min(bad) <= all && all <= good.max(bad), "{m:?}");
+            assert!(
+                good > bad,
+                "π_sh takes good advice more often than bad: {m:?}"
+            );
+            assert!(up.stop().success());
+        })
+        .await
+        .expect("the Stage IV job finishes within 5 minutes");
+    });
 }

@@ -60,8 +60,10 @@ def main(addr):
             steps += 1
         else:
             outcome = json_format.MessageToDict(event.ended)["outcome"]
+    # follow: the watch can end before the writer commits the last batch;
+    # a follower gets every step, up to the trial's recorded end.
     recorded = sum(1 for _ in method("tandem.v1.Datastore", "RetrieveSamples")(
-        {"trialIds": [trial.id]}))
+        {"trialIds": [trial.id], "follow": True}))
     try:
         method("tandem.v1.Orchestrator", "GetTrial")({"id": "no-such-trial"})
         unknown = "OK"

@@ -1,8 +1,10 @@
 //! Starting real Tandem processes on port 0 and talking to them over gRPC.
 
+use std::future::Future;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
 use tandem_proto::v1::datastore_client::DatastoreClient;
@@ -10,6 +12,35 @@ use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{self, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest};
 use tokio_stream::StreamExt;
 use tonic::transport::{Channel, Endpoint};
+
+/// How long one end-to-end test may take on two busy cores (the slowest,
+/// a cVAE job over recorded trials, takes about 80 s there).
+pub const LIMIT: Duration = Duration::from_secs(300);
+
+/// Runs one end-to-end test's `body` on a runtime of its own, on its own
+/// thread, and fails the test if it has not finished within [`LIMIT`]: a
+/// hang (a blocked read, a stream that never ends) fails here instead of
+/// stalling CI. A panic in the body is the test's failure, as usual.
+pub fn e2e(body: impl Future<Output = ()> + Send + 'static) {
+    let (done, finished) = std::sync::mpsc::channel();
+    let thread = std::thread::spawn(move || {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("a runtime for the test");
+        runtime.block_on(body);
+        let _ = done.send(());
+    });
+    match finished.recv_timeout(LIMIT) {
+        Ok(()) => thread.join().expect("the test thread ends"),
+        Err(RecvTimeoutError::Disconnected) => match thread.join() {
+            Err(panic) => std::panic::resume_unwind(panic),
+            Ok(()) => unreachable!("the body finished without saying so"),
+        },
+        Err(RecvTimeoutError::Timeout) => panic!("the test did not finish within {LIMIT:?}"),
+    }
+}
 
 /// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
 pub struct Process {

@@ -18,7 +18,7 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::{Process, samples};
+use crate::support::{Process, e2e, samples};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
@@ -127,373 +127,394 @@ pub async fn wait_for_samples(channel: &Channel, id: &str, n: usize) -> Vec<v1::
     panic!("trial {id} never recorded {n} steps");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let web = up.web().to_owned();
-    let (trial, token) = start(
-        &web,
-        json!({"mode": "manual", "operator": "ada", "seed": 5, "human_timeout_ms": 0}),
-    )
-    .await;
-    let id = trial["id"].as_str().unwrap().to_owned();
-    let token = token.expect("a manual trial comes with the operator's token");
-    assert_eq!(trial["mode"], "manual");
-    assert_eq!(trial["operator"], "ada");
+#[test]
+fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let web = up.web().to_owned();
+        let (trial, token) = start(
+            &web,
+            json!({"mode": "manual", "operator": "ada", "seed": 5, "human_timeout_ms": 0}),
+        )
+        .await;
+        let id = trial["id"].as_str().unwrap().to_owned();
+        let token = token.expect("a manual trial comes with the operator's token");
+        assert_eq!(trial["mode"], "manual");
+        assert_eq!(trial["operator"], "ada");
 
-    let mut ws = socket(&web).await;
-    say_raw(&mut ws, "this is not json").await;
-    expect_error(&mut ws, "bad_message").await;
-    say(&mut ws, json!({"v": 2, "type": "ping"})).await;
-    expect_error(&mut ws, "unsupported_version").await;
-    act(&mut ws, 0, 0).await;
-    expect_error(&mut ws, "out_of_order").await;
-    join(&mut ws, &id, "guess").await;
-    expect_error(&mut ws, "not_your_trial").await;
-    ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
-    expect_error(&mut ws, "bad_message").await;
-    say(&mut ws, json!({"v": 1, "type": "ping"})).await;
-    hear_type(&mut ws, "pong").await;
+        let mut ws = socket(&web).await;
+        say_raw(&mut ws, "this is not json").await;
+        expect_error(&mut ws, "bad_message").await;
+        say(&mut ws, json!({"v": 2, "type": "ping"})).await;
+        expect_error(&mut ws, "unsupported_version").await;
+        act(&mut ws, 0, 0).await;
+        expect_error(&mut ws, "out_of_order").await;
+        join(&mut ws, &id, "guess").await;
+        expect_error(&mut ws, "not_your_trial").await;
+        ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
+        expect_error(&mut ws, "bad_message").await;
+        say(&mut ws, json!({"v": 1, "type": "ping"})).await;
+        hear_type(&mut ws, "pong").await;
 
-    join(&mut ws, &id, &token).await;
-    let welcome = hear_type(&mut ws, "welcome").await;
-    assert_eq!(welcome["role"], "operator");
-    assert_eq!(welcome["timing"]["mode"], "lockstep");
-    assert_eq!(
-        (
-            welcome["frame"]["sector"].as_u64(),
-            welcome["frame"]["ring"].as_u64()
-        ),
-        (Some(0), Some(0))
-    );
-    assert_eq!(welcome["frame"]["cells"][0], "storage");
-    let obs = hear_type(&mut ws, "observation").await;
-    assert_eq!(obs["step"], 0);
-    assert!(obs["timeout_ms"].is_null(), "lockstep waits: {obs}");
+        join(&mut ws, &id, &token).await;
+        let welcome = hear_type(&mut ws, "welcome").await;
+        assert_eq!(welcome["role"], "operator");
+        assert_eq!(welcome["timing"]["mode"], "lockstep");
+        assert_eq!(
+            (
+                welcome["frame"]["sector"].as_u64(),
+                welcome["frame"]["ring"].as_u64()
+            ),
+            (Some(0), Some(0))
+        );
+        assert_eq!(welcome["frame"]["cells"][0], "storage");
+        let obs = hear_type(&mut ws, "observation").await;
+        assert_eq!(obs["step"], 0);
+        assert!(obs["timeout_ms"].is_null(), "lockstep waits: {obs}");
 
-    act(&mut ws, 3, 0).await;
-    expect_error(&mut ws, "wrong_step").await;
-    act(&mut ws, 0, 9).await;
-    expect_error(&mut ws, "bad_action").await;
-    say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
-    expect_error(&mut ws, "out_of_order").await;
-    say(&mut ws, json!({"v": 1, "type": "assist", "c1": 1, "c2": 1, "override_enabled": false, "override_probability": 0})).await;
-    expect_error(&mut ws, "not_allowed").await;
-    // Left from the storage cell always moves to sector 1 (ring 0 is never
-    // shadowed and an empty head takes any trees there).
-    act(&mut ws, 0, 0).await;
-    // A repeated key for the same step goes no further.
-    act(&mut ws, 0, 0).await;
-    let mut saw_step = None;
-    let (mut saw_repeat, mut saw_next) = (false, false);
-    // The step, the refusal of the repeat and the next observation, in
-    // whatever order they cross.
-    while saw_step.is_none() || !saw_repeat || !saw_next {
-        let m = hear(&mut ws).await;
-        match m["type"].as_str().unwrap() {
-            "step" => saw_step = Some(m),
-            "error" => {
-                assert_eq!(m["code"], "already_acted", "{m}");
-                saw_repeat = true;
-            }
-            "observation" => {
-                assert_eq!(m["step"], 1);
-                saw_next = true;
-            }
-            other => panic!("unexpected {other}: {m}"),
-        }
-    }
-    let step = saw_step.unwrap();
-    assert_eq!(step["human_action"], 0);
-    assert_eq!(step["executed_action"], 0);
-    assert!(step["event"] == "move" || step["event"] == "cut", "{step}");
-    assert_eq!(step["frame"]["sector"], 1);
-    assert_eq!(step["frame"]["ring"], 0);
-
-    // The same operator's page again (a reload, or a drop the gateway has
-    // not noticed): it takes the human slot over at the waiting step, and
-    // the old session is told and closed.
-    let mut second = socket(&web).await;
-    join(&mut second, &id, &token).await;
-    let welcome = hear_type(&mut second, "welcome").await;
-    assert_eq!(welcome["trial"]["steps"], 1);
-    let obs = hear_type(&mut second, "observation").await;
-    assert_eq!(obs["step"], 1);
-    assert_eq!(obs["frame"]["sector"], 1);
-    expect_error(&mut ws, "replaced").await;
-    let closed = tokio::time::timeout(Duration::from_secs(5), async {
-        loop {
-            match ws.next().await {
-                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
-                Some(Ok(_)) => {}
+        act(&mut ws, 3, 0).await;
+        expect_error(&mut ws, "wrong_step").await;
+        act(&mut ws, 0, 9).await;
+        expect_error(&mut ws, "bad_action").await;
+        say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
+        expect_error(&mut ws, "out_of_order").await;
+        say(&mut ws, json!({"v": 1, "type": "assist", "c1": 1, "c2": 1, "override_enabled": false, "override_probability": 0})).await;
+        expect_error(&mut ws, "not_allowed").await;
+        // Left from the storage cell always moves to sector 1 (ring 0 is never
+        // shadowed and an empty head takes any trees there).
+        act(&mut ws, 0, 0).await;
+        // A repeated key for the same step goes no further.
+        act(&mut ws, 0, 0).await;
+        let mut saw_step = None;
+        let (mut saw_repeat, mut saw_next) = (false, false);
+        // The step, the refusal of the repeat and the next observation, in
+        // whatever order they cross.
+        while saw_step.is_none() || !saw_repeat || !saw_next {
+            let m = hear(&mut ws).await;
+            match m["type"].as_str().unwrap() {
+                "step" => saw_step = Some(m),
+                "error" => {
+                    assert_eq!(m["code"], "already_acted", "{m}");
+                    saw_repeat = true;
+                }
+                "observation" => {
+                    assert_eq!(m["step"], 1);
+                    saw_next = true;
+                }
+                other => panic!("unexpected {other}: {m}"),
             }
         }
-    })
-    .await;
-    assert!(closed.is_ok(), "the replaced session closes");
+        let step = saw_step.unwrap();
+        assert_eq!(step["human_action"], 0);
+        assert_eq!(step["executed_action"], 0);
+        assert!(step["event"] == "move" || step["event"] == "cut", "{step}");
+        assert_eq!(step["frame"]["sector"], 1);
+        assert_eq!(step["frame"]["ring"], 0);
 
-    // Anyone may watch; a watcher cannot act.
-    let mut watcher = socket(&web).await;
-    say(&mut watcher, json!({"v": 1, "type": "watch", "trial": id})).await;
-    let w = hear_type(&mut watcher, "welcome").await;
-    assert_eq!(w["role"], "watcher");
-    let first = hear_type(&mut watcher, "step").await;
-    assert_eq!(first["step"], 0);
-    assert_eq!(first["frame"], step["frame"]);
-    act(&mut watcher, 1, 1).await;
-    expect_error(&mut watcher, "out_of_order").await;
+        // The same operator's page again (a reload, or a drop the gateway has
+        // not noticed): it takes the human slot over at the waiting step, and
+        // the old session is told and closed.
+        let mut second = socket(&web).await;
+        join(&mut second, &id, &token).await;
+        let welcome = hear_type(&mut second, "welcome").await;
+        assert_eq!(welcome["trial"]["steps"], 1);
+        let obs = hear_type(&mut second, "observation").await;
+        assert_eq!(obs["step"], 1);
+        assert_eq!(obs["frame"]["sector"], 1);
+        expect_error(&mut ws, "replaced").await;
+        let closed = tokio::time::timeout(Duration::from_secs(5), async {
+            loop {
+                match ws.next().await {
+                    None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                    Some(Ok(_)) => {}
+                }
+            }
+        })
+        .await;
+        assert!(closed.is_ok(), "the replaced session closes");
 
-    // Another operator's trial: ada's token does not open it.
-    let (bobs, bob_token) = start(&web, json!({"mode": "manual", "operator": "bob"})).await;
-    let bob_id = bobs["id"].as_str().unwrap();
-    join(&mut second, bob_id, &token).await;
-    expect_error(&mut second, "out_of_order").await;
-    let mut third = socket(&web).await;
-    join(&mut third, bob_id, &token).await;
-    expect_error(&mut third, "not_your_trial").await;
-    let (status, body) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{bob_id}/stop"),
-        Some(json!({"token": token})),
-    )
-    .await;
-    assert_eq!(status, 403, "{body}");
-    let (status, _) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{bob_id}/stop"),
-        Some(json!({"token": bob_token})),
-    )
-    .await;
-    assert_eq!(status, 200);
+        // Anyone may watch; a watcher cannot act.
+        let mut watcher = socket(&web).await;
+        say(&mut watcher, json!({"v": 1, "type": "watch", "trial": id})).await;
+        let w = hear_type(&mut watcher, "welcome").await;
+        assert_eq!(w["role"], "watcher");
+        let first = hear_type(&mut watcher, "step").await;
+        assert_eq!(first["step"], 0);
+        assert_eq!(first["frame"], step["frame"]);
+        act(&mut watcher, 1, 1).await;
+        expect_error(&mut watcher, "out_of_order").await;
 
-    // The step is in the datastore; stopping ends the operator's session.
-    let channel = up.channel().await;
-    let recorded = wait_for_samples(&channel, &id, 1).await;
-    assert_eq!(recorded[0].executed_action, v1::Action::Left as i32);
-    assert_eq!(recorded[0].human_action, v1::Action::Left as i32);
-    let (status, stopped) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{id}/stop"),
-        Some(json!({"token": token})),
-    )
-    .await;
-    assert_eq!(status, 200, "{stopped}");
-    let ended = hear_type(&mut second, "ended").await;
-    assert_eq!(ended["trial"]["outcome"], "terminated");
-    assert_eq!(ended["trial"]["metrics"]["steps"], 1);
+        // Another operator's trial: ada's token does not open it.
+        let (bobs, bob_token) = start(&web, json!({"mode": "manual", "operator": "bob"})).await;
+        let bob_id = bobs["id"].as_str().unwrap();
+        join(&mut second, bob_id, &token).await;
+        expect_error(&mut second, "out_of_order").await;
+        let mut third = socket(&web).await;
+        join(&mut third, bob_id, &token).await;
+        expect_error(&mut third, "not_your_trial").await;
+        let (status, body) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{bob_id}/stop"),
+            Some(json!({"token": token})),
+        )
+        .await;
+        assert_eq!(status, 403, "{body}");
+        let (status, _) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{bob_id}/stop"),
+            Some(json!({"token": bob_token})),
+        )
+        .await;
+        assert_eq!(status, 200);
+
+        // The step is in the datastore; stopping ends the operator's session.
+        let channel = up.channel().await;
+        let recorded = wait_for_samples(&channel, &id, 1).await;
+        assert_eq!(recorded[0].executed_action, v1::Action::Left as i32);
+        assert_eq!(recorded[0].human_action, v1::Action::Left as i32);
+        let (status, stopped) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{id}/stop"),
+            Some(json!({"token": token})),
+        )
+        .await;
+        assert_eq!(status, 200, "{stopped}");
+        let ended = hear_type(&mut second, "ended").await;
+        assert_eq!(ended["trial"]["outcome"], "terminated");
+        assert_eq!(ended["trial"]["metrics"]["steps"], 1);
+    });
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let web = up.web().to_owned();
-    let (trial, token) = start(
-        &web,
-        json!({"mode": "shared", "operator": "cy", "seed": 2, "c1": 10, "c2": 10}),
-    )
-    .await;
-    let id = trial["id"].as_str().unwrap();
-    assert_eq!(trial["assist"]["adjustable"], true);
-    let mut ws = socket(&web).await;
-    join(&mut ws, id, &token.unwrap()).await;
-    let welcome = hear_type(&mut ws, "welcome").await;
-    assert_eq!(welcome["trial"]["mode"], "shared");
-    assert_eq!(welcome["trial"]["agent"], "shared:1");
-    let obs = hear_type(&mut ws, "observation").await;
-    assert!(
-        obs["agent_action"].is_u64(),
-        "the agent's choice is shown: {obs}"
-    );
-    assert_eq!(obs["z1"].as_array().unwrap().len(), 5);
+#[test]
+fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let web = up.web().to_owned();
+        let (trial, token) = start(
+            &web,
+            json!({"mode": "shared", "operator": "cy", "seed": 2, "c1": 10, "c2": 10}),
+        )
+        .await;
+        let id = trial["id"].as_str().unwrap();
+        assert_eq!(trial["assist"]["adjustable"], true);
+        let mut ws = socket(&web).await;
+        join(&mut ws, id, &token.unwrap()).await;
+        let welcome = hear_type(&mut ws, "welcome").await;
+        assert_eq!(welcome["trial"]["mode"], "shared");
+        assert_eq!(welcome["trial"]["agent"], "shared:1");
+        let obs = hear_type(&mut ws, "observation").await;
+        assert!(
+            obs["agent_action"].is_u64(),
+            "the agent's choice is shown: {obs}"
+        );
+        assert_eq!(obs["z1"].as_array().unwrap().len(), 5);
 
-    say(&mut ws, json!({"v": 1, "type": "assist", "c1": 10, "c2": 5, "override_enabled": true, "override_probability": 1.0})).await;
-    let assist = hear_type(&mut ws, "assist").await;
-    assert_eq!(
-        (assist["c2"].as_f64(), assist["override_enabled"].as_bool()),
-        (Some(5.0), Some(true))
-    );
-    say(&mut ws, json!({"v": 1, "type": "assist", "c1": 10, "c2": 5, "override_enabled": true, "override_probability": 3.0})).await;
-    expect_error(&mut ws, "invalid_settings").await;
-    // With override at probability 1 the operator's action is executed.
-    act(&mut ws, 0, 0).await;
-    let step = hear_type(&mut ws, "step").await;
-    assert_eq!(step["human_action"], 0);
-    assert!(step["agent_action"].is_u64(), "{step}");
-    assert_eq!(step["executed_action"], 0);
-    assert_eq!(step["overridden"], step["agent_action"] != 0);
-    let r2 = if step["agent_action"] == 0 {
-        1.0
-    } else {
-        step["r2"].as_f64().unwrap()
-    };
-    let expected = 10.0 * step["r1"].as_f64().unwrap() + 5.0 * r2;
-    assert!(
-        (step["reward"].as_f64().unwrap() - expected).abs() < 1e-9,
-        "c2 = 5 is in force: {step}"
-    );
+        say(&mut ws, json!({"v": 1, "type": "assist", "c1": 10, "c2": 5, "override_enabled": true, "override_probability": 1.0})).await;
+        let assist = hear_type(&mut ws, "assist").await;
+        assert_eq!(
+            (assist["c2"].as_f64(), assist["override_enabled"].as_bool()),
+            (Some(5.0), Some(true))
+        );
+        say(&mut ws, json!({"v": 1, "type": "assist", "c1": 10, "c2": 5, "override_enabled": true, "override_probability": 3.0})).await;
+        expect_error(&mut ws, "invalid_settings").await;
+        // With override at probability 1 the operator's action is executed.
+        act(&mut ws, 0, 0).await;
+        let step = hear_type(&mut ws, "step").await;
+        assert_eq!(step["human_action"], 0);
+        assert!(step["agent_action"].is_u64(), "{step}");
+        assert_eq!(step["executed_action"], 0);
+        assert_eq!(step["overridden"], step["agent_action"] != 0);
+        let r2 = if step["agent_action"] == 0 {
+            1.0
+        } else {
+            step["r2"].as_f64().unwrap()
+        };
+        let expected = 10.0 * step["r1"].as_f64().unwrap() + 5.0 * r2;
+        assert!(
+            (step["reward"].as_f64().unwrap() - expected).abs() < 1e-9,
+            "c2 = 5 is in force: {step}"
+        );
+    });
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_real_time_trial_steps_with_the_held_arrow() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let web = up.web().to_owned();
-    let (trial, token) = start(
+#[test]
+fn a_real_time_trial_steps_with_the_held_arrow() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let web = up.web().to_owned();
+        let (trial, token) = start(
         &web,
         json!({"mode": "manual", "operator": "dee", "seed": 9, "timing": {"mode": "realtime", "tick_ms": 150}}),
     )
     .await;
-    assert_eq!(trial["human_timeout_ms"], 2150);
-    let id = trial["id"].as_str().unwrap();
-    let mut ws = socket(&web).await;
-    join(&mut ws, id, &token.unwrap()).await;
-    let welcome = hear_type(&mut ws, "welcome").await;
-    assert_eq!(
-        welcome["timing"],
-        json!({"mode": "realtime", "tick_ms": 150})
-    );
-    hear_type(&mut ws, "observation").await;
-    act(&mut ws, 0, 0).await;
-    expect_error(&mut ws, "out_of_order").await;
-    say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
-    let started = std::time::Instant::now();
-    let first = hear_type(&mut ws, "step").await;
-    assert_eq!(
-        first["human_action"], 0,
-        "the held arrow is the action: {first}"
-    );
-    say(&mut ws, json!({"v": 1, "type": "hold", "action": null})).await;
-    hear_type(&mut ws, "observation").await;
-    let second = hear_type(&mut ws, "step").await;
-    assert!(
-        second["human_action"].is_null(),
-        "released: no action: {second}"
-    );
-    assert_eq!(second["event"], "idle");
-    // Two ticks of 150 ms (the second a full period after the first).
-    assert!(
-        started.elapsed() >= Duration::from_millis(140),
-        "{:?}",
-        started.elapsed()
-    );
+        assert_eq!(trial["human_timeout_ms"], 2150);
+        let id = trial["id"].as_str().unwrap();
+        let mut ws = socket(&web).await;
+        join(&mut ws, id, &token.unwrap()).await;
+        let welcome = hear_type(&mut ws, "welcome").await;
+        assert_eq!(
+            welcome["timing"],
+            json!({"mode": "realtime", "tick_ms": 150})
+        );
+        hear_type(&mut ws, "observation").await;
+        act(&mut ws, 0, 0).await;
+        expect_error(&mut ws, "out_of_order").await;
+        say(&mut ws, json!({"v": 1, "type": "hold", "action": 0})).await;
+        let started = std::time::Instant::now();
+        let first = hear_type(&mut ws, "step").await;
+        assert_eq!(
+            first["human_action"], 0,
+            "the held arrow is the action: {first}"
+        );
+        say(&mut ws, json!({"v": 1, "type": "hold", "action": null})).await;
+        // The release lands before some tick; the ticks before it may still
+        // carry the held arrow, every one after it none.
+        let mut ticks = 1;
+        let second = loop {
+            hear_type(&mut ws, "observation").await;
+            let step = hear_type(&mut ws, "step").await;
+            ticks += 1;
+            if step["human_action"].is_null() {
+                break step;
+            }
+            assert_eq!(step["human_action"], 0, "only the held arrow: {step}");
+            assert!(ticks < 20, "the release never took effect");
+        };
+        assert_eq!(second["event"], "idle");
+        hear_type(&mut ws, "observation").await;
+        let third = hear_type(&mut ws, "step").await;
+        assert!(
+            third["human_action"].is_null(),
+            "released stays released: {third}"
+        );
+        // Three ticks, a full period of 150 ms apart.
+        assert!(
+            started.elapsed() >= Duration::from_millis(290),
+            "{:?}",
+            started.elapsed()
+        );
+    });
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
-    let data = TempDir::new().unwrap();
-    let up = Process::up(data.path());
-    let web = up.web().to_owned();
-    let (status, page) = http(&web, "GET", "/", None).await;
-    assert_eq!(status, 200);
-    assert!(page.as_str().unwrap().contains("<title>Tandem"), "{page}");
-    let (status, js) = http(&web, "GET", "/assets/main.js", None).await;
-    assert_eq!(status, 200);
-    assert!(js.as_str().unwrap().contains("from \"./play.js\""), "{js}");
-    // Every module main.js imports, directly or not, is served.
-    let (status, play) = http(&web, "GET", "/assets/play.js", None).await;
-    assert_eq!(status, 200);
-    assert!(play.as_str().unwrap().contains("PROTOCOL = 1"));
-    let (status, body) = http(&web, "GET", "/assets/nope.js", None).await;
-    assert_eq!(status, 404, "{body}");
-    let (status, body) = http(&web, "GET", "/no/such/page", None).await;
-    assert_eq!(status, 404);
-    assert!(body["error"]["message"].is_string());
+#[test]
+fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path());
+        let web = up.web().to_owned();
+        let (status, page) = http(&web, "GET", "/", None).await;
+        assert_eq!(status, 200);
+        assert!(page.as_str().unwrap().contains("<title>Tandem"), "{page}");
+        let (status, js) = http(&web, "GET", "/assets/main.js", None).await;
+        assert_eq!(status, 200);
+        assert!(js.as_str().unwrap().contains("from \"./play.js\""), "{js}");
+        // Every module main.js imports, directly or not, is served.
+        let (status, play) = http(&web, "GET", "/assets/play.js", None).await;
+        assert_eq!(status, 200);
+        assert!(play.as_str().unwrap().contains("PROTOCOL = 1"));
+        let (status, body) = http(&web, "GET", "/assets/nope.js", None).await;
+        assert_eq!(status, 404, "{body}");
+        let (status, body) = http(&web, "GET", "/no/such/page", None).await;
+        assert_eq!(status, 404);
+        assert!(body["error"]["message"].is_string());
 
-    for (request, status, says) in [
-        (json!({"mode": "fly"}), 422, "mode"),
-        (json!({"mode": "manual"}), 400, "operator name"),
-        (
-            json!({"mode": "shared", "operator": "x", "agent": "shared:99"}),
-            404,
-            "shared:99",
-        ),
-        (
-            json!({"mode": "simulated", "human": "wizard"}),
-            400,
-            "wizard",
-        ),
-        (
-            json!({"mode": "shared", "operator": "x", "timing": {"mode": "realtime", "tick_ms": 5}}),
-            400,
-            "tick_ms",
-        ),
-        (
-            json!({"mode": "shared", "operator": "x", "c1": 1, "override_enabled": true, "override_probability": 2}),
-            400,
-            "override",
-        ),
-    ] {
-        let (got, body) = http(&web, "POST", "/api/v1/trials", Some(request.clone())).await;
-        assert_eq!(got, status, "{request}: {body}");
-        let message = body["error"]["message"].as_str().unwrap_or_default();
-        assert!(message.contains(says), "{request}: {message}");
-    }
-    let (status, body) = http(&web, "GET", "/api/v1/trials/nope", None).await;
-    assert_eq!(status, 404, "{body}");
+        for (request, status, says) in [
+            (json!({"mode": "fly"}), 422, "mode"),
+            (json!({"mode": "manual"}), 400, "operator name"),
+            (
+                json!({"mode": "shared", "operator": "x", "agent": "shared:99"}),
+                404,
+                "shared:99",
+            ),
+            (
+                json!({"mode": "simulated", "human": "wizard"}),
+                400,
+                "wizard",
+            ),
+            (
+                json!({"mode": "shared", "operator": "x", "timing": {"mode": "realtime", "tick_ms": 5}}),
+                400,
+                "tick_ms",
+            ),
+            (
+                json!({"mode": "shared", "operator": "x", "c1": 1, "override_enabled": true, "override_probability": 2}),
+                400,
+                "override",
+            ),
+        ] {
+            let (got, body) = http(&web, "POST", "/api/v1/trials", Some(request.clone())).await;
+            assert_eq!(got, status, "{request}: {body}");
+            let message = body["error"]["message"].as_str().unwrap_or_default();
+            assert!(message.contains(says), "{request}: {message}");
+        }
+        let (status, body) = http(&web, "GET", "/api/v1/trials/nope", None).await;
+        assert_eq!(status, 404, "{body}");
 
-    // A researcher's open client trial can be claimed once; an autonomous
-    // one cannot be played.
-    let channel = up.channel().await;
-    let open = crate::support::start_client_trial(&channel).await;
-    let (status, claimed) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{open}/claim"),
-        Some(json!({"operator": "eve"})),
-    )
-    .await;
-    assert_eq!(status, 200, "{claimed}");
-    assert!(claimed["token"].is_string());
-    let (status, _) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{open}/claim"),
-        Some(json!({"operator": "fay"})),
-    )
-    .await;
-    assert_eq!(status, 409);
-    let (auto, token) = start(
-        &web,
-        json!({"mode": "autonomous", "agent": "planner", "seed": 1}),
-    )
-    .await;
-    assert!(token.is_none());
-    let auto_id = auto["id"].as_str().unwrap();
-    let (status, _) = http(
-        &web,
-        "POST",
-        &format!("/api/v1/trials/{auto_id}/claim"),
-        Some(json!({"operator": "eve"})),
-    )
-    .await;
-    assert_eq!(status, 409);
-    let (status, list) = http(&web, "GET", "/api/v1/trials", None).await;
-    assert_eq!(status, 200);
-    let listed = list["trials"].as_array().unwrap();
-    assert!(
-        listed
-            .iter()
-            .any(|t| t["id"] == open.as_str() && t["claimed"] == true)
-    );
-    assert!(
-        listed
-            .iter()
-            .any(|t| t["id"] == auto_id && t["mode"] == "autonomous")
-    );
-    let (status, jobs) = http(&web, "GET", "/api/v1/jobs", None).await;
-    assert_eq!(status, 200, "{jobs}");
-    assert!(jobs["jobs"].is_array());
-    let (status, body) = http(
-        &web,
-        "POST",
-        "/api/v1/jobs",
-        Some(json!({"stage": "dance"})),
-    )
-    .await;
-    assert_eq!(status, 400, "{body}");
+        // A researcher's open client trial can be claimed once; an autonomous
+        // one cannot be played.
+        let channel = up.channel().await;
+        let open = crate::support::start_client_trial(&channel).await;
+        let (status, claimed) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{open}/claim"),
+            Some(json!({"operator": "eve"})),
+        )
+        .await;
+        assert_eq!(status, 200, "{claimed}");
+        assert!(claimed["token"].is_string());
+        let (status, _) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{open}/claim"),
+            Some(json!({"operator": "fay"})),
+        )
+        .await;
+        assert_eq!(status, 409);
+        let (auto, token) = start(
+            &web,
+            json!({"mode": "autonomous", "agent": "planner", "seed": 1}),
+        )
+        .await;
+        assert!(token.is_none());
+        let auto_id = auto["id"].as_str().unwrap();
+        let (status, _) = http(
+            &web,
+            "POST",
+            &format!("/api/v1/trials/{auto_id}/claim"),
+            Some(json!({"operator": "eve"})),
+        )
+        .await;
+        assert_eq!(status, 409);
+        let (status, list) = http(&web, "GET", "/api/v1/trials", None).await;
+        assert_eq!(status, 200);
+        let listed = list["trials"].as_array().unwrap();
+        assert!(
+            listed
+                .iter()
+                .any(|t| t["id"] == open.as_str() && t["claimed"] == true)
+        );
+        assert!(
+            listed
+                .iter()
+                .any(|t| t["id"] == auto_id && t["mode"] == "autonomous")
+        );
+        let (status, jobs) = http(&web, "GET", "/api/v1/jobs", None).await;
+        assert_eq!(status, 200, "{jobs}");
+        assert!(jobs["jobs"].is_array());
+        let (status, body) = http(
+            &web,
+            "POST",
+            "/api/v1/jobs",
+            Some(json!({"stage": "dance"})),
+        )
+        .await;
+        assert_eq!(status, 400, "{body}");
+    });
 }
