@@ -10,7 +10,7 @@ use fantoccini::key::Key;
 use tempfile::TempDir;
 
 use crate::browser_support::{Browser, artefacts, latency_report, play_presses};
-use crate::support::{Process, e2e};
+use crate::support::{InProcess, e2e};
 use crate::web::wait_for_samples;
 
 /// Starts a trial from the lobby with the mode button `button`, and waits
@@ -38,7 +38,7 @@ async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> 
 fn operators_play_share_and_watch_in_a_real_browser() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let web = up.web().to_owned();
         let channel = up.channel().await;
         let b = Browser::start().await;

@@ -11,7 +11,8 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched, watch,
+    InProcess, Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched,
+    watch,
 };
 use tandem_env::{GridConfig, GridWorld, Layout, plan};
 use tandem_proto::v1::agent_client::AgentClient;
@@ -103,7 +104,7 @@ async fn next_frame(
 fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let channel = up.channel().await;
         let mut orchestrator = OrchestratorClient::new(channel.clone());
         let trial = orchestrator
@@ -190,7 +191,7 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
             .trials;
         assert_eq!(listed.len(), 1);
         assert!(listed[0].ended);
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -198,7 +199,7 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
 fn shared_and_autonomous_trials_record_what_they_stream() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let channel = up.channel().await;
         // Shared: a simulated human, the shipped π_sh with z1 from the encoder.
         let (started, steps, ended) = run_watched(
@@ -274,7 +275,7 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
         .await;
         assert_eq!(pinned.agent_version, "pretrain:1");
         assert_same_steps(&steps, &recorded(&channel, &pinned.id).await);
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -323,7 +324,7 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
 fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let channel = up.channel().await;
         wait_for_version(&channel, true, "shared:1").await;
         assert_eq!(publish(&channel, "shared", "shared").await, 2);
@@ -355,7 +356,7 @@ fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
             .unwrap_err();
         assert_eq!(missing.code(), Code::NotFound, "{missing}");
         assert!(missing.message().contains("shared:9"), "{missing}");
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -370,7 +371,7 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
 fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let channel = up.channel().await;
         let mut orchestrator = OrchestratorClient::new(channel.clone());
         let bad_grid = start(
@@ -473,7 +474,7 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
                 "{service}"
             );
         }
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -682,7 +683,7 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
             "TANDEM_GRPC_PYTHON is not set: run the tests with ./dev test (it installs grpcio)",
         );
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let addr = up.addr.clone();
         let script = concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -733,7 +734,7 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
         assert_eq!(summary["recorded"], summary["steps"]);
         assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
         assert_eq!(summary["unknown_trial"], "NOT_FOUND");
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -741,7 +742,7 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
 fn a_silent_client_gets_no_action_after_the_human_timeout() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let channel = up.channel().await;
         let trial = start(
             &channel,
@@ -775,7 +776,7 @@ fn a_silent_client_gets_no_action_after_the_human_timeout() {
         );
         assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
         assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
-        assert!(up.stop().success());
+        up.stop().await;
     });
 }
 
@@ -861,7 +862,7 @@ fn the_stage_four_job_reports_the_shaping_metrics() {
     e2e(async move {
         tokio::time::timeout(Duration::from_secs(300), async {
             let data = TempDir::new().unwrap();
-            let up = Process::up(data.path());
+            let up = InProcess::up(data.path()).await;
             let channel = up.channel().await;
             let mut trainer = TrainerClient::new(channel.clone());
             let config = tandem_proto::wire::json_to_struct(serde_json::json!({
@@ -910,7 +911,7 @@ fn the_stage_four_job_reports_the_shaping_metrics() {
                 good > bad,
                 "π_sh takes good advice more often than bad: {m:?}"
             );
-            assert!(up.stop().success());
+            up.stop().await;
         })
         .await
         .expect("the Stage IV job finishes within 5 minutes");

@@ -42,13 +42,53 @@ pub fn e2e(body: impl Future<Output = ()> + Send + 'static) {
     }
 }
 
+/// Every service of `tandem up` in this test's own process
+/// ([`tandem::App`] on free loopback ports): real gRPC and HTTP servers,
+/// their addresses known from the start. Process tests ([`Process`]) remain
+/// where a process is the point: signals, separate services, the CLI.
+pub struct InProcess {
+    app: tandem::App,
+    /// The gRPC address.
+    pub addr: String,
+    web: String,
+}
+
+impl InProcess {
+    /// `tandem up`'s services with their data in `data`.
+    pub async fn up(data: &Path) -> Self {
+        let app = tandem::App::start(&tandem::AppConfig::local(data))
+            .await
+            .expect("the platform starts");
+        let addr = app.grpc.to_string();
+        let web = app.web.expect("the web UI listens").to_string();
+        Self { app, addr, web }
+    }
+
+    /// The web UI's address.
+    pub fn web(&self) -> &str {
+        &self.web
+    }
+
+    /// A channel to the gRPC services.
+    pub async fn channel(&self) -> Channel {
+        Endpoint::from_shared(format!("http://{}", self.addr))
+            .unwrap()
+            .connect()
+            .await
+            .expect("the platform accepts connections")
+    }
+
+    /// Stops it as SIGTERM stops `tandem up`: trials end, steps are flushed.
+    pub async fn stop(self) {
+        self.app.stop().await.expect("a clean stop");
+    }
+}
+
 /// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
 pub struct Process {
     child: Child,
     /// The gRPC address it printed.
     pub addr: String,
-    /// The web UI's address (`HOST:PORT`), when it printed one.
-    pub http: Option<String>,
 }
 
 impl Process {
@@ -73,18 +113,9 @@ impl Process {
             .nth(1)
             .unwrap_or_else(|| panic!("no address in {line:?}"))
             .to_owned();
-        let http = line
-            .split_whitespace()
-            .find_map(|w| w.strip_prefix("http://"))
-            .map(|a| a.trim_end_matches(',').to_owned());
         // Keep draining stdout so the process never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
-        Self { child, addr, http }
-    }
-
-    /// The web UI's address.
-    pub fn web(&self) -> &str {
-        self.http.as_deref().expect("the process serves the web UI")
+        Self { child, addr }
     }
 
     /// `tandem up` on port 0 with its data in `data`.

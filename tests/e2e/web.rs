@@ -18,7 +18,7 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::{Process, e2e, samples};
+use crate::support::{InProcess, e2e, samples};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
@@ -131,7 +131,7 @@ pub async fn wait_for_samples(channel: &Channel, id: &str, n: usize) -> Vec<v1::
 fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let web = up.web().to_owned();
         let (trial, token) = start(
             &web,
@@ -293,7 +293,7 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
 fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let web = up.web().to_owned();
         let (trial, token) = start(
             &web,
@@ -346,7 +346,7 @@ fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
 fn a_real_time_trial_steps_with_the_held_arrow() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let web = up.web().to_owned();
         let (trial, token) = start(
         &web,
@@ -406,7 +406,7 @@ fn a_real_time_trial_steps_with_the_held_arrow() {
 fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = InProcess::up(data.path()).await;
         let web = up.web().to_owned();
         let (status, page) = http(&web, "GET", "/", None).await;
         assert_eq!(status, 200);

@@ -1,5 +1,5 @@
-//! Keypress to the next frame drawn, measured in the browser: `tandem up`
-//! (this build) with every service on loopback, the operator UI in headless
+//! Keypress to the next frame drawn, measured in the browser: `tandem up`'s
+//! services (this build, in this process) on loopback, the operator UI in headless
 //! Chromium, 200 lockstep arrow-key presses in manual trials. Prints one JSON
 //! object (p50, p95, max, where the time went) and keeps it with the last
 //! screenshot under `$CARGO_TARGET_TMPDIR/web/`.
@@ -16,14 +16,14 @@ mod browser_support;
 mod support;
 
 use browser_support::{Browser, artefacts, latency_report, play_presses};
-use support::Process;
+use support::InProcess;
 
 const PRESSES: usize = 200;
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let data = tempfile::TempDir::new().expect("a temporary data directory");
-    let up = Process::up(data.path());
+    let up = InProcess::up(data.path()).await;
     let web = up.web().to_owned();
     let b = Browser::start().await;
     b.client
@@ -48,5 +48,5 @@ async fn main() {
     }
     println!("{summary}");
     b.close().await;
-    drop(up);
+    up.stop().await;
 }

@@ -3,11 +3,7 @@
 //! `main` parses arguments, sets up tracing once, runs the command and turns
 //! any error into a message on stderr and a non-zero exit.
 
-mod env;
-mod machine;
-mod platform;
-mod reproduce;
-mod train;
+use tandem::{env, platform, reproduce, train};
 
 use std::process::ExitCode;
 

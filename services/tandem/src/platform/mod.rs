@@ -6,7 +6,7 @@ mod bench;
 mod serve;
 
 pub use bench::PlatformBenchArgs;
-pub use serve::{LocalPlatform, TrainerArgs, UpArgs};
+pub use serve::{App, AppConfig, TrainerArgs, UpArgs};
 
 /// The commands of this crate that need the async runtime.
 #[derive(Debug)]

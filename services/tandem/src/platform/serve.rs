@@ -1,5 +1,5 @@
-//! What needs the trainer: `tandem up` (every service in one process), the
-//! in-process platform of `tandem reproduce`, and `tandem trainer`.
+//! What needs the trainer: every service in one process ([`App`]: `tandem
+//! up`, the platform of `tandem reproduce`, the tests'), and `tandem trainer`.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -11,6 +11,7 @@ use tandem_gateway::Gateway;
 use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::Registry;
 use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
+use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tonic::server::NamedService;
 use tonic::transport::Channel;
@@ -38,82 +39,149 @@ pub struct UpArgs {
     datastore: Option<String>,
 }
 
-/// Every service in one process, on one port.
+/// Every service in one process, on one port, until SIGINT or SIGTERM.
 pub async fn up(args: &UpArgs) -> Result<()> {
-    std::fs::create_dir_all(&args.data)
-        .with_context(|| format!("cannot create {}", args.data.display()))?;
-    let listener = bind(args.grpc).await?;
-    let addr = listener.local_addr()?;
-    let web = bind(args.http).await?;
-    let web_addr = web.local_addr()?;
-    let registry = open_registry(&args.data.join("registry"))?;
-    publish_shipped(&registry)?;
-    let url = args
-        .datastore
-        .clone()
-        .unwrap_or_else(|| format!("sqlite://{}", args.data.join("tandem.db").display()));
-    // The services reach each other over gRPC on the shared port, as they
-    // would across machines.
-    let own = channel(&addr.to_string())?;
-    let cache = cache_dir(&args.data);
-    let stack = every_service(registry, &url, &own, &cache).await?;
-    // The gateway, too, is a client of the orchestrator over gRPC.
-    let gateway = Gateway::new(own.clone(), Some(own));
+    let app = App::start(&AppConfig {
+        grpc: args.grpc,
+        http: Some(args.http),
+        data: args.data.clone(),
+        datastore: args.datastore.clone(),
+        shipped_models: true,
+    })
+    .await?;
     println!(
-        "tandem: gRPC on {addr} (every service), web UI on http://{web_addr}, data in {}",
+        "tandem: gRPC on {} (every service), web UI on http://{}, data in {}",
+        app.grpc,
+        app.web.map(|w| w.to_string()).unwrap_or_default(),
         args.data.display()
     );
-    let stop = stop_on_signal();
-    tokio::try_join!(stack.serve(listener, stopped(stop.clone())), async {
-        tandem_gateway::serve(web, gateway, stopped(stop))
-            .await
-            .context("web UI")
-    },)?;
+    app.run_until(stopped(stop_on_signal())).await?;
     println!("tandem: stopped");
     Ok(())
 }
 
-/// Every gRPC service of `tandem up` (no web UI, no shipped models) in this
-/// process, on a free loopback port, with its data in `data`: the platform
-/// `tandem reproduce` runs on when no `--server` is given.
-pub struct LocalPlatform {
-    /// Where the services listen.
-    pub addr: SocketAddr,
+/// What an [`App`] runs with.
+#[derive(Debug, Clone)]
+pub struct AppConfig {
+    /// Where every gRPC service listens (port 0: any free port).
+    pub grpc: SocketAddr,
+    /// Where the operator web UI listens; none: no web UI.
+    pub http: Option<SocketAddr>,
+    /// Data directory: the SQLite datastore, the model registry, caches.
+    pub data: PathBuf,
+    /// A datastore URL instead of the SQLite file in `data`.
+    pub datastore: Option<String>,
+    /// Publish the shipped models into an empty registry.
+    pub shipped_models: bool,
+}
+
+impl AppConfig {
+    /// Everything on free loopback ports, data in `data`, the shipped
+    /// models published: `tandem up` as a test or a program starts it.
+    pub fn local(data: &Path) -> Self {
+        let any = SocketAddr::from(([127, 0, 0, 1], 0));
+        Self {
+            grpc: any,
+            http: Some(any),
+            data: data.to_owned(),
+            datastore: None,
+            shipped_models: true,
+        }
+    }
+}
+
+/// Every service of `tandem up` running in this process: the gRPC stack on
+/// one port and, when configured, the web UI. `tandem up` is one; so is the
+/// platform `tandem reproduce` runs on without `--server`, and the one the
+/// end-to-end tests start (`App::start(&AppConfig::local(dir))`): real
+/// servers on real ports, their addresses known without reading output.
+pub struct App {
+    /// Where the gRPC services listen.
+    pub grpc: SocketAddr,
+    /// Where the web UI listens.
+    pub web: Option<SocketAddr>,
     stop: watch::Sender<bool>,
     task: tokio::task::JoinHandle<Result<()>>,
 }
 
-impl LocalPlatform {
+impl App {
     /// Starts the services.
     ///
     /// # Errors
-    /// If the data directory, the registry or the datastore cannot be opened.
-    pub async fn start(data: &Path) -> Result<Self> {
+    /// If an address is taken, or the data directory, the registry or the
+    /// datastore cannot be opened.
+    pub async fn start(config: &AppConfig) -> Result<Self> {
+        let data = &config.data;
         std::fs::create_dir_all(data)
             .with_context(|| format!("cannot create {}", data.display()))?;
-        let listener = bind(SocketAddr::from(([127, 0, 0, 1], 0))).await?;
-        let addr = listener.local_addr()?;
+        let listener = bind(config.grpc).await?;
+        let grpc = listener.local_addr()?;
+        let web = match config.http {
+            Some(addr) => Some(bind(addr).await?),
+            None => None,
+        };
+        let web_addr = web.as_ref().map(TcpListener::local_addr).transpose()?;
         let registry = open_registry(&data.join("registry"))?;
-        let url = format!("sqlite://{}", data.join("tandem.db").display());
-        let own = channel(&addr.to_string())?;
-        let cache = cache_dir(data);
-        let stack = every_service(registry, &url, &own, &cache).await?;
+        if config.shipped_models {
+            publish_shipped(&registry)?;
+        }
+        let url = config
+            .datastore
+            .clone()
+            .unwrap_or_else(|| format!("sqlite://{}", data.join("tandem.db").display()));
+        // The services reach each other over gRPC on the shared port, as
+        // they would across machines.
+        let own = channel(&grpc.to_string())?;
+        let stack = every_service(registry, &url, &own, &cache_dir(data)).await?;
         let (stop, stopping) = watch::channel(false);
-        let task = tokio::spawn(stack.serve(listener, stopped(stopping)));
-        Ok(Self { addr, stop, task })
+        let task = tokio::spawn(async move {
+            match web {
+                // The gateway, too, is a client of the orchestrator over gRPC.
+                Some(web) => {
+                    let gateway = Gateway::new(own.clone(), Some(own));
+                    tokio::try_join!(stack.serve(listener, stopped(stopping.clone())), async {
+                        tandem_gateway::serve(web, gateway, stopped(stopping))
+                            .await
+                            .context("web UI")
+                    })
+                    .map(|_| ())
+                }
+                None => stack.serve(listener, stopped(stopping)).await,
+            }
+        });
+        Ok(Self {
+            grpc,
+            web: web_addr,
+            stop,
+            task,
+        })
     }
 
-    /// Stops the services gracefully (recorded steps flushed).
+    /// Stops the services gracefully: running trials end, recorded steps
+    /// are flushed.
     ///
     /// # Errors
-    /// The server's error.
+    /// The servers' error.
     pub async fn stop(self) -> Result<()> {
+        self.run_until(std::future::ready(())).await
+    }
+
+    /// Serves until `stop` resolves, then stops gracefully; returns early
+    /// with the error if a server fails first.
+    ///
+    /// # Errors
+    /// The servers' error.
+    pub async fn run_until(mut self, stop: impl Future<Output = ()>) -> Result<()> {
+        tokio::select! {
+            () = stop => {}
+            result = &mut self.task => return result.context("the platform task failed")?,
+        }
         self.stop.send_replace(true);
         self.task.await.context("the platform task failed")?
     }
 }
 
-/// Every gRPC service in one stack (`tandem up` and [`LocalPlatform`]):
+/// Every gRPC service in one stack (an [`App`]):
 /// they reach each other over gRPC on `own`, the stack's own address, as
 /// they would across machines; the agent follows `shared`, the encoder
 /// `cvae`, the orchestrator's surrogate `pretrain`.

@@ -14,7 +14,7 @@ use clap::Args;
 
 use tandem_serve::channel;
 
-use crate::platform::LocalPlatform;
+use crate::platform::{App, AppConfig};
 use client::Platform;
 use pipeline::{Budget, run_seed};
 use report::RunInfo;
@@ -68,8 +68,14 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
     let (local, address, where_) = match &args.server {
         Some(server) => (None, server.clone(), format!("the platform at {server}")),
         None => {
-            let local = LocalPlatform::start(&scratch.path().join("platform")).await?;
-            let addr = local.addr.to_string();
+            // No web UI and no shipped models: every model is trained here.
+            let local = App::start(&AppConfig {
+                http: None,
+                shipped_models: false,
+                ..AppConfig::local(&scratch.path().join("platform"))
+            })
+            .await?;
+            let addr = local.grpc.to_string();
             (
                 Some(local),
                 addr.clone(),
