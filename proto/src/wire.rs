@@ -2,7 +2,7 @@
 //! their wire forms, in one place for every service and client.
 
 use tandem_env::human::Preset;
-use tandem_env::{ConfigError, GridConfig, R1Scale};
+use tandem_env::{Action, ConfigError, GridConfig, HumanAction, R1Scale};
 
 use crate::v1;
 
@@ -60,6 +60,24 @@ pub fn grid_from_wire(g: Option<&v1::GridConfig>) -> Result<GridConfig, WireErro
     };
     config.validate()?;
     Ok(config)
+}
+
+/// The wire enum of an action.
+pub fn action_to_wire(a: Action) -> v1::Action {
+    crate::action_from_index(a.index() as i64)
+        .unwrap_or_else(|_| unreachable!("every action has a wire value"))
+}
+
+/// The wire enum of a human action (UNSPECIFIED for none).
+pub fn human_to_wire(a: HumanAction) -> v1::Action {
+    a.map_or(v1::Action::Unspecified, action_to_wire)
+}
+
+/// The human action of a wire value (`Some(None)`: no action); `None` for a
+/// value outside the enum.
+pub fn human_from_wire(value: i32) -> Option<HumanAction> {
+    let action = v1::Action::try_from(value).ok()?;
+    tandem_env::human_action_from_index(i64::from(crate::action_index(action))).ok()
 }
 
 /// The wire enum of a simulated human preset.
@@ -161,6 +179,21 @@ pub fn json_to_struct(value: serde_json::Value) -> Option<prost_types::Struct> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wire_actions_outside_the_enum_are_not_actions() {
+        assert_eq!(human_from_wire(0), Some(None));
+        assert_eq!(human_from_wire(1), Some(Some(Action::Left)));
+        assert_eq!(human_from_wire(4), Some(Some(Action::Back)));
+        assert_eq!(human_from_wire(5), None);
+        assert_eq!(human_from_wire(-1), None);
+        for a in Action::ALL {
+            assert_eq!(
+                human_from_wire(human_to_wire(Some(a)) as i32),
+                Some(Some(a))
+            );
+        }
+    }
 
     #[test]
     fn unset_grid_fields_take_defaults_and_bad_ones_are_refused() {

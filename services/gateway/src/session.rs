@@ -27,7 +27,7 @@ use crate::Gateway;
 use crate::protocol::{
     AssistView, ClientMessage, ErrorCode, MAX_MESSAGE, ProtocolError, ServerMessage, parse,
 };
-use crate::view::Mirror;
+use crate::view::Board;
 
 use play::play;
 use watching::watch_trial;
@@ -168,11 +168,11 @@ fn wire_action(index: i8) -> Result<v1::Action, ProtocolError> {
     })
 }
 
-/// A trial and a mirror of its world at the start.
+/// A trial and its board at the start.
 async fn load(
     orchestrator: &mut v1::orchestrator_client::OrchestratorClient<Channel>,
     trial_id: &str,
-) -> Result<(v1::Trial, Mirror), ProtocolError> {
+) -> Result<(v1::Trial, Board), ProtocolError> {
     let trial = orchestrator
         .get_trial(v1::GetTrialRequest {
             id: trial_id.to_owned(),
@@ -180,7 +180,7 @@ async fn load(
         .await
         .map_err(|s| from_status(&s))?
         .into_inner();
-    let mirror = Mirror::new(&trial)
+    let board = Board::new(&trial)
         .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
-    Ok((trial, mirror))
+    Ok((trial, board))
 }

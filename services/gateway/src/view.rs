@@ -1,14 +1,15 @@
 //! What the page draws, computed here so the browser holds no game rules:
 //! each frame says, per cell, whether it is a subgoal, a tree cell shadowed
-//! by the arm, or a tree cell the full head cannot take (an obstacle), and a
-//! [`Mirror`] of the trial's world gives the state *after* each step (the
-//! orchestrator streams the state before it and the trees after).
+//! by the arm, or a tree cell the full head cannot take (an obstacle). A
+//! [`Board`] holds the trial's grid at the state a message names (an
+//! observation's, or a step's state *after*, as the orchestrator streams
+//! it) and plays nothing itself.
 
 use serde::Serialize;
-use tandem_env::{Action, GridConfig, GridWorld, Layout, manual_tick_limit};
+use tandem_env::{GridConfig, GridWorld, Layout, manual_tick_limit};
 use tandem_proto::names::name_of;
 use tandem_proto::v1;
-use tandem_proto::wire::grid_from_wire;
+use tandem_proto::wire::{grid_from_wire, human_from_wire};
 
 use crate::protocol::AssistView;
 
@@ -75,29 +76,29 @@ impl Frame {
     }
 }
 
-/// Why a trial's data cannot be mirrored.
+/// Why a trial's data cannot be drawn.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum MirrorError {
+pub enum BoardError {
     /// The trial's grid configuration or layout is not one the world takes.
     #[error("the trial's {0}")]
     Invalid(String),
 }
 
-/// A copy of a trial's world that follows its observations and steps.
+/// A trial's grid, set to the state each message names.
 #[derive(Debug, Clone)]
-pub struct Mirror {
+pub struct Board {
     world: GridWorld,
 }
 
-impl Mirror {
+impl Board {
     /// The world of `trial` at its start.
     ///
     /// # Errors
     /// When the trial's grid or layout do not fit together.
-    pub fn new(trial: &v1::Trial) -> Result<Self, MirrorError> {
+    pub fn new(trial: &v1::Trial) -> Result<Self, BoardError> {
         let spec = trial.spec.clone().unwrap_or_default();
         let config =
-            grid_from_wire(spec.grid.as_ref()).map_err(|e| MirrorError::Invalid(e.to_string()))?;
+            grid_from_wire(spec.grid.as_ref()).map_err(|e| BoardError::Invalid(e.to_string()))?;
         let trees = trial
             .layout
             .as_ref()
@@ -109,7 +110,7 @@ impl Mirror {
             })
             .unwrap_or_default();
         let layout = Layout::from_flat(&config, trees)
-            .map_err(|e| MirrorError::Invalid(format!("layout: {e}")))?;
+            .map_err(|e| BoardError::Invalid(format!("layout: {e}")))?;
         Ok(Self {
             world: GridWorld::new(config, &layout),
         })
@@ -125,7 +126,7 @@ impl Mirror {
         Frame::of(&self.world)
     }
 
-    /// Moves the mirror to an observation's state.
+    /// The board at an observation's state.
     pub fn observe(&mut self, o: &v1::ObservationFrame) -> Frame {
         let state = o.state.clone().unwrap_or_default();
         let trees = self.fit(&o.trees);
@@ -133,23 +134,16 @@ impl Mirror {
         self.frame()
     }
 
-    /// Plays a step from the state it was taken in and returns the world
-    /// after it (the step's own tree counts win if they ever disagree).
-    pub fn step(&mut self, step: &v1::Step) -> Frame {
-        let state = step.state.clone().unwrap_or_default();
-        let trees = self.world.trees().to_vec();
+    /// The world after `step`: its `after` state and trees. A step
+    /// recorded before `after` was kept shows its own state instead.
+    pub fn after(&mut self, step: &v1::Step) -> Frame {
+        let state = step
+            .after
+            .clone()
+            .or_else(|| step.state.clone())
+            .unwrap_or_default();
+        let trees = self.fit(&step.trees);
         self.set(&trees, &state);
-        let idle = step.event == v1::Event::Idle as i32;
-        if let (false, Some(action)) = (idle, action_of(step.executed_action)) {
-            // A step the orchestrator took is legal in the same state.
-            let _ = self.world.step(action);
-        }
-        let after = self.fit(&step.trees);
-        if after != self.world.trees() {
-            let (s, r) = self.world.position();
-            let payload = self.world.payload();
-            self.world.set_state(&after, s, r, payload);
-        }
         self.frame()
     }
 
@@ -161,7 +155,7 @@ impl Mirror {
         self.world.set_state(trees, sector, ring, payload);
     }
 
-    /// Tree counts of the wire, or the mirror's own if they do not fit.
+    /// Tree counts of the wire, or the board's own if they do not fit.
     fn fit(&self, trees: &[u32]) -> Vec<u8> {
         if trees.len() == self.world.config().cells() {
             trees
@@ -174,15 +168,9 @@ impl Mirror {
     }
 }
 
-/// The environment action of a wire action (none for "no action").
-pub fn action_of(wire: i32) -> Option<Action> {
-    let index = usize::try_from(wire.checked_sub(1)?).ok()?;
-    Action::ALL.get(index).copied()
-}
-
 /// The page's index of a wire action (0 left … 3 back), none for "no action".
-fn index_of(wire: i32) -> Option<u8> {
-    action_of(wire).map(|a| a.index() as u8)
+pub fn index_of(wire: i32) -> Option<u8> {
+    human_from_wire(wire).flatten().map(|a| a.index() as u8)
 }
 
 /// One step as the page shows it.
@@ -222,8 +210,8 @@ pub struct StepView {
 }
 
 impl StepView {
-    /// The view of `step`, moving the mirror past it.
-    pub fn new(step: &v1::Step, mirror: &mut Mirror) -> Self {
+    /// The view of `step`, drawn on `board`.
+    pub fn new(step: &v1::Step, board: &mut Board) -> Self {
         let human = index_of(step.human_action);
         let agent = index_of(step.agent_action);
         Self {
@@ -248,7 +236,7 @@ impl StepView {
             terminated: step.terminated,
             truncated: step.truncated,
             z1: step.z1.clone(),
-            frame: mirror.step(step),
+            frame: board.after(step),
         }
     }
 }

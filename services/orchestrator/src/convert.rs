@@ -3,7 +3,8 @@
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use prost_types::Timestamp;
-use tandem_env::{Action, EpisodeMetrics, HumanAction, Observation};
+use tandem_env::{EpisodeMetrics, Observation};
+use tandem_proto::names::from_name;
 use tandem_proto::v1;
 use tonic::Status;
 
@@ -64,37 +65,9 @@ pub fn observation_to_proto(o: &Observation) -> v1::Observation {
     }
 }
 
-/// The wire enum of an action.
-pub fn action_to_proto(a: Action) -> v1::Action {
-    tandem_proto::action_from_index(a.index() as i64)
-        .unwrap_or_else(|_| unreachable!("every action has a wire value"))
-}
-
-/// The wire enum of a human action (UNSPECIFIED for none).
-pub fn human_to_proto(a: HumanAction) -> v1::Action {
-    a.map_or(v1::Action::Unspecified, action_to_proto)
-}
-
-/// The human action of a wire value; `None` for a value outside the enum.
-pub fn human_from_wire(value: i32) -> Option<HumanAction> {
-    let action = v1::Action::try_from(value).ok()?;
-    let index = tandem_proto::action_index(action);
-    tandem_env::human_action_from_index(i64::from(index)).ok()
-}
-
 /// The wire enum of an event name (`StepRow::event`).
 pub fn event_to_proto(name: &str) -> v1::Event {
-    match name {
-        "move" => v1::Event::Move,
-        "cut" => v1::Event::Cut,
-        "store" => v1::Event::Store,
-        "goal" => v1::Event::Goal,
-        "out_of_bounds" => v1::Event::OutOfBounds,
-        "collision" => v1::Event::Collision,
-        "trapped" => v1::Event::Trapped,
-        "idle" => v1::Event::Idle,
-        _ => v1::Event::Unspecified,
-    }
+    from_name(name)
 }
 
 fn small_to_proto(index: i8) -> v1::Action {
@@ -122,6 +95,7 @@ pub fn step_to_proto(s: &StepRow) -> v1::Step {
         terminated: s.terminated,
         truncated: s.truncated,
         time: Some(timestamp(s.time_us)),
+        after: s.after.as_ref().map(observation_to_proto),
     }
 }
 
@@ -156,14 +130,5 @@ mod tests {
         assert_eq!(page("", 5000).unwrap(), (0, MAX_PAGE));
         let err = page("abc", 10).unwrap_err();
         assert_eq!(err.code(), tonic::Code::InvalidArgument);
-    }
-
-    #[test]
-    fn wire_actions_outside_the_enum_are_not_actions() {
-        assert_eq!(human_from_wire(0), Some(None));
-        assert_eq!(human_from_wire(1), Some(Some(Action::Left)));
-        assert_eq!(human_from_wire(4), Some(Some(Action::Back)));
-        assert_eq!(human_from_wire(5), None);
-        assert_eq!(human_from_wire(-1), None);
     }
 }

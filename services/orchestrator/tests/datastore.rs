@@ -39,6 +39,12 @@ fn step(trial_id: &str, step: u32) -> StepRow {
             s3: vec![-1, 3, -1, 7],
         },
         trees: vec![0, 1, 0, 1],
+        // Rows from before `after` was kept have none: both round-trip.
+        after: (step % 2 == 0).then(|| Observation {
+            pos: [2, 0],
+            payload: 3,
+            s3: vec![-1, -1, -1, 5],
+        }),
         human_action: if step % 3 == 0 { -1 } else { (step % 4) as i8 },
         agent_action: Some(2),
         executed_action: 2,

@@ -61,7 +61,7 @@ pub(super) async fn play(
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
-    let (trial, mut mirror) = load(&mut orchestrator, trial_id).await?;
+    let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
     let view = TrialView::new(&trial);
     let adjustable = view.assist.adjustable;
     let timeout_ms = (view.human_timeout_ms > 0).then_some(view.human_timeout_ms);
@@ -76,7 +76,7 @@ pub(super) async fn play(
     let welcome = ServerMessage::Welcome {
         role: Role::Operator,
         trial: Box::new(view),
-        frame: mirror.frame(),
+        frame: board.frame(),
         timing: Some(claim.timing),
     };
     if !send(socket, &welcome).await {
@@ -142,8 +142,8 @@ pub(super) async fn play(
                         }
                         Some(ServerMessage::Observation {
                             step: o.step,
-                            frame: mirror.observe(&o),
-                            agent_action: crate::view::action_of(o.agent_action).map(|a| a.index() as u8),
+                            frame: board.observe(&o),
+                            agent_action: crate::view::index_of(o.agent_action),
                             z1: o.z1,
                             timeout_ms,
                         })
@@ -151,7 +151,7 @@ pub(super) async fn play(
                     Frame::Step(s) => {
                         // A step the human timeout took has no action of ours.
                         turn.waiting = None;
-                        Some(ServerMessage::Step(Box::new(StepView::new(&s, &mut mirror))))
+                        Some(ServerMessage::Step(Box::new(StepView::new(&s, &mut board))))
                     }
                     Frame::Assist(a) => Some(ServerMessage::Assist(assist_view(&a, adjustable))),
                     Frame::Error(e) => Some(from_frame(&e).into()),

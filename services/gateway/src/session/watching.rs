@@ -17,7 +17,7 @@ pub(super) async fn watch_trial(
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
-    let (trial, mut mirror) = load(&mut orchestrator, trial_id).await?;
+    let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
     let mut events = orchestrator
         .watch_trial(v1::WatchTrialRequest {
             id: trial_id.to_owned(),
@@ -28,7 +28,7 @@ pub(super) async fn watch_trial(
     let welcome = ServerMessage::Welcome {
         role: Role::Watcher,
         trial: Box::new(TrialView::new(&trial)),
-        frame: mirror.frame(),
+        frame: board.frame(),
         timing: None,
     };
     if !send(socket, &welcome).await {
@@ -39,7 +39,7 @@ pub(super) async fn watch_trial(
             _ = stop.changed() => return Ok(Exit::Closed),
             event = events.message() => match event {
                 Ok(Some(v1::TrialEvent { kind: Some(v1::trial_event::Kind::Step(s)) })) => {
-                    ServerMessage::Step(Box::new(StepView::new(&s, &mut mirror)))
+                    ServerMessage::Step(Box::new(StepView::new(&s, &mut board)))
                 }
                 Ok(Some(v1::TrialEvent { kind: Some(v1::trial_event::Kind::Ended(t)) })) => {
                     send(socket, &ServerMessage::Ended { trial: Box::new(TrialView::new(&t)) }).await;

@@ -26,7 +26,7 @@ fn trial() -> v1::Trial {
 
 #[test]
 fn cells_say_what_the_arm_can_reach() {
-    let m = Mirror::new(&trial()).unwrap();
+    let m = Board::new(&trial()).unwrap();
     let f = m.frame();
     assert_eq!((f.sector, f.ring, f.payload), (0, 0, 0));
     assert_eq!(f.cells[0], CellKind::Storage);
@@ -37,11 +37,18 @@ fn cells_say_what_the_arm_can_reach() {
 }
 
 #[test]
-fn the_mirror_plays_steps_and_marks_a_full_head() {
-    let mut m = Mirror::new(&trial()).unwrap();
-    // left (sector 0 → 1) cuts the 2 trees at (1, 0).
+fn a_step_is_drawn_in_its_after_state_and_a_full_head_marks_obstacles() {
+    let mut m = Board::new(&trial()).unwrap();
+    // left (sector 0 → 1) cut the 2 trees at (1, 0): the step says where
+    // the machine is after it, and the board draws that.
     let step = v1::Step {
         state: Some(v1::Observation::default()),
+        after: Some(v1::Observation {
+            sector: 1,
+            ring: 0,
+            payload: 2,
+            ..v1::Observation::default()
+        }),
         executed_action: v1::Action::Left as i32,
         event: v1::Event::Cut as i32,
         trees: {
@@ -51,12 +58,12 @@ fn the_mirror_plays_steps_and_marks_a_full_head() {
         },
         ..v1::Step::default()
     };
-    let f = m.step(&step);
+    let f = m.after(&step);
     assert_eq!((f.sector, f.ring, f.payload), (1, 0, 2));
     assert_eq!(f.trees[3], 0);
     // (1, 1) is no longer shadowed; two more fill the head (p_max 4).
     assert_eq!(f.cells[4], CellKind::Subgoal);
-    let mut full = Mirror::new(&trial()).unwrap();
+    let mut full = Board::new(&trial()).unwrap();
     let mut trees = trial().layout.unwrap().trees;
     trees[3] = 0;
     let f = full.observe(&v1::ObservationFrame {
@@ -75,7 +82,7 @@ fn the_mirror_plays_steps_and_marks_a_full_head() {
 
 #[test]
 fn idle_ticks_move_nothing_and_blocked_actions_stay() {
-    let mut m = Mirror::new(&trial()).unwrap();
+    let mut m = Board::new(&trial()).unwrap();
     let layout = trial().layout.unwrap().trees;
     let idle = v1::Step {
         state: Some(v1::Observation::default()),
@@ -84,6 +91,7 @@ fn idle_ticks_move_nothing_and_blocked_actions_stay() {
         trees: layout.clone(),
         ..v1::Step::default()
     };
+    // A step recorded without `after` is drawn at its own state.
     let view = StepView::new(&idle, &mut m);
     assert_eq!(view.executed_action, None);
     assert!(!view.bad, "an idle tick is not a bad event");

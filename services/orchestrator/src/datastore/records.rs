@@ -52,6 +52,8 @@ pub struct StepRow {
     pub state: Observation,
     /// Trees after the step, flat.
     pub trees: Vec<u8>,
+    /// The state after the step (none in rows recorded before it was kept).
+    pub after: Option<Observation>,
     /// `a_H`, -1 for none.
     pub human_action: i8,
     /// `a_A`, if there was an agent.

@@ -10,7 +10,7 @@ use tonic::Code;
 use super::runner::Runner;
 use super::{ClientEvent, FrameSender, HumanSource};
 use crate::config::{assist_from_proto, assist_to_proto};
-use crate::convert::human_from_wire;
+use tandem_proto::wire::human_from_wire;
 
 /// The client actor's state inside the task.
 pub(super) struct ClientState {

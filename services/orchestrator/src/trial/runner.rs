@@ -18,10 +18,11 @@ use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
 
 use super::client::{ClientState, Wait};
 use super::{AgentSource, HumanSource, TrialHandle};
-use crate::convert::{human_to_proto, now_us, observation_to_proto, step_to_proto};
+use crate::convert::{now_us, observation_to_proto, step_to_proto};
 use crate::datastore::{StepRow, TrialEnd};
 use crate::peers::Peers;
 use crate::recorder::{Record, Recorder};
+use tandem_proto::wire::human_to_wire;
 
 /// What a candidate proposal leads to.
 #[derive(Debug, Clone)]
@@ -121,7 +122,7 @@ impl Runner {
             let current = v1::HistoryStep {
                 state: Some(observation_to_proto(&obs)),
                 human_action: 0,
-                surrogate_action: human_to_proto(surrogate) as i32,
+                surrogate_action: human_to_wire(surrogate) as i32,
             };
             let started;
             let (human, decision) = match &mut self.human {
@@ -148,7 +149,7 @@ impl Runner {
                         step: tick,
                         state: current.state.clone(),
                         trees: self.world.trees().iter().map(|&t| u32::from(t)).collect(),
-                        agent_action: human_to_proto(shown.agent) as i32,
+                        agent_action: human_to_wire(shown.agent) as i32,
                         z1: shown.z1,
                     };
                     match self
@@ -197,7 +198,7 @@ impl Runner {
             }
             tracing::trace!(trial = %handle.id, step = tick, micros = started.elapsed().as_micros() as u64, "step");
             previous = Some(v1::HistoryStep {
-                human_action: human_to_proto(human) as i32,
+                human_action: human_to_wire(human) as i32,
                 ..current
             });
             tick += 1;
@@ -286,6 +287,7 @@ impl Runner {
             step: tick,
             state: obs.clone(),
             trees: self.world.trees().to_vec(),
+            after: Some(Observation::of(&self.world)),
             human_action: human_action_index(human),
             agent_action: done.agent.map(|a| a.index() as i8),
             executed_action: human_action_index(done.executed),
@@ -329,7 +331,7 @@ impl Runner {
                 let mut history = Vec::with_capacity(2);
                 history.extend(previous.iter().cloned());
                 history.push(v1::HistoryStep {
-                    human_action: human_to_proto(human) as i32,
+                    human_action: human_to_wire(human) as i32,
                     ..current.clone()
                 });
                 let z1 = self.peers.encode(history).await?;

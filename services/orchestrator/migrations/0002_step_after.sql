@@ -1,0 +1,3 @@
+-- The state after each step (JSON, like state_json); NULL in steps recorded
+-- before it was kept.
+ALTER TABLE steps ADD COLUMN after_json TEXT;
