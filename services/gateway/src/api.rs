@@ -9,13 +9,11 @@ use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use tandem_proto::v1;
-use tonic::Code;
 
 use crate::Gateway;
-use crate::claims::ClaimError;
+pub use crate::error::ApiError;
 use crate::protocol::Timing;
 use crate::view::{Mode, TrialView};
 
@@ -26,68 +24,6 @@ pub const TICK_MS: std::ops::RangeInclusive<u64> = 100..=5000;
 /// How long past a real-time tick the orchestrator waits before it counts
 /// no action by itself (a page that dropped), ms.
 const REALTIME_GRACE_MS: u64 = 2000;
-
-/// An API error: an HTTP status and a message for people.
-#[derive(Debug)]
-pub struct ApiError {
-    status: StatusCode,
-    message: String,
-}
-
-impl ApiError {
-    /// An error with `status`.
-    pub fn new(status: StatusCode, message: impl Into<String>) -> Self {
-        Self {
-            status,
-            message: message.into(),
-        }
-    }
-
-    fn bad_request(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, message)
-    }
-}
-
-impl From<tonic::Status> for ApiError {
-    fn from(s: tonic::Status) -> Self {
-        let status = match s.code() {
-            Code::InvalidArgument | Code::OutOfRange => StatusCode::BAD_REQUEST,
-            Code::NotFound => StatusCode::NOT_FOUND,
-            Code::AlreadyExists | Code::FailedPrecondition | Code::Aborted => StatusCode::CONFLICT,
-            Code::PermissionDenied => StatusCode::FORBIDDEN,
-            Code::ResourceExhausted => StatusCode::TOO_MANY_REQUESTS,
-            Code::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
-            Code::DeadlineExceeded => StatusCode::GATEWAY_TIMEOUT,
-            _ => StatusCode::BAD_GATEWAY,
-        };
-        Self::new(status, s.message().to_owned())
-    }
-}
-
-impl From<JsonRejection> for ApiError {
-    fn from(r: JsonRejection) -> Self {
-        Self::new(r.status(), r.body_text())
-    }
-}
-
-impl From<ClaimError> for ApiError {
-    fn from(e: ClaimError) -> Self {
-        let status = match e {
-            ClaimError::Taken(_) => StatusCode::CONFLICT,
-            ClaimError::NotYours(_) => StatusCode::FORBIDDEN,
-        };
-        Self::new(status, e.to_string())
-    }
-}
-
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        let body = serde_json::json!({
-            "error": { "status": self.status.as_u16(), "message": self.message }
-        });
-        (self.status, Json(body)).into_response()
-    }
-}
 
 /// Any unknown path.
 pub async fn not_found() -> ApiError {

@@ -18,6 +18,7 @@
 pub mod api;
 mod assets;
 pub mod claims;
+mod error;
 pub mod jobs;
 pub mod protocol;
 mod session;

@@ -17,8 +17,9 @@ mod watching;
 mod play;
 
 use axum::extract::State;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, WebSocketUpgrade};
 use axum::response::Response;
+use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tandem_proto::v1;
 use tonic::Code;
 use tonic::transport::Channel;
@@ -38,6 +39,18 @@ pub async fn upgrade(State(gw): State<Gateway>, ws: WebSocketUpgrade) -> Respons
         .on_upgrade(move |socket| run(gw, socket))
 }
 
+/// What a session talks over: axum's WebSocket, or anything with its two
+/// halves (the unit tests use a pair of channels).
+pub trait Socket:
+    Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send
+{
+}
+
+impl<T> Socket for T where
+    T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send
+{
+}
+
 /// Why a session loop returned.
 enum Exit {
     /// The browser went away (or the gateway stops): close.
@@ -54,8 +67,8 @@ enum Received {
     Nothing,
 }
 
-async fn receive(socket: &mut WebSocket) -> Received {
-    match socket.recv().await {
+async fn receive(socket: &mut impl Socket) -> Received {
+    match socket.next().await {
         None | Some(Err(_)) | Some(Ok(Message::Close(_))) => Received::Gone,
         Some(Ok(Message::Text(text))) => match parse(text.as_str()) {
             Ok(m) => Received::Message(m),
@@ -70,14 +83,15 @@ async fn receive(socket: &mut WebSocket) -> Received {
 }
 
 /// Sends one message; false when the browser is gone.
-async fn send(socket: &mut WebSocket, message: &ServerMessage) -> bool {
+async fn send(socket: &mut impl Socket, message: &ServerMessage) -> bool {
     socket
         .send(Message::Text(message.to_text().into()))
         .await
         .is_ok()
 }
 
-async fn run(gw: Gateway, mut socket: WebSocket) {
+/// Serves one socket until the page goes or the gateway stops.
+async fn run(gw: Gateway, mut socket: impl Socket) {
     let mut stop = gw.stopping();
     loop {
         let received = tokio::select! {
@@ -184,3 +198,6 @@ async fn load(
         .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
     Ok((trial, board))
 }
+
+#[cfg(test)]
+mod tests;

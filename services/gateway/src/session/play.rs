@@ -3,7 +3,6 @@
 
 use std::time::Duration;
 
-use axum::extract::ws::WebSocket;
 use tandem_proto::v1;
 use tandem_proto::v1::join_trial_response::Kind as Frame;
 use tokio::sync::{mpsc, watch};
@@ -17,6 +16,7 @@ use crate::claims::Claim;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage, Timing};
 use crate::view::{StepView, TrialView};
 
+use super::Socket;
 use super::*;
 
 /// Where an operator's session stands between messages.
@@ -55,7 +55,7 @@ impl Turn {
 
 pub(super) async fn play(
     gw: &Gateway,
-    socket: &mut WebSocket,
+    socket: &mut impl Socket,
     trial_id: &str,
     claim: Claim,
     stop: &mut watch::Receiver<bool>,

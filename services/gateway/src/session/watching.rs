@@ -1,6 +1,5 @@
 //! A watch session: a trial's steps from WatchTrial, forwarded to the page.
 
-use axum::extract::ws::WebSocket;
 use tandem_proto::v1;
 use tokio::sync::watch;
 
@@ -8,11 +7,12 @@ use crate::Gateway;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage};
 use crate::view::{StepView, TrialView};
 
+use super::Socket;
 use super::*;
 
 pub(super) async fn watch_trial(
     gw: &Gateway,
-    socket: &mut WebSocket,
+    socket: &mut impl Socket,
     trial_id: &str,
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Exit, ProtocolError> {
