@@ -1,6 +1,6 @@
 // The lobby: the trial table, starting and claiming trials, the operator's name.
 
-import { $, fmt, shortId, store, toast } from "./util.js";
+import { $, fillTable, fmt, shortId, store, toast } from "./util.js";
 import { api } from "./api.js";
 
 export const Lobby = {
@@ -8,10 +8,7 @@ export const Lobby = {
   async refresh() {
     try {
       const { trials } = await api("/api/v1/trials");
-      const body = $("trial-table").tBodies[0];
-      body.innerHTML = "";
-      for (const t of trials.slice(0, 200)) {
-        const tr = body.insertRow();
+      fillTable("trial-table", trials.slice(0, 200), (tr, t) => {
         tr.dataset.trialId = t.id;
         tr.insertCell().innerHTML = `<span class="mono" title="${t.id}">${shortId(t.id)}</span>`;
         tr.insertCell().textContent = t.mode;
@@ -24,11 +21,16 @@ export const Lobby = {
         const open = (t.mode === "manual" || t.mode === "shared") && t.state !== "ended";
         if (open && mine) act.appendChild(button(t.joined ? "Rejoin" : "Play", () => { location.hash = `#/play/${t.id}`; }));
         else if (open && !t.claimed && !t.joined) act.appendChild(button("Claim", () => claim(t.id)));
-        act.appendChild(button("Watch", () => { location.hash = `#/watch/${t.id}`; }, "secondary"));
-      }
+        act.appendChild(watchButton(t.id));
+      });
     } catch (e) { toast("trials: " + e.message); }
   },
 };
+
+// A button that opens trial `id` to watch.
+export function watchButton(id) {
+  return button("Watch", () => { location.hash = `#/watch/${id}`; }, "secondary");
+}
 
 export function button(text, onclick, cls) {
   const b = document.createElement("button");

@@ -1,9 +1,9 @@
 // The research page: recorded trials, training jobs and their live curves.
 
-import { $, fmt, shortId, toast } from "./util.js";
+import { $, fillTable, fmt, shortId, toast } from "./util.js";
 import { api } from "./api.js";
 import { drawCurve } from "./grid.js";
-import { button } from "./lobby.js";
+import { button, watchButton } from "./lobby.js";
 
 export const Research = {
   source: null,
@@ -11,10 +11,7 @@ export const Research = {
     this.trials();
     try {
       const { jobs } = await api("/api/v1/jobs");
-      const body = $("job-table").tBodies[0];
-      body.innerHTML = "";
-      for (const j of jobs) {
-        const tr = body.insertRow();
+      fillTable("job-table", jobs, (tr, j) => {
         tr.insertCell().innerHTML = `<span class="mono">${shortId(j.id)}</span>`;
         tr.insertCell().textContent = j.stage;
         tr.insertCell().textContent = j.state + (j.error ? `: ${j.error}` : "");
@@ -22,22 +19,19 @@ export const Research = {
         const act = tr.insertCell();
         act.appendChild(button("Curves", () => this.follow(j.id), "secondary"));
         if (j.state === "running" || j.state === "queued") act.appendChild(button("Cancel", () => api(`/api/v1/jobs/${j.id}/cancel`, {}).then(() => this.refresh(), (e) => toast(e.message))));
-      }
+      });
       if (!this.source && jobs.length) this.follow(jobs[0].id);
     } catch (e) { toast("jobs: " + e.message); }
   },
   async trials() {
     try {
       const { trials } = await api("/api/v1/trials");
-      const body = $("research-trials").tBodies[0];
-      body.innerHTML = "";
-      for (const t of trials.slice(0, 300)) {
-        const tr = body.insertRow();
+      fillTable("research-trials", trials.slice(0, 300), (tr, t) => {
         const cells = [shortId(t.id), t.mode, t.operator || t.human || "—", t.agent || "—", t.outcome || t.state,
           t.metrics.steps, t.metrics.ha_interactions, t.metrics.aa_followed, fmt(t.metrics.return)];
         cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i >= 5) td.className = "num"; });
-        tr.insertCell().appendChild(button("Watch", () => { location.hash = `#/watch/${t.id}`; }, "secondary"));
-      }
+        tr.insertCell().appendChild(watchButton(t.id));
+      });
     } catch (e) { toast("trials: " + e.message); }
   },
   follow(id) {

@@ -25,3 +25,10 @@ export const store = {
 export const actionName = (a) => (a === null || a === undefined || a < 0) ? "none" : `${ARROWS[a]} ${ACTIONS[a]}`;
 export const fmt = (x, d = 1) => (x === null || x === undefined) ? "—" : Number(x).toFixed(d);
 export const shortId = (id) => id.length > 12 ? id.slice(0, 8) + "…" + id.slice(-4) : id;
+
+// Replaces the rows of table `id` with one per item, filled by `row(tr, item)`.
+export function fillTable(id, items, row) {
+  const body = $(id).tBodies[0];
+  body.innerHTML = "";
+  for (const item of items) row(body.insertRow(), item);
+}

@@ -5,8 +5,6 @@
 
 mod model;
 mod service;
-mod watch;
 
 pub use model::{AgentError, LoadedModel, ModelSlot, info, load};
 pub use service::{AgentService, RegistrySource, serve};
-pub use watch::follow_registry;

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use rand::SeedableRng;
-use tandem_agent::{AgentService, ModelSlot, RegistrySource, follow_registry, serve};
+use tandem_agent::{AgentService, ModelSlot, RegistrySource, serve};
 use tandem_env::{GridConfig, GridWorld, Layout, write_features};
 use tandem_models::{ActorCritic, ActorCriticSpec, Features, InputLayout, Policy, save_policy};
 use tandem_proto::action_index;
@@ -15,7 +15,7 @@ use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{DecideRequest, InfoRequest, ModelChunk, ModelHeader, PrepareRequest};
-use tandem_registry::{Registry, RegistryService};
+use tandem_registry::{Registry, RegistryService, follow_into};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
@@ -110,11 +110,12 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let status = agent.info(InfoRequest {}).await.unwrap_err();
     assert_eq!(status.code(), Code::Unavailable, "no model yet: {status}");
 
-    tokio::spawn(follow_registry(
+    tokio::spawn(follow_into(
         registry.clone(),
         "pretrain".into(),
         root.path().join("cache"),
         Arc::clone(&slot),
+        Policy::load,
     ));
     assert_eq!(
         publish(&mut registry, "pretrain", &asset("pretrain")).await,

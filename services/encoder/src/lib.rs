@@ -4,6 +4,4 @@
 
 mod service;
 
-pub use service::{
-    EncoderModel, EncoderService, EncoderSlot, LoadedEncoder, follow_registry, serve,
-};
+pub use service::{EncoderModel, EncoderService, EncoderSlot, LoadedEncoder, serve};

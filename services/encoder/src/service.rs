@@ -1,7 +1,7 @@
 //! `tandem.v1.Encoder`.
 
 use std::future::Future;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
@@ -9,14 +9,12 @@ use tandem_models::fused::Tape;
 use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
 use tandem_proto::action_index;
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
-use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
 use tandem_proto::wire::grid_to_wire;
-use tandem_registry::{Loaded, ModelSlot, follow_into};
+use tandem_registry::{Loaded, ModelSlot};
 use tandem_serving::{BoxStream, batched, standard_routes};
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
-use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
 /// A cVAE with the grid its windows are computed on.
@@ -229,19 +227,6 @@ impl Encoder for EncoderService {
             grid: Some(grid_to_wire(&e.model.grid)),
         }))
     }
-}
-
-/// Watches the registry for `name`, serving each version as it arrives.
-///
-/// # Errors
-/// The status that ended the watch.
-pub async fn follow_registry(
-    client: ModelRegistryClient<Channel>,
-    name: String,
-    cache: PathBuf,
-    slot: Arc<EncoderSlot>,
-) -> Result<(), Status> {
-    follow_into(client, name, cache, slot, EncoderModel::load).await
 }
 
 /// Serves the encoder, with gRPC health and reflection, until `shutdown`.

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use tandem_encoder::{EncoderSlot, follow_registry, serve};
+use tandem_encoder::{EncoderModel, EncoderSlot, serve};
 use tandem_env::{Action, GridConfig, GridWorld, Layout, Observation};
 use tandem_models::{Cvae, WindowStep, error_class};
 use tandem_proto::action_from_index;
@@ -12,7 +12,7 @@ use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
-use tandem_registry::{Registry, RegistryService};
+use tandem_registry::{Registry, RegistryService, follow_into};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
@@ -62,11 +62,12 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
         Code::Unavailable
     );
 
-    tokio::spawn(follow_registry(
+    tokio::spawn(follow_into(
         client,
         "cvae".into(),
         root.path().join("cache"),
         Arc::clone(&slot),
+        EncoderModel::load,
     ));
     registry.publish_dir("cvae", &asset("cvae")).unwrap();
     let mut version = String::new();

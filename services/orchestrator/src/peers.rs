@@ -207,6 +207,11 @@ impl Peers {
             .map_err(|_| Status::internal("agent: the answer has no action"))
     }
 
+    /// Whether a surrogate (a Stage I policy) for `world`'s grid is loaded.
+    pub fn has_surrogate(&self, world: &GridWorld) -> bool {
+        self.surrogate(world, &mut Tape::default()).is_some()
+    }
+
     /// The surrogate optimum's action in `world`, if a Stage I policy for
     /// its grid is loaded.
     pub fn surrogate(&self, world: &GridWorld, tape: &mut Tape) -> Option<Action> {

@@ -125,12 +125,7 @@ impl Trials {
             }
             AgentConfig::Model { version } => {
                 let model = self.peers.resolve(version, &config.grid).await?;
-                if model.shared
-                    && self
-                        .peers
-                        .surrogate(&world, &mut Default::default())
-                        .is_none()
-                {
+                if model.shared && !self.peers.has_surrogate(&world) {
                     return Err(Status::unavailable(
                         "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
                     ));
@@ -140,10 +135,7 @@ impl Trials {
         };
         if config.record_suggestion
             && matches!(agent, AgentSource::None)
-            && self
-                .peers
-                .surrogate(&world, &mut Default::default())
-                .is_none()
+            && !self.peers.has_surrogate(&world)
         {
             return Err(Status::unavailable(
                 "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",

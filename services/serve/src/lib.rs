@@ -15,7 +15,9 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
-pub use serve::{GatewayArgs, ModelServiceArgs, OrchestratorArgs, stop_on_signal, stopped};
+pub use serve::{
+    GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, stop_on_signal, stopped,
+};
 pub use stack::{
     Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
     publish_shipped, shutdown_signal,
@@ -99,8 +101,8 @@ impl Command {
         block_on(server, async move {
             match self {
                 Self::Orchestrator(a) => serve::orchestrator(&a).await,
-                Self::Agent(a) => serve::agent_alone(&a).await,
-                Self::Encoder(a) => serve::encoder_alone(&a).await,
+                Self::Agent(a) => serve::model_service_alone(&a, ModelService::Agent).await,
+                Self::Encoder(a) => serve::model_service_alone(&a, ModelService::Encoder).await,
                 Self::Gateway(a) => serve::gateway_alone(&a).await,
                 Self::Trial { command, server } => client::trial(&command, &server).await,
                 Self::Data { command, server } => client::data(&command, &server).await,

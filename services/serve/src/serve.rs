@@ -115,46 +115,40 @@ pub struct ModelServiceArgs {
     cache: PathBuf,
 }
 
-/// The agent service alone.
-pub async fn agent_alone(args: &ModelServiceArgs) -> Result<()> {
-    let service = agent(
-        channel(&args.registry)?,
-        args.model("shared"),
-        &args.cache,
-        None,
-    )?;
-    model_service_alone(
-        args,
-        "agent",
-        Stack {
-            agent: Some(service),
-            ..Stack::default()
-        },
-    )
-    .await
+/// Which model service to run alone.
+#[derive(Debug, Clone, Copy)]
+pub enum ModelService {
+    /// The agent (default model `shared`).
+    Agent,
+    /// The encoder (default model `cvae`).
+    Encoder,
 }
 
-/// The encoder service alone.
-pub async fn encoder_alone(args: &ModelServiceArgs) -> Result<()> {
-    let service = encoder(
-        channel(&args.registry)?,
-        args.model("cvae"),
-        &args.cache,
-        None,
-    )?;
-    model_service_alone(
-        args,
-        "encoder",
-        Stack {
-            encoder: Some(service),
-            ..Stack::default()
-        },
-    )
-    .await
-}
-
-/// Serves one model service's `stack` on `--listen` until a signal.
-async fn model_service_alone(args: &ModelServiceArgs, what: &str, stack: Stack) -> Result<()> {
+/// The agent or the encoder alone, on `--listen`, until a signal.
+pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -> Result<()> {
+    let registry = channel(&args.registry)?;
+    let (what, stack) = match which {
+        ModelService::Agent => {
+            let service = agent(registry, args.model("shared"), &args.cache, None)?;
+            (
+                "agent",
+                Stack {
+                    agent: Some(service),
+                    ..Stack::default()
+                },
+            )
+        }
+        ModelService::Encoder => {
+            let service = encoder(registry, args.model("cvae"), &args.cache, None)?;
+            (
+                "encoder",
+                Stack {
+                    encoder: Some(service),
+                    ..Stack::default()
+                },
+            )
+        }
+    };
     let listener = bind(args.listen).await?;
     println!("tandem {what}: on {}", listener.local_addr()?);
     stack.serve(listener, shutdown_signal()).await

@@ -274,19 +274,14 @@ pub async fn trial(command: &TrialCommand, server: &ServerArg) -> Result<()> {
             }
         }
         TrialCommand::Watch { id } => watch(&mut client, id, server.json).await?,
-        TrialCommand::Stop { id } => {
-            let t = client
-                .terminate_trial(TerminateTrialRequest { id: id.clone() })
-                .await?
-                .into_inner();
-            print_trial(&t, server.json);
-        }
-        TrialCommand::Get { id } => {
-            let t = client
-                .get_trial(GetTrialRequest { id: id.clone() })
-                .await?
-                .into_inner();
-            print_trial(&t, server.json);
+        TrialCommand::Stop { id } | TrialCommand::Get { id } => {
+            let id = id.clone();
+            let t = if matches!(command, TrialCommand::Stop { .. }) {
+                client.terminate_trial(TerminateTrialRequest { id }).await?
+            } else {
+                client.get_trial(GetTrialRequest { id }).await?
+            };
+            print_trial(&t.into_inner(), server.json);
         }
     }
     Ok(())
