@@ -7,10 +7,9 @@
 
 use fantoccini::Locator;
 use fantoccini::key::Key;
-use tempfile::TempDir;
 
 use crate::browser_support::{Browser, artefacts, latency_report, play_presses};
-use crate::support::{InProcess, e2e};
+use crate::support::with_platform;
 use crate::web::wait_for_samples;
 
 /// Starts a trial from the lobby with the mode button `button`, and waits
@@ -36,11 +35,9 @@ async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> 
 
 #[test]
 fn operators_play_share_and_watch_in_a_real_browser() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let web = up.web().to_owned();
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let web = p.web.clone();
+        let channel = p.channel.clone();
         let b = Browser::start().await;
 
         // The lobby: a name, then a manual trial.

@@ -11,8 +11,8 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    InProcess, Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched,
-    watch,
+    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched, watch,
+    with_platform,
 };
 use tandem_env::{GridConfig, GridWorld, Layout, plan};
 use tandem_proto::v1::agent_client::AgentClient;
@@ -102,10 +102,8 @@ async fn next_frame(
 
 #[test]
 fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
         let mut orchestrator = OrchestratorClient::new(channel.clone());
         let trial = orchestrator
             .start_trial(StartTrialRequest {
@@ -191,16 +189,13 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
             .trials;
         assert_eq!(listed.len(), 1);
         assert!(listed[0].ended);
-        up.stop().await;
     });
 }
 
 #[test]
 fn shared_and_autonomous_trials_record_what_they_stream() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
         // Shared: a simulated human, the shipped π_sh with z1 from the encoder.
         let (started, steps, ended) = run_watched(
             &channel,
@@ -275,7 +270,6 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
         .await;
         assert_eq!(pinned.agent_version, "pretrain:1");
         assert_same_steps(&steps, &recorded(&channel, &pinned.id).await);
-        up.stop().await;
     });
 }
 
@@ -322,10 +316,8 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
 
 #[test]
 fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
         wait_for_version(&channel, true, "shared:1").await;
         assert_eq!(publish(&channel, "shared", "shared").await, 2);
         wait_for_version(&channel, true, "shared:2").await;
@@ -356,7 +348,6 @@ fn a_published_version_is_served_by_the_running_agent_without_a_restart() {
             .unwrap_err();
         assert_eq!(missing.code(), Code::NotFound, "{missing}");
         assert!(missing.message().contains("shared:9"), "{missing}");
-        up.stop().await;
     });
 }
 
@@ -369,10 +360,8 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
 
 #[test]
 fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
         let mut orchestrator = OrchestratorClient::new(channel.clone());
         let bad_grid = start(
             &channel,
@@ -474,7 +463,6 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
                 "{service}"
             );
         }
-        up.stop().await;
     });
 }
 
@@ -677,14 +665,12 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
 
 #[test]
 fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
-    e2e(async move {
+    with_platform(|p| async move {
         // Python's grpcio, installed by ./dev (TANDEM_GRPC_PYTHON names it).
         let python = std::env::var("TANDEM_GRPC_PYTHON").expect(
             "TANDEM_GRPC_PYTHON is not set: run the tests with ./dev test (it installs grpcio)",
         );
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let addr = up.addr.clone();
+        let addr = p.addr.clone();
         let script = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../tests/e2e/stock_client.py"
@@ -734,16 +720,13 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
         assert_eq!(summary["recorded"], summary["steps"]);
         assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
         assert_eq!(summary["unknown_trial"], "NOT_FOUND");
-        up.stop().await;
     });
 }
 
 #[test]
 fn a_silent_client_gets_no_action_after_the_human_timeout() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let channel = up.channel().await;
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
         let trial = start(
             &channel,
             v1::TrialSpec {
@@ -776,7 +759,6 @@ fn a_silent_client_gets_no_action_after_the_human_timeout() {
         );
         assert_eq!(ended.metrics.unwrap().ha_interactions, 0);
         assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
-        up.stop().await;
     });
 }
 
@@ -859,61 +841,54 @@ fn tandem_up_records_into_postgresql_when_the_url_says_so() {
 /// random human's plain follow rate lies between its two shaping rates.
 #[test]
 fn the_stage_four_job_reports_the_shaping_metrics() {
-    e2e(async move {
-        tokio::time::timeout(Duration::from_secs(300), async {
-            let data = TempDir::new().unwrap();
-            let up = InProcess::up(data.path()).await;
-            let channel = up.channel().await;
-            let mut trainer = TrainerClient::new(channel.clone());
-            let config = tandem_proto::wire::json_to_struct(serde_json::json!({
-                "tests": 8, "humans": ["expert", "random"], "record": false
-            }));
-            let job = trainer
-                .start_job(StartJobRequest {
-                    stage: v1::Stage::Eval as i32,
-                    config,
-                    ..StartJobRequest::default()
-                })
-                .await
-                .unwrap()
-                .into_inner();
-            let mut progress = trainer
-                .watch_job(WatchJobRequest { id: job.id.clone() })
-                .await
-                .unwrap()
-                .into_inner();
-            let mut last = None;
-            while let Some(p) = progress.next().await {
-                last = Some(p.unwrap());
-            }
-            assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
-            let done = trainer
-                .list_jobs(ListJobsRequest {})
-                .await
-                .unwrap()
-                .into_inner()
-                .jobs
-                .into_iter()
-                .find(|j| j.id == job.id)
-                .unwrap();
-            let m = &done.metrics;
-            let expert = m["expert_follow_optimal"];
-            assert!(expert > 0.0 && expert <= 1.0, "{m:?}");
-            assert!((expert - m["expert_follow_rate"]).abs() < 1e-12, "{m:?}");
-            assert!(!m.contains_key("expert_follow_not_optimal"), "{m:?}");
-            let (good, bad, all) = (
-                m["random_follow_optimal"],
-                m["random_follow_not_optimal"],
-                m["random_follow_rate"],
-            );
-            assert!(good.min(bad) <= all && all <= good.max(bad), "{m:?}");
-            assert!(
-                good > bad,
-                "π_sh takes good advice more often than bad: {m:?}"
-            );
-            up.stop().await;
-        })
-        .await
-        .expect("the Stage IV job finishes within 5 minutes");
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
+        let mut trainer = TrainerClient::new(channel.clone());
+        let config = tandem_proto::wire::json_to_struct(serde_json::json!({
+            "tests": 8, "humans": ["expert", "random"], "record": false
+        }));
+        let job = trainer
+            .start_job(StartJobRequest {
+                stage: v1::Stage::Eval as i32,
+                config,
+                ..StartJobRequest::default()
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut progress = trainer
+            .watch_job(WatchJobRequest { id: job.id.clone() })
+            .await
+            .unwrap()
+            .into_inner();
+        let mut last = None;
+        while let Some(p) = progress.next().await {
+            last = Some(p.unwrap());
+        }
+        assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
+        let done = trainer
+            .list_jobs(ListJobsRequest {})
+            .await
+            .unwrap()
+            .into_inner()
+            .jobs
+            .into_iter()
+            .find(|j| j.id == job.id)
+            .unwrap();
+        let m = &done.metrics;
+        let expert = m["expert_follow_optimal"];
+        assert!(expert > 0.0 && expert <= 1.0, "{m:?}");
+        assert!((expert - m["expert_follow_rate"]).abs() < 1e-12, "{m:?}");
+        assert!(!m.contains_key("expert_follow_not_optimal"), "{m:?}");
+        let (good, bad, all) = (
+            m["random_follow_optimal"],
+            m["random_follow_not_optimal"],
+            m["random_follow_rate"],
+        );
+        assert!(good.min(bad) <= all && all <= good.max(bad), "{m:?}");
+        assert!(
+            good > bad,
+            "π_sh takes good advice more often than bad: {m:?}"
+        );
     });
 }

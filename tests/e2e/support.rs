@@ -84,6 +84,38 @@ impl InProcess {
     }
 }
 
+/// What a test gets of the platform [`with_platform`] started.
+#[derive(Clone)]
+pub struct Platform {
+    /// A channel to every gRPC service.
+    pub channel: Channel,
+    /// The gRPC address (`HOST:PORT`).
+    pub addr: String,
+    /// The web UI's address (`HOST:PORT`).
+    pub web: String,
+}
+
+/// Runs `test` against every service of `tandem up`, started in this
+/// process with its data in a fresh directory, under the [`e2e`] watchdog;
+/// then stops the services as SIGTERM would (trials end, steps flushed).
+pub fn with_platform<F, Fut>(test: F)
+where
+    F: FnOnce(Platform) -> Fut + Send + 'static,
+    Fut: Future<Output = ()> + Send,
+{
+    e2e(async move {
+        let data = tempfile::TempDir::new().expect("a data directory");
+        let up = InProcess::up(data.path()).await;
+        let platform = Platform {
+            channel: up.channel().await,
+            addr: up.addr.clone(),
+            web: up.web().to_owned(),
+        };
+        test(platform).await;
+        up.stop().await;
+    });
+}
+
 /// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
 pub struct Process {
     child: Child,

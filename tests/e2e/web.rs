@@ -12,13 +12,12 @@ use hyper_util::client::legacy::Client;
 use hyper_util::rt::TokioExecutor;
 use serde_json::{Value, json};
 use tandem_proto::v1;
-use tempfile::TempDir;
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::{InProcess, e2e, samples};
+use crate::support::{samples, with_platform};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
@@ -129,10 +128,8 @@ pub async fn wait_for_samples(channel: &Channel, id: &str, n: usize) -> Vec<v1::
 
 #[test]
 fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let web = up.web().to_owned();
+    with_platform(|p| async move {
+        let web = p.web.clone();
         let (trial, token) = start(
             &web,
             json!({"mode": "manual", "operator": "ada", "seed": 5, "human_timeout_ms": 0}),
@@ -271,7 +268,7 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
         assert_eq!(status, 200);
 
         // The step is in the datastore; stopping ends the operator's session.
-        let channel = up.channel().await;
+        let channel = p.channel.clone();
         let recorded = wait_for_samples(&channel, &id, 1).await;
         assert_eq!(recorded[0].executed_action, v1::Action::Left as i32);
         assert_eq!(recorded[0].human_action, v1::Action::Left as i32);
@@ -291,10 +288,8 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
 
 #[test]
 fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let web = up.web().to_owned();
+    with_platform(|p| async move {
+        let web = p.web.clone();
         let (trial, token) = start(
             &web,
             json!({"mode": "shared", "operator": "cy", "seed": 2, "c1": 10, "c2": 10}),
@@ -344,10 +339,8 @@ fn a_shared_trial_shows_the_agent_and_takes_the_operators_autonomy_settings() {
 
 #[test]
 fn a_real_time_trial_steps_with_the_held_arrow() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let web = up.web().to_owned();
+    with_platform(|p| async move {
+        let web = p.web.clone();
         let (trial, token) = start(
         &web,
         json!({"mode": "manual", "operator": "dee", "seed": 9, "timing": {"mode": "realtime", "tick_ms": 150}}),
@@ -404,10 +397,8 @@ fn a_real_time_trial_steps_with_the_held_arrow() {
 
 #[test]
 fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
-    e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = InProcess::up(data.path()).await;
-        let web = up.web().to_owned();
+    with_platform(|p| async move {
+        let web = p.web.clone();
         let (status, page) = http(&web, "GET", "/", None).await;
         assert_eq!(status, 200);
         assert!(page.as_str().unwrap().contains("<title>Tandem"), "{page}");
@@ -458,7 +449,7 @@ fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
 
         // A researcher's open client trial can be claimed once; an autonomous
         // one cannot be played.
-        let channel = up.channel().await;
+        let channel = p.channel.clone();
         let open = crate::support::start_client_trial(&channel).await;
         let (status, claimed) = http(
             &web,
