@@ -12,7 +12,7 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 /// Tandem's serving services (orchestrator, agent, encoder, web UI) and
 /// client commands; `tandem` adds the trainer and `tandem up`.
 #[derive(Debug, Parser)]
-#[command(name = "tandem-serve", version, about, long_about = None)]
+#[command(name = "tandem-serve", version, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: tandem_serve::Command,
