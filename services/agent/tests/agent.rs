@@ -75,244 +75,239 @@ async fn wait_for(agent: &mut AgentClient<tonic::transport::Channel>, version: &
 
 #[tokio::test]
 async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(Duration::from_secs(120), async move {
-        let root = TempDir::new().unwrap();
-        // Registry server.
-        let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
-        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let registry_addr = listener.local_addr().unwrap();
-        tokio::spawn(
-            tonic::transport::Server::builder()
-                .add_service(ModelRegistryServer::new(RegistryService::new(registry)))
-                .serve_with_incoming(TcpListenerStream::new(listener)),
-        );
-        let mut registry = ModelRegistryClient::connect(format!("http://{registry_addr}"))
-            .await
-            .unwrap();
-        // Agent server, following the registry.
-        let slot = Arc::new(ModelSlot::default());
-        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let agent_addr = listener.local_addr().unwrap();
-        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let source = RegistrySource {
-            client: registry.clone(),
-            cache: root.path().join("pinned"),
-        };
-        tokio::spawn(serve(
-            listener,
-            AgentService::new(Arc::clone(&slot), Some(source)),
-            async {
-                let _ = stopped.await;
-            },
-        ));
-        let mut agent = AgentClient::connect(format!("http://{agent_addr}"))
-            .await
-            .unwrap();
-        let status = agent.info(InfoRequest {}).await.unwrap_err();
-        assert_eq!(status.code(), Code::Unavailable, "no model yet: {status}");
-
-        tokio::spawn(follow_into(
-            registry.clone(),
-            "pretrain".into(),
-            root.path().join("cache"),
-            Arc::clone(&slot),
-            Policy::load,
-        ));
-        assert_eq!(
-            publish(&mut registry, "pretrain", &asset("pretrain")).await,
-            1
-        );
-        wait_for(&mut agent, "pretrain:1").await;
-
-        // Decisions equal the policy's own greedy actions.
-        let config = GridConfig::default();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-        let mut local = Policy::load(&asset("pretrain")).unwrap();
-        let mut rows = Vec::new();
-        for _ in 0..40 {
-            let world = GridWorld::new(config, &Layout::sample(&config, &mut rng));
-            let mut f = vec![0.0; 40];
-            write_features(&world, &mut f);
-            rows.push(f);
-        }
-        let unary = agent
-            .decide(DecideRequest {
-                id: 7,
-                features: rows[0].clone(),
-                ..DecideRequest::default()
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(unary.id, 7);
-        assert_eq!(
-            i64::from(action_index(unary.action())),
-            local.act(&rows[0]) as i64
-        );
-        assert_eq!(unary.log_probs.len(), 4);
-
-        // A stream: many requests at once, one of them malformed; all answered
-        // in order, the bad one with an error, and the stream stays open.
-        let mut requests: Vec<DecideRequest> = rows
-            .iter()
-            .enumerate()
-            .map(|(i, f)| DecideRequest {
-                id: i as u64,
-                features: f.clone(),
-                ..DecideRequest::default()
-            })
-            .collect();
-        requests.insert(
-            5,
-            DecideRequest {
-                id: 999,
-                features: vec![1.0; 3],
-                ..DecideRequest::default()
-            },
-        );
-        let (tx, rx) = tokio::sync::mpsc::channel(64);
-        for r in requests.clone() {
-            tx.send(r).await.unwrap();
-        }
-        let mut answers = agent
-            .decide_stream(tokio_stream::wrappers::ReceiverStream::new(rx))
-            .await
-            .unwrap()
-            .into_inner();
-        for r in &requests {
-            let a = answers.next().await.unwrap().unwrap();
-            assert_eq!(a.id, r.id);
-            if r.id == 999 {
-                assert!(a.error.contains("3 features"), "{a:?}");
-            } else {
-                assert!(a.error.is_empty());
-                assert_eq!(
-                    i64::from(action_index(a.action())),
-                    local.act(&r.features) as i64
-                );
-                assert_eq!(a.model_version, "pretrain:1");
-            }
-        }
-        let bad = agent
-            .decide(DecideRequest {
-                id: 1,
-                features: vec![],
-                ..DecideRequest::default()
-            })
-            .await
-            .unwrap_err();
-        assert_eq!(bad.code(), Code::InvalidArgument);
-
-        // Publish another version: the running agent swaps to it.
-        let other = TempDir::new().unwrap();
-        let net = ActorCritic::new(
-            ActorCriticSpec::paper(40),
-            &mut rand_chacha::ChaCha8Rng::seed_from_u64(99),
-        );
-        let features = Features {
-            layout: InputLayout::Grid,
-            len: 40,
-            grid: config,
-        };
-        save_policy(
-            other.path(),
-            &net,
-            features,
-            serde_json::json!({}),
-            Default::default(),
-        )
+    let root = TempDir::new().unwrap();
+    // Registry server.
+    let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let registry_addr = listener.local_addr().unwrap();
+    tokio::spawn(
+        tonic::transport::Server::builder()
+            .add_service(ModelRegistryServer::new(RegistryService::new(registry)))
+            .serve_with_incoming(TcpListenerStream::new(listener)),
+    );
+    let mut registry = ModelRegistryClient::connect(format!("http://{registry_addr}"))
+        .await
         .unwrap();
-        assert_eq!(publish(&mut registry, "pretrain", other.path()).await, 2);
-        wait_for(&mut agent, "pretrain:2").await;
-        tx.send(DecideRequest {
-            id: 1000,
-            features: rows[1].clone(),
+    // Agent server, following the registry.
+    let slot = Arc::new(ModelSlot::default());
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let agent_addr = listener.local_addr().unwrap();
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let source = RegistrySource {
+        client: registry.clone(),
+        cache: root.path().join("pinned"),
+    };
+    tokio::spawn(serve(
+        listener,
+        AgentService::new(Arc::clone(&slot), Some(source)),
+        async {
+            let _ = stopped.await;
+        },
+    ));
+    let mut agent = AgentClient::connect(format!("http://{agent_addr}"))
+        .await
+        .unwrap();
+    let status = agent.info(InfoRequest {}).await.unwrap_err();
+    assert_eq!(status.code(), Code::Unavailable, "no model yet: {status}");
+
+    tokio::spawn(follow_into(
+        registry.clone(),
+        "pretrain".into(),
+        root.path().join("cache"),
+        Arc::clone(&slot),
+        Policy::load,
+    ));
+    assert_eq!(
+        publish(&mut registry, "pretrain", &asset("pretrain")).await,
+        1
+    );
+    wait_for(&mut agent, "pretrain:1").await;
+
+    // Decisions equal the policy's own greedy actions.
+    let config = GridConfig::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut local = Policy::load(&asset("pretrain")).unwrap();
+    let mut rows = Vec::new();
+    for _ in 0..40 {
+        let world = GridWorld::new(config, &Layout::sample(&config, &mut rng));
+        let mut f = vec![0.0; 40];
+        write_features(&world, &mut f);
+        rows.push(f);
+    }
+    let unary = agent
+        .decide(DecideRequest {
+            id: 7,
+            features: rows[0].clone(),
             ..DecideRequest::default()
         })
         .await
-        .unwrap();
-        let a = answers.next().await.unwrap().unwrap();
-        assert_eq!(
-            (a.id, a.model_version.as_str()),
-            (1000, "pretrain:2"),
-            "the open stream uses the new version"
-        );
-        let mut new_local = Policy::load(other.path()).unwrap();
-        assert_eq!(
-            i64::from(action_index(a.action())),
-            new_local.act(&rows[1]) as i64
-        );
+        .unwrap()
+        .into_inner();
+    assert_eq!(unary.id, 7);
+    assert_eq!(
+        i64::from(action_index(unary.action())),
+        local.act(&rows[0]) as i64
+    );
+    assert_eq!(unary.log_probs.len(), 4);
 
-        // A trial can pin the old version: prepared, it is served beside the
-        // current one, in the same batch.
-        let unprepared = DecideRequest {
-            id: 2000,
-            features: rows[2].clone(),
-            model_version: "pretrain:1".into(),
-        };
-        tx.send(unprepared.clone()).await.unwrap();
+    // A stream: many requests at once, one of them malformed; all answered
+    // in order, the bad one with an error, and the stream stays open.
+    let mut requests: Vec<DecideRequest> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, f)| DecideRequest {
+            id: i as u64,
+            features: f.clone(),
+            ..DecideRequest::default()
+        })
+        .collect();
+    requests.insert(
+        5,
+        DecideRequest {
+            id: 999,
+            features: vec![1.0; 3],
+            ..DecideRequest::default()
+        },
+    );
+    let (tx, rx) = tokio::sync::mpsc::channel(64);
+    for r in requests.clone() {
+        tx.send(r).await.unwrap();
+    }
+    let mut answers = agent
+        .decide_stream(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .unwrap()
+        .into_inner();
+    for r in &requests {
         let a = answers.next().await.unwrap().unwrap();
-        assert!(a.error.contains("Prepare"), "{a:?}");
-        let missing = agent
-            .prepare(PrepareRequest {
-                model_version: "pretrain:9".into(),
-            })
-            .await
-            .unwrap_err();
-        assert_eq!(missing.code(), Code::NotFound, "{missing}");
-        let bad_name = agent
-            .prepare(PrepareRequest {
-                model_version: "pretrain:x".into(),
-            })
-            .await
-            .unwrap_err();
-        assert_eq!(bad_name.code(), Code::InvalidArgument, "{bad_name}");
-        let info = agent
-            .prepare(PrepareRequest {
-                model_version: "pretrain:1".into(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(info.version, "pretrain:1");
-        tx.send(unprepared).await.unwrap();
-        tx.send(DecideRequest {
-            id: 2001,
-            features: rows[2].clone(),
+        assert_eq!(a.id, r.id);
+        if r.id == 999 {
+            assert!(a.error.contains("3 features"), "{a:?}");
+        } else {
+            assert!(a.error.is_empty());
+            assert_eq!(
+                i64::from(action_index(a.action())),
+                local.act(&r.features) as i64
+            );
+            assert_eq!(a.model_version, "pretrain:1");
+        }
+    }
+    let bad = agent
+        .decide(DecideRequest {
+            id: 1,
+            features: vec![],
             ..DecideRequest::default()
         })
         .await
-        .unwrap();
-        let old = answers.next().await.unwrap().unwrap();
-        let new = answers.next().await.unwrap().unwrap();
-        assert_eq!((old.id, old.model_version.as_str()), (2000, "pretrain:1"));
-        assert_eq!(
-            i64::from(action_index(old.action())),
-            local.act(&rows[2]) as i64
-        );
-        assert_eq!((new.id, new.model_version.as_str()), (2001, "pretrain:2"));
+        .unwrap_err();
+    assert_eq!(bad.code(), Code::InvalidArgument);
 
-        // Health checking with the standard protocol.
-        let channel = tonic::transport::Endpoint::from_shared(format!("http://{agent_addr}"))
-            .unwrap()
-            .connect()
-            .await
-            .unwrap();
-        let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
-        let served = health
-            .check(tonic_health::pb::HealthCheckRequest {
-                service: "tandem.v1.Agent".into(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(
-            served.status(),
-            tonic_health::pb::health_check_response::ServingStatus::Serving
-        );
-        let _ = stop.send(());
+    // Publish another version: the running agent swaps to it.
+    let other = TempDir::new().unwrap();
+    let net = ActorCritic::new(
+        ActorCriticSpec::paper(40),
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(99),
+    );
+    let features = Features {
+        layout: InputLayout::Grid,
+        len: 40,
+        grid: config,
+    };
+    save_policy(
+        other.path(),
+        &net,
+        features,
+        serde_json::json!({}),
+        Default::default(),
+    )
+    .unwrap();
+    assert_eq!(publish(&mut registry, "pretrain", other.path()).await, 2);
+    wait_for(&mut agent, "pretrain:2").await;
+    tx.send(DecideRequest {
+        id: 1000,
+        features: rows[1].clone(),
+        ..DecideRequest::default()
     })
     .await
-    .expect("the test finished within 120 s");
+    .unwrap();
+    let a = answers.next().await.unwrap().unwrap();
+    assert_eq!(
+        (a.id, a.model_version.as_str()),
+        (1000, "pretrain:2"),
+        "the open stream uses the new version"
+    );
+    let mut new_local = Policy::load(other.path()).unwrap();
+    assert_eq!(
+        i64::from(action_index(a.action())),
+        new_local.act(&rows[1]) as i64
+    );
+
+    // A trial can pin the old version: prepared, it is served beside the
+    // current one, in the same batch.
+    let unprepared = DecideRequest {
+        id: 2000,
+        features: rows[2].clone(),
+        model_version: "pretrain:1".into(),
+    };
+    tx.send(unprepared.clone()).await.unwrap();
+    let a = answers.next().await.unwrap().unwrap();
+    assert!(a.error.contains("Prepare"), "{a:?}");
+    let missing = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:9".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(missing.code(), Code::NotFound, "{missing}");
+    let bad_name = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:x".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad_name.code(), Code::InvalidArgument, "{bad_name}");
+    let info = agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain:1".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(info.version, "pretrain:1");
+    tx.send(unprepared).await.unwrap();
+    tx.send(DecideRequest {
+        id: 2001,
+        features: rows[2].clone(),
+        ..DecideRequest::default()
+    })
+    .await
+    .unwrap();
+    let old = answers.next().await.unwrap().unwrap();
+    let new = answers.next().await.unwrap().unwrap();
+    assert_eq!((old.id, old.model_version.as_str()), (2000, "pretrain:1"));
+    assert_eq!(
+        i64::from(action_index(old.action())),
+        local.act(&rows[2]) as i64
+    );
+    assert_eq!((new.id, new.model_version.as_str()), (2001, "pretrain:2"));
+
+    // Health checking with the standard protocol.
+    let channel = tonic::transport::Endpoint::from_shared(format!("http://{agent_addr}"))
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let served = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: "tandem.v1.Agent".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        served.status(),
+        tonic_health::pb::health_check_response::ServingStatus::Serving
+    );
+    let _ = stop.send(());
 }

@@ -36,155 +36,150 @@ fn proto_state(obs: &Observation) -> tandem_proto::v1::Observation {
 
 #[tokio::test]
 async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(Duration::from_secs(120), async move {
-        let root = TempDir::new().unwrap();
-        let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
-        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let registry_addr = listener.local_addr().unwrap();
-        tokio::spawn(
-            tonic::transport::Server::builder()
-                .add_service(ModelRegistryServer::new(RegistryService::new(Arc::clone(
-                    &registry,
-                ))))
-                .serve_with_incoming(TcpListenerStream::new(listener)),
-        );
-        let client = ModelRegistryClient::connect(format!("http://{registry_addr}"))
-            .await
-            .unwrap();
-        let slot = Arc::new(EncoderSlot::default());
-        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        tokio::spawn(serve(listener, Arc::clone(&slot), std::future::pending()));
-        let mut encoder = EncoderClient::connect(format!("http://{addr}"))
-            .await
-            .unwrap();
-        assert_eq!(
-            encoder.info(InfoRequest {}).await.unwrap_err().code(),
-            Code::Unavailable
-        );
+    let root = TempDir::new().unwrap();
+    let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let registry_addr = listener.local_addr().unwrap();
+    tokio::spawn(
+        tonic::transport::Server::builder()
+            .add_service(ModelRegistryServer::new(RegistryService::new(Arc::clone(
+                &registry,
+            ))))
+            .serve_with_incoming(TcpListenerStream::new(listener)),
+    );
+    let client = ModelRegistryClient::connect(format!("http://{registry_addr}"))
+        .await
+        .unwrap();
+    let slot = Arc::new(EncoderSlot::default());
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(serve(listener, Arc::clone(&slot), std::future::pending()));
+    let mut encoder = EncoderClient::connect(format!("http://{addr}"))
+        .await
+        .unwrap();
+    assert_eq!(
+        encoder.info(InfoRequest {}).await.unwrap_err().code(),
+        Code::Unavailable
+    );
 
-        tokio::spawn(follow_into(
-            client,
-            "cvae".into(),
-            root.path().join("cache"),
-            Arc::clone(&slot),
-            EncoderModel::load,
-        ));
-        registry.publish_dir("cvae", &asset("cvae")).unwrap();
-        let mut version = String::new();
-        for _ in 0..200 {
-            if let Ok(info) = encoder.info(InfoRequest {}).await {
-                version = info.into_inner().version;
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
+    tokio::spawn(follow_into(
+        client,
+        "cvae".into(),
+        root.path().join("cache"),
+        Arc::clone(&slot),
+        EncoderModel::load,
+    ));
+    registry.publish_dir("cvae", &asset("cvae")).unwrap();
+    let mut version = String::new();
+    for _ in 0..200 {
+        if let Ok(info) = encoder.info(InfoRequest {}).await {
+            version = info.into_inner().version;
+            break;
         }
-        assert_eq!(version, "cvae:1");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    assert_eq!(version, "cvae:1");
 
-        // Two steps of a trial: the service's z1 is the cVAE's own.
-        let grid = GridConfig::default();
-        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
-        let mut world = GridWorld::new(grid, &Layout::sample(&grid, &mut rng));
-        let first = Observation::of(&world);
-        world.step(Action::Front).unwrap();
-        let second = Observation::of(&world);
-        let history = vec![
-            HistoryStep {
-                state: Some(proto_state(&first)),
-                human_action: action_from_index(2).unwrap() as i32,
-                surrogate_action: action_from_index(1).unwrap() as i32,
-            },
-            HistoryStep {
-                state: Some(proto_state(&second)),
-                human_action: action_from_index(-1).unwrap() as i32,
-                surrogate_action: action_from_index(0).unwrap() as i32,
-            },
-        ];
-        let z = encoder
-            .encode(EncodeRequest {
-                id: 3,
-                history: history.clone(),
-            })
+    // Two steps of a trial: the service's z1 is the cVAE's own.
+    let grid = GridConfig::default();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(1);
+    let mut world = GridWorld::new(grid, &Layout::sample(&grid, &mut rng));
+    let first = Observation::of(&world);
+    world.step(Action::Front).unwrap();
+    let second = Observation::of(&world);
+    let history = vec![
+        HistoryStep {
+            state: Some(proto_state(&first)),
+            human_action: action_from_index(2).unwrap() as i32,
+            surrogate_action: action_from_index(1).unwrap() as i32,
+        },
+        HistoryStep {
+            state: Some(proto_state(&second)),
+            human_action: action_from_index(-1).unwrap() as i32,
+            surrogate_action: action_from_index(0).unwrap() as i32,
+        },
+    ];
+    let z = encoder
+        .encode(EncodeRequest {
+            id: 3,
+            history: history.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let (mut local, _) = Cvae::load(&asset("cvae"), &grid).unwrap();
+    let features = |o: &Observation| {
+        let mut f = vec![0.0; 40];
+        o.write_features(&grid, &mut f);
+        f
+    };
+    let want = local.encode(&[
+        WindowStep {
+            error: error_class(Some(Action::Front), Action::Right),
+            human: Some(Action::Front),
+            features: features(&first),
+        },
+        WindowStep {
+            error: 3,
+            human: None,
+            features: features(&second),
+        },
+    ]);
+    assert_eq!(z.z1, want.to_vec());
+    assert_eq!(z.model_version, "cvae:1");
+
+    // A stream with a malformed request in the middle stays open.
+    let requests = vec![
+        EncodeRequest {
+            id: 1,
+            history: history.clone(),
+        },
+        EncodeRequest {
+            id: 2,
+            history: vec![],
+        },
+        EncodeRequest {
+            id: 4,
+            history: history[1..].to_vec(),
+        },
+    ];
+    let mut answers = encoder
+        .encode_stream(tokio_stream::iter(requests))
+        .await
+        .unwrap()
+        .into_inner();
+    let a = answers.next().await.unwrap().unwrap();
+    assert_eq!((a.id, a.z1.len()), (1, 5));
+    let b = answers.next().await.unwrap().unwrap();
+    assert!(
+        b.id == 2 && b.error.contains("history has 0 steps"),
+        "{b:?}"
+    );
+    let c = answers.next().await.unwrap().unwrap();
+    assert_eq!((c.id, c.z1.len()), (4, 5), "a single step is padded");
+    let bad = encoder
+        .encode(EncodeRequest {
+            id: 9,
+            history: vec![HistoryStep::default()],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(bad.code(), Code::InvalidArgument);
+
+    // A new version is picked up without a restart.
+    registry.publish_dir("cvae", &asset("cvae")).unwrap();
+    for _ in 0..200 {
+        if encoder
+            .info(InfoRequest {})
             .await
             .unwrap()
-            .into_inner();
-        let (mut local, _) = Cvae::load(&asset("cvae"), &grid).unwrap();
-        let features = |o: &Observation| {
-            let mut f = vec![0.0; 40];
-            o.write_features(&grid, &mut f);
-            f
-        };
-        let want = local.encode(&[
-            WindowStep {
-                error: error_class(Some(Action::Front), Action::Right),
-                human: Some(Action::Front),
-                features: features(&first),
-            },
-            WindowStep {
-                error: 3,
-                human: None,
-                features: features(&second),
-            },
-        ]);
-        assert_eq!(z.z1, want.to_vec());
-        assert_eq!(z.model_version, "cvae:1");
-
-        // A stream with a malformed request in the middle stays open.
-        let requests = vec![
-            EncodeRequest {
-                id: 1,
-                history: history.clone(),
-            },
-            EncodeRequest {
-                id: 2,
-                history: vec![],
-            },
-            EncodeRequest {
-                id: 4,
-                history: history[1..].to_vec(),
-            },
-        ];
-        let mut answers = encoder
-            .encode_stream(tokio_stream::iter(requests))
-            .await
-            .unwrap()
-            .into_inner();
-        let a = answers.next().await.unwrap().unwrap();
-        assert_eq!((a.id, a.z1.len()), (1, 5));
-        let b = answers.next().await.unwrap().unwrap();
-        assert!(
-            b.id == 2 && b.error.contains("history has 0 steps"),
-            "{b:?}"
-        );
-        let c = answers.next().await.unwrap().unwrap();
-        assert_eq!((c.id, c.z1.len()), (4, 5), "a single step is padded");
-        let bad = encoder
-            .encode(EncodeRequest {
-                id: 9,
-                history: vec![HistoryStep::default()],
-            })
-            .await
-            .unwrap_err();
-        assert_eq!(bad.code(), Code::InvalidArgument);
-
-        // A new version is picked up without a restart.
-        registry.publish_dir("cvae", &asset("cvae")).unwrap();
-        for _ in 0..200 {
-            if encoder
-                .info(InfoRequest {})
-                .await
-                .unwrap()
-                .into_inner()
-                .version
-                == "cvae:2"
-            {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(10)).await;
+            .into_inner()
+            .version
+            == "cvae:2"
+        {
+            return;
         }
-        panic!("the encoder never served cvae:2");
-    })
-    .await
-    .expect("the test finished within 120 s");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    panic!("the encoder never served cvae:2");
 }

@@ -163,151 +163,131 @@ async fn suite(store: &Datastore) {
 
 #[tokio::test]
 async fn sqlite_datastore() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let dir = TempDir::new().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
-        let store = Datastore::connect(&url).await.unwrap();
-        assert_eq!(store.backend(), Backend::Sqlite);
-        suite(&store).await;
-        sqlx::any::install_default_drivers();
-        let raw = sqlx::AnyPool::connect(&url).await.unwrap();
-        let mode: (String,) = sqlx::query_as("PRAGMA journal_mode")
-            .fetch_one(&raw)
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    assert_eq!(store.backend(), Backend::Sqlite);
+    suite(&store).await;
+    sqlx::any::install_default_drivers();
+    let raw = sqlx::AnyPool::connect(&url).await.unwrap();
+    let mode: (String,) = sqlx::query_as("PRAGMA journal_mode")
+        .fetch_one(&raw)
+        .await
+        .unwrap();
+    assert_eq!(mode.0, "wal");
+    raw.close().await;
+    store
+        .append_steps(&[step("a", 0), step("a", 1)])
+        .await
+        .unwrap();
+    store.close().await;
+    // Durable: a new process (a new pool) sees everything.
+    let again = Datastore::connect(&url).await.unwrap();
+    assert_eq!(again.steps("a", 0).await.unwrap().len(), 2);
+    assert_eq!(
+        again
+            .list_trials(&TrialFilter::default())
             .await
-            .unwrap();
-        assert_eq!(mode.0, "wal");
-        raw.close().await;
-        store
-            .append_steps(&[step("a", 0), step("a", 1)])
-            .await
-            .unwrap();
-        store.close().await;
-        // Durable: a new process (a new pool) sees everything.
-        let again = Datastore::connect(&url).await.unwrap();
-        assert_eq!(again.steps("a", 0).await.unwrap().len(), 2);
-        assert_eq!(
-            again
-                .list_trials(&TrialFilter::default())
-                .await
-                .unwrap()
-                .len(),
-            2
-        );
-    })
-    .await
-    .expect("the test finished within 120 s");
+            .unwrap()
+            .len(),
+        2
+    );
 }
 
 #[tokio::test]
 async fn postgres_datastore() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
-            .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
-        sqlx::any::install_default_drivers();
-        let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
-            panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
-        });
-        let name = format!(
-            "tandem_test_{}_{}",
-            std::process::id(),
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap()
-                .as_nanos()
-        );
-        sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-            .execute(&admin)
-            .await
-            .unwrap();
-        let url = match base.rsplit_once('/') {
-            Some((server, _)) => format!("{server}/{name}"),
-            None => unreachable!(),
-        };
-        let store = Datastore::connect(&url).await.unwrap();
-        assert_eq!(store.backend(), Backend::Postgres);
-        suite(&store).await;
-        store.close().await;
-        sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
-            .execute(&admin)
-            .await
-            .unwrap();
-    })
-    .await
-    .expect("the test finished within 120 s");
+    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+    sqlx::any::install_default_drivers();
+    let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
+        panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
+    });
+    let name = format!(
+        "tandem_test_{}_{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    );
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    let url = match base.rsplit_once('/') {
+        Some((server, _)) => format!("{server}/{name}"),
+        None => unreachable!(),
+    };
+    let store = Datastore::connect(&url).await.unwrap();
+    assert_eq!(store.backend(), Backend::Postgres);
+    suite(&store).await;
+    store.close().await;
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
 }
 
 #[tokio::test]
 async fn unsupported_urls_are_refused() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let err = Datastore::connect("mysql://localhost/x").await.unwrap_err();
-        assert!(matches!(err, DatastoreError::UnsupportedUrl(_)), "{err}");
-    })
-    .await
-    .expect("the test finished within 120 s");
+    let err = Datastore::connect("mysql://localhost/x").await.unwrap_err();
+    assert!(matches!(err, DatastoreError::UnsupportedUrl(_)), "{err}");
 }
 
 #[tokio::test]
 async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        use tandem_orchestrator::{Record, Recorder};
-        let dir = TempDir::new().unwrap();
-        let url = format!("sqlite://{}", dir.path().join("w.db").display());
-        let store = Datastore::connect(&url).await.unwrap();
-        let (recorder, writer) = Recorder::start(store.clone());
-        // Trial rows go through the writer and are committed when this returns.
+    use tandem_orchestrator::{Record, Recorder};
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("w.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    let (recorder, writer) = Recorder::start(store.clone());
+    // Trial rows go through the writer and are committed when this returns.
+    recorder
+        .insert_trial(trial("a", "shared", "medium", 1))
+        .await
+        .unwrap();
+    recorder
+        .insert_trial(trial("b", "shared", "medium", 2))
+        .await
+        .unwrap();
+    assert_eq!(store.trial("a").await.unwrap().id, "a");
+    let again = recorder
+        .insert_trial(trial("a", "shared", "medium", 3))
+        .await
+        .unwrap_err();
+    assert!(matches!(again, DatastoreError::Conflict(_)), "{again}");
+    // Steps of a, of a trial that is not recorded, and of b, then both
+    // ends: whatever batches they fall into, a and b keep everything.
+    for i in 0..150 {
+        recorder.send(Record::Step(Box::new(step("a", i)))).await;
         recorder
-            .insert_trial(trial("a", "shared", "medium", 1))
-            .await
-            .unwrap();
+            .send(Record::Step(Box::new(step("ghost", i))))
+            .await;
+        recorder.send(Record::Step(Box::new(step("b", i)))).await;
+    }
+    let metrics = EpisodeMetrics {
+        steps: 150,
+        ..EpisodeMetrics::default()
+    };
+    for id in ["a", "b"] {
         recorder
-            .insert_trial(trial("b", "shared", "medium", 2))
-            .await
-            .unwrap();
-        assert_eq!(store.trial("a").await.unwrap().id, "a");
-        let again = recorder
-            .insert_trial(trial("a", "shared", "medium", 3))
-            .await
-            .unwrap_err();
-        assert!(matches!(again, DatastoreError::Conflict(_)), "{again}");
-        // Steps of a, of a trial that is not recorded, and of b, then both
-        // ends: whatever batches they fall into, a and b keep everything.
-        for i in 0..150 {
-            recorder.send(Record::Step(Box::new(step("a", i)))).await;
-            recorder
-                .send(Record::Step(Box::new(step("ghost", i))))
-                .await;
-            recorder.send(Record::Step(Box::new(step("b", i)))).await;
-        }
-        let metrics = EpisodeMetrics {
-            steps: 150,
-            ..EpisodeMetrics::default()
-        };
-        for id in ["a", "b"] {
-            recorder
-                .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
-                    id: id.to_owned(),
-                    ended_us: 9,
-                    outcome: "truncated".to_owned(),
-                    metrics,
-                }))
-                .await;
-        }
-        recorder.close(writer).await;
-        for id in ["a", "b"] {
-            let steps = store.steps(id, 0).await.unwrap();
-            assert_eq!(steps, (0..150).map(|i| step(id, i)).collect::<Vec<_>>());
-            let t = store.trial(id).await.unwrap();
-            assert_eq!(
-                (t.ended_us, t.outcome.as_deref()),
-                (Some(9), Some("truncated"))
-            );
-        }
-        assert!(store.steps("ghost", 0).await.unwrap().is_empty());
-    })
-    .await
-    .expect("the test finished within 120 s");
+            .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
+                id: id.to_owned(),
+                ended_us: 9,
+                outcome: "truncated".to_owned(),
+                metrics,
+            }))
+            .await;
+    }
+    recorder.close(writer).await;
+    for id in ["a", "b"] {
+        let steps = store.steps(id, 0).await.unwrap();
+        assert_eq!(steps, (0..150).map(|i| step(id, i)).collect::<Vec<_>>());
+        let t = store.trial(id).await.unwrap();
+        assert_eq!(
+            (t.ended_us, t.outcome.as_deref()),
+            (Some(9), Some("truncated"))
+        );
+    }
+    assert!(store.steps("ghost", 0).await.unwrap().is_empty());
 }

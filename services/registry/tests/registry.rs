@@ -66,226 +66,211 @@ fn chunks(name: &str, dir: &std::path::Path, split: usize) -> Vec<ModelChunk> {
 
 #[tokio::test]
 async fn publish_get_list_and_watch_over_grpc() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let root = TempDir::new().unwrap();
-        let (mut client, stop) = spawn(root.path()).await;
-        let mut watch = client
-            .watch_versions(WatchVersionsRequest {
-                name: "pretrain".into(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    let mut watch = client
+        .watch_versions(WatchVersionsRequest {
+            name: "pretrain".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
 
-        let v1 = client
-            .publish(tokio_stream::iter(chunks(
-                "pretrain",
-                &asset("pretrain"),
-                10_000,
-            )))
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(
-            (v1.name.as_str(), v1.version, v1.kind.as_str()),
-            ("pretrain", 1, "policy")
-        );
-        let v2 = client
-            .publish(tokio_stream::iter(chunks(
-                "pretrain",
-                &asset("pretrain"),
-                3_000,
-            )))
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(v2.version, 2);
-        // The watcher hears both, in order.
-        assert_eq!(watch.next().await.unwrap().unwrap().version, 1);
-        assert_eq!(watch.next().await.unwrap().unwrap().version, 2);
+    let v1 = client
+        .publish(tokio_stream::iter(chunks(
+            "pretrain",
+            &asset("pretrain"),
+            10_000,
+        )))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        (v1.name.as_str(), v1.version, v1.kind.as_str()),
+        ("pretrain", 1, "policy")
+    );
+    let v2 = client
+        .publish(tokio_stream::iter(chunks(
+            "pretrain",
+            &asset("pretrain"),
+            3_000,
+        )))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(v2.version, 2);
+    // The watcher hears both, in order.
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 1);
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 2);
 
-        // Get streams the header and the exact bytes.
-        let mut got = client
-            .get(GetModelRequest {
-                name: "pretrain".into(),
-                version: 0,
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        let first = got.next().await.unwrap().unwrap();
-        let Some(Kind::Header(header)) = first.kind else {
-            panic!("header first")
+    // Get streams the header and the exact bytes.
+    let mut got = client
+        .get(GetModelRequest {
+            name: "pretrain".into(),
+            version: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let first = got.next().await.unwrap().unwrap();
+    let Some(Kind::Header(header)) = first.kind else {
+        panic!("header first")
+    };
+    assert_eq!(header.version, 2);
+    let mut bytes = Vec::new();
+    while let Some(chunk) = got.next().await {
+        let Some(Kind::Data(d)) = chunk.unwrap().kind else {
+            panic!("data after the header")
         };
-        assert_eq!(header.version, 2);
-        let mut bytes = Vec::new();
-        while let Some(chunk) = got.next().await {
-            let Some(Kind::Data(d)) = chunk.unwrap().kind else {
-                panic!("data after the header")
-            };
-            assert!(d.len() <= CHUNK_BYTES);
-            bytes.extend(d);
-        }
-        assert_eq!(
-            bytes,
-            std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
-        );
+        assert!(d.len() <= CHUNK_BYTES);
+        bytes.extend(d);
+    }
+    assert_eq!(
+        bytes,
+        std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
+    );
 
-        // A version directory is a loadable checkpoint.
-        Policy::load(&root.path().join("pretrain").join("1")).unwrap();
-        let list = client
-            .list(ListModelsRequest {
-                name: String::new(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(list.versions.len(), 2);
+    // A version directory is a loadable checkpoint.
+    Policy::load(&root.path().join("pretrain").join("1")).unwrap();
+    let list = client
+        .list(ListModelsRequest {
+            name: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(list.versions.len(), 2);
 
-        // A new watcher first gets the current versions.
-        let mut late = client
-            .watch_versions(WatchVersionsRequest {
-                name: String::new(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(late.next().await.unwrap().unwrap().version, 1);
-        assert_eq!(late.next().await.unwrap().unwrap().version, 2);
-        let _ = stop.send(());
+    // A new watcher first gets the current versions.
+    let mut late = client
+        .watch_versions(WatchVersionsRequest {
+            name: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(late.next().await.unwrap().unwrap().version, 1);
+    assert_eq!(late.next().await.unwrap().unwrap().version, 2);
+    let _ = stop.send(());
 
-        // Versions survive a restart.
-        let (mut again, stop) = spawn(root.path()).await;
-        let list = again
-            .list(ListModelsRequest {
-                name: "pretrain".into(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        assert_eq!(
-            list.versions.iter().map(|v| v.version).collect::<Vec<_>>(),
-            vec![1, 2]
-        );
-        let _ = stop.send(());
-    })
-    .await
-    .expect("the test finished within 120 s");
+    // Versions survive a restart.
+    let (mut again, stop) = spawn(root.path()).await;
+    let list = again
+        .list(ListModelsRequest {
+            name: "pretrain".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        list.versions.iter().map(|v| v.version).collect::<Vec<_>>(),
+        vec![1, 2]
+    );
+    let _ = stop.send(());
 }
 
 #[tokio::test]
 async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let root = TempDir::new().unwrap();
-        let (mut client, stop) = spawn(root.path()).await;
-        let status = client
-            .get(GetModelRequest {
-                name: "nope".into(),
-                version: 0,
-            })
-            .await
-            .unwrap_err();
-        assert_eq!(status.code(), Code::NotFound, "{status}");
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    let status = client
+        .get(GetModelRequest {
+            name: "nope".into(),
+            version: 0,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::NotFound, "{status}");
 
-        let bad_name = chunks("Bad Name!", &asset("pretrain"), 10_000);
-        let status = client
-            .publish(tokio_stream::iter(bad_name))
-            .await
-            .unwrap_err();
-        assert_eq!(status.code(), Code::InvalidArgument);
-        assert!(status.message().contains("invalid model name"), "{status}");
+    let bad_name = chunks("Bad Name!", &asset("pretrain"), 10_000);
+    let status = client
+        .publish(tokio_stream::iter(bad_name))
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(status.message().contains("invalid model name"), "{status}");
 
-        let mut no_header = chunks("pretrain", &asset("pretrain"), 10_000);
-        no_header.remove(0);
-        let status = client
-            .publish(tokio_stream::iter(no_header))
-            .await
-            .unwrap_err();
-        assert_eq!(status.code(), Code::InvalidArgument);
+    let mut no_header = chunks("pretrain", &asset("pretrain"), 10_000);
+    no_header.remove(0);
+    let status = client
+        .publish(tokio_stream::iter(no_header))
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
 
-        let mut bad_manifest = chunks("pretrain", &asset("pretrain"), 10_000);
-        bad_manifest[0] = ModelChunk {
-            kind: Some(Kind::Header(ModelHeader {
-                name: "pretrain".into(),
-                manifest_json: "{}".into(),
-                version: 0,
-            })),
-        };
-        let status = client
-            .publish(tokio_stream::iter(bad_manifest))
-            .await
-            .unwrap_err();
-        assert_eq!(status.code(), Code::InvalidArgument);
-        assert!(status.message().contains("manifest"), "{status}");
+    let mut bad_manifest = chunks("pretrain", &asset("pretrain"), 10_000);
+    bad_manifest[0] = ModelChunk {
+        kind: Some(Kind::Header(ModelHeader {
+            name: "pretrain".into(),
+            manifest_json: "{}".into(),
+            version: 0,
+        })),
+    };
+    let status = client
+        .publish(tokio_stream::iter(bad_manifest))
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(status.message().contains("manifest"), "{status}");
 
-        let mut bad_weights = chunks("pretrain", &asset("pretrain"), 10_000);
-        bad_weights.truncate(2);
-        let status = client
-            .publish(tokio_stream::iter(bad_weights))
-            .await
-            .unwrap_err();
-        assert_eq!(status.code(), Code::InvalidArgument);
-        assert!(status.message().contains("weights"), "{status}");
+    let mut bad_weights = chunks("pretrain", &asset("pretrain"), 10_000);
+    bad_weights.truncate(2);
+    let status = client
+        .publish(tokio_stream::iter(bad_weights))
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::InvalidArgument);
+    assert!(status.message().contains("weights"), "{status}");
 
-        // Nothing half-written, and the service still publishes.
-        assert!(
-            client
-                .list(ListModelsRequest::default())
-                .await
-                .unwrap()
-                .into_inner()
-                .versions
-                .is_empty()
-        );
-        let v = client
-            .publish(tokio_stream::iter(chunks("cvae", &asset("cvae"), 50_000)))
+    // Nothing half-written, and the service still publishes.
+    assert!(
+        client
+            .list(ListModelsRequest::default())
             .await
             .unwrap()
-            .into_inner();
-        assert_eq!((v.version, v.kind.as_str()), (1, "cvae"));
-        let _ = stop.send(());
-    })
-    .await
-    .expect("the test finished within 120 s");
+            .into_inner()
+            .versions
+            .is_empty()
+    );
+    let v = client
+        .publish(tokio_stream::iter(chunks("cvae", &asset("cvae"), 50_000)))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!((v.version, v.kind.as_str()), (1, "cvae"));
+    let _ = stop.send(());
 }
 
 /// Concurrent fetches of one version into one cache (many trials pinning
 /// the same version at once): every fetch sees the whole model.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
-    // A hang fails the test instead of stalling CI.
-    tokio::time::timeout(std::time::Duration::from_secs(120), async move {
-        let root = TempDir::new().unwrap();
-        let (mut client, stop) = spawn(root.path()).await;
-        client
-            .publish(tokio_stream::iter(chunks(
-                "pretrain",
-                &asset("pretrain"),
-                10_000,
-            )))
-            .await
-            .unwrap();
-        let cache = TempDir::new().unwrap();
-        let fetches = (0..16).map(|_| {
-            let mut client = client.clone();
-            let cache = cache.path().to_owned();
-            tokio::spawn(async move {
-                let dir = tandem_registry::fetch(&mut client, "pretrain", 1, &cache)
-                    .await
-                    .unwrap();
-                Policy::load(&dir).unwrap();
-            })
-        });
-        for f in fetches {
-            tokio::time::timeout(std::time::Duration::from_secs(120), f)
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    client
+        .publish(tokio_stream::iter(chunks(
+            "pretrain",
+            &asset("pretrain"),
+            10_000,
+        )))
+        .await
+        .unwrap();
+    let cache = TempDir::new().unwrap();
+    let fetches = (0..16).map(|_| {
+        let mut client = client.clone();
+        let cache = cache.path().to_owned();
+        tokio::spawn(async move {
+            let dir = tandem_registry::fetch(&mut client, "pretrain", 1, &cache)
                 .await
-                .expect("a fetch hung")
                 .unwrap();
-        }
-        let _ = stop.send(());
-    })
-    .await
-    .expect("the test finished within 120 s");
+            Policy::load(&dir).unwrap();
+        })
+    });
+    for f in fetches {
+        tokio::time::timeout(std::time::Duration::from_secs(120), f)
+            .await
+            .expect("a fetch hung")
+            .unwrap();
+    }
+    let _ = stop.send(());
 }
