@@ -15,12 +15,7 @@ use crate::web::wait_for_samples;
 /// Starts a trial from the lobby with the mode button `button`, and waits
 /// until the page plays (or watches) it; the trial's id.
 async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> String {
-    b.client
-        .goto(&format!("http://{web}/#/lobby"))
-        .await
-        .unwrap();
-    b.until("!document.getElementById('view-lobby').hidden")
-        .await;
+    b.open(web, "lobby").await;
     b.click(button).await;
     b.until(&format!(
         "document.getElementById('st-conn').textContent === '{state}'"
@@ -122,10 +117,7 @@ fn operators_play_share_and_watch_in_a_real_browser() {
         b.screenshot("watch").await;
 
         // The research page lists the trials just played.
-        b.client
-            .goto(&format!("http://{web}/#/research"))
-            .await
-            .unwrap();
+        b.open(&web, "research").await;
         b.until("[...document.querySelectorAll('#research-trials tbody tr')].length >= 3")
             .await;
         // A short Stage I job started here draws its curves live.

@@ -120,26 +120,29 @@ impl Browser {
         panic!("never true: {expression}");
     }
 
+    /// Opens the web UI at `web` on its `view` (`lobby`, `research`, …)
+    /// and waits until the view shows.
+    pub async fn open(&self, web: &str, view: &str) {
+        self.client
+            .goto(&format!("http://{web}/#/{view}"))
+            .await
+            .unwrap_or_else(|e| panic!("the {view} page loads: {e}"));
+        self.until(&format!("!document.getElementById('view-{view}').hidden"))
+            .await;
+    }
+
+    async fn element(&self, id: &str) -> fantoccini::elements::Element {
+        self.client.find(Locator::Id(id)).await.unwrap()
+    }
+
     /// An element's text.
     pub async fn text(&self, id: &str) -> String {
-        self.client
-            .find(Locator::Id(id))
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap()
+        self.element(id).await.text().await.unwrap()
     }
 
     /// Clicks the element with `id`.
     pub async fn click(&self, id: &str) {
-        self.client
-            .find(Locator::Id(id))
-            .await
-            .unwrap()
-            .click()
-            .await
-            .unwrap();
+        self.element(id).await.click().await.unwrap();
     }
 
     /// Waits for the page's `event` unless `ready` (a JavaScript

@@ -26,12 +26,7 @@ async fn main() {
     let up = InProcess::up(data.path()).await;
     let web = up.web().to_owned();
     let b = Browser::start().await;
-    b.client
-        .goto(&format!("http://{web}/#/lobby"))
-        .await
-        .expect("the lobby loads");
-    b.until("!document.getElementById('view-lobby').hidden")
-        .await;
+    b.open(&web, "lobby").await;
     b.eval("(document.getElementById('operator').value = 'bench')")
         .await;
     b.click("start-manual").await;

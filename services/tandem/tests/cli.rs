@@ -11,6 +11,15 @@ fn tandem() -> Command {
     Command::cargo_bin("tandem").unwrap()
 }
 
+/// Runs `tandem ARGS…`, which must fail and say `needle` on stderr.
+fn refused<S: AsRef<std::ffi::OsStr>>(args: &[S], needle: &str) {
+    tandem()
+        .args(args)
+        .assert()
+        .failure()
+        .stderr(contains(needle));
+}
+
 fn write(dir: &TempDir, name: &str, text: &str) -> PathBuf {
     let path = dir.path().join(name);
     std::fs::write(&path, text).unwrap();
@@ -138,38 +147,26 @@ fn the_plan_replays_through_trace_to_its_return_and_the_goal() {
 fn trace_refuses_bad_actions_without_printing_a_partial_trace() {
     let dir = TempDir::new().unwrap();
     let layout = write(&dir, "l.json", LAYOUT);
-    tandem()
-        .args(["env", "trace", "--actions", "0,4", "--layout"])
-        .arg(&layout)
-        .assert()
-        .failure()
-        .stdout("")
-        .stderr(contains("action 4 is out of range"));
-    tandem()
-        .args(["env", "trace", "--actions", "0,-1", "--layout"])
-        .arg(&layout)
-        .assert()
-        .failure()
-        .stderr(contains("out of range"));
-    tandem()
-        .args(["env", "trace", "--actions", "0,x", "--layout"])
-        .arg(&layout)
-        .assert()
-        .failure()
-        .stderr(contains("invalid"));
     // One tree next door: cut, store (goal), then one action too many.
     let single = write(
         &dir,
         "one.json",
         r#"{"trees": [[0,0,0],[1,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0],[0,0,0]]}"#,
     );
-    tandem()
-        .args(["env", "trace", "--actions", "0,1,0", "--layout"])
-        .arg(&single)
-        .assert()
-        .failure()
-        .stdout("")
-        .stderr(contains("after the episode ended at step 2"));
+    for (layout, actions, needle) in [
+        (&layout, "0,4", "action 4 is out of range"),
+        (&layout, "0,-1", "out of range"),
+        (&layout, "0,x", "invalid"),
+        (&single, "0,1,0", "after the episode ended at step 2"),
+    ] {
+        tandem()
+            .args(["env", "trace", "--actions", actions, "--layout"])
+            .arg(layout)
+            .assert()
+            .failure()
+            .stdout("")
+            .stderr(contains(needle));
+    }
 }
 
 #[test]
@@ -193,12 +190,10 @@ fn bad_layouts_and_configs_exit_non_zero_with_the_reason() {
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
         let layout = write(&dir, &format!("bad{i}.json"), text);
-        tandem()
-            .args(["env", "plan", "--layout"])
-            .arg(&layout)
-            .assert()
-            .failure()
-            .stderr(contains(*needle));
+        refused(
+            &["env", "plan", "--layout", layout.to_str().unwrap()],
+            needle,
+        );
     }
     let configs = [
         (r#"{"n_c": 1}"#, "n_c must be at least 2"),
@@ -210,18 +205,15 @@ fn bad_layouts_and_configs_exit_non_zero_with_the_reason() {
     ];
     for (i, (text, needle)) in configs.iter().enumerate() {
         let config = write(&dir, &format!("c{i}.json"), text);
-        tandem()
-            .args(["env", "sample", "--config"])
-            .arg(&config)
-            .assert()
-            .failure()
-            .stderr(contains(*needle));
+        refused(
+            &["env", "sample", "--config", config.to_str().unwrap()],
+            needle,
+        );
     }
-    tandem()
-        .args(["env", "plan", "--layout", "/nonexistent/layout.json"])
-        .assert()
-        .failure()
-        .stderr(contains("cannot read"));
+    refused(
+        &["env", "plan", "--layout", "/nonexistent/layout.json"],
+        "cannot read",
+    );
 }
 
 #[test]
@@ -230,12 +222,10 @@ fn plan_refuses_layouts_too_large_to_plan() {
     let row = "[200,200,200]";
     let text = format!(r#"{{"trees": [[0,200,200],{}]}}"#, [row; 7].join(","));
     let layout = write(&dir, "huge.json", &text);
-    tandem()
-        .args(["env", "plan", "--layout"])
-        .arg(&layout)
-        .assert()
-        .failure()
-        .stderr(contains("too many reachable states"));
+    refused(
+        &["env", "plan", "--layout", layout.to_str().unwrap()],
+        "too many reachable states",
+    );
 }
 
 #[test]
@@ -250,11 +240,7 @@ fn bench_reports_steps_per_second() {
     let v: Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(v["steps"], 20000);
     assert!(v["steps_per_sec"].as_f64().unwrap() > 0.0);
-    tandem()
-        .args(["env", "bench", "--envs", "0"])
-        .assert()
-        .failure()
-        .stderr(contains("--envs"));
+    refused(&["env", "bench", "--envs", "0"], "--envs");
 }
 
 #[test]
