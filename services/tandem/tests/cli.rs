@@ -26,6 +26,12 @@ fn write(dir: &TempDir, name: &str, text: &str) -> PathBuf {
     path
 }
 
+/// The JSON lines `tandem ARGS… FILE` prints, succeeding.
+fn lines_of(args: &[&str], file: &std::path::Path) -> Vec<Value> {
+    let out = tandem().args(args).arg(file).assert().success();
+    json_lines(&out.get_output().stdout)
+}
+
 fn json_lines(out: &[u8]) -> Vec<Value> {
     String::from_utf8_lossy(out)
         .lines()
@@ -64,15 +70,7 @@ fn sample_is_seeded_and_prints_one_valid_layout_per_line() {
 fn sample_honours_the_config_file() {
     let dir = TempDir::new().unwrap();
     let config = write(&dir, "c.json", r#"{"n_c": 4, "n_r": 2}"#);
-    let out = tandem()
-        .args(["env", "sample", "--count", "2", "--config"])
-        .arg(&config)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    for layout in json_lines(&out) {
+    for layout in lines_of(&["env", "sample", "--count", "2", "--config"], &config) {
         let trees = layout["trees"].as_array().unwrap();
         assert_eq!(trees.len(), 4);
         assert_eq!(trees[0].as_array().unwrap().len(), 2);
@@ -83,15 +81,10 @@ fn sample_honours_the_config_file() {
 fn trace_prints_every_step_with_the_state_after_it() {
     let dir = TempDir::new().unwrap();
     let layout = write(&dir, "l.json", LAYOUT);
-    let out = tandem()
-        .args(["env", "trace", "--actions", "0,2,3,1", "--layout"])
-        .arg(&layout)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let steps = json_lines(&out);
+    let steps = lines_of(
+        &["env", "trace", "--actions", "0,2,3,1", "--layout"],
+        &layout,
+    );
     assert_eq!(steps.len(), 4);
     assert_eq!(steps[0]["step"], 1);
     assert_eq!(steps[0]["action"], 0);
@@ -112,30 +105,17 @@ fn trace_prints_every_step_with_the_state_after_it() {
 fn the_plan_replays_through_trace_to_its_return_and_the_goal() {
     let dir = TempDir::new().unwrap();
     let layout = write(&dir, "l.json", LAYOUT);
-    let out = tandem()
-        .args(["env", "plan", "--layout"])
-        .arg(&layout)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let plan: Value = serde_json::from_slice(&out).unwrap();
+    let plan = lines_of(&["env", "plan", "--layout"], &layout).remove(0);
     let actions: Vec<String> = plan["actions"]
         .as_array()
         .unwrap()
         .iter()
         .map(|a| a.to_string())
         .collect();
-    let out = tandem()
-        .args(["env", "trace", "--actions", &actions.join(","), "--layout"])
-        .arg(&layout)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let steps = json_lines(&out);
+    let steps = lines_of(
+        &["env", "trace", "--actions", &actions.join(","), "--layout"],
+        &layout,
+    );
     let total: i64 = steps.iter().map(|s| s["reward"].as_i64().unwrap()).sum();
     assert_eq!(total, plan["return"].as_i64().unwrap());
     let last = steps.last().unwrap();

@@ -97,15 +97,19 @@ fn eval_scores_the_shipped_policies() {
             .arg(asset("pretrain")),
     );
     assert!(grid["success_rate"].as_f64().unwrap() >= 0.9, "{grid}");
-    let table = stdout_json(
-        tandem()
-            .args(["eval", "--layouts", "5", "--json", "--policy"])
-            .arg(asset("shared"))
-            .arg("--surrogate")
-            .arg(asset("pretrain"))
-            .arg("--cvae")
-            .arg(asset("cvae")),
-    );
+    // The shipped π_sh with its surrogate and cVAE, and `how` many episodes.
+    let shared = |how: [&str; 2]| {
+        stdout_json(
+            tandem()
+                .args(["eval", how[0], how[1], "--json", "--policy"])
+                .arg(asset("shared"))
+                .arg("--surrogate")
+                .arg(asset("pretrain"))
+                .arg("--cvae")
+                .arg(asset("cvae")),
+        )
+    };
+    let table = shared(["--layouts", "5"]);
     // π_sh, its masked twin, the human alone, Stage I, the copilot: four humans each.
     let rows = table["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 5 * 4);
@@ -120,15 +124,7 @@ fn eval_scores_the_shipped_policies() {
     let alpha = table["copilot_alpha"].as_f64().unwrap();
     assert!(alpha > 0.0 && alpha < 1.0);
     // The paper's tables: every test of every team on one start layout.
-    let fixed = stdout_json(
-        tandem()
-            .args(["eval", "--tests", "4", "--json", "--policy"])
-            .arg(asset("shared"))
-            .arg("--surrogate")
-            .arg(asset("pretrain"))
-            .arg("--cvae")
-            .arg(asset("cvae")),
-    );
+    let fixed = shared(["--tests", "4"]);
     let rows = fixed["rows"].as_array().unwrap();
     let optima: std::collections::HashSet<i64> = rows
         .iter()
@@ -140,18 +136,14 @@ fn eval_scores_the_shipped_policies() {
     let steps = first["steps"].as_u64().unwrap() as usize;
     assert_eq!(first["aa"].as_array().unwrap().len(), steps);
     assert_eq!(first["ha"].as_array().unwrap().len(), steps);
-    tandem()
-        .args(["eval", "--policy"])
-        .arg(asset("shared"))
-        .assert()
-        .failure()
-        .stderr(contains("--surrogate"));
-    tandem()
-        .args(["eval", "--policy"])
-        .arg(asset("cvae"))
-        .assert()
-        .failure()
-        .stderr(contains("not a policy"));
+    for (model, needle) in [("shared", "--surrogate"), ("cvae", "not a policy")] {
+        tandem()
+            .args(["eval", "--policy"])
+            .arg(asset(model))
+            .assert()
+            .failure()
+            .stderr(contains(needle));
+    }
 }
 
 #[test]
