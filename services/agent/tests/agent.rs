@@ -252,27 +252,16 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     tx.send(unprepared.clone()).await.unwrap();
     let a = answers.next().await.unwrap().unwrap();
     assert!(a.error.contains("Prepare"), "{a:?}");
-    let missing = agent
-        .prepare(PrepareRequest {
-            model_version: "pretrain:9".into(),
-        })
-        .await
-        .unwrap_err();
+    let prepare = |version: &str| {
+        let mut agent = agent.clone();
+        let model_version = version.to_owned();
+        async move { agent.prepare(PrepareRequest { model_version }).await }
+    };
+    let missing = prepare("pretrain:9").await.unwrap_err();
     assert_eq!(missing.code(), Code::NotFound, "{missing}");
-    let bad_name = agent
-        .prepare(PrepareRequest {
-            model_version: "pretrain:x".into(),
-        })
-        .await
-        .unwrap_err();
+    let bad_name = prepare("pretrain:x").await.unwrap_err();
     assert_eq!(bad_name.code(), Code::InvalidArgument, "{bad_name}");
-    let info = agent
-        .prepare(PrepareRequest {
-            model_version: "pretrain:1".into(),
-        })
-        .await
-        .unwrap()
-        .into_inner();
+    let info = prepare("pretrain:1").await.unwrap().into_inner();
     assert_eq!(info.version, "pretrain:1");
     tx.send(unprepared).await.unwrap();
     tx.send(DecideRequest {

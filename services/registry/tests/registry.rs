@@ -182,23 +182,11 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
         .unwrap_err();
     assert_eq!(status.code(), Code::NotFound, "{status}");
 
-    let bad_name = chunks("Bad Name!", &asset("pretrain"), 10_000);
-    let status = client
-        .publish(tokio_stream::iter(bad_name))
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-    assert!(status.message().contains("invalid model name"), "{status}");
-
-    let mut no_header = chunks("pretrain", &asset("pretrain"), 10_000);
+    // Each bad publication, the status's words: INVALID_ARGUMENT for all.
+    let good = || chunks("pretrain", &asset("pretrain"), 10_000);
+    let mut no_header = good();
     no_header.remove(0);
-    let status = client
-        .publish(tokio_stream::iter(no_header))
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-
-    let mut bad_manifest = chunks("pretrain", &asset("pretrain"), 10_000);
+    let mut bad_manifest = good();
     bad_manifest[0] = ModelChunk {
         kind: Some(Kind::Header(ModelHeader {
             name: "pretrain".into(),
@@ -206,21 +194,22 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
             version: 0,
         })),
     };
-    let status = client
-        .publish(tokio_stream::iter(bad_manifest))
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-    assert!(status.message().contains("manifest"), "{status}");
-
-    let mut bad_weights = chunks("pretrain", &asset("pretrain"), 10_000);
+    let mut bad_weights = good();
     bad_weights.truncate(2);
-    let status = client
-        .publish(tokio_stream::iter(bad_weights))
-        .await
-        .unwrap_err();
-    assert_eq!(status.code(), Code::InvalidArgument);
-    assert!(status.message().contains("weights"), "{status}");
+    let bad_name = chunks("Bad Name!", &asset("pretrain"), 10_000);
+    for (upload, words) in [
+        (bad_name, "invalid model name"),
+        (no_header, ""),
+        (bad_manifest, "manifest"),
+        (bad_weights, "weights"),
+    ] {
+        let status = client
+            .publish(tokio_stream::iter(upload))
+            .await
+            .unwrap_err();
+        assert_eq!(status.code(), Code::InvalidArgument, "{status}");
+        assert!(status.message().contains(words), "{status}");
+    }
 
     // Nothing half-written, and the service still publishes.
     assert!(
