@@ -70,23 +70,21 @@ fn pretrain_writes_a_loadable_policy_and_a_json_summary() {
             .arg(&out),
     );
     assert_eq!(eval["layouts"], 5);
-    tandem()
-        .args(["eval", "--policy"])
-        .arg(&out)
-        .arg("--config")
-        .arg(dir.path().join("default.json"))
-        .assert()
-        .failure()
-        .stderr(contains("cannot read"));
-    std::fs::write(dir.path().join("default.json"), "{}").unwrap();
-    tandem()
-        .args(["eval", "--policy"])
-        .arg(&out)
-        .arg("--config")
-        .arg(dir.path().join("default.json"))
-        .assert()
-        .failure()
-        .stderr(contains("does not fit"));
+    // A config that is missing, then one of another grid (the default).
+    let config = dir.path().join("default.json");
+    for (written, needle) in [(false, "cannot read"), (true, "does not fit")] {
+        if written {
+            std::fs::write(&config, "{}").unwrap();
+        }
+        tandem()
+            .args(["eval", "--policy"])
+            .arg(&out)
+            .arg("--config")
+            .arg(&config)
+            .assert()
+            .failure()
+            .stderr(contains(needle));
+    }
 }
 
 #[test]
