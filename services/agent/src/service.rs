@@ -12,7 +12,7 @@ use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
 use tandem_registry::{SlotError, fetch};
-use tandem_serving::{BoxStream, batched, standard_routes};
+use tandem_serving::{BoxStream, batched, single, standard_routes};
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
 use tonic::transport::Channel;
@@ -180,16 +180,8 @@ impl Agent for AgentService {
             .slot
             .get_version(&request.model_version)
             .map_err(AgentError::from)?;
-        let mut tape = Tape::default();
-        let mut answers = answer(Ok(model), &[request], &mut tape);
-        let response = answers
-            .pop()
-            .unwrap_or_else(|| unreachable!("one answer per request"));
-        if response.error.is_empty() {
-            Ok(Response::new(response))
-        } else {
-            Err(Status::invalid_argument(response.error))
-        }
+        let answers = answer(Ok(model), &[request], &mut Tape::default());
+        single(answers, |r| &r.error)
     }
 
     type DecideStreamStream = BoxStream<DecideResponse>;

@@ -12,7 +12,7 @@ use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
 use tandem_proto::wire::grid_to_wire;
 use tandem_registry::{Loaded, ModelSlot};
-use tandem_serving::{BoxStream, batched, standard_routes};
+use tandem_serving::{BoxStream, batched, single, standard_routes};
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
@@ -181,19 +181,12 @@ impl Encoder for EncoderService {
         request: Request<EncodeRequest>,
     ) -> Result<Response<EncodeResponse>, Status> {
         let encoder = current(&self.slot)?;
-        let mut answers = encoder.model.answer(
+        let answers = encoder.model.answer(
             &encoder.version,
             &[request.into_inner()],
             &mut Tape::default(),
         );
-        let response = answers
-            .pop()
-            .unwrap_or_else(|| unreachable!("one answer per request"));
-        if response.error.is_empty() {
-            Ok(Response::new(response))
-        } else {
-            Err(Status::invalid_argument(response.error))
-        }
+        single(answers, |r| &r.error)
     }
 
     type EncodeStreamStream = BoxStream<EncodeResponse>;

@@ -117,3 +117,22 @@ pub async fn serve(
         )
         .await
 }
+
+/// A unary call answered by the batch path: the one response of
+/// `answers`, or INVALID_ARGUMENT with its `error` when it carries one.
+///
+/// # Errors
+/// INVALID_ARGUMENT with the response's error message.
+pub fn single<R>(
+    answers: Vec<R>,
+    error: impl Fn(&R) -> &str,
+) -> Result<tonic::Response<R>, Status> {
+    let response = answers
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| unreachable!("one answer per request"));
+    match error(&response) {
+        "" => Ok(tonic::Response::new(response)),
+        message => Err(Status::invalid_argument(message.to_owned())),
+    }
+}

@@ -9,11 +9,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use tandem_env::human::Preset;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
-    self, Job, JobProgress, JobState, ListJobsRequest, Stage, StartJobRequest, StartTrialRequest,
-    TrialKind, WatchJobRequest, WatchTrialRequest, trial_event,
+    self, Job, JobProgress, JobState, ListJobsRequest, Stage, StartJobRequest, TrialKind,
+    WatchJobRequest,
 };
 use tandem_proto::wire::{json_to_struct, preset_to_wire};
 use tandem_registry::fetch;
@@ -151,7 +150,6 @@ impl Platform {
     }
 
     async fn recorded_trial(&self, human: Preset, seed: u64, label: &str) -> Result<String> {
-        let mut client = OrchestratorClient::new(self.channel.clone());
         let spec = v1::TrialSpec {
             seed: Some(seed),
             human: Some(v1::HumanSpec {
@@ -163,23 +161,10 @@ impl Platform {
                 .collect(),
             ..v1::TrialSpec::default()
         };
-        let trial = client
-            .start_trial(StartTrialRequest { spec: Some(spec) })
+        let (trial, _) = tandem_trainer::jobs::run_trial(self.channel.clone(), spec)
             .await
-            .context("starting a Stage II trial")?
-            .into_inner();
-        let mut events = client
-            .watch_trial(WatchTrialRequest {
-                id: trial.id.clone(),
-            })
-            .await?
-            .into_inner();
-        while let Some(event) = events.next().await {
-            if let Some(trial_event::Kind::Ended(_)) = event?.kind {
-                return Ok(trial.id);
-            }
-        }
-        bail!("trial {} ended without its metrics", trial.id)
+            .context("a Stage II trial")?;
+        Ok(trial.id)
     }
 
     /// The recorded steps of `trial_ids`, from the datastore.

@@ -24,7 +24,7 @@ use tonic::transport::Channel;
 use tandem_registry::Registry;
 
 pub use error::JobError;
-pub use platform::pull_records;
+pub use platform::{pull_records, run_trial};
 pub use service::TrainerService;
 
 /// What a job reports.

@@ -94,13 +94,15 @@ pub async fn pull_records(
     Ok(records)
 }
 
-/// A test trial started on the orchestrator and watched to its end: the
-/// trial, its metrics, and its follow counts against the exact planner
-/// (`None` when its layout cannot be planned).
-pub(super) async fn test_trial(
+/// Starts a trial on the orchestrator and watches it to its end: the
+/// ended trial and every step it streamed.
+///
+/// # Errors
+/// The orchestrator's status; DATA_LOSS if the stream ends before the trial.
+pub async fn run_trial(
     channel: Channel,
     spec: v1::TrialSpec,
-) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), Status> {
+) -> Result<(v1::Trial, Vec<v1::Step>), Status> {
     let mut client = OrchestratorClient::new(channel);
     let trial = client
         .start_trial(StartTrialRequest { spec: Some(spec) })
@@ -115,12 +117,8 @@ pub(super) async fn test_trial(
     let mut steps = Vec::new();
     while let Some(event) = events.next().await {
         match event?.kind {
-            Some(trial_event::Kind::Step(step)) => steps.push(played_step(&step)),
-            Some(trial_event::Kind::Ended(t)) => {
-                let m = t.metrics.unwrap_or_default();
-                let counts = start_world(&t).and_then(|w| trial_follow_counts(&w, &steps));
-                return Ok((t, m, counts));
-            }
+            Some(trial_event::Kind::Step(step)) => steps.push(step),
+            Some(trial_event::Kind::Ended(t)) => return Ok((t, steps)),
             None => {}
         }
     }
@@ -128,6 +126,20 @@ pub(super) async fn test_trial(
         "trial {} ended without its metrics",
         trial.id
     )))
+}
+
+/// A test trial run to its end: the trial, its metrics, and its follow
+/// counts against the exact planner (`None` when its layout cannot be
+/// planned).
+pub(super) async fn test_trial(
+    channel: Channel,
+    spec: v1::TrialSpec,
+) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), Status> {
+    let (trial, steps) = run_trial(channel, spec).await?;
+    let played: Vec<PlayedStep> = steps.iter().map(played_step).collect();
+    let metrics = trial.metrics.unwrap_or_default();
+    let counts = start_world(&trial).and_then(|w| trial_follow_counts(&w, &played));
+    Ok((trial, metrics, counts))
 }
 
 /// The world a trial started from, if its grid and layout are well formed.
