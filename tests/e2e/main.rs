@@ -11,8 +11,8 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_watched, watch,
-    with_platform,
+    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_job, run_watched,
+    watch, with_platform,
 };
 use tandem_env::{GridConfig, GridWorld, Layout, plan};
 use tandem_proto::v1::agent_client::AgentClient;
@@ -25,7 +25,7 @@ use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, GetTrialRequest, InfoRequest, JoinTrialRequest, ListJobsRequest,
     ListRecordedTrialsRequest, ModelChunk, ModelHeader, StartJobRequest, StartTrialRequest,
-    TerminateTrialRequest, WatchJobRequest, join_trial_request, join_trial_response,
+    TerminateTrialRequest, join_trial_request, join_trial_response,
 };
 use tempfile::TempDir;
 use tokio::sync::mpsc;
@@ -603,25 +603,16 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             .into_iter()
             .collect(),
         };
-        let job = trainer_client
-            .start_job(StartJobRequest {
+        let (job, reports) = run_job(
+            &trainer_channel,
+            StartJobRequest {
                 stage: v1::Stage::Cvae as i32,
                 config: Some(config),
                 trial_ids: ids,
                 ..StartJobRequest::default()
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        let mut progress = trainer_client
-            .watch_job(WatchJobRequest { id: job.id.clone() })
-            .await
-            .unwrap()
-            .into_inner();
-        let mut reports = Vec::new();
-        while let Some(p) = progress.next().await {
-            reports.push(p.unwrap());
-        }
+            },
+        )
+        .await;
         assert_eq!(reports.last().unwrap().state(), v1::JobState::Succeeded);
         assert_eq!(
             reports.iter().filter(|p| p.total_steps == 2).count(),
@@ -847,25 +838,16 @@ fn the_stage_four_job_reports_the_shaping_metrics() {
         let config = tandem_proto::wire::json_to_struct(serde_json::json!({
             "tests": 8, "humans": ["expert", "random"], "record": false
         }));
-        let job = trainer
-            .start_job(StartJobRequest {
+        let (job, progress) = run_job(
+            &channel,
+            StartJobRequest {
                 stage: v1::Stage::Eval as i32,
                 config,
                 ..StartJobRequest::default()
-            })
-            .await
-            .unwrap()
-            .into_inner();
-        let mut progress = trainer
-            .watch_job(WatchJobRequest { id: job.id.clone() })
-            .await
-            .unwrap()
-            .into_inner();
-        let mut last = None;
-        while let Some(p) = progress.next().await {
-            last = Some(p.unwrap());
-        }
-        assert_eq!(last.unwrap().state(), v1::JobState::Succeeded);
+            },
+        )
+        .await;
+        assert_eq!(progress.last().unwrap().state(), v1::JobState::Succeeded);
         let done = trainer
             .list_jobs(ListJobsRequest {})
             .await

@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{self, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest};
 use tokio_stream::StreamExt;
 use tonic::transport::{Channel, Endpoint};
@@ -270,7 +271,7 @@ pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
 /// `follow`) every one until the trial ends.
 pub async fn samples(channel: &Channel, id: &str, follow: bool) -> Vec<v1::Step> {
     let mut client = DatastoreClient::new(channel.clone());
-    let mut stream = client
+    let stream = client
         .retrieve_samples(RetrieveSamplesRequest {
             trial_ids: vec![id.to_owned()],
             follow,
@@ -278,11 +279,32 @@ pub async fn samples(channel: &Channel, id: &str, follow: bool) -> Vec<v1::Step>
         .await
         .unwrap()
         .into_inner();
-    let mut steps = Vec::new();
-    while let Some(s) = stream.next().await {
-        steps.push(s.unwrap());
+    all(stream).await
+}
+
+/// Every message of a server stream, in order (any error fails the test).
+pub async fn all<T>(mut stream: tonic::Streaming<T>) -> Vec<T> {
+    let mut items = Vec::new();
+    while let Some(item) = stream.next().await {
+        items.push(item.unwrap());
     }
-    steps
+    items
+}
+
+/// Starts a training job and follows its progress to the end: the job as
+/// started and every progress message (the last carries the final state).
+pub async fn run_job(
+    channel: &Channel,
+    request: v1::StartJobRequest,
+) -> (v1::Job, Vec<v1::JobProgress>) {
+    let mut trainer = TrainerClient::new(channel.clone());
+    let job = trainer.start_job(request).await.unwrap().into_inner();
+    let progress = trainer
+        .watch_job(v1::WatchJobRequest { id: job.id.clone() })
+        .await
+        .unwrap()
+        .into_inner();
+    (job, all(progress).await)
 }
 
 /// Asserts the recorded steps are the streamed ones (timestamps are
