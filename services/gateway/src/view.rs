@@ -365,8 +365,8 @@ impl TrialView {
         };
         let m = t.metrics.unwrap_or_default();
         let a = spec.assist.unwrap_or_default();
-        let d = GridConfig::default();
-        let config = grid_from_wire(Some(&grid)).unwrap_or(d);
+        // The orchestrator validated the grid when the trial started.
+        let config = grid_from_wire(Some(&grid)).unwrap_or_default();
         let tick_limit = if agent.is_none() {
             manual_tick_limit(&config)
         } else {
@@ -401,10 +401,10 @@ impl TrialView {
             created_ms: t
                 .created
                 .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
-            n_c: grid.n_c.unwrap_or(u32::from(d.n_c)),
-            n_r: grid.n_r.unwrap_or(u32::from(d.n_r)),
-            p_max: grid.p_max.unwrap_or(u32::from(d.p_max)),
-            max_steps: grid.max_steps.unwrap_or(d.max_steps),
+            n_c: u32::from(config.n_c),
+            n_r: u32::from(config.n_r),
+            p_max: u32::from(config.p_max),
+            max_steps: config.max_steps,
             tick_limit,
             human_timeout_ms: spec.human_timeout.map_or(0, |d| {
                 (d.seconds.max(0) as u64) * 1000 + (d.nanos.max(0) as u64) / 1_000_000

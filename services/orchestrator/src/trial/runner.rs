@@ -106,6 +106,8 @@ impl Runner {
             config.grid.max_steps
         };
         let mut tick = 0u32;
+        // The state after a step is the next step's: computed once.
+        let mut after: Option<Observation> = None;
         let (outcome, error) = loop {
             if *cancel.borrow() {
                 break (v1::TrialOutcome::Terminated, String::new());
@@ -113,7 +115,7 @@ impl Runner {
             if self.world.is_done() || tick >= max_ticks {
                 break (outcome_of(&self.world, metrics.success), String::new());
             }
-            let obs = Observation::of(&self.world);
+            let obs = after.take().unwrap_or_else(|| Observation::of(&self.world));
             let surrogate = if uses_surrogate {
                 self.peers.surrogate(&self.world, &mut tape)
             } else {
@@ -181,6 +183,7 @@ impl Runner {
                 &mut rng,
                 &mut metrics,
             );
+            after.clone_from(&row.after);
             let step = step_to_proto(&row);
             handle.push(step.clone(), metrics);
             if let Some(frames) = &client.frames
