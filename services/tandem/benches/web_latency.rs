@@ -16,15 +16,36 @@ mod browser_support;
 mod support;
 
 use browser_support::{Browser, artefacts, latency_report, play_presses};
-use support::InProcess;
 
 const PRESSES: usize = 200;
+
+/// The allocator `tandem up` runs with: the services run in this process.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// `tandem up`'s services on a runtime of their own, as in their own
+/// process (sharing the benchmark's runtime doubled the network share);
+/// the web UI's address.
+fn serve(data: std::path::PathBuf) -> String {
+    let (addr, web) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let runtime = tokio::runtime::Runtime::new().expect("a runtime for the services");
+        runtime.block_on(async move {
+            let app = tandem::App::start(&tandem::AppConfig::local(&data))
+                .await
+                .expect("the platform starts");
+            addr.send(app.web.expect("the web UI listens").to_string())
+                .expect("the benchmark waits for the address");
+            std::future::pending::<()>().await;
+        });
+    });
+    web.recv().expect("the platform starts")
+}
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let data = tempfile::TempDir::new().expect("a temporary data directory");
-    let up = InProcess::up(data.path()).await;
-    let web = up.web().to_owned();
+    let web = serve(data.path().to_owned());
     let b = Browser::start().await;
     b.open(&web, "lobby").await;
     b.eval("(document.getElementById('operator').value = 'bench')")
@@ -43,5 +64,4 @@ async fn main() {
     }
     println!("{summary}");
     b.close().await;
-    up.stop().await;
 }
