@@ -234,68 +234,62 @@ mod tests {
         GridWorld::new(config, &layout)
     }
 
+    /// One step without an override (the generator is then never drawn).
+    fn step(
+        w: &mut GridWorld,
+        config: &AssistConfig,
+        human: HumanAction,
+        agent: Action,
+    ) -> AssistStep {
+        assert!(config.override_p.is_none());
+        assist_step(w, config, human, agent, &mut ChaCha8Rng::seed_from_u64(0)).unwrap()
+    }
+
     #[test]
     fn without_override_the_agent_acts_and_r2_scores_agreement() {
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
         let config = AssistConfig::default();
         let mut w = world();
-        let s = assist_step(&mut w, &config, Some(Action::Right), Action::Left, &mut rng).unwrap();
+        let s = step(&mut w, &config, Some(Action::Right), Action::Left);
         assert_eq!(s.executed, Action::Left);
         assert!(!s.overridden);
         assert_eq!(s.grid.reward, 40); // cut 2
         assert_eq!(s.r2, -1.0);
         assert_eq!(s.reward, 10.0 * 40.0 - 10.0);
 
-        let s = assist_step(
-            &mut w,
-            &config,
-            Some(Action::Front),
-            Action::Front,
-            &mut rng,
-        )
-        .unwrap();
+        let s = step(&mut w, &config, Some(Action::Front), Action::Front);
         assert_eq!(s.r2, 1.0);
-        let s = assist_step(&mut w, &config, None, Action::Back, &mut rng).unwrap();
+        let s = step(&mut w, &config, None, Action::Back);
         assert_eq!(s.r2, 0.0);
         assert_eq!(s.reward, 10.0 * f64::from(s.grid.reward));
-        let s = assist_step(&mut w, &config, Some(Action::Left), Action::Front, &mut rng).unwrap();
+        let s = step(&mut w, &config, Some(Action::Left), Action::Front);
         assert_eq!(s.r2, 0.0, "orthogonal directions");
     }
 
     #[test]
     fn c_weights_the_two_parts() {
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
         let config = AssistConfig {
             c1: 10.0,
             c2: 5.0,
             ..AssistConfig::default()
         };
         let mut w = world();
-        let s = assist_step(&mut w, &config, Some(Action::Left), Action::Left, &mut rng).unwrap();
+        let s = step(&mut w, &config, Some(Action::Left), Action::Left);
         assert_eq!(s.reward, 10.0 * 40.0 + 5.0);
     }
 
     #[test]
     fn the_normalised_scale_counts_r1_in_trees() {
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
         let config = AssistConfig {
             r1_scale: R1Scale::Normalised,
             ..AssistConfig::default()
         };
         let mut w = world();
         // Cut 2 trees (R1 = 40 = two trees) while disagreeing with the human.
-        let s = assist_step(&mut w, &config, Some(Action::Right), Action::Left, &mut rng).unwrap();
+        let s = step(&mut w, &config, Some(Action::Right), Action::Left);
         assert_eq!(s.grid.reward, 40);
         assert_eq!(s.reward, 10.0 * 2.0 - 10.0);
         // A move with 2 trees on board: R1 = -2 - 10 = -12, i.e. -0.6 trees.
-        let s = assist_step(
-            &mut w,
-            &config,
-            Some(Action::Front),
-            Action::Front,
-            &mut rng,
-        )
-        .unwrap();
+        let s = step(&mut w, &config, Some(Action::Front), Action::Front);
         assert_eq!(s.grid.reward, -12);
         assert!((s.reward - (10.0 * -0.6 + 10.0)).abs() < 1e-12);
         assert_eq!(

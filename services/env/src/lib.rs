@@ -1,11 +1,13 @@
 //! The `adaptive_grid` world and the `assist` shared-autonomy MDP of the paper
 //! (DESIGN §2–§4): configuration, layouts, step rules, observations and
-//! features, the exact planner, simulated humans, and a vectorised form for
-//! training.
+//! features, the exact planner, simulated humans, a vectorised form for
+//! training, and the hierarchy around the grid (DESIGN §2a): π_E's options
+//! and clusters, and π_MA's crane ([`arm`]).
 //!
 //! This crate does no I/O; every service and the CLI build on it.
 
 mod action;
+pub mod arm;
 mod assist;
 mod config;
 mod error;
@@ -16,6 +18,7 @@ mod layout;
 mod manual;
 mod metrics;
 mod observation;
+mod options;
 mod planner;
 mod vec_env;
 
@@ -37,5 +40,9 @@ pub use layout::{Layout, sample_into};
 pub use manual::{ManualStep, manual_step, manual_tick_limit};
 pub use metrics::EpisodeMetrics;
 pub use observation::{Observation, write_features, write_s3};
+pub use options::{
+    Cluster, ClusterCell, Operation, OptionPlan, OptionStep, describe, option_episode, option_plan,
+    step_options,
+};
 pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan, potential};
 pub use vec_env::VecEnv;

@@ -18,6 +18,10 @@ pub struct EpisodeMetrics {
     pub return_: f64,
     /// Whether the episode reached the goal.
     pub success: bool,
+    /// Seconds of crane motion and operations (the options' durations;
+    /// 0 in metrics recorded before options existed).
+    #[serde(default)]
+    pub machine_time_s: f64,
 }
 
 impl EpisodeMetrics {

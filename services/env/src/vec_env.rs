@@ -14,10 +14,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::action::Action;
+use crate::arm::Site;
 use crate::config::GridConfig;
 use crate::grid::GridWorld;
 use crate::layout::{Layout, sample_into};
 use crate::observation::write_features;
+use crate::options::describe;
 
 /// Vectorised grid worlds with auto-reset.
 #[derive(Debug, Clone)]
@@ -41,6 +43,10 @@ pub struct VecEnv {
     /// Layouts never to train on (a held-out evaluation set); resets resample
     /// until they draw a layout outside it.
     excluded: Option<Arc<HashSet<Vec<u8>>>>,
+    /// The machine timing each step as options, when asked for.
+    site: Option<Arc<Site>>,
+    /// Machine seconds of the latest step per environment (with a site).
+    durations: Vec<f32>,
 }
 
 impl VecEnv {
@@ -83,6 +89,8 @@ impl VecEnv {
             episode_length: vec![0; n],
             episode_success: vec![false; n],
             excluded: None,
+            site: None,
+            durations: Vec::new(),
         };
         for (world, row) in env
             .worlds
@@ -107,9 +115,14 @@ impl VecEnv {
         let f = self.feature_len;
         for (i, &action) in actions.iter().enumerate() {
             let world = &mut self.worlds[i];
+            let (from, payload) = (world.position(), world.payload());
             let outcome = world
                 .step(action)
                 .unwrap_or_else(|_| unreachable!("finished episodes are reset at once"));
+            if let Some(site) = &self.site {
+                self.durations[i] =
+                    describe(site, action, from, payload, world, &outcome).duration() as f32;
+            }
             let reward = outcome.reward as f32;
             self.rewards[i] = reward;
             self.terminated[i] = outcome.terminated;
@@ -132,6 +145,19 @@ impl VecEnv {
             }
             write_features(world, row);
         }
+    }
+
+    /// Times every step as options on `site` (built for this grid): then
+    /// [`VecEnv::durations`] holds each environment's latest machine time.
+    pub fn time_options(&mut self, site: Site) {
+        self.durations = vec![0.0; self.worlds.len()];
+        self.site = Some(Arc::new(site));
+    }
+
+    /// Machine seconds of the latest step per environment, when timed
+    /// ([`VecEnv::time_options`]).
+    pub fn durations(&self) -> Option<&[f32]> {
+        self.site.as_ref().map(|_| self.durations.as_slice())
     }
 
     /// Never trains on these layouts (flat tree counts): environments whose
@@ -226,6 +252,7 @@ impl VecEnv {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::RngExt;
 
     #[test]
     fn vec_env_matches_single_worlds_and_auto_resets() {
@@ -308,5 +335,28 @@ mod tests {
             differs |= a.features() != c.features();
         }
         assert!(differs, "another seed gives other layouts");
+    }
+
+    #[test]
+    fn timed_steps_report_the_options_machine_time() {
+        use crate::arm::{MachineConfig, Site};
+        let config = GridConfig::default();
+        let site = Site::new(&config, MachineConfig::default()).unwrap();
+        let mut env = VecEnv::new(config, 4, 9);
+        assert!(env.durations().is_none(), "untimed by default");
+        env.time_options(site.clone());
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for _ in 0..300 {
+            let actions: Vec<Action> = (0..4)
+                .map(|_| Action::ALL[rng.random_range(0..4)])
+                .collect();
+            let before: Vec<GridWorld> = env.worlds.clone();
+            env.step(&actions);
+            for (i, mut world) in before.into_iter().enumerate() {
+                let (_, o) = crate::options::step_options(&mut world, &site, actions[i]).unwrap();
+                assert_eq!(env.durations().unwrap()[i], o.duration() as f32);
+            }
+        }
+        assert!(env.durations().unwrap().iter().any(|&d| d > 0.0));
     }
 }
