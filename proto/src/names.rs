@@ -36,6 +36,7 @@ wire_enum! {
     TrialKind => "TRIAL_KIND_" [Unspecified, Manual, Shared, Autonomous],
     Stage => "STAGE_" [Unspecified, Pretrain, Cvae, Shared, Eval],
     JobState => "JOB_STATE_" [Unspecified, Queued, Running, Succeeded, Failed, Cancelled],
+    Operation => "OPERATION_" [Unspecified, None, Cut, Deposit],
 }
 
 /// The short name of `value` (empty for `*_UNSPECIFIED`).

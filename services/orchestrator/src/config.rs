@@ -5,12 +5,13 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
+use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
 use tandem_proto::v1;
 use tandem_proto::wire::{
-    grid_from_wire, grid_to_wire, preset_from_wire, preset_to_wire, r1_scale_from_wire,
-    r1_scale_to_wire,
+    grid_from_wire, grid_to_wire, json_to_struct, preset_from_wire, preset_to_wire,
+    r1_scale_from_wire, r1_scale_to_wire, struct_to_json,
 };
 use tonic::Status;
 
@@ -109,10 +110,25 @@ pub struct TrialConfig {
     /// The joined client may change `assist` during the trial.
     #[serde(default)]
     pub operator_assist: bool,
+    /// The machine whose crane times each step (validated against the
+    /// grid: it reaches every ring); kept out of `spec_json` when default.
+    #[serde(default, skip_serializing_if = "is_default_machine")]
+    pub machine: MachineConfig,
+    /// Real-time trials: seconds of wall time per second of machine time
+    /// after each step (0: not paced by machine time).
+    #[serde(default)]
+    pub time_scale: f64,
+}
+
+fn is_default_machine(m: &MachineConfig) -> bool {
+    *m == MachineConfig::default()
 }
 
 /// Longest accepted human timeout.
 const MAX_HUMAN_TIMEOUT: Duration = Duration::from_secs(3600);
+
+/// Largest accepted `time_scale` (a hundred times slower than the machine).
+const MAX_TIME_SCALE: f64 = 100.0;
 
 impl TrialConfig {
     /// Validates a wire specification; `seed` is used when it names none.
@@ -195,6 +211,18 @@ impl TrialConfig {
                 "human_timeout {timeout:?} is longer than {MAX_HUMAN_TIMEOUT:?}"
             )));
         }
+        let machine = match &spec.machine {
+            None => MachineConfig::default(),
+            Some(m) => serde_json::from_value(struct_to_json(m))
+                .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?,
+        };
+        Site::new(&grid, machine).map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
+        if !(0.0..=MAX_TIME_SCALE).contains(&spec.time_scale) {
+            return Err(Status::invalid_argument(format!(
+                "time_scale {} is not between 0 and {MAX_TIME_SCALE}",
+                spec.time_scale
+            )));
+        }
         Ok(Self {
             grid,
             layout,
@@ -207,6 +235,8 @@ impl TrialConfig {
             record_suggestion: spec.record_suggestion,
             labels: spec.labels.clone().into_iter().collect(),
             operator_assist: spec.operator_assist,
+            machine,
+            time_scale: spec.time_scale,
         })
     }
 
@@ -217,6 +247,15 @@ impl TrialConfig {
             (HumanConfig::None, _) => TrialKind::Autonomous,
             _ => TrialKind::Shared,
         }
+    }
+
+    /// The machine on this trial's grid (validated when the configuration
+    /// was made, so it only fails for a configuration built by hand).
+    ///
+    /// # Errors
+    /// The machine's [`tandem_env::arm::ArmError`].
+    pub fn site(&self) -> Result<Site, tandem_env::arm::ArmError> {
+        Site::new(&self.grid, self.machine)
     }
 
     /// The human timeout, `None` for lockstep.
@@ -262,6 +301,12 @@ impl TrialConfig {
             record_suggestion: self.record_suggestion,
             labels: self.labels.clone().into_iter().collect(),
             operator_assist: self.operator_assist,
+            // Absent is the default machine: most trials carry nothing.
+            machine: (self.machine != MachineConfig::default())
+                .then(|| serde_json::to_value(self.machine).ok())
+                .flatten()
+                .and_then(json_to_struct),
+            time_scale: self.time_scale,
         }
     }
 }
@@ -328,6 +373,13 @@ mod tests {
         }
     }
 
+    fn with_assist(assist: v1::AssistSettings) -> v1::TrialSpec {
+        v1::TrialSpec {
+            assist: Some(assist),
+            ..shared()
+        }
+    }
+
     #[test]
     fn a_shared_spec_round_trips_with_defaults_filled_in() {
         let c = TrialConfig::from_proto(&shared(), 42).unwrap();
@@ -341,8 +393,21 @@ mod tests {
         );
         assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));
         assert_eq!(c.assist.r1_scale, R1Scale::Normalised);
+        assert_eq!(c.machine, MachineConfig::default());
         let again = TrialConfig::from_proto(&c.to_proto(), 7).unwrap();
         assert_eq!(again, c, "the seed used is kept");
+        // A machine of its own and a time scale travel with the spec.
+        let mut machine = MachineConfig::default();
+        machine.crane.boom = 5.2;
+        machine.operations.deposit = 6.5;
+        let spec = v1::TrialSpec {
+            machine: json_to_struct(serde_json::to_value(machine).unwrap()),
+            time_scale: 0.25,
+            ..shared()
+        };
+        let c = TrialConfig::from_proto(&spec, 1).unwrap();
+        assert_eq!((c.machine, c.time_scale), (machine, 0.25));
+        assert_eq!(TrialConfig::from_proto(&c.to_proto(), 2).unwrap(), c);
         let json = serde_json::to_string(&c).unwrap();
         assert_eq!(serde_json::from_str::<TrialConfig>(&json).unwrap(), c);
     }
@@ -368,24 +433,41 @@ mod tests {
                 "preset",
             ),
             (
-                v1::TrialSpec {
-                    assist: Some(v1::AssistSettings {
-                        override_enabled: true,
-                        override_probability: 1.5,
-                        ..v1::AssistSettings::default()
-                    }),
-                    ..shared()
-                },
+                with_assist(v1::AssistSettings {
+                    override_enabled: true,
+                    override_probability: 1.5,
+                    ..v1::AssistSettings::default()
+                }),
                 "override",
             ),
             (
                 v1::TrialSpec {
-                    assist: Some(v1::AssistSettings {
-                        r1_scale: 7,
-                        ..v1::AssistSettings::default()
-                    }),
+                    machine: json_to_struct(serde_json::json!({"crane": {"stik": 1.0}})),
                     ..shared()
                 },
+                "machine: unknown field",
+            ),
+            (
+                v1::TrialSpec {
+                    machine: json_to_struct(
+                        serde_json::json!({"region": {"inner_radius": 6.0, "ring_width": 2.0}}),
+                    ),
+                    ..shared()
+                },
+                "ring 1's key points",
+            ),
+            (
+                v1::TrialSpec {
+                    time_scale: -1.0,
+                    ..shared()
+                },
+                "time_scale",
+            ),
+            (
+                with_assist(v1::AssistSettings {
+                    r1_scale: 7,
+                    ..v1::AssistSettings::default()
+                }),
                 "r1_scale",
             ),
             (

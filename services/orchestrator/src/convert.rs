@@ -3,7 +3,7 @@
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use prost_types::Timestamp;
-use tandem_env::{EpisodeMetrics, Observation};
+use tandem_env::{EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_proto::names::from_name;
 use tandem_proto::v1;
 use tonic::Status;
@@ -96,6 +96,22 @@ pub fn step_to_proto(s: &StepRow) -> v1::Step {
         truncated: s.truncated,
         time: Some(timestamp(s.time_us)),
         after: s.after.as_ref().map(observation_to_proto),
+        options: s.options.as_ref().map(options_to_proto),
+    }
+}
+
+/// The wire form of a step's options.
+pub fn options_to_proto(o: &OptionStep) -> v1::StepOptions {
+    let (operation, trees) = match o.operation {
+        Operation::None => (v1::Operation::None, 0),
+        Operation::Cut { trees } => (v1::Operation::Cut, trees),
+        Operation::Deposit { trees } => (v1::Operation::Deposit, trees),
+    };
+    v1::StepOptions {
+        motion_s: o.motion_s,
+        operation: operation as i32,
+        operation_trees: u32::from(trees),
+        operation_s: o.operation_s,
     }
 }
 
@@ -107,6 +123,7 @@ pub fn metrics_to_proto(m: &EpisodeMetrics) -> v1::EpisodeMetrics {
         aa_followed: m.aa_followed,
         r#return: m.return_,
         success: m.success,
+        machine_time_s: m.machine_time_s,
     }
 }
 

@@ -175,9 +175,13 @@ impl Trials {
                 .ok_or_else(|| Status::failed_precondition("recording needs a datastore"))?;
             recorder.insert_trial(trial_row(&handle)).await?;
         }
+        let site = config
+            .site()
+            .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
         let runner = Runner {
             handle: Arc::clone(&handle),
             world,
+            site,
             peers: self.peers.clone(),
             recorder: config.record.then(|| self.recorder.clone()).flatten(),
             human,

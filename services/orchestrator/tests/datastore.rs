@@ -4,7 +4,7 @@
 //! `postgres://postgres@127.0.0.1:5432/postgres`, which `./dev test` makes
 //! sure is running); each test creates and drops its own database.
 
-use tandem_env::{EpisodeMetrics, Observation};
+use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_orchestrator::datastore::{
     Backend, Datastore, DatastoreError, StepRow, TrialFilter, TrialRow,
 };
@@ -44,6 +44,16 @@ fn step(trial_id: &str, step: u32) -> StepRow {
             pos: [2, 0],
             payload: 3,
             s3: vec![-1, -1, -1, 5],
+        }),
+        // Likewise rows from before options: both round-trip.
+        options: (step % 3 != 1).then_some(OptionStep {
+            action: Action::Front,
+            from: (1, 0),
+            to: (2, 0),
+            motion_s: 1.25 + f64::from(step),
+            operation: Operation::Cut { trees: 2 },
+            operation_s: 4.0,
+            reward: -7,
         }),
         human_action: if step % 3 == 0 { -1 } else { (step % 4) as i8 },
         agent_action: Some(2),
@@ -102,6 +112,7 @@ async fn suite(store: &Datastore) {
         aa_followed: 40,
         return_: -8000.0,
         success: false,
+        machine_time_s: 312.75,
     };
     store
         .end_trial("b", 5_000, "truncated", &metrics)

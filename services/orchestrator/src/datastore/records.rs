@@ -1,7 +1,7 @@
 //! What the datastore keeps.
 
 use serde::{Deserialize, Serialize};
-use tandem_env::{EpisodeMetrics, Observation};
+use tandem_env::{EpisodeMetrics, Observation, OptionStep};
 
 /// A trial as recorded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -54,6 +54,9 @@ pub struct StepRow {
     pub trees: Vec<u8>,
     /// The state after the step (none in rows recorded before it was kept).
     pub after: Option<Observation>,
+    /// The step as options, timed by the crane (none in rows recorded
+    /// before options existed).
+    pub options: Option<OptionStep>,
     /// `a_H`, -1 for none.
     pub human_action: i8,
     /// `a_A`, if there was an agent.

@@ -32,15 +32,15 @@ fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, Da
     serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
 }
 
-/// Step rows per multi-row `INSERT` (17 parameters each, well under
+/// Step rows per multi-row `INSERT` (18 parameters each, well under
 /// SQLite's 32,766 and PostgreSQL's 65,535 bound parameters).
 pub const ROWS_PER_INSERT: usize = 64;
 
 /// The columns of a step row, in the order [`insert_steps`] binds them.
 const STEP_COLUMNS: &str = "trial_id, step, state_json, trees_json, human_action, agent_action, \
      executed_action, overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us, \
-     after_json";
-const STEP_PARAMS: usize = 17;
+     after_json, options_json";
+const STEP_PARAMS: usize = 18;
 
 /// One multi-row `INSERT` of `rows`. SQLite gets positional `?`
 /// placeholders: with numbered ones, binding looks every name up in a list
@@ -88,7 +88,8 @@ async fn insert_steps(
             .bind(i32::from(s.terminated))
             .bind(i32::from(s.truncated))
             .bind(s.time_us)
-            .bind(s.after.as_ref().map(json));
+            .bind(s.after.as_ref().map(json))
+            .bind(s.options.as_ref().map(json));
     }
     query.execute(&mut **tx).await.map_err(conflict_or)?;
     Ok(())
@@ -373,6 +374,7 @@ fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
     let trees: String = row.try_get("trees_json")?;
     let z1: String = row.try_get("z1_json")?;
     let after: Option<String> = row.try_get("after_json")?;
+    let options: Option<String> = row.try_get("options_json")?;
     let step: i32 = row.try_get("step")?;
     let agent: Option<i32> = row.try_get("agent_action")?;
     Ok(StepRow {
@@ -381,6 +383,7 @@ fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
         state: parse(&state, "state")?,
         trees: parse(&trees, "trees")?,
         after: after.map(|a| parse(&a, "after")).transpose()?,
+        options: options.map(|o| parse(&o, "options")).transpose()?,
         human_action: small(row.try_get("human_action")?, "human action")?,
         agent_action: agent.map(|a| small(a, "agent action")).transpose()?,
         executed_action: small(row.try_get("executed_action")?, "executed action")?,

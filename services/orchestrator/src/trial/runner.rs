@@ -1,15 +1,16 @@
 //! The task that runs a trial, tick by tick (see the module above).
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use futures_util::future::try_join_all;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
-    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, Status,
-    agreement_reward, assist_feature_len, assist_step, human_action_index, manual_step,
+    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep, Status,
+    agreement_reward, assist_feature_len, assist_step, describe, human_action_index, manual_step,
     manual_tick_limit, write_assist_features, write_features,
 };
 use tandem_models::fused::Tape;
@@ -61,6 +62,8 @@ pub struct Runner {
     pub handle: Arc<TrialHandle>,
     /// The world, at its start.
     pub world: GridWorld,
+    /// The machine on the trial's grid: each step's options and their time.
+    pub site: Site,
     /// Peers.
     pub peers: Peers,
     /// The datastore writer, when the trial records (its trial row is
@@ -196,8 +199,18 @@ impl Runner {
             {
                 client.frames = None;
             }
+            let machine_time = row.options.as_ref().map_or(0.0, OptionStep::duration);
             if let Some(recorder) = &self.recorder {
                 recorder.send(Record::Step(Box::new(row))).await;
+            }
+            // Real-time trials paced by machine time: the next observation
+            // comes when the crane has done this step.
+            let pause = machine_time * config.time_scale;
+            if config.human_timeout().is_some() && pause > 0.0 && !self.world.is_done() {
+                tokio::select! {
+                    () = tokio::time::sleep(Duration::from_secs_f64(pause)) => {}
+                    _ = cancel.changed() => {}
+                }
             }
             tracing::trace!(trial = %handle.id, step = tick, micros = started.elapsed().as_micros() as u64, "step");
             previous = Some(v1::HistoryStep {
@@ -245,11 +258,21 @@ impl Runner {
             surrogate,
             assist,
         } = tick;
+        let (from, payload) = ((obs.pos[0], obs.pos[1]), obs.payload);
+        let mut options = None;
         let done = match decision.agent {
             Some(agent) => {
                 let s = assist_step(&mut self.world, assist, human, agent, rng)
                     .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
                 metrics.record(&s);
+                options = Some(describe(
+                    &self.site,
+                    s.executed,
+                    from,
+                    payload,
+                    &self.world,
+                    &s.grid,
+                ));
                 Executed {
                     agent: Some(agent),
                     executed: Some(s.executed),
@@ -272,6 +295,17 @@ impl Runner {
                 let r2 = suggestion.map_or(0.0, |a| agreement_reward(a, human));
                 let reward = assist.c1 * f64::from(r1);
                 metrics.record_manual(&s, suggestion, reward);
+                // An idle tick moves nothing and is no option.
+                if let (Some(action), Some(outcome)) = (human, &s.outcome) {
+                    options = Some(describe(
+                        &self.site,
+                        action,
+                        from,
+                        payload,
+                        &self.world,
+                        outcome,
+                    ));
+                }
                 Executed {
                     agent: suggestion,
                     executed: human,
@@ -285,12 +319,14 @@ impl Runner {
                 }
             }
         };
+        metrics.machine_time_s += options.as_ref().map_or(0.0, OptionStep::duration);
         StepRow {
             trial_id: self.handle.id.clone(),
             step: tick,
             state: obs.clone(),
             trees: self.world.trees().to_vec(),
             after: Some(Observation::of(&self.world)),
+            options,
             human_action: human_action_index(human),
             agent_action: done.agent.map(|a| a.index() as i8),
             executed_action: human_action_index(done.executed),
