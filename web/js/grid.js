@@ -1,5 +1,7 @@
 // Drawing: the radial grid of a frame (every cell's kind comes from the
-// gateway), the z1 bars and the training curves.
+// gateway) with the crane on it, the z1 bars and the training curves.
+
+import { Crane } from "./crane.js";
 
 // Sector s is centred at angle -90° - s·(360°/n_c) on screen: sector 0 (the
 // storage) at the top, "left" (sector + 1) counter-clockwise.
@@ -19,7 +21,9 @@ export const Grid = {
   colours: { empty: "#faf8f3", storage: "#d4e3f2", subgoal: "#cfe8c8", shadowed: "#e3e1da", full: "#f1cdb8" },
   treeInk: { subgoal: "#2f6b2f", shadowed: "#8d9a8a", full: "#9a4a20" },
 
-  draw(canvas, trial, frame, hint) {
+  // `crane` (the welcome's geometry) and `pose` (the frame's, or one along
+  // a motion) draw the crane; without them a straight arm is drawn.
+  draw(canvas, trial, frame, hint, crane, pose) {
     // Sharp on any screen: the backing store follows the device pixel ratio.
     const css = canvas.clientWidth || 468, dpr = window.devicePixelRatio || 1;
     if (canvas.width !== Math.round(css * dpr)) { canvas.width = Math.round(css * dpr); canvas.height = canvas.width; }
@@ -57,12 +61,17 @@ export const Grid = {
       ctx.fillText(String(s), g.c + rad * Math.cos(a), g.c + rad * Math.sin(a));
     }
     if (hint !== null && hint !== undefined && hint >= 0) this.hint(ctx, g, trial, frame, hint);
-    // The base, the arm and the end effector.
-    const [x, y] = this.centre(g, frame.sector, frame.ring);
-    ctx.strokeStyle = "#34444c";
-    ctx.lineWidth = 7;
-    ctx.lineCap = "round";
-    ctx.beginPath(); ctx.moveTo(g.c, g.c); ctx.lineTo(x, y); ctx.stroke();
+    // The arm (the crane where there is one), the base and the head.
+    let x, y;
+    if (crane && pose) {
+      [x, y] = Crane.top(ctx, g, crane, pose);
+    } else {
+      [x, y] = this.centre(g, frame.sector, frame.ring);
+      ctx.strokeStyle = "#34444c";
+      ctx.lineWidth = 7;
+      ctx.lineCap = "round";
+      ctx.beginPath(); ctx.moveTo(g.c, g.c); ctx.lineTo(x, y); ctx.stroke();
+    }
     ctx.fillStyle = "#34444c";
     ctx.beginPath(); ctx.arc(g.c, g.c, g.r0 * 0.62, 0, 2 * Math.PI); ctx.fill();
     ctx.fillStyle = "#fff";

@@ -52,7 +52,10 @@ function options(mode) {
   const name = operatorName();
   if (name) body.operator = name;
   if (mode === "manual" || mode === "shared") {
-    if ($("opt-timing").value === "realtime") body.timing = { mode: "realtime", tick_ms: Number($("opt-tick").value) };
+    if ($("opt-timing").value === "realtime") {
+      body.timing = { mode: "realtime", tick_ms: Number($("opt-tick").value) };
+      if (Number($("opt-pace").value) > 0) body.time_scale = Number($("opt-pace").value);
+    }
     else body.human_timeout_ms = Math.round(Number($("opt-timeout").value) * 1000);
   }
   if ($("opt-seed").value !== "") body.seed = Number($("opt-seed").value);

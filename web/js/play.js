@@ -2,6 +2,7 @@
 // the operator's keys and pad, the step panel, the replay of watched trials.
 
 import { $, actionName, fmt, shortId, store, toast } from "./util.js";
+import { Crane } from "./crane.js";
 import { Grid, drawBars } from "./grid.js";
 import { Lobby, startTrial } from "./lobby.js";
 import { route } from "./router.js";
@@ -15,16 +16,21 @@ const KEYS = { ArrowLeft: 0, ArrowRight: 1, ArrowUp: 2, ArrowDown: 3, " ": -1 };
 // benchmark reads them.
 window.tandemLatencies = [];
 window.tandemBreakdown = [];
+// The slew angle of every crane pose drawn during the last motion (tests
+// read it: the arm passes through the poses between two key points).
+window.tandemArmLog = [];
 
 export const Play = {
   socket: null, trial: null, frame: null, role: null, timing: null,
   waiting: null, acted: null, ended: false, held: null, pressed: null, streamDone: false, seen: 0,
   replay: { queue: [], timer: null, paused: false, shown: 0 },
   countdown: null, deadline: null, retries: 0, id: null, watchOnly: false,
+  crane: null, pose: null, motion: null, machineTime: 0, shownHint: null,
 
   open(id, watchOnly) {
     this.close();
-    Object.assign(this, { id, watchOnly, ended: false, streamDone: false, seen: 0, waiting: null, acted: null, held: null, pressed: null, retries: 0 });
+    Object.assign(this, { id, watchOnly, ended: false, streamDone: false, seen: 0, waiting: null, acted: null, held: null, pressed: null, retries: 0, machineTime: 0 });
+    this.stopMotion();
     this.replay = { queue: [], timer: null, paused: false, shown: 0 };
     $("summary").hidden = true;
     $("log").innerHTML = "";
@@ -97,6 +103,11 @@ export const Play = {
     this.trial = m.trial;
     this.timing = m.timing;
     this.frame = m.frame;
+    this.crane = m.crane;
+    this.pose = m.frame.pose;
+    $("panel-crane").hidden = !m.crane;
+    // A trial paced by machine time animates at its own pace.
+    if (m.trial.time_scale > 0) $("arm-speed").value = String([1, 4, 16].reduce((b, v) => Math.abs(1 / m.trial.time_scale - v) < Math.abs(1 / m.trial.time_scale - b) ? v : b));
     this.setConn(m.role === "operator" ? "playing" : "watching", "ok");
     $("st-mode").textContent = m.trial.mode + (m.timing && m.timing.mode === "realtime" ? " · real time" : "");
     $("st-trial").textContent = shortId(m.trial.id);
@@ -110,10 +121,12 @@ export const Play = {
   observation(m) {
     this.waiting = m.step;
     this.frame = m.frame;
+    if (!this.motion) this.pose = m.frame.pose;
     $("st-step").textContent = m.step;
     $("agent-now").textContent = this.trial.mode === "manual" ? "—" : actionName(m.agent_action);
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
-    this.render(this.trial.mode === "shared" ? m.agent_action : null);
+    this.shownHint = m.agent_action;
+    this.render(this.hintNow());
     this.startTimer(m.timeout_ms);
     window.dispatchEvent(new Event("tandem:observation"));
   },
@@ -121,6 +134,7 @@ export const Play = {
     this.frame = m.frame;
     this.waiting = null;
     this.stopTimer();
+    this.startMotion(m);
     this.render(null);
     this.showStep(m);
     if (this.pressed && this.pressed.step === m.step) {
@@ -144,13 +158,66 @@ export const Play = {
     this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})`, bad ? "bad" : (m.event === "goal" ? "good" : ""));
   },
   render(hint) {
-    Grid.draw($("grid"), this.trial, this.frame, hint);
+    Grid.draw($("grid"), this.trial, this.frame, hint, this.crane, this.pose);
+    if (this.crane && this.pose) Crane.side($("crane-side"), this.crane, this.pose, this.frame.payload, this.trial.p_max);
     const boxes = $("payload-boxes");
     if (boxes.childElementCount !== this.trial.p_max) boxes.innerHTML = "<i></i>".repeat(this.trial.p_max);
     [...boxes.children].forEach((b, i) => b.classList.toggle("on", i < this.frame.payload));
     boxes.classList.toggle("full", this.frame.payload >= this.trial.p_max);
     $("payload-text").textContent = `${this.frame.payload} / ${this.trial.p_max}`;
     $("grid").dataset.ee = `${this.frame.sector},${this.frame.ring}`;
+  },
+  // The crane moves along the step's motion samples (machine seconds) at
+  // the chosen speed, one drawing per animation frame; the grid already
+  // shows the world after the step.
+  startMotion(m) {
+    this.stopMotion();
+    if (m.options) {
+      const o = m.options;
+      this.machineTime += o.motion_s + o.operation_s;
+      const op = o.operation === "none" ? "" : ` + O2 ${o.operation} ${o.trees} (${o.operation_s.toFixed(1)} s)`;
+      $("op-last").textContent = o.motion_s > 0 ? `O1 ${o.motion_s.toFixed(2)} s${op}` : (op ? op.slice(3) : "no motion");
+      $("op-time").textContent = `${this.machineTime.toFixed(1)} s`;
+    }
+    const speed = Number($("arm-speed").value);
+    const motion = m.motion || [];
+    if (!this.crane || motion.length < 2 || speed <= 0) { this.pose = m.frame.pose; return; }
+    window.tandemArmLog = [];
+    const total = motion[motion.length - 1][0];
+    const start = performance.now();
+    this.motion = { frame: 0 };
+    this.pose = motion[0].slice(1);
+    // About 30 drawings a second: smooth enough for a crane, and it leaves
+    // the (two, shared) cores to the next step's messages.
+    let drawn = -Infinity;
+    const tick = (now) => {
+      const t = ((performance.now() - start) / 1000) * speed;
+      if (now - drawn >= 30 || t >= total) {
+        drawn = now;
+        this.pose = Crane.at(motion, t);
+        window.tandemArmLog.push(this.pose[0]);
+        this.render(this.hintNow());
+      }
+      if (t < total && this.motion) this.motion.frame = requestAnimationFrame(tick);
+      else { this.motion = null; this.pose = m.frame.pose; this.render(this.hintNow()); window.dispatchEvent(new Event("tandem:arrived")); }
+    };
+    this.motion.frame = requestAnimationFrame(tick);
+  },
+  // The agent's outline while the trial waits for the operator (shared).
+  hintNow() {
+    return this.waiting !== null && this.trial.mode === "shared" ? this.shownHint : null;
+  },
+  // A key pressed while the crane still moves ends the animation at once,
+  // without drawing (nothing is drawn between a key and its step): frames
+  // rendered meanwhile would hold the step's message back.
+  cutMotion() {
+    if (this.motion) cancelAnimationFrame(this.motion.frame);
+    this.motion = null;
+  },
+  stopMotion() {
+    if (this.motion) cancelAnimationFrame(this.motion.frame);
+    this.motion = null;
+    if (this.frame) this.pose = this.frame.pose;
   },
   clearStep() {
     for (const id of ["ls-human", "ls-agent", "ls-exec", "ls-followed", "ls-reward", "ls-event", "agent-now"]) $(id).textContent = "—";
@@ -217,6 +284,7 @@ export const Play = {
     if (!m) return;
     if (m.type === "ended") { this.finish(m.trial); return; }
     this.frame = m.frame;
+    this.startMotion(m);
     this.render(null);
     this.showStep(m);
     this.replay.shown++;
@@ -239,6 +307,7 @@ export const Play = {
     if (this.timing && this.timing.mode === "realtime") return this.hold(action);
     if (this.waiting === null || this.acted === this.waiting) return;
     this.acted = this.waiting;
+    this.cutMotion();
     this.pressed = { step: this.waiting, at, sent: performance.now() };
     this.send({ type: "action", step: this.waiting, action });
   },

@@ -112,6 +112,11 @@ pub struct StartTrial {
     /// action (0 waits; default 0).
     #[serde(default)]
     pub human_timeout_ms: Option<u64>,
+    /// Real time: after each step the next observation waits for the
+    /// crane, its machine time times this (1 real time, 0.25 four times
+    /// faster; default 0, not paced).
+    #[serde(default)]
+    pub time_scale: Option<f64>,
     /// The layout's seed (default: a fresh one).
     #[serde(default)]
     pub seed: Option<u64>,
@@ -273,6 +278,7 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
         record_suggestion: req.mode == Mode::Manual,
         labels,
         operator_assist: req.mode == Mode::Shared && req.adjustable.unwrap_or(true),
+        time_scale: req.time_scale.unwrap_or(0.0),
         ..v1::TrialSpec::default()
     };
     Ok((spec, operator, timing))

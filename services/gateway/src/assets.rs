@@ -24,6 +24,7 @@ macro_rules! js {
 /// The page's other files: name, content type, body.
 const FILES: &[(&str, &str, &str)] = &[
     js!("api"),
+    js!("crane"),
     js!("grid"),
     js!("lobby"),
     js!("main"),

@@ -18,6 +18,7 @@
 pub mod api;
 mod assets;
 pub mod claims;
+pub mod crane;
 mod error;
 pub mod jobs;
 pub mod protocol;

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::crane::CraneView;
 use crate::view::{Frame, StepView, TrialView};
 
 /// The protocol version every message carries.
@@ -187,6 +188,9 @@ pub enum ServerMessage {
         frame: Frame,
         /// How the operator's actions are taken (operators only).
         timing: Option<Timing>,
+        /// The crane's geometry, to draw it from each frame's pose (none
+        /// for a trial without a machine).
+        crane: Option<CraneView>,
     },
     /// The state before step `step`: the trial waits for the operator.
     Observation {

@@ -11,7 +11,9 @@ use tandem_proto::names::name_of;
 use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, human_from_wire};
 
+use crate::crane::{CraneView, OptionsView, crane_view, motion, site_of};
 use crate::protocol::AssistView;
+use tandem_env::arm::Site;
 
 /// What one cell looks like.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -42,6 +44,9 @@ pub struct Frame {
     pub trees: Vec<u8>,
     /// What each cell is, sector-major.
     pub cells: Vec<CellKind>,
+    /// The crane's joints `[slew, boom, stick]` (radians) with the head at
+    /// the end effector's key point; none without a machine.
+    pub pose: Option<[f64; 3]>,
 }
 
 impl Frame {
@@ -72,6 +77,7 @@ impl Frame {
             payload: world.payload(),
             trees: world.trees().to_vec(),
             cells,
+            pose: None,
         }
     }
 }
@@ -88,6 +94,7 @@ pub enum BoardError {
 #[derive(Debug, Clone)]
 pub struct Board {
     world: GridWorld,
+    site: Option<Site>,
 }
 
 impl Board {
@@ -112,8 +119,14 @@ impl Board {
         let layout = Layout::from_flat(&config, trees)
             .map_err(|e| BoardError::Invalid(format!("layout: {e}")))?;
         Ok(Self {
+            site: site_of(trial, &config),
             world: GridWorld::new(config, &layout),
         })
+    }
+
+    /// The crane's drawing geometry, when the trial has a machine.
+    pub fn crane(&self) -> Option<CraneView> {
+        self.site.as_ref().map(crane_view)
     }
 
     /// The grid configuration.
@@ -121,9 +134,29 @@ impl Board {
         self.world.config()
     }
 
-    /// The frame now.
+    /// The frame now, with the crane's pose.
     pub fn frame(&self) -> Frame {
-        Frame::of(&self.world)
+        let mut frame = Frame::of(&self.world);
+        frame.pose = self.site.as_ref().map(|site| {
+            let q = site.pose(frame.sector, frame.ring);
+            [q[0], q[1], q[2]]
+        });
+        frame
+    }
+
+    /// The crane's motion from the cell of `from` to the cell of `to`.
+    fn motion(&self, from: &v1::Observation, to: &v1::Observation) -> Vec<[f64; 4]> {
+        let Some(site) = &self.site else {
+            return Vec::new();
+        };
+        let c = self.world.config();
+        let cell = |o: &v1::Observation| {
+            (
+                u16::try_from(o.sector).unwrap_or(0).min(c.n_c - 1),
+                u16::try_from(o.ring).unwrap_or(0).min(c.n_r - 1),
+            )
+        };
+        motion(site, cell(from), cell(to))
     }
 
     /// The board at an observation's state.
@@ -205,6 +238,12 @@ pub struct StepView {
     pub truncated: bool,
     /// The latent code the agent saw.
     pub z1: Vec<f32>,
+    /// The step as options and their seconds (none in steps recorded
+    /// before options existed).
+    pub options: Option<OptionsView>,
+    /// The crane's motion: `[t, slew, boom, stick]` samples from the state
+    /// before to the state after (empty when the head stayed).
+    pub motion: Vec<[f64; 4]>,
     /// The world after the step.
     pub frame: Frame,
 }
@@ -214,6 +253,12 @@ impl StepView {
     pub fn new(step: &v1::Step, board: &mut Board) -> Self {
         let human = index_of(step.human_action);
         let agent = index_of(step.agent_action);
+        let before = step.state.clone().unwrap_or_default();
+        let motion = step
+            .after
+            .as_ref()
+            .map(|after| board.motion(&before, after))
+            .unwrap_or_default();
         Self {
             step: step.step,
             human_action: human,
@@ -236,6 +281,8 @@ impl StepView {
             terminated: step.terminated,
             truncated: step.truncated,
             z1: step.z1.clone(),
+            options: step.options.as_ref().map(OptionsView::new),
+            motion,
             frame: board.after(step),
         }
     }
@@ -271,6 +318,8 @@ pub struct MetricsView {
     pub ret: f64,
     /// Whether the goal was reached.
     pub success: bool,
+    /// Seconds of crane motion and operations.
+    pub machine_time_s: f64,
 }
 
 /// A trial in the lobby, the research page and the play page.
@@ -311,6 +360,9 @@ pub struct TrialView {
     pub tick_limit: u32,
     /// The human timeout (0: the trial waits for the operator).
     pub human_timeout_ms: u64,
+    /// Real-time trials: wall seconds per machine second after each step
+    /// (0: not paced by machine time).
+    pub time_scale: f64,
     /// The autonomy settings.
     pub assist: AssistView,
     /// Whether the steps are recorded.
@@ -397,6 +449,7 @@ impl TrialView {
                 },
                 ret: m.r#return,
                 success: m.success,
+                machine_time_s: m.machine_time_s,
             },
             created_ms: t
                 .created
@@ -409,6 +462,7 @@ impl TrialView {
             human_timeout_ms: spec.human_timeout.map_or(0, |d| {
                 (d.seconds.max(0) as u64) * 1000 + (d.nanos.max(0) as u64) / 1_000_000
             }),
+            time_scale: spec.time_scale,
             assist: AssistView {
                 c1: a.c1,
                 c2: a.c2,

@@ -78,6 +78,7 @@ pub(super) async fn play(
         trial: Box::new(view),
         frame: board.frame(),
         timing: Some(claim.timing),
+        crane: board.crane(),
     };
     if !send(socket, &welcome).await {
         return Ok(Exit::Closed);

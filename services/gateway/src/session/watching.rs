@@ -30,6 +30,7 @@ pub(super) async fn watch_trial(
         trial: Box::new(TrialView::new(&trial)),
         frame: board.frame(),
         timing: None,
+        crane: board.crane(),
     };
     if !send(socket, &welcome).await {
         return Ok(Exit::Closed);

@@ -129,3 +129,66 @@ fn trial_views_name_the_mode_and_the_operator() {
     assert_eq!((v.mode, v.agent.as_str()), (Mode::Shared, "shared:1"));
     assert_eq!(v.tick_limit, v.max_steps);
 }
+
+/// The page gets the crane from the trial's machine: a pose in every frame
+/// (the head at the end effector's key point) and each step's motion from
+/// the cell before to the cell after, as π_MA plans it.
+#[test]
+fn frames_carry_the_cranes_pose_and_steps_its_motion() {
+    let mut m = Board::new(&trial()).unwrap();
+    let crane = m
+        .crane()
+        .expect("the default machine fits the default grid");
+    let site = Site::new(
+        &GridConfig::default(),
+        tandem_env::arm::MachineConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(crane.ring0_m, site.ring_radius(0));
+    let start = m.frame().pose.unwrap();
+    assert_eq!(start.to_vec(), site.pose(0, 0).as_slice().to_vec());
+    let step = v1::Step {
+        state: Some(v1::Observation::default()),
+        after: Some(v1::Observation {
+            sector: 2,
+            ring: 0,
+            ..v1::Observation::default()
+        }),
+        executed_action: v1::Action::Left as i32,
+        event: v1::Event::Move as i32,
+        trees: trial().layout.unwrap().trees,
+        options: Some(v1::StepOptions {
+            motion_s: 1.5,
+            operation: v1::Operation::None as i32,
+            ..v1::StepOptions::default()
+        }),
+        ..v1::Step::default()
+    };
+    let view = StepView::new(&step, &mut m);
+    let options = view.options.unwrap();
+    assert_eq!(
+        (options.motion_s, options.operation.as_str()),
+        (1.5, "none")
+    );
+    let motion = &view.motion;
+    assert_eq!(motion.len(), crate::crane::MOTION_SAMPLES);
+    let trajectory = site.trajectory((0, 0), (2, 0));
+    assert_eq!(motion[0][0], 0.0);
+    assert_eq!(motion.last().unwrap()[0], trajectory.duration());
+    // In between the slew passes through every angle from sector 0's to 2's.
+    let slews: Vec<f64> = motion.iter().map(|s| s[1]).collect();
+    assert!(slews.windows(2).all(|w| w[1] >= w[0]));
+    assert!(
+        slews
+            .iter()
+            .any(|&a| a > 0.1 && a < site.pose(2, 0)[0] - 0.1)
+    );
+    assert_eq!(view.frame.pose.unwrap()[0], site.pose(2, 0)[0]);
+    // A trial whose machine cannot work its grid draws no crane.
+    let mut far = trial();
+    far.spec.as_mut().unwrap().machine = tandem_proto::wire::json_to_struct(
+        serde_json::json!({"region": {"inner_radius": 20.0, "ring_width": 1.0}}),
+    );
+    let board = Board::new(&far).unwrap();
+    assert!(board.crane().is_none() && board.frame().pose.is_none());
+}
