@@ -70,6 +70,26 @@ pub struct Features {
     pub grid: GridConfig,
 }
 
+impl Features {
+    /// A Stage I policy's input: the grid features of DESIGN §2.
+    pub fn grid(grid: GridConfig) -> Self {
+        Self {
+            layout: InputLayout::Grid,
+            len: grid.feature_len(),
+            grid,
+        }
+    }
+
+    /// `π_sh`'s input: grid features ++ z1 ++ onehot(a_H + 1) (DESIGN §3).
+    pub fn assist(grid: GridConfig) -> Self {
+        Self {
+            layout: InputLayout::Assist,
+            len: grid.feature_len() + tandem_env::Z1_LEN + tandem_env::HUMAN_ONEHOT_LEN,
+            grid,
+        }
+    }
+}
+
 /// The contents of `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {

@@ -11,14 +11,6 @@ use tandem_models::{
 };
 use tempfile::TempDir;
 
-fn features(grid: GridConfig) -> Features {
-    Features {
-        layout: InputLayout::Grid,
-        len: grid.feature_len(),
-        grid,
-    }
-}
-
 fn saved_policy(dir: &std::path::Path) -> ActorCritic {
     let grid = GridConfig::default();
     let net = ActorCritic::new(
@@ -29,7 +21,7 @@ fn saved_policy(dir: &std::path::Path) -> ActorCritic {
     save_policy(
         dir,
         &net,
-        features(grid),
+        Features::grid(grid),
         serde_json::json!({"note": "test"}),
         metrics,
     )

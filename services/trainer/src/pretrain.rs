@@ -5,11 +5,12 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
+use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{Action, GridConfig, VecEnv};
 use tandem_models::{ActorCritic, Policy};
 
 use crate::eval::{EvalSet, EvalSummary, distinct_layouts, evaluate};
-use crate::ppo::{LrSchedule, Ppo, PpoConfig, Progress};
+use crate::ppo::{DiscountBy, LrSchedule, Ppo, PpoConfig, Progress};
 
 /// Stage I settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,6 +35,9 @@ pub struct PretrainConfig {
     pub validate_every: u32,
     /// Layouts of each validation.
     pub validation_layouts: usize,
+    /// The machine that times each step when `ppo.discount_by` is machine
+    /// time (the semi-MDP view of options).
+    pub machine: MachineConfig,
 }
 
 impl Default for PretrainConfig {
@@ -58,6 +62,28 @@ impl Default for PretrainConfig {
             eval_seed: 1_000_003,
             validate_every: 10,
             validation_layouts: 100,
+            machine: MachineConfig::default(),
+        }
+    }
+}
+
+impl PretrainConfig {
+    /// The machine on the grid, where learning discounts by machine time
+    /// (`None` for the per-step default).
+    ///
+    /// # Errors
+    /// Why the discount or the machine cannot be used.
+    pub fn timing(&self) -> Result<Option<Site>, String> {
+        match self.ppo.discount_by {
+            DiscountBy::Step => Ok(None),
+            DiscountBy::MachineTime { seconds } if seconds.is_finite() && seconds > 0.0 => {
+                Site::new(&self.grid, self.machine)
+                    .map(Some)
+                    .map_err(|e| format!("machine: {e}"))
+            }
+            DiscountBy::MachineTime { seconds } => Err(format!(
+                "ppo.discount_by.machine_time.seconds must be positive, not {seconds}"
+            )),
         }
     }
 }
@@ -105,6 +131,10 @@ pub fn pretrain(
     let held_out_count = held_out.len();
     let mut env = VecEnv::new(config.grid, config.ppo.n_envs, config.seed);
     env.exclude_layouts(Arc::new(held_out));
+    // Validated by whoever built the configuration (job request, CLI).
+    if let Ok(Some(site)) = config.timing() {
+        env.time_options(site);
+    }
     let mut ppo = Ppo::new(config.ppo.clone(), config.grid.feature_len(), config.seed);
     let mut best: Option<(f64, f64, ActorCritic)> = None;
     let mut updates = 0u32;

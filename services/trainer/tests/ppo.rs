@@ -8,7 +8,7 @@ use tandem_env::GridConfig;
 use tandem_models::fused::Tape;
 use tandem_models::{ActorCritic, ActorCriticSpec};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
-use tandem_trainer::ppo::{LossConfig, Minibatch, PpoConfig, log_softmax, ppo_loss};
+use tandem_trainer::ppo::{DiscountBy, LossConfig, Minibatch, PpoConfig, log_softmax, ppo_loss};
 use tandem_trainer::pretrain::{PretrainConfig, pretrain};
 use tandem_trainer::tch_ref::TchActorCritic;
 use tch::{Device, Kind, Tensor};
@@ -171,4 +171,49 @@ fn training_is_deterministic_for_a_seed() {
     assert_eq!(a.net.params(), b.net.params());
     let other = pretrain(&PretrainConfig { seed: 4, ..config }, |_| true);
     assert_ne!(a.net.params(), other.net.params());
+}
+
+/// The semi-MDP discount is a real setting: with `γ` per second of machine
+/// time the same seed learns different weights than with `γ` per step (the
+/// advantages differ), and a run in machine time still learns the task.
+/// Refused where it cannot apply.
+#[test]
+fn discounting_by_machine_time_changes_learning_and_still_learns() {
+    let per_step = PretrainConfig {
+        steps: 4_096,
+        validate_every: 0,
+        eval_layouts: 5,
+        ..small()
+    };
+    let timed = PretrainConfig {
+        ppo: PpoConfig {
+            discount_by: DiscountBy::MachineTime { seconds: 2.0 },
+            ..per_step.ppo.clone()
+        },
+        ..per_step.clone()
+    };
+    assert!(timed.timing().unwrap().is_some() && per_step.timing().unwrap().is_none());
+    let a = pretrain(&per_step, |_| true);
+    let b = pretrain(&timed, |_| true);
+    assert_ne!(
+        a.net.params(),
+        b.net.params(),
+        "the discount changed nothing"
+    );
+    let learnt = pretrain(
+        &PretrainConfig {
+            steps: 40_000,
+            ..timed.clone()
+        },
+        |_| true,
+    );
+    assert!(learnt.eval.success_rate >= 0.8, "{:?}", learnt.eval);
+    let zero = PretrainConfig {
+        ppo: PpoConfig {
+            discount_by: DiscountBy::MachineTime { seconds: 0.0 },
+            ..per_step.ppo.clone()
+        },
+        ..per_step
+    };
+    assert!(zero.timing().unwrap_err().contains("positive"));
 }

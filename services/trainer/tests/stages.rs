@@ -12,7 +12,7 @@ use tandem_trainer::humans::HumanSource;
 use tandem_trainer::pretrain::PretrainConfig;
 use tandem_trainer::record::record_manual;
 use tandem_trainer::shaping::{Referee, ShapingRow, Team, score, test_episodes};
-use tandem_trainer::shared::{Setup, SharedConfig, train_shared};
+use tandem_trainer::shared::{Setup, SharedConfig, SharedTrained, train_shared};
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -169,11 +169,22 @@ fn the_baselines_behave_as_their_definitions_say() {
     assert_eq!(loose[1].follow_not_optimal, Some(1.0));
 }
 
-/// Stage III learns to take the human's good advice: a short run from the
-/// Stage I policy follows optimal proposals more often than the Stage I
-/// policy does on the same episodes (the warm start begins exactly there).
-#[test]
-fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
+/// What a short Stage III run from the shipped Stage I policy scores on
+/// held-out episodes of one human, beside the Stage I policy on the same ones.
+struct ShortRun {
+    trained: SharedTrained,
+    shared: Vec<ShapingRow>,
+    blind: Vec<ShapingRow>,
+}
+
+/// Trains `π_sh` on an expert and a medium human with `config`'s settings,
+/// then scores it and Stage I on `human`'s episodes (drawn from `seed`) on held-out layouts.
+fn short_stage_three_run(
+    config: SharedConfig,
+    layout_seed: u64,
+    human: Preset,
+    seed: u64,
+) -> ShortRun {
     let (_, mut setup) = shipped_shared_setup();
     let surrogate = shipped_stage_one();
     let config = SharedConfig {
@@ -181,9 +192,7 @@ fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
             HumanSource::Preset(Preset::Expert),
             HumanSource::Preset(Preset::Medium),
         ],
-        steps: 150_000,
-        seed: 11,
-        ..SharedConfig::default()
+        ..config
     };
     let trained = train_shared(
         &config,
@@ -195,11 +204,29 @@ fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
     )
     .unwrap();
     setup.z1 = config.z1;
-    let layouts = distinct_layouts(&setup.grid, 60, 777);
-    let tests = test_episodes(&layouts, &[Preset::Expert], 5);
+    let layouts = distinct_layouts(&setup.grid, 60, layout_seed);
+    let tests = test_episodes(&layouts, &[human], seed);
     let mut referee = Referee::new(&setup);
     let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
+    ShortRun {
+        trained,
+        shared,
+        blind,
+    }
+}
+
+/// Stage III learns to take the human's good advice: a short run from the
+/// Stage I policy follows optimal proposals more often than the Stage I
+/// policy does on the same episodes (the warm start begins exactly there).
+#[test]
+fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
+    let config = SharedConfig {
+        steps: 150_000,
+        seed: 11,
+        ..SharedConfig::default()
+    };
+    let ShortRun { shared, blind, .. } = short_stage_three_run(config, 777, Preset::Expert, 5);
     let (s, b) = (rate(&shared, Preset::Expert), rate(&blind, Preset::Expert));
     assert!(
         s > b + 0.03,
@@ -215,33 +242,17 @@ fn a_short_stage_three_run_raises_follow_given_optimal_above_the_baseline() {
 /// them all).
 #[test]
 fn a_short_guided_stage_three_run_follows_good_advice_and_refuses_bad_advice() {
-    let (_, mut setup) = shipped_shared_setup();
-    let surrogate = shipped_stage_one();
     let config = SharedConfig {
-        humans: vec![
-            HumanSource::Preset(Preset::Expert),
-            HumanSource::Preset(Preset::Medium),
-        ],
         steps: 100_000,
         seed: 12,
         ..SharedConfig::default().guided()
     };
-    let trained = train_shared(
-        &config,
-        surrogate.net(),
-        0.01,
-        setup.cvae.clone(),
-        None,
-        |_, _| true,
-    )
-    .unwrap();
+    let ShortRun {
+        trained,
+        shared,
+        blind,
+    } = short_stage_three_run(config, 778, Preset::Medium, 6);
     assert!(trained.progress.loss.guide > 0.0, "the guidance term ran");
-    setup.z1 = config.z1;
-    let layouts = distinct_layouts(&setup.grid, 60, 778);
-    let tests = test_episodes(&layouts, &[Preset::Medium], 6);
-    let mut referee = Referee::new(&setup);
-    let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
-    let blind = score(&mut referee, Team::AgentAlone, &tests);
     let (s, b) = (rate(&shared, Preset::Medium), rate(&blind, Preset::Medium));
     assert!(
         s > b + 0.15,

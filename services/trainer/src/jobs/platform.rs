@@ -1,6 +1,8 @@
 //! What a job reads from the platform over gRPC: recorded steps from the
 //! datastore, and test trials run on the orchestrator.
 
+use std::collections::HashMap;
+
 use tandem_env::{Action, GridWorld, Layout};
 use tandem_proto::action_index;
 use tandem_proto::v1::datastore_client::DatastoreClient;
@@ -57,13 +59,7 @@ pub async fn pull_records(
             "no recorded trials to learn from",
         ));
     }
-    let human_of = |id: &str| {
-        listed
-            .iter()
-            .find(|t| t.id == id)
-            .map(|t| t.human.clone())
-            .unwrap_or_default()
-    };
+    let humans: HashMap<String, String> = listed.into_iter().map(|t| (t.id, t.human)).collect();
     let mut stream = client
         .retrieve_samples(RetrieveSamplesRequest {
             trial_ids: ids,
@@ -78,7 +74,7 @@ pub async fn pull_records(
         let index = |a: i32| v1::Action::try_from(a).map(action_index).unwrap_or(-1);
         let executed = index(step.executed_action);
         records.push(StepRecord {
-            human: human_of(&step.trial_id),
+            human: humans.get(&step.trial_id).cloned().unwrap_or_default(),
             trial: step.trial_id.clone(),
             step: step.step,
             pos: [state.sector as u16, state.ring as u16],

@@ -10,6 +10,7 @@ use tandem_proto::wire::struct_to_json;
 use tonic::Status;
 
 use crate::cvae::CvaeConfig;
+use crate::ppo::{DiscountBy, PpoConfig};
 use crate::pretrain::PretrainConfig;
 use crate::shared::SharedConfig;
 use tandem_proto::names::name;
@@ -72,6 +73,21 @@ fn parse<T: for<'de> Deserialize<'de>>(
         .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", name(stage))))
 }
 
+/// The most environment steps one job may ask for (a thousand times the
+/// paper's Stage I budget): a larger number would hold the job queue for days.
+pub const MAX_JOB_STEPS: u64 = 1_000_000_000;
+
+/// A training run takes between 1 and [`MAX_JOB_STEPS`] steps with PPO
+/// settings it can run.
+fn runnable(steps: u64, ppo: &PpoConfig) -> Result<(), Status> {
+    if steps == 0 || steps > MAX_JOB_STEPS {
+        return Err(Status::invalid_argument(format!(
+            "steps must be between 1 and {MAX_JOB_STEPS}, not {steps}"
+        )));
+    }
+    ppo.validate().map_err(Status::invalid_argument)
+}
+
 impl JobRequest {
     /// Validates a `StartJob` request.
     ///
@@ -97,11 +113,8 @@ impl JobRequest {
                 c.grid
                     .validate()
                     .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
-                if c.steps == 0 || c.ppo.n_envs == 0 {
-                    return Err(Status::invalid_argument(
-                        "steps and ppo.n_envs must be positive",
-                    ));
-                }
+                runnable(c.steps, &c.ppo)?;
+                c.timing().map_err(Status::invalid_argument)?;
                 Settings::Pretrain(Box::new(c))
             }
             Stage::Cvae => Settings::Cvae(parse(config, stage)?),
@@ -110,14 +123,15 @@ impl JobRequest {
                 c.assist
                     .validate()
                     .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
-                if c.steps == 0 || c.ppo.n_envs == 0 {
-                    return Err(Status::invalid_argument(
-                        "steps and ppo.n_envs must be positive",
-                    ));
-                }
+                runnable(c.steps, &c.ppo)?;
                 if c.humans.is_empty() {
                     return Err(Status::invalid_argument(
                         "shared training needs at least one human",
+                    ));
+                }
+                if c.ppo.discount_by != DiscountBy::Step {
+                    return Err(Status::invalid_argument(
+                        "ppo.discount_by: machine time is a Stage I (pretrain) setting; Stage III discounts per step",
                     ));
                 }
                 Settings::Shared(Box::new(c))
@@ -160,5 +174,82 @@ impl JobRequest {
             publish_as,
             inputs,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem_proto::wire::json_to_struct;
+
+    fn request(stage: Stage, config: serde_json::Value) -> v1::StartJobRequest {
+        v1::StartJobRequest {
+            stage: stage as i32,
+            config: json_to_struct(config),
+            ..v1::StartJobRequest::default()
+        }
+    }
+
+    /// The semi-MDP discount: accepted for Stage I with a positive unit and
+    /// a machine that reaches the grid, refused otherwise, naming why; and
+    /// settings PPO cannot run (a zero batch once panicked inside training)
+    /// or a step budget that would hold the queue for days.
+    #[test]
+    fn unrunnable_training_settings_are_refused_naming_the_setting() {
+        let timed = serde_json::json!({"ppo": {"discount_by": {"machine_time": {"seconds": 2.0}}}});
+        assert!(JobRequest::from_proto(&request(Stage::Pretrain, timed.clone())).is_ok());
+        let refused = [
+            (Stage::Shared, timed, "Stage I"),
+            (
+                Stage::Pretrain,
+                serde_json::json!({"ppo": {"discount_by": {"machine_time": {"seconds": -1.0}}}}),
+                "positive",
+            ),
+            (
+                Stage::Pretrain,
+                serde_json::json!({
+                    "ppo": {"discount_by": {"machine_time": {"seconds": 2.0}}},
+                    "machine": {"region": {"inner_radius": 30.0}}
+                }),
+                "machine",
+            ),
+        ];
+        let more = [
+            (
+                Stage::Pretrain,
+                serde_json::json!({"ppo": {"batch_size": 0}}),
+                "ppo.batch_size",
+            ),
+            (
+                Stage::Shared,
+                serde_json::json!({"ppo": {"n_epochs": 0}}),
+                "ppo.n_epochs",
+            ),
+            (
+                Stage::Pretrain,
+                serde_json::json!({"steps": 1e15}),
+                "steps must be between",
+            ),
+            (
+                Stage::Pretrain,
+                serde_json::json!({"steps": 0}),
+                "steps must be between",
+            ),
+            (
+                Stage::Shared,
+                serde_json::json!({"ppo": {"gamma": 1.5}}),
+                "ppo.gamma",
+            ),
+            (
+                Stage::Pretrain,
+                serde_json::json!({"ppo": {"hidden": []}}),
+                "ppo.hidden",
+            ),
+        ];
+        for (stage, config, words) in refused.into_iter().chain(more) {
+            let e = JobRequest::from_proto(&request(stage, config)).unwrap_err();
+            assert_eq!(e.code(), tonic::Code::InvalidArgument);
+            assert!(e.message().contains(words), "{words}: {e}");
+        }
     }
 }

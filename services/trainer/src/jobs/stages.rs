@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use tandem_env::GridConfig;
-use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
+use tandem_models::{Cvae, Features, Policy, save_policy};
 use tandem_proto::v1::{self, JobProgress, TrialKind};
 use tandem_proto::wire::preset_to_wire;
 use tonic::Status;
@@ -17,7 +17,7 @@ use crate::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::replay_table;
 use crate::shaping::FollowCounts;
-use crate::shared::{Setup, SharedConfig, shared_inputs, train_shared};
+use crate::shared::{Setup, SharedConfig, train_shared};
 
 /// Runs a job to its end.
 ///
@@ -111,15 +111,10 @@ async fn run_pretrain(
             ("spr".to_owned(), r.progress.spr),
             ("steps".to_owned(), r.progress.steps as f64),
         ]);
-        let features = Features {
-            layout: InputLayout::Grid,
-            len: config.grid.feature_len(),
-            grid: config.grid,
-        };
         save_policy(
             &out,
             &r.net,
-            features,
+            Features::grid(config.grid),
             serde_json::to_value(&config)?,
             metrics.clone(),
         )?;
@@ -258,15 +253,10 @@ async fn run_shared(
                 f64::from(trained.progress.mean_return),
             ),
         ]);
-        let features = Features {
-            layout: InputLayout::Assist,
-            len: shared_inputs(&grid),
-            grid,
-        };
         save_policy(
             &out,
             &trained.net,
-            features,
+            Features::assist(grid),
             serde_json::to_value(&config)?,
             m.clone(),
         )?;

@@ -29,6 +29,12 @@ pub trait VecEnvironment {
     fn advice(&self) -> Option<&[u8]> {
         None
     }
+    /// Machine seconds of the latest step per environment (its options'
+    /// duration), for a semi-MDP discount; `None` (the default) when the
+    /// environment does not time its steps.
+    fn durations(&self) -> Option<&[f32]> {
+        None
+    }
 }
 
 impl VecEnvironment for VecEnv {
@@ -62,5 +68,8 @@ impl VecEnvironment for VecEnv {
             self.episode_lengths()[i],
             self.episode_successes()[i],
         )
+    }
+    fn durations(&self) -> Option<&[f32]> {
+        VecEnv::durations(self)
     }
 }

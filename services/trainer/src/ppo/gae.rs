@@ -16,12 +16,16 @@ pub struct Discount {
 /// then not bootstrapped); `last_values` are the values of the observations
 /// after the final step. Truncation bootstrapping is folded into the rewards
 /// before this is called, as Stable-Baselines3 does.
+///
+/// `gammas`, when given, is each transition's own discount (the semi-MDP's
+/// `γ^τ` for a step of machine time `τ`) in place of `discount.gamma`.
 pub fn gae(
     rewards: &[f32],
     values: &[f32],
     dones: &[bool],
     last_values: &[f32],
     discount: Discount,
+    gammas: Option<&[f32]>,
     (advantages, returns): (&mut [f32], &mut [f32]),
 ) {
     let Discount { gamma, lambda } = discount;
@@ -37,6 +41,7 @@ pub fn gae(
                 values[i + envs]
             };
             let live = if dones[i] { 0.0 } else { 1.0 };
+            let gamma = gammas.map_or(gamma, |g| g[i]);
             let delta = rewards[i] + gamma * next_value * live - values[i];
             running = delta + gamma * lambda * live * running;
             advantages[i] = running;
@@ -68,6 +73,7 @@ mod tests {
                 gamma: g,
                 lambda: l,
             },
+            None,
             (&mut adv, &mut ret),
         );
         // t = 2: δ = 3 + 0.9·4 − 2 = 4.6; A = 4.6.
@@ -98,6 +104,7 @@ mod tests {
             &dones,
             &[1.0, 9.0],
             d,
+            None,
             (&mut adv, &mut ret),
         );
         for (e, last) in [(0usize, 1.0f32), (1, 9.0)] {
@@ -106,8 +113,42 @@ mod tests {
             let dn = [dones[e], dones[2 + e]];
             let mut a1 = [0.0; 2];
             let mut r1 = [0.0; 2];
-            gae(&r, &v, &dn, &[last], d, (&mut a1, &mut r1));
+            gae(&r, &v, &dn, &[last], d, None, (&mut a1, &mut r1));
             assert!((a1[0] - adv[e]).abs() < 1e-6 && (a1[1] - adv[2 + e]).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn per_transition_discounts_replace_gamma() {
+        // A semi-MDP rollout: the second transition took twice the time, so
+        // it is discounted by γ²; equal per-step gammas give plain GAE.
+        let rewards = [1.0, 2.0];
+        let values = [0.5, 1.0];
+        let dones = [false, false];
+        let d = Discount {
+            gamma: 0.9,
+            lambda: 1.0,
+        };
+        let advantages = |gammas: Option<&[f32]>| {
+            let (mut adv, mut ret) = ([0.0; 2], [0.0; 2]);
+            gae(
+                &rewards,
+                &values,
+                &dones,
+                &[4.0],
+                d,
+                gammas,
+                (&mut adv, &mut ret),
+            );
+            adv
+        };
+        let adv = advantages(Some(&[0.9, 0.81]));
+        // t = 1: δ = 2 + 0.81·4 − 1 = 4.24; t = 0: δ = 1 + 0.9·1 − 0.5 = 1.4,
+        // A = 1.4 + 0.9·4.24 = 5.216.
+        assert!(
+            (adv[1] - 4.24).abs() < 1e-5 && (adv[0] - 5.216).abs() < 1e-5,
+            "{adv:?}"
+        );
+        assert_eq!(advantages(None), advantages(Some(&[0.9, 0.9])));
     }
 }

@@ -69,6 +69,25 @@ pub struct PpoConfig {
     /// Weight of the guidance term (`guide_loss`) towards the actions the
     /// environment advises (`VecEnvironment::advice`); 0: plain PPO.
     pub guide_coef: f32,
+    /// What `gamma` discounts: each step (the default, the paper's), or
+    /// machine time, the semi-MDP view of options (`γ^(τ / seconds)` for a
+    /// step of `τ` seconds).
+    pub discount_by: DiscountBy,
+}
+
+/// The unit of discounting.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum DiscountBy {
+    /// `γ` per step.
+    #[default]
+    Step,
+    /// `γ` per `seconds` of machine time (the environment must time its
+    /// steps, `VecEnvironment::durations`).
+    MachineTime {
+        /// Machine seconds one `γ` stands for.
+        seconds: f32,
+    },
 }
 
 /// Learning-rate schedules (Stable-Baselines3's constant default, or linear
@@ -101,6 +120,45 @@ impl Default for PpoConfig {
             lr_schedule: LrSchedule::Constant,
             reward_scale: 1.0,
             guide_coef: 0.0,
+            discount_by: DiscountBy::Step,
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Checks that the settings describe a run PPO can make.
+    ///
+    /// # Errors
+    /// The first setting that makes no sense, named as in the JSON.
+    pub fn validate(&self) -> Result<(), String> {
+        let sizes = [
+            ("n_envs", self.n_envs),
+            ("n_steps", self.n_steps),
+            ("batch_size", self.batch_size),
+            ("n_epochs", self.n_epochs),
+        ];
+        if let Some((name, _)) = sizes.iter().find(|(_, v)| *v == 0) {
+            return Err(format!("ppo.{name} must be positive"));
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err("ppo.hidden needs at least one layer, each wider than 0".to_owned());
+        }
+        let unit = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        let ok = [
+            ("learning_rate", positive(self.learning_rate)),
+            ("gamma", unit(self.gamma)),
+            ("gae_lambda", unit(self.gae_lambda)),
+            ("clip_range", positive(self.clip_range)),
+            ("max_grad_norm", positive(self.max_grad_norm)),
+            ("reward_scale", positive(self.reward_scale)),
+            ("ent_coef", self.ent_coef.is_finite()),
+            ("vf_coef", self.vf_coef.is_finite()),
+            ("guide_coef", self.guide_coef.is_finite()),
+        ];
+        match ok.iter().find(|(_, fine)| !fine) {
+            Some((name, _)) => Err(format!("ppo.{name} is out of range")),
+            None => Ok(()),
         }
     }
 }
@@ -202,6 +260,8 @@ impl Ppo {
         let mut values = vec![0.0f32; size];
         let mut rewards = vec![0.0f32; size];
         let mut dones = vec![false; size];
+        // Each transition's discount: γ, or γ^(τ / seconds) in machine time.
+        let mut gammas = vec![self.config.gamma; size];
         let mut advantages = vec![0.0f32; size];
         let mut returns = vec![0.0f32; size];
         let mut advice = vec![0u8; size];
@@ -246,6 +306,13 @@ impl Ppo {
                 }
                 env.step(&step_actions);
                 let (term, trunc) = (env.terminated(), env.truncated());
+                if let (DiscountBy::MachineTime { seconds }, Some(tau)) =
+                    (self.config.discount_by, env.durations())
+                {
+                    for e in 0..n {
+                        gammas[rows.start + e] = self.config.gamma.powf(tau[e] / seconds);
+                    }
+                }
                 for e in 0..n {
                     let i = rows.start + e;
                     rewards[i] = env.rewards()[e] * self.config.reward_scale;
@@ -266,7 +333,7 @@ impl Ppo {
                             1,
                             &mut self.critic_tape,
                         )[0];
-                        rewards[i] += self.config.gamma * v;
+                        rewards[i] += gammas[i] * v;
                     }
                 }
             }
@@ -281,12 +348,14 @@ impl Ppo {
                 gamma: self.config.gamma,
                 lambda: self.config.gae_lambda,
             };
+            let timed = self.config.discount_by != DiscountBy::Step;
             gae(
                 &rewards,
                 &values,
                 &dones,
                 &last_values,
                 discount,
+                timed.then_some(gammas.as_slice()),
                 (&mut advantages, &mut returns),
             );
 

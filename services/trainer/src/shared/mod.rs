@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tandem_env::human::{Preset, Replay};
-use tandem_env::{AssistConfig, GridConfig, Z1_LEN};
+use tandem_env::{AssistConfig, GridConfig};
 use tandem_models::{ActorCritic, ActorCriticSpec, Cvae};
 
 use crate::humans::{HumanPool, HumanSource, PoolError};
@@ -254,7 +254,7 @@ pub fn train_shared(
 
 /// The input length of `π_sh` on a grid.
 pub fn shared_inputs(grid: &GridConfig) -> usize {
-    grid.feature_len() + Z1_LEN + tandem_env::HUMAN_ONEHOT_LEN
+    tandem_models::Features::assist(*grid).len
 }
 
 #[cfg(test)]

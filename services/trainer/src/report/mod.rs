@@ -1,8 +1,12 @@
-//! Training records: a CSV row per update and a PNG of the curves.
+//! Training records: a CSV row per update and a PNG of the curves; and
+//! episodes drawn as the hierarchy sees them ([`plot_episode`]).
+
+mod episode;
 
 use std::path::Path;
 use std::sync::OnceLock;
 
+pub use episode::plot_episode;
 use plotters::prelude::*;
 pub use plotters::style::{BLUE, RED, RGBColor};
 use serde::Serialize;
@@ -14,6 +18,19 @@ const FONT_PATHS: [&str; 3] = [
     "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
     "/usr/share/fonts/dejavu/DejaVuSans.ttf",
     "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Colours of lines and paths, in order (matplotlib's, as the paper's
+/// figures).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
 ];
 
 /// Errors writing a report.
