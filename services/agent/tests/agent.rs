@@ -8,51 +8,21 @@ use std::time::Duration;
 use rand::SeedableRng;
 use tandem_agent::{AgentService, ModelSlot, RegistrySource, serve};
 use tandem_env::{GridConfig, GridWorld, Layout, write_features};
-use tandem_models::{ActorCritic, ActorCriticSpec, Features, InputLayout, Policy, save_policy};
+use tandem_models::{ActorCritic, ActorCriticSpec, Features, Policy, save_policy};
 use tandem_proto::action_index;
 use tandem_proto::v1::agent_client::AgentClient;
-use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::model_registry_server::ModelRegistryServer;
-use tandem_proto::v1::{DecideRequest, InfoRequest, ModelChunk, ModelHeader, PrepareRequest};
-use tandem_registry::{Registry, RegistryService, follow_into};
+use tandem_proto::v1::{DecideRequest, InfoRequest, PrepareRequest};
+use tandem_registry::{Registry, follow_into, publish};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::Code;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../models/assets")
         .join(name)
-}
-
-async fn publish(
-    client: &mut ModelRegistryClient<tonic::transport::Channel>,
-    name: &str,
-    dir: &std::path::Path,
-) -> u32 {
-    let chunks = vec![
-        ModelChunk {
-            kind: Some(Kind::Header(ModelHeader {
-                name: name.to_owned(),
-                manifest_json: std::fs::read_to_string(dir.join("manifest.json")).unwrap(),
-                version: 0,
-            })),
-        },
-        ModelChunk {
-            kind: Some(Kind::Data(
-                std::fs::read(dir.join("model.safetensors")).unwrap(),
-            )),
-        },
-    ];
-    client
-        .publish(tokio_stream::iter(chunks))
-        .await
-        .unwrap()
-        .into_inner()
-        .version
 }
 
 async fn info_version(agent: &mut AgentClient<tonic::transport::Channel>) -> Option<String> {
@@ -80,11 +50,8 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let registry_addr = listener.local_addr().unwrap();
-    tokio::spawn(
-        tonic::transport::Server::builder()
-            .add_service(ModelRegistryServer::new(RegistryService::new(registry)))
-            .serve_with_incoming(TcpListenerStream::new(listener)),
-    );
+    let pending = std::future::pending();
+    tokio::spawn(tandem_registry::serve(listener, registry, pending));
     let mut registry = ModelRegistryClient::connect(format!("http://{registry_addr}"))
         .await
         .unwrap();
@@ -118,7 +85,10 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         Policy::load,
     ));
     assert_eq!(
-        publish(&mut registry, "pretrain", &asset("pretrain")).await,
+        publish(&mut registry, "pretrain", &asset("pretrain"))
+            .await
+            .unwrap()
+            .version,
         1
     );
     wait_for(&mut agent, "pretrain:1").await;
@@ -208,20 +178,18 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         ActorCriticSpec::paper(40),
         &mut rand_chacha::ChaCha8Rng::seed_from_u64(99),
     );
-    let features = Features {
-        layout: InputLayout::Grid,
-        len: 40,
-        grid: config,
-    };
     save_policy(
         other.path(),
         &net,
-        features,
+        Features::grid(config),
         serde_json::json!({}),
         Default::default(),
     )
     .unwrap();
-    assert_eq!(publish(&mut registry, "pretrain", other.path()).await, 2);
+    let v = publish(&mut registry, "pretrain", other.path())
+        .await
+        .unwrap();
+    assert_eq!(v.version, 2);
     wait_for(&mut agent, "pretrain:2").await;
     tx.send(DecideRequest {
         id: 1000,

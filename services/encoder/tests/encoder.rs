@@ -10,13 +10,11 @@ use tandem_models::{Cvae, WindowStep, error_class};
 use tandem_proto::action_from_index;
 use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
-use tandem_registry::{Registry, RegistryService, follow_into};
+use tandem_registry::{Registry, follow_into};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::Code;
 
 fn asset(name: &str) -> PathBuf {
@@ -40,13 +38,12 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
     let registry = Arc::new(Registry::open(&root.path().join("registry")).unwrap());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let registry_addr = listener.local_addr().unwrap();
-    tokio::spawn(
-        tonic::transport::Server::builder()
-            .add_service(ModelRegistryServer::new(RegistryService::new(Arc::clone(
-                &registry,
-            ))))
-            .serve_with_incoming(TcpListenerStream::new(listener)),
-    );
+    let pending = std::future::pending();
+    tokio::spawn(tandem_registry::serve(
+        listener,
+        Arc::clone(&registry),
+        pending,
+    ));
     let client = ModelRegistryClient::connect(format!("http://{registry_addr}"))
         .await
         .unwrap();

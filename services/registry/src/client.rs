@@ -1,15 +1,66 @@
-//! Following the registry from another service: every new version of a name
-//! is fetched over gRPC into a local cache directory and handed over.
+//! The registry from another process: publishing a checkpoint directory, and
+//! following a name, every new version fetched over gRPC into a local cache
+//! directory and handed over.
 
 use std::path::{Path, PathBuf};
 
 use tandem_models::{MANIFEST_FILE, WEIGHTS_FILE};
 use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::{GetModelRequest, ModelVersion, WatchVersionsRequest};
+use tandem_proto::v1::{
+    GetModelRequest, ModelChunk, ModelHeader, ModelVersion, WatchVersionsRequest,
+};
 use tokio_stream::StreamExt;
 use tonic::Status;
 use tonic::transport::Channel;
+
+/// A checkpoint directory as a `Publish` stream: the header with its
+/// manifest, then the weights in chunks of at most `chunk_bytes`.
+///
+/// # Errors
+/// The directory's files cannot be read.
+pub fn checkpoint_chunks(
+    name: &str,
+    dir: &Path,
+    chunk_bytes: usize,
+) -> std::io::Result<Vec<ModelChunk>> {
+    let header = ModelHeader {
+        name: name.to_owned(),
+        manifest_json: std::fs::read_to_string(dir.join(MANIFEST_FILE))?,
+        version: 0,
+    };
+    let weights = std::fs::read(dir.join(WEIGHTS_FILE))?;
+    let data = weights
+        .chunks(chunk_bytes.max(1))
+        .map(|c| Kind::Data(c.to_vec()));
+    Ok(std::iter::once(Kind::Header(header))
+        .chain(data)
+        .map(|kind| ModelChunk { kind: Some(kind) })
+        .collect())
+}
+
+/// Publishes the checkpoint in `dir` (`manifest.json`, `model.safetensors`)
+/// as the next version of `name`.
+///
+/// # Errors
+/// INVALID_ARGUMENT if the directory cannot be read; else the registry's
+/// status (a bad checkpoint is its INVALID_ARGUMENT).
+pub async fn publish(
+    client: &mut ModelRegistryClient<Channel>,
+    name: &str,
+    dir: &Path,
+) -> Result<ModelVersion, Status> {
+    let chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|e| {
+        Status::invalid_argument(format!(
+            "cannot read the checkpoint in {}: {e}",
+            dir.display()
+        ))
+    })?;
+    Ok(client
+        .publish(tokio_stream::iter(chunks))
+        .await?
+        .into_inner())
+}
 
 /// Downloads `name` version `version` into `cache/name/version/`.
 ///

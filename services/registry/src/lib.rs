@@ -13,7 +13,7 @@ mod service;
 mod slot;
 mod store;
 
-pub use client::{fetch, follow};
-pub use service::{CHUNK_BYTES, RegistryService};
+pub use client::{checkpoint_chunks, fetch, follow, publish};
+pub use service::{CHUNK_BYTES, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};

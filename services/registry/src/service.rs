@@ -1,19 +1,21 @@
 //! `tandem.v1.ModelRegistry` over a [`Registry`].
 
 use std::collections::HashMap;
-use std::pin::Pin;
 use std::sync::Arc;
 
 use tandem_models::{MANIFEST_FILE, WEIGHTS_FILE};
 use tandem_proto::v1::model_chunk::Kind;
-use tandem_proto::v1::model_registry_server::ModelRegistry;
+use tandem_proto::v1::model_registry_server::{ModelRegistry, ModelRegistryServer};
 use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ListModelsResponse, ModelChunk, ModelHeader, ModelVersion,
     WatchVersionsRequest,
 };
+use tandem_serving::{BoxStream, standard_routes};
+use tokio::net::TcpListener;
+use tokio_stream::StreamExt;
 use tokio_stream::wrappers::BroadcastStream;
 use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
-use tokio_stream::{Stream, StreamExt};
+use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::store::{MAX_MODEL_BYTES, Registry, RegistryError};
@@ -50,7 +52,21 @@ impl RegistryService {
     }
 }
 
-type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+/// Serves the registry alone on `listener` (with health and reflection)
+/// until `shutdown` completes.
+///
+/// # Errors
+/// The transport's error if serving fails.
+pub async fn serve(
+    listener: TcpListener,
+    registry: Arc<Registry>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let name = <ModelRegistryServer<RegistryService> as NamedService>::NAME;
+    let mut routes = standard_routes(&[name]).await;
+    routes.add_service(ModelRegistryServer::new(RegistryService::new(registry)));
+    tandem_serving::serve(listener, routes.routes(), shutdown).await
+}
 
 #[tonic::async_trait]
 impl ModelRegistry for RegistryService {

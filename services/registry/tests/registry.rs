@@ -6,17 +6,15 @@ use std::sync::Arc;
 use tandem_models::Policy;
 use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
 };
-use tandem_registry::{CHUNK_BYTES, Registry, RegistryService};
+use tandem_registry::{CHUNK_BYTES, Registry, checkpoint_chunks, publish, serve};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::Code;
-use tonic::transport::{Channel, Server};
+use tonic::transport::Channel;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -35,33 +33,18 @@ async fn spawn(
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(
-        Server::builder()
-            .add_service(ModelRegistryServer::new(RegistryService::new(registry)))
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async {
-                let _ = stopped.await;
-            }),
-    );
+    tokio::spawn(serve(listener, registry, async {
+        let _ = stopped.await;
+    }));
     let client = ModelRegistryClient::connect(format!("http://{addr}"))
         .await
         .unwrap();
     (client, stop)
 }
 
-fn chunks(name: &str, dir: &std::path::Path, split: usize) -> Vec<ModelChunk> {
-    let manifest = std::fs::read_to_string(dir.join("manifest.json")).unwrap();
-    let weights = std::fs::read(dir.join("model.safetensors")).unwrap();
-    let mut out = vec![ModelChunk {
-        kind: Some(Kind::Header(ModelHeader {
-            name: name.to_owned(),
-            manifest_json: manifest,
-            version: 0,
-        })),
-    }];
-    out.extend(weights.chunks(split).map(|c| ModelChunk {
-        kind: Some(Kind::Data(c.to_vec())),
-    }));
-    out
+/// The shipped checkpoint `dir` as a publication, in chunks of `split`.
+fn chunks(name: &str, dir: &str, split: usize) -> Vec<ModelChunk> {
+    checkpoint_chunks(name, &asset(dir), split).unwrap()
 }
 
 #[tokio::test]
@@ -77,11 +60,7 @@ async fn publish_get_list_and_watch_over_grpc() {
         .into_inner();
 
     let v1 = client
-        .publish(tokio_stream::iter(chunks(
-            "pretrain",
-            &asset("pretrain"),
-            10_000,
-        )))
+        .publish(tokio_stream::iter(chunks("pretrain", "pretrain", 10_000)))
         .await
         .unwrap()
         .into_inner();
@@ -90,11 +69,7 @@ async fn publish_get_list_and_watch_over_grpc() {
         ("pretrain", 1, "policy")
     );
     let v2 = client
-        .publish(tokio_stream::iter(chunks(
-            "pretrain",
-            &asset("pretrain"),
-            3_000,
-        )))
+        .publish(tokio_stream::iter(chunks("pretrain", "pretrain", 3_000)))
         .await
         .unwrap()
         .into_inner();
@@ -183,7 +158,7 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     assert_eq!(status.code(), Code::NotFound, "{status}");
 
     // Each bad publication, the status's words: INVALID_ARGUMENT for all.
-    let good = || chunks("pretrain", &asset("pretrain"), 10_000);
+    let good = || chunks("pretrain", "pretrain", 10_000);
     let mut no_header = good();
     no_header.remove(0);
     let mut bad_manifest = good();
@@ -196,7 +171,7 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     };
     let mut bad_weights = good();
     bad_weights.truncate(2);
-    let bad_name = chunks("Bad Name!", &asset("pretrain"), 10_000);
+    let bad_name = chunks("Bad Name!", "pretrain", 10_000);
     for (upload, words) in [
         (bad_name, "invalid model name"),
         (no_header, ""),
@@ -222,7 +197,7 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
             .is_empty()
     );
     let v = client
-        .publish(tokio_stream::iter(chunks("cvae", &asset("cvae"), 50_000)))
+        .publish(tokio_stream::iter(chunks("cvae", "cvae", 50_000)))
         .await
         .unwrap()
         .into_inner();
@@ -236,14 +211,17 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
 async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
     let root = TempDir::new().unwrap();
     let (mut client, stop) = spawn(root.path()).await;
-    client
-        .publish(tokio_stream::iter(chunks(
-            "pretrain",
-            &asset("pretrain"),
-            10_000,
-        )))
+    // The client's publish: a directory that is no checkpoint is refused
+    // before anything is sent; the shipped one is version 1.
+    let empty = TempDir::new().unwrap();
+    let refused = publish(&mut client, "pretrain", empty.path())
+        .await
+        .unwrap_err();
+    assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
+    let v = publish(&mut client, "pretrain", &asset("pretrain"))
         .await
         .unwrap();
+    assert_eq!((v.name.as_str(), v.version), ("pretrain", 1));
     let cache = TempDir::new().unwrap();
     let fetches = (0..16).map(|_| {
         let mut client = client.clone();

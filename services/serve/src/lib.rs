@@ -82,6 +82,14 @@ pub enum ModelCommand {
         #[arg(long, default_value = "")]
         name: String,
     },
+    /// Publish a checkpoint directory (`manifest.json`, `model.safetensors`)
+    /// as the next version of NAME; the services following NAME load it.
+    Publish {
+        /// The model's name (`pretrain`, `cvae`, `shared`, …).
+        name: String,
+        /// The checkpoint directory.
+        dir: std::path::PathBuf,
+    },
 }
 
 impl Command {
@@ -107,10 +115,7 @@ impl Command {
                 Self::Trial { command, server } => client::trial(&command, &server).await,
                 Self::Data { command, server } => client::data(&command, &server).await,
                 Self::Job { command, server } => client::job(&command, &server).await,
-                Self::Model {
-                    command: ModelCommand::List { name },
-                    server,
-                } => client::models(&name, &server).await,
+                Self::Model { command, server } => client::model(&command, &server).await,
             }
         })
     }

@@ -127,26 +127,15 @@ pub enum ModelService {
 /// The agent or the encoder alone, on `--listen`, until a signal.
 pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -> Result<()> {
     let registry = channel(&args.registry)?;
-    let (what, stack) = match which {
+    let mut stack = Stack::default();
+    let what = match which {
         ModelService::Agent => {
-            let service = agent(registry, args.model("shared"), &args.cache, None)?;
-            (
-                "agent",
-                Stack {
-                    agent: Some(service),
-                    ..Stack::default()
-                },
-            )
+            stack.agent = Some(agent(registry, args.model("shared"), &args.cache, None)?);
+            "agent"
         }
         ModelService::Encoder => {
-            let service = encoder(registry, args.model("cvae"), &args.cache, None)?;
-            (
-                "encoder",
-                Stack {
-                    encoder: Some(service),
-                    ..Stack::default()
-                },
-            )
+            stack.encoder = Some(encoder(registry, args.model("cvae"), &args.cache, None)?);
+            "encoder"
         }
     };
     let listener = bind(args.listen).await?;

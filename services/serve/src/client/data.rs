@@ -1,5 +1,6 @@
 //! `tandem data …`: list recorded trials and export their steps.
 
+use std::collections::HashMap;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -120,13 +121,8 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
                 out.flush()?;
                 return Ok(());
             }
-            let human_of = |id: &str| {
-                listed
-                    .iter()
-                    .find(|t| t.id == id)
-                    .map(|t| t.human.clone())
-                    .unwrap_or_default()
-            };
+            let human_of: HashMap<String, String> =
+                listed.into_iter().map(|t| (t.id, t.human)).collect();
             let mut steps = client
                 .retrieve_samples(RetrieveSamplesRequest {
                     trial_ids: ids,
@@ -142,13 +138,13 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
             while let Some(step) = steps.next().await {
                 let step = step?;
                 rows += 1;
-                let human = human_of(&step.trial_id);
+                let human = human_of.get(&step.trial_id).map_or("", String::as_str);
                 match &mut sink {
                     Sink::Json(out) => {
-                        serde_json::to_writer(&mut *out, &StepRow::new(&step, &human, |l| l))?;
+                        serde_json::to_writer(&mut *out, &StepRow::new(&step, human, |l| l))?;
                         writeln!(out)?;
                     }
-                    Sink::Csv(w) => w.serialize(StepRow::new(&step, &human, |l| l.to_string()))?,
+                    Sink::Csv(w) => w.serialize(StepRow::new(&step, human, |l| l.to_string()))?,
                 }
             }
             match sink {

@@ -1,5 +1,5 @@
 //! The researcher's commands, on the same gRPC API any client uses:
-//! `tandem trial …`, `tandem data export`, `tandem job …`, `tandem model list`.
+//! `tandem trial …`, `tandem data export`, `tandem job …`, `tandem model …`.
 //! Output is for people; `--json` prints one JSON object per line instead.
 
 mod data;
@@ -14,7 +14,7 @@ use tonic::transport::Channel;
 
 pub use data::{DataCommand, data};
 pub use job::{JobCommand, job};
-pub use model::models;
+pub use model::model;
 pub use trial::{TrialCommand, trial};
 
 use crate::stack::channel;
