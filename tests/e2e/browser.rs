@@ -1,6 +1,7 @@
 //! The operator UI in a real headless Chromium, driven over WebDriver: the
 //! lobby, a manual trial played with the arrow keys (the end effector
-//! moves, the steps reach the datastore, a reload rejoins), a shared trial
+//! moves, the crane animates between key points, the steps reach the
+//! datastore, a reload rejoins), a shared trial
 //! showing the agent's action, and a watched autonomous trial. Each run
 //! keeps screenshots and the keypress-to-frame latencies measured in the
 //! page under `$CARGO_TARGET_TMPDIR/web/`.
@@ -60,6 +61,23 @@ fn operators_play_share_and_watch_in_a_real_browser() {
             b.text("ls-exec").await
         );
         assert!(b.text("ls-human").await.contains("left"));
+        // The crane moved there: the page drew it at poses between the two
+        // key points (slew 0 and 2π/8), in order, and came to rest at the
+        // second; the option's time is shown.
+        b.until("window.tandemArmLog.length > 0 && tandem.Play.motion === null")
+            .await;
+        let log: Vec<f64> = serde_json::from_value(b.eval("window.tandemArmLog").await).unwrap();
+        let end = std::f64::consts::PI / 4.0;
+        let between = log.iter().filter(|&&a| a > 0.01 && a < end - 0.01).count();
+        assert!(between >= 3, "intermediate arm frames: {log:?}");
+        assert!(log.windows(2).all(|w| w[1] >= w[0] - 1e-12), "{log:?}");
+        assert!((log.last().unwrap() - end).abs() < 1e-9, "{log:?}");
+        assert!(
+            b.text("op-last").await.starts_with("O1 "),
+            "{}",
+            b.text("op-last").await
+        );
+        b.screenshot("crane").await;
         let recorded = wait_for_samples(&channel, &id, 1).await;
         assert_eq!(
             recorded[0].executed_action,

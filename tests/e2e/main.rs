@@ -11,21 +11,21 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    Process, assert_same_steps, e2e, metrics_of, model, preset, recorded, run_job, run_watched,
-    watch, with_platform,
+    Process, assert_same_steps, cli, e2e, metrics_of, model, preset, recorded, run_job,
+    run_recorded_shared_trial, run_watched, watch, with_platform,
 };
-use tandem_env::{GridConfig, GridWorld, Layout, plan};
+use tandem_env::arm::{MachineConfig, Site};
+use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::encoder_client::EncoderClient;
-use tandem_proto::v1::model_chunk::Kind as Chunk;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
-    self, GetTrialRequest, InfoRequest, JoinTrialRequest, ListJobsRequest,
-    ListRecordedTrialsRequest, ModelChunk, ModelHeader, StartJobRequest, StartTrialRequest,
-    TerminateTrialRequest, join_trial_request, join_trial_response,
+    self, GetTrialRequest, InfoRequest, JoinTrialRequest, ListRecordedTrialsRequest,
+    StartJobRequest, StartTrialRequest, TerminateTrialRequest, join_trial_request,
+    join_trial_response,
 };
 use tempfile::TempDir;
 use tokio::sync::mpsc;
@@ -35,6 +35,14 @@ use tonic::Code;
 use tonic::transport::Channel;
 
 const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/assets");
+
+/// The world a trial on the default grid started from.
+fn default_world_of(trial: &v1::Trial) -> GridWorld {
+    let grid = GridConfig::default();
+    let layout = trial.layout.as_ref().expect("a trial reports its layout");
+    let trees = layout.trees.iter().map(|&t| t as u8).collect();
+    GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap())
+}
 
 fn client_spec(record: bool) -> v1::TrialSpec {
     v1::TrialSpec {
@@ -100,6 +108,72 @@ async fn next_frame(
         .expect("a frame kind")
 }
 
+/// A real-time trial paced by machine time: after a step the next
+/// observation comes no sooner than the step's options took on the crane,
+/// times the trial's time scale. A lockstep trial ignores the scale.
+#[test]
+fn a_real_time_trial_waits_for_the_crane_and_a_lockstep_one_does_not() {
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
+        let mut orchestrator = OrchestratorClient::new(channel.clone());
+        let start = |timeout_ms: i32, time_scale: f64| StartTrialRequest {
+            spec: Some(v1::TrialSpec {
+                agent: None,
+                record_suggestion: false,
+                human_timeout: Some(prost_types::Duration {
+                    seconds: 0,
+                    nanos: timeout_ms * 1_000_000,
+                }),
+                time_scale,
+                ..client_spec(false)
+            }),
+        };
+        for (timeout_ms, scale) in [(2000, 0.2), (0, 100.0)] {
+            let trial = orchestrator
+                .start_trial(start(timeout_ms, scale))
+                .await
+                .unwrap();
+            let trial = trial.into_inner();
+            let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+            let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await
+            else {
+                panic!("an observation first")
+            };
+            // Left: one sector counter-clockwise, a move on the crane.
+            tx.send(act(first.step, v1::Action::Left as i32))
+                .await
+                .unwrap();
+            let step = loop {
+                if let join_trial_response::Kind::Step(s) = next_frame(&mut frames).await {
+                    if s.executed_action != 0 {
+                        break s;
+                    }
+                }
+            };
+            let heard = std::time::Instant::now();
+            let options = step.options.expect("the step carries its options");
+            let machine = options.motion_s + options.operation_s;
+            assert!(options.motion_s > 0.0, "{options:?}");
+            let join_trial_response::Kind::Observation(_) = next_frame(&mut frames).await else {
+                panic!("the next observation")
+            };
+            if timeout_ms > 0 {
+                let waited = heard.elapsed().as_secs_f64();
+                // A lower bound: however slow the machine, never sooner.
+                assert!(
+                    waited >= machine * scale - 0.01,
+                    "waited {waited} s of {machine} s × {scale}"
+                );
+            }
+            // (The lockstep trial's 100× pause would outlast next_frame's 10 s.)
+            orchestrator
+                .terminate_trial(TerminateTrialRequest { id: trial.id })
+                .await
+                .unwrap();
+        }
+    });
+}
+
 #[test]
 fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
     with_platform(|p| async move {
@@ -140,15 +214,7 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
         assert_eq!(second.code(), Code::AlreadyExists, "{second}");
 
         // Play the optimal plan for the trial's layout.
-        let grid = GridConfig::default();
-        let trees: Vec<u8> = trial
-            .layout
-            .unwrap()
-            .trees
-            .iter()
-            .map(|&t| t as u8)
-            .collect();
-        let world = GridWorld::new(grid, &Layout::from_flat(&grid, trees).unwrap());
+        let world = default_world_of(&trial);
         let actions = plan(&world).unwrap().actions;
         let mut streamed = Vec::new();
         tx.send(act(0, actions[0].index() as i32 + 1))
@@ -241,21 +307,30 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
         .await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Goal);
         assert!(steps.iter().all(|s| s.human_action == 0 && s.z1.is_empty()));
-        let grid = GridConfig::default();
-        let trees: Vec<u8> = planned
-            .layout
-            .unwrap()
-            .trees
-            .iter()
-            .map(|&t| t as u8)
-            .collect();
-        let optimum = plan(&GridWorld::new(
-            grid,
-            &Layout::from_flat(&grid, trees).unwrap(),
-        ))
-        .unwrap();
+        let world = default_world_of(&planned);
+        let optimum = plan(&world).unwrap();
         assert_eq!(steps.len(), optimum.actions.len());
         assert_same_steps(&steps, &recorded(&channel, &planned.id).await);
+        // Each step is timed as options by the default machine's crane,
+        // exactly as tandem-env's π_E and π_MA time the same plan.
+        let site = Site::new(&GridConfig::default(), MachineConfig::default()).unwrap();
+        let expected = option_plan(&world, &site, &optimum).unwrap();
+        for (step, want) in steps.iter().zip(&expected.steps) {
+            let o = step.options.expect("every step carries its options");
+            assert_eq!(
+                (o.motion_s, o.operation_s),
+                (want.motion_s, want.operation_s)
+            );
+            let trees = match want.operation {
+                Operation::Cut { trees } | Operation::Deposit { trees } => u32::from(trees),
+                Operation::None => 0,
+            };
+            assert_eq!(o.operation_trees, trees, "step {}", step.step);
+            assert!(o.motion_s > 0.0, "the planner never takes a blocked action");
+        }
+        let metrics = ended.metrics.unwrap();
+        assert!((metrics.machine_time_s - expected.time_s).abs() < 1e-9);
+        assert_eq!(metrics, metrics_of(&steps));
 
         // Autonomous with the Stage I policy, pinned by version.
         let (pinned, steps, _) = run_watched(
@@ -275,26 +350,9 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
 
 async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
     let dir = std::path::Path::new(SHIPPED).join(dir);
-    let chunks = vec![
-        ModelChunk {
-            kind: Some(Chunk::Header(ModelHeader {
-                name: name.into(),
-                manifest_json: std::fs::read_to_string(dir.join("manifest.json")).unwrap(),
-                version: 0,
-            })),
-        },
-        ModelChunk {
-            kind: Some(Chunk::Data(
-                std::fs::read(dir.join("model.safetensors")).unwrap(),
-            )),
-        },
-    ];
-    ModelRegistryClient::new(channel.clone())
-        .publish(tokio_stream::iter(chunks))
-        .await
-        .unwrap()
-        .into_inner()
-        .version
+    let mut registry = ModelRegistryClient::new(channel.clone());
+    let published = tandem_registry::publish(&mut registry, name, &dir).await;
+    published.unwrap().version
 }
 
 async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
@@ -312,6 +370,41 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
         tokio::time::sleep(Duration::from_millis(25)).await;
     }
     panic!("{version} was never served");
+}
+
+/// `tandem model publish` sends a checkpoint directory as the next version
+/// and `tandem model list` shows it; a directory that holds no checkpoint
+/// exits non-zero with the reason and publishes nothing.
+#[test]
+fn the_cli_publishes_a_checkpoint_and_lists_it() {
+    with_platform(|p| async move {
+        let shared = format!("{SHIPPED}/shared");
+        let out = cli(&p.addr, &["model", "publish", "shared", &shared, "--json"]).await;
+        assert!(out.status.success(), "{out:?}");
+        let published: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(
+            (published["name"].as_str(), published["version"].as_u64()),
+            (Some("shared"), Some(2))
+        );
+        assert_eq!(published["kind"], "policy");
+        let empty = TempDir::new().unwrap();
+        let empty = empty.path().to_str().unwrap();
+        let out = cli(&p.addr, &["model", "publish", "shared", empty]).await;
+        assert!(!out.status.success(), "{out:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains("cannot read the checkpoint"), "{said}");
+        let out = cli(&p.addr, &["model", "list", "--name", "shared", "--json"]).await;
+        assert!(out.status.success(), "{out:?}");
+        let listed: Vec<u64> = String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["version"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(listed, [1, 2]);
+    });
 }
 
 #[test]
@@ -470,7 +563,7 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
 fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
     e2e(async move {
         let data = TempDir::new().unwrap();
-        let up = Process::up(data.path());
+        let up = Process::up(data.path(), &[]);
         let channel = up.channel().await;
         let trial = start(&channel, client_spec(true)).await.unwrap();
         let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
@@ -492,7 +585,7 @@ fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
             }
         }
         assert!(saw_end, "the client actor is told the trial ended");
-        let again = Process::up(data.path());
+        let again = Process::up(data.path(), &[]);
         let channel = again.channel().await;
         let got = OrchestratorClient::new(channel.clone())
             .get_trial(GetTrialRequest {
@@ -592,7 +685,7 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             total_steps += steps.len();
             ids.push(t.id);
         }
-        let mut trainer_client = TrainerClient::new(trainer_channel.clone());
+        let _trainer_client = TrainerClient::new(trainer_channel.clone());
         let config = prost_types::Struct {
             fields: [(
                 "epochs".to_owned(),
@@ -603,7 +696,7 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             .into_iter()
             .collect(),
         };
-        let (job, reports) = run_job(
+        let (done, reports) = run_job(
             &trainer_channel,
             StartJobRequest {
                 stage: v1::Stage::Cvae as i32,
@@ -619,15 +712,6 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             2,
             "one report per epoch"
         );
-        let done = trainer_client
-            .list_jobs(ListJobsRequest {})
-            .await
-            .unwrap()
-            .into_inner()
-            .jobs
-            .into_iter()
-            .find(|j| j.id == job.id)
-            .unwrap();
         assert_eq!(done.model_version, "cvae:2", "{}", done.error);
         assert_eq!(
             done.metrics["windows"], total_steps as f64,
@@ -637,17 +721,7 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
         // The encoder (another process) picks the new cVAE up.
         wait_for_version(&encoder.channel().await, false, "cvae:2").await;
         // A shared trial still runs across the four processes.
-        let (t, steps, _) = run_watched(
-            &channel,
-            v1::TrialSpec {
-                human: preset(v1::HumanPreset::LeastNoisy),
-                agent: model("latest"),
-                record: true,
-                ..v1::TrialSpec::default()
-            },
-        )
-        .await;
-        assert_same_steps(&steps, &recorded(&channel, &t.id).await);
+        run_recorded_shared_trial(&channel).await;
         for p in [orchestrator, encoder, agent, trainer] {
             assert!(p.stop().success());
         }
@@ -776,29 +850,9 @@ fn tandem_up_records_into_postgresql_when_the_url_says_so() {
             .unwrap();
         let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
         let data = TempDir::new().unwrap();
-        let up = Process::start(&[
-            "up",
-            "--grpc",
-            "127.0.0.1:0",
-            "--http",
-            "127.0.0.1:0",
-            "--data",
-            data.path().to_str().unwrap(),
-            "--datastore",
-            &url,
-        ]);
+        let up = Process::up(data.path(), &["--datastore", &url]);
         let channel = up.channel().await;
-        let (trial, steps, _) = run_watched(
-            &channel,
-            v1::TrialSpec {
-                human: preset(v1::HumanPreset::LeastNoisy),
-                agent: model("latest"),
-                record: true,
-                ..v1::TrialSpec::default()
-            },
-        )
-        .await;
-        assert_same_steps(&steps, &recorded(&channel, &trial.id).await);
+        let trial = run_recorded_shared_trial(&channel).await;
         let mut datastore = DatastoreClient::new(channel.clone());
         let deleted = datastore
             .delete_trials(v1::DeleteTrialsRequest {
@@ -834,11 +888,10 @@ fn tandem_up_records_into_postgresql_when_the_url_says_so() {
 fn the_stage_four_job_reports_the_shaping_metrics() {
     with_platform(|p| async move {
         let channel = p.channel.clone();
-        let mut trainer = TrainerClient::new(channel.clone());
         let config = tandem_proto::wire::json_to_struct(serde_json::json!({
             "tests": 8, "humans": ["expert", "random"], "record": false
         }));
-        let (job, progress) = run_job(
+        let (done, progress) = run_job(
             &channel,
             StartJobRequest {
                 stage: v1::Stage::Eval as i32,
@@ -848,15 +901,6 @@ fn the_stage_four_job_reports_the_shaping_metrics() {
         )
         .await;
         assert_eq!(progress.last().unwrap().state(), v1::JobState::Succeeded);
-        let done = trainer
-            .list_jobs(ListJobsRequest {})
-            .await
-            .unwrap()
-            .into_inner()
-            .jobs
-            .into_iter()
-            .find(|j| j.id == job.id)
-            .unwrap();
         let m = &done.metrics;
         let expert = m["expert_follow_optimal"];
         assert!(expert > 0.0 && expert <= 1.0, "{m:?}");

@@ -117,6 +117,16 @@ where
     });
 }
 
+/// Runs the client command `tandem ARGS… --server ADDR` to its end (off the
+/// runtime's threads) and returns what it printed and its exit status.
+pub async fn cli(addr: &str, args: &[&str]) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_tandem"));
+    command.args(args).args(["--server", addr]);
+    tokio::task::spawn_blocking(move || command.output().expect("tandem runs"))
+        .await
+        .expect("the command's thread ends")
+}
+
 /// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
 pub struct Process {
     child: Child,
@@ -151,17 +161,17 @@ impl Process {
         Self { child, addr }
     }
 
-    /// `tandem up` on port 0 with its data in `data`.
-    pub fn up(data: &Path) -> Self {
-        Self::start(&[
+    /// `tandem up` on port 0 with its data in `data`, and `extra` options.
+    pub fn up(data: &Path, extra: &[&str]) -> Self {
+        let data = data.to_str().unwrap();
+        let base = [
             "up",
-            "--grpc",
-            "127.0.0.1:0",
-            "--http",
-            "127.0.0.1:0",
+            "--grpc=127.0.0.1:0",
+            "--http=127.0.0.1:0",
             "--data",
-            data.to_str().unwrap(),
-        ])
+            data,
+        ];
+        Self::start(&[&base[..], extra].concat())
     }
 
     /// A channel to it.
@@ -292,19 +302,37 @@ pub async fn all<T>(mut stream: tonic::Streaming<T>) -> Vec<T> {
 }
 
 /// Starts a training job and follows its progress to the end: the job as
-/// started and every progress message (the last carries the final state).
+/// the trainer lists it once done, and every progress message (the last
+/// carries the final state).
 pub async fn run_job(
     channel: &Channel,
     request: v1::StartJobRequest,
 ) -> (v1::Job, Vec<v1::JobProgress>) {
     let mut trainer = TrainerClient::new(channel.clone());
-    let job = trainer.start_job(request).await.unwrap().into_inner();
+    let id = trainer.start_job(request).await.unwrap().into_inner().id;
     let progress = trainer
-        .watch_job(v1::WatchJobRequest { id: job.id.clone() })
+        .watch_job(v1::WatchJobRequest { id: id.clone() })
         .await
         .unwrap()
         .into_inner();
-    (job, all(progress).await)
+    let progress = all(progress).await;
+    let jobs = trainer.list_jobs(v1::ListJobsRequest {}).await.unwrap();
+    let done = jobs.into_inner().jobs.into_iter().find(|j| j.id == id);
+    (done.expect("the job is listed"), progress)
+}
+
+/// Runs a recorded shared trial (the least-noisy human with the latest
+/// model) and asserts the datastore holds exactly the steps streamed.
+pub async fn run_recorded_shared_trial(channel: &Channel) -> v1::Trial {
+    let spec = v1::TrialSpec {
+        human: preset(v1::HumanPreset::LeastNoisy),
+        agent: model("latest"),
+        record: true,
+        ..v1::TrialSpec::default()
+    };
+    let (trial, steps, _) = run_watched(channel, spec).await;
+    assert_same_steps(&steps, &recorded(channel, &trial.id).await);
+    trial
 }
 
 /// Asserts the recorded steps are the streamed ones (timestamps are
@@ -333,6 +361,9 @@ pub fn metrics_of(steps: &[v1::Step]) -> v1::EpisodeMetrics {
         }
         m.r#return += s.reward;
         m.success |= s.event == v1::Event::Goal as i32;
+        if let Some(o) = &s.options {
+            m.machine_time_s += o.motion_s + o.operation_s;
+        }
     }
     m
 }

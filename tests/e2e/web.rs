@@ -52,6 +52,18 @@ pub async fn start(addr: &str, body: Value) -> (Value, Option<String>) {
 
 type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
+/// Asks the gateway for trial `id`'s human slot for `operator`.
+async fn claim(web: &str, id: &str, operator: &str) -> (u16, Value) {
+    let path = format!("/api/v1/trials/{id}/claim");
+    http(web, "POST", &path, Some(json!({"operator": operator}))).await
+}
+
+/// Asks the gateway to stop trial `id` with an operator's `token`.
+async fn stop(web: &str, id: &str, token: &str) -> (u16, Value) {
+    let path = format!("/api/v1/trials/{id}/stop");
+    http(web, "POST", &path, Some(json!({"token": token}))).await
+}
+
 async fn socket(addr: &str) -> Socket {
     let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/v1/ws"))
         .await
@@ -250,21 +262,9 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
         let mut third = socket(&web).await;
         join(&mut third, bob_id, &token).await;
         expect_error(&mut third, "not_your_trial").await;
-        let (status, body) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{bob_id}/stop"),
-            Some(json!({"token": token})),
-        )
-        .await;
+        let (status, body) = stop(&web, bob_id, &token).await;
         assert_eq!(status, 403, "{body}");
-        let (status, _) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{bob_id}/stop"),
-            Some(json!({"token": bob_token})),
-        )
-        .await;
+        let (status, _) = stop(&web, bob_id, bob_token.as_deref().unwrap()).await;
         assert_eq!(status, 200);
 
         // The step is in the datastore; stopping ends the operator's session.
@@ -272,13 +272,7 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
         let recorded = wait_for_samples(&channel, &id, 1).await;
         assert_eq!(recorded[0].executed_action, v1::Action::Left as i32);
         assert_eq!(recorded[0].human_action, v1::Action::Left as i32);
-        let (status, stopped) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{id}/stop"),
-            Some(json!({"token": token})),
-        )
-        .await;
+        let (status, stopped) = stop(&web, &id, &token).await;
         assert_eq!(status, 200, "{stopped}");
         let ended = hear_type(&mut second, "ended").await;
         assert_eq!(ended["trial"]["outcome"], "terminated");
@@ -451,22 +445,10 @@ fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
         // one cannot be played.
         let channel = p.channel.clone();
         let open = crate::support::start_client_trial(&channel).await;
-        let (status, claimed) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{open}/claim"),
-            Some(json!({"operator": "eve"})),
-        )
-        .await;
+        let (status, claimed) = claim(&web, &open, "eve").await;
         assert_eq!(status, 200, "{claimed}");
         assert!(claimed["token"].is_string());
-        let (status, _) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{open}/claim"),
-            Some(json!({"operator": "fay"})),
-        )
-        .await;
+        let (status, _) = claim(&web, &open, "fay").await;
         assert_eq!(status, 409);
         let (auto, token) = start(
             &web,
@@ -475,13 +457,7 @@ fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
         .await;
         assert!(token.is_none());
         let auto_id = auto["id"].as_str().unwrap();
-        let (status, _) = http(
-            &web,
-            "POST",
-            &format!("/api/v1/trials/{auto_id}/claim"),
-            Some(json!({"operator": "eve"})),
-        )
-        .await;
+        let (status, _) = claim(&web, auto_id, "eve").await;
         assert_eq!(status, 409);
         let (status, list) = http(&web, "GET", "/api/v1/trials", None).await;
         assert_eq!(status, 200);

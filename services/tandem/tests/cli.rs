@@ -123,6 +123,79 @@ fn the_plan_replays_through_trace_to_its_return_and_the_goal() {
     assert_eq!(last["terminated"], true);
 }
 
+/// `--options` adds the plan as π_E's options, timed by π_MA, and its
+/// clusters; a machine that cannot reach the grid is refused with the ring.
+#[test]
+fn plan_with_options_prints_timed_options_and_clusters() {
+    let dir = TempDir::new().unwrap();
+    let layout = write(&dir, "l.json", LAYOUT);
+    let plan = lines_of(&["env", "plan", "--options", "--layout"], &layout).remove(0);
+    let actions = plan["actions"].as_array().unwrap();
+    let steps = plan["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), actions.len());
+    for (step, action) in steps.iter().zip(actions) {
+        assert_eq!(
+            step["action"].as_str().unwrap(),
+            ["left", "right", "front", "back"][action.as_u64().unwrap() as usize]
+        );
+        assert!(
+            step["motion_s"].as_f64().unwrap() > 0.0,
+            "a plan never takes a blocked action: {step}"
+        );
+    }
+    let clusters = plan["clusters"].as_array().unwrap();
+    assert!(!clusters.is_empty());
+    let reward: i64 = clusters.iter().map(|c| c["reward"].as_i64().unwrap()).sum();
+    assert_eq!(reward, plan["return"].as_i64().unwrap());
+    let time: f64 = clusters.iter().map(|c| c["time_s"].as_f64().unwrap()).sum();
+    assert!((time - plan["time_s"].as_f64().unwrap()).abs() < 1e-9);
+
+    // --figure draws it.
+    let png = dir.path().join("plan.png");
+    tandem()
+        .args([
+            "env",
+            "plan",
+            "--options",
+            "--figure",
+            png.to_str().unwrap(),
+            "--layout",
+        ])
+        .arg(&layout)
+        .assert()
+        .success();
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(
+        bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 10_000,
+        "{} bytes",
+        bytes.len()
+    );
+    let layout = layout.to_str().unwrap();
+    for (machine, needle) in [
+        (
+            r#"{"region": {"inner_radius": 3.0, "ring_width": 2.5}}"#,
+            "ring 2's key points",
+        ),
+        (r#"{"crane": {"stik": 2.0}}"#, "unknown field"),
+        (r#"{"crane": {"boom": -1.0}}"#, "lengths must be positive"),
+    ] {
+        let file = write(&dir, "machine.json", machine);
+        let file = file.to_str().unwrap();
+        refused(
+            &[
+                "env",
+                "plan",
+                "--options",
+                "--machine",
+                file,
+                "--layout",
+                layout,
+            ],
+            needle,
+        );
+    }
+}
+
 #[test]
 fn trace_refuses_bad_actions_without_printing_a_partial_trace() {
     let dir = TempDir::new().unwrap();

@@ -206,4 +206,23 @@ fn record_then_cvae_and_bad_records_are_named() {
         .assert()
         .failure()
         .stderr(contains("unknown human preset"));
+    // PPO settings training cannot run are refused before it starts.
+    for (ppo, words) in [
+        (r#"{"batch_size": 0}"#, "ppo.batch_size must be positive"),
+        (
+            r#"{"discount_by": {"machine_time": {"seconds": 2}}}"#,
+            "Stage I",
+        ),
+    ] {
+        tandem()
+            .args(["train", "shared", "--ppo", ppo, "--pretrained"])
+            .arg(asset("pretrain"))
+            .arg("--cvae")
+            .arg(asset("cvae"))
+            .arg("--out")
+            .arg(dir.path().join("z"))
+            .assert()
+            .failure()
+            .stderr(contains(words));
+    }
 }

@@ -104,14 +104,7 @@ fn start_server() -> Result<Server> {
     use std::io::{BufRead, BufReader};
     let data = tempfile::tempdir()?;
     let mut child = Command::new(std::env::current_exe()?)
-        .args([
-            "up",
-            "--grpc",
-            "127.0.0.1:0",
-            "--http",
-            "127.0.0.1:0",
-            "--data",
-        ])
+        .args(["up", "--grpc=127.0.0.1:0", "--http=127.0.0.1:0", "--data"])
         .arg(data.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())

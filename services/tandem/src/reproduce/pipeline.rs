@@ -34,6 +34,10 @@ pub struct Example {
     pub kind: &'static str,
     /// Trees on the layout.
     pub trees: u32,
+    /// The grid and the layout.
+    pub grid: GridConfig,
+    /// See `grid`.
+    pub layout: Layout,
     /// The start state drawn as text.
     pub drawing: String,
     /// The greedy policy's actions.
@@ -371,6 +375,8 @@ fn example(policy: &mut Policy, grid: &GridConfig, kind: &'static str, layout: &
     Example {
         kind,
         trees: layout.total(),
+        grid: *grid,
+        layout: layout.clone(),
         drawing,
         actions,
         success,

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
-use tandem_models::{Features, InputLayout, save_policy};
+use tandem_models::{Features, save_policy};
+use tandem_trainer::ppo::DiscountBy;
 use tandem_trainer::pretrain::{PretrainConfig, pretrain};
 use tandem_trainer::report::{plot_curves, write_csv};
 
@@ -34,6 +35,10 @@ pub struct PretrainArgs {
     /// Multiply rewards by this for learning (scores stay in grid units).
     #[arg(long, default_value_t = 0.01)]
     reward_scale: f32,
+    /// Discount per this many seconds of machine time (the semi-MDP view of
+    /// options, each step timed by the default crane) instead of per step.
+    #[arg(long, value_name = "SECONDS")]
+    discount_seconds: Option<f32>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -71,6 +76,10 @@ pub fn run(args: &PretrainArgs) -> Result<()> {
     config.ppo.n_envs = args.envs;
     config.ppo.n_steps = 2048 / args.envs;
     config.ppo.reward_scale = args.reward_scale;
+    if let Some(seconds) = args.discount_seconds {
+        config.ppo.discount_by = DiscountBy::MachineTime { seconds };
+    }
+    config.timing().map_err(anyhow::Error::msg)?;
     let bar = progress::bar(args.steps, "stage I");
     let result = pretrain(&config, |p| {
         progress::show(&bar, p);
@@ -88,15 +97,10 @@ pub fn run(args: &PretrainArgs) -> Result<()> {
         ("wall_s".to_owned(), p.wall_s),
         ("spr".to_owned(), p.spr),
     ]);
-    let features = Features {
-        layout: InputLayout::Grid,
-        len: grid.feature_len(),
-        grid,
-    };
     save_policy(
         &args.out,
         &result.net,
-        features,
+        Features::grid(grid),
         serde_json::to_value(&config)?,
         metrics,
     )

@@ -13,7 +13,7 @@ use tandem_trainer::humans::HumanSource;
 use tandem_trainer::record::replay_table;
 use tandem_trainer::report::{plot_curves, write_csv};
 use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes};
-use tandem_trainer::shared::{Init, Setup, SharedConfig, Z1Mode, shared_inputs, train_shared};
+use tandem_trainer::shared::{Init, Setup, SharedConfig, Z1Mode, train_shared};
 
 use super::cvae::read_records;
 use super::progress;
@@ -231,7 +231,14 @@ pub fn run(args: &SharedArgs) -> Result<()> {
             ppo[k] = v;
         }
     }
-    let ppo = serde_json::from_value(ppo).context("--ppo")?;
+    let ppo: tandem_trainer::ppo::PpoConfig = serde_json::from_value(ppo).context("--ppo")?;
+    ppo.validate()
+        .map_err(anyhow::Error::msg)
+        .context("--ppo")?;
+    anyhow::ensure!(
+        ppo.discount_by == tandem_trainer::ppo::DiscountBy::Step,
+        "--ppo: discount_by machine time is a Stage I (pretrain) setting; Stage III discounts per step"
+    );
     let mut config = SharedConfig {
         grid,
         assist,
@@ -281,15 +288,10 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     let mut metrics = comparison_metrics(&comparison);
     metrics.insert("spr".to_owned(), trained.progress.spr);
     metrics.insert("steps".to_owned(), trained.progress.steps as f64);
-    let features = Features {
-        layout: InputLayout::Assist,
-        len: shared_inputs(&grid),
-        grid,
-    };
     save_policy(
         &args.out,
         &trained.net,
-        features,
+        Features::assist(grid),
         serde_json::to_value(&config)?,
         metrics,
     )

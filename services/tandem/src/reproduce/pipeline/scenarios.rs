@@ -108,133 +108,93 @@ impl Scenario {
     }
 }
 
-pub(super) const EXPERT: &[Preset] = &[Preset::Expert];
-pub(super) const NOISY: &[Preset] = &[Preset::Medium];
-pub(super) const ALL_PRESETS: &[Preset] = &Preset::ALL;
+const EXPERT: &[Preset] = &[Preset::Expert];
+const NOISY: &[Preset] = &[Preset::Medium];
+const ALL_PRESETS: &[Preset] = &Preset::ALL;
+
+/// Scenario 1 (expert, c = [10, 10], z1 on), from which the others differ.
+const S1: Scenario = Scenario {
+    key: "s1_z1",
+    title: "Scenario 1: expert, c = [10, 10], z1 on",
+    humans: EXPERT,
+    z1: Z1Mode::On,
+    encoder: Encoder::Expert,
+    c2: 10.0,
+    override_p: None,
+    r1_scale: R1Scale::Literal,
+    eval_human: Preset::Expert,
+    guided: false,
+};
+
+/// Scenario 2: a noisy (medium) human with the expert-tuned encoder.
+const S2: Scenario = Scenario {
+    key: "s2_mismatched",
+    title: "Scenario 2: noisy (medium), expert-tuned (mismatched) z1",
+    humans: NOISY,
+    eval_human: Preset::Medium,
+    ..S1
+};
+
+/// The four presets mixed, with the encoder trained on mixed trials.
+const MIX: Scenario = Scenario {
+    key: "mix_literal",
+    title: "Four presets, literal R1 (the paper's PPO)",
+    humans: ALL_PRESETS,
+    encoder: Encoder::Mixed,
+    ..S2
+};
+
+/// The shipped recipe: four presets, literal R1, planner-guided.
+const GUIDED: Scenario = Scenario {
+    key: "guided",
+    title: "Four presets, literal R1, planner-guided PPO (the shipped recipe, at N = 5·10⁵)",
+    guided: true,
+    ..MIX
+};
 
 /// Every Stage III run, per seed: the paper's three scenarios with their
 /// ablations, the four-preset recipe at both R1 scales, and the shipped
 /// recipe (four presets, planner-guided) with z1 and without.
 pub const SCENARIOS: [Scenario; 10] = [
-    Scenario {
-        key: "s1_z1",
-        title: "Scenario 1: expert, c = [10, 10], z1 on",
-        humans: EXPERT,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
-    },
+    S1,
     Scenario {
         key: "s1_no_z1",
         title: "Scenario 1: expert, c = [10, 10], z1 zeroed",
-        humans: EXPERT,
         z1: Z1Mode::Zeroed,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
+        ..S1
     },
-    Scenario {
-        key: "s2_mismatched",
-        title: "Scenario 2: noisy (medium), expert-tuned (mismatched) z1",
-        humans: NOISY,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
+    S2,
     Scenario {
         key: "s2_no_z1",
         title: "Scenario 2: noisy (medium), z1 zeroed",
-        humans: NOISY,
         z1: Z1Mode::Zeroed,
-        encoder: Encoder::Expert,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
+        ..S2
     },
     Scenario {
         key: "s2_c5",
         title: "Scenario 2: noisy (medium), mismatched z1, c = [10, 5]",
-        humans: NOISY,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
         c2: 5.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
+        ..S2
     },
     Scenario {
         key: "s3_override",
         title: "Scenario 3: expert with an 80 % override",
-        humans: EXPERT,
-        z1: Z1Mode::On,
-        encoder: Encoder::Expert,
-        c2: 10.0,
         override_p: Some(0.8),
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Expert,
-        guided: false,
+        ..S1
     },
-    Scenario {
-        key: "mix_literal",
-        title: "Four presets, literal R1 (the paper's PPO)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: false,
-    },
+    MIX,
     Scenario {
         key: "mix_normalised",
         title: "Four presets, normalised R1 (R1/20; the paper's PPO)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
         r1_scale: R1Scale::Normalised,
-        eval_human: Preset::Medium,
-        guided: false,
+        ..MIX
     },
-    Scenario {
-        key: "guided",
-        title: "Four presets, literal R1, planner-guided PPO (the shipped recipe, at N = 5·10⁵)",
-        humans: ALL_PRESETS,
-        z1: Z1Mode::On,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: true,
-    },
+    GUIDED,
     Scenario {
         key: "guided_no_z1",
         title: "The shipped recipe with z1 zeroed",
-        humans: ALL_PRESETS,
         z1: Z1Mode::Zeroed,
-        encoder: Encoder::Mixed,
-        c2: 10.0,
-        override_p: None,
-        r1_scale: R1Scale::Literal,
-        eval_human: Preset::Medium,
-        guided: true,
+        ..GUIDED
     },
 ];
 

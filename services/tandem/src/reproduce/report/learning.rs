@@ -5,10 +5,12 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use tandem_env::arm::{MachineConfig, Site};
+use tandem_env::{Action, GridWorld, option_episode};
 use tandem_proto::v1::JobProgress;
 use tandem_trainer::report::{Group, plot_bands, plot_scatter};
 
-use crate::reproduce::pipeline::SeedRun;
+use crate::reproduce::pipeline::{Example, SeedRun};
 use crate::reproduce::stats::pm;
 
 use super::*;
@@ -24,14 +26,7 @@ pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         &["seed", "step", "mean_reward", "spr"],
     )?;
     for r in runs {
-        for p in &r.stage1.job.curve {
-            csv.row([
-                r.seed.to_string(),
-                p.step.to_string(),
-                num(p.mean_reward),
-                num(p.spr),
-            ])?;
-        }
+        csv.curve(&[r.seed.to_string()], &r.stage1.job.curve)?;
     }
     csv.finish()?;
     let curves: Vec<&[JobProgress]> = runs.iter().map(|r| r.stage1.job.curve.as_slice()).collect();
@@ -88,10 +83,19 @@ pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
     if let Some(first) = runs.first() {
         writeln!(
             md,
-            "Two example episodes of seed {}'s policy (the paper's sparse and crowded examples). Drawing: `S` storage, `@` the end effector, `T`n n accessible trees, `x` trees blocked by a full head, `%` trees shadowed under the arm; actions 0 left, 1 right, 2 front, 3 back.\n",
+            "Two example episodes of seed {}'s policy (the paper's sparse and crowded examples), each drawn as the hierarchy sees it (the paper's `fig:exa1_EM_fig` and `fig:exa2_EM_fig`): key points, the envelope, the head's path along the default crane's trajectories, coloured per trip to storage, and the clusters (trees cut between two deposits) as yellow rectangles. Text drawing: `S` storage, `@` the end effector, `T`n n accessible trees, `x` trees blocked by a full head, `%` trees shadowed under the arm; actions 0 left, 1 right, 2 front, 3 back.\n",
             first.seed
         )?;
         for e in &first.stage1.examples {
+            let png = format!("stage1_example_{}.png", e.kind);
+            let clusters = example_figure(&dir.join(&png), e)?;
+            writeln!(
+                md,
+                "![{} example: options and clusters]({png}) — {} cluster(s): {}.\n",
+                e.kind,
+                clusters.len(),
+                clusters.join("; ")
+            )?;
             writeln!(
                 md,
                 "**{}** layout ({} trees): {} in {} steps, ΣR1 {} of the optimum {}.\n\n```text\n{}\n```\nactions: `{}`\n",
@@ -256,4 +260,33 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         )?;
     }
     Ok(())
+}
+
+/// Draws an example episode as options and clusters on the default
+/// machine; each cluster described in words.
+fn example_figure(path: &Path, e: &Example) -> Result<Vec<String>> {
+    let grid = e.grid;
+    let world = GridWorld::new(grid, &e.layout);
+    let site = Site::new(&grid, MachineConfig::default())?;
+    let actions: Vec<Action> = e
+        .actions
+        .iter()
+        .filter_map(|&a| Action::from_index(a as i64).ok())
+        .collect();
+    let episode = option_episode(&world, &site, &actions)?;
+    let title = format!("Stage I policy, {} layout", e.kind);
+    tandem_trainer::report::plot_episode(path, &title, &world, &site, &episode)?;
+    Ok(episode
+        .clusters
+        .iter()
+        .map(|c| {
+            format!(
+                "{} trees in {} cell(s), {:.1} s, R1 {}",
+                c.trees,
+                c.cells.len(),
+                c.time_s,
+                c.reward
+            )
+        })
+        .collect())
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use tandem_proto::v1::JobProgress;
-use tandem_trainer::report::{Band, RGBColor};
+use tandem_trainer::report::{Band, PALETTE, RGBColor};
 
 use super::pipeline::{Budget, SCENARIOS, SeedRun};
 mod hypotheses;
@@ -27,18 +27,6 @@ use testing::{reward_scale, stage_four};
 /// The paper's Stage IV rewards per test (its Tables 5–7 averages), for the
 /// reward-scale section.
 const PAPER_TEST_REWARDS: (f64, f64) = (12.5, 24.3);
-
-/// Colours of the lines, in order.
-const PALETTE: [RGBColor; 8] = [
-    RGBColor(214, 39, 40),
-    RGBColor(31, 119, 180),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
 
 /// What produced the report.
 #[derive(Debug, Clone, Serialize)]
@@ -81,6 +69,16 @@ impl Csv {
         self.writer
             .write_record(fields.into_iter().collect::<Vec<_>>())
             .with_context(|| format!("writing {}", self.path))
+    }
+
+    /// One row per update of a training curve: `lead` (which run it is),
+    /// then the step, the mean reward and the success rate.
+    fn curve(&mut self, lead: &[String], curve: &[JobProgress]) -> Result<()> {
+        for p in curve {
+            let point = [p.step.to_string(), num(p.mean_reward), num(p.spr)];
+            self.row(lead.iter().cloned().chain(point))?;
+        }
+        Ok(())
     }
 
     fn finish(mut self) -> Result<()> {

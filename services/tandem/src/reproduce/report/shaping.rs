@@ -26,15 +26,8 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
     )?;
     for r in runs {
         for s in &SCENARIOS {
-            for p in &r.run(s.key).job.curve {
-                csv.row([
-                    s.key.to_owned(),
-                    r.seed.to_string(),
-                    p.step.to_string(),
-                    num(p.mean_reward),
-                    num(p.spr),
-                ])?;
-            }
+            let lead = [s.key.to_owned(), r.seed.to_string()];
+            csv.curve(&lead, &r.run(s.key).job.curve)?;
         }
     }
     csv.finish()?;
