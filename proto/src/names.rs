@@ -32,7 +32,7 @@ wire_enum! {
     Action => "ACTION_" [Unspecified, Left, Right, Front, Back],
     Event => "EVENT_" [Unspecified, Move, Cut, Store, Goal, OutOfBounds, Collision, Trapped, Idle],
     TrialState => "TRIAL_STATE_" [Unspecified, WaitingForHuman, Running, Ended],
-    TrialOutcome => "TRIAL_OUTCOME_" [Unspecified, Goal, Trapped, Truncated, Terminated],
+    TrialOutcome => "TRIAL_OUTCOME_" [Unspecified, Goal, Trapped, Truncated, Terminated, Interrupted],
     TrialKind => "TRIAL_KIND_" [Unspecified, Manual, Shared, Autonomous],
     Stage => "STAGE_" [Unspecified, Pretrain, Cvae, Shared, Eval],
     JobState => "JOB_STATE_" [Unspecified, Queued, Running, Succeeded, Failed, Cancelled],

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use support::{
     Process, assert_same_steps, cli, e2e, metrics_of, model, preset, recorded, run_job,
-    run_recorded_shared_trial, run_watched, watch, with_platform,
+    run_recorded_shared_trial, run_watched, samples, watch, with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -451,6 +451,123 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
         .map(tonic::Response::into_inner)
 }
 
+/// Every size a client controls is bounded (issue 13, "unbounded requests"):
+/// refused with INVALID_ARGUMENT and a short message that does not echo the
+/// oversized value, and nothing of it is kept.
+#[test]
+fn oversized_requests_are_refused_without_echoing_them() {
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
+        let huge = "q".repeat(1 << 20);
+        let long_episode = start(
+            &channel,
+            v1::TrialSpec {
+                grid: Some(v1::GridConfig {
+                    max_steps: Some(4_000_000_000),
+                    ..v1::GridConfig::default()
+                }),
+                ..client_spec(false)
+            },
+        )
+        .await
+        .unwrap_err();
+        assert!(
+            long_episode.message().contains("max_steps"),
+            "{long_episode}"
+        );
+        let big_label = start(
+            &channel,
+            v1::TrialSpec {
+                labels: [("study".to_owned(), "l".repeat(3 << 20))].into(),
+                ..client_spec(false)
+            },
+        )
+        .await
+        .unwrap_err();
+        let many_labels = start(
+            &channel,
+            v1::TrialSpec {
+                labels: (0..1000).map(|i| (i.to_string(), String::new())).collect(),
+                ..client_spec(false)
+            },
+        )
+        .await
+        .unwrap_err();
+        let long_name = start(
+            &channel,
+            v1::TrialSpec {
+                human: Some(v1::HumanSpec {
+                    kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+                        name: huge.clone(),
+                    })),
+                }),
+                ..client_spec(false)
+            },
+        )
+        .await
+        .unwrap_err();
+        let long_replay = start(
+            &channel,
+            v1::TrialSpec {
+                human: Some(v1::HumanSpec {
+                    kind: Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
+                        trial_ids: vec!["t".to_owned(); 5000],
+                    })),
+                }),
+                agent: model("latest"),
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await
+        .unwrap_err();
+        let mut orchestrator = OrchestratorClient::new(channel.clone());
+        let mut datastore = DatastoreClient::new(channel.clone());
+        let long_get = orchestrator
+            .get_trial(GetTrialRequest { id: huge.clone() })
+            .await
+            .unwrap_err();
+        let long_terminate = orchestrator
+            .terminate_trial(TerminateTrialRequest { id: huge.clone() })
+            .await
+            .unwrap_err();
+        let long_join = open_join(&channel, join(&huge)).await.unwrap_err();
+        let long_samples = datastore
+            .retrieve_samples(v1::RetrieveSamplesRequest {
+                trial_ids: vec![huge.clone()],
+                follow: false,
+            })
+            .await
+            .unwrap_err();
+        let many_deleted = datastore
+            .delete_trials(v1::DeleteTrialsRequest {
+                trial_ids: vec!["t".to_owned(); 5000],
+            })
+            .await
+            .unwrap_err();
+        for status in [
+            long_episode,
+            big_label,
+            many_labels,
+            long_name,
+            long_replay,
+            long_get,
+            long_terminate,
+            long_join,
+            long_samples,
+            many_deleted,
+        ] {
+            assert_eq!(status.code(), Code::InvalidArgument, "{status}");
+            assert!(status.message().len() < 200, "{}", status.message());
+        }
+        let listed = OrchestratorClient::new(channel.clone())
+            .list_trials(v1::ListTrialsRequest::default())
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(listed.trials.is_empty(), "a refused trial was kept");
+    });
+}
+
 #[test]
 fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     with_platform(|p| async move {
@@ -559,22 +676,36 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     });
 }
 
+/// Starts a recorded trial with a client human, joins it and plays `n`
+/// steps (always `back`); the trial and the open `JoinTrial` stream.
+async fn recorded_client_trial(
+    channel: &Channel,
+    n: u32,
+) -> (
+    v1::Trial,
+    mpsc::Sender<JoinTrialRequest>,
+    tonic::Streaming<v1::JoinTrialResponse>,
+) {
+    let trial = start(channel, client_spec(true)).await.unwrap();
+    let (tx, mut frames) = open_join(channel, join(&trial.id)).await.unwrap();
+    let mut played = 0;
+    while played < n {
+        match next_frame(&mut frames).await {
+            join_trial_response::Kind::Observation(o) => tx.send(act(o.step, 3)).await.unwrap(),
+            join_trial_response::Kind::Step(_) => played += 1,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    (trial, tx, frames)
+}
+
 #[test]
 fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
     e2e(async move {
         let data = TempDir::new().unwrap();
         let up = Process::up(data.path(), &[]);
         let channel = up.channel().await;
-        let trial = start(&channel, client_spec(true)).await.unwrap();
-        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
-        let mut played = 0;
-        while played < 3 {
-            match next_frame(&mut frames).await {
-                join_trial_response::Kind::Observation(o) => tx.send(act(o.step, 3)).await.unwrap(),
-                join_trial_response::Kind::Step(_) => played += 1,
-                other => panic!("unexpected {other:?}"),
-            }
-        }
+        let (trial, _tx, mut frames) = recorded_client_trial(&channel, 3).await;
         assert!(up.stop().success(), "a clean exit on SIGTERM");
         // The client saw the end.
         let mut saw_end = false;
@@ -598,6 +729,58 @@ fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
         let (steps, _) = watch(&channel, &trial.id).await;
         assert_eq!(steps.len(), 3, "every step made before the stop is kept");
         assert_eq!(recorded(&channel, &trial.id).await.len(), 3);
+        assert!(again.stop().success());
+    });
+}
+
+/// A crash (SIGKILL) leaves no trial open for ever: the next orchestrator
+/// on the datastore marks the trials it left open INTERRUPTED with the steps
+/// that were recorded, and a `follow` of them ends.
+#[test]
+fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path(), &[]);
+        let channel = up.channel().await;
+        let (trial, _tx, _frames) = recorded_client_trial(&channel, 4).await;
+        // Wait until the steps are committed (what is durable is the next
+        // part of this issue), then crash.
+        while samples(&channel, &trial.id, false).await.len() < 4 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        let waiting = start(&channel, client_spec(true)).await.unwrap();
+        up.kill();
+        let again = Process::up(data.path(), &[]);
+        let channel = again.channel().await;
+        for (id, steps) in [(&trial.id, 4), (&waiting.id, 0)] {
+            let got = OrchestratorClient::new(channel.clone())
+                .get_trial(GetTrialRequest { id: id.clone() })
+                .await
+                .unwrap()
+                .into_inner();
+            assert_eq!(got.state(), v1::TrialState::Ended);
+            assert_eq!(got.outcome(), v1::TrialOutcome::Interrupted, "{id}");
+            assert_eq!(got.steps, steps, "{id}");
+            assert!(got.ended.is_some());
+            let listed = DatastoreClient::new(channel.clone())
+                .list_trials(ListRecordedTrialsRequest::default())
+                .await
+                .unwrap()
+                .into_inner()
+                .trials;
+            let row = listed.iter().find(|t| &t.id == id).expect("still listed");
+            assert!(row.ended, "the datastore says it ended");
+        }
+        // A follow of an interrupted trial ends with its steps.
+        assert_eq!(samples(&channel, &trial.id, true).await.len(), 4);
+        let ended = OrchestratorClient::new(channel.clone())
+            .terminate_trial(TerminateTrialRequest {
+                id: trial.id.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(ended.outcome(), v1::TrialOutcome::Interrupted);
         assert!(again.stop().success());
     });
 }

@@ -57,7 +57,12 @@ pub struct InProcess {
 impl InProcess {
     /// `tandem up`'s services with their data in `data`.
     pub async fn up(data: &Path) -> Self {
-        let app = tandem::App::start(&tandem::AppConfig::local(data))
+        Self::start(&tandem::AppConfig::local(data)).await
+    }
+
+    /// The services of `config`.
+    pub async fn start(config: &tandem::AppConfig) -> Self {
+        let app = tandem::App::start(config)
             .await
             .expect("the platform starts");
         let addr = app.grpc.to_string();
@@ -184,6 +189,12 @@ impl Process {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
         panic!("cannot connect to {}", self.addr);
+    }
+
+    /// SIGKILL, as a crash or the kernel's OOM killer would, and its reaping.
+    pub fn kill(mut self) {
+        self.child.kill().expect("tandem is killed");
+        self.child.wait().expect("tandem is reaped");
     }
 
     /// Sends SIGTERM and waits for a clean exit.

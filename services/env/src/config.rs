@@ -18,6 +18,12 @@ pub const MAX_CELLS: usize = 1024;
 /// the one-hot payload feature grows with it).
 pub const MAX_PAYLOAD: u8 = 32;
 
+/// The longest episode accepted, in steps: a thousand times the paper's 100.
+/// A trial holds its steps while it runs and a manual trial allows twice as
+/// many ticks, so an unbounded `max_steps` would let one request hold a
+/// service's memory for hours.
+pub const MAX_EPISODE_STEPS: u32 = 100_000;
+
 /// Configuration of the `adaptive_grid` world.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -61,7 +67,7 @@ impl GridConfig {
         if self.p_max < 1 || self.p_max > MAX_PAYLOAD {
             return Err(ConfigError::Capacity(self.p_max));
         }
-        if self.max_steps < 1 {
+        if !(1..=MAX_EPISODE_STEPS).contains(&self.max_steps) {
             return Err(ConfigError::MaxSteps(self.max_steps));
         }
         let cells = usize::from(self.n_c) * usize::from(self.n_r);

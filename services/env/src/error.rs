@@ -19,8 +19,8 @@ pub enum ConfigError {
     /// `p_max` outside `1..=MAX_PAYLOAD`.
     #[error("p_max must be between 1 and {max}, got {0}", max = crate::config::MAX_PAYLOAD)]
     Capacity(u8),
-    /// `max_steps < 1`.
-    #[error("max_steps must be at least 1, got {0}")]
+    /// `max_steps` outside `1..=MAX_EPISODE_STEPS`.
+    #[error("max_steps must be between 1 and {max}, got {0}", max = crate::config::MAX_EPISODE_STEPS)]
     MaxSteps(u32),
     /// More cells than the planner and features are built for.
     #[error("the grid has {cells} cells, more than the {max} Tandem can plan", max = crate::config::MAX_CELLS)]

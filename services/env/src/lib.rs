@@ -29,7 +29,7 @@ pub use assist::{
     AssistConfig, AssistStep, DEFAULT_OVERRIDE_P, HUMAN_ONEHOT_LEN, R1Scale, Z1_LEN,
     agreement_reward, assist_feature_len, assist_step, write_assist_features,
 };
-pub use config::{GridConfig, MAX_CELLS, MAX_PAYLOAD};
+pub use config::{GridConfig, MAX_CELLS, MAX_EPISODE_STEPS, MAX_PAYLOAD};
 pub use error::{ConfigError, LayoutError, PlanError, StepError};
 pub use event::{Event, StepOutcome};
 pub use grid::{

@@ -15,6 +15,8 @@ use tandem_proto::wire::{
 };
 use tonic::Status;
 
+use crate::limits;
+
 /// Who proposes `a_H`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -158,7 +160,7 @@ impl TrialConfig {
         let human = match spec.human.as_ref().and_then(|h| h.kind.as_ref()) {
             None => HumanConfig::None,
             Some(v1::human_spec::Kind::Client(c)) => HumanConfig::Client {
-                name: c.name.clone(),
+                name: limits::name("human.client.name", &c.name)?.to_owned(),
             },
             Some(v1::human_spec::Kind::Preset(p)) => {
                 HumanConfig::Preset(preset_from_wire(*p).ok_or_else(|| {
@@ -173,6 +175,7 @@ impl TrialConfig {
                         "human.replay needs at least one recorded trial id",
                     ));
                 }
+                limits::ids("human.replay", &r.trial_ids)?;
                 HumanConfig::Replay {
                     trial_ids: r.trial_ids.clone(),
                 }
@@ -186,7 +189,7 @@ impl TrialConfig {
                 version: if v.is_empty() {
                     "latest".to_owned()
                 } else {
-                    v.clone()
+                    limits::name("agent.model_version", v)?.to_owned()
                 },
             },
         };
@@ -223,6 +226,7 @@ impl TrialConfig {
                 spec.time_scale
             )));
         }
+        limits::labels(&spec.labels)?;
         Ok(Self {
             grid,
             layout,

@@ -15,6 +15,7 @@ use tonic::{Request, Response, Status};
 
 use crate::convert::{metrics_to_proto, micros, page, step_to_proto, timestamp};
 use crate::datastore::{Datastore, TrialFilter, TrialRow};
+use crate::limits;
 
 /// How often a follower looks for new steps when no commit wakes it (the
 /// writer runs in another process).
@@ -77,8 +78,8 @@ impl DatastoreApi for DatastoreService {
             started_after_us: r.started_after.as_ref().map(micros),
             started_before_us: r.started_before.as_ref().map(micros),
             kind: Some(name(kind)).filter(|k| !k.is_empty()),
-            human: non_empty(r.human),
-            agent_version: non_empty(r.agent_version),
+            human: non_empty(limits::name("human", &r.human)?.to_owned()),
+            agent_version: non_empty(limits::name("agent_version", &r.agent_version)?.to_owned()),
             limit: Some((offset + size + 1).try_into().unwrap_or(u32::MAX)),
         };
         let rows = self.store.list_trials(&filter).await?;
@@ -109,6 +110,7 @@ impl DatastoreApi for DatastoreService {
         if r.trial_ids.is_empty() {
             return Err(Status::invalid_argument("trial_ids is empty"));
         }
+        limits::ids("trial_ids", &r.trial_ids)?;
         for id in &r.trial_ids {
             self.store.trial(id).await?;
         }
@@ -161,6 +163,7 @@ impl DatastoreApi for DatastoreService {
         request: Request<DeleteTrialsRequest>,
     ) -> Result<Response<DeleteTrialsResponse>, Status> {
         let ids = request.into_inner().trial_ids;
+        limits::ids("trial_ids", &ids)?;
         let deleted = self.store.delete_trials(&ids).await?;
         Ok(Response::new(DeleteTrialsResponse {
             deleted: deleted as u32,

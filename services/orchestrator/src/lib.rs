@@ -10,6 +10,7 @@ mod config;
 mod convert;
 pub mod datastore;
 mod datastore_service;
+pub mod limits;
 mod mux;
 mod peers;
 mod recorder;

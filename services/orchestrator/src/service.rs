@@ -17,6 +17,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
 use crate::datastore::TrialRow;
+use crate::limits;
 use crate::trial::{ClientEvent, JoinRefused};
 use crate::trials::Trials;
 
@@ -49,8 +50,9 @@ impl OrchestratorService {
     }
 }
 
-/// The wire form of a recorded trial. A trial the datastore never saw end
-/// (its process stopped) is reported ENDED with no outcome.
+/// The wire form of a recorded trial. Trials an orchestrator left open are
+/// marked INTERRUPTED when the next one starts; until then such a row is
+/// reported ENDED with no outcome.
 pub fn trial_from_row(row: &TrialRow) -> Trial {
     let config: Option<crate::config::TrialConfig> = serde_json::from_str(&row.spec_json).ok();
     Trial {
@@ -97,6 +99,7 @@ impl Orchestrator for OrchestratorService {
         request: Request<GetTrialRequest>,
     ) -> Result<Response<Trial>, Status> {
         let id = request.into_inner().id;
+        limits::name("the trial id", &id)?;
         match self.trials.get(&id) {
             Some(handle) => Ok(Response::new(handle.to_proto())),
             None => Ok(Response::new(self.recorded(&id).await?.0)),
@@ -140,6 +143,7 @@ impl Orchestrator for OrchestratorService {
         request: Request<WatchTrialRequest>,
     ) -> Result<Response<Self::WatchTrialStream>, Status> {
         let id = request.into_inner().id;
+        limits::name("the trial id", &id)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         match self.trials.get(&id) {
             Some(handle) => {
@@ -197,6 +201,7 @@ impl Orchestrator for OrchestratorService {
         request: Request<TerminateTrialRequest>,
     ) -> Result<Response<Trial>, Status> {
         let id = request.into_inner().id;
+        limits::name("the trial id", &id)?;
         let handle = match self.trials.get(&id) {
             Some(handle) => handle,
             None => return Ok(Response::new(self.recorded(&id).await?.0)),
@@ -229,6 +234,7 @@ impl Orchestrator for OrchestratorService {
                 ));
             }
         };
+        limits::name("the trial id", &join.trial_id)?;
         let handle = self
             .trials
             .get(&join.trial_id)

@@ -14,9 +14,9 @@ use anyhow::{Context, Result};
 use tandem_agent::{AgentService, RegistrySource};
 use tandem_encoder::{EncoderModel, EncoderService};
 use tandem_models::Policy;
-use tandem_orchestrator::datastore::Datastore;
+use tandem_orchestrator::datastore::{Datastore, redacted};
 use tandem_orchestrator::{
-    AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials,
+    AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials, now_us,
 };
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
@@ -113,7 +113,19 @@ impl OrchestratorPart {
     ) -> Result<Self> {
         let store = Datastore::connect(url)
             .await
-            .with_context(|| format!("opening the datastore {url}"))?;
+            .with_context(|| format!("opening the datastore {}", redacted(url)))?;
+        // One orchestrator per datastore: a trial still open is one a
+        // stopped orchestrator never ended.
+        let interrupted = store
+            .interrupt_open(now_us())
+            .await
+            .context("marking the trials a stopped orchestrator left open")?;
+        if !interrupted.is_empty() {
+            tracing::warn!(
+                trials = interrupted.len(),
+                "trials left open by a stopped orchestrator marked interrupted"
+            );
+        }
         let (recorder, writer) = Recorder::start(store.clone());
         let surrogate = followed(
             "surrogate",

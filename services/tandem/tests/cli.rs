@@ -252,7 +252,14 @@ fn bad_layouts_and_configs_exit_non_zero_with_the_reason() {
         (r#"{"n_c": 1}"#, "n_c must be at least 2"),
         (r#"{"n_r": 0}"#, "n_r must be at least 1"),
         (r#"{"p_max": 0}"#, "p_max must be between"),
-        (r#"{"max_steps": 0}"#, "max_steps must be at least 1"),
+        (
+            r#"{"max_steps": 0}"#,
+            "max_steps must be between 1 and 100000",
+        ),
+        (
+            r#"{"max_steps": 4000000000}"#,
+            "max_steps must be between 1 and 100000",
+        ),
         (r#"{"n_c": 200, "n_r": 200}"#, "cells"),
         (r#"{"sectors": 8}"#, "unknown field"),
     ];

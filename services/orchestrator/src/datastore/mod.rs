@@ -8,8 +8,10 @@
 
 mod error;
 mod records;
+mod redact;
 mod store;
 
 pub use error::DatastoreError;
 pub use records::{StepRow, TrialEnd, TrialFilter, TrialRow};
+pub use redact::redacted;
 pub use store::{Backend, Datastore};

@@ -83,6 +83,26 @@ pub struct StepRow {
     pub time_us: i64,
 }
 
+impl StepRow {
+    /// The metrics of an episode from its recorded steps, by the rules the
+    /// trial runner keeps them (a manual trial records its surrogate's
+    /// suggestion as the agent's action): for trials that never ended.
+    pub fn metrics(steps: &[StepRow]) -> EpisodeMetrics {
+        let mut m = EpisodeMetrics::default();
+        for s in steps {
+            m.steps += 1;
+            if s.human_action >= 0 {
+                m.ha_interactions += 1;
+                m.aa_followed += u32::from(s.agent_action == Some(s.human_action));
+            }
+            m.return_ += s.reward;
+            m.success |= s.event == "goal";
+            m.machine_time_s += s.options.as_ref().map_or(0.0, OptionStep::duration);
+        }
+        m
+    }
+}
+
 /// Which trials to list; every set field must match.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TrialFilter {

@@ -2,6 +2,8 @@
 
 use sqlx::any::{AnyPoolOptions, AnyRow};
 use sqlx::{AnyPool, Row};
+use tandem_proto::names::name;
+use tandem_proto::v1;
 
 use super::error::DatastoreError;
 use super::records::{StepRow, TrialEnd, TrialFilter, TrialRow};
@@ -122,7 +124,7 @@ impl Datastore {
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             (Backend::Postgres, url.to_owned())
         } else {
-            return Err(DatastoreError::UnsupportedUrl(url.to_owned()));
+            return Err(DatastoreError::UnsupportedUrl(super::redacted(url)));
         };
         let connections = if backend == Backend::Sqlite { 4 } else { 16 };
         let sqlite = backend == Backend::Sqlite;
@@ -261,6 +263,30 @@ impl Datastore {
             metrics: *metrics,
         };
         self.write(&[], &[], std::slice::from_ref(&end)).await
+    }
+
+    /// Ends every trial left open — its orchestrator stopped without ending
+    /// it — as `interrupted` at `ended_us`, with the metrics of the steps it
+    /// kept; returns their ids. An orchestrator calls it when it opens the
+    /// datastore, before it runs a trial of its own.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn interrupt_open(&self, ended_us: i64) -> Result<Vec<String>, DatastoreError> {
+        let open: Vec<String> = sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
+            .fetch_all(&self.pool)
+            .await?;
+        let mut ends = Vec::with_capacity(open.len());
+        for id in &open {
+            ends.push(TrialEnd {
+                id: id.clone(),
+                ended_us,
+                outcome: name(v1::TrialOutcome::Interrupted),
+                metrics: StepRow::metrics(&self.steps(id, 0).await?),
+            });
+        }
+        self.write(&[], &[], &ends).await?;
+        Ok(open)
     }
 
     /// One trial.

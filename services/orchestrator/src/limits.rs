@@ -1,0 +1,117 @@
+//! The sizes a client controls, bounded: what one request may ask of the
+//! orchestrator and the datastore. Each limit is refused with
+//! INVALID_ARGUMENT and a message that says the limit, and never echoes the
+//! oversized value back.
+
+use std::collections::HashMap;
+
+use tonic::Status;
+
+/// Longest trial id, model version or operator name, in bytes (trial ids are
+/// 36-character UUIDs).
+pub const MAX_NAME_BYTES: usize = 128;
+
+/// Most labels on one trial.
+pub const MAX_LABELS: usize = 32;
+
+/// Longest label key, in bytes.
+pub const MAX_LABEL_KEY_BYTES: usize = 64;
+
+/// Longest label value, in bytes.
+pub const MAX_LABEL_VALUE_BYTES: usize = 1024;
+
+/// Most trial ids in one request (a replay table, samples, a deletion).
+pub const MAX_IDS: usize = 1000;
+
+/// `value` as a name of `what`: at most [`MAX_NAME_BYTES`].
+///
+/// # Errors
+/// INVALID_ARGUMENT with its length, not its text.
+pub fn name<'a>(what: &str, value: &'a str) -> Result<&'a str, Status> {
+    if value.len() > MAX_NAME_BYTES {
+        return Err(Status::invalid_argument(format!(
+            "{what} is {} bytes, more than the {MAX_NAME_BYTES} allowed",
+            value.len()
+        )));
+    }
+    Ok(value)
+}
+
+/// A list of trial ids: at most [`MAX_IDS`], each a valid name.
+///
+/// # Errors
+/// INVALID_ARGUMENT saying which limit it passes.
+pub fn ids(what: &str, ids: &[String]) -> Result<(), Status> {
+    if ids.len() > MAX_IDS {
+        return Err(Status::invalid_argument(format!(
+            "{what} lists {} trials, more than the {MAX_IDS} one request may",
+            ids.len()
+        )));
+    }
+    for id in ids {
+        name("a trial id", id)?;
+    }
+    Ok(())
+}
+
+/// A trial's labels within their limits.
+///
+/// # Errors
+/// INVALID_ARGUMENT saying which limit they pass.
+pub fn labels(labels: &HashMap<String, String>) -> Result<(), Status> {
+    if labels.len() > MAX_LABELS {
+        return Err(Status::invalid_argument(format!(
+            "{} labels, more than the {MAX_LABELS} a trial may have",
+            labels.len()
+        )));
+    }
+    for (key, value) in labels {
+        if key.len() > MAX_LABEL_KEY_BYTES {
+            return Err(Status::invalid_argument(format!(
+                "a label key is {} bytes, more than the {MAX_LABEL_KEY_BYTES} allowed",
+                key.len()
+            )));
+        }
+        if value.len() > MAX_LABEL_VALUE_BYTES {
+            return Err(Status::invalid_argument(format!(
+                "label {key:?} is {} bytes, more than the {MAX_LABEL_VALUE_BYTES} allowed",
+                value.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_limit_is_inclusive_and_refusals_do_not_echo_the_value() {
+        let at = "x".repeat(MAX_NAME_BYTES);
+        assert!(name("a trial id", &at).is_ok());
+        let over = "y".repeat(MAX_NAME_BYTES + 1);
+        let e = name("a trial id", &over).unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
+        assert!(!e.message().contains("yy"), "{}", e.message());
+
+        let mut list: Vec<String> = (0..MAX_IDS).map(|i| i.to_string()).collect();
+        assert!(ids("samples", &list).is_ok());
+        list.push("one more".into());
+        assert!(ids("samples", &list).is_err());
+        assert!(ids("samples", &[over]).is_err());
+
+        let full: HashMap<_, _> = (0..MAX_LABELS)
+            .map(|i| (i.to_string(), String::new()))
+            .collect();
+        assert!(labels(&full).is_ok());
+        let mut many = full;
+        many.insert("one more".into(), String::new());
+        assert!(labels(&many).is_err());
+        let long_value = HashMap::from([("k".to_owned(), "v".repeat(MAX_LABEL_VALUE_BYTES + 1))]);
+        let e = labels(&long_value).unwrap_err();
+        assert!(!e.message().contains("vv"), "{}", e.message());
+        let long_key = HashMap::from([("k".repeat(MAX_LABEL_KEY_BYTES + 1), String::new())]);
+        assert!(labels(&long_key).is_err());
+    }
+}
