@@ -12,19 +12,34 @@ use hyper_util::client::legacy::Client;
 use hyper_util::rt::TokioExecutor;
 use serde_json::{Value, json};
 use tandem_proto::v1;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::{samples, with_platform};
+use crate::support::{InProcess, e2e, samples, with_platform};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
+    http_with(addr, method, path, &[], body).await
+}
+
+/// One HTTP request with extra `headers`.
+async fn http_with(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<Value>,
+) -> (u16, Value) {
     let client = Client::builder(TokioExecutor::new()).build_http::<Full<Bytes>>();
     let mut req = http::Request::builder()
         .method(method)
         .uri(format!("http://{addr}{path}"));
+    for (name, value) in headers {
+        req = req.header(*name, *value);
+    }
     if body.is_some() {
         req = req.header("content-type", "application/json");
     }
@@ -69,6 +84,28 @@ async fn socket(addr: &str) -> Socket {
         .await
         .expect("the WebSocket opens");
     ws
+}
+
+/// A WebSocket handshake with extra `headers`: the socket, or the HTTP
+/// status that refused it.
+async fn try_socket(addr: &str, headers: &[(&str, &str)]) -> Result<Socket, u16> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut request = format!("ws://{addr}/api/v1/ws")
+        .into_client_request()
+        .unwrap();
+    for (name, value) in headers {
+        request.headers_mut().insert(
+            http::HeaderName::from_bytes(name.as_bytes()).unwrap(),
+            http::HeaderValue::from_str(value).unwrap(),
+        );
+    }
+    match tokio_tungstenite::connect_async(request).await {
+        Ok((ws, _)) => Ok(ws),
+        Err(tokio_tungstenite::tungstenite::Error::Http(response)) => {
+            Err(response.status().as_u16())
+        }
+        Err(e) => panic!("the handshake failed without an answer: {e}"),
+    }
 }
 
 async fn say(ws: &mut Socket, message: Value) {
@@ -483,5 +520,68 @@ fn the_lobby_api_serves_the_page_and_refuses_bad_requests() {
         )
         .await;
         assert_eq!(status, 400, "{body}");
+    });
+}
+
+/// A page of another origin cannot drive the gateway (a cross-site POST, a
+/// hijacked WebSocket), a name that is not the gateway's is refused (DNS
+/// rebinding), and WebSocket sessions beyond the limit get 503 until one
+/// closes.
+#[test]
+fn foreign_origins_and_host_names_are_refused_and_sessions_are_capped() {
+    e2e(async move {
+        let data = tempfile::TempDir::new().unwrap();
+        let mut config = tandem::AppConfig::local(data.path());
+        config.web.max_sessions = 2;
+        let up = InProcess::start(&config).await;
+        let web = up.web().to_owned();
+        let own = format!("http://{web}");
+        let manual = json!({"mode": "manual", "operator": "eve"});
+        let (status, _) = http_with(&web, "GET", "/api/v1/trials", &[("origin", &own)], None).await;
+        assert_eq!(status, 200, "the page's own origin passes");
+        for headers in [
+            [("origin", "http://evil.example")],
+            [("origin", "null")],
+            [("host", "evil.example:8080")],
+        ] {
+            let (status, body) = http_with(
+                &web,
+                "POST",
+                "/api/v1/trials",
+                &headers,
+                Some(manual.clone()),
+            )
+            .await;
+            assert_eq!(status, 403, "{headers:?}: {body}");
+            assert!(body["error"]["message"].is_string(), "{body}");
+        }
+        let listed = OrchestratorClient::new(up.channel().await)
+            .list_trials(v1::ListTrialsRequest::default())
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(
+            listed.trials.is_empty(),
+            "a refused request started a trial"
+        );
+        assert_eq!(
+            try_socket(&web, &[("origin", "http://evil.example")])
+                .await
+                .err(),
+            Some(403)
+        );
+        let first = try_socket(&web, &[("origin", &own)]).await.unwrap();
+        let _second = try_socket(&web, &[]).await.unwrap();
+        assert_eq!(try_socket(&web, &[]).await.err(), Some(503));
+        drop(first);
+        // The first session's slot frees when the gateway sees it close.
+        loop {
+            match try_socket(&web, &[]).await {
+                Ok(_) => break,
+                Err(503) => tokio::time::sleep(Duration::from_millis(20)).await,
+                Err(other) => panic!("refused with {other}"),
+            }
+        }
+        up.stop().await;
     });
 }

@@ -20,6 +20,7 @@ mod assets;
 pub mod claims;
 pub mod crane;
 mod error;
+pub mod guard;
 pub mod jobs;
 pub mod protocol;
 mod session;
@@ -29,15 +30,40 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use axum::Router;
+use axum::middleware;
 use axum::routing::{get, post};
 use axum::serve::ListenerExt;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tokio::net::TcpListener;
-use tokio::sync::{oneshot, watch};
+use tokio::sync::{Semaphore, oneshot, watch};
 use tonic::transport::Channel;
 
 use crate::claims::Claims;
+use crate::guard::Access;
+
+/// WebSocket sessions one gateway holds open at most, by default (each
+/// holds a gRPC stream and about 130 KB).
+pub const MAX_SESSIONS: usize = 1024;
+
+/// What a gateway accepts: the hosts and origins of [`guard`], and how many
+/// WebSocket sessions at once.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GatewayOptions {
+    /// Host names and origins beyond the defaults.
+    pub access: Access,
+    /// Open WebSocket sessions at most; one more is refused with 503.
+    pub max_sessions: usize,
+}
+
+impl Default for GatewayOptions {
+    fn default() -> Self {
+        Self {
+            access: Access::default(),
+            max_sessions: MAX_SESSIONS,
+        }
+    }
+}
 
 /// One gateway: its peers and its operators' claims. Cheap to clone.
 #[derive(Clone)]
@@ -54,12 +80,25 @@ struct Inner {
     /// noticed yet) takes the human slot over.
     operators: Mutex<HashMap<String, oneshot::Sender<()>>>,
     stop: watch::Sender<bool>,
+    access: Arc<Access>,
+    /// One permit per open WebSocket session.
+    sessions: Arc<Semaphore>,
+    max_sessions: usize,
 }
 
 impl Gateway {
     /// A gateway in front of the orchestrator at `orchestrator`, and the
     /// trainer (for the research page's jobs) when there is one.
     pub fn new(orchestrator: Channel, trainer: Option<Channel>) -> Self {
+        Self::with_options(orchestrator, trainer, GatewayOptions::default())
+    }
+
+    /// A gateway with `options`.
+    pub fn with_options(
+        orchestrator: Channel,
+        trainer: Option<Channel>,
+        options: GatewayOptions,
+    ) -> Self {
         Self {
             inner: Arc::new(Inner {
                 orchestrator: OrchestratorClient::new(orchestrator),
@@ -67,6 +106,9 @@ impl Gateway {
                 claims: Claims::default(),
                 operators: Mutex::new(HashMap::new()),
                 stop: watch::channel(false).0,
+                access: Arc::new(options.access),
+                sessions: Arc::new(Semaphore::new(options.max_sessions)),
+                max_sessions: options.max_sessions,
             }),
         }
     }
@@ -89,6 +131,10 @@ impl Gateway {
             .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
             .route("/api/v1/ws", get(session::upgrade))
             .fallback(api::not_found)
+            .layer(middleware::from_fn_with_state(
+                Arc::clone(&self.inner.access),
+                guard::check,
+            ))
             .with_state(self.clone())
     }
 

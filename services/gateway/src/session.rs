@@ -16,15 +16,19 @@ mod watching;
 
 mod play;
 
+use std::sync::Arc;
+
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocketUpgrade};
-use axum::response::Response;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tandem_proto::v1;
 use tonic::Code;
 use tonic::transport::Channel;
 
 use crate::Gateway;
+use crate::error::ApiError;
 use crate::protocol::{
     AssistView, ClientMessage, ErrorCode, MAX_MESSAGE, ProtocolError, ServerMessage, parse,
 };
@@ -34,9 +38,21 @@ use play::play;
 use watching::watch_trial;
 
 /// `GET /api/v1/ws`.
+/// Beyond the gateway's session limit the upgrade is refused with 503.
 pub async fn upgrade(State(gw): State<Gateway>, ws: WebSocketUpgrade) -> Response {
+    let Ok(permit) = Arc::clone(&gw.inner.sessions).try_acquire_owned() else {
+        let max = gw.inner.max_sessions;
+        return ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            format!("the gateway has its {max} sessions open; try again later"),
+        )
+        .into_response();
+    };
     ws.max_message_size(MAX_MESSAGE)
-        .on_upgrade(move |socket| run(gw, socket))
+        .on_upgrade(move |socket| async move {
+            run(gw, socket).await;
+            drop(permit);
+        })
 }
 
 /// What a session talks over: axum's WebSocket, or anything with its two

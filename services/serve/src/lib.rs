@@ -16,7 +16,7 @@ use clap::Subcommand;
 
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use serve::{
-    GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, stop_on_signal, stopped,
+    GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,
 };
 pub use stack::{
     Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,

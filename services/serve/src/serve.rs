@@ -6,7 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use tandem_gateway::Gateway;
+use tandem_gateway::guard::Access;
+use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
 use tokio::sync::watch;
 
 use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
@@ -26,6 +27,43 @@ pub async fn stopped(mut stop: watch::Receiver<bool>) {
     let _ = stop.wait_for(|s| *s).await;
 }
 
+/// What the web UI accepts (of `tandem gateway` and `tandem up`).
+#[derive(Debug, Clone, Args)]
+pub struct WebArgs {
+    /// A host name the web UI answers to besides IP addresses and
+    /// `localhost` (a guard against DNS rebinding); `*` for any. Repeatable.
+    #[arg(
+        long = "allowed-host",
+        env = "TANDEM_ALLOWED_HOSTS",
+        value_delimiter = ','
+    )]
+    allowed_hosts: Vec<String>,
+    /// An origin (`https://ui.lab.example`) whose pages may call the web UI
+    /// besides its own. Repeatable.
+    #[arg(
+        long = "allowed-origin",
+        env = "TANDEM_ALLOWED_ORIGINS",
+        value_delimiter = ','
+    )]
+    allowed_origins: Vec<String>,
+    /// WebSocket sessions open at once, at most.
+    #[arg(long, default_value_t = MAX_SESSIONS)]
+    max_sessions: usize,
+}
+
+impl WebArgs {
+    /// The gateway's options.
+    pub fn options(&self) -> GatewayOptions {
+        GatewayOptions {
+            access: Access {
+                allowed_hosts: self.allowed_hosts.clone(),
+                allowed_origins: self.allowed_origins.clone(),
+            },
+            max_sessions: self.max_sessions,
+        }
+    }
+}
+
 /// Arguments of `tandem gateway`.
 #[derive(Debug, Args)]
 pub struct GatewayArgs {
@@ -38,14 +76,17 @@ pub struct GatewayArgs {
     /// The trainer (for the research page's jobs).
     #[arg(long, env = "TANDEM_TRAINER")]
     trainer: Option<String>,
+    #[command(flatten)]
+    web: WebArgs,
 }
 
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
     let listener = bind(args.listen).await?;
-    let gateway = Gateway::new(
+    let gateway = Gateway::with_options(
         channel(&args.orchestrator)?,
         args.trainer.as_deref().map(channel).transpose()?,
+        args.web.options(),
     );
     println!("tandem gateway: on http://{}", listener.local_addr()?);
     tandem_gateway::serve(listener, gateway, shutdown_signal())
@@ -69,7 +110,12 @@ pub struct OrchestratorArgs {
     #[arg(long, env = "TANDEM_REGISTRY")]
     registry: Option<String>,
     /// Datastore URL: `sqlite://FILE` or `postgres://…`.
-    #[arg(long, env = "TANDEM_DATASTORE", default_value = "sqlite://tandem.db")]
+    #[arg(
+        long,
+        env = "TANDEM_DATASTORE",
+        hide_env_values = true,
+        default_value = "sqlite://tandem.db"
+    )]
     datastore: String,
     /// Cache directory for fetched models.
     #[arg(long, default_value = "tandem-cache")]

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use tandem_gateway::Gateway;
+use tandem_gateway::{Gateway, GatewayOptions};
 use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::Registry;
 use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
@@ -17,8 +17,8 @@ use tonic::server::NamedService;
 use tonic::transport::Channel;
 
 use tandem_serve::{
-    Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
-    publish_shipped, shutdown_signal, stop_on_signal, stopped,
+    Extra, OrchestratorPart, Stack, WebArgs, agent, bind, cache_dir, channel, encoder,
+    open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -35,8 +35,10 @@ pub struct UpArgs {
     data: PathBuf,
     /// A datastore URL instead of the SQLite file in --data
     /// (`postgres://…` beyond one machine).
-    #[arg(long, env = "TANDEM_DATASTORE")]
+    #[arg(long, env = "TANDEM_DATASTORE", hide_env_values = true)]
     datastore: Option<String>,
+    #[command(flatten)]
+    web: WebArgs,
 }
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
@@ -47,6 +49,7 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         data: args.data.clone(),
         datastore: args.datastore.clone(),
         shipped_models: true,
+        web: args.web.options(),
     })
     .await?;
     println!(
@@ -73,6 +76,8 @@ pub struct AppConfig {
     pub datastore: Option<String>,
     /// Publish the shipped models into an empty registry.
     pub shipped_models: bool,
+    /// What the web UI accepts.
+    pub web: GatewayOptions,
 }
 
 impl AppConfig {
@@ -86,6 +91,7 @@ impl AppConfig {
             data: data.to_owned(),
             datastore: None,
             shipped_models: true,
+            web: GatewayOptions::default(),
         }
     }
 }
@@ -134,11 +140,12 @@ impl App {
         let own = channel(&grpc.to_string())?;
         let stack = every_service(registry, &url, &own, &cache_dir(data)).await?;
         let (stop, stopping) = watch::channel(false);
+        let web_options = config.web.clone();
         let task = tokio::spawn(async move {
             match web {
                 // The gateway, too, is a client of the orchestrator over gRPC.
                 Some(web) => {
-                    let gateway = Gateway::new(own.clone(), Some(own));
+                    let gateway = Gateway::with_options(own.clone(), Some(own), web_options);
                     tokio::try_join!(stack.serve(listener, stopped(stopping.clone())), async {
                         tandem_gateway::serve(web, gateway, stopped(stopping))
                             .await
