@@ -2,6 +2,7 @@
 //! a browser gateway, a researcher or a trainer would. Each trial's recorded
 //! steps are checked against its own stream.
 
+mod auth;
 mod browser;
 mod browser_support;
 mod support;
@@ -27,6 +28,7 @@ use tandem_proto::v1::{
     StartJobRequest, StartTrialRequest, TerminateTrialRequest, join_trial_request,
     join_trial_response,
 };
+use tandem_serving::auth::{Bearer, authed};
 use tempfile::TempDir;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
@@ -350,7 +352,8 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
 
 async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
     let dir = std::path::Path::new(SHIPPED).join(dir);
-    let mut registry = ModelRegistryClient::new(channel.clone());
+    let open = authed(channel.clone(), Bearer::default());
+    let mut registry = ModelRegistryClient::new(open);
     let published = tandem_registry::publish(&mut registry, name, &dir).await;
     published.unwrap().version
 }

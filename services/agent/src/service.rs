@@ -12,10 +12,10 @@ use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
 use tandem_registry::{SlotError, fetch};
+use tandem_serving::auth::AuthChannel;
 use tandem_serving::{BoxStream, batched, single, standard_routes};
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
-use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::model::{AgentError, LoadedModel, ModelSlot, info, load};
@@ -40,7 +40,7 @@ impl From<AgentError> for Status {
 #[derive(Debug, Clone)]
 pub struct RegistrySource {
     /// The registry.
-    pub client: ModelRegistryClient<Channel>,
+    pub client: ModelRegistryClient<AuthChannel>,
     /// Local cache directory for fetched versions.
     pub cache: PathBuf,
 }

@@ -14,10 +14,12 @@ use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{DecideRequest, InfoRequest, PrepareRequest};
 use tandem_registry::{Registry, follow_into, publish};
+use tandem_serving::auth::{Bearer, authed};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
 use tonic::Code;
+use tonic::transport::Endpoint;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -52,9 +54,14 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let registry_addr = listener.local_addr().unwrap();
     let pending = std::future::pending();
     tokio::spawn(tandem_registry::serve(listener, registry, pending));
-    let mut registry = ModelRegistryClient::connect(format!("http://{registry_addr}"))
-        .await
-        .unwrap();
+    let mut registry = ModelRegistryClient::new(authed(
+        Endpoint::from_shared(format!("http://{registry_addr}"))
+            .unwrap()
+            .connect()
+            .await
+            .unwrap(),
+        Bearer::default(),
+    ));
     // Agent server, following the registry.
     let slot = Arc::new(ModelSlot::default());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -249,7 +256,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     assert_eq!((new.id, new.model_version.as_str()), (2001, "pretrain:2"));
 
     // Health checking with the standard protocol.
-    let channel = tonic::transport::Endpoint::from_shared(format!("http://{agent_addr}"))
+    let channel = Endpoint::from_shared(format!("http://{agent_addr}"))
         .unwrap()
         .connect()
         .await

@@ -16,7 +16,7 @@ use tandem_proto::names::name_of;
 use tandem_proto::v1;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::wire::json_to_struct;
-use tonic::transport::Channel;
+use tandem_serving::auth::AuthChannel;
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -73,7 +73,7 @@ pub struct ProgressView {
     pub state: String,
 }
 
-fn trainer(gw: &Gateway) -> Result<TrainerClient<Channel>, ApiError> {
+fn trainer(gw: &Gateway) -> Result<TrainerClient<AuthChannel>, ApiError> {
     gw.trainer().ok_or_else(|| {
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,

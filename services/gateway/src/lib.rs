@@ -35,9 +35,9 @@ use axum::routing::{get, post};
 use axum::serve::ListenerExt;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
+use tandem_serving::auth::AuthChannel;
 use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, oneshot, watch};
-use tonic::transport::Channel;
 
 use crate::claims::Claims;
 use crate::guard::Access;
@@ -72,8 +72,8 @@ pub struct Gateway {
 }
 
 struct Inner {
-    orchestrator: OrchestratorClient<Channel>,
-    trainer: Option<TrainerClient<Channel>>,
+    orchestrator: OrchestratorClient<AuthChannel>,
+    trainer: Option<TrainerClient<AuthChannel>>,
     claims: Claims,
     /// Per trial, how to end the operator session that holds it now, so a
     /// page that comes back (a reload, a dropped network the gateway has not
@@ -89,14 +89,14 @@ struct Inner {
 impl Gateway {
     /// A gateway in front of the orchestrator at `orchestrator`, and the
     /// trainer (for the research page's jobs) when there is one.
-    pub fn new(orchestrator: Channel, trainer: Option<Channel>) -> Self {
+    pub fn new(orchestrator: AuthChannel, trainer: Option<AuthChannel>) -> Self {
         Self::with_options(orchestrator, trainer, GatewayOptions::default())
     }
 
     /// A gateway with `options`.
     pub fn with_options(
-        orchestrator: Channel,
-        trainer: Option<Channel>,
+        orchestrator: AuthChannel,
+        trainer: Option<AuthChannel>,
         options: GatewayOptions,
     ) -> Self {
         Self {
@@ -138,11 +138,11 @@ impl Gateway {
             .with_state(self.clone())
     }
 
-    fn orchestrator(&self) -> OrchestratorClient<Channel> {
+    fn orchestrator(&self) -> OrchestratorClient<AuthChannel> {
         self.inner.orchestrator.clone()
     }
 
-    fn trainer(&self) -> Option<TrainerClient<Channel>> {
+    fn trainer(&self) -> Option<TrainerClient<AuthChannel>> {
         self.inner.trainer.clone()
     }
 

@@ -24,8 +24,8 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tandem_proto::v1;
+use tandem_serving::auth::AuthChannel;
 use tonic::Code;
-use tonic::transport::Channel;
 
 use crate::Gateway;
 use crate::error::ApiError;
@@ -200,7 +200,7 @@ fn wire_action(index: i8) -> Result<v1::Action, ProtocolError> {
 
 /// A trial and its board at the start.
 async fn load(
-    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<Channel>,
+    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<AuthChannel>,
     trial_id: &str,
 ) -> Result<(v1::Trial, Board), ProtocolError> {
     let trial = orchestrator

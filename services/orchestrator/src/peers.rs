@@ -16,21 +16,21 @@ use tandem_proto::v1::{
 };
 use tandem_proto::wire::grid_to_wire;
 use tandem_registry::ModelSlot;
+use tandem_serving::auth::AuthChannel;
 use tonic::Status;
-use tonic::transport::Channel;
 
 use crate::mux::Mux;
 
 /// The agent service: a client for setup calls and the shared stream.
 #[derive(Debug, Clone)]
 pub struct AgentPeer {
-    client: AgentClient<Channel>,
+    client: AgentClient<AuthChannel>,
     stream: Mux<DecideRequest, DecideResponse>,
 }
 
 impl AgentPeer {
     /// Talks to the agent over `channel`.
-    pub fn new(channel: Channel) -> Self {
+    pub fn new(channel: AuthChannel) -> Self {
         let client = AgentClient::new(channel);
         let opener = client.clone();
         let stream = Mux::new(
@@ -47,13 +47,13 @@ impl AgentPeer {
 /// The encoder service, like [`AgentPeer`].
 #[derive(Debug, Clone)]
 pub struct EncoderPeer {
-    client: EncoderClient<Channel>,
+    client: EncoderClient<AuthChannel>,
     stream: Mux<EncodeRequest, EncodeResponse>,
 }
 
 impl EncoderPeer {
     /// Talks to the encoder over `channel`.
-    pub fn new(channel: Channel) -> Self {
+    pub fn new(channel: AuthChannel) -> Self {
         let client = EncoderClient::new(channel);
         let opener = client.clone();
         let stream = Mux::new(

@@ -10,11 +10,13 @@ use tandem_proto::v1::{
     WatchTrialRequest, join_trial_request, trial_event,
 };
 use tandem_serving::BoxStream;
+use tandem_serving::auth::{Caller, may_join};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::HumanConfig;
 use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
 use crate::datastore::TrialRow;
 use crate::limits;
@@ -222,6 +224,8 @@ impl Orchestrator for OrchestratorService {
         &self,
         request: Request<Streaming<JoinTrialRequest>>,
     ) -> Result<Response<Self::JoinTrialStream>, Status> {
+        // Set by the server's guard when calls need a token.
+        let caller = request.extensions().get::<Caller>().cloned();
         let mut incoming = request.into_inner();
         let join = match incoming.next().await {
             Some(Ok(JoinTrialRequest {
@@ -239,6 +243,9 @@ impl Orchestrator for OrchestratorService {
             .trials
             .get(&join.trial_id)
             .ok_or_else(|| Status::not_found(format!("no running trial {:?}", join.trial_id)))?;
+        if let HumanConfig::Client { name } = &handle.config.human {
+            may_join(caller.as_ref(), name)?;
+        }
         let session = self.trials.session();
         let events = handle.claim(session).map_err(|refused| match refused {
             JoinRefused::NotAClientTrial => Status::failed_precondition(format!(

@@ -10,9 +10,9 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
     GetModelRequest, ModelChunk, ModelHeader, ModelVersion, WatchVersionsRequest,
 };
+use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
 use tonic::Status;
-use tonic::transport::Channel;
 
 /// A checkpoint directory as a `Publish` stream: the header with its
 /// manifest, then the weights in chunks of at most `chunk_bytes`.
@@ -46,7 +46,7 @@ pub fn checkpoint_chunks(
 /// INVALID_ARGUMENT if the directory cannot be read; else the registry's
 /// status (a bad checkpoint is its INVALID_ARGUMENT).
 pub async fn publish(
-    client: &mut ModelRegistryClient<Channel>,
+    client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     dir: &Path,
 ) -> Result<ModelVersion, Status> {
@@ -67,7 +67,7 @@ pub async fn publish(
 /// # Errors
 /// The registry's status, or INTERNAL if the cache cannot be written.
 pub async fn fetch(
-    client: &mut ModelRegistryClient<Channel>,
+    client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     version: u32,
     cache: &Path,
@@ -121,7 +121,7 @@ pub async fn fetch(
 /// # Errors
 /// The status that ended the watch or a fetch.
 pub async fn follow(
-    mut client: ModelRegistryClient<Channel>,
+    mut client: ModelRegistryClient<AuthChannel>,
     name: String,
     cache: PathBuf,
     mut on_version: impl FnMut(PathBuf, ModelVersion),

@@ -12,8 +12,8 @@ use std::sync::{Arc, RwLock};
 
 use arc_swap::ArcSwapOption;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_serving::auth::AuthChannel;
 use tonic::Status;
-use tonic::transport::Channel;
 
 use crate::client::follow;
 
@@ -108,7 +108,7 @@ impl<M> ModelSlot<M> {
 /// # Errors
 /// The status that ended the watch.
 pub async fn follow_into<M, E: std::fmt::Display>(
-    client: ModelRegistryClient<Channel>,
+    client: ModelRegistryClient<AuthChannel>,
     name: String,
     cache: PathBuf,
     slot: Arc<ModelSlot<M>>,

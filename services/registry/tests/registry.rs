@@ -10,11 +10,12 @@ use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
 };
 use tandem_registry::{CHUNK_BYTES, Registry, checkpoint_chunks, publish, serve};
+use tandem_serving::auth::{AuthChannel, Bearer, authed};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
 use tonic::Code;
-use tonic::transport::Channel;
+use tonic::transport::Endpoint;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -26,7 +27,7 @@ fn asset(name: &str) -> PathBuf {
 async fn spawn(
     root: &std::path::Path,
 ) -> (
-    ModelRegistryClient<Channel>,
+    ModelRegistryClient<AuthChannel>,
     tokio::sync::oneshot::Sender<()>,
 ) {
     let registry = Arc::new(Registry::open(root).unwrap());
@@ -36,9 +37,14 @@ async fn spawn(
     tokio::spawn(serve(listener, registry, async {
         let _ = stopped.await;
     }));
-    let client = ModelRegistryClient::connect(format!("http://{addr}"))
-        .await
-        .unwrap();
+    let client = ModelRegistryClient::new(authed(
+        Endpoint::from_shared(format!("http://{addr}"))
+            .unwrap()
+            .connect()
+            .await
+            .unwrap(),
+        Bearer::default(),
+    ));
     (client, stop)
 }
 

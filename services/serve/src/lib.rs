@@ -6,6 +6,7 @@
 //! full `tandem` CLI adds the trainer, `tandem up` and the training tools on
 //! top of the same [`Command`]s and [`Stack`].
 
+mod access;
 mod client;
 mod serve;
 mod stack;
@@ -14,6 +15,7 @@ mod telemetry;
 use anyhow::{Context, Result};
 use clap::Subcommand;
 
+pub use access::{GuardArgs, TokenArg, TokenCommand, token};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,
@@ -71,6 +73,10 @@ pub enum Command {
         #[command(flatten)]
         server: ServerArg,
     },
+    /// Bearer tokens of a token file (`--tokens` of the servers): add, list,
+    /// remove.
+    #[command(subcommand)]
+    Token(TokenCommand),
 }
 
 /// `tandem model …`.
@@ -116,6 +122,7 @@ impl Command {
                 Self::Data { command, server } => client::data(&command, &server).await,
                 Self::Job { command, server } => client::job(&command, &server).await,
                 Self::Model { command, server } => client::model(&command, &server).await,
+                Self::Token(command) => token(&command),
             }
         })
     }
@@ -137,6 +144,12 @@ pub fn block_on(server: Option<String>, work: impl Future<Output = Result<()>>) 
             (Some(status), Some(server)) if status.code() == tonic::Code::Unavailable => {
                 anyhow::anyhow!(
                     "cannot reach Tandem at {server} (is `tandem up` running?): {}",
+                    status.message()
+                )
+            }
+            (Some(status), Some(server)) if status.code() == tonic::Code::Unauthenticated => {
+                anyhow::anyhow!(
+                    "Tandem at {server} refused the call: {} (give --token or TANDEM_TOKEN)",
                     status.message()
                 )
             }

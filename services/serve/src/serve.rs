@@ -10,6 +10,7 @@ use tandem_gateway::guard::Access;
 use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
 use tokio::sync::watch;
 
+use crate::access::{GuardArgs, TokenArg};
 use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
@@ -78,14 +79,20 @@ pub struct GatewayArgs {
     trainer: Option<String>,
     #[command(flatten)]
     web: WebArgs,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
     let listener = bind(args.listen).await?;
+    let bearer = args.token.bearer()?;
     let gateway = Gateway::with_options(
-        channel(&args.orchestrator)?,
-        args.trainer.as_deref().map(channel).transpose()?,
+        channel(&args.orchestrator, &bearer)?,
+        args.trainer
+            .as_deref()
+            .map(|t| channel(t, &bearer))
+            .transpose()?,
         args.web.options(),
     );
     println!("tandem gateway: on http://{}", listener.local_addr()?);
@@ -120,16 +127,23 @@ pub struct OrchestratorArgs {
     /// Cache directory for fetched models.
     #[arg(long, default_value = "tandem-cache")]
     cache: PathBuf,
+    #[command(flatten)]
+    guard: GuardArgs,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 /// The orchestrator and datastore services alone.
 pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
+    let guard = args.guard.guard(args.listen, None)?;
     let listener = bind(args.listen).await?;
+    let bearer = args.token.bearer()?;
+    let peer = |addr: &Option<String>| addr.as_deref().map(|a| channel(a, &bearer)).transpose();
     let part = OrchestratorPart::new(
         &args.datastore,
-        args.agent.as_deref().map(channel).transpose()?,
-        args.encoder.as_deref().map(channel).transpose()?,
-        args.registry.as_deref().map(channel).transpose()?,
+        peer(&args.agent)?,
+        peer(&args.encoder)?,
+        peer(&args.registry)?,
         &args.cache,
         None,
     )
@@ -137,6 +151,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
     println!("tandem orchestrator: on {}", listener.local_addr()?);
     Stack {
         orchestrator: Some(part),
+        guard,
         ..Stack::default()
     }
     .serve(listener, shutdown_signal())
@@ -159,6 +174,10 @@ pub struct ModelServiceArgs {
     /// Cache directory for fetched models.
     #[arg(long, default_value = "tandem-cache")]
     cache: PathBuf,
+    #[command(flatten)]
+    guard: GuardArgs,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 /// Which model service to run alone.
@@ -172,8 +191,11 @@ pub enum ModelService {
 
 /// The agent or the encoder alone, on `--listen`, until a signal.
 pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -> Result<()> {
-    let registry = channel(&args.registry)?;
-    let mut stack = Stack::default();
+    let registry = channel(&args.registry, &args.token.bearer()?)?;
+    let mut stack = Stack {
+        guard: args.guard.guard(args.listen, None)?,
+        ..Stack::default()
+    };
     let what = match which {
         ModelService::Agent => {
             stack.agent = Some(agent(registry, args.model("shared"), &args.cache, None)?);

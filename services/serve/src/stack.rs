@@ -25,12 +25,13 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
+use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::standard_routes;
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::Endpoint;
 
 /// The models `tandem up` publishes on first start (DESIGN §5's three
 /// stages, as shipped in `services/models/assets`).
@@ -72,20 +73,21 @@ pub fn publish_shipped(registry: &Registry) -> Result<()> {
     Ok(())
 }
 
-/// A lazily connecting channel to `url` (`http://host:port`).
+/// A lazily connecting channel to `url` (`http://host:port`), every call
+/// carrying `bearer`'s token.
 ///
 /// # Errors
 /// If `url` is not a URL.
-pub fn channel(url: &str) -> Result<Channel> {
+pub fn channel(url: &str, bearer: &Bearer) -> Result<AuthChannel> {
     let url = if url.contains("://") {
         url.to_owned()
     } else {
         format!("http://{url}")
     };
-    Ok(Endpoint::from_shared(url.clone())
+    let endpoint = Endpoint::from_shared(url.clone())
         .with_context(|| format!("{url:?} is not a service address"))?
-        .tcp_nodelay(true)
-        .connect_lazy())
+        .tcp_nodelay(true);
+    Ok(authed(endpoint.connect_lazy(), bearer.clone()))
 }
 
 /// The orchestrator's part of a server.
@@ -105,9 +107,9 @@ impl OrchestratorPart {
     /// If the datastore cannot be opened.
     pub async fn new(
         url: &str,
-        agent: Option<Channel>,
-        encoder: Option<Channel>,
-        registry: Option<Channel>,
+        agent: Option<AuthChannel>,
+        encoder: Option<AuthChannel>,
+        registry: Option<AuthChannel>,
         cache: &Path,
         local: Option<&Registry>,
     ) -> Result<Self> {
@@ -187,6 +189,8 @@ pub struct Stack {
     pub orchestrator: Option<OrchestratorPart>,
     /// Services from crates the serving binary does not link (the trainer).
     pub extra: Vec<Extra>,
+    /// Who may call them (open by default).
+    pub guard: Guard,
 }
 
 /// A service added to a [`Stack`] from outside: its gRPC name (marked
@@ -212,7 +216,7 @@ fn latest(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
 /// If the local latest version does not load.
 fn followed<M, E>(
     what: &'static str,
-    registry: Option<Channel>,
+    registry: Option<AuthChannel>,
     model: &str,
     cache: &Path,
     local: Option<&Registry>,
@@ -254,7 +258,7 @@ where
 /// # Errors
 /// If the local latest version does not load.
 pub fn agent(
-    registry: Channel,
+    registry: AuthChannel,
     model: &str,
     cache: &Path,
     local: Option<&Registry>,
@@ -282,7 +286,7 @@ pub fn agent(
 /// # Errors
 /// If the local latest version does not load.
 pub fn encoder(
-    registry: Channel,
+    registry: AuthChannel,
     model: &str,
     cache: &Path,
     local: Option<&Registry>,
@@ -355,6 +359,7 @@ impl Stack {
             encoder,
             orchestrator,
             extra,
+            guard,
         } = self;
         let mut serving: Vec<&str> = extra.iter().map(|e| e.name).collect();
         if registry.is_some() {
@@ -392,7 +397,7 @@ impl Stack {
         }
         let lifecycle = orchestrator;
         let (closed, closing) = tokio::sync::oneshot::channel::<()>();
-        let server = tandem_serving::serve(listener, routes.routes(), async {
+        let server = tandem_serving::serve_guarded(listener, routes.routes(), guard, async {
             let _ = closing.await;
         });
         let mut server = tokio::spawn(server);

@@ -18,6 +18,8 @@ use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
 
 use tandem_proto::FILE_DESCRIPTOR_SET;
 
+pub mod auth;
+
 /// Most requests answered as one batch on a stream.
 pub const MAX_BATCH: usize = 256;
 
@@ -99,7 +101,8 @@ pub async fn standard_routes(serving: &[&str]) -> RoutesBuilder {
     routes
 }
 
-/// Serves `routes` on `listener` (TCP_NODELAY) until `shutdown` resolves.
+/// Serves `routes` on `listener` (TCP_NODELAY), open to anyone, until
+/// `shutdown` resolves.
 ///
 /// # Errors
 /// The transport's error if serving fails.
@@ -108,8 +111,22 @@ pub async fn serve(
     routes: Routes,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
+    serve_guarded(listener, routes, auth::Guard::open(), shutdown).await
+}
+
+/// [`serve`], with every call checked by `guard`.
+///
+/// # Errors
+/// The transport's error if serving fails.
+pub async fn serve_guarded(
+    listener: TcpListener,
+    routes: Routes,
+    guard: auth::Guard,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
     tonic::transport::Server::builder()
         .tcp_nodelay(true)
+        .layer(auth::GuardLayer(guard))
         .add_routes(routes)
         .serve_with_incoming_shutdown(
             tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),

@@ -5,11 +5,11 @@ use std::time::Duration;
 
 use tandem_proto::v1;
 use tandem_proto::v1::join_trial_response::Kind as Frame;
+use tandem_serving::auth::AuthChannel;
 use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
-use tonic::transport::Channel;
 
 use crate::Gateway;
 use crate::claims::Claim;
@@ -203,7 +203,7 @@ pub(super) type Joined = (
 /// Opens `JoinTrial`, retrying while the slot is still held by a session
 /// that was just told to end.
 pub(super) async fn join_when_free(
-    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<Channel>,
+    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<AuthChannel>,
     join: v1::JoinTrialRequest,
 ) -> Result<Joined, ProtocolError> {
     let deadline = Instant::now() + TAKE_OVER;

@@ -7,6 +7,7 @@ use std::task::{Context, Poll};
 use axum::extract::ws::Message;
 use futures_util::{Sink, Stream};
 use serde_json::{Value, json};
+use tandem_serving::auth::{Bearer, authed};
 use tokio::sync::mpsc::{UnboundedReceiver, UnboundedSender, unbounded_channel};
 use tonic::transport::Endpoint;
 
@@ -68,7 +69,7 @@ fn session() -> (Page, tokio::task::JoinHandle<()>) {
     let (to_page, from_session) = unbounded_channel();
     // Nothing listens there: the tests never get as far as a trial.
     let nowhere = Endpoint::from_static("http://127.0.0.1:9").connect_lazy();
-    let gw = Gateway::new(nowhere, None);
+    let gw = Gateway::new(authed(nowhere, Bearer::default()), None);
     let task = tokio::spawn(run(gw, Pipe { from_page, to_page }));
     (
         Page {

@@ -7,8 +7,8 @@ use tandem_proto::v1::{
     self, CancelJobRequest, ListJobsRequest, Stage, StartJobRequest, WatchJobRequest,
 };
 use tandem_proto::wire::json_to_struct;
+use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
-use tonic::transport::Channel;
 
 use super::ServerArg;
 use tandem_proto::names::name_of;
@@ -92,7 +92,7 @@ fn print_job(j: &v1::Job, json: bool) {
     }
 }
 
-async fn watch_job(client: &mut TrainerClient<Channel>, id: &str, json: bool) -> Result<()> {
+async fn watch_job(client: &mut TrainerClient<AuthChannel>, id: &str, json: bool) -> Result<()> {
     let mut progress = client
         .watch_job(WatchJobRequest { id: id.to_owned() })
         .await?

@@ -10,13 +10,14 @@ mod trial;
 
 use anyhow::Result;
 use clap::Args;
-use tonic::transport::Channel;
+use tandem_serving::auth::AuthChannel;
 
 pub use data::{DataCommand, data};
 pub use job::{JobCommand, job};
 pub use model::model;
 pub use trial::{TrialCommand, trial};
 
+use crate::access::TokenArg;
 use crate::stack::channel;
 
 /// Where the platform is.
@@ -33,11 +34,13 @@ pub struct ServerArg {
     /// One JSON object per line instead of text.
     #[arg(long, global = true)]
     pub(crate) json: bool,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 impl ServerArg {
-    pub(crate) fn channel(&self) -> Result<Channel> {
-        channel(&self.server)
+    pub(crate) fn channel(&self) -> Result<AuthChannel> {
+        channel(&self.server, &self.token.bearer()?)
     }
 
     /// The address given.

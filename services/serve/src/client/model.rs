@@ -3,7 +3,7 @@
 use anyhow::Result;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{ListModelsRequest, ModelVersion};
-use tonic::transport::Channel;
+use tandem_serving::auth::AuthChannel;
 
 use super::ServerArg;
 use crate::ModelCommand;
@@ -21,7 +21,7 @@ pub async fn model(command: &ModelCommand, server: &ServerArg) -> Result<()> {
     }
 }
 
-async fn list(client: &mut ModelRegistryClient<Channel>, name: &str, json: bool) -> Result<()> {
+async fn list(client: &mut ModelRegistryClient<AuthChannel>, name: &str, json: bool) -> Result<()> {
     let versions = client
         .list(ListModelsRequest {
             name: name.to_owned(),

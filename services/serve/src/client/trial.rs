@@ -9,8 +9,8 @@ use tandem_proto::v1::{
     WatchTrialRequest, trial_event,
 };
 use tandem_proto::wire::preset_to_wire;
+use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
-use tonic::transport::Channel;
 
 use super::ServerArg;
 use super::rows::{StepRow, TrialRow};
@@ -218,7 +218,7 @@ fn print_step(s: &v1::Step, json: bool) {
     );
 }
 
-async fn watch(client: &mut OrchestratorClient<Channel>, id: &str, json: bool) -> Result<()> {
+async fn watch(client: &mut OrchestratorClient<AuthChannel>, id: &str, json: bool) -> Result<()> {
     let mut events = client
         .watch_trial(WatchTrialRequest { id: id.to_owned() })
         .await?

@@ -25,10 +25,10 @@ use tandem_proto::v1::{
     self, JoinTrialRequest, StartTrialRequest, TerminateTrialRequest, WatchTrialRequest,
     join_trial_request, join_trial_response, trial_event,
 };
+use tandem_serving::auth::{AuthChannel, Bearer};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::transport::Channel;
 
 use tandem_serve::channel;
 
@@ -161,14 +161,14 @@ fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
     ))
 }
 
-async fn start(c: &mut OrchestratorClient<Channel>, spec: v1::TrialSpec) -> Result<v1::Trial> {
+async fn start(c: &mut OrchestratorClient<AuthChannel>, spec: v1::TrialSpec) -> Result<v1::Trial> {
     Ok(c.start_trial(StartTrialRequest { spec: Some(spec) })
         .await?
         .into_inner())
 }
 
 /// Client-actor latencies: (action → step, action → next observation).
-async fn client_steps(ch: &Channel, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
+async fn client_steps(ch: &AuthChannel, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
     let mut c = OrchestratorClient::new(ch.clone());
     let (mut steps, mut cycles) = (Vec::with_capacity(n), Vec::with_capacity(n));
     let mut seed = 0;
@@ -217,7 +217,7 @@ async fn client_steps(ch: &Channel, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
 }
 
 /// Runs a trial and returns its steps' times (µs).
-async fn watched(ch: &Channel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
+async fn watched(ch: &AuthChannel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
     let mut c = OrchestratorClient::new(ch.clone());
     let trial = start(&mut c, spec).await?;
     let mut events = c
@@ -237,7 +237,7 @@ async fn watched(ch: &Channel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
     Ok(times)
 }
 
-async fn simulated_steps(ch: &Channel, human: &str, trials: u64) -> Result<Vec<f64>> {
+async fn simulated_steps(ch: &AuthChannel, human: &str, trials: u64) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for seed in 0..trials {
         let times = watched(ch, shared(simulated(human), seed)).await?;
@@ -247,7 +247,7 @@ async fn simulated_steps(ch: &Channel, human: &str, trials: u64) -> Result<Vec<f
 }
 
 async fn throughput(
-    ch: &Channel,
+    ch: &AuthChannel,
     human: &str,
     concurrent: usize,
     seconds: f64,
@@ -277,7 +277,7 @@ async fn throughput(
     Ok((steps as f64 / began.elapsed().as_secs_f64(), trials))
 }
 
-async fn idle_memory(ch: &Channel, pid: u32, n: usize) -> Result<f64> {
+async fn idle_memory(ch: &AuthChannel, pid: u32, n: usize) -> Result<f64> {
     let mut c = OrchestratorClient::new(ch.clone());
     tokio::time::sleep(Duration::from_millis(500)).await;
     let before = rss_kb(pid)?;
@@ -296,7 +296,7 @@ async fn idle_memory(ch: &Channel, pid: u32, n: usize) -> Result<f64> {
 /// Runs the benchmark.
 pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
     let server = start_server()?;
-    let ch = channel(&server.addr)?;
+    let ch = channel(&server.addr, &Bearer::default())?;
     // One trial opens the connections and the datastore; the idle figure
     // comes first, before the other runs grow the allocator's pools.
     simulated_steps(&ch, &args.human, 1).await?;

@@ -10,15 +10,15 @@ use clap::Args;
 use tandem_gateway::{Gateway, GatewayOptions};
 use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::Registry;
+use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
 use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tonic::server::NamedService;
-use tonic::transport::Channel;
 
 use tandem_serve::{
-    Extra, OrchestratorPart, Stack, WebArgs, agent, bind, cache_dir, channel, encoder,
-    open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
+    Extra, GuardArgs, OrchestratorPart, Stack, TokenArg, WebArgs, agent, bind, cache_dir, channel,
+    encoder, open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -39,6 +39,8 @@ pub struct UpArgs {
     datastore: Option<String>,
     #[command(flatten)]
     web: WebArgs,
+    #[command(flatten)]
+    guard: GuardArgs,
 }
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
@@ -50,6 +52,7 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         datastore: args.datastore.clone(),
         shipped_models: true,
         web: args.web.options(),
+        guard: args.guard.clone(),
     })
     .await?;
     println!(
@@ -78,6 +81,8 @@ pub struct AppConfig {
     pub shipped_models: bool,
     /// What the web UI accepts.
     pub web: GatewayOptions,
+    /// Who the gRPC services let in (open by default: on loopback only).
+    pub guard: GuardArgs,
 }
 
 impl AppConfig {
@@ -92,6 +97,7 @@ impl AppConfig {
             datastore: None,
             shipped_models: true,
             web: GatewayOptions::default(),
+            guard: GuardArgs::default(),
         }
     }
 }
@@ -120,6 +126,10 @@ impl App {
         let data = &config.data;
         std::fs::create_dir_all(data)
             .with_context(|| format!("cannot create {}", data.display()))?;
+        // With tokens the services' calls to each other carry one of the
+        // process's own, made for this run and kept nowhere.
+        let own_token = config.guard.guarded().then(fresh_token);
+        let guard = config.guard.guard(config.grpc, own_token.as_deref())?;
         let listener = bind(config.grpc).await?;
         let grpc = listener.local_addr()?;
         let web = match config.http {
@@ -137,8 +147,8 @@ impl App {
             .unwrap_or_else(|| format!("sqlite://{}", data.join("tandem.db").display()));
         // The services reach each other over gRPC on the shared port, as
         // they would across machines.
-        let own = channel(&grpc.to_string())?;
-        let stack = every_service(registry, &url, &own, &cache_dir(data)).await?;
+        let own = channel(&grpc.to_string(), &Bearer::new(own_token.as_deref())?)?;
+        let stack = every_service(registry, &url, &own, &cache_dir(data), guard).await?;
         let (stop, stopping) = watch::channel(false);
         let web_options = config.web.clone();
         let task = tokio::spawn(async move {
@@ -191,12 +201,14 @@ impl App {
 /// Every gRPC service in one stack (an [`App`]):
 /// they reach each other over gRPC on `own`, the stack's own address, as
 /// they would across machines; the agent follows `shared`, the encoder
-/// `cvae`, the orchestrator's surrogate `pretrain`.
+/// `cvae`, the orchestrator's surrogate `pretrain`; `guard` checks every
+/// call.
 async fn every_service(
     registry: Arc<Registry>,
     url: &str,
-    own: &Channel,
+    own: &AuthChannel,
     cache: &Path,
+    guard: Guard,
 ) -> Result<Stack> {
     Ok(Stack {
         registry: Some(Arc::clone(&registry)),
@@ -214,6 +226,7 @@ async fn every_service(
             .await?,
         ),
         extra: vec![trainer(registry, Some(own.clone()))],
+        guard,
     })
 }
 
@@ -232,10 +245,15 @@ pub struct TrainerArgs {
     /// Do not publish the shipped models into an empty registry.
     #[arg(long)]
     no_shipped_models: bool,
+    #[command(flatten)]
+    guard: GuardArgs,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 /// The trainer and model registry alone.
 pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
+    let guard = args.guard.guard(args.listen, None)?;
     let listener = bind(args.listen).await?;
     let registry = open_registry(&args.registry_dir)?;
     if !args.no_shipped_models {
@@ -243,12 +261,16 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
     }
     let jobs = trainer(
         registry.clone(),
-        args.orchestrator.as_deref().map(channel).transpose()?,
+        args.orchestrator
+            .as_deref()
+            .map(|o| channel(o, &args.token.bearer()?))
+            .transpose()?,
     );
     println!("tandem trainer: on {}", listener.local_addr()?);
     Stack {
         registry: Some(registry),
         extra: vec![jobs],
+        guard,
         ..Stack::default()
     }
     .serve(listener, shutdown_signal())
@@ -257,7 +279,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
 
 /// The trainer's jobs, publishing to `registry` and reading trials from the
 /// orchestrator at `orchestrator`, as a service of a [`Stack`].
-fn trainer(registry: Arc<Registry>, orchestrator: Option<Channel>) -> Extra {
+fn trainer(registry: Arc<Registry>, orchestrator: Option<AuthChannel>) -> Extra {
     let jobs = Arc::new(Jobs::new(JobContext {
         registry,
         orchestrator,

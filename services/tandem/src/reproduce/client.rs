@@ -16,10 +16,10 @@ use tandem_proto::v1::{
 };
 use tandem_proto::wire::{json_to_struct, preset_to_wire};
 use tandem_registry::fetch;
+use tandem_serving::auth::AuthChannel;
 use tandem_trainer::jobs::pull_records;
 use tandem_trainer::record::StepRecord;
 use tokio_stream::StreamExt;
-use tonic::transport::Channel;
 
 /// How many simulated trials run at once while Stage II records.
 const RECORDING_CONCURRENCY: usize = 16;
@@ -58,13 +58,13 @@ pub struct JobSpec<'a> {
 /// A client of one platform address.
 #[derive(Clone)]
 pub struct Platform {
-    channel: Channel,
+    channel: AuthChannel,
     cache: PathBuf,
 }
 
 impl Platform {
     /// A client of the platform on `channel`; fetched models go to `cache`.
-    pub fn new(channel: Channel, cache: &Path) -> Self {
+    pub fn new(channel: AuthChannel, cache: &Path) -> Self {
         Self {
             channel,
             cache: cache.to_owned(),

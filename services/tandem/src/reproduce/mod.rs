@@ -12,7 +12,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 
-use tandem_serve::channel;
+use tandem_serve::{TokenArg, channel};
 
 use crate::platform::{App, AppConfig};
 use client::Platform;
@@ -39,6 +39,8 @@ pub struct ReproduceArgs {
     /// in-process platform with a fresh datastore and registry.
     #[arg(long, env = "TANDEM_SERVER")]
     server: Option<String>,
+    #[command(flatten)]
+    token: TokenArg,
 }
 
 /// Runs the reproduction and writes the report.
@@ -85,7 +87,10 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
             )
         }
     };
-    let platform = Platform::new(channel(&address)?, &scratch.path().join("models"));
+    let platform = Platform::new(
+        channel(&address, &args.token.bearer()?)?,
+        &scratch.path().join("models"),
+    );
     let say = |line: &str| {
         eprintln!(
             "[reproduce {:>6.1} s] {line}",

@@ -18,8 +18,8 @@ use std::sync::{Arc, Mutex, RwLock};
 
 use futures_util::FutureExt;
 use tandem_proto::v1::{Job, JobProgress, JobState};
+use tandem_serving::auth::AuthChannel;
 use tokio::sync::{Semaphore, watch};
-use tonic::transport::Channel;
 
 use tandem_registry::Registry;
 
@@ -106,7 +106,7 @@ pub struct JobContext {
     /// The model registry (in this process).
     pub registry: Arc<Registry>,
     /// The orchestrator (and its datastore service), for Stages II–IV.
-    pub orchestrator: Option<Channel>,
+    pub orchestrator: Option<AuthChannel>,
 }
 
 /// Every job of one trainer.

@@ -12,15 +12,15 @@ use tandem_proto::v1::{
     WatchTrialRequest, trial_event,
 };
 use tandem_proto::wire::grid_from_wire;
+use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
 use tonic::Status;
-use tonic::transport::Channel;
 
 use super::JobContext;
 use crate::record::StepRecord;
 use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
 
-pub(super) fn orchestrator(context: &JobContext) -> Result<Channel, Status> {
+pub(super) fn orchestrator(context: &JobContext) -> Result<AuthChannel, Status> {
     context.orchestrator.clone().ok_or_else(|| {
         Status::failed_precondition("this trainer has no orchestrator to read recorded trials from")
     })
@@ -32,7 +32,7 @@ pub(super) fn orchestrator(context: &JobContext) -> Result<Channel, Status> {
 /// # Errors
 /// The datastore's status; FAILED_PRECONDITION when there is nothing to pull.
 pub async fn pull_records(
-    channel: Channel,
+    channel: AuthChannel,
     trial_ids: &[String],
     kind: TrialKind,
 ) -> Result<Vec<StepRecord>, Status> {
@@ -96,7 +96,7 @@ pub async fn pull_records(
 /// # Errors
 /// The orchestrator's status; DATA_LOSS if the stream ends before the trial.
 pub async fn run_trial(
-    channel: Channel,
+    channel: AuthChannel,
     spec: v1::TrialSpec,
 ) -> Result<(v1::Trial, Vec<v1::Step>), Status> {
     let mut client = OrchestratorClient::new(channel);
@@ -128,7 +128,7 @@ pub async fn run_trial(
 /// counts against the exact planner (`None` when its layout cannot be
 /// planned).
 pub(super) async fn test_trial(
-    channel: Channel,
+    channel: AuthChannel,
     spec: v1::TrialSpec,
 ) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), Status> {
     let (trial, steps) = run_trial(channel, spec).await?;

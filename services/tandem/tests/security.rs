@@ -1,6 +1,8 @@
-//! Secrets stay out of what the processes print: a datastore URL's password
-//! is neither in `--help` (which would show an environment variable's value)
-//! nor in the error of a datastore that cannot be opened.
+//! The processes' own guards: secrets stay out of what they print (a
+//! datastore URL's password is neither in `--help`, which would show an
+//! environment variable's value, nor in the error of a datastore that
+//! cannot be opened), and a server without tokens does not start on an
+//! address other machines reach.
 
 use assert_cmd::Command;
 use predicates::prelude::PredicateBooleanExt;
@@ -48,5 +50,23 @@ fn a_datastore_that_cannot_be_opened_is_named_without_its_password() {
             .assert()
             .failure()
             .stderr(contains("mysql://lab:***@127.0.0.1:9/tandem").and(contains(PASSWORD).not()));
+    }
+}
+
+#[test]
+fn an_open_server_off_loopback_refuses_to_start_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    for args in [
+        vec!["up", "--grpc", "0.0.0.0:0", "--http", "127.0.0.1:0", "--data"],
+        vec!["orchestrator", "--listen", "0.0.0.0:0", "--cache"],
+        vec!["agent", "--listen", "0.0.0.0:0", "--registry", "127.0.0.1:9", "--cache"],
+    ] {
+        tandem()
+            .args(&args)
+            .arg(dir.path())
+            .timeout(std::time::Duration::from_secs(60))
+            .assert()
+            .failure()
+            .stderr(contains("without tokens").and(contains("--tokens")));
     }
 }

@@ -1,0 +1,134 @@
+//! The command-line side of [`tandem_serving::auth`]: a server's token file
+//! (`--tokens`), the token a process sends (`--token`), and `tandem token`
+//! to make, list and remove tokens.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use anyhow::{Result, anyhow};
+use clap::{Args, Subcommand};
+use tandem_serving::auth::{self, Bearer, Caller, Guard, Role};
+
+/// Who a server lets in.
+#[derive(Debug, Clone, Default, Args)]
+pub struct GuardArgs {
+    /// The token file callers are checked against (`tandem token add`);
+    /// without one the server is open to anyone who reaches it.
+    #[arg(long, env = "TANDEM_TOKENS")]
+    pub tokens: Option<PathBuf>,
+    /// Serve open on an address other machines can reach (refused
+    /// otherwise).
+    #[arg(long)]
+    pub insecure_open: bool,
+}
+
+impl GuardArgs {
+    /// The guard for a server on `addr`, which also accepts `own` (the
+    /// process's token for its calls to itself).
+    ///
+    /// # Errors
+    /// A token file that cannot be read, or an open server off loopback.
+    pub fn guard(&self, addr: SocketAddr, own: Option<&str>) -> Result<Guard> {
+        let guard = match &self.tokens {
+            None => Guard::open(),
+            Some(path) => {
+                let extra: Vec<(String, Caller)> = own
+                    .map(|t| {
+                        (
+                            t.to_owned(),
+                            Caller {
+                                name: "tandem (its own calls)".to_owned(),
+                                role: Role::Admin,
+                            },
+                        )
+                    })
+                    .into_iter()
+                    .collect();
+                Guard::from_file(path, &extra)?
+            }
+        };
+        auth::refuse_open(addr, &guard, self.insecure_open).map_err(|e| anyhow!(e))?;
+        Ok(guard)
+    }
+
+    /// Whether calls need a token.
+    pub fn guarded(&self) -> bool {
+        self.tokens.is_some()
+    }
+}
+
+/// The token a process sends with its calls.
+#[derive(Debug, Clone, Args)]
+pub struct TokenArg {
+    /// The bearer token sent with every call (`tandem token add` makes one).
+    #[arg(long, global = true, env = "TANDEM_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+}
+
+impl TokenArg {
+    /// The interceptor that sends it.
+    ///
+    /// # Errors
+    /// A token that cannot go in a header.
+    pub fn bearer(&self) -> Result<Bearer> {
+        Ok(Bearer::new(self.token.as_deref())?)
+    }
+}
+
+/// `tandem token …`: the tokens of a token file.
+#[derive(Debug, Subcommand)]
+pub enum TokenCommand {
+    /// Make a token; prints it once (the file keeps only its hash).
+    Add {
+        /// Its name: an operator's is the client human's name it may join as.
+        name: String,
+        /// operator, researcher or admin.
+        #[arg(long)]
+        role: Role,
+        /// The token file (made if missing).
+        #[arg(long, env = "TANDEM_TOKENS")]
+        file: PathBuf,
+    },
+    /// The names and roles in a token file.
+    List {
+        /// The token file.
+        #[arg(long, env = "TANDEM_TOKENS")]
+        file: PathBuf,
+    },
+    /// Remove a token (servers read the file when they start).
+    Remove {
+        /// Its name.
+        name: String,
+        /// The token file.
+        #[arg(long, env = "TANDEM_TOKENS")]
+        file: PathBuf,
+    },
+}
+
+/// Runs a `token` command.
+///
+/// # Errors
+/// The token file's error.
+pub fn token(command: &TokenCommand) -> Result<()> {
+    match command {
+        TokenCommand::Add { name, role, file } => {
+            let token = auth::add_token(file, name, *role)?;
+            println!("{token}");
+            eprintln!(
+                "token {name:?} ({role:?}) added to {}; it is shown only now",
+                file.display()
+            );
+        }
+        TokenCommand::List { file } => {
+            for t in auth::list_tokens(file)? {
+                println!("{}\t{:?}", t.name, t.role);
+            }
+        }
+        TokenCommand::Remove { name, file } => {
+            if !auth::remove_token(file, name)? {
+                return Err(anyhow!("no token named {name:?} in {}", file.display()));
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,561 @@
+//! Who may call what: bearer tokens with a role, checked on every gRPC call
+//! a Tandem server answers, and attached to every call a Tandem service or
+//! command makes.
+//!
+//! A token is `tdm_` and 64 hex digits of randomness, shown once when it is
+//! made (`tandem token add NAME --role ROLE --file FILE`); the file keeps its
+//! name, its role and its SHA-256, never the token. Roles, each allowed
+//! what the ones before it are:
+//! - **operator**: join, as the client actor, a trial whose client human
+//!   bears its name (`JoinTrial`; the service checks the name);
+//! - **researcher**: trials, watching, the datastore's reads and exports,
+//!   training jobs, the registry's reads, the agent's and encoder's calls;
+//! - **admin**: deleting recorded trials and publishing models.
+//!
+//! Health and reflection stay open (probes, stock tools). A server without
+//! a token file is open to anyone who reaches it — the single-machine
+//! default on loopback; on any other address it refuses to start unless
+//! told `--insecure-open` ([`refuse_open`]).
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::path::Path;
+use std::sync::Arc;
+use std::task::{Context, Poll};
+
+use futures_util::future::BoxFuture;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use tonic::Status;
+use tonic::metadata::{Ascii, MetadataValue};
+use tonic::service::Interceptor;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Channel;
+
+/// What a caller may do; each role may do what the ones before it may.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Joins its own trials as their client actor.
+    Operator,
+    /// Runs trials and jobs, reads and exports data and models.
+    Researcher,
+    /// Deletes data and publishes models.
+    Admin,
+}
+
+impl std::str::FromStr for Role {
+    type Err = AuthError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "operator" => Ok(Role::Operator),
+            "researcher" => Ok(Role::Researcher),
+            "admin" => Ok(Role::Admin),
+            other => Err(AuthError::Role(other.to_owned())),
+        }
+    }
+}
+
+/// Who made a call, as the server's handlers find it in the request's
+/// extensions (absent on an open server).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Caller {
+    /// The token's name (an operator's name is the client human's).
+    pub name: String,
+    /// Its role.
+    pub role: Role,
+}
+
+/// Why a token file or a token could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum AuthError {
+    /// The file cannot be read or written.
+    #[error("token file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The file is not a token file.
+    #[error("token file {path} is not valid: {reason}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A role that does not exist.
+    #[error("no role {0:?} (operator, researcher or admin)")]
+    Role(String),
+    /// A name already in the file.
+    #[error("a token named {0:?} exists; remove it first")]
+    Taken(String),
+    /// A token that cannot go in a header.
+    #[error("the token is not a valid header value")]
+    Header,
+}
+
+/// One entry of a token file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TokenEntry {
+    /// The token's name.
+    pub name: String,
+    /// Its role.
+    pub role: Role,
+    /// The hex SHA-256 of the token.
+    pub sha256: String,
+}
+
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TokenFile {
+    tokens: Vec<TokenEntry>,
+}
+
+fn digest(token: &str) -> String {
+    Sha256::digest(token.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+fn read_file(path: &Path) -> Result<TokenFile, AuthError> {
+    let shown = path.display().to_string();
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(TokenFile::default()),
+        Err(source) => {
+            return Err(AuthError::Io {
+                path: shown,
+                source,
+            });
+        }
+    };
+    let file: TokenFile = serde_json::from_str(&text).map_err(|e| AuthError::Invalid {
+        path: shown.clone(),
+        reason: e.to_string(),
+    })?;
+    for t in &file.tokens {
+        if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(AuthError::Invalid {
+                path: shown,
+                reason: format!("the hash of {:?} is not 64 hex digits", t.name),
+            });
+        }
+    }
+    Ok(file)
+}
+
+fn write_file(path: &Path, file: &TokenFile) -> Result<(), AuthError> {
+    let io = |source| AuthError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let text = serde_json::to_string_pretty(file).unwrap_or_else(|e| unreachable!("{e}"));
+    // Written beside and renamed: a reader never sees half a file.
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text + "\n").map_err(io)?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600)).map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// A fresh token: `tdm_` and 64 hex digits.
+pub fn fresh_token() -> String {
+    let bytes: [u8; 32] = rand::random();
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    format!("tdm_{hex}")
+}
+
+/// Adds a token named `name` with `role` to the file at `path` (made if
+/// missing, readable by its owner only); returns the token, which is not
+/// kept anywhere.
+///
+/// # Errors
+/// [`AuthError::Taken`] for a name in the file, or the file's error.
+pub fn add_token(path: &Path, name: &str, role: Role) -> Result<String, AuthError> {
+    let mut file = read_file(path)?;
+    if file.tokens.iter().any(|t| t.name == name) {
+        return Err(AuthError::Taken(name.to_owned()));
+    }
+    let token = fresh_token();
+    file.tokens.push(TokenEntry {
+        name: name.to_owned(),
+        role,
+        sha256: digest(&token),
+    });
+    write_file(path, &file)?;
+    Ok(token)
+}
+
+/// Removes the token named `name`; whether there was one.
+///
+/// # Errors
+/// The file's error.
+pub fn remove_token(path: &Path, name: &str) -> Result<bool, AuthError> {
+    let mut file = read_file(path)?;
+    let before = file.tokens.len();
+    file.tokens.retain(|t| t.name != name);
+    if file.tokens.len() == before {
+        return Ok(false);
+    }
+    write_file(path, &file)?;
+    Ok(true)
+}
+
+/// The tokens in the file (names, roles and hashes).
+///
+/// # Errors
+/// The file's error.
+pub fn list_tokens(path: &Path) -> Result<Vec<TokenEntry>, AuthError> {
+    Ok(read_file(path)?.tokens)
+}
+
+/// What a server checks calls against.
+#[derive(Debug, Clone, Default)]
+pub struct Guard {
+    /// By token hash; `None`: open to anyone.
+    tokens: Option<Arc<HashMap<String, Caller>>>,
+}
+
+impl Guard {
+    /// A server open to anyone.
+    pub fn open() -> Self {
+        Self::default()
+    }
+
+    /// The tokens of the file at `path`, plus `extra` (a process's own
+    /// token for its calls to itself).
+    ///
+    /// # Errors
+    /// The file's error.
+    pub fn from_file(path: &Path, extra: &[(String, Caller)]) -> Result<Self, AuthError> {
+        let mut by_hash: HashMap<String, Caller> = read_file(path)?
+            .tokens
+            .into_iter()
+            .map(|t| {
+                (
+                    t.sha256.to_ascii_lowercase(),
+                    Caller {
+                        name: t.name,
+                        role: t.role,
+                    },
+                )
+            })
+            .collect();
+        for (token, caller) in extra {
+            by_hash.insert(digest(token), caller.clone());
+        }
+        Ok(Self {
+            tokens: Some(Arc::new(by_hash)),
+        })
+    }
+
+    /// Whether calls need a token.
+    pub fn is_open(&self) -> bool {
+        self.tokens.is_none()
+    }
+
+    /// The caller of a call to `path` with `authorization`, if it may.
+    ///
+    /// # Errors
+    /// UNAUTHENTICATED without a known token, PERMISSION_DENIED for a role
+    /// below the method's.
+    pub fn check(&self, path: &str, authorization: Option<&str>) -> Result<Option<Caller>, Status> {
+        let Some(tokens) = &self.tokens else {
+            return Ok(None);
+        };
+        let Some(needed) = required(path) else {
+            return Ok(None);
+        };
+        let token = authorization
+            .and_then(|h| h.strip_prefix("Bearer "))
+            .ok_or_else(|| {
+                Status::unauthenticated("this server needs a token: authorization: Bearer TOKEN")
+            })?;
+        let caller = tokens
+            .get(&digest(token.trim()))
+            .ok_or_else(|| Status::unauthenticated("the token is not one this server knows"))?;
+        if caller.role < needed {
+            return Err(Status::permission_denied(format!(
+                "{path} needs the {needed:?} role; {:?} is {:?}",
+                caller.name, caller.role
+            )));
+        }
+        Ok(Some(caller.clone()))
+    }
+}
+
+/// The role a method needs; `None` for what stays open (health, reflection).
+pub fn required(path: &str) -> Option<Role> {
+    if path.starts_with("/grpc.health.") || path.starts_with("/grpc.reflection.") {
+        return None;
+    }
+    Some(match path {
+        "/tandem.v1.Orchestrator/JoinTrial" => Role::Operator,
+        "/tandem.v1.Datastore/DeleteTrials" | "/tandem.v1.ModelRegistry/Publish" => Role::Admin,
+        _ => Role::Researcher,
+    })
+}
+
+/// An operator may act only in trials whose client human bears its name;
+/// other roles (and an open server's callers) in any.
+///
+/// # Errors
+/// PERMISSION_DENIED for another operator's trial.
+pub fn may_join(caller: Option<&Caller>, client_name: &str) -> Result<(), Status> {
+    match caller {
+        Some(c) if c.role == Role::Operator && c.name != client_name => {
+            Err(Status::permission_denied(format!(
+                "operator {:?} may join only its own trials",
+                c.name
+            )))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Refuses to serve open on an address other machines can reach, unless
+/// `insecure` says to.
+///
+/// # Errors
+/// What to do instead.
+pub fn refuse_open(addr: SocketAddr, guard: &Guard, insecure: bool) -> Result<(), String> {
+    if guard.is_open() && !addr.ip().is_loopback() && !insecure {
+        return Err(format!(
+            "refusing to serve {addr} without tokens: anyone who reaches it could run, delete and \
+             publish anything. Give --tokens FILE (made with `tandem token add`), or \
+             --insecure-open to serve it open"
+        ));
+    }
+    Ok(())
+}
+
+/// The tower layer that checks every call (see [`Guard::check`]); the
+/// caller goes into the request's extensions.
+#[derive(Debug, Clone)]
+pub struct GuardLayer(pub Guard);
+
+impl<S> tower_layer::Layer<S> for GuardLayer {
+    type Service = GuardService<S>;
+
+    fn layer(&self, inner: S) -> Self::Service {
+        GuardService {
+            inner,
+            guard: self.0.clone(),
+        }
+    }
+}
+
+/// [`GuardLayer`]'s service.
+#[derive(Debug, Clone)]
+pub struct GuardService<S> {
+    inner: S,
+    guard: Guard,
+}
+
+impl<S, B> tower_service::Service<http::Request<B>> for GuardService<S>
+where
+    S: tower_service::Service<http::Request<B>, Response = http::Response<tonic::body::Body>>,
+    S::Future: Send + 'static,
+    S::Error: Send + 'static,
+{
+    type Response = S::Response;
+    type Error = S::Error;
+    type Future = BoxFuture<'static, Result<Self::Response, Self::Error>>;
+
+    fn poll_ready(&mut self, cx: &mut Context<'_>) -> Poll<Result<(), Self::Error>> {
+        self.inner.poll_ready(cx)
+    }
+
+    fn call(&mut self, mut req: http::Request<B>) -> Self::Future {
+        let authorization = req
+            .headers()
+            .get(http::header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok());
+        match self.guard.check(req.uri().path(), authorization) {
+            Ok(caller) => {
+                if let Some(caller) = caller {
+                    req.extensions_mut().insert(caller);
+                }
+                Box::pin(self.inner.call(req))
+            }
+            Err(status) => Box::pin(std::future::ready(Ok(status.into_http()))),
+        }
+    }
+}
+
+/// Attaches a bearer token to every call (none: calls go without).
+#[derive(Debug, Clone, Default)]
+pub struct Bearer(Option<MetadataValue<Ascii>>);
+
+impl Bearer {
+    /// The interceptor for `token`.
+    ///
+    /// # Errors
+    /// [`AuthError::Header`] for a token that cannot go in a header.
+    pub fn new(token: Option<&str>) -> Result<Self, AuthError> {
+        token
+            .map(|t| format!("Bearer {t}").parse().map_err(|_| AuthError::Header))
+            .transpose()
+            .map(Self)
+    }
+}
+
+impl Interceptor for Bearer {
+    fn call(&mut self, mut request: tonic::Request<()>) -> Result<tonic::Request<()>, Status> {
+        if let Some(value) = &self.0 {
+            request
+                .metadata_mut()
+                .insert("authorization", value.clone());
+        }
+        Ok(request)
+    }
+}
+
+/// A channel whose calls carry a token: what every Tandem client holds.
+pub type AuthChannel = InterceptedService<Channel, Bearer>;
+
+/// `channel` with `bearer`'s token on every call.
+pub fn authed(channel: Channel, bearer: Bearer) -> AuthChannel {
+    InterceptedService::new(channel, bearer)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn caller(name: &str, role: Role) -> Caller {
+        Caller {
+            name: name.into(),
+            role,
+        }
+    }
+
+    #[test]
+    fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("tokens.json");
+        let ada = add_token(&file, "ada", Role::Operator).unwrap();
+        let rex = add_token(&file, "rex", Role::Researcher).unwrap();
+        let root = add_token(&file, "root", Role::Admin).unwrap();
+        assert!(matches!(
+            add_token(&file, "ada", Role::Admin),
+            Err(AuthError::Taken(_))
+        ));
+        let text = std::fs::read_to_string(&file).unwrap();
+        for token in [&ada, &rex, &root] {
+            assert!(token.starts_with("tdm_") && token.len() == 68);
+            assert!(!text.contains(token.as_str()), "a token is stored in clear");
+        }
+        let guard = Guard::from_file(&file, &[]).unwrap();
+        let bearer = |t: &str| format!("Bearer {t}");
+        let join = "/tandem.v1.Orchestrator/JoinTrial";
+        let start = "/tandem.v1.Orchestrator/StartTrial";
+        let delete = "/tandem.v1.Datastore/DeleteTrials";
+        let publish = "/tandem.v1.ModelRegistry/Publish";
+        let code = |path: &str, token: Option<&str>| {
+            guard.check(path, token).map(|_| ()).map_err(|s| s.code())
+        };
+        use tonic::Code::{PermissionDenied, Unauthenticated};
+        assert_eq!(code(start, None), Err(Unauthenticated));
+        assert_eq!(code(start, Some("Bearer tdm_nope")), Err(Unauthenticated));
+        assert_eq!(
+            code(start, Some(ada.as_str())),
+            Err(Unauthenticated),
+            "no Bearer prefix"
+        );
+        assert_eq!(code(join, Some(bearer(&ada).as_str())), Ok(()));
+        for path in [start, delete, publish] {
+            assert_eq!(
+                code(path, Some(bearer(&ada).as_str())),
+                Err(PermissionDenied),
+                "{path}"
+            );
+        }
+        assert_eq!(code(start, Some(bearer(&rex).as_str())), Ok(()));
+        assert_eq!(code(join, Some(bearer(&rex).as_str())), Ok(()));
+        assert_eq!(
+            code(delete, Some(bearer(&rex).as_str())),
+            Err(PermissionDenied)
+        );
+        assert_eq!(
+            code(publish, Some(bearer(&rex).as_str())),
+            Err(PermissionDenied)
+        );
+        for path in [start, join, delete, publish] {
+            assert_eq!(code(path, Some(bearer(&root).as_str())), Ok(()), "{path}");
+        }
+        assert_eq!(code("/grpc.health.v1.Health/Check", None), Ok(()));
+        assert_eq!(
+            guard.check(join, Some(bearer(&ada).as_str())).unwrap(),
+            Some(caller("ada", Role::Operator))
+        );
+        assert!(remove_token(&file, "ada").unwrap());
+        assert!(!remove_token(&file, "ada").unwrap());
+        let guard = Guard::from_file(&file, &[]).unwrap();
+        assert!(
+            guard.check(join, Some(bearer(&ada).as_str())).is_err(),
+            "a removed token still works"
+        );
+        assert!(Guard::open().check(delete, None).unwrap().is_none());
+    }
+
+    #[test]
+    fn operators_join_only_their_own_trials() {
+        assert!(may_join(Some(&caller("ada", Role::Operator)), "ada").is_ok());
+        let e = may_join(Some(&caller("ada", Role::Operator)), "bob").unwrap_err();
+        assert_eq!(e.code(), tonic::Code::PermissionDenied);
+        assert!(may_join(Some(&caller("rex", Role::Researcher)), "bob").is_ok());
+        assert!(may_join(None, "bob").is_ok());
+    }
+
+    #[test]
+    fn open_servers_are_refused_off_loopback_unless_told() {
+        let lan: SocketAddr = "0.0.0.0:50051".parse().unwrap();
+        let local: SocketAddr = "127.0.0.1:50051".parse().unwrap();
+        assert!(refuse_open(local, &Guard::open(), false).is_ok());
+        assert!(
+            refuse_open(lan, &Guard::open(), false)
+                .unwrap_err()
+                .contains("--tokens")
+        );
+        assert!(refuse_open(lan, &Guard::open(), true).is_ok());
+        let dir = tempfile::tempdir().unwrap();
+        let guarded = Guard::from_file(&dir.path().join("none.json"), &[]).unwrap();
+        assert!(refuse_open(lan, &guarded, false).is_ok());
+    }
+
+    #[test]
+    fn bad_token_files_say_what_is_wrong() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("t.json");
+        std::fs::write(
+            &file,
+            r#"{"tokens": [{"name": "a", "role": "admin", "sha256": "xyz"}]}"#,
+        )
+        .unwrap();
+        assert!(
+            Guard::from_file(&file, &[])
+                .unwrap_err()
+                .to_string()
+                .contains("64 hex")
+        );
+        std::fs::write(
+            &file,
+            r#"{"tokens": [{"name": "a", "role": "god", "sha256": "00"}]}"#,
+        )
+        .unwrap();
+        assert!(matches!(
+            Guard::from_file(&file, &[]),
+            Err(AuthError::Invalid { .. })
+        ));
+        assert!("god".parse::<Role>().is_err());
+    }
+}
