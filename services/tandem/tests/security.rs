@@ -57,9 +57,23 @@ fn a_datastore_that_cannot_be_opened_is_named_without_its_password() {
 fn an_open_server_off_loopback_refuses_to_start_and_says_why() {
     let dir = tempfile::tempdir().unwrap();
     for args in [
-        vec!["up", "--grpc", "0.0.0.0:0", "--http", "127.0.0.1:0", "--data"],
+        vec![
+            "up",
+            "--grpc",
+            "0.0.0.0:0",
+            "--http",
+            "127.0.0.1:0",
+            "--data",
+        ],
         vec!["orchestrator", "--listen", "0.0.0.0:0", "--cache"],
-        vec!["agent", "--listen", "0.0.0.0:0", "--registry", "127.0.0.1:9", "--cache"],
+        vec![
+            "agent",
+            "--listen",
+            "0.0.0.0:0",
+            "--registry",
+            "127.0.0.1:9",
+            "--cache",
+        ],
     ] {
         tandem()
             .args(&args)
