@@ -763,6 +763,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
                 .into_inner();
             assert_eq!(got.state(), v1::TrialState::Ended);
             assert_eq!(got.outcome(), v1::TrialOutcome::Interrupted, "{id}");
+            assert!(got.error.contains("stopped"), "the reason is kept: {got:?}");
             assert_eq!(got.steps, steps, "{id}");
             assert!(got.ended.is_some());
             let listed = DatastoreClient::new(channel.clone())
@@ -785,6 +786,52 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
             .into_inner();
         assert_eq!(ended.outcome(), v1::TrialOutcome::Interrupted);
         assert!(again.stop().success());
+    });
+}
+
+/// A peer that stops answering (SIGSTOP: a hung host) fails the call that
+/// needs it within the peer deadline instead of holding `StartTrial`.
+#[test]
+fn a_stopped_agent_fails_start_trial_with_deadline_exceeded() {
+    e2e(async move {
+        let dir = TempDir::new().unwrap();
+        let path = |p: &str| dir.path().join(p).to_str().unwrap().to_owned();
+        let agent = Process::start(&[
+            "agent",
+            "--listen",
+            "127.0.0.1:0",
+            "--registry",
+            "127.0.0.1:9",
+            "--cache",
+            &path("a"),
+        ]);
+        let datastore = format!("sqlite://{}", path("trials.db"));
+        let orchestrator = Process::start(&[
+            "orchestrator",
+            "--listen",
+            "127.0.0.1:0",
+            "--agent",
+            &agent.addr,
+            "--datastore",
+            &datastore,
+            "--cache",
+            &path("o"),
+        ]);
+        let channel = orchestrator.channel().await;
+        agent.signal("STOP");
+        let refused = start(
+            &channel,
+            v1::TrialSpec {
+                human: preset(v1::HumanPreset::Random),
+                agent: model("latest"),
+                ..v1::TrialSpec::default()
+            },
+        )
+        .await
+        .unwrap_err();
+        agent.signal("CONT");
+        assert_eq!(refused.code(), Code::DeadlineExceeded, "{refused}");
+        assert!(refused.message().contains("agent"), "{refused}");
     });
 }
 

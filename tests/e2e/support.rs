@@ -191,6 +191,15 @@ impl Process {
         panic!("cannot connect to {}", self.addr);
     }
 
+    /// Sends `signal` (`STOP`, `CONT`, …).
+    pub fn signal(&self, signal: &str) {
+        let status = Command::new("kill")
+            .args([&format!("-{signal}"), &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success(), "kill -{signal}");
+    }
+
     /// SIGKILL, as a crash or the kernel's OOM killer would, and its reaping.
     pub fn kill(mut self) {
         self.child.kill().expect("tandem is killed");

@@ -21,7 +21,7 @@ mod trials;
 pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
 pub use convert::{micros, now_us, step_to_proto, timestamp};
 pub use datastore_service::{DatastoreService, recorded_trial};
-pub use peers::{AgentPeer, EncoderPeer, Peers};
+pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use recorder::{Record, Recorder};
 pub use service::{OrchestratorService, trial_from_row};
 pub use trials::{KEEP_ENDED, Trials};

@@ -3,7 +3,9 @@
 //! Stage I policy, evaluated in process: it labels the human's error in the
 //! encoder's history and is the suggestion recorded in manual trials).
 
+use std::future::Future;
 use std::sync::Arc;
+use std::time::Duration;
 
 use tandem_env::{Action, GridConfig, GridWorld, HUMAN_ONEHOT_LEN, Z1_LEN, write_features};
 use tandem_models::Policy;
@@ -20,6 +22,23 @@ use tandem_serving::auth::AuthChannel;
 use tonic::Status;
 
 use crate::mux::Mux;
+
+/// The longest a peer may take to answer one call: the agent's and the
+/// encoder's when a trial starts, and each step's. A stopped peer (SIGSTOP,
+/// a hung host) then fails the call with DEADLINE_EXCEEDED instead of
+/// holding `StartTrial` or the trial for ever.
+pub const PEER_DEADLINE: Duration = Duration::from_secs(5);
+
+/// `call` within [`PEER_DEADLINE`].
+async fn within<T>(what: &str, call: impl Future<Output = Result<T, Status>>) -> Result<T, Status> {
+    tokio::time::timeout(PEER_DEADLINE, call)
+        .await
+        .map_err(|_| {
+            Status::deadline_exceeded(format!(
+                "the {what} did not answer within {PEER_DEADLINE:?}"
+            ))
+        })?
+}
 
 /// The agent service: a client for setup calls and the shared stream.
 #[derive(Debug, Clone)]
@@ -116,15 +135,19 @@ impl Peers {
             .ok_or_else(|| Status::unavailable("this orchestrator has no agent service"))?;
         let mut client = agent.client.clone();
         let (info, pin) = if version == "latest" {
-            let info = client.info(InfoRequest {}).await?.into_inner();
-            (info, String::new())
-        } else {
-            let info = client
-                .prepare(PrepareRequest {
-                    model_version: version.to_owned(),
-                })
+            let info = within("agent", client.info(InfoRequest {}))
                 .await?
                 .into_inner();
+            (info, String::new())
+        } else {
+            let info = within(
+                "agent",
+                client.prepare(PrepareRequest {
+                    model_version: version.to_owned(),
+                }),
+            )
+            .await?
+            .into_inner();
             let pin = info.version.clone();
             (info, pin)
         };
@@ -144,10 +167,8 @@ impl Peers {
             let encoder = self.encoder.as_ref().ok_or_else(|| {
                 Status::unavailable("a shared policy needs z1, and there is no encoder service")
             })?;
-            let cvae = encoder
-                .client
-                .clone()
-                .info(InfoRequest {})
+            let mut client = encoder.client.clone();
+            let cvae = within("encoder", client.info(InfoRequest {}))
                 .await?
                 .into_inner();
             check_grid(&cvae, grid, "cVAE")?;
@@ -168,10 +189,11 @@ impl Peers {
             .encoder
             .as_ref()
             .ok_or_else(|| Status::unavailable("no encoder service"))?;
-        let answer = encoder
-            .stream
-            .call(EncodeRequest { id: 0, history })
-            .await?;
+        let answer = within(
+            "encoder",
+            encoder.stream.call(EncodeRequest { id: 0, history }),
+        )
+        .await?;
         if !answer.error.is_empty() {
             return Err(Status::internal(format!("encoder: {}", answer.error)));
         }
@@ -191,14 +213,15 @@ impl Peers {
             .agent
             .as_ref()
             .ok_or_else(|| Status::unavailable("no agent service"))?;
-        let answer = agent
-            .stream
-            .call(DecideRequest {
+        let answer = within(
+            "agent",
+            agent.stream.call(DecideRequest {
                 id: 0,
                 features,
                 model_version: pin.to_owned(),
-            })
-            .await?;
+            }),
+        )
+        .await?;
         if !answer.error.is_empty() {
             return Err(Status::internal(format!("agent: {}", answer.error)));
         }

@@ -71,7 +71,7 @@ pub fn trial_from_row(row: &TrialRow) -> Trial {
         ended: row.ended_us.map(timestamp),
         agent_version: row.agent_version.clone(),
         seed: config.map_or(0, |c| c.seed),
-        error: String::new(),
+        error: row.error.clone().unwrap_or_default(),
         client: String::new(),
     }
 }

@@ -281,5 +281,6 @@ fn trial_row(h: &TrialHandle) -> TrialRow {
         ended_us: None,
         outcome: None,
         metrics: None,
+        error: None,
     }
 }

@@ -26,6 +26,7 @@ fn trial(id: &str, kind: &str, human: &str, started_us: i64) -> TrialRow {
         ended_us: None,
         outcome: None,
         metrics: None,
+        error: None,
     }
 }
 
@@ -124,6 +125,10 @@ async fn suite(store: &Datastore) {
         (Some(5_000), Some("truncated"), Some(metrics))
     );
     assert_eq!(b.layout, vec![0, 2, 0, 1]);
+    assert_eq!(
+        b.error, None,
+        "a trial that ended by the rules has no error"
+    );
     assert!(matches!(
         store.end_trial("zz", 1, "goal", &metrics).await,
         Err(DatastoreError::UnknownTrial(_))
@@ -169,6 +174,47 @@ async fn suite(store: &Datastore) {
     assert_eq!(
         ids(store.list_trials(&TrialFilter::default()).await.unwrap()),
         ["c", "a"]
+    );
+
+    // Trials left open (their orchestrator crashed) end as interrupted,
+    // with their steps' metrics and the reason; once.
+    let kept: Vec<StepRow> = (0..3).map(|i| step("c", i)).collect();
+    store.append_steps(&kept).await.unwrap();
+    let mut interrupted = store.interrupt_open(7_000).await.unwrap();
+    interrupted.sort();
+    assert_eq!(interrupted, ["a", "c"]);
+    let c = store.trial("c").await.unwrap();
+    assert_eq!(
+        (c.ended_us, c.outcome.as_deref()),
+        (Some(7_000), Some("interrupted"))
+    );
+    // Steps 0, 1, 2: humans -1, 1, 2 against the agent's 2; options on
+    // steps 0 and 2 (1.25 + 4 and 3.25 + 4 s).
+    let m = c.metrics.unwrap();
+    assert_eq!(
+        (
+            m.steps,
+            m.ha_interactions,
+            m.aa_followed,
+            m.return_,
+            m.success
+        ),
+        (3, 2, 1, -240.0, false)
+    );
+    assert!(
+        (m.machine_time_s - 12.5).abs() < 1e-9,
+        "{}",
+        m.machine_time_s
+    );
+    assert!(
+        c.error.as_deref().is_some_and(|e| e.contains("stopped")),
+        "{:?}",
+        c.error
+    );
+    assert_eq!(store.trial("a").await.unwrap().metrics.unwrap().steps, 0);
+    assert!(
+        store.interrupt_open(8_000).await.unwrap().is_empty(),
+        "marked once"
     );
 }
 
@@ -287,6 +333,7 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
                 ended_us: 9,
                 outcome: "truncated".to_owned(),
                 metrics,
+                error: String::new(),
             }))
             .await;
     }

@@ -26,6 +26,10 @@ pub struct TrialRow {
     pub outcome: Option<String>,
     /// The episode's metrics, once ended.
     pub metrics: Option<EpisodeMetrics>,
+    /// Why it ended early, when it did (a peer failed, its orchestrator
+    /// stopped).
+    #[serde(default)]
+    pub error: Option<String>,
 }
 
 /// How a recorded trial ended.
@@ -39,6 +43,9 @@ pub struct TrialEnd {
     pub outcome: String,
     /// Its episode metrics.
     pub metrics: EpisodeMetrics,
+    /// Why it ended early; empty when it ended by the rules or was
+    /// terminated.
+    pub error: String,
 }
 
 /// One recorded step.

@@ -24,6 +24,9 @@ pub struct Datastore {
     backend: Backend,
 }
 
+/// The error recorded with an interrupted trial.
+const INTERRUPTED: &str = "its orchestrator stopped without ending it (a crash?)";
+
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 
 fn json<T: serde::Serialize>(value: &T) -> String {
@@ -229,11 +232,12 @@ impl Datastore {
         }
         for end in ends {
             let done = sqlx::query(
-                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3 WHERE id = $4",
+                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 WHERE id = $5",
             )
             .bind(end.ended_us)
             .bind(&end.outcome)
             .bind(json(&end.metrics))
+            .bind(Some(&end.error).filter(|e| !e.is_empty()))
             .bind(&end.id)
             .execute(&mut *tx)
             .await?;
@@ -261,6 +265,7 @@ impl Datastore {
             ended_us,
             outcome: outcome.to_owned(),
             metrics: *metrics,
+            error: String::new(),
         };
         self.write(&[], &[], std::slice::from_ref(&end)).await
     }
@@ -283,6 +288,7 @@ impl Datastore {
                 ended_us,
                 outcome: name(v1::TrialOutcome::Interrupted),
                 metrics: StepRow::metrics(&self.steps(id, 0).await?),
+                error: INTERRUPTED.to_owned(),
             });
         }
         self.write(&[], &[], &ends).await?;
@@ -384,6 +390,7 @@ fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
         ended_us: row.try_get("ended_us")?,
         outcome: row.try_get("outcome")?,
         metrics: metrics.map(|m| parse(&m, "metrics")).transpose()?,
+        error: row.try_get("error")?,
     })
 }
 

@@ -238,6 +238,7 @@ impl Runner {
                     ended_us,
                     outcome: name(outcome),
                     metrics,
+                    error,
                 }))
                 .await;
         }
