@@ -454,6 +454,27 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
         .map(tonic::Response::into_inner)
 }
 
+/// StartTrial of `spec`, which must be refused; the status.
+async fn refused(channel: &Channel, spec: v1::TrialSpec) -> tonic::Status {
+    start(channel, spec).await.expect_err("the spec is refused")
+}
+
+/// A client trial on `grid`.
+fn on_grid(grid: v1::GridConfig) -> v1::TrialSpec {
+    v1::TrialSpec {
+        grid: Some(grid),
+        ..client_spec(false)
+    }
+}
+
+/// A trial of `human`, otherwise as [`client_spec`].
+fn with_human(human: v1::human_spec::Kind) -> v1::TrialSpec {
+    v1::TrialSpec {
+        human: Some(v1::HumanSpec { kind: Some(human) }),
+        ..client_spec(false)
+    }
+}
+
 /// Every size a client controls is bounded (issue 13, "unbounded requests"):
 /// refused with INVALID_ARGUMENT and a short message that does not echo the
 /// oversized value, and nothing of it is kept.
@@ -462,67 +483,49 @@ fn oversized_requests_are_refused_without_echoing_them() {
     with_platform(|p| async move {
         let channel = p.channel.clone();
         let huge = "q".repeat(1 << 20);
-        let long_episode = start(
+        let long_episode = refused(
             &channel,
-            v1::TrialSpec {
-                grid: Some(v1::GridConfig {
-                    max_steps: Some(4_000_000_000),
-                    ..v1::GridConfig::default()
-                }),
-                ..client_spec(false)
-            },
+            on_grid(v1::GridConfig {
+                max_steps: Some(4_000_000_000),
+                ..v1::GridConfig::default()
+            }),
         )
-        .await
-        .unwrap_err();
+        .await;
         assert!(
             long_episode.message().contains("max_steps"),
             "{long_episode}"
         );
-        let big_label = start(
+        let labelled = |labels| v1::TrialSpec {
+            labels,
+            ..client_spec(false)
+        };
+        let big_label = refused(
             &channel,
-            v1::TrialSpec {
-                labels: [("study".to_owned(), "l".repeat(3 << 20))].into(),
-                ..client_spec(false)
-            },
+            labelled([("study".to_owned(), "l".repeat(3 << 20))].into()),
         )
-        .await
-        .unwrap_err();
-        let many_labels = start(
+        .await;
+        let many_labels = refused(
             &channel,
-            v1::TrialSpec {
-                labels: (0..1000).map(|i| (i.to_string(), String::new())).collect(),
-                ..client_spec(false)
-            },
+            labelled((0..1000).map(|i| (i.to_string(), String::new())).collect()),
         )
-        .await
-        .unwrap_err();
-        let long_name = start(
+        .await;
+        let long_name = refused(
             &channel,
-            v1::TrialSpec {
-                human: Some(v1::HumanSpec {
-                    kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
-                        name: huge.clone(),
-                    })),
-                }),
-                ..client_spec(false)
-            },
+            with_human(v1::human_spec::Kind::Client(v1::ClientHuman {
+                name: huge.clone(),
+            })),
         )
-        .await
-        .unwrap_err();
-        let long_replay = start(
+        .await;
+        let long_replay = refused(
             &channel,
             v1::TrialSpec {
-                human: Some(v1::HumanSpec {
-                    kind: Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
-                        trial_ids: vec!["t".to_owned(); 5000],
-                    })),
-                }),
                 agent: model("latest"),
-                ..v1::TrialSpec::default()
+                ..with_human(v1::human_spec::Kind::Replay(v1::ReplayHuman {
+                    trial_ids: vec!["t".to_owned(); 5000],
+                }))
             },
         )
-        .await
-        .unwrap_err();
+        .await;
         let mut orchestrator = OrchestratorClient::new(channel.clone());
         let mut datastore = DatastoreClient::new(channel.clone());
         let long_get = orchestrator
@@ -576,35 +579,18 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     with_platform(|p| async move {
         let channel = p.channel.clone();
         let mut orchestrator = OrchestratorClient::new(channel.clone());
-        let bad_grid = start(
-            &channel,
-            v1::TrialSpec {
-                grid: Some(v1::GridConfig {
-                    n_c: Some(1),
-                    ..v1::GridConfig::default()
-                }),
-                ..client_spec(false)
-            },
-        )
-        .await
-        .unwrap_err();
-        assert_eq!(bad_grid.code(), Code::InvalidArgument, "{bad_grid}");
-        let nobody = start(&channel, v1::TrialSpec::default()).await.unwrap_err();
-        assert_eq!(nobody.code(), Code::InvalidArgument, "{nobody}");
-        let other_grid = start(
-            &channel,
-            v1::TrialSpec {
-                grid: Some(v1::GridConfig {
-                    n_c: Some(6),
-                    ..v1::GridConfig::default()
-                }),
-                agent: model("latest"),
-                ..client_spec(false)
-            },
-        )
-        .await
-        .unwrap_err();
-        assert_eq!(other_grid.code(), Code::InvalidArgument, "{other_grid}");
+        let sectors = |n| v1::GridConfig {
+            n_c: Some(n),
+            ..v1::GridConfig::default()
+        };
+        let other_grid = v1::TrialSpec {
+            agent: model("latest"),
+            ..on_grid(sectors(6))
+        };
+        for spec in [on_grid(sectors(1)), v1::TrialSpec::default(), other_grid] {
+            let status = refused(&channel, spec).await;
+            assert_eq!(status.code(), Code::InvalidArgument, "{status}");
+        }
         for status in [
             orchestrator
                 .get_trial(GetTrialRequest { id: "nope".into() })

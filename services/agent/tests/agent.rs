@@ -14,7 +14,7 @@ use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{DecideRequest, InfoRequest, PrepareRequest};
 use tandem_registry::{Registry, follow_into, publish};
-use tandem_serving::auth::{Bearer, authed};
+use tandem_serving::auth::{Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
@@ -54,14 +54,11 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let registry_addr = listener.local_addr().unwrap();
     let pending = std::future::pending();
     tokio::spawn(tandem_registry::serve(listener, registry, pending));
-    let mut registry = ModelRegistryClient::new(authed(
-        Endpoint::from_shared(format!("http://{registry_addr}"))
-            .unwrap()
-            .connect()
+    let mut registry = ModelRegistryClient::new(
+        connect(format!("http://{registry_addr}"), Bearer::default())
             .await
             .unwrap(),
-        Bearer::default(),
-    ));
+    );
     // Agent server, following the registry.
     let slot = Arc::new(ModelSlot::default());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();

@@ -12,12 +12,11 @@ use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
 use tandem_registry::{Registry, follow_into};
-use tandem_serving::auth::{Bearer, authed};
+use tandem_serving::auth::{Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
 use tonic::Code;
-use tonic::transport::Endpoint;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -46,14 +45,11 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
         Arc::clone(&registry),
         pending,
     ));
-    let client = ModelRegistryClient::new(authed(
-        Endpoint::from_shared(format!("http://{registry_addr}"))
-            .unwrap()
-            .connect()
+    let client = ModelRegistryClient::new(
+        connect(format!("http://{registry_addr}"), Bearer::default())
             .await
             .unwrap(),
-        Bearer::default(),
-    ));
+    );
     let slot = Arc::new(EncoderSlot::default());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();

@@ -8,9 +8,10 @@
 //! (SQLite has one write lock: trial rows written beside the writer waited
 //! behind it). Order is kept: `StartTrial` waits until its trial's row is
 //! committed, before any step; a trial's end is written with or after its
-//! steps. A failed write is retried; a refused batch is written again trial
-//! by trial; when the queue closes (shutdown), the writer drains it before
-//! returning.
+//! steps. A write the database fails is retried until it is back (for up
+//! to [`OUTAGE`], the trials waiting on the full queue meanwhile); a
+//! refused batch is written again trial by trial; when the queue closes
+//! (shutdown), the writer drains it before returning.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -37,8 +38,13 @@ pub enum Record {
 const QUEUE: usize = 16_384;
 /// Most records in one transaction.
 const BATCH: usize = 4096;
-/// Attempts per write before it is given up (logged as an error).
-const ATTEMPTS: u32 = 5;
+/// How long the database may fail a write before the write is given up
+/// (logged as an error): an outage shorter than this loses nothing. The
+/// queue fills meanwhile and trials wait on it (backpressure), so nothing
+/// is dropped in between.
+pub const OUTAGE: Duration = Duration::from_secs(300);
+/// The longest wait between two attempts.
+const MAX_BACKOFF: Duration = Duration::from_secs(1);
 
 /// The trials' handle to the writer.
 #[derive(Debug, Clone)]
@@ -162,25 +168,37 @@ async fn write_each(
     }
 }
 
+/// Runs `attempt` until it succeeds, the database refuses it (which no
+/// retry changes), or it has failed for [`OUTAGE`]; waits 50 ms, doubling
+/// up to [`MAX_BACKOFF`], between attempts.
 async fn retry<F, Fut>(mut attempt: F) -> Result<(), DatastoreError>
 where
     F: FnMut() -> Fut,
     Fut: Future<Output = Result<(), DatastoreError>>,
 {
+    let started = tokio::time::Instant::now();
     let mut delay = Duration::from_millis(50);
-    let mut n = 1;
+    let mut n = 1u32;
     loop {
         match attempt().await {
-            Ok(()) => return Ok(()),
-            // A refusal will not go away by retrying.
-            Err(e @ (DatastoreError::Conflict(_) | DatastoreError::UnknownTrial(_))) => {
-                return Err(e);
+            Ok(()) => {
+                if n > 1 {
+                    tracing::info!(
+                        attempts = n,
+                        "the datastore is back; the write went through"
+                    );
+                }
+                return Ok(());
             }
-            Err(e) if n == ATTEMPTS => return Err(e),
+            // Only the database failing (a lost connection, a server
+            // restarting) may pass; a refusal or a bad record will not.
+            Err(e) if !e.is_transient() || started.elapsed() >= OUTAGE => return Err(e),
             Err(e) => {
-                tracing::warn!(error = %e, attempt = n, "datastore write failed; retrying");
+                if n == 1 || n.is_power_of_two() {
+                    tracing::warn!(error = %e, attempt = n, "datastore write failed; retrying");
+                }
                 tokio::time::sleep(delay).await;
-                delay *= 2;
+                delay = (delay * 2).min(MAX_BACKOFF);
                 n += 1;
             }
         }

@@ -4,6 +4,8 @@
 //! `postgres://postgres@127.0.0.1:5432/postgres`, which `./dev test` makes
 //! sure is running); each test creates and drops its own database.
 
+use std::sync::Arc;
+
 use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_orchestrator::datastore::{
     Backend, Datastore, DatastoreError, StepRow, TrialFilter, TrialRow,
@@ -251,8 +253,9 @@ async fn sqlite_datastore() {
     );
 }
 
-#[tokio::test]
-async fn postgres_datastore() {
+/// A fresh database on the test server (`./dev test` makes sure one runs):
+/// the server's admin pool, the database's name and its URL.
+async fn fresh_postgres() -> (sqlx::AnyPool, String, String) {
     let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
         .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
     sqlx::any::install_default_drivers();
@@ -275,14 +278,134 @@ async fn postgres_datastore() {
         Some((server, _)) => format!("{server}/{name}"),
         None => unreachable!(),
     };
+    (admin, name, url)
+}
+
+async fn drop_database(admin: &sqlx::AnyPool, name: &str) {
+    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
+        .execute(admin)
+        .await
+        .unwrap();
+}
+
+#[tokio::test]
+async fn postgres_datastore() {
+    let (admin, name, url) = fresh_postgres().await;
     let store = Datastore::connect(&url).await.unwrap();
     assert_eq!(store.backend(), Backend::Postgres);
     suite(&store).await;
     store.close().await;
-    sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .unwrap();
+    drop_database(&admin, &name).await;
+}
+
+/// A TCP proxy in front of the database that can be cut: every connection
+/// through it closed and new ones refused, as a server restart or a network
+/// fault does.
+struct Proxy {
+    addr: std::net::SocketAddr,
+    up: Arc<std::sync::atomic::AtomicBool>,
+    links: Arc<std::sync::Mutex<Vec<tokio::task::JoinHandle<()>>>>,
+}
+
+impl Proxy {
+    async fn to(target: String) -> Self {
+        use std::sync::atomic::Ordering;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let up = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let links = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let (open, held) = (Arc::clone(&up), Arc::clone(&links));
+        tokio::spawn(async move {
+            while let Ok((mut client, _)) = listener.accept().await {
+                if !open.load(Ordering::SeqCst) {
+                    continue; // dropped: the connection is refused
+                }
+                let target = target.clone();
+                held.lock().unwrap().push(tokio::spawn(async move {
+                    if let Ok(mut server) = tokio::net::TcpStream::connect(&target).await {
+                        let _ = tokio::io::copy_bidirectional(&mut client, &mut server).await;
+                    }
+                }));
+            }
+        });
+        Self { addr, up, links }
+    }
+
+    fn cut(&self) {
+        self.up.store(false, std::sync::atomic::Ordering::SeqCst);
+        for link in self.links.lock().unwrap().drain(..) {
+            link.abort();
+        }
+    }
+
+    fn restore(&self) {
+        self.up.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// PostgreSQL gone for a while (issue 13: a 20 s outage lost whole trials):
+/// the writer keeps the records and writes them once it is back; nothing is
+/// lost, nothing written twice.
+#[tokio::test]
+async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
+    use tandem_orchestrator::{Record, Recorder};
+    let (admin, name, url) = fresh_postgres().await;
+    let server = url::Url::parse(&url).unwrap();
+    let proxy = Proxy::to(format!(
+        "{}:{}",
+        server.host_str().unwrap(),
+        server.port().unwrap_or(5432)
+    ))
+    .await;
+    let mut through = server.clone();
+    through.set_port(Some(proxy.addr.port())).unwrap();
+    through.set_host(Some("127.0.0.1")).unwrap();
+    let store = Datastore::connect(through.as_str()).await.unwrap();
+    let (recorder, writer) = Recorder::start(store.clone());
+    for id in ["x", "y"] {
+        recorder
+            .insert_trial(trial(id, "shared", "medium", 1))
+            .await
+            .unwrap();
+    }
+    recorder.send(Record::Step(Box::new(step("x", 0)))).await;
+    proxy.cut();
+    for id in ["x", "y"] {
+        let from = u32::from(id == "x");
+        for i in from..100 {
+            recorder.send(Record::Step(Box::new(step(id, i)))).await;
+        }
+        recorder
+            .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
+                id: id.to_owned(),
+                ended_us: 9,
+                outcome: "truncated".to_owned(),
+                metrics: EpisodeMetrics::default(),
+                error: String::new(),
+            }))
+            .await;
+    }
+    // The outage: longer than the writer's first attempts and their
+    // backoff together.
+    tokio::time::sleep(std::time::Duration::from_secs(5)).await;
+    proxy.restore();
+    recorder.close(writer).await;
+    store.close().await;
+    let direct = Datastore::connect(&url).await.unwrap();
+    for id in ["x", "y"] {
+        let steps = direct.steps(id, 0).await.unwrap();
+        assert_eq!(
+            steps.iter().map(|s| s.step).collect::<Vec<_>>(),
+            (0..100).collect::<Vec<_>>(),
+            "trial {id}: every step, once, in order"
+        );
+        assert_eq!(
+            direct.trial(id).await.unwrap().outcome.as_deref(),
+            Some("truncated")
+        );
+    }
+    direct.close().await;
+    drop_database(&admin, &name).await;
 }
 
 #[tokio::test]

@@ -10,12 +10,11 @@ use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
 };
 use tandem_registry::{CHUNK_BYTES, Registry, checkpoint_chunks, publish, serve};
-use tandem_serving::auth::{AuthChannel, Bearer, authed};
+use tandem_serving::auth::{AuthChannel, Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
 use tokio_stream::StreamExt;
 use tonic::Code;
-use tonic::transport::Endpoint;
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -37,14 +36,11 @@ async fn spawn(
     tokio::spawn(serve(listener, registry, async {
         let _ = stopped.await;
     }));
-    let client = ModelRegistryClient::new(authed(
-        Endpoint::from_shared(format!("http://{addr}"))
-            .unwrap()
-            .connect()
+    let client = ModelRegistryClient::new(
+        connect(format!("http://{addr}"), Bearer::default())
             .await
             .unwrap(),
-        Bearer::default(),
-    ));
+    );
     (client, stop)
 }
 

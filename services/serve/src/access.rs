@@ -57,8 +57,19 @@ impl GuardArgs {
     }
 }
 
+/// A service's access: who it lets in, and the token it sends its peers.
+#[derive(Debug, Clone, Default, Args)]
+pub struct ServiceAccess {
+    /// Who it lets in.
+    #[command(flatten)]
+    pub guard: GuardArgs,
+    /// What it sends.
+    #[command(flatten)]
+    pub token: TokenArg,
+}
+
 /// The token a process sends with its calls.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, Default, Args)]
 pub struct TokenArg {
     /// The bearer token sent with every call (`tandem token add` makes one).
     #[arg(long, global = true, env = "TANDEM_TOKEN", hide_env_values = true)]

@@ -15,7 +15,7 @@ mod telemetry;
 use anyhow::{Context, Result};
 use clap::Subcommand;
 
-pub use access::{GuardArgs, TokenArg, TokenCommand, token};
+pub use access::{GuardArgs, ServiceAccess, TokenArg, TokenCommand, token};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,

@@ -10,7 +10,7 @@ use tandem_gateway::guard::Access;
 use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
 use tokio::sync::watch;
 
-use crate::access::{GuardArgs, TokenArg};
+use crate::access::{ServiceAccess, TokenArg};
 use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
@@ -128,16 +128,14 @@ pub struct OrchestratorArgs {
     #[arg(long, default_value = "tandem-cache")]
     cache: PathBuf,
     #[command(flatten)]
-    guard: GuardArgs,
-    #[command(flatten)]
-    token: TokenArg,
+    access: ServiceAccess,
 }
 
 /// The orchestrator and datastore services alone.
 pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
-    let guard = args.guard.guard(args.listen, None)?;
+    let guard = args.access.guard.guard(args.listen, None)?;
     let listener = bind(args.listen).await?;
-    let bearer = args.token.bearer()?;
+    let bearer = args.access.token.bearer()?;
     let peer = |addr: &Option<String>| addr.as_deref().map(|a| channel(a, &bearer)).transpose();
     let part = OrchestratorPart::new(
         &args.datastore,
@@ -175,9 +173,7 @@ pub struct ModelServiceArgs {
     #[arg(long, default_value = "tandem-cache")]
     cache: PathBuf,
     #[command(flatten)]
-    guard: GuardArgs,
-    #[command(flatten)]
-    token: TokenArg,
+    access: ServiceAccess,
 }
 
 /// Which model service to run alone.
@@ -191,9 +187,9 @@ pub enum ModelService {
 
 /// The agent or the encoder alone, on `--listen`, until a signal.
 pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -> Result<()> {
-    let registry = channel(&args.registry, &args.token.bearer()?)?;
+    let registry = channel(&args.registry, &args.access.token.bearer()?)?;
     let mut stack = Stack {
-        guard: args.guard.guard(args.listen, None)?,
+        guard: args.access.guard.guard(args.listen, None)?,
         ..Stack::default()
     };
     let what = match which {

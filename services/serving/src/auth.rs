@@ -427,6 +427,18 @@ pub fn authed(channel: Channel, bearer: Bearer) -> AuthChannel {
     InterceptedService::new(channel, bearer)
 }
 
+/// Connects to `url` at once (not lazily, as a test or a one-off client
+/// wants), every call carrying `bearer`'s token.
+///
+/// # Errors
+/// A bad URL, or no server there.
+pub async fn connect(url: String, bearer: Bearer) -> Result<AuthChannel, tonic::transport::Error> {
+    let channel = tonic::transport::Endpoint::from_shared(url)?
+        .connect()
+        .await?;
+    Ok(authed(channel, bearer))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -25,3 +25,34 @@ pub enum DatastoreError {
     #[error("migration: {0}")]
     Migration(#[from] sqlx::migrate::MigrateError),
 }
+
+impl DatastoreError {
+    /// Whether the database failed rather than refused: a lost or refused
+    /// connection, a server restarting or shutting down, a lock or
+    /// serialisation conflict. Such a write may succeed when tried again; a
+    /// refusal (a constraint, a value the database cannot store) will not.
+    pub fn is_transient(&self) -> bool {
+        let DatastoreError::Database(e) = self else {
+            return false;
+        };
+        match e {
+            sqlx::Error::Io(_)
+            | sqlx::Error::Tls(_)
+            | sqlx::Error::Protocol(_)
+            | sqlx::Error::PoolTimedOut
+            | sqlx::Error::WorkerCrashed => true,
+            sqlx::Error::Database(db) => db.code().is_some_and(|code| {
+                // PostgreSQL: connection exceptions (08…), shutdown and
+                // "cannot connect now" (57P0…), serialisation failure and
+                // deadlock (40001, 40P01); SQLite: BUSY (5) and LOCKED (6).
+                code.starts_with("08")
+                    || code.starts_with("57P0")
+                    || code == "40001"
+                    || code == "40P01"
+                    || code == "5"
+                    || code == "6"
+            }),
+            _ => false,
+        }
+    }
+}

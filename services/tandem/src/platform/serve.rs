@@ -17,8 +17,8 @@ use tokio::sync::watch;
 use tonic::server::NamedService;
 
 use tandem_serve::{
-    Extra, GuardArgs, OrchestratorPart, Stack, TokenArg, WebArgs, agent, bind, cache_dir, channel,
-    encoder, open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
+    Extra, GuardArgs, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind, cache_dir,
+    channel, encoder, open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -246,14 +246,12 @@ pub struct TrainerArgs {
     #[arg(long)]
     no_shipped_models: bool,
     #[command(flatten)]
-    guard: GuardArgs,
-    #[command(flatten)]
-    token: TokenArg,
+    access: ServiceAccess,
 }
 
 /// The trainer and model registry alone.
 pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
-    let guard = args.guard.guard(args.listen, None)?;
+    let guard = args.access.guard.guard(args.listen, None)?;
     let listener = bind(args.listen).await?;
     let registry = open_registry(&args.registry_dir)?;
     if !args.no_shipped_models {
@@ -263,7 +261,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
         registry.clone(),
         args.orchestrator
             .as_deref()
-            .map(|o| channel(o, &args.token.bearer()?))
+            .map(|o| channel(o, &args.access.token.bearer()?))
             .transpose()?,
     );
     println!("tandem trainer: on {}", listener.local_addr()?);
