@@ -775,6 +775,58 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
     });
 }
 
+/// SIGTERM while StartTrials are in flight leaves no trial open: each one
+/// is refused, or starts and is terminated with its records written.
+#[test]
+fn sigterm_during_start_trials_leaves_no_trial_open() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let up = Process::up(data.path(), &[]);
+        let channel = up.channel().await;
+        let (tx, mut answers) = mpsc::channel(64);
+        for _ in 0..48 {
+            let (channel, tx) = (channel.clone(), tx.clone());
+            tokio::spawn(async move {
+                let _ = tx.send(start(&channel, client_spec(true)).await).await;
+            });
+        }
+        drop(tx);
+        // The first answer: the others are in flight.
+        let first = answers.recv().await.expect("an answer");
+        let stopped = tokio::task::spawn_blocking(move || up.stop())
+            .await
+            .unwrap();
+        assert!(stopped.success(), "a clean exit on SIGTERM");
+        let mut answered = vec![first];
+        while let Some(answer) = answers.recv().await {
+            answered.push(answer);
+        }
+        assert!(answered.iter().any(Result::is_ok), "some trials started");
+        let again = Process::up(data.path(), &[]);
+        let channel = again.channel().await;
+        let recorded = DatastoreClient::new(channel.clone())
+            .list_trials(ListRecordedTrialsRequest::default())
+            .await
+            .unwrap()
+            .into_inner()
+            .trials;
+        let started = answered.iter().filter_map(|a| a.as_ref().ok());
+        for id in recorded.iter().map(|t| &t.id).chain(started.map(|t| &t.id)) {
+            let trial = OrchestratorClient::new(channel.clone())
+                .get_trial(GetTrialRequest { id: id.clone() })
+                .await
+                .unwrap()
+                .into_inner();
+            assert_eq!(
+                trial.outcome(),
+                v1::TrialOutcome::Terminated,
+                "trial {id} was left open by the shutdown"
+            );
+        }
+        assert!(again.stop().success());
+    });
+}
+
 /// A peer that stops answering (SIGSTOP: a hung host) fails the call that
 /// needs it within the peer deadline instead of holding `StartTrial`.
 #[test]

@@ -96,6 +96,9 @@ impl Trials {
         if self.closing.load(Ordering::Acquire) {
             return Err(Status::unavailable("the orchestrator is shutting down"));
         }
+        // A start in flight counts as a task: shutdown waits for it, and a
+        // trial it registers after shutdown began is ended at once (below).
+        let _starting = self.tasks.token();
         let config = TrialConfig::from_proto(spec, rand::random())?;
         if config.record && self.datastore.is_none() {
             return Err(Status::failed_precondition(
@@ -201,6 +204,9 @@ impl Trials {
             }
             .instrument(span),
         );
+        if self.closing.load(Ordering::Acquire) {
+            handle.terminate();
+        }
         Ok(handle)
     }
 
@@ -256,7 +262,9 @@ impl Trials {
     }
 
     /// Ends every running trial (outcome TERMINATED) and waits for them to
-    /// finish and hand their records to the writer; refuses new trials.
+    /// finish and hand their records to the writer; refuses new trials, and
+    /// waits for the starts in flight (a trial one of them registers now is
+    /// terminated as it starts).
     pub async fn shutdown(&self) {
         self.closing.store(true, Ordering::Release);
         for trial in self.list() {
