@@ -1,6 +1,7 @@
 //! What every Tandem gRPC server shares: gRPC health and reflection over
 //! `tandem.v1` (and health's own protos), serving on a listener until a
-//! shutdown, and long-lived request streams answered in batches. Kept out of
+//! shutdown (every call checked by [`auth`]'s guard), and long-lived
+//! request streams answered in batches. Kept out of
 //! `tandem-proto`, which is the wire and nothing else.
 
 use std::pin::Pin;
