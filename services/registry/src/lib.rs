@@ -14,6 +14,6 @@ mod slot;
 mod store;
 
 pub use client::{checkpoint_chunks, fetch, follow, publish};
-pub use service::{CHUNK_BYTES, RegistryService, serve};
+pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};

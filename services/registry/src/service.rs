@@ -12,13 +12,14 @@ use tandem_proto::v1::{
 };
 use tandem_serving::{BoxStream, standard_routes};
 use tokio::net::TcpListener;
+use tokio::sync::Semaphore;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::BroadcastStream;
 use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::store::{MAX_MODEL_BYTES, Registry, RegistryError};
+use super::store::{MAX_MODEL_BYTES, Registry, RegistryError, check_header};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;
@@ -39,16 +40,24 @@ impl From<RegistryError> for Status {
     }
 }
 
+/// Uploads received at once, at most (each may hold up to
+/// [`MAX_MODEL_BYTES`] in memory until it is written).
+pub const MAX_UPLOADS: usize = 2;
+
 /// The gRPC service.
 #[derive(Debug, Clone)]
 pub struct RegistryService {
     registry: Arc<Registry>,
+    uploads: Arc<Semaphore>,
 }
 
 impl RegistryService {
     /// Serves `registry`.
     pub fn new(registry: Arc<Registry>) -> Self {
-        Self { registry }
+        Self {
+            registry,
+            uploads: Arc::new(Semaphore::new(MAX_UPLOADS)),
+        }
     }
 }
 
@@ -74,6 +83,11 @@ impl ModelRegistry for RegistryService {
         &self,
         request: Request<Streaming<ModelChunk>>,
     ) -> Result<Response<ModelVersion>, Status> {
+        let _upload = Arc::clone(&self.uploads).try_acquire_owned().map_err(|_| {
+            Status::resource_exhausted(format!(
+                "{MAX_UPLOADS} uploads are in progress; try again when one is done"
+            ))
+        })?;
         let mut stream = request.into_inner();
         let header = match stream.next().await {
             Some(Ok(ModelChunk {
@@ -86,6 +100,8 @@ impl ModelRegistry for RegistryService {
                 ));
             }
         };
+        // Refused on the header, before any weights are buffered.
+        check_header(&header.name, &header.manifest_json)?;
         let mut weights = Vec::new();
         while let Some(chunk) = stream.next().await {
             match chunk?.kind {

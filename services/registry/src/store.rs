@@ -64,6 +64,18 @@ fn valid_name(name: &str) -> bool {
             .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-' || b == b'_')
 }
 
+/// Checks what an upload's header says (its name and manifest) before its
+/// weights arrive.
+///
+/// # Errors
+/// [`RegistryError::InvalidName`], [`RegistryError::InvalidModel`].
+pub fn check_header(name: &str, manifest_json: &str) -> Result<(), RegistryError> {
+    if !valid_name(name) {
+        return Err(RegistryError::InvalidName(name.to_owned()));
+    }
+    describe(name, 0, manifest_json.to_owned(), 0, SystemTime::now()).map(|_| ())
+}
+
 fn describe(
     name: &str,
     version: u32,
@@ -141,16 +153,13 @@ impl Registry {
         manifest_json: &str,
         weights: &[u8],
     ) -> Result<ModelVersion, RegistryError> {
-        if !valid_name(name) {
-            return Err(RegistryError::InvalidName(name.to_owned()));
-        }
+        // Validate before taking the lock or touching the disk.
+        check_header(name, manifest_json)?;
         if weights.len() > MAX_MODEL_BYTES {
             return Err(RegistryError::TooLarge);
         }
         safetensors::SafeTensors::deserialize(weights)
             .map_err(|e| RegistryError::InvalidModel(format!("weights: {e}")))?;
-        // Validate before taking the lock or touching the disk.
-        describe(name, 0, manifest_json.to_owned(), 0, SystemTime::now())?;
         let mut versions = self.versions.lock().unwrap_or_else(|e| e.into_inner());
         let list = versions.entry(name.to_owned()).or_default();
         let version = list.last().map_or(1, |v| v.version + 1);

@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Duration;
 
 use tandem_models::Policy;
 use tandem_proto::v1::model_chunk::Kind;
@@ -9,7 +10,7 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
 };
-use tandem_registry::{CHUNK_BYTES, Registry, checkpoint_chunks, publish, serve};
+use tandem_registry::{CHUNK_BYTES, MAX_UPLOADS, Registry, checkpoint_chunks, publish, serve};
 use tandem_serving::auth::{AuthChannel, Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -236,10 +237,61 @@ async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
         })
     });
     for f in fetches {
-        tokio::time::timeout(std::time::Duration::from_secs(120), f)
+        tokio::time::timeout(Duration::from_secs(120), f)
             .await
             .expect("a fetch hung")
             .unwrap();
     }
     let _ = stop.send(());
+}
+
+/// An upload is judged on its header (issue 13: a 255 MB garbage upload was
+/// buffered before it was refused, four at once took 1.5 GB): a bad header
+/// is refused while its sender is still sending, and at most
+/// [`MAX_UPLOADS`] are received at once.
+#[tokio::test]
+async fn uploads_are_refused_on_their_header_and_bounded_in_number() {
+    let dir = TempDir::new().unwrap();
+    let (client, _stop) = spawn(dir.path()).await;
+    let header = |name: &str, manifest: &str| ModelChunk {
+        kind: Some(Kind::Header(ModelHeader {
+            name: name.to_owned(),
+            manifest_json: manifest.to_owned(),
+            version: 0,
+        })),
+    };
+    // Streams that never end: only an answer on the header returns.
+    let endless =
+        |first: ModelChunk| tokio_stream::iter(vec![first]).chain(tokio_stream::pending());
+    for bad in [header("pretrain", "not json"), header("../etc", "{}")] {
+        let mut c = client.clone();
+        let refused = tokio::time::timeout(Duration::from_secs(60), c.publish(endless(bad)))
+            .await
+            .expect("answered on the header, before the upload ends")
+            .unwrap_err();
+        assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
+    }
+    let manifest = std::fs::read_to_string(asset("pretrain").join("manifest.json")).unwrap();
+    let mut held = Vec::new();
+    for _ in 0..MAX_UPLOADS {
+        let mut c = client.clone();
+        let first = header("pretrain", &manifest);
+        held.push(tokio::spawn(async move { c.publish(endless(first)).await }));
+    }
+    // One more is refused while those are held open. A probe with a bad
+    // header answers at once either way: INVALID_ARGUMENT while the held
+    // uploads are still on their way in, RESOURCE_EXHAUSTED once they are.
+    let refused = loop {
+        let probe = tokio_stream::iter(vec![header("pretrain", "not json")]);
+        let status = client.clone().publish(probe).await.unwrap_err();
+        match status.code() {
+            Code::ResourceExhausted => break status,
+            Code::InvalidArgument => tokio::task::yield_now().await,
+            _ => panic!("{status}"),
+        }
+    };
+    assert!(refused.message().contains("uploads"), "{refused}");
+    for h in held {
+        h.abort();
+    }
 }
