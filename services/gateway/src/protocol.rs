@@ -99,6 +99,8 @@ pub enum ErrorCode {
     InvalidSettings,
     /// The orchestrator could not be reached or failed.
     Unavailable,
+    /// The page sent more messages than its budget; this one was dropped.
+    RateLimited,
 }
 
 /// Why a browser message was refused.

@@ -12,9 +12,9 @@
 //! session still holds the slot (a second tab, a dropped network not yet
 //! noticed) takes it over: the old session is told `replaced` and ends.
 
-mod watching;
-
+mod metered;
 mod play;
+mod watching;
 
 use std::sync::Arc;
 
@@ -34,6 +34,7 @@ use crate::protocol::{
 };
 use crate::view::Board;
 
+use metered::{MESSAGE_BURST, MESSAGES_PER_SECOND, Metered};
 use play::play;
 use watching::watch_trial;
 
@@ -56,15 +57,22 @@ pub async fn upgrade(State(gw): State<Gateway>, ws: WebSocketUpgrade) -> Respons
 }
 
 /// What a session talks over: axum's WebSocket, or anything with its two
-/// halves (the unit tests use a pair of channels).
+/// halves (the unit tests use a pair of channels), with its page's budget
+/// of messages ([`Metered`]).
 pub trait Socket:
     Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send
 {
+    /// Spends one message of the page's budget; false when it is spent.
+    fn admit(&mut self) -> bool;
 }
 
-impl<T> Socket for T where
-    T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send
+impl<T> Socket for Metered<T>
+where
+    T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
 {
+    fn admit(&mut self) -> bool {
+        Metered::admit(self)
+    }
 }
 
 /// Why a session loop returned.
@@ -86,6 +94,14 @@ enum Received {
 async fn receive(socket: &mut impl Socket) -> Received {
     match socket.next().await {
         None | Some(Err(_)) | Some(Ok(Message::Close(_))) => Received::Gone,
+        Some(Ok(Message::Text(_) | Message::Binary(_))) if !socket.admit() => {
+            Received::Refused(ProtocolError::new(
+                ErrorCode::RateLimited,
+                format!(
+                    "more than {MESSAGES_PER_SECOND} messages a second (bursts of {MESSAGE_BURST}); this one was dropped"
+                ),
+            ))
+        }
         Some(Ok(Message::Text(text))) => match parse(text.as_str()) {
             Ok(m) => Received::Message(m),
             Err(e) => Received::Refused(e),
@@ -107,7 +123,11 @@ async fn send(socket: &mut impl Socket, message: &ServerMessage) -> bool {
 }
 
 /// Serves one socket until the page goes or the gateway stops.
-async fn run(gw: Gateway, mut socket: impl Socket) {
+async fn run<T>(gw: Gateway, socket: T)
+where
+    T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
+{
+    let mut socket = Metered::new(socket);
     let mut stop = gw.stopping();
     loop {
         let received = tokio::select! {

@@ -114,3 +114,30 @@ async fn a_join_with_a_token_nobody_issued_is_refused() {
     page.to_session.send(Message::Close(None)).unwrap();
     task.await.unwrap();
 }
+
+#[tokio::test]
+async fn a_flooding_page_is_answered_rate_limited_and_keeps_its_session() {
+    let (mut page, task) = session();
+    let flood = 2000;
+    for _ in 0..flood {
+        page.say(r#"{"v":1,"type":"ping"}"#);
+    }
+    let (mut pongs, mut limited) = (0, 0);
+    for _ in 0..flood {
+        let answer = page.hear().await;
+        match (answer["type"].as_str(), answer["code"].as_str()) {
+            (Some("pong"), _) => pongs += 1,
+            (Some("error"), Some("rate_limited")) => limited += 1,
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    // The burst is answered; past it, the budget refills at 200 a second,
+    // far slower than this page sends.
+    assert!(
+        pongs >= 400 && limited > 0,
+        "{pongs} pongs, {limited} limited"
+    );
+    assert!(pongs < flood, "{pongs} pongs");
+    drop(page);
+    task.await.unwrap();
+}
