@@ -274,8 +274,11 @@ impl Guard {
         let Some(needed) = required(path) else {
             return Ok(None);
         };
+        // The scheme's name is case-insensitive (RFC 9110 §11.1).
         let token = authorization
-            .and_then(|h| h.strip_prefix("Bearer "))
+            .and_then(|h| h.split_once(' '))
+            .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+            .map(|(_, token)| token)
             .ok_or_else(|| {
                 Status::unauthenticated("this server needs a token: authorization: Bearer TOKEN")
             })?;
@@ -483,6 +486,7 @@ mod tests {
             "no Bearer prefix"
         );
         assert_eq!(code(join, Some(bearer(&ada).as_str())), Ok(()));
+        assert_eq!(code(join, Some(format!("bearer {ada}").as_str())), Ok(()));
         for path in [start, delete, publish] {
             assert_eq!(
                 code(path, Some(bearer(&ada).as_str())),
