@@ -126,13 +126,13 @@ pub fn token(command: &TokenCommand) -> Result<()> {
             let token = auth::add_token(file, name, *role)?;
             println!("{token}");
             eprintln!(
-                "token {name:?} ({role:?}) added to {}; it is shown only now",
+                "token {name:?} ({role}) added to {}; it is shown only now",
                 file.display()
             );
         }
         TokenCommand::List { file } => {
             for t in auth::list_tokens(file)? {
-                println!("{}\t{:?}", t.name, t.role);
+                println!("{}\t{}", t.name, t.role);
             }
         }
         TokenCommand::Remove { name, file } => {

@@ -44,6 +44,16 @@ pub enum Role {
     Admin,
 }
 
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Role::Operator => "operator",
+            Role::Researcher => "researcher",
+            Role::Admin => "admin",
+        })
+    }
+}
+
 impl std::str::FromStr for Role {
     type Err = AuthError;
 
@@ -287,7 +297,7 @@ impl Guard {
             .ok_or_else(|| Status::unauthenticated("the token is not one this server knows"))?;
         if caller.role < needed {
             return Err(Status::permission_denied(format!(
-                "{path} needs the {needed:?} role; {:?} is {:?}",
+                "{path} needs the {needed} role; {:?} is {}",
                 caller.name, caller.role
             )));
         }

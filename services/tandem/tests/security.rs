@@ -15,15 +15,21 @@ fn tandem() -> Command {
 }
 
 #[test]
-fn help_does_not_show_the_datastore_from_the_environment() {
+fn help_does_not_show_secrets_from_the_environment() {
     let url = format!("postgres://lab:{PASSWORD}@db.example/tandem");
-    for command in ["up", "orchestrator"] {
+    for (args, variable) in [
+        (&["up", "--help"][..], "TANDEM_DATASTORE"),
+        (&["orchestrator", "--help"][..], "TANDEM_DATASTORE"),
+        (&["orchestrator", "--help"][..], "TANDEM_TOKEN"),
+        (&["trial", "list", "--help"][..], "TANDEM_TOKEN"),
+    ] {
         tandem()
-            .args([command, "--help"])
+            .args(args)
             .env("TANDEM_DATASTORE", &url)
+            .env("TANDEM_TOKEN", PASSWORD)
             .assert()
             .success()
-            .stdout(contains("TANDEM_DATASTORE").and(contains(PASSWORD).not()));
+            .stdout(contains(variable).and(contains(PASSWORD).not()));
     }
 }
 
@@ -83,4 +89,44 @@ fn an_open_server_off_loopback_refuses_to_start_and_says_why() {
             .failure()
             .stderr(contains("without tokens").and(contains("--tokens")));
     }
+}
+
+#[test]
+fn tokens_are_made_listed_and_removed_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("tokens.json");
+    let file = file.to_str().unwrap();
+    let made = tandem()
+        .args(["token", "add", "ada", "--role", "operator", "--file", file])
+        .assert()
+        .success();
+    let token = String::from_utf8(made.get_output().stdout.clone()).unwrap();
+    let token = token.trim();
+    assert!(token.starts_with("tdm_") && token.len() == 68, "{token}");
+    let kept = std::fs::read_to_string(file).unwrap();
+    assert!(!kept.contains(token), "the file keeps the token itself");
+    tandem()
+        .args(["token", "list", "--file", file])
+        .assert()
+        .success()
+        .stdout("ada\toperator\n");
+    tandem()
+        .args(["token", "add", "ada", "--role", "admin", "--file", file])
+        .assert()
+        .failure()
+        .stderr(contains("exists"));
+    tandem()
+        .args(["token", "add", "eve", "--role", "root", "--file", file])
+        .assert()
+        .failure()
+        .stderr(contains("operator, researcher or admin"));
+    tandem()
+        .args(["token", "remove", "ada", "--file", file])
+        .assert()
+        .success();
+    tandem()
+        .args(["token", "remove", "ada", "--file", file])
+        .assert()
+        .failure()
+        .stderr(contains("no token named"));
 }
