@@ -285,13 +285,7 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
         );
         assert_eq!(ended.metrics.unwrap(), metrics_of(&steps));
         assert_same_steps(&steps, &recorded(&channel, &started.id).await);
-        let got = OrchestratorClient::new(channel.clone())
-            .get_trial(GetTrialRequest {
-                id: started.id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let got = get_trial(&channel, started.id.clone()).await;
         assert_eq!(got.metrics, ended.metrics);
 
         // Autonomous, with the exact planner: the optimum, every step.
@@ -452,6 +446,15 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
         .start_trial(StartTrialRequest { spec: Some(spec) })
         .await
         .map(tonic::Response::into_inner)
+}
+
+/// The orchestrator's answer to `GetTrial` for `id`, which must exist.
+async fn get_trial(channel: &Channel, id: impl Into<String>) -> v1::Trial {
+    OrchestratorClient::new(channel.clone())
+        .get_trial(GetTrialRequest { id: id.into() })
+        .await
+        .expect("the trial is known")
+        .into_inner()
 }
 
 /// StartTrial of `spec`, which must be refused; the status.
@@ -707,13 +710,7 @@ fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
         assert!(saw_end, "the client actor is told the trial ended");
         let again = Process::up(data.path(), &[]);
         let channel = again.channel().await;
-        let got = OrchestratorClient::new(channel.clone())
-            .get_trial(GetTrialRequest {
-                id: trial.id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let got = get_trial(&channel, trial.id.clone()).await;
         assert_eq!(got.outcome(), v1::TrialOutcome::Terminated);
         let (steps, _) = watch(&channel, &trial.id).await;
         assert_eq!(steps.len(), 3, "every step made before the stop is kept");
@@ -742,11 +739,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
         let again = Process::up(data.path(), &[]);
         let channel = again.channel().await;
         for (id, steps) in [(&trial.id, 4), (&waiting.id, 0)] {
-            let got = OrchestratorClient::new(channel.clone())
-                .get_trial(GetTrialRequest { id: id.clone() })
-                .await
-                .unwrap()
-                .into_inner();
+            let got = get_trial(&channel, id.clone()).await;
             assert_eq!(got.state(), v1::TrialState::Ended);
             assert_eq!(got.outcome(), v1::TrialOutcome::Interrupted, "{id}");
             assert!(got.error.contains("stopped"), "the reason is kept: {got:?}");
@@ -812,11 +805,7 @@ fn sigterm_during_start_trials_leaves_no_trial_open() {
             .trials;
         let started = answered.iter().filter_map(|a| a.as_ref().ok());
         for id in recorded.iter().map(|t| &t.id).chain(started.map(|t| &t.id)) {
-            let trial = OrchestratorClient::new(channel.clone())
-                .get_trial(GetTrialRequest { id: id.clone() })
-                .await
-                .unwrap()
-                .into_inner();
+            let trial = get_trial(&channel, id.clone()).await;
             assert_eq!(
                 trial.outcome(),
                 v1::TrialOutcome::Terminated,
