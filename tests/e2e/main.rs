@@ -668,6 +668,14 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
     });
 }
 
+/// `tandem up` as a process on a fresh data directory, and a channel to it.
+async fn fresh_process() -> (TempDir, Process, Channel) {
+    let data = TempDir::new().unwrap();
+    let up = Process::up(data.path(), &[]);
+    let channel = up.channel().await;
+    (data, up, channel)
+}
+
 /// Starts a recorded trial with a client human, joins it and plays `n`
 /// steps (always `back`); the trial and the open `JoinTrial` stream.
 async fn recorded_client_trial(
@@ -694,9 +702,7 @@ async fn recorded_client_trial(
 #[test]
 fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = Process::up(data.path(), &[]);
-        let channel = up.channel().await;
+        let (data, up, channel) = fresh_process().await;
         let (trial, _tx, mut frames) = recorded_client_trial(&channel, 3).await;
         assert!(up.stop().success(), "a clean exit on SIGTERM");
         // The client saw the end.
@@ -725,9 +731,7 @@ fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
 #[test]
 fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = Process::up(data.path(), &[]);
-        let channel = up.channel().await;
+        let (data, up, channel) = fresh_process().await;
         let (trial, _tx, _frames) = recorded_client_trial(&channel, 4).await;
         // Wait until the steps are committed (what is durable is the next
         // part of this issue), then crash.
@@ -773,9 +777,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
 #[test]
 fn sigterm_during_start_trials_leaves_no_trial_open() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let up = Process::up(data.path(), &[]);
-        let channel = up.channel().await;
+        let (data, up, channel) = fresh_process().await;
         let (tx, mut answers) = mpsc::channel(64);
         for _ in 0..48 {
             let (channel, tx) = (channel.clone(), tx.clone());
