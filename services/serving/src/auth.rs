@@ -17,6 +17,8 @@
 //! default on loopback; on any other address it refuses to start unless
 //! told `--insecure-open` ([`refuse_open`]).
 
+mod tokens;
+
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::Path;
@@ -25,12 +27,14 @@ use std::task::{Context, Poll};
 
 use futures_util::future::{Either, Ready, ready};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use tonic::Status;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
+
+pub use tokens::{TokenEntry, add_token, fresh_token, list_tokens, remove_token};
+use tokens::{digest, read_file};
 
 /// What a caller may do; each role may do what the ones before it may.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -105,126 +109,6 @@ pub enum AuthError {
     /// A token that cannot go in a header.
     #[error("the token is not a valid header value")]
     Header,
-}
-
-/// One entry of a token file.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TokenEntry {
-    /// The token's name.
-    pub name: String,
-    /// Its role.
-    pub role: Role,
-    /// The hex SHA-256 of the token.
-    pub sha256: String,
-}
-
-#[derive(Debug, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct TokenFile {
-    tokens: Vec<TokenEntry>,
-}
-
-fn digest(token: &str) -> String {
-    Sha256::digest(token.as_bytes())
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
-
-fn read_file(path: &Path) -> Result<TokenFile, AuthError> {
-    let shown = path.display().to_string();
-    let text = match std::fs::read_to_string(path) {
-        Ok(text) => text,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(TokenFile::default()),
-        Err(source) => {
-            return Err(AuthError::Io {
-                path: shown,
-                source,
-            });
-        }
-    };
-    let file: TokenFile = serde_json::from_str(&text).map_err(|e| AuthError::Invalid {
-        path: shown.clone(),
-        reason: e.to_string(),
-    })?;
-    for t in &file.tokens {
-        if t.sha256.len() != 64 || !t.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err(AuthError::Invalid {
-                path: shown,
-                reason: format!("the hash of {:?} is not 64 hex digits", t.name),
-            });
-        }
-    }
-    Ok(file)
-}
-
-fn write_file(path: &Path, file: &TokenFile) -> Result<(), AuthError> {
-    let io = |source| AuthError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    let text = serde_json::to_string_pretty(file).unwrap_or_else(|e| unreachable!("{e}"));
-    // Written beside and renamed: a reader never sees half a file.
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text + "\n").map_err(io)?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(&tmp, std::fs::Permissions::from_mode(0o600)).map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
-/// A fresh token: `tdm_` and 64 hex digits.
-pub fn fresh_token() -> String {
-    let bytes: [u8; 32] = rand::random();
-    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-    format!("tdm_{hex}")
-}
-
-/// Adds a token named `name` with `role` to the file at `path` (made if
-/// missing, readable by its owner only); returns the token, which is not
-/// kept anywhere.
-///
-/// # Errors
-/// [`AuthError::Taken`] for a name in the file, or the file's error.
-pub fn add_token(path: &Path, name: &str, role: Role) -> Result<String, AuthError> {
-    let mut file = read_file(path)?;
-    if file.tokens.iter().any(|t| t.name == name) {
-        return Err(AuthError::Taken(name.to_owned()));
-    }
-    let token = fresh_token();
-    file.tokens.push(TokenEntry {
-        name: name.to_owned(),
-        role,
-        sha256: digest(&token),
-    });
-    write_file(path, &file)?;
-    Ok(token)
-}
-
-/// Removes the token named `name`; whether there was one.
-///
-/// # Errors
-/// The file's error.
-pub fn remove_token(path: &Path, name: &str) -> Result<bool, AuthError> {
-    let mut file = read_file(path)?;
-    let before = file.tokens.len();
-    file.tokens.retain(|t| t.name != name);
-    if file.tokens.len() == before {
-        return Ok(false);
-    }
-    write_file(path, &file)?;
-    Ok(true)
-}
-
-/// The tokens in the file (names, roles and hashes).
-///
-/// # Errors
-/// The file's error.
-pub fn list_tokens(path: &Path) -> Result<Vec<TokenEntry>, AuthError> {
-    Ok(read_file(path)?.tokens)
 }
 
 /// What a server checks calls against.
@@ -452,135 +336,4 @@ pub async fn connect(url: String, bearer: Bearer) -> Result<AuthChannel, tonic::
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn caller(name: &str, role: Role) -> Caller {
-        Caller {
-            name: name.into(),
-            role,
-        }
-    }
-
-    #[test]
-    fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("tokens.json");
-        let ada = add_token(&file, "ada", Role::Operator).unwrap();
-        let rex = add_token(&file, "rex", Role::Researcher).unwrap();
-        let root = add_token(&file, "root", Role::Admin).unwrap();
-        assert!(matches!(
-            add_token(&file, "ada", Role::Admin),
-            Err(AuthError::Taken(_))
-        ));
-        let text = std::fs::read_to_string(&file).unwrap();
-        for token in [&ada, &rex, &root] {
-            assert!(token.starts_with("tdm_") && token.len() == 68);
-            assert!(!text.contains(token.as_str()), "a token is stored in clear");
-        }
-        let guard = Guard::from_file(&file, &[]).unwrap();
-        let bearer = |t: &str| format!("Bearer {t}");
-        let join = "/tandem.v1.Orchestrator/JoinTrial";
-        let start = "/tandem.v1.Orchestrator/StartTrial";
-        let delete = "/tandem.v1.Datastore/DeleteTrials";
-        let publish = "/tandem.v1.ModelRegistry/Publish";
-        let code = |path: &str, token: Option<&str>| {
-            guard.check(path, token).map(|_| ()).map_err(|s| s.code())
-        };
-        use tonic::Code::{PermissionDenied, Unauthenticated};
-        assert_eq!(code(start, None), Err(Unauthenticated));
-        assert_eq!(code(start, Some("Bearer tdm_nope")), Err(Unauthenticated));
-        assert_eq!(
-            code(start, Some(ada.as_str())),
-            Err(Unauthenticated),
-            "no Bearer prefix"
-        );
-        assert_eq!(code(join, Some(bearer(&ada).as_str())), Ok(()));
-        assert_eq!(code(join, Some(format!("bearer {ada}").as_str())), Ok(()));
-        for path in [start, delete, publish] {
-            assert_eq!(
-                code(path, Some(bearer(&ada).as_str())),
-                Err(PermissionDenied),
-                "{path}"
-            );
-        }
-        assert_eq!(code(start, Some(bearer(&rex).as_str())), Ok(()));
-        assert_eq!(code(join, Some(bearer(&rex).as_str())), Ok(()));
-        assert_eq!(
-            code(delete, Some(bearer(&rex).as_str())),
-            Err(PermissionDenied)
-        );
-        assert_eq!(
-            code(publish, Some(bearer(&rex).as_str())),
-            Err(PermissionDenied)
-        );
-        for path in [start, join, delete, publish] {
-            assert_eq!(code(path, Some(bearer(&root).as_str())), Ok(()), "{path}");
-        }
-        assert_eq!(code("/grpc.health.v1.Health/Check", None), Ok(()));
-        assert_eq!(
-            guard.check(join, Some(bearer(&ada).as_str())).unwrap(),
-            Some(caller("ada", Role::Operator))
-        );
-        assert!(remove_token(&file, "ada").unwrap());
-        assert!(!remove_token(&file, "ada").unwrap());
-        let guard = Guard::from_file(&file, &[]).unwrap();
-        assert!(
-            guard.check(join, Some(bearer(&ada).as_str())).is_err(),
-            "a removed token still works"
-        );
-        assert!(Guard::open().check(delete, None).unwrap().is_none());
-    }
-
-    #[test]
-    fn operators_join_only_their_own_trials() {
-        assert!(may_join(Some(&caller("ada", Role::Operator)), "ada").is_ok());
-        let e = may_join(Some(&caller("ada", Role::Operator)), "bob").unwrap_err();
-        assert_eq!(e.code(), tonic::Code::PermissionDenied);
-        assert!(may_join(Some(&caller("rex", Role::Researcher)), "bob").is_ok());
-        assert!(may_join(None, "bob").is_ok());
-    }
-
-    #[test]
-    fn open_servers_are_refused_off_loopback_unless_told() {
-        let lan: SocketAddr = "0.0.0.0:50051".parse().unwrap();
-        let local: SocketAddr = "127.0.0.1:50051".parse().unwrap();
-        assert!(refuse_open(local, &Guard::open(), false).is_ok());
-        assert!(
-            refuse_open(lan, &Guard::open(), false)
-                .unwrap_err()
-                .contains("--tokens")
-        );
-        assert!(refuse_open(lan, &Guard::open(), true).is_ok());
-        let dir = tempfile::tempdir().unwrap();
-        let guarded = Guard::from_file(&dir.path().join("none.json"), &[]).unwrap();
-        assert!(refuse_open(lan, &guarded, false).is_ok());
-    }
-
-    #[test]
-    fn bad_token_files_say_what_is_wrong() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("t.json");
-        std::fs::write(
-            &file,
-            r#"{"tokens": [{"name": "a", "role": "admin", "sha256": "xyz"}]}"#,
-        )
-        .unwrap();
-        assert!(
-            Guard::from_file(&file, &[])
-                .unwrap_err()
-                .to_string()
-                .contains("64 hex")
-        );
-        std::fs::write(
-            &file,
-            r#"{"tokens": [{"name": "a", "role": "god", "sha256": "00"}]}"#,
-        )
-        .unwrap();
-        assert!(matches!(
-            Guard::from_file(&file, &[]),
-            Err(AuthError::Invalid { .. })
-        ));
-        assert!("god".parse::<Role>().is_err());
-    }
-}
+mod tests;
