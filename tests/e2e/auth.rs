@@ -16,10 +16,9 @@ use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
 use tempfile::TempDir;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
 
-use crate::support::{InProcess, cli, e2e};
+use crate::support::{InProcess, cli, e2e, open_join};
 use crate::web::http;
 
 fn client_trial(name: &str) -> StartTrialRequest {
@@ -37,7 +36,7 @@ fn client_trial(name: &str) -> StartTrialRequest {
     }
 }
 
-/// Joins trial `id` as `name`; the first frame's kind, or the refusal.
+/// Joins trial `id` as `name` (see [`open_join`]).
 async fn join_as(
     channel: &AuthChannel,
     id: &str,
@@ -49,20 +48,13 @@ async fn join_as(
     ),
     tonic::Status,
 > {
-    let (tx, rx) = mpsc::channel(8);
-    tx.send(JoinTrialRequest {
+    let join = JoinTrialRequest {
         kind: Some(join_trial_request::Kind::Join(v1::Join {
             trial_id: id.to_owned(),
             name: name.to_owned(),
         })),
-    })
-    .await
-    .unwrap();
-    let frames = OrchestratorClient::new(channel.clone())
-        .join_trial(ReceiverStream::new(rx))
-        .await?
-        .into_inner();
-    Ok((tx, frames))
+    };
+    open_join(channel.clone(), join).await
 }
 
 #[test]

@@ -12,8 +12,8 @@ use std::net::TcpListener;
 use std::time::Duration;
 
 use support::{
-    Process, assert_same_steps, cli, e2e, metrics_of, model, preset, recorded, run_job,
-    run_recorded_shared_trial, run_watched, samples, watch, with_platform,
+    Process, assert_same_steps, cli, e2e, metrics_of, model, open_join, preset, recorded, run_job,
+    run_recorded_shared_trial, run_watched, samples, shared_spec, watch, with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -32,7 +32,6 @@ use tandem_serving::auth::{Bearer, authed};
 use tempfile::TempDir;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::Code;
 use tonic::transport::Channel;
 
@@ -78,26 +77,6 @@ fn act(step: u32, action: i32) -> JoinTrialRequest {
     }
 }
 
-/// Opens a JoinTrial stream, sending `first`.
-async fn open_join(
-    channel: &Channel,
-    first: JoinTrialRequest,
-) -> Result<
-    (
-        mpsc::Sender<JoinTrialRequest>,
-        tonic::Streaming<v1::JoinTrialResponse>,
-    ),
-    tonic::Status,
-> {
-    let (tx, rx) = mpsc::channel(16);
-    tx.send(first).await.unwrap();
-    let frames = OrchestratorClient::new(channel.clone())
-        .join_trial(ReceiverStream::new(rx))
-        .await?
-        .into_inner();
-    Ok((tx, frames))
-}
-
 async fn next_frame(
     frames: &mut tonic::Streaming<v1::JoinTrialResponse>,
 ) -> join_trial_response::Kind {
@@ -136,7 +115,7 @@ fn a_real_time_trial_waits_for_the_crane_and_a_lockstep_one_does_not() {
                 .await
                 .unwrap();
             let trial = trial.into_inner();
-            let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+            let (tx, mut frames) = open_join(channel.clone(), join(&trial.id)).await.unwrap();
             let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await
             else {
                 panic!("an observation first")
@@ -195,7 +174,7 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
 
         // Join, then misbehave: an action for the wrong step and one out of
         // range get error frames with their codes; the stream stays open.
-        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+        let (tx, mut frames) = open_join(channel.clone(), join(&trial.id)).await.unwrap();
         let join_trial_response::Kind::Observation(first) = next_frame(&mut frames).await else {
             panic!("an observation first")
         };
@@ -212,7 +191,9 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
         };
         assert_eq!(e.code, Code::InvalidArgument as i32, "{}", e.message);
         // The human slot is taken.
-        let second = open_join(&channel, join(&trial.id)).await.unwrap_err();
+        let second = open_join(channel.clone(), join(&trial.id))
+            .await
+            .unwrap_err();
         assert_eq!(second.code(), Code::AlreadyExists, "{second}");
 
         // Play the optimal plan for the trial's layout.
@@ -269,10 +250,8 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
             &channel,
             v1::TrialSpec {
                 seed: Some(5),
-                human: preset(v1::HumanPreset::Medium),
-                agent: model("latest"),
                 record: true,
-                ..v1::TrialSpec::default()
+                ..shared_spec(v1::HumanPreset::Medium)
             },
         )
         .await;
@@ -539,7 +518,7 @@ fn oversized_requests_are_refused_without_echoing_them() {
             .terminate_trial(TerminateTrialRequest { id: huge.clone() })
             .await
             .unwrap_err();
-        let long_join = open_join(&channel, join(&huge)).await.unwrap_err();
+        let long_join = open_join(channel.clone(), join(&huge)).await.unwrap_err();
         let long_samples = datastore
             .retrieve_samples(v1::RetrieveSamplesRequest {
                 trial_ids: vec![huge.clone()],
@@ -603,26 +582,21 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
                 .terminate_trial(TerminateTrialRequest { id: "nope".into() })
                 .await
                 .unwrap_err(),
-            open_join(&channel, join("nope")).await.unwrap_err(),
+            open_join(channel.clone(), join("nope")).await.unwrap_err(),
         ] {
             assert_eq!(status.code(), Code::NotFound, "{status}");
         }
-        let simulated = start(
-            &channel,
-            v1::TrialSpec {
-                human: preset(v1::HumanPreset::Random),
-                agent: model("latest"),
-                ..v1::TrialSpec::default()
-            },
-        )
-        .await
-        .unwrap();
-        let refused = open_join(&channel, join(&simulated.id)).await.unwrap_err();
+        let simulated = start(&channel, shared_spec(v1::HumanPreset::Random))
+            .await
+            .unwrap();
+        let refused = open_join(channel.clone(), join(&simulated.id))
+            .await
+            .unwrap_err();
         assert!(
             matches!(refused.code(), Code::FailedPrecondition | Code::NotFound),
             "{refused}"
         );
-        let no_join = open_join(&channel, act(0, 1)).await.unwrap_err();
+        let no_join = open_join(channel.clone(), act(0, 1)).await.unwrap_err();
         assert_eq!(no_join.code(), Code::InvalidArgument, "{no_join}");
         let bad_job = TrainerClient::new(channel.clone())
             .start_job(StartJobRequest {
@@ -687,7 +661,7 @@ async fn recorded_client_trial(
     tonic::Streaming<v1::JoinTrialResponse>,
 ) {
     let trial = start(channel, client_spec(true)).await.unwrap();
-    let (tx, mut frames) = open_join(channel, join(&trial.id)).await.unwrap();
+    let (tx, mut frames) = open_join(channel.clone(), join(&trial.id)).await.unwrap();
     let mut played = 0;
     while played < n {
         match next_frame(&mut frames).await {
@@ -848,16 +822,9 @@ fn a_stopped_agent_fails_start_trial_with_deadline_exceeded() {
         ]);
         let channel = orchestrator.channel().await;
         agent.signal("STOP");
-        let refused = start(
-            &channel,
-            v1::TrialSpec {
-                human: preset(v1::HumanPreset::Random),
-                agent: model("latest"),
-                ..v1::TrialSpec::default()
-            },
-        )
-        .await
-        .unwrap_err();
+        let refused = start(&channel, shared_spec(v1::HumanPreset::Random))
+            .await
+            .unwrap_err();
         agent.signal("CONT");
         assert_eq!(refused.code(), Code::DeadlineExceeded, "{refused}");
         assert!(refused.message().contains("agent"), "{refused}");
@@ -1067,7 +1034,7 @@ fn a_silent_client_gets_no_action_after_the_human_timeout() {
         )
         .await
         .unwrap();
-        let (tx, mut frames) = open_join(&channel, join(&trial.id)).await.unwrap();
+        let (tx, mut frames) = open_join(channel.clone(), join(&trial.id)).await.unwrap();
         // Say nothing: every step times out with a_H = -1 and the agent acts alone.
         let mut steps = Vec::new();
         let ended = loop {

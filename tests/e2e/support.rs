@@ -10,8 +10,12 @@ use std::time::Duration;
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
-use tandem_proto::v1::{self, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest};
+use tandem_proto::v1::{
+    self, JoinTrialRequest, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest,
+};
+use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::{Channel, Endpoint};
 
 /// How long one end-to-end test may take on two busy cores (the slowest,
@@ -232,6 +236,33 @@ impl Drop for Process {
     }
 }
 
+/// Opens a JoinTrial stream over `channel` (a plain channel, or one that
+/// sends a token), sending `first`.
+pub async fn open_join<T>(
+    channel: T,
+    first: JoinTrialRequest,
+) -> Result<
+    (
+        mpsc::Sender<JoinTrialRequest>,
+        tonic::Streaming<v1::JoinTrialResponse>,
+    ),
+    tonic::Status,
+>
+where
+    T: tonic::client::GrpcService<tonic::body::Body>,
+    T::Error: Into<tonic::codegen::StdError>,
+    T::ResponseBody: tonic::codegen::Body<Data = tonic::codegen::Bytes> + Send + 'static,
+    <T::ResponseBody as tonic::codegen::Body>::Error: Into<tonic::codegen::StdError> + Send,
+{
+    let (tx, rx) = mpsc::channel(16);
+    tx.send(first).await.unwrap();
+    let frames = OrchestratorClient::new(channel)
+        .join_trial(ReceiverStream::new(rx))
+        .await?
+        .into_inner();
+    Ok((tx, frames))
+}
+
 /// A preset human.
 pub fn preset(p: v1::HumanPreset) -> Option<v1::HumanSpec> {
     Some(v1::HumanSpec {
@@ -341,14 +372,21 @@ pub async fn run_job(
     (done.expect("the job is listed"), progress)
 }
 
+/// A trial of the simulated `human` with the agent's latest model.
+pub fn shared_spec(human: v1::HumanPreset) -> v1::TrialSpec {
+    v1::TrialSpec {
+        human: preset(human),
+        agent: model("latest"),
+        ..v1::TrialSpec::default()
+    }
+}
+
 /// Runs a recorded shared trial (the least-noisy human with the latest
 /// model) and asserts the datastore holds exactly the steps streamed.
 pub async fn run_recorded_shared_trial(channel: &Channel) -> v1::Trial {
     let spec = v1::TrialSpec {
-        human: preset(v1::HumanPreset::LeastNoisy),
-        agent: model("latest"),
         record: true,
-        ..v1::TrialSpec::default()
+        ..shared_spec(v1::HumanPreset::LeastNoisy)
     };
     let (trial, steps, _) = run_watched(channel, spec).await;
     assert_same_steps(&steps, &recorded(channel, &trial.id).await);

@@ -18,7 +18,8 @@ pub const MAX_CELLS: usize = 1024;
 /// the one-hot payload feature grows with it).
 pub const MAX_PAYLOAD: u8 = 32;
 
-/// The longest episode accepted, in steps: a thousand times the paper's 100.
+/// The longest episode accepted, in steps: a thousand times the paper's 100
+/// (DESIGN §2 sets no upper bound; this one is Tandem's).
 /// A trial holds its steps while it runs and a manual trial allows twice as
 /// many ticks, so an unbounded `max_steps` would let one request hold a
 /// service's memory for hours.

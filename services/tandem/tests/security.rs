@@ -33,28 +33,32 @@ fn help_does_not_show_secrets_from_the_environment() {
     }
 }
 
+/// `up` and `orchestrator` serving gRPC on `addr`, each up to its data or
+/// cache directory argument.
+fn servers(addr: &str) -> Vec<Vec<&str>> {
+    vec![
+        vec!["up", "--grpc", addr, "--http", "127.0.0.1:0", "--data"],
+        vec!["orchestrator", "--listen", addr, "--cache"],
+    ]
+}
+
+/// Runs `tandem ARGS… DIR EXTRA…`, which must fail (within a minute).
+fn fails(args: &[&str], dir: &std::path::Path, extra: &[&str]) -> assert_cmd::assert::Assert {
+    tandem()
+        .args(args)
+        .arg(dir)
+        .args(extra)
+        .timeout(std::time::Duration::from_secs(60))
+        .assert()
+        .failure()
+}
+
 #[test]
 fn a_datastore_that_cannot_be_opened_is_named_without_its_password() {
     let url = format!("mysql://lab:{PASSWORD}@127.0.0.1:9/tandem");
     let dir = tempfile::tempdir().unwrap();
-    for args in [
-        vec![
-            "up",
-            "--grpc",
-            "127.0.0.1:0",
-            "--http",
-            "127.0.0.1:0",
-            "--data",
-        ],
-        vec!["orchestrator", "--listen", "127.0.0.1:0", "--cache"],
-    ] {
-        tandem()
-            .args(args)
-            .arg(dir.path())
-            .args(["--datastore", &url])
-            .timeout(std::time::Duration::from_secs(60))
-            .assert()
-            .failure()
+    for args in servers("127.0.0.1:0") {
+        fails(&args, dir.path(), &["--datastore", &url])
             .stderr(contains("mysql://lab:***@127.0.0.1:9/tandem").and(contains(PASSWORD).not()));
     }
 }
@@ -62,32 +66,17 @@ fn a_datastore_that_cannot_be_opened_is_named_without_its_password() {
 #[test]
 fn an_open_server_off_loopback_refuses_to_start_and_says_why() {
     let dir = tempfile::tempdir().unwrap();
-    for args in [
-        vec![
-            "up",
-            "--grpc",
-            "0.0.0.0:0",
-            "--http",
-            "127.0.0.1:0",
-            "--data",
-        ],
-        vec!["orchestrator", "--listen", "0.0.0.0:0", "--cache"],
-        vec![
-            "agent",
-            "--listen",
-            "0.0.0.0:0",
-            "--registry",
-            "127.0.0.1:9",
-            "--cache",
-        ],
-    ] {
-        tandem()
-            .args(&args)
-            .arg(dir.path())
-            .timeout(std::time::Duration::from_secs(60))
-            .assert()
-            .failure()
-            .stderr(contains("without tokens").and(contains("--tokens")));
+    let mut commands = servers("0.0.0.0:0");
+    commands.push(vec![
+        "agent",
+        "--listen",
+        "0.0.0.0:0",
+        "--registry",
+        "127.0.0.1:9",
+        "--cache",
+    ]);
+    for args in commands {
+        fails(&args, dir.path(), &[]).stderr(contains("without tokens").and(contains("--tokens")));
     }
 }
 
