@@ -121,14 +121,18 @@ fn answer(
     requests: &[DecideRequest],
     tape: &mut Tape,
 ) -> Vec<DecideResponse> {
-    let failed = |r: &DecideRequest, error: String| DecideResponse {
+    let failed = |r: &DecideRequest, status: Status| DecideResponse {
         id: r.id,
-        error,
+        error: status.message().to_owned(),
+        code: status.code() as i32,
         ..DecideResponse::default()
     };
     let model = match model {
         Ok(model) => model,
-        Err(e) => return requests.iter().map(|r| failed(r, e.to_string())).collect(),
+        Err(e) => {
+            let status = Status::from(AgentError::from(e));
+            return requests.iter().map(|r| failed(r, status.clone())).collect();
+        }
     };
     let n = model.model.input_len();
     let good: Vec<&DecideRequest> = requests.iter().filter(|r| r.features.len() == n).collect();
@@ -148,11 +152,11 @@ fn answer(
             if r.features.len() != n {
                 return failed(
                     r,
-                    format!(
+                    Status::invalid_argument(format!(
                         "{} features, the model {} reads {n}",
                         r.features.len(),
                         model.version
-                    ),
+                    )),
                 );
             }
             let (a, lp) = decisions
@@ -164,6 +168,7 @@ fn answer(
                 log_probs: lp.to_vec(),
                 model_version: model.version.clone(),
                 error: String::new(),
+                code: 0,
             }
         })
         .collect()
@@ -181,7 +186,7 @@ impl Agent for AgentService {
             .get_version(&request.model_version)
             .map_err(AgentError::from)?;
         let answers = answer(Ok(model), &[request], &mut Tape::default());
-        single(answers, |r| &r.error)
+        single(answers, |r| (&r.error, r.code))
     }
 
     type DecideStreamStream = BoxStream<DecideResponse>;

@@ -139,10 +139,12 @@ impl EncoderModel {
                     z1: rows.next().map(<[f32]>::to_vec).unwrap_or_default(),
                     model_version: version.to_owned(),
                     error: String::new(),
+                    code: 0,
                 },
                 Err(error) => EncodeResponse {
                     id: r.id,
                     error,
+                    code: tonic::Code::InvalidArgument as i32,
                     ..EncodeResponse::default()
                 },
             })
@@ -186,7 +188,7 @@ impl Encoder for EncoderService {
             &[request.into_inner()],
             &mut Tape::default(),
         );
-        single(answers, |r| &r.error)
+        single(answers, |r| (&r.error, r.code))
     }
 
     type EncodeStreamStream = BoxStream<EncodeResponse>;
@@ -204,6 +206,7 @@ impl Encoder for EncoderService {
                 .map(|r| EncodeResponse {
                     id: r.id,
                     error: status.message().to_owned(),
+                    code: status.code() as i32,
                     ..EncodeResponse::default()
                 })
                 .collect(),

@@ -136,21 +136,30 @@ pub async fn serve_guarded(
         .await
 }
 
+/// The status of a batch answer's `error` and `code` (a code of 0, from a
+/// peer that sends none, is INVALID_ARGUMENT).
+pub fn answer_status(code: i32, message: &str) -> Status {
+    match tonic::Code::from_i32(code) {
+        tonic::Code::Ok => Status::invalid_argument(message.to_owned()),
+        code => Status::new(code, message.to_owned()),
+    }
+}
+
 /// A unary call answered by the batch path: the one response of
-/// `answers`, or INVALID_ARGUMENT with its `error` when it carries one.
+/// `answers`, or its `error` as a status when it carries one.
 ///
 /// # Errors
-/// INVALID_ARGUMENT with the response's error message.
+/// The response's error, with its code ([`answer_status`]).
 pub fn single<R>(
     answers: Vec<R>,
-    error: impl Fn(&R) -> &str,
+    error: impl Fn(&R) -> (&str, i32),
 ) -> Result<tonic::Response<R>, Status> {
     let response = answers
         .into_iter()
         .next()
         .unwrap_or_else(|| unreachable!("one answer per request"));
     match error(&response) {
-        "" => Ok(tonic::Response::new(response)),
-        message => Err(Status::invalid_argument(message.to_owned())),
+        ("", _) => Ok(tonic::Response::new(response)),
+        (message, code) => Err(answer_status(code, message)),
     }
 }
