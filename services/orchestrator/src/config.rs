@@ -17,6 +17,9 @@ use tonic::Status;
 
 use crate::limits;
 
+mod fallback;
+pub use fallback::Fallback;
+
 /// Who proposes `a_H`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -120,6 +123,9 @@ pub struct TrialConfig {
     /// after each step (0: not paced by machine time).
     #[serde(default)]
     pub time_scale: f64,
+    /// What stands in for the agent while it cannot be reached.
+    #[serde(default)]
+    pub fallback: Fallback,
 }
 
 fn is_default_machine(m: &MachineConfig) -> bool {
@@ -227,6 +233,7 @@ impl TrialConfig {
             )));
         }
         limits::labels(&spec.labels)?;
+        let fallback = Fallback::from_wire(spec.fallback)?;
         Ok(Self {
             grid,
             layout,
@@ -241,6 +248,7 @@ impl TrialConfig {
             operator_assist: spec.operator_assist,
             machine,
             time_scale: spec.time_scale,
+            fallback,
         })
     }
 
@@ -311,6 +319,7 @@ impl TrialConfig {
                 .flatten()
                 .and_then(json_to_struct),
             time_scale: self.time_scale,
+            fallback: self.fallback.to_wire() as i32,
         }
     }
 }
@@ -353,142 +362,4 @@ pub fn assist_to_proto(a: &AssistConfig) -> v1::AssistSettings {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use tandem_env::R1Scale;
-    use tonic::Code;
-
-    fn shared() -> v1::TrialSpec {
-        v1::TrialSpec {
-            human: Some(v1::HumanSpec {
-                kind: Some(v1::human_spec::Kind::Preset(v1::HumanPreset::Medium as i32)),
-            }),
-            agent: Some(v1::AgentSpec {
-                kind: Some(v1::agent_spec::Kind::ModelVersion(String::new())),
-            }),
-            assist: Some(v1::AssistSettings {
-                c1: 10.0,
-                c2: 5.0,
-                override_enabled: true,
-                override_probability: 0.0,
-                r1_scale: v1::R1Scale::Normalised as i32,
-            }),
-            ..v1::TrialSpec::default()
-        }
-    }
-
-    fn with_assist(assist: v1::AssistSettings) -> v1::TrialSpec {
-        v1::TrialSpec {
-            assist: Some(assist),
-            ..shared()
-        }
-    }
-
-    #[test]
-    fn a_shared_spec_round_trips_with_defaults_filled_in() {
-        let c = TrialConfig::from_proto(&shared(), 42).unwrap();
-        assert_eq!(c.kind(), TrialKind::Shared);
-        assert_eq!(c.seed, 42);
-        assert_eq!(
-            c.agent,
-            AgentConfig::Model {
-                version: "latest".into()
-            }
-        );
-        assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));
-        assert_eq!(c.assist.r1_scale, R1Scale::Normalised);
-        assert_eq!(c.machine, MachineConfig::default());
-        let again = TrialConfig::from_proto(&c.to_proto(), 7).unwrap();
-        assert_eq!(again, c, "the seed used is kept");
-        // A machine of its own and a time scale travel with the spec.
-        let mut machine = MachineConfig::default();
-        machine.crane.boom = 5.2;
-        machine.operations.deposit = 6.5;
-        let spec = v1::TrialSpec {
-            machine: json_to_struct(serde_json::to_value(machine).unwrap()),
-            time_scale: 0.25,
-            ..shared()
-        };
-        let c = TrialConfig::from_proto(&spec, 1).unwrap();
-        assert_eq!((c.machine, c.time_scale), (machine, 0.25));
-        assert_eq!(TrialConfig::from_proto(&c.to_proto(), 2).unwrap(), c);
-        let json = serde_json::to_string(&c).unwrap();
-        assert_eq!(serde_json::from_str::<TrialConfig>(&json).unwrap(), c);
-    }
-
-    #[test]
-    fn nonsense_specs_are_invalid_arguments_naming_the_field() {
-        let cases: Vec<(v1::TrialSpec, &str)> = vec![
-            (v1::TrialSpec::default(), "a human, an agent"),
-            (
-                v1::TrialSpec {
-                    layout: Some(v1::Layout { trees: vec![1, 2] }),
-                    ..shared()
-                },
-                "layout",
-            ),
-            (
-                v1::TrialSpec {
-                    human: Some(v1::HumanSpec {
-                        kind: Some(v1::human_spec::Kind::Preset(9)),
-                    }),
-                    ..shared()
-                },
-                "preset",
-            ),
-            (
-                with_assist(v1::AssistSettings {
-                    override_enabled: true,
-                    override_probability: 1.5,
-                    ..v1::AssistSettings::default()
-                }),
-                "override",
-            ),
-            (
-                v1::TrialSpec {
-                    machine: json_to_struct(serde_json::json!({"crane": {"stik": 1.0}})),
-                    ..shared()
-                },
-                "machine: unknown field",
-            ),
-            (
-                v1::TrialSpec {
-                    machine: json_to_struct(
-                        serde_json::json!({"region": {"inner_radius": 6.0, "ring_width": 2.0}}),
-                    ),
-                    ..shared()
-                },
-                "ring 1's key points",
-            ),
-            (
-                v1::TrialSpec {
-                    time_scale: -1.0,
-                    ..shared()
-                },
-                "time_scale",
-            ),
-            (
-                with_assist(v1::AssistSettings {
-                    r1_scale: 7,
-                    ..v1::AssistSettings::default()
-                }),
-                "r1_scale",
-            ),
-            (
-                v1::TrialSpec {
-                    human_timeout: Some(prost_types::Duration {
-                        seconds: -1,
-                        nanos: 0,
-                    }),
-                    ..shared()
-                },
-                "human_timeout",
-            ),
-        ];
-        for (spec, needle) in cases {
-            let err = TrialConfig::from_proto(&spec, 0).unwrap_err();
-            assert_eq!(err.code(), Code::InvalidArgument);
-            assert!(err.message().contains(needle), "{needle}: {err}");
-        }
-    }
-}
+mod tests;
