@@ -148,14 +148,16 @@ export const Play = {
   showStep(m) {
     $("st-step").textContent = m.step + 1;
     $("ls-human").textContent = actionName(m.human_action);
-    $("ls-agent").textContent = this.trial.mode === "manual" ? `(suggests) ${actionName(m.agent_action)}` : actionName(m.agent_action);
+    const agent = this.trial.mode === "manual" ? `(suggests) ${actionName(m.agent_action)}` : actionName(m.agent_action);
+    // A degraded step: the agent could not be reached and the fallback stood in.
+    $("ls-agent").textContent = m.degraded ? `${agent} (agent unreachable: fallback)` : agent;
     $("ls-exec").textContent = m.executed_action === null ? "nothing moved" : actionName(m.executed_action) + (m.overridden ? " (override)" : "");
     $("ls-followed").textContent = m.human_action === null || this.trial.mode === "manual" ? "—" : (m.followed ? "yes" : "no");
     $("ls-reward").textContent = `${fmt(m.reward)} · R1 ${m.r1} · R2 ${fmt(m.r2, 2)}`;
     $("ls-event").textContent = m.event.replace(/_/g, " ");
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
     const bad = m.bad;
-    this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})`, bad ? "bad" : (m.event === "goal" ? "good" : ""));
+    this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})${m.degraded ? " · degraded" : ""}`, bad || m.degraded ? "bad" : (m.event === "goal" ? "good" : ""));
   },
   render(hint) {
     Grid.draw($("grid"), this.trial, this.frame, hint, this.crane, this.pose);

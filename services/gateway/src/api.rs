@@ -147,6 +147,22 @@ pub struct StartTrial {
     /// Record the steps (default yes).
     #[serde(default)]
     pub record: Option<bool>,
+    /// What stands in for the agent while it cannot be reached: `human`
+    /// (default), `hold` or `planner`.
+    #[serde(default)]
+    pub fallback: Option<Fallback>,
+}
+
+/// The agent's stand-in while it cannot be reached (`TrialSpec.fallback`).
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    /// The human's proposal; hold without one.
+    Human,
+    /// Hold position.
+    Hold,
+    /// The exact planner.
+    Planner,
 }
 
 /// A started trial, with the operator's token when it has an operator.
@@ -279,6 +295,12 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
         labels,
         operator_assist: req.mode == Mode::Shared && req.adjustable.unwrap_or(true),
         time_scale: req.time_scale.unwrap_or(0.0),
+        fallback: match req.fallback {
+            None => v1::Fallback::Unspecified,
+            Some(Fallback::Human) => v1::Fallback::Human,
+            Some(Fallback::Hold) => v1::Fallback::Hold,
+            Some(Fallback::Planner) => v1::Fallback::Planner,
+        } as i32,
         ..v1::TrialSpec::default()
     };
     Ok((spec, operator, timing))

@@ -236,6 +236,9 @@ pub struct StepView {
     pub terminated: bool,
     /// The episode ran out of steps here.
     pub truncated: bool,
+    /// The agent or the encoder could not be reached: the trial's fallback
+    /// stood in (see `TrialSpec.fallback`).
+    pub degraded: bool,
     /// The latent code the agent saw.
     pub z1: Vec<f32>,
     /// The step as options and their seconds (none in steps recorded
@@ -280,6 +283,7 @@ impl StepView {
             ),
             terminated: step.terminated,
             truncated: step.truncated,
+            degraded: step.degraded,
             z1: step.z1.clone(),
             options: step.options.as_ref().map(OptionsView::new),
             motion,

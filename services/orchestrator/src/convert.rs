@@ -97,6 +97,7 @@ pub fn step_to_proto(s: &StepRow) -> v1::Step {
         time: Some(timestamp(s.time_us)),
         after: s.after.as_ref().map(observation_to_proto),
         options: s.options.as_ref().map(options_to_proto),
+        degraded: s.degraded,
     }
 }
 

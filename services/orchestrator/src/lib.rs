@@ -24,4 +24,4 @@ pub use datastore_service::{DatastoreService, recorded_trial};
 pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use recorder::{Record, Recorder};
 pub use service::{OrchestratorService, trial_from_row};
-pub use trials::{KEEP_ENDED, Trials};
+pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};

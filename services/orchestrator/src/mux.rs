@@ -16,7 +16,7 @@ use std::time::Duration;
 use tandem_proto::v1::{DecideRequest, DecideResponse, EncodeRequest, EncodeResponse};
 use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::{Status, Streaming};
+use tonic::{Code, Status, Streaming};
 
 /// A message with the id a stream matches answers by.
 pub trait Tagged: Send + 'static {
@@ -107,8 +107,15 @@ impl<Req: Tagged, Resp: Tagged> Mux<Req, Resp> {
     }
 }
 
+/// A failed stream as UNAVAILABLE (the caller may retry on a fresh one),
+/// except a refusal of this orchestrator (no or a wrong token), which no
+/// retry mends.
 fn peer_failed(peer: &str, status: &Status) -> Status {
-    Status::unavailable(format!("{peer}: {}", status.message()))
+    let message = format!("{peer}: {}", status.message());
+    match status.code() {
+        Code::Unauthenticated | Code::PermissionDenied => Status::new(status.code(), message),
+        _ => Status::unavailable(message),
+    }
 }
 
 async fn drive<Req: Tagged, Resp: Tagged>(

@@ -5,7 +5,7 @@
 
 use std::future::Future;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use tandem_env::{Action, GridConfig, GridWorld, HUMAN_ONEHOT_LEN, Z1_LEN, write_features};
 use tandem_models::Policy;
@@ -18,13 +18,14 @@ use tandem_proto::v1::{
 };
 use tandem_proto::wire::grid_to_wire;
 use tandem_registry::ModelSlot;
+use tandem_serving::answer_status;
 use tandem_serving::auth::AuthChannel;
-use tonic::Status;
+use tonic::{Code, Status};
 
 use crate::mux::Mux;
 
-/// The longest a peer may take to answer one call: the agent's and the
-/// encoder's when a trial starts, and each step's. A stopped peer (SIGSTOP,
+/// The longest a peer may take to answer one call when a trial starts (a
+/// step's calls have [`PEER_STEP_BUDGET`]). A stopped peer (SIGSTOP,
 /// a hung host) then fails the call with DEADLINE_EXCEEDED instead of
 /// holding `StartTrial` or the trial for ever.
 pub const PEER_DEADLINE: Duration = Duration::from_secs(5);
@@ -38,6 +39,56 @@ async fn within<T>(what: &str, call: impl Future<Output = Result<T, Status>>) ->
                 "the {what} did not answer within {PEER_DEADLINE:?}"
             ))
         })?
+}
+
+/// The longest one step may spend on a peer, tries on fresh connections
+/// included, before the trial goes on degraded (`TrialSpec.fallback`): a
+/// peer that is down costs each step this long until it is back.
+pub const PEER_STEP_BUDGET: Duration = Duration::from_secs(1);
+
+/// The first pause between two tries of a step's call; it doubles up to
+/// [`MAX_RETRY_PAUSE`].
+const FIRST_RETRY_PAUSE: Duration = Duration::from_millis(10);
+
+/// The longest pause between two tries.
+const MAX_RETRY_PAUSE: Duration = Duration::from_millis(200);
+
+/// Whether `status` says the peer could not be reached (no stream, a broken
+/// one, no answer in time), not that it answered with a refusal.
+pub fn unreachable(status: &Status) -> bool {
+    matches!(
+        status.code(),
+        Code::Unavailable | Code::DeadlineExceeded | Code::Cancelled | Code::Unknown
+    )
+}
+
+/// `call` tried until it answers or [`PEER_STEP_BUDGET`] is spent: each try
+/// after a failure goes over a fresh stream (see [`Mux`]), after a pause.
+///
+/// # Errors
+/// The last failure, once the budget is spent; at once, an answer that is
+/// not [`unreachable`].
+async fn retried<T, F: Future<Output = Result<T, Status>>>(
+    what: &str,
+    mut call: impl FnMut() -> F,
+) -> Result<T, Status> {
+    let deadline = Instant::now() + PEER_STEP_BUDGET;
+    let mut pause = FIRST_RETRY_PAUSE;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        let failure = match tokio::time::timeout(left, call()).await {
+            Ok(Err(status)) if unreachable(&status) => status,
+            Ok(answer) => return answer,
+            Err(_) => Status::deadline_exceeded(format!(
+                "the {what} did not answer within {PEER_STEP_BUDGET:?}"
+            )),
+        };
+        if Instant::now() + pause >= deadline {
+            return Err(failure);
+        }
+        tokio::time::sleep(pause).await;
+        pause = (pause * 2).min(MAX_RETRY_PAUSE);
+    }
 }
 
 /// The agent service: a client for setup calls and the shared stream.
@@ -180,23 +231,25 @@ impl Peers {
         })
     }
 
-    /// `z1` for a window of history.
+    /// `z1` for a window of history, tried for up to [`PEER_STEP_BUDGET`].
     ///
     /// # Errors
-    /// UNAVAILABLE without an encoder, or the encoder's error.
+    /// UNAVAILABLE without an encoder, an [`unreachable`] one, or the
+    /// encoder's error.
     pub async fn encode(&self, history: Vec<HistoryStep>) -> Result<[f32; Z1_LEN], Status> {
         let encoder = self
             .encoder
             .as_ref()
             .ok_or_else(|| Status::unavailable("no encoder service"))?;
-        let answer = within(
-            "encoder",
-            encoder.stream.call(EncodeRequest { id: 0, history }),
-        )
+        let request = &EncodeRequest { id: 0, history };
+        let answer = retried("encoder", || async move {
+            let answer = encoder.stream.call(request.clone()).await?;
+            match answer.error.as_str() {
+                "" => Ok(answer),
+                error => Err(answer_status(answer.code, &format!("encoder: {error}"))),
+            }
+        })
         .await?;
-        if !answer.error.is_empty() {
-            return Err(Status::internal(format!("encoder: {}", answer.error)));
-        }
         answer
             .z1
             .as_slice()
@@ -204,27 +257,46 @@ impl Peers {
             .map_err(|_| Status::internal(format!("encoder: z1 has {} values", answer.z1.len())))
     }
 
-    /// The agent's action for `features`.
+    /// The agent's action for `features`, tried for up to
+    /// [`PEER_STEP_BUDGET`].
     ///
     /// # Errors
-    /// UNAVAILABLE without an agent, or the agent's error.
+    /// UNAVAILABLE without an agent, an [`unreachable`] one, or the agent's
+    /// error.
     pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<Action, Status> {
         let agent = self
             .agent
             .as_ref()
             .ok_or_else(|| Status::unavailable("no agent service"))?;
-        let answer = within(
-            "agent",
-            agent.stream.call(DecideRequest {
-                id: 0,
-                features,
-                model_version: pin.to_owned(),
-            }),
-        )
+        let request = DecideRequest {
+            id: 0,
+            features,
+            model_version: pin.to_owned(),
+        };
+        let request = &request;
+        let answer = retried("agent", || async move {
+            let answer = agent.stream.call(request.clone()).await?;
+            let status = match answer.error.as_str() {
+                "" => return Ok(answer),
+                error => answer_status(answer.code, &format!("agent: {error}")),
+            };
+            if status.code() == Code::FailedPrecondition && !pin.is_empty() {
+                // A restarted agent no longer holds the trial's pinned
+                // version: pin it again, and ask again.
+                within(
+                    "agent",
+                    agent.client.clone().prepare(PrepareRequest {
+                        model_version: pin.to_owned(),
+                    }),
+                )
+                .await?;
+                return Err(Status::unavailable(format!(
+                    "the agent prepared {pin} again"
+                )));
+            }
+            Err(status)
+        })
         .await?;
-        if !answer.error.is_empty() {
-            return Err(Status::internal(format!("agent: {}", answer.error)));
-        }
         let index = tandem_proto::action_index(answer.action());
         Action::from_index(i64::from(index))
             .map_err(|_| Status::internal("agent: the answer has no action"))

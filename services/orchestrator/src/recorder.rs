@@ -30,6 +30,9 @@ pub enum Record {
     Step(Box<StepRow>),
     /// A trial ended.
     End(TrialEnd),
+    /// The sender learns once everything queued before this is committed
+    /// (`true`), or was not all written (`false`).
+    Flush(oneshot::Sender<bool>),
     /// Everything before this is written; then the writer stops.
     Close,
 }
@@ -85,6 +88,16 @@ impl Recorder {
         committed.await.map_err(|_| DatastoreError::Stopped)?
     }
 
+    /// Waits until everything queued before is committed: `true`, or
+    /// `false` when some of it was not written (or the writer stopped).
+    pub async fn flush(&self) -> bool {
+        let (done, flushed) = oneshot::channel();
+        if self.queue.send(Record::Flush(done)).await.is_err() {
+            return false;
+        }
+        flushed.await.unwrap_or(false)
+    }
+
     /// Writes everything queued so far and stops the writer (at shutdown,
     /// after the trials have ended); `writer` is the handle from
     /// [`Recorder::start`].
@@ -108,7 +121,7 @@ impl Recorder {
 async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch::Sender<u64>) {
     let mut batch = Vec::with_capacity(BATCH);
     while rx.recv_many(&mut batch, BATCH).await > 0 {
-        let (mut trials, mut acks) = (Vec::new(), Vec::new());
+        let (mut trials, mut acks, mut flushes) = (Vec::new(), Vec::new(), Vec::new());
         let (mut steps, mut ends, mut close) = (Vec::new(), Vec::new(), false);
         for record in batch.drain(..) {
             match record {
@@ -118,9 +131,11 @@ async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch:
                 }
                 Record::Step(step) => steps.push(*step),
                 Record::End(end) => ends.push(end),
+                Record::Flush(ack) => flushes.push(ack),
                 Record::Close => close = true,
             }
         }
+        let mut whole = true;
         if !trials.is_empty() || !steps.is_empty() || !ends.is_empty() {
             match retry(|| store.write(&trials, &steps, &ends)).await {
                 Ok(()) => {
@@ -131,8 +146,12 @@ async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch:
                 Err(e) => {
                     tracing::warn!(error = %e, "a batch of records was refused; writing it trial by trial");
                     write_each(&store, trials, acks, steps, ends).await;
+                    whole = false;
                 }
             }
+        }
+        for flush in flushes {
+            let _ = flush.send(whole);
         }
         commits.send_modify(|n| *n += 1);
         if close {

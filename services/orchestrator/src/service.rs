@@ -18,7 +18,7 @@ use tonic::{Request, Response, Status, Streaming};
 
 use crate::HumanConfig;
 use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
-use crate::datastore::TrialRow;
+use crate::datastore::{DatastoreError, StepRow, TrialRow};
 use crate::limits;
 use crate::trial::{ClientEvent, JoinRefused};
 use crate::trials::Trials;
@@ -80,6 +80,31 @@ fn step_event(step: v1::Step) -> Result<TrialEvent, Status> {
     Ok(TrialEvent {
         kind: Some(trial_event::Kind::Step(step)),
     })
+}
+
+/// Sends a watcher the datastore's `steps` of an ended trial, then `end`
+/// (or the read's error).
+async fn send_stored(
+    tx: &mpsc::Sender<Result<TrialEvent, Status>>,
+    steps: Result<Vec<StepRow>, DatastoreError>,
+    end: Trial,
+) {
+    let steps = match steps {
+        Ok(steps) => steps,
+        Err(e) => {
+            let _ = tx.send(Err(e.into())).await;
+            return;
+        }
+    };
+    for step in &steps {
+        if tx.send(step_event(step_to_proto(step))).await.is_err() {
+            return;
+        }
+    }
+    let end = TrialEvent {
+        kind: Some(trial_event::Kind::Ended(end)),
+    };
+    let _ = tx.send(Ok(end)).await;
 }
 
 #[tonic::async_trait]
@@ -147,6 +172,7 @@ impl Orchestrator for OrchestratorService {
         let id = request.into_inner().id;
         limits::name("the trial id", &id)?;
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
+        let store = self.trials.datastore().cloned();
         match self.trials.get(&id) {
             Some(handle) => {
                 let mut changed = handle.subscribe();
@@ -154,7 +180,15 @@ impl Orchestrator for OrchestratorService {
                     let mut next = 0;
                     loop {
                         changed.borrow_and_update();
-                        let (steps, ended) = handle.steps_since(next);
+                        let Some((steps, ended)) = handle.steps_since(next) else {
+                            // The steps left memory for the datastore (the
+                            // trial ended): the rest from there.
+                            if let Some(store) = store {
+                                let rest = store.steps(&handle.id, next as u32).await;
+                                send_stored(&tx, rest, handle.to_proto()).await;
+                            }
+                            return;
+                        };
                         next += steps.len();
                         for step in steps {
                             if tx.send(step_event(step)).await.is_err() {
@@ -176,23 +210,9 @@ impl Orchestrator for OrchestratorService {
             }
             None => {
                 let (trial, _) = self.recorded(&id).await?;
-                let store = self
-                    .trials
-                    .datastore()
-                    .cloned()
-                    .ok_or_else(|| Status::not_found(format!("no trial {id:?}")))?;
-                let steps = store.steps(&id, 0).await?;
-                tokio::spawn(async move {
-                    for step in &steps {
-                        if tx.send(step_event(step_to_proto(step))).await.is_err() {
-                            return;
-                        }
-                    }
-                    let end = TrialEvent {
-                        kind: Some(trial_event::Kind::Ended(trial)),
-                    };
-                    let _ = tx.send(Ok(end)).await;
-                });
+                let store = store.ok_or_else(|| Status::not_found(format!("no trial {id:?}")))?;
+                let steps = Ok(store.steps(&id, 0).await?);
+                tokio::spawn(async move { send_stored(&tx, steps, trial).await });
             }
         }
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))

@@ -15,15 +15,20 @@ use tokio_util::task::TaskTracker;
 use tonic::Status;
 use tracing::Instrument;
 
-use crate::config::{AgentConfig, HumanConfig, TrialConfig};
+use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
 use crate::datastore::{Datastore, DatastoreError, TrialRow};
 use crate::peers::Peers;
 use crate::recorder::Recorder;
-use crate::trial::{AgentSource, HumanSource, Runner, TrialHandle};
+use crate::trial::{AgentSource, HumanSource, Runner, StandIn, TrialHandle};
 
-/// Ended trials kept in memory (steps included); older ones are served from
-/// the datastore.
+/// Ended trials kept in memory; older ones are served from the datastore
+/// (or are gone, if they did not record). A recorded trial's steps leave
+/// memory once the datastore has committed them.
 pub const KEEP_ENDED: usize = 256;
+
+/// Steps that ended trials which did not record may hold in memory
+/// (a step is about 1 KB there).
+pub const KEEP_ENDED_STEPS: usize = 100_000;
 
 /// Client events queued per trial.
 const CLIENT_QUEUE: usize = 64;
@@ -113,19 +118,7 @@ impl Trials {
         let world = GridWorld::new(config.grid, &layout);
         let agent = match &config.agent {
             AgentConfig::None => AgentSource::None,
-            AgentConfig::Planner => {
-                let w = world.clone();
-                let solution =
-                    tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
-                        .await
-                        .map_err(|e| Status::internal(format!("planner: {e}")))?
-                        .map_err(|e| {
-                            Status::invalid_argument(format!(
-                                "the planner cannot solve this layout: {e}"
-                            ))
-                        })?;
-                AgentSource::Planner(Box::new(solution))
-            }
+            AgentConfig::Planner => AgentSource::Planner(solve(&world).await?),
             AgentConfig::Model { version } => {
                 let model = self.peers.resolve(version, &config.grid).await?;
                 if model.shared && !self.peers.has_surrogate(&world) {
@@ -144,6 +137,15 @@ impl Trials {
                 "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
             ));
         }
+        let stand_in = match config.fallback {
+            Fallback::Human => StandIn::Human,
+            Fallback::Hold => StandIn::Hold,
+            // Only a trial with an agent to stand in for pays for the plan.
+            Fallback::Planner if matches!(agent, AgentSource::Model(_)) => {
+                StandIn::Planner(solve(&world).await?)
+            }
+            Fallback::Planner => StandIn::Human,
+        };
         let agent_version = match &agent {
             AgentSource::Model(m) => m.version.clone(),
             AgentSource::Planner(_) => "planner".to_owned(),
@@ -189,6 +191,7 @@ impl Trials {
             recorder: config.record.then(|| self.recorder.clone()).flatten(),
             human,
             agent,
+            stand_in,
         };
         self.live
             .write()
@@ -226,17 +229,29 @@ impl Trials {
         Ok(Box::new(table))
     }
 
+    /// Keeps an ended trial among the [`KEEP_ENDED`] latest, while the
+    /// steps they hold (trials that did not record) stay within
+    /// [`KEEP_ENDED_STEPS`]; older ones leave memory.
     fn retire(&self, id: String) {
         let mut ended = self.ended.lock().unwrap_or_else(|e| e.into_inner());
         ended.push_back(id);
-        while ended.len() > KEEP_ENDED {
-            if let Some(old) = ended.pop_front() {
-                self.live
-                    .write()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .remove(&old);
+        let mut live = self.live.write().unwrap_or_else(|e| e.into_inner());
+        let mut held: usize = ended
+            .iter()
+            .filter_map(|id| live.get(id))
+            .map(|h| h.steps_in_memory())
+            .sum();
+        while ended.len() > KEEP_ENDED || (held > KEEP_ENDED_STEPS && ended.len() > 1) {
+            if let Some(old) = ended.pop_front().and_then(|old| live.remove(&old)) {
+                held = held.saturating_sub(old.steps_in_memory());
             }
         }
+    }
+
+    /// Steps that trials in memory hold, ended or not.
+    pub fn steps_in_memory(&self) -> usize {
+        let live = self.live.read().unwrap_or_else(|e| e.into_inner());
+        live.values().map(|h| h.steps_in_memory()).sum()
     }
 
     /// A trial still in memory.
@@ -273,6 +288,21 @@ impl Trials {
         self.tasks.close();
         self.tasks.wait().await;
     }
+}
+
+/// The exact plan of `world`'s episode, solved off the async threads.
+///
+/// # Errors
+/// INVALID_ARGUMENT for a layout too large to solve.
+async fn solve(world: &GridWorld) -> Result<Box<Solution>, Status> {
+    let w = world.clone();
+    let solution = tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
+        .await
+        .map_err(|e| Status::internal(format!("planner: {e}")))?
+        .map_err(|e| {
+            Status::invalid_argument(format!("the planner cannot solve this layout: {e}"))
+        })?;
+    Ok(Box::new(solution))
 }
 
 /// The datastore's row of a new trial.

@@ -70,6 +70,7 @@ fn step(trial_id: &str, step: u32) -> StepRow {
         terminated: false,
         truncated: step == 99,
         time_us: 1_000_000 + i64::from(step),
+        degraded: step % 7 == 3,
     }
 }
 

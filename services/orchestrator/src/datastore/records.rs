@@ -88,6 +88,10 @@ pub struct StepRow {
     pub truncated: bool,
     /// When the step happened, µs since the epoch.
     pub time_us: i64,
+    /// The agent or the encoder could not be reached: the trial's fallback
+    /// stood in, or the agent saw `z1 = 0`.
+    #[serde(default)]
+    pub degraded: bool,
 }
 
 impl StepRow {

@@ -37,15 +37,15 @@ fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, Da
     serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
 }
 
-/// Step rows per multi-row `INSERT` (18 parameters each, well under
+/// Step rows per multi-row `INSERT` (19 parameters each, well under
 /// SQLite's 32,766 and PostgreSQL's 65,535 bound parameters).
 pub const ROWS_PER_INSERT: usize = 64;
 
 /// The columns of a step row, in the order [`insert_steps`] binds them.
 const STEP_COLUMNS: &str = "trial_id, step, state_json, trees_json, human_action, agent_action, \
      executed_action, overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us, \
-     after_json, options_json";
-const STEP_PARAMS: usize = 18;
+     after_json, options_json, degraded";
+const STEP_PARAMS: usize = 19;
 
 /// One multi-row `INSERT` of `rows`. SQLite gets positional `?`
 /// placeholders: with numbered ones, binding looks every name up in a list
@@ -94,7 +94,8 @@ async fn insert_steps(
             .bind(i32::from(s.truncated))
             .bind(s.time_us)
             .bind(s.after.as_ref().map(json))
-            .bind(s.options.as_ref().map(json));
+            .bind(s.options.as_ref().map(json))
+            .bind(i32::from(s.degraded));
     }
     query.execute(&mut **tx).await.map_err(conflict_or)?;
     Ok(())
@@ -429,5 +430,6 @@ fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
         terminated: flag(row, "terminated")?,
         truncated: flag(row, "truncated")?,
         time_us: row.try_get("time_us")?,
+        degraded: flag(row, "degraded")?,
     })
 }

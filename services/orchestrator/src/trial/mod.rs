@@ -17,7 +17,7 @@ mod runner;
 use std::sync::Mutex;
 
 use tandem_env::human::Human;
-use tandem_env::{EpisodeMetrics, Solution};
+use tandem_env::{Action, EpisodeMetrics, GridWorld, HumanAction, Solution};
 use tandem_proto::v1::{self};
 use tokio::sync::{mpsc, watch};
 
@@ -84,6 +84,30 @@ pub enum AgentSource {
     Planner(Box<Solution>),
 }
 
+/// What stands in for the agent at a degraded step: the trial's
+/// [`crate::config::Fallback`], its planner solved at the start.
+#[derive(Debug)]
+pub enum StandIn {
+    /// The human's proposal; hold position without one.
+    Human,
+    /// Hold position.
+    Hold,
+    /// The exact planner.
+    Planner(Box<Solution>),
+}
+
+impl StandIn {
+    /// The stand-in's action for the human's proposal `human` in `world`
+    /// (`None`: hold position).
+    pub fn action(&self, world: &GridWorld, human: HumanAction) -> Option<Action> {
+        match self {
+            StandIn::Human => human,
+            StandIn::Hold => None,
+            StandIn::Planner(solution) => solution.best_action(world),
+        }
+    }
+}
+
 /// What a trial's status says now.
 #[derive(Debug, Clone, Default)]
 struct Progress {
@@ -110,7 +134,9 @@ pub struct TrialHandle {
     /// The model version resolved at the start (empty without one).
     pub agent_version: String,
     progress: Mutex<Progress>,
-    steps: Mutex<Vec<v1::Step>>,
+    /// Every step so far; `None` once a recorded trial's steps are
+    /// committed after its end (the datastore serves them then).
+    steps: Mutex<Option<Vec<v1::Step>>>,
     changed: watch::Sender<u64>,
     cancel: watch::Sender<bool>,
     client_events: Option<mpsc::Sender<ClientEvent>>,
@@ -152,7 +178,7 @@ impl TrialHandle {
                 state,
                 ..Progress::default()
             }),
-            steps: Mutex::new(Vec::new()),
+            steps: Mutex::new(Some(Vec::new())),
             changed: watch::channel(0).0,
             cancel: watch::channel(false).0,
             client_events,
@@ -202,11 +228,25 @@ impl TrialHandle {
     }
 
     /// Steps from `from` on, and whether the trial has ended (read together,
-    /// so a watcher that sees `ended` has seen every step).
-    pub fn steps_since(&self, from: usize) -> (Vec<v1::Step>, bool) {
+    /// so a watcher that sees `ended` has seen every step); `None` once the
+    /// steps have left memory for the datastore ([`Self::forget_steps`]).
+    pub fn steps_since(&self, from: usize) -> Option<(Vec<v1::Step>, bool)> {
         let steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
         let ended = self.ended();
-        (steps.get(from..).unwrap_or_default().to_vec(), ended)
+        let steps = steps.as_ref()?;
+        Some((steps.get(from..).unwrap_or_default().to_vec(), ended))
+    }
+
+    /// Drops the steps from memory: an ended trial whose steps and end the
+    /// datastore has committed.
+    pub fn forget_steps(&self) {
+        *self.steps.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+
+    /// How many steps memory holds.
+    pub fn steps_in_memory(&self) -> usize {
+        let steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        steps.as_ref().map_or(0, Vec::len)
     }
 
     /// Changes with every step and at the end.
@@ -251,13 +291,14 @@ impl TrialHandle {
     }
 
     fn push(&self, step: v1::Step, metrics: EpisodeMetrics) {
-        let mut steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        let mut guard = self.steps.lock().unwrap_or_else(|e| e.into_inner());
+        let steps = guard.get_or_insert_default();
         steps.push(step);
         let mut p = self.progress();
         p.steps = steps.len() as u32;
         p.metrics = metrics;
         drop(p);
-        drop(steps);
+        drop(guard);
         self.changed.send_modify(|n| *n += 1);
     }
 
@@ -274,11 +315,5 @@ impl TrialHandle {
         }
         self.changed.send_modify(|n| *n += 1);
         ended
-    }
-
-    /// Drops the in-memory steps of an ended trial (they are in the
-    /// datastore if it was recorded).
-    pub fn forget_steps(&self) {
-        self.steps.lock().unwrap_or_else(|e| e.into_inner()).clear();
     }
 }

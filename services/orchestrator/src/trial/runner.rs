@@ -10,26 +10,30 @@ use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
     Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep, Status,
-    agreement_reward, assist_feature_len, assist_step, describe, human_action_index, manual_step,
-    manual_tick_limit, write_assist_features, write_features,
+    Z1_LEN, agreement_reward, assist_feature_len, assist_step, describe, human_action_index,
+    manual_step, manual_tick_limit, write_assist_features, write_features,
 };
 use tandem_models::fused::Tape;
 use tandem_proto::names::name;
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
 
 use super::client::{ClientState, Wait};
-use super::{AgentSource, HumanSource, TrialHandle};
+use super::{AgentSource, HumanSource, StandIn, TrialHandle};
 use crate::convert::{now_us, observation_to_proto, step_to_proto};
 use crate::datastore::{StepRow, TrialEnd};
-use crate::peers::Peers;
+use crate::peers::{Peers, unreachable};
 use crate::recorder::{Record, Recorder};
 use tandem_proto::wire::human_to_wire;
 
 /// What a candidate proposal leads to.
 #[derive(Debug, Clone)]
 struct Decision {
+    /// `a_A` (at a degraded step the stand-in's; `None` there: hold).
     agent: Option<Action>,
     z1: Vec<f32>,
+    /// A peer could not be reached: the stand-in decided, or the agent saw
+    /// `z1 = 0`.
+    degraded: bool,
 }
 
 /// One tick's inputs to [`Runner::execute`].
@@ -73,6 +77,8 @@ pub struct Runner {
     pub human: HumanSource,
     /// The agent.
     pub agent: AgentSource,
+    /// The agent's stand-in while it cannot be reached.
+    pub stand_in: StandIn,
 }
 
 impl Runner {
@@ -109,6 +115,7 @@ impl Runner {
             config.grid.max_steps
         };
         let mut tick = 0u32;
+        let mut degraded = false;
         // The state after a step is the next step's: computed once.
         let mut after: Option<Observation> = None;
         let (outcome, error) = loop {
@@ -187,6 +194,14 @@ impl Runner {
                 &mut metrics,
             );
             after.clone_from(&row.after);
+            if row.degraded != degraded {
+                degraded = row.degraded;
+                if degraded {
+                    tracing::warn!(trial = %handle.id, step = tick, "degraded: a peer cannot be reached, the fallback stands in");
+                } else {
+                    tracing::info!(trial = %handle.id, step = tick, "recovered: every peer answers again");
+                }
+            }
             let step = step_to_proto(&row);
             handle.push(step.clone(), metrics);
             if let Some(frames) = &client.frames
@@ -241,6 +256,11 @@ impl Runner {
                     error,
                 }))
                 .await;
+            // Once they are committed the datastore serves the steps: an
+            // ended recorded trial keeps none in memory.
+            if recorder.flush().await {
+                handle.forget_steps();
+            }
         }
     }
 
@@ -261,8 +281,9 @@ impl Runner {
         } = tick;
         let (from, payload) = ((obs.pos[0], obs.pos[1]), obs.payload);
         let mut options = None;
-        let done = match decision.agent {
-            Some(agent) => {
+        let max_steps = self.handle.config.grid.max_steps;
+        let done = match (decision.agent, decision.degraded) {
+            (Some(agent), _) => {
                 let s = assist_step(&mut self.world, assist, human, agent, rng)
                     .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
                 metrics.record(&s);
@@ -283,10 +304,29 @@ impl Runner {
                     reward: s.reward,
                     event: s.grid.event.name(),
                     terminated: s.grid.terminated,
-                    truncated: s.grid.truncated,
+                    // Held steps count: the last tick may come before the
+                    // world's own step limit.
+                    truncated: s.grid.truncated || (!self.world.is_done() && tick + 1 >= max_steps),
                 }
             }
-            None => {
+            (None, true) => {
+                // Degraded, holding position: nothing moves, the tick
+                // counts (as `StepRow::metrics` counts it).
+                metrics.steps += 1;
+                metrics.ha_interactions += u32::from(human.is_some());
+                Executed {
+                    agent: None,
+                    executed: None,
+                    overridden: false,
+                    r1: 0,
+                    r2: 0.0,
+                    reward: 0.0,
+                    event: "idle",
+                    terminated: false,
+                    truncated: tick + 1 >= max_steps,
+                }
+            }
+            (None, false) => {
                 // Manual: the human's action is executed; the surrogate's
                 // suggestion is recorded when asked for.
                 let suggestion = surrogate.filter(|_| self.handle.config.record_suggestion);
@@ -340,6 +380,7 @@ impl Runner {
             terminated: done.terminated,
             truncated: done.truncated,
             time_us: now_us(),
+            degraded: decision.degraded,
         }
     }
 
@@ -354,18 +395,18 @@ impl Runner {
             AgentSource::None => Ok(Decision {
                 agent: None,
                 z1: Vec::new(),
+                degraded: false,
             }),
             AgentSource::Planner(solution) => Ok(Decision {
                 agent: solution.best_action(&self.world),
                 z1: Vec::new(),
+                degraded: false,
             }),
             AgentSource::Model(model) if !model.shared => {
                 let mut features = vec![0.0; self.world.config().feature_len()];
                 write_features(&self.world, &mut features);
-                Ok(Decision {
-                    agent: Some(self.peers.decide(features, &model.pin).await?),
-                    z1: Vec::new(),
-                })
+                self.ask_agent(features, &model.pin, human, Vec::new(), false)
+                    .await
             }
             AgentSource::Model(model) => {
                 let mut history = Vec::with_capacity(2);
@@ -374,14 +415,47 @@ impl Runner {
                     human_action: human_to_wire(human) as i32,
                     ..current.clone()
                 });
-                let z1 = self.peers.encode(history).await?;
+                // Without the encoder the agent still decides, on z1 = 0.
+                let (z1, lost_encoder) = match self.peers.encode(history).await {
+                    Ok(z1) => (z1, false),
+                    Err(e) if unreachable(&e) => ([0.0; Z1_LEN], true),
+                    Err(e) => return Err(e),
+                };
                 let mut features = vec![0.0; assist_feature_len(&self.world)];
                 write_assist_features(&self.world, &z1, human, &mut features);
-                Ok(Decision {
-                    agent: Some(self.peers.decide(features, &model.pin).await?),
-                    z1: z1.to_vec(),
-                })
+                self.ask_agent(features, &model.pin, human, z1.to_vec(), lost_encoder)
+                    .await
             }
+        }
+    }
+
+    /// The agent's decision on `features`, or the stand-in's for `human`
+    /// when the agent cannot be reached.
+    async fn ask_agent(
+        &self,
+        features: Vec<f32>,
+        pin: &str,
+        human: HumanAction,
+        z1: Vec<f32>,
+        degraded: bool,
+    ) -> Result<Decision, tonic::Status> {
+        match self.peers.decide(features, pin).await {
+            Ok(agent) => Ok(Decision {
+                agent: Some(agent),
+                z1,
+                degraded,
+            }),
+            Err(e) if unreachable(&e) => Ok(self.stand_in(human, z1)),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The stand-in's decision for `human`.
+    fn stand_in(&self, human: HumanAction, z1: Vec<f32>) -> Decision {
+        Decision {
+            agent: self.stand_in.action(&self.world, human),
+            z1,
+            degraded: true,
         }
     }
 
@@ -401,9 +475,17 @@ impl Runner {
             )
             .await
         } else {
-            // The action does not depend on the proposal.
+            // The agent's action does not depend on the proposal; a
+            // stand-in's may.
             let d = self.decide(None, previous, current).await?;
-            Ok(vec![d; 5])
+            if d.degraded {
+                Ok(candidates
+                    .into_iter()
+                    .map(|h| self.stand_in(h, d.z1.clone()))
+                    .collect())
+            } else {
+                Ok(vec![d; 5])
+            }
         }
     }
 }

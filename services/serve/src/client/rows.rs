@@ -78,6 +78,7 @@ pub struct StepRow<L> {
     time_us: Option<i64>,
     trees: L,
     human: String,
+    degraded: bool,
 }
 
 impl<L> StepRow<L> {
@@ -106,6 +107,7 @@ impl<L> StepRow<L> {
             time_us: s.time.as_ref().map(tandem_orchestrator::micros),
             trees: list(serde_json::json!(s.trees)),
             human: human.to_owned(),
+            degraded: s.degraded,
         }
     }
 }
@@ -131,6 +133,7 @@ mod tests {
             executed_action: v1::Action::Left as i32,
             z1: vec![0.5, -1.0],
             trees: vec![1, 0, 2],
+            degraded: true,
             ..v1::Step::default()
         }
     }
@@ -150,10 +153,10 @@ mod tests {
         let header = lines.next().unwrap();
         assert_eq!(header, csv_header().unwrap());
         let cells: Vec<&str> = header.split(',').collect();
-        assert_eq!(cells.len(), 20);
+        assert_eq!(cells.len(), 21);
         let row = lines.next().unwrap();
         assert!(row.starts_with("t1,3,"), "{row}");
         assert!(row.contains("\"[1,0,2]\""), "{row}");
-        assert!(row.ends_with(",alice"), "{row}");
+        assert!(row.ends_with(",alice,true"), "{row}");
     }
 }
