@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_orchestrator::datastore::{
-    Backend, Datastore, DatastoreError, StepRow, TrialFilter, TrialRow,
+    Backend, Datastore, DatastoreError, StepCount, StepRow, TrialFilter, TrialRow,
 };
 use tempfile::TempDir;
 
@@ -109,6 +109,17 @@ async fn suite(store: &Datastore) {
     // Steps of an unknown trial are refused, never silently attached.
     let orphan = store.append_steps(&[step("nope", 0)]).await.unwrap_err();
     assert!(matches!(orphan, DatastoreError::Conflict(_)), "{orphan}");
+    // The integrity counts: trial b's 100 steps, once each, 0 to 99.
+    let counts = store.step_counts().await.unwrap();
+    assert_eq!(
+        counts,
+        vec![StepCount {
+            trial_id: "b".into(),
+            rows: 100,
+            distinct: 100,
+            last: 99,
+        }]
+    );
 
     let metrics = EpisodeMetrics {
         steps: 100,

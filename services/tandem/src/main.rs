@@ -51,6 +51,10 @@ enum Command {
 enum BenchCommand {
     /// Step latency, throughput and idle memory of `tandem up`, over gRPC.
     Platform(platform::PlatformBenchArgs),
+    /// Many recorded trials for minutes, then an audit of the datastore:
+    /// lost, duplicated and interrupted steps, memory over time, p99 step
+    /// latency.
+    Soak(platform::SoakArgs),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +70,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Platform(a)) => {
             platform::run(platform::PlatformCommand::Bench(a))
         }
+        Command::Bench(BenchCommand::Soak(a)) => platform::run(platform::PlatformCommand::Soak(a)),
         Command::Serving(command) => command.run(),
     };
     match result {

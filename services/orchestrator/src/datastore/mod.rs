@@ -12,6 +12,6 @@ mod redact;
 mod store;
 
 pub use error::DatastoreError;
-pub use records::{StepRow, TrialEnd, TrialFilter, TrialRow};
+pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use redact::redacted;
 pub use store::{Backend, Datastore};

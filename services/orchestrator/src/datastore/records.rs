@@ -114,6 +114,20 @@ impl StepRow {
     }
 }
 
+/// What the datastore holds of one trial's steps: an integrity check (a
+/// trial without loss or duplicates has `rows == distinct == last + 1`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StepCount {
+    /// The trial.
+    pub trial_id: String,
+    /// Step rows stored.
+    pub rows: u64,
+    /// Distinct step numbers among them.
+    pub distinct: u64,
+    /// The highest step number.
+    pub last: u32,
+}
+
 /// Which trials to list; every set field must match.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TrialFilter {

@@ -6,7 +6,7 @@ use tandem_proto::names::name;
 use tandem_proto::v1;
 
 use super::error::DatastoreError;
-use super::records::{StepRow, TrialEnd, TrialFilter, TrialRow};
+use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 
 /// Which database a datastore runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -374,6 +374,34 @@ impl Datastore {
     /// Closes the pool, waiting for in-flight work (a clean shutdown).
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+
+    /// Every trial's [`StepCount`], for an integrity check.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn step_counts(&self) -> Result<Vec<StepCount>, DatastoreError> {
+        let rows = sqlx::query(
+            "SELECT trial_id, COUNT(*) AS n, COUNT(DISTINCT step) AS d,              CAST(MAX(step) AS BIGINT) AS m FROM steps GROUP BY trial_id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        let count = |row: &AnyRow, column: &str| -> Result<u64, DatastoreError> {
+            let n: i64 = row.try_get(column)?;
+            u64::try_from(n).map_err(|_| DatastoreError::Corrupt(format!("{column} {n}")))
+        };
+        rows.iter()
+            .map(|row| {
+                let last = count(row, "m")?;
+                Ok(StepCount {
+                    trial_id: row.try_get("trial_id")?,
+                    rows: count(row, "n")?,
+                    distinct: count(row, "d")?,
+                    last: u32::try_from(last)
+                        .map_err(|_| DatastoreError::Corrupt(format!("step {last}")))?,
+                })
+            })
+            .collect()
     }
 }
 

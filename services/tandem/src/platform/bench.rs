@@ -56,14 +56,22 @@ pub struct PlatformBenchArgs {
 }
 
 #[derive(Debug, Serialize)]
-struct Percentiles {
-    samples: usize,
-    p50_us: f64,
-    p99_us: f64,
-    mean_us: f64,
+pub(super) struct Percentiles {
+    pub(super) samples: usize,
+    pub(super) p50_us: f64,
+    pub(super) p99_us: f64,
+    pub(super) mean_us: f64,
 }
 
-fn percentiles(mut v: Vec<f64>) -> Percentiles {
+pub(super) fn percentiles(mut v: Vec<f64>) -> Percentiles {
+    if v.is_empty() {
+        return Percentiles {
+            samples: 0,
+            p50_us: 0.0,
+            p99_us: 0.0,
+            mean_us: 0.0,
+        };
+    }
     v.sort_by(f64::total_cmp);
     let at = |q: f64| v[((v.len() as f64 - 1.0) * q).round() as usize];
     Percentiles {
@@ -87,10 +95,11 @@ struct Report {
     machine: String,
 }
 
-struct Server {
-    child: Child,
-    addr: String,
-    _data: tempfile::TempDir,
+/// `tandem up` as a child process, its data in a temporary directory.
+pub(super) struct Server {
+    pub(super) child: Child,
+    pub(super) addr: String,
+    pub(super) data: tempfile::TempDir,
 }
 
 impl Drop for Server {
@@ -100,7 +109,7 @@ impl Drop for Server {
     }
 }
 
-fn start_server() -> Result<Server> {
+pub(super) fn start_server() -> Result<Server> {
     use std::io::{BufRead, BufReader};
     let data = tempfile::tempdir()?;
     let mut child = Command::new(std::env::current_exe()?)
@@ -119,14 +128,10 @@ fn start_server() -> Result<Server> {
         .context("no address")?
         .to_owned();
     std::thread::spawn(move || for _ in lines {});
-    Ok(Server {
-        child,
-        addr,
-        _data: data,
-    })
+    Ok(Server { child, addr, data })
 }
 
-fn rss_kb(pid: u32) -> Result<f64> {
+pub(super) fn rss_kb(pid: u32) -> Result<f64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status"))?;
     let line = status
         .lines()
@@ -135,7 +140,7 @@ fn rss_kb(pid: u32) -> Result<f64> {
     Ok(line.split_whitespace().nth(1).context("VmRSS")?.parse()?)
 }
 
-fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
+pub(super) fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
     v1::TrialSpec {
         seed: Some(seed),
         human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
@@ -153,7 +158,7 @@ fn client() -> Option<v1::human_spec::Kind> {
     }))
 }
 
-fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
+pub(super) fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
     // `--human` only accepts preset names.
     let preset = name.parse().unwrap_or(tandem_env::human::Preset::Medium);
     Some(v1::human_spec::Kind::Preset(
@@ -161,7 +166,10 @@ fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
     ))
 }
 
-async fn start(c: &mut OrchestratorClient<AuthChannel>, spec: v1::TrialSpec) -> Result<v1::Trial> {
+pub(super) async fn start(
+    c: &mut OrchestratorClient<AuthChannel>,
+    spec: v1::TrialSpec,
+) -> Result<v1::Trial> {
     Ok(c.start_trial(StartTrialRequest { spec: Some(spec) })
         .await?
         .into_inner())

@@ -1,12 +1,14 @@
 //! The platform commands that need the trainer: `tandem up`, `tandem
-//! trainer` and `tandem bench platform`; the serving and client commands
-//! come from `tandem-serve`.
+//! trainer`, `tandem bench platform` and `tandem bench soak`; the serving
+//! and client commands come from `tandem-serve`.
 
 mod bench;
 mod serve;
+mod soak;
 
 pub use bench::PlatformBenchArgs;
 pub use serve::{App, AppConfig, TrainerArgs, UpArgs};
+pub use soak::SoakArgs;
 
 /// The commands of this crate that need the async runtime.
 #[derive(Debug)]
@@ -17,6 +19,8 @@ pub enum PlatformCommand {
     Trainer(TrainerArgs),
     /// `tandem bench platform`.
     Bench(PlatformBenchArgs),
+    /// `tandem bench soak`.
+    Soak(SoakArgs),
 }
 
 /// Runs a platform command on a multi-threaded runtime.
@@ -29,6 +33,7 @@ pub fn run(command: PlatformCommand) -> anyhow::Result<()> {
             PlatformCommand::Up(a) => serve::up(&a).await,
             PlatformCommand::Trainer(a) => serve::trainer_alone(&a).await,
             PlatformCommand::Bench(a) => bench::run(&a).await,
+            PlatformCommand::Soak(a) => soak::run(&a).await,
         }
     })
 }
