@@ -7,6 +7,7 @@ mod browser;
 mod browser_support;
 mod faults;
 mod support;
+mod tls;
 mod web;
 
 use std::net::TcpListener;

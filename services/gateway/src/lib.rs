@@ -21,6 +21,7 @@ pub mod claims;
 pub mod crane;
 mod error;
 pub mod guard;
+mod https;
 pub mod jobs;
 pub mod protocol;
 mod session;
@@ -36,6 +37,7 @@ use axum::serve::ListenerExt;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_serving::auth::AuthChannel;
+use tandem_serving::tls::ServerTls;
 use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, oneshot, watch};
 
@@ -181,16 +183,21 @@ impl Gateway {
     }
 }
 
-/// Serves the gateway on `listener` until `shutdown` resolves; open
-/// WebSocket sessions then close (their trials keep their human timeout).
+/// Serves the gateway on `listener` (HTTPS with `tls`) until `shutdown`
+/// resolves; open WebSocket sessions then close (their trials keep their
+/// human timeout).
 ///
 /// # Errors
-/// When the listener fails.
+/// When the listener fails, or the certificate and key are no usable pair.
 pub async fn serve(
     listener: TcpListener,
     gateway: Gateway,
+    tls: Option<&ServerTls>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    if let Some(tls) = tls {
+        return https::serve(listener, gateway, tls, shutdown).await;
+    }
     let stop = gateway.inner.stop.clone();
     // Each step is a few small WebSocket frames: send them at once.
     let listener = listener.tap_io(|tcp| {

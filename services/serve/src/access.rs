@@ -1,13 +1,18 @@
-//! The command-line side of [`tandem_serving::auth`]: a server's token file
-//! (`--tokens`), the token a process sends (`--token`), and `tandem token`
-//! to make, list and remove tokens.
+//! The command-line side of [`tandem_serving::auth`] and
+//! [`tandem_serving::tls`]: a server's token file (`--tokens`) and
+//! certificate (`--tls-cert`, `--tls-key`), the token a process sends
+//! (`--token`) and the CA it trusts (`--tls-ca`), and `tandem token` to
+//! make, list and remove tokens.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use anyhow::{Result, anyhow};
+use anyhow::{Result, anyhow, bail};
 use clap::{Args, Subcommand};
 use tandem_serving::auth::{self, Bearer, Caller, Guard, Role};
+use tandem_serving::tls::{self, ServerTls};
+
+use crate::stack;
 
 /// Who a server lets in.
 #[derive(Debug, Clone, Default, Args)]
@@ -20,6 +25,56 @@ pub struct GuardArgs {
     /// otherwise).
     #[arg(long)]
     pub insecure_open: bool,
+    /// The server's certificate.
+    #[command(flatten)]
+    pub tls: TlsArgs,
+}
+
+/// A server's certificate: with one it serves TLS only.
+#[derive(Debug, Clone, Default, Args)]
+pub struct TlsArgs {
+    /// Serve TLS with this certificate chain (PEM; with `--tls-key`).
+    #[arg(long, env = "TANDEM_TLS_CERT")]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, env = "TANDEM_TLS_KEY")]
+    pub tls_key: Option<PathBuf>,
+}
+
+impl TlsArgs {
+    /// The certificate and key, when configured.
+    ///
+    /// # Errors
+    /// One without the other, or a file that cannot be read.
+    pub fn server(&self) -> Result<Option<ServerTls>> {
+        match (&self.tls_cert, &self.tls_key) {
+            (None, None) => Ok(None),
+            (Some(cert), Some(key)) => Ok(Some(ServerTls::read(cert, key)?)),
+            _ => bail!("--tls-cert and --tls-key go together"),
+        }
+    }
+}
+
+/// The CA a process trusts, besides the system's roots, when it reaches a
+/// server over `https://`.
+#[derive(Debug, Clone, Default, Args)]
+pub struct ClientTlsArgs {
+    /// A CA certificate (PEM) to trust for `https://` servers.
+    #[arg(long, global = true, env = "TANDEM_TLS_CA")]
+    tls_ca: Option<PathBuf>,
+}
+
+impl ClientTlsArgs {
+    /// Makes the CA trusted by every channel this process opens.
+    ///
+    /// # Errors
+    /// A file that cannot be read or holds no certificate.
+    pub fn install(&self) -> Result<()> {
+        if let Some(path) = &self.tls_ca {
+            stack::trust(tls::read_ca(path)?);
+        }
+        Ok(())
+    }
 }
 
 impl GuardArgs {
@@ -48,6 +103,12 @@ impl GuardArgs {
             }
         };
         auth::refuse_open(addr, &guard, self.insecure_open).map_err(|e| anyhow!(e))?;
+        if !addr.ip().is_loopback() && self.tls.tls_cert.is_none() {
+            tracing::warn!(
+                %addr,
+                "serving without TLS where other machines reach it: tokens and data travel in clear text (give --tls-cert and --tls-key)"
+            );
+        }
         Ok(guard)
     }
 

@@ -15,14 +15,14 @@ mod telemetry;
 use anyhow::{Context, Result};
 use clap::Subcommand;
 
-pub use access::{GuardArgs, ServiceAccess, TokenArg, TokenCommand, token};
+pub use access::{ClientTlsArgs, GuardArgs, ServiceAccess, TlsArgs, TokenArg, TokenCommand, token};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,
 };
 pub use stack::{
     Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
-    publish_shipped, shutdown_signal,
+    own_channel, publish_shipped, shutdown_signal, trust,
 };
 pub use telemetry::init as init_tracing;
 

@@ -16,12 +16,14 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 struct Cli {
     #[command(subcommand)]
     command: tandem_serve::Command,
+    #[command(flatten)]
+    tls: tandem_serve::ClientTlsArgs,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     tandem_serve::init_tracing();
-    match cli.command.run() {
+    match cli.tls.install().and_then(|()| cli.command.run()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             tracing::debug!(error = ?err, "command failed");

@@ -10,7 +10,7 @@ use tandem_gateway::guard::Access;
 use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
 use tokio::sync::watch;
 
-use crate::access::{ServiceAccess, TokenArg};
+use crate::access::{ServiceAccess, TlsArgs, TokenArg};
 use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
@@ -81,6 +81,9 @@ pub struct GatewayArgs {
     web: WebArgs,
     #[command(flatten)]
     token: TokenArg,
+    /// Serve HTTPS with this certificate.
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 /// The operator web UI alone.
@@ -95,8 +98,10 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
             .transpose()?,
         args.web.options(),
     );
-    println!("tandem gateway: on http://{}", listener.local_addr()?);
-    tandem_gateway::serve(listener, gateway, shutdown_signal())
+    let tls = args.tls.server()?;
+    let scheme = if tls.is_some() { "https" } else { "http" };
+    println!("tandem gateway: on {scheme}://{}", listener.local_addr()?);
+    tandem_gateway::serve(listener, gateway, tls.as_ref(), shutdown_signal())
         .await
         .context("web UI")
 }
@@ -150,6 +155,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
     Stack {
         orchestrator: Some(part),
         guard,
+        tls: args.access.guard.tls.server()?,
         ..Stack::default()
     }
     .serve(listener, shutdown_signal())
@@ -190,6 +196,7 @@ pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -
     let registry = channel(&args.registry, &args.access.token.bearer()?)?;
     let mut stack = Stack {
         guard: args.access.guard.guard(args.listen, None)?,
+        tls: args.access.guard.tls.server()?,
         ..Stack::default()
     };
     let what = match which {

@@ -7,7 +7,7 @@
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -27,11 +27,12 @@ use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::standard_routes;
+use tandem_serving::tls::{ServerTls, client_tls};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
-use tonic::transport::Endpoint;
+use tonic::transport::{ClientTlsConfig, Endpoint};
 
 /// The models `tandem up` publishes on first start (DESIGN §5's three
 /// stages, as shipped in `services/models/assets`).
@@ -73,20 +74,65 @@ pub fn publish_shipped(registry: &Registry) -> Result<()> {
     Ok(())
 }
 
-/// A lazily connecting channel to `url` (`http://host:port`), every call
-/// carrying `bearer`'s token.
+/// The CA this process trusts for `https://` servers besides the system's
+/// roots (`--tls-ca`), set once at startup.
+static TRUSTED_CA: OnceLock<Vec<u8>> = OnceLock::new();
+
+/// Trusts `ca` (PEM) in every channel this process opens from now on (the
+/// first call wins).
+pub fn trust(ca: Vec<u8>) {
+    let _ = TRUSTED_CA.set(ca);
+}
+
+/// A lazily connecting channel to `url` (`http://host:port`, or
+/// `https://host:port` for TLS, trusting the system's roots and
+/// `--tls-ca`; a bare `host:port` is `http://`), every call carrying
+/// `bearer`'s token.
 ///
 /// # Errors
 /// If `url` is not a URL.
 pub fn channel(url: &str, bearer: &Bearer) -> Result<AuthChannel> {
+    let tls = url
+        .starts_with("https://")
+        .then(|| client_tls(TRUSTED_CA.get().map(Vec::as_slice)));
+    connect_lazy(url, bearer, tls)
+}
+
+/// A channel from a server to itself on `addr` (its services calling each
+/// other): over TLS when it serves `tls`, trusting `--tls-ca` or else its
+/// own certificate, which must name `localhost`.
+///
+/// # Errors
+/// A certificate tonic cannot use.
+pub fn own_channel(
+    addr: SocketAddr,
+    bearer: &Bearer,
+    tls: Option<&ServerTls>,
+) -> Result<AuthChannel> {
+    match tls {
+        None => connect_lazy(&format!("http://{addr}"), bearer, None),
+        Some(own) => {
+            let ca = TRUSTED_CA.get().map_or(own.cert_pem(), Vec::as_slice);
+            let config = client_tls(Some(ca)).domain_name("localhost");
+            connect_lazy(&format!("https://{addr}"), bearer, Some(config))
+        }
+    }
+}
+
+fn connect_lazy(url: &str, bearer: &Bearer, tls: Option<ClientTlsConfig>) -> Result<AuthChannel> {
     let url = if url.contains("://") {
         url.to_owned()
     } else {
         format!("http://{url}")
     };
-    let endpoint = Endpoint::from_shared(url.clone())
+    let mut endpoint = Endpoint::from_shared(url.clone())
         .with_context(|| format!("{url:?} is not a service address"))?
         .tcp_nodelay(true);
+    if let Some(tls) = tls {
+        endpoint = endpoint
+            .tls_config(tls)
+            .with_context(|| format!("TLS for {url}"))?;
+    }
     Ok(authed(endpoint.connect_lazy(), bearer.clone()))
 }
 
@@ -191,6 +237,8 @@ pub struct Stack {
     pub extra: Vec<Extra>,
     /// Who may call them (open by default).
     pub guard: Guard,
+    /// The certificate it serves TLS with, if any.
+    pub tls: Option<ServerTls>,
 }
 
 /// A service added to a [`Stack`] from outside: its gRPC name (marked
@@ -360,6 +408,7 @@ impl Stack {
             orchestrator,
             extra,
             guard,
+            tls,
         } = self;
         let mut serving: Vec<&str> = extra.iter().map(|e| e.name).collect();
         if registry.is_some() {
@@ -397,7 +446,7 @@ impl Stack {
         }
         let lifecycle = orchestrator;
         let (closed, closing) = tokio::sync::oneshot::channel::<()>();
-        let server = tandem_serving::serve_guarded(listener, routes.routes(), guard, async {
+        let server = tandem_serving::serve_guarded(listener, routes.routes(), guard, tls, async {
             let _ = closing.await;
         });
         let mut server = tokio::spawn(server);

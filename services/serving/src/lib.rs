@@ -20,6 +20,7 @@ use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
 use tandem_proto::FILE_DESCRIPTOR_SET;
 
 pub mod auth;
+pub mod tls;
 
 /// Most requests answered as one batch on a stream.
 pub const MAX_BATCH: usize = 256;
@@ -112,20 +113,27 @@ pub async fn serve(
     routes: Routes,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
-    serve_guarded(listener, routes, auth::Guard::open(), shutdown).await
+    serve_guarded(listener, routes, auth::Guard::open(), None, shutdown).await
 }
 
-/// [`serve`], with every call checked by `guard`.
+/// [`serve`], with every call checked by `guard`, over TLS when `tls` is
+/// given.
 ///
 /// # Errors
-/// The transport's error if serving fails.
+/// The transport's error if serving fails (or the certificate and key are
+/// not a usable pair).
 pub async fn serve_guarded(
     listener: TcpListener,
     routes: Routes,
     guard: auth::Guard,
+    tls: Option<tls::ServerTls>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
-    tonic::transport::Server::builder()
+    let mut server = tonic::transport::Server::builder();
+    if let Some(tls) = tls {
+        server = server.tls_config(tls.grpc())?;
+    }
+    server
         .tcp_nodelay(true)
         .layer(auth::GuardLayer(guard))
         .add_routes(routes)

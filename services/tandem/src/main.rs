@@ -21,6 +21,8 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    tls: tandem_serve::ClientTlsArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -60,6 +62,10 @@ enum BenchCommand {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     tandem_serve::init_tracing();
+    if let Err(err) = cli.tls.install() {
+        eprintln!("error: {err:#}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Command::Env(cmd) => env::run(cmd),
         Command::Train(cmd) => train::run(cmd),

@@ -11,6 +11,7 @@ use tandem_gateway::{Gateway, GatewayOptions};
 use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::Registry;
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
+use tandem_serving::tls::ServerTls;
 use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
@@ -18,7 +19,8 @@ use tonic::server::NamedService;
 
 use tandem_serve::{
     Extra, GuardArgs, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind, cache_dir,
-    channel, encoder, open_registry, publish_shipped, shutdown_signal, stop_on_signal, stopped,
+    channel, encoder, open_registry, own_channel, publish_shipped, shutdown_signal, stop_on_signal,
+    stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -55,8 +57,13 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         guard: args.guard.clone(),
     })
     .await?;
+    let scheme = if args.guard.tls.tls_cert.is_some() {
+        "https"
+    } else {
+        "http"
+    };
     println!(
-        "tandem: gRPC on {} (every service), web UI on http://{}, data in {}",
+        "tandem: gRPC on {} (every service), web UI on {scheme}://{}, data in {}",
         app.grpc,
         app.web.map(|w| w.to_string()).unwrap_or_default(),
         args.data.display()
@@ -147,8 +154,10 @@ impl App {
             .unwrap_or_else(|| format!("sqlite://{}", data.join("tandem.db").display()));
         // The services reach each other over gRPC on the shared port, as
         // they would across machines.
-        let own = channel(&grpc.to_string(), &Bearer::new(own_token.as_deref())?)?;
-        let stack = every_service(registry, &url, &own, &cache_dir(data), guard).await?;
+        let tls = config.guard.tls.server()?;
+        let own = own_channel(grpc, &Bearer::new(own_token.as_deref())?, tls.as_ref())?;
+        let web_tls = tls.clone();
+        let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls).await?;
         let (stop, stopping) = watch::channel(false);
         let web_options = config.web.clone();
         let task = tokio::spawn(async move {
@@ -157,7 +166,7 @@ impl App {
                 Some(web) => {
                     let gateway = Gateway::with_options(own.clone(), Some(own), web_options);
                     tokio::try_join!(stack.serve(listener, stopped(stopping.clone())), async {
-                        tandem_gateway::serve(web, gateway, stopped(stopping))
+                        tandem_gateway::serve(web, gateway, web_tls.as_ref(), stopped(stopping))
                             .await
                             .context("web UI")
                     })
@@ -209,6 +218,7 @@ async fn every_service(
     own: &AuthChannel,
     cache: &Path,
     guard: Guard,
+    tls: Option<ServerTls>,
 ) -> Result<Stack> {
     Ok(Stack {
         registry: Some(Arc::clone(&registry)),
@@ -227,6 +237,7 @@ async fn every_service(
         ),
         extra: vec![trainer(registry, Some(own.clone()))],
         guard,
+        tls,
     })
 }
 
@@ -269,6 +280,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
         registry: Some(registry),
         extra: vec![jobs],
         guard,
+        tls: args.access.guard.tls.server()?,
         ..Stack::default()
     }
     .serve(listener, shutdown_signal())
