@@ -1,13 +1,14 @@
-//! Faults of a trial's peers, with real processes: the agent and the encoder
-//! killed in the middle of trials (a simulated human's and an operator's)
-//! and started again 5 s later on the same addresses.
+//! Faults with real processes: the agent and the encoder killed in the
+//! middle of trials (a simulated human's and an operator's) and started
+//! again 5 s later on the same addresses; a trainer killed mid-job.
 
 use std::time::{Duration, Instant, SystemTime};
 
-use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
+use tandem_proto::v1::trainer_client::TrainerClient;
+use tandem_proto::v1::{self, StartJobRequest, join_trial_response::Kind as Frame};
 use tempfile::TempDir;
 
-use super::support::{Process, e2e, model, open_join, recorded, shared_spec, watch};
+use super::support::{Process, e2e, model, open_join, recorded, run_job, shared_spec, watch};
 use super::{act, join, next_frame, start, wait_for_version};
 
 /// How long the peers stay down.
@@ -246,5 +247,92 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
             }
         }
         drop((agent, encoder, orchestrator, up));
+    });
+}
+
+/// Reads a job's progress until it reports a step of training.
+async fn first_progress(channel: &tonic::transport::Channel, id: &str) {
+    let mut stream = TrainerClient::new(channel.clone())
+        .watch_job(v1::WatchJobRequest { id: id.to_owned() })
+        .await
+        .unwrap()
+        .into_inner();
+    while let Some(p) = stream.message().await.unwrap() {
+        if p.step > 0 && p.state() == v1::JobState::Running {
+            return;
+        }
+    }
+    panic!("job {id} ended without training");
+}
+
+/// A trainer killed (SIGKILL) in the middle of a job: the next trainer on
+/// the same directory lists the job FAILED with the reason, and the job
+/// that had finished as it was.
+#[test]
+fn a_job_a_killed_trainer_left_running_fails_with_the_reason() {
+    e2e(async move {
+        let dir = TempDir::new().unwrap();
+        let registry = dir.path().join("registry");
+        let registry = registry.to_str().unwrap();
+        let trainer = |listen: &str| {
+            Process::start(&["trainer", "--listen", listen, "--registry-dir", registry])
+        };
+        let first = trainer("127.0.0.1:0");
+        let channel = first.channel().await;
+        let pretrain = |steps: u64| StartJobRequest {
+            stage: v1::Stage::Pretrain as i32,
+            config: tandem_proto::wire::json_to_struct(serde_json::json!({ "steps": steps })),
+            ..StartJobRequest::default()
+        };
+        let (done, _) = run_job(&channel, pretrain(2048)).await;
+        assert_eq!(done.state(), v1::JobState::Succeeded, "{done:?}");
+        let long = TrainerClient::new(channel.clone())
+            .start_job(pretrain(100_000_000))
+            .await
+            .unwrap()
+            .into_inner();
+        first_progress(&channel, &long.id).await;
+        // The journal has it running, with its progress (it is rewritten
+        // within 250 ms of a change).
+        let journal = dir.path().join("registry").join("jobs.json");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let running = |j: &str| {
+            j.contains(&long.id) && j.contains("\"state\":2") && j.contains(",100000000,")
+        };
+        while !std::fs::read_to_string(&journal).is_ok_and(|j| running(&j)) {
+            assert!(
+                Instant::now() < deadline,
+                "the journal never showed the job running"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        first.kill();
+
+        let second = trainer("127.0.0.1:0");
+        let channel = second.channel().await;
+        let jobs = TrainerClient::new(channel.clone())
+            .list_jobs(v1::ListJobsRequest {})
+            .await
+            .unwrap()
+            .into_inner()
+            .jobs;
+        assert_eq!(jobs.len(), 2, "{jobs:?}");
+        assert_eq!(jobs[0], done, "the finished job, as it was");
+        assert_eq!(jobs[1].id, long.id);
+        assert_eq!(jobs[1].state(), v1::JobState::Failed);
+        assert!(
+            jobs[1].error.contains("stopped while the job was running"),
+            "{}",
+            jobs[1].error
+        );
+        // Watching it ends at once, with its last progress.
+        let mut stream = TrainerClient::new(channel)
+            .watch_job(v1::WatchJobRequest { id: long.id })
+            .await
+            .unwrap()
+            .into_inner();
+        let last = stream.message().await.unwrap().expect("its last progress");
+        assert!(last.step > 0, "{last:?}");
+        assert_eq!(last.total_steps, 100_000_000);
     });
 }

@@ -12,7 +12,7 @@ use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::Registry;
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
 use tandem_serving::tls::ServerTls;
-use tandem_trainer::jobs::{JobContext, Jobs, TrainerService};
+use tandem_trainer::jobs::{JobContext, Jobs, Journal, TrainerService};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tonic::server::NamedService;
@@ -157,7 +157,8 @@ impl App {
         let tls = config.guard.tls.server()?;
         let own = own_channel(grpc, &Bearer::new(own_token.as_deref())?, tls.as_ref())?;
         let web_tls = tls.clone();
-        let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls).await?;
+        let jobs = Journal::new(data.join("jobs.json"));
+        let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls, jobs).await?;
         let (stop, stopping) = watch::channel(false);
         let web_options = config.web.clone();
         let task = tokio::spawn(async move {
@@ -219,6 +220,7 @@ async fn every_service(
     cache: &Path,
     guard: Guard,
     tls: Option<ServerTls>,
+    jobs: Journal,
 ) -> Result<Stack> {
     Ok(Stack {
         registry: Some(Arc::clone(&registry)),
@@ -235,7 +237,7 @@ async fn every_service(
             )
             .await?,
         ),
-        extra: vec![trainer(registry, Some(own.clone()))],
+        extra: vec![trainer(registry, Some(own.clone()), jobs)?],
         guard,
         tls,
     })
@@ -274,7 +276,8 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
             .as_deref()
             .map(|o| channel(o, &args.access.token.bearer()?))
             .transpose()?,
-    );
+        Journal::new(args.registry_dir.join("jobs.json")),
+    )?;
     println!("tandem trainer: on {}", listener.local_addr()?);
     Stack {
         registry: Some(registry),
@@ -287,17 +290,23 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
     .await
 }
 
-/// The trainer's jobs, publishing to `registry` and reading trials from the
-/// orchestrator at `orchestrator`, as a service of a [`Stack`].
-fn trainer(registry: Arc<Registry>, orchestrator: Option<AuthChannel>) -> Extra {
-    let jobs = Arc::new(Jobs::new(JobContext {
+/// The trainer's jobs, publishing to `registry`, reading trials from the
+/// orchestrator at `orchestrator` and kept in `journal`, as a service of a
+/// [`Stack`].
+fn trainer(
+    registry: Arc<Registry>,
+    orchestrator: Option<AuthChannel>,
+    journal: Journal,
+) -> Result<Extra> {
+    let context = JobContext {
         registry,
         orchestrator,
-    }));
-    Extra {
+    };
+    let jobs = Arc::new(Jobs::with_journal(context, journal)?);
+    Ok(Extra {
         name: <TrainerServer<TrainerService> as NamedService>::NAME,
         add: Box::new(move |routes| {
             routes.add_service(TrainerService::new(jobs).into_server());
         }),
-    }
+    })
 }

@@ -40,6 +40,9 @@ pub enum JobError {
     /// The training thread ended without a result (the runtime shut down).
     #[error("the training thread was stopped")]
     Stopped,
+    /// The jobs' journal could not be read or written.
+    #[error("the jobs' journal: {0}")]
+    Journal(String),
 }
 
 /// A registry error as a client may read it: its storage's paths withheld.

@@ -4,8 +4,10 @@
 //! publishes its model to the registry. Stage II and III read recorded
 //! trials from the datastore over gRPC, Stage IV launches its test trials on
 //! the orchestrator over gRPC — the paper's "trainer collects data remotely".
+//! With a [`Journal`] the jobs outlive the trainer process.
 
 mod error;
+mod journal;
 mod platform;
 mod request;
 mod service;
@@ -15,15 +17,18 @@ use std::collections::{BTreeMap, HashMap};
 use std::panic::AssertUnwindSafe;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
+use std::time::Duration;
 
 use futures_util::FutureExt;
 use tandem_proto::v1::{Job, JobProgress, JobState};
 use tandem_serving::auth::AuthChannel;
-use tokio::sync::{Semaphore, watch};
+use tokio::sync::{Notify, Semaphore, watch};
 
 use tandem_registry::Registry;
 
 pub use error::JobError;
+use journal::Entry;
+pub use journal::Journal;
 pub use platform::{pull_records, run_trial};
 pub use service::TrainerService;
 
@@ -40,6 +45,8 @@ pub struct JobHandle {
     record: Mutex<Record>,
     changed: watch::Sender<u64>,
     cancelled: AtomicBool,
+    /// Tells the journal's writer that something changed.
+    dirty: Option<Arc<Notify>>,
 }
 
 impl JobHandle {
@@ -76,7 +83,20 @@ impl JobHandle {
                 f(job);
             }
         }
+        self.changed();
+    }
+
+    fn changed(&self) {
         self.changed.send_modify(|n| *n += 1);
+        if let Some(dirty) = &self.dirty {
+            dirty.notify_one();
+        }
+    }
+
+    /// The journal's entry of the job.
+    fn entry(&self) -> Option<Entry> {
+        let r = self.lock();
+        r.job.as_ref().map(|job| Entry::new(job, r.curve.last()))
     }
 
     /// Adds a progress report.
@@ -88,7 +108,7 @@ impl JobHandle {
             p.state = job.state;
             r.curve.push(p);
         }
-        self.changed.send_modify(|n| *n += 1);
+        self.changed();
     }
 }
 
@@ -109,13 +129,52 @@ pub struct JobContext {
     pub orchestrator: Option<AuthChannel>,
 }
 
+/// The jobs by id, in the order they were started.
+#[derive(Debug, Default)]
+struct Index {
+    jobs: RwLock<HashMap<String, Arc<JobHandle>>>,
+    order: Mutex<Vec<String>>,
+}
+
+impl Index {
+    fn get(&self, id: &str) -> Option<Arc<JobHandle>> {
+        self.jobs
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(id)
+            .cloned()
+    }
+
+    fn insert(&self, id: String, handle: Arc<JobHandle>) {
+        self.jobs
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(id.clone(), handle);
+        self.order
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(id);
+    }
+
+    /// Every job, oldest first.
+    fn handles(&self) -> Vec<Arc<JobHandle>> {
+        let order = self.order.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        order.iter().filter_map(|id| self.get(id)).collect()
+    }
+}
+
+/// How often, at most, the journal is rewritten (changes in between are
+/// written together).
+const JOURNAL_EVERY: Duration = Duration::from_millis(250);
+
 /// Every job of one trainer.
 #[derive(Debug)]
 pub struct Jobs {
-    jobs: RwLock<HashMap<String, Arc<JobHandle>>>,
-    order: Mutex<Vec<String>>,
+    index: Arc<Index>,
     context: JobContext,
     one_at_a_time: Arc<Semaphore>,
+    /// Set when the jobs are kept in a journal.
+    dirty: Option<Arc<Notify>>,
 }
 
 /// What a finished stage hands back.
@@ -128,60 +187,75 @@ pub struct Outcome {
 }
 
 impl Jobs {
-    /// Jobs over `context`.
+    /// Jobs over `context`, in memory only.
     pub fn new(context: JobContext) -> Self {
         Self {
-            jobs: RwLock::new(HashMap::new()),
-            order: Mutex::new(Vec::new()),
+            index: Arc::default(),
             context,
             one_at_a_time: Arc::new(Semaphore::new(1)),
+            dirty: None,
         }
+    }
+
+    /// Jobs over `context` kept in `journal`: the jobs a previous trainer
+    /// left are listed again (those it did not finish FAILED, with the
+    /// reason), and every change is written back. Call within a runtime.
+    ///
+    /// # Errors
+    /// A journal that cannot be read.
+    pub fn with_journal(context: JobContext, journal: Journal) -> Result<Self, JobError> {
+        let dirty = Arc::new(Notify::new());
+        let jobs = Self {
+            dirty: Some(Arc::clone(&dirty)),
+            ..Self::new(context)
+        };
+        for entry in journal.load()? {
+            let (job, last) = entry.restore();
+            let id = job.id.clone();
+            let handle = jobs.handle(job);
+            handle.lock().curve.extend(last);
+            jobs.index.insert(id, handle);
+        }
+        tokio::spawn(keep(journal, Arc::clone(&jobs.index), Arc::clone(&dirty)));
+        // The unfinished jobs' new state goes back at once.
+        dirty.notify_one();
+        Ok(jobs)
+    }
+
+    fn handle(&self, job: Job) -> Arc<JobHandle> {
+        Arc::new(JobHandle {
+            record: Mutex::new(Record {
+                job: Some(job),
+                curve: Vec::new(),
+            }),
+            changed: watch::channel(0).0,
+            cancelled: AtomicBool::new(false),
+            dirty: self.dirty.clone(),
+        })
     }
 
     /// A job by id.
     pub fn get(&self, id: &str) -> Option<Arc<JobHandle>> {
-        self.jobs
-            .read()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(id)
-            .cloned()
+        self.index.get(id)
     }
 
     /// Every job, oldest first.
     pub fn list(&self) -> Vec<Job> {
-        let order = self.order.lock().unwrap_or_else(|e| e.into_inner()).clone();
-        order
-            .iter()
-            .filter_map(|id| self.get(id))
-            .map(|h| h.job())
-            .collect()
+        self.index.handles().iter().map(|h| h.job()).collect()
     }
 
     /// Queues a validated job; it runs when the one before it is done.
     pub fn start(&self, request: JobRequest) -> Arc<JobHandle> {
         let id = uuid::Uuid::now_v7().to_string();
-        let handle = Arc::new(JobHandle {
-            record: Mutex::new(Record {
-                job: Some(Job {
-                    id: id.clone(),
-                    stage: request.stage as i32,
-                    state: JobState::Queued as i32,
-                    created: Some(now()),
-                    ..Job::default()
-                }),
-                curve: Vec::new(),
-            }),
-            changed: watch::channel(0).0,
-            cancelled: AtomicBool::new(false),
+        let handle = self.handle(Job {
+            id: id.clone(),
+            stage: request.stage as i32,
+            state: JobState::Queued as i32,
+            created: Some(now()),
+            ..Job::default()
         });
-        self.jobs
-            .write()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(id.clone(), Arc::clone(&handle));
-        self.order
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(id.clone());
+        self.index.insert(id.clone(), Arc::clone(&handle));
+        handle.changed();
         let context = self.context.clone();
         let gate = Arc::clone(&self.one_at_a_time);
         let job = Arc::clone(&handle);
@@ -232,6 +306,22 @@ impl Jobs {
     pub fn cancel(&self, handle: &JobHandle) {
         handle.cancelled.store(true, Ordering::Release);
         handle.changed.send_modify(|n| *n += 1);
+    }
+}
+
+/// The journal's writer: after each change (at most every
+/// [`JOURNAL_EVERY`]) every job is written again.
+async fn keep(journal: Journal, index: Arc<Index>, dirty: Arc<Notify>) {
+    loop {
+        dirty.notified().await;
+        let entries: Vec<Entry> = index.handles().iter().filter_map(|h| h.entry()).collect();
+        let writer = journal.clone();
+        match tokio::task::spawn_blocking(move || writer.save(&entries)).await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => tracing::warn!(error = %e, "the jobs' journal was not written"),
+            Err(e) => tracing::warn!(error = %e, "the jobs' journal writer failed"),
+        }
+        tokio::time::sleep(JOURNAL_EVERY).await;
     }
 }
 
