@@ -701,19 +701,35 @@ fn stopping_the_process_ends_running_trials_and_keeps_their_steps() {
     });
 }
 
+/// A watcher's count of a recorded trial's durable steps, once it reaches
+/// `n` (the `durable` events of `WatchTrial`).
+async fn durable_steps(channel: &Channel, id: &str, n: u32) -> u32 {
+    let mut events = OrchestratorClient::new(channel.clone())
+        .watch_trial(v1::WatchTrialRequest { id: id.to_owned() })
+        .await
+        .unwrap()
+        .into_inner();
+    while let Some(event) = events.next().await {
+        if let Some(v1::trial_event::Kind::Durable(d)) = event.unwrap().kind
+            && d.steps >= n
+        {
+            return d.steps;
+        }
+    }
+    panic!("the watch of {id} ended before {n} steps were durable");
+}
+
 /// A crash (SIGKILL) leaves no trial open for ever: the next orchestrator
 /// on the datastore marks the trials it left open INTERRUPTED with the steps
-/// that were recorded, and a `follow` of them ends.
+/// that were recorded — every step a watcher was told is durable — and a
+/// `follow` of them ends.
 #[test]
 fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
     e2e(async move {
         let (data, up, channel) = fresh_process().await;
         let (trial, _tx, _frames) = recorded_client_trial(&channel, 4).await;
-        // Wait until the steps are committed (what is durable is the next
-        // part of this issue), then crash.
-        while samples(&channel, &trial.id, false).await.len() < 4 {
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
+        // What the protocol acknowledges as durable, then the crash.
+        assert_eq!(durable_steps(&channel, &trial.id, 4).await, 4);
         let waiting = start(&channel, client_spec(true)).await.unwrap();
         up.kill();
         let again = Process::up(data.path(), &[]);

@@ -318,6 +318,7 @@ pub async fn watch(channel: &Channel, id: &str) -> (Vec<v1::Step>, v1::Trial) {
         match event.unwrap().kind.unwrap() {
             v1::trial_event::Kind::Step(s) => steps.push(s),
             v1::trial_event::Kind::Ended(t) => return (steps, t),
+            v1::trial_event::Kind::Durable(_) => {}
         }
     }
     panic!("the watch ended without the trial's end");

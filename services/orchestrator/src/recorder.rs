@@ -11,9 +11,12 @@
 //! steps. A write the database fails is retried until it is back (for up
 //! to [`OUTAGE`], the trials waiting on the full queue meanwhile); a
 //! refused batch is written again trial by trial; when the queue closes
-//! (shutdown), the writer drains it before returning.
+//! (shutdown), the writer drains it before returning. For each trial it is
+//! asked to [`Recorder::track`], the writer says how many of its steps are
+//! committed (what a watcher may count on after a crash).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tokio::sync::{mpsc, oneshot, watch};
@@ -49,11 +52,15 @@ pub const OUTAGE: Duration = Duration::from_secs(300);
 /// The longest wait between two attempts.
 const MAX_BACKOFF: Duration = Duration::from_secs(1);
 
+/// How many steps of each tracked trial are committed.
+type Durable = Arc<Mutex<HashMap<String, watch::Sender<u32>>>>;
+
 /// The trials' handle to the writer.
 #[derive(Debug, Clone)]
 pub struct Recorder {
     queue: mpsc::Sender<Record>,
     committed: watch::Receiver<u64>,
+    durable: Durable,
 }
 
 impl Recorder {
@@ -62,8 +69,29 @@ impl Recorder {
     pub fn start(store: Datastore) -> (Self, JoinHandle<()>) {
         let (queue, rx) = mpsc::channel(QUEUE);
         let (commits, committed) = watch::channel(0);
-        let writer = tokio::spawn(write(store, rx, commits));
-        (Self { queue, committed }, writer)
+        let durable = Durable::default();
+        let writer = tokio::spawn(write(store, rx, commits, Arc::clone(&durable)));
+        let recorder = Self {
+            queue,
+            committed,
+            durable,
+        };
+        (recorder, writer)
+    }
+
+    /// From now on, how many of trial `id`'s steps are committed (steps 0
+    /// to n − 1; the writer commits a trial's steps in order), until
+    /// [`Recorder::untrack`].
+    pub fn track(&self, id: &str) -> watch::Receiver<u32> {
+        let (tx, rx) = watch::channel(0);
+        lock(&self.durable).insert(id.to_owned(), tx);
+        rx
+    }
+
+    /// Stops counting trial `id`'s committed steps (its receivers see the
+    /// last count, then the channel close).
+    pub fn untrack(&self, id: &str) {
+        lock(&self.durable).remove(id);
     }
 
     /// Queues a record (waits while the queue is full).
@@ -118,7 +146,12 @@ impl Recorder {
 /// the ends of trials), retried when the database fails. If the batch is
 /// refused (a step of a trial whose records were deleted meanwhile, say), it
 /// is written again trial by trial, so only that trial's records are lost.
-async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch::Sender<u64>) {
+async fn write(
+    store: Datastore,
+    mut rx: mpsc::Receiver<Record>,
+    commits: watch::Sender<u64>,
+    durable: Durable,
+) {
     let mut batch = Vec::with_capacity(BATCH);
     while rx.recv_many(&mut batch, BATCH).await > 0 {
         let (mut trials, mut acks, mut flushes) = (Vec::new(), Vec::new(), Vec::new());
@@ -142,10 +175,11 @@ async fn write(store: Datastore, mut rx: mpsc::Receiver<Record>, commits: watch:
                     for ack in acks {
                         let _ = ack.send(Ok(()));
                     }
+                    mark_durable(&durable, &steps);
                 }
                 Err(e) => {
                     tracing::warn!(error = %e, "a batch of records was refused; writing it trial by trial");
-                    write_each(&store, trials, acks, steps, ends).await;
+                    write_each(&store, trials, acks, steps, ends, &durable).await;
                     whole = false;
                 }
             }
@@ -169,6 +203,7 @@ async fn write_each(
     acks: Vec<oneshot::Sender<Result<(), DatastoreError>>>,
     steps: Vec<StepRow>,
     ends: Vec<TrialEnd>,
+    durable: &Durable,
 ) {
     for (row, ack) in trials.into_iter().zip(acks) {
         let _ = ack.send(retry(|| store.write(std::slice::from_ref(&row), &[], &[])).await);
@@ -181,8 +216,35 @@ async fn write_each(
         by_trial.entry(e.id.clone()).or_default().1.push(e);
     }
     for (trial, (steps, ends)) in by_trial {
-        if let Err(e) = retry(|| store.write(&[], &steps, &ends)).await {
-            tracing::error!(%trial, error = %e, steps = steps.len(), "the trial's records were not written");
+        match retry(|| store.write(&[], &steps, &ends)).await {
+            Ok(()) => mark_durable(durable, &steps),
+            Err(e) => {
+                tracing::error!(%trial, error = %e, steps = steps.len(), "the trial's records were not written");
+            }
+        }
+    }
+}
+
+fn lock(durable: &Durable) -> std::sync::MutexGuard<'_, HashMap<String, watch::Sender<u32>>> {
+    durable.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Raises the committed-step counts of the tracked trials among `steps`,
+/// which were just committed.
+fn mark_durable(durable: &Durable, steps: &[StepRow]) {
+    let mut last: HashMap<&str, u32> = HashMap::new();
+    for s in steps {
+        let n = last.entry(&s.trial_id).or_default();
+        *n = (*n).max(s.step + 1);
+    }
+    let tracked = lock(durable);
+    for (id, n) in last {
+        if let Some(count) = tracked.get(id) {
+            count.send_if_modified(|c| {
+                let raised = n > *c;
+                *c = (*c).max(n);
+                raised
+            });
         }
     }
 }

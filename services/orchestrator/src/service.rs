@@ -176,8 +176,9 @@ impl Orchestrator for OrchestratorService {
         match self.trials.get(&id) {
             Some(handle) => {
                 let mut changed = handle.subscribe();
+                let mut durable = handle.durable();
                 tokio::spawn(async move {
-                    let mut next = 0;
+                    let (mut next, mut told) = (0, 0);
                     loop {
                         changed.borrow_and_update();
                         let Some((steps, ended)) = handle.steps_since(next) else {
@@ -195,6 +196,21 @@ impl Orchestrator for OrchestratorService {
                                 return;
                             }
                         }
+                        // Never more than the watcher has been sent.
+                        let committed = durable
+                            .as_mut()
+                            .map_or(0, |d| (*d.borrow_and_update()).min(next as u32));
+                        if committed > told {
+                            told = committed;
+                            let event = TrialEvent {
+                                kind: Some(trial_event::Kind::Durable(v1::DurableSteps {
+                                    steps: committed,
+                                })),
+                            };
+                            if tx.send(Ok(event)).await.is_err() {
+                                return;
+                            }
+                        }
                         if ended {
                             let end = TrialEvent {
                                 kind: Some(trial_event::Kind::Ended(handle.to_proto())),
@@ -202,8 +218,21 @@ impl Orchestrator for OrchestratorService {
                             let _ = tx.send(Ok(end)).await;
                             return;
                         }
-                        if changed.changed().await.is_err() {
-                            return;
+                        let more = async {
+                            match durable.as_mut() {
+                                Some(d) => d.changed().await.is_ok(),
+                                None => std::future::pending().await,
+                            }
+                        };
+                        tokio::select! {
+                            step = changed.changed() => if step.is_err() {
+                                return;
+                            },
+                            // The count stays readable once the writer
+                            // stops tracking the trial (at its end).
+                            tracked = more => if !tracked {
+                                durable = None;
+                            },
                         }
                     }
                 });

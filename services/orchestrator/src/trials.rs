@@ -164,21 +164,28 @@ impl Trials {
             }
         };
         let id = uuid::Uuid::now_v7().to_string();
+        let recorder = match &self.recorder {
+            Some(r) if config.record => Some(r),
+            None if config.record => {
+                return Err(Status::failed_precondition("recording needs a datastore"));
+            }
+            _ => None,
+        };
         let handle = Arc::new(TrialHandle::new(
             id.clone(),
             config.clone(),
             layout.trees().to_vec(),
             agent_version,
             client_events,
+            recorder.map(|r| r.track(&id)),
         ));
-        if config.record {
+        if let Some(recorder) = recorder {
             // Committed (through the writer, with whatever else is queued)
             // before StartTrial answers; its steps follow the same way.
-            let recorder = self
-                .recorder
-                .as_ref()
-                .ok_or_else(|| Status::failed_precondition("recording needs a datastore"))?;
-            recorder.insert_trial(trial_row(&handle)).await?;
+            if let Err(e) = recorder.insert_trial(trial_row(&handle)).await {
+                recorder.untrack(&id);
+                return Err(e.into());
+            }
         }
         let site = config
             .site()

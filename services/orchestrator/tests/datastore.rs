@@ -380,7 +380,10 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
             .await
             .unwrap();
     }
+    let durable = recorder.track("x");
     recorder.send(Record::Step(Box::new(step("x", 0)))).await;
+    assert!(recorder.flush().await);
+    assert_eq!(*durable.borrow(), 1, "x's first step is committed");
     proxy.cut();
     for id in ["x", "y"] {
         let from = u32::from(id == "x");
@@ -400,8 +403,11 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
     // The outage: longer than the writer's first attempts and their
     // backoff together.
     tokio::time::sleep(std::time::Duration::from_secs(5)).await;
+    // Queued is not committed: none of the steps sent since counts.
+    assert_eq!(*durable.borrow(), 1);
     proxy.restore();
     recorder.close(writer).await;
+    assert_eq!(*durable.borrow(), 100, "all of x's steps, once written");
     store.close().await;
     let direct = Datastore::connect(&url).await.unwrap();
     for id in ["x", "y"] {

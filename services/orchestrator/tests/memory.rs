@@ -37,6 +37,7 @@ async fn watch(service: &OrchestratorService, id: &str) -> (Vec<v1::Step>, v1::T
         match event.unwrap().kind.unwrap() {
             trial_event::Kind::Step(s) => steps.push(s),
             trial_event::Kind::Ended(t) => return (steps, t),
+            trial_event::Kind::Durable(_) => {}
         }
     }
     panic!("the watch of {id} ended without the trial's end");

@@ -34,6 +34,7 @@ fn a_one_minute_soak_loses_and_duplicates_no_step() {
         "duplicated_steps",
         "gap_steps",
         "out_of_order_steps",
+        "unacknowledged_steps",
         "interrupted_trials",
     ] {
         assert_eq!(report[zero], 0, "{zero}: {report}");

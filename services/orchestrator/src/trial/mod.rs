@@ -141,6 +141,8 @@ pub struct TrialHandle {
     cancel: watch::Sender<bool>,
     client_events: Option<mpsc::Sender<ClientEvent>>,
     slot: Mutex<Option<u64>>,
+    /// A recorded trial's committed steps ([`crate::Recorder::track`]).
+    durable: Option<watch::Receiver<u32>>,
 }
 
 /// Why a client cannot take the human slot.
@@ -155,13 +157,15 @@ pub enum JoinRefused {
 }
 
 impl TrialHandle {
-    /// A new trial's handle; `client_events` when its human is a client.
+    /// A new trial's handle; `client_events` when its human is a client,
+    /// `durable` when it records.
     pub fn new(
         id: String,
         config: TrialConfig,
         layout: Vec<u8>,
         agent_version: String,
         client_events: Option<mpsc::Sender<ClientEvent>>,
+        durable: Option<watch::Receiver<u32>>,
     ) -> Self {
         let state = if client_events.is_some() {
             v1::TrialState::WaitingForHuman
@@ -183,7 +187,13 @@ impl TrialHandle {
             cancel: watch::channel(false).0,
             client_events,
             slot: Mutex::new(None),
+            durable,
         }
+    }
+
+    /// How many of a recorded trial's steps are committed, as that grows.
+    pub fn durable(&self) -> Option<watch::Receiver<u32>> {
+        self.durable.clone()
     }
 
     fn progress(&self) -> std::sync::MutexGuard<'_, Progress> {
@@ -302,8 +312,7 @@ impl TrialHandle {
         self.changed.send_modify(|n| *n += 1);
     }
 
-    fn finish(&self, outcome: v1::TrialOutcome, error: String) -> i64 {
-        let ended = now_us();
+    fn finish(&self, outcome: v1::TrialOutcome, error: String, ended: i64) {
         {
             let _steps = self.steps.lock().unwrap_or_else(|e| e.into_inner());
             let mut p = self.progress();
@@ -314,6 +323,5 @@ impl TrialHandle {
             p.client.clear();
         }
         self.changed.send_modify(|n| *n += 1);
-        ended
     }
 }

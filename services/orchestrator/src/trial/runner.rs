@@ -234,33 +234,41 @@ impl Runner {
             });
             tick += 1;
         };
-        let ended_us = handle.finish(outcome, error.clone());
+        let ended_us = now_us();
         if !error.is_empty() {
             tracing::warn!(trial = %handle.id, %error, "trial ended by a failure");
         }
         tracing::info!(trial = %handle.id, steps = metrics.steps, success = metrics.success, outcome = ?outcome, "trial ended");
+        // A recorded trial ends, for its watchers and its client, once its
+        // steps and its end are committed.
+        let committed = match &self.recorder {
+            Some(recorder) => {
+                recorder
+                    .send(Record::End(TrialEnd {
+                        id: handle.id.clone(),
+                        ended_us,
+                        outcome: name(outcome),
+                        metrics,
+                        error: error.clone(),
+                    }))
+                    .await;
+                let committed = recorder.flush().await;
+                recorder.untrack(&handle.id);
+                committed
+            }
+            None => false,
+        };
+        handle.finish(outcome, error, ended_us);
+        // The datastore serves a committed trial's steps: memory keeps none.
+        if committed {
+            handle.forget_steps();
+        }
         if let Some(frames) = &client.frames {
             let _ = frames
                 .send(Ok(v1::JoinTrialResponse {
                     kind: Some(Frame::Ended(handle.to_proto())),
                 }))
                 .await;
-        }
-        if let Some(recorder) = &self.recorder {
-            recorder
-                .send(Record::End(TrialEnd {
-                    id: handle.id.clone(),
-                    ended_us,
-                    outcome: name(outcome),
-                    metrics,
-                    error,
-                }))
-                .await;
-            // Once they are committed the datastore serves the steps: an
-            // ended recorded trial keeps none in memory.
-            if recorder.flush().await {
-                handle.forget_steps();
-            }
         }
     }
 

@@ -227,7 +227,8 @@ async fn watch(client: &mut OrchestratorClient<AuthChannel>, id: &str, json: boo
         match event?.kind {
             Some(trial_event::Kind::Step(s)) => print_step(&s, json),
             Some(trial_event::Kind::Ended(t)) => print_trial(&t, json),
-            None => {}
+            // How far the datastore has it: the end says it all.
+            Some(trial_event::Kind::Durable(_)) | None => {}
         }
     }
     Ok(())

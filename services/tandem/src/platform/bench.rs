@@ -239,7 +239,7 @@ async fn watched(ch: &AuthChannel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
                 times.push(s.time.as_ref().map_or(0, tandem_orchestrator::micros));
             }
             Some(trial_event::Kind::Ended(_)) => break,
-            None => {}
+            Some(trial_event::Kind::Durable(_)) | None => {}
         }
     }
     Ok(times)

@@ -9,9 +9,10 @@
 //! server's RSS is sampled every `--sample-seconds`. Then it stops the
 //! server (SIGTERM) and audits its datastore: per trial, streamed steps
 //! that are not stored (lost), steps stored twice (duplicated), step numbers
-//! missing below the highest stored (gaps), and the trials and steps left
-//! INTERRUPTED. The command fails when anything was lost, duplicated or out
-//! of order.
+//! missing below the highest stored (gaps), streamed steps a trial ended
+//! without acknowledging as durable, and the trials and steps left
+//! INTERRUPTED. The command fails when anything was lost, duplicated, out
+//! of order or never acknowledged.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -67,6 +68,7 @@ struct Report {
     duplicated_steps: u64,
     gap_steps: u64,
     out_of_order_steps: u64,
+    unacknowledged_steps: u64,
     interrupted_trials: usize,
     interrupted_steps: u64,
     throughput_steps_per_s: f64,
@@ -76,12 +78,15 @@ struct Report {
 }
 
 /// What one worker saw: per trial its streamed steps, the intervals
-/// between them (µs) and the steps that came out of order.
+/// between them (µs), the steps that came out of order and those never
+/// acknowledged as durable.
 #[derive(Debug, Default)]
 struct Seen {
     steps: Vec<(String, u32)>,
     intervals: Vec<f64>,
     out_of_order: u64,
+    /// Streamed steps the trial ended without saying were durable.
+    unacknowledged: u64,
 }
 
 /// Runs one watched trial after another until `deadline`.
@@ -103,7 +108,7 @@ async fn worker(
             })
             .await?
             .into_inner();
-        let (mut next, mut last_us) = (0u32, None);
+        let (mut next, mut last_us, mut durable) = (0u32, None, 0u32);
         while let Some(event) = events.next().await {
             match event?.kind {
                 Some(trial_event::Kind::Step(s)) => {
@@ -114,10 +119,12 @@ async fn worker(
                         seen.intervals.push((at - before) as f64);
                     }
                 }
+                Some(trial_event::Kind::Durable(d)) => durable = d.steps,
                 Some(trial_event::Kind::Ended(_)) => break,
                 None => {}
             }
         }
+        seen.unacknowledged += u64::from(next.saturating_sub(durable));
         seen.steps.push((trial.id, next));
     }
     Ok(seen)
@@ -201,7 +208,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
         .map(|t| t.id.as_str())
         .collect();
     let (mut lost, mut streamed, mut trials) = (0, 0, 0);
-    let (mut intervals, mut out_of_order) = (Vec::new(), 0);
+    let (mut intervals, mut out_of_order, mut unacknowledged) = (Vec::new(), 0, 0);
     for s in seen {
         for (id, n) in &s.steps {
             let kept = stored.get(id).map_or(0, |c| c.distinct);
@@ -211,6 +218,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
         trials += s.steps.len();
         intervals.extend(s.intervals);
         out_of_order += s.out_of_order;
+        unacknowledged += s.unacknowledged;
     }
     let report = Report {
         minutes: args.minutes,
@@ -226,6 +234,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
             .map(|c| (u64::from(c.last) + 1).saturating_sub(c.distinct))
             .sum(),
         out_of_order_steps: out_of_order,
+        unacknowledged_steps: unacknowledged,
         interrupted_trials: interrupted.len(),
         interrupted_steps: interrupted
             .iter()
@@ -242,10 +251,13 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
     } else {
         print(&report);
     }
-    let bad =
-        report.lost_steps + report.duplicated_steps + report.gap_steps + report.out_of_order_steps;
+    let bad = report.lost_steps
+        + report.duplicated_steps
+        + report.gap_steps
+        + report.out_of_order_steps
+        + report.unacknowledged_steps;
     if bad > 0 {
-        bail!("{bad} steps were lost, duplicated, missing or out of order");
+        bail!("{bad} steps were lost, duplicated, missing, out of order or never durable");
     }
     Ok(())
 }
@@ -256,13 +268,14 @@ fn print(r: &Report) {
         r.minutes, r.concurrent, r.human, r.trials, r.throughput_steps_per_s
     );
     println!(
-        "steps            {} streamed, {} stored: {} lost, {} duplicated, {} gaps, {} out of order",
+        "steps            {} streamed, {} stored: {} lost, {} duplicated, {} gaps, {} out of order, {} never acknowledged durable",
         r.steps_streamed,
         r.steps_stored,
         r.lost_steps,
         r.duplicated_steps,
         r.gap_steps,
-        r.out_of_order_steps
+        r.out_of_order_steps,
+        r.unacknowledged_steps
     );
     println!(
         "interrupted      {} trials, {} steps",

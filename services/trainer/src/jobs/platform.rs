@@ -115,7 +115,7 @@ pub async fn run_trial(
         match event?.kind {
             Some(trial_event::Kind::Step(step)) => steps.push(step),
             Some(trial_event::Kind::Ended(t)) => return Ok((t, steps)),
-            None => {}
+            Some(trial_event::Kind::Durable(_)) | None => {}
         }
     }
     Err(Status::data_loss(format!(
