@@ -205,9 +205,17 @@ fn a_manual_trial_is_played_through_join_trial_and_recorded_as_streamed() {
         tx.send(act(0, actions[0].index() as i32 + 1))
             .await
             .unwrap();
+        let mut durable = 0;
         let ended = loop {
             match next_frame(&mut frames).await {
                 join_trial_response::Kind::Observation(o) => {
+                    // What is committed grows, and never past the steps
+                    // played.
+                    assert!(
+                        o.durable_steps >= durable && o.durable_steps <= o.step,
+                        "{o:?}"
+                    );
+                    durable = o.durable_steps;
                     let a = actions[o.step as usize];
                     tx.send(act(o.step, a.index() as i32 + 1)).await.unwrap();
                 }
@@ -752,6 +760,22 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
         }
         // A follow of an interrupted trial ends with its steps.
         assert_eq!(samples(&channel, &trial.id, true).await.len(), 4);
+        // The integrity check: every trial's steps stored once each, none
+        // missing below the last.
+        let url = format!("sqlite://{}", data.path().join("tandem.db").display());
+        let store = tandem_orchestrator::datastore::Datastore::connect(&url)
+            .await
+            .unwrap();
+        let counts = store.step_counts().await.unwrap();
+        assert!(!counts.is_empty());
+        for c in counts {
+            assert_eq!(
+                (c.rows, c.distinct),
+                (c.distinct, u64::from(c.last) + 1),
+                "{c:?}"
+            );
+        }
+        store.close().await;
         let ended = OrchestratorClient::new(channel.clone())
             .terminate_trial(TerminateTrialRequest {
                 id: trial.id.clone(),

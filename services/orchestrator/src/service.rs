@@ -82,10 +82,12 @@ fn step_event(step: v1::Step) -> Result<TrialEvent, Status> {
     })
 }
 
-/// Sends a watcher the datastore's `steps` of an ended trial, then `end`
-/// (or the read's error).
+/// Sends a watcher the datastore's `steps` of an ended trial (those from
+/// step `from` on), that all of them are durable, then `end` (or the read's
+/// error).
 async fn send_stored(
     tx: &mpsc::Sender<Result<TrialEvent, Status>>,
+    from: u32,
     steps: Result<Vec<StepRow>, DatastoreError>,
     end: Trial,
 ) {
@@ -98,6 +100,17 @@ async fn send_stored(
     };
     for step in &steps {
         if tx.send(step_event(step_to_proto(step))).await.is_err() {
+            return;
+        }
+    }
+    let stored = from + steps.len() as u32;
+    if stored > 0 {
+        let durable = TrialEvent {
+            kind: Some(trial_event::Kind::Durable(v1::DurableSteps {
+                steps: stored,
+            })),
+        };
+        if tx.send(Ok(durable)).await.is_err() {
             return;
         }
     }
@@ -186,7 +199,7 @@ impl Orchestrator for OrchestratorService {
                             // trial ended): the rest from there.
                             if let Some(store) = store {
                                 let rest = store.steps(&handle.id, next as u32).await;
-                                send_stored(&tx, rest, handle.to_proto()).await;
+                                send_stored(&tx, next as u32, rest, handle.to_proto()).await;
                             }
                             return;
                         };
@@ -241,7 +254,7 @@ impl Orchestrator for OrchestratorService {
                 let (trial, _) = self.recorded(&id).await?;
                 let store = store.ok_or_else(|| Status::not_found(format!("no trial {id:?}")))?;
                 let steps = Ok(store.steps(&id, 0).await?);
-                tokio::spawn(async move { send_stored(&tx, steps, trial).await });
+                tokio::spawn(async move { send_stored(&tx, 0, steps, trial).await });
             }
         }
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))

@@ -355,7 +355,7 @@ impl Proxy {
     }
 }
 
-/// PostgreSQL gone for a while (issue 13: a 20 s outage lost whole trials):
+/// PostgreSQL gone for 20 s (issue 13: such an outage lost whole trials):
 /// the writer keeps the records and writes them once it is back; nothing is
 /// lost, nothing written twice.
 #[tokio::test]
@@ -400,9 +400,9 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
             }))
             .await;
     }
-    // The outage: longer than the writer's first attempts and their
-    // backoff together.
-    tokio::time::sleep(std::time::Duration::from_secs(5)).await;
+    // The outage: 20 s, as issue 13 measured it (longer than the writer's
+    // first attempts and their backoff together).
+    tokio::time::sleep(std::time::Duration::from_secs(20)).await;
     // Queued is not committed: none of the steps sent since counts.
     assert_eq!(*durable.borrow(), 1);
     proxy.restore();

@@ -196,6 +196,12 @@ impl TrialHandle {
         self.durable.clone()
     }
 
+    /// How many of a recorded trial's steps are committed now (0 for one
+    /// that does not record).
+    pub fn durable_steps(&self) -> u32 {
+        self.durable.as_ref().map_or(0, |d| *d.borrow())
+    }
+
     fn progress(&self) -> std::sync::MutexGuard<'_, Progress> {
         self.progress.lock().unwrap_or_else(|e| e.into_inner())
     }

@@ -163,6 +163,7 @@ impl Runner {
                         trees: self.world.trees().iter().map(|&t| u32::from(t)).collect(),
                         agent_action: human_to_wire(shown.agent) as i32,
                         z1: shown.z1,
+                        durable_steps: handle.durable_steps(),
                     };
                     match self
                         .wait_for_client(tick, frame, &mut client, &mut cancel)
