@@ -1054,6 +1054,8 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
         assert_eq!(summary["encoder"], "cvae:1");
         assert!(summary["steps"].as_u64().unwrap() > 0);
         assert_eq!(summary["recorded"], summary["steps"]);
+        // The watch said every step was durable before it ended.
+        assert_eq!(summary["durable"], summary["steps"]);
         assert_eq!(summary["outcome"], "TRIAL_OUTCOME_GOAL");
         assert_eq!(summary["unknown_trial"], "NOT_FOUND");
     });

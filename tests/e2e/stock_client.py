@@ -54,14 +54,16 @@ def main(addr):
         }
     })
     steps = 0
+    durable = 0
     outcome = None
     for event in method("tandem.v1.Orchestrator", "WatchTrial")({"id": trial.id}):
         if event.HasField("step"):
             steps += 1
-        else:
+        elif event.HasField("durable"):
+            durable = event.durable.steps
+        elif event.HasField("ended"):
             outcome = json_format.MessageToDict(event.ended)["outcome"]
-    # follow: the watch can end before the writer commits the last batch;
-    # a follower gets every step, up to the trial's recorded end.
+    # A follower gets every step, up to the trial's recorded end.
     recorded = sum(1 for _ in method("tandem.v1.Datastore", "RetrieveSamples")(
         {"trialIds": [trial.id], "follow": True}))
     try:
@@ -77,6 +79,7 @@ def main(addr):
         "encoder": encoder,
         "jobs": jobs,
         "steps": steps,
+        "durable": durable,
         "recorded": recorded,
         "outcome": outcome,
         "unknown_trial": unknown,
