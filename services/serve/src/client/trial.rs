@@ -61,6 +61,17 @@ pub enum HumanArg {
     Random,
 }
 
+/// What stands in for the agent while it cannot be reached.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FallbackArg {
+    /// The human's proposal; hold position without one.
+    Human,
+    /// Hold position.
+    Hold,
+    /// The exact planner.
+    Planner,
+}
+
 /// Arguments of `tandem trial start`.
 #[derive(Debug, Args)]
 pub struct StartArgs {
@@ -102,6 +113,10 @@ pub struct StartArgs {
     /// Free-form label KEY=VALUE; repeat.
     #[arg(long = "label", value_parser = parse_label)]
     labels: Vec<(String, String)>,
+    /// What stands in for the agent while it cannot be reached (the steps
+    /// are recorded degraded).
+    #[arg(long, value_enum, default_value = "human")]
+    fallback: FallbackArg,
     /// Stream the trial's steps until it ends.
     #[arg(long)]
     watch: bool,
@@ -155,6 +170,11 @@ impl StartArgs {
             record: !self.no_record,
             record_suggestion: true,
             labels: self.labels.iter().cloned().collect(),
+            fallback: match self.fallback {
+                FallbackArg::Human => v1::Fallback::Human,
+                FallbackArg::Hold => v1::Fallback::Hold,
+                FallbackArg::Planner => v1::Fallback::Planner,
+            } as i32,
             ..v1::TrialSpec::default()
         }
     }
@@ -286,4 +306,35 @@ pub async fn trial(command: &TrialCommand, server: &ServerArg) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        start: StartArgs,
+    }
+
+    fn spec(args: &[&str]) -> v1::TrialSpec {
+        let args = std::iter::once("start").chain(args.iter().copied());
+        Cli::try_parse_from(args).unwrap().start.spec()
+    }
+
+    #[test]
+    fn the_fallback_goes_into_the_spec() {
+        assert_eq!(spec(&[]).fallback, v1::Fallback::Human as i32);
+        assert_eq!(
+            spec(&["--fallback", "planner"]).fallback,
+            v1::Fallback::Planner as i32
+        );
+        assert_eq!(
+            spec(&["--fallback", "hold"]).fallback,
+            v1::Fallback::Hold as i32
+        );
+        assert!(Cli::try_parse_from(["start", "--fallback", "agent"]).is_err());
+    }
 }
