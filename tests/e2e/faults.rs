@@ -9,7 +9,7 @@ use tandem_proto::v1::{self, StartJobRequest, join_trial_response::Kind as Frame
 use tempfile::TempDir;
 
 use super::support::{Process, e2e, model, open_join, recorded, run_job, shared_spec, watch};
-use super::{act, join, next_frame, start, wait_for_version};
+use super::{act, get_trial, join, next_frame, start, wait_for_version};
 
 /// How long the peers stay down.
 const OUTAGE: Duration = Duration::from_secs(5);
@@ -146,6 +146,14 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
         }
         assert!(before.iter().all(|s| !s.degraded), "{before:?}");
 
+        // Every simulated trial has stepped with its peers up.
+        for (fallback, trial) in &simulated {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while get_trial(&channel, trial.id.clone()).await.steps == 0 {
+                assert!(Instant::now() < deadline, "{fallback:?}: no first step");
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        }
         agent.kill();
         encoder.kill();
         let down = Instant::now();
