@@ -37,6 +37,7 @@ wire_enum! {
     Stage => "STAGE_" [Unspecified, Pretrain, Cvae, Shared, Eval],
     JobState => "JOB_STATE_" [Unspecified, Queued, Running, Succeeded, Failed, Cancelled],
     Operation => "OPERATION_" [Unspecified, None, Cut, Deposit],
+    Fallback => "FALLBACK_" [Unspecified, Human, Hold, Planner],
 }
 
 /// The short name of `value` (empty for `*_UNSPECIFIED`).
@@ -87,6 +88,7 @@ mod tests {
     fn every_name_reads_back_and_unspecified_is_empty() {
         round_trip::<v1::Action>();
         round_trip::<v1::Event>();
+        round_trip::<v1::Fallback>();
         round_trip::<v1::TrialState>();
         round_trip::<v1::TrialOutcome>();
         round_trip::<v1::TrialKind>();

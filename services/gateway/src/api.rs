@@ -10,6 +10,7 @@ use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
+use tandem_proto::names::from_name;
 use tandem_proto::v1;
 
 use crate::Gateway;
@@ -150,19 +151,7 @@ pub struct StartTrial {
     /// What stands in for the agent while it cannot be reached: `human`
     /// (default), `hold` or `planner`.
     #[serde(default)]
-    pub fallback: Option<Fallback>,
-}
-
-/// The agent's stand-in while it cannot be reached (`TrialSpec.fallback`).
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Fallback {
-    /// The human's proposal; hold without one.
-    Human,
-    /// Hold position.
-    Hold,
-    /// The exact planner.
-    Planner,
+    pub fallback: Option<String>,
 }
 
 /// A started trial, with the operator's token when it has an operator.
@@ -201,6 +190,19 @@ fn timing_of(t: Option<Timing>) -> Result<Timing, ApiError> {
         )));
     }
     Ok(timing)
+}
+
+/// The wire fallback of its name (unspecified when absent).
+fn fallback_of(name: Option<&str>) -> Result<v1::Fallback, ApiError> {
+    let Some(name) = name else {
+        return Ok(v1::Fallback::Unspecified);
+    };
+    match from_name::<v1::Fallback>(name) {
+        v1::Fallback::Unspecified => Err(ApiError::bad_request(format!(
+            "fallback {name:?}: expected human, hold or planner"
+        ))),
+        fallback => Ok(fallback),
+    }
 }
 
 fn preset_of(name: &str) -> Result<v1::HumanPreset, ApiError> {
@@ -295,12 +297,7 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
         labels,
         operator_assist: req.mode == Mode::Shared && req.adjustable.unwrap_or(true),
         time_scale: req.time_scale.unwrap_or(0.0),
-        fallback: match req.fallback {
-            None => v1::Fallback::Unspecified,
-            Some(Fallback::Human) => v1::Fallback::Human,
-            Some(Fallback::Hold) => v1::Fallback::Hold,
-            Some(Fallback::Planner) => v1::Fallback::Planner,
-        } as i32,
+        fallback: fallback_of(req.fallback.as_deref())? as i32,
         ..v1::TrialSpec::default()
     };
     Ok((spec, operator, timing))

@@ -60,4 +60,21 @@ fn bad_requests_say_what_is_wrong() {
     r.agent = Some("latest".into());
     assert!(spec_of(&r).unwrap_err().message.contains("no agent"));
     assert!(serde_json::from_value::<StartTrial>(serde_json::json!({"mode": "fly"})).is_err());
+    let mut r = req(Mode::Shared);
+    r.fallback = Some("pray".into());
+    assert!(spec_of(&r).unwrap_err().message.contains("pray"));
+}
+
+#[test]
+fn the_fallback_is_passed_by_name() {
+    let mut r = req(Mode::Shared);
+    assert_eq!(
+        spec_of(&r).unwrap().0.fallback,
+        v1::Fallback::Unspecified as i32
+    );
+    r.fallback = Some("planner".into());
+    assert_eq!(
+        spec_of(&r).unwrap().0.fallback,
+        v1::Fallback::Planner as i32
+    );
 }
