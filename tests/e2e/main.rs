@@ -6,6 +6,7 @@ mod auth;
 mod browser;
 mod browser_support;
 mod faults;
+mod promotion;
 mod support;
 mod tls;
 mod web;
@@ -337,7 +338,7 @@ async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
     let dir = std::path::Path::new(SHIPPED).join(dir);
     let open = authed(channel.clone(), Bearer::default());
     let mut registry = ModelRegistryClient::new(open);
-    let published = tandem_registry::publish(&mut registry, name, &dir).await;
+    let published = tandem_registry::publish(&mut registry, name, &dir, true).await;
     published.unwrap().version
 }
 
@@ -359,8 +360,9 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
 }
 
 /// `tandem model publish` sends a checkpoint directory as the next version
-/// and `tandem model list` shows it; a directory that holds no checkpoint
-/// exits non-zero with the reason and publishes nothing.
+/// (a candidate) and `tandem model list` shows it; `promote` and `rollback`
+/// move `shared@live`; a directory that holds no checkpoint, an unknown
+/// version or a rollback with nothing before exit non-zero with the reason.
 #[test]
 fn the_cli_publishes_a_checkpoint_and_lists_it() {
     with_platform(|p| async move {
@@ -379,17 +381,43 @@ fn the_cli_publishes_a_checkpoint_and_lists_it() {
         assert!(!out.status.success(), "{out:?}");
         let said = String::from_utf8_lossy(&out.stderr);
         assert!(said.contains("cannot read the checkpoint"), "{said}");
-        let out = cli(&p.addr, &["model", "list", "--name", "shared", "--json"]).await;
-        assert!(out.status.success(), "{out:?}");
-        let listed: Vec<u64> = String::from_utf8_lossy(&out.stdout)
-            .lines()
-            .map(|l| {
-                serde_json::from_str::<serde_json::Value>(l).unwrap()["version"]
-                    .as_u64()
-                    .unwrap()
-            })
-            .collect();
-        assert_eq!(listed, [1, 2]);
+        // Version 2 is a candidate: shared@live is still 1 until promoted.
+        assert_eq!(published["live"], false);
+        let listed = || async {
+            let out = cli(&p.addr, &["model", "list", "--name", "shared", "--json"]).await;
+            assert!(out.status.success(), "{out:?}");
+            String::from_utf8_lossy(&out.stdout)
+                .lines()
+                .map(|l| {
+                    let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                    (v["version"].as_u64().unwrap(), v["live"].as_bool().unwrap())
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(listed().await, [(1, true), (2, false)]);
+        for (args, live) in [
+            (&["model", "promote", "shared:2", "--json"][..], 2),
+            (&["model", "rollback", "shared", "--json"][..], 1),
+        ] {
+            let out = cli(&p.addr, args).await;
+            assert!(out.status.success(), "{out:?}");
+            let now: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert_eq!(
+                (now["version"].as_u64(), now["live"].as_bool()),
+                (Some(live), Some(true))
+            );
+            assert_eq!(listed().await, [(1, live == 1), (2, live == 2)]);
+        }
+        for (args, words) in [
+            (&["model", "promote", "shared"][..], "NAME:VERSION"),
+            (&["model", "promote", "shared:7"][..], "no model"),
+            (&["model", "rollback", "shared"][..], "no earlier version"),
+        ] {
+            let out = cli(&p.addr, args).await;
+            assert!(!out.status.success(), "{args:?}: {out:?}");
+            let said = String::from_utf8_lossy(&out.stderr);
+            assert!(said.contains(words), "{args:?}: {said}");
+        }
     });
 }
 
@@ -989,7 +1017,26 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             "one window per recorded step"
         );
         assert_eq!(done.metrics["trials"], 8.0);
-        // The encoder (another process) picks the new cVAE up.
+        // The job's gate scored its candidate beside the shipped cVAE on the
+        // same windows; promoted or not, the registry keeps the verdict.
+        let gate = done.evaluation.as_ref().expect("the job's gate");
+        assert_eq!(
+            (gate.metric.as_str(), gate.live_version),
+            ("probe_accuracy_expert_vs_random", 1),
+            "{gate:?}"
+        );
+        assert_eq!(gate.promoted, gate.candidate > gate.live, "{gate:?}");
+        let mut registry = ModelRegistryClient::new(trainer_channel.clone());
+        if !gate.promoted {
+            registry
+                .promote(v1::PromoteRequest {
+                    name: "cvae".into(),
+                    version: 2,
+                })
+                .await
+                .unwrap();
+        }
+        // The encoder (another process) picks the live cVAE up.
         wait_for_version(&encoder.channel().await, false, "cvae:2").await;
         // A shared trial still runs across the four processes.
         run_recorded_shared_trial(&channel).await;

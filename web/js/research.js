@@ -9,6 +9,7 @@ export const Research = {
   source: null,
   async refresh() {
     this.trials();
+    this.models();
     try {
       const { jobs } = await api("/api/v1/jobs");
       fillTable("job-table", jobs, (tr, j) => {
@@ -22,6 +23,21 @@ export const Research = {
       });
       if (!this.source && jobs.length) this.follow(jobs[0].id);
     } catch (e) { toast("jobs: " + e.message); }
+  },
+  async models() {
+    try {
+      const { models } = await api("/api/v1/models");
+      fillTable("model-table", models, (tr, m) => {
+        const gate = m.evaluation;
+        const metrics = Object.entries(m.metrics).map(([k, v]) => `${k} ${fmt(v, 3)}`).join(", ");
+        const cells = [`${m.name}:${m.version}`, m.kind, m.live ? "live" : "candidate",
+          gate ? `${gate.metric}: ${gate.verdict}` : "—",
+          gate ? fmt(gate.candidate, 3) : "—",
+          gate && gate.live_version ? `${fmt(gate.live, 3)} (v${gate.live_version})` : "—", metrics || "—"];
+        cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i === 4 || i === 5) td.className = "num"; });
+        if (m.live) tr.classList.add("live");
+      });
+    } catch (e) { toast("models: " + e.message); }
   },
   async trials() {
     try {

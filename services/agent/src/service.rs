@@ -101,7 +101,7 @@ fn answer_mixed(
         .collect()
 }
 
-/// Splits `name:version` (or `name`, the latest).
+/// Splits `name:version` (or `name`, its live version).
 fn parse_version(text: &str) -> Result<(&str, Option<u32>), Status> {
     match text.split_once(':') {
         None if !text.is_empty() => Ok((text, None)),
@@ -232,7 +232,7 @@ impl Agent for AgentService {
             .versions;
         let found = match version {
             Some(v) => listed.iter().find(|m| m.version == v),
-            None => listed.iter().max_by_key(|m| m.version),
+            None => listed.iter().find(|m| m.live),
         }
         .ok_or_else(|| {
             Status::not_found(format!("the registry has no model version {wanted:?}"))

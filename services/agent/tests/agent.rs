@@ -89,7 +89,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         Policy::load,
     ));
     assert_eq!(
-        publish(&mut registry, "pretrain", &asset("pretrain"))
+        publish(&mut registry, "pretrain", &asset("pretrain"), false)
             .await
             .unwrap()
             .version,
@@ -190,7 +190,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         Default::default(),
     )
     .unwrap();
-    let v = publish(&mut registry, "pretrain", other.path())
+    let v = publish(&mut registry, "pretrain", other.path(), true)
         .await
         .unwrap();
     assert_eq!(v.version, 2);

@@ -11,7 +11,7 @@ use tandem_proto::action_from_index;
 use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
-use tandem_registry::{Registry, follow_into};
+use tandem_registry::{Publication, Registry, follow_into};
 use tandem_serving::auth::{Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -69,7 +69,9 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
         Arc::clone(&slot),
         EncoderModel::load,
     ));
-    registry.publish_dir("cvae", &asset("cvae")).unwrap();
+    registry
+        .publish_dir("cvae", &asset("cvae"), Publication::default())
+        .unwrap();
     let mut version = String::new();
     for _ in 0..200 {
         if let Ok(info) = encoder.info(InfoRequest {}).await {
@@ -166,8 +168,11 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
         .unwrap_err();
     assert_eq!(bad.code(), Code::InvalidArgument);
 
-    // A new version is picked up without a restart.
-    registry.publish_dir("cvae", &asset("cvae")).unwrap();
+    // A new version is served once it goes live, without a restart.
+    registry
+        .publish_dir("cvae", &asset("cvae"), Publication::default())
+        .unwrap();
+    registry.promote("cvae", 2).unwrap();
     for _ in 0..200 {
         if encoder
             .info(InfoRequest {})

@@ -5,7 +5,8 @@
 //!   needs no files at run time).
 //! - `/api/v1/…` is a small JSON API for the lobby and the research page:
 //!   list, start, claim and stop trials; list, start and follow training
-//!   jobs (server-sent events from the trainer's `WatchJob`).
+//!   jobs (server-sent events from the trainer's `WatchJob`); list the
+//!   registry's models, live and candidates, with their jobs' gates.
 //! - `/api/v1/ws` is the WebSocket of a play or watch session
 //!   ([`protocol`], documented in `web/PROTOCOL.md`): an operator's session
 //!   is one `JoinTrial` stream to the orchestrator, a watcher's one
@@ -23,6 +24,7 @@ mod error;
 pub mod guard;
 mod https;
 pub mod jobs;
+pub mod models;
 pub mod protocol;
 mod session;
 pub mod view;
@@ -34,6 +36,7 @@ use axum::Router;
 use axum::middleware;
 use axum::routing::{get, post};
 use axum::serve::ListenerExt;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_serving::auth::AuthChannel;
@@ -76,6 +79,8 @@ pub struct Gateway {
 struct Inner {
     orchestrator: OrchestratorClient<AuthChannel>,
     trainer: Option<TrainerClient<AuthChannel>>,
+    /// The registry, served beside the trainer.
+    registry: Option<ModelRegistryClient<AuthChannel>>,
     claims: Claims,
     /// Per trial, how to end the operator session that holds it now, so a
     /// page that comes back (a reload, a dropped network the gateway has not
@@ -104,6 +109,7 @@ impl Gateway {
         Self {
             inner: Arc::new(Inner {
                 orchestrator: OrchestratorClient::new(orchestrator),
+                registry: trainer.clone().map(ModelRegistryClient::new),
                 trainer: trainer.map(TrainerClient::new),
                 claims: Claims::default(),
                 operators: Mutex::new(HashMap::new()),
@@ -131,6 +137,7 @@ impl Gateway {
             .route("/api/v1/jobs", get(jobs::list_jobs).post(jobs::start_job))
             .route("/api/v1/jobs/{id}/progress", get(jobs::job_progress))
             .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
+            .route("/api/v1/models", get(models::list_models))
             .route("/api/v1/ws", get(session::upgrade))
             .fallback(api::not_found)
             .layer(middleware::from_fn_with_state(
@@ -146,6 +153,10 @@ impl Gateway {
 
     fn trainer(&self) -> Option<TrainerClient<AuthChannel>> {
         self.inner.trainer.clone()
+    }
+
+    fn registry(&self) -> Option<ModelRegistryClient<AuthChannel>> {
+        self.inner.registry.clone()
     }
 
     fn claims(&self) -> &Claims {

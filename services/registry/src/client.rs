@@ -28,6 +28,7 @@ pub fn checkpoint_chunks(
         name: name.to_owned(),
         manifest_json: std::fs::read_to_string(dir.join(MANIFEST_FILE))?,
         version: 0,
+        promote: false,
     };
     let weights = std::fs::read(dir.join(WEIGHTS_FILE))?;
     let data = weights
@@ -40,7 +41,8 @@ pub fn checkpoint_chunks(
 }
 
 /// Publishes the checkpoint in `dir` (`manifest.json`, `model.safetensors`)
-/// as the next version of `name`.
+/// as the next version of `name`: live at once if `promote`, else a
+/// candidate (unless it is the name's first version).
 ///
 /// # Errors
 /// INVALID_ARGUMENT if the directory cannot be read; else the registry's
@@ -49,13 +51,20 @@ pub async fn publish(
     client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     dir: &Path,
+    promote: bool,
 ) -> Result<ModelVersion, Status> {
-    let chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|e| {
+    let mut chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|e| {
         Status::invalid_argument(format!(
             "cannot read the checkpoint in {}: {e}",
             dir.display()
         ))
     })?;
+    if let Some(ModelChunk {
+        kind: Some(Kind::Header(header)),
+    }) = chunks.first_mut()
+    {
+        header.promote = promote;
+    }
     Ok(client
         .publish(tokio_stream::iter(chunks))
         .await?
@@ -114,9 +123,9 @@ pub async fn fetch(
     Ok(dir)
 }
 
-/// Watches `name` and calls `on_version(dir, version)` for the current
-/// version and every new one, each fetched into `cache` first. Returns when
-/// the watch ends.
+/// Watches `name` and calls `on_version(dir, version)` for the live
+/// version and each one that goes live after it, each fetched into `cache`
+/// first. Returns when the watch ends.
 ///
 /// # Errors
 /// The status that ended the watch or a fetch.

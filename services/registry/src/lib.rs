@@ -5,10 +5,16 @@
 //! `manifest.json`, exactly a checkpoint directory, so `Policy::load` and
 //! `Cvae::load` read it directly. Versions count up from 1 per name; a
 //! publication is written to a temporary directory and renamed into place, so
-//! a crash never leaves a half-written version. Subscribers (the agent and
-//! encoder services) hear of every new version through a broadcast channel.
+//! a crash never leaves a half-written version.
+//!
+//! Each name has one live version, `NAME@live` (`ROOT/NAME/live.json`), the
+//! one served; a job's model is published as a candidate and goes live only
+//! if it beat the live version on the job's evaluation, or when an admin
+//! promotes it. Subscribers (the agent, the encoder, the orchestrator's
+//! surrogate) hear of each version as it goes live.
 
 mod client;
+mod live;
 mod service;
 mod slot;
 mod store;
@@ -16,4 +22,4 @@ mod store;
 pub use client::{checkpoint_chunks, fetch, follow, publish};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
-pub use store::{MAX_MODEL_BYTES, Registry, RegistryError};
+pub use store::{MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError};

@@ -8,7 +8,7 @@ use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_server::{ModelRegistry, ModelRegistryServer};
 use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ListModelsResponse, ModelChunk, ModelHeader, ModelVersion,
-    WatchVersionsRequest,
+    PromoteRequest, RollbackRequest, WatchVersionsRequest,
 };
 use tandem_serving::{BoxStream, standard_routes};
 use tokio::net::TcpListener;
@@ -19,7 +19,9 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::store::{MAX_MODEL_BYTES, Registry, RegistryError, check_header};
+use super::store::{
+    MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError, check_header,
+};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;
@@ -32,6 +34,7 @@ impl From<RegistryError> for Status {
             }
             RegistryError::TooLarge => Status::resource_exhausted(e.to_string()),
             RegistryError::NotFound { .. } => Status::not_found(e.to_string()),
+            RegistryError::NoEarlierVersion { .. } => Status::failed_precondition(e.to_string()),
             RegistryError::Io { .. } => {
                 tracing::error!(error = %e, "registry I/O");
                 Status::internal("the registry could not access its files")
@@ -119,8 +122,16 @@ impl ModelRegistry for RegistryService {
             }
         }
         let registry = Arc::clone(&self.registry);
+        let how = Publication {
+            promotion: if header.promote {
+                Promotion::Live
+            } else {
+                Promotion::Candidate
+            },
+            evaluation: None,
+        };
         let version = tokio::task::spawn_blocking(move || {
-            registry.publish(&header.name, &header.manifest_json, &weights)
+            registry.publish_with(&header.name, &header.manifest_json, &weights, how)
         })
         .await
         .map_err(|e| Status::internal(format!("publishing failed: {e}")))??;
@@ -147,6 +158,7 @@ impl ModelRegistry for RegistryService {
                 name: version.name,
                 manifest_json: manifest,
                 version: version.version,
+                promote: false,
             })),
         };
         let data: Vec<_> = weights
@@ -176,17 +188,18 @@ impl ModelRegistry for RegistryService {
         request: Request<WatchVersionsRequest>,
     ) -> Result<Response<Self::WatchVersionsStream>, Status> {
         let name = request.into_inner().name;
-        // Subscribe before listing, so no version falls between the two.
+        // Subscribe before reading the aliases, so no move falls between.
         let events = self.registry.subscribe();
-        let current = self.registry.list(&name);
-        let last_seen: HashMap<String, u32> = current
+        let current = self.registry.live(&name);
+        let mut last_sent: HashMap<String, u32> = current
             .iter()
             .map(|v| (v.name.clone(), v.version))
             .collect();
         let live = BroadcastStream::new(events).filter_map(move |event| match event {
             Ok(v) if name.is_empty() || v.name == name => {
-                let newer = last_seen.get(&v.name).is_none_or(|&seen| v.version > seen);
-                newer.then_some(Ok(v))
+                // A move heard before the first read is already in `current`.
+                let moved = last_sent.insert(v.name.clone(), v.version) != Some(v.version);
+                moved.then_some(Ok(v))
             }
             Ok(_) => None,
             Err(BroadcastStreamRecvError::Lagged(n)) => Some(Err(Status::data_loss(format!(
@@ -196,5 +209,29 @@ impl ModelRegistry for RegistryService {
         let stream: Self::WatchVersionsStream =
             Box::pin(tokio_stream::iter(current.into_iter().map(Ok)).chain(live));
         Ok(Response::new(stream))
+    }
+
+    async fn promote(
+        &self,
+        request: Request<PromoteRequest>,
+    ) -> Result<Response<ModelVersion>, Status> {
+        let req = request.into_inner();
+        let registry = Arc::clone(&self.registry);
+        let live = tokio::task::spawn_blocking(move || registry.promote(&req.name, req.version))
+            .await
+            .map_err(|e| Status::internal(format!("promoting failed: {e}")))??;
+        Ok(Response::new(live))
+    }
+
+    async fn rollback(
+        &self,
+        request: Request<RollbackRequest>,
+    ) -> Result<Response<ModelVersion>, Status> {
+        let name = request.into_inner().name;
+        let registry = Arc::clone(&self.registry);
+        let live = tokio::task::spawn_blocking(move || registry.rollback(&name))
+            .await
+            .map_err(|e| Status::internal(format!("rolling back failed: {e}")))??;
+        Ok(Response::new(live))
     }
 }

@@ -5,9 +5,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::SystemTime;
 
+use prost::Message;
 use tandem_models::{MANIFEST_FILE, Manifest, ModelKind, WEIGHTS_FILE};
-use tandem_proto::v1::ModelVersion;
+use tandem_proto::v1::{Evaluation, ModelVersion};
 use tokio::sync::broadcast;
+
+use crate::live::Live;
+
+/// A version's gate result, beside its checkpoint (protobuf).
+const EVALUATION_FILE: &str = "evaluation.pb";
 
 /// The largest weights file accepted (the shipped models are under 100 kB).
 pub const MAX_MODEL_BYTES: usize = 256 << 20;
@@ -29,7 +35,15 @@ pub enum RegistryError {
     NotFound {
         /// The name asked for.
         name: String,
-        /// The version asked for (0: latest).
+        /// The version asked for (0: the live one).
+        version: u32,
+    },
+    /// A rollback of a name with nothing live before the current version.
+    #[error("{name}@live has no earlier version to roll back to (it is {name}:{version})")]
+    NoEarlierVersion {
+        /// The name.
+        name: String,
+        /// Its live version.
         version: u32,
     },
     /// Reading or writing files failed.
@@ -53,8 +67,56 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RegistryError + '_ {
 #[derive(Debug)]
 pub struct Registry {
     root: PathBuf,
-    versions: Mutex<BTreeMap<String, Vec<ModelVersion>>>,
+    models: Mutex<BTreeMap<String, Model>>,
     events: broadcast::Sender<ModelVersion>,
+}
+
+/// One name's versions (oldest first) and its live alias.
+#[derive(Debug, Default)]
+struct Model {
+    versions: Vec<ModelVersion>,
+    live: Live,
+}
+
+impl Model {
+    /// `v` as listed: marked live when it is.
+    fn show(&self, v: &ModelVersion) -> ModelVersion {
+        ModelVersion {
+            live: v.version == self.live.version,
+            ..v.clone()
+        }
+    }
+
+    fn find(&self, version: u32) -> Option<&ModelVersion> {
+        let version = if version == 0 {
+            self.live.version
+        } else {
+            version
+        };
+        self.versions.iter().find(|v| v.version == version)
+    }
+}
+
+/// Whether a publication goes live.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Promotion {
+    /// A candidate (live only as the first version of its name).
+    #[default]
+    Candidate,
+    /// Live at once.
+    Live,
+    /// Live if the live version is still this one (0: none) — a job's gate
+    /// compared against it, and an admin may have moved the alias meanwhile.
+    IfLiveIs(u32),
+}
+
+/// What is published besides the checkpoint.
+#[derive(Debug, Clone, Default)]
+pub struct Publication {
+    /// Whether it goes live.
+    pub promotion: Promotion,
+    /// The job's gate result, kept with the version.
+    pub evaluation: Option<Evaluation>,
 }
 
 fn valid_name(name: &str) -> bool {
@@ -96,6 +158,7 @@ fn describe(
         manifest_json,
         created: Some(created.into()),
         size_bytes: size,
+        ..ModelVersion::default()
     })
 }
 
@@ -106,7 +169,7 @@ impl Registry {
     /// [`RegistryError::Io`] if the directory cannot be read or created.
     pub fn open(root: &Path) -> Result<Self, RegistryError> {
         std::fs::create_dir_all(root).map_err(io(root))?;
-        let mut versions: BTreeMap<String, Vec<ModelVersion>> = BTreeMap::new();
+        let mut models: BTreeMap<String, Model> = BTreeMap::new();
         for entry in std::fs::read_dir(root).map_err(io(root))? {
             let entry = entry.map_err(io(root))?;
             let name = entry.file_name().to_string_lossy().into_owned();
@@ -114,6 +177,7 @@ impl Registry {
                 continue;
             }
             let dir = entry.path();
+            let model = models.entry(name.clone()).or_default();
             for v in std::fs::read_dir(&dir).map_err(io(&dir))? {
                 let v = v.map_err(io(&dir))?;
                 let Ok(version) = v.file_name().to_string_lossy().parse::<u32>() else {
@@ -126,32 +190,59 @@ impl Registry {
                 };
                 let meta = std::fs::metadata(path.join(WEIGHTS_FILE)).map_err(io(&path))?;
                 let created = meta.modified().unwrap_or(SystemTime::UNIX_EPOCH);
-                let described = describe(&name, version, manifest_json, meta.len(), created)?;
-                versions.entry(name.clone()).or_default().push(described);
+                let mut described = describe(&name, version, manifest_json, meta.len(), created)?;
+                described.evaluation = std::fs::read(path.join(EVALUATION_FILE))
+                    .ok()
+                    .and_then(|b| Evaluation::decode(b.as_slice()).ok());
+                model.versions.push(described);
             }
+            model.versions.sort_by_key(|v| v.version);
+            // A registry from before aliases serves its latest version.
+            model.live = match Live::load(&dir).map_err(io(&dir))? {
+                Some(live) if model.versions.iter().any(|v| v.version == live.version) => live,
+                _ => Live {
+                    version: model.versions.last().map_or(0, |v| v.version),
+                    history: Vec::new(),
+                },
+            };
         }
-        for list in versions.values_mut() {
-            list.sort_by_key(|v| v.version);
-        }
+        models.retain(|_, m| !m.versions.is_empty());
         let (events, _) = broadcast::channel(64);
         Ok(Self {
             root: root.to_owned(),
-            versions: Mutex::new(versions),
+            models: Mutex::new(models),
             events,
         })
     }
 
-    /// Publishes a new version of `name`.
+    /// Publishes a new version of `name`: a candidate, or live as the
+    /// name's first version.
     ///
     /// # Errors
-    /// [`RegistryError::InvalidName`], [`RegistryError::InvalidModel`] for a
-    /// manifest that is not a Tandem manifest or weights that are not
-    /// safetensors, [`RegistryError::TooLarge`], [`RegistryError::Io`].
+    /// As [`Registry::publish_with`].
     pub fn publish(
         &self,
         name: &str,
         manifest_json: &str,
         weights: &[u8],
+    ) -> Result<ModelVersion, RegistryError> {
+        self.publish_with(name, manifest_json, weights, Publication::default())
+    }
+
+    /// Publishes a new version of `name` as `how` says. A gate's promotion
+    /// that no longer holds (the alias moved since the gate compared) leaves
+    /// it a candidate, and its evaluation says so.
+    ///
+    /// # Errors
+    /// [`RegistryError::InvalidName`], [`RegistryError::InvalidModel`] for a
+    /// manifest that is not a Tandem manifest or weights that are not
+    /// safetensors, [`RegistryError::TooLarge`], [`RegistryError::Io`].
+    pub fn publish_with(
+        &self,
+        name: &str,
+        manifest_json: &str,
+        weights: &[u8],
+        how: Publication,
     ) -> Result<ModelVersion, RegistryError> {
         // Validate before taking the lock or touching the disk.
         check_header(name, manifest_json)?;
@@ -160,73 +251,177 @@ impl Registry {
         }
         safetensors::SafeTensors::deserialize(weights)
             .map_err(|e| RegistryError::InvalidModel(format!("weights: {e}")))?;
-        let mut versions = self.versions.lock().unwrap_or_else(|e| e.into_inner());
-        let list = versions.entry(name.to_owned()).or_default();
-        let version = list.last().map_or(1, |v| v.version + 1);
+        let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let model = models.entry(name.to_owned()).or_default();
+        let version = model.versions.last().map_or(1, |v| v.version + 1);
+        let goes_live = match how.promotion {
+            _ if model.live.version == 0 => true,
+            Promotion::Candidate => false,
+            Promotion::Live => true,
+            Promotion::IfLiveIs(expected) => expected == model.live.version,
+        };
+        let evaluation = how.evaluation.map(|mut e| {
+            if e.promoted && !goes_live {
+                e.promoted = false;
+                e.verdict = format!(
+                    "{}; but {name}@live moved to {name}:{} meanwhile, so it stays a candidate",
+                    e.verdict, model.live.version
+                );
+            }
+            e
+        });
         let dir = self.root.join(name);
         let tmp = dir.join(format!(".{version}.partial"));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
         std::fs::write(tmp.join(WEIGHTS_FILE), weights).map_err(io(&tmp))?;
         std::fs::write(tmp.join(MANIFEST_FILE), manifest_json).map_err(io(&tmp))?;
+        if let Some(e) = &evaluation {
+            std::fs::write(tmp.join(EVALUATION_FILE), e.encode_to_vec()).map_err(io(&tmp))?;
+        }
         let final_dir = dir.join(version.to_string());
         std::fs::rename(&tmp, &final_dir).map_err(io(&final_dir))?;
-        let described = describe(
+        let mut described = describe(
             name,
             version,
             manifest_json.to_owned(),
             weights.len() as u64,
             SystemTime::now(),
         )?;
-        list.push(described.clone());
-        drop(versions);
-        // No subscribers is fine.
-        let _ = self.events.send(described.clone());
-        Ok(described)
+        described.evaluation = evaluation;
+        model.versions.push(described.clone());
+        if goes_live {
+            self.move_live(name, model, |live| {
+                live.promote(version);
+            })?;
+        }
+        Ok(model.show(&described))
+    }
+
+    /// Moves `name`'s alias with `change`, saves it, and tells the watchers.
+    fn move_live(
+        &self,
+        name: &str,
+        model: &mut Model,
+        change: impl FnOnce(&mut Live),
+    ) -> Result<ModelVersion, RegistryError> {
+        let mut live = model.live.clone();
+        change(&mut live);
+        let dir = self.root.join(name);
+        live.save(&dir).map_err(io(&dir))?;
+        let moved = live.version != model.live.version;
+        model.live = live;
+        let now = model
+            .find(0)
+            .map(|v| model.show(v))
+            .ok_or_else(|| RegistryError::NotFound {
+                name: name.to_owned(),
+                version: model.live.version,
+            })?;
+        if moved {
+            tracing::info!(name, version = now.version, "now live");
+            // No subscribers is fine.
+            let _ = self.events.send(now.clone());
+        }
+        Ok(now)
+    }
+
+    /// Makes `name:version` live.
+    ///
+    /// # Errors
+    /// [`RegistryError::NotFound`], [`RegistryError::Io`].
+    pub fn promote(&self, name: &str, version: u32) -> Result<ModelVersion, RegistryError> {
+        let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let not_found = || RegistryError::NotFound {
+            name: name.to_owned(),
+            version,
+        };
+        let model = models.get_mut(name).ok_or_else(not_found)?;
+        if version == 0 || model.find(version).is_none() {
+            return Err(not_found());
+        }
+        self.move_live(name, model, |live| {
+            live.promote(version);
+        })
+    }
+
+    /// Makes the version live before `name`'s current one live again.
+    ///
+    /// # Errors
+    /// [`RegistryError::NotFound`] for an unknown name,
+    /// [`RegistryError::NoEarlierVersion`], [`RegistryError::Io`].
+    pub fn rollback(&self, name: &str) -> Result<ModelVersion, RegistryError> {
+        let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let model = models
+            .get_mut(name)
+            .ok_or_else(|| RegistryError::NotFound {
+                name: name.to_owned(),
+                version: 0,
+            })?;
+        if model.live.history.is_empty() {
+            return Err(RegistryError::NoEarlierVersion {
+                name: name.to_owned(),
+                version: model.live.version,
+            });
+        }
+        self.move_live(name, model, |live| {
+            live.rollback();
+        })
     }
 
     /// Publishes a checkpoint directory (e.g. a shipped model).
     ///
     /// # Errors
     /// As [`Registry::publish`], or [`RegistryError::Io`] reading `dir`.
-    pub fn publish_dir(&self, name: &str, dir: &Path) -> Result<ModelVersion, RegistryError> {
+    pub fn publish_dir(
+        &self,
+        name: &str,
+        dir: &Path,
+        how: Publication,
+    ) -> Result<ModelVersion, RegistryError> {
         let manifest = std::fs::read_to_string(dir.join(MANIFEST_FILE)).map_err(io(dir))?;
         let weights = std::fs::read(dir.join(WEIGHTS_FILE)).map_err(io(dir))?;
-        self.publish(name, &manifest, &weights)
+        self.publish_with(name, &manifest, &weights, how)
     }
 
     /// Every version of `name` (of every name when empty), oldest first.
     pub fn list(&self, name: &str) -> Vec<ModelVersion> {
-        let versions = self.versions.lock().unwrap_or_else(|e| e.into_inner());
-        versions
+        let models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        models
             .iter()
             .filter(|(n, _)| name.is_empty() || n.as_str() == name)
-            .flat_map(|(_, list)| list.iter().cloned())
+            .flat_map(|(_, model)| model.versions.iter().map(|v| model.show(v)))
             .collect()
     }
 
-    /// A version (0: the latest) and its directory.
+    /// The live version of `name` (of every name when empty).
+    pub fn live(&self, name: &str) -> Vec<ModelVersion> {
+        let models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        models
+            .iter()
+            .filter(|(n, _)| name.is_empty() || n.as_str() == name)
+            .filter_map(|(_, model)| model.find(0).map(|v| model.show(v)))
+            .collect()
+    }
+
+    /// A version (0: the live one) and its directory.
     ///
     /// # Errors
     /// [`RegistryError::NotFound`].
     pub fn get(&self, name: &str, version: u32) -> Result<(ModelVersion, PathBuf), RegistryError> {
-        let versions = self.versions.lock().unwrap_or_else(|e| e.into_inner());
-        let found = versions.get(name).and_then(|list| {
-            if version == 0 {
-                list.last()
-            } else {
-                list.iter().find(|v| v.version == version)
-            }
-        });
-        let v = found.cloned().ok_or_else(|| RegistryError::NotFound {
-            name: name.to_owned(),
-            version,
-        })?;
+        let models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let v = models
+            .get(name)
+            .and_then(|model| model.find(version).map(|v| model.show(v)))
+            .ok_or_else(|| RegistryError::NotFound {
+                name: name.to_owned(),
+                version,
+            })?;
         let dir = self.root.join(name).join(v.version.to_string());
         Ok((v, dir))
     }
 
-    /// New versions as they are published.
+    /// Each version as it goes live.
     pub fn subscribe(&self) -> broadcast::Receiver<ModelVersion> {
         self.events.subscribe()
     }

@@ -8,7 +8,8 @@ use tandem_models::Policy;
 use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
-    GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, WatchVersionsRequest,
+    GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, ModelVersion, PromoteRequest,
+    RollbackRequest, WatchVersionsRequest,
 };
 use tandem_registry::{CHUNK_BYTES, MAX_UPLOADS, Registry, checkpoint_chunks, publish, serve};
 use tandem_serving::auth::{AuthChannel, Bearer, connect};
@@ -50,6 +51,129 @@ fn chunks(name: &str, dir: &str, split: usize) -> Vec<ModelChunk> {
     checkpoint_chunks(name, &asset(dir), split).unwrap()
 }
 
+fn live_versions(versions: &[ModelVersion]) -> Vec<u32> {
+    versions
+        .iter()
+        .filter(|v| v.live)
+        .map(|v| v.version)
+        .collect()
+}
+
+/// Issue 13, Found 8: a job's model went live at once. Now a later version
+/// is a candidate until promoted; promotion and rollback move `NAME@live`,
+/// the watchers (the serving services) hear each move, and the alias
+/// survives a restart.
+#[tokio::test]
+async fn candidates_go_live_only_when_promoted_and_roll_back() {
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    let publisher = client.clone();
+    let publish_one = |promote: bool| {
+        let mut c = publisher.clone();
+        async move {
+            publish(&mut c, "shared", &asset("shared"), promote)
+                .await
+                .unwrap()
+        }
+    };
+    assert!(publish_one(false).await.live, "the first version goes live");
+    let mut watch = client
+        .watch_versions(WatchVersionsRequest {
+            name: "shared".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 1);
+    assert!(!publish_one(false).await.live, "version 2 is a candidate");
+    assert!(!publish_one(false).await.live, "version 3 is a candidate");
+    let lister = client.clone();
+    let listed = || {
+        let mut c = lister.clone();
+        async move {
+            c.list(ListModelsRequest {
+                name: "shared".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .versions
+        }
+    };
+    assert_eq!(live_versions(&listed().await), [1]);
+
+    let promoted = client
+        .promote(PromoteRequest {
+            name: "shared".into(),
+            version: 3,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(promoted.live && promoted.version == 3);
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 3);
+    assert_eq!(live_versions(&listed().await), [3]);
+    // Publishing with promote (an admin's upload) goes live at once.
+    let v4 = publish_one(true).await;
+    assert!(v4.live);
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 4);
+    for back_to in [3, 1] {
+        let live = client
+            .rollback(RollbackRequest {
+                name: "shared".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(live.version, back_to);
+        assert_eq!(watch.next().await.unwrap().unwrap().version, back_to);
+    }
+    let status = client
+        .rollback(RollbackRequest {
+            name: "shared".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::FailedPrecondition, "{status}");
+    for (name, version) in [("shared", 9), ("shared", 0), ("nope", 1)] {
+        let status = client
+            .promote(PromoteRequest {
+                name: name.into(),
+                version,
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(status.code(), Code::NotFound, "{name}:{version}: {status}");
+    }
+    client
+        .promote(PromoteRequest {
+            name: "shared".into(),
+            version: 2,
+        })
+        .await
+        .unwrap();
+    let _ = stop.send(());
+
+    // The alias and its history survive a restart.
+    let (mut again, _stop) = spawn(root.path()).await;
+    let mut watch = again
+        .watch_versions(WatchVersionsRequest {
+            name: "shared".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(watch.next().await.unwrap().unwrap().version, 2);
+    let live = again
+        .rollback(RollbackRequest {
+            name: "shared".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(live.version, 1);
+}
+
 #[tokio::test]
 async fn publish_get_list_and_watch_over_grpc() {
     let root = TempDir::new().unwrap();
@@ -77,36 +201,38 @@ async fn publish_get_list_and_watch_over_grpc() {
         .unwrap()
         .into_inner();
     assert_eq!(v2.version, 2);
-    // The watcher hears both, in order.
+    // The first version went live; the second is a candidate.
+    assert!(v1.live && !v2.live);
     assert_eq!(watch.next().await.unwrap().unwrap().version, 1);
-    assert_eq!(watch.next().await.unwrap().unwrap().version, 2);
 
-    // Get streams the header and the exact bytes.
-    let mut got = client
-        .get(GetModelRequest {
-            name: "pretrain".into(),
-            version: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    let first = got.next().await.unwrap().unwrap();
-    let Some(Kind::Header(header)) = first.kind else {
-        panic!("header first")
-    };
-    assert_eq!(header.version, 2);
-    let mut bytes = Vec::new();
-    while let Some(chunk) = got.next().await {
-        let Some(Kind::Data(d)) = chunk.unwrap().kind else {
-            panic!("data after the header")
+    // Get streams the header and the exact bytes; version 0 is the live one.
+    for (asked, sent) in [(0, 1), (2, 2)] {
+        let mut got = client
+            .get(GetModelRequest {
+                name: "pretrain".into(),
+                version: asked,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let first = got.next().await.unwrap().unwrap();
+        let Some(Kind::Header(header)) = first.kind else {
+            panic!("header first")
         };
-        assert!(d.len() <= CHUNK_BYTES);
-        bytes.extend(d);
+        assert_eq!(header.version, sent);
+        let mut bytes = Vec::new();
+        while let Some(chunk) = got.next().await {
+            let Some(Kind::Data(d)) = chunk.unwrap().kind else {
+                panic!("data after the header")
+            };
+            assert!(d.len() <= CHUNK_BYTES);
+            bytes.extend(d);
+        }
+        assert_eq!(
+            bytes,
+            std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
+        );
     }
-    assert_eq!(
-        bytes,
-        std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
-    );
 
     // A version directory is a loadable checkpoint.
     Policy::load(&root.path().join("pretrain").join("1")).unwrap();
@@ -119,7 +245,7 @@ async fn publish_get_list_and_watch_over_grpc() {
         .into_inner();
     assert_eq!(list.versions.len(), 2);
 
-    // A new watcher first gets the current versions.
+    // A new watcher first gets the live version.
     let mut late = client
         .watch_versions(WatchVersionsRequest {
             name: String::new(),
@@ -128,7 +254,6 @@ async fn publish_get_list_and_watch_over_grpc() {
         .unwrap()
         .into_inner();
     assert_eq!(late.next().await.unwrap().unwrap().version, 1);
-    assert_eq!(late.next().await.unwrap().unwrap().version, 2);
     let _ = stop.send(());
 
     // Versions survive a restart.
@@ -170,6 +295,7 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
             name: "pretrain".into(),
             manifest_json: "{}".into(),
             version: 0,
+            promote: false,
         })),
     };
     let mut bad_weights = good();
@@ -217,11 +343,11 @@ async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
     // The client's publish: a directory that is no checkpoint is refused
     // before anything is sent; the shipped one is version 1.
     let empty = TempDir::new().unwrap();
-    let refused = publish(&mut client, "pretrain", empty.path())
+    let refused = publish(&mut client, "pretrain", empty.path(), false)
         .await
         .unwrap_err();
     assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
-    let v = publish(&mut client, "pretrain", &asset("pretrain"))
+    let v = publish(&mut client, "pretrain", &asset("pretrain"), false)
         .await
         .unwrap();
     assert_eq!((v.name.as_str(), v.version), ("pretrain", 1));
@@ -258,6 +384,7 @@ async fn uploads_are_refused_on_their_header_and_bounded_in_number() {
             name: name.to_owned(),
             manifest_json: manifest.to_owned(),
             version: 0,
+            promote: false,
         })),
     };
     // Streams that never end: only an answer on the header returns.

@@ -89,12 +89,27 @@ pub enum ModelCommand {
         name: String,
     },
     /// Publish a checkpoint directory (`manifest.json`, `model.safetensors`)
-    /// as the next version of NAME; the services following NAME load it.
+    /// as the next version of NAME: a candidate, unless `--promote` (or it is
+    /// NAME's first version).
     Publish {
         /// The model's name (`pretrain`, `cvae`, `shared`, …).
         name: String,
         /// The checkpoint directory.
         dir: std::path::PathBuf,
+        /// Make it NAME@live at once: the services following NAME load it.
+        #[arg(long)]
+        promote: bool,
+    },
+    /// Make NAME:VERSION live (an admin's command): the services following
+    /// NAME load it.
+    Promote {
+        /// `NAME:VERSION`, e.g. `shared:4`.
+        version: String,
+    },
+    /// Make the version that was live before NAME's current one live again.
+    Rollback {
+        /// The model's name.
+        name: String,
     },
 }
 

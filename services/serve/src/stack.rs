@@ -250,18 +250,18 @@ pub struct Extra {
     pub add: Box<dyn FnOnce(&mut RoutesBuilder) + Send + Sync>,
 }
 
-/// The latest version of `name` in a local registry: its label and directory.
-fn latest(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
+/// The live version of `name` in a local registry: its label and directory.
+fn live(registry: &Registry, name: &str) -> Option<(String, PathBuf)> {
     let (v, dir) = registry.get(name, 0).ok()?;
     Some((format!("{}:{}", v.name, v.version), dir))
 }
 
-/// A slot serving `model`: the `local` registry's latest version from the
-/// start when one is at hand, then every version the registry at `registry`
-/// publishes (fetched into `cache/what`), loaded by `load`.
+/// A slot serving `model`: the `local` registry's live version from the
+/// start when one is at hand, then each version that goes live in the
+/// registry at `registry` (fetched into `cache/what`), loaded by `load`.
 ///
 /// # Errors
-/// If the local latest version does not load.
+/// If the local live version does not load.
 fn followed<M, E>(
     what: &'static str,
     registry: Option<AuthChannel>,
@@ -275,7 +275,7 @@ where
     E: std::fmt::Display + 'static,
 {
     let slot = Arc::new(ModelSlot::default());
-    if let Some((version, dir)) = local.and_then(|r| latest(r, model)) {
+    if let Some((version, dir)) = local.and_then(|r| live(r, model)) {
         let model = load(&dir).map_err(|e| anyhow::anyhow!("loading {version}: {e}"))?;
         slot.set(Loaded { version, model });
     }
@@ -300,11 +300,11 @@ where
 }
 
 /// An agent service following `model` in the registry at `registry` (and
-/// serving the `local` registry's latest from the start, see [`followed`]);
+/// serving the `local` registry's live version from the start, see [`followed`]);
 /// `Prepare` pins versions fetched from the same registry.
 ///
 /// # Errors
-/// If the local latest version does not load.
+/// If the local live version does not load.
 pub fn agent(
     registry: AuthChannel,
     model: &str,
@@ -332,7 +332,7 @@ pub fn agent(
 /// [`agent`].
 ///
 /// # Errors
-/// If the local latest version does not load.
+/// If the local live version does not load.
 pub fn encoder(
     registry: AuthChannel,
     model: &str,

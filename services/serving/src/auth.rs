@@ -196,7 +196,10 @@ pub fn required(path: &str) -> Option<Role> {
     }
     Some(match path {
         "/tandem.v1.Orchestrator/JoinTrial" => Role::Operator,
-        "/tandem.v1.Datastore/DeleteTrials" | "/tandem.v1.ModelRegistry/Publish" => Role::Admin,
+        "/tandem.v1.Datastore/DeleteTrials"
+        | "/tandem.v1.ModelRegistry/Publish"
+        | "/tandem.v1.ModelRegistry/Promote"
+        | "/tandem.v1.ModelRegistry/Rollback" => Role::Admin,
         _ => Role::Researcher,
     })
 }

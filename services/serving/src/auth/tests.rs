@@ -31,6 +31,8 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
     let start = "/tandem.v1.Orchestrator/StartTrial";
     let delete = "/tandem.v1.Datastore/DeleteTrials";
     let publish = "/tandem.v1.ModelRegistry/Publish";
+    let promote = "/tandem.v1.ModelRegistry/Promote";
+    let rollback = "/tandem.v1.ModelRegistry/Rollback";
     let code = |path: &str, token: Option<&str>| {
         guard.check(path, token).map(|_| ()).map_err(|s| s.code())
     };
@@ -44,7 +46,7 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
     );
     assert_eq!(code(join, Some(bearer(&ada).as_str())), Ok(()));
     assert_eq!(code(join, Some(format!("bearer {ada}").as_str())), Ok(()));
-    for path in [start, delete, publish] {
+    for path in [start, delete, publish, promote, rollback] {
         assert_eq!(
             code(path, Some(bearer(&ada).as_str())),
             Err(PermissionDenied),
@@ -57,11 +59,14 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
         code(delete, Some(bearer(&rex).as_str())),
         Err(PermissionDenied)
     );
-    assert_eq!(
-        code(publish, Some(bearer(&rex).as_str())),
-        Err(PermissionDenied)
-    );
-    for path in [start, join, delete, publish] {
+    for path in [publish, promote, rollback] {
+        assert_eq!(
+            code(path, Some(bearer(&rex).as_str())),
+            Err(PermissionDenied),
+            "{path}"
+        );
+    }
+    for path in [start, join, delete, publish, promote, rollback] {
         assert_eq!(code(path, Some(bearer(&root).as_str())), Ok(()), "{path}");
     }
     assert_eq!(code("/grpc.health.v1.Health/Check", None), Ok(()));

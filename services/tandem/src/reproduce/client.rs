@@ -180,14 +180,28 @@ impl Platform {
     /// # Errors
     /// The registry's status, or a version label that is not `name:version`.
     pub async fn fetch(&self, label: &str) -> Result<PathBuf> {
-        let (name, version) = label
-            .rsplit_once(':')
-            .and_then(|(n, v)| Some((n, v.parse::<u32>().ok()?)))
-            .with_context(|| format!("{label:?} is not a model version name:version"))?;
+        let (name, version) = split_label(label)?;
         let mut client = ModelRegistryClient::new(self.channel.clone());
         fetch(&mut client, name, version, &self.cache)
             .await
             .with_context(|| format!("fetching {label} from the registry"))
+    }
+
+    /// Makes `label` (`name:version`) its name's live version, whatever the
+    /// job's gate said: a seed's Stage IV is served that seed's models.
+    ///
+    /// # Errors
+    /// The registry's status (an admin's call on a platform with tokens).
+    pub async fn promote(&self, label: &str) -> Result<()> {
+        let (name, version) = split_label(label)?;
+        ModelRegistryClient::new(self.channel.clone())
+            .promote(v1::PromoteRequest {
+                name: name.to_owned(),
+                version,
+            })
+            .await
+            .with_context(|| format!("promoting {label}"))?;
+        Ok(())
     }
 
     /// Waits until the encoder serves `label` (it follows the registry).
@@ -209,4 +223,12 @@ impl Platform {
             tokio::time::sleep(std::time::Duration::from_millis(100)).await;
         }
     }
+}
+
+/// `name:version` split.
+fn split_label(label: &str) -> Result<(&str, u32)> {
+    label
+        .rsplit_once(':')
+        .and_then(|(n, v)| Some((n, v.parse::<u32>().ok()?)))
+        .with_context(|| format!("{label:?} is not a model version name:version"))
 }

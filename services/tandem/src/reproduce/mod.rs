@@ -36,7 +36,9 @@ pub struct ReproduceArgs {
     #[arg(long, default_value = "reproduction")]
     out: PathBuf,
     /// A running platform (`tandem up`) to run on; default: its own
-    /// in-process platform with a fresh datastore and registry.
+    /// in-process platform with a fresh datastore and registry. Each seed's
+    /// Stage IV promotes that seed's pretrain and cVAE models to live, so on
+    /// a platform with tokens this needs an admin's.
     #[arg(long, env = "TANDEM_SERVER")]
     server: Option<String>,
     #[command(flatten)]

@@ -293,6 +293,9 @@ pub async fn run_seed(
 
     say(&format!("seed {seed}: Stage IV"));
     let (policy, setup, version) = main_policy.context("the main scenario ran")?;
+    // The trials' encoder and surrogate serve the live versions: this seed's.
+    platform.promote(&pretrain_version).await?;
+    platform.promote(&stage2.mixed.job.model_version).await?;
     platform
         .await_encoder(&stage2.mixed.job.model_version)
         .await?;

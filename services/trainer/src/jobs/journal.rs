@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tandem_proto::v1::{Job, JobProgress, JobState};
+use tandem_proto::v1::{Evaluation, Job, JobProgress, JobState};
 
 use super::JobError;
 
@@ -23,8 +23,48 @@ pub struct Entry {
     model_version: String,
     error: String,
     metrics: BTreeMap<String, f64>,
+    /// The published candidate against the live version.
+    #[serde(default)]
+    evaluation: Option<Gate>,
     /// The latest progress report: step, total steps, mean reward.
     progress: Option<(u64, u64, f64)>,
+}
+
+/// [`Evaluation`] as the journal keeps it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Gate {
+    metric: String,
+    candidate: f64,
+    live_version: u32,
+    live: f64,
+    promoted: bool,
+    verdict: String,
+}
+
+impl From<&Evaluation> for Gate {
+    fn from(e: &Evaluation) -> Self {
+        Self {
+            metric: e.metric.clone(),
+            candidate: e.candidate,
+            live_version: e.live_version,
+            live: e.live,
+            promoted: e.promoted,
+            verdict: e.verdict.clone(),
+        }
+    }
+}
+
+impl From<Gate> for Evaluation {
+    fn from(g: Gate) -> Self {
+        Self {
+            metric: g.metric,
+            candidate: g.candidate,
+            live_version: g.live_version,
+            live: g.live,
+            promoted: g.promoted,
+            verdict: g.verdict,
+        }
+    }
 }
 
 impl Entry {
@@ -40,6 +80,7 @@ impl Entry {
             model_version: job.model_version.clone(),
             error: job.error.clone(),
             metrics: job.metrics.clone().into_iter().collect(),
+            evaluation: job.evaluation.as_ref().map(Gate::from),
             progress: last.map(|p| (p.step, p.total_steps, p.mean_reward)),
         }
     }
@@ -57,6 +98,7 @@ impl Entry {
             model_version: self.model_version,
             error: self.error,
             metrics: self.metrics.into_iter().collect(),
+            evaluation: self.evaluation.map(Evaluation::from),
         };
         let last = self
             .progress
@@ -155,6 +197,14 @@ mod tests {
             model_version: "pretrain:2".into(),
             error: String::new(),
             metrics: [("success".to_owned(), 0.5)].into_iter().collect(),
+            evaluation: Some(Evaluation {
+                metric: "return_ratio".into(),
+                candidate: 0.5,
+                live_version: 1,
+                live: 0.75,
+                promoted: false,
+                verdict: "does not beat".into(),
+            }),
         }
     }
 

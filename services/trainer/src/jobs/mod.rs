@@ -7,6 +7,7 @@
 //! With a [`Journal`] the jobs outlive the trainer process.
 
 mod error;
+mod gate;
 mod journal;
 mod platform;
 mod request;
@@ -184,6 +185,8 @@ pub struct Outcome {
     pub model_version: String,
     /// Final metrics.
     pub metrics: BTreeMap<String, f64>,
+    /// The published candidate against the live version.
+    pub evaluation: Option<tandem_proto::v1::Evaluation>,
 }
 
 impl Jobs {
@@ -289,6 +292,7 @@ impl Jobs {
                         j.state = JobState::Succeeded as i32;
                         j.model_version = outcome.model_version;
                         j.metrics = outcome.metrics.into_iter().collect();
+                        j.evaluation = outcome.evaluation;
                     }
                     Err(e) => {
                         j.state = JobState::Failed as i32;

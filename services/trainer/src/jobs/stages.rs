@@ -10,6 +10,7 @@ use tandem_proto::v1::{self, JobProgress, TrialKind};
 use tandem_proto::wire::preset_to_wire;
 use tonic::Status;
 
+use super::gate::{self, LiveModel, Verdict};
 use super::platform::{orchestrator, pull_records, test_trial};
 use super::request::{EvalConfig, JobRequest, Settings};
 use super::{JobContext, JobError, JobHandle, Outcome};
@@ -67,7 +68,7 @@ fn scratch() -> std::io::Result<tempfile::TempDir> {
 }
 
 /// The directory of the model a job builds on in `role`: the version its
-/// request names (`name` or `name:version`), else the latest of `role`.
+/// request names (`name` or `name:version`), else the live version of `role`.
 fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathBuf, Status> {
     let named = request.inputs.get(role).map_or(role, String::as_str);
     let (name, version) = match named.rsplit_once(':') {
@@ -86,9 +87,9 @@ fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathB
         .map_err(|_| Status::not_found(format!("the registry has no {named:?} model ({role})")))
 }
 
-fn publish(context: &JobContext, name: &str, dir: &std::path::Path) -> Result<String, JobError> {
-    let v = context.registry.publish_dir(name, dir)?;
-    Ok(format!("{}:{}", v.name, v.version))
+/// The version live under the name `request` publishes as, for the gate.
+fn live(context: &JobContext, request: &JobRequest) -> Option<LiveModel> {
+    LiveModel::of(&context.registry, &request.publish_as)
 }
 
 async fn run_pretrain(
@@ -99,7 +100,8 @@ async fn run_pretrain(
 ) -> JobResult {
     let dir = scratch()?;
     let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
-    let metrics = blocking(move || {
+    let (name, live) = (request.publish_as.clone(), live(context, request));
+    let (metrics, verdict) = blocking(move || {
         let job = trainer;
         let r = pretrain(&config, |p| {
             job.report(progress_of(p));
@@ -118,26 +120,33 @@ async fn run_pretrain(
             serde_json::to_value(&config)?,
             metrics.clone(),
         )?;
-        Ok(metrics)
+        let verdict = gate::pretrain(&name, &config, r.eval.return_ratio, live.as_ref());
+        Ok((metrics, verdict))
     })
     .await?;
-    finish(context, request, job, dir.path(), metrics)
+    finish(context, request, job, dir.path(), metrics, &verdict)
 }
 
-/// Publishes the trained model unless the job was cancelled.
+/// Publishes the trained model as the gate says, unless the job was
+/// cancelled.
 fn finish(
     context: &JobContext,
     request: &JobRequest,
     job: &JobHandle,
     dir: &std::path::Path,
     metrics: BTreeMap<String, f64>,
+    verdict: &Verdict,
 ) -> JobResult {
     if job.is_cancelled() {
         return Ok(Outcome::default());
     }
+    let v = context
+        .registry
+        .publish_dir(&request.publish_as, dir, verdict.publication())?;
     Ok(Outcome {
-        model_version: publish(context, &request.publish_as, dir)?,
+        model_version: format!("{}:{}", v.name, v.version),
         metrics,
+        evaluation: v.evaluation,
     })
 }
 
@@ -162,7 +171,8 @@ async fn run_cvae(
     let epochs = config.epochs as u64;
     let trial_count = crate::record::trials(&records).len();
     let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
-    let metrics = blocking(move || {
+    let (name, live) = (request.publish_as.clone(), live(context, request));
+    let (metrics, verdict) = blocking(move || {
         let job = trainer;
         let mut surrogate = Policy::load(&surrogate_dir)?;
         let grid = grid_of(&surrogate);
@@ -183,10 +193,18 @@ async fn run_cvae(
         let training =
             serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
         trained.cvae.save(&out, &grid, training, m.clone())?;
-        Ok(m)
+        let verdict = gate::cvae(
+            &name,
+            &grid,
+            &trained,
+            &windows,
+            probes.trained,
+            live.as_ref(),
+        );
+        Ok((m, verdict))
     })
     .await?;
-    finish(context, request, job, dir.path(), metrics)
+    finish(context, request, job, dir.path(), metrics, &verdict)
 }
 
 async fn run_shared(
@@ -225,7 +243,8 @@ async fn run_shared(
     let dir = scratch()?;
     let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
     let shared = config.clone();
-    let metrics = blocking(move || {
+    let (name, live) = (request.publish_as.clone(), live(context, request));
+    let (metrics, verdict) = blocking(move || {
         let (job, config) = (trainer, shared);
         let setup = Setup {
             grid,
@@ -260,10 +279,18 @@ async fn run_shared(
             serde_json::to_value(&config)?,
             m.clone(),
         )?;
-        Ok(m)
+        let verdict = gate::shared(
+            &name,
+            &setup,
+            &config.humans,
+            &trained.net,
+            config.seed,
+            live.as_ref(),
+        );
+        Ok((m, verdict))
     })
     .await?;
-    finish(context, request, job, dir.path(), metrics)
+    finish(context, request, job, dir.path(), metrics, &verdict)
 }
 
 /// Stage IV: test trials launched on the orchestrator, watched to the end.
@@ -334,6 +361,7 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &Arc<JobHandle>
     Ok(Outcome {
         model_version: version,
         metrics,
+        evaluation: None,
     })
 }
 

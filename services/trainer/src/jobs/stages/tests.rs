@@ -49,10 +49,13 @@ fn inputs_name_the_models_a_job_builds_on() {
         orchestrator: None,
     };
     let dir_of = |name: &str, version: u32| registry.get(name, version).unwrap().1;
-    // Left out: the latest of the role's own name.
+    // Left out: the live version of the role's own name (the first one
+    // published; the later ones are candidates), then what is promoted.
     let r = request(&[]).unwrap();
+    assert_eq!(input(&context, &r, "cvae").unwrap(), dir_of("cvae", 1));
+    registry.promote("cvae", 3).unwrap();
     assert_eq!(input(&context, &r, "cvae").unwrap(), dir_of("cvae", 3));
-    // A name: its latest; name:version: that version.
+    // A name: its live version; name:version: that version.
     let r = request(&[("cvae", "cvae-expert")]).unwrap();
     assert_eq!(
         input(&context, &r, "cvae").unwrap(),

@@ -1,0 +1,135 @@
+//! The research page's models: every version in the registry, which one of
+//! each name is live, and how each job's candidate compared with the live
+//! version on the job's own evaluation, so a candidate's numbers are seen
+//! before anyone promotes it (`tandem model promote`, an admin's command).
+
+use std::collections::BTreeMap;
+
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::Serialize;
+use tandem_proto::v1;
+
+use crate::Gateway;
+use crate::api::ApiError;
+
+/// A job's gate as the page shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GateView {
+    /// What was compared, e.g. `return_ratio`.
+    pub metric: String,
+    /// The candidate's score.
+    pub candidate: f64,
+    /// The live version it was compared with (0: none).
+    pub live_version: u32,
+    /// The live version's score on the same evaluation.
+    pub live: f64,
+    /// Whether the gate made the candidate live.
+    pub promoted: bool,
+    /// Why, in words.
+    pub verdict: String,
+}
+
+/// A model version as the page shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelView {
+    /// The name, e.g. `shared`.
+    pub name: String,
+    /// Its version.
+    pub version: u32,
+    /// `policy` or `cvae`.
+    pub kind: String,
+    /// Whether it is `NAME@live`, the version served.
+    pub live: bool,
+    /// Milliseconds since the Unix epoch.
+    pub created_ms: i64,
+    /// The metrics its manifest records (its training's evaluation).
+    pub metrics: BTreeMap<String, f64>,
+    /// Its job's gate, for a job's model.
+    pub evaluation: Option<GateView>,
+}
+
+impl ModelView {
+    fn new(v: &v1::ModelVersion) -> Self {
+        let metrics = serde_json::from_str::<serde_json::Value>(&v.manifest_json)
+            .ok()
+            .and_then(|m| serde_json::from_value(m.get("metrics")?.clone()).ok())
+            .unwrap_or_default();
+        Self {
+            name: v.name.clone(),
+            version: v.version,
+            kind: v.kind.clone(),
+            live: v.live,
+            created_ms: v
+                .created
+                .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
+            metrics,
+            evaluation: v.evaluation.as_ref().map(|e| GateView {
+                metric: e.metric.clone(),
+                candidate: e.candidate,
+                live_version: e.live_version,
+                live: e.live,
+                promoted: e.promoted,
+                verdict: e.verdict.clone(),
+            }),
+        }
+    }
+}
+
+/// `GET /api/v1/models`: every version, by name, newest first.
+pub async fn list_models(
+    State(gw): State<Gateway>,
+) -> Result<Json<BTreeMap<&'static str, Vec<ModelView>>>, ApiError> {
+    let mut registry = gw.registry().ok_or_else(|| {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "this gateway has no registry to ask (start it with a trainer)",
+        )
+    })?;
+    let versions = registry
+        .list(v1::ListModelsRequest::default())
+        .await?
+        .into_inner()
+        .versions;
+    let mut views: Vec<ModelView> = versions.iter().map(ModelView::new).collect();
+    views.sort_by(|a, b| a.name.cmp(&b.name).then(b.version.cmp(&a.version)));
+    Ok(Json(BTreeMap::from([("models", views)])))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_version_shows_its_manifest_metrics_and_its_gate() {
+        let v = v1::ModelVersion {
+            name: "pretrain".into(),
+            version: 2,
+            kind: "policy".into(),
+            manifest_json: r#"{"metrics": {"success_rate": 0.035, "return_ratio": 0.2}}"#.into(),
+            live: false,
+            evaluation: Some(v1::Evaluation {
+                metric: "return_ratio".into(),
+                candidate: 0.2,
+                live_version: 1,
+                live: 0.9,
+                promoted: false,
+                verdict: "does not beat".into(),
+            }),
+            ..v1::ModelVersion::default()
+        };
+        let view = ModelView::new(&v);
+        assert_eq!(view.metrics["success_rate"], 0.035);
+        let gate = view.evaluation.unwrap();
+        assert_eq!(
+            (gate.live_version, gate.live, gate.promoted),
+            (1, 0.9, false)
+        );
+        let bare = ModelView::new(&v1::ModelVersion {
+            manifest_json: "not json".into(),
+            ..v
+        });
+        assert!(bare.metrics.is_empty());
+    }
+}

@@ -1,0 +1,156 @@
+//! Model promotion (issue 13, Found 8: a 20k-step Stage I job started from
+//! the research page scored success 0.035 and the live agent used it at
+//! once). A job's model is a candidate; it goes live only when it beats the
+//! live version on the job's own evaluation, or when an admin promotes it;
+//! the page shows the candidate's numbers first.
+
+use serde_json::json;
+use tandem_env::GridConfig;
+use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
+use tandem_proto::v1::agent_client::AgentClient;
+use tandem_proto::v1::trainer_client::TrainerClient;
+use tandem_proto::v1::{self, ListJobsRequest, PrepareRequest, WatchJobRequest};
+use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
+use tempfile::TempDir;
+
+use crate::support::{InProcess, all, cli, e2e};
+use crate::web::http;
+
+/// Starts a 20k-step Stage I job from the page (published as `pretrain`)
+/// and waits for its end over gRPC.
+async fn page_job(web: &str, trainer: &mut TrainerClient<AuthChannel>) -> v1::Job {
+    let (status, body) = http(
+        web,
+        "POST",
+        "/api/v1/jobs",
+        Some(json!({"stage": "pretrain", "config": {"steps": 20000, "seed": 1}})),
+    )
+    .await;
+    assert_eq!(status, 201, "{body}");
+    let id = body["id"].as_str().unwrap().to_owned();
+    let progress = trainer
+        .watch_job(WatchJobRequest { id: id.clone() })
+        .await
+        .unwrap()
+        .into_inner();
+    all(progress).await;
+    let jobs = trainer.list_jobs(ListJobsRequest {}).await.unwrap();
+    let job = jobs.into_inner().jobs.into_iter().find(|j| j.id == id);
+    let job = job.expect("the job is listed");
+    assert_eq!(job.state(), v1::JobState::Succeeded, "{}", job.error);
+    job
+}
+
+/// The version the agent serves for `pretrain` (its live one).
+async fn agent_pretrain(agent: &mut AgentClient<AuthChannel>) -> String {
+    agent
+        .prepare(PrepareRequest {
+            model_version: "pretrain".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .version
+}
+
+#[test]
+fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_it() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let tokens = data.path().join("tokens.json");
+        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
+        let root = add_token(&tokens, "root", Role::Admin).unwrap();
+        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
+        config.guard.tokens = Some(tokens.clone());
+        let up = InProcess::start(&config).await;
+        let researcher = authed(up.channel().await, Bearer::new(Some(&rex)).unwrap());
+        let mut trainer = TrainerClient::new(researcher.clone());
+        let mut agent = AgentClient::new(researcher.clone());
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
+
+        // The Found case: a short job does not beat the shipped model, so it
+        // stays a candidate and nothing serves it.
+        let job = page_job(up.web(), &mut trainer).await;
+        assert_eq!(job.model_version, "pretrain:2");
+        let gate = job.evaluation.clone().expect("the job's gate");
+        assert_eq!(
+            (gate.metric.as_str(), gate.live_version, gate.promoted),
+            ("return_ratio", 1, false),
+            "{gate:?}"
+        );
+        assert!(gate.candidate < gate.live, "{gate:?}");
+        assert!(
+            gate.verdict.contains("does not beat pretrain:1"),
+            "{gate:?}"
+        );
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
+
+        // The page shows the candidate's numbers beside the live version's.
+        let (status, body) = http(up.web(), "GET", "/api/v1/models", None).await;
+        assert_eq!(status, 200, "{body}");
+        let models = body["models"].as_array().unwrap();
+        let find = |version: u64| {
+            models
+                .iter()
+                .find(|m| m["name"] == "pretrain" && m["version"] == version)
+                .unwrap_or_else(|| panic!("pretrain:{version} in {body}"))
+        };
+        let (candidate, live) = (find(2), find(1));
+        assert_eq!(
+            (candidate["live"].as_bool(), live["live"].as_bool()),
+            (Some(false), Some(true))
+        );
+        assert_eq!(candidate["evaluation"]["promoted"], false);
+        assert_eq!(candidate["evaluation"]["live"].as_f64(), Some(gate.live));
+        assert_eq!(
+            candidate["metrics"]["success_rate"].as_f64(),
+            job.metrics.get("success_rate").copied()
+        );
+
+        // A researcher may not promote; an admin promotes and rolls back.
+        let promote = ["model", "promote", "pretrain:2", "--json"];
+        let out = cli(&up.addr, &[&promote[..], &["--token", &rex]].concat()).await;
+        assert!(!out.status.success(), "{out:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains("admin"), "{said}");
+        let out = cli(&up.addr, &[&promote[..], &["--token", &root]].concat()).await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:2");
+        let out = cli(
+            &up.addr,
+            &["model", "rollback", "pretrain", "--token", &root],
+        )
+        .await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
+
+        // Against a worse live model (an untrained net an admin put live),
+        // the same job beats it and goes live by itself.
+        let untrained = TempDir::new().unwrap();
+        let net = ActorCritic::new(
+            ActorCriticSpec::paper(GridConfig::default().feature_len()),
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
+        );
+        let features = Features::grid(GridConfig::default());
+        save_policy(
+            untrained.path(),
+            &net,
+            features,
+            json!({}),
+            Default::default(),
+        )
+        .unwrap();
+        let dir = untrained.path().to_str().unwrap();
+        let publish = ["model", "publish", "pretrain", dir, "--promote", "--token"];
+        let out = cli(&up.addr, &[&publish[..], &[&root]].concat()).await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:3");
+        let job = page_job(up.web(), &mut trainer).await;
+        let gate = job.evaluation.clone().expect("the job's gate");
+        assert_eq!((gate.live_version, gate.promoted), (3, true), "{gate:?}");
+        assert!(gate.candidate > gate.live, "{gate:?}");
+        assert_eq!(job.model_version, "pretrain:4");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:4");
+        up.stop().await;
+    });
+}
