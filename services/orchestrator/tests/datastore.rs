@@ -310,6 +310,55 @@ async fn postgres_datastore() {
     drop_database(&admin, &name).await;
 }
 
+/// The datastore speaks TLS to PostgreSQL (rustls): `sslmode=require`
+/// encrypts the datastore's connections (the server's own view,
+/// `pg_stat_ssl`, says so) and the suite passes over them; `verify-full`
+/// refuses a server whose certificate no trusted root signed (the test
+/// server's is self-signed), with the reason.
+#[tokio::test]
+async fn postgres_over_tls_and_an_untrusted_server_is_refused() {
+    let (admin, name, url) = fresh_postgres().await;
+    let ssl: String = sqlx::query_scalar("SHOW ssl")
+        .fetch_one(&admin)
+        .await
+        .unwrap();
+    assert_eq!(
+        ssl, "on",
+        "the test server must have TLS on (Debian's has, with its snakeoil certificate)"
+    );
+    let store = Datastore::connect(&format!("{url}?sslmode=require"))
+        .await
+        .unwrap();
+    let encrypted: i64 = sqlx::query_scalar(
+        "SELECT count(*) FROM pg_stat_ssl JOIN pg_stat_activity USING (pid) \
+         WHERE datname = $1 AND ssl",
+    )
+    .bind(&name)
+    .fetch_one(&admin)
+    .await
+    .unwrap();
+    let plain: i64 = sqlx::query_scalar(
+        "SELECT count(*) FROM pg_stat_ssl JOIN pg_stat_activity USING (pid) \
+         WHERE datname = $1 AND NOT ssl",
+    )
+    .bind(&name)
+    .fetch_one(&admin)
+    .await
+    .unwrap();
+    assert!(
+        encrypted >= 1 && plain == 0,
+        "{encrypted} encrypted, {plain} plain"
+    );
+    suite(&store).await;
+    store.close().await;
+    let refused = Datastore::connect(&format!("{url}?sslmode=verify-full"))
+        .await
+        .unwrap_err();
+    let said = refused.to_string();
+    assert!(said.to_lowercase().contains("certificate"), "{said}");
+    drop_database(&admin, &name).await;
+}
+
 /// A TCP proxy in front of the database that can be cut: every connection
 /// through it closed and new ones refused, as a server restart or a network
 /// fault does.
