@@ -4,7 +4,7 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use tandem_gateway::guard::Access;
 use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
@@ -50,9 +50,31 @@ pub struct WebArgs {
     /// WebSocket sessions open at once, at most.
     #[arg(long, default_value_t = MAX_SESSIONS)]
     max_sessions: usize,
+    /// Serve the web UI on an address other machines reach (refused
+    /// otherwise): it has no logins of its own yet, so anyone who reaches it
+    /// may start, play and stop trials and start training jobs.
+    #[arg(long)]
+    open_web: bool,
 }
 
 impl WebArgs {
+    /// Refuses a web UI on an address other machines reach unless
+    /// `--open-web` says to: the page calls the services with the gateway's
+    /// own token, whoever loads it.
+    ///
+    /// # Errors
+    /// What to do instead.
+    pub fn check(&self, addr: SocketAddr) -> Result<()> {
+        if !addr.ip().is_loopback() && !self.open_web {
+            bail!(
+                "refusing to serve the web UI on {addr}: it has no logins of its own yet, so anyone \
+                 who reaches it could start, play and stop trials and start training jobs. Serve it \
+                 on 127.0.0.1 (behind a proxy that authenticates), or give --open-web"
+            );
+        }
+        Ok(())
+    }
+
     /// The gateway's options.
     pub fn options(&self) -> GatewayOptions {
         GatewayOptions {
@@ -88,6 +110,7 @@ pub struct GatewayArgs {
 
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
+    args.web.check(args.listen)?;
     let listener = bind(args.listen).await?;
     let bearer = args.token.bearer()?;
     let gateway = Gateway::with_options(

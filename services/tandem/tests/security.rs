@@ -1,8 +1,8 @@
 //! The processes' own guards: secrets stay out of what they print (a
 //! datastore URL's password is neither in `--help`, which would show an
 //! environment variable's value, nor in the error of a datastore that
-//! cannot be opened), and a server without tokens does not start on an
-//! address other machines reach.
+//! cannot be opened), and a server without tokens, or the web UI, does not
+//! start on an address other machines reach.
 
 use assert_cmd::Command;
 use predicates::prelude::PredicateBooleanExt;
@@ -78,6 +78,39 @@ fn an_open_server_off_loopback_refuses_to_start_and_says_why() {
     for args in commands {
         fails(&args, dir.path(), &[]).stderr(contains("without tokens").and(contains("--tokens")));
     }
+}
+
+/// The web UI has no logins of its own: off loopback it does not start
+/// unless told `--open-web`, tokens or not.
+#[test]
+fn a_web_ui_off_loopback_refuses_to_start_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let said = || contains("no logins").and(contains("--open-web"));
+    fails(
+        &[
+            "up",
+            "--grpc",
+            "127.0.0.1:0",
+            "--http",
+            "0.0.0.0:0",
+            "--data",
+        ],
+        dir.path(),
+        &[],
+    )
+    .stderr(said());
+    tandem()
+        .args([
+            "gateway",
+            "--listen",
+            "0.0.0.0:0",
+            "--orchestrator",
+            "http://127.0.0.1:9",
+        ])
+        .timeout(std::time::Duration::from_secs(60))
+        .assert()
+        .failure()
+        .stderr(said());
 }
 
 #[test]

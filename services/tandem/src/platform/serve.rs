@@ -47,6 +47,7 @@ pub struct UpArgs {
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
 pub async fn up(args: &UpArgs) -> Result<()> {
+    args.web.check(args.http)?;
     let app = App::start(&AppConfig {
         grpc: args.grpc,
         http: Some(args.http),
