@@ -19,7 +19,7 @@ use tokio_stream::StreamExt;
 use tonic::Code;
 
 use crate::support::{InProcess, cli, e2e, open_join};
-use crate::web::http;
+use crate::web::{http, http_full};
 
 fn client_trial(name: &str) -> StartTrialRequest {
     StartTrialRequest {
@@ -182,11 +182,32 @@ fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
             .into_inner();
         assert_eq!(deleted.deleted, 1);
 
-        // The web UI calls with the process's own token.
-        let (status, body) = http(
+        // The web UI has logins from the same file, and calls the services
+        // with the process's own token.
+        let anonymous = json!({"mode": "manual", "operator": "ada"});
+        let (status, body) = http(up.web(), "POST", "/api/v1/trials", Some(anonymous)).await;
+        assert_eq!(status, 401, "{body}");
+        let (status, headers, body) = http_full(
+            up.web(),
+            "POST",
+            "/api/v1/login",
+            &[],
+            Some(json!({"token": ada})),
+        )
+        .await;
+        assert_eq!(status, 200, "{body}");
+        let cookie = headers["set-cookie"]
+            .to_str()
+            .unwrap()
+            .split(';')
+            .next()
+            .unwrap()
+            .to_owned();
+        let (status, _, body) = http_full(
             up.web(),
             "POST",
             "/api/v1/trials",
+            &[("cookie", &cookie)],
             Some(json!({"mode": "manual", "operator": "ada"})),
         )
         .await;

@@ -149,3 +149,54 @@ fn operators_play_share_and_watch_in_a_real_browser() {
         b.close().await;
     });
 }
+
+/// A participant link in Chromium, against `tandem up --tokens`: the page
+/// logs in with the token in the link's fragment, drops it from the address
+/// bar, plays under the participant's name only (the name is locked, the
+/// research page hidden), and starts that operator's manual trial; a page
+/// without a login shows the login form.
+#[test]
+fn a_participant_link_logs_in_and_plays_under_its_name() {
+    crate::support::e2e(async move {
+        let data = tempfile::TempDir::new().unwrap();
+        let tokens = data.path().join("tokens.json");
+        let p17 =
+            tandem_serving::auth::add_token(&tokens, "p17", tandem_serving::auth::Role::Operator)
+                .unwrap();
+        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
+        config.guard.tokens = Some(tokens);
+        let up = crate::support::InProcess::start(&config).await;
+        let web = up.web().to_owned();
+        let b = Browser::start().await;
+
+        b.client.goto(&format!("http://{web}/")).await.unwrap();
+        b.until("!document.getElementById('view-login').hidden")
+            .await;
+        b.client
+            .goto(&format!("http://{web}/#/login/{p17}"))
+            .await
+            .unwrap();
+        b.until("!document.getElementById('view-lobby').hidden")
+            .await;
+        assert_eq!(b.eval("location.hash").await, "#/lobby");
+        assert_eq!(
+            b.eval("document.getElementById('operator').value").await,
+            "p17"
+        );
+        assert_eq!(
+            b.eval("document.getElementById('operator').disabled").await,
+            true
+        );
+        assert_eq!(
+            b.eval("document.getElementById('nav-research').hidden")
+                .await,
+            true
+        );
+        b.click("start-manual").await;
+        b.until("document.getElementById('st-conn').textContent === 'playing'")
+            .await;
+        b.screenshot("participant-link").await;
+        b.close().await;
+        up.stop().await;
+    });
+}

@@ -6,6 +6,7 @@ mod auth;
 mod browser;
 mod browser_support;
 mod faults;
+mod logins;
 mod promotion;
 mod support;
 mod tls;

@@ -33,6 +33,19 @@ async fn http_with(
     headers: &[(&str, &str)],
     body: Option<Value>,
 ) -> (u16, Value) {
+    let (status, _, body) = http_full(addr, method, path, headers, body).await;
+    (status, body)
+}
+
+/// One HTTP request with extra `headers`; the status, the response's
+/// headers and the body (JSON, or a string).
+pub async fn http_full(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: Option<Value>,
+) -> (u16, http::HeaderMap, Value) {
     let client = Client::builder(TokioExecutor::new()).build_http::<Full<Bytes>>();
     let mut req = http::Request::builder()
         .method(method)
@@ -49,10 +62,12 @@ async fn http_with(
         .await
         .expect("the gateway answers");
     let status = res.status().as_u16();
+    let headers = res.headers().clone();
     let bytes = res.into_body().collect().await.unwrap().to_bytes();
     let text = String::from_utf8_lossy(&bytes).into_owned();
     (
         status,
+        headers,
         serde_json::from_str(&text).unwrap_or(Value::String(text)),
     )
 }
@@ -65,7 +80,7 @@ pub async fn start(addr: &str, body: Value) -> (Value, Option<String>) {
     (started["trial"].clone(), token)
 }
 
-type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
+pub type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
 /// Asks the gateway for trial `id`'s human slot for `operator`.
 async fn claim(web: &str, id: &str, operator: &str) -> (u16, Value) {
@@ -88,7 +103,7 @@ async fn socket(addr: &str) -> Socket {
 
 /// A WebSocket handshake with extra `headers`: the socket, or the HTTP
 /// status that refused it.
-async fn try_socket(addr: &str, headers: &[(&str, &str)]) -> Result<Socket, u16> {
+pub async fn try_socket(addr: &str, headers: &[(&str, &str)]) -> Result<Socket, u16> {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let mut request = format!("ws://{addr}/api/v1/ws")
         .into_client_request()
@@ -108,7 +123,7 @@ async fn try_socket(addr: &str, headers: &[(&str, &str)]) -> Result<Socket, u16>
     }
 }
 
-async fn say(ws: &mut Socket, message: Value) {
+pub async fn say(ws: &mut Socket, message: Value) {
     ws.send(Message::text(message.to_string())).await.unwrap();
 }
 
@@ -135,7 +150,7 @@ async fn say_raw(ws: &mut Socket, text: &str) {
 }
 
 /// The next protocol message (skipping WebSocket pings); checks `v`.
-async fn hear(ws: &mut Socket) -> Value {
+pub async fn hear(ws: &mut Socket) -> Value {
     loop {
         let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
             .await

@@ -4,14 +4,54 @@
 // frame says what each cell is, the trial its tick limit, each step whether
 // its event is a bad one. ES modules, no build step.
 
-import { $, store } from "./util.js";
+import { $, store, toast } from "./util.js";
+import { api } from "./api.js";
 import { Lobby, operatorName } from "./lobby.js";
 import { Play } from "./play.js";
 import { Research } from "./research.js";
 import { route } from "./router.js";
 
+// Who this page is on a gateway with logins (GET /api/v1/me).
+let me = { logins: false };
+
+// With logins: an operator plays under its own name only and has no
+// research page.
+function applyLogin() {
+  const operator = me.role === "operator";
+  $("view-login").hidden = true;
+  $("nav-research").hidden = operator;
+  $("logout").hidden = !me.name;
+  if (me.name) {
+    $("who").textContent = `${me.name} (${me.role})`;
+    $("operator").value = me.name;
+    $("operator").disabled = operator;
+    if (operator) store.setOperator(me.name);
+  }
+}
+
+async function login(token) {
+  try {
+    me = await api("/api/v1/login", { token });
+    applyLogin();
+    return true;
+  } catch (e) { toast("log in: " + e.message); return false; }
+}
+
 function show() {
-  const r = route();
+  let r = route();
+  if (r.name === "login") {
+    // A participant link: log in, then drop the token from the address bar.
+    const token = r.token;
+    history.replaceState(null, "", "#/lobby");
+    login(decodeURIComponent(token)).then(show);
+    return;
+  }
+  if (me.logins && !me.name) {
+    for (const v of ["lobby", "play", "research"]) $("view-" + v).hidden = true;
+    $("view-login").hidden = false;
+    return;
+  }
+  if (r.name === "research" && me.role === "operator") r = { name: "lobby" };
   for (const v of ["lobby", "play", "research"]) $("view-" + v).hidden = v !== r.name;
   $("nav-lobby").classList.toggle("active", r.name === "lobby");
   $("nav-research").classList.toggle("active", r.name === "research");
@@ -26,6 +66,14 @@ function show() {
 window.tandem = { Play };
 
 window.addEventListener("hashchange", show);
+$("login-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  if (await login($("login-token").value.trim())) { $("login-token").value = ""; show(); }
+});
+$("logout").addEventListener("click", async () => {
+  await api("/api/v1/logout", {}).catch(() => {});
+  location.reload();
+});
 $("operator").value = store.operator();
 operatorName();
-show();
+api("/api/v1/me").then((m) => { me = m; applyLogin(); }, () => {}).finally(show);

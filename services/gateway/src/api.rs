@@ -5,16 +5,18 @@
 
 use std::collections::HashMap;
 
-use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
+use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
 use tandem_proto::v1;
+use tandem_serving::auth::Caller;
 
 use crate::Gateway;
 pub use crate::error::ApiError;
+use crate::login::may_act;
 use crate::protocol::Timing;
 use crate::view::{Mode, TrialView};
 
@@ -44,6 +46,7 @@ pub struct ListedTrial {
 /// `GET /api/v1/trials`: open, running and recent trials, newest first.
 pub async fn list_trials(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
 ) -> Result<Json<HashMap<&'static str, Vec<ListedTrial>>>, ApiError> {
     let mut trials = Vec::new();
     let mut page_token = String::new();
@@ -70,12 +73,15 @@ pub async fn list_trials(
     {
         gw.claims().forget(&t.id);
     }
+    let caller = caller.map(|Extension(c)| c);
     let mut listed: Vec<ListedTrial> = trials
         .iter()
         .map(|t| ListedTrial {
             claimed: gw.claims().is_claimed(&t.id),
             trial: TrialView::new(t),
         })
+        // An operator sees its own trials only.
+        .filter(|t| may_act(caller.as_ref(), &t.trial.operator, "see").is_ok())
         .collect();
     listed.sort_by_key(|t| std::cmp::Reverse(t.trial.created_ms));
     Ok(Json(HashMap::from([("trials", listed)])))
@@ -84,6 +90,7 @@ pub async fn list_trials(
 /// `GET /api/v1/trials/{id}`.
 pub async fn get_trial(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     Path(id): Path<String>,
 ) -> Result<Json<ListedTrial>, ApiError> {
     let trial = gw
@@ -91,9 +98,11 @@ pub async fn get_trial(
         .get_trial(v1::GetTrialRequest { id: id.clone() })
         .await?
         .into_inner();
+    let trial = TrialView::new(&trial);
+    may_act(caller.as_ref().map(|c| &c.0), &trial.operator, "see")?;
     Ok(Json(ListedTrial {
         claimed: gw.claims().is_claimed(&id),
-        trial: TrialView::new(&trial),
+        trial,
     }))
 }
 
@@ -307,10 +316,15 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
 /// the operator's token.
 pub async fn start_trial(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     body: Result<Json<StartTrial>, JsonRejection>,
 ) -> Result<(StatusCode, Json<Started>), ApiError> {
     let Json(req) = body?;
     let (spec, operator, timing) = spec_of(&req)?;
+    // An operator starts only trials it plays itself.
+    let caller = caller.map(|Extension(c)| c);
+    let playing = operator.as_deref().unwrap_or_default();
+    may_act(caller.as_ref(), playing, "start")?;
     let trial = gw
         .orchestrator()
         .start_trial(v1::StartTrialRequest { spec: Some(spec) })
@@ -347,11 +361,14 @@ pub struct ClaimTrial {
 /// client human (started by a researcher, say) for this operator.
 pub async fn claim_trial(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     Path(id): Path<String>,
     body: Result<Json<ClaimTrial>, JsonRejection>,
 ) -> Result<Json<Started>, ApiError> {
     let Json(req) = body?;
     let operator = operator_name(&req.operator)?;
+    let caller = caller.map(|Extension(c)| c);
+    may_act(caller.as_ref(), &operator, "play")?;
     let timing = timing_of(req.timing)?;
     let trial = gw
         .orchestrator()
@@ -359,6 +376,7 @@ pub async fn claim_trial(
         .await?
         .into_inner();
     let view = TrialView::new(&trial);
+    may_act(caller.as_ref(), &view.operator, "play")?;
     if !matches!(view.mode, Mode::Manual | Mode::Shared) {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
@@ -408,10 +426,21 @@ pub struct StopTrial {
 /// A claimed trial only with its operator's token.
 pub async fn stop_trial(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     Path(id): Path<String>,
     body: Result<Json<StopTrial>, JsonRejection>,
 ) -> Result<Json<TrialView>, ApiError> {
     let Json(req) = body?;
+    if let Some(Extension(caller)) = &caller
+        && caller.role == tandem_serving::auth::Role::Operator
+    {
+        let trial = gw
+            .orchestrator()
+            .get_trial(v1::GetTrialRequest { id: id.clone() })
+            .await?
+            .into_inner();
+        may_act(Some(caller), &TrialView::new(&trial).operator, "stop")?;
+    }
     if gw.claims().is_claimed(&id) {
         gw.claims()
             .check(&id, req.token.as_deref().unwrap_or_default())?;

@@ -6,7 +6,9 @@
 //! - `/api/v1/…` is a small JSON API for the lobby and the research page:
 //!   list, start, claim and stop trials; list, start and follow training
 //!   jobs (server-sent events from the trainer's `WatchJob`); list the
-//!   registry's models, live and candidates, with their jobs' gates.
+//!   registry's models, live and candidates, with their jobs' gates; log in
+//!   and out ([`login`]: with a token file, operators reach only their own
+//!   trials).
 //! - `/api/v1/ws` is the WebSocket of a play or watch session
 //!   ([`protocol`], documented in `web/PROTOCOL.md`): an operator's session
 //!   is one `JoinTrial` stream to the orchestrator, a watcher's one
@@ -24,6 +26,7 @@ mod error;
 pub mod guard;
 mod https;
 pub mod jobs;
+pub mod login;
 pub mod models;
 pub mod protocol;
 mod session;
@@ -39,13 +42,14 @@ use axum::serve::ListenerExt;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
-use tandem_serving::auth::AuthChannel;
+use tandem_serving::auth::{AuthChannel, Guard};
 use tandem_serving::tls::ServerTls;
 use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, oneshot, watch};
 
 use crate::claims::Claims;
 use crate::guard::Access;
+use crate::login::Logins;
 
 /// WebSocket sessions one gateway holds open at most, by default (each
 /// holds a gRPC stream and about 130 KB).
@@ -53,12 +57,16 @@ pub const MAX_SESSIONS: usize = 1024;
 
 /// What a gateway accepts: the hosts and origins of [`guard`], and how many
 /// WebSocket sessions at once.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 pub struct GatewayOptions {
     /// Host names and origins beyond the defaults.
     pub access: Access,
     /// Open WebSocket sessions at most; one more is refused with 503.
     pub max_sessions: usize,
+    /// The token file's callers, when the web UI has logins ([`login`]).
+    pub logins: Option<Guard>,
+    /// Whether the web UI is served over HTTPS (its cookie is `Secure`).
+    pub https: bool,
 }
 
 impl Default for GatewayOptions {
@@ -66,6 +74,8 @@ impl Default for GatewayOptions {
         Self {
             access: Access::default(),
             max_sessions: MAX_SESSIONS,
+            logins: None,
+            https: false,
         }
     }
 }
@@ -91,6 +101,8 @@ struct Inner {
     /// One permit per open WebSocket session.
     sessions: Arc<Semaphore>,
     max_sessions: usize,
+    logins: Option<Arc<Logins>>,
+    https: bool,
 }
 
 impl Gateway {
@@ -117,6 +129,8 @@ impl Gateway {
                 access: Arc::new(options.access),
                 sessions: Arc::new(Semaphore::new(options.max_sessions)),
                 max_sessions: options.max_sessions,
+                logins: options.logins.map(Logins::new),
+                https: options.https,
             }),
         }
     }
@@ -138,8 +152,12 @@ impl Gateway {
             .route("/api/v1/jobs/{id}/progress", get(jobs::job_progress))
             .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
             .route("/api/v1/models", get(models::list_models))
+            .route("/api/v1/login", post(login::login))
+            .route("/api/v1/logout", post(login::logout))
+            .route("/api/v1/me", get(login::me))
             .route("/api/v1/ws", get(session::upgrade))
             .fallback(api::not_found)
+            .layer(middleware::from_fn_with_state(self.clone(), login::check))
             .layer(middleware::from_fn_with_state(
                 Arc::clone(&self.inner.access),
                 guard::check,
@@ -157,6 +175,14 @@ impl Gateway {
 
     fn registry(&self) -> Option<ModelRegistryClient<AuthChannel>> {
         self.inner.registry.clone()
+    }
+
+    fn logins(&self) -> Option<&Logins> {
+        self.inner.logins.as_deref()
+    }
+
+    fn secure(&self) -> bool {
+        self.inner.https
     }
 
     fn claims(&self) -> &Claims {

@@ -18,21 +18,23 @@ mod watching;
 
 use std::sync::Arc;
 
+use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocketUpgrade};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use tandem_proto::v1;
-use tandem_serving::auth::AuthChannel;
+use tandem_serving::auth::{AuthChannel, Caller, Role};
 use tonic::Code;
 
 use crate::Gateway;
 use crate::error::ApiError;
+use crate::login::may_act;
 use crate::protocol::{
     AssistView, ClientMessage, ErrorCode, MAX_MESSAGE, ProtocolError, ServerMessage, parse,
 };
-use crate::view::Board;
+use crate::view::{Board, TrialView};
 
 use metered::{MESSAGE_BURST, MESSAGES_PER_SECOND, Metered};
 use play::play;
@@ -40,7 +42,12 @@ use watching::watch_trial;
 
 /// `GET /api/v1/ws`.
 /// Beyond the gateway's session limit the upgrade is refused with 503.
-pub async fn upgrade(State(gw): State<Gateway>, ws: WebSocketUpgrade) -> Response {
+pub async fn upgrade(
+    State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
+    ws: WebSocketUpgrade,
+) -> Response {
+    let caller = caller.map(|Extension(c)| c);
     let Ok(permit) = Arc::clone(&gw.inner.sessions).try_acquire_owned() else {
         let max = gw.inner.max_sessions;
         return ApiError::new(
@@ -51,7 +58,7 @@ pub async fn upgrade(State(gw): State<Gateway>, ws: WebSocketUpgrade) -> Respons
     };
     ws.max_message_size(MAX_MESSAGE)
         .on_upgrade(move |socket| async move {
-            run(gw, socket).await;
+            run(gw, socket, caller).await;
             drop(permit);
         })
 }
@@ -81,6 +88,27 @@ enum Exit {
     Closed,
     /// The trial ended (or its stream did): close after the last message.
     Done,
+}
+
+/// An operator logged in to the web UI watches only its own trials.
+async fn may_watch(
+    gw: &Gateway,
+    caller: Option<&Caller>,
+    trial: &str,
+) -> Result<(), ProtocolError> {
+    let Some(caller) = caller.filter(|c| c.role == Role::Operator) else {
+        return Ok(());
+    };
+    let found = gw
+        .orchestrator()
+        .get_trial(v1::GetTrialRequest {
+            id: trial.to_owned(),
+        })
+        .await
+        .map_err(|s| ProtocolError::new(ErrorCode::NotFound, s.message().to_owned()))?
+        .into_inner();
+    may_act(Some(caller), &TrialView::new(&found).operator, "watch")
+        .map_err(|e| ProtocolError::new(ErrorCode::NotYourTrial, e.message))
 }
 
 /// What one received WebSocket message is.
@@ -123,7 +151,7 @@ async fn send(socket: &mut impl Socket, message: &ServerMessage) -> bool {
 }
 
 /// Serves one socket until the page goes or the gateway stops.
-async fn run<T>(gw: Gateway, socket: T)
+async fn run<T>(gw: Gateway, socket: T, caller: Option<Caller>)
 where
     T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
 {
@@ -151,7 +179,10 @@ where
                 }
             }
             Received::Message(ClientMessage::Watch { trial }) => {
-                watch_trial(&gw, &mut socket, &trial, &mut stop).await
+                match may_watch(&gw, caller.as_ref(), &trial).await {
+                    Ok(()) => watch_trial(&gw, &mut socket, &trial, &mut stop).await,
+                    Err(e) => Err(e),
+                }
             }
             Received::Message(_) => Err(ProtocolError::new(
                 ErrorCode::OutOfOrder,

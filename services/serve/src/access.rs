@@ -160,6 +160,10 @@ pub enum TokenCommand {
         /// The token file (made if missing).
         #[arg(long, env = "TANDEM_TOKENS")]
         file: PathBuf,
+        /// Print a participant link instead: the web UI at this address
+        /// (`http://lab:8080`) that logs in with the token.
+        #[arg(long)]
+        link: Option<String>,
     },
     /// The names and roles in a token file.
     List {
@@ -183,9 +187,18 @@ pub enum TokenCommand {
 /// The token file's error.
 pub fn token(command: &TokenCommand) -> Result<()> {
     match command {
-        TokenCommand::Add { name, role, file } => {
+        TokenCommand::Add {
+            name,
+            role,
+            file,
+            link,
+        } => {
             let token = auth::add_token(file, name, *role)?;
-            println!("{token}");
+            match link {
+                // In the fragment, which browsers never send to a server.
+                Some(url) => println!("{}/#/login/{token}", url.trim_end_matches('/')),
+                None => println!("{token}"),
+            }
             eprintln!(
                 "token {name:?} ({role}) added to {}; it is shown only now",
                 file.display()

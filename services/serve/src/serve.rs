@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use tandem_gateway::guard::Access;
 use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
+use tandem_serving::auth::Guard;
 use tokio::sync::watch;
 
 use crate::access::{ServiceAccess, TlsArgs, TokenArg};
@@ -50,26 +51,26 @@ pub struct WebArgs {
     /// WebSocket sessions open at once, at most.
     #[arg(long, default_value_t = MAX_SESSIONS)]
     max_sessions: usize,
-    /// Serve the web UI on an address other machines reach (refused
-    /// otherwise): it has no logins of its own yet, so anyone who reaches it
-    /// may start, play and stop trials and start training jobs.
+    /// Serve the web UI without logins on an address other machines reach
+    /// (refused otherwise): anyone who reaches it may start, play and stop
+    /// trials and start training jobs. With `--tokens` it has logins.
     #[arg(long)]
     open_web: bool,
 }
 
 impl WebArgs {
-    /// Refuses a web UI on an address other machines reach unless
-    /// `--open-web` says to: the page calls the services with the gateway's
-    /// own token, whoever loads it.
+    /// Refuses a web UI without logins on an address other machines reach
+    /// unless `--open-web` says to: its page calls the services with the
+    /// gateway's own token, whoever loads it.
     ///
     /// # Errors
     /// What to do instead.
-    pub fn check(&self, addr: SocketAddr) -> Result<()> {
-        if !addr.ip().is_loopback() && !self.open_web {
+    pub fn check(&self, addr: SocketAddr, logins: bool) -> Result<()> {
+        if !addr.ip().is_loopback() && !logins && !self.open_web {
             bail!(
-                "refusing to serve the web UI on {addr}: it has no logins of its own yet, so anyone \
-                 who reaches it could start, play and stop trials and start training jobs. Serve it \
-                 on 127.0.0.1 (behind a proxy that authenticates), or give --open-web"
+                "refusing to serve the web UI on {addr} with no logins: anyone who reaches it could \
+                 start, play and stop trials and start training jobs. Give --tokens FILE (its \
+                 tokens log in), or --open-web to serve it open"
             );
         }
         Ok(())
@@ -83,6 +84,8 @@ impl WebArgs {
                 allowed_origins: self.allowed_origins.clone(),
             },
             max_sessions: self.max_sessions,
+            logins: None,
+            https: false,
         }
     }
 }
@@ -99,6 +102,10 @@ pub struct GatewayArgs {
     /// The trainer (for the research page's jobs).
     #[arg(long, env = "TANDEM_TRAINER")]
     trainer: Option<String>,
+    /// The token file whose tokens log in to the web UI (`tandem token
+    /// add`); without one the web UI has no logins.
+    #[arg(long, env = "TANDEM_TOKENS")]
+    tokens: Option<PathBuf>,
     #[command(flatten)]
     web: WebArgs,
     #[command(flatten)]
@@ -110,7 +117,17 @@ pub struct GatewayArgs {
 
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
-    args.web.check(args.listen)?;
+    args.web.check(args.listen, args.tokens.is_some())?;
+    let tls = args.tls.server()?;
+    let options = GatewayOptions {
+        logins: args
+            .tokens
+            .as_deref()
+            .map(|file| Guard::from_file(file, &[]))
+            .transpose()?,
+        https: tls.is_some(),
+        ..args.web.options()
+    };
     let listener = bind(args.listen).await?;
     let bearer = args.token.bearer()?;
     let gateway = Gateway::with_options(
@@ -119,9 +136,8 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
             .as_deref()
             .map(|t| channel(t, &bearer))
             .transpose()?,
-        args.web.options(),
+        options,
     );
-    let tls = args.tls.server()?;
     let scheme = if tls.is_some() { "https" } else { "http" };
     println!("tandem gateway: on {scheme}://{}", listener.local_addr()?);
     tandem_gateway::serve(listener, gateway, tls.as_ref(), shutdown_signal())

@@ -156,6 +156,11 @@ impl Guard {
         self.tokens.is_none()
     }
 
+    /// Who `token` is, if this guard knows it (an open guard knows no one).
+    pub fn caller(&self, token: &str) -> Option<Caller> {
+        self.tokens.as_ref()?.get(&digest(token.trim())).cloned()
+    }
+
     /// The caller of a call to `path` with `authorization`, if it may.
     ///
     /// # Errors

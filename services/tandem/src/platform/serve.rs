@@ -47,7 +47,7 @@ pub struct UpArgs {
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
 pub async fn up(args: &UpArgs) -> Result<()> {
-    args.web.check(args.http)?;
+    args.web.check(args.http, args.guard.guarded())?;
     let app = App::start(&AppConfig {
         grpc: args.grpc,
         http: Some(args.http),
@@ -161,7 +161,15 @@ impl App {
         let jobs = Journal::new(data.join("jobs.json"));
         let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls, jobs).await?;
         let (stop, stopping) = watch::channel(false);
-        let web_options = config.web.clone();
+        // With tokens the web UI has logins: the same file's tokens.
+        let web_options = GatewayOptions {
+            logins: match &config.guard.tokens {
+                Some(file) => Some(Guard::from_file(file, &[])?),
+                None => None,
+            },
+            https: web_tls.is_some(),
+            ..config.web.clone()
+        };
         let task = tokio::spawn(async move {
             match web {
                 // The gateway, too, is a client of the orchestrator over gRPC.
