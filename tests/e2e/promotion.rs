@@ -14,15 +14,16 @@ use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
 use tempfile::TempDir;
 
 use crate::support::{InProcess, all, cli, e2e};
-use crate::web::http;
+use crate::web::http_full;
 
 /// Starts a 20k-step Stage I job from the page (published as `pretrain`)
 /// and waits for its end over gRPC.
-async fn page_job(web: &str, trainer: &mut TrainerClient<AuthChannel>) -> v1::Job {
-    let (status, body) = http(
+async fn page_job(web: &str, cookie: &str, trainer: &mut TrainerClient<AuthChannel>) -> v1::Job {
+    let (status, _, body) = http_full(
         web,
         "POST",
         "/api/v1/jobs",
+        &[("cookie", cookie)],
         Some(json!({"stage": "pretrain", "config": {"steps": 20000, "seed": 1}})),
     )
     .await;
@@ -67,10 +68,17 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
         let mut trainer = TrainerClient::new(researcher.clone());
         let mut agent = AgentClient::new(researcher.clone());
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
+        // The researcher's page logs in.
+        let login = json!({ "token": rex });
+        let (status, headers, body) =
+            http_full(up.web(), "POST", "/api/v1/login", &[], Some(login)).await;
+        assert_eq!(status, 200, "{body}");
+        let cookie = headers["set-cookie"].to_str().unwrap();
+        let cookie = cookie.split(';').next().unwrap().to_owned();
 
         // The Found case: a short job does not beat the shipped model, so it
         // stays a candidate and nothing serves it.
-        let job = page_job(up.web(), &mut trainer).await;
+        let job = page_job(up.web(), &cookie, &mut trainer).await;
         assert_eq!(job.model_version, "pretrain:2");
         let gate = job.evaluation.clone().expect("the job's gate");
         assert_eq!(
@@ -86,7 +94,14 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
 
         // The page shows the candidate's numbers beside the live version's.
-        let (status, body) = http(up.web(), "GET", "/api/v1/models", None).await;
+        let (status, _, body) = http_full(
+            up.web(),
+            "GET",
+            "/api/v1/models",
+            &[("cookie", &cookie)],
+            None,
+        )
+        .await;
         assert_eq!(status, 200, "{body}");
         let models = body["models"].as_array().unwrap();
         let find = |version: u64| {
@@ -145,7 +160,7 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
         let out = cli(&up.addr, &[&publish[..], &[&root]].concat()).await;
         assert!(out.status.success(), "{out:?}");
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:3");
-        let job = page_job(up.web(), &mut trainer).await;
+        let job = page_job(up.web(), &cookie, &mut trainer).await;
         let gate = job.evaluation.clone().expect("the job's gate");
         assert_eq!((gate.live_version, gate.promoted), (3, true), "{gate:?}");
         assert!(gate.candidate > gate.live, "{gate:?}");
