@@ -11,7 +11,7 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
     DecideRequest, DecideResponse, InfoRequest, ListModelsRequest, ModelInfo, PrepareRequest,
 };
-use tandem_registry::{SlotError, fetch};
+use tandem_registry::{SlotError, fetch, split_label};
 use tandem_serving::auth::AuthChannel;
 use tandem_serving::{BoxStream, batched, single, standard_routes};
 use tokio::net::TcpListener;
@@ -103,15 +103,11 @@ fn answer_mixed(
 
 /// Splits `name:version` (or `name`, its live version).
 fn parse_version(text: &str) -> Result<(&str, Option<u32>), Status> {
-    match text.split_once(':') {
-        None if !text.is_empty() => Ok((text, None)),
-        Some((name, v)) if !name.is_empty() => v.parse().map(|v| (name, Some(v))).map_err(|_| {
-            Status::invalid_argument(format!("model version {text:?}: expected name:NUMBER"))
-        }),
-        _ => Err(Status::invalid_argument(format!(
-            "model version {text:?}: expected name or name:version"
-        ))),
-    }
+    split_label(text).ok_or_else(|| {
+        Status::invalid_argument(format!(
+            "model version {text:?}: expected name or name:NUMBER"
+        ))
+    })
 }
 
 /// Answers a batch of requests with one forward pass; requests that cannot

@@ -23,3 +23,26 @@ pub use client::{checkpoint_chunks, fetch, follow, publish};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError};
+
+/// A model label split: `name` (its live version: `None`) or `name:N`;
+/// `None` for anything else (an empty name, a version that is not a number).
+pub fn split_label(label: &str) -> Option<(&str, Option<u32>)> {
+    match label.rsplit_once(':') {
+        None if !label.is_empty() => Some((label, None)),
+        Some((name, v)) if !name.is_empty() => Some((name, Some(v.parse().ok()?))),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn labels_split_into_a_name_and_a_version() {
+        use super::split_label;
+        assert_eq!(split_label("shared"), Some(("shared", None)));
+        assert_eq!(split_label("shared:3"), Some(("shared", Some(3))));
+        for bad in ["", ":3", "shared:", "shared:x", "shared:-1"] {
+            assert_eq!(split_label(bad), None, "{bad:?}");
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! `tandem model list` (the registry's versions), `publish`, `promote` and
 //! `rollback`.
 
-use anyhow::{Context, Result};
+use anyhow::{Result, bail};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{ListModelsRequest, ModelVersion, PromoteRequest, RollbackRequest};
 use tandem_serving::auth::AuthChannel;
@@ -20,12 +20,14 @@ pub async fn model(command: &ModelCommand, server: &ServerArg) -> Result<()> {
             Ok(())
         }
         ModelCommand::Promote { version } => {
-            let (name, version) = version
-                .rsplit_once(':')
-                .and_then(|(n, v)| Some((n.to_owned(), v.parse::<u32>().ok()?)))
-                .with_context(|| format!("{version:?} is not NAME:VERSION (e.g. shared:4)"))?;
+            let Some((name, Some(number))) = tandem_registry::split_label(version) else {
+                bail!("{version:?} is not NAME:VERSION (e.g. shared:4)");
+            };
             let live = client
-                .promote(PromoteRequest { name, version })
+                .promote(PromoteRequest {
+                    name: name.to_owned(),
+                    version: number,
+                })
                 .await?
                 .into_inner();
             print_version(&live, server.json);

@@ -227,8 +227,8 @@ impl Platform {
 
 /// `name:version` split.
 fn split_label(label: &str) -> Result<(&str, u32)> {
-    label
-        .rsplit_once(':')
-        .and_then(|(n, v)| Some((n, v.parse::<u32>().ok()?)))
-        .with_context(|| format!("{label:?} is not a model version name:version"))
+    match tandem_registry::split_label(label) {
+        Some((name, Some(version))) => Ok((name, version)),
+        _ => bail!("{label:?} is not a model version name:version"),
+    }
 }

@@ -71,15 +71,12 @@ fn scratch() -> std::io::Result<tempfile::TempDir> {
 /// request names (`name` or `name:version`), else the live version of `role`.
 fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathBuf, Status> {
     let named = request.inputs.get(role).map_or(role, String::as_str);
-    let (name, version) = match named.rsplit_once(':') {
-        Some((name, v)) => (
-            name,
-            v.parse::<u32>().map_err(|_| {
-                Status::invalid_argument(format!("input {role}: {named:?} is not name:version"))
-            })?,
-        ),
-        None => (named, 0),
-    };
+    let (name, version) = tandem_registry::split_label(named).ok_or_else(|| {
+        Status::invalid_argument(format!(
+            "input {role}: {named:?} is not name or name:version"
+        ))
+    })?;
+    let version = version.unwrap_or(0);
     context
         .registry
         .get(name, version)
