@@ -7,6 +7,7 @@ mod browser;
 mod browser_support;
 mod faults;
 mod logins;
+mod metrics;
 mod promotion;
 mod support;
 mod tls;

@@ -141,6 +141,8 @@ pub struct Process {
     child: Child,
     /// The gRPC address it printed.
     pub addr: String,
+    /// The whole line it printed first.
+    pub line: String,
 }
 
 impl Process {
@@ -167,7 +169,16 @@ impl Process {
             .to_owned();
         // Keep draining stdout so the process never blocks on a full pipe.
         std::thread::spawn(move || for _ in lines {});
-        Self { child, addr }
+        Self { child, addr, line }
+    }
+
+    /// The `/metrics` address its line names (`--metrics`).
+    pub fn metrics(&self) -> String {
+        let (_, rest) = self
+            .line
+            .split_once("(metrics on http://")
+            .unwrap_or_else(|| panic!("no metrics address in {:?}", self.line));
+        rest.split('/').next().unwrap().to_owned()
     }
 
     /// `tandem up` on port 0 with its data in `data`, and `extra` options.

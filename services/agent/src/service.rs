@@ -139,6 +139,8 @@ fn answer(
     let mut decisions = if good.is_empty() {
         Vec::new()
     } else {
+        metrics::histogram!("tandem_agent_batch_size").record(good.len() as f64);
+        metrics::counter!("tandem_agent_decisions_total").increment(good.len() as u64);
         model.model.decide(&features, good.len(), tape)
     }
     .into_iter();

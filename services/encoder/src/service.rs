@@ -127,6 +127,8 @@ impl EncoderModel {
         let z_dim = self.cvae.spec().z_dim;
         let mut z = vec![0.0; n * z_dim];
         if n > 0 {
+            metrics::histogram!("tandem_encoder_batch_size").record(n as f64);
+            metrics::counter!("tandem_encoder_encodings_total").increment(n as u64);
             self.cvae.encode_with(&good, n, &mut z, tape);
         }
         let mut rows = z.chunks_exact(z_dim);

@@ -50,6 +50,7 @@ pub async fn upgrade(
     let caller = caller.map(|Extension(c)| c);
     let Ok(permit) = Arc::clone(&gw.inner.sessions).try_acquire_owned() else {
         let max = gw.inner.max_sessions;
+        metrics::counter!("tandem_websocket_refused_total").increment(1);
         return ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             format!("the gateway has its {max} sessions open; try again later"),
@@ -58,7 +59,10 @@ pub async fn upgrade(
     };
     ws.max_message_size(MAX_MESSAGE)
         .on_upgrade(move |socket| async move {
+            metrics::gauge!("tandem_websocket_sessions").increment(1.0);
+            metrics::counter!("tandem_websocket_sessions_total").increment(1);
             run(gw, socket, caller).await;
+            metrics::gauge!("tandem_websocket_sessions").decrement(1.0);
             drop(permit);
         })
 }

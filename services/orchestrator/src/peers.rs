@@ -53,6 +53,16 @@ const FIRST_RETRY_PAUSE: Duration = Duration::from_millis(10);
 /// The longest pause between two tries.
 const MAX_RETRY_PAUSE: Duration = Duration::from_millis(200);
 
+/// Records one call to a peer in `tandem_step_hop_seconds` (and a failed
+/// one in `tandem_peer_failures_total`).
+fn hop(peer: &'static str, started: Instant, ok: bool) {
+    metrics::histogram!("tandem_step_hop_seconds", "hop" => peer)
+        .record(started.elapsed().as_secs_f64());
+    if !ok {
+        metrics::counter!("tandem_peer_failures_total", "peer" => peer).increment(1);
+    }
+}
+
 /// Whether `status` says the peer could not be reached (no stream, a broken
 /// one, no answer in time), not that it answered with a refusal.
 pub fn unreachable(status: &Status) -> bool {
@@ -242,6 +252,7 @@ impl Peers {
             .as_ref()
             .ok_or_else(|| Status::unavailable("no encoder service"))?;
         let request = &EncodeRequest { id: 0, history };
+        let started = Instant::now();
         let answer = retried("encoder", || async move {
             let answer = encoder.stream.call(request.clone()).await?;
             match answer.error.as_str() {
@@ -249,7 +260,9 @@ impl Peers {
                 error => Err(answer_status(answer.code, &format!("encoder: {error}"))),
             }
         })
-        .await?;
+        .await;
+        hop("encoder", started, answer.is_ok());
+        let answer = answer?;
         answer
             .z1
             .as_slice()
@@ -274,6 +287,7 @@ impl Peers {
             model_version: pin.to_owned(),
         };
         let request = &request;
+        let started = Instant::now();
         let answer = retried("agent", || async move {
             let answer = agent.stream.call(request.clone()).await?;
             let status = match answer.error.as_str() {
@@ -296,7 +310,9 @@ impl Peers {
             }
             Err(status)
         })
-        .await?;
+        .await;
+        hop("agent", started, answer.is_ok());
+        let answer = answer?;
         let index = tandem_proto::action_index(answer.action());
         Action::from_index(i64::from(index))
             .map_err(|_| Status::internal("agent: the answer has no action"))

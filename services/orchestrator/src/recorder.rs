@@ -96,9 +96,14 @@ impl Recorder {
 
     /// Queues a record (waits while the queue is full).
     pub async fn send(&self, record: Record) {
+        let started = std::time::Instant::now();
         if self.queue.send(record).await.is_err() {
             tracing::error!("the datastore writer has stopped; a record was not written");
         }
+        // The step's hop to the datastore: the wait for room in the queue.
+        metrics::histogram!("tandem_step_hop_seconds", "hop" => "datastore_queue")
+            .record(started.elapsed().as_secs_f64());
+        metrics::gauge!("tandem_datastore_queue_depth").set((QUEUE - self.queue.capacity()) as f64);
     }
 
     /// Writes a new trial's row with the next batch and waits for its
@@ -169,9 +174,16 @@ async fn write(
             }
         }
         let mut whole = true;
+        metrics::gauge!("tandem_datastore_queue_depth").set(rx.len() as f64);
         if !trials.is_empty() || !steps.is_empty() || !ends.is_empty() {
-            match retry(|| store.write(&trials, &steps, &ends)).await {
+            let started = std::time::Instant::now();
+            let written = retry(|| store.write(&trials, &steps, &ends)).await;
+            metrics::histogram!("tandem_datastore_write_seconds")
+                .record(started.elapsed().as_secs_f64());
+            match written {
                 Ok(()) => {
+                    metrics::counter!("tandem_datastore_steps_written_total")
+                        .increment(steps.len() as u64);
                     for ack in acks {
                         let _ = ack.send(Ok(()));
                     }

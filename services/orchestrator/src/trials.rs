@@ -204,12 +204,16 @@ impl Trials {
             .write()
             .unwrap_or_else(|e| e.into_inner())
             .insert(id.clone(), Arc::clone(&handle));
-        let span = tracing::info_span!("trial", id = %id, kind = config.kind().name());
+        let kind = config.kind().name();
+        metrics::counter!("tandem_trials_started_total", "kind" => kind).increment(1);
+        metrics::gauge!("tandem_trials_running").increment(1.0);
+        let span = tracing::info_span!("trial", id = %id, kind = kind);
         let trials = Arc::clone(self);
         self.tasks.spawn(
             async move {
                 tracing::info!("trial started");
                 runner.run().await;
+                metrics::gauge!("tandem_trials_running").decrement(1.0);
                 trials.retire(id);
             }
             .instrument(span),

@@ -8,6 +8,7 @@
 
 mod access;
 mod client;
+mod metrics;
 mod serve;
 mod stack;
 mod telemetry;
@@ -17,6 +18,7 @@ use clap::Subcommand;
 
 pub use access::{ClientTlsArgs, GuardArgs, ServiceAccess, TlsArgs, TokenArg, TokenCommand, token};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
+pub use metrics::MetricsArg;
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,
 };

@@ -12,6 +12,7 @@ use tandem_serving::auth::Guard;
 use tokio::sync::watch;
 
 use crate::access::{ServiceAccess, TlsArgs, TokenArg};
+use crate::metrics::MetricsArg;
 use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
@@ -113,6 +114,8 @@ pub struct GatewayArgs {
     /// Serve HTTPS with this certificate.
     #[command(flatten)]
     tls: TlsArgs,
+    #[command(flatten)]
+    metrics: MetricsArg,
 }
 
 /// The operator web UI alone.
@@ -139,7 +142,11 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
         options,
     );
     let scheme = if tls.is_some() { "https" } else { "http" };
-    println!("tandem gateway: on {scheme}://{}", listener.local_addr()?);
+    let metrics = args.metrics.start().await?;
+    println!(
+        "tandem gateway: on {scheme}://{}{metrics}",
+        listener.local_addr()?
+    );
     tandem_gateway::serve(listener, gateway, tls.as_ref(), shutdown_signal())
         .await
         .context("web UI")
@@ -173,6 +180,8 @@ pub struct OrchestratorArgs {
     cache: PathBuf,
     #[command(flatten)]
     access: ServiceAccess,
+    #[command(flatten)]
+    metrics: MetricsArg,
 }
 
 /// The orchestrator and datastore services alone.
@@ -190,7 +199,11 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
         None,
     )
     .await?;
-    println!("tandem orchestrator: on {}", listener.local_addr()?);
+    let metrics = args.metrics.start().await?;
+    println!(
+        "tandem orchestrator: on {}{metrics}",
+        listener.local_addr()?
+    );
     Stack {
         orchestrator: Some(part),
         guard,
@@ -219,6 +232,8 @@ pub struct ModelServiceArgs {
     cache: PathBuf,
     #[command(flatten)]
     access: ServiceAccess,
+    #[command(flatten)]
+    metrics: MetricsArg,
 }
 
 /// Which model service to run alone.
@@ -249,7 +264,8 @@ pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -
         }
     };
     let listener = bind(args.listen).await?;
-    println!("tandem {what}: on {}", listener.local_addr()?);
+    let metrics = args.metrics.start().await?;
+    println!("tandem {what}: on {}{metrics}", listener.local_addr()?);
     stack.serve(listener, shutdown_signal()).await
 }
 

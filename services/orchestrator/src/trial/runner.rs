@@ -16,6 +16,7 @@ use tandem_env::{
 use tandem_models::fused::Tape;
 use tandem_proto::names::name;
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
+use tracing::Instrument;
 
 use super::client::{ClientState, Wait};
 use super::{AgentSource, HumanSource, StandIn, TrialHandle};
@@ -125,6 +126,8 @@ impl Runner {
             if self.world.is_done() || tick >= max_ticks {
                 break (outcome_of(&self.world, metrics.success), String::new());
             }
+            // Each step's work (and its log lines) under a span of its own.
+            let step_span = tracing::debug_span!("step", trial = %handle.id, step = tick);
             let obs = after.take().unwrap_or_else(|| Observation::of(&self.world));
             let surrogate = if uses_surrogate {
                 self.peers.surrogate(&self.world, &mut tape)
@@ -140,7 +143,12 @@ impl Runner {
             let (human, decision) = match &mut self.human {
                 HumanSource::None => {
                     started = Instant::now();
-                    (None, self.decide(None, &previous, &current).await)
+                    (
+                        None,
+                        self.decide(None, &previous, &current)
+                            .instrument(step_span.clone())
+                            .await,
+                    )
                 }
                 HumanSource::Simulated(h) => {
                     let a = h
@@ -148,10 +156,18 @@ impl Runner {
                         .unwrap_or_else(|e| e.into_inner())
                         .act(&self.world, &mut rng);
                     started = Instant::now();
-                    (a, self.decide(a, &previous, &current).await)
+                    (
+                        a,
+                        self.decide(a, &previous, &current)
+                            .instrument(step_span.clone())
+                            .await,
+                    )
                 }
                 HumanSource::Client(_) => {
-                    let options = self.decide_all(&previous, &current).await;
+                    let options = self
+                        .decide_all(&previous, &current)
+                        .instrument(step_span.clone())
+                        .await;
                     let options = match options {
                         Ok(o) => o,
                         Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
@@ -182,18 +198,20 @@ impl Runner {
                 Ok(d) => d,
                 Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
             };
-            let row = self.execute(
-                Tick {
-                    tick,
-                    obs: &obs,
-                    human,
-                    decision,
-                    surrogate,
-                    assist: &client.assist,
-                },
-                &mut rng,
-                &mut metrics,
-            );
+            let row = step_span.in_scope(|| {
+                self.execute(
+                    Tick {
+                        tick,
+                        obs: &obs,
+                        human,
+                        decision,
+                        surrogate,
+                        assist: &client.assist,
+                    },
+                    &mut rng,
+                    &mut metrics,
+                )
+            });
             after.clone_from(&row.after);
             if row.degraded != degraded {
                 degraded = row.degraded;
@@ -219,6 +237,9 @@ impl Runner {
             if let Some(recorder) = &self.recorder {
                 recorder.send(Record::Step(Box::new(row))).await;
             }
+            // From the human's action (or the step's start) to the step
+            // queued for the datastore; the real-time pause is not in it.
+            metrics::histogram!("tandem_step_seconds").record(started.elapsed().as_secs_f64());
             // Real-time trials paced by machine time: the next observation
             // comes when the crane has done this step.
             let pause = machine_time * config.time_scale;
@@ -240,6 +261,8 @@ impl Runner {
             tracing::warn!(trial = %handle.id, %error, "trial ended by a failure");
         }
         tracing::info!(trial = %handle.id, steps = metrics.steps, success = metrics.success, outcome = ?outcome, "trial ended");
+        metrics::counter!("tandem_trials_ended_total", "outcome" => outcome.as_str_name())
+            .increment(1);
         // A recorded trial ends, for its watchers and its client, once its
         // steps and its end are committed.
         let committed = match &self.recorder {

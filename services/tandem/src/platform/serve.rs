@@ -18,9 +18,9 @@ use tokio::sync::watch;
 use tonic::server::NamedService;
 
 use tandem_serve::{
-    Extra, GuardArgs, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind, cache_dir,
-    channel, encoder, open_registry, own_channel, publish_shipped, shutdown_signal, stop_on_signal,
-    stopped,
+    Extra, GuardArgs, MetricsArg, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind,
+    cache_dir, channel, encoder, open_registry, own_channel, publish_shipped, shutdown_signal,
+    stop_on_signal, stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -43,6 +43,8 @@ pub struct UpArgs {
     web: WebArgs,
     #[command(flatten)]
     guard: GuardArgs,
+    #[command(flatten)]
+    metrics: MetricsArg,
 }
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
@@ -63,8 +65,9 @@ pub async fn up(args: &UpArgs) -> Result<()> {
     } else {
         "http"
     };
+    let metrics = args.metrics.start().await?;
     println!(
-        "tandem: gRPC on {} (every service), web UI on {scheme}://{}, data in {}",
+        "tandem: gRPC on {} (every service), web UI on {scheme}://{}, data in {}{metrics}",
         app.grpc,
         app.web.map(|w| w.to_string()).unwrap_or_default(),
         args.data.display()
@@ -269,6 +272,8 @@ pub struct TrainerArgs {
     no_shipped_models: bool,
     #[command(flatten)]
     access: ServiceAccess,
+    #[command(flatten)]
+    metrics: MetricsArg,
 }
 
 /// The trainer and model registry alone.
@@ -287,7 +292,8 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
             .transpose()?,
         Journal::new(args.registry_dir.join("jobs.json")),
     )?;
-    println!("tandem trainer: on {}", listener.local_addr()?);
+    let metrics = args.metrics.start().await?;
+    println!("tandem trainer: on {}{metrics}", listener.local_addr()?);
     Stack {
         registry: Some(registry),
         extra: vec![jobs],

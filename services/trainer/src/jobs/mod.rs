@@ -105,8 +105,14 @@ impl JobHandle {
         {
             let mut r = self.lock();
             let job = r.job.clone().unwrap_or_default();
+            // The running job's latest figures, by stage (one job at a time).
+            let stage = job.stage().as_str_name();
             p.job_id = job.id;
             p.state = job.state;
+            metrics::gauge!("tandem_training_spr", "stage" => stage).set(p.spr);
+            metrics::gauge!("tandem_training_mean_reward", "stage" => stage).set(p.mean_reward);
+            metrics::gauge!("tandem_training_loss", "stage" => stage).set(p.loss);
+            metrics::gauge!("tandem_training_step", "stage" => stage).set(p.step as f64);
             r.curve.push(p);
         }
         self.changed();
@@ -300,6 +306,8 @@ impl Jobs {
                     }
                 });
                 tracing::info!(state = ?job.job().state(), "job ended");
+                metrics::counter!("tandem_training_jobs_ended_total", "state" => job.job().state().as_str_name())
+                    .increment(1);
             },
             span,
         ));
