@@ -50,6 +50,10 @@ pub struct PlatformBenchArgs {
     /// Idle open trials for the memory figure.
     #[arg(long, default_value_t = 1000)]
     idle: usize,
+    /// Also run every figure against this datastore (`postgres://…`), after
+    /// the run on SQLite, and report both side by side.
+    #[arg(long, hide_env_values = true)]
+    datastore: Option<String>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -84,6 +88,8 @@ pub(super) fn percentiles(mut v: Vec<f64>) -> Percentiles {
 
 #[derive(Debug, Serialize)]
 struct Report {
+    /// `sqlite`, or the other datastore's scheme.
+    datastore: String,
     client_step: Percentiles,
     cycle: Percentiles,
     simulated_step: Percentiles,
@@ -109,12 +115,19 @@ impl Drop for Server {
     }
 }
 
-pub(super) fn start_server() -> Result<Server> {
+/// `tandem up` with its SQLite file in the temporary directory, or with
+/// `datastore` (a URL) instead.
+pub(super) fn start_server(datastore: Option<&str>) -> Result<Server> {
     use std::io::{BufRead, BufReader};
     let data = tempfile::tempdir()?;
-    let mut child = Command::new(std::env::current_exe()?)
+    let mut command = Command::new(std::env::current_exe()?);
+    command
         .args(["up", "--grpc=127.0.0.1:0", "--http=127.0.0.1:0", "--data"])
-        .arg(data.path())
+        .arg(data.path());
+    if let Some(url) = datastore {
+        command.arg("--datastore").arg(url);
+    }
+    let mut child = command
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -301,38 +314,27 @@ async fn idle_memory(ch: &AuthChannel, pid: u32, n: usize) -> Result<f64> {
     Ok((after - before) / 1024.0)
 }
 
-/// Runs the benchmark.
+/// Runs the benchmark: on SQLite, then on `--datastore` if given.
 pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
-    let server = start_server()?;
-    let ch = channel(&server.addr, &Bearer::default())?;
-    // One trial opens the connections and the datastore; the idle figure
-    // comes first, before the other runs grow the allocator's pools.
-    simulated_steps(&ch, &args.human, 1).await?;
-    let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
-    client_steps(&ch, 200).await?;
-    let (steps, cycles) = client_steps(&ch, args.steps).await?;
-    let simulated = simulated_steps(&ch, &args.human, 30).await?;
-    let (rate, trials) = throughput(&ch, &args.human, args.concurrent, args.seconds).await?;
-    let report = Report {
-        client_step: percentiles(steps),
-        cycle: percentiles(cycles),
-        simulated_step: percentiles(simulated),
-        throughput_steps_per_s: rate,
-        throughput_trials: trials,
-        human: args.human.clone(),
-        idle_trials: args.idle,
-        idle_rss_growth_mb: growth,
-        machine: crate::machine::cpu_and_cores(),
-    };
+    let mut reports = vec![measure(args, None).await?];
+    if let Some(url) = &args.datastore {
+        reports.push(measure(args, Some(url)).await?);
+    }
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
-    } else {
+        match reports.as_slice() {
+            [only] => println!("{}", serde_json::to_string(only)?),
+            all => println!("{}", serde_json::to_string(all)?),
+        }
+        return Ok(());
+    }
+    for report in &reports {
         let p = |name: &str, q: &Percentiles| {
             println!(
                 "{name:<16} p50 {:>7.0} µs  p99 {:>7.0} µs  mean {:>7.0} µs  ({} samples)",
                 q.p50_us, q.p99_us, q.mean_us, q.samples
             );
         };
+        println!("datastore        {}", report.datastore);
         p("client step", &report.client_step);
         p("cycle", &report.cycle);
         p("simulated step", &report.simulated_step);
@@ -347,4 +349,33 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
         println!("machine          {}", report.machine);
     }
     Ok(())
+}
+
+/// Every figure against one `tandem up` (on `datastore`, or SQLite).
+async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Report> {
+    let server = start_server(datastore)?;
+    let ch = channel(&server.addr, &Bearer::default())?;
+    // One trial opens the connections and the datastore; the idle figure
+    // comes first, before the other runs grow the allocator's pools.
+    simulated_steps(&ch, &args.human, 1).await?;
+    let growth = idle_memory(&ch, server.child.id(), args.idle).await?;
+    client_steps(&ch, 200).await?;
+    let (steps, cycles) = client_steps(&ch, args.steps).await?;
+    let simulated = simulated_steps(&ch, &args.human, 30).await?;
+    let (rate, trials) = throughput(&ch, &args.human, args.concurrent, args.seconds).await?;
+    Ok(Report {
+        datastore: datastore
+            .and_then(|url| url.split_once(':'))
+            .map_or("sqlite", |(scheme, _)| scheme)
+            .to_owned(),
+        client_step: percentiles(steps),
+        cycle: percentiles(cycles),
+        simulated_step: percentiles(simulated),
+        throughput_steps_per_s: rate,
+        throughput_trials: trials,
+        human: args.human.clone(),
+        idle_trials: args.idle,
+        idle_rss_growth_mb: growth,
+        machine: crate::machine::cpu_and_cores(),
+    })
 }

@@ -152,7 +152,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
     if args.concurrent == 0 || !positive(args.minutes) || !positive(args.sample_seconds) {
         bail!("--concurrent, --minutes and --sample-seconds must be positive");
     }
-    let mut server = start_server()?;
+    let mut server = start_server(None)?;
     let pid = server.child.id();
     let ch = channel(&server.addr, &Bearer::default())?;
     let began = Instant::now();
