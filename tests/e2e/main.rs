@@ -9,6 +9,7 @@ mod faults;
 mod logins;
 mod metrics;
 mod promotion;
+mod replicas;
 mod support;
 mod tls;
 mod web;

@@ -3,6 +3,7 @@
 use std::sync::Arc;
 
 use tandem_proto::names::from_name;
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
 use tandem_proto::v1::{
     self, GetTrialRequest, JoinTrialRequest, JoinTrialResponse, ListTrialsRequest,
@@ -14,12 +15,14 @@ use tandem_serving::auth::{Caller, may_join};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::HumanConfig;
 use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
 use crate::datastore::{DatastoreError, StepRow, TrialRow};
 use crate::limits;
+use crate::replicas::{Credentials, Replicas, credentials, forward};
 use crate::trial::{ClientEvent, JoinRefused};
 use crate::trials::Trials;
 
@@ -30,12 +33,71 @@ const STREAM_BUFFER: usize = 256;
 #[derive(Debug, Clone)]
 pub struct OrchestratorService {
     trials: Arc<Trials>,
+    replicas: Option<Arc<Replicas>>,
 }
 
 impl OrchestratorService {
     /// Serves `trials`.
     pub fn new(trials: Arc<Trials>) -> Self {
-        Self { trials }
+        Self {
+            trials,
+            replicas: None,
+        }
+    }
+
+    /// The same, one of several orchestrators on one datastore: calls about
+    /// the others' trials are forwarded to them.
+    #[must_use]
+    pub fn with_replicas(mut self, replicas: Arc<Replicas>) -> Self {
+        self.replicas = Some(replicas);
+        self
+    }
+
+    /// The live orchestrator that owns trial `id`, if another one does and
+    /// the call was not forwarded already.
+    async fn owner_of(
+        &self,
+        id: &str,
+        forwarded: bool,
+    ) -> Result<Option<OrchestratorClient<Channel>>, Status> {
+        match &self.replicas {
+            Some(replicas) if !forwarded => replicas.owner_of(id).await,
+            _ => Ok(None),
+        }
+    }
+
+    /// Every trial of the other live orchestrators in state `state`.
+    async fn others_trials(
+        &self,
+        credentials: &Credentials,
+        state: i32,
+    ) -> Result<Vec<Trial>, Status> {
+        let Some(replicas) = &self.replicas else {
+            return Ok(Vec::new());
+        };
+        let mut all = Vec::new();
+        for mut other in replicas.others().await? {
+            let mut page_token = String::new();
+            loop {
+                let page = other
+                    .list_trials(forward(
+                        credentials.clone(),
+                        ListTrialsRequest {
+                            state,
+                            page_size: 0,
+                            page_token,
+                        },
+                    ))
+                    .await?
+                    .into_inner();
+                all.extend(page.trials);
+                if page.next_page_token.is_empty() {
+                    break;
+                }
+                page_token = page.next_page_token;
+            }
+        }
+        Ok(all)
     }
 
     /// The tonic server for this service.
@@ -138,32 +200,53 @@ impl Orchestrator for OrchestratorService {
         &self,
         request: Request<GetTrialRequest>,
     ) -> Result<Response<Trial>, Status> {
+        let (credentials, forwarded) = credentials(&request);
         let id = request.into_inner().id;
         limits::name("the trial id", &id)?;
-        match self.trials.get(&id) {
-            Some(handle) => Ok(Response::new(handle.to_proto())),
-            None => Ok(Response::new(self.recorded(&id).await?.0)),
+        if let Some(handle) = self.trials.get(&id) {
+            return Ok(Response::new(handle.to_proto()));
         }
+        if let Some(mut owner) = self.owner_of(&id, forwarded).await? {
+            match owner
+                .get_trial(forward(credentials, GetTrialRequest { id: id.clone() }))
+                .await
+            {
+                // Its owner just stopped, and its lease still holds: the
+                // datastore's record until the others mark it.
+                Err(status) if status.code() == tonic::Code::Unavailable => {}
+                answer => return answer,
+            }
+        }
+        Ok(Response::new(self.recorded(&id).await?.0))
     }
 
     async fn list_trials(
         &self,
         request: Request<ListTrialsRequest>,
     ) -> Result<Response<ListTrialsResponse>, Status> {
+        let (credentials, forwarded) = credentials(&request);
         let r = request.into_inner();
         let wanted = v1::TrialState::try_from(r.state).map_err(|_| {
             Status::invalid_argument(format!("state {} is not a trial state", r.state))
         })?;
         let (offset, size) = page(&r.page_token, r.page_size)?;
-        let matching: Vec<Trial> = self
+        let mut all: Vec<Trial> = self
             .trials
             .list()
             .into_iter()
             .filter(|t| wanted == v1::TrialState::Unspecified || t.state() == wanted)
-            .skip(offset)
-            .take(size + 1)
             .map(|t| t.to_proto())
             .collect();
+        if !forwarded {
+            let others = self.others_trials(&credentials, r.state).await?;
+            if !others.is_empty() {
+                all.extend(others);
+                // Newest first, as each orchestrator lists its own.
+                let created = |t: &Trial| t.created.map_or((0, 0), |c| (c.seconds, c.nanos));
+                all.sort_by(|a, b| created(b).cmp(&created(a)).then(b.id.cmp(&a.id)));
+            }
+        }
+        let matching: Vec<Trial> = all.into_iter().skip(offset).take(size + 1).collect();
         let more = matching.len() > size;
         let trials: Vec<Trial> = matching.into_iter().take(size).collect();
         Ok(Response::new(ListTrialsResponse {
@@ -182,8 +265,18 @@ impl Orchestrator for OrchestratorService {
         &self,
         request: Request<WatchTrialRequest>,
     ) -> Result<Response<Self::WatchTrialStream>, Status> {
+        let (credentials, forwarded) = credentials(&request);
         let id = request.into_inner().id;
         limits::name("the trial id", &id)?;
+        if self.trials.get(&id).is_none()
+            && let Some(mut owner) = self.owner_of(&id, forwarded).await?
+        {
+            let events = owner
+                .watch_trial(forward(credentials, WatchTrialRequest { id }))
+                .await?
+                .into_inner();
+            return Ok(Response::new(Box::pin(events)));
+        }
         let (tx, rx) = mpsc::channel(STREAM_BUFFER);
         let store = self.trials.datastore().cloned();
         match self.trials.get(&id) {
@@ -264,11 +357,19 @@ impl Orchestrator for OrchestratorService {
         &self,
         request: Request<TerminateTrialRequest>,
     ) -> Result<Response<Trial>, Status> {
+        let (credentials, forwarded) = credentials(&request);
         let id = request.into_inner().id;
         limits::name("the trial id", &id)?;
         let handle = match self.trials.get(&id) {
             Some(handle) => handle,
-            None => return Ok(Response::new(self.recorded(&id).await?.0)),
+            None => {
+                if let Some(mut owner) = self.owner_of(&id, forwarded).await? {
+                    return owner
+                        .terminate_trial(forward(credentials, TerminateTrialRequest { id }))
+                        .await;
+                }
+                return Ok(Response::new(self.recorded(&id).await?.0));
+            }
         };
         handle.terminate();
         let mut changed = handle.subscribe();
@@ -288,6 +389,7 @@ impl Orchestrator for OrchestratorService {
     ) -> Result<Response<Self::JoinTrialStream>, Status> {
         // Set by the server's guard when calls need a token.
         let caller = request.extensions().get::<Caller>().cloned();
+        let (credentials, forwarded) = credentials(&request);
         let mut incoming = request.into_inner();
         let join = match incoming.next().await {
             Some(Ok(JoinTrialRequest {
@@ -301,6 +403,21 @@ impl Orchestrator for OrchestratorService {
             }
         };
         limits::name("the trial id", &join.trial_id)?;
+        if self.trials.get(&join.trial_id).is_none()
+            && let Some(mut owner) = self.owner_of(&join.trial_id, forwarded).await?
+        {
+            // The owner's session, frame for frame: the join, then the
+            // caller's frames until its stream ends.
+            let first = JoinTrialRequest {
+                kind: Some(join_trial_request::Kind::Join(join)),
+            };
+            let frames = tokio_stream::once(first).chain(incoming.map_while(Result::ok));
+            let answers = owner
+                .join_trial(forward(credentials, frames))
+                .await?
+                .into_inner();
+            return Ok(Response::new(Box::pin(answers)));
+        }
         let handle = self
             .trials
             .get(&join.trial_id)

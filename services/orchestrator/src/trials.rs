@@ -63,6 +63,9 @@ pub struct Trials {
     tasks: TaskTracker,
     sessions: AtomicU64,
     closing: AtomicBool,
+    /// What each trial id begins with (`NAME.`): this orchestrator's name
+    /// among others on one datastore, or nothing.
+    prefix: String,
 }
 
 impl Trials {
@@ -77,7 +80,16 @@ impl Trials {
             tasks: TaskTracker::new(),
             sessions: AtomicU64::new(0),
             closing: AtomicBool::new(false),
+            prefix: String::new(),
         }
+    }
+
+    /// The same, its trial ids beginning with orchestrator `name` (see
+    /// [`crate::Replicas`]).
+    #[must_use]
+    pub fn named(mut self, name: &str) -> Self {
+        self.prefix = format!("{name}.");
+        self
     }
 
     /// The datastore, if there is one.
@@ -163,7 +175,7 @@ impl Trials {
                 (HumanSource::Client(rx), Some(tx))
             }
         };
-        let id = uuid::Uuid::now_v7().to_string();
+        let id = format!("{}{}", self.prefix, uuid::Uuid::now_v7());
         let recorder = match &self.recorder {
             Some(r) if config.record => Some(r),
             None if config.record => {

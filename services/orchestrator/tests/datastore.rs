@@ -194,9 +194,10 @@ async fn suite(store: &Datastore) {
     // with their steps' metrics and the reason; once.
     let kept: Vec<StepRow> = (0..3).map(|i| step("c", i)).collect();
     store.append_steps(&kept).await.unwrap();
-    let mut interrupted = store.interrupt_open(7_000).await.unwrap();
+    let mut interrupted = store.open_trials().await.unwrap();
     interrupted.sort();
     assert_eq!(interrupted, ["a", "c"]);
+    store.interrupt(&interrupted, 7_000).await.unwrap();
     let c = store.trial("c").await.unwrap();
     assert_eq!(
         (c.ended_us, c.outcome.as_deref()),
@@ -226,10 +227,10 @@ async fn suite(store: &Datastore) {
         c.error
     );
     assert_eq!(store.trial("a").await.unwrap().metrics.unwrap().steps, 0);
-    assert!(
-        store.interrupt_open(8_000).await.unwrap().is_empty(),
-        "marked once"
-    );
+    assert!(store.open_trials().await.unwrap().is_empty());
+    // Marking an ended trial again keeps its end.
+    store.interrupt(&["c".to_owned()], 8_000).await.unwrap();
+    assert_eq!(store.trial("c").await.unwrap().ended_us, Some(7_000));
 }
 
 #[tokio::test]

@@ -23,8 +23,8 @@ pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,
 };
 pub use stack::{
-    Extra, OrchestratorPart, Stack, agent, bind, cache_dir, channel, encoder, open_registry,
-    own_channel, publish_shipped, shutdown_signal, trust,
+    Extra, OrchestratorPart, ReplicaConfig, Stack, agent, bind, cache_dir, channel, encoder,
+    open_registry, own_channel, publish_shipped, shutdown_signal, trust,
 };
 pub use telemetry::init as init_tracing;
 

@@ -3,6 +3,7 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -13,7 +14,9 @@ use tokio::sync::watch;
 
 use crate::access::{ServiceAccess, TlsArgs, TokenArg};
 use crate::metrics::MetricsArg;
-use crate::stack::{OrchestratorPart, Stack, agent, bind, channel, encoder, shutdown_signal};
+use crate::stack::{
+    OrchestratorPart, ReplicaConfig, Stack, agent, bind, channel, encoder, shutdown_signal,
+};
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
 pub fn stop_on_signal() -> watch::Receiver<bool> {
@@ -182,6 +185,51 @@ pub struct OrchestratorArgs {
     access: ServiceAccess,
     #[command(flatten)]
     metrics: MetricsArg,
+    /// This orchestrator's name among several on one datastore
+    /// (PostgreSQL): it begins its trials' ids, and the others forward
+    /// calls about those trials here. Lowercase letters, digits and `-`.
+    #[arg(long, env = "TANDEM_REPLICA")]
+    replica: Option<String>,
+    /// Where the other orchestrators reach this one (`https://host:port`);
+    /// by default the address it listens on.
+    #[arg(long, env = "TANDEM_ADVERTISE", requires = "replica")]
+    advertise: Option<String>,
+    /// Seconds this orchestrator's lease holds unrenewed: after that the
+    /// others mark its open trials interrupted.
+    #[arg(long, default_value_t = 10.0, requires = "replica")]
+    lease_seconds: f64,
+}
+
+impl OrchestratorArgs {
+    /// `--replica` and its address, checked.
+    fn replica(&self, bound: SocketAddr) -> Result<Option<ReplicaConfig>> {
+        let Some(name) = &self.replica else {
+            return Ok(None);
+        };
+        if !tandem_orchestrator::valid_name(name) {
+            bail!("--replica {name:?}: use 1 to 63 lowercase letters, digits and `-`");
+        }
+        if !(self.lease_seconds.is_finite() && self.lease_seconds >= 0.5) {
+            bail!("--lease-seconds {}: at least 0.5", self.lease_seconds);
+        }
+        let scheme = if self.access.guard.tls.tls_cert.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        let advertise = match &self.advertise {
+            Some(a) => a.clone(),
+            None if bound.ip().is_unspecified() => bail!(
+                "--replica on {bound}: give --advertise, the address the other orchestrators reach this one at"
+            ),
+            None => format!("{scheme}://{bound}"),
+        };
+        Ok(Some(ReplicaConfig {
+            name: name.clone(),
+            advertise,
+            lease: Duration::from_secs_f64(self.lease_seconds),
+        }))
+    }
 }
 
 /// The orchestrator and datastore services alone.
@@ -189,6 +237,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
     let guard = args.access.guard.guard(args.listen, None)?;
     let listener = bind(args.listen).await?;
     let bearer = args.access.token.bearer()?;
+    let replica = args.replica(listener.local_addr()?)?;
     let peer = |addr: &Option<String>| addr.as_deref().map(|a| channel(a, &bearer)).transpose();
     let part = OrchestratorPart::new(
         &args.datastore,
@@ -197,6 +246,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
         peer(&args.registry)?,
         &args.cache,
         None,
+        replica,
     )
     .await?;
     let metrics = args.metrics.start().await?;

@@ -14,10 +14,7 @@ use anyhow::{Context, Result};
 use tandem_agent::{AgentService, RegistrySource};
 use tandem_encoder::{EncoderModel, EncoderService};
 use tandem_models::Policy;
-use tandem_orchestrator::datastore::{Datastore, redacted};
-use tandem_orchestrator::{
-    AgentPeer, DatastoreService, EncoderPeer, OrchestratorService, Peers, Recorder, Trials, now_us,
-};
+use tandem_orchestrator::{DatastoreService, OrchestratorService};
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;
@@ -29,10 +26,13 @@ use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::standard_routes;
 use tandem_serving::tls::{ServerTls, client_tls};
 use tokio::net::TcpListener;
-use tokio::task::JoinHandle;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
-use tonic::transport::{ClientTlsConfig, Endpoint};
+use tonic::transport::{Channel, ClientTlsConfig, Endpoint};
+
+mod orchestrator;
+
+pub use orchestrator::{OrchestratorPart, ReplicaConfig};
 
 /// The models `tandem up` publishes on first start (DESIGN §5's three
 /// stages, as shipped in `services/models/assets`).
@@ -120,6 +120,12 @@ pub fn own_channel(
 }
 
 fn connect_lazy(url: &str, bearer: &Bearer, tls: Option<ClientTlsConfig>) -> Result<AuthChannel> {
+    Ok(authed(plain_channel(url, tls)?, bearer.clone()))
+}
+
+/// A channel that sends no token of its own (an orchestrator forwarding a
+/// caller's call with the caller's).
+fn plain_channel(url: &str, tls: Option<ClientTlsConfig>) -> Result<Channel> {
     let url = if url.contains("://") {
         url.to_owned()
     } else {
@@ -133,73 +139,7 @@ fn connect_lazy(url: &str, bearer: &Bearer, tls: Option<ClientTlsConfig>) -> Res
             .tls_config(tls)
             .with_context(|| format!("TLS for {url}"))?;
     }
-    Ok(authed(endpoint.connect_lazy(), bearer.clone()))
-}
-
-/// The orchestrator's part of a server.
-pub struct OrchestratorPart {
-    trials: Arc<Trials>,
-    store: Datastore,
-    recorder: Recorder,
-    writer: JoinHandle<()>,
-}
-
-impl OrchestratorPart {
-    /// Connects the datastore at `url` and makes the trial lifecycle over
-    /// the agent and encoder at `agent`/`encoder`; the surrogate follows the
-    /// registry's `pretrain` model.
-    ///
-    /// # Errors
-    /// If the datastore cannot be opened.
-    pub async fn new(
-        url: &str,
-        agent: Option<AuthChannel>,
-        encoder: Option<AuthChannel>,
-        registry: Option<AuthChannel>,
-        cache: &Path,
-        local: Option<&Registry>,
-    ) -> Result<Self> {
-        let store = Datastore::connect(url)
-            .await
-            .with_context(|| format!("opening the datastore {}", redacted(url)))?;
-        // One orchestrator per datastore: a trial still open is one a
-        // stopped orchestrator never ended.
-        let interrupted = store
-            .interrupt_open(now_us())
-            .await
-            .context("marking the trials a stopped orchestrator left open")?;
-        if !interrupted.is_empty() {
-            tracing::warn!(
-                trials = interrupted.len(),
-                "trials left open by a stopped orchestrator marked interrupted"
-            );
-        }
-        let (recorder, writer) = Recorder::start(store.clone());
-        let surrogate = followed(
-            "surrogate",
-            registry,
-            "pretrain",
-            cache,
-            local,
-            Policy::load,
-        )?;
-        let peers = Peers {
-            agent: agent.map(AgentPeer::new),
-            encoder: encoder.map(EncoderPeer::new),
-            surrogate,
-        };
-        let trials = Arc::new(Trials::new(
-            peers,
-            Some(store.clone()),
-            Some(recorder.clone()),
-        ));
-        Ok(Self {
-            trials,
-            store,
-            recorder,
-            writer,
-        })
-    }
+    Ok(endpoint.connect_lazy())
 }
 
 /// Keeps following the registry: when the watch ends (the registry is not
@@ -435,7 +375,12 @@ impl Stack {
             routes.add_service(encoder.into_server());
         }
         if let Some(part) = &orchestrator {
-            routes.add_service(OrchestratorService::new(Arc::clone(&part.trials)).into_server());
+            let service = OrchestratorService::new(Arc::clone(&part.trials));
+            let service = match &part.replicas {
+                Some(r) => service.with_replicas(Arc::clone(r)),
+                None => service,
+            };
+            routes.add_service(service.into_server());
             routes.add_service(
                 DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
                     .into_server(),
@@ -470,9 +415,16 @@ impl Stack {
                 store,
                 recorder,
                 writer,
+                replicas,
                 ..
             } = part;
             recorder.close(writer).await;
+            // Its trials have ended: the others need not wait for the lease.
+            if let Some(r) = replicas
+                && let Err(e) = r.leave().await
+            {
+                tracing::warn!(error = %e, "cannot give up this orchestrator's lease");
+            }
             store.close().await;
         }
         Ok(())

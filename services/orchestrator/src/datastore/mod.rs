@@ -9,6 +9,7 @@
 mod error;
 mod records;
 mod redact;
+mod replicas;
 mod store;
 
 pub use error::DatastoreError;

@@ -271,29 +271,45 @@ impl Datastore {
         self.write(&[], &[], std::slice::from_ref(&end)).await
     }
 
-    /// Ends every trial left open — its orchestrator stopped without ending
-    /// it — as `interrupted` at `ended_us`, with the metrics of the steps it
-    /// kept; returns their ids. An orchestrator calls it when it opens the
-    /// datastore, before it runs a trial of its own.
+    /// The ids of the trials not ended.
     ///
     /// # Errors
     /// The database's error.
-    pub async fn interrupt_open(&self, ended_us: i64) -> Result<Vec<String>, DatastoreError> {
-        let open: Vec<String> = sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
-            .fetch_all(&self.pool)
+    pub async fn open_trials(&self) -> Result<Vec<String>, DatastoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
+                .fetch_all(&self.pool)
+                .await?,
+        )
+    }
+
+    /// Ends trials `ids` — their orchestrator stopped without ending them —
+    /// as `interrupted` at `ended_us`, with the metrics of the steps they
+    /// kept; one already ended keeps its end.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn interrupt(&self, ids: &[String], ended_us: i64) -> Result<(), DatastoreError> {
+        for id in ids {
+            let metrics = StepRow::metrics(&self.steps(id, 0).await?);
+            sqlx::query(
+                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 \
+                 WHERE id = $5 AND ended_us IS NULL",
+            )
+            .bind(ended_us)
+            .bind(name(v1::TrialOutcome::Interrupted))
+            .bind(json(&metrics))
+            .bind(INTERRUPTED)
+            .bind(id)
+            .execute(&self.pool)
             .await?;
-        let mut ends = Vec::with_capacity(open.len());
-        for id in &open {
-            ends.push(TrialEnd {
-                id: id.clone(),
-                ended_us,
-                outcome: name(v1::TrialOutcome::Interrupted),
-                metrics: StepRow::metrics(&self.steps(id, 0).await?),
-                error: INTERRUPTED.to_owned(),
-            });
         }
-        self.write(&[], &[], &ends).await?;
-        Ok(open)
+        Ok(())
+    }
+
+    /// The pool, for the other parts of the datastore.
+    pub(super) fn pool(&self) -> &AnyPool {
+        &self.pool
     }
 
     /// One trial.

@@ -246,6 +246,7 @@ async fn every_service(
                 Some(own.clone()),
                 cache,
                 Some(&registry),
+                None,
             )
             .await?,
         ),

@@ -1,0 +1,180 @@
+//! Three orchestrators on one PostgreSQL: each trial's id names the
+//! orchestrator it runs in, any of them answers for any trial (forwarding
+//! to the owner), and when one is killed the others mark its open trials
+//! interrupted once its lease runs out.
+
+use std::time::Duration;
+
+use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::{self, join_trial_response};
+use tempfile::TempDir;
+use tokio_stream::StreamExt;
+use tonic::transport::Channel;
+
+use crate::support::{Process, e2e, open_join, start_client_trial};
+use crate::{act, join, next_frame};
+
+/// A fresh database on the test server (`./dev test` makes sure one runs):
+/// its URL, and the server's URL to drop it from.
+async fn fresh_database() -> (String, String, String) {
+    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+    sqlx::any::install_default_drivers();
+    let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
+        panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
+    });
+    let name = format!("tandem_replicas_{}", std::process::id());
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "DROP DATABASE IF EXISTS {name}"
+    )))
+    .execute(&admin)
+    .await
+    .unwrap();
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    let (server, _) = base.rsplit_once('/').unwrap();
+    (format!("{server}/{name}"), base, name)
+}
+
+async fn trial(channel: &Channel, id: &str) -> v1::Trial {
+    OrchestratorClient::new(channel.clone())
+        .get_trial(v1::GetTrialRequest { id: id.to_owned() })
+        .await
+        .unwrap()
+        .into_inner()
+}
+
+async fn listed(channel: &Channel) -> Vec<String> {
+    OrchestratorClient::new(channel.clone())
+        .list_trials(v1::ListTrialsRequest::default())
+        .await
+        .unwrap()
+        .into_inner()
+        .trials
+        .into_iter()
+        .map(|t| t.id)
+        .collect()
+}
+
+#[test]
+fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
+    e2e(async move {
+        let (url, base, name) = fresh_database().await;
+        let dir = TempDir::new().unwrap();
+        // Started together, on a database none has migrated.
+        let starting: Vec<_> = ["r1", "r2", "r3"]
+            .into_iter()
+            .map(|replica| {
+                let (url, cache) = (url.clone(), dir.path().join(replica));
+                std::thread::spawn(move || {
+                    Process::start(&[
+                        "orchestrator",
+                        "--listen",
+                        "127.0.0.1:0",
+                        "--datastore",
+                        &url,
+                        "--cache",
+                        cache.to_str().unwrap(),
+                        "--replica",
+                        replica,
+                        "--lease-seconds",
+                        "1",
+                    ])
+                })
+            })
+            .collect();
+        let mut replicas: Vec<Process> = starting.into_iter().map(|t| t.join().unwrap()).collect();
+        let (a, b, c) = (
+            replicas[0].channel().await,
+            replicas[1].channel().await,
+            replicas[2].channel().await,
+        );
+
+        // A trial started through r1 is joined through r2 and watched
+        // through r3.
+        let id = start_client_trial(&a).await;
+        assert!(id.starts_with("r1."), "{id}");
+        let mut watched = OrchestratorClient::new(c.clone())
+            .watch_trial(v1::WatchTrialRequest { id: id.clone() })
+            .await
+            .expect("r3 forwards the watch")
+            .into_inner();
+        let (tx, mut frames) = open_join(b.clone(), join(&id))
+            .await
+            .expect("r2 forwards the join");
+        for _ in 0..3 {
+            let join_trial_response::Kind::Observation(o) = next_frame(&mut frames).await else {
+                panic!("an observation")
+            };
+            tx.send(act(o.step, v1::Action::Right as i32))
+                .await
+                .unwrap();
+            let join_trial_response::Kind::Step(s) = next_frame(&mut frames).await else {
+                panic!("the step")
+            };
+            assert_eq!(s.step, o.step);
+        }
+        let other = start_client_trial(&c).await;
+        assert!(other.starts_with("r3."), "{other}");
+        for channel in [&a, &b, &c] {
+            let ids = listed(channel).await;
+            assert!(ids.contains(&id) && ids.contains(&other), "{ids:?}");
+        }
+        let seen = trial(&c, &id).await;
+        assert_eq!((seen.state(), seen.steps), (v1::TrialState::Running, 3));
+
+        // Terminated through r2: the watcher on r3 sees the three steps and
+        // the end.
+        let ended = OrchestratorClient::new(b.clone())
+            .terminate_trial(v1::TerminateTrialRequest { id: id.clone() })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
+        let (mut steps, mut end) = (0, None);
+        while let Some(event) = watched.next().await {
+            match event.unwrap().kind {
+                Some(v1::trial_event::Kind::Step(_)) => steps += 1,
+                Some(v1::trial_event::Kind::Ended(t)) => end = Some(t),
+                _ => {}
+            }
+        }
+        assert_eq!(steps, 3);
+        assert_eq!(end.unwrap().outcome(), v1::TrialOutcome::Terminated);
+        drop(tx);
+
+        // r1 dies with a trial open: once its lease has run out, the others
+        // mark it interrupted; r3's trial runs on.
+        let open = start_client_trial(&a).await;
+        replicas.remove(0).kill();
+        let interrupted = loop {
+            let t = trial(&b, &open).await;
+            if t.outcome() == v1::TrialOutcome::Interrupted {
+                break t;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        };
+        assert!(interrupted.error.contains("stopped"), "{interrupted:?}");
+        assert_eq!(
+            trial(&c, &open).await.outcome(),
+            v1::TrialOutcome::Interrupted
+        );
+        assert_eq!(
+            trial(&b, &other).await.state(),
+            v1::TrialState::WaitingForHuman,
+            "r3's trial, with no client yet, runs on"
+        );
+        assert!(!listed(&b).await.contains(&open));
+
+        drop(replicas);
+        let admin = sqlx::AnyPool::connect(&base).await.unwrap();
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DROP DATABASE {name} WITH (FORCE)"
+        )))
+        .execute(&admin)
+        .await
+        .unwrap();
+    });
+}
