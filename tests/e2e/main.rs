@@ -5,6 +5,7 @@
 mod auth;
 mod browser;
 mod browser_support;
+mod config;
 mod faults;
 mod logins;
 mod metrics;

@@ -149,8 +149,14 @@ impl Process {
     /// Runs `tandem ARGS…` and waits for the line announcing its address
     /// (`… on HOST:PORT …`).
     pub fn start(args: &[&str]) -> Self {
+        Self::start_with(args, &[])
+    }
+
+    /// [`Process::start`] with these environment variables set.
+    pub fn start_with(args: &[&str], env: &[(&str, &str)]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_tandem"))
             .args(args)
+            .envs(env.iter().copied())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()

@@ -8,6 +8,7 @@
 
 mod access;
 mod client;
+pub mod config;
 mod metrics;
 mod serve;
 mod stack;
@@ -18,6 +19,7 @@ use clap::Subcommand;
 
 pub use access::{ClientTlsArgs, GuardArgs, ServiceAccess, TlsArgs, TokenArg, TokenCommand, token};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
+pub use config::{ConfigArg, ConfigCommand};
 pub use metrics::MetricsArg;
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,

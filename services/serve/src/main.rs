@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{CommandFactory, Parser, Subcommand};
 
 /// Small messages allocated and freed on different threads: see `tandem`.
 #[global_allocator]
@@ -15,15 +15,30 @@ static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 #[command(name = "tandem-serve", version, long_about = None)]
 struct Cli {
     #[command(subcommand)]
-    command: tandem_serve::Command,
+    command: Command,
     #[command(flatten)]
     tls: tandem_serve::ClientTlsArgs,
+    #[command(flatten)]
+    config: tandem_serve::ConfigArg,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    #[command(flatten)]
+    Serving(Box<tandem_serve::Command>),
+    /// The config file (`--config`): what each command would run with.
+    #[command(subcommand)]
+    Config(tandem_serve::ConfigCommand),
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = tandem_serve::config::parse();
     tandem_serve::init_tracing();
-    match cli.tls.install().and_then(|()| cli.command.run()) {
+    let result = cli.tls.install().and_then(|()| match cli.command {
+        Command::Serving(command) => command.run(),
+        Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, cli.config.path()),
+    });
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             tracing::debug!(error = ?err, "command failed");

@@ -7,7 +7,7 @@ use tandem::{env, platform, reproduce, train};
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
 /// Every service's messages are small and short-lived, allocated and freed
 /// on different threads: mimalloc's thread-local pages cost a fraction of
@@ -23,6 +23,8 @@ struct Cli {
     command: Command,
     #[command(flatten)]
     tls: tandem_serve::ClientTlsArgs,
+    #[command(flatten)]
+    config: tandem_serve::ConfigArg,
 }
 
 #[derive(Debug, Subcommand)]
@@ -47,6 +49,9 @@ enum Command {
     Bench(BenchCommand),
     #[command(flatten)]
     Serving(tandem_serve::Command),
+    /// The config file (`--config`): what each command would run with.
+    #[command(subcommand)]
+    Config(tandem_serve::ConfigCommand),
 }
 
 #[derive(Debug, Subcommand)]
@@ -60,7 +65,7 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli: Cli = tandem_serve::config::parse();
     tandem_serve::init_tracing();
     if let Err(err) = cli.tls.install() {
         eprintln!("error: {err:#}");
@@ -78,6 +83,7 @@ fn main() -> ExitCode {
         }
         Command::Bench(BenchCommand::Soak(a)) => platform::run(platform::PlatformCommand::Soak(a)),
         Command::Serving(command) => command.run(),
+        Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, cli.config.path()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
