@@ -1,6 +1,7 @@
 """Checks deploy/ with the field's own tools; run by services/tandem/tests/deploy.rs.
 
-usage: python check.py REPO_ROOT   (the python of ./dev's deployment-checker venv)
+usage: python check.py REPO_ROOT TANDEM   (the python of ./dev's deployment-checker
+venv; TANDEM: the tandem binary, which reads the ConfigMap's config file)
 
 - the Dockerfile passes hadolint;
 - each overlay renders with kustomize (kubectl's) and every rendered manifest,
@@ -17,10 +18,12 @@ import os
 import subprocess
 import sys
 import tempfile
+import tomllib
 
 import yaml
 
 ROOT = sys.argv[1]
+TANDEM = sys.argv[2]
 TOOLS = os.path.dirname(sys.executable)
 VENV = os.path.dirname(TOOLS)
 DEPLOY = os.path.join(ROOT, "deploy")
@@ -84,46 +87,89 @@ with tempfile.TemporaryDirectory() as tmp:
     open(os.path.join(tmp, "broken.yaml"), "w").write(broken)
     assert not validate(os.path.join(tmp, "broken.yaml"), ok=False), "a broken manifest validated"
 
-for name, docs in rendered.items():
-    kinds = {d["kind"] for d in docs}
-    assert "Secret" not in kinds, f"{name} inlines a Secret"
-    deployments = by_kind(docs, "Deployment")
-    assert set(deployments) == {"orchestrator", "agent", "encoder", "gateway", "trainer"}, deployments.keys()
-    for d in deployments.values():
-        c = d["spec"]["template"]["spec"]["containers"][0]
-        for probe in ("readinessProbe", "livenessProbe"):
-            assert "grpc" in c[probe], f"{d['metadata']['name']}: {probe} is not gRPC health"
-        assert c["resources"]["requests"] and c["resources"]["limits"], d["metadata"]["name"]
-        assert d["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"] is True
-        # The trust issue's tokens and certificates, from Secrets.
-        assert {"tandem-tokens", "tandem-tls", "tandem-service-token"} <= secrets_named(d), d["metadata"]["name"]
-        env = {k: v for k, v in (by_kind(docs, "ConfigMap")["tandem-config"]["data"].items())}
-        assert env["TANDEM_TLS_CERT"].startswith("/etc/tandem/tls/") and env["TANDEM_TOKENS"].startswith("/etc/tandem/tokens/")
-    assert set(by_kind(docs, "HorizontalPodAutoscaler")) == {"agent", "encoder"}
-    assert {"orchestrator", "agent", "encoder", "gateway", "trainer"} <= set(by_kind(docs, "PodDisruptionBudget"))
-    assert set(by_kind(docs, "Service")) >= {"orchestrator", "agent", "encoder", "gateway", "trainer"}
-    assert by_kind(docs, "Service")["gateway"]["spec"].get("type") == "LoadBalancer"
-    for s, svc in by_kind(docs, "Service").items():
-        if s != "gateway":
-            assert svc["spec"].get("type", "ClusterIP") == "ClusterIP", f"{s} faces the outside"
-    policies = by_kind(docs, "NetworkPolicy")
-    open_to_all = [p for p in policies.values() if any("from" not in rule for rule in p["spec"].get("ingress", []))]
-    assert [p["spec"]["podSelector"]["matchLabels"] for p in open_to_all] == [{"app.kubernetes.io/name": "gateway"}]
-    assert "trainer-registry" in by_kind(docs, "PersistentVolumeClaim")
-    orchestrator_env = {e["name"]: e for e in deployments["orchestrator"]["spec"]["template"]["spec"]["containers"][0]["env"]}
-    assert "TANDEM_DATASTORE" in orchestrator_env
+def workloads(docs):
+    """Tandem's Deployments and StatefulSets (not the in-cluster database)."""
+    found = {**by_kind(docs, "Deployment"), **by_kind(docs, "StatefulSet")}
+    found.pop("postgres", None)
+    return found
+
+
+def container(doc):
+    return doc["spec"]["template"]["spec"]["containers"][0]
+
+
+with tempfile.TemporaryDirectory() as tmp:
+    for name, docs in rendered.items():
+        kinds = {d["kind"] for d in docs}
+        assert "Secret" not in kinds, f"{name} inlines a Secret"
+        work = workloads(docs)
+        assert set(work) == {"orchestrator", "agent", "encoder", "gateway", "trainer"}, work.keys()
+        assert set(by_kind(docs, "Deployment")) == {"agent", "encoder", "gateway", "trainer"}
+        for d in work.values():
+            c = container(d)
+            for probe in ("readinessProbe", "livenessProbe"):
+                assert "grpc" in c[probe], f"{d['metadata']['name']}: {probe} is not gRPC health"
+            assert c["resources"]["requests"] and c["resources"]["limits"], d["metadata"]["name"]
+            assert d["spec"]["template"]["spec"]["securityContext"]["runAsNonRoot"] is True
+            # The trust issue's tokens and certificates, from Secrets.
+            assert {"tandem-tokens", "tandem-tls", "tandem-service-token"} <= secrets_named(d), d["metadata"]["name"]
+            # Every service reads the one config file.
+            assert c["args"] == [d["metadata"]["name"]], c["args"]
+            mounts = {m["name"]: m["mountPath"] for m in c["volumeMounts"]}
+            assert mounts["config"] == "/etc/tandem/config", d["metadata"]["name"]
+            assert [e["configMapRef"]["name"] for e in c["envFrom"]] == ["tandem-env"]
+        maps = by_kind(docs, "ConfigMap")
+        assert maps["tandem-env"]["data"]["TANDEM_CONFIG"] == "/etc/tandem/config/tandem.toml"
+        text = maps["tandem-config"]["data"]["tandem.toml"]
+        config = tomllib.loads(text)
+        assert config["tls-cert"].startswith("/etc/tandem/tls/") and config["tokens"].startswith("/etc/tandem/tokens/")
+        # Tandem itself reads the file: every key names an option, and each
+        # service gets what the manifests expect of it.
+        path = os.path.join(tmp, "tandem.toml")
+        open(path, "w").write(text)
+        out = subprocess.run([TANDEM, "--config", path, "config", "print"], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, f"tandem refuses the ConfigMap's tandem.toml:\n{out.stderr}"
+        printed = tomllib.loads(out.stdout)
+        for service, port in [("orchestrator", 50051), ("agent", 50052), ("encoder", 50054), ("gateway", 8443), ("trainer", 50053)]:
+            assert printed[service]["listen"] == f"0.0.0.0:{port}", (service, printed[service])
+            assert printed[service]["metrics"] == "0.0.0.0:9090", service
+            ports = {p["name"]: p["containerPort"] for p in container(work[service])["ports"]}
+            assert port in ports.values() and ports["metrics"] == 9090, (service, ports)
+        assert printed["gateway"]["orchestrator"] == "https://orchestrator:50051"
+        assert set(by_kind(docs, "HorizontalPodAutoscaler")) == {"agent", "encoder"}
+        assert {"orchestrator", "agent", "encoder", "gateway", "trainer"} <= set(by_kind(docs, "PodDisruptionBudget"))
+        assert set(by_kind(docs, "Service")) >= {"orchestrator", "agent", "encoder", "gateway", "trainer"}
+        assert by_kind(docs, "Service")["gateway"]["spec"].get("type") == "LoadBalancer"
+        for s, svc in by_kind(docs, "Service").items():
+            if s != "gateway":
+                assert svc["spec"].get("type", "ClusterIP") == "ClusterIP", f"{s} faces the outside"
+        policies = by_kind(docs, "NetworkPolicy")
+        open_to_all = [p for p in policies.values() if any("from" not in rule for rule in p["spec"].get("ingress", []))]
+        assert [p["spec"]["podSelector"]["matchLabels"] for p in open_to_all] == [{"app.kubernetes.io/name": "gateway"}]
+        assert "trainer-registry" in by_kind(docs, "PersistentVolumeClaim")
+        # Several orchestrators: each named by its pod, reached by the others
+        # on the headless Service.
+        orchestrator = work["orchestrator"]
+        assert orchestrator["kind"] == "StatefulSet" and orchestrator["spec"]["replicas"] >= 2
+        peers = by_kind(docs, "Service")[orchestrator["spec"]["serviceName"]]
+        assert peers["spec"]["clusterIP"] == "None"
+        env = {e["name"]: e for e in container(orchestrator)["env"]}
+        assert "TANDEM_DATASTORE" in env
+        assert env["TANDEM_REPLICA"]["valueFrom"]["fieldRef"]["fieldPath"] == "metadata.name"
+        assert env["TANDEM_ADVERTISE"]["value"] == f"https://$(TANDEM_REPLICA).{peers['metadata']['name']}:50051"
 
 postgres = rendered["overlays/postgres"]
 assert "postgres" in by_kind(postgres, "StatefulSet")
-env = deployments = by_kind(postgres, "Deployment")["orchestrator"]["spec"]["template"]["spec"]["containers"][0]["env"]
+env = container(by_kind(postgres, "StatefulSet")["orchestrator"])["env"]
 names = [e["name"] for e in env]
 assert names.index("POSTGRES_PASSWORD") < names.index("TANDEM_DATASTORE"), names
 assert "@postgres:5432/" in env[names.index("TANDEM_DATASTORE")]["value"]
 external = rendered["overlays/external-database"]
-assert "StatefulSet" not in {d["kind"] for d in external}
-orchestrator = by_kind(external, "Deployment")["orchestrator"]
+assert "postgres" not in by_kind(external, "StatefulSet")
+orchestrator = by_kind(external, "StatefulSet")["orchestrator"]
 assert "tandem-datastore" in secrets_named(orchestrator)
-assert by_kind(external, "Deployment")["orchestrator"]["spec"]["template"]["spec"]["containers"][0]["env"][1]["valueFrom"]["secretKeyRef"]["name"] == "tandem-datastore"
+assert container(orchestrator)["env"][1]["valueFrom"]["secretKeyRef"]["name"] == "tandem-datastore"
+assert "/etc/tandem/datastore" in {m["mountPath"] for m in container(orchestrator)["volumeMounts"]}
 
 # Compose.
 schema = os.path.join(VENV, "compose_spec.json")

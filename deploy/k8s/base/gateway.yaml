@@ -34,10 +34,9 @@ spec:
           image: tandem-serve
           args:
             - gateway
-            - --listen=0.0.0.0:8443
           envFrom:
             - configMapRef:
-                name: tandem-config
+                name: tandem-env
           env:
             - name: TANDEM_TOKEN
               valueFrom:
@@ -71,6 +70,9 @@ spec:
             capabilities:
               drop: [ALL]
           volumeMounts:
+            - name: config
+              mountPath: /etc/tandem/config
+              readOnly: true
             - name: tokens
               mountPath: /etc/tandem/tokens
               readOnly: true
@@ -80,6 +82,9 @@ spec:
             - name: work
               mountPath: /var/lib/tandem
       volumes:
+        - name: config
+          configMap:
+            name: tandem-config
         - name: tokens
           secret:
             secretName: tandem-tokens

@@ -1,18 +1,23 @@
 # The orchestrator and datastore services: runs trials, records them in
-# PostgreSQL (TANDEM_DATASTORE from the overlay). One replica: a trial
-# lives in the orchestrator that started it.
+# PostgreSQL (TANDEM_DATASTORE from the overlay). Three replicas on one
+# database: each trial runs in one of them and its id begins with that
+# replica's name (its pod's, stable in a StatefulSet); any replica answers
+# for any trial behind the Service `orchestrator`, forwarding to the owner
+# at its address on the headless Service `orchestrator-peers`; a replica
+# that stops renewing its lease has its open trials marked interrupted by
+# the others. The certificate must name `*.orchestrator-peers` (and
+# `*.orchestrator-peers.tandem.svc`) besides `orchestrator`.
 apiVersion: apps/v1
-kind: Deployment
+kind: StatefulSet
 metadata:
   name: orchestrator
   labels:
     app.kubernetes.io/name: orchestrator
 spec:
-  replicas: 1
-  # A new orchestrator marks the trials open in the datastore interrupted:
-  # the old one stops (its trials end, steps flushed) before it starts.
-  strategy:
-    type: Recreate
+  replicas: 3
+  serviceName: orchestrator-peers
+  # Replicas start together; the migrations take a lock and run once.
+  podManagementPolicy: Parallel
   selector:
     matchLabels:
       app.kubernetes.io/name: orchestrator
@@ -39,11 +44,9 @@ spec:
           image: tandem-serve
           args:
             - orchestrator
-            - --listen=0.0.0.0:50051
-            - --cache=/var/lib/tandem/cache
           envFrom:
             - configMapRef:
-                name: tandem-config
+                name: tandem-env
           env:
             - name: TANDEM_TOKEN
               valueFrom:
@@ -57,6 +60,13 @@ spec:
                 secretKeyRef:
                   name: tandem-datastore
                   key: url
+            # orchestrator-0, orchestrator-1, …: the replica's name.
+            - name: TANDEM_REPLICA
+              valueFrom:
+                fieldRef:
+                  fieldPath: metadata.name
+            - name: TANDEM_ADVERTISE
+              value: https://$(TANDEM_REPLICA).orchestrator-peers:50051
           ports:
             - name: grpc
               containerPort: 50051
@@ -84,6 +94,9 @@ spec:
             capabilities:
               drop: [ALL]
           volumeMounts:
+            - name: config
+              mountPath: /etc/tandem/config
+              readOnly: true
             - name: tokens
               mountPath: /etc/tandem/tokens
               readOnly: true
@@ -93,6 +106,9 @@ spec:
             - name: work
               mountPath: /var/lib/tandem
       volumes:
+        - name: config
+          configMap:
+            name: tandem-config
         - name: tokens
           secret:
             secretName: tandem-tokens
@@ -118,13 +134,28 @@ spec:
       port: 9090
       targetPort: metrics
 ---
+# Each replica by name, for the others' forwarded calls.
+apiVersion: v1
+kind: Service
+metadata:
+  name: orchestrator-peers
+spec:
+  clusterIP: None
+  publishNotReadyAddresses: true
+  selector:
+    app.kubernetes.io/name: orchestrator
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+      appProtocol: grpc
+---
 apiVersion: policy/v1
 kind: PodDisruptionBudget
 metadata:
   name: orchestrator
 spec:
-  # One replica: an eviction interrupts its running trials; a drain may
-  # take it, as a restart would.
+  # An evicted replica's running trials are interrupted; one at a time.
   maxUnavailable: 1
   selector:
     matchLabels:

@@ -37,11 +37,9 @@ spec:
           image: tandem-trainer
           args:
             - trainer
-            - --listen=0.0.0.0:50053
-            - --registry-dir=/var/lib/tandem/registry
           envFrom:
             - configMapRef:
-                name: tandem-config
+                name: tandem-env
           env:
             - name: TANDEM_TOKEN
               valueFrom:
@@ -75,6 +73,9 @@ spec:
             capabilities:
               drop: [ALL]
           volumeMounts:
+            - name: config
+              mountPath: /etc/tandem/config
+              readOnly: true
             - name: tokens
               mountPath: /etc/tandem/tokens
               readOnly: true
@@ -86,6 +87,9 @@ spec:
             - name: scratch
               mountPath: /tmp
       volumes:
+        - name: config
+          configMap:
+            name: tandem-config
         - name: tokens
           secret:
             secretName: tandem-tokens

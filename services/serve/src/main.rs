@@ -34,10 +34,11 @@ enum Command {
 fn main() -> ExitCode {
     let cli: Cli = tandem_serve::config::parse();
     tandem_serve::init_tracing();
-    let result = cli.tls.install().and_then(|()| match cli.command {
-        Command::Serving(command) => command.run(),
+    // `config print` reads no certificate: it shows where they would be.
+    let result = match cli.command {
         Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, cli.config.path()),
-    });
+        Command::Serving(command) => cli.tls.install().and_then(|()| command.run()),
+    };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -67,7 +67,13 @@ enum BenchCommand {
 fn main() -> ExitCode {
     let cli: Cli = tandem_serve::config::parse();
     tandem_serve::init_tracing();
-    if let Err(err) = cli.tls.install() {
+    // `config print` reads no certificate: it shows where they would be.
+    let config = matches!(cli.command, Command::Config(_));
+    if let Err(err) = cli
+        .tls
+        .install()
+        .or_else(|e| if config { Ok(()) } else { Err(e) })
+    {
         eprintln!("error: {err:#}");
         return ExitCode::FAILURE;
     }

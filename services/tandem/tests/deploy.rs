@@ -20,6 +20,7 @@ fn the_deployment_files_validate() {
     Command::new(format!("{tools}/bin/python"))
         .arg(format!("{root}/deploy/tests/check.py"))
         .arg(root)
+        .arg(env!("CARGO_BIN_EXE_tandem"))
         .timeout(Duration::from_secs(300))
         .assert()
         .success()

@@ -9,5 +9,5 @@ resources:
 patches:
   - path: orchestrator-datastore-ca.yaml
     target:
-      kind: Deployment
+      kind: StatefulSet
       name: orchestrator

@@ -9,5 +9,5 @@ resources:
 patches:
   - path: orchestrator-datastore.yaml
     target:
-      kind: Deployment
+      kind: StatefulSet
       name: orchestrator
