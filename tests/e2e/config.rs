@@ -121,6 +121,19 @@ fn print_shows_sources() {
     let parsed: toml::Table = text.parse().expect("config print writes TOML");
     assert!(parsed["orchestrator"]["listen"].is_str());
 
+    // A command's own `--config` (a grid's JSON here) is still its own,
+    // with a Tandem config file given too.
+    let grid = dir.path().join("grid.json");
+    std::fs::write(&grid, "{\"n_c\": 4}").unwrap();
+    let grid = grid.to_str().unwrap();
+    let out = tandem(
+        &["env", "sample", "--count", "1", "--config", grid],
+        &[("TANDEM_CONFIG", &config)],
+    );
+    assert!(out.status.success(), "{out:?}");
+    let layout: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(layout.is_object(), "{layout}");
+
     // By default: every server.
     let out = tandem(&["config", "print"], &[]);
     assert!(out.status.success(), "{out:?}");

@@ -1,4 +1,5 @@
-//! One TOML file for every command (`--config FILE`, `TANDEM_CONFIG`).
+//! One TOML file for every command (`tandem --config FILE COMMAND`,
+//! `TANDEM_CONFIG`).
 //!
 //! The file holds what the command line would: a table per command, named
 //! as it is typed (`[orchestrator]`, `[gateway]`, `[trial.start]`), whose
@@ -26,11 +27,13 @@ use toml::{Table, Value};
 /// `--config FILE` of both binaries.
 #[derive(Debug, Clone, Default, Args)]
 pub struct ConfigArg {
-    /// A TOML file of options: a table per command (`[orchestrator]`,
-    /// `[gateway]`, …) with the long options as keys, and keys at the top
-    /// that every command with that option takes. The command line and
-    /// the `TANDEM_…` variables win over it.
-    #[arg(long, global = true, env = "TANDEM_CONFIG", value_name = "FILE")]
+    /// A TOML file of options, given before the command: a table per
+    /// command (`[orchestrator]`, `[gateway]`, …) with the long options as
+    /// keys, and keys at the top that every command with that option
+    /// takes. The command line and the `TANDEM_…` variables win over it.
+    // Not `global`: `tandem env sample --config` and `tandem job start
+    // --config` keep their own (a grid's and a job's JSON).
+    #[arg(long, env = "TANDEM_CONFIG", value_name = "FILE")]
     config: Option<PathBuf>,
 }
 
@@ -94,7 +97,7 @@ pub fn with_file(root: Command, argv: Vec<OsString>) -> Result<Vec<OsString>> {
     let Ok(matches) = root.clone().ignore_errors(true).try_get_matches_from(&argv) else {
         return Ok(argv);
     };
-    let Some(path) = matches.get_one::<PathBuf>("config") else {
+    let Ok(Some(path)) = matches.try_get_one::<PathBuf>("config") else {
         return Ok(argv);
     };
     let file = ConfigFile::read(path, &root)?;

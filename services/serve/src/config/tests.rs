@@ -54,6 +54,9 @@ enum Trial {
     Start {
         #[arg(long, default_value = "expert")]
         human: String,
+        /// A command's own `--config` (as `tandem job start --config JSON`).
+        #[arg(long)]
+        config: Option<String>,
     },
 }
 
@@ -118,9 +121,9 @@ fn options_of_an_outer_command_go_after_its_word() {
         [trial.start]
         human = "random"
     "#;
-    let cli = parse(text, &["trial", "start"]).unwrap();
+    let cli = parse(text, &["trial", "start", "--config", "{\"epochs\": 2}"]).unwrap();
     let Cmd::Trial {
-        command: Trial::Start { human },
+        command: Trial::Start { human, config },
         server,
     } = cli.command
     else {
@@ -128,6 +131,11 @@ fn options_of_an_outer_command_go_after_its_word() {
     };
     assert_eq!(server, "https://lab:50051");
     assert_eq!(human, "random");
+    assert_eq!(
+        config.as_deref(),
+        Some("{\"epochs\": 2}"),
+        "its own --config stays its own"
+    );
 }
 
 #[test]

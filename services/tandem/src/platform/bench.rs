@@ -12,7 +12,11 @@
 //! - **throughput**: steps per second over 256 concurrent simulated trials
 //!   (`--human`, default medium), each recorded and watched;
 //! - **idle memory**: the server's RSS growth for 1,000 open trials waiting
-//!   for their human.
+//!   for their human;
+//! - with `--datastore URL --orchestrators 1,2,3`: the throughput again with
+//!   that many `tandem orchestrator --replica` processes on the one
+//!   database (the `tandem up` beside them serves the agent, encoder and
+//!   registry), the trials spread over them.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -54,6 +58,10 @@ pub struct PlatformBenchArgs {
     /// the run on SQLite, and report both side by side.
     #[arg(long, hide_env_values = true)]
     datastore: Option<String>,
+    /// With `--datastore`: the throughput with this many orchestrator
+    /// replicas on it, for each number given (`1,2,3`).
+    #[arg(long, value_delimiter = ',', requires = "datastore")]
+    orchestrators: Vec<usize>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -98,7 +106,18 @@ struct Report {
     human: String,
     idle_trials: usize,
     idle_rss_growth_mb: f64,
+    /// With `--orchestrators`: the throughput with each number of replicas.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    replicas: Vec<Scaling>,
     machine: String,
+}
+
+/// The throughput with several orchestrators on one datastore.
+#[derive(Debug, Serialize)]
+struct Scaling {
+    orchestrators: usize,
+    throughput_steps_per_s: f64,
+    throughput_trials: usize,
 }
 
 /// `tandem up` as a child process, its data in a temporary directory.
@@ -118,7 +137,6 @@ impl Drop for Server {
 /// `tandem up` with its SQLite file in the temporary directory, or with
 /// `datastore` (a URL) instead.
 pub(super) fn start_server(datastore: Option<&str>) -> Result<Server> {
-    use std::io::{BufRead, BufReader};
     let data = tempfile::tempdir()?;
     let mut command = Command::new(std::env::current_exe()?);
     command
@@ -127,13 +145,34 @@ pub(super) fn start_server(datastore: Option<&str>) -> Result<Server> {
     if let Some(url) = datastore {
         command.arg("--datastore").arg(url);
     }
+    announced(command, data)
+}
+
+/// `tandem orchestrator --replica NAME` on `url`, its peers at `peers`.
+fn start_replica(name: &str, url: &str, peers: &str) -> Result<Server> {
+    let data = tempfile::tempdir()?;
+    let peer = format!("http://{peers}");
+    let mut command = Command::new(std::env::current_exe()?);
+    command
+        .args(["orchestrator", "--listen=127.0.0.1:0", "--replica", name])
+        .args(["--agent", &peer, "--encoder", &peer, "--registry", &peer])
+        .arg("--datastore")
+        .arg(url)
+        .arg("--cache")
+        .arg(data.path());
+    announced(command, data)
+}
+
+/// Starts `command` and reads the address its first line announces.
+fn announced(mut command: Command, data: tempfile::TempDir) -> Result<Server> {
+    use std::io::{BufRead, BufReader};
     let mut child = command
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
-        .context("starting tandem up")?;
+        .context("starting tandem")?;
     let mut lines = BufReader::new(child.stdout.take().context("stdout")?).lines();
-    let line = lines.next().context("tandem up printed nothing")??;
+    let line = lines.next().context("tandem printed nothing")??;
     let addr = line
         .split_whitespace()
         .skip_while(|w| *w != "on")
@@ -267,8 +306,10 @@ async fn simulated_steps(ch: &AuthChannel, human: &str, trials: u64) -> Result<V
     Ok(out)
 }
 
+/// Steps per second and trials over `concurrent` trials at a time, spread
+/// over the orchestrators of `chs`.
 async fn throughput(
-    ch: &AuthChannel,
+    chs: &[AuthChannel],
     human: &str,
     concurrent: usize,
     seconds: f64,
@@ -277,7 +318,7 @@ async fn throughput(
     let began = Instant::now();
     let mut workers = Vec::new();
     for w in 0..concurrent {
-        let (ch, human) = (ch.clone(), human.to_owned());
+        let (ch, human) = (chs[w % chs.len()].clone(), human.to_owned());
         workers.push(tokio::spawn(async move {
             let (mut steps, mut trials) = (0usize, 0usize);
             let mut seed = w as u64 * 1_000_000;
@@ -346,6 +387,15 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
             "idle trials      {} open trials: +{:.1} MB RSS",
             report.idle_trials, report.idle_rss_growth_mb
         );
+        for r in &report.replicas {
+            println!(
+                "  {} orchestrator{}  {:.0} steps/s ({} trials)",
+                r.orchestrators,
+                if r.orchestrators == 1 { " " } else { "s" },
+                r.throughput_steps_per_s,
+                r.throughput_trials
+            );
+        }
         println!("machine          {}", report.machine);
     }
     Ok(())
@@ -362,7 +412,19 @@ async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Re
     client_steps(&ch, 200).await?;
     let (steps, cycles) = client_steps(&ch, args.steps).await?;
     let simulated = simulated_steps(&ch, &args.human, 30).await?;
-    let (rate, trials) = throughput(&ch, &args.human, args.concurrent, args.seconds).await?;
+    let (rate, trials) = throughput(
+        std::slice::from_ref(&ch),
+        &args.human,
+        args.concurrent,
+        args.seconds,
+    )
+    .await?;
+    let mut replicas = Vec::new();
+    if let Some(url) = datastore {
+        for &n in &args.orchestrators {
+            replicas.push(scaling(args, url, &server.addr, n).await?);
+        }
+    }
     Ok(Report {
         datastore: datastore
             .and_then(|url| url.split_once(':'))
@@ -376,6 +438,39 @@ async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Re
         human: args.human.clone(),
         idle_trials: args.idle,
         idle_rss_growth_mb: growth,
+        replicas,
         machine: crate::machine::cpu_and_cores(),
+    })
+}
+
+/// The throughput with `n` orchestrator replicas on `url`.
+async fn scaling(args: &PlatformBenchArgs, url: &str, peers: &str, n: usize) -> Result<Scaling> {
+    if n == 0 {
+        bail!("--orchestrators: at least 1");
+    }
+    let replicas = (0..n)
+        .map(|k| start_replica(&format!("bench-{n}-{k}"), url, peers))
+        .collect::<Result<Vec<_>>>()?;
+    let chs = replicas
+        .iter()
+        .map(|r| channel(&r.addr, &Bearer::default()))
+        .collect::<Result<Vec<_>>>()?;
+    // Each replica opens its connections, and loads the surrogate from the
+    // registry, before the clock starts.
+    for ch in &chs {
+        let mut tries = 0;
+        while let Err(e) = simulated_steps(ch, &args.human, 1).await {
+            tries += 1;
+            if tries == 100 {
+                return Err(e.context("a replica that never got ready"));
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+    let (rate, trials) = throughput(&chs, &args.human, args.concurrent, args.seconds).await?;
+    Ok(Scaling {
+        orchestrators: n,
+        throughput_steps_per_s: rate,
+        throughput_trials: trials,
     })
 }
