@@ -12,6 +12,7 @@
 //! happens the moment the action arrives, with no service hop on the path.
 
 mod client;
+mod decide;
 mod runner;
 
 use std::sync::Mutex;
