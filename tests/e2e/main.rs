@@ -1154,25 +1154,8 @@ fn a_silent_client_gets_no_action_after_the_human_timeout() {
 #[test]
 fn tandem_up_records_into_postgresql_when_the_url_says_so() {
     e2e(async move {
-        // A fresh database on the test server (./dev test ensures one runs).
-        let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
-            .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
-        sqlx::any::install_default_drivers();
-        let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
-            panic!("PostgreSQL at {base} is needed (./dev test starts one): {e}")
-        });
-        let name = format!("tandem_e2e_{}", std::process::id());
-        sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DROP DATABASE IF EXISTS {name}"
-        )))
-        .execute(&admin)
-        .await
-        .unwrap();
-        sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-            .execute(&admin)
-            .await
-            .unwrap();
-        let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
+        let database = support::FreshDatabase::create("tandem_e2e").await;
+        let url = database.url.clone();
         let data = TempDir::new().unwrap();
         let up = Process::up(data.path(), &["--datastore", &url]);
         let channel = up.channel().await;
@@ -1196,10 +1179,7 @@ fn tandem_up_records_into_postgresql_when_the_url_says_so() {
             .unwrap_err();
         assert_eq!(gone.code(), Code::NotFound, "{gone}");
         assert!(up.stop().success());
-        sqlx::query(sqlx::AssertSqlSafe(format!("DROP DATABASE {name}")))
-            .execute(&admin)
-            .await
-            .unwrap();
+        database.remove().await;
     });
 }
 

@@ -11,32 +11,8 @@ use tempfile::TempDir;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
-use crate::support::{Process, e2e, open_join, start_client_trial};
+use crate::support::{FreshDatabase, Process, e2e, open_join, start_client_trial};
 use crate::{act, join, next_frame};
-
-/// A fresh database on the test server (`./dev test` makes sure one runs):
-/// its URL, and the server's URL to drop it from.
-async fn fresh_database() -> (String, String, String) {
-    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
-        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
-    sqlx::any::install_default_drivers();
-    let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
-        panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
-    });
-    let name = format!("tandem_replicas_{}", std::process::id());
-    sqlx::query(sqlx::AssertSqlSafe(format!(
-        "DROP DATABASE IF EXISTS {name}"
-    )))
-    .execute(&admin)
-    .await
-    .unwrap();
-    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-        .execute(&admin)
-        .await
-        .unwrap();
-    let (server, _) = base.rsplit_once('/').unwrap();
-    (format!("{server}/{name}"), base, name)
-}
 
 async fn trial(channel: &Channel, id: &str) -> v1::Trial {
     OrchestratorClient::new(channel.clone())
@@ -61,7 +37,8 @@ async fn listed(channel: &Channel) -> Vec<String> {
 #[test]
 fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
     e2e(async move {
-        let (url, base, name) = fresh_database().await;
+        let database = FreshDatabase::create("tandem_replicas").await;
+        let url = database.url.clone();
         let dir = TempDir::new().unwrap();
         // Started together, on a database none has migrated.
         let starting: Vec<_> = ["r1", "r2", "r3"]
@@ -169,12 +146,6 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
         assert!(!listed(&b).await.contains(&open));
 
         drop(replicas);
-        let admin = sqlx::AnyPool::connect(&base).await.unwrap();
-        sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DROP DATABASE {name} WITH (FORCE)"
-        )))
-        .execute(&admin)
-        .await
-        .unwrap();
+        database.remove().await;
     });
 }
