@@ -204,7 +204,10 @@ impl Replicas {
             Some(c) => c.clone(),
             None => {
                 let c = (self.connect)(address).map_err(|e| {
-                    Status::unavailable(format!("cannot reach the orchestrator at {address}: {e}"))
+                    // Its address is the deployment's, not the caller's
+                    // business: in the log only.
+                    tracing::error!(%address, error = %e, "cannot open a channel to another orchestrator");
+                    Status::unavailable("the orchestrator that runs this trial cannot be reached")
                 })?;
                 channels.insert(address.to_owned(), c.clone());
                 c
