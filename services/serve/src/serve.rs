@@ -21,8 +21,9 @@ use crate::stack::{
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
 pub fn stop_on_signal() -> watch::Receiver<bool> {
     let (tx, rx) = watch::channel(false);
+    let signal = shutdown_signal();
     tokio::spawn(async move {
-        shutdown_signal().await;
+        signal.await;
         tx.send_replace(true);
     });
     rx
@@ -146,11 +147,12 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
     );
     let scheme = if tls.is_some() { "https" } else { "http" };
     let metrics = args.metrics.start().await?;
+    let stop = shutdown_signal();
     println!(
         "tandem gateway: on {scheme}://{}{metrics}",
         listener.local_addr()?
     );
-    tandem_gateway::serve(listener, gateway, tls.as_ref(), shutdown_signal())
+    tandem_gateway::serve(listener, gateway, tls.as_ref(), stop)
         .await
         .context("web UI")
 }
@@ -250,6 +252,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
     )
     .await?;
     let metrics = args.metrics.start().await?;
+    let stop = shutdown_signal();
     println!(
         "tandem orchestrator: on {}{metrics}",
         listener.local_addr()?
@@ -260,7 +263,7 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
         tls: args.access.guard.tls.server()?,
         ..Stack::default()
     }
-    .serve(listener, shutdown_signal())
+    .serve(listener, stop)
     .await
 }
 
@@ -315,8 +318,9 @@ pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -
     };
     let listener = bind(args.listen).await?;
     let metrics = args.metrics.start().await?;
+    let stop = shutdown_signal();
     println!("tandem {what}: on {}{metrics}", listener.local_addr()?);
-    stack.serve(listener, shutdown_signal()).await
+    stack.serve(listener, stop).await
 }
 
 impl ModelServiceArgs {

@@ -66,13 +66,14 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         "http"
     };
     let metrics = args.metrics.start().await?;
+    let stop = stop_on_signal();
     println!(
         "tandem: gRPC on {} (every service), web UI on {scheme}://{}, data in {}{metrics}",
         app.grpc,
         app.web.map(|w| w.to_string()).unwrap_or_default(),
         args.data.display()
     );
-    app.run_until(stopped(stop_on_signal())).await?;
+    app.run_until(stopped(stop)).await?;
     println!("tandem: stopped");
     Ok(())
 }
@@ -294,6 +295,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
         Journal::new(args.registry_dir.join("jobs.json")),
     )?;
     let metrics = args.metrics.start().await?;
+    let stop = shutdown_signal();
     println!("tandem trainer: on {}{metrics}", listener.local_addr()?);
     Stack {
         registry: Some(registry),
@@ -302,7 +304,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
         tls: args.access.guard.tls.server()?,
         ..Stack::default()
     }
-    .serve(listener, shutdown_signal())
+    .serve(listener, stop)
     .await
 }
 
