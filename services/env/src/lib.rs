@@ -9,6 +9,7 @@
 mod action;
 pub mod arm;
 mod assist;
+mod cell;
 mod config;
 mod error;
 mod event;
@@ -29,6 +30,7 @@ pub use assist::{
     AssistConfig, AssistStep, DEFAULT_OVERRIDE_P, HUMAN_ONEHOT_LEN, R1Scale, Z1_LEN,
     agreement_reward, assist_feature_len, assist_step, write_assist_features,
 };
+pub use cell::CellKind;
 pub use config::{GridConfig, MAX_CELLS, MAX_EPISODE_STEPS, MAX_PAYLOAD};
 pub use error::{ConfigError, LayoutError, PlanError, StepError};
 pub use event::{Event, StepOutcome};
@@ -45,4 +47,4 @@ pub use options::{
     step_options,
 };
 pub use planner::{DEFAULT_STATE_LIMIT, Plan, Solution, plan, potential};
-pub use vec_env::VecEnv;
+pub use vec_env::{StepBuffers, VecEnv};

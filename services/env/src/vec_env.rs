@@ -21,6 +21,49 @@ use crate::layout::{Layout, sample_into};
 use crate::observation::write_features;
 use crate::options::describe;
 
+/// Where one step of every environment lands: row `i` of `features` (and of
+/// `terminal_features`) and entry `i` of the rest are environment `i`'s. A
+/// [`VecEnv`] steps into its own buffers ([`VecEnv::step`]) or into a
+/// caller's ([`VecEnv::step_into`]), such as NumPy arrays a Python caller
+/// owns.
+#[derive(Debug)]
+pub struct StepBuffers<'a> {
+    /// The observation after the step (after the reset, for a finished
+    /// episode).
+    pub features: &'a mut [f32],
+    /// The last observation of an episode that ended in this step (other
+    /// rows are left as they were).
+    pub terminal_features: &'a mut [f32],
+    /// The step's reward `R1`.
+    pub rewards: &'a mut [f32],
+    /// Whether the step terminated the episode.
+    pub terminated: &'a mut [bool],
+    /// Whether the step truncated the episode.
+    pub truncated: &'a mut [bool],
+}
+
+/// A VecEnv's own step buffers.
+#[derive(Debug, Clone, Default)]
+struct Outputs {
+    features: Vec<f32>,
+    terminal_features: Vec<f32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
+
+impl Outputs {
+    fn buffers(&mut self) -> StepBuffers<'_> {
+        StepBuffers {
+            features: &mut self.features,
+            terminal_features: &mut self.terminal_features,
+            rewards: &mut self.rewards,
+            terminated: &mut self.terminated,
+            truncated: &mut self.truncated,
+        }
+    }
+}
+
 /// Vectorised grid worlds with auto-reset.
 #[derive(Debug, Clone)]
 pub struct VecEnv {
@@ -31,11 +74,7 @@ pub struct VecEnv {
     /// environments are split across threads.
     rngs: Vec<ChaCha8Rng>,
     layout: Vec<u8>,
-    features: Vec<f32>,
-    terminal_features: Vec<f32>,
-    rewards: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
+    out: Outputs,
     running_return: Vec<f32>,
     episode_return: Vec<f32>,
     episode_length: Vec<u32>,
@@ -79,11 +118,13 @@ impl VecEnv {
             worlds,
             rngs,
             layout: vec![0; config.cells()],
-            features: vec![0.0; n * feature_len],
-            terminal_features: vec![0.0; n * feature_len],
-            rewards: vec![0.0; n],
-            terminated: vec![false; n],
-            truncated: vec![false; n],
+            out: Outputs {
+                features: vec![0.0; n * feature_len],
+                terminal_features: vec![0.0; n * feature_len],
+                rewards: vec![0.0; n],
+                terminated: vec![false; n],
+                truncated: vec![false; n],
+            },
             running_return: vec![0.0; n],
             episode_return: vec![0.0; n],
             episode_length: vec![0; n],
@@ -92,27 +133,57 @@ impl VecEnv {
             site: None,
             durations: Vec::new(),
         };
-        for (world, row) in env
-            .worlds
-            .iter()
-            .zip(env.features.chunks_exact_mut(feature_len))
-        {
-            write_features(world, row);
-        }
+        let mut features = std::mem::take(&mut env.out.features);
+        env.observe_into(&mut features);
+        env.out.features = features;
         env
     }
 
-    /// Steps every environment with its action.
+    /// Writes every environment's current observation into `features`
+    /// (`len() × feature_len()`), e.g. a caller's buffer before its first
+    /// [`VecEnv::step_into`].
+    ///
+    /// # Panics
+    /// If `features` has the wrong length.
+    pub fn observe_into(&self, features: &mut [f32]) {
+        assert_eq!(features.len(), self.worlds.len() * self.feature_len);
+        for (world, row) in self
+            .worlds
+            .iter()
+            .zip(features.chunks_exact_mut(self.feature_len))
+        {
+            write_features(world, row);
+        }
+    }
+
+    /// Steps every environment with its action, into the VecEnv's own
+    /// buffers ([`VecEnv::features`], [`VecEnv::rewards`], …).
     ///
     /// # Panics
     /// If `actions.len()` is not the number of environments.
     pub fn step(&mut self, actions: &[Action]) {
-        assert_eq!(
-            actions.len(),
-            self.worlds.len(),
-            "one action per environment"
-        );
+        let mut out = std::mem::take(&mut self.out);
+        self.step_into(actions, out.buffers());
+        self.out = out;
+    }
+
+    /// Steps every environment with its action, into `out`.
+    ///
+    /// # Panics
+    /// If `actions.len()` is not the number of environments, or a buffer of
+    /// `out` has the wrong length.
+    pub fn step_into(&mut self, actions: &[Action], out: StepBuffers<'_>) {
+        let n = self.worlds.len();
         let f = self.feature_len;
+        assert_eq!(actions.len(), n, "one action per environment");
+        assert!(
+            out.features.len() == n * f
+                && out.terminal_features.len() == n * f
+                && out.rewards.len() == n
+                && out.terminated.len() == n
+                && out.truncated.len() == n,
+            "step buffers for {n} environments of {f} features"
+        );
         for (i, &action) in actions.iter().enumerate() {
             let world = &mut self.worlds[i];
             let (from, payload) = (world.position(), world.payload());
@@ -124,13 +195,12 @@ impl VecEnv {
                     describe(site, action, from, payload, world, &outcome).duration() as f32;
             }
             let reward = outcome.reward as f32;
-            self.rewards[i] = reward;
-            self.terminated[i] = outcome.terminated;
-            self.truncated[i] = outcome.truncated;
+            out.rewards[i] = reward;
+            out.terminated[i] = outcome.terminated;
+            out.truncated[i] = outcome.truncated;
             self.running_return[i] += reward;
-            let row = &mut self.features[i * f..(i + 1) * f];
             if outcome.done() {
-                write_features(world, &mut self.terminal_features[i * f..(i + 1) * f]);
+                write_features(world, &mut out.terminal_features[i * f..(i + 1) * f]);
                 self.episode_return[i] = self.running_return[i];
                 self.episode_length[i] = world.steps();
                 self.episode_success[i] = outcome.success();
@@ -143,7 +213,7 @@ impl VecEnv {
                 }
                 world.reset_from(&self.layout);
             }
-            write_features(world, row);
+            write_features(world, &mut out.features[i * f..(i + 1) * f]);
         }
     }
 
@@ -175,7 +245,7 @@ impl VecEnv {
                     }
                 }
                 world.reset_from(&self.layout);
-                write_features(world, &mut self.features[i * f..(i + 1) * f]);
+                write_features(world, &mut self.out.features[i * f..(i + 1) * f]);
                 self.running_return[i] = 0.0;
             }
         }
@@ -204,28 +274,28 @@ impl VecEnv {
 
     /// Current observations, `len() × feature_len()` row-major.
     pub fn features(&self) -> &[f32] {
-        &self.features
+        &self.out.features
     }
 
     /// Last observations of episodes that ended in the latest step (rows of
     /// other environments hold stale data).
     pub fn terminal_features(&self) -> &[f32] {
-        &self.terminal_features
+        &self.out.terminal_features
     }
 
     /// Rewards of the latest step.
     pub fn rewards(&self) -> &[f32] {
-        &self.rewards
+        &self.out.rewards
     }
 
     /// Which environments terminated (goal or trapped) in the latest step.
     pub fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.out.terminated
     }
 
     /// Which environments were truncated in the latest step.
     pub fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.out.truncated
     }
 
     /// Return of the episode that ended most recently in each environment.

@@ -6,7 +6,7 @@
 //! it) and plays nothing itself.
 
 use serde::Serialize;
-use tandem_env::{GridConfig, GridWorld, Layout, manual_tick_limit};
+use tandem_env::{CellKind, GridConfig, GridWorld, Layout, manual_tick_limit};
 use tandem_proto::names::name_of;
 use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, human_from_wire};
@@ -14,22 +14,6 @@ use tandem_proto::wire::{grid_from_wire, human_from_wire};
 use crate::crane::{CraneView, OptionsView, crane_view, motion, site_of};
 use crate::protocol::AssistView;
 use tandem_env::arm::Site;
-
-/// What one cell looks like.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CellKind {
-    /// No trees.
-    Empty,
-    /// The storage key point (a subgoal while the head carries trees).
-    Storage,
-    /// Trees the end effector can cut now.
-    Subgoal,
-    /// Trees behind trees nearer the base: the arm cannot reach them.
-    Shadowed,
-    /// Reachable trees, but the head is full: an obstacle until it unloads.
-    Full,
-}
 
 /// The world at one instant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -54,23 +38,10 @@ impl Frame {
     pub fn of(world: &GridWorld) -> Self {
         let config = world.config();
         let (sector, ring) = world.position();
-        let mut cells = Vec::with_capacity(config.cells());
-        for s in 0..config.n_c {
-            for r in 0..config.n_r {
-                let kind = if (s, r) == (0, 0) {
-                    CellKind::Storage
-                } else if world.trees_at(s, r) == 0 {
-                    CellKind::Empty
-                } else if world.arm_blocked(s, r) {
-                    CellKind::Shadowed
-                } else if world.is_subgoal(s, r) {
-                    CellKind::Subgoal
-                } else {
-                    CellKind::Full
-                };
-                cells.push(kind);
-            }
-        }
+        let cells = (0..config.n_c)
+            .flat_map(|s| (0..config.n_r).map(move |r| (s, r)))
+            .map(|(s, r)| world.cell_kind(s, r))
+            .collect();
         Self {
             sector,
             ring,

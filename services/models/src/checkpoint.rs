@@ -1,8 +1,9 @@
 //! A checkpoint directory: `model.safetensors` (f32 tensors) next to
 //! `manifest.json`.
 
+use std::borrow::Cow;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
@@ -57,11 +58,23 @@ pub fn read_tensors(path: &Path) -> Result<BTreeMap<String, LoadedTensor>, Model
         path: path.to_owned(),
         source,
     })?;
+    parse_tensors(&bytes, path)
+}
+
+/// Every f32 tensor of safetensors bytes; `path` names where they came from
+/// in errors.
+///
+/// # Errors
+/// [`ModelError::Weights`] for malformed bytes or a tensor that is not f32.
+pub fn parse_tensors(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<BTreeMap<String, LoadedTensor>, ModelError> {
     let weights = |message: String| ModelError::Weights {
         path: path.to_owned(),
         message,
     };
-    let file = SafeTensors::deserialize(&bytes).map_err(|e| weights(e.to_string()))?;
+    let file = SafeTensors::deserialize(bytes).map_err(|e| weights(e.to_string()))?;
     let mut out = BTreeMap::new();
     for (name, view) in file.tensors() {
         if view.dtype() != Dtype::F32 {
@@ -78,6 +91,82 @@ pub fn read_tensors(path: &Path) -> Result<BTreeMap<String, LoadedTensor>, Model
         out.insert(name, (view.shape().to_vec(), data));
     }
     Ok(out)
+}
+
+/// A checkpoint's two files in memory: read from a directory, or built into
+/// a binary (the shipped models of `tandem up` and of the Python package).
+#[derive(Debug, Clone)]
+pub struct Checkpoint<'a> {
+    /// Where the files came from, named in errors.
+    pub origin: PathBuf,
+    /// The manifest's JSON.
+    pub manifest: Cow<'a, str>,
+    /// The safetensors bytes.
+    pub weights: Cow<'a, [u8]>,
+}
+
+impl Checkpoint<'static> {
+    /// Reads a checkpoint directory's manifest and weights.
+    ///
+    /// # Errors
+    /// [`ModelError::Io`] if either file cannot be read.
+    pub fn read(dir: &Path) -> Result<Self, ModelError> {
+        let io = |path: PathBuf| {
+            move |source| ModelError::Io {
+                path: path.clone(),
+                source,
+            }
+        };
+        let manifest_path = dir.join(MANIFEST_FILE);
+        let weights_path = dir.join(WEIGHTS_FILE);
+        Ok(Self {
+            origin: dir.to_owned(),
+            manifest: std::fs::read_to_string(&manifest_path)
+                .map_err(io(manifest_path))?
+                .into(),
+            weights: std::fs::read(&weights_path)
+                .map_err(io(weights_path))?
+                .into(),
+        })
+    }
+}
+
+impl Checkpoint<'_> {
+    /// Where the manifest came from.
+    pub fn manifest_path(&self) -> PathBuf {
+        self.origin.join(MANIFEST_FILE)
+    }
+
+    /// The parsed manifest.
+    ///
+    /// # Errors
+    /// [`ModelError::Manifest`].
+    pub fn parse_manifest(&self) -> Result<Manifest, ModelError> {
+        Manifest::parse(&self.manifest, &self.manifest_path())
+    }
+
+    /// Every tensor of the weights.
+    ///
+    /// # Errors
+    /// As [`parse_tensors`].
+    pub fn tensors(&self) -> Result<BTreeMap<String, LoadedTensor>, ModelError> {
+        parse_tensors(&self.weights, &self.origin.join(WEIGHTS_FILE))
+    }
+
+    /// Reads the weights into `params`, requiring exactly the tensors of
+    /// `slots` with their shapes.
+    ///
+    /// # Errors
+    /// [`ModelError::Weights`] naming a missing, unexpected or misshapen
+    /// tensor.
+    pub fn fill(&self, slots: &[Slot], params: &mut [f32]) -> Result<(), ModelError> {
+        fill_weights(
+            &self.tensors()?,
+            &self.origin.join(WEIGHTS_FILE),
+            slots,
+            params,
+        )
+    }
 }
 
 /// A tensor's name, its place in a parameter buffer, and its shape.
@@ -101,16 +190,14 @@ pub fn save_checkpoint(
     manifest.write(&dir.join(MANIFEST_FILE))
 }
 
-/// Reads a checkpoint's weights into `params`, requiring exactly the tensors
-/// of `slots` with their shapes.
-///
-/// # Errors
-/// [`ModelError::Weights`] naming a missing, unexpected or misshapen tensor.
-pub fn load_weights(dir: &Path, slots: &[Slot], params: &mut [f32]) -> Result<(), ModelError> {
-    let path = dir.join(WEIGHTS_FILE);
-    let tensors = read_tensors(&path)?;
+fn fill_weights(
+    tensors: &BTreeMap<String, LoadedTensor>,
+    path: &Path,
+    slots: &[Slot],
+    params: &mut [f32],
+) -> Result<(), ModelError> {
     let weights = |message: String| ModelError::Weights {
-        path: path.clone(),
+        path: path.to_owned(),
         message,
     };
     if tensors.len() != slots.len() {

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use tandem_env::{Action, GridConfig, HumanAction, Z1_LEN, angle_error};
 
 use crate::actor_critic::layer_slots;
-use crate::checkpoint::{MANIFEST_FILE, Slot, load_weights, save_checkpoint};
+use crate::checkpoint::{Checkpoint, Slot, save_checkpoint};
 use crate::error::ModelError;
 use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
@@ -263,12 +263,23 @@ impl Cvae {
     /// [`ModelError`] for missing or malformed files, another kind of model,
     /// another grid, or weights that disagree with the architecture.
     pub fn load(dir: &Path, grid: &GridConfig) -> Result<(Self, Manifest), ModelError> {
-        let manifest_path = dir.join(MANIFEST_FILE);
-        let manifest = Manifest::read(&manifest_path)?;
+        Self::from_checkpoint(&Checkpoint::read(dir)?, grid)
+    }
+
+    /// [`Cvae::load`] from a checkpoint's files in memory.
+    ///
+    /// # Errors
+    /// As [`Cvae::load`].
+    pub fn from_checkpoint(
+        checkpoint: &Checkpoint<'_>,
+        grid: &GridConfig,
+    ) -> Result<(Self, Manifest), ModelError> {
+        let manifest_path = checkpoint.manifest_path();
+        let manifest = checkpoint.parse_manifest()?;
         if manifest.kind != ModelKind::Cvae {
             return Err(ModelError::Mismatch(format!(
                 "{} holds a {:?} model, not a cVAE",
-                dir.display(),
+                checkpoint.origin.display(),
                 manifest.kind
             )));
         }
@@ -295,7 +306,7 @@ impl Cvae {
             });
         }
         let slots = cvae.slots();
-        load_weights(dir, &slots, &mut cvae.params)?;
+        checkpoint.fill(&slots, &mut cvae.params)?;
         Ok((cvae, manifest))
     }
 }

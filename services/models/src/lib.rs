@@ -14,11 +14,12 @@ pub mod fused;
 mod init;
 mod manifest;
 mod policy;
+pub mod seat;
 
 pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
 pub use checkpoint::{
-    LoadedTensor, MANIFEST_FILE, Slot, WEIGHTS_FILE, load_weights, read_tensors, save_checkpoint,
-    write_tensors,
+    Checkpoint, LoadedTensor, MANIFEST_FILE, Slot, WEIGHTS_FILE, parse_tensors, read_tensors,
+    save_checkpoint, write_tensors,
 };
 pub use cvae::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class};
 pub use error::ModelError;

@@ -138,7 +138,15 @@ impl Manifest {
             path: path.to_owned(),
             source,
         })?;
-        let manifest: Self = serde_json::from_str(&text).map_err(|e| ModelError::Manifest {
+        Self::parse(&text, path)
+    }
+
+    /// Parses a manifest's text; `path` names where it came from in errors.
+    ///
+    /// # Errors
+    /// [`ModelError::Manifest`].
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ModelError> {
+        let manifest: Self = serde_json::from_str(text).map_err(|e| ModelError::Manifest {
             path: path.to_owned(),
             message: e.to_string(),
         })?;

@@ -8,7 +8,7 @@ use tandem_env::Action;
 use tandem_env::human::GreedyPolicy;
 
 use crate::actor_critic::{ActorCritic, ActorCriticSpec, argmax};
-use crate::checkpoint::{MANIFEST_FILE, load_weights, save_checkpoint};
+use crate::checkpoint::{Checkpoint, save_checkpoint};
 use crate::error::ModelError;
 use crate::fused::Tape;
 use crate::manifest::{FORMAT, Features, LayerEntry, Manifest, ModelKind};
@@ -62,8 +62,16 @@ impl Policy {
     /// [`ModelError`] for missing or malformed files, a manifest that is not a
     /// policy, or weights whose names or shapes disagree with it.
     pub fn load(dir: &Path) -> Result<Self, ModelError> {
-        let manifest_path = dir.join(MANIFEST_FILE);
-        let manifest = Manifest::read(&manifest_path)?;
+        Self::from_checkpoint(&Checkpoint::read(dir)?)
+    }
+
+    /// [`Policy::load`] from a checkpoint's files in memory.
+    ///
+    /// # Errors
+    /// As [`Policy::load`].
+    pub fn from_checkpoint(checkpoint: &Checkpoint<'_>) -> Result<Self, ModelError> {
+        let manifest_path = checkpoint.manifest_path();
+        let manifest = checkpoint.parse_manifest()?;
         let bad = |message: String| ModelError::Manifest {
             path: manifest_path.clone(),
             message,
@@ -98,7 +106,7 @@ impl Policy {
             )));
         }
         let slots = net.slots();
-        load_weights(dir, &slots, net.params_mut())?;
+        checkpoint.fill(&slots, net.params_mut())?;
         Ok(Self {
             manifest,
             net,

@@ -1,178 +1,20 @@
-//! Shared-autonomy episodes with simulated humans: one [`Seat`] per episode,
-//! the [`Setup`] that turns a seat into the shared policy's input, and
-//! [`AssistVecEnv`], N seats auto-reset for PPO.
-//!
-//! Each step the human proposes `a_H` for the current state; the encoder turns
-//! the last two steps of `(error, a_H, state)` into `z1`; the shared policy
-//! reads `features ++ z1 ++ onehot(a_H + 1)`. The error is measured against
-//! the Stage I policy, the surrogate optimum.
+//! [`AssistVecEnv`]: N shared-autonomy episodes ([`Seat`]s of
+//! `tandem_models::seat`) with simulated humans from a pool, auto-reset for
+//! PPO.
 
 use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-use tandem_env::human::Human;
 use tandem_env::{
-    Action, AssistConfig, AssistStep, DEFAULT_STATE_LIMIT, EpisodeMetrics, GridConfig, GridWorld,
-    HumanAction, Layout, Solution, Z1_LEN, assist_step, potential, write_assist_features,
-    write_features,
+    Action, AssistConfig, DEFAULT_STATE_LIMIT, EpisodeMetrics, GridConfig, Layout, Solution,
+    potential, write_assist_features,
 };
-use tandem_models::fused::Tape;
-use tandem_models::{ActorCritic, Cvae, WindowStep, error_class};
+use tandem_models::seat::{Observer, Seat, Setup};
 
 use super::guide::advice;
 use crate::humans::HumanPool;
 use crate::ppo::VecEnvironment;
-
-/// How `z1` reaches the policy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Z1Mode {
-    /// The encoder's `z1`.
-    On,
-    /// Encoded but zeroed before the policy sees it (the paper's ablation).
-    Zeroed,
-}
-
-/// The greedy action of a network on one feature row.
-pub(crate) fn greedy(net: &ActorCritic, tape: &mut Tape, features: &[f32]) -> Action {
-    Action::ALL[net.greedy(features, tape)]
-}
-
-/// What every shared-autonomy environment needs besides its human.
-#[derive(Debug, Clone)]
-pub struct Setup {
-    /// The grid world.
-    pub grid: GridConfig,
-    /// `c1`, `c2`, override, the scale of `R1`.
-    pub assist: AssistConfig,
-    /// The Stage I policy: the surrogate optimum for the human's error.
-    pub surrogate: ActorCritic,
-    /// The Stage II encoder; without one `z1` is zero.
-    pub cvae: Option<Cvae>,
-    /// z1 on or zeroed.
-    pub z1: Z1Mode,
-}
-
-impl Setup {
-    /// Length of the shared policy's input.
-    pub fn feature_len(&self) -> usize {
-        super::shared_inputs(&self.grid)
-    }
-}
-
-/// One episode in progress with its human: the world, the human's pending
-/// proposal, and the history `z1` is encoded from.
-pub struct Seat {
-    /// The world.
-    pub world: GridWorld,
-    human: Box<dyn Human>,
-    /// The randomness of the human and of the override.
-    pub rng: ChaCha8Rng,
-    pending: HumanAction,
-    previous: Option<WindowStep>,
-    z1: [f32; Z1_LEN],
-    metrics: EpisodeMetrics,
-}
-
-impl Seat {
-    /// A new episode on `layout` with `human`.
-    pub fn new(grid: GridConfig, layout: &Layout, human: Box<dyn Human>, rng: ChaCha8Rng) -> Self {
-        Self {
-            world: GridWorld::new(grid, layout),
-            human,
-            rng,
-            pending: None,
-            previous: None,
-            z1: [0.0; Z1_LEN],
-            metrics: EpisodeMetrics::default(),
-        }
-    }
-
-    /// Starts a new episode on `layout` with `human`, keeping the randomness.
-    pub fn reset(&mut self, layout: &Layout, human: Box<dyn Human>) {
-        self.world = GridWorld::new(*self.world.config(), layout);
-        self.human = human;
-        self.pending = None;
-        self.previous = None;
-        self.z1 = [0.0; Z1_LEN];
-        self.metrics = EpisodeMetrics::default();
-    }
-
-    /// The human's pending proposal.
-    pub fn pending(&self) -> HumanAction {
-        self.pending
-    }
-
-    /// The `z1` the policy sees now.
-    pub fn z1(&self) -> &[f32; Z1_LEN] {
-        &self.z1
-    }
-
-    /// The metrics of the episode so far.
-    pub fn metrics(&self) -> &EpisodeMetrics {
-        &self.metrics
-    }
-
-    /// Steps the world with the agent's action against the pending proposal.
-    pub fn step(&mut self, assist: &AssistConfig, agent: Action) -> AssistStep {
-        let step = assist_step(&mut self.world, assist, self.pending, agent, &mut self.rng)
-            .unwrap_or_else(|_| unreachable!("finished episodes are reset before they step"));
-        self.metrics.record(&step);
-        step
-    }
-}
-
-/// Asks the seat's human for its proposal, updates `z1`, and writes the
-/// shared policy's input into `out`.
-pub struct Observer {
-    surrogate: ActorCritic,
-    cvae: Option<Cvae>,
-    z1: Z1Mode,
-    tape: Tape,
-    grid_features: Vec<f32>,
-}
-
-impl Observer {
-    /// An observer for `setup`.
-    pub fn new(setup: &Setup) -> Self {
-        Self {
-            surrogate: setup.surrogate.clone(),
-            cvae: setup.cvae.clone(),
-            z1: setup.z1,
-            tape: Tape::default(),
-            grid_features: vec![0.0; setup.grid.feature_len()],
-        }
-    }
-
-    /// Asks the human, encodes `z1`, writes `features ++ z1 ++ onehot(a_H + 1)`.
-    pub fn observe(&mut self, seat: &mut Seat, out: &mut [f32]) {
-        let human = seat.human.act(&seat.world, &mut seat.rng);
-        seat.pending = human;
-        write_features(&seat.world, &mut self.grid_features);
-        let optimum = greedy(&self.surrogate, &mut self.tape, &self.grid_features);
-        let step = WindowStep {
-            error: error_class(human, optimum),
-            human,
-            features: self.grid_features.clone(),
-        };
-        if let Some(cvae) = &mut self.cvae {
-            let first = seat.previous.take().unwrap_or_else(|| WindowStep {
-                error: 3,
-                human: None,
-                features: step.features.clone(),
-            });
-            let z = cvae.encode(&[first, step.clone()]);
-            seat.z1 = match self.z1 {
-                Z1Mode::On => z,
-                Z1Mode::Zeroed => [0.0; Z1_LEN],
-            };
-        }
-        seat.previous = Some(step);
-        write_assist_features(&seat.world, &seat.z1, human, out);
-    }
-}
 
 /// N shared-autonomy episodes with simulated humans drawn from a pool,
 /// auto-reset on freshly sampled layouts.
@@ -275,7 +117,7 @@ impl AssistVecEnv {
             masks[i] = solutions[i]
                 .as_ref()
                 .and_then(|s| s.optimal_actions(&seat.world))
-                .map_or(0, |optimal| advice(optimal, seat.pending));
+                .map_or(0, |optimal| advice(optimal, seat.pending()));
         }
     }
 }
@@ -308,11 +150,11 @@ impl VecEnvironment for AssistVecEnv {
             if step.grid.done() {
                 write_assist_features(
                     &seat.world,
-                    &seat.z1,
+                    seat.z1(),
                     None,
                     &mut self.terminal_features[i * f..(i + 1) * f],
                 );
-                self.finished[i] = seat.metrics;
+                self.finished[i] = *seat.metrics();
                 let layout = Layout::sample(&self.grid, &mut seat.rng);
                 let human = self.pool.draw(&mut seat.rng);
                 seat.reset(&layout, human);

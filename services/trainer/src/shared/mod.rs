@@ -20,8 +20,9 @@ use tandem_models::{ActorCritic, ActorCriticSpec, Cvae};
 use crate::humans::{HumanPool, HumanSource, PoolError};
 use crate::ppo::{LrSchedule, Ppo, PpoConfig, Progress, VecEnvironment};
 
-pub(crate) use env::greedy;
-pub use env::{AssistVecEnv, Observer, Seat, Setup, Z1Mode};
+pub use env::AssistVecEnv;
+pub(crate) use tandem_models::seat::greedy;
+pub use tandem_models::seat::{Observer, Seat, Setup, Z1Mode};
 
 /// Where `π_sh`'s weights start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

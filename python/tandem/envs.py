@@ -1,0 +1,166 @@
+"""``tandem/Grid-v0`` and ``tandem/Assist-v0``: Gymnasium environments whose
+every step runs in the Rust crates."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from tandem import _native
+from tandem._grid import ansi, dict_observation, dict_space, feature_space, grid_json
+
+_SEED_BOUND = 2**63
+
+
+def _native_seed(env: gymnasium.Env, seed: int | None) -> int:
+    """The seed of the native layout stream: the caller's, else one drawn
+    from the environment's ``np_random`` (so one seed fixes every episode)."""
+    if seed is not None:
+        return int(seed)
+    return int(env.np_random.integers(0, _SEED_BOUND))
+
+
+class GridEnv(gymnasium.Env):
+    """The ``adaptive_grid`` world of DESIGN §2.
+
+    Observations are the network features (``observation="features"``, 40
+    floats on the default grid) or a dict (``observation="dict"``: position,
+    payload, trees, ``s3``, cell kinds). Actions are 0 left, 1 right, 2 front,
+    3 back. An episode terminates at the goal or when trapped and is
+    truncated after ``max_steps``. ``info`` holds the step's ``event`` and the
+    layout's exact ``optimum`` (the planner's grid return; ``None`` with
+    ``optimum=False``). ``reset(options={"layout": trees})`` plays an
+    explicit layout (``trees[sector][ring]``)."""
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        n_c: int = 8,
+        n_r: int = 3,
+        p_max: int = 4,
+        wrap: bool = True,
+        max_steps: int = 100,
+        observation: str = "features",
+        optimum: bool = True,
+        render_mode: str | None = None,
+        render_size: int = 468,
+    ) -> None:
+        self.config_json = grid_json(n_c, n_r, p_max, wrap, max_steps)
+        self.config = json.loads(self.config_json)
+        if observation not in ("features", "dict"):
+            raise ValueError(f'observation {observation!r}: take "features" or "dict"')
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: take one of {self.metadata['render_modes']}")
+        self.observation_mode = observation
+        self.render_mode = render_mode
+        self.render_size = render_size
+        self._with_optimum = optimum
+        self._grid = _native.Grid(self.config_json, 0)
+        self.observation_space = feature_space(self.config_json) if observation == "features" else dict_space(self.config)
+        self.action_space = spaces.Discrete(4)
+        self._optimum: int | None = None
+
+    def _observe(self) -> Any:
+        if self.observation_mode == "dict":
+            return dict_observation(self._grid.state())
+        out = np.empty(self.observation_space.shape, dtype=np.float32)
+        self._grid.features(out)
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        layout = (options or {}).get("layout")
+        self._grid.reset(_native_seed(self, seed), None if layout is None else [list(map(int, s)) for s in layout])
+        self._optimum = self._grid.optimum()[0] if self._with_optimum else None
+        return self._observe(), {"optimum": self._optimum}
+
+    def step(self, action):
+        reward, event, terminated, truncated = self._grid.step(int(action))
+        info = {"event": event, "optimum": self._optimum}
+        return self._observe(), float(reward), terminated, truncated, info
+
+    def state(self) -> dict[str, Any]:
+        """The world now: position, payload, steps, trees, ``s3`` and cell kinds."""
+        return self._grid.state()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._grid.render(self.render_size)
+        if self.render_mode == "ansi":
+            return ansi(self._grid.state())
+        return None
+
+
+class AssistEnv(gymnasium.Env):
+    """The shared-autonomy MDP of DESIGN §3: the caller is the agent.
+
+    Each step a simulated human (``human``: expert, least-noisy, medium or
+    random) proposes an action; with ``override_p`` the proposal may replace
+    the agent's; the reward is ``c1·R1 + c2·R2`` (``r1_scale`` literal or
+    normalised). The observation is the shared policy's input: grid features
+    ++ ``z1`` ++ onehot(a_H + 1), with ``z1`` encoded by ``cvae`` (a model
+    directory, the shipped ``"cvae"``, or ``None`` for zero) against the
+    Stage I ``surrogate`` (``"pretrain"`` shipped). ``z1="zeroed"`` is the
+    paper's ablation. ``info`` holds the event, ``r1``, ``r2``, the human's
+    and the agent's actions, the executed one and whether it was an override."""
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        n_c: int = 8,
+        n_r: int = 3,
+        p_max: int = 4,
+        wrap: bool = True,
+        max_steps: int = 100,
+        human: str = "medium",
+        c1: float = 10.0,
+        c2: float = 10.0,
+        override_p: float | None = None,
+        r1_scale: str = "literal",
+        cvae: str | None = "cvae",
+        surrogate: str = "pretrain",
+        z1: str = "on",
+        render_mode: str | None = None,
+        render_size: int = 468,
+    ) -> None:
+        self.config_json = grid_json(n_c, n_r, p_max, wrap, max_steps)
+        assist = json.dumps({"c1": c1, "c2": c2, "override_p": override_p, "r1_scale": r1_scale})
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: take one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.render_size = render_size
+        self._assist = _native.Assist(self.config_json, assist, human, 0, cvae, surrogate, z1)
+        n = self._assist.observation_len()
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+        self.action_space = spaces.Discrete(4)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        layout = (options or {}).get("layout")
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        self._assist.reset(obs, _native_seed(self, seed), None if layout is None else [list(map(int, s)) for s in layout])
+        return obs, {"human": self._assist.proposal(), "z1": np.asarray(self._assist.z1(), dtype=np.float32)}
+
+    def step(self, action):
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        reward, info = self._assist.step(int(action), obs)
+        terminated, truncated = info.pop("terminated"), info.pop("truncated")
+        info["z1"] = np.asarray(self._assist.z1(), dtype=np.float32)
+        return obs, float(reward), terminated, truncated, info
+
+    def state(self) -> dict[str, Any]:
+        """The grid now: position, payload, steps, trees, ``s3`` and cell kinds."""
+        return self._assist.state()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._assist.render(self.render_size)
+        if self.render_mode == "ansi":
+            return ansi(self._assist.state())
+        return None
