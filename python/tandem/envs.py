@@ -136,8 +136,13 @@ class AssistEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.render_size = render_size
         self._assist = _native.Assist(self.config_json, assist, human, 0, cvae, surrogate, z1)
+        # Grid features in [-1, 1], then z1 (the encoder's mean, unbounded),
+        # then the one-hot of the human's proposal.
         n = self._assist.observation_len()
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+        grid = n - _native.Z1_LEN - 5
+        low = np.concatenate([-np.ones(grid), np.full(_native.Z1_LEN, -np.inf), np.zeros(5)]).astype(np.float32)
+        high = np.concatenate([np.ones(grid), np.full(_native.Z1_LEN, np.inf), np.ones(5)]).astype(np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Discrete(4)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
