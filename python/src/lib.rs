@@ -3,7 +3,7 @@
 //! Every rule stays in `tandem-env` and `tandem-models`; this module only
 //! moves data between them and NumPy arrays. The Python side (`tandem/`)
 //! wraps these classes as Gymnasium environments, the planner and model
-//! loaders.
+//! loaders, and builds the gRPC client's messages from the descriptor set.
 
 mod assist;
 mod error;
@@ -13,6 +13,7 @@ mod render;
 mod vector;
 
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 /// The native module.
 #[pymodule]
@@ -26,5 +27,11 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(models::read_checkpoint, m)?)?;
     m.add_function(wrap_pyfunction!(render::cell_kinds, m)?)?;
     m.add("Z1_LEN", tandem_env::Z1_LEN)?;
+    // The compiled protos, from which `tandem.v1` builds its messages and
+    // stubs (the servers reflect the same set).
+    m.add(
+        "FILE_DESCRIPTOR_SET",
+        PyBytes::new(m.py(), tandem_proto::FILE_DESCRIPTOR_SET),
+    )?;
     Ok(())
 }

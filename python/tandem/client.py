@@ -1,6 +1,6 @@
 """A typed client for a running Tandem platform (``tandem up``, or the
-services on Kubernetes) over gRPC, on the stubs generated from ``proto/``
-(``tandem.v1``).
+services on Kubernetes) over gRPC, on the stubs of ``proto/``
+(:mod:`tandem.v1`, built from the compiled protos).
 
 >>> client = tandem.Client("127.0.0.1:50051")
 >>> trial = client.trials.start(human="medium", agent="latest", seed=3)
@@ -20,17 +20,7 @@ from typing import Any
 import grpc
 from google.protobuf import json_format, struct_pb2
 
-from tandem.v1 import (
-    common_pb2,
-    datastore_pb2,
-    datastore_pb2_grpc,
-    orchestrator_pb2,
-    orchestrator_pb2_grpc,
-    registry_pb2,
-    registry_pb2_grpc,
-    trainer_pb2,
-    trainer_pb2_grpc,
-)
+from tandem import v1
 
 #: Action indices (0 left, 1 right, 2 front, 3 back) as the wire's enum, and back.
 ACTIONS = ("left", "right", "front", "back")
@@ -64,7 +54,7 @@ def _stream(responses: Iterator[Any]) -> Iterator[Any]:
 def action_to_wire(index: int | None) -> int:
     """An action index (or ``None`` for no action) as ``tandem.v1.Action``."""
     if index is None:
-        return common_pb2.ACTION_UNSPECIFIED
+        return v1.ACTION_UNSPECIFIED
     if not 0 <= int(index) <= 3:
         raise ValueError(f"action {index}: take 0 left, 1 right, 2 front or 3 back")
     return int(index) + 1
@@ -72,7 +62,7 @@ def action_to_wire(index: int | None) -> int:
 
 def action_from_wire(value: int) -> int | None:
     """``tandem.v1.Action`` as an action index, ``None`` for no action."""
-    return None if value == common_pb2.ACTION_UNSPECIFIED else value - 1
+    return None if value == v1.ACTION_UNSPECIFIED else value - 1
 
 
 _CODE_NAMES = {code.value[0]: code.name for code in grpc.StatusCode}
@@ -105,10 +95,10 @@ class Client:
         else:
             self._channel = grpc.insecure_channel(addr)
         metadata = (("authorization", f"Bearer {token}"),) if token else ()
-        self.trials = Trials(orchestrator_pb2_grpc.OrchestratorStub(self._channel), metadata, timeout)
-        self.datastore = Datastore(datastore_pb2_grpc.DatastoreStub(self._channel), metadata, timeout)
-        self.jobs = Jobs(trainer_pb2_grpc.TrainerStub(self._channel), metadata, timeout)
-        self.models = Models(registry_pb2_grpc.ModelRegistryStub(self._channel), metadata, timeout)
+        self.trials = Trials(v1.OrchestratorStub(self._channel), metadata, timeout)
+        self.datastore = Datastore(v1.DatastoreStub(self._channel), metadata, timeout)
+        self.jobs = Jobs(v1.TrainerStub(self._channel), metadata, timeout)
+        self.models = Models(v1.ModelRegistryStub(self._channel), metadata, timeout)
 
     def close(self) -> None:
         """Closes the connection."""
@@ -152,20 +142,20 @@ class Trials(_Part):
         record: bool = True,
         human_timeout_s: float | None = None,
         labels: dict[str, str] | None = None,
-    ) -> orchestrator_pb2.Trial:
+    ) -> v1.Trial:
         """Starts a trial. The human is a simulated ``human`` preset (expert,
         least-noisy, medium, random) or, with ``client="NAME"``, a client actor
         that joins (:meth:`join`, :meth:`play`). The agent is a model version
         (``"latest"``, ``"shared:2"``), ``"planner"``, or ``None`` for a manual
         trial. ``layout`` is ``trees[sector][ring]``; ``grid`` the n_c, n_r,
         p_max, wrap, max_steps of DESIGN §2."""
-        spec = orchestrator_pb2.TrialSpec(record=record)
+        spec = v1.TrialSpec(record=record)
         if client is not None:
             spec.human.client.name = client
         elif human is not None:
             if human not in _PRESETS:
                 raise ValueError(f"human {human!r}: take one of {sorted(_PRESETS)}, or client=NAME")
-            spec.human.preset = common_pb2.HumanPreset.Value("HUMAN_PRESET_" + human.upper().replace("-", "_"))
+            spec.human.preset = v1.HumanPreset.Value("HUMAN_PRESET_" + human.upper().replace("-", "_"))
         if agent == "planner":
             spec.agent.planner = True
         elif agent is not None:
@@ -173,34 +163,34 @@ class Trials(_Part):
         if seed is not None:
             spec.seed = seed
         if grid:
-            spec.grid.CopyFrom(common_pb2.GridConfig(**grid))
+            spec.grid.CopyFrom(v1.GridConfig(**grid))
         if layout is not None:
             spec.layout.trees.extend(int(t) for sector in layout for t in sector)
         spec.assist.CopyFrom(
-            common_pb2.AssistSettings(
+            v1.AssistSettings(
                 c1=c1,
                 c2=c2,
                 override_enabled=override_p is not None,
                 override_probability=override_p or 0.0,
-                r1_scale=common_pb2.R1Scale.Value("R1_SCALE_" + r1_scale.upper()),
+                r1_scale=v1.R1Scale.Value("R1_SCALE_" + r1_scale.upper()),
             )
         )
         if human_timeout_s is not None:
             spec.human_timeout.FromNanoseconds(int(human_timeout_s * 1e9))
         if labels:
             spec.labels.update(labels)
-        return self._unary("StartTrial", orchestrator_pb2.StartTrialRequest(spec=spec))
+        return self._unary("StartTrial", v1.StartTrialRequest(spec=spec))
 
-    def get(self, trial_id: str) -> orchestrator_pb2.Trial:
+    def get(self, trial_id: str) -> v1.Trial:
         """A trial by id (live, or from the datastore once it ended)."""
-        return self._unary("GetTrial", orchestrator_pb2.GetTrialRequest(id=trial_id))
+        return self._unary("GetTrial", v1.GetTrialRequest(id=trial_id))
 
-    def list(self, state: str | None = None) -> list[orchestrator_pb2.Trial]:
+    def list(self, state: str | None = None) -> list[v1.Trial]:
         """Every trial (``state``: waiting_for_human, running or ended), all pages."""
-        request = orchestrator_pb2.ListTrialsRequest(page_size=500)
+        request = v1.ListTrialsRequest(page_size=500)
         if state is not None:
-            request.state = orchestrator_pb2.TrialState.Value("TRIAL_STATE_" + state.upper())
-        trials: list[orchestrator_pb2.Trial] = []
+            request.state = v1.TrialState.Value("TRIAL_STATE_" + state.upper())
+        trials: list[v1.Trial] = []
         while True:
             page = self._unary("ListTrials", request)
             trials.extend(page.trials)
@@ -208,25 +198,25 @@ class Trials(_Part):
                 return trials
             request.page_token = page.next_page_token
 
-    def watch(self, trial_id: str) -> Iterator[common_pb2.Step | orchestrator_pb2.Trial]:
+    def watch(self, trial_id: str) -> Iterator[v1.Step | v1.Trial]:
         """A trial's steps as they happen (those already taken first), then
         the ended trial."""
-        for event in self._server_stream("WatchTrial", orchestrator_pb2.WatchTrialRequest(id=trial_id)):
+        for event in self._server_stream("WatchTrial", v1.WatchTrialRequest(id=trial_id)):
             kind = event.WhichOneof("kind")
             if kind == "step":
                 yield event.step
             elif kind == "ended":
                 yield event.ended
 
-    def stop(self, trial_id: str) -> orchestrator_pb2.Trial:
+    def stop(self, trial_id: str) -> v1.Trial:
         """Ends a running trial (outcome ``terminated``)."""
-        return self._unary("TerminateTrial", orchestrator_pb2.TerminateTrialRequest(id=trial_id))
+        return self._unary("TerminateTrial", v1.TerminateTrialRequest(id=trial_id))
 
     def join(self, trial_id: str, name: str) -> Session:
         """Joins a trial as its client actor (the trial's ``client`` name)."""
         return Session(self._stub, self._metadata, trial_id, name)
 
-    def play(self, trial_id: str, name: str, policy: Callable[[orchestrator_pb2.ObservationFrame], int | None]) -> orchestrator_pb2.Trial:
+    def play(self, trial_id: str, name: str, policy: Callable[[v1.ObservationFrame], int | None]) -> v1.Trial:
         """Joins and plays a trial to its end: ``policy`` gets each
         observation frame and returns an action index (or ``None`` for none).
         Returns the ended trial."""
@@ -243,12 +233,12 @@ class Session:
 
     def __init__(self, stub: Any, metadata: tuple, trial_id: str, name: str) -> None:
         self._requests: queue.Queue = queue.Queue()
-        self._requests.put(orchestrator_pb2.JoinTrialRequest(join=orchestrator_pb2.Join(trial_id=trial_id, name=name)))
+        self._requests.put(v1.JoinTrialRequest(join=v1.Join(trial_id=trial_id, name=name)))
         self._responses = stub.JoinTrial(iter(self._requests.get, None), metadata=metadata)
-        self.steps: list[common_pb2.Step] = []
-        self.ended: orchestrator_pb2.Trial | None = None
+        self.steps: list[v1.Step] = []
+        self.ended: v1.Trial | None = None
 
-    def __iter__(self) -> Iterator[orchestrator_pb2.ObservationFrame]:
+    def __iter__(self) -> Iterator[v1.ObservationFrame]:
         for response in _stream(self._responses):
             kind = response.WhichOneof("kind")
             if kind == "observation":
@@ -263,8 +253,8 @@ class Session:
 
     def act(self, step: int, action: int | None) -> None:
         """Proposes (or, in a manual trial, takes) an action at ``step``."""
-        frame = orchestrator_pb2.HumanActionFrame(step=step, action=action_to_wire(action))
-        self._requests.put(orchestrator_pb2.JoinTrialRequest(action=frame))
+        frame = v1.HumanActionFrame(step=step, action=action_to_wire(action))
+        self._requests.put(v1.JoinTrialRequest(action=frame))
 
     def close(self) -> None:
         """Leaves the trial."""
@@ -284,7 +274,7 @@ _SAMPLE_COLUMNS = (
 )
 
 
-def step_row(step: common_pb2.Step) -> dict[str, Any]:
+def step_row(step: v1.Step) -> dict[str, Any]:
     """One recorded step as a flat row: the state before it, the three
     actions as indices (``None`` for none), rewards, event, flags, its time,
     the trees after it and ``z1_0…``."""
@@ -301,7 +291,7 @@ def step_row(step: common_pb2.Step) -> dict[str, Any]:
         "r1": step.r1,
         "r2": step.r2,
         "reward": step.reward,
-        "event": _enum_name(common_pb2.Event, step.event, "EVENT_"),
+        "event": _enum_name(v1.Event, step.event, "EVENT_"),
         "terminated": step.terminated,
         "truncated": step.truncated,
         "degraded": step.degraded,
@@ -321,9 +311,9 @@ class Datastore(_Part):
         DataFrame, one row per trial with its metrics."""
         import pandas as pd
 
-        request = datastore_pb2.ListRecordedTrialsRequest(page_size=500, human=human or "", agent_version=agent_version or "")
+        request = v1.ListRecordedTrialsRequest(page_size=500, human=human or "", agent_version=agent_version or "")
         if kind is not None:
-            request.kind = datastore_pb2.TrialKind.Value("TRIAL_KIND_" + kind.upper())
+            request.kind = v1.TrialKind.Value("TRIAL_KIND_" + kind.upper())
         rows = []
         while True:
             page = self._unary("ListTrials", request)
@@ -331,7 +321,7 @@ class Datastore(_Part):
                 rows.append(
                     {
                         "id": t.id,
-                        "kind": _enum_name(datastore_pb2.TrialKind, t.kind, "TRIAL_KIND_"),
+                        "kind": _enum_name(v1.TrialKind, t.kind, "TRIAL_KIND_"),
                         "human": t.human,
                         "agent_version": t.agent_version,
                         "steps": t.steps,
@@ -349,10 +339,10 @@ class Datastore(_Part):
             request.page_token = page.next_page_token
         return pd.DataFrame(rows)
 
-    def steps(self, trial_ids: list[str], follow: bool = False) -> Iterator[common_pb2.Step]:
+    def steps(self, trial_ids: list[str], follow: bool = False) -> Iterator[v1.Step]:
         """The recorded steps of these trials, in order (``follow``: keep
         streaming a running trial's steps until it ends)."""
-        return self._server_stream("RetrieveSamples", datastore_pb2.RetrieveSamplesRequest(trial_ids=list(trial_ids), follow=follow))
+        return self._server_stream("RetrieveSamples", v1.RetrieveSamplesRequest(trial_ids=list(trial_ids), follow=follow))
 
     def samples(self, trial_ids: list[str]):
         """The recorded steps of these trials as a pandas DataFrame (one row
@@ -364,7 +354,7 @@ class Datastore(_Part):
 
     def delete(self, trial_ids: list[str]) -> int:
         """Deletes recorded trials; returns how many were deleted."""
-        return self._unary("DeleteTrials", datastore_pb2.DeleteTrialsRequest(trial_ids=list(trial_ids))).deleted
+        return self._unary("DeleteTrials", v1.DeleteTrialsRequest(trial_ids=list(trial_ids))).deleted
 
 
 class Jobs(_Part):
@@ -377,12 +367,12 @@ class Jobs(_Part):
         trial_ids: list[str] | None = None,
         publish_as: str = "",
         inputs: dict[str, str] | None = None,
-    ) -> trainer_pb2.Job:
+    ) -> v1.Job:
         """Starts a job: ``stage`` pretrain, cvae, shared or eval, with the
         stage's JSON ``config``, recorded ``trial_ids`` (cvae), the model name
         to ``publish_as`` and input model versions."""
-        request = trainer_pb2.StartJobRequest(
-            stage=trainer_pb2.Stage.Value("STAGE_" + stage.upper()),
+        request = v1.StartJobRequest(
+            stage=v1.Stage.Value("STAGE_" + stage.upper()),
             trial_ids=trial_ids or [],
             publish_as=publish_as,
             inputs=inputs or {},
@@ -390,25 +380,25 @@ class Jobs(_Part):
         request.config.CopyFrom(json_format.ParseDict(config or {}, struct_pb2.Struct()))
         return self._unary("StartJob", request)
 
-    def list(self) -> list[trainer_pb2.Job]:
+    def list(self) -> list[v1.Job]:
         """Every job."""
-        return list(self._unary("ListJobs", trainer_pb2.ListJobsRequest()).jobs)
+        return list(self._unary("ListJobs", v1.ListJobsRequest()).jobs)
 
-    def watch(self, job_id: str) -> Iterator[trainer_pb2.JobProgress]:
+    def watch(self, job_id: str) -> Iterator[v1.JobProgress]:
         """A job's progress until it ends."""
-        return self._server_stream("WatchJob", trainer_pb2.WatchJobRequest(id=job_id))
+        return self._server_stream("WatchJob", v1.WatchJobRequest(id=job_id))
 
-    def cancel(self, job_id: str) -> trainer_pb2.Job:
+    def cancel(self, job_id: str) -> v1.Job:
         """Cancels a queued or running job."""
-        return self._unary("CancelJob", trainer_pb2.CancelJobRequest(id=job_id))
+        return self._unary("CancelJob", v1.CancelJobRequest(id=job_id))
 
 
 class Models(_Part):
     """Model versions in the registry."""
 
-    def list(self, name: str = "") -> list[registry_pb2.ModelVersion]:
+    def list(self, name: str = "") -> list[v1.ModelVersion]:
         """Versions (of one model, or all)."""
-        return list(self._unary("List", registry_pb2.ListModelsRequest(name=name)).versions)
+        return list(self._unary("List", v1.ListModelsRequest(name=name)).versions)
 
     def download(self, name: str, version: int, dest: str | Path) -> Path:
         """Writes a version's ``manifest.json`` and ``model.safetensors``
@@ -416,7 +406,7 @@ class Models(_Part):
         dest = Path(dest)
         dest.mkdir(parents=True, exist_ok=True)
         manifest, weights = None, bytearray()
-        for chunk in self._server_stream("Get", registry_pb2.GetModelRequest(name=name, version=version)):
+        for chunk in self._server_stream("Get", v1.GetModelRequest(name=name, version=version)):
             if chunk.WhichOneof("kind") == "header":
                 manifest = chunk.header.manifest_json
             else:
@@ -427,10 +417,10 @@ class Models(_Part):
         (dest / "model.safetensors").write_bytes(bytes(weights))
         return dest
 
-    def promote(self, name: str, version: int) -> registry_pb2.ModelVersion:
+    def promote(self, name: str, version: int) -> v1.ModelVersion:
         """Makes a version live."""
-        return self._unary("Promote", registry_pb2.PromoteRequest(name=name, version=version))
+        return self._unary("Promote", v1.PromoteRequest(name=name, version=version))
 
-    def rollback(self, name: str) -> registry_pb2.ModelVersion:
+    def rollback(self, name: str) -> v1.ModelVersion:
         """Makes the previously live version live again."""
-        return self._unary("Rollback", registry_pb2.RollbackRequest(name=name))
+        return self._unary("Rollback", v1.RollbackRequest(name=name))

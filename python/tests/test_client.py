@@ -5,6 +5,7 @@ import subprocess
 import tempfile
 import threading
 
+import grpc
 import pytest
 
 import tandem
@@ -89,3 +90,25 @@ def test_a_downloaded_model_loads_as_the_shipped_one(platform, tmp_path):
         got, shipped = tandem.load_policy(str(path)), tandem.load_policy("shared")
         for name, tensor in shipped.tensors.items():
             np.testing.assert_array_equal(got.tensors[name], tensor)
+
+
+def test_v1_holds_every_message_enum_and_service_of_the_compiled_protos():
+    from google.protobuf import descriptor_pb2
+
+    from tandem import _native, v1
+
+    files = descriptor_pb2.FileDescriptorSet.FromString(_native.FILE_DESCRIPTOR_SET)
+    ours = [f for f in files.file if f.package == "tandem.v1"]
+    assert {f.name for f in ours} >= {f"tandem/v1/{n}.proto" for n in ("orchestrator", "datastore", "trainer", "registry")}
+    channel = grpc.insecure_channel("127.0.0.1:9")
+    for f in ours:
+        for m in f.message_type:
+            assert getattr(v1, m.name).DESCRIPTOR.full_name == f"tandem.v1.{m.name}"
+        for e in f.enum_type:
+            assert [getattr(v1, v.name) for v in e.value] == [v.number for v in e.value]
+        for s in f.service:
+            stub = getattr(v1, f"{s.name}Stub")(channel)
+            assert all(callable(getattr(stub, m.name)) for m in s.method)
+    trial = v1.Trial(id="x", state=v1.TRIAL_STATE_ENDED)
+    assert v1.Trial.FromString(trial.SerializeToString()) == trial
+    assert v1.TrialState.Name(trial.state) == "TRIAL_STATE_ENDED"

@@ -5,6 +5,7 @@
 //! sure is running); each test creates and drops its own database.
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_orchestrator::datastore::{
@@ -275,9 +276,13 @@ async fn fresh_postgres() -> (sqlx::AnyPool, String, String) {
     let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
         panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
     });
+    // Tests of this binary run at once, and the clock can give two of them
+    // the same reading: a counter keeps their names apart.
+    static CREATED: AtomicU64 = AtomicU64::new(0);
     let name = format!(
-        "tandem_test_{}_{}",
+        "tandem_test_{}_{}_{}",
         std::process::id(),
+        CREATED.fetch_add(1, Ordering::Relaxed),
         std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .unwrap()
@@ -365,16 +370,15 @@ async fn postgres_over_tls_and_an_untrusted_server_is_refused() {
 /// fault does.
 struct Proxy {
     addr: std::net::SocketAddr,
-    up: Arc<std::sync::atomic::AtomicBool>,
+    up: Arc<AtomicBool>,
     links: Arc<std::sync::Mutex<Vec<tokio::task::JoinHandle<()>>>>,
 }
 
 impl Proxy {
     async fn to(target: String) -> Self {
-        use std::sync::atomic::Ordering;
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
-        let up = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let up = Arc::new(AtomicBool::new(true));
         let links = Arc::new(std::sync::Mutex::new(Vec::new()));
         let (open, held) = (Arc::clone(&up), Arc::clone(&links));
         tokio::spawn(async move {
@@ -394,14 +398,14 @@ impl Proxy {
     }
 
     fn cut(&self) {
-        self.up.store(false, std::sync::atomic::Ordering::SeqCst);
+        self.up.store(false, Ordering::SeqCst);
         for link in self.links.lock().unwrap().drain(..) {
             link.abort();
         }
     }
 
     fn restore(&self) {
-        self.up.store(true, std::sync::atomic::Ordering::SeqCst);
+        self.up.store(true, Ordering::SeqCst);
     }
 }
 
