@@ -24,7 +24,40 @@ def _native_seed(env: gymnasium.Env, seed: int | None) -> int:
     return int(env.np_random.integers(0, _SEED_BOUND))
 
 
-class GridEnv(gymnasium.Env):
+class _RadialGridEnv(gymnasium.Env):
+    """What both environments share: the grid configuration, the native
+    world behind them (``self._world``: ``state()`` and ``render(size)``),
+    rendering, and explicit layouts in ``reset``."""
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+    _world: Any
+
+    def _configure(self, grid: dict[str, Any], render_mode: str | None, render_size: int) -> None:
+        self.config_json = grid_json(**grid)
+        self.config = json.loads(self.config_json)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: take one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.render_size = render_size
+
+    @staticmethod
+    def _layout(options: dict[str, Any] | None) -> list[list[int]] | None:
+        layout = (options or {}).get("layout")
+        return None if layout is None else [list(map(int, s)) for s in layout]
+
+    def state(self) -> dict[str, Any]:
+        """The world now: position, payload, steps, trees, ``s3`` and cell kinds."""
+        return self._world.state()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self._world.render(self.render_size)
+        if self.render_mode == "ansi":
+            return ansi(self._world.state())
+        return None
+
+
+class GridEnv(_RadialGridEnv):
     """The ``adaptive_grid`` world of DESIGN §2.
 
     Observations are the network features (``observation="features"``, 40
@@ -36,67 +69,43 @@ class GridEnv(gymnasium.Env):
     ``optimum=False``). ``reset(options={"layout": trees})`` plays an
     explicit layout (``trees[sector][ring]``)."""
 
-    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
-
     def __init__(
-        self,
-        n_c: int = 8,
-        n_r: int = 3,
-        p_max: int = 4,
-        wrap: bool = True,
-        max_steps: int = 100,
+        self, n_c: int = 8, n_r: int = 3, p_max: int = 4, wrap: bool = True, max_steps: int = 100,
         observation: str = "features",
         optimum: bool = True,
         render_mode: str | None = None,
         render_size: int = 468,
     ) -> None:
-        self.config_json = grid_json(n_c, n_r, p_max, wrap, max_steps)
-        self.config = json.loads(self.config_json)
+        self._configure(dict(n_c=n_c, n_r=n_r, p_max=p_max, wrap=wrap, max_steps=max_steps), render_mode, render_size)
         if observation not in ("features", "dict"):
             raise ValueError(f'observation {observation!r}: take "features" or "dict"')
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: take one of {self.metadata['render_modes']}")
         self.observation_mode = observation
-        self.render_mode = render_mode
-        self.render_size = render_size
         self._with_optimum = optimum
-        self._grid = _native.Grid(self.config_json, 0)
+        self._world = _native.Grid(self.config_json, 0)
         self.observation_space = feature_space(self.config_json) if observation == "features" else dict_space(self.config)
         self.action_space = spaces.Discrete(4)
         self._optimum: int | None = None
 
     def _observe(self) -> Any:
         if self.observation_mode == "dict":
-            return dict_observation(self._grid.state())
+            return dict_observation(self._world.state())
         out = np.empty(self.observation_space.shape, dtype=np.float32)
-        self._grid.features(out)
+        self._world.features(out)
         return out
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        layout = (options or {}).get("layout")
-        self._grid.reset(_native_seed(self, seed), None if layout is None else [list(map(int, s)) for s in layout])
-        self._optimum = self._grid.optimum()[0] if self._with_optimum else None
+        self._world.reset(_native_seed(self, seed), self._layout(options))
+        self._optimum = self._world.optimum()[0] if self._with_optimum else None
         return self._observe(), {"optimum": self._optimum}
 
     def step(self, action):
-        reward, event, terminated, truncated = self._grid.step(int(action))
+        reward, event, terminated, truncated = self._world.step(int(action))
         info = {"event": event, "optimum": self._optimum}
         return self._observe(), float(reward), terminated, truncated, info
 
-    def state(self) -> dict[str, Any]:
-        """The world now: position, payload, steps, trees, ``s3`` and cell kinds."""
-        return self._grid.state()
 
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self._grid.render(self.render_size)
-        if self.render_mode == "ansi":
-            return ansi(self._grid.state())
-        return None
-
-
-class AssistEnv(gymnasium.Env):
+class AssistEnv(_RadialGridEnv):
     """The shared-autonomy MDP of DESIGN §3: the caller is the agent.
 
     Each step a simulated human (``human``: expert, least-noisy, medium or
@@ -109,15 +118,8 @@ class AssistEnv(gymnasium.Env):
     paper's ablation. ``info`` holds the event, ``r1``, ``r2``, the human's
     and the agent's actions, the executed one and whether it was an override."""
 
-    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
-
     def __init__(
-        self,
-        n_c: int = 8,
-        n_r: int = 3,
-        p_max: int = 4,
-        wrap: bool = True,
-        max_steps: int = 100,
+        self, n_c: int = 8, n_r: int = 3, p_max: int = 4, wrap: bool = True, max_steps: int = 100,
         human: str = "medium",
         c1: float = 10.0,
         c2: float = 10.0,
@@ -129,16 +131,12 @@ class AssistEnv(gymnasium.Env):
         render_mode: str | None = None,
         render_size: int = 468,
     ) -> None:
-        self.config_json = grid_json(n_c, n_r, p_max, wrap, max_steps)
+        self._configure(dict(n_c=n_c, n_r=n_r, p_max=p_max, wrap=wrap, max_steps=max_steps), render_mode, render_size)
         assist = json.dumps({"c1": c1, "c2": c2, "override_p": override_p, "r1_scale": r1_scale})
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r}: take one of {self.metadata['render_modes']}")
-        self.render_mode = render_mode
-        self.render_size = render_size
-        self._assist = _native.Assist(self.config_json, assist, human, 0, cvae, surrogate, z1)
+        self._world = _native.Assist(self.config_json, assist, human, 0, cvae, surrogate, z1)
         # Grid features in [-1, 1], then z1 (the encoder's mean, unbounded),
         # then the one-hot of the human's proposal.
-        n = self._assist.observation_len()
+        n = self._world.observation_len()
         grid = n - _native.Z1_LEN - 5
         low = np.concatenate([-np.ones(grid), np.full(_native.Z1_LEN, -np.inf), np.zeros(5)]).astype(np.float32)
         high = np.concatenate([np.ones(grid), np.full(_native.Z1_LEN, np.inf), np.ones(5)]).astype(np.float32)
@@ -147,25 +145,13 @@ class AssistEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        layout = (options or {}).get("layout")
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        self._assist.reset(obs, _native_seed(self, seed), None if layout is None else [list(map(int, s)) for s in layout])
-        return obs, {"human": self._assist.proposal(), "z1": np.asarray(self._assist.z1(), dtype=np.float32)}
+        self._world.reset(obs, _native_seed(self, seed), self._layout(options))
+        return obs, {"human": self._world.proposal(), "z1": np.asarray(self._world.z1(), dtype=np.float32)}
 
     def step(self, action):
         obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        reward, info = self._assist.step(int(action), obs)
+        reward, info = self._world.step(int(action), obs)
         terminated, truncated = info.pop("terminated"), info.pop("truncated")
-        info["z1"] = np.asarray(self._assist.z1(), dtype=np.float32)
+        info["z1"] = np.asarray(self._world.z1(), dtype=np.float32)
         return obs, float(reward), terminated, truncated, info
-
-    def state(self) -> dict[str, Any]:
-        """The grid now: position, payload, steps, trees, ``s3`` and cell kinds."""
-        return self._assist.state()
-
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self._assist.render(self.render_size)
-        if self.render_mode == "ansi":
-            return ansi(self._assist.state())
-        return None

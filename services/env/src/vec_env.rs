@@ -361,6 +361,49 @@ mod tests {
     }
 
     #[test]
+    fn stepping_into_a_callers_buffers_equals_stepping_into_its_own() {
+        let config = GridConfig::default();
+        let (n, f) = (5, config.feature_len());
+        let mut own = VecEnv::new(config, n, 3);
+        let mut theirs = VecEnv::new(config, n, 3);
+        let mut features = vec![0.0; n * f];
+        let mut terminal = vec![0.0; n * f];
+        let (mut rewards, mut terminated, mut truncated) =
+            (vec![0.0; n], vec![false; n], vec![false; n]);
+        theirs.observe_into(&mut features);
+        assert_eq!(features, own.features());
+        let mut ended = 0;
+        for t in 0..400 {
+            let actions: Vec<Action> = (0..n).map(|i| Action::ALL[(i * 3 + t) % 4]).collect();
+            own.step(&actions);
+            theirs.step_into(
+                &actions,
+                StepBuffers {
+                    features: &mut features,
+                    terminal_features: &mut terminal,
+                    rewards: &mut rewards,
+                    terminated: &mut terminated,
+                    truncated: &mut truncated,
+                },
+            );
+            assert_eq!(features, own.features());
+            assert_eq!(rewards, own.rewards());
+            assert_eq!(terminated, own.terminated());
+            assert_eq!(truncated, own.truncated());
+            for i in 0..n {
+                if terminated[i] || truncated[i] {
+                    ended += 1;
+                    assert_eq!(
+                        &terminal[i * f..(i + 1) * f],
+                        &own.terminal_features()[i * f..(i + 1) * f]
+                    );
+                }
+            }
+        }
+        assert!(ended > 0);
+    }
+
+    #[test]
     fn excluded_layouts_are_never_played() {
         let config = GridConfig::default();
         // Exclude the 200 most likely first draws of many seeds: common layouts.
