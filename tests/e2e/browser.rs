@@ -124,6 +124,18 @@ fn operators_play_share_and_watch_in_a_real_browser() {
             "{agent}"
         );
         assert!(b.text("ls-human").await.contains("front"));
+        // With a slider focused the arrow keys still steer the arm and leave
+        // the slider alone (they once moved c2 instead, with no feedback).
+        let focused = b
+            .eval("(() => { const s = document.getElementById('as-c2'); s.disabled = false; s.focus(); return document.activeElement.id; })()")
+            .await;
+        assert_eq!(focused, "as-c2");
+        let c2 = b.eval("document.getElementById('as-c2').value").await;
+        b.until("tandem.Play.waiting === 1").await;
+        b.press(Key::Left).await;
+        b.until("document.getElementById('ls-human').textContent.includes('left')")
+            .await;
+        assert_eq!(b.eval("document.getElementById('as-c2').value").await, c2);
         b.screenshot("shared").await;
 
         // Watching the agent alone: the steps replay to the summary.

@@ -335,9 +335,15 @@ export const Play = {
   },
 };
 
+// Fields that take typing keep their arrow keys; on anything else (the c1/c2
+// sliders, the override box) the arrows steer the arm, not the control.
+const TYPING = new Set(["text", "number", "search", "email", "password", "url", "tel"]);
+const typing = (el) => el instanceof HTMLTextAreaElement || el instanceof HTMLSelectElement
+  || (el instanceof HTMLInputElement && TYPING.has(el.type));
+
 document.addEventListener("keydown", (e) => {
   if (!(e.key in KEYS) || route().name !== "play") return;
-  if (e.target instanceof HTMLInputElement || e.target instanceof HTMLSelectElement) return;
+  if (typing(e.target)) return;
   e.preventDefault();
   if (e.repeat) return; // a held key's auto-repeat is not a new action
   // Nothing in the page changes before the step arrives: a change here would
