@@ -108,6 +108,22 @@ fn operators_play_share_and_watch_in_a_real_browser() {
         std::fs::write(artefacts().join("latency.json"), report.to_string()).unwrap();
         assert_eq!(latencies.len(), 30, "every press drew its step");
         assert!(latencies.iter().all(|&ms| ms > 0.0));
+        // The event log numbers each step once, in its text ("12: left → …"):
+        // the list adds no numbers of its own (it once showed "12. 12: …").
+        assert_eq!(
+            b.eval("getComputedStyle(document.querySelector('#log li')).listStyleType")
+                .await,
+            "none"
+        );
+        let line = b
+            .eval("document.querySelector('#log li').textContent")
+            .await;
+        assert!(
+            line.as_str()
+                .unwrap()
+                .starts_with(|c: char| c.is_ascii_digit()),
+            "{line}"
+        );
 
         // A shared trial shows the agent's action, before and after a step.
         let shared = start_from_lobby(&b, &web, "start-shared", "playing").await;
