@@ -268,11 +268,6 @@ class Session:
         self.close()
 
 
-_SAMPLE_COLUMNS = (
-    "trial_id", "step", "sector", "ring", "payload", "human_action", "agent_action", "executed_action",
-    "overridden", "r1", "r2", "reward", "event", "terminated", "truncated", "degraded", "time",
-)
-
 
 def step_row(step: v1.Step) -> dict[str, Any]:
     """One recorded step as a flat row: the state before it, the three
@@ -350,7 +345,7 @@ class Datastore(_Part):
         import pandas as pd
 
         rows = [step_row(s) for s in self.steps(trial_ids)]
-        return pd.DataFrame(rows, columns=list(rows[0].keys()) if rows else list(_SAMPLE_COLUMNS))
+        return pd.DataFrame(rows) if rows else pd.DataFrame(columns=list(step_row(v1.Step()).keys()))
 
     def delete(self, trial_ids: list[str]) -> int:
         """Deletes recorded trials; returns how many were deleted."""

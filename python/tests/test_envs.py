@@ -53,8 +53,7 @@ def test_episodes_equal_the_cli_trace_step_for_step(tandem_bin, tmp_path):
             ours, actions = [], []
             done = False
             while not done:
-                # Mostly the planner's direction of travel is not needed:
-                # random actions hit walls, trees and the storage alike.
+                # Random actions hit walls, trees and the storage alike.
                 a = int(rng.integers(0, 4))
                 obs, reward, terminated, truncated, info = env.step(a)
                 actions.append(a)
