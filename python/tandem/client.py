@@ -322,6 +322,7 @@ class Datastore(_Part):
                         "steps": t.steps,
                         "ended": t.ended,
                         "return": getattr(t.metrics, "return"),
+                        "score": t.metrics.score,
                         "success": t.metrics.success,
                         "ha_interactions": t.metrics.ha_interactions,
                         "aa_followed": t.metrics.aa_followed,

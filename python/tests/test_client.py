@@ -58,9 +58,11 @@ def test_a_client_actor_plays_a_trial_and_reads_its_steps_back(platform):
         assert recorded_human == proposals
         assert set(df["event"]) <= {"move", "cut", "store", "goal", "out_of_bounds", "collision", "trapped"}
         assert abs(df["reward"].sum() - getattr(ended.metrics, "return")) < 1e-6
+        assert df["r1"].sum() == ended.metrics.score
         assert {f"z1_{i}" for i in range(5)} <= set(df.columns)
         recorded = client.datastore.trials(kind="shared")
         assert trial.id in set(recorded["id"])
+        assert recorded.set_index("id").loc[trial.id, "score"] == ended.metrics.score
         assert trial.id in {t.id for t in client.trials.list(state="ended")}
 
 

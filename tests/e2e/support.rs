@@ -436,6 +436,7 @@ pub fn metrics_of(steps: &[v1::Step]) -> v1::EpisodeMetrics {
             }
         }
         m.r#return += s.reward;
+        m.score += i64::from(s.r1);
         m.success |= s.event == v1::Event::Goal as i32;
         if let Some(o) = &s.options {
             m.machine_time_s += o.motion_s + o.operation_s;

@@ -62,6 +62,7 @@ impl EpisodeMetrics {
             self.aa_followed += u32::from(suggestion == Some(h));
         }
         self.return_ += reward;
+        self.score += step.outcome.map_or(0, |o| i64::from(o.reward));
         self.success |= step.outcome.is_some_and(|o| o.success());
     }
 }

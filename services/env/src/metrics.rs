@@ -22,6 +22,10 @@ pub struct EpisodeMetrics {
     /// 0 in metrics recorded before options existed).
     #[serde(default)]
     pub machine_time_s: f64,
+    /// Sum of the grid reward `R1`: the game's score, what `return` is
+    /// `c1` times plus `c2 ΣR2` (0 in metrics recorded before it was kept).
+    #[serde(default)]
+    pub score: i64,
 }
 
 impl EpisodeMetrics {
@@ -35,6 +39,7 @@ impl EpisodeMetrics {
             }
         }
         self.return_ += step.reward;
+        self.score += i64::from(step.grid.reward);
         self.success |= step.grid.success();
     }
 }

@@ -295,6 +295,8 @@ pub struct MetricsView {
     pub success: bool,
     /// Seconds of crane motion and operations.
     pub machine_time_s: f64,
+    /// The game's score, `ΣR1` (`return` is `c1 ΣR1 + c2 ΣR2`).
+    pub score: i64,
 }
 
 /// A trial in the lobby, the research page and the play page.
@@ -425,6 +427,7 @@ impl TrialView {
                 ret: m.r#return,
                 success: m.success,
                 machine_time_s: m.machine_time_s,
+                score: m.score,
             },
             created_ms: t
                 .created

@@ -125,6 +125,7 @@ pub fn metrics_to_proto(m: &EpisodeMetrics) -> v1::EpisodeMetrics {
         r#return: m.return_,
         success: m.success,
         machine_time_s: m.machine_time_s,
+        score: m.score,
     }
 }
 

@@ -107,6 +107,7 @@ impl StepRow {
                 m.aa_followed += u32::from(s.agent_action == Some(s.human_action));
             }
             m.return_ += s.reward;
+            m.score += i64::from(s.r1);
             m.success |= s.event == "goal";
             m.machine_time_s += s.options.as_ref().map_or(0.0, OptionStep::duration);
         }
