@@ -60,7 +60,8 @@ fn step(trial_id: &str, step: u32) -> StepRow {
             reward: -7,
         }),
         human_action: if step % 3 == 0 { -1 } else { (step % 4) as i8 },
-        agent_action: Some(2),
+        // Steps without an agent (manual trials) have none.
+        agent_action: (step % 6 != 5).then_some(2),
         executed_action: 2,
         overridden: step % 5 == 0,
         z1: vec![0.5, -1.25, 0.0, 2.0, 1.0e-3],
@@ -129,6 +130,7 @@ async fn suite(store: &Datastore) {
         return_: -8000.0,
         success: false,
         machine_time_s: 312.75,
+        score: -800,
     };
     store
         .end_trial("b", 5_000, "truncated", &metrics)

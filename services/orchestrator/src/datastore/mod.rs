@@ -1,7 +1,7 @@
 //! The datastore: every step of every recorded trial, durable.
 //!
 //! One implementation over sqlx's `Any` driver serves both backends, chosen
-//! by the URL: `sqlite://FILE` (the embedded default; opened in WAL mode, the
+//! by the URL (only the bulk step inserts differ, `write.rs`): `sqlite://FILE` (the embedded default; opened in WAL mode, the
 //! file created if missing) or `postgres://…`. The migrations in
 //! `migrations/` are portable SQL and embedded in the binary. Steps are
 //! written in transactions, so a crash loses at most the batch in flight.
@@ -11,6 +11,7 @@ mod records;
 mod redact;
 mod replicas;
 mod store;
+mod write;
 
 pub use error::DatastoreError;
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};

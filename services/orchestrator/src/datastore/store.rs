@@ -7,6 +7,7 @@ use tandem_proto::v1;
 
 use super::error::DatastoreError;
 use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
+use super::write::Writer;
 
 /// Which database a datastore runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -21,7 +22,7 @@ pub enum Backend {
 #[derive(Debug, Clone)]
 pub struct Datastore {
     pool: AnyPool,
-    backend: Backend,
+    writer: Writer,
 }
 
 /// The error recorded with an interrupted trial.
@@ -29,85 +30,12 @@ const INTERRUPTED: &str = "its orchestrator stopped without ending it (a crash?)
 
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 
-fn json<T: serde::Serialize>(value: &T) -> String {
+pub(super) fn json<T: serde::Serialize>(value: &T) -> String {
     serde_json::to_string(value).unwrap_or_else(|e| unreachable!("records serialise: {e}"))
 }
 
 fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, DatastoreError> {
     serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
-}
-
-/// Step rows per multi-row `INSERT` (19 parameters each, well under
-/// SQLite's 32,766 and PostgreSQL's 65,535 bound parameters).
-pub const ROWS_PER_INSERT: usize = 64;
-
-/// The columns of a step row, in the order [`insert_steps`] binds them.
-const STEP_COLUMNS: &str = "trial_id, step, state_json, trees_json, human_action, agent_action, \
-     executed_action, overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us, \
-     after_json, options_json, degraded";
-const STEP_PARAMS: usize = 19;
-
-/// One multi-row `INSERT` of `rows`. SQLite gets positional `?`
-/// placeholders: with numbered ones, binding looks every name up in a list
-/// as long as the statement (quadratic in its rows).
-async fn insert_steps(
-    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
-    backend: Backend,
-    rows: &[StepRow],
-) -> Result<(), DatastoreError> {
-    use std::fmt::Write;
-    let mut sql = format!("INSERT INTO steps ({STEP_COLUMNS}) VALUES ");
-    for r in 0..rows.len() {
-        sql.push_str(if r == 0 { "(" } else { ", (" });
-        for c in 0..STEP_PARAMS {
-            let sep = if c == 0 { "" } else { ", " };
-            match backend {
-                Backend::Sqlite => {
-                    sql.push_str(sep);
-                    sql.push('?');
-                }
-                Backend::Postgres => {
-                    let _ = write!(sql, "{sep}${}", r * STEP_PARAMS + c + 1);
-                }
-            }
-        }
-        sql.push(')');
-    }
-    // Only placeholders are generated; every value is bound.
-    let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
-    for s in rows {
-        query = query
-            .bind(&s.trial_id)
-            .bind(i64::from(s.step))
-            .bind(json(&s.state))
-            .bind(json(&s.trees))
-            .bind(i32::from(s.human_action))
-            .bind(s.agent_action.map(i32::from))
-            .bind(i32::from(s.executed_action))
-            .bind(i32::from(s.overridden))
-            .bind(json(&s.z1))
-            .bind(s.r1)
-            .bind(s.r2)
-            .bind(s.reward)
-            .bind(&s.event)
-            .bind(i32::from(s.terminated))
-            .bind(i32::from(s.truncated))
-            .bind(s.time_us)
-            .bind(s.after.as_ref().map(json))
-            .bind(s.options.as_ref().map(json))
-            .bind(i32::from(s.degraded));
-    }
-    query.execute(&mut **tx).await.map_err(conflict_or)?;
-    Ok(())
-}
-
-fn conflict_or(e: sqlx::Error) -> DatastoreError {
-    match &e {
-        sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
-            DatastoreError::Conflict(db.message().to_owned())
-        }
-        _ => DatastoreError::Database(e),
-    }
 }
 
 impl Datastore {
@@ -162,12 +90,26 @@ impl Datastore {
                 .await?;
         }
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool, backend })
+        let writer = match backend {
+            Backend::Sqlite => Writer::Sqlite(pool.clone()),
+            // One connection per writer task; a second for the trial rows
+            // a `StartTrial` writes beside a batch in flight.
+            Backend::Postgres => Writer::Postgres(
+                sqlx::postgres::PgPoolOptions::new()
+                    .max_connections(2)
+                    .connect(&url)
+                    .await?,
+            ),
+        };
+        Ok(Self { pool, writer })
     }
 
     /// The backend.
     pub fn backend(&self) -> Backend {
-        self.backend
+        match self.writer {
+            Writer::Sqlite(_) => Backend::Sqlite,
+            Writer::Postgres(_) => Backend::Postgres,
+        }
     }
 
     /// Records a new trial.
@@ -188,8 +130,8 @@ impl Datastore {
     }
 
     /// New trials, their steps, then trial ends, in one transaction (what
-    /// the trial writer commits for everything queued at once). Steps go in as multi-row
-    /// inserts: one statement per [`ROWS_PER_INSERT`] rows, not one per row,
+    /// the trial writer commits for everything queued at once). Steps go in
+    /// as bulk inserts (see the `write` module), not a statement per row,
     /// which is what lets one writer keep up with hundreds of trials.
     ///
     /// # Errors
@@ -202,52 +144,7 @@ impl Datastore {
         steps: &[StepRow],
         ends: &[TrialEnd],
     ) -> Result<(), DatastoreError> {
-        let mut tx = self.pool.begin().await?;
-        for t in trials {
-            sqlx::query(
-                "INSERT INTO trials (id, kind, human, agent_version, spec_json, layout_json, started_us, ended_us, outcome, metrics_json) \
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)",
-            )
-            .bind(&t.id)
-            .bind(&t.kind)
-            .bind(&t.human)
-            .bind(&t.agent_version)
-            .bind(&t.spec_json)
-            .bind(json(&t.layout))
-            .bind(t.started_us)
-            .bind(t.ended_us)
-            .bind(&t.outcome)
-            .bind(t.metrics.as_ref().map(json))
-            .execute(&mut *tx)
-            .await
-            .map_err(conflict_or)?;
-        }
-        // Two statement shapes only (full chunks, single rows), both kept
-        // prepared by the connection.
-        let mut chunks = steps.chunks_exact(ROWS_PER_INSERT);
-        for rows in &mut chunks {
-            insert_steps(&mut tx, self.backend, rows).await?;
-        }
-        for row in chunks.remainder() {
-            insert_steps(&mut tx, self.backend, std::slice::from_ref(row)).await?;
-        }
-        for end in ends {
-            let done = sqlx::query(
-                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 WHERE id = $5",
-            )
-            .bind(end.ended_us)
-            .bind(&end.outcome)
-            .bind(json(&end.metrics))
-            .bind(Some(&end.error).filter(|e| !e.is_empty()))
-            .bind(&end.id)
-            .execute(&mut *tx)
-            .await?;
-            if done.rows_affected() == 0 {
-                return Err(DatastoreError::UnknownTrial(end.id.clone()));
-            }
-        }
-        tx.commit().await?;
-        Ok(())
+        self.writer.write(trials, steps, ends).await
     }
 
     /// Marks a trial ended.
@@ -389,6 +286,7 @@ impl Datastore {
 
     /// Closes the pool, waiting for in-flight work (a clean shutdown).
     pub async fn close(&self) {
+        self.writer.close().await;
         self.pool.close().await;
     }
 
