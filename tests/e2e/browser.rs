@@ -29,6 +29,16 @@ async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> 
         .to_owned()
 }
 
+/// Stops the trial the page plays, with its button, and waits for the
+/// summary.
+async fn stop_trial(b: &Browser) {
+    if b.eval("!document.getElementById('summary').hidden").await == true {
+        return;
+    }
+    b.click("st-stop").await;
+    b.until("!document.getElementById('summary').hidden").await;
+}
+
 #[test]
 fn operators_play_share_and_watch_in_a_real_browser() {
     with_platform(|p| async move {
@@ -125,6 +135,9 @@ fn operators_play_share_and_watch_in_a_real_browser() {
             "{line}"
         );
 
+        // Leaving a trial being played asks first (browser_play.rs): stop it.
+        stop_trial(&b).await;
+
         // A shared trial shows the agent's action, before and after a step.
         let shared = start_from_lobby(&b, &web, "start-shared", "playing").await;
         assert_ne!(shared, id);
@@ -153,6 +166,7 @@ fn operators_play_share_and_watch_in_a_real_browser() {
             .await;
         assert_eq!(b.eval("document.getElementById('as-c2').value").await, c2);
         b.screenshot("shared").await;
+        stop_trial(&b).await;
 
         // Watching the agent alone: the steps replay to the summary.
         start_from_lobby(&b, &web, "start-autonomous", "watching").await;
@@ -173,6 +187,9 @@ fn operators_play_share_and_watch_in_a_real_browser() {
         b.until("Number(document.getElementById('curve-spr').dataset.points) >= 2")
             .await;
         b.until("[...document.querySelectorAll('#job-table tbody tr')].some(r => r.textContent.includes('succeeded'))").await;
+        // Its row shows its result: the evaluation its gate compared.
+        let result = b.until("[...document.querySelectorAll('#job-table tbody tr')].filter(r => r.textContent.includes('succeeded')).map(r => r.querySelector('td.result').textContent).find(t => t !== '—')").await;
+        assert!(result.as_str().unwrap().contains(' '), "{result}");
         b.screenshot("research").await;
         b.close().await;
     });

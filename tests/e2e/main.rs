@@ -2,8 +2,12 @@
 //! a browser gateway, a researcher or a trainer would. Each trial's recorded
 //! steps are checked against its own stream.
 
+mod abandon;
 mod auth;
 mod browser;
+mod browser_access;
+mod browser_play;
+mod browser_research;
 mod browser_support;
 mod config;
 mod faults;

@@ -94,7 +94,7 @@ async fn stop(web: &str, id: &str, token: &str) -> (u16, Value) {
     http(web, "POST", &path, Some(json!({"token": token}))).await
 }
 
-async fn socket(addr: &str) -> Socket {
+pub async fn socket(addr: &str) -> Socket {
     let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/v1/ws"))
         .await
         .expect("the WebSocket opens");
@@ -128,7 +128,7 @@ pub async fn say(ws: &mut Socket, message: Value) {
 }
 
 /// Sends an `action` message.
-async fn act(ws: &mut Socket, step: u32, action: i64) {
+pub async fn act(ws: &mut Socket, step: u32, action: i64) {
     say(
         ws,
         json!({"v": 1, "type": "action", "step": step, "action": action}),
@@ -137,7 +137,7 @@ async fn act(ws: &mut Socket, step: u32, action: i64) {
 }
 
 /// Sends a `join` message.
-async fn join(ws: &mut Socket, trial: &str, token: &str) {
+pub async fn join(ws: &mut Socket, trial: &str, token: &str) {
     say(
         ws,
         json!({"v": 1, "type": "join", "trial": trial, "token": token}),
@@ -165,7 +165,7 @@ pub async fn hear(ws: &mut Socket) -> Value {
     }
 }
 
-async fn hear_type(ws: &mut Socket, kind: &str) -> Value {
+pub async fn hear_type(ws: &mut Socket, kind: &str) -> Value {
     let m = hear(ws).await;
     assert_eq!(m["type"], kind, "{m}");
     m

@@ -18,8 +18,18 @@ export const Grid = {
     const a = g.angle(s);
     return [g.c + rad * Math.cos(a), g.c + rad * Math.sin(a)];
   },
-  colours: { empty: "#faf8f3", storage: "#d4e3f2", subgoal: "#cfe8c8", shadowed: "#e3e1da", full: "#f1cdb8" },
-  treeInk: { subgoal: "#2f6b2f", shadowed: "#8d9a8a", full: "#9a4a20" },
+  // The cell kinds a player tells apart (empty, subgoal, shadowed, full)
+  // differ in lightness by a contrast of 1.5 or more, with normal colour
+  // vision and simulated deuteranopia, protanopia and tritanopia; shadowed
+  // cells are hatched and full ones (obstacles) cross-hatched as well, the
+  // storage cell is labelled. Text on the grid has a contrast of 4.5 or more
+  // against what it is drawn on (the browser test checks all of it).
+  colours: { empty: "#fafaf7", storage: "#8fb8e8", subgoal: "#3d8f3d", shadowed: "#ceccc6", full: "#8c3b0c" },
+  treeInk: { empty: "#1f2a30", subgoal: "#0f2e10", shadowed: "#5b5b55", full: "#f3d9c4" },
+  countInk: { empty: "#1f2a30", subgoal: "#0b0b0b", shadowed: "#1f2a30", full: "#ffffff" },
+  patternInk: { shadowed: "#6f6d66", full: "#e8a77a" },
+  sectorInk: "#4a5056",
+  storageInk: "#06213d",
 
   // `crane` (the welcome's geometry) and `pose` (the frame's, or one along
   // a motion) draw the crane; without them a straight arm is drawn.
@@ -45,13 +55,14 @@ export const Grid = {
         ctx.fill();
         ctx.strokeStyle = "#c9c5ba";
         ctx.stroke();
-        if (kind === "shadowed") this.hatch(ctx, g, s, r);
+        if (kind === "shadowed") this.hatch(ctx, g, s, r, this.patternInk.shadowed, false);
+        if (kind === "full") this.hatch(ctx, g, s, r, this.patternInk.full, true);
         if (kind === "storage") this.storage(ctx, g, frame.payload > 0);
-        else if (frame.trees[i] > 0) this.trees(ctx, g, s, r, frame.trees[i], this.treeInk[kind] || "#555");
+        else if (frame.trees[i] > 0) this.trees(ctx, g, s, r, frame.trees[i], this.treeInk[kind] || this.treeInk.empty, this.countInk[kind] || this.countInk.empty);
       }
     }
     // Sector numbers outside the last ring.
-    ctx.fillStyle = "#8a8f94";
+    ctx.fillStyle = this.sectorInk;
     ctx.font = "12px system-ui, sans-serif";
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
@@ -86,17 +97,19 @@ export const Grid = {
     ctx.font = "bold 13px system-ui, sans-serif";
     ctx.fillText(String(frame.payload), x, y + 1);
   },
-  hatch(ctx, g, s, r) {
+  // Diagonal lines across a cell's centre; `cross` adds the other diagonal.
+  hatch(ctx, g, s, r, ink, cross) {
     const [x, y] = this.centre(g, s, r);
     ctx.save();
-    ctx.strokeStyle = "rgba(90, 90, 90, .35)";
+    ctx.strokeStyle = ink;
     ctx.lineWidth = 1;
     for (let k = -2; k <= 2; k++) {
       ctx.beginPath(); ctx.moveTo(x - 14 + k * 7, y + 14); ctx.lineTo(x + 14 + k * 7, y - 14); ctx.stroke();
+      if (cross) { ctx.beginPath(); ctx.moveTo(x - 14 + k * 7, y - 14); ctx.lineTo(x + 14 + k * 7, y + 14); ctx.stroke(); }
     }
     ctx.restore();
   },
-  trees(ctx, g, s, r, n, ink) {
+  trees(ctx, g, s, r, n, ink, countInk) {
     const [x, y] = this.centre(g, s, r);
     const shown = Math.min(n, 6);
     for (let k = 0; k < shown; k++) {
@@ -105,13 +118,13 @@ export const Grid = {
       ctx.fillStyle = ink;
       ctx.beginPath(); ctx.arc(x + d * Math.cos(a), y - 4 + d * Math.sin(a) * 0.7, 5, 0, 2 * Math.PI); ctx.fill();
     }
-    ctx.fillStyle = "#1f2a30";
+    ctx.fillStyle = countInk;
     ctx.font = "bold 12px system-ui, sans-serif";
     ctx.fillText(String(n), x, y + 16);
   },
   storage(ctx, g, open) {
     const [x, y] = this.centre(g, 0, 0);
-    ctx.fillStyle = open ? "#1d6fa5" : "#6d8aa0";
+    ctx.fillStyle = this.storageInk;
     ctx.font = "bold 11px system-ui, sans-serif";
     ctx.fillText(open ? "UNLOAD" : "storage", x, y - 16);
   },

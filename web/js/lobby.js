@@ -97,3 +97,10 @@ async function claim(id) {
 document.querySelectorAll("button.mode").forEach((b) => b.addEventListener("click", () => startTrial(b.dataset.mode)));
 $("refresh").addEventListener("click", () => Lobby.refresh());
 $("operator").addEventListener("change", operatorName);
+
+// The lobby's options outlive a reload: each field is kept as it changes.
+const fields = [...document.querySelectorAll(".options input, .options select")];
+const saved = store.options();
+for (const f of fields) if (f.id in saved) f.value = saved[f.id];
+const keep = () => store.setOptions(Object.fromEntries(fields.map((f) => [f.id, f.value])));
+for (const f of fields) f.addEventListener("change", keep);

@@ -5,6 +5,7 @@
 // its event is a bad one. ES modules, no build step.
 
 import { $, store, toast } from "./util.js";
+import { Grid } from "./grid.js";
 import { api } from "./api.js";
 import { Lobby, operatorName } from "./lobby.js";
 import { Play } from "./play.js";
@@ -63,9 +64,27 @@ function show() {
 
 // The page's state, for the browser tests and benchmarks to wait on (as
 // window.tandemLatencies): modules keep their names to themselves.
-window.tandem = { Play };
+window.tandem = { Play, Grid };
 
-window.addEventListener("hashchange", show);
+// Leaving a trial that waits for this operator (the lobby link, the
+// research page) asks first, and stops it: a lockstep trial without a human
+// timeout would otherwise wait for ever. Declined, the page stays.
+window.addEventListener("hashchange", async (e) => {
+  const r = route();
+  if (Play.active() && !(r.name === "play" && r.id === Play.id)) {
+    if (!window.confirm("Leave this trial? It ends now (recorded as terminated).")) {
+      history.replaceState(null, "", new URL(e.oldURL).hash);
+      return;
+    }
+    await Play.stop();
+  }
+  show();
+});
+// Closing or reloading the tab while playing: the browser asks (a reload
+// rejoins the trial where it was).
+window.addEventListener("beforeunload", (e) => {
+  if (Play.active()) e.preventDefault();
+});
 $("login-form").addEventListener("submit", async (e) => {
   e.preventDefault();
   if (await login($("login-token").value.trim())) { $("login-token").value = ""; show(); }

@@ -4,7 +4,8 @@
 import { $, actionName, fmt, shortId, store, toast } from "./util.js";
 import { Crane } from "./crane.js";
 import { Grid, drawBars } from "./grid.js";
-import { Lobby, startTrial } from "./lobby.js";
+import { api } from "./api.js";
+import { startTrial } from "./lobby.js";
 import { route } from "./router.js";
 
 const PROTOCOL = 1;
@@ -20,10 +21,13 @@ window.tandemBreakdown = [];
 // read it: the arm passes through the poses between two key points).
 window.tandemArmLog = [];
 
+const socketUrl = () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/v1/ws`;
+
 export const Play = {
   socket: null, trial: null, frame: null, role: null, timing: null,
   waiting: null, acted: null, ended: false, held: null, pressed: null, streamDone: false, seen: 0,
-  replay: { queue: [], timer: null, paused: false, shown: 0 },
+  replay: { steps: [], end: null, timer: null, paused: false, shown: 0, start: null },
+  tally: { ticks: 0, moves: 0, score: 0 },
   countdown: null, deadline: null, retries: 0, id: null, watchOnly: false,
   crane: null, pose: null, motion: null, machineTime: 0, shownHint: null,
 
@@ -31,11 +35,14 @@ export const Play = {
     this.close();
     Object.assign(this, { id, watchOnly, ended: false, streamDone: false, seen: 0, waiting: null, acted: null, held: null, pressed: null, retries: 0, machineTime: 0 });
     this.stopMotion();
-    this.replay = { queue: [], timer: null, paused: false, shown: 0 };
+    this.replay = { steps: [], end: null, timer: null, paused: false, shown: 0, start: null };
+    this.tally = { ticks: 0, moves: 0, score: 0 };
     $("summary").hidden = true;
     $("log").innerHTML = "";
     $("panel-replay").hidden = !watchOnly;
     $("panel-keys").hidden = watchOnly;
+    $("st-stop").hidden = true;
+    $("st-take").hidden = true;
     $("rp-play").textContent = "Pause";
     // Keys belong to the grid, not to the lobby button that led here.
     if (document.activeElement instanceof HTMLElement) document.activeElement.blur();
@@ -50,8 +57,7 @@ export const Play = {
     this.id = null;
   },
   connect() {
-    const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/v1/ws`;
-    const ws = new WebSocket(url);
+    const ws = new WebSocket(socketUrl());
     this.socket = ws;
     this.setConn("connecting", "");
     this.role = null;
@@ -85,13 +91,13 @@ export const Play = {
           // A rejoined watch starts from the first step again: skip what is here.
           if (m.step < this.seen) return;
           this.seen = m.step + 1;
-          this.replay.queue.push(m); this.pump(); return;
+          this.replay.steps.push(m); this.pump(); return;
         }
         return this.step(m, received);
       case "assist": this.showAssist(m); this.log(`autonomy now c1 ${m.c1}, c2 ${m.c2}, override ${m.override_enabled ? "on" : "off"}`); return;
       case "ended":
         this.streamDone = true;
-        if (this.role === "watcher") { this.replay.queue.push(m); this.pump(); return; }
+        if (this.role === "watcher") { this.replay.end = m.trial; this.pump(); return; }
         return this.finish(m.trial);
       case "error": return this.error(m);
       case "pong": return;
@@ -112,8 +118,15 @@ export const Play = {
     $("st-mode").textContent = m.trial.mode + (m.timing && m.timing.mode === "realtime" ? " · real time" : "");
     $("st-trial").textContent = shortId(m.trial.id);
     $("st-trial").dataset.trialId = m.trial.id;
-    $("st-max").textContent = m.trial.tick_limit;
-    $("st-step").textContent = m.trial.steps;
+    // An operator (re)joins where the trial is; a watcher replays it from
+    // its first step.
+    if (m.role === "operator") {
+      const t = m.trial, manual = t.mode === "manual";
+      this.tally = { ticks: t.steps, moves: manual ? t.metrics.ha_interactions : t.steps, score: t.metrics.score };
+      if (t.steps > 0 && $("log").childElementCount === 0) this.backfill(t.steps);
+    } else if (this.seen === 0) this.replay.start = m.frame;
+    this.showTally();
+    $("st-stop").hidden = m.role !== "operator";
     this.showAssist(m.trial.assist);
     if (m.role === "operator" || this.seen === 0) this.render(null);
     $("panel-assist").hidden = m.trial.mode === "manual";
@@ -122,7 +135,6 @@ export const Play = {
     this.waiting = m.step;
     this.frame = m.frame;
     if (!this.motion) this.pose = m.frame.pose;
-    $("st-step").textContent = m.step;
     $("agent-now").textContent = this.trial.mode === "manual" ? "—" : actionName(m.agent_action);
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
     this.shownHint = m.agent_action;
@@ -136,7 +148,7 @@ export const Play = {
     this.stopTimer();
     this.startMotion(m);
     this.render(null);
-    this.showStep(m);
+    this.record(m);
     if (this.pressed && this.pressed.step === m.step) {
       const drawn = performance.now(), p = this.pressed;
       window.tandemLatencies.push(drawn - p.at);
@@ -145,8 +157,55 @@ export const Play = {
     }
     window.dispatchEvent(new Event("tandem:step"));
   },
+  // A page that (re)joins a trial under way, after a reload, fills its event
+  // log and "Last step" with the steps before: a watcher's socket of its own
+  // replays them from the first, and closes once it has them.
+  backfill(upto) {
+    const id = this.id, past = [], ws = new WebSocket(socketUrl());
+    const done = () => {
+      ws.onmessage = null;
+      ws.close();
+      if (this.id !== id || past.length === 0) return;
+      const first = $("log").firstChild; // steps played since the rejoin
+      for (const m of past) this.logStep(m, first);
+      if (!first) this.showStep(past[past.length - 1]);
+    };
+    ws.onopen = () => ws.send(JSON.stringify({ v: PROTOCOL, type: "watch", trial: id }));
+    ws.onmessage = (e) => {
+      const m = JSON.parse(e.data);
+      if (m.type === "step" && m.step < upto) past.push(m);
+      if (past.length >= upto || m.type === "ended" || m.type === "error") done();
+    };
+  },
+  // Steps, ticks and score so far. A manual trial counts its grid steps
+  // against the episode's limit and its ticks (idle ones too) against the
+  // trial's; a trial with an agent takes a grid step every tick.
+  count(m) {
+    const t = this.tally;
+    t.ticks = m.step + 1;
+    if (this.trial.mode !== "manual" || m.executed_action !== null) t.moves++;
+    t.score += m.r1;
+  },
+  showTally() {
+    const t = this.tally, manual = this.trial.mode === "manual";
+    $("st-step").textContent = t.moves;
+    $("st-max").textContent = manual ? this.trial.max_steps : this.trial.tick_limit;
+    $("st-ticks").hidden = !manual;
+    $("st-tick").textContent = t.ticks;
+    $("st-tick-max").textContent = this.trial.tick_limit;
+    $("st-score").textContent = t.score;
+  },
+  // A step's own figures: the count, the "Last step" panel, its log line.
+  record(m) {
+    this.count(m);
+    this.showTally();
+    this.showStep(m);
+    this.logStep(m);
+    // What a screen reader says of each step.
+    const moved = m.executed_action === null ? "nothing moved" : `moved ${actionName(m.executed_action).split(" ")[1]}`;
+    $("sr-step").textContent = `Step ${m.step + 1}: ${moved}, ${m.event.replace(/_/g, " ")}, reward ${fmt(m.reward)}, score ${this.tally.score}.`;
+  },
   showStep(m) {
-    $("st-step").textContent = m.step + 1;
     $("ls-human").textContent = actionName(m.human_action);
     const agent = this.trial.mode === "manual" ? `(suggests) ${actionName(m.agent_action)}` : actionName(m.agent_action);
     // A degraded step: the agent could not be reached and the fallback stood in.
@@ -156,8 +215,10 @@ export const Play = {
     $("ls-reward").textContent = `${fmt(m.reward)} · R1 ${m.r1} · R2 ${fmt(m.r2, 2)}`;
     $("ls-event").textContent = m.event.replace(/_/g, " ");
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
-    const bad = m.bad;
-    this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})${m.degraded ? " · degraded" : ""}`, bad || m.degraded ? "bad" : (m.event === "goal" ? "good" : ""));
+  },
+  logStep(m, before) {
+    this.log(`${m.step}: ${actionName(m.executed_action)} → ${m.event.replace(/_/g, " ")} (${fmt(m.reward)})${m.degraded ? " · degraded" : ""}`,
+      m.bad || m.degraded ? "bad" : (m.event === "goal" ? "good" : ""), before);
   },
   render(hint) {
     Grid.draw($("grid"), this.trial, this.frame, hint, this.crane, this.pose);
@@ -226,12 +287,13 @@ export const Play = {
     drawBars($("z1"), []);
     $("st-timer").textContent = "";
   },
-  log(text, cls) {
+  // Adds a line to the event log: at its end, or before line `before`.
+  log(text, cls, before) {
     const li = document.createElement("li");
     li.textContent = text;
     if (cls) li.className = cls;
     const log = $("log");
-    log.appendChild(li);
+    log.insertBefore(li, before || null);
     while (log.childElementCount > 200) log.removeChild(log.firstChild);
     log.scrollTop = log.scrollHeight;
   },
@@ -241,10 +303,12 @@ export const Play = {
     // another page of ours took the trial over: follow it instead.
     const refused = this.role === null && ["not_your_trial", "occupied", "not_allowed"].includes(m.code);
     if (m.code === "replaced") {
+      // Another page plays the trial now: this one watches it, and "Play
+      // here" takes the slot back (that page is then the one replaced).
       this.streamDone = true; // the gateway closes this socket; do not rejoin
-      this.stopTimer();
-      this.setConn("opened elsewhere", "bad");
-      toast(m.message);
+      toast(m.message + " — watching here; “Play here” takes it back");
+      this.open(this.id, true);
+      $("st-take").hidden = false;
       return;
     }
     if (refused) {
@@ -267,30 +331,78 @@ export const Play = {
     $("sum-outcome").textContent = trial.outcome || trial.state;
     $("sum-steps").textContent = m.steps;
     $("sum-ha").textContent = m.ha_interactions;
-    $("sum-aa").textContent = `${m.aa_followed} (${(100 * m.follow_rate).toFixed(1)} %)`;
+    // A manual trial keeps the surrogate's suggestions, but no agent acts.
+    $("sum-aa").textContent = trial.mode === "manual" ? "— (no agent acts in a manual trial)"
+      : `${m.aa_followed} (${(100 * m.follow_rate).toFixed(1)} %)`;
+    $("sum-score").textContent = m.score;
     $("sum-return").textContent = fmt(m.return);
     $("sum-success").textContent = m.success ? "yes" : "no";
     $("summary").hidden = false;
+    // The summary is a dialog that takes the focus (a screen reader reads
+    // it); not its buttons, which the space key would press.
+    $("summary-dialog").focus();
     $("summary").dataset.trialId = trial.id;
+    $("summary").dataset.mode = trial.mode;
+    $("st-stop").hidden = true;
     this.setConn("ended", "");
   },
 
-  // Watchers: steps arrive at once; show them one at a time.
+  // Watchers: steps arrive at once; the page keeps them all and shows
+  // them one at a time, forward, back, or from any step on the scrub bar.
   pump() {
     const r = this.replay;
-    if (r.timer || r.paused || r.queue.length === 0) return;
+    this.showReplay();
+    if (r.shown >= r.steps.length) {
+      if (r.end && !this.ended) this.finish(r.end);
+      return;
+    }
+    if (r.timer || r.paused) return;
     r.timer = setTimeout(() => { r.timer = null; this.advance(); this.pump(); }, Number($("rp-speed").value));
   },
   advance() {
-    const m = this.replay.queue.shift();
-    if (!m) return;
-    if (m.type === "ended") { this.finish(m.trial); return; }
+    const r = this.replay;
+    if (r.shown >= r.steps.length) return;
+    const m = r.steps[r.shown++];
     this.frame = m.frame;
     this.startMotion(m);
     this.render(null);
-    this.showStep(m);
-    this.replay.shown++;
-    $("rp-pos").textContent = `${this.replay.shown} shown, ${this.replay.queue.length} queued`;
+    this.record(m);
+    this.showReplay();
+  },
+  // Shows the world after `n` steps: the log, the tally and the last step's
+  // panel as they stood then.
+  seek(n) {
+    const r = this.replay;
+    if (!r.start) return;
+    r.shown = Math.max(0, Math.min(n, r.steps.length));
+    this.stopMotion();
+    this.ended = false;
+    $("summary").hidden = true;
+    this.tally = { ticks: 0, moves: 0, score: 0 };
+    this.clearStep();
+    $("log").innerHTML = "";
+    const shown = r.steps.slice(0, r.shown);
+    for (const m of shown) { this.count(m); this.logStep(m); }
+    if (shown.length) this.showStep(shown[shown.length - 1]);
+    this.showTally();
+    this.frame = shown.length ? shown[shown.length - 1].frame : r.start;
+    this.pose = this.frame.pose;
+    this.render(null);
+    this.showReplay();
+  },
+  pause() {
+    const r = this.replay;
+    r.paused = true;
+    clearTimeout(r.timer);
+    r.timer = null;
+    $("rp-play").textContent = "Play";
+  },
+  showReplay() {
+    const r = this.replay, total = r.steps.length;
+    $("rp-pos").textContent = `step ${r.shown} / ${total}${r.end ? "" : " so far"}`;
+    const bar = $("rp-scrub");
+    bar.max = total;
+    bar.value = r.shown;
   },
 
   startTimer(ms) {
@@ -323,6 +435,18 @@ export const Play = {
       this.held = null;
       this.send({ type: "hold", action: null });
     }
+  },
+  // Whether leaving the page would leave a trial waiting for this operator.
+  active() {
+    return this.id !== null && this.role === "operator" && !this.ended;
+  },
+  // Ends the trial for good (terminated); its `ended` message brings the
+  // summary.
+  async stop() {
+    if (!this.active()) return;
+    try {
+      await api(`/api/v1/trials/${this.id}/stop`, { token: store.token(this.id) });
+    } catch (e) { toast("stop: " + e.message); }
   },
   showAssist(a) {
     $("as-c1").value = a.c1; $("as-c1-v").textContent = fmt(a.c1);
@@ -373,10 +497,19 @@ $("as-apply").addEventListener("click", () => {
 });
 $("rp-play").addEventListener("click", () => {
   const r = Play.replay;
-  r.paused = !r.paused;
-  $("rp-play").textContent = r.paused ? "Play" : "Pause";
+  if (!r.paused) { Play.pause(); return; }
+  r.paused = false;
+  $("rp-play").textContent = "Pause";
+  // Played from the end: from the start again.
+  if (r.end && r.shown >= r.steps.length) Play.seek(0);
   Play.pump();
 });
-$("rp-step").addEventListener("click", () => { Play.advance(); });
+$("rp-step").addEventListener("click", () => { Play.pause(); Play.advance(); Play.pump(); });
+$("rp-back").addEventListener("click", () => { Play.pause(); Play.seek(Play.replay.shown - 1); });
+$("rp-scrub").addEventListener("input", () => { Play.pause(); Play.seek(Number($("rp-scrub").value)); });
+$("st-stop").addEventListener("click", () => Play.stop());
+$("st-take").addEventListener("click", () => Play.open(Play.id, false));
 $("sum-lobby").addEventListener("click", () => { location.hash = "#/lobby"; });
-$("sum-again").addEventListener("click", () => { startTrial(Lobby.lastMode || "manual"); });
+$("sum-close").addEventListener("click", () => { $("summary").hidden = true; });
+// Another episode of the same kind as the one that ended.
+$("sum-again").addEventListener("click", () => { startTrial($("summary").dataset.mode || "manual"); });

@@ -17,6 +17,9 @@ export const Research = {
         tr.insertCell().textContent = j.stage;
         tr.insertCell().textContent = j.state + (j.error ? `: ${j.error}` : "");
         tr.insertCell().textContent = j.model_version || "—";
+        // The job's own evaluation (what its gate compared).
+        const result = Object.entries(j.metrics || {}).sort().map(([k, v]) => `${k} ${fmt(v, 3)}`).join(", ");
+        const res = tr.insertCell(); res.textContent = result || "—"; res.className = "result";
         const act = tr.insertCell();
         act.appendChild(button("Curves", () => this.follow(j.id), "secondary"));
         if (j.state === "running" || j.state === "queued") act.appendChild(button("Cancel", () => api(`/api/v1/jobs/${j.id}/cancel`, {}).then(() => this.refresh(), (e) => toast(e.message))));
@@ -39,16 +42,33 @@ export const Research = {
       });
     } catch (e) { toast("models: " + e.message); }
   },
+  rows: [],
   async trials() {
     try {
       const { trials } = await api("/api/v1/trials");
-      fillTable("research-trials", trials.slice(0, 300), (tr, t) => {
-        const cells = [shortId(t.id), t.mode, t.operator || t.human || "—", t.agent || "—", t.outcome || t.state,
-          t.metrics.steps, t.metrics.ha_interactions, t.metrics.aa_followed, fmt(t.metrics.return)];
-        cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i >= 5) td.className = "num"; });
-        tr.insertCell().appendChild(watchButton(t.id));
-      });
+      this.rows = trials.slice(0, 300).map(row);
+      this.show();
     } catch (e) { toast("trials: " + e.message); }
+  },
+  // The rows the filter lets through: every word must be in a row.
+  shown() {
+    const words = $("rt-filter").value.toLowerCase().split(/\s+/).filter(Boolean);
+    return this.rows.filter((r) => words.every((w) => r.cells.join(" ").toLowerCase().includes(w)));
+  },
+  show() {
+    fillTable("research-trials", this.shown(), (tr, r) => {
+      tr.dataset.trialId = r.id;
+      r.cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (NUMERIC.has(COLUMNS[i])) td.className = "num"; });
+      tr.insertCell().appendChild(watchButton(r.id));
+    });
+  },
+  // The trials shown, as CSV (the full id, the creation time in ISO 8601).
+  exportCsv() {
+    const quote = (v) => /[",\n]/.test(String(v)) ? `"${String(v).replace(/"/g, '""')}"` : String(v);
+    const lines = [COLUMNS.map(quote).join(",")].concat(this.shown().map((r) => r.raw.map(quote).join(",")));
+    const a = $("rt-download");
+    a.href = "data:text/csv;charset=utf-8," + encodeURIComponent(lines.join("\n") + "\n");
+    a.click();
   },
   follow(id) {
     if (this.source) this.source.close();
@@ -71,6 +91,29 @@ export const Research = {
   },
 };
 
+// The trials table's columns, and one trial's row: what it shows, and the
+// values the export writes. A simulated trial's human is its preset; the
+// operator who started it is not who played.
+const COLUMNS = ["trial", "created", "mode", "human", "agent", "outcome", "steps", "ha_interactions",
+  "aa_followed", "follow_rate", "score", "return", "success"];
+const NUMERIC = new Set(["steps", "ha_interactions", "aa_followed", "follow_rate", "score", "return"]);
+function row(t) {
+  const m = t.metrics, human = t.mode === "simulated" ? t.human : (t.operator || t.human || "—");
+  const created = t.created_ms ? new Date(t.created_ms) : null;
+  const ended = t.state === "ended";
+  const follow = m.ha_interactions ? (100 * m.follow_rate).toFixed(1) : "—";
+  const success = ended ? (m.success ? "yes" : "no") : "—";
+  return {
+    id: t.id,
+    cells: [shortId(t.id), created ? created.toLocaleString() : "—", t.mode, human, t.agent || "—", t.outcome || t.state,
+      m.steps, m.ha_interactions, m.aa_followed, follow, m.score, fmt(m.return), success],
+    raw: [t.id, created ? created.toISOString() : "", t.mode, human, t.agent, t.outcome || t.state,
+      m.steps, m.ha_interactions, m.aa_followed, m.follow_rate, m.score, m.return, ended ? m.success : ""],
+  };
+}
+
+$("rt-filter").addEventListener("input", () => Research.show());
+$("rt-export").addEventListener("click", () => Research.exportCsv());
 $("jobs-refresh").addEventListener("click", () => Research.refresh());
 $("job-form").addEventListener("submit", async (e) => {
   e.preventDefault();

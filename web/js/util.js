@@ -19,6 +19,8 @@ export const store = {
   tokens() { try { return JSON.parse(localStorage.getItem("tandem.tokens") || "{}"); } catch { return {}; } },
   token(id) { return this.tokens()[id]; },
   setToken(id, token) { const t = this.tokens(); t[id] = token; localStorage.setItem("tandem.tokens", JSON.stringify(t)); },
+  options() { try { return JSON.parse(localStorage.getItem("tandem.options") || "{}"); } catch { return {}; } },
+  setOptions(values) { localStorage.setItem("tandem.options", JSON.stringify(values)); },
   dropToken(id) { const t = this.tokens(); delete t[id]; localStorage.setItem("tandem.tokens", JSON.stringify(t)); },
 };
 

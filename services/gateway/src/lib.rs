@@ -33,12 +33,15 @@ mod session;
 pub mod view;
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use axum::Router;
 use axum::middleware;
 use axum::routing::{get, post};
 use axum::serve::ListenerExt;
+use tandem_proto::v1;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
@@ -55,6 +58,10 @@ use crate::login::Logins;
 /// holds a gRPC stream and about 130 KB).
 pub const MAX_SESSIONS: usize = 1024;
 
+/// How long a trial waits, by default, for its operator's page to come back
+/// before the gateway stops it.
+pub const ABANDON_AFTER: Duration = Duration::from_secs(600);
+
 /// What a gateway accepts: the hosts and origins of [`guard`], and how many
 /// WebSocket sessions at once.
 #[derive(Debug, Clone)]
@@ -67,6 +74,10 @@ pub struct GatewayOptions {
     pub logins: Option<Guard>,
     /// Whether the web UI is served over HTTPS (its cookie is `Secure`).
     pub https: bool,
+    /// A trial whose operator's page closed and did not come back within
+    /// this long is stopped (terminated): a lockstep trial without a human
+    /// timeout would otherwise wait for ever. `None`: trials wait.
+    pub abandon_after: Option<Duration>,
 }
 
 impl Default for GatewayOptions {
@@ -76,6 +87,7 @@ impl Default for GatewayOptions {
             max_sessions: MAX_SESSIONS,
             logins: None,
             https: false,
+            abandon_after: Some(ABANDON_AFTER),
         }
     }
 }
@@ -92,10 +104,14 @@ struct Inner {
     /// The registry, served beside the trainer.
     registry: Option<ModelRegistryClient<AuthChannel>>,
     claims: Claims,
-    /// Per trial, how to end the operator session that holds it now, so a
+    /// Per trial, the operator session that holds it now (a number, and how
+    /// to end it), so a
     /// page that comes back (a reload, a dropped network the gateway has not
     /// noticed yet) takes the human slot over.
-    operators: Mutex<HashMap<String, oneshot::Sender<()>>>,
+    operators: Mutex<HashMap<String, (u64, oneshot::Sender<()>)>>,
+    /// The number of the next operator session.
+    sessions_started: AtomicU64,
+    abandon_after: Option<Duration>,
     stop: watch::Sender<bool>,
     access: Arc<Access>,
     /// One permit per open WebSocket session.
@@ -125,6 +141,8 @@ impl Gateway {
                 trainer: trainer.map(TrainerClient::new),
                 claims: Claims::default(),
                 operators: Mutex::new(HashMap::new()),
+                sessions_started: AtomicU64::new(0),
+                abandon_after: options.abandon_after,
                 stop: watch::channel(false).0,
                 access: Arc::new(options.access),
                 sessions: Arc::new(Semaphore::new(options.max_sessions)),
@@ -190,19 +208,56 @@ impl Gateway {
     }
 
     /// Ends the session holding `trial`'s human slot, if any, and registers
-    /// a new one; the receiver fires when a later session takes over.
-    fn take_over(&self, trial: &str) -> oneshot::Receiver<()> {
+    /// a new one: its number, and a receiver that fires when a later
+    /// session takes over.
+    fn take_over(&self, trial: &str) -> (u64, oneshot::Receiver<()>) {
         let (tx, rx) = oneshot::channel();
+        let session = self.inner.sessions_started.fetch_add(1, Ordering::Relaxed);
         let old = self
             .inner
             .operators
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .insert(trial.to_owned(), tx);
-        if let Some(old) = old {
+            .insert(trial.to_owned(), (session, tx));
+        if let Some((_, old)) = old {
             let _ = old.send(());
         }
-        rx
+        (session, rx)
+    }
+
+    /// Operator session `session` of `trial` ended with its page gone:
+    /// unless another session joins the trial within the abandon time, the
+    /// trial is stopped.
+    fn abandoned(&self, trial: &str, session: u64) {
+        let Some(after) = self.inner.abandon_after else {
+            return;
+        };
+        let (gw, trial) = (self.clone(), trial.to_owned());
+        tokio::spawn(async move {
+            tokio::time::sleep(after).await;
+            let last = {
+                let mut operators = gw.inner.operators.lock().unwrap_or_else(|e| e.into_inner());
+                let last = operators.get(&trial).is_some_and(|(s, _)| *s == session);
+                if last {
+                    operators.remove(&trial);
+                }
+                last
+            };
+            if !last {
+                return;
+            }
+            let stop = v1::TerminateTrialRequest { id: trial.clone() };
+            match gw.orchestrator().terminate_trial(stop).await {
+                Ok(_) => {
+                    gw.claims().forget(&trial);
+                    tracing::info!(trial = %trial, after_s = after.as_secs_f64(), "stopped a trial its operator's page left");
+                }
+                // Ended meanwhile, or the orchestrator cannot be reached.
+                Err(e) => {
+                    tracing::debug!(trial = %trial, error = %e, "could not stop an abandoned trial")
+                }
+            }
+        });
     }
 
     /// Forgets the session of an ended trial.

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use tandem_gateway::guard::Access;
-use tandem_gateway::{Gateway, GatewayOptions, MAX_SESSIONS};
+use tandem_gateway::{ABANDON_AFTER, Gateway, GatewayOptions, MAX_SESSIONS};
 use tandem_serving::auth::Guard;
 use tokio::sync::watch;
 
@@ -56,6 +56,10 @@ pub struct WebArgs {
     /// WebSocket sessions open at once, at most.
     #[arg(long, default_value_t = MAX_SESSIONS)]
     max_sessions: usize,
+    /// Seconds a trial waits for its operator's page to come back after it
+    /// closed before the web UI stops the trial (0: it waits for ever).
+    #[arg(long, default_value_t = ABANDON_AFTER.as_secs())]
+    abandon_after: u64,
     /// Serve the web UI without logins on an address other machines reach
     /// (refused otherwise): anyone who reaches it may start, play and stop
     /// trials and start training jobs. With `--tokens` it has logins.
@@ -91,6 +95,8 @@ impl WebArgs {
             max_sessions: self.max_sessions,
             logins: None,
             https: false,
+            abandon_after: (self.abandon_after > 0)
+                .then(|| Duration::from_secs(self.abandon_after)),
         }
     }
 }

@@ -71,7 +71,12 @@ pub(super) async fn play(
             name: claim.operator.clone(),
         })),
     };
-    let mut replaced = gw.take_over(trial_id);
+    let (session, mut replaced) = gw.take_over(trial_id);
+    // The page went away: the trial waits for it to come back, for a time.
+    let gone = || {
+        gw.abandoned(trial_id, session);
+        Ok(Exit::Closed)
+    };
     let (mut frames, requests) = join_when_free(&mut orchestrator, join).await?;
     let welcome = ServerMessage::Welcome {
         role: Role::Operator,
@@ -81,7 +86,7 @@ pub(super) async fn play(
         crane: board.crane(),
     };
     if !send(socket, &welcome).await {
-        return Ok(Exit::Closed);
+        return gone();
     }
     tracing::info!(trial = %trial_id, operator = %claim.operator, "operator joined");
     let tick = match claim.timing {
@@ -176,7 +181,7 @@ pub(super) async fn play(
                 }
             },
             received = receive(socket) => match received {
-                Received::Gone => return Ok(Exit::Closed),
+                Received::Gone => return gone(),
                 Received::Nothing => None,
                 Received::Refused(e) => Some(e.into()),
                 Received::Message(m) => operator_message(m, tick.is_some(), &mut turn, &mut held, &requests).await,
@@ -185,7 +190,7 @@ pub(super) async fn play(
         if let Some(reply) = reply
             && !send(socket, &reply).await
         {
-            return Ok(Exit::Closed);
+            return gone();
         }
     }
 }
