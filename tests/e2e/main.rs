@@ -6,6 +6,7 @@ mod abandon;
 mod auth;
 mod browser;
 mod browser_access;
+mod browser_models;
 mod browser_play;
 mod browser_research;
 mod browser_support;

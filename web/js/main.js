@@ -21,6 +21,7 @@ function applyLogin() {
   const operator = me.role === "operator";
   $("view-login").hidden = true;
   $("nav-research").hidden = operator;
+  Research.admin = !me.logins || me.role === "admin";
   $("logout").hidden = !me.name;
   if (me.name) {
     $("who").textContent = `${me.name} (${me.role})`;

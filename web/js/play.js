@@ -6,6 +6,7 @@ import { Crane } from "./crane.js";
 import { Grid, drawBars } from "./grid.js";
 import { api } from "./api.js";
 import { startTrial } from "./lobby.js";
+import { Replay } from "./replay.js";
 import { route } from "./router.js";
 
 const PROTOCOL = 1;
@@ -347,64 +348,6 @@ export const Play = {
     this.setConn("ended", "");
   },
 
-  // Watchers: steps arrive at once; the page keeps them all and shows
-  // them one at a time, forward, back, or from any step on the scrub bar.
-  pump() {
-    const r = this.replay;
-    this.showReplay();
-    if (r.shown >= r.steps.length) {
-      if (r.end && !this.ended) this.finish(r.end);
-      return;
-    }
-    if (r.timer || r.paused) return;
-    r.timer = setTimeout(() => { r.timer = null; this.advance(); this.pump(); }, Number($("rp-speed").value));
-  },
-  advance() {
-    const r = this.replay;
-    if (r.shown >= r.steps.length) return;
-    const m = r.steps[r.shown++];
-    this.frame = m.frame;
-    this.startMotion(m);
-    this.render(null);
-    this.record(m);
-    this.showReplay();
-  },
-  // Shows the world after `n` steps: the log, the tally and the last step's
-  // panel as they stood then.
-  seek(n) {
-    const r = this.replay;
-    if (!r.start) return;
-    r.shown = Math.max(0, Math.min(n, r.steps.length));
-    this.stopMotion();
-    this.ended = false;
-    $("summary").hidden = true;
-    this.tally = { ticks: 0, moves: 0, score: 0 };
-    this.clearStep();
-    $("log").innerHTML = "";
-    const shown = r.steps.slice(0, r.shown);
-    for (const m of shown) { this.count(m); this.logStep(m); }
-    if (shown.length) this.showStep(shown[shown.length - 1]);
-    this.showTally();
-    this.frame = shown.length ? shown[shown.length - 1].frame : r.start;
-    this.pose = this.frame.pose;
-    this.render(null);
-    this.showReplay();
-  },
-  pause() {
-    const r = this.replay;
-    r.paused = true;
-    clearTimeout(r.timer);
-    r.timer = null;
-    $("rp-play").textContent = "Play";
-  },
-  showReplay() {
-    const r = this.replay, total = r.steps.length;
-    $("rp-pos").textContent = `step ${r.shown} / ${total}${r.end ? "" : " so far"}`;
-    const bar = $("rp-scrub");
-    bar.max = total;
-    bar.value = r.shown;
-  },
-
   startTimer(ms) {
     this.stopTimer();
     if (!ms || (this.timing && this.timing.mode === "realtime")) return;
@@ -458,6 +401,7 @@ export const Play = {
     $("assist-note").textContent = adjustable ? "you may change it" : "fixed for this trial";
   },
 };
+Object.assign(Play, Replay);
 
 // Fields that take typing keep their arrow keys; on anything else (the c1/c2
 // sliders, the override box) the arrows steer the arm, not the control.

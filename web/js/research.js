@@ -7,6 +7,9 @@ import { button, watchButton } from "./lobby.js";
 
 export const Research = {
   source: null,
+  // Whether this page may promote and roll back models (an admin, or a
+  // gateway without logins).
+  admin: true,
   async refresh() {
     this.trials();
     this.models();
@@ -38,7 +41,14 @@ export const Research = {
           gate ? fmt(gate.candidate, 3) : "—",
           gate && gate.live_version ? `${fmt(gate.live, 3)} (v${gate.live_version})` : "—", metrics || "—"];
         cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i === 4 || i === 5) td.className = "num"; });
+        tr.dataset.version = `${m.name}:${m.version}`;
         if (m.live) tr.classList.add("live");
+        const act = tr.insertCell();
+        if (!this.admin) return;
+        const done = () => this.models();
+        const failed = (e) => toast(e.message);
+        if (!m.live) act.appendChild(button("Promote", () => api(`/api/v1/models/${m.name}/promote`, { version: m.version }).then(done, failed)));
+        else act.appendChild(button("Roll back", () => api(`/api/v1/models/${m.name}/rollback`, {}).then(done, failed), "secondary"));
       });
     } catch (e) { toast("models: " + e.message); }
   },

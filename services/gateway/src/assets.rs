@@ -29,6 +29,7 @@ const FILES: &[(&str, &str, &str)] = &[
     js!("lobby"),
     js!("main"),
     js!("play"),
+    js!("replay"),
     js!("research"),
     js!("router"),
     js!("util"),

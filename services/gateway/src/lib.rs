@@ -170,6 +170,8 @@ impl Gateway {
             .route("/api/v1/jobs/{id}/progress", get(jobs::job_progress))
             .route("/api/v1/jobs/{id}/cancel", post(jobs::cancel_job))
             .route("/api/v1/models", get(models::list_models))
+            .route("/api/v1/models/{name}/promote", post(models::promote))
+            .route("/api/v1/models/{name}/rollback", post(models::rollback))
             .route("/api/v1/login", post(login::login))
             .route("/api/v1/logout", post(login::logout))
             .route("/api/v1/me", get(login::me))

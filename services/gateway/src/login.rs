@@ -3,7 +3,8 @@
 //! cookie (`HttpOnly`, `SameSite=Strict`); every other API call and the
 //! WebSocket need it. An **operator** then sees, starts, claims, plays,
 //! watches and stops only trials in its own name; the research page's
-//! trials, jobs and models need a **researcher**. A participant link is an
+//! trials, jobs and models need a **researcher**, promoting and rolling back
+//! a model an **admin**. A participant link is an
 //! operator's token in the page's URL fragment (`/#/login/TOKEN`, made by
 //! `tandem token add NAME --role operator --link URL`), which the browser
 //! never sends to a server: the page logs in with it and drops it from the
@@ -76,7 +77,11 @@ fn public(path: &str) -> bool {
 
 /// The role a route needs beyond being logged in.
 fn needs(path: &str) -> Role {
-    if path.starts_with("/api/v1/jobs") || path.starts_with("/api/v1/models") {
+    if path.starts_with("/api/v1/models/")
+        && (path.ends_with("/promote") || path.ends_with("/rollback"))
+    {
+        Role::Admin
+    } else if path.starts_with("/api/v1/jobs") || path.starts_with("/api/v1/models") {
         Role::Researcher
     } else {
         Role::Operator
@@ -254,6 +259,8 @@ mod tests {
         assert!(!public("/api/v1/trials") && !public("/api/v1/ws"));
         assert_eq!(needs("/api/v1/jobs/x/cancel"), Role::Researcher);
         assert_eq!(needs("/api/v1/models"), Role::Researcher);
+        assert_eq!(needs("/api/v1/models/shared/promote"), Role::Admin);
+        assert_eq!(needs("/api/v1/models/shared/rollback"), Role::Admin);
         assert_eq!(needs("/api/v1/trials"), Role::Operator);
         let ada = Caller {
             name: "ada".into(),

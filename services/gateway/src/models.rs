@@ -1,15 +1,19 @@
 //! The research page's models: every version in the registry, which one of
 //! each name is live, and how each job's candidate compared with the live
 //! version on the job's own evaluation, so a candidate's numbers are seen
-//! before anyone promotes it (`tandem model promote`, an admin's command).
+//! before anyone promotes it; and promoting or rolling back, an admin's
+//! (as `tandem model promote` and `tandem model rollback`).
 
 use std::collections::BTreeMap;
 
 use axum::Json;
-use axum::extract::State;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::Serialize;
 use tandem_proto::v1;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_serving::auth::AuthChannel;
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -77,17 +81,20 @@ impl ModelView {
     }
 }
 
-/// `GET /api/v1/models`: every version, by name, newest first.
-pub async fn list_models(
-    State(gw): State<Gateway>,
-) -> Result<Json<BTreeMap<&'static str, Vec<ModelView>>>, ApiError> {
-    let mut registry = gw.registry().ok_or_else(|| {
+fn registry(gw: &Gateway) -> Result<ModelRegistryClient<AuthChannel>, ApiError> {
+    gw.registry().ok_or_else(|| {
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             "this gateway has no registry to ask (start it with a trainer)",
         )
-    })?;
-    let versions = registry
+    })
+}
+
+/// `GET /api/v1/models`: every version, by name, newest first.
+pub async fn list_models(
+    State(gw): State<Gateway>,
+) -> Result<Json<BTreeMap<&'static str, Vec<ModelView>>>, ApiError> {
+    let versions = registry(&gw)?
         .list(v1::ListModelsRequest::default())
         .await?
         .into_inner()
@@ -95,6 +102,41 @@ pub async fn list_models(
     let mut views: Vec<ModelView> = versions.iter().map(ModelView::new).collect();
     views.sort_by(|a, b| a.name.cmp(&b.name).then(b.version.cmp(&a.version)));
     Ok(Json(BTreeMap::from([("models", views)])))
+}
+
+/// What `POST /api/v1/models/{name}/promote` takes.
+#[derive(Debug, serde::Deserialize)]
+pub struct PromoteBody {
+    /// The version to make live.
+    pub version: u32,
+}
+
+/// `POST /api/v1/models/{name}/promote` `{"version"}`: makes that version
+/// `NAME@live`; the version now live.
+pub async fn promote(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+    body: Result<Json<PromoteBody>, JsonRejection>,
+) -> Result<Json<ModelView>, ApiError> {
+    let Json(PromoteBody { version }) = body?;
+    let live = registry(&gw)?
+        .promote(v1::PromoteRequest { name, version })
+        .await?
+        .into_inner();
+    Ok(Json(ModelView::new(&live)))
+}
+
+/// `POST /api/v1/models/{name}/rollback`: makes the version live before the
+/// current one live again; the version now live.
+pub async fn rollback(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+) -> Result<Json<ModelView>, ApiError> {
+    let live = registry(&gw)?
+        .rollback(v1::RollbackRequest { name })
+        .await?
+        .into_inner();
+    Ok(Json(ModelView::new(&live)))
 }
 
 #[cfg(test)]

@@ -1,0 +1,148 @@
+//! The research page's models in headless Chromium, with logins (issue 15,
+//! defect 8): an admin promotes a candidate from the page and rolls it
+//! back; a researcher sees the same table without the buttons, and the
+//! gateway refuses the call.
+
+use serde_json::json;
+use tandem_env::GridConfig;
+use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
+use tandem_proto::v1;
+use tandem_proto::v1::model_registry_client::ModelRegistryClient;
+use tandem_serving::auth::{Bearer, Role, add_token, authed};
+use tempfile::TempDir;
+
+use crate::browser_support::Browser;
+use crate::support::{InProcess, cli, e2e};
+use crate::web::http_full;
+
+/// Which `pretrain` version the registry has live.
+async fn live(registry: &mut ModelRegistryClient<tandem_serving::auth::AuthChannel>) -> u32 {
+    let versions = registry
+        .list(v1::ListModelsRequest::default())
+        .await
+        .unwrap()
+        .into_inner()
+        .versions;
+    let live = versions.iter().find(|v| v.name == "pretrain" && v.live);
+    live.expect("a live pretrain").version
+}
+
+/// Logs the page in with `token` (a link) and opens the research page at
+/// its models.
+async fn research_as(b: &Browser, web: &str, token: &str) {
+    b.client
+        .goto(&format!("http://{web}/#/login/{token}"))
+        .await
+        .unwrap();
+    b.until("!document.getElementById('view-lobby').hidden")
+        .await;
+    b.open(web, "research").await;
+    b.until("document.querySelector('#model-table tr[data-version=\"pretrain:2\"]')")
+        .await;
+}
+
+#[test]
+fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
+    e2e(async move {
+        let data = TempDir::new().unwrap();
+        let tokens = data.path().join("tokens.json");
+        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
+        let root = add_token(&tokens, "root", Role::Admin).unwrap();
+        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
+        config.guard.tokens = Some(tokens.clone());
+        let up = InProcess::start(&config).await;
+        let web = up.web().to_owned();
+        let mut registry = ModelRegistryClient::new(authed(
+            up.channel().await,
+            Bearer::new(Some(&root)).unwrap(),
+        ));
+
+        // A candidate: an untrained net published as `pretrain`, not promoted.
+        let untrained = TempDir::new().unwrap();
+        let net = ActorCritic::new(
+            ActorCriticSpec::paper(GridConfig::default().feature_len()),
+            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
+        );
+        let features = Features::grid(GridConfig::default());
+        save_policy(
+            untrained.path(),
+            &net,
+            features,
+            json!({}),
+            Default::default(),
+        )
+        .unwrap();
+        let dir = untrained.path().to_str().unwrap();
+        let out = cli(
+            &up.addr,
+            &["model", "publish", "pretrain", dir, "--token", &root],
+        )
+        .await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(live(&mut registry).await, 1);
+
+        // A researcher sees the candidate and no buttons; the call is refused.
+        let b = Browser::start().await;
+        research_as(&b, &web, &rex).await;
+        assert_eq!(
+            b.eval("document.querySelectorAll('#model-table button').length")
+                .await,
+            0
+        );
+        let (_, headers, _) = http_full(
+            &web,
+            "POST",
+            "/api/v1/login",
+            &[],
+            Some(json!({ "token": rex })),
+        )
+        .await;
+        let cookie = headers["set-cookie"]
+            .to_str()
+            .unwrap()
+            .split(';')
+            .next()
+            .unwrap()
+            .to_owned();
+        let (status, _, body) = http_full(
+            &web,
+            "POST",
+            "/api/v1/models/pretrain/promote",
+            &[("cookie", &cookie)],
+            Some(json!({"version": 2})),
+        )
+        .await;
+        assert_eq!(status, 403, "{body}");
+        assert_eq!(live(&mut registry).await, 1);
+
+        // An admin promotes it from the page, then rolls it back.
+        b.click("logout").await;
+        b.until("!document.getElementById('view-login').hidden")
+            .await;
+        research_as(&b, &web, &root).await;
+        let row = |version: &str| {
+            format!(
+                "document.querySelector('#model-table tr[data-version=\"pretrain:{version}\"]')"
+            )
+        };
+        b.eval(&format!(
+            "({}.querySelector('button').click(), true)",
+            row("2")
+        ))
+        .await;
+        b.until(&format!("{}.classList.contains('live')", row("2")))
+            .await;
+        assert_eq!(live(&mut registry).await, 2);
+        b.screenshot("models-promoted").await;
+        b.eval(&format!(
+            "({}.querySelector('button').click(), true)",
+            row("2")
+        ))
+        .await;
+        b.until(&format!("{}.classList.contains('live')", row("1")))
+            .await;
+        assert_eq!(live(&mut registry).await, 1);
+        b.close().await;
+        up.stop().await;
+    });
+}
