@@ -104,10 +104,10 @@ struct Inner {
     /// The registry, served beside the trainer.
     registry: Option<ModelRegistryClient<AuthChannel>>,
     claims: Claims,
-    /// Per trial, the operator session that holds it now (a number, and how
-    /// to end it), so a
-    /// page that comes back (a reload, a dropped network the gateway has not
-    /// noticed yet) takes the human slot over.
+    /// Per trial, the operator session that holds it now (its number, and
+    /// how to end it), so a page that comes back (a reload, a dropped
+    /// network the gateway has not noticed yet) takes the human slot over,
+    /// and a trial whose last page left is stopped after `abandon_after`.
     operators: Mutex<HashMap<String, (u64, oneshot::Sender<()>)>>,
     /// The number of the next operator session.
     sessions_started: AtomicU64,
