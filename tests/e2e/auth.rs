@@ -18,6 +18,7 @@ use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tonic::Code;
 
+use crate::accounts::login_cookie;
 use crate::support::{InProcess, cli, e2e, open_join};
 use crate::web::{http, http_full};
 
@@ -187,22 +188,7 @@ fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
         let anonymous = json!({"mode": "manual", "operator": "ada"});
         let (status, body) = http(up.web(), "POST", "/api/v1/trials", Some(anonymous)).await;
         assert_eq!(status, 401, "{body}");
-        let (status, headers, body) = http_full(
-            up.web(),
-            "POST",
-            "/api/v1/login",
-            &[],
-            Some(json!({"token": ada})),
-        )
-        .await;
-        assert_eq!(status, 200, "{body}");
-        let cookie = headers["set-cookie"]
-            .to_str()
-            .unwrap()
-            .split(';')
-            .next()
-            .unwrap()
-            .to_owned();
+        let cookie = login_cookie(up.web(), &ada).await;
         let (status, _, body) = http_full(
             up.web(),
             "POST",

@@ -4,15 +4,14 @@
 //! gateway refuses the call.
 
 use serde_json::json;
-use tandem_env::GridConfig;
-use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
 use tandem_proto::v1;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_serving::auth::{Bearer, Role, add_token, authed};
 use tempfile::TempDir;
 
+use crate::accounts::{login_cookie, publish_untrained};
 use crate::browser_support::Browser;
-use crate::support::{InProcess, cli, e2e};
+use crate::support::{InProcess, e2e};
 use crate::web::http_full;
 
 /// Which `pretrain` version the registry has live.
@@ -58,27 +57,7 @@ fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
         ));
 
         // A candidate: an untrained net published as `pretrain`, not promoted.
-        let untrained = TempDir::new().unwrap();
-        let net = ActorCritic::new(
-            ActorCriticSpec::paper(GridConfig::default().feature_len()),
-            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
-        );
-        let features = Features::grid(GridConfig::default());
-        save_policy(
-            untrained.path(),
-            &net,
-            features,
-            json!({}),
-            Default::default(),
-        )
-        .unwrap();
-        let dir = untrained.path().to_str().unwrap();
-        let out = cli(
-            &up.addr,
-            &["model", "publish", "pretrain", dir, "--token", &root],
-        )
-        .await;
-        assert!(out.status.success(), "{out:?}");
+        publish_untrained(&up.addr, &root, false).await;
         assert_eq!(live(&mut registry).await, 1);
 
         // A researcher sees the candidate and no buttons; the call is refused.
@@ -89,21 +68,7 @@ fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
                 .await,
             0
         );
-        let (_, headers, _) = http_full(
-            &web,
-            "POST",
-            "/api/v1/login",
-            &[],
-            Some(json!({ "token": rex })),
-        )
-        .await;
-        let cookie = headers["set-cookie"]
-            .to_str()
-            .unwrap()
-            .split(';')
-            .next()
-            .unwrap()
-            .to_owned();
+        let cookie = login_cookie(&web, &rex).await;
         let (status, _, body) = http_full(
             &web,
             "POST",

@@ -3,6 +3,7 @@
 //! steps are checked against its own stream.
 
 mod abandon;
+mod accounts;
 mod auth;
 mod browser;
 mod browser_access;

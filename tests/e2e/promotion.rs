@@ -5,14 +5,13 @@
 //! the page shows the candidate's numbers first.
 
 use serde_json::json;
-use tandem_env::GridConfig;
-use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{self, ListJobsRequest, PrepareRequest, WatchJobRequest};
 use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
 use tempfile::TempDir;
 
+use crate::accounts::{login_cookie, publish_untrained};
 use crate::support::{InProcess, all, cli, e2e};
 use crate::web::http_full;
 
@@ -69,12 +68,7 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
         let mut agent = AgentClient::new(researcher.clone());
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
         // The researcher's page logs in.
-        let login = json!({ "token": rex });
-        let (status, headers, body) =
-            http_full(up.web(), "POST", "/api/v1/login", &[], Some(login)).await;
-        assert_eq!(status, 200, "{body}");
-        let cookie = headers["set-cookie"].to_str().unwrap();
-        let cookie = cookie.split(';').next().unwrap().to_owned();
+        let cookie = login_cookie(up.web(), &rex).await;
 
         // The Found case: a short job does not beat the shipped model, so it
         // stays a candidate and nothing serves it.
@@ -141,24 +135,7 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
 
         // Against a worse live model (an untrained net an admin put live),
         // the same job beats it and goes live by itself.
-        let untrained = TempDir::new().unwrap();
-        let net = ActorCritic::new(
-            ActorCriticSpec::paper(GridConfig::default().feature_len()),
-            &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
-        );
-        let features = Features::grid(GridConfig::default());
-        save_policy(
-            untrained.path(),
-            &net,
-            features,
-            json!({}),
-            Default::default(),
-        )
-        .unwrap();
-        let dir = untrained.path().to_str().unwrap();
-        let publish = ["model", "publish", "pretrain", dir, "--promote", "--token"];
-        let out = cli(&up.addr, &[&publish[..], &[&root]].concat()).await;
-        assert!(out.status.success(), "{out:?}");
+        publish_untrained(&up.addr, &root, true).await;
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:3");
         let job = page_job(up.web(), &cookie, &mut trainer).await;
         let gate = job.evaluation.clone().expect("the job's gate");

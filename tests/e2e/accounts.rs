@@ -1,0 +1,46 @@
+//! What the login and promotion tests share: a page's session cookie, and
+//! an untrained policy published to the registry.
+
+use serde_json::json;
+use tandem_env::GridConfig;
+use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
+use tempfile::TempDir;
+
+use crate::support::cli;
+use crate::web::http_full;
+
+/// Logs in to the web UI at `web` with `token`; the session cookie
+/// (`NAME=VALUE`) for the requests that follow.
+pub async fn login_cookie(web: &str, token: &str) -> String {
+    let login = json!({ "token": token });
+    let (status, headers, body) = http_full(web, "POST", "/api/v1/login", &[], Some(login)).await;
+    assert_eq!(status, 200, "{body}");
+    let cookie = headers["set-cookie"].to_str().unwrap();
+    cookie.split(';').next().unwrap().to_owned()
+}
+
+/// Publishes an untrained Stage I net (seed 7) as the next `pretrain`
+/// version, with an admin's `token`, made live when `promote`.
+pub async fn publish_untrained(addr: &str, token: &str, promote: bool) {
+    let untrained = TempDir::new().unwrap();
+    let net = ActorCritic::new(
+        ActorCriticSpec::paper(GridConfig::default().feature_len()),
+        &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(7),
+    );
+    let features = Features::grid(GridConfig::default());
+    save_policy(
+        untrained.path(),
+        &net,
+        features,
+        json!({}),
+        Default::default(),
+    )
+    .unwrap();
+    let dir = untrained.path().to_str().unwrap();
+    let mut args = vec!["model", "publish", "pretrain", dir, "--token", token];
+    if promote {
+        args.push("--promote");
+    }
+    let out = cli(addr, &args).await;
+    assert!(out.status.success(), "{out:?}");
+}
