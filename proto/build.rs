@@ -13,6 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "tandem/v1/encoder.proto",
         "tandem/v1/trainer.proto",
         "tandem/v1/registry.proto",
+        "tandem/v1/study.proto",
     ];
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     tonic_prost_build::configure()

@@ -38,6 +38,9 @@ wire_enum! {
     JobState => "JOB_STATE_" [Unspecified, Queued, Running, Succeeded, Failed, Cancelled],
     Operation => "OPERATION_" [Unspecified, None, Cut, Deposit],
     Fallback => "FALLBACK_" [Unspecified, Human, Hold, Planner],
+    StudyMode => "STUDY_MODE_" [Unspecified, Manual, Shared, Watch],
+    ParticipantStage => "PARTICIPANT_STAGE_" [Unspecified, Consent, Practice, Block, Questionnaire, Finished],
+    ExportFormat => "EXPORT_FORMAT_" [Unspecified, Csv, Jsonl],
 }
 
 /// The short name of `value` (empty for `*_UNSPECIFIED`).

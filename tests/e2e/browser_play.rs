@@ -23,6 +23,12 @@ pub async fn start(b: &Browser, web: &str, name: &str, button: &str, state: &str
     ))
     .await;
     b.click(button).await;
+    shown_trial(b, state).await
+}
+
+/// The id of the trial the play view shows once its connection says
+/// `state` (`playing`, `watching`).
+pub async fn shown_trial(b: &Browser, state: &str) -> String {
     b.until(&format!(
         "document.getElementById('st-conn').textContent === '{state}' && document.getElementById('st-trial').dataset.trialId"
     ))

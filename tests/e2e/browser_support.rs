@@ -163,11 +163,12 @@ impl Browser {
         }
     }
 
-    /// Presses and releases a key.
-    pub async fn press(&self, key: Key) {
+    /// Presses and releases a key (a [`Key`] or a character).
+    pub async fn press(&self, key: impl Into<char>) {
+        let value = key.into();
         let actions = KeyActions::new("keyboard".to_owned())
-            .then(KeyAction::Down { value: key.into() })
-            .then(KeyAction::Up { value: key.into() });
+            .then(KeyAction::Down { value })
+            .then(KeyAction::Up { value });
         self.client.perform_actions(actions).await.unwrap();
     }
 

@@ -7,9 +7,13 @@ mod accounts;
 mod auth;
 mod browser;
 mod browser_access;
+mod browser_agent;
+mod browser_claim;
 mod browser_models;
 mod browser_play;
 mod browser_research;
+mod browser_resume;
+mod browser_study;
 mod browser_support;
 mod config;
 mod faults;
@@ -672,6 +676,7 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
             "tandem.v1.Encoder",
             "tandem.v1.Trainer",
             "tandem.v1.ModelRegistry",
+            "tandem.v1.Studies",
         ] {
             let status = health
                 .check(tonic_health::pb::HealthCheckRequest {
@@ -1096,6 +1101,7 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
             "tandem.v1.Encoder",
             "tandem.v1.ModelRegistry",
             "tandem.v1.Orchestrator",
+            "tandem.v1.Studies",
             "tandem.v1.Trainer",
         ] {
             assert!(services.contains(&s), "{s} in {services:?}");

@@ -2,6 +2,7 @@
 
 import { $, fillTable, fmt, shortId, store, toast } from "./util.js";
 import { api } from "./api.js";
+import { Play } from "./play.js";
 
 export const Lobby = {
   lastMode: null,
@@ -72,9 +73,11 @@ function options(mode) {
 export async function startTrial(mode) {
   Lobby.lastMode = mode;
   try {
-    const started = await api("/api/v1/trials", options(mode));
+    const body = options(mode);
+    const started = await api("/api/v1/trials", body);
     if (started.token) {
       store.setToken(started.trial.id, started.token);
+      if (body.timing && body.timing.mode === "realtime") Play.countdownFor = started.trial.id;
       location.hash = `#/play/${started.trial.id}`;
     } else {
       location.hash = `#/watch/${started.trial.id}`;

@@ -10,7 +10,11 @@ import { api } from "./api.js";
 import { Lobby, operatorName } from "./lobby.js";
 import { Play } from "./play.js";
 import { Research } from "./research.js";
+import { Studies } from "./studies.js";
+import { Study } from "./study.js";
 import { route } from "./router.js";
+
+const VIEWS = ["lobby", "play", "research", "study"];
 
 // Who this page is on a gateway with logins (GET /api/v1/me).
 let me = { logins: false };
@@ -39,7 +43,18 @@ async function login(token) {
   } catch (e) { toast("log in: " + e.message); return false; }
 }
 
+// A participant's page (/p/CODE): the study's steps, and the play view for
+// its episodes (#/play/ID, #/watch/ID, so a reload rejoins).
+function showStudy() {
+  const r = route();
+  const view = r.name === "play" ? "play" : "study";
+  for (const v of VIEWS) $("view-" + v).hidden = v !== view;
+  if (r.name !== "play") { Play.close(); Study.refresh(); return; }
+  if (Play.id !== r.id) Play.open(r.id, r.watch || !store.token(r.id));
+}
+
 function show() {
+  if (Study.code) return showStudy();
   let r = route();
   if (r.name === "login") {
     // A participant link: log in, then drop the token from the address bar.
@@ -49,23 +64,23 @@ function show() {
     return;
   }
   if (me.logins && !me.name) {
-    for (const v of ["lobby", "play", "research"]) $("view-" + v).hidden = true;
+    for (const v of VIEWS) $("view-" + v).hidden = true;
     $("view-login").hidden = false;
     return;
   }
   if (r.name === "research" && me.role === "operator") r = { name: "lobby" };
-  for (const v of ["lobby", "play", "research"]) $("view-" + v).hidden = v !== r.name;
+  for (const v of VIEWS) $("view-" + v).hidden = v !== r.name;
   $("nav-lobby").classList.toggle("active", r.name === "lobby");
   $("nav-research").classList.toggle("active", r.name === "research");
   if (r.name !== "play") Play.close();
   if (r.name === "play" && Play.id !== r.id) Play.open(r.id, r.watch || !store.token(r.id));
   if (r.name === "lobby") Lobby.refresh();
-  if (r.name === "research") Research.refresh();
+  if (r.name === "research") { Research.refresh(); Studies.refresh(); }
 }
 
 // The page's state, for the browser tests and benchmarks to wait on (as
 // window.tandemLatencies): modules keep their names to themselves.
-window.tandem = { Play, Grid };
+window.tandem = { Play, Grid, Study };
 
 // Leaving a trial that waits for this operator (the lobby link, the
 // research page) asks first, and stops it: a lockstep trial without a human
@@ -94,6 +109,13 @@ $("logout").addEventListener("click", async () => {
   await api("/api/v1/logout", {}).catch(() => {});
   location.reload();
 });
-$("operator").value = store.operator();
-operatorName();
-api("/api/v1/me").then((m) => { me = m; applyLogin(); }, () => {}).finally(show);
+const participant = location.pathname.match(/^\/p\/([^/]+)$/);
+if (participant) {
+  Study.init(decodeURIComponent(participant[1]));
+  Play.socketQuery = `?participant=${encodeURIComponent(Study.code)}`;
+  show();
+} else {
+  $("operator").value = store.operator();
+  operatorName();
+  api("/api/v1/me").then((m) => { me = m; applyLogin(); }, () => {}).finally(show);
+}

@@ -10,7 +10,11 @@ import { Replay } from "./replay.js";
 import { route } from "./router.js";
 
 const PROTOCOL = 1;
-const KEYS = { ArrowLeft: 0, ArrowRight: 1, ArrowUp: 2, ArrowDown: 3, " ": -1 };
+// The arrows, and W A S D beside them (either case: Caps Lock on).
+const KEYS = { ArrowLeft: 0, ArrowRight: 1, ArrowUp: 2, ArrowDown: 3, " ": -1,
+  a: 0, d: 1, w: 2, s: 3, A: 0, D: 1, W: 2, S: 3 };
+// Seconds counted down before a real-time trial begins.
+const COUNTDOWN = 3;
 
 // Keypress-to-frame latencies (ms): from the key event to the end of drawing
 // the frame of the step it caused, and where the time went (the key event
@@ -22,7 +26,7 @@ window.tandemBreakdown = [];
 // read it: the arm passes through the poses between two key points).
 window.tandemArmLog = [];
 
-const socketUrl = () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/v1/ws`;
+const socketUrl = () => `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/v1/ws${Play.socketQuery}`;
 
 export const Play = {
   socket: null, trial: null, frame: null, role: null, timing: null,
@@ -31,6 +35,9 @@ export const Play = {
   tally: { ticks: 0, moves: 0, score: 0 },
   countdown: null, deadline: null, retries: 0, id: null, watchOnly: false,
   crane: null, pose: null, motion: null, machineTime: 0, shownHint: null,
+  // A participant's page opens its sockets with `?participant=CODE`; the
+  // trial whose start counts down first (a real-time one just made).
+  socketQuery: "", countdownFor: null, counting: null,
 
   open(id, watchOnly) {
     this.close();
@@ -48,9 +55,27 @@ export const Play = {
     // Keys belong to the grid, not to the lobby button that led here.
     if (document.activeElement instanceof HTMLElement) document.activeElement.blur();
     this.clearStep();
-    this.connect();
+    if (this.countdownFor === id) { this.countdownFor = null; this.countIn(); } else this.connect();
+  },
+  // 3, 2, 1 over the grid, then the page joins: a real-time trial's first
+  // tick comes when its operator joins, not before they are ready.
+  countIn() {
+    let left = COUNTDOWN;
+    const n = $("countdown-n");
+    $("countdown").hidden = false;
+    n.textContent = left;
+    this.counting = setInterval(() => {
+      if (--left > 0) { n.textContent = left; return; }
+      clearInterval(this.counting);
+      this.counting = null;
+      $("countdown").hidden = true;
+      this.connect();
+    }, 1000);
   },
   close() {
+    clearInterval(this.counting);
+    this.counting = null;
+    $("countdown").hidden = true;
     if (this.socket) { this.socket.onclose = null; this.socket.close(); this.socket = null; }
     this.setConn("closed", "");
     clearInterval(this.countdown);
@@ -137,6 +162,7 @@ export const Play = {
     this.frame = m.frame;
     if (!this.motion) this.pose = m.frame.pose;
     $("agent-now").textContent = this.trial.mode === "manual" ? "—" : actionName(m.agent_action);
+    this.showResponses(m.agent_responses);
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
     this.shownHint = m.agent_action;
     this.render(this.hintNow());
@@ -266,6 +292,18 @@ export const Play = {
       else { this.motion = null; this.pose = m.frame.pose; this.render(this.hintNow()); window.dispatchEvent(new Event("tandem:arrived")); }
     };
     this.motion.frame = requestAnimationFrame(tick);
+  },
+  // Under each pad button, what the agent does if that key is pressed (the
+  // key is the agent's input): shared trials, while a step waits.
+  showResponses(responses) {
+    const shown = this.trial.mode === "shared" && responses && responses.length === 5;
+    for (const b of $("pad").querySelectorAll("button")) {
+      let r = b.querySelector(".resp");
+      if (!r) { r = document.createElement("span"); r.className = "resp"; b.appendChild(r); }
+      const a = shown ? responses[Number(b.dataset.a) + 1] : undefined;
+      r.textContent = shown ? `agent ${actionName(a).split(" ")[0]}` : "";
+      r.dataset.action = shown ? String(a ?? -1) : "";
+    }
   },
   // The agent's outline while the trial waits for the operator (shared).
   hintNow() {

@@ -78,7 +78,7 @@ pub async fn list_trials(
         .iter()
         .map(|t| ListedTrial {
             claimed: gw.claims().is_claimed(&t.id),
-            trial: TrialView::new(t),
+            trial: gw.view(t),
         })
         // An operator sees its own trials only.
         .filter(|t| may_act(caller.as_ref(), &t.trial.operator, "see").is_ok())
@@ -98,7 +98,7 @@ pub async fn get_trial(
         .get_trial(v1::GetTrialRequest { id: id.clone() })
         .await?
         .into_inner();
-    let trial = TrialView::new(&trial);
+    let trial = gw.view(&trial);
     may_act(caller.as_ref().map(|c| &c.0), &trial.operator, "see")?;
     Ok(Json(ListedTrial {
         claimed: gw.claims().is_claimed(&id),
@@ -340,7 +340,7 @@ pub async fn start_trial(
     Ok((
         StatusCode::CREATED,
         Json(Started {
-            trial: TrialView::new(&trial),
+            trial: gw.view(&trial),
             token,
         }),
     ))
@@ -375,7 +375,7 @@ pub async fn claim_trial(
         .get_trial(v1::GetTrialRequest { id: id.clone() })
         .await?
         .into_inner();
-    let view = TrialView::new(&trial);
+    let view = gw.view(&trial);
     may_act(caller.as_ref(), &view.operator, "play")?;
     if !matches!(view.mode, Mode::Manual | Mode::Shared) {
         return Err(ApiError::new(
@@ -406,7 +406,9 @@ pub async fn claim_trial(
             view.human_timeout_ms
         )));
     }
-    let token = gw.claims().grant(&id, &operator, timing)?;
+    // The same operator claiming again (another device, a lost token)
+    // gets the claim back; another operator is refused while it holds.
+    let token = gw.claims().grant_or_renew(&id, &operator, timing)?;
     Ok(Json(Started {
         trial: view,
         token: Some(token),
@@ -439,7 +441,7 @@ pub async fn stop_trial(
             .get_trial(v1::GetTrialRequest { id: id.clone() })
             .await?
             .into_inner();
-        may_act(Some(caller), &TrialView::new(&trial).operator, "stop")?;
+        may_act(Some(caller), &gw.view(&trial).operator, "stop")?;
     }
     if gw.claims().is_claimed(&id) {
         gw.claims()
@@ -451,7 +453,7 @@ pub async fn stop_trial(
         .await?
         .into_inner();
     gw.claims().forget(&id);
-    Ok(Json(TrialView::new(&trial)))
+    Ok(Json(gw.view(&trial)))
 }
 
 #[cfg(test)]

@@ -32,6 +32,8 @@ const FILES: &[(&str, &str, &str)] = &[
     js!("replay"),
     js!("research"),
     js!("router"),
+    js!("studies"),
+    js!("study"),
     js!("util"),
     (
         "style.css",

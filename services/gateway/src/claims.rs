@@ -62,6 +62,30 @@ impl Claims {
         Ok(token)
     }
 
+    /// The token of `operator`'s claim on `trial`, made now if nobody
+    /// holds it (a participant's page that comes back gets its token again:
+    /// the participant's code is their credential).
+    ///
+    /// # Errors
+    /// [`ClaimError::Taken`] when another operator holds it.
+    pub fn grant_or_renew(
+        &self,
+        trial: &str,
+        operator: &str,
+        timing: Timing,
+    ) -> Result<String, ClaimError> {
+        {
+            let claims = self.by_trial.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(claim) = claims.get(trial) {
+                if claim.operator != operator {
+                    return Err(ClaimError::Taken(trial.to_owned()));
+                }
+                return Ok(claim.token.clone());
+            }
+        }
+        self.grant(trial, operator, timing)
+    }
+
     /// The claim that `token` opens.
     ///
     /// # Errors
@@ -72,6 +96,12 @@ impl Claims {
             Some(c) if c.token == token => Ok(c.clone()),
             _ => Err(ClaimError::NotYours(trial.to_owned())),
         }
+    }
+
+    /// The operator who holds `trial`, if one does.
+    pub fn operator_of(&self, trial: &str) -> Option<String> {
+        let claims = self.by_trial.lock().unwrap_or_else(|e| e.into_inner());
+        claims.get(trial).map(|c| c.operator.clone())
     }
 
     /// Whether someone holds `trial`.

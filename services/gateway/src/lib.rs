@@ -30,6 +30,7 @@ pub mod login;
 pub mod models;
 pub mod protocol;
 mod session;
+pub mod study;
 pub mod view;
 
 use std::collections::HashMap;
@@ -44,6 +45,7 @@ use axum::serve::ListenerExt;
 use tandem_proto::v1;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::studies_client::StudiesClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_serving::auth::{AuthChannel, Guard};
 use tandem_serving::tls::ServerTls;
@@ -100,6 +102,8 @@ pub struct Gateway {
 
 struct Inner {
     orchestrator: OrchestratorClient<AuthChannel>,
+    /// The orchestrator's studies.
+    studies: StudiesClient<AuthChannel>,
     trainer: Option<TrainerClient<AuthChannel>>,
     /// The registry, served beside the trainer.
     registry: Option<ModelRegistryClient<AuthChannel>>,
@@ -136,6 +140,7 @@ impl Gateway {
     ) -> Self {
         Self {
             inner: Arc::new(Inner {
+                studies: StudiesClient::new(orchestrator.clone()),
                 orchestrator: OrchestratorClient::new(orchestrator),
                 registry: trainer.clone().map(ModelRegistryClient::new),
                 trainer: trainer.map(TrainerClient::new),
@@ -157,6 +162,7 @@ impl Gateway {
     pub fn router(&self) -> Router {
         Router::new()
             .route("/", get(assets::index))
+            .route("/p/{code}", get(assets::index))
             .route("/assets/{file}", get(assets::file))
             .route("/healthz", get(|| async { "ok" }))
             .route(
@@ -175,6 +181,35 @@ impl Gateway {
             .route("/api/v1/login", post(login::login))
             .route("/api/v1/logout", post(login::logout))
             .route("/api/v1/me", get(login::me))
+            .route(
+                "/api/v1/studies",
+                get(study::research::list).post(study::research::create),
+            )
+            .route(
+                "/api/v1/studies/{name}/participants",
+                get(study::research::participants).post(study::research::add),
+            )
+            .route(
+                "/api/v1/studies/{name}/export",
+                get(study::research::export),
+            )
+            .route("/api/v1/participants/{code}", get(study::participant::get))
+            .route(
+                "/api/v1/participants/{code}/consent",
+                post(study::participant::consent),
+            )
+            .route(
+                "/api/v1/participants/{code}/episode",
+                post(study::participant::episode),
+            )
+            .route(
+                "/api/v1/participants/{code}/answers",
+                post(study::participant::answers),
+            )
+            .route(
+                "/api/v1/participants/{code}/trials",
+                get(study::participant::trials),
+            )
             .route("/api/v1/ws", get(session::upgrade))
             .fallback(api::not_found)
             .layer(middleware::from_fn_with_state(self.clone(), login::check))
@@ -187,6 +222,10 @@ impl Gateway {
 
     fn orchestrator(&self) -> OrchestratorClient<AuthChannel> {
         self.inner.orchestrator.clone()
+    }
+
+    fn studies(&self) -> StudiesClient<AuthChannel> {
+        self.inner.studies.clone()
     }
 
     fn trainer(&self) -> Option<TrainerClient<AuthChannel>> {
@@ -207,6 +246,19 @@ impl Gateway {
 
     fn claims(&self) -> &Claims {
         &self.inner.claims
+    }
+
+    /// A trial as the pages see it. Its operator is the joined client, else
+    /// the `operator` label, else the operator who claimed it here: a
+    /// researcher's trial stays its claimer's while their page is away.
+    fn view(&self, trial: &v1::Trial) -> view::TrialView {
+        let mut v = view::TrialView::new(trial);
+        if v.operator.is_empty()
+            && let Some(operator) = self.claims().operator_of(&trial.id)
+        {
+            v.operator = operator;
+        }
+        v
     }
 
     /// Ends the session holding `trial`'s human slot, if any, and registers

@@ -72,7 +72,36 @@ fn session_id(headers: &HeaderMap) -> Option<&str> {
 
 /// The routes a page may call before logging in.
 fn public(path: &str) -> bool {
-    !path.starts_with("/api/") || path == "/api/v1/login" || path == "/api/v1/me"
+    !path.starts_with("/api/")
+        || path == "/api/v1/login"
+        || path == "/api/v1/me"
+        // A participant's link is their credential.
+        || path.starts_with("/api/v1/participants/")
+}
+
+/// A study participant's page on a gateway with logins: the WebSocket
+/// opened with `?participant=CODE` (a code the studies know) plays with the
+/// tokens its episodes gave and watches only the participant's own trials.
+#[derive(Debug, Clone)]
+pub struct ParticipantPage(pub String);
+
+/// The participant code a WebSocket request names, if it is one.
+async fn participant_page(gw: &Gateway, uri: &axum::http::Uri) -> Option<ParticipantPage> {
+    if uri.path() != "/api/v1/ws" {
+        return None;
+    }
+    let code = uri
+        .query()?
+        .split('&')
+        .find_map(|kv| kv.strip_prefix("participant="))?;
+    let known = gw
+        .studies()
+        .get_participant(tandem_proto::v1::GetParticipantRequest {
+            code: code.to_owned(),
+        })
+        .await
+        .is_ok();
+    known.then(|| ParticipantPage(code.to_owned()))
 }
 
 /// The role a route needs beyond being logged in.
@@ -81,7 +110,10 @@ fn needs(path: &str) -> Role {
         && (path.ends_with("/promote") || path.ends_with("/rollback"))
     {
         Role::Admin
-    } else if path.starts_with("/api/v1/jobs") || path.starts_with("/api/v1/models") {
+    } else if path.starts_with("/api/v1/jobs")
+        || path.starts_with("/api/v1/models")
+        || path.starts_with("/api/v1/studies")
+    {
         Role::Researcher
     } else {
         Role::Operator
@@ -110,6 +142,8 @@ pub async fn check(State(gw): State<Gateway>, mut request: Request, next: Next) 
             .into_response();
         }
         request.extensions_mut().insert(caller);
+    } else if let Some(page) = participant_page(&gw, &request.uri().clone()).await {
+        request.extensions_mut().insert(page);
     } else if !public(&path) {
         return ApiError::new(
             StatusCode::UNAUTHORIZED,
@@ -256,7 +290,9 @@ mod tests {
     #[test]
     fn routes_need_their_roles() {
         assert!(public("/") && public("/assets/main.js") && public("/api/v1/login"));
-        assert!(!public("/api/v1/trials") && !public("/api/v1/ws"));
+        assert!(!public("/api/v1/trials") && !public("/api/v1/studies"));
+        assert!(public("/api/v1/participants/abc/episode") && !public("/api/v1/ws"));
+        assert_eq!(needs("/api/v1/studies/s/export"), Role::Researcher);
         assert_eq!(needs("/api/v1/jobs/x/cancel"), Role::Researcher);
         assert_eq!(needs("/api/v1/models"), Role::Researcher);
         assert_eq!(needs("/api/v1/models/shared/promote"), Role::Admin);

@@ -202,6 +202,10 @@ pub enum ServerMessage {
         frame: Frame,
         /// The agent's action if the operator does nothing (shared trials).
         agent_action: Option<u8>,
+        /// The agent's action for each key the operator may press, indexed
+        /// by the action + 1 (none, left, right, front, back); empty in a
+        /// trial without an agent.
+        agent_responses: Vec<Option<u8>>,
         /// The operator's latent code the agent sees.
         z1: Vec<f32>,
         /// Milliseconds until no action counts as the action (`null`: the

@@ -30,11 +30,11 @@ use tonic::Code;
 
 use crate::Gateway;
 use crate::error::ApiError;
-use crate::login::may_act;
+use crate::login::{ParticipantPage, may_act};
 use crate::protocol::{
     AssistView, ClientMessage, ErrorCode, MAX_MESSAGE, ProtocolError, ServerMessage, parse,
 };
-use crate::view::{Board, TrialView};
+use crate::view::Board;
 
 use metered::{MESSAGE_BURST, MESSAGES_PER_SECOND, Metered};
 use play::play;
@@ -45,9 +45,11 @@ use watching::watch_trial;
 pub async fn upgrade(
     State(gw): State<Gateway>,
     caller: Option<Extension<Caller>>,
+    participant: Option<Extension<ParticipantPage>>,
     ws: WebSocketUpgrade,
 ) -> Response {
     let caller = caller.map(|Extension(c)| c);
+    let participant = participant.map(|Extension(p)| p);
     let Ok(permit) = Arc::clone(&gw.inner.sessions).try_acquire_owned() else {
         let max = gw.inner.max_sessions;
         metrics::counter!("tandem_websocket_refused_total").increment(1);
@@ -61,7 +63,7 @@ pub async fn upgrade(
         .on_upgrade(move |socket| async move {
             metrics::gauge!("tandem_websocket_sessions").increment(1.0);
             metrics::counter!("tandem_websocket_sessions_total").increment(1);
-            run(gw, socket, caller).await;
+            run(gw, socket, caller, participant).await;
             metrics::gauge!("tandem_websocket_sessions").decrement(1.0);
             drop(permit);
         })
@@ -94,12 +96,23 @@ enum Exit {
     Done,
 }
 
-/// An operator logged in to the web UI watches only its own trials.
+/// An operator logged in to the web UI watches only its own trials; with
+/// logins, a page without one only its participant's.
 async fn may_watch(
     gw: &Gateway,
     caller: Option<&Caller>,
+    participant: Option<&ParticipantPage>,
     trial: &str,
 ) -> Result<(), ProtocolError> {
+    if let (None, Some(ParticipantPage(code))) = (caller, participant) {
+        if crate::study::participant::owns(gw, code, trial).await {
+            return Ok(());
+        }
+        return Err(ProtocolError::new(
+            ErrorCode::NotYourTrial,
+            "a participant's page watches only the participant's own trials",
+        ));
+    }
     let Some(caller) = caller.filter(|c| c.role == Role::Operator) else {
         return Ok(());
     };
@@ -111,7 +124,7 @@ async fn may_watch(
         .await
         .map_err(|s| ProtocolError::new(ErrorCode::NotFound, s.message().to_owned()))?
         .into_inner();
-    may_act(Some(caller), &TrialView::new(&found).operator, "watch")
+    may_act(Some(caller), &gw.view(&found).operator, "watch")
         .map_err(|e| ProtocolError::new(ErrorCode::NotYourTrial, e.message))
 }
 
@@ -155,8 +168,12 @@ async fn send(socket: &mut impl Socket, message: &ServerMessage) -> bool {
 }
 
 /// Serves one socket until the page goes or the gateway stops.
-async fn run<T>(gw: Gateway, socket: T, caller: Option<Caller>)
-where
+async fn run<T>(
+    gw: Gateway,
+    socket: T,
+    caller: Option<Caller>,
+    participant: Option<ParticipantPage>,
+) where
     T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
 {
     let mut socket = Metered::new(socket);
@@ -183,7 +200,7 @@ where
                 }
             }
             Received::Message(ClientMessage::Watch { trial }) => {
-                match may_watch(&gw, caller.as_ref(), &trial).await {
+                match may_watch(&gw, caller.as_ref(), participant.as_ref(), &trial).await {
                     Ok(()) => watch_trial(&gw, &mut socket, &trial, &mut stop).await,
                     Err(e) => Err(e),
                 }

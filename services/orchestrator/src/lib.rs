@@ -4,7 +4,8 @@
 //! the datastore (SQLite by default, PostgreSQL beyond one machine).
 //!
 //! [`Trials`] is the trial lifecycle; [`OrchestratorService`] and
-//! [`DatastoreService`] are its gRPC faces.
+//! [`DatastoreService`] are its gRPC faces; [`StudyService`] runs studies'
+//! participants through their trials.
 
 mod config;
 mod convert;
@@ -16,6 +17,7 @@ mod peers;
 mod recorder;
 mod replicas;
 mod service;
+mod study;
 mod trial;
 mod trials;
 
@@ -26,4 +28,5 @@ pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use recorder::{Record, Recorder};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};
+pub use study::StudyService;
 pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};

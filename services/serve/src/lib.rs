@@ -68,6 +68,16 @@ pub enum Command {
         #[command(flatten)]
         server: ServerArg,
     },
+    /// Studies: create one, make participant links, follow participants
+    /// (`tandem data export --study` writes their data).
+    Study {
+        /// What to do.
+        #[command(subcommand)]
+        command: client::StudyCommand,
+        /// Where the platform is.
+        #[command(flatten)]
+        server: ServerArg,
+    },
     /// The model registry.
     Model {
         /// What to do.
@@ -128,6 +138,7 @@ impl Command {
             Self::Trial { server, .. }
             | Self::Data { server, .. }
             | Self::Job { server, .. }
+            | Self::Study { server, .. }
             | Self::Model { server, .. } => Some(server.address().to_owned()),
             _ => None,
         };
@@ -140,6 +151,7 @@ impl Command {
                 Self::Trial { command, server } => client::trial(&command, &server).await,
                 Self::Data { command, server } => client::data(&command, &server).await,
                 Self::Job { command, server } => client::job(&command, &server).await,
+                Self::Study { command, server } => client::study(&command, &server).await,
                 Self::Model { command, server } => client::model(&command, &server).await,
                 Self::Token(command) => token(&command),
             }

@@ -14,13 +14,14 @@ use anyhow::{Context, Result};
 use tandem_agent::{AgentService, RegistrySource};
 use tandem_encoder::{EncoderModel, EncoderService};
 use tandem_models::Policy;
-use tandem_orchestrator::{DatastoreService, OrchestratorService};
+use tandem_orchestrator::{DatastoreService, OrchestratorService, StudyService};
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
+use tandem_proto::v1::studies_server::StudiesServer;
 use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::standard_routes;
@@ -376,6 +377,7 @@ impl Stack {
         if orchestrator.is_some() {
             serving.push(<OrchestratorServer<OrchestratorService> as NamedService>::NAME);
             serving.push(<DatastoreServer<DatastoreService> as NamedService>::NAME);
+            serving.push(<StudiesServer<StudyService> as NamedService>::NAME);
         }
         let mut routes = standard_routes(&serving).await;
         if let Some(r) = registry {
@@ -397,6 +399,9 @@ impl Stack {
             routes.add_service(
                 DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
                     .into_server(),
+            );
+            routes.add_service(
+                StudyService::new(part.store.clone(), Arc::clone(&part.trials)).into_server(),
             );
         }
         for e in extra {

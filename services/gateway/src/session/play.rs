@@ -150,6 +150,11 @@ pub(super) async fn play(
                             step: o.step,
                             frame: board.observe(&o),
                             agent_action: crate::view::index_of(o.agent_action),
+                            agent_responses: o
+                                .agent_responses
+                                .iter()
+                                .map(|&a| crate::view::index_of(a))
+                                .collect(),
                             z1: o.z1,
                             timeout_ms,
                         })

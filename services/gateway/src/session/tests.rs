@@ -70,7 +70,7 @@ fn session() -> (Page, tokio::task::JoinHandle<()>) {
     // Nothing listens there: the tests never get as far as a trial.
     let nowhere = Endpoint::from_static("http://127.0.0.1:9").connect_lazy();
     let gw = Gateway::new(authed(nowhere, Bearer::default()), None);
-    let task = tokio::spawn(run(gw, Pipe { from_page, to_page }, None));
+    let task = tokio::spawn(run(gw, Pipe { from_page, to_page }, None, None));
     (
         Page {
             to_session,

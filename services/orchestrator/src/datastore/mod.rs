@@ -17,3 +17,4 @@ pub use error::DatastoreError;
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use redact::redacted;
 pub use store::{Backend, Datastore};
+pub(crate) use write::conflict_or;

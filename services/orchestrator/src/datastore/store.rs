@@ -205,7 +205,7 @@ impl Datastore {
     }
 
     /// The pool, for the other parts of the datastore.
-    pub(super) fn pool(&self) -> &AnyPool {
+    pub(crate) fn pool(&self) -> &AnyPool {
         &self.pool
     }
 

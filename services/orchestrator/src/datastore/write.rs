@@ -105,7 +105,7 @@ impl Writer {
     }
 }
 
-pub(super) fn conflict_or(e: sqlx::Error) -> DatastoreError {
+pub(crate) fn conflict_or(e: sqlx::Error) -> DatastoreError {
     match &e {
         sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
             DatastoreError::Conflict(db.message().to_owned())

@@ -291,11 +291,15 @@ impl TrialHandle {
         Ok(events)
     }
 
-    /// Frees the human slot if `session` holds it.
+    /// Frees the human slot if `session` holds it: the trial has no client
+    /// until the next one joins (`Trial.client` says who is joined, not who
+    /// was).
     pub fn release(&self, session: u64) {
         let mut slot = self.slot.lock().unwrap_or_else(|e| e.into_inner());
         if *slot == Some(session) {
             *slot = None;
+            drop(slot);
+            self.progress().client.clear();
         }
     }
 

@@ -161,11 +161,20 @@ impl Runner {
                         Err(e) => break (v1::TrialOutcome::Terminated, e.to_string()),
                     };
                     let shown = options[0].clone();
+                    let agent_responses = if matches!(self.agent, AgentSource::None) {
+                        Vec::new()
+                    } else {
+                        options
+                            .iter()
+                            .map(|d| human_to_wire(d.agent) as i32)
+                            .collect()
+                    };
                     let frame = v1::ObservationFrame {
                         step: tick,
                         state: current.state.clone(),
                         trees: self.world.trees().iter().map(|&t| u32::from(t)).collect(),
                         agent_action: human_to_wire(shown.agent) as i32,
+                        agent_responses,
                         z1: shown.z1,
                         durable_steps: handle.durable_steps(),
                     };

@@ -1,4 +1,5 @@
-//! `tandem data …`: list recorded trials and export their steps.
+//! `tandem data …`: list recorded trials and export their steps (or a
+//! study's tables).
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -7,7 +8,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use tandem_proto::v1::datastore_client::DatastoreClient;
-use tandem_proto::v1::{ListRecordedTrialsRequest, RetrieveSamplesRequest, TrialKind};
+use tandem_proto::v1::{
+    ExportFormat, ListRecordedTrialsRequest, RetrieveSamplesRequest, TrialKind,
+};
 use tokio_stream::StreamExt;
 
 use super::ServerArg;
@@ -47,9 +50,15 @@ pub struct ExportArgs {
     /// Only trials of this human (preset or operator name).
     #[arg(long)]
     human: Option<String>,
-    /// Output file (default: stdout).
+    /// Output file (default: stdout); with `--study`, the directory the
+    /// study's files go in.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// A study's data instead (participants, events, answers, trials,
+    /// steps, the definition and a README of the columns), one file per
+    /// table into `--out`.
+    #[arg(long, conflicts_with_all = ["trial", "kind", "human"], requires = "out")]
+    study: Option<String>,
 }
 
 fn kind_of(name: Option<&str>) -> TrialKind {
@@ -94,6 +103,30 @@ pub async fn data(command: &DataCommand, server: &ServerArg) -> Result<()> {
                         if t.ended { "" } else { "  (not ended)" }
                     );
                 }
+            }
+        }
+        DataCommand::Export(ExportArgs {
+            study: Some(study),
+            out: Some(dir),
+            format,
+            ..
+        }) => {
+            let format = match format {
+                Format::Csv => ExportFormat::Csv,
+                Format::Jsonl => ExportFormat::Jsonl,
+            };
+            let files = super::study::export(server, study, format, dir).await?;
+            if server.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"study": study, "dir": dir, "files": files})
+                );
+            } else {
+                println!(
+                    "wrote {} files of study {study} to {}",
+                    files.len(),
+                    dir.display()
+                );
             }
         }
         DataCommand::Export(args) => {

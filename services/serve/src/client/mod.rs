@@ -6,6 +6,7 @@ mod data;
 mod job;
 mod model;
 mod rows;
+mod study;
 mod trial;
 
 use anyhow::Result;
@@ -15,6 +16,7 @@ use tandem_serving::auth::AuthChannel;
 pub use data::{DataCommand, data};
 pub use job::{JobCommand, job};
 pub use model::model;
+pub use study::{StudyCommand, study};
 pub use trial::{TrialCommand, trial};
 
 use crate::access::TokenArg;

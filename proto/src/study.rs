@@ -1,0 +1,280 @@
+//! The JSON form of a study definition (`tandem.v1.StudyDefinition`): what
+//! a researcher writes in a file for `tandem study create`, pastes on the
+//! research page, and finds as `study.json` in an export. Field names as
+//! the lobby's trial request (`c1`, `tick_ms`, `human_timeout_ms`, …);
+//! every field but `name` and `blocks` may be left out.
+
+use serde::{Deserialize, Serialize};
+
+use crate::names::from_name;
+use crate::v1;
+
+/// A study definition as JSON.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StudyJson {
+    /// Letters, digits, `_` and `-`.
+    pub name: String,
+    /// Shown before anything else; the participant agrees to it.
+    pub consent: String,
+    /// Shown after the consent.
+    pub instructions: String,
+    /// Played first, with hints; no questionnaire after it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub practice: Option<BlockJson>,
+    /// The blocks, in order.
+    pub blocks: Vec<BlockJson>,
+    /// Asked after each block.
+    pub questionnaire: Vec<ItemJson>,
+    /// Rotate the blocks' order per participant.
+    pub counterbalance: bool,
+    /// Shown on the finish page.
+    pub completion_code: String,
+    /// The finish page sends the participant there.
+    pub redirect_url: String,
+}
+
+/// One block of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BlockJson {
+    /// Names the block in the page and the data.
+    pub name: String,
+    /// `manual`, `shared` or `watch`.
+    pub mode: String,
+    /// The grid reward's weight.
+    pub c1: f64,
+    /// The agent reward's weight.
+    pub c2: f64,
+    /// Whether a human action may override the agent's.
+    pub override_enabled: bool,
+    /// The override's probability.
+    pub override_probability: f64,
+    /// Shared: the participant may change the settings.
+    pub adjustable: bool,
+    /// Real-time steps every this many ms; 0 lockstep.
+    pub tick_ms: u32,
+    /// Lockstep: no action after this long counts as none (0 waits).
+    pub human_timeout_ms: u64,
+    /// Real time: pace by the crane's machine time times this.
+    pub time_scale: f64,
+    /// A model version or `planner`; empty for the mode's default.
+    pub agent: String,
+    /// Layout seeds, episode by episode (cycled).
+    pub seeds: Vec<u64>,
+    /// Explicit layouts (each a tree count per cell), cycled.
+    pub layouts: Vec<Vec<u32>>,
+    /// Episodes in the block.
+    pub episodes: u32,
+}
+
+impl Default for BlockJson {
+    fn default() -> Self {
+        Self {
+            name: String::new(),
+            mode: String::new(),
+            c1: 10.0,
+            c2: 10.0,
+            override_enabled: false,
+            override_probability: 0.0,
+            adjustable: false,
+            tick_ms: 0,
+            human_timeout_ms: 0,
+            time_scale: 0.0,
+            agent: String::new(),
+            seeds: Vec::new(),
+            layouts: Vec::new(),
+            episodes: 1,
+        }
+    }
+}
+
+/// One questionnaire item: an integer scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ItemJson {
+    /// Names the answer in the data.
+    pub id: String,
+    /// The question.
+    pub text: String,
+    /// The scale's lowest answer.
+    pub min: u32,
+    /// The scale's highest answer.
+    pub max: u32,
+    /// What the lowest means.
+    pub min_label: String,
+    /// What the highest means.
+    pub max_label: String,
+}
+
+impl Default for ItemJson {
+    fn default() -> Self {
+        Self {
+            id: String::new(),
+            text: String::new(),
+            min: 1,
+            max: 7,
+            min_label: String::new(),
+            max_label: String::new(),
+        }
+    }
+}
+
+fn millis(ms: u64) -> Option<prost_types::Duration> {
+    (ms > 0).then(|| prost_types::Duration {
+        seconds: (ms / 1000) as i64,
+        nanos: ((ms % 1000) * 1_000_000) as i32,
+    })
+}
+
+fn to_millis(d: Option<&prost_types::Duration>) -> u64 {
+    d.map_or(0, |d| {
+        u64::try_from(d.seconds).unwrap_or(0) * 1000
+            + u64::try_from(d.nanos).unwrap_or(0) / 1_000_000
+    })
+}
+
+impl From<&BlockJson> for v1::StudyBlock {
+    fn from(b: &BlockJson) -> Self {
+        Self {
+            name: b.name.clone(),
+            mode: from_name::<v1::StudyMode>(&b.mode) as i32,
+            assist: Some(v1::AssistSettings {
+                c1: b.c1,
+                c2: b.c2,
+                override_enabled: b.override_enabled,
+                override_probability: b.override_probability,
+                r1_scale: v1::R1Scale::Unspecified as i32,
+            }),
+            adjustable: b.adjustable,
+            tick_ms: b.tick_ms,
+            human_timeout: millis(b.human_timeout_ms),
+            time_scale: b.time_scale,
+            agent: b.agent.clone(),
+            seeds: b.seeds.clone(),
+            layouts: b
+                .layouts
+                .iter()
+                .map(|trees| v1::Layout {
+                    trees: trees.clone(),
+                })
+                .collect(),
+            episodes: b.episodes,
+        }
+    }
+}
+
+impl From<&v1::StudyBlock> for BlockJson {
+    fn from(b: &v1::StudyBlock) -> Self {
+        let assist = b.assist.unwrap_or_default();
+        Self {
+            name: b.name.clone(),
+            mode: crate::names::name_of::<v1::StudyMode>(b.mode),
+            c1: assist.c1,
+            c2: assist.c2,
+            override_enabled: assist.override_enabled,
+            override_probability: assist.override_probability,
+            adjustable: b.adjustable,
+            tick_ms: b.tick_ms,
+            human_timeout_ms: to_millis(b.human_timeout.as_ref()),
+            time_scale: b.time_scale,
+            agent: b.agent.clone(),
+            seeds: b.seeds.clone(),
+            layouts: b.layouts.iter().map(|l| l.trees.clone()).collect(),
+            episodes: b.episodes,
+        }
+    }
+}
+
+impl From<&ItemJson> for v1::QuestionnaireItem {
+    fn from(i: &ItemJson) -> Self {
+        Self {
+            id: i.id.clone(),
+            text: i.text.clone(),
+            min: i.min,
+            max: i.max,
+            min_label: i.min_label.clone(),
+            max_label: i.max_label.clone(),
+        }
+    }
+}
+
+impl From<&v1::QuestionnaireItem> for ItemJson {
+    fn from(i: &v1::QuestionnaireItem) -> Self {
+        Self {
+            id: i.id.clone(),
+            text: i.text.clone(),
+            min: i.min,
+            max: i.max,
+            min_label: i.min_label.clone(),
+            max_label: i.max_label.clone(),
+        }
+    }
+}
+
+impl From<&StudyJson> for v1::StudyDefinition {
+    fn from(s: &StudyJson) -> Self {
+        Self {
+            name: s.name.clone(),
+            consent: s.consent.clone(),
+            instructions: s.instructions.clone(),
+            practice: s.practice.as_ref().map(Into::into),
+            blocks: s.blocks.iter().map(Into::into).collect(),
+            questionnaire: s.questionnaire.iter().map(Into::into).collect(),
+            counterbalance: s.counterbalance,
+            completion_code: s.completion_code.clone(),
+            redirect_url: s.redirect_url.clone(),
+        }
+    }
+}
+
+impl From<&v1::StudyDefinition> for StudyJson {
+    fn from(s: &v1::StudyDefinition) -> Self {
+        Self {
+            name: s.name.clone(),
+            consent: s.consent.clone(),
+            instructions: s.instructions.clone(),
+            practice: s.practice.as_ref().map(Into::into),
+            blocks: s.blocks.iter().map(Into::into).collect(),
+            questionnaire: s.questionnaire.iter().map(Into::into).collect(),
+            counterbalance: s.counterbalance,
+            completion_code: s.completion_code.clone(),
+            redirect_url: s.redirect_url.clone(),
+        }
+    }
+}
+
+/// The short name of a participant's stage (`consent`, `practice`, `block`,
+/// `questionnaire`, `finished`).
+pub fn stage_name(stage: i32) -> String {
+    crate::names::name_of::<v1::ParticipantStage>(stage)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_definition_survives_json_and_the_wire() {
+        let text = r#"{"name": "trust", "consent": "ok?", "counterbalance": true,
+            "practice": {"name": "try", "mode": "shared", "seeds": [3]},
+            "blocks": [{"name": "alone", "mode": "manual", "episodes": 2, "human_timeout_ms": 1500},
+                       {"name": "with", "mode": "shared", "c2": 4.5, "tick_ms": 400, "layouts": [[1, 0, 2]]}],
+            "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}]}"#;
+        let json: StudyJson = serde_json::from_str(text).unwrap();
+        assert_eq!(json.blocks[1].c1, 10.0, "c1 defaults to 10");
+        assert_eq!(json.questionnaire[0].min, 1);
+        let wire = v1::StudyDefinition::from(&json);
+        assert_eq!(wire.blocks[0].mode, v1::StudyMode::Manual as i32);
+        assert_eq!(wire.blocks[0].human_timeout.unwrap().nanos, 500_000_000);
+        assert_eq!(wire.blocks[1].layouts[0].trees, vec![1, 0, 2]);
+        assert_eq!(StudyJson::from(&wire), json);
+    }
+
+    #[test]
+    fn an_unknown_field_is_refused_by_name() {
+        let e = serde_json::from_str::<StudyJson>(r#"{"name": "x", "blocks": [{"epsiodes": 2}]}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("epsiodes"), "{e}");
+    }
+}

@@ -1,0 +1,317 @@
+//! The participant's JSON API, under `/api/v1/participants/{code}`: where
+//! the participant is, and their moves (consent, the episode's trial, the
+//! questionnaire's answers). The code of the link is the credential: these
+//! routes need no login.
+
+use std::collections::HashMap;
+
+use axum::Json;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, State};
+use serde::{Deserialize, Serialize};
+use tandem_proto::names::name_of;
+use tandem_proto::study::{ItemJson, stage_name};
+use tandem_proto::v1;
+use tandem_proto::v1::advance_request::Move;
+
+use crate::Gateway;
+use crate::api::ApiError;
+use crate::protocol::Timing;
+use crate::view::TrialView;
+
+/// The block a participant is in, as the page shows it.
+#[derive(Debug, Serialize)]
+pub struct BlockView {
+    /// Its name.
+    pub name: String,
+    /// `manual`, `shared` or `watch`.
+    pub mode: String,
+    /// Real-time steps every this many ms; 0 lockstep.
+    pub tick_ms: u32,
+    /// Its episodes.
+    pub episodes: u32,
+    /// Whether this is the practice.
+    pub practice: bool,
+}
+
+/// Where a participant is, with what the page needs to show there.
+#[derive(Debug, Serialize)]
+pub struct ParticipantView {
+    /// The code.
+    pub code: String,
+    /// The study's name.
+    pub study: String,
+    /// `consent`, `practice`, `block`, `questionnaire` or `finished`.
+    pub stage: String,
+    /// The consent text.
+    pub consent: String,
+    /// The instructions.
+    pub instructions: String,
+    /// The block due (practice and block stages) or just played
+    /// (questionnaire).
+    pub block: Option<BlockView>,
+    /// Blocks (not the practice) in the study, and how many are behind.
+    pub blocks_total: usize,
+    /// See `blocks_total`.
+    pub blocks_done: usize,
+    /// The episode due (0-based).
+    pub episode: u32,
+    /// The episode's trial while it runs.
+    pub trial_id: Option<String>,
+    /// The questionnaire (in its stage).
+    pub questionnaire: Vec<ItemJson>,
+    /// The finish page's code (once finished).
+    pub completion_code: Option<String>,
+    /// Where the finish page sends the participant (once finished).
+    pub redirect_url: Option<String>,
+    /// Every trial they played, oldest first.
+    pub trials: Vec<String>,
+}
+
+fn block_view(b: &v1::StudyBlock, practice: bool) -> BlockView {
+    BlockView {
+        name: b.name.clone(),
+        mode: name_of::<v1::StudyMode>(b.mode),
+        tick_ms: b.tick_ms,
+        episodes: b.episodes,
+        practice,
+    }
+}
+
+/// The page's view of `p` in `study`.
+pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView {
+    let stage = v1::ParticipantStage::try_from(p.stage).unwrap_or_default();
+    let finished = stage == v1::ParticipantStage::Finished;
+    let block = match stage {
+        v1::ParticipantStage::Practice => study.practice.as_ref().map(|b| block_view(b, true)),
+        v1::ParticipantStage::Block | v1::ParticipantStage::Questionnaire => p
+            .block
+            .and_then(|b| study.blocks.get(b as usize))
+            .map(|b| block_view(b, false)),
+        _ => None,
+    };
+    let at = p
+        .block
+        .and_then(|b| p.order.iter().position(|&o| o == b))
+        .unwrap_or(0);
+    let blocks_done = match stage {
+        v1::ParticipantStage::Finished => study.blocks.len(),
+        v1::ParticipantStage::Questionnaire => at + 1,
+        v1::ParticipantStage::Block => at,
+        _ => 0,
+    };
+    ParticipantView {
+        code: p.code.clone(),
+        study: p.study.clone(),
+        stage: stage_name(p.stage),
+        consent: study.consent.clone(),
+        instructions: study.instructions.clone(),
+        block,
+        blocks_total: study.blocks.len(),
+        blocks_done,
+        episode: p.episode,
+        trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
+        questionnaire: if stage == v1::ParticipantStage::Questionnaire {
+            study.questionnaire.iter().map(Into::into).collect()
+        } else {
+            Vec::new()
+        },
+        completion_code: finished.then(|| study.completion_code.clone()),
+        redirect_url: Some(study.redirect_url.clone()).filter(|u| finished && !u.is_empty()),
+        trials: p.trial_ids.clone(),
+    }
+}
+
+/// A participant and their study's definition.
+async fn load(
+    gw: &Gateway,
+    code: &str,
+) -> Result<(v1::Participant, v1::StudyDefinition), ApiError> {
+    let mut studies = gw.studies();
+    let p = studies
+        .get_participant(v1::GetParticipantRequest {
+            code: code.to_owned(),
+        })
+        .await?
+        .into_inner();
+    let study = studies
+        .get_study(v1::GetStudyRequest {
+            name: p.study.clone(),
+        })
+        .await?
+        .into_inner()
+        .definition
+        .unwrap_or_default();
+    Ok((p, study))
+}
+
+async fn advance(gw: &Gateway, code: &str, the_move: Move) -> Result<v1::Advanced, ApiError> {
+    Ok(gw
+        .studies()
+        .advance(v1::AdvanceRequest {
+            code: code.to_owned(),
+            r#move: Some(the_move),
+        })
+        .await?
+        .into_inner())
+}
+
+/// `GET /api/v1/participants/{code}`.
+pub async fn get(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+) -> Result<Json<ParticipantView>, ApiError> {
+    let (p, study) = load(&gw, &code).await?;
+    Ok(Json(view(&p, &study)))
+}
+
+/// The consent, with the recruitment platform's id when the link had one.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConsentBody {
+    /// The id (stored only as a salted hash).
+    #[serde(default)]
+    pub recruitment_id: Option<String>,
+}
+
+/// `POST /api/v1/participants/{code}/consent`.
+pub async fn consent(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+    body: Result<Json<ConsentBody>, JsonRejection>,
+) -> Result<Json<ParticipantView>, ApiError> {
+    let Json(body) = body?;
+    let consent = v1::Consent {
+        recruitment_id: body.recruitment_id.unwrap_or_default(),
+    };
+    advance(&gw, &code, Move::Consent(consent)).await?;
+    let (p, study) = load(&gw, &code).await?;
+    Ok(Json(view(&p, &study)))
+}
+
+/// An episode's trial, ready to play (or watch).
+#[derive(Debug, Serialize)]
+pub struct Episode {
+    /// Where the participant is now.
+    pub participant: ParticipantView,
+    /// The trial.
+    pub trial: TrialView,
+    /// Opens the trial's human slot; absent in a watch block.
+    pub token: Option<String>,
+    /// How the page takes the participant's keys.
+    pub timing: Timing,
+}
+
+/// `POST /api/v1/participants/{code}/episode`: the episode due (its trial
+/// while it runs, so a reloaded page rejoins it).
+pub async fn episode(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+) -> Result<Json<Episode>, ApiError> {
+    let advanced = advance(&gw, &code, Move::Start(v1::StartEpisode {})).await?;
+    let p = advanced.participant.unwrap_or_default();
+    let trial_id = advanced.trial.map(|t| t.id).unwrap_or_default();
+    let (_, study) = load(&gw, &code).await?;
+    let trial = gw
+        .orchestrator()
+        .get_trial(v1::GetTrialRequest {
+            id: trial_id.clone(),
+        })
+        .await?
+        .into_inner();
+    let participant = view(&p, &study);
+    let tick_ms = participant.block.as_ref().map_or(0, |b| b.tick_ms);
+    let timing = if tick_ms > 0 {
+        Timing::Realtime {
+            tick_ms: u64::from(tick_ms),
+        }
+    } else {
+        Timing::Lockstep
+    };
+    let watch = participant
+        .block
+        .as_ref()
+        .is_some_and(|b| b.mode == "watch");
+    let token = if watch {
+        None
+    } else {
+        Some(gw.claims().grant_or_renew(&trial_id, &code, timing)?)
+    };
+    Ok(Json(Episode {
+        participant,
+        trial: TrialView::new(&trial),
+        token,
+        timing,
+    }))
+}
+
+/// The questionnaire's answers.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnswersBody {
+    /// Item id → answer.
+    pub answers: HashMap<String, u32>,
+}
+
+/// `POST /api/v1/participants/{code}/answers`.
+pub async fn answers(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+    body: Result<Json<AnswersBody>, JsonRejection>,
+) -> Result<Json<ParticipantView>, ApiError> {
+    let Json(body) = body?;
+    let answers = v1::Answers {
+        values: body.answers,
+    };
+    advance(&gw, &code, Move::Answers(answers)).await?;
+    let (p, study) = load(&gw, &code).await?;
+    Ok(Json(view(&p, &study)))
+}
+
+/// One of the participant's past trials.
+#[derive(Debug, Serialize)]
+pub struct PastTrial {
+    /// The trial.
+    #[serde(flatten)]
+    pub trial: TrialView,
+    /// Its block's name.
+    pub block: String,
+}
+
+/// `GET /api/v1/participants/{code}/trials`: the trials they played, to
+/// replay.
+pub async fn trials(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+) -> Result<Json<HashMap<&'static str, Vec<PastTrial>>>, ApiError> {
+    let (p, _) = load(&gw, &code).await?;
+    let mut out = Vec::new();
+    for id in &p.trial_ids {
+        let trial = gw
+            .orchestrator()
+            .get_trial(v1::GetTrialRequest { id: id.clone() })
+            .await?
+            .into_inner();
+        let block = trial
+            .spec
+            .as_ref()
+            .and_then(|s| s.labels.get("block").cloned())
+            .unwrap_or_default();
+        out.push(PastTrial {
+            trial: TrialView::new(&trial),
+            block,
+        });
+    }
+    Ok(Json(HashMap::from([("trials", out)])))
+}
+
+/// Whether `trial` is one of participant `code`'s (a participant's page
+/// replays only its own trials when the gateway has logins).
+pub async fn owns(gw: &Gateway, code: &str, trial: &str) -> bool {
+    gw.studies()
+        .get_participant(v1::GetParticipantRequest {
+            code: code.to_owned(),
+        })
+        .await
+        .is_ok_and(|p| p.into_inner().trial_ids.iter().any(|t| t == trial))
+}

@@ -1,0 +1,230 @@
+//! The research page's studies, under `/api/v1/studies` (a researcher's,
+//! with logins): create one from its JSON definition, make participant
+//! links, follow the participants, and download the export as one zip.
+
+use std::collections::HashMap;
+use std::io::Write;
+
+use axum::Json;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use tandem_proto::names::from_name;
+use tandem_proto::study::{StudyJson, stage_name};
+use tandem_proto::v1;
+
+use crate::Gateway;
+use crate::api::ApiError;
+
+/// A study as the page lists it.
+#[derive(Debug, Serialize)]
+pub struct StudyView {
+    /// Its definition.
+    pub definition: StudyJson,
+    /// When it was created (ms since the epoch).
+    pub created_ms: i64,
+    /// Participant links made.
+    pub participants: u32,
+    /// Participants who finished.
+    pub finished: u32,
+}
+
+fn study_view(s: &v1::Study) -> StudyView {
+    StudyView {
+        definition: s
+            .definition
+            .as_ref()
+            .map(StudyJson::from)
+            .unwrap_or_default(),
+        created_ms: s
+            .created
+            .map_or(0, |t| t.seconds * 1000 + i64::from(t.nanos) / 1_000_000),
+        participants: s.participants,
+        finished: s.finished,
+    }
+}
+
+/// `GET /api/v1/studies`.
+pub async fn list(
+    State(gw): State<Gateway>,
+) -> Result<Json<HashMap<&'static str, Vec<StudyView>>>, ApiError> {
+    let studies = gw
+        .studies()
+        .list_studies(v1::ListStudiesRequest {})
+        .await?
+        .into_inner()
+        .studies;
+    Ok(Json(HashMap::from([(
+        "studies",
+        studies.iter().map(study_view).collect(),
+    )])))
+}
+
+/// `POST /api/v1/studies`: the study's JSON definition (as `tandem study
+/// create` reads from a file).
+pub async fn create(
+    State(gw): State<Gateway>,
+    body: Result<Json<StudyJson>, JsonRejection>,
+) -> Result<(StatusCode, Json<StudyView>), ApiError> {
+    let Json(definition) = body?;
+    let study = gw
+        .studies()
+        .create_study(v1::CreateStudyRequest {
+            definition: Some(v1::StudyDefinition::from(&definition)),
+        })
+        .await?
+        .into_inner();
+    Ok((StatusCode::CREATED, Json(study_view(&study))))
+}
+
+/// A participant as the page lists it.
+#[derive(Debug, Serialize)]
+pub struct ParticipantRow {
+    /// The code.
+    pub code: String,
+    /// The link's path (`/p/CODE`; the page adds its origin).
+    pub link: String,
+    /// The stage.
+    pub stage: String,
+    /// The block due, by index.
+    pub block: Option<u32>,
+    /// The episode due.
+    pub episode: u32,
+    /// Trials played.
+    pub trials: usize,
+    /// Whether the link carried a recruitment id.
+    pub recruited: bool,
+}
+
+fn participant_row(p: &v1::Participant) -> ParticipantRow {
+    ParticipantRow {
+        code: p.code.clone(),
+        link: format!("/p/{}", p.code),
+        stage: stage_name(p.stage),
+        block: p.block,
+        episode: p.episode,
+        trials: p.trial_ids.len(),
+        recruited: p.recruited,
+    }
+}
+
+/// `GET /api/v1/studies/{name}/participants`.
+pub async fn participants(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+) -> Result<Json<HashMap<&'static str, Vec<ParticipantRow>>>, ApiError> {
+    let found = gw
+        .studies()
+        .list_participants(v1::ListParticipantsRequest { study: name })
+        .await?
+        .into_inner()
+        .participants;
+    Ok(Json(HashMap::from([(
+        "participants",
+        found.iter().map(participant_row).collect(),
+    )])))
+}
+
+/// How many links to make.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AddBody {
+    /// How many.
+    pub count: u32,
+}
+
+/// `POST /api/v1/studies/{name}/participants`: new participant links.
+pub async fn add(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+    body: Result<Json<AddBody>, JsonRejection>,
+) -> Result<(StatusCode, Json<HashMap<&'static str, Vec<ParticipantRow>>>), ApiError> {
+    let Json(body) = body?;
+    let made = gw
+        .studies()
+        .add_participants(v1::AddParticipantsRequest {
+            study: name,
+            count: body.count,
+        })
+        .await?
+        .into_inner()
+        .participants;
+    Ok((
+        StatusCode::CREATED,
+        Json(HashMap::from([(
+            "participants",
+            made.iter().map(participant_row).collect(),
+        )])),
+    ))
+}
+
+/// The export's format.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExportQuery {
+    /// `csv` (default) or `jsonl`.
+    #[serde(default)]
+    pub format: Option<String>,
+}
+
+/// `GET /api/v1/studies/{name}/export?format=csv|jsonl`: every file of the
+/// export (as `tandem data export --study` writes them) in one zip.
+pub async fn export(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+    Query(query): Query<ExportQuery>,
+) -> Result<Response, ApiError> {
+    let format = match query.format.as_deref() {
+        None => v1::ExportFormat::Csv,
+        Some(f) => match from_name::<v1::ExportFormat>(f) {
+            v1::ExportFormat::Unspecified => {
+                return Err(ApiError::bad_request(format!("format {f:?}: csv or jsonl")));
+            }
+            known => known,
+        },
+    };
+    let mut stream = gw
+        .studies()
+        .export_study(v1::ExportStudyRequest {
+            study: name.clone(),
+            format: format as i32,
+        })
+        .await?
+        .into_inner();
+    let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+    while let Some(chunk) = stream.message().await? {
+        match files.last_mut() {
+            Some((file, data)) if *file == chunk.file => data.extend_from_slice(&chunk.data),
+            _ => files.push((chunk.file, chunk.data)),
+        }
+    }
+    let zipped = zip_files(&name, &files).map_err(|e| {
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("zipping the export: {e}"),
+        )
+    })?;
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/zip".to_owned()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}.zip\""),
+            ),
+        ],
+        zipped,
+    )
+        .into_response())
+}
+
+/// The files in one zip, under a folder named after the study.
+fn zip_files(name: &str, files: &[(String, Vec<u8>)]) -> zip::result::ZipResult<Vec<u8>> {
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for (file, data) in files {
+        zip.start_file(format!("{name}/{file}"), zip::write::FileOptions::default())?;
+        zip.write_all(data)?;
+    }
+    Ok(zip.finish()?.into_inner())
+}

@@ -1,0 +1,18 @@
+//! Studies: the rules of a study, apart from where they are stored
+//! ([`store`]) and served ([`service`]).
+//!
+//! A participant's place is never stored: it is worked out, each time, from
+//! what is (consent, the trials of each episode and how they ended, the
+//! answers), so a participant who closes the tab resumes exactly where the
+//! datastore says they are, on any orchestrator sharing it. An episode is
+//! played when one of its trials ended by the rules (goal, trapped,
+//! truncated); one that was stopped or interrupted (a closed tab abandoned,
+//! a crash) is played again on a fresh trial.
+
+mod export;
+mod rows;
+mod rules;
+mod service;
+mod store;
+
+pub use service::StudyService;

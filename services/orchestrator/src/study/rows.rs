@@ -1,0 +1,93 @@
+//! What the study tables hold, row by row.
+
+use tandem_proto::v1;
+
+/// A stored study.
+#[derive(Debug, Clone)]
+pub struct StudyRow {
+    /// Its definition.
+    pub definition: v1::StudyDefinition,
+    /// The salt of its recruitment-id hashes (never leaves the datastore).
+    pub salt: String,
+    /// When it was created (µs since the epoch).
+    pub created_us: i64,
+}
+
+/// A stored participant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticipantRow {
+    /// The code of their link.
+    pub code: String,
+    /// Their study.
+    pub study: String,
+    /// Enrolment order in the study.
+    pub index: u32,
+    /// The blocks' order they play.
+    pub order: Vec<u32>,
+    /// SHA-256 of the salt and the recruitment id, hex.
+    pub recruitment_hash: Option<String>,
+    /// When the code was made.
+    pub created_us: i64,
+    /// When they consented.
+    pub consented_us: Option<i64>,
+    /// When they finished.
+    pub finished_us: Option<i64>,
+}
+
+/// One of a participant's trials: which episode it played.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EpisodeTrial {
+    /// The trial.
+    pub trial_id: String,
+    /// The participant.
+    pub code: String,
+    /// The block (`PRACTICE` for the practice).
+    pub block: i32,
+    /// The episode.
+    pub episode: u32,
+}
+
+/// A questionnaire answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AnswerRow {
+    /// The participant.
+    pub code: String,
+    /// The block it is about.
+    pub block: i32,
+    /// The item's id.
+    pub item: String,
+    /// The answer.
+    pub value: u32,
+    /// When it was given.
+    pub answered_us: i64,
+}
+
+/// Something a participant did, and when.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EventRow {
+    /// The participant.
+    pub code: String,
+    /// When (µs since the epoch).
+    pub time_us: i64,
+    /// `enrolled`, `consented`, `trial_started`, `answered`, `finished`.
+    pub event: String,
+    /// The block, where the event has one.
+    pub block: Option<i32>,
+    /// The episode, where the event has one.
+    pub episode: Option<u32>,
+    /// The trial, for `trial_started`.
+    pub trial_id: Option<String>,
+}
+
+impl EventRow {
+    pub(super) fn of(code: &str, time_us: i64, event: &str) -> Self {
+        Self {
+            code: code.to_owned(),
+            time_us,
+            event: event.to_owned(),
+            block: None,
+            episode: None,
+            trial_id: None,
+        }
+    }
+}

@@ -1,0 +1,300 @@
+//! What a study definition may say, the trial each episode is, the order a
+//! participant plays the blocks in, and where a participant is.
+
+use std::collections::{HashMap, HashSet};
+
+use tandem_proto::v1;
+use tonic::Status;
+
+use crate::config::TrialConfig;
+
+/// The `block` of the practice in the datastore and the API.
+pub const PRACTICE: i32 = -1;
+
+/// Blocks in a study at most.
+const MAX_BLOCKS: usize = 32;
+/// Episodes in a block at most.
+const MAX_EPISODES: u32 = 200;
+/// Questionnaire items at most.
+const MAX_ITEMS: usize = 50;
+/// The longest text (consent, instructions, a question), in characters.
+const MAX_TEXT: usize = 20_000;
+/// How long past a real-time tick the orchestrator waits before it counts
+/// no action by itself (a page that dropped), as the lobby's real-time
+/// trials (`tandem-gateway`'s `api`).
+const REALTIME_GRACE_MS: u64 = 2000;
+
+fn invalid(what: &str, why: impl std::fmt::Display) -> Status {
+    Status::invalid_argument(format!("{what}: {why}"))
+}
+
+/// A name that labels data (a study, an item): 1 to 64 letters, digits,
+/// `_` and `-`.
+fn identifier(what: &str, value: &str) -> Result<(), Status> {
+    let ok = (1..=64).contains(&value.len())
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if !ok {
+        return Err(invalid(
+            what,
+            format!("{value:?}: 1 to 64 letters, digits, _ or -"),
+        ));
+    }
+    Ok(())
+}
+
+fn text(what: &str, value: &str) -> Result<(), Status> {
+    if value.chars().count() > MAX_TEXT {
+        return Err(invalid(what, format!("longer than {MAX_TEXT} characters")));
+    }
+    Ok(())
+}
+
+/// Checks a definition: every block makes a trial the orchestrator would
+/// start, every item a scale, the redirect an http(s) URL.
+///
+/// # Errors
+/// INVALID_ARGUMENT naming the field.
+pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
+    identifier("name", &def.name)?;
+    text("consent", &def.consent)?;
+    text("instructions", &def.instructions)?;
+    if def.blocks.is_empty() || def.blocks.len() > MAX_BLOCKS {
+        return Err(invalid("blocks", format!("1 to {MAX_BLOCKS} blocks")));
+    }
+    let practice = def.practice.iter().map(|b| ("practice".to_owned(), b));
+    let blocks = def
+        .blocks
+        .iter()
+        .enumerate()
+        .map(|(i, b)| (format!("blocks[{i}]"), b));
+    for (what, block) in practice.chain(blocks) {
+        validate_block(&what, block)?;
+    }
+    if def.questionnaire.len() > MAX_ITEMS {
+        return Err(invalid(
+            "questionnaire",
+            format!("at most {MAX_ITEMS} items"),
+        ));
+    }
+    let mut ids = HashSet::new();
+    for (i, item) in def.questionnaire.iter().enumerate() {
+        let what = format!("questionnaire[{i}]");
+        identifier(&format!("{what}.id"), &item.id)?;
+        if !ids.insert(&item.id) {
+            return Err(invalid(&what, format!("id {:?} twice", item.id)));
+        }
+        if item.text.trim().is_empty() {
+            return Err(invalid(&what, "the question's text is empty"));
+        }
+        text(&what, &item.text)?;
+        if item.min >= item.max || item.max - item.min > 100 {
+            return Err(invalid(
+                &what,
+                format!(
+                    "scale {}..{}: min below max, at most 100 apart",
+                    item.min, item.max
+                ),
+            ));
+        }
+    }
+    if !def.redirect_url.is_empty() {
+        let url = url::Url::parse(&def.redirect_url).map_err(|e| invalid("redirect_url", e))?;
+        if !matches!(url.scheme(), "http" | "https") {
+            return Err(invalid("redirect_url", "an http or https URL"));
+        }
+    }
+    Ok(())
+}
+
+fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
+    let mode = v1::StudyMode::try_from(block.mode).unwrap_or(v1::StudyMode::Unspecified);
+    if mode == v1::StudyMode::Unspecified {
+        return Err(invalid(what, "mode: manual, shared or watch"));
+    }
+    if block.name.trim().is_empty() || block.name.chars().count() > 64 {
+        return Err(invalid(what, "a name of 1 to 64 characters"));
+    }
+    if block.episodes == 0 || block.episodes > MAX_EPISODES {
+        return Err(invalid(what, format!("episodes: 1 to {MAX_EPISODES}")));
+    }
+    if block.tick_ms != 0 && !(100..=5000).contains(&block.tick_ms) {
+        return Err(invalid(what, "tick_ms: 0 (lockstep) or 100 to 5000"));
+    }
+    if mode == v1::StudyMode::Watch && block.tick_ms != 0 {
+        return Err(invalid(what, "a watch block has no timing (nobody plays)"));
+    }
+    if mode == v1::StudyMode::Manual && !block.agent.is_empty() {
+        return Err(invalid(what, "a manual block has no agent"));
+    }
+    let grid = tandem_env::GridConfig::default();
+    for (i, layout) in block.layouts.iter().enumerate() {
+        let trees = layout
+            .trees
+            .iter()
+            .map(|&t| u8::try_from(t).unwrap_or(u8::MAX))
+            .collect();
+        tandem_env::Layout::from_flat(&grid, trees)
+            .map_err(|e| invalid(what, format!("layouts[{i}]: {e}")))?;
+    }
+    // Every episode's trial is one the orchestrator starts.
+    let episodes = block.layouts.len().max(block.seeds.len()).max(1) as u32;
+    for episode in 0..episodes.min(block.episodes) {
+        let spec = spec_of(block, "participant", "study", 0, episode);
+        TrialConfig::from_proto(&spec, 0).map_err(|s| invalid(what, s.message()))?;
+    }
+    Ok(())
+}
+
+/// The trial of `episode` of `block` (number `block_index`, [`PRACTICE`]
+/// for the practice) for participant `code`: its operator is the code, and
+/// labels tie it to the study.
+pub fn spec_of(
+    block: &v1::StudyBlock,
+    code: &str,
+    study: &str,
+    block_index: i32,
+    episode: u32,
+) -> v1::TrialSpec {
+    let mode = v1::StudyMode::try_from(block.mode).unwrap_or(v1::StudyMode::Unspecified);
+    let human = (mode != v1::StudyMode::Watch).then(|| v1::HumanSpec {
+        kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+            name: code.to_owned(),
+        })),
+    });
+    let agent = match (mode, block.agent.as_str()) {
+        (v1::StudyMode::Manual, _) => None,
+        (_, "planner") => Some(v1::agent_spec::Kind::Planner(true)),
+        (v1::StudyMode::Watch, "") => Some(v1::agent_spec::Kind::ModelVersion("pretrain".into())),
+        (_, "") => Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+        (_, version) => Some(v1::agent_spec::Kind::ModelVersion(version.to_owned())),
+    };
+    let human_timeout = if block.tick_ms > 0 {
+        let ms = u64::from(block.tick_ms) + REALTIME_GRACE_MS;
+        Some(prost_types::Duration {
+            seconds: (ms / 1000) as i64,
+            nanos: ((ms % 1000) * 1_000_000) as i32,
+        })
+    } else {
+        block.human_timeout
+    };
+    let pick = |n: usize| (episode as usize) % n.max(1);
+    let layout =
+        (!block.layouts.is_empty()).then(|| block.layouts[pick(block.layouts.len())].clone());
+    let seed =
+        (layout.is_none() && !block.seeds.is_empty()).then(|| block.seeds[pick(block.seeds.len())]);
+    let labels = HashMap::from([
+        ("source".to_owned(), "study".to_owned()),
+        ("study".to_owned(), study.to_owned()),
+        ("participant".to_owned(), code.to_owned()),
+        ("operator".to_owned(), code.to_owned()),
+        ("block".to_owned(), block.name.clone()),
+        ("block_index".to_owned(), block_index.to_string()),
+        ("episode".to_owned(), episode.to_string()),
+    ]);
+    v1::TrialSpec {
+        layout,
+        seed,
+        human,
+        agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+        assist: block.assist,
+        human_timeout,
+        record: true,
+        record_suggestion: mode == v1::StudyMode::Manual,
+        labels,
+        operator_assist: mode == v1::StudyMode::Shared && block.adjustable,
+        time_scale: block.time_scale,
+        ..v1::TrialSpec::default()
+    }
+}
+
+/// The order participant number `index` plays the blocks in: as defined,
+/// or, counterbalanced, rotated by `index` (a Latin square: over any
+/// `blocks` consecutive participants each block comes at each place once).
+pub fn order_for(def: &v1::StudyDefinition, index: u32) -> Vec<u32> {
+    let n = def.blocks.len() as u32;
+    (0..n)
+        .map(|k| {
+            if def.counterbalance {
+                (k + index) % n
+            } else {
+                k
+            }
+        })
+        .collect()
+}
+
+/// How one of a participant's trials stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Played {
+    /// Running (or starting: its record is not written yet).
+    Running,
+    /// Ended by the rules: its episode is played.
+    Done,
+    /// Stopped or interrupted: its episode is played again.
+    Cut,
+}
+
+/// Where a participant is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Progress {
+    /// The stage.
+    pub stage: v1::ParticipantStage,
+    /// The block due ([`PRACTICE`] for the practice), in the practice, block
+    /// and questionnaire stages.
+    pub block: Option<i32>,
+    /// The episode due, in the practice and block stages.
+    pub episode: u32,
+    /// The episode's trial, while it runs.
+    pub trial_id: Option<String>,
+}
+
+/// Where a participant is, from what the datastore holds: whether they
+/// consented, their trials (id, block, episode, how it stands) and the
+/// blocks whose questionnaire they answered.
+pub fn progress(
+    def: &v1::StudyDefinition,
+    order: &[u32],
+    consented: bool,
+    trials: &[(String, i32, u32, Played)],
+    answered: &HashSet<i32>,
+) -> Progress {
+    let at = |stage, block, episode, trial_id| Progress {
+        stage,
+        block,
+        episode,
+        trial_id,
+    };
+    if !consented {
+        return at(v1::ParticipantStage::Consent, None, 0, None);
+    }
+    let practice = def.practice.as_ref().map(|b| (PRACTICE, b));
+    let blocks = order
+        .iter()
+        .filter_map(|&i| def.blocks.get(i as usize).map(|b| (i as i32, b)));
+    for (index, block) in practice.into_iter().chain(blocks) {
+        for episode in 0..block.episodes {
+            let of_episode = trials
+                .iter()
+                .filter(|(_, b, e, _)| *b == index && *e == episode);
+            if of_episode.clone().any(|t| t.3 == Played::Done) {
+                continue;
+            }
+            let running = of_episode.clone().find(|t| t.3 == Played::Running);
+            let stage = if index == PRACTICE {
+                v1::ParticipantStage::Practice
+            } else {
+                v1::ParticipantStage::Block
+            };
+            return at(stage, Some(index), episode, running.map(|t| t.0.clone()));
+        }
+        if index != PRACTICE && !def.questionnaire.is_empty() && !answered.contains(&index) {
+            return at(v1::ParticipantStage::Questionnaire, Some(index), 0, None);
+        }
+    }
+    at(v1::ParticipantStage::Finished, None, 0, None)
+}
+
+#[cfg(test)]
+mod tests;

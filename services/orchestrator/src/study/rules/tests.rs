@@ -1,0 +1,146 @@
+use std::collections::HashSet;
+
+use tandem_proto::study::StudyJson;
+use tandem_proto::v1;
+
+use super::*;
+
+fn study(counterbalance: bool) -> v1::StudyDefinition {
+    let json: StudyJson = serde_json::from_value(serde_json::json!({
+        "name": "trust-1",
+        "counterbalance": counterbalance,
+        "practice": {"name": "try", "mode": "shared", "episodes": 1},
+        "blocks": [
+            {"name": "alone", "mode": "manual", "episodes": 2, "seeds": [11, 12]},
+            {"name": "with", "mode": "shared", "episodes": 1, "tick_ms": 400},
+            {"name": "see", "mode": "watch", "episodes": 1}
+        ],
+        "questionnaire": [{"id": "trust", "text": "Trust?"}]
+    }))
+    .unwrap();
+    v1::StudyDefinition::from(&json)
+}
+
+/// A field's name and a change that spoils it.
+type Spoil = (&'static str, fn(&mut v1::StudyDefinition));
+
+#[test]
+fn a_valid_study_passes_and_each_bad_field_is_named() {
+    validate(&study(false)).unwrap();
+    let cases: [Spoil; 7] = [
+        ("name", |d| d.name = "two words".into()),
+        ("blocks", |d| d.blocks.clear()),
+        ("blocks[0]", |d| d.blocks[0].episodes = 0),
+        ("blocks[1]", |d| d.blocks[1].tick_ms = 50),
+        ("blocks[2]", |d| d.blocks[2].tick_ms = 400),
+        ("questionnaire[0]", |d| d.questionnaire[0].max = 1),
+        ("redirect_url", |d| {
+            d.redirect_url = "javascript:alert(1)".into()
+        }),
+    ];
+    for (field, spoil) in cases {
+        let mut d = study(false);
+        spoil(&mut d);
+        let e = validate(&d).unwrap_err();
+        assert_eq!(e.code(), tonic::Code::InvalidArgument, "{field}");
+        assert!(e.message().starts_with(field), "{field}: {}", e.message());
+    }
+    let mut d = study(false);
+    d.blocks[0].layouts = vec![v1::Layout { trees: vec![1, 2] }];
+    assert!(validate(&d).unwrap_err().message().contains("layouts[0]"));
+}
+
+#[test]
+fn counterbalanced_orders_are_a_latin_square() {
+    let d = study(true);
+    let orders: Vec<Vec<u32>> = (0..3).map(|i| order_for(&d, i)).collect();
+    assert_eq!(orders[0], vec![0, 1, 2]);
+    for place in 0..3 {
+        let at: HashSet<u32> = orders.iter().map(|o| o[place]).collect();
+        assert_eq!(at.len(), 3, "each block once at place {place}: {orders:?}");
+    }
+    assert_eq!(order_for(&study(false), 2), vec![0, 1, 2]);
+}
+
+#[test]
+fn an_episode_trial_is_the_participants_and_labelled() {
+    let d = study(false);
+    let manual = spec_of(&d.blocks[0], "p-7", "trust-1", 0, 1);
+    assert_eq!(manual.seed, Some(12), "episode 1 takes the second seed");
+    assert!(manual.agent.is_none() && manual.record && manual.record_suggestion);
+    let Some(v1::human_spec::Kind::Client(c)) = manual.human.and_then(|h| h.kind) else {
+        panic!("a client human")
+    };
+    assert_eq!(c.name, "p-7");
+    assert_eq!(manual.labels["participant"], "p-7");
+    assert_eq!(manual.labels["block"], "alone");
+    let shared = spec_of(&d.blocks[1], "p-7", "trust-1", 1, 0);
+    assert_eq!(
+        shared.human_timeout.unwrap().seconds,
+        2,
+        "tick + grace: 2.4 s"
+    );
+    let watch = spec_of(&d.blocks[2], "p-7", "trust-1", 2, 0);
+    assert!(watch.human.is_none());
+    assert_eq!(
+        watch.agent.and_then(|a| a.kind),
+        Some(v1::agent_spec::Kind::ModelVersion("pretrain".into()))
+    );
+}
+
+#[test]
+fn progress_walks_consent_practice_blocks_questionnaires_and_replays_cut_episodes() {
+    let d = study(true);
+    let order = order_for(&d, 1); // [1, 2, 0]
+    let none = HashSet::new();
+    let stage = |trials: &[(String, i32, u32, Played)], answered: &HashSet<i32>| {
+        progress(&d, &order, true, trials, answered)
+    };
+    assert_eq!(
+        progress(&d, &order, false, &[], &none).stage,
+        v1::ParticipantStage::Consent
+    );
+    assert_eq!(stage(&[], &none).stage, v1::ParticipantStage::Practice);
+    let t = |id: &str, b: i32, e: u32, p: Played| (id.to_owned(), b, e, p);
+    let running = stage(&[t("a", PRACTICE, 0, Played::Running)], &none);
+    assert_eq!(running.trial_id.as_deref(), Some("a"));
+    // A cut practice is played again: no trial runs for it now.
+    let cut = stage(&[t("a", PRACTICE, 0, Played::Cut)], &none);
+    assert_eq!(
+        (cut.stage, cut.trial_id),
+        (v1::ParticipantStage::Practice, None)
+    );
+    let mut played = vec![
+        t("a", PRACTICE, 0, Played::Cut),
+        t("b", PRACTICE, 0, Played::Done),
+    ];
+    let first = stage(&played, &none);
+    assert_eq!(
+        (first.stage, first.block, first.episode),
+        (v1::ParticipantStage::Block, Some(1), 0),
+        "the rotated order starts with block 1"
+    );
+    played.push(t("c", 1, 0, Played::Done));
+    let q = stage(&played, &none);
+    assert_eq!(
+        (q.stage, q.block),
+        (v1::ParticipantStage::Questionnaire, Some(1))
+    );
+    let answered: HashSet<i32> = [1].into();
+    assert_eq!(stage(&played, &answered).block, Some(2));
+    played.extend([t("d", 2, 0, Played::Done), t("e", 0, 0, Played::Done)]);
+    let answered: HashSet<i32> = [1, 2].into();
+    let second = stage(&played, &answered);
+    assert_eq!(
+        (second.block, second.episode),
+        (Some(0), 1),
+        "block 0 has two episodes"
+    );
+    played.push(t("f", 0, 1, Played::Done));
+    assert_eq!(
+        stage(&played, &answered).stage,
+        v1::ParticipantStage::Questionnaire
+    );
+    let all: HashSet<i32> = [0, 1, 2].into();
+    assert_eq!(stage(&played, &all).stage, v1::ParticipantStage::Finished);
+}

@@ -1,0 +1,466 @@
+//! `tandem.v1.Studies` over the datastore and this orchestrator's trials.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use rand::RngExt;
+use sha2::{Digest, Sha256};
+use tandem_proto::names::from_name;
+use tandem_proto::v1::studies_server::{Studies, StudiesServer};
+use tandem_proto::v1::{self, advance_request};
+use tandem_serving::BoxStream;
+use tokio::sync::{Mutex, mpsc};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+use super::export;
+use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
+use super::rules::{self, PRACTICE, Played, Progress};
+use super::store::StudyStore;
+use crate::convert::{now_us, timestamp};
+use crate::datastore::{Datastore, DatastoreError};
+use crate::trials::Trials;
+
+/// Participant codes made at once at most.
+const MAX_ADD: u32 = 1000;
+/// The longest recruitment id kept (hashed).
+const MAX_RECRUITMENT_ID: usize = 256;
+/// A participant code's letters: no 0/o, 1/l/i, so one read aloud or typed
+/// from paper is not mistaken.
+const CODE_ALPHABET: &[u8] = b"23456789abcdefghjkmnpqrstuvwxyz";
+const CODE_LEN: usize = 10;
+
+/// The gRPC service.
+#[derive(Debug, Clone)]
+pub struct StudyService {
+    store: StudyStore,
+    datastore: Datastore,
+    trials: Arc<Trials>,
+    /// One move at a time, so two pages of one participant cannot start
+    /// two trials of one episode.
+    moving: Arc<Mutex<()>>,
+}
+
+fn code() -> String {
+    let mut rng = rand::rng();
+    (0..CODE_LEN)
+        .map(|_| char::from(CODE_ALPHABET[rng.random_range(0..CODE_ALPHABET.len())]))
+        .collect()
+}
+
+fn hash(salt: &str, id: &str) -> String {
+    let digest = Sha256::digest(format!("{salt}:{id}").as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// How a trial stands, from its wire form.
+fn played_of(trial: &v1::Trial) -> Played {
+    if trial.state != v1::TrialState::Ended as i32 {
+        return Played::Running;
+    }
+    match v1::TrialOutcome::try_from(trial.outcome) {
+        Ok(v1::TrialOutcome::Goal | v1::TrialOutcome::Trapped | v1::TrialOutcome::Truncated) => {
+            Played::Done
+        }
+        _ => Played::Cut,
+    }
+}
+
+impl StudyService {
+    /// Serves the studies of `datastore`, starting their trials on `trials`.
+    pub fn new(datastore: Datastore, trials: Arc<Trials>) -> Self {
+        Self {
+            store: StudyStore::new(&datastore),
+            datastore,
+            trials,
+            moving: Arc::new(Mutex::new(())),
+        }
+    }
+
+    /// The tonic server for this service.
+    pub fn into_server(self) -> StudiesServer<Self> {
+        StudiesServer::new(self)
+    }
+
+    async fn study(&self, name: &str) -> Result<StudyRow, Status> {
+        self.store
+            .study(name)
+            .await?
+            .ok_or_else(|| Status::not_found(format!("no study {name:?}")))
+    }
+
+    async fn participant_row(&self, code: &str) -> Result<(ParticipantRow, StudyRow), Status> {
+        let p = self
+            .store
+            .participant(code)
+            .await?
+            .ok_or_else(|| Status::not_found("no participant with that code"))?;
+        let study = self.study(&p.study).await?;
+        Ok((p, study))
+    }
+
+    /// How trial `id` stands: from this orchestrator's memory, else the
+    /// datastore (a trial whose record is not written yet runs).
+    async fn played(&self, id: &str) -> Result<Played, Status> {
+        if let Some(handle) = self.trials.get(id) {
+            return Ok(played_of(&handle.to_proto()));
+        }
+        match self.datastore.trial(id).await {
+            Ok(row) if row.ended_us.is_none() => Ok(Played::Running),
+            Ok(row) => Ok(played_of(&v1::Trial {
+                state: v1::TrialState::Ended as i32,
+                outcome: from_name::<v1::TrialOutcome>(row.outcome.as_deref().unwrap_or_default())
+                    as i32,
+                ..v1::Trial::default()
+            })),
+            Err(DatastoreError::UnknownTrial(_)) => Ok(Played::Running),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Where a participant is, with their trials; records the finish the
+    /// first time it is reached.
+    async fn progress(
+        &self,
+        p: &ParticipantRow,
+        study: &StudyRow,
+    ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
+        let trials = self.store.episode_trials(Some(&p.code), None).await?;
+        let mut played = Vec::with_capacity(trials.len());
+        for t in &trials {
+            played.push((
+                t.trial_id.clone(),
+                t.block,
+                t.episode,
+                self.played(&t.trial_id).await?,
+            ));
+        }
+        let answered: HashSet<i32> = self
+            .store
+            .answers(Some(&p.code), None)
+            .await?
+            .iter()
+            .map(|a| a.block)
+            .collect();
+        let progress = rules::progress(
+            &study.definition,
+            &p.order,
+            p.consented_us.is_some(),
+            &played,
+            &answered,
+        );
+        if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
+            self.store.finish(&p.code, now_us()).await?;
+        }
+        Ok((progress, trials))
+    }
+
+    async fn participant(&self, code: &str) -> Result<v1::Participant, Status> {
+        let (p, study) = self.participant_row(code).await?;
+        let (progress, trials) = self.progress(&p, &study).await?;
+        // The finish may have been recorded just now.
+        let p = self.store.participant(code).await?.unwrap_or(p);
+        Ok(to_proto(&p, &progress, &trials))
+    }
+
+    async fn start(&self, code: &str) -> Result<v1::Advanced, Status> {
+        let (p, study) = self.participant_row(code).await?;
+        let (progress, trials) = self.progress(&p, &study).await?;
+        let (Some(block), true) = (
+            progress.block,
+            matches!(
+                progress.stage,
+                v1::ParticipantStage::Practice | v1::ParticipantStage::Block
+            ),
+        ) else {
+            return Err(due(&progress, "an episode"));
+        };
+        if let Some(id) = &progress.trial_id {
+            let trial = self.trials.get(id).map_or_else(
+                || v1::Trial {
+                    id: id.clone(),
+                    ..v1::Trial::default()
+                },
+                |h| h.to_proto(),
+            );
+            return Ok(v1::Advanced {
+                participant: Some(to_proto(&p, &progress, &trials)),
+                trial: Some(trial),
+            });
+        }
+        let def = &study.definition;
+        let spec_block = if block == PRACTICE {
+            def.practice.as_ref()
+        } else {
+            def.blocks.get(block as usize)
+        }
+        .ok_or_else(|| Status::internal("the participant's block is not in the study"))?;
+        let spec = rules::spec_of(spec_block, code, &def.name, block, progress.episode);
+        let handle = self.trials.start(&spec).await?;
+        let started = EpisodeTrial {
+            trial_id: handle.id.clone(),
+            code: code.to_owned(),
+            block,
+            episode: progress.episode,
+        };
+        if let Err(e) = self.store.started(&started, now_us()).await {
+            handle.terminate();
+            return Err(e.into());
+        }
+        tracing::info!(study = %def.name, block, episode = progress.episode, trial = %handle.id, "a participant's episode started");
+        let mut trials = trials;
+        trials.push(started);
+        let progress = Progress {
+            trial_id: Some(handle.id.clone()),
+            ..progress
+        };
+        Ok(v1::Advanced {
+            participant: Some(to_proto(&p, &progress, &trials)),
+            trial: Some(handle.to_proto()),
+        })
+    }
+
+    async fn consent(&self, code: &str, consent: &v1::Consent) -> Result<(), Status> {
+        let (p, study) = self.participant_row(code).await?;
+        if p.consented_us.is_some() {
+            return Err(Status::failed_precondition(
+                "the participant has consented already",
+            ));
+        }
+        let id = consent.recruitment_id.trim();
+        if id.len() > MAX_RECRUITMENT_ID {
+            return Err(Status::invalid_argument(format!(
+                "recruitment_id: at most {MAX_RECRUITMENT_ID} bytes"
+            )));
+        }
+        let hashed = (!id.is_empty()).then(|| hash(&study.salt, id));
+        self.store
+            .consent(code, hashed.as_deref(), now_us())
+            .await?;
+        Ok(())
+    }
+
+    async fn answer(&self, code: &str, answers: &v1::Answers) -> Result<(), Status> {
+        let (p, study) = self.participant_row(code).await?;
+        let (progress, _) = self.progress(&p, &study).await?;
+        let (v1::ParticipantStage::Questionnaire, Some(block)) = (progress.stage, progress.block)
+        else {
+            return Err(due(&progress, "answers"));
+        };
+        let items = &study.definition.questionnaire;
+        for item in items {
+            let Some(&value) = answers.values.get(&item.id) else {
+                return Err(Status::invalid_argument(format!(
+                    "no answer to {:?}",
+                    item.id
+                )));
+            };
+            if !(item.min..=item.max).contains(&value) {
+                return Err(Status::invalid_argument(format!(
+                    "{:?}: {value} is outside {}..={}",
+                    item.id, item.min, item.max
+                )));
+            }
+        }
+        if let Some(other) = answers
+            .values
+            .keys()
+            .find(|k| !items.iter().any(|i| &i.id == *k))
+        {
+            return Err(Status::invalid_argument(format!(
+                "{:?} is not an item of the questionnaire",
+                other.chars().take(64).collect::<String>()
+            )));
+        }
+        self.store
+            .answer(code, block, &answers.values, now_us())
+            .await?;
+        Ok(())
+    }
+}
+
+/// FAILED_PRECONDITION: `what` is not the move due at `progress`.
+fn due(progress: &Progress, what: &str) -> Status {
+    Status::failed_precondition(format!(
+        "{what} is not what the participant does now (stage {})",
+        tandem_proto::study::stage_name(progress.stage as i32)
+    ))
+}
+
+fn to_proto(p: &ParticipantRow, progress: &Progress, trials: &[EpisodeTrial]) -> v1::Participant {
+    v1::Participant {
+        code: p.code.clone(),
+        study: p.study.clone(),
+        index: p.index,
+        order: p.order.clone(),
+        stage: progress.stage as i32,
+        block: progress
+            .block
+            .filter(|&b| b != PRACTICE)
+            .and_then(|b| u32::try_from(b).ok()),
+        episode: progress.episode,
+        trial_id: progress.trial_id.clone().unwrap_or_default(),
+        trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
+        created: Some(timestamp(p.created_us)),
+        consented: p.consented_us.map(timestamp),
+        finished: p.finished_us.map(timestamp),
+        recruited: p.recruitment_hash.is_some(),
+    }
+}
+
+fn study_proto(row: &StudyRow, participants: u32, finished: u32) -> v1::Study {
+    v1::Study {
+        definition: Some(row.definition.clone()),
+        created: Some(timestamp(row.created_us)),
+        participants,
+        finished,
+    }
+}
+
+#[tonic::async_trait]
+impl Studies for StudyService {
+    async fn create_study(
+        &self,
+        request: Request<v1::CreateStudyRequest>,
+    ) -> Result<Response<v1::Study>, Status> {
+        let definition = request
+            .into_inner()
+            .definition
+            .ok_or_else(|| Status::invalid_argument("CreateStudyRequest.definition is missing"))?;
+        rules::validate(&definition)?;
+        let row = StudyRow {
+            definition,
+            salt: format!("{:032x}", rand::rng().random::<u128>()),
+            created_us: now_us(),
+        };
+        self.store.create(&row).await.map_err(|e| match e {
+            DatastoreError::Conflict(_) => {
+                Status::already_exists(format!("a study named {:?} exists", row.definition.name))
+            }
+            e => e.into(),
+        })?;
+        tracing::info!(study = %row.definition.name, "study created");
+        Ok(Response::new(study_proto(&row, 0, 0)))
+    }
+
+    async fn get_study(
+        &self,
+        request: Request<v1::GetStudyRequest>,
+    ) -> Result<Response<v1::Study>, Status> {
+        let name = request.into_inner().name;
+        let found = self.store.studies().await?;
+        let (row, n, f) = found
+            .iter()
+            .find(|(s, _, _)| s.definition.name == name)
+            .ok_or_else(|| Status::not_found(format!("no study {name:?}")))?;
+        Ok(Response::new(study_proto(row, *n, *f)))
+    }
+
+    async fn list_studies(
+        &self,
+        _request: Request<v1::ListStudiesRequest>,
+    ) -> Result<Response<v1::ListStudiesResponse>, Status> {
+        let studies = self.store.studies().await?;
+        Ok(Response::new(v1::ListStudiesResponse {
+            studies: studies
+                .iter()
+                .map(|(s, n, f)| study_proto(s, *n, *f))
+                .collect(),
+        }))
+    }
+
+    async fn add_participants(
+        &self,
+        request: Request<v1::AddParticipantsRequest>,
+    ) -> Result<Response<v1::AddParticipantsResponse>, Status> {
+        let request = request.into_inner();
+        if request.count == 0 || request.count > MAX_ADD {
+            return Err(Status::invalid_argument(format!("count: 1 to {MAX_ADD}")));
+        }
+        let study = self.study(&request.study).await?;
+        let codes: Vec<String> = (0..request.count).map(|_| code()).collect();
+        let _one = self.moving.lock().await;
+        let rows = self
+            .store
+            .enrol(
+                &request.study,
+                &codes,
+                |i| rules::order_for(&study.definition, i),
+                now_us(),
+            )
+            .await?;
+        let progress = rules::progress(&study.definition, &[], false, &[], &HashSet::new());
+        Ok(Response::new(v1::AddParticipantsResponse {
+            participants: rows.iter().map(|p| to_proto(p, &progress, &[])).collect(),
+        }))
+    }
+
+    async fn list_participants(
+        &self,
+        request: Request<v1::ListParticipantsRequest>,
+    ) -> Result<Response<v1::ListParticipantsResponse>, Status> {
+        let name = request.into_inner().study;
+        let study = self.study(&name).await?;
+        let mut participants = Vec::new();
+        for p in self.store.participants(&name).await? {
+            let (progress, trials) = self.progress(&p, &study).await?;
+            participants.push(to_proto(&p, &progress, &trials));
+        }
+        Ok(Response::new(v1::ListParticipantsResponse { participants }))
+    }
+
+    async fn get_participant(
+        &self,
+        request: Request<v1::GetParticipantRequest>,
+    ) -> Result<Response<v1::Participant>, Status> {
+        let code = request.into_inner().code;
+        Ok(Response::new(self.participant(&code).await?))
+    }
+
+    async fn advance(
+        &self,
+        request: Request<v1::AdvanceRequest>,
+    ) -> Result<Response<v1::Advanced>, Status> {
+        let request = request.into_inner();
+        let code = request.code;
+        let _one = self.moving.lock().await;
+        let advanced = match request.r#move {
+            None => return Err(Status::invalid_argument("AdvanceRequest.move is missing")),
+            Some(advance_request::Move::Start(_)) => self.start(&code).await?,
+            Some(advance_request::Move::Consent(c)) => {
+                self.consent(&code, &c).await?;
+                v1::Advanced {
+                    participant: Some(self.participant(&code).await?),
+                    trial: None,
+                }
+            }
+            Some(advance_request::Move::Answers(a)) => {
+                self.answer(&code, &a).await?;
+                v1::Advanced {
+                    participant: Some(self.participant(&code).await?),
+                    trial: None,
+                }
+            }
+        };
+        Ok(Response::new(advanced))
+    }
+
+    type ExportStudyStream = BoxStream<v1::ExportChunk>;
+
+    async fn export_study(
+        &self,
+        request: Request<v1::ExportStudyRequest>,
+    ) -> Result<Response<Self::ExportStudyStream>, Status> {
+        let request = request.into_inner();
+        let study = self.study(&request.study).await?;
+        let format = v1::ExportFormat::try_from(request.format).unwrap_or_default();
+        let (tx, rx) = mpsc::channel(16);
+        let (store, datastore) = (self.store.clone(), self.datastore.clone());
+        tokio::spawn(async move {
+            if let Err(e) = export::run(&store, &datastore, &study, format, &tx).await {
+                let _ = tx.send(Err(e)).await;
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+}

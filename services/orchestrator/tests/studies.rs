@@ -1,0 +1,356 @@
+//! `tandem.v1.Studies` over a real datastore (SQLite, and PostgreSQL from
+//! `TANDEM_TEST_POSTGRES_URL` as the datastore tests): definitions checked
+//! and stored, counterbalanced codes, a participant taken from consent
+//! through blocks and questionnaires to the finish with the moves out of
+//! turn refused, and a stopped episode played again on a fresh trial.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+use std::time::Duration;
+
+use tandem_orchestrator::datastore::Datastore;
+use tandem_orchestrator::{OrchestratorService, Peers, Recorder, StudyService, Trials};
+use tandem_proto::study::StudyJson;
+use tandem_proto::v1::orchestrator_server::Orchestrator;
+use tandem_proto::v1::studies_server::Studies;
+use tandem_proto::v1::{self, advance_request::Move};
+use tandem_registry::ModelSlot;
+use tokio_stream::StreamExt;
+use tonic::{Code, Request};
+
+fn definition(value: serde_json::Value) -> v1::StudyDefinition {
+    let json: StudyJson = serde_json::from_value(value).unwrap();
+    v1::StudyDefinition::from(&json)
+}
+
+/// Two watch blocks of the exact planner: their trials play themselves.
+fn watching() -> v1::StudyDefinition {
+    definition(serde_json::json!({
+        "name": "watching",
+        "counterbalance": true,
+        "blocks": [
+            {"name": "a", "mode": "watch", "agent": "planner", "episodes": 2, "seeds": [1, 2]},
+            {"name": "b", "mode": "watch", "agent": "planner", "seeds": [3]}
+        ],
+        "questionnaire": [{"id": "trust", "text": "Trust?", "min": 1, "max": 5}]
+    }))
+}
+
+struct Fixture {
+    studies: StudyService,
+    orchestrator: OrchestratorService,
+}
+
+fn fixture(store: Datastore) -> Fixture {
+    let (recorder, _writer) = Recorder::start(store.clone());
+    let peers = Peers {
+        agent: None,
+        encoder: None,
+        surrogate: Arc::new(ModelSlot::default()),
+    };
+    let trials = Arc::new(Trials::new(peers, Some(store.clone()), Some(recorder)));
+    Fixture {
+        studies: StudyService::new(store, Arc::clone(&trials)),
+        orchestrator: OrchestratorService::new(trials),
+    }
+}
+
+impl Fixture {
+    async fn advance(&self, code: &str, the_move: Move) -> Result<v1::Advanced, tonic::Status> {
+        let request = v1::AdvanceRequest {
+            code: code.to_owned(),
+            r#move: Some(the_move),
+        };
+        self.studies
+            .advance(Request::new(request))
+            .await
+            .map(tonic::Response::into_inner)
+    }
+
+    async fn participant(&self, code: &str) -> v1::Participant {
+        let request = v1::GetParticipantRequest {
+            code: code.to_owned(),
+        };
+        self.studies
+            .get_participant(Request::new(request))
+            .await
+            .unwrap()
+            .into_inner()
+    }
+
+    /// Waits for trial `id` to end (its watch stream's last event).
+    async fn ended(&self, id: &str) -> v1::Trial {
+        let request = Request::new(v1::WatchTrialRequest { id: id.to_owned() });
+        let mut events = self
+            .orchestrator
+            .watch_trial(request)
+            .await
+            .unwrap()
+            .into_inner();
+        while let Some(event) = events.next().await {
+            if let Some(v1::trial_event::Kind::Ended(t)) = event.unwrap().kind {
+                return t;
+            }
+        }
+        panic!("{id} never ended");
+    }
+
+    /// Starts the episode due and waits for its trial to end; the trial.
+    async fn watch_episode(&self, code: &str) -> v1::Trial {
+        let started = self
+            .advance(code, Move::Start(v1::StartEpisode {}))
+            .await
+            .unwrap();
+        self.ended(&started.trial.unwrap().id).await
+    }
+}
+
+fn answers(values: &[(&str, u32)]) -> Move {
+    Move::Answers(v1::Answers {
+        values: values
+            .iter()
+            .map(|(k, v)| ((*k).to_owned(), *v))
+            .collect::<HashMap<_, _>>(),
+    })
+}
+
+async fn suite(store: Datastore) {
+    let f = fixture(store);
+    let create = |d: v1::StudyDefinition| {
+        let request = Request::new(v1::CreateStudyRequest {
+            definition: Some(d),
+        });
+        f.studies.create_study(request)
+    };
+    let mut bad = watching();
+    bad.blocks[1].episodes = 0;
+    let e = create(bad).await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().starts_with("blocks[1]"), "{}", e.message());
+    create(watching()).await.unwrap();
+    assert_eq!(
+        create(watching()).await.unwrap_err().code(),
+        Code::AlreadyExists
+    );
+
+    let add = v1::AddParticipantsRequest {
+        study: "watching".into(),
+        count: 3,
+    };
+    let made = f
+        .studies
+        .add_participants(Request::new(add))
+        .await
+        .unwrap()
+        .into_inner()
+        .participants;
+    let orders: Vec<Vec<u32>> = made.iter().map(|p| p.order.clone()).collect();
+    assert_eq!(
+        orders,
+        vec![vec![0, 1], vec![1, 0], vec![0, 1]],
+        "rotated per participant"
+    );
+    let codes: HashSet<&str> = made.iter().map(|p| p.code.as_str()).collect();
+    assert_eq!(codes.len(), 3);
+    let unknown = v1::GetParticipantRequest {
+        code: "nobody".into(),
+    };
+    assert_eq!(
+        f.studies
+            .get_participant(Request::new(unknown))
+            .await
+            .unwrap_err()
+            .code(),
+        Code::NotFound
+    );
+
+    let code = made[0].code.as_str();
+    let early = f
+        .advance(code, Move::Start(v1::StartEpisode {}))
+        .await
+        .unwrap_err();
+    assert_eq!(
+        early.code(),
+        Code::FailedPrecondition,
+        "{}",
+        early.message()
+    );
+    let consent = Move::Consent(v1::Consent {
+        recruitment_id: "PROLIFIC-1".into(),
+    });
+    let p = f
+        .advance(code, consent.clone())
+        .await
+        .unwrap()
+        .participant
+        .unwrap();
+    assert!(p.recruited && p.consented.is_some());
+    assert_eq!(
+        (p.stage(), p.block, p.episode),
+        (v1::ParticipantStage::Block, Some(0), 0)
+    );
+    assert_eq!(
+        f.advance(code, consent).await.unwrap_err().code(),
+        Code::FailedPrecondition
+    );
+    assert_eq!(
+        f.advance(code, answers(&[("trust", 3)]))
+            .await
+            .unwrap_err()
+            .code(),
+        Code::FailedPrecondition,
+        "no answers before the block is played"
+    );
+
+    while f.participant(code).await.stage() == v1::ParticipantStage::Block {
+        f.watch_episode(code).await;
+    }
+    let p = f.participant(code).await;
+    assert_eq!(
+        (p.stage(), p.block),
+        (v1::ParticipantStage::Questionnaire, Some(0))
+    );
+    assert_eq!(
+        p.trial_ids.len(),
+        2,
+        "block a's two episodes: {:?}",
+        p.trial_ids
+    );
+    for (values, why) in [
+        (vec![], "no answer"),
+        (vec![("trust", 9)], "outside the scale"),
+        (vec![("trust", 3), ("fun", 2)], "not an item"),
+    ] {
+        let e = f.advance(code, answers(&values)).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{why}: {}", e.message());
+    }
+    let p = f
+        .advance(code, answers(&[("trust", 4)]))
+        .await
+        .unwrap()
+        .participant
+        .unwrap();
+    assert_eq!((p.stage(), p.block), (v1::ParticipantStage::Block, Some(1)));
+    f.watch_episode(code).await;
+    f.advance(code, answers(&[("trust", 2)])).await.unwrap();
+    let p = f.participant(code).await;
+    assert_eq!(p.stage(), v1::ParticipantStage::Finished);
+    assert!(p.finished.is_some());
+    let listed = f
+        .studies
+        .list_studies(Request::new(v1::ListStudiesRequest {}))
+        .await
+        .unwrap()
+        .into_inner()
+        .studies;
+    assert_eq!((listed[0].participants, listed[0].finished), (3, 1));
+
+    // A stopped episode (a page closed for good) is played on a new trial.
+    let waits = definition(serde_json::json!({
+        "name": "waits",
+        "blocks": [{"name": "with", "mode": "shared", "agent": "planner", "seeds": [4]}]
+    }));
+    create(waits).await.unwrap();
+    let add = v1::AddParticipantsRequest {
+        study: "waits".into(),
+        count: 1,
+    };
+    let code = f
+        .studies
+        .add_participants(Request::new(add))
+        .await
+        .unwrap()
+        .into_inner()
+        .participants[0]
+        .code
+        .clone();
+    f.advance(&code, Move::Consent(v1::Consent::default()))
+        .await
+        .unwrap();
+    let first = f
+        .advance(&code, Move::Start(v1::StartEpisode {}))
+        .await
+        .unwrap()
+        .trial
+        .unwrap();
+    assert_eq!(first.state(), v1::TrialState::WaitingForHuman);
+    assert_eq!(
+        f.participant(&code).await.trial_id,
+        first.id,
+        "its running trial"
+    );
+    let same = f
+        .advance(&code, Move::Start(v1::StartEpisode {}))
+        .await
+        .unwrap()
+        .trial
+        .unwrap();
+    assert_eq!(
+        same.id, first.id,
+        "starting again while it runs: the same trial"
+    );
+    let stop = v1::TerminateTrialRequest {
+        id: first.id.clone(),
+    };
+    f.orchestrator
+        .terminate_trial(Request::new(stop))
+        .await
+        .unwrap();
+    f.ended(&first.id).await;
+    let p = f.participant(&code).await;
+    assert_eq!(
+        (p.stage(), p.episode, p.trial_id.as_str()),
+        (v1::ParticipantStage::Block, 0, "")
+    );
+    let second = f
+        .advance(&code, Move::Start(v1::StartEpisode {}))
+        .await
+        .unwrap()
+        .trial
+        .unwrap();
+    assert_ne!(second.id, first.id);
+    assert_eq!(second.spec.unwrap().labels["participant"], code);
+}
+
+#[tokio::test]
+async fn studies_on_sqlite() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    tokio::time::timeout(
+        Duration::from_secs(120),
+        suite(Datastore::connect(&url).await.unwrap()),
+    )
+    .await
+    .expect("the suite ends");
+}
+
+#[tokio::test]
+async fn studies_on_postgres() {
+    let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
+    sqlx::any::install_default_drivers();
+    let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
+        panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
+    });
+    let name = format!(
+        "tandem_studies_{}_{}",
+        std::process::id(),
+        tandem_orchestrator::now_us()
+    );
+    sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&admin)
+        .await
+        .unwrap();
+    let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
+    let store = Datastore::connect(&url).await.unwrap();
+    tokio::time::timeout(Duration::from_secs(120), suite(store.clone()))
+        .await
+        .expect("the suite ends");
+    store.close().await;
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "DROP DATABASE {name} WITH (FORCE)"
+    )))
+    .execute(&admin)
+    .await
+    .unwrap();
+}

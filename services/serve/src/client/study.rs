@@ -1,0 +1,197 @@
+//! `tandem study …` (create a study from its JSON file, list studies, make
+//! participant links, follow the participants) and the study export of
+//! `tandem data export --study`.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use clap::Subcommand;
+use tandem_proto::study::{StudyJson, stage_name};
+use tandem_proto::v1::studies_client::StudiesClient;
+use tandem_proto::v1::{self, ExportFormat};
+
+use super::ServerArg;
+
+/// `tandem study …`.
+#[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// Create a study from its definition (a JSON file: see the README's
+    /// "Studies").
+    Create {
+        /// The definition.
+        file: std::path::PathBuf,
+    },
+    /// List the studies.
+    List,
+    /// Make participant links: one code each (the data's label).
+    Links {
+        /// The study.
+        name: String,
+        /// How many.
+        #[arg(long, default_value_t = 1)]
+        count: u32,
+        /// The web UI's address the links start with.
+        #[arg(long, default_value = "http://127.0.0.1:8080")]
+        base_url: String,
+    },
+    /// A study's participants and where each is.
+    Participants {
+        /// The study.
+        name: String,
+    },
+}
+
+/// Runs `tandem study …`.
+pub async fn study(command: &StudyCommand, server: &ServerArg) -> Result<()> {
+    let mut client = StudiesClient::new(server.channel()?);
+    match command {
+        StudyCommand::Create { file } => {
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("cannot read {}", file.display()))?;
+            let definition: StudyJson = serde_json::from_str(&text)
+                .with_context(|| format!("{} is not a study definition", file.display()))?;
+            let study = client
+                .create_study(v1::CreateStudyRequest {
+                    definition: Some(v1::StudyDefinition::from(&definition)),
+                })
+                .await?
+                .into_inner();
+            let def = study.definition.unwrap_or_default();
+            if server.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"name": def.name, "blocks": def.blocks.len()})
+                );
+            } else {
+                println!("created study {} ({} blocks)", def.name, def.blocks.len());
+            }
+        }
+        StudyCommand::List => {
+            let studies = client
+                .list_studies(v1::ListStudiesRequest {})
+                .await?
+                .into_inner()
+                .studies;
+            for s in studies {
+                let def = s.definition.unwrap_or_default();
+                if server.json {
+                    println!(
+                        "{}",
+                        serde_json::json!({"name": def.name, "blocks": def.blocks.len(),
+                            "participants": s.participants, "finished": s.finished})
+                    );
+                } else {
+                    println!(
+                        "{:<24} {} blocks  {} participants, {} finished",
+                        def.name,
+                        def.blocks.len(),
+                        s.participants,
+                        s.finished
+                    );
+                }
+            }
+        }
+        StudyCommand::Links {
+            name,
+            count,
+            base_url,
+        } => {
+            let made = client
+                .add_participants(v1::AddParticipantsRequest {
+                    study: name.clone(),
+                    count: *count,
+                })
+                .await?
+                .into_inner()
+                .participants;
+            let base = base_url.trim_end_matches('/');
+            for p in made {
+                let link = format!("{base}/p/{}", p.code);
+                if server.json {
+                    println!("{}", serde_json::json!({"code": p.code, "link": link}));
+                } else {
+                    println!("{link}");
+                }
+            }
+        }
+        StudyCommand::Participants { name } => {
+            let found = client
+                .list_participants(v1::ListParticipantsRequest {
+                    study: name.clone(),
+                })
+                .await?
+                .into_inner()
+                .participants;
+            for p in found {
+                if server.json {
+                    println!(
+                        "{}",
+                        serde_json::json!({"code": p.code, "stage": stage_name(p.stage),
+                            "block": p.block, "episode": p.episode, "trials": p.trial_ids.len()})
+                    );
+                } else {
+                    println!(
+                        "{}  {:<13} block {:<3} episode {:<3} {} trials",
+                        p.code,
+                        stage_name(p.stage),
+                        p.block.map_or("-".to_owned(), |b| b.to_string()),
+                        p.episode,
+                        p.trial_ids.len()
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes study `name`'s export into the directory `out`, one file per
+/// table; returns the files written.
+///
+/// # Errors
+/// The platform's error, or a file that cannot be written.
+pub async fn export(
+    server: &ServerArg,
+    name: &str,
+    format: ExportFormat,
+    out: &Path,
+) -> Result<Vec<String>> {
+    let mut client = StudiesClient::new(server.channel()?);
+    let mut stream = client
+        .export_study(v1::ExportStudyRequest {
+            study: name.to_owned(),
+            format: format as i32,
+        })
+        .await?
+        .into_inner();
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut files: Vec<String> = Vec::new();
+    let mut file: Option<std::io::BufWriter<std::fs::File>> = None;
+    while let Some(chunk) = stream.message().await? {
+        if chunk.file.contains(['/', '\\']) || chunk.file.starts_with('.') {
+            bail!(
+                "the platform sent a file name that is not one: {:?}",
+                chunk.file
+            );
+        }
+        if files.last() != Some(&chunk.file) {
+            if let Some(mut f) = file.take() {
+                f.flush()?;
+            }
+            let path = out.join(&chunk.file);
+            file = Some(std::io::BufWriter::new(
+                std::fs::File::create(&path)
+                    .with_context(|| format!("cannot write {}", path.display()))?,
+            ));
+            files.push(chunk.file.clone());
+        }
+        if let Some(f) = file.as_mut() {
+            f.write_all(&chunk.data)?;
+        }
+    }
+    if let Some(mut f) = file.take() {
+        f.flush()?;
+    }
+    Ok(files)
+}

@@ -1,0 +1,163 @@
+// A study's participant page (/p/CODE): consent and instructions, the
+// practice with its hints, the blocks' episodes (played or watched in the
+// play view), the questionnaire after each block, and the finish page with
+// the completion code or the redirect. The gateway says where the
+// participant is each time (GET /api/v1/participants/CODE), so a closed tab
+// opened again resumes there.
+
+import { $, fillTable, store, toast } from "./util.js";
+import { api } from "./api.js";
+import { button } from "./lobby.js";
+import { Play } from "./play.js";
+
+// URL parameters recruitment platforms put the participant's id in
+// (Prolific, MTurk, SONA, a lab's own): kept by the platform as a salted hash.
+const RECRUITMENT_PARAMS = ["PROLIFIC_PID", "workerId", "participant_id", "pid"];
+
+const SECTIONS = ["sy-consent", "sy-block", "sy-questions", "sy-finish"];
+
+export const Study = {
+  code: null,
+  view: null,
+
+  // The page is a participant's: no lobby, no research page.
+  init(code) {
+    this.code = code;
+    for (const id of ["nav-lobby", "nav-research"]) $(id).hidden = true;
+    document.querySelector(".brand").setAttribute("href", "#/study");
+    $("sum-next").hidden = false;
+    $("sum-again").hidden = true;
+    $("sum-lobby").hidden = true;
+  },
+  base() { return `/api/v1/participants/${encodeURIComponent(this.code)}`; },
+
+  async refresh() {
+    try {
+      this.show(await api(this.base()));
+    } catch (e) {
+      $("sy-title").textContent = "This link does not work";
+      $("sy-progress").textContent = e.message;
+      for (const id of SECTIONS) $(id).hidden = true;
+    }
+  },
+
+  show(v) {
+    this.view = v;
+    window.tandemStudy = v;
+    $("sy-title").textContent = v.stage === "finished" ? "Finished" : "Welcome";
+    const b = v.block;
+    $("sy-progress").textContent = v.stage === "consent" || v.stage === "finished" ? ""
+      : b && b.practice ? "Practice" : `Part ${Math.min(v.blocks_done + 1, v.blocks_total)} of ${v.blocks_total}`;
+    for (const id of SECTIONS) $(id).hidden = true;
+    if (v.stage === "consent") {
+      $("sy-consent").hidden = false;
+      $("sy-consent-text").textContent = v.consent || "Take part in this study?";
+      $("sy-agree").checked = false;
+      $("sy-consent-go").disabled = true;
+    } else if (v.stage === "practice" || v.stage === "block") {
+      $("sy-block").hidden = false;
+      $("sy-instructions").textContent = v.instructions;
+      $("sy-hints").hidden = !b.practice;
+      const what = b.mode === "watch" ? "Watch the machine work on its own"
+        : b.mode === "manual" ? "Drive the machine yourself" : "Drive the machine together with the agent";
+      const pace = b.tick_ms > 0 ? ` It moves in real time, a step every ${(b.tick_ms / 1000).toFixed(1)} s: hold an arrow to keep moving.` : "";
+      $("sy-block-text").textContent = `${b.practice ? "Practice" : b.name}: ${what}. Episode ${v.episode + 1} of ${b.episodes}.${pace}`;
+      $("sy-start").textContent = v.trial_id ? "Resume" : (b.mode === "watch" ? "Watch" : "Start");
+      $("sy-start").focus();
+    } else if (v.stage === "questionnaire") {
+      $("sy-questions").hidden = false;
+      $("sy-q-title").textContent = `About "${b.name}"`;
+      this.items(v.questionnaire);
+    } else if (v.stage === "finished") {
+      $("sy-finish").hidden = false;
+      $("sy-code-line").hidden = !v.completion_code;
+      $("sy-code").textContent = v.completion_code || "";
+      $("sy-redirect").hidden = !v.redirect_url;
+      if (v.redirect_url) {
+        $("sy-redirect-link").href = v.redirect_url;
+        setTimeout(() => { if (this.view === v) location.assign(v.redirect_url); }, 3000);
+      }
+    }
+    this.past(v.stage === "finished" || v.stage === "questionnaire");
+  },
+
+  // One radio group per item: its scale from min to max, its two ends' labels.
+  items(items) {
+    const box = $("sy-items");
+    box.innerHTML = "";
+    for (const it of items) {
+      const field = document.createElement("fieldset");
+      field.className = "item";
+      const legend = document.createElement("legend");
+      legend.textContent = it.text;
+      field.appendChild(legend);
+      const scale = document.createElement("div");
+      scale.className = "scale";
+      const end = (text) => { const s = document.createElement("span"); s.className = "end"; s.textContent = text; return s; };
+      if (it.min_label) scale.appendChild(end(it.min_label));
+      for (let n = it.min; n <= it.max; n++) {
+        const l = document.createElement("label");
+        l.innerHTML = `<input type="radio" name="q-${it.id}" value="${n}" required><span>${n}</span>`;
+        scale.appendChild(l);
+      }
+      if (it.max_label) scale.appendChild(end(it.max_label));
+      field.appendChild(scale);
+      box.appendChild(field);
+    }
+  },
+
+  // The participant's own past trials, to replay.
+  async past(shown) {
+    $("sy-past").hidden = !shown;
+    if (!shown) return;
+    try {
+      const { trials } = await api(`${this.base()}/trials`);
+      fillTable("sy-trials", trials.filter((t) => t.state === "ended"), (tr, t) => {
+        for (const text of [t.block, t.outcome || "—"]) tr.insertCell().textContent = text;
+        for (const n of [t.metrics.steps, t.metrics.score]) { const c = tr.insertCell(); c.className = "num"; c.textContent = n; }
+        tr.insertCell().appendChild(button("Replay", () => { location.hash = `#/watch/${t.id}`; }, "secondary"));
+      });
+    } catch (e) { toast("your trials: " + e.message); }
+  },
+
+  async consent() {
+    const params = new URLSearchParams(location.search);
+    const key = RECRUITMENT_PARAMS.find((k) => params.get(k));
+    const body = key ? { recruitment_id: params.get(key) } : {};
+    try {
+      const v = await api(`${this.base()}/consent`, body);
+      // The id has done its work: out of the address bar (and the history).
+      if (key) history.replaceState(null, "", location.pathname + location.hash);
+      this.show(v);
+    } catch (e) { toast(e.message); }
+  },
+
+  async start() {
+    try {
+      const e = await api(`${this.base()}/episode`, {});
+      const id = e.trial.id;
+      if (e.token) store.setToken(id, e.token);
+      // A real-time episode not yet begun counts 3-2-1 before it joins.
+      if (e.token && e.timing.mode === "realtime" && e.trial.steps === 0) Play.countdownFor = id;
+      location.hash = `#/${e.token ? "play" : "watch"}/${id}`;
+    } catch (err) { toast(err.message); this.refresh(); }
+  },
+
+  async answer() {
+    const answers = {};
+    for (const it of this.view.questionnaire) {
+      const picked = document.querySelector(`input[name="q-${it.id}"]:checked`);
+      if (!picked) { toast("please answer every question"); return; }
+      answers[it.id] = Number(picked.value);
+    }
+    try {
+      this.show(await api(`${this.base()}/answers`, { answers }));
+    } catch (e) { toast(e.message); }
+  },
+};
+
+$("sy-agree").addEventListener("change", () => { $("sy-consent-go").disabled = !$("sy-agree").checked; });
+$("sy-consent-go").addEventListener("click", () => Study.consent());
+$("sy-start").addEventListener("click", () => Study.start());
+$("sy-questions").addEventListener("submit", (e) => { e.preventDefault(); Study.answer(); });
+$("sum-next").addEventListener("click", () => { location.hash = "#/study"; });
