@@ -21,6 +21,7 @@ mod logins;
 mod metrics;
 mod promotion;
 mod replicas;
+mod study_logins;
 mod support;
 mod tls;
 mod web;

@@ -104,8 +104,17 @@ pub async fn socket(addr: &str) -> Socket {
 /// A WebSocket handshake with extra `headers`: the socket, or the HTTP
 /// status that refused it.
 pub async fn try_socket(addr: &str, headers: &[(&str, &str)]) -> Result<Socket, u16> {
+    try_socket_with(addr, "", headers).await
+}
+
+/// [`try_socket`] with a query string (`?participant=CODE`).
+pub async fn try_socket_with(
+    addr: &str,
+    query: &str,
+    headers: &[(&str, &str)],
+) -> Result<Socket, u16> {
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-    let mut request = format!("ws://{addr}/api/v1/ws")
+    let mut request = format!("ws://{addr}/api/v1/ws{query}")
         .into_client_request()
         .unwrap();
     for (name, value) in headers {
