@@ -186,63 +186,37 @@ impl From<&v1::StudyBlock> for BlockJson {
     }
 }
 
-impl From<&ItemJson> for v1::QuestionnaireItem {
-    fn from(i: &ItemJson) -> Self {
-        Self {
-            id: i.id.clone(),
-            text: i.text.clone(),
-            min: i.min,
-            max: i.max,
-            min_label: i.min_label.clone(),
-            max_label: i.max_label.clone(),
+/// `From` both ways between a JSON type and its wire message, whose fields
+/// have the same names: `clone` ones are copied, `each` ones (lists) and
+/// `optional` ones converted element by element.
+macro_rules! mirror {
+    ($json:ty, $wire:ty, clone [$($c:ident),*], each [$($e:ident),*], optional [$($o:ident),*]) => {
+        impl From<&$json> for $wire {
+            fn from(x: &$json) -> Self {
+                Self {
+                    $($c: x.$c.clone(),)*
+                    $($e: x.$e.iter().map(Into::into).collect(),)*
+                    $($o: x.$o.as_ref().map(Into::into),)*
+                }
+            }
         }
-    }
+        impl From<&$wire> for $json {
+            fn from(x: &$wire) -> Self {
+                Self {
+                    $($c: x.$c.clone(),)*
+                    $($e: x.$e.iter().map(Into::into).collect(),)*
+                    $($o: x.$o.as_ref().map(Into::into),)*
+                }
+            }
+        }
+    };
 }
 
-impl From<&v1::QuestionnaireItem> for ItemJson {
-    fn from(i: &v1::QuestionnaireItem) -> Self {
-        Self {
-            id: i.id.clone(),
-            text: i.text.clone(),
-            min: i.min,
-            max: i.max,
-            min_label: i.min_label.clone(),
-            max_label: i.max_label.clone(),
-        }
-    }
-}
-
-impl From<&StudyJson> for v1::StudyDefinition {
-    fn from(s: &StudyJson) -> Self {
-        Self {
-            name: s.name.clone(),
-            consent: s.consent.clone(),
-            instructions: s.instructions.clone(),
-            practice: s.practice.as_ref().map(Into::into),
-            blocks: s.blocks.iter().map(Into::into).collect(),
-            questionnaire: s.questionnaire.iter().map(Into::into).collect(),
-            counterbalance: s.counterbalance,
-            completion_code: s.completion_code.clone(),
-            redirect_url: s.redirect_url.clone(),
-        }
-    }
-}
-
-impl From<&v1::StudyDefinition> for StudyJson {
-    fn from(s: &v1::StudyDefinition) -> Self {
-        Self {
-            name: s.name.clone(),
-            consent: s.consent.clone(),
-            instructions: s.instructions.clone(),
-            practice: s.practice.as_ref().map(Into::into),
-            blocks: s.blocks.iter().map(Into::into).collect(),
-            questionnaire: s.questionnaire.iter().map(Into::into).collect(),
-            counterbalance: s.counterbalance,
-            completion_code: s.completion_code.clone(),
-            redirect_url: s.redirect_url.clone(),
-        }
-    }
-}
+mirror!(ItemJson, v1::QuestionnaireItem,
+    clone [id, text, min, max, min_label, max_label], each [], optional []);
+mirror!(StudyJson, v1::StudyDefinition,
+    clone [name, consent, instructions, counterbalance, completion_code, redirect_url],
+    each [blocks, questionnaire], optional [practice]);
 
 /// The short name of a participant's stage (`consent`, `practice`, `block`,
 /// `questionnaire`, `finished`).

@@ -1,13 +1,32 @@
-//! What the login and promotion tests share: a page's session cookie, and
-//! an untrained policy published to the registry.
+//! What the login and promotion tests share: a platform with a token file,
+//! a page's session cookie, and an untrained policy published to the
+//! registry.
 
 use serde_json::json;
 use tandem_env::GridConfig;
 use tandem_models::{ActorCritic, ActorCriticSpec, Features, save_policy};
 use tempfile::TempDir;
 
-use crate::support::cli;
+use tandem_serving::auth::{Role, add_token};
+
+use crate::support::{InProcess, cli};
 use crate::web::http_full;
+
+/// Every service of `tandem up` in this process with a token file of
+/// `callers` (name, role): its data directory (keep it while the platform
+/// runs), the platform, and each caller's token, in order.
+pub async fn with_tokens(callers: &[(&str, Role)]) -> (TempDir, InProcess, Vec<String>) {
+    let data = TempDir::new().unwrap();
+    let tokens = data.path().join("tokens.json");
+    let issued = callers
+        .iter()
+        .map(|(name, role)| add_token(&tokens, name, *role).unwrap())
+        .collect();
+    let mut config = tandem::AppConfig::local(&data.path().join("platform"));
+    config.guard.tokens = Some(tokens);
+    let up = InProcess::start(&config).await;
+    (data, up, issued)
+}
 
 /// Logs in to the web UI at `web` with `token`; the session cookie
 /// (`NAME=VALUE`) for the requests that follow.

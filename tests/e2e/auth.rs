@@ -12,14 +12,13 @@ use tandem_proto::v1::{
     self, DeleteTrialsRequest, JoinTrialRequest, ListJobsRequest, ListTrialsRequest,
     StartTrialRequest, TerminateTrialRequest, join_trial_request, join_trial_response,
 };
-use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
-use tempfile::TempDir;
+use tandem_serving::auth::{AuthChannel, Bearer, Role, authed};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tonic::Code;
 
-use crate::accounts::login_cookie;
-use crate::support::{InProcess, cli, e2e, open_join};
+use crate::accounts::{login_cookie, with_tokens};
+use crate::support::{cli, e2e, open_join};
 use crate::web::{http, http_full};
 
 fn client_trial(name: &str) -> StartTrialRequest {
@@ -61,15 +60,14 @@ async fn join_as(
 #[test]
 fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let tokens = data.path().join("tokens.json");
-        let ada = add_token(&tokens, "ada", Role::Operator).unwrap();
-        let eve = add_token(&tokens, "eve", Role::Operator).unwrap();
-        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
-        let root = add_token(&tokens, "root", Role::Admin).unwrap();
-        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
-        config.guard.tokens = Some(tokens.clone());
-        let up = InProcess::start(&config).await;
+        let (_data, up, issued) = with_tokens(&[
+            ("ada", Role::Operator),
+            ("eve", Role::Operator),
+            ("rex", Role::Researcher),
+            ("root", Role::Admin),
+        ])
+        .await;
+        let [ada, eve, rex, root] = <[String; 4]>::try_from(issued).unwrap();
         let plain = up.channel().await;
         let with = |token: Option<&str>| authed(plain.clone(), Bearer::new(token).unwrap());
         let (nobody, ada_ch, eve_ch, rex_ch, root_ch) = (

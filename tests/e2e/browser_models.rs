@@ -6,12 +6,11 @@
 use serde_json::json;
 use tandem_proto::v1;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_serving::auth::{Bearer, Role, add_token, authed};
-use tempfile::TempDir;
+use tandem_serving::auth::{Bearer, Role, authed};
 
-use crate::accounts::{login_cookie, publish_untrained};
+use crate::accounts::{login_cookie, publish_untrained, with_tokens};
 use crate::browser_support::Browser;
-use crate::support::{InProcess, e2e};
+use crate::support::e2e;
 use crate::web::http_full;
 
 /// Which `pretrain` version the registry has live.
@@ -43,13 +42,9 @@ async fn research_as(b: &Browser, web: &str, token: &str) {
 #[test]
 fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let tokens = data.path().join("tokens.json");
-        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
-        let root = add_token(&tokens, "root", Role::Admin).unwrap();
-        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
-        config.guard.tokens = Some(tokens.clone());
-        let up = InProcess::start(&config).await;
+        let (_data, up, issued) =
+            with_tokens(&[("rex", Role::Researcher), ("root", Role::Admin)]).await;
+        let [rex, root] = <[String; 2]>::try_from(issued).unwrap();
         let web = up.web().to_owned();
         let mut registry = ModelRegistryClient::new(authed(
             up.channel().await,

@@ -8,11 +8,10 @@ use serde_json::json;
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{self, ListJobsRequest, PrepareRequest, WatchJobRequest};
-use tandem_serving::auth::{AuthChannel, Bearer, Role, add_token, authed};
-use tempfile::TempDir;
+use tandem_serving::auth::{AuthChannel, Bearer, Role, authed};
 
-use crate::accounts::{login_cookie, publish_untrained};
-use crate::support::{InProcess, all, cli, e2e};
+use crate::accounts::{login_cookie, publish_untrained, with_tokens};
+use crate::support::{all, cli, e2e};
 use crate::web::http_full;
 
 /// Starts a 20k-step Stage I job from the page (published as `pretrain`)
@@ -56,13 +55,9 @@ async fn agent_pretrain(agent: &mut AgentClient<AuthChannel>) -> String {
 #[test]
 fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_it() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let tokens = data.path().join("tokens.json");
-        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
-        let root = add_token(&tokens, "root", Role::Admin).unwrap();
-        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
-        config.guard.tokens = Some(tokens.clone());
-        let up = InProcess::start(&config).await;
+        let (_data, up, issued) =
+            with_tokens(&[("rex", Role::Researcher), ("root", Role::Admin)]).await;
+        let [rex, root] = <[String; 2]>::try_from(issued).unwrap();
         let researcher = authed(up.channel().await, Bearer::new(Some(&rex)).unwrap());
         let mut trainer = TrainerClient::new(researcher.clone());
         let mut agent = AgentClient::new(researcher.clone());

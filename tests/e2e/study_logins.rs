@@ -5,22 +5,17 @@
 //! known code is still refused.
 
 use serde_json::{Value, json};
-use tandem_serving::auth::{Role, add_token};
-use tempfile::TempDir;
+use tandem_serving::auth::Role;
 
-use crate::accounts::login_cookie;
-use crate::support::{InProcess, e2e};
+use crate::accounts::{login_cookie, with_tokens};
+use crate::support::e2e;
 use crate::web::{hear, http_full, say, try_socket, try_socket_with};
 
 #[test]
 fn participants_need_no_login_and_reach_only_their_own_trials() {
     e2e(async move {
-        let data = TempDir::new().unwrap();
-        let tokens = data.path().join("tokens.json");
-        let rex = add_token(&tokens, "rex", Role::Researcher).unwrap();
-        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
-        config.guard.tokens = Some(tokens.clone());
-        let up = InProcess::start(&config).await;
+        let (_data, up, issued) = with_tokens(&[("rex", Role::Researcher)]).await;
+        let [rex] = <[String; 1]>::try_from(issued).unwrap();
         let web = up.web().to_owned();
         let cookie = login_cookie(&web, &rex).await;
         let rex_page = [("cookie", cookie.as_str())];

@@ -152,7 +152,8 @@ export const Play = {
       if (t.steps > 0 && $("log").childElementCount === 0) this.backfill(t.steps);
     } else if (this.seen === 0) this.replay.start = m.frame;
     this.showTally();
-    $("st-stop").hidden = m.role !== "operator";
+    // A participant's page has no Stop: an episode stopped is played again.
+    $("st-stop").hidden = m.role !== "operator" || this.socketQuery !== "";
     this.showAssist(m.trial.assist);
     if (m.role === "operator" || this.seen === 0) this.render(null);
     $("panel-assist").hidden = m.trial.mode === "manual";
