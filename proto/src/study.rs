@@ -4,10 +4,21 @@
 //! the lobby's trial request (`c1`, `tick_ms`, `human_timeout_ms`, …);
 //! every field but `name` and `blocks` may be left out.
 
+use std::ops::RangeInclusive;
+
 use serde::{Deserialize, Serialize};
 
 use crate::names::from_name;
 use crate::v1;
+
+/// A real-time step period's bounds (ms), for the lobby's trials and a
+/// study's blocks alike.
+pub const TICK_MS: RangeInclusive<u64> = 100..=5000;
+
+/// How long past a real-time tick the orchestrator waits before it counts
+/// no action by itself (a page that dropped), ms: a real-time trial's human
+/// timeout is its tick plus this.
+pub const REALTIME_GRACE_MS: u64 = 2000;
 
 /// A study definition as JSON.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

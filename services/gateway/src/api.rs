@@ -22,11 +22,8 @@ use crate::view::{Mode, TrialView};
 
 /// Longest operator name.
 pub const MAX_NAME: usize = 64;
-/// The real-time step period's bounds (ms).
-pub const TICK_MS: std::ops::RangeInclusive<u64> = 100..=5000;
-/// How long past a real-time tick the orchestrator waits before it counts
-/// no action by itself (a page that dropped), ms.
-const REALTIME_GRACE_MS: u64 = 2000;
+use tandem_proto::study::REALTIME_GRACE_MS;
+pub use tandem_proto::study::TICK_MS;
 
 /// Any unknown path.
 pub async fn not_found() -> ApiError {

@@ -3,6 +3,7 @@
 
 use std::collections::{HashMap, HashSet};
 
+use tandem_proto::study::{REALTIME_GRACE_MS, TICK_MS};
 use tandem_proto::v1;
 use tonic::Status;
 
@@ -19,10 +20,6 @@ const MAX_EPISODES: u32 = 200;
 const MAX_ITEMS: usize = 50;
 /// The longest text (consent, instructions, a question), in characters.
 const MAX_TEXT: usize = 20_000;
-/// How long past a real-time tick the orchestrator waits before it counts
-/// no action by itself (a page that dropped), as the lobby's real-time
-/// trials (`tandem-gateway`'s `api`).
-const REALTIME_GRACE_MS: u64 = 2000;
 
 fn invalid(what: &str, why: impl std::fmt::Display) -> Status {
     Status::invalid_argument(format!("{what}: {why}"))
@@ -119,8 +116,15 @@ fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
     if block.episodes == 0 || block.episodes > MAX_EPISODES {
         return Err(invalid(what, format!("episodes: 1 to {MAX_EPISODES}")));
     }
-    if block.tick_ms != 0 && !(100..=5000).contains(&block.tick_ms) {
-        return Err(invalid(what, "tick_ms: 0 (lockstep) or 100 to 5000"));
+    if block.tick_ms != 0 && !TICK_MS.contains(&u64::from(block.tick_ms)) {
+        return Err(invalid(
+            what,
+            format!(
+                "tick_ms: 0 (lockstep) or {} to {}",
+                TICK_MS.start(),
+                TICK_MS.end()
+            ),
+        ));
     }
     if mode == v1::StudyMode::Watch && block.tick_ms != 0 {
         return Err(invalid(what, "a watch block has no timing (nobody plays)"));
