@@ -3,15 +3,13 @@
 //! trial's, the score) and its summary, stopping and leaving a trial from
 //! the page, and a watched trial's replay (pause, step back, the scrub bar).
 
-use std::time::Duration;
-
 use fantoccini::key::Key;
 use tandem_proto::v1;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tonic::transport::Channel;
 
 use crate::browser_support::Browser;
-use crate::support::{samples, with_platform};
+use crate::support::{eventually, samples, with_platform};
 use crate::web::wait_for_samples;
 
 /// Starts a trial of `mode` from the lobby as operator `name`; its id once
@@ -48,13 +46,10 @@ async fn trial(channel: &Channel, id: &str) -> v1::Trial {
 
 /// The alert the page opened, once it is open.
 async fn alert_text(b: &Browser) -> String {
-    for _ in 0..200 {
-        if let Ok(text) = b.client.get_alert_text().await {
-            return text;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("the page opened no alert");
+    eventually("an alert the page opened", || async {
+        b.client.get_alert_text().await.ok()
+    })
+    .await
 }
 
 fn score(steps: &[v1::Step]) -> i64 {

@@ -107,9 +107,11 @@ impl Browser {
             .unwrap_or_else(|e| panic!("{expression}: {e}"))
     }
 
-    /// Waits until `expression` is truthy (10 s at most).
+    /// Waits until `expression` is truthy (30 s at most: what a page does
+    /// in well under a second can take seconds on two busy cores).
     pub async fn until(&self, expression: &str) -> Value {
-        for _ in 0..200 {
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        while std::time::Instant::now() < deadline {
             let v = self.eval(expression).await;
             if !(v.is_null() || v == false || v == "" || v == 0) {
                 return v;
@@ -117,7 +119,16 @@ impl Browser {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
         self.screenshot("timeout").await;
-        panic!("never true: {expression}");
+        // What the page showed, for a failure read from a CI log alone.
+        let seen = self
+            .eval(
+                "JSON.stringify({ url: location.href, conn: (document.getElementById('st-conn') || {}).textContent, \
+                 play: window.tandem && tandem.Play ? { id: tandem.Play.id, role: tandem.Play.role, waiting: tandem.Play.waiting, watchOnly: tandem.Play.watchOnly } : null, \
+                 log: [...document.querySelectorAll('#log li')].map((l) => l.textContent).slice(-6), \
+                 toast: (document.getElementById('toast') || {}).textContent })",
+            )
+            .await;
+        panic!("never true: {expression}\nthe page: {seen}");
     }
 
     /// Opens the web UI at `web` on its `view` (`lobby`, `research`, …)

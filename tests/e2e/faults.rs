@@ -8,8 +8,9 @@ use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{self, StartJobRequest, join_trial_response::Kind as Frame};
 use tempfile::TempDir;
 
+use super::stack::Peers;
 use super::support::{Process, e2e, model, open_join, recorded, run_job, shared_spec, watch};
-use super::{act, get_trial, join, next_frame, start, wait_for_version};
+use super::{act, get_trial, join, next_frame, start, start_when_ready, wait_for_version};
 
 /// How long the peers stay down.
 const OUTAGE: Duration = Duration::from_secs(5);
@@ -36,21 +37,6 @@ fn micros_now() -> i64 {
     since.expect("a clock after 1970").as_micros() as i64
 }
 
-/// Starts a trial once the orchestrator has loaded the surrogate optimum
-/// from the registry (UNAVAILABLE until then).
-async fn start_when_ready(channel: &tonic::transport::Channel, spec: v1::TrialSpec) -> v1::Trial {
-    for _ in 0..400 {
-        match start(channel, spec.clone()).await {
-            Ok(trial) => return trial,
-            Err(s) if s.code() == tonic::Code::Unavailable => {
-                tokio::time::sleep(Duration::from_millis(25)).await;
-            }
-            Err(s) => panic!("StartTrial: {s}"),
-        }
-    }
-    panic!("the orchestrator never loaded its surrogate");
-}
-
 /// Peers that are down cost each step its retries, then the fallback
 /// stands in and the step is recorded `degraded`: no trial ends for it, an
 /// operator's included, and once the peers are back the steps are whole
@@ -63,33 +49,16 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
         // `tandem up` is the registry, with the shipped models.
         let up = Process::up(&dir.path().join("up"), &[]);
         let peer = |kind: &str, listen: &str| {
-            Process::start(&[
-                kind,
-                "--listen",
-                listen,
-                "--registry",
-                &up.addr,
-                "--cache",
-                &path(kind),
-            ])
+            Process::model_service(kind, listen, &up.addr, &path(kind), &[])
         };
         let (agent, encoder) = (peer("agent", "127.0.0.1:0"), peer("encoder", "127.0.0.1:0"));
         let (agent_addr, encoder_addr) = (agent.addr.clone(), encoder.addr.clone());
-        let orchestrator = Process::start(&[
-            "orchestrator",
-            "--listen",
-            "127.0.0.1:0",
-            "--agent",
-            &agent_addr,
-            "--encoder",
-            &encoder_addr,
-            "--registry",
-            &up.addr,
-            "--datastore",
-            &format!("sqlite://{}", path("trials.db")),
-            "--cache",
-            &path("o"),
-        ]);
+        let peers = Peers {
+            agent: &agent_addr,
+            encoder: &encoder_addr,
+            registry: &up.addr,
+        };
+        let orchestrator = Process::orchestrator("127.0.0.1:0", &peers, dir.path(), &[]);
         let channel = orchestrator.channel().await;
         wait_for_version(&agent.channel().await, true, "shared:1").await;
         wait_for_version(&encoder.channel().await, false, "cvae:1").await;

@@ -21,6 +21,7 @@ mod logins;
 mod metrics;
 mod promotion;
 mod replicas;
+mod stack;
 mod study_logins;
 mod support;
 mod tls;
@@ -29,9 +30,11 @@ mod web;
 use std::net::TcpListener;
 use std::time::Duration;
 
+use stack::Peers;
 use support::{
-    Process, assert_same_steps, cli, e2e, metrics_of, model, open_join, preset, recorded, run_job,
-    run_recorded_shared_trial, run_watched, samples, shared_spec, watch, with_platform,
+    Process, assert_same_steps, cli, e2e, eventually, metrics_of, model, open_join, preset,
+    recorded, run_job, run_recorded_shared_trial, run_watched, samples, shared_spec, watch,
+    with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -358,7 +361,7 @@ async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
 }
 
 async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
-    for _ in 0..200 {
+    eventually(format!("{version} served"), || async {
         let info = if agent {
             AgentClient::new(channel.clone()).info(InfoRequest {}).await
         } else {
@@ -366,12 +369,10 @@ async fn wait_for_version(channel: &Channel, agent: bool, version: &str) {
                 .info(InfoRequest {})
                 .await
         };
-        if info.is_ok_and(|i| i.into_inner().version == version) {
-            return;
-        }
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
-    panic!("{version} was never served");
+        info.is_ok_and(|i| i.into_inner().version == version)
+            .then_some(())
+    })
+    .await;
 }
 
 /// `tandem model publish` sends a checkpoint directory as the next version
@@ -478,6 +479,19 @@ async fn start(channel: &Channel, spec: v1::TrialSpec) -> Result<v1::Trial, toni
         .start_trial(StartTrialRequest { spec: Some(spec) })
         .await
         .map(tonic::Response::into_inner)
+}
+
+/// Starts a trial once the orchestrator has loaded the surrogate optimum
+/// from the registry (UNAVAILABLE until then).
+async fn start_when_ready(channel: &Channel, spec: v1::TrialSpec) -> v1::Trial {
+    eventually("a trial started once the surrogate loads", || async {
+        match start(channel, spec.clone()).await {
+            Ok(trial) => Some(trial),
+            Err(s) if s.code() == Code::Unavailable => None,
+            Err(s) => panic!("StartTrial: {s}"),
+        }
+    })
+    .await
 }
 
 /// The orchestrator's answer to `GetTrial` for `id`, which must exist.
@@ -937,40 +951,15 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             "--orchestrator",
             &orchestrator_addr,
         ]);
-        let agent = Process::start(&[
-            "agent",
-            "--listen",
-            "127.0.0.1:0",
-            "--registry",
-            &trainer.addr,
-            "--cache",
-            &path("a"),
-        ]);
-        let encoder = Process::start(&[
-            "encoder",
-            "--listen",
-            "127.0.0.1:0",
-            "--registry",
-            &trainer.addr,
-            "--cache",
-            &path("e"),
-        ]);
-        let datastore = format!("sqlite://{}", path("trials.db"));
-        let orchestrator = Process::start(&[
-            "orchestrator",
-            "--listen",
-            &orchestrator_addr,
-            "--agent",
-            &agent.addr,
-            "--encoder",
-            &encoder.addr,
-            "--registry",
-            &trainer.addr,
-            "--datastore",
-            &datastore,
-            "--cache",
-            &path("o"),
-        ]);
+        let agent = Process::model_service("agent", "127.0.0.1:0", &trainer.addr, &path("a"), &[]);
+        let encoder =
+            Process::model_service("encoder", "127.0.0.1:0", &trainer.addr, &path("e"), &[]);
+        let peers = Peers {
+            agent: &agent.addr,
+            encoder: &encoder.addr,
+            registry: &trainer.addr,
+        };
+        let orchestrator = Process::orchestrator(&orchestrator_addr, &peers, dir.path(), &[]);
         let channel = orchestrator.channel().await;
         let trainer_channel = trainer.channel().await;
         wait_for_version(&agent.channel().await, true, "shared:1").await;

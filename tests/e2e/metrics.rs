@@ -16,9 +16,10 @@ use tonic_health::pb::HealthCheckRequest;
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::health_client::HealthClient;
 
+use crate::stack::Peers;
 use crate::support::{Process, e2e, run_job, run_watched, shared_spec};
 use crate::wait_for_version;
-use crate::web::{http, try_socket};
+use crate::web::{hear_type, http, say, try_socket};
 
 /// One scrape: the samples, after checking every line is a comment or a
 /// `name{labels} value` sample (the parser below skips lines it does not
@@ -95,47 +96,21 @@ fn every_service_serves_metrics_that_move_with_its_work() {
             ]
             .concat(),
         );
-        let model_service = |which: &str, cache: &str| {
-            Process::start(
-                &[
-                    &[
-                        which,
-                        "--listen",
-                        "127.0.0.1:0",
-                        "--registry",
-                        &trainer.addr,
-                        "--cache",
-                        cache,
-                    ][..],
-                    &metrics,
-                ]
-                .concat(),
-            )
-        };
-        let agent = model_service("agent", &path("a"));
-        let encoder = model_service("encoder", &path("e"));
-        let datastore = format!("sqlite://{}", path("trials.db"));
-        let orchestrator = Process::start(
-            &[
-                &[
-                    "orchestrator",
-                    "--listen",
-                    "127.0.0.1:0",
-                    "--agent",
-                    &agent.addr,
-                    "--encoder",
-                    &encoder.addr,
-                    "--registry",
-                    &trainer.addr,
-                    "--datastore",
-                    &datastore,
-                    "--cache",
-                    &path("o"),
-                ][..],
-                &metrics,
-            ]
-            .concat(),
+        let agent =
+            Process::model_service("agent", "127.0.0.1:0", &trainer.addr, &path("a"), &metrics);
+        let encoder = Process::model_service(
+            "encoder",
+            "127.0.0.1:0",
+            &trainer.addr,
+            &path("e"),
+            &metrics,
         );
+        let peers = Peers {
+            agent: &agent.addr,
+            encoder: &encoder.addr,
+            registry: &trainer.addr,
+        };
+        let orchestrator = Process::orchestrator("127.0.0.1:0", &peers, dir.path(), &metrics);
         let gateway = Process::start(
             &[
                 &[
@@ -207,7 +182,11 @@ fn every_service_serves_metrics_that_move_with_its_work() {
         )
         .await;
         assert_eq!(job.state(), v1::JobState::Succeeded, "{job:?}");
-        let socket = try_socket(&gateway_web, &[]).await.expect("a WebSocket");
+        let mut socket = try_socket(&gateway_web, &[]).await.expect("a WebSocket");
+        // The handshake's answer comes before the gateway runs the session;
+        // a pong comes from the running session, so it is counted by then.
+        say(&mut socket, serde_json::json!({ "v": 1, "type": "ping" })).await;
+        hear_type(&mut socket, "pong").await;
         let gateway_open = scrape(&gateway.metrics()).await;
         drop(socket);
 

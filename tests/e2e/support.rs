@@ -22,6 +22,30 @@ use tonic::transport::{Channel, Endpoint};
 /// a cVAE job over recorded trials, takes about 80 s there).
 pub const LIMIT: Duration = Duration::from_secs(300);
 
+/// How long a wait for something that takes milliseconds may last: on two
+/// busy cores (a CI run's other tests, a browser) it can take seconds.
+pub const PATIENCE: Duration = Duration::from_secs(30);
+
+/// Asks `check` every 50 ms until it answers `Some`, for [`PATIENCE`] at
+/// most; then fails the test saying it never saw `what`.
+pub async fn eventually<T, F, Fut>(what: impl std::fmt::Display, mut check: F) -> T
+where
+    F: FnMut() -> Fut,
+    Fut: Future<Output = Option<T>>,
+{
+    let deadline = tokio::time::Instant::now() + PATIENCE;
+    loop {
+        if let Some(found) = check().await {
+            return found;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "never within {PATIENCE:?}: {what}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Runs one end-to-end test's `body` on a runtime of its own, on its own
 /// thread, and fails the test if it has not finished within [`LIMIT`]: a
 /// hang (a blocked read, a stream that never ends) fails here instead of
@@ -203,13 +227,10 @@ impl Process {
     /// A channel to it.
     pub async fn channel(&self) -> Channel {
         let endpoint = Endpoint::from_shared(format!("http://{}", self.addr)).unwrap();
-        for _ in 0..100 {
-            if let Ok(c) = endpoint.connect().await {
-                return c;
-            }
-            tokio::time::sleep(Duration::from_millis(50)).await;
-        }
-        panic!("cannot connect to {}", self.addr);
+        eventually(format!("a connection to {}", self.addr), || async {
+            endpoint.connect().await.ok()
+        })
+        .await
     }
 
     /// Sends `signal` (`STOP`, `CONT`, …).

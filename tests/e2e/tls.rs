@@ -17,7 +17,7 @@ use tokio_rustls::rustls::{ClientConfig, RootCertStore};
 use tonic::transport::{Certificate, ClientTlsConfig, Endpoint};
 
 use super::support::{Process, e2e, shared_spec, watch};
-use super::{free_port, start};
+use super::{free_port, start_when_ready};
 
 /// The test's certificates, as files.
 struct Certs {
@@ -133,21 +133,8 @@ fn tandem_up_serves_grpc_and_the_web_ui_over_tls_only() {
         // A client that trusts the CA runs a shared trial: the orchestrator
         // reaches the agent and the encoder over TLS too.
         let channel = tls_channel(&port, Some(&certs.ca_pem)).await.unwrap();
-        let mut trial = None;
-        for _ in 0..400 {
-            match start(&channel, shared_spec(v1::HumanPreset::Expert)).await {
-                Ok(t) => {
-                    trial = Some(t);
-                    break;
-                }
-                // The surrogate loads from the registry at start.
-                Err(s) if s.code() == tonic::Code::Unavailable => {
-                    tokio::time::sleep(std::time::Duration::from_millis(25)).await;
-                }
-                Err(s) => panic!("StartTrial over TLS: {s}"),
-            }
-        }
-        let trial = trial.expect("the platform serves trials over TLS");
+        // The surrogate loads from the registry at start.
+        let trial = start_when_ready(&channel, shared_spec(v1::HumanPreset::Expert)).await;
         let (steps, ended) = watch(&channel, &trial.id).await;
         assert!(!steps.is_empty());
         assert!(ended.error.is_empty(), "{}", ended.error);

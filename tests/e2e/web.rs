@@ -18,7 +18,7 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 use tonic::transport::Channel;
 
-use crate::support::{InProcess, e2e, samples, with_platform};
+use crate::support::{InProcess, e2e, eventually, samples, with_platform};
 
 /// One HTTP request; the status and the body (JSON, or a string).
 pub async fn http(addr: &str, method: &str, path: &str, body: Option<Value>) -> (u16, Value) {
@@ -189,14 +189,11 @@ async fn expect_error(ws: &mut Socket, code: &str) {
 /// Waits until the datastore holds `n` steps of trial `id` (writes are
 /// batched off the step path).
 pub async fn wait_for_samples(channel: &Channel, id: &str, n: usize) -> Vec<v1::Step> {
-    for _ in 0..100 {
+    eventually(format!("trial {id} recorded with {n} steps"), || async {
         let steps = samples(channel, id, false).await;
-        if steps.len() >= n {
-            return steps;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("trial {id} never recorded {n} steps");
+        (steps.len() >= n).then_some(steps)
+    })
+    .await
 }
 
 #[test]

@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
+use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
 use tandem_proto::study::{ItemJson, stage_name};
@@ -127,33 +128,47 @@ async fn load(
     gw: &Gateway,
     code: &str,
 ) -> Result<(v1::Participant, v1::StudyDefinition), ApiError> {
-    let mut studies = gw.studies();
-    let p = studies
+    let p = gw
+        .studies()
         .get_participant(v1::GetParticipantRequest {
             code: code.to_owned(),
         })
         .await?
         .into_inner();
-    let study = studies
+    let study = definition(gw, &p.study).await?;
+    Ok((p, study))
+}
+
+async fn definition(gw: &Gateway, study: &str) -> Result<v1::StudyDefinition, ApiError> {
+    Ok(gw
+        .studies()
         .get_study(v1::GetStudyRequest {
-            name: p.study.clone(),
+            name: study.to_owned(),
         })
         .await?
         .into_inner()
         .definition
-        .unwrap_or_default();
-    Ok((p, study))
+        .unwrap_or_default())
 }
 
-async fn advance(gw: &Gateway, code: &str, the_move: Move) -> Result<v1::Advanced, ApiError> {
-    Ok(gw
+/// Makes `the_move` for participant `code`: where they are after it, and
+/// the episode's trial after a start.
+async fn advance(
+    gw: &Gateway,
+    code: &str,
+    the_move: Move,
+) -> Result<(ParticipantView, Option<v1::Trial>), ApiError> {
+    let advanced = gw
         .studies()
         .advance(v1::AdvanceRequest {
             code: code.to_owned(),
             r#move: Some(the_move),
         })
         .await?
-        .into_inner())
+        .into_inner();
+    let p = advanced.participant.unwrap_or_default();
+    let study = definition(gw, &p.study).await?;
+    Ok((view(&p, &study), advanced.trial))
 }
 
 /// `GET /api/v1/participants/{code}`.
@@ -184,9 +199,7 @@ pub async fn consent(
     let consent = v1::Consent {
         recruitment_id: body.recruitment_id.unwrap_or_default(),
     };
-    advance(&gw, &code, Move::Consent(consent)).await?;
-    let (p, study) = load(&gw, &code).await?;
-    Ok(Json(view(&p, &study)))
+    Ok(Json(advance(&gw, &code, Move::Consent(consent)).await?.0))
 }
 
 /// An episode's trial, ready to play (or watch).
@@ -208,18 +221,22 @@ pub async fn episode(
     State(gw): State<Gateway>,
     Path(code): Path<String>,
 ) -> Result<Json<Episode>, ApiError> {
-    let advanced = advance(&gw, &code, Move::Start(v1::StartEpisode {})).await?;
-    let p = advanced.participant.unwrap_or_default();
-    let trial_id = advanced.trial.map(|t| t.id).unwrap_or_default();
-    let (_, study) = load(&gw, &code).await?;
-    let trial = gw
-        .orchestrator()
-        .get_trial(v1::GetTrialRequest {
-            id: trial_id.clone(),
-        })
-        .await?
-        .into_inner();
-    let participant = view(&p, &study);
+    let (participant, trial) = advance(&gw, &code, Move::Start(v1::StartEpisode {})).await?;
+    let Some(mut trial) = trial else {
+        return Err(ApiError::new(
+            StatusCode::BAD_GATEWAY,
+            "the orchestrator started no trial for the episode",
+        ));
+    };
+    // A trial another orchestrator of the datastore runs comes as its id
+    // alone: GetTrial finds it there.
+    if trial.spec.is_none() {
+        trial = gw
+            .orchestrator()
+            .get_trial(v1::GetTrialRequest { id: trial.id })
+            .await?
+            .into_inner();
+    }
     let tick_ms = participant.block.as_ref().map_or(0, |b| b.tick_ms);
     let timing = if tick_ms > 0 {
         Timing::Realtime {
@@ -235,7 +252,7 @@ pub async fn episode(
     let token = if watch {
         None
     } else {
-        Some(gw.claims().grant_or_renew(&trial_id, &code, timing)?)
+        Some(gw.claims().grant_or_renew(&trial.id, &code, timing)?)
     };
     Ok(Json(Episode {
         participant,
@@ -263,9 +280,7 @@ pub async fn answers(
     let answers = v1::Answers {
         values: body.answers,
     };
-    advance(&gw, &code, Move::Answers(answers)).await?;
-    let (p, study) = load(&gw, &code).await?;
-    Ok(Json(view(&p, &study)))
+    Ok(Json(advance(&gw, &code, Move::Answers(answers)).await?.0))
 }
 
 /// One of the participant's past trials.

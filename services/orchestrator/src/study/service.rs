@@ -348,10 +348,9 @@ impl Studies for StudyService {
         request: Request<v1::GetStudyRequest>,
     ) -> Result<Response<v1::Study>, Status> {
         let name = request.into_inner().name;
-        let found = self.store.studies().await?;
+        let found = self.store.studies(Some(&name)).await?;
         let (row, n, f) = found
-            .iter()
-            .find(|(s, _, _)| s.definition.name == name)
+            .first()
             .ok_or_else(|| Status::not_found(format!("no study {name:?}")))?;
         Ok(Response::new(study_proto(row, *n, *f)))
     }
@@ -360,7 +359,7 @@ impl Studies for StudyService {
         &self,
         _request: Request<v1::ListStudiesRequest>,
     ) -> Result<Response<v1::ListStudiesResponse>, Status> {
-        let studies = self.store.studies().await?;
+        let studies = self.store.studies(None).await?;
         Ok(Response::new(v1::ListStudiesResponse {
             studies: studies
                 .iter()

@@ -125,17 +125,23 @@ impl StudyStore {
             .transpose()
     }
 
-    /// Every study, by name, with its participants and how many finished.
+    /// Every study (or only the one named `only`), by name, with its
+    /// participants and how many finished.
     ///
     /// # Errors
     /// The database's error.
-    pub async fn studies(&self) -> Result<Vec<(StudyRow, u32, u32)>, DatastoreError> {
+    pub async fn studies(
+        &self,
+        only: Option<&str>,
+    ) -> Result<Vec<(StudyRow, u32, u32)>, DatastoreError> {
         let rows = sqlx::query(
             "SELECT s.*, CAST(COUNT(p.code) AS BIGINT) AS n, \
              CAST(COUNT(p.finished_us) AS BIGINT) AS f \
              FROM studies s LEFT JOIN participants p ON p.study = s.name \
+             WHERE ($1 IS NULL OR s.name = $1) \
              GROUP BY s.name, s.definition_json, s.salt, s.created_us ORDER BY s.name",
         )
+        .bind(only)
         .fetch_all(&self.pool)
         .await?;
         rows.iter()
