@@ -35,8 +35,11 @@ async fn info_version(agent: &mut AgentClient<tonic::transport::Channel>) -> Opt
         .map(|i| i.into_inner().version)
 }
 
+/// Waits until the agent serves `version` (30 s at most: a publication
+/// reaches it in milliseconds, but the test may share two busy cores).
 async fn wait_for(agent: &mut AgentClient<tonic::transport::Channel>, version: &str) {
-    for _ in 0..200 {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    while tokio::time::Instant::now() < deadline {
         if info_version(agent).await.as_deref() == Some(version) {
             return;
         }

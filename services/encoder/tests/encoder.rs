@@ -72,15 +72,7 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
     registry
         .publish_dir("cvae", &asset("cvae"), Publication::default())
         .unwrap();
-    let mut version = String::new();
-    for _ in 0..200 {
-        if let Ok(info) = encoder.info(InfoRequest {}).await {
-            version = info.into_inner().version;
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
-    assert_eq!(version, "cvae:1");
+    wait_for(&mut encoder, "cvae:1").await;
 
     // Two steps of a trial: the service's z1 is the cVAE's own.
     let grid = GridConfig::default();
@@ -173,18 +165,19 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
         .publish_dir("cvae", &asset("cvae"), Publication::default())
         .unwrap();
     registry.promote("cvae", 2).unwrap();
-    for _ in 0..200 {
-        if encoder
-            .info(InfoRequest {})
-            .await
-            .unwrap()
-            .into_inner()
-            .version
-            == "cvae:2"
-        {
+    wait_for(&mut encoder, "cvae:2").await;
+}
+
+/// Waits until the encoder serves `version` (30 s at most: a publication
+/// reaches it in milliseconds, but the test may share two busy cores).
+async fn wait_for(encoder: &mut EncoderClient<tonic::transport::Channel>, version: &str) {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    while tokio::time::Instant::now() < deadline {
+        let served = encoder.info(InfoRequest {}).await.ok();
+        if served.is_some_and(|i| i.into_inner().version == version) {
             return;
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
-    panic!("the encoder never served cvae:2");
+    panic!("the encoder never served {version}");
 }
