@@ -163,6 +163,18 @@ async fn suite(store: Datastore) {
             .code(),
         Code::NotFound
     );
+    // GetStudy finds the study named, and only it.
+    let missing = v1::GetStudyRequest {
+        name: "watch".into(),
+    };
+    assert_eq!(
+        f.studies
+            .get_study(Request::new(missing))
+            .await
+            .unwrap_err()
+            .code(),
+        Code::NotFound
+    );
 
     let code = made[0].code.as_str();
     let early = f
@@ -232,10 +244,28 @@ async fn suite(store: Datastore) {
         .unwrap();
     assert_eq!((p.stage(), p.block), (v1::ParticipantStage::Block, Some(1)));
     f.watch_episode(code).await;
-    f.advance(code, answers(&[("trust", 2)])).await.unwrap();
+    // The last answers finish the study: the answer to them says so, and
+    // the finish is recorded once (a later read gives the same time).
+    let done = f
+        .advance(code, answers(&[("trust", 2)]))
+        .await
+        .unwrap()
+        .participant
+        .unwrap();
+    assert_eq!(done.stage(), v1::ParticipantStage::Finished);
+    assert!(done.finished.is_some());
     let p = f.participant(code).await;
     assert_eq!(p.stage(), v1::ParticipantStage::Finished);
-    assert!(p.finished.is_some());
+    assert_eq!(p.finished, done.finished);
+    let study = f
+        .studies
+        .get_study(Request::new(v1::GetStudyRequest {
+            name: "watching".into(),
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!((study.participants, study.finished), (3, 1));
     let listed = f
         .studies
         .list_studies(Request::new(v1::ListStudiesRequest {}))

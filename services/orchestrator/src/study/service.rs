@@ -120,9 +120,11 @@ impl StudyService {
 
     /// Where a participant is, with their trials; records the finish the
     /// first time it is reached.
+    /// Where `p` is, worked out from the datastore; a finish it reaches is
+    /// recorded (once) and set in `p`.
     async fn progress(
         &self,
-        p: &ParticipantRow,
+        p: &mut ParticipantRow,
         study: &StudyRow,
     ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
         let trials = self.store.episode_trials(Some(&p.code), None).await?;
@@ -150,22 +152,26 @@ impl StudyService {
             &answered,
         );
         if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
-            self.store.finish(&p.code, now_us()).await?;
+            let now = now_us();
+            if self.store.finish(&p.code, now).await? {
+                p.finished_us = Some(now);
+            } else if let Some(stored) = self.store.participant(&p.code).await? {
+                // Another orchestrator of the datastore recorded it first.
+                *p = stored;
+            }
         }
         Ok((progress, trials))
     }
 
     async fn participant(&self, code: &str) -> Result<v1::Participant, Status> {
-        let (p, study) = self.participant_row(code).await?;
-        let (progress, trials) = self.progress(&p, &study).await?;
-        // The finish may have been recorded just now.
-        let p = self.store.participant(code).await?.unwrap_or(p);
+        let (mut p, study) = self.participant_row(code).await?;
+        let (progress, trials) = self.progress(&mut p, &study).await?;
         Ok(to_proto(&p, &progress, &trials))
     }
 
     async fn start(&self, code: &str) -> Result<v1::Advanced, Status> {
-        let (p, study) = self.participant_row(code).await?;
-        let (progress, trials) = self.progress(&p, &study).await?;
+        let (mut p, study) = self.participant_row(code).await?;
+        let (progress, trials) = self.progress(&mut p, &study).await?;
         let (Some(block), true) = (
             progress.block,
             matches!(
@@ -241,8 +247,8 @@ impl StudyService {
     }
 
     async fn answer(&self, code: &str, answers: &v1::Answers) -> Result<(), Status> {
-        let (p, study) = self.participant_row(code).await?;
-        let (progress, _) = self.progress(&p, &study).await?;
+        let (mut p, study) = self.participant_row(code).await?;
+        let (progress, _) = self.progress(&mut p, &study).await?;
         let (v1::ParticipantStage::Questionnaire, Some(block)) = (progress.stage, progress.block)
         else {
             return Err(due(&progress, "answers"));
@@ -401,8 +407,8 @@ impl Studies for StudyService {
         let name = request.into_inner().study;
         let study = self.study(&name).await?;
         let mut participants = Vec::new();
-        for p in self.store.participants(&name).await? {
-            let (progress, trials) = self.progress(&p, &study).await?;
+        for mut p in self.store.participants(&name).await? {
+            let (progress, trials) = self.progress(&mut p, &study).await?;
             participants.push(to_proto(&p, &progress, &trials));
         }
         Ok(Response::new(v1::ListParticipantsResponse { participants }))

@@ -76,6 +76,27 @@ impl StudyStore {
         Ok(())
     }
 
+    /// Runs `statement` and records `event` with it, in one transaction,
+    /// if the statement changed a row: the event log says what happened,
+    /// once. Whether it did.
+    async fn changed(
+        &self,
+        statement: sqlx::query::Query<'_, sqlx::Any, sqlx::any::AnyArguments>,
+        event: &EventRow,
+    ) -> Result<bool, DatastoreError> {
+        let mut tx = self.pool.begin().await?;
+        let done = statement
+            .execute(&mut *tx)
+            .await
+            .map_err(crate::datastore::conflict_or)?;
+        let changed = done.rows_affected() > 0;
+        if changed {
+            Self::event(&mut tx, event).await?;
+        }
+        tx.commit().await?;
+        Ok(changed)
+    }
+
     /// The rows of `sql`, filtered by `$1`, a participant's code, and `$2`,
     /// a study, each where it is set.
     async fn whose(
@@ -228,7 +249,7 @@ impl StudyStore {
         rows.iter().map(participant_from).collect()
     }
 
-    /// Records the consent (and the recruitment id's hash).
+    /// Records the consent (and the recruitment id's hash), once.
     ///
     /// # Errors
     /// The database's error.
@@ -238,18 +259,15 @@ impl StudyStore {
         recruitment_hash: Option<&str>,
         now_us: i64,
     ) -> Result<(), DatastoreError> {
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
+        let update = sqlx::query(
             "UPDATE participants SET consented_us = $1, recruitment_hash = $2 \
              WHERE code = $3 AND consented_us IS NULL",
         )
         .bind(now_us)
         .bind(recruitment_hash)
-        .bind(code)
-        .execute(&mut *tx)
-        .await?;
-        Self::event(&mut tx, &EventRow::of(code, now_us, "consented")).await?;
-        tx.commit().await?;
+        .bind(code);
+        self.changed(update, &EventRow::of(code, now_us, "consented"))
+            .await?;
         Ok(())
     }
 
@@ -258,8 +276,7 @@ impl StudyStore {
     /// # Errors
     /// The database's error.
     pub async fn started(&self, t: &EpisodeTrial, now_us: i64) -> Result<(), DatastoreError> {
-        let mut tx = self.pool.begin().await?;
-        sqlx::query(
+        let insert = sqlx::query(
             "INSERT INTO study_trials (trial_id, code, block, episode, started_us) \
              VALUES ($1, $2, $3, $4, $5)",
         )
@@ -267,18 +284,14 @@ impl StudyStore {
         .bind(&t.code)
         .bind(t.block)
         .bind(i64::from(t.episode))
-        .bind(now_us)
-        .execute(&mut *tx)
-        .await
-        .map_err(crate::datastore::conflict_or)?;
+        .bind(now_us);
         let event = EventRow {
             block: Some(t.block),
             episode: Some(t.episode),
             trial_id: Some(t.trial_id.clone()),
             ..EventRow::of(&t.code, now_us, "trial_started")
         };
-        Self::event(&mut tx, &event).await?;
-        tx.commit().await?;
+        self.changed(insert, &event).await?;
         Ok(())
     }
 
@@ -347,24 +360,18 @@ impl StudyStore {
         Ok(())
     }
 
-    /// Records the finish, once.
+    /// Records the finish, once: whether this call did.
     ///
     /// # Errors
     /// The database's error.
-    pub async fn finish(&self, code: &str, now_us: i64) -> Result<(), DatastoreError> {
-        let mut tx = self.pool.begin().await?;
-        let done = sqlx::query(
+    pub async fn finish(&self, code: &str, now_us: i64) -> Result<bool, DatastoreError> {
+        let update = sqlx::query(
             "UPDATE participants SET finished_us = $1 WHERE code = $2 AND finished_us IS NULL",
         )
         .bind(now_us)
-        .bind(code)
-        .execute(&mut *tx)
-        .await?;
-        if done.rows_affected() > 0 {
-            Self::event(&mut tx, &EventRow::of(code, now_us, "finished")).await?;
-        }
-        tx.commit().await?;
-        Ok(())
+        .bind(code);
+        self.changed(update, &EventRow::of(code, now_us, "finished"))
+            .await
     }
 
     /// The answers of participant `code` (or of every participant of
