@@ -67,6 +67,13 @@ impl Fixture {
             .map(tonic::Response::into_inner)
     }
 
+    /// Answers the questionnaire, which must be due: where that leaves the
+    /// participant.
+    async fn answer(&self, code: &str, values: &[(&str, u32)]) -> v1::Participant {
+        let advanced = self.advance(code, answers(values)).await.unwrap();
+        advanced.participant.unwrap()
+    }
+
     async fn participant(&self, code: &str) -> v1::Participant {
         let request = v1::GetParticipantRequest {
             code: code.to_owned(),
@@ -152,29 +159,20 @@ async fn suite(store: Datastore) {
     );
     let codes: HashSet<&str> = made.iter().map(|p| p.code.as_str()).collect();
     assert_eq!(codes.len(), 3);
+    // An unknown code, and a name only a prefix of a study's (GetStudy
+    // finds the study named, and only it).
     let unknown = v1::GetParticipantRequest {
         code: "nobody".into(),
     };
-    assert_eq!(
-        f.studies
-            .get_participant(Request::new(unknown))
-            .await
-            .unwrap_err()
-            .code(),
-        Code::NotFound
-    );
-    // GetStudy finds the study named, and only it.
     let missing = v1::GetStudyRequest {
         name: "watch".into(),
     };
-    assert_eq!(
-        f.studies
-            .get_study(Request::new(missing))
-            .await
-            .unwrap_err()
-            .code(),
-        Code::NotFound
-    );
+    for refused in [
+        f.studies.get_participant(Request::new(unknown)).await.err(),
+        f.studies.get_study(Request::new(missing)).await.err(),
+    ] {
+        assert_eq!(refused.map(|s| s.code()), Some(Code::NotFound));
+    }
 
     let code = made[0].code.as_str();
     let early = f
@@ -236,22 +234,12 @@ async fn suite(store: Datastore) {
         let e = f.advance(code, answers(&values)).await.unwrap_err();
         assert_eq!(e.code(), Code::InvalidArgument, "{why}: {}", e.message());
     }
-    let p = f
-        .advance(code, answers(&[("trust", 4)]))
-        .await
-        .unwrap()
-        .participant
-        .unwrap();
+    let p = f.answer(code, &[("trust", 4)]).await;
     assert_eq!((p.stage(), p.block), (v1::ParticipantStage::Block, Some(1)));
     f.watch_episode(code).await;
     // The last answers finish the study: the answer to them says so, and
     // the finish is recorded once (a later read gives the same time).
-    let done = f
-        .advance(code, answers(&[("trust", 2)]))
-        .await
-        .unwrap()
-        .participant
-        .unwrap();
+    let done = f.answer(code, &[("trust", 2)]).await;
     assert_eq!(done.stage(), v1::ParticipantStage::Finished);
     assert!(done.finished.is_some());
     let p = f.participant(code).await;
