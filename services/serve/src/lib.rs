@@ -7,6 +7,7 @@
 //! top of the same [`Command`]s and [`Stack`].
 
 mod access;
+mod cli;
 mod client;
 pub mod config;
 mod metrics;
@@ -18,6 +19,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 
 pub use access::{ClientTlsArgs, GuardArgs, ServiceAccess, TlsArgs, TokenArg, TokenCommand, token};
+pub use cli::{GlobalArgs, exit_code};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use config::{ConfigArg, ConfigCommand};
 pub use metrics::MetricsArg;

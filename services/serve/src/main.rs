@@ -17,9 +17,7 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     #[command(flatten)]
-    tls: tandem_serve::ClientTlsArgs,
-    #[command(flatten)]
-    config: tandem_serve::ConfigArg,
+    global: tandem_serve::GlobalArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -36,15 +34,10 @@ fn main() -> ExitCode {
     tandem_serve::init_tracing();
     // `config print` reads no certificate: it shows where they would be.
     let result = match cli.command {
-        Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, cli.config.path()),
-        Command::Serving(command) => cli.tls.install().and_then(|()| command.run()),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(err) => {
-            tracing::debug!(error = ?err, "command failed");
-            eprintln!("error: {err:#}");
-            ExitCode::FAILURE
+        Command::Config(c) => {
+            tandem_serve::config::run(Cli::command(), &c, cli.global.config.path())
         }
-    }
+        Command::Serving(command) => cli.global.tls.install().and_then(|()| command.run()),
+    };
+    tandem_serve::exit_code(result)
 }

@@ -22,9 +22,7 @@ struct Cli {
     #[command(subcommand)]
     command: Command,
     #[command(flatten)]
-    tls: tandem_serve::ClientTlsArgs,
-    #[command(flatten)]
-    config: tandem_serve::ConfigArg,
+    global: tandem_serve::GlobalArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -68,16 +66,16 @@ fn main() -> ExitCode {
     let cli: Cli = tandem_serve::config::parse();
     tandem_serve::init_tracing();
     // `config print` reads no certificate: it shows where they would be.
-    let config = matches!(cli.command, Command::Config(_));
-    if let Err(err) = cli
-        .tls
-        .install()
-        .or_else(|e| if config { Ok(()) } else { Err(e) })
-    {
-        eprintln!("error: {err:#}");
-        return ExitCode::FAILURE;
-    }
-    let result = match cli.command {
+    let trusted = match cli.command {
+        Command::Config(_) => Ok(()),
+        _ => cli.global.tls.install(),
+    };
+    tandem_serve::exit_code(trusted.and_then(|()| run(cli.command, &cli.global.config)))
+}
+
+/// Runs the command (`config` with the file `--config` names).
+fn run(command: Command, config: &tandem_serve::ConfigArg) -> anyhow::Result<()> {
+    match command {
         Command::Env(cmd) => env::run(cmd),
         Command::Train(cmd) => train::run(cmd),
         Command::Eval(args) => train::run_eval(&args),
@@ -89,14 +87,6 @@ fn main() -> ExitCode {
         }
         Command::Bench(BenchCommand::Soak(a)) => platform::run(platform::PlatformCommand::Soak(a)),
         Command::Serving(command) => command.run(),
-        Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, cli.config.path()),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(err) => {
-            tracing::debug!(error = ?err, "command failed");
-            eprintln!("error: {err:#}");
-            ExitCode::FAILURE
-        }
+        Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, config.path()),
     }
 }
