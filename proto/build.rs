@@ -18,6 +18,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = PathBuf::from(std::env::var("OUT_DIR")?);
     tonic_prost_build::configure()
         .file_descriptor_set_path(out.join("tandem_descriptor.bin"))
+        // A job's gate is kept in the trainer's journal and shown by the web
+        // UI as JSON, with the proto's field names.
+        .type_attribute(
+            "tandem.v1.Evaluation",
+            "#[derive(serde::Serialize, serde::Deserialize)]",
+        )
         .compile_protos(&protos, &["."])?;
     for proto in protos {
         println!("cargo:rerun-if-changed={proto}");

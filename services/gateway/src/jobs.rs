@@ -14,9 +14,7 @@ use futures_util::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
 use tandem_proto::v1;
-use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::wire::json_to_struct;
-use tandem_serving::auth::AuthChannel;
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -73,20 +71,12 @@ pub struct ProgressView {
     pub state: String,
 }
 
-fn trainer(gw: &Gateway) -> Result<TrainerClient<AuthChannel>, ApiError> {
-    gw.trainer().ok_or_else(|| {
-        ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "this gateway has no trainer to ask (start it with one)",
-        )
-    })
-}
-
 /// `GET /api/v1/jobs`: every job the trainer knows, newest first.
 pub async fn list_jobs(
     State(gw): State<Gateway>,
 ) -> Result<Json<HashMap<&'static str, Vec<JobView>>>, ApiError> {
-    let jobs = trainer(&gw)?
+    let jobs = gw
+        .trainer()?
         .list_jobs(v1::ListJobsRequest {})
         .await?
         .into_inner()
@@ -141,7 +131,8 @@ pub async fn start_job(
             ApiError::new(StatusCode::BAD_REQUEST, "config must be a JSON object")
         })?),
     };
-    let job = trainer(&gw)?
+    let job = gw
+        .trainer()?
         .start_job(v1::StartJobRequest {
             stage: stage as i32,
             config,
@@ -159,7 +150,8 @@ pub async fn cancel_job(
     State(gw): State<Gateway>,
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
-    let job = trainer(&gw)?
+    let job = gw
+        .trainer()?
         .cancel_job(v1::CancelJobRequest { id })
         .await?
         .into_inner();
@@ -172,7 +164,8 @@ pub async fn job_progress(
     State(gw): State<Gateway>,
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
-    let stream = trainer(&gw)?
+    let stream = gw
+        .trainer()?
         .watch_job(v1::WatchJobRequest { id })
         .await?
         .into_inner();

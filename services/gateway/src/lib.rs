@@ -39,6 +39,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use axum::Router;
+use axum::http::StatusCode;
 use axum::middleware;
 use axum::routing::{get, post};
 use axum::serve::ListenerExt;
@@ -52,6 +53,7 @@ use tandem_serving::tls::ServerTls;
 use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, oneshot, watch};
 
+use crate::api::ApiError;
 use crate::claims::Claims;
 use crate::guard::Access;
 use crate::login::Logins;
@@ -228,12 +230,20 @@ impl Gateway {
         self.inner.studies.clone()
     }
 
-    fn trainer(&self) -> Option<TrainerClient<AuthChannel>> {
-        self.inner.trainer.clone()
+    /// The trainer, or 503 for a gateway started without one.
+    fn trainer(&self) -> Result<TrainerClient<AuthChannel>, ApiError> {
+        self.inner
+            .trainer
+            .clone()
+            .ok_or_else(|| unavailable("trainer"))
     }
 
-    fn registry(&self) -> Option<ModelRegistryClient<AuthChannel>> {
-        self.inner.registry.clone()
+    /// The model registry (the trainer's), or 503 as [`Gateway::trainer`].
+    fn registry(&self) -> Result<ModelRegistryClient<AuthChannel>, ApiError> {
+        self.inner
+            .registry
+            .clone()
+            .ok_or_else(|| unavailable("registry"))
     }
 
     fn logins(&self) -> Option<&Logins> {
@@ -357,4 +367,13 @@ pub async fn serve(
             stop.send_replace(true);
         })
         .await
+}
+
+/// What the research page's jobs and models answer where this gateway was
+/// started with no trainer to ask.
+fn unavailable(what: &str) -> ApiError {
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        format!("this gateway has no {what} to ask (start it with a trainer)"),
+    )
 }

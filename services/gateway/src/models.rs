@@ -9,31 +9,11 @@ use std::collections::BTreeMap;
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
-use axum::http::StatusCode;
 use serde::Serialize;
 use tandem_proto::v1;
-use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_serving::auth::AuthChannel;
 
 use crate::Gateway;
 use crate::api::ApiError;
-
-/// A job's gate as the page shows it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct GateView {
-    /// What was compared, e.g. `return_ratio`.
-    pub metric: String,
-    /// The candidate's score.
-    pub candidate: f64,
-    /// The live version it was compared with (0: none).
-    pub live_version: u32,
-    /// The live version's score on the same evaluation.
-    pub live: f64,
-    /// Whether the gate made the candidate live.
-    pub promoted: bool,
-    /// Why, in words.
-    pub verdict: String,
-}
 
 /// A model version as the page shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -51,7 +31,7 @@ pub struct ModelView {
     /// The metrics its manifest records (its training's evaluation).
     pub metrics: BTreeMap<String, f64>,
     /// Its job's gate, for a job's model.
-    pub evaluation: Option<GateView>,
+    pub evaluation: Option<v1::Evaluation>,
 }
 
 impl ModelView {
@@ -69,32 +49,17 @@ impl ModelView {
                 .created
                 .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
             metrics,
-            evaluation: v.evaluation.as_ref().map(|e| GateView {
-                metric: e.metric.clone(),
-                candidate: e.candidate,
-                live_version: e.live_version,
-                live: e.live,
-                promoted: e.promoted,
-                verdict: e.verdict.clone(),
-            }),
+            evaluation: v.evaluation.clone(),
         }
     }
-}
-
-fn registry(gw: &Gateway) -> Result<ModelRegistryClient<AuthChannel>, ApiError> {
-    gw.registry().ok_or_else(|| {
-        ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "this gateway has no registry to ask (start it with a trainer)",
-        )
-    })
 }
 
 /// `GET /api/v1/models`: every version, by name, newest first.
 pub async fn list_models(
     State(gw): State<Gateway>,
 ) -> Result<Json<BTreeMap<&'static str, Vec<ModelView>>>, ApiError> {
-    let versions = registry(&gw)?
+    let versions = gw
+        .registry()?
         .list(v1::ListModelsRequest::default())
         .await?
         .into_inner()
@@ -119,7 +84,8 @@ pub async fn promote(
     body: Result<Json<PromoteBody>, JsonRejection>,
 ) -> Result<Json<ModelView>, ApiError> {
     let Json(PromoteBody { version }) = body?;
-    let live = registry(&gw)?
+    let live = gw
+        .registry()?
         .promote(v1::PromoteRequest { name, version })
         .await?
         .into_inner();
@@ -132,7 +98,8 @@ pub async fn rollback(
     State(gw): State<Gateway>,
     Path(name): Path<String>,
 ) -> Result<Json<ModelView>, ApiError> {
-    let live = registry(&gw)?
+    let live = gw
+        .registry()?
         .rollback(v1::RollbackRequest { name })
         .await?
         .into_inner();

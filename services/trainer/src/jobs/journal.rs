@@ -25,46 +25,9 @@ pub struct Entry {
     metrics: BTreeMap<String, f64>,
     /// The published candidate against the live version.
     #[serde(default)]
-    evaluation: Option<Gate>,
+    evaluation: Option<Evaluation>,
     /// The latest progress report: step, total steps, mean reward.
     progress: Option<(u64, u64, f64)>,
-}
-
-/// [`Evaluation`] as the journal keeps it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Gate {
-    metric: String,
-    candidate: f64,
-    live_version: u32,
-    live: f64,
-    promoted: bool,
-    verdict: String,
-}
-
-impl From<&Evaluation> for Gate {
-    fn from(e: &Evaluation) -> Self {
-        Self {
-            metric: e.metric.clone(),
-            candidate: e.candidate,
-            live_version: e.live_version,
-            live: e.live,
-            promoted: e.promoted,
-            verdict: e.verdict.clone(),
-        }
-    }
-}
-
-impl From<Gate> for Evaluation {
-    fn from(g: Gate) -> Self {
-        Self {
-            metric: g.metric,
-            candidate: g.candidate,
-            live_version: g.live_version,
-            live: g.live,
-            promoted: g.promoted,
-            verdict: g.verdict,
-        }
-    }
 }
 
 impl Entry {
@@ -80,7 +43,7 @@ impl Entry {
             model_version: job.model_version.clone(),
             error: job.error.clone(),
             metrics: job.metrics.clone().into_iter().collect(),
-            evaluation: job.evaluation.as_ref().map(Gate::from),
+            evaluation: job.evaluation.clone(),
             progress: last.map(|p| (p.step, p.total_steps, p.mean_reward)),
         }
     }
@@ -98,7 +61,7 @@ impl Entry {
             model_version: self.model_version,
             error: self.error,
             metrics: self.metrics.into_iter().collect(),
-            evaluation: self.evaluation.map(Evaluation::from),
+            evaluation: self.evaluation,
         };
         let last = self
             .progress
