@@ -263,6 +263,42 @@ async fn suite(store: Datastore) {
         .studies;
     assert_eq!((listed[0].participants, listed[0].finished), (3, 1));
 
+    // ListParticipants reads the whole study at once: each participant as
+    // GetParticipant reads them alone, at three different places (the
+    // second plays block b first, by the rotation).
+    let second = made[1].code.as_str();
+    f.advance(second, Move::Consent(v1::Consent::default()))
+        .await
+        .unwrap();
+    f.watch_episode(second).await;
+    let list = v1::ListParticipantsRequest {
+        study: "watching".into(),
+    };
+    let list = f
+        .studies
+        .list_participants(Request::new(list))
+        .await
+        .unwrap()
+        .into_inner()
+        .participants;
+    let mut alone = Vec::new();
+    for p in &made {
+        alone.push(f.participant(&p.code).await);
+    }
+    assert_eq!(list, alone);
+    let places: Vec<_> = list
+        .iter()
+        .map(|p| (p.stage(), p.block, p.trial_ids.len()))
+        .collect();
+    assert_eq!(
+        places,
+        vec![
+            (v1::ParticipantStage::Finished, None, 3),
+            (v1::ParticipantStage::Questionnaire, Some(1), 1),
+            (v1::ParticipantStage::Consent, None, 0),
+        ]
+    );
+
     // A stopped episode (a page closed for good) is played on a new trial.
     let waits = definition(serde_json::json!({
         "name": "waits",

@@ -45,6 +45,10 @@ pub struct EpisodeTrial {
     pub block: i32,
     /// The episode.
     pub episode: u32,
+    /// The outcome the datastore records for the trial's end (empty where
+    /// it has none); `None` while the trial runs, or before its record is
+    /// written.
+    pub ended: Option<String>,
 }
 
 /// A questionnaire answer.

@@ -1,6 +1,6 @@
 //! `tandem.v1.Studies` over the datastore and this orchestrator's trials.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 use rand::RngExt;
@@ -99,27 +99,29 @@ impl StudyService {
         Ok((p, study))
     }
 
-    /// How trial `id` stands: from this orchestrator's memory, else the
-    /// datastore (a trial whose record is not written yet runs).
-    async fn played(&self, id: &str) -> Result<Played, Status> {
-        if let Some(handle) = self.trials.get(id) {
+    /// How trial `t` stands: from this orchestrator's memory, else as the
+    /// datastore recorded its end; a trial read before its end was recorded
+    /// (or one another orchestrator runs) is read again, and one whose
+    /// record is not written yet runs.
+    async fn played(&self, t: &EpisodeTrial) -> Result<Played, Status> {
+        if let Some(handle) = self.trials.get(&t.trial_id) {
             return Ok(played_of(&handle.to_proto()));
         }
-        match self.datastore.trial(id).await {
-            Ok(row) if row.ended_us.is_none() => Ok(Played::Running),
-            Ok(row) => Ok(played_of(&v1::Trial {
-                state: v1::TrialState::Ended as i32,
-                outcome: from_name::<v1::TrialOutcome>(row.outcome.as_deref().unwrap_or_default())
-                    as i32,
-                ..v1::Trial::default()
-            })),
-            Err(DatastoreError::UnknownTrial(_)) => Ok(Played::Running),
-            Err(e) => Err(e.into()),
-        }
+        let outcome = match &t.ended {
+            Some(outcome) => outcome.clone(),
+            None => match self.datastore.trial(&t.trial_id).await {
+                Ok(row) if row.ended_us.is_some() => row.outcome.unwrap_or_default(),
+                Ok(_) | Err(DatastoreError::UnknownTrial(_)) => return Ok(Played::Running),
+                Err(e) => return Err(e.into()),
+            },
+        };
+        Ok(played_of(&v1::Trial {
+            state: v1::TrialState::Ended as i32,
+            outcome: from_name::<v1::TrialOutcome>(&outcome) as i32,
+            ..v1::Trial::default()
+        }))
     }
 
-    /// Where a participant is, with their trials; records the finish the
-    /// first time it is reached.
     /// Where `p` is, worked out from the datastore; a finish it reaches is
     /// recorded (once) and set in `p`.
     async fn progress(
@@ -128,28 +130,35 @@ impl StudyService {
         study: &StudyRow,
     ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
         let trials = self.store.episode_trials(Some(&p.code), None).await?;
+        let answers = self.store.answers(Some(&p.code), None).await?;
+        let answered = answers.iter().map(|a| a.block).collect();
+        self.progress_of(p, study, trials, &answered).await
+    }
+
+    /// [`Self::progress`] from `p`'s trials and the blocks it answered,
+    /// already read.
+    async fn progress_of(
+        &self,
+        p: &mut ParticipantRow,
+        study: &StudyRow,
+        trials: Vec<EpisodeTrial>,
+        answered: &HashSet<i32>,
+    ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
         let mut played = Vec::with_capacity(trials.len());
         for t in &trials {
             played.push((
                 t.trial_id.clone(),
                 t.block,
                 t.episode,
-                self.played(&t.trial_id).await?,
+                self.played(t).await?,
             ));
         }
-        let answered: HashSet<i32> = self
-            .store
-            .answers(Some(&p.code), None)
-            .await?
-            .iter()
-            .map(|a| a.block)
-            .collect();
         let progress = rules::progress(
             &study.definition,
             &p.order,
             p.consented_us.is_some(),
             &played,
-            &answered,
+            answered,
         );
         if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
             let now = now_us();
@@ -208,6 +217,7 @@ impl StudyService {
             code: code.to_owned(),
             block,
             episode: progress.episode,
+            ended: None,
         };
         if let Err(e) = self.store.started(&started, now_us()).await {
             handle.terminate();
@@ -406,10 +416,22 @@ impl Studies for StudyService {
     ) -> Result<Response<v1::ListParticipantsResponse>, Status> {
         let name = request.into_inner().study;
         let study = self.study(&name).await?;
+        // Four reads for the whole study, however many participants (and
+        // one for each trial running elsewhere).
+        let mut trials: HashMap<String, Vec<EpisodeTrial>> = HashMap::new();
+        for t in self.store.episode_trials(None, Some(&name)).await? {
+            trials.entry(t.code.clone()).or_default().push(t);
+        }
+        let mut answered: HashMap<String, HashSet<i32>> = HashMap::new();
+        for a in self.store.answers(None, Some(&name)).await? {
+            answered.entry(a.code).or_default().insert(a.block);
+        }
         let mut participants = Vec::new();
         for mut p in self.store.participants(&name).await? {
-            let (progress, trials) = self.progress(&mut p, &study).await?;
-            participants.push(to_proto(&p, &progress, &trials));
+            let theirs = trials.remove(&p.code).unwrap_or_default();
+            let blocks = answered.remove(&p.code).unwrap_or_default();
+            let (progress, theirs) = self.progress_of(&mut p, &study, theirs, &blocks).await?;
+            participants.push(to_proto(&p, &progress, &theirs));
         }
         Ok(Response::new(v1::ListParticipantsResponse { participants }))
     }

@@ -296,7 +296,8 @@ impl StudyStore {
     }
 
     /// The trials of participant `code` (or of every participant of
-    /// `study`), oldest first.
+    /// `study`), oldest first, each with its end as the trials table
+    /// records it.
     ///
     /// # Errors
     /// The database's error.
@@ -307,7 +308,10 @@ impl StudyStore {
     ) -> Result<Vec<EpisodeTrial>, DatastoreError> {
         let rows = self
             .whose(
-                "SELECT t.* FROM study_trials t JOIN participants p ON p.code = t.code \
+                "SELECT t.*, CASE WHEN r.ended_us IS NULL THEN NULL \
+                 ELSE COALESCE(r.outcome, '') END AS ended \
+                 FROM study_trials t JOIN participants p ON p.code = t.code \
+                 LEFT JOIN trials r ON r.id = t.trial_id \
                  WHERE ($1 IS NULL OR t.code = $1) AND ($2 IS NULL OR p.study = $2) \
                  ORDER BY t.started_us, t.trial_id",
                 code,
@@ -321,6 +325,7 @@ impl StudyStore {
                     code: r.try_get("code")?,
                     block: r.try_get::<i32, _>("block")?,
                     episode: count(r, "episode")?,
+                    ended: r.try_get("ended")?,
                 })
             })
             .collect()
