@@ -15,13 +15,12 @@ use crate::web::http_full;
 /// Every service of `tandem up` in this process with a token file of
 /// `callers` (name, role): its data directory (keep it while the platform
 /// runs), the platform, and each caller's token, in order.
-pub async fn with_tokens(callers: &[(&str, Role)]) -> (TempDir, InProcess, Vec<String>) {
+pub async fn with_tokens<const N: usize>(
+    callers: [(&str, Role); N],
+) -> (TempDir, InProcess, [String; N]) {
     let data = TempDir::new().unwrap();
     let tokens = data.path().join("tokens.json");
-    let issued = callers
-        .iter()
-        .map(|(name, role)| add_token(&tokens, name, *role).unwrap())
-        .collect();
+    let issued = callers.map(|(name, role)| add_token(&tokens, name, role).unwrap());
     let mut config = tandem::AppConfig::local(&data.path().join("platform"));
     config.guard.tokens = Some(tokens);
     let up = InProcess::start(&config).await;

@@ -60,14 +60,13 @@ async fn join_as(
 #[test]
 fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
     e2e(async move {
-        let (_data, up, issued) = with_tokens(&[
+        let (_data, up, [ada, eve, rex, root]) = with_tokens([
             ("ada", Role::Operator),
             ("eve", Role::Operator),
             ("rex", Role::Researcher),
             ("root", Role::Admin),
         ])
         .await;
-        let [ada, eve, rex, root] = <[String; 4]>::try_from(issued).unwrap();
         let plain = up.channel().await;
         let with = |token: Option<&str>| authed(plain.clone(), Bearer::new(token).unwrap());
         let (nobody, ada_ch, eve_ch, rex_ch, root_ch) = (

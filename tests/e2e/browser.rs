@@ -217,12 +217,7 @@ fn a_participant_link_logs_in_and_plays_under_its_name() {
         b.client.goto(&format!("http://{web}/")).await.unwrap();
         b.until("!document.getElementById('view-login').hidden")
             .await;
-        b.client
-            .goto(&format!("http://{web}/#/login/{p17}"))
-            .await
-            .unwrap();
-        b.until("!document.getElementById('view-lobby').hidden")
-            .await;
+        b.log_in(&web, &p17).await;
         assert_eq!(b.eval("location.hash").await, "#/lobby");
         assert_eq!(
             b.eval("document.getElementById('operator').value").await,

@@ -5,42 +5,22 @@
 //! and plays it in Chromium, and while their page is away the trial stays
 //! theirs: listed under their name, refused to another operator.
 
-use std::time::{Duration, Instant};
-
 use fantoccini::key::Key;
 use serde_json::json;
 use tandem_proto::v1;
-use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tonic::transport::Channel;
 
 use crate::browser_study::leave;
 use crate::browser_support::Browser;
-use crate::support::{open_join, start_client_trial, with_platform};
+use crate::support::{eventually, get_trial, open_join, start_client_trial, with_platform};
 use crate::web::{http, wait_for_samples};
 
-async fn client_of(channel: &Channel, id: &str) -> String {
-    OrchestratorClient::new(channel.clone())
-        .get_trial(v1::GetTrialRequest { id: id.to_owned() })
-        .await
-        .unwrap()
-        .into_inner()
-        .client
-}
-
-/// Waits until trial `id`'s client is `name` (30 s at most).
+/// Waits until trial `id`'s client is `name`.
 async fn until_client(channel: &Channel, id: &str, name: &str) {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let now = client_of(channel, id).await;
-        if now == name {
-            return;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "{id}'s client never became {name:?}: {now:?}"
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    eventually(format!("{id}'s client becoming {name:?}"), || async {
+        (get_trial(channel, id).await.client == name).then_some(())
+    })
+    .await;
 }
 
 #[test]

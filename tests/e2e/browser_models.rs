@@ -28,12 +28,7 @@ async fn live(registry: &mut ModelRegistryClient<tandem_serving::auth::AuthChann
 /// Logs the page in with `token` (a link) and opens the research page at
 /// its models.
 async fn research_as(b: &Browser, web: &str, token: &str) {
-    b.client
-        .goto(&format!("http://{web}/#/login/{token}"))
-        .await
-        .unwrap();
-    b.until("!document.getElementById('view-lobby').hidden")
-        .await;
+    b.log_in(web, token).await;
     b.open(web, "research").await;
     b.until("document.querySelector('#model-table tr[data-version=\"pretrain:2\"]')")
         .await;
@@ -42,9 +37,8 @@ async fn research_as(b: &Browser, web: &str, token: &str) {
 #[test]
 fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
     e2e(async move {
-        let (_data, up, issued) =
-            with_tokens(&[("rex", Role::Researcher), ("root", Role::Admin)]).await;
-        let [rex, root] = <[String; 2]>::try_from(issued).unwrap();
+        let (_data, up, [rex, root]) =
+            with_tokens([("rex", Role::Researcher), ("root", Role::Admin)]).await;
         let web = up.web().to_owned();
         let mut registry = ModelRegistryClient::new(authed(
             up.channel().await,

@@ -5,11 +5,9 @@
 
 use fantoccini::key::Key;
 use tandem_proto::v1;
-use tandem_proto::v1::orchestrator_client::OrchestratorClient;
-use tonic::transport::Channel;
 
 use crate::browser_support::Browser;
-use crate::support::{eventually, samples, with_platform};
+use crate::support::{eventually, get_trial, samples, with_platform};
 use crate::web::wait_for_samples;
 
 /// Starts a trial of `mode` from the lobby as operator `name`; its id once
@@ -34,14 +32,6 @@ pub async fn shown_trial(b: &Browser, state: &str) -> String {
     .as_str()
     .unwrap()
     .to_owned()
-}
-
-async fn trial(channel: &Channel, id: &str) -> v1::Trial {
-    OrchestratorClient::new(channel.clone())
-        .get_trial(v1::GetTrialRequest { id: id.to_owned() })
-        .await
-        .expect("the trial is known")
-        .into_inner()
 }
 
 /// The alert the page opened, once it is open.
@@ -88,7 +78,7 @@ fn a_manual_trial_counts_grid_steps_ticks_and_score_and_stops_from_the_page() {
         b.until("!document.getElementById('summary').hidden").await;
         let recorded = samples(&p.channel, &id, true).await;
         assert_eq!(recorded.len(), 2);
-        let ended = trial(&p.channel, &id).await;
+        let ended = get_trial(&p.channel, id.clone()).await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
         let metrics = ended.metrics.unwrap();
         assert_eq!(metrics.score, score(&recorded));
@@ -136,7 +126,10 @@ fn leaving_a_trial_from_the_page_asks_first_and_stops_it() {
             "!document.getElementById('view-play').hidden && location.hash.startsWith('#/play/')",
         )
         .await;
-        assert_ne!(trial(&p.channel, &id).await.state(), v1::TrialState::Ended);
+        assert_ne!(
+            get_trial(&p.channel, id.clone()).await.state(),
+            v1::TrialState::Ended
+        );
 
         // Accepted: the lobby, and the trial ended (it had no human timeout
         // and once waited for ever).
@@ -146,7 +139,7 @@ fn leaving_a_trial_from_the_page_asks_first_and_stops_it() {
         b.until("!document.getElementById('view-lobby').hidden")
             .await;
         samples(&p.channel, &id, true).await;
-        let ended = trial(&p.channel, &id).await;
+        let ended = get_trial(&p.channel, id.clone()).await;
         assert_eq!(ended.state(), v1::TrialState::Ended);
         assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
         b.close().await;

@@ -10,13 +10,12 @@ use std::collections::HashMap;
 use fantoccini::key::Key;
 use serde_json::{Value, json};
 use tandem_proto::v1;
-use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::studies_client::StudiesClient;
 use tonic::transport::Channel;
 
 use crate::browser_play::shown_trial;
 use crate::browser_support::Browser;
-use crate::support::{cli, samples, with_platform};
+use crate::support::{cli, get_trial, samples, with_platform};
 
 /// Two trees at (sector 0, ring 1): front cuts them, back stores them, and
 /// the episode is won in two steps.
@@ -103,14 +102,6 @@ pub async fn leave(b: &Browser) {
         b.client.accept_alert().await.unwrap();
     }
     b.client.switch_to_window(fresh).await.unwrap();
-}
-
-async fn trial_state(channel: &Channel, id: &str) -> v1::Trial {
-    OrchestratorClient::new(channel.clone())
-        .get_trial(v1::GetTrialRequest { id: id.to_owned() })
-        .await
-        .unwrap()
-        .into_inner()
 }
 
 fn read_csv(path: &std::path::Path) -> Vec<HashMap<String, String>> {
@@ -216,7 +207,7 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
             .await;
         let counting = b.eval("tandem.Play.id").await.as_str().unwrap().to_owned();
         assert_eq!(b.text("countdown-n").await, "3");
-        let waiting = trial_state(&p.channel, &counting).await;
+        let waiting = get_trial(&p.channel, counting.clone()).await;
         assert_eq!(
             waiting.state(),
             v1::TrialState::WaitingForHuman,

@@ -142,6 +142,17 @@ impl Browser {
             .await;
     }
 
+    /// Follows the login link of `token` at `web` and waits for the lobby
+    /// it lands on.
+    pub async fn log_in(&self, web: &str, token: &str) {
+        self.client
+            .goto(&format!("http://{web}/#/login/{token}"))
+            .await
+            .unwrap_or_else(|e| panic!("the login link loads: {e}"));
+        self.until("!document.getElementById('view-lobby').hidden")
+            .await;
+    }
+
     async fn element(&self, id: &str) -> fantoccini::elements::Element {
         self.client.find(Locator::Id(id)).await.unwrap()
     }

@@ -32,9 +32,9 @@ use std::time::Duration;
 
 use stack::Peers;
 use support::{
-    Process, assert_same_steps, cli, e2e, eventually, metrics_of, model, open_join, preset,
-    recorded, run_job, run_recorded_shared_trial, run_watched, samples, shared_spec, watch,
-    with_platform,
+    Process, assert_same_steps, cli, e2e, eventually, get_trial, metrics_of, model, open_join,
+    preset, recorded, run_job, run_recorded_shared_trial, run_watched, samples, shared_spec,
+    terminate, watch, with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -494,15 +494,6 @@ async fn start_when_ready(channel: &Channel, spec: v1::TrialSpec) -> v1::Trial {
     .await
 }
 
-/// The orchestrator's answer to `GetTrial` for `id`, which must exist.
-async fn get_trial(channel: &Channel, id: impl Into<String>) -> v1::Trial {
-    OrchestratorClient::new(channel.clone())
-        .get_trial(GetTrialRequest { id: id.into() })
-        .await
-        .expect("the trial is known")
-        .into_inner()
-}
-
 /// StartTrial of `spec`, which must be refused; the status.
 async fn refused(channel: &Channel, spec: v1::TrialSpec) -> tonic::Status {
     start(channel, spec).await.expect_err("the spec is refused")
@@ -675,13 +666,7 @@ fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
         assert_eq!(bad_job.code(), Code::InvalidArgument, "{bad_job}");
         // Still serving, and healthy by the standard protocol.
         let waiting = start(&channel, client_spec(false)).await.unwrap();
-        let ended = orchestrator
-            .terminate_trial(TerminateTrialRequest {
-                id: waiting.id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let ended = terminate(&channel, waiting.id.clone()).await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
         let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
         for service in [
@@ -834,13 +819,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
             );
         }
         store.close().await;
-        let ended = OrchestratorClient::new(channel.clone())
-            .terminate_trial(TerminateTrialRequest {
-                id: trial.id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let ended = terminate(&channel, trial.id.clone()).await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Interrupted);
         assert!(again.stop().success());
     });

@@ -55,9 +55,8 @@ async fn agent_pretrain(agent: &mut AgentClient<AuthChannel>) -> String {
 #[test]
 fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_it() {
     e2e(async move {
-        let (_data, up, issued) =
-            with_tokens(&[("rex", Role::Researcher), ("root", Role::Admin)]).await;
-        let [rex, root] = <[String; 2]>::try_from(issued).unwrap();
+        let (_data, up, [rex, root]) =
+            with_tokens([("rex", Role::Researcher), ("root", Role::Admin)]).await;
         let researcher = authed(up.channel().await, Bearer::new(Some(&rex)).unwrap());
         let mut trainer = TrainerClient::new(researcher.clone());
         let mut agent = AgentClient::new(researcher.clone());

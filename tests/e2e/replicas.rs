@@ -11,16 +11,10 @@ use tempfile::TempDir;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
-use crate::support::{FreshDatabase, Process, e2e, open_join, start_client_trial};
+use crate::support::{
+    FreshDatabase, Process, e2e, get_trial, open_join, start_client_trial, terminate,
+};
 use crate::{act, join, next_frame};
-
-async fn trial(channel: &Channel, id: &str) -> v1::Trial {
-    OrchestratorClient::new(channel.clone())
-        .get_trial(v1::GetTrialRequest { id: id.to_owned() })
-        .await
-        .unwrap()
-        .into_inner()
-}
 
 async fn listed(channel: &Channel) -> Vec<String> {
     OrchestratorClient::new(channel.clone())
@@ -99,16 +93,12 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
             let ids = listed(channel).await;
             assert!(ids.contains(&id) && ids.contains(&other), "{ids:?}");
         }
-        let seen = trial(&c, &id).await;
+        let seen = get_trial(&c, id.clone()).await;
         assert_eq!((seen.state(), seen.steps), (v1::TrialState::Running, 3));
 
         // Terminated through r2: the watcher on r3 sees the three steps and
         // the end.
-        let ended = OrchestratorClient::new(b.clone())
-            .terminate_trial(v1::TerminateTrialRequest { id: id.clone() })
-            .await
-            .unwrap()
-            .into_inner();
+        let ended = terminate(&b, id.clone()).await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
         let (mut steps, mut end) = (0, None);
         while let Some(event) = watched.next().await {
@@ -127,7 +117,7 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
         let open = start_client_trial(&a).await;
         replicas.remove(0).kill();
         let interrupted = loop {
-            let t = trial(&b, &open).await;
+            let t = get_trial(&b, open.clone()).await;
             if t.outcome() == v1::TrialOutcome::Interrupted {
                 break t;
             }
@@ -135,11 +125,11 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
         };
         assert!(interrupted.error.contains("stopped"), "{interrupted:?}");
         assert_eq!(
-            trial(&c, &open).await.outcome(),
+            get_trial(&c, open.clone()).await.outcome(),
             v1::TrialOutcome::Interrupted
         );
         assert_eq!(
-            trial(&b, &other).await.state(),
+            get_trial(&b, other.clone()).await.state(),
             v1::TrialState::WaitingForHuman,
             "r3's trial, with no client yet, runs on"
         );

@@ -14,8 +14,7 @@ use crate::web::{hear, http_full, say, try_socket, try_socket_with};
 #[test]
 fn participants_need_no_login_and_reach_only_their_own_trials() {
     e2e(async move {
-        let (_data, up, issued) = with_tokens(&[("rex", Role::Researcher)]).await;
-        let [rex] = <[String; 1]>::try_from(issued).unwrap();
+        let (_data, up, [rex]) = with_tokens([("rex", Role::Researcher)]).await;
         let web = up.web().to_owned();
         let cookie = login_cookie(&web, &rex).await;
         let rex_page = [("cookie", cookie.as_str())];

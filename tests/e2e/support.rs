@@ -362,6 +362,24 @@ pub async fn watch(channel: &Channel, id: &str) -> (Vec<v1::Step>, v1::Trial) {
     panic!("the watch ended without the trial's end");
 }
 
+/// The orchestrator's answer to `GetTrial` for `id`, which must exist.
+pub async fn get_trial(channel: &Channel, id: impl Into<String>) -> v1::Trial {
+    OrchestratorClient::new(channel.clone())
+        .get_trial(v1::GetTrialRequest { id: id.into() })
+        .await
+        .expect("the trial is known")
+        .into_inner()
+}
+
+/// Terminates trial `id`, which must exist; the trial as it ended.
+pub async fn terminate(channel: &Channel, id: impl Into<String>) -> v1::Trial {
+    OrchestratorClient::new(channel.clone())
+        .terminate_trial(v1::TerminateTrialRequest { id: id.into() })
+        .await
+        .expect("the trial is terminated")
+        .into_inner()
+}
+
 /// The recorded steps of a trial, following it until it has ended.
 pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
     samples(channel, id, true).await
