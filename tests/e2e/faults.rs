@@ -58,7 +58,7 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
             encoder: &encoder_addr,
             registry: &up.addr,
         };
-        let orchestrator = Process::orchestrator("127.0.0.1:0", &peers, dir.path(), &[]);
+        let orchestrator = Process::orchestrator(&peers, dir.path(), &[]);
         let channel = orchestrator.channel().await;
         wait_for_version(&agent.channel().await, true, "shared:1").await;
         wait_for_version(&encoder.channel().await, false, "cvae:1").await;

@@ -27,14 +27,13 @@ mod support;
 mod tls;
 mod web;
 
-use std::net::TcpListener;
 use std::time::Duration;
 
 use stack::Peers;
 use support::{
     Process, assert_same_steps, cli, e2e, eventually, get_trial, metrics_of, model, open_join,
     preset, recorded, run_job, run_recorded_shared_trial, run_watched, samples, shared_spec,
-    terminate, watch, with_platform,
+    socket, terminate, watch, with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -910,21 +909,18 @@ fn a_stopped_agent_fails_start_trial_with_deadline_exceeded() {
     });
 }
 
-fn free_port() -> String {
-    let l = TcpListener::bind("127.0.0.1:0").unwrap();
-    l.local_addr().unwrap().to_string()
-}
-
 #[test]
 fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() {
     e2e(async move {
         let dir = TempDir::new().unwrap();
         let path = |p: &str| dir.path().join(p).to_str().unwrap().to_owned();
-        let (trainer_addr, orchestrator_addr) = (free_port(), free_port());
+        // Each needs the other's address: the orchestrator's socket is
+        // opened here and handed to it.
+        let (orchestrator_socket, orchestrator_addr) = socket();
         let trainer = Process::start(&[
             "trainer",
             "--listen",
-            &trainer_addr,
+            "127.0.0.1:0",
             "--registry-dir",
             &path("registry"),
             "--orchestrator",
@@ -938,7 +934,12 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
             encoder: &encoder.addr,
             registry: &trainer.addr,
         };
-        let orchestrator = Process::orchestrator(&orchestrator_addr, &peers, dir.path(), &[]);
+        let orchestrator =
+            Process::orchestrator_on(Some(orchestrator_socket), &peers, dir.path(), &[]);
+        assert_eq!(
+            orchestrator.addr, orchestrator_addr,
+            "it serves on the socket it was handed"
+        );
         let channel = orchestrator.channel().await;
         let trainer_channel = trainer.channel().await;
         wait_for_version(&agent.channel().await, true, "shared:1").await;

@@ -110,7 +110,7 @@ fn every_service_serves_metrics_that_move_with_its_work() {
             encoder: &encoder.addr,
             registry: &trainer.addr,
         };
-        let orchestrator = Process::orchestrator("127.0.0.1:0", &peers, dir.path(), &metrics);
+        let orchestrator = Process::orchestrator(&peers, dir.path(), &metrics);
         let gateway = Process::start(
             &[
                 &[

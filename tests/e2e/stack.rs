@@ -2,6 +2,7 @@
 //! them in containers: an agent or encoder following a registry, and an
 //! orchestrator over them recording into SQLite.
 
+use std::net::TcpListener;
 use std::path::Path;
 
 use crate::support::Process;
@@ -35,15 +36,26 @@ impl Process {
         Self::start(&[&base[..], extra].concat())
     }
 
-    /// `tandem orchestrator` on `listen` over `peers`, recording into
+    /// `tandem orchestrator` on port 0 over `peers`, recording into
     /// `dir/trials.db` and caching in `dir/o`, with `extra` options.
-    pub fn orchestrator(listen: &str, peers: &Peers<'_>, dir: &Path, extra: &[&str]) -> Self {
+    pub fn orchestrator(peers: &Peers<'_>, dir: &Path, extra: &[&str]) -> Self {
+        Self::orchestrator_on(None, peers, dir, extra)
+    }
+
+    /// [`Process::orchestrator`] on `socket` where one is given (handed to
+    /// it, [`Process::handed`]).
+    pub fn orchestrator_on(
+        socket: Option<TcpListener>,
+        peers: &Peers<'_>,
+        dir: &Path,
+        extra: &[&str],
+    ) -> Self {
         let datastore = format!("sqlite://{}", dir.join("trials.db").display());
         let cache = dir.join("o");
         let base = [
             "orchestrator",
             "--listen",
-            listen,
+            "127.0.0.1:0",
             "--agent",
             peers.agent,
             "--encoder",
@@ -55,6 +67,10 @@ impl Process {
             "--cache",
             cache.to_str().unwrap(),
         ];
-        Self::start(&[&base[..], extra].concat())
+        let args = [&base[..], extra].concat();
+        match socket {
+            Some(socket) => Self::handed(socket, &args),
+            None => Self::start(&args),
+        }
     }
 }

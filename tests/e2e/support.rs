@@ -2,11 +2,13 @@
 
 use std::future::Future;
 use std::io::{BufRead, BufReader};
+use std::net::TcpListener;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
+use command_fds::{CommandFdExt, FdMapping};
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
@@ -160,6 +162,15 @@ pub async fn cli(addr: &str, args: &[&str]) -> std::process::Output {
         .expect("the command's thread ends")
 }
 
+/// A listening socket on a free loopback port and its address, to hand to
+/// a process ([`Process::handed`]): the address is known before the process
+/// starts, and no other process can take the port in between.
+pub fn socket() -> (TcpListener, String) {
+    let socket = TcpListener::bind("127.0.0.1:0").expect("a free loopback port");
+    let addr = socket.local_addr().expect("a bound socket").to_string();
+    (socket, addr)
+}
+
 /// A running `tandem` process; SIGTERM on drop (SIGKILL if it lingers).
 pub struct Process {
     child: Child,
@@ -178,13 +189,34 @@ impl Process {
 
     /// [`Process::start`] with these environment variables set.
     pub fn start_with(args: &[&str], env: &[(&str, &str)]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        Self::spawn(args, env, None)
+    }
+
+    /// [`Process::start`], handing it `socket` to listen on as systemd's
+    /// socket activation does (descriptor 3, `LISTEN_FDS=1`).
+    pub fn handed(socket: TcpListener, args: &[&str]) -> Self {
+        Self::spawn(args, &[], Some(socket))
+    }
+
+    fn spawn(args: &[&str], env: &[(&str, &str)], socket: Option<TcpListener>) -> Self {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_tandem"));
+        command
             .args(args)
             .envs(env.iter().copied())
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("tandem starts");
+            .stderr(Stdio::inherit());
+        if let Some(socket) = socket {
+            command
+                .fd_mappings(vec![FdMapping {
+                    parent_fd: socket.into(),
+                    child_fd: 3,
+                }])
+                .expect("one descriptor to hand");
+            command.env("LISTEN_FDS", "1").env_remove("LISTEN_PID");
+        }
+        // The command holds this process's copy of the socket until dropped.
+        let mut child = command.spawn().expect("tandem starts");
+        drop(command);
         let stdout = child.stdout.take().expect("piped stdout");
         let mut lines = BufReader::new(stdout).lines();
         let line = lines

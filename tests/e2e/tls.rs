@@ -16,8 +16,8 @@ use tokio_rustls::rustls::pki_types::{CertificateDer, ServerName};
 use tokio_rustls::rustls::{ClientConfig, RootCertStore};
 use tonic::transport::{Certificate, ClientTlsConfig, Endpoint};
 
+use super::start_when_ready;
 use super::support::{Process, e2e, shared_spec, watch};
-use super::{free_port, start_when_ready};
 
 /// The test's certificates, as files.
 struct Certs {
@@ -109,15 +109,11 @@ fn tandem_up_serves_grpc_and_the_web_ui_over_tls_only() {
     e2e(async move {
         let certs = certs();
         let data = TempDir::new().unwrap();
-        let (http, cert, key) = (
-            free_port(),
-            certs.cert.to_str().unwrap(),
-            certs.key.to_str().unwrap(),
-        );
+        let (cert, key) = (certs.cert.to_str().unwrap(), certs.key.to_str().unwrap());
         let up = Process::start(&[
             "up",
             "--grpc=127.0.0.1:0",
-            &format!("--http={http}"),
+            "--http=127.0.0.1:0",
             "--data",
             data.path().to_str().unwrap(),
             "--tls-cert",
@@ -183,7 +179,17 @@ fn tandem_up_serves_grpc_and_the_web_ui_over_tls_only() {
         assert!(!unlisted.status.success(), "{unlisted:?}");
 
         // The web UI over HTTPS.
-        let web_port = http.rsplit(':').next().unwrap();
+        let (_, web) = up
+            .line
+            .split_once("web UI on https://")
+            .unwrap_or_else(|| panic!("no HTTPS web UI in {:?}", up.line));
+        let web_port = web
+            .split([',', ' '])
+            .next()
+            .unwrap()
+            .rsplit(':')
+            .next()
+            .unwrap();
         assert_eq!(https_get(web_port, &certs.ca_der).await, "HTTP/1.1 200 OK");
         drop(up);
     });

@@ -10,6 +10,7 @@ mod access;
 mod cli;
 mod client;
 pub mod config;
+mod listen;
 mod metrics;
 mod serve;
 mod stack;
@@ -22,6 +23,7 @@ pub use access::{ClientTlsArgs, GuardArgs, ServiceAccess, TlsArgs, TokenArg, Tok
 pub use cli::{GlobalArgs, exit_code};
 pub use client::{DataCommand, JobCommand, ServerArg, TrialCommand};
 pub use config::{ConfigArg, ConfigCommand};
+pub use listen::listen;
 pub use metrics::MetricsArg;
 pub use serve::{
     GatewayArgs, ModelService, ModelServiceArgs, OrchestratorArgs, WebArgs, stop_on_signal, stopped,

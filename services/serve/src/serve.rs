@@ -13,9 +13,10 @@ use tandem_serving::auth::Guard;
 use tokio::sync::watch;
 
 use crate::access::{ServiceAccess, TlsArgs, TokenArg};
+use crate::listen::listen;
 use crate::metrics::MetricsArg;
 use crate::stack::{
-    OrchestratorPart, ReplicaConfig, Stack, agent, bind, channel, encoder, shutdown_signal,
+    OrchestratorPart, ReplicaConfig, Stack, agent, channel, encoder, shutdown_signal,
 };
 
 /// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
@@ -104,7 +105,8 @@ impl WebArgs {
 /// Arguments of `tandem gateway`.
 #[derive(Debug, Args)]
 pub struct GatewayArgs {
-    /// Where the web UI listens.
+    /// Where the web UI listens (unless the process is handed a socket:
+    /// systemd socket activation, `LISTEN_FDS`).
     #[arg(long, default_value = "127.0.0.1:8080")]
     listen: SocketAddr,
     /// The orchestrator.
@@ -130,7 +132,9 @@ pub struct GatewayArgs {
 
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
-    args.web.check(args.listen, args.tokens.is_some())?;
+    let listener = listen(args.listen).await?;
+    args.web
+        .check(listener.local_addr()?, args.tokens.is_some())?;
     let tls = args.tls.server()?;
     let options = GatewayOptions {
         logins: args
@@ -141,7 +145,6 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
         https: tls.is_some(),
         ..args.web.options()
     };
-    let listener = bind(args.listen).await?;
     let bearer = args.token.bearer()?;
     let gateway = Gateway::with_options(
         channel(&args.orchestrator, &bearer)?,
@@ -166,7 +169,8 @@ pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
 /// Arguments of `tandem orchestrator`.
 #[derive(Debug, Args)]
 pub struct OrchestratorArgs {
-    /// Listen address.
+    /// Listen address (unless the process is handed a socket: systemd
+    /// socket activation, `LISTEN_FDS`).
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: SocketAddr,
     /// The agent service.
@@ -242,8 +246,8 @@ impl OrchestratorArgs {
 
 /// The orchestrator and datastore services alone.
 pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
-    let guard = args.access.guard.guard(args.listen, None)?;
-    let listener = bind(args.listen).await?;
+    let listener = listen(args.listen).await?;
+    let guard = args.access.guard.guard(listener.local_addr()?, None)?;
     let bearer = args.access.token.bearer()?;
     let replica = args.replica(listener.local_addr()?)?;
     let peer = |addr: &Option<String>| addr.as_deref().map(|a| channel(a, &bearer)).transpose();
@@ -276,7 +280,8 @@ pub async fn orchestrator(args: &OrchestratorArgs) -> Result<()> {
 /// Arguments of `tandem agent` and `tandem encoder`.
 #[derive(Debug, Args)]
 pub struct ModelServiceArgs {
-    /// Listen address.
+    /// Listen address (unless the process is handed a socket: systemd
+    /// socket activation, `LISTEN_FDS`).
     #[arg(long, default_value = "127.0.0.1:50052")]
     listen: SocketAddr,
     /// The model registry.
@@ -306,9 +311,10 @@ pub enum ModelService {
 
 /// The agent or the encoder alone, on `--listen`, until a signal.
 pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -> Result<()> {
+    let listener = listen(args.listen).await?;
     let registry = channel(&args.registry, &args.access.token.bearer()?)?;
     let mut stack = Stack {
-        guard: args.access.guard.guard(args.listen, None)?,
+        guard: args.access.guard.guard(listener.local_addr()?, None)?,
         tls: args.access.guard.tls.server()?,
         ..Stack::default()
     };
@@ -322,7 +328,6 @@ pub async fn model_service_alone(args: &ModelServiceArgs, which: ModelService) -
             "encoder"
         }
     };
-    let listener = bind(args.listen).await?;
     let metrics = args.metrics.start().await?;
     let stop = shutdown_signal();
     println!("tandem {what}: on {}{metrics}", listener.local_addr()?);

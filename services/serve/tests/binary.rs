@@ -53,3 +53,20 @@ fn the_serving_binary_offers_the_serving_commands_and_no_training() {
         assert!(!commands.contains(&absent), "{absent} in {commands:?}");
     }
 }
+
+#[test]
+fn a_handed_descriptor_that_is_no_socket_is_refused_with_a_message() {
+    let dir = tempfile::TempDir::new().unwrap();
+    // LISTEN_FDS says descriptor 3 is a socket; this process hands none.
+    let out = Command::new(BIN)
+        .args(["agent", "--registry", "http://127.0.0.1:9", "--cache"])
+        .arg(dir.path())
+        .env("LISTEN_FDS", "1")
+        .env_remove("LISTEN_PID")
+        .output()
+        .expect("running tandem-serve");
+    assert!(!out.status.success(), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("LISTEN_FDS"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -19,8 +19,8 @@ use tonic::server::NamedService;
 
 use tandem_serve::{
     Extra, GuardArgs, MetricsArg, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind,
-    cache_dir, channel, encoder, open_registry, own_channel, publish_shipped, shutdown_signal,
-    stop_on_signal, stopped,
+    cache_dir, channel, encoder, listen, open_registry, own_channel, publish_shipped,
+    shutdown_signal, stop_on_signal, stopped,
 };
 
 /// Arguments of `tandem up`.
@@ -260,7 +260,8 @@ async fn every_service(
 /// Arguments of `tandem trainer`.
 #[derive(Debug, Args)]
 pub struct TrainerArgs {
-    /// Listen address.
+    /// Listen address (unless the process is handed a socket: systemd
+    /// socket activation, `LISTEN_FDS`).
     #[arg(long, default_value = "127.0.0.1:50053")]
     listen: SocketAddr,
     /// The registry's directory (the registry is served here too).
@@ -280,8 +281,8 @@ pub struct TrainerArgs {
 
 /// The trainer and model registry alone.
 pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
-    let guard = args.access.guard.guard(args.listen, None)?;
-    let listener = bind(args.listen).await?;
+    let listener = listen(args.listen).await?;
+    let guard = args.access.guard.guard(listener.local_addr()?, None)?;
     let registry = open_registry(&args.registry_dir)?;
     if !args.no_shipped_models {
         publish_shipped(&registry)?;
