@@ -10,6 +10,7 @@
 //! a crash) is played again on a fresh trial.
 
 mod export;
+mod moves;
 mod rows;
 mod rules;
 mod service;

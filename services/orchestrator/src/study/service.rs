@@ -14,6 +14,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
 use super::export;
+use super::moves::Moves;
 use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
 use super::rules::{self, PRACTICE, Played, Progress};
 use super::store::StudyStore;
@@ -36,9 +37,10 @@ pub struct StudyService {
     store: StudyStore,
     datastore: Datastore,
     trials: Arc<Trials>,
-    /// One move at a time, so two pages of one participant cannot start
-    /// two trials of one episode.
-    moving: Arc<Mutex<()>>,
+    /// One move of a participant at a time.
+    moves: Arc<Moves>,
+    /// One enrolment at a time: each participant gets the next index.
+    enrolling: Arc<Mutex<()>>,
 }
 
 fn code() -> String {
@@ -73,7 +75,8 @@ impl StudyService {
             store: StudyStore::new(&datastore),
             datastore,
             trials,
-            moving: Arc::new(Mutex::new(())),
+            moves: Arc::default(),
+            enrolling: Arc::default(),
         }
     }
 
@@ -394,7 +397,7 @@ impl Studies for StudyService {
         }
         let study = self.study(&request.study).await?;
         let codes: Vec<String> = (0..request.count).map(|_| code()).collect();
-        let _one = self.moving.lock().await;
+        let _one = self.enrolling.lock().await;
         let rows = self
             .store
             .enrol(
@@ -450,7 +453,7 @@ impl Studies for StudyService {
     ) -> Result<Response<v1::Advanced>, Status> {
         let request = request.into_inner();
         let code = request.code;
-        let _one = self.moving.lock().await;
+        let _one = self.moves.one_at_a_time(&code).await;
         let advanced = match request.r#move {
             None => return Err(Status::invalid_argument("AdvanceRequest.move is missing")),
             Some(advance_request::Move::Start(_)) => self.start(&code).await?,
