@@ -70,3 +70,55 @@ fn a_handed_descriptor_that_is_no_socket_is_refused_with_a_message() {
     assert!(stderr.contains("LISTEN_FDS"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn a_handed_socket_that_does_not_listen_is_refused_at_the_start() {
+    use command_fds::{CommandFdExt, FdMapping};
+    use socket2::{Domain, Socket, Type};
+    use std::io::Read;
+    use std::process::Stdio;
+    use std::time::{Duration, Instant};
+
+    let dir = tempfile::TempDir::new().unwrap();
+    // Bound, as a `.socket` unit's would be, but listen(2) never called.
+    let socket = Socket::new(Domain::IPV4, Type::STREAM, None).unwrap();
+    socket
+        .bind(&"127.0.0.1:0".parse::<std::net::SocketAddr>().unwrap().into())
+        .unwrap();
+    let mut command = Command::new(BIN);
+    command
+        .args(["agent", "--registry", "http://127.0.0.1:9", "--cache"])
+        .arg(dir.path())
+        .env("LISTEN_FDS", "1")
+        .env_remove("LISTEN_PID")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .fd_mappings(vec![FdMapping {
+            parent_fd: socket.into(),
+            child_fd: 3,
+        }])
+        .unwrap();
+    let mut child = command.spawn().expect("running tandem-serve");
+    // A server that took the socket would run until killed: fail, not hang.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if Instant::now() > deadline {
+            child.kill().unwrap();
+            panic!("tandem-serve still runs on a socket that does not listen");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut stderr = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("does not listen"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
