@@ -193,19 +193,22 @@ pub async fn export(
         })
         .await?
         .into_inner();
-    let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+    // Each chunk goes into the zip as it comes: what is held is the
+    // compressed archive, not the tables as well.
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let mut current: Option<String> = None;
     while let Some(chunk) = stream.message().await? {
-        match files.last_mut() {
-            Some((file, data)) if *file == chunk.file => data.extend_from_slice(&chunk.data),
-            _ => files.push((chunk.file, chunk.data)),
+        if current.as_deref() != Some(chunk.file.as_str()) {
+            zip.start_file(
+                format!("{name}/{}", chunk.file),
+                zip::write::FileOptions::default(),
+            )
+            .map_err(zip_failed)?;
+            current = Some(chunk.file);
         }
+        zip.write_all(&chunk.data).map_err(zip_failed)?;
     }
-    let zipped = zip_files(&name, &files).map_err(|e| {
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            format!("zipping the export: {e}"),
-        )
-    })?;
+    let zipped = zip.finish().map_err(zip_failed)?.into_inner();
     Ok((
         [
             (header::CONTENT_TYPE, "application/zip".to_owned()),
@@ -219,12 +222,10 @@ pub async fn export(
         .into_response())
 }
 
-/// The files in one zip, under a folder named after the study.
-fn zip_files(name: &str, files: &[(String, Vec<u8>)]) -> zip::result::ZipResult<Vec<u8>> {
-    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    for (file, data) in files {
-        zip.start_file(format!("{name}/{file}"), zip::write::FileOptions::default())?;
-        zip.write_all(data)?;
-    }
-    Ok(zip.finish()?.into_inner())
+/// A failure of the zip writer (into memory: not the caller's fault).
+fn zip_failed(e: impl std::fmt::Display) -> ApiError {
+    ApiError::new(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        format!("zipping the export: {e}"),
+    )
 }

@@ -17,4 +17,5 @@ pub use error::DatastoreError;
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use redact::redacted;
 pub use store::{Backend, Datastore};
+pub(crate) use store::trial_from;
 pub(crate) use write::conflict_or;

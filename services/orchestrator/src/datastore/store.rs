@@ -319,7 +319,9 @@ impl Datastore {
     }
 }
 
-fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
+/// A trial's row as read from the `trials` table (also joined by the
+/// study tables).
+pub(crate) fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
     let metrics: Option<String> = row.try_get("metrics_json")?;
     let layout: String = row.try_get("layout_json")?;
     Ok(TrialRow {

@@ -11,7 +11,7 @@ use tonic::Status;
 use super::rows::StudyRow;
 use super::rules::PRACTICE;
 use super::store::StudyStore;
-use crate::datastore::{Datastore, DatastoreError};
+use crate::datastore::Datastore;
 
 /// Bytes per chunk on the wire.
 const CHUNK: usize = 64 * 1024;
@@ -230,19 +230,12 @@ pub async fn run(
     send(tx, &format!("answers.{ext}"), &encode(&rows, format, true)?).await?;
 
     let played = store.episode_trials(None, Some(name)).await?;
-    let mut records = Vec::with_capacity(played.len());
-    for t in &played {
-        records.push(match datastore.trial(&t.trial_id).await {
-            Ok(row) => Some(row),
-            Err(DatastoreError::UnknownTrial(_)) => None,
-            Err(e) => return Err(e.into()),
-        });
-    }
+    let records = store.trial_records(name).await?;
     let rows: Vec<Trial> = played
         .iter()
-        .zip(&records)
-        .map(|(t, row)| {
-            let metrics = row.as_ref().and_then(|r| r.metrics);
+        .map(|t| {
+            let row = records.get(&t.trial_id);
+            let metrics = row.and_then(|r| r.metrics);
             Trial {
                 trial_id: &t.trial_id,
                 participant: &t.code,
@@ -252,9 +245,9 @@ pub async fn run(
                     .map(|b| tandem_proto::names::name_of::<v1::StudyMode>(b.mode))
                     .unwrap_or_default(),
                 episode: t.episode,
-                started_us: row.as_ref().map(|r| r.started_us),
-                ended_us: row.as_ref().and_then(|r| r.ended_us),
-                outcome: row.as_ref().and_then(|r| r.outcome.clone()),
+                started_us: row.map(|r| r.started_us),
+                ended_us: row.and_then(|r| r.ended_us),
+                outcome: row.and_then(|r| r.outcome.clone()),
                 steps: metrics.map(|m| m.steps),
                 score: metrics.map(|m| m.score),
                 shared_return: metrics.map(|m| m.return_),
@@ -262,7 +255,7 @@ pub async fn run(
                     .filter(|m| m.ha_interactions > 0)
                     .map(|m| f64::from(m.aa_followed) / f64::from(m.ha_interactions)),
                 success: metrics.map(|m| m.success),
-                agent_version: row.as_ref().map(|r| r.agent_version.clone()),
+                agent_version: row.map(|r| r.agent_version.clone()),
             }
         })
         .collect();

@@ -8,7 +8,7 @@ use tandem_proto::study::StudyJson;
 use tandem_proto::v1;
 
 use super::rows::{AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
-use crate::datastore::{Datastore, DatastoreError};
+use crate::datastore::{Datastore, DatastoreError, TrialRow, trial_from};
 
 fn count(row: &AnyRow, column: &str) -> Result<u32, DatastoreError> {
     let n: i64 = row
@@ -328,6 +328,27 @@ impl StudyStore {
                     ended: r.try_get("ended")?,
                 })
             })
+            .collect()
+    }
+
+    /// The datastore's records of `study`'s trials, by trial id, in one
+    /// query; a trial that was started but never recorded has none.
+    ///
+    /// # Errors
+    /// The database's error, or [`DatastoreError::Corrupt`].
+    pub async fn trial_records(
+        &self,
+        study: &str,
+    ) -> Result<HashMap<String, TrialRow>, DatastoreError> {
+        let rows = sqlx::query(
+            "SELECT r.* FROM study_trials t JOIN participants p ON p.code = t.code \
+             JOIN trials r ON r.id = t.trial_id WHERE p.study = $1",
+        )
+        .bind(study)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| trial_from(r).map(|t| (t.id.clone(), t)))
             .collect()
     }
 
