@@ -39,6 +39,9 @@ pub struct StudyJson {
     pub questionnaire: Vec<ItemJson>,
     /// Rotate the blocks' order per participant.
     pub counterbalance: bool,
+    /// With `counterbalance`: a balanced Latin square (Williams), not a
+    /// rotation.
+    pub balanced: bool,
     /// Shown on the finish page.
     pub completion_code: String,
     /// The finish page sends the participant there.
@@ -226,7 +229,7 @@ macro_rules! mirror {
 mirror!(ItemJson, v1::QuestionnaireItem,
     clone [id, text, min, max, min_label, max_label], each [], optional []);
 mirror!(StudyJson, v1::StudyDefinition,
-    clone [name, consent, instructions, counterbalance, completion_code, redirect_url],
+    clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url],
     each [blocks, questionnaire], optional [practice]);
 
 /// The short name of a participant's stage (`consent`, `practice`, `block`,
@@ -241,7 +244,7 @@ mod tests {
 
     #[test]
     fn a_definition_survives_json_and_the_wire() {
-        let text = r#"{"name": "trust", "consent": "ok?", "counterbalance": true,
+        let text = r#"{"name": "trust", "consent": "ok?", "counterbalance": true, "balanced": true,
             "practice": {"name": "try", "mode": "shared", "seeds": [3]},
             "blocks": [{"name": "alone", "mode": "manual", "episodes": 2, "human_timeout_ms": 1500},
                        {"name": "with", "mode": "shared", "c2": 4.5, "tick_ms": 400, "layouts": [[1, 0, 2]]}],

@@ -20,6 +20,7 @@ const EXAMPLE = {
     { id: "trust", text: "How much did you trust the machine?", min: 1, max: 7, min_label: "not at all", max_label: "completely" },
   ],
   counterbalance: true,
+  balanced: false,
   completion_code: "C0MPLETE",
   redirect_url: "",
 };

@@ -121,6 +121,66 @@ fn answers(values: &[(&str, u32)]) -> Move {
     })
 }
 
+/// A balanced study's participants get the rows of a Williams design for
+/// three blocks (the rows 012, 120, 201, then each reversed), and the
+/// definition keeps `balanced`; without `counterbalance` it is refused.
+async fn balanced_orders(f: &Fixture) {
+    let def = |counterbalance: bool| {
+        definition(serde_json::json!({
+            "name": "balanced",
+            "counterbalance": counterbalance,
+            "balanced": true,
+            "blocks": [
+                {"name": "a", "mode": "watch", "agent": "planner"},
+                {"name": "b", "mode": "watch", "agent": "planner"},
+                {"name": "c", "mode": "watch", "agent": "planner"}
+            ]
+        }))
+    };
+    let create = |d| {
+        f.studies.create_study(Request::new(v1::CreateStudyRequest {
+            definition: Some(d),
+        }))
+    };
+    let refused = create(def(false)).await.unwrap_err();
+    assert_eq!(refused.code(), Code::InvalidArgument);
+    assert!(refused.message().starts_with("balanced"), "{refused:?}");
+    create(def(true)).await.unwrap();
+    let add = v1::AddParticipantsRequest {
+        study: "balanced".into(),
+        count: 7,
+    };
+    let made = f
+        .studies
+        .add_participants(Request::new(add))
+        .await
+        .unwrap()
+        .into_inner()
+        .participants;
+    let orders: Vec<Vec<u32>> = made.iter().map(|p| p.order.clone()).collect();
+    assert_eq!(
+        orders,
+        vec![
+            vec![0, 1, 2],
+            vec![1, 2, 0],
+            vec![2, 0, 1],
+            vec![2, 1, 0],
+            vec![0, 2, 1],
+            vec![1, 0, 2],
+            vec![0, 1, 2],
+        ]
+    );
+    let stored = f
+        .studies
+        .get_study(Request::new(v1::GetStudyRequest {
+            name: "balanced".into(),
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(stored.definition.is_some_and(|d| d.balanced));
+}
+
 async fn suite(store: Datastore) {
     let f = fixture(store);
     let create = |d: v1::StudyDefinition| {
@@ -159,6 +219,7 @@ async fn suite(store: Datastore) {
     );
     let codes: HashSet<&str> = made.iter().map(|p| p.code.as_str()).collect();
     assert_eq!(codes.len(), 3);
+    balanced_orders(&f).await;
     // An unknown code, and a name only a prefix of a study's (GetStudy
     // finds the study named, and only it).
     let unknown = v1::GetParticipantRequest {
@@ -261,7 +322,11 @@ async fn suite(store: Datastore) {
         .unwrap()
         .into_inner()
         .studies;
-    assert_eq!((listed[0].participants, listed[0].finished), (3, 1));
+    let watched = listed
+        .iter()
+        .find(|s| s.definition.as_ref().is_some_and(|d| d.name == "watching"))
+        .expect("the study is listed");
+    assert_eq!((watched.participants, watched.finished), (3, 1));
 
     // ListParticipants reads the whole study at once: each participant as
     // GetParticipant reads them alone, at three different places (the

@@ -96,6 +96,9 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
             ));
         }
     }
+    if def.balanced && !def.counterbalance {
+        return Err(invalid("balanced", "a balanced order needs counterbalance"));
+    }
     if !def.redirect_url.is_empty() {
         let url = url::Url::parse(&def.redirect_url).map_err(|e| invalid("redirect_url", e))?;
         if !matches!(url.scheme(), "http" | "https") {
@@ -213,20 +216,33 @@ pub fn spec_of(
     }
 }
 
-/// The order participant number `index` plays the blocks in: as defined,
-/// or, counterbalanced, rotated by `index` (a Latin square: over any
-/// `blocks` consecutive participants each block comes at each place once).
+/// The order participant number `index` plays the blocks in: as defined;
+/// counterbalanced, rotated by `index` (a Latin square: over any `n`
+/// consecutive participants each of the `n` blocks comes at each place
+/// once); balanced, row `index` of a Williams design (also each block right
+/// after each other block once over any `n` consecutive participants, for
+/// an odd `n` twice over `2n`: the rows and then the rows reversed).
 pub fn order_for(def: &v1::StudyDefinition, index: u32) -> Vec<u32> {
     let n = def.blocks.len() as u32;
-    (0..n)
-        .map(|k| {
-            if def.counterbalance {
-                (k + index) % n
-            } else {
-                k
-            }
-        })
-        .collect()
+    if !def.counterbalance || n == 0 {
+        return (0..n).collect();
+    }
+    if !def.balanced {
+        return (0..n).map(|k| (k + index) % n).collect();
+    }
+    // The first row 0, 1, n−1, 2, n−2, …; row r adds r to every place.
+    let first = |k: u32| match k {
+        0 => 0,
+        k if k % 2 == 1 => k.div_ceil(2),
+        k => n - k / 2,
+    };
+    let rows = if n % 2 == 0 { n } else { 2 * n };
+    let r = index % rows;
+    let mut order: Vec<u32> = (0..n).map(|k| (first(k) + r % n) % n).collect();
+    if r >= n {
+        order.reverse();
+    }
+    order
 }
 
 /// How one of a participant's trials stands.

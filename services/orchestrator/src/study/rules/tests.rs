@@ -62,6 +62,68 @@ fn counterbalanced_orders_are_a_latin_square() {
     assert_eq!(order_for(&study(false), 2), vec![0, 1, 2]);
 }
 
+/// How often each block stands at each place, and how often each block
+/// comes right after each other, over participants `from..from + count`.
+fn tally(def: &v1::StudyDefinition, from: u32, count: u32) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
+    let n = def.blocks.len();
+    let mut at = vec![vec![0; n]; n];
+    let mut after = vec![vec![0; n]; n];
+    for i in from..from + count {
+        let order = order_for(def, i);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..n as u32).collect::<Vec<_>>(), "{order:?}");
+        for (place, &b) in order.iter().enumerate() {
+            at[place][b as usize] += 1;
+        }
+        for pair in order.windows(2) {
+            after[pair[0] as usize][pair[1] as usize] += 1;
+        }
+    }
+    (at, after)
+}
+
+#[test]
+fn balanced_orders_put_each_block_after_each_other_equally_often() {
+    for n in 1..=7_u32 {
+        let mut def = v1::StudyDefinition {
+            blocks: vec![v1::StudyBlock::default(); n as usize],
+            counterbalance: true,
+            balanced: true,
+            ..v1::StudyDefinition::default()
+        };
+        let rows = if n % 2 == 0 { n } else { 2 * n };
+        // Any run of `rows` consecutive participants, not only the first.
+        for from in [0, 5] {
+            let (at, after) = tally(&def, from, rows);
+            let times = rows / n;
+            for (place, counts) in at.iter().enumerate() {
+                assert!(
+                    counts.iter().all(|&c| c == times),
+                    "n {n}: place {place} {counts:?}"
+                );
+            }
+            for (a, counts) in after.iter().enumerate() {
+                for (b, &c) in counts.iter().enumerate() {
+                    let want = if a == b { 0 } else { times };
+                    assert_eq!(c, want, "n {n}: {b} right after {a}");
+                }
+            }
+        }
+        // A rotation is a Latin square but not balanced: with three blocks
+        // the first never comes right after the second.
+        def.balanced = false;
+        if n == 3 {
+            let (_, after) = tally(&def, 0, 6);
+            assert_eq!(after[1][0], 0);
+        }
+    }
+    let mut d = study(false);
+    d.balanced = true;
+    let e = validate(&d).unwrap_err();
+    assert!(e.message().starts_with("balanced"), "{}", e.message());
+}
+
 #[test]
 fn an_episode_trial_is_the_participants_and_labelled() {
     let d = study(false);
