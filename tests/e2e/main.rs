@@ -9,6 +9,7 @@ mod browser;
 mod browser_access;
 mod browser_agent;
 mod browser_claim;
+mod browser_delete;
 mod browser_models;
 mod browser_play;
 mod browser_research;

@@ -1,5 +1,6 @@
 // The research page's studies: create one from its JSON definition, make
-// participant links, follow where each participant is, download the export.
+// participant links, follow where each participant is, download the export,
+// delete one.
 
 import { $, fillTable, toast } from "./util.js";
 import { api } from "./api.js";
@@ -78,6 +79,19 @@ export const Studies = {
       this.select(s.definition.name);
     } catch (e) { toast(e.message); }
   },
+  async remove() {
+    const name = this.selected;
+    const trials = $("study-delete-trials").checked;
+    const what = trials ? "its participants, their answers and every trial they played" : "its participants and their answers (their trials stay)";
+    if (!confirm(`Delete study ${name}: ${what}? This cannot be undone.`)) return;
+    try {
+      const gone = await api(`/api/v1/studies/${encodeURIComponent(name)}/delete`, { trials });
+      toast(`study ${name} deleted: ${gone.participants} participants, ${gone.trials} trials`);
+      this.selected = null;
+      $("study-detail").hidden = true;
+      this.refresh();
+    } catch (e) { toast(e.message); }
+  },
   async links() {
     const count = Number($("study-count").value);
     try {
@@ -90,3 +104,4 @@ export const Studies = {
 $("studies-refresh").addEventListener("click", () => Studies.refresh());
 $("study-create").addEventListener("click", () => Studies.create());
 $("study-links").addEventListener("click", () => Studies.links());
+$("study-delete").addEventListener("click", () => Studies.remove());

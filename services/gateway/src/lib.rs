@@ -195,6 +195,10 @@ impl Gateway {
                 "/api/v1/studies/{name}/export",
                 get(study::research::export),
             )
+            .route(
+                "/api/v1/studies/{name}/delete",
+                post(study::research::delete),
+            )
             .route("/api/v1/participants/{code}", get(study::participant::get))
             .route(
                 "/api/v1/participants/{code}/consent",

@@ -106,8 +106,9 @@ async fn participant_page(gw: &Gateway, uri: &axum::http::Uri) -> Option<Partici
 
 /// The role a route needs beyond being logged in.
 fn needs(path: &str) -> Role {
-    if path.starts_with("/api/v1/models/")
-        && (path.ends_with("/promote") || path.ends_with("/rollback"))
+    let models = path.starts_with("/api/v1/models/");
+    if (models && (path.ends_with("/promote") || path.ends_with("/rollback")))
+        || (path.starts_with("/api/v1/studies/") && path.ends_with("/delete"))
     {
         Role::Admin
     } else if path.starts_with("/api/v1/jobs")
@@ -297,6 +298,8 @@ mod tests {
         assert_eq!(needs("/api/v1/models"), Role::Researcher);
         assert_eq!(needs("/api/v1/models/shared/promote"), Role::Admin);
         assert_eq!(needs("/api/v1/models/shared/rollback"), Role::Admin);
+        assert_eq!(needs("/api/v1/studies/s/delete"), Role::Admin);
+        assert_eq!(needs("/api/v1/studies/s/participants"), Role::Researcher);
         assert_eq!(needs("/api/v1/trials"), Role::Operator);
         let ada = Caller {
             name: "ada".into(),

@@ -8,7 +8,7 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::Duration;
 
-use tandem_orchestrator::datastore::Datastore;
+use tandem_orchestrator::datastore::{Datastore, DatastoreError};
 use tandem_orchestrator::{OrchestratorService, Peers, Recorder, StudyService, Trials};
 use tandem_proto::study::StudyJson;
 use tandem_proto::v1::orchestrator_server::Orchestrator;
@@ -182,6 +182,7 @@ async fn balanced_orders(f: &Fixture) {
 }
 
 async fn suite(store: Datastore) {
+    let datastore = store.clone();
     let f = fixture(store);
     let create = |d: v1::StudyDefinition| {
         let request = Request::new(v1::CreateStudyRequest {
@@ -429,6 +430,67 @@ async fn suite(store: Datastore) {
         .unwrap();
     assert_ne!(second.id, first.id);
     assert_eq!(second.spec.unwrap().labels["participant"], code);
+
+    // Deleting: refused while a trial of the study runs; then the study and
+    // its participants go, with their trials or without.
+    let delete = |study: &str, trials: bool| {
+        f.studies.delete_study(Request::new(v1::DeleteStudyRequest {
+            study: study.to_owned(),
+            trials,
+        }))
+    };
+    let running = delete("waits", true).await.unwrap_err();
+    assert_eq!(running.code(), Code::FailedPrecondition, "{running:?}");
+    assert!(running.message().contains(&second.id), "{running:?}");
+    let stop = v1::TerminateTrialRequest {
+        id: second.id.clone(),
+    };
+    f.orchestrator
+        .terminate_trial(Request::new(stop))
+        .await
+        .unwrap();
+    f.ended(&second.id).await;
+    for id in [&first.id, &second.id] {
+        datastore.trial(id).await.expect("recorded");
+    }
+    let gone = delete("waits", true).await.unwrap().into_inner();
+    assert_eq!((gone.participants, gone.trials), (1, 2));
+    for id in [&first.id, &second.id] {
+        assert!(matches!(
+            datastore.trial(id).await,
+            Err(DatastoreError::UnknownTrial(_))
+        ));
+        assert!(datastore.steps(id, 0).await.unwrap().is_empty());
+    }
+    let code_request = v1::GetParticipantRequest { code: code.clone() };
+    let unknown = f.studies.get_participant(Request::new(code_request)).await;
+    assert_eq!(unknown.unwrap_err().code(), Code::NotFound);
+    assert_eq!(
+        delete("waits", true).await.unwrap_err().code(),
+        Code::NotFound
+    );
+    // Without its trials: the study goes, what its participants played stays.
+    let played = f.participant(&made[0].code).await.trial_ids;
+    assert!(!played.is_empty());
+    let gone = delete("watching", false).await.unwrap().into_inner();
+    assert_eq!((gone.participants, gone.trials), (3, 0));
+    for id in &played {
+        datastore.trial(id).await.expect("kept");
+        assert!(!datastore.steps(id, 0).await.unwrap().is_empty());
+    }
+    let left = f
+        .studies
+        .list_studies(Request::new(v1::ListStudiesRequest {}))
+        .await
+        .unwrap()
+        .into_inner()
+        .studies;
+    let names: Vec<&str> = left
+        .iter()
+        .filter_map(|s| s.definition.as_ref().map(|d| d.name.as_str()))
+        .collect();
+    assert_eq!(names, ["balanced"], "the other study is untouched");
+    create(watching()).await.expect("the name is free again");
 }
 
 #[tokio::test]

@@ -82,9 +82,8 @@ fn a_handed_socket_that_does_not_listen_is_refused_at_the_start() {
     let dir = tempfile::TempDir::new().unwrap();
     // Bound, as a `.socket` unit's would be, but listen(2) never called.
     let socket = Socket::new(Domain::IPV4, Type::STREAM, None).unwrap();
-    socket
-        .bind(&"127.0.0.1:0".parse::<std::net::SocketAddr>().unwrap().into())
-        .unwrap();
+    let loopback: std::net::SocketAddr = "127.0.0.1:0".parse().unwrap();
+    socket.bind(&loopback.into()).unwrap();
     let mut command = Command::new(BIN);
     command
         .args(["agent", "--registry", "http://127.0.0.1:9", "--cache"])

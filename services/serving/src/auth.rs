@@ -202,6 +202,7 @@ pub fn required(path: &str) -> Option<Role> {
     Some(match path {
         "/tandem.v1.Orchestrator/JoinTrial" => Role::Operator,
         "/tandem.v1.Datastore/DeleteTrials"
+        | "/tandem.v1.Studies/DeleteStudy"
         | "/tandem.v1.ModelRegistry/Publish"
         | "/tandem.v1.ModelRegistry/Promote"
         | "/tandem.v1.ModelRegistry/Rollback" => Role::Admin,

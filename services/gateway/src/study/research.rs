@@ -160,6 +160,46 @@ pub async fn add(
     ))
 }
 
+/// What `POST /api/v1/studies/{name}/delete` deletes besides the study.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeleteBody {
+    /// Also the trials its participants played, and their steps.
+    #[serde(default)]
+    pub trials: bool,
+}
+
+/// What a deletion took.
+#[derive(Debug, Serialize)]
+pub struct Deleted {
+    /// Participants deleted.
+    pub participants: u32,
+    /// Trials deleted.
+    pub trials: u32,
+}
+
+/// `POST /api/v1/studies/{name}/delete`: an admin's; 409 while one of its
+/// trials runs.
+pub async fn delete(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+    body: Result<Json<DeleteBody>, JsonRejection>,
+) -> Result<Json<Deleted>, ApiError> {
+    let Json(body) = body?;
+    let gone = gw
+        .studies()
+        .delete_study(v1::DeleteStudyRequest {
+            study: name,
+            trials: body.trials,
+        })
+        .await?
+        .into_inner();
+    Ok(Json(Deleted {
+        participants: gone.participants,
+        trials: gone.trials,
+    }))
+}
+
 /// The export's format.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -16,6 +16,6 @@ mod write;
 pub use error::DatastoreError;
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use redact::redacted;
-pub use store::{Backend, Datastore};
 pub(crate) use store::trial_from;
+pub use store::{Backend, Datastore};
 pub(crate) use write::conflict_or;

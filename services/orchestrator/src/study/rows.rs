@@ -2,6 +2,9 @@
 
 use tandem_proto::v1;
 
+use super::rules::{PRACTICE, Progress};
+use crate::convert::timestamp;
+
 /// A stored study.
 #[derive(Debug, Clone)]
 pub struct StudyRow {
@@ -92,6 +95,42 @@ impl EventRow {
             block: None,
             episode: None,
             trial_id: None,
+        }
+    }
+}
+
+impl StudyRow {
+    /// The wire form, with the study's participant counts.
+    pub fn to_proto(&self, participants: u32, finished: u32) -> v1::Study {
+        v1::Study {
+            definition: Some(self.definition.clone()),
+            created: Some(timestamp(self.created_us)),
+            participants,
+            finished,
+        }
+    }
+}
+
+impl ParticipantRow {
+    /// The wire form: where the participant is, and their trials.
+    pub fn to_proto(&self, progress: &Progress, trials: &[EpisodeTrial]) -> v1::Participant {
+        v1::Participant {
+            code: self.code.clone(),
+            study: self.study.clone(),
+            index: self.index,
+            order: self.order.clone(),
+            stage: progress.stage as i32,
+            block: progress
+                .block
+                .filter(|&b| b != PRACTICE)
+                .and_then(|b| u32::try_from(b).ok()),
+            episode: progress.episode,
+            trial_id: progress.trial_id.clone().unwrap_or_default(),
+            trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
+            created: Some(timestamp(self.created_us)),
+            consented: self.consented_us.map(timestamp),
+            finished: self.finished_us.map(timestamp),
+            recruited: self.recruitment_hash.is_some(),
         }
     }
 }

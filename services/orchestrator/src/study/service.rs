@@ -4,7 +4,6 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 use rand::RngExt;
-use sha2::{Digest, Sha256};
 use tandem_proto::names::from_name;
 use tandem_proto::v1::studies_server::{Studies, StudiesServer};
 use tandem_proto::v1::{self, advance_request};
@@ -13,12 +12,13 @@ use tokio::sync::{Mutex, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
+use super::codes::{code, hash};
 use super::export;
 use super::moves::Moves;
 use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
 use super::rules::{self, PRACTICE, Played, Progress};
 use super::store::StudyStore;
-use crate::convert::{now_us, timestamp};
+use crate::convert::now_us;
 use crate::datastore::{Datastore, DatastoreError};
 use crate::trials::Trials;
 
@@ -26,10 +26,6 @@ use crate::trials::Trials;
 const MAX_ADD: u32 = 1000;
 /// The longest recruitment id kept (hashed).
 const MAX_RECRUITMENT_ID: usize = 256;
-/// A participant code's letters: no 0/o, 1/l/i, so one read aloud or typed
-/// from paper is not mistaken.
-const CODE_ALPHABET: &[u8] = b"23456789abcdefghjkmnpqrstuvwxyz";
-const CODE_LEN: usize = 10;
 
 /// The gRPC service.
 #[derive(Debug, Clone)]
@@ -41,18 +37,6 @@ pub struct StudyService {
     moves: Arc<Moves>,
     /// One enrolment at a time: each participant gets the next index.
     enrolling: Arc<Mutex<()>>,
-}
-
-fn code() -> String {
-    let mut rng = rand::rng();
-    (0..CODE_LEN)
-        .map(|_| char::from(CODE_ALPHABET[rng.random_range(0..CODE_ALPHABET.len())]))
-        .collect()
-}
-
-fn hash(salt: &str, id: &str) -> String {
-    let digest = Sha256::digest(format!("{salt}:{id}").as_bytes());
-    digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// How a trial stands, from its wire form.
@@ -178,7 +162,7 @@ impl StudyService {
     async fn participant(&self, code: &str) -> Result<v1::Participant, Status> {
         let (mut p, study) = self.participant_row(code).await?;
         let (progress, trials) = self.progress(&mut p, &study).await?;
-        Ok(to_proto(&p, &progress, &trials))
+        Ok(p.to_proto(&progress, &trials))
     }
 
     async fn start(&self, code: &str) -> Result<v1::Advanced, Status> {
@@ -202,7 +186,7 @@ impl StudyService {
                 |h| h.to_proto(),
             );
             return Ok(v1::Advanced {
-                participant: Some(to_proto(&p, &progress, &trials)),
+                participant: Some(p.to_proto(&progress, &trials)),
                 trial: Some(trial),
             });
         }
@@ -234,7 +218,7 @@ impl StudyService {
             ..progress
         };
         Ok(v1::Advanced {
-            participant: Some(to_proto(&p, &progress, &trials)),
+            participant: Some(p.to_proto(&progress, &trials)),
             trial: Some(handle.to_proto()),
         })
     }
@@ -306,36 +290,6 @@ fn due(progress: &Progress, what: &str) -> Status {
     ))
 }
 
-fn to_proto(p: &ParticipantRow, progress: &Progress, trials: &[EpisodeTrial]) -> v1::Participant {
-    v1::Participant {
-        code: p.code.clone(),
-        study: p.study.clone(),
-        index: p.index,
-        order: p.order.clone(),
-        stage: progress.stage as i32,
-        block: progress
-            .block
-            .filter(|&b| b != PRACTICE)
-            .and_then(|b| u32::try_from(b).ok()),
-        episode: progress.episode,
-        trial_id: progress.trial_id.clone().unwrap_or_default(),
-        trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
-        created: Some(timestamp(p.created_us)),
-        consented: p.consented_us.map(timestamp),
-        finished: p.finished_us.map(timestamp),
-        recruited: p.recruitment_hash.is_some(),
-    }
-}
-
-fn study_proto(row: &StudyRow, participants: u32, finished: u32) -> v1::Study {
-    v1::Study {
-        definition: Some(row.definition.clone()),
-        created: Some(timestamp(row.created_us)),
-        participants,
-        finished,
-    }
-}
-
 #[tonic::async_trait]
 impl Studies for StudyService {
     async fn create_study(
@@ -359,7 +313,7 @@ impl Studies for StudyService {
             e => e.into(),
         })?;
         tracing::info!(study = %row.definition.name, "study created");
-        Ok(Response::new(study_proto(&row, 0, 0)))
+        Ok(Response::new(row.to_proto(0, 0)))
     }
 
     async fn get_study(
@@ -371,7 +325,7 @@ impl Studies for StudyService {
         let (row, n, f) = found
             .first()
             .ok_or_else(|| Status::not_found(format!("no study {name:?}")))?;
-        Ok(Response::new(study_proto(row, *n, *f)))
+        Ok(Response::new(row.to_proto(*n, *f)))
     }
 
     async fn list_studies(
@@ -380,10 +334,7 @@ impl Studies for StudyService {
     ) -> Result<Response<v1::ListStudiesResponse>, Status> {
         let studies = self.store.studies(None).await?;
         Ok(Response::new(v1::ListStudiesResponse {
-            studies: studies
-                .iter()
-                .map(|(s, n, f)| study_proto(s, *n, *f))
-                .collect(),
+            studies: studies.iter().map(|(s, n, f)| s.to_proto(*n, *f)).collect(),
         }))
     }
 
@@ -409,7 +360,7 @@ impl Studies for StudyService {
             .await?;
         let progress = rules::progress(&study.definition, &[], false, &[], &HashSet::new());
         Ok(Response::new(v1::AddParticipantsResponse {
-            participants: rows.iter().map(|p| to_proto(p, &progress, &[])).collect(),
+            participants: rows.iter().map(|p| p.to_proto(&progress, &[])).collect(),
         }))
     }
 
@@ -434,7 +385,7 @@ impl Studies for StudyService {
             let theirs = trials.remove(&p.code).unwrap_or_default();
             let blocks = answered.remove(&p.code).unwrap_or_default();
             let (progress, theirs) = self.progress_of(&mut p, &study, theirs, &blocks).await?;
-            participants.push(to_proto(&p, &progress, &theirs));
+            participants.push(p.to_proto(&progress, &theirs));
         }
         Ok(Response::new(v1::ListParticipantsResponse { participants }))
     }
@@ -473,6 +424,39 @@ impl Studies for StudyService {
             }
         };
         Ok(Response::new(advanced))
+    }
+
+    async fn delete_study(
+        &self,
+        request: Request<v1::DeleteStudyRequest>,
+    ) -> Result<Response<v1::DeleteStudyResponse>, Status> {
+        let request = request.into_inner();
+        let name = &request.study;
+        self.study(name).await?;
+        // No one enrols or moves in the study while it goes.
+        let _enrolling = self.enrolling.lock().await;
+        let mut _moves = Vec::new();
+        for p in self.store.participants(name).await? {
+            _moves.push(self.moves.one_at_a_time(&p.code).await);
+        }
+        for t in self.store.episode_trials(None, Some(name)).await? {
+            if self.played(&t).await? == Played::Running {
+                return Err(Status::failed_precondition(format!(
+                    "trial {} of participant {} has not ended: stop it first",
+                    t.trial_id, t.code
+                )));
+            }
+        }
+        let (participants, trials) = self
+            .store
+            .delete_study(name, request.trials)
+            .await?
+            .ok_or_else(|| Status::not_found(format!("no study {name:?}")))?;
+        let count = |n: u64| u32::try_from(n).unwrap_or(u32::MAX);
+        Ok(Response::new(v1::DeleteStudyResponse {
+            participants: count(participants),
+            trials: count(trials),
+        }))
     }
 
     type ExportStudyStream = BoxStream<v1::ExportChunk>;

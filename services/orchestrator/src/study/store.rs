@@ -10,6 +10,8 @@ use tandem_proto::v1;
 use super::rows::{AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
 use crate::datastore::{Datastore, DatastoreError, TrialRow, trial_from};
 
+mod delete;
+
 fn count(row: &AnyRow, column: &str) -> Result<u32, DatastoreError> {
     let n: i64 = row
         .try_get::<i64, _>(column)

@@ -1,5 +1,6 @@
 //! `tandem study …` (create a study from its JSON file, list studies, make
-//! participant links, follow the participants) and the study export of
+//! participant links, follow the participants, delete a study) and the
+//! study export of
 //! `tandem data export --study`.
 
 use std::io::Write;
@@ -39,6 +40,16 @@ pub enum StudyCommand {
     Participants {
         /// The study.
         name: String,
+    },
+    /// Delete a study: its definition, participants, answers and events
+    /// (an admin's token). Refused while one of its trials runs.
+    Delete {
+        /// The study.
+        name: String,
+        /// Also delete the trials its participants played and their steps
+        /// (else they stay in the datastore).
+        #[arg(long)]
+        trials: bool,
     },
 }
 
@@ -140,6 +151,27 @@ pub async fn study(command: &StudyCommand, server: &ServerArg) -> Result<()> {
                         p.trial_ids.len()
                     );
                 }
+            }
+        }
+        StudyCommand::Delete { name, trials } => {
+            let gone = client
+                .delete_study(v1::DeleteStudyRequest {
+                    study: name.clone(),
+                    trials: *trials,
+                })
+                .await?
+                .into_inner();
+            if server.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"name": name, "participants": gone.participants,
+                        "trials": gone.trials})
+                );
+            } else {
+                println!(
+                    "deleted study {name}: {} participants, {} trials",
+                    gone.participants, gone.trials
+                );
             }
         }
     }

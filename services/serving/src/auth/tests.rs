@@ -30,6 +30,7 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
     let join = "/tandem.v1.Orchestrator/JoinTrial";
     let start = "/tandem.v1.Orchestrator/StartTrial";
     let delete = "/tandem.v1.Datastore/DeleteTrials";
+    let delete_study = "/tandem.v1.Studies/DeleteStudy";
     let publish = "/tandem.v1.ModelRegistry/Publish";
     let promote = "/tandem.v1.ModelRegistry/Promote";
     let rollback = "/tandem.v1.ModelRegistry/Rollback";
@@ -59,14 +60,22 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
         code(delete, Some(bearer(&rex).as_str())),
         Err(PermissionDenied)
     );
-    for path in [publish, promote, rollback] {
+    for path in [delete_study, publish, promote, rollback] {
         assert_eq!(
             code(path, Some(bearer(&rex).as_str())),
             Err(PermissionDenied),
             "{path}"
         );
     }
-    for path in [start, join, delete, publish, promote, rollback] {
+    for path in [
+        start,
+        join,
+        delete,
+        delete_study,
+        publish,
+        promote,
+        rollback,
+    ] {
         assert_eq!(code(path, Some(bearer(&root).as_str())), Ok(()), "{path}");
     }
     assert_eq!(code("/grpc.health.v1.Health/Check", None), Ok(()));
