@@ -71,24 +71,17 @@ fn a_trial_whose_client_left_is_claimed_in_the_lobby_and_stays_its_operators() {
             (listed["operator"].as_str(), listed["joined"].as_bool()),
             (Some("Bo"), Some(false))
         );
-        let (status, refused) = http(
-            &p.web,
-            "POST",
-            &format!("/api/v1/trials/{id}/claim"),
-            Some(json!({"operator": "Eve"})),
-        )
-        .await;
+        let claim_path = format!("/api/v1/trials/{id}/claim");
+        let claim = |operator: &str| {
+            let body = json!({ "operator": operator });
+            http(&p.web, "POST", &claim_path, Some(body))
+        };
+        let (status, refused) = claim("Eve").await;
         assert_eq!(status, 409, "{refused}");
         let message = refused["error"]["message"].as_str().unwrap();
         assert!(message.contains("another operator"), "{message}");
         // Bo, on another device (no token), gets the claim back.
-        let (status, again) = http(
-            &p.web,
-            "POST",
-            &format!("/api/v1/trials/{id}/claim"),
-            Some(json!({"operator": "Bo"})),
-        )
-        .await;
+        let (status, again) = claim("Bo").await;
         assert_eq!(status, 200, "{again}");
         assert!(again["token"].is_string());
         b.close().await;

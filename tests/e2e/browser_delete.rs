@@ -5,22 +5,17 @@
 
 use serde_json::json;
 use tandem_proto::v1;
-use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::studies_client::StudiesClient;
 
 use crate::browser_study::{definition, layout};
 use crate::browser_support::Browser;
-use crate::support::{cli, terminate, with_platform};
+use crate::support::{cli, recorded_trials, terminate, with_platform};
 use crate::web::http;
 
 /// The ids of the trials the datastore lists.
 async fn recorded_ids(channel: &tonic::transport::Channel) -> Vec<String> {
-    DatastoreClient::new(channel.clone())
-        .list_trials(v1::ListRecordedTrialsRequest::default())
+    recorded_trials(channel)
         .await
-        .unwrap()
-        .into_inner()
-        .trials
         .into_iter()
         .map(|t| t.id)
         .collect()

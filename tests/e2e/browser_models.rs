@@ -74,29 +74,30 @@ fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
         b.until("!document.getElementById('view-login').hidden")
             .await;
         research_as(&b, &web, &root).await;
-        let row = |version: &str| {
-            format!(
-                "document.querySelector('#model-table tr[data-version=\"pretrain:{version}\"]')"
-            )
-        };
-        b.eval(&format!(
-            "({}.querySelector('button').click(), true)",
-            row("2")
-        ))
-        .await;
-        b.until(&format!("{}.classList.contains('live')", row("2")))
-            .await;
+        // Row 2's button promotes it, then (live) rolls the name back.
+        press_row(&b, "2", "2").await;
         assert_eq!(live(&mut registry).await, 2);
         b.screenshot("models-promoted").await;
-        b.eval(&format!(
-            "({}.querySelector('button').click(), true)",
-            row("2")
-        ))
-        .await;
-        b.until(&format!("{}.classList.contains('live')", row("1")))
-            .await;
+        press_row(&b, "2", "1").await;
         assert_eq!(live(&mut registry).await, 1);
         b.close().await;
         up.stop().await;
     });
+}
+
+/// The model table's row of `pretrain:VERSION`.
+fn row(version: &str) -> String {
+    format!("document.querySelector('#model-table tr[data-version=\"pretrain:{version}\"]')")
+}
+
+/// Clicks the button of `version`'s row and waits until `then_live`'s row
+/// is the live one.
+async fn press_row(b: &Browser, version: &str, then_live: &str) {
+    b.eval(&format!(
+        "({}.querySelector('button').click(), true)",
+        row(version)
+    ))
+    .await;
+    b.until(&format!("{}.classList.contains('live')", row(then_live)))
+        .await;
 }

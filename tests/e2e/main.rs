@@ -33,8 +33,8 @@ use std::time::Duration;
 use stack::Peers;
 use support::{
     Process, assert_same_steps, cli, e2e, eventually, get_trial, metrics_of, model, open_join,
-    preset, recorded, run_job, run_recorded_shared_trial, run_watched, samples, shared_spec,
-    socket, terminate, watch, with_platform,
+    preset, recorded, recorded_trials, run_job, run_recorded_shared_trial, run_watched, samples,
+    shared_spec, socket, terminate, watch, with_platform,
 };
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridConfig, GridWorld, Layout, Operation, option_plan, plan};
@@ -792,12 +792,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
             assert!(got.error.contains("stopped"), "the reason is kept: {got:?}");
             assert_eq!(got.steps, steps, "{id}");
             assert!(got.ended.is_some());
-            let listed = DatastoreClient::new(channel.clone())
-                .list_trials(ListRecordedTrialsRequest::default())
-                .await
-                .unwrap()
-                .into_inner()
-                .trials;
+            let listed = recorded_trials(&channel).await;
             let row = listed.iter().find(|t| &t.id == id).expect("still listed");
             assert!(row.ended, "the datastore says it ended");
         }
@@ -852,12 +847,7 @@ fn sigterm_during_start_trials_leaves_no_trial_open() {
         assert!(answered.iter().any(Result::is_ok), "some trials started");
         let again = Process::up(data.path(), &[]);
         let channel = again.channel().await;
-        let recorded = DatastoreClient::new(channel.clone())
-            .list_trials(ListRecordedTrialsRequest::default())
-            .await
-            .unwrap()
-            .into_inner()
-            .trials;
+        let recorded = recorded_trials(&channel).await;
         let started = answered.iter().filter_map(|a| a.as_ref().ok());
         for id in recorded.iter().map(|t| &t.id).chain(started.map(|t| &t.id)) {
             let trial = get_trial(&channel, id.clone()).await;

@@ -412,6 +412,16 @@ pub async fn terminate(channel: &Channel, id: impl Into<String>) -> v1::Trial {
         .into_inner()
 }
 
+/// Every trial the datastore has recorded, newest first.
+pub async fn recorded_trials(channel: &Channel) -> Vec<v1::RecordedTrial> {
+    DatastoreClient::new(channel.clone())
+        .list_trials(v1::ListRecordedTrialsRequest::default())
+        .await
+        .expect("the datastore lists its trials")
+        .into_inner()
+        .trials
+}
+
 /// The recorded steps of a trial, following it until it has ended.
 pub async fn recorded(channel: &Channel, id: &str) -> Vec<v1::Step> {
     samples(channel, id, true).await

@@ -74,6 +74,20 @@ impl Fixture {
         advanced.participant.unwrap()
     }
 
+    /// `count` new participants of `study`.
+    async fn enrol(&self, study: &str, count: u32) -> Vec<v1::Participant> {
+        let add = v1::AddParticipantsRequest {
+            study: study.to_owned(),
+            count,
+        };
+        self.studies
+            .add_participants(Request::new(add))
+            .await
+            .unwrap()
+            .into_inner()
+            .participants
+    }
+
     async fn participant(&self, code: &str) -> v1::Participant {
         let request = v1::GetParticipantRequest {
             code: code.to_owned(),
@@ -146,17 +160,7 @@ async fn balanced_orders(f: &Fixture) {
     assert_eq!(refused.code(), Code::InvalidArgument);
     assert!(refused.message().starts_with("balanced"), "{refused:?}");
     create(def(true)).await.unwrap();
-    let add = v1::AddParticipantsRequest {
-        study: "balanced".into(),
-        count: 7,
-    };
-    let made = f
-        .studies
-        .add_participants(Request::new(add))
-        .await
-        .unwrap()
-        .into_inner()
-        .participants;
+    let made = f.enrol("balanced", 7).await;
     let orders: Vec<Vec<u32>> = made.iter().map(|p| p.order.clone()).collect();
     assert_eq!(
         orders,
@@ -201,17 +205,7 @@ async fn suite(store: Datastore) {
         Code::AlreadyExists
     );
 
-    let add = v1::AddParticipantsRequest {
-        study: "watching".into(),
-        count: 3,
-    };
-    let made = f
-        .studies
-        .add_participants(Request::new(add))
-        .await
-        .unwrap()
-        .into_inner()
-        .participants;
+    let made = f.enrol("watching", 3).await;
     let orders: Vec<Vec<u32>> = made.iter().map(|p| p.order.clone()).collect();
     assert_eq!(
         orders,
@@ -371,19 +365,7 @@ async fn suite(store: Datastore) {
         "blocks": [{"name": "with", "mode": "shared", "agent": "planner", "seeds": [4]}]
     }));
     create(waits).await.unwrap();
-    let add = v1::AddParticipantsRequest {
-        study: "waits".into(),
-        count: 1,
-    };
-    let code = f
-        .studies
-        .add_participants(Request::new(add))
-        .await
-        .unwrap()
-        .into_inner()
-        .participants[0]
-        .code
-        .clone();
+    let code = f.enrol("waits", 1).await[0].code.clone();
     f.advance(&code, Move::Consent(v1::Consent::default()))
         .await
         .unwrap();
