@@ -88,6 +88,28 @@ impl Fixture {
             .participants
     }
 
+    /// Study `name`, which must exist.
+    async fn study(&self, name: &str) -> v1::Study {
+        let request = v1::GetStudyRequest {
+            name: name.to_owned(),
+        };
+        self.studies
+            .get_study(Request::new(request))
+            .await
+            .unwrap()
+            .into_inner()
+    }
+
+    /// Every study.
+    async fn studies(&self) -> Vec<v1::Study> {
+        self.studies
+            .list_studies(Request::new(v1::ListStudiesRequest {}))
+            .await
+            .unwrap()
+            .into_inner()
+            .studies
+    }
+
     async fn participant(&self, code: &str) -> v1::Participant {
         let request = v1::GetParticipantRequest {
             code: code.to_owned(),
@@ -174,14 +196,7 @@ async fn balanced_orders(f: &Fixture) {
             vec![0, 1, 2],
         ]
     );
-    let stored = f
-        .studies
-        .get_study(Request::new(v1::GetStudyRequest {
-            name: "balanced".into(),
-        }))
-        .await
-        .unwrap()
-        .into_inner();
+    let stored = f.study("balanced").await;
     assert!(stored.definition.is_some_and(|d| d.balanced));
 }
 
@@ -301,22 +316,9 @@ async fn suite(store: Datastore) {
     let p = f.participant(code).await;
     assert_eq!(p.stage(), v1::ParticipantStage::Finished);
     assert_eq!(p.finished, done.finished);
-    let study = f
-        .studies
-        .get_study(Request::new(v1::GetStudyRequest {
-            name: "watching".into(),
-        }))
-        .await
-        .unwrap()
-        .into_inner();
+    let study = f.study("watching").await;
     assert_eq!((study.participants, study.finished), (3, 1));
-    let listed = f
-        .studies
-        .list_studies(Request::new(v1::ListStudiesRequest {}))
-        .await
-        .unwrap()
-        .into_inner()
-        .studies;
+    let listed = f.studies().await;
     let watched = listed
         .iter()
         .find(|s| s.definition.as_ref().is_some_and(|d| d.name == "watching"))
@@ -460,13 +462,7 @@ async fn suite(store: Datastore) {
         datastore.trial(id).await.expect("kept");
         assert!(!datastore.steps(id, 0).await.unwrap().is_empty());
     }
-    let left = f
-        .studies
-        .list_studies(Request::new(v1::ListStudiesRequest {}))
-        .await
-        .unwrap()
-        .into_inner()
-        .studies;
+    let left = f.studies().await;
     let names: Vec<&str> = left
         .iter()
         .filter_map(|s| s.definition.as_ref().map(|d| d.name.as_str()))
