@@ -80,6 +80,9 @@ pub struct BlockJson {
     pub layouts: Vec<Vec<u32>>,
     /// Episodes in the block.
     pub episodes: u32,
+    /// Asked after this block instead of the study's questionnaire.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub questionnaire: Vec<ItemJson>,
 }
 
 impl Default for BlockJson {
@@ -99,6 +102,7 @@ impl Default for BlockJson {
             seeds: Vec::new(),
             layouts: Vec::new(),
             episodes: 1,
+            questionnaire: Vec::new(),
         }
     }
 }
@@ -174,6 +178,7 @@ impl From<&BlockJson> for v1::StudyBlock {
                 })
                 .collect(),
             episodes: b.episodes,
+            questionnaire: b.questionnaire.iter().map(Into::into).collect(),
         }
     }
 }
@@ -196,6 +201,7 @@ impl From<&v1::StudyBlock> for BlockJson {
             seeds: b.seeds.clone(),
             layouts: b.layouts.iter().map(|l| l.trees.clone()).collect(),
             episodes: b.episodes,
+            questionnaire: b.questionnaire.iter().map(Into::into).collect(),
         }
     }
 }
@@ -232,6 +238,15 @@ mirror!(StudyJson, v1::StudyDefinition,
     clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url],
     each [blocks, questionnaire], optional [practice]);
 
+/// What is asked after block `block` (an index into `blocks`): the block's
+/// own questionnaire, else the study's.
+pub fn questionnaire_of(def: &v1::StudyDefinition, block: usize) -> &[v1::QuestionnaireItem] {
+    match def.blocks.get(block) {
+        Some(b) if !b.questionnaire.is_empty() => &b.questionnaire,
+        _ => &def.questionnaire,
+    }
+}
+
 /// The short name of a participant's stage (`consent`, `practice`, `block`,
 /// `questionnaire`, `finished`).
 pub fn stage_name(stage: i32) -> String {
@@ -247,7 +262,8 @@ mod tests {
         let text = r#"{"name": "trust", "consent": "ok?", "counterbalance": true, "balanced": true,
             "practice": {"name": "try", "mode": "shared", "seeds": [3]},
             "blocks": [{"name": "alone", "mode": "manual", "episodes": 2, "human_timeout_ms": 1500},
-                       {"name": "with", "mode": "shared", "c2": 4.5, "tick_ms": 400, "layouts": [[1, 0, 2]]}],
+                       {"name": "with", "mode": "shared", "c2": 4.5, "tick_ms": 400, "layouts": [[1, 0, 2]],
+                        "questionnaire": [{"id": "agent", "text": "Did it help?"}]}],
             "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}]}"#;
         let json: StudyJson = serde_json::from_str(text).unwrap();
         assert_eq!(json.blocks[1].c1, 10.0, "c1 defaults to 10");
@@ -256,6 +272,8 @@ mod tests {
         assert_eq!(wire.blocks[0].mode, v1::StudyMode::Manual as i32);
         assert_eq!(wire.blocks[0].human_timeout.unwrap().nanos, 500_000_000);
         assert_eq!(wire.blocks[1].layouts[0].trees, vec![1, 0, 2]);
+        assert_eq!(questionnaire_of(&wire, 0)[0].id, "trust", "the study's");
+        assert_eq!(questionnaire_of(&wire, 1)[0].id, "agent", "the block's own");
         assert_eq!(StudyJson::from(&wire), json);
     }
 

@@ -200,6 +200,41 @@ async fn balanced_orders(f: &Fixture) {
     assert!(stored.definition.is_some_and(|d| d.balanced));
 }
 
+/// A block with its own questionnaire takes those answers, not the
+/// study's.
+async fn own_questionnaire(f: &Fixture) {
+    let def = definition(serde_json::json!({
+        "name": "asks",
+        "blocks": [{"name": "see", "mode": "watch", "agent": "planner", "seeds": [5],
+                    "questionnaire": [{"id": "agent", "text": "Did it help?", "max": 5}]}],
+        "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}]
+    }));
+    f.studies
+        .create_study(Request::new(v1::CreateStudyRequest {
+            definition: Some(def),
+        }))
+        .await
+        .unwrap();
+    let code = f.enrol("asks", 1).await[0].code.clone();
+    f.advance(&code, Move::Consent(v1::Consent::default()))
+        .await
+        .unwrap();
+    f.watch_episode(&code).await;
+    let p = f.participant(&code).await;
+    assert_eq!(
+        (p.stage(), p.block),
+        (v1::ParticipantStage::Questionnaire, Some(0))
+    );
+    let refused = f
+        .advance(&code, answers(&[("trust", 3)]))
+        .await
+        .unwrap_err();
+    assert_eq!(refused.code(), Code::InvalidArgument);
+    assert!(refused.message().contains("agent"), "{refused:?}");
+    let done = f.answer(&code, &[("agent", 4)]).await;
+    assert_eq!(done.stage(), v1::ParticipantStage::Finished);
+}
+
 async fn suite(store: Datastore) {
     let datastore = store.clone();
     let f = fixture(store);
@@ -230,6 +265,7 @@ async fn suite(store: Datastore) {
     let codes: HashSet<&str> = made.iter().map(|p| p.code.as_str()).collect();
     assert_eq!(codes.len(), 3);
     balanced_orders(&f).await;
+    own_questionnaire(&f).await;
     // An unknown code, and a name only a prefix of a study's (GetStudy
     // finds the study named, and only it).
     let unknown = v1::GetParticipantRequest {
@@ -463,11 +499,16 @@ async fn suite(store: Datastore) {
         assert!(!datastore.steps(id, 0).await.unwrap().is_empty());
     }
     let left = f.studies().await;
-    let names: Vec<&str> = left
+    let mut names: Vec<&str> = left
         .iter()
         .filter_map(|s| s.definition.as_ref().map(|d| d.name.as_str()))
         .collect();
-    assert_eq!(names, ["balanced"], "the other study is untouched");
+    names.sort_unstable();
+    assert_eq!(
+        names,
+        ["asks", "balanced"],
+        "the other studies are untouched"
+    );
     create(watching()).await.expect("the name is free again");
 }
 

@@ -11,7 +11,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
-use tandem_proto::study::{ItemJson, stage_name};
+use tandem_proto::study::{ItemJson, questionnaire_of, stage_name};
 use tandem_proto::v1;
 use tandem_proto::v1::advance_request::Move;
 
@@ -112,10 +112,12 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         blocks_done,
         episode: p.episode,
         trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
-        questionnaire: if stage == v1::ParticipantStage::Questionnaire {
-            study.questionnaire.iter().map(Into::into).collect()
-        } else {
-            Vec::new()
+        questionnaire: match (stage, p.block) {
+            (v1::ParticipantStage::Questionnaire, Some(b)) => questionnaire_of(study, b as usize)
+                .iter()
+                .map(Into::into)
+                .collect(),
+            _ => Vec::new(),
         },
         completion_code: finished.then(|| study.completion_code.clone()),
         redirect_url: Some(study.redirect_url.clone()).filter(|u| finished && !u.is_empty()),
@@ -329,4 +331,46 @@ pub async fn owns(gw: &Gateway, code: &str, trial: &str) -> bool {
         })
         .await
         .is_ok_and(|p| p.into_inner().trial_ids.iter().any(|t| t == trial))
+}
+
+#[cfg(test)]
+mod tests {
+    use tandem_proto::study::StudyJson;
+
+    use super::*;
+
+    #[test]
+    fn the_questionnaire_shown_is_the_blocks_own_else_the_studys() {
+        let json: StudyJson = serde_json::from_value(serde_json::json!({
+            "name": "asks",
+            "blocks": [
+                {"name": "alone", "mode": "manual"},
+                {"name": "with", "mode": "shared",
+                 "questionnaire": [{"id": "agent", "text": "Did it help?"}]}
+            ],
+            "questionnaire": [{"id": "trust", "text": "Trust?"}]
+        }))
+        .unwrap();
+        let study = v1::StudyDefinition::from(&json);
+        let at = |stage: v1::ParticipantStage, block: u32| {
+            let p = v1::Participant {
+                stage: stage as i32,
+                block: Some(block),
+                order: vec![0, 1],
+                ..v1::Participant::default()
+            };
+            let ids: Vec<String> = view(&p, &study)
+                .questionnaire
+                .into_iter()
+                .map(|i| i.id)
+                .collect();
+            ids
+        };
+        assert_eq!(at(v1::ParticipantStage::Questionnaire, 0), ["trust"]);
+        assert_eq!(at(v1::ParticipantStage::Questionnaire, 1), ["agent"]);
+        assert!(
+            at(v1::ParticipantStage::Block, 1).is_empty(),
+            "only in its stage"
+        );
+    }
 }

@@ -3,7 +3,7 @@
 
 use std::collections::{HashMap, HashSet};
 
-use tandem_proto::study::{REALTIME_GRACE_MS, TICK_MS};
+use tandem_proto::study::{REALTIME_GRACE_MS, TICK_MS, questionnaire_of};
 use tandem_proto::v1;
 use tonic::Status;
 
@@ -69,15 +69,40 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
     for (what, block) in practice.chain(blocks) {
         validate_block(&what, block)?;
     }
-    if def.questionnaire.len() > MAX_ITEMS {
+    validate_items("questionnaire", &def.questionnaire)?;
+    for (i, block) in def.blocks.iter().enumerate() {
+        validate_items(&format!("blocks[{i}].questionnaire"), &block.questionnaire)?;
+    }
+    if def
+        .practice
+        .as_ref()
+        .is_some_and(|p| !p.questionnaire.is_empty())
+    {
         return Err(invalid(
-            "questionnaire",
-            format!("at most {MAX_ITEMS} items"),
+            "practice.questionnaire",
+            "no questionnaire follows the practice",
         ));
     }
+    if def.balanced && !def.counterbalance {
+        return Err(invalid("balanced", "a balanced order needs counterbalance"));
+    }
+    if !def.redirect_url.is_empty() {
+        let url = url::Url::parse(&def.redirect_url).map_err(|e| invalid("redirect_url", e))?;
+        if !matches!(url.scheme(), "http" | "https") {
+            return Err(invalid("redirect_url", "an http or https URL"));
+        }
+    }
+    Ok(())
+}
+
+/// Checks the items of one questionnaire (`what` names it in the error).
+fn validate_items(what: &str, items: &[v1::QuestionnaireItem]) -> Result<(), Status> {
+    if items.len() > MAX_ITEMS {
+        return Err(invalid(what, format!("at most {MAX_ITEMS} items")));
+    }
     let mut ids = HashSet::new();
-    for (i, item) in def.questionnaire.iter().enumerate() {
-        let what = format!("questionnaire[{i}]");
+    for (i, item) in items.iter().enumerate() {
+        let what = format!("{what}[{i}]");
         identifier(&format!("{what}.id"), &item.id)?;
         if !ids.insert(&item.id) {
             return Err(invalid(&what, format!("id {:?} twice", item.id)));
@@ -94,15 +119,6 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
                     item.min, item.max
                 ),
             ));
-        }
-    }
-    if def.balanced && !def.counterbalance {
-        return Err(invalid("balanced", "a balanced order needs counterbalance"));
-    }
-    if !def.redirect_url.is_empty() {
-        let url = url::Url::parse(&def.redirect_url).map_err(|e| invalid("redirect_url", e))?;
-        if !matches!(url.scheme(), "http" | "https") {
-            return Err(invalid("redirect_url", "an http or https URL"));
         }
     }
     Ok(())
@@ -309,7 +325,8 @@ pub fn progress(
             };
             return at(stage, Some(index), episode, running.map(|t| t.0.clone()));
         }
-        if index != PRACTICE && !def.questionnaire.is_empty() && !answered.contains(&index) {
+        let asked = usize::try_from(index).map_or(&[][..], |b| questionnaire_of(def, b));
+        if index != PRACTICE && !asked.is_empty() && !answered.contains(&index) {
             return at(v1::ParticipantStage::Questionnaire, Some(index), 0, None);
         }
     }

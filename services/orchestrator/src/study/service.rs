@@ -250,7 +250,9 @@ impl StudyService {
         else {
             return Err(due(&progress, "answers"));
         };
-        let items = &study.definition.questionnaire;
+        let items = usize::try_from(block).map_or(&[][..], |b| {
+            tandem_proto::study::questionnaire_of(&study.definition, b)
+        });
         for item in items {
             let Some(&value) = answers.values.get(&item.id) else {
                 return Err(Status::invalid_argument(format!(

@@ -125,6 +125,59 @@ fn balanced_orders_put_each_block_after_each_other_equally_often() {
 }
 
 #[test]
+fn a_block_with_its_own_questionnaire_asks_it_and_others_ask_the_studys() {
+    let mut d = study(false);
+    // The study asks nothing; block 1 asks its own item.
+    d.questionnaire.clear();
+    d.blocks[1].questionnaire = vec![v1::QuestionnaireItem {
+        id: "agent".into(),
+        text: "Did the agent help?".into(),
+        min: 1,
+        max: 5,
+        ..v1::QuestionnaireItem::default()
+    }];
+    validate(&d).unwrap();
+    let order = order_for(&d, 0);
+    let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
+    let mut played = vec![t("p", PRACTICE, 0), t("a", 0, 0), t("b", 0, 1)];
+    let none = HashSet::new();
+    let after_first = progress(&d, &order, true, &played, &none);
+    assert_eq!(
+        (after_first.stage, after_first.block),
+        (v1::ParticipantStage::Block, Some(1)),
+        "block 0 asks nothing: the study asks nothing"
+    );
+    played.push(t("c", 1, 0));
+    let asked = progress(&d, &order, true, &played, &none);
+    assert_eq!(
+        (asked.stage, asked.block),
+        (v1::ParticipantStage::Questionnaire, Some(1))
+    );
+    let answered: HashSet<i32> = [1].into();
+    assert_eq!(
+        progress(&d, &order, true, &played, &answered).block,
+        Some(2)
+    );
+
+    let mut bad = d.clone();
+    bad.blocks[1].questionnaire[0].max = 1;
+    let e = validate(&bad).unwrap_err();
+    assert!(
+        e.message().starts_with("blocks[1].questionnaire[0]"),
+        "{}",
+        e.message()
+    );
+    let mut practice = d.clone();
+    practice.practice.as_mut().unwrap().questionnaire = d.blocks[1].questionnaire.clone();
+    let e = validate(&practice).unwrap_err();
+    assert!(
+        e.message().starts_with("practice.questionnaire"),
+        "{}",
+        e.message()
+    );
+}
+
+#[test]
 fn an_episode_trial_is_the_participants_and_labelled() {
     let d = study(false);
     let manual = spec_of(&d.blocks[0], "p-7", "trust-1", 0, 1);
