@@ -1,7 +1,8 @@
-//! A researcher deletes a study on the research page: refused (and the
-//! study kept) while one of its trials runs; once it ended, the study, its
-//! participant and, asked for, the trial they played go, and `tandem study
-//! delete` says what went.
+//! The research page's studies: its example definition is taken as it is;
+//! a researcher deletes a study there: refused (and the study kept) while
+//! one of its trials runs; once it ended, the study, its participant and,
+//! asked for, the trial they played go, and `tandem study delete` says what
+//! went.
 
 use serde_json::json;
 use tandem_proto::v1;
@@ -78,6 +79,12 @@ fn a_study_is_deleted_from_the_research_page_once_its_trials_ended() {
 
         let b = Browser::start().await;
         b.open(&p.web, "research").await;
+        // The definition box's example (every field a study may have) is a
+        // study the orchestrator takes as it is.
+        b.eval("document.getElementById('study-new').open = true")
+            .await;
+        b.click("study-create").await;
+        b.until(&listed("trust-1")).await;
         b.until(&listed("wood-3")).await;
         b.eval("([...document.querySelectorAll('#study-table tbody tr')].find(r => r.cells[0].textContent === 'wood-3').querySelector('button').click(), true)").await;
         b.until("document.getElementById('study-name').textContent === 'wood-3'")

@@ -14,7 +14,8 @@ const EXAMPLE = {
   practice: { name: "practice", mode: "shared", episodes: 1, seeds: [1] },
   blocks: [
     { name: "alone", mode: "manual", episodes: 2, seeds: [11, 12] },
-    { name: "together", mode: "shared", episodes: 2, seeds: [21, 22], c1: 10, c2: 10 },
+    { name: "together", mode: "shared", episodes: 2, seeds: [21, 22], c1: 10, c2: 10,
+      questionnaire: [{ id: "helped", text: "How much did the machine help?", min: 1, max: 7, min_label: "not at all", max_label: "very much" }] },
   ],
   questionnaire: [
     { id: "workload", text: "How demanding was this part?", min: 1, max: 7, min_label: "very low", max_label: "very high" },
