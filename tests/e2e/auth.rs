@@ -7,6 +7,7 @@ use serde_json::json;
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::studies_client::StudiesClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, DeleteTrialsRequest, JoinTrialRequest, ListJobsRequest, ListTrialsRequest,
@@ -18,7 +19,7 @@ use tokio_stream::StreamExt;
 use tonic::Code;
 
 use crate::accounts::{login_cookie, with_tokens};
-use crate::support::{cli, e2e, open_join};
+use crate::support::{cli, e2e, open_join, terminate};
 use crate::web::{http, http_full};
 
 fn client_trial(name: &str) -> StartTrialRequest {
@@ -148,6 +149,14 @@ fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
                 .publish(tokio_stream::iter(vec![v1::ModelChunk::default()]))
                 .await
                 .unwrap_err(),
+            // Refused by the guard, before the service could say NOT_FOUND.
+            StudiesClient::new(rex_ch.clone())
+                .delete_study(v1::DeleteStudyRequest {
+                    study: "none".into(),
+                    trials: true,
+                })
+                .await
+                .unwrap_err(),
         ] {
             assert_eq!(denied.code(), Code::PermissionDenied, "{denied}");
         }
@@ -155,13 +164,7 @@ fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
             .list_jobs(ListJobsRequest {})
             .await
             .expect("a researcher lists jobs");
-        let ended = OrchestratorClient::new(rex_ch.clone())
-            .terminate_trial(TerminateTrialRequest {
-                id: trial.id.clone(),
-            })
-            .await
-            .unwrap()
-            .into_inner();
+        let ended = terminate(&rex_ch, trial.id.clone()).await;
         assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
 
         // An admin publishes (a garbage upload gets past the guard to the

@@ -403,8 +403,15 @@ pub async fn get_trial(channel: &Channel, id: impl Into<String>) -> v1::Trial {
         .into_inner()
 }
 
-/// Terminates trial `id`, which must exist; the trial as it ended.
-pub async fn terminate(channel: &Channel, id: impl Into<String>) -> v1::Trial {
+/// Terminates trial `id`, which must exist, over `channel` (a plain
+/// channel, or one that sends a token); the trial as it ended.
+pub async fn terminate<T>(channel: &T, id: impl Into<String>) -> v1::Trial
+where
+    T: tonic::client::GrpcService<tonic::body::Body> + Clone,
+    T::Error: Into<tonic::codegen::StdError>,
+    T::ResponseBody: tonic::codegen::Body<Data = tonic::codegen::Bytes> + Send + 'static,
+    <T::ResponseBody as tonic::codegen::Body>::Error: Into<tonic::codegen::StdError> + Send,
+{
     OrchestratorClient::new(channel.clone())
         .terminate_trial(v1::TerminateTrialRequest { id: id.into() })
         .await
