@@ -37,6 +37,9 @@ pub struct StudyJson {
     pub blocks: Vec<BlockJson>,
     /// Asked after each block.
     pub questionnaire: Vec<ItemJson>,
+    /// Asked once, after the last block.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub final_questionnaire: Vec<ItemJson>,
     /// Rotate the blocks' order per participant.
     pub counterbalance: bool,
     /// With `counterbalance`: a balanced Latin square (Williams), not a
@@ -236,14 +239,26 @@ mirror!(ItemJson, v1::QuestionnaireItem,
     clone [id, text, min, max, min_label, max_label], each [], optional []);
 mirror!(StudyJson, v1::StudyDefinition,
     clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url],
-    each [blocks, questionnaire], optional [practice]);
+    each [blocks, questionnaire, final_questionnaire], optional [practice]);
 
-/// What is asked after block `block` (an index into `blocks`): the block's
-/// own questionnaire, else the study's.
-pub fn questionnaire_of(def: &v1::StudyDefinition, block: usize) -> &[v1::QuestionnaireItem] {
-    match def.blocks.get(block) {
+/// The block number of the practice, where the data has one (trials,
+/// events, answers).
+pub const PRACTICE: i32 = -1;
+
+/// The block number of the final questionnaire's answers.
+pub const FINAL: i32 = -2;
+
+/// What is asked after block `block`: for an index into `blocks`, the
+/// block's own questionnaire, else the study's; for [`FINAL`], the final
+/// questionnaire; nothing after the practice.
+pub fn questionnaire_of(def: &v1::StudyDefinition, block: i32) -> &[v1::QuestionnaireItem] {
+    if block == FINAL {
+        return &def.final_questionnaire;
+    }
+    match usize::try_from(block).ok().and_then(|b| def.blocks.get(b)) {
         Some(b) if !b.questionnaire.is_empty() => &b.questionnaire,
-        _ => &def.questionnaire,
+        Some(_) => &def.questionnaire,
+        None => &[],
     }
 }
 
@@ -264,7 +279,8 @@ mod tests {
             "blocks": [{"name": "alone", "mode": "manual", "episodes": 2, "human_timeout_ms": 1500},
                        {"name": "with", "mode": "shared", "c2": 4.5, "tick_ms": 400, "layouts": [[1, 0, 2]],
                         "questionnaire": [{"id": "agent", "text": "Did it help?"}]}],
-            "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}]}"#;
+            "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}],
+            "final_questionnaire": [{"id": "prefer", "text": "Alone (1) or with it (2)?", "max": 2}]}"#;
         let json: StudyJson = serde_json::from_str(text).unwrap();
         assert_eq!(json.blocks[1].c1, 10.0, "c1 defaults to 10");
         assert_eq!(json.questionnaire[0].min, 1);
@@ -274,6 +290,8 @@ mod tests {
         assert_eq!(wire.blocks[1].layouts[0].trees, vec![1, 0, 2]);
         assert_eq!(questionnaire_of(&wire, 0)[0].id, "trust", "the study's");
         assert_eq!(questionnaire_of(&wire, 1)[0].id, "agent", "the block's own");
+        assert_eq!(questionnaire_of(&wire, FINAL)[0].id, "prefer");
+        assert!(questionnaire_of(&wire, PRACTICE).is_empty());
         assert_eq!(StudyJson::from(&wire), json);
     }
 

@@ -129,7 +129,10 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         ]);
         let dir = tempfile::TempDir::new().unwrap();
         let file = dir.path().join("study.json");
-        std::fs::write(&file, definition("wood-1", blocks).to_string()).unwrap();
+        let mut def = definition("wood-1", blocks);
+        def["final_questionnaire"] =
+            json!([{"id": "again", "text": "Would you drive it again?", "min": 1, "max": 2}]);
+        std::fs::write(&file, def.to_string()).unwrap();
         let made = cli(&p.addr, &["study", "create", file.to_str().unwrap()]).await;
         assert!(
             made.status.success(),
@@ -218,6 +221,11 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         at_stage(&b, "questionnaire").await;
         answer(&b, &[("workload", 2), ("trust", 5)]).await;
 
+        // The final questionnaire, once, after the last block's.
+        b.until("document.getElementById('sy-q-title').textContent === 'Last questions'")
+            .await;
+        answer(&b, &[("again", 2)]).await;
+
         // The finish page, and the participant's own replays.
         at_stage(&b, "finished").await;
         assert_eq!(b.text("sy-code").await, "WOOD-DONE");
@@ -304,6 +312,7 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         let given = [
             ("alone", "trust", "4"),
             ("alone", "workload", "5"),
+            ("final", "again", "2"),
             ("together", "trust", "5"),
             ("together", "workload", "2"),
         ];
@@ -328,6 +337,7 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
                 "trial_started",
                 "answered",
                 "trial_started",
+                "answered",
                 "answered",
                 "finished"
             ]

@@ -21,6 +21,9 @@ const EXAMPLE = {
     { id: "workload", text: "How demanding was this part?", min: 1, max: 7, min_label: "very low", max_label: "very high" },
     { id: "trust", text: "How much did you trust the machine?", min: 1, max: 7, min_label: "not at all", max_label: "completely" },
   ],
+  final_questionnaire: [
+    { id: "prefer", text: "Which part did you prefer: alone (1) or together (2)?", min: 1, max: 2, min_label: "alone", max_label: "together" },
+  ],
   counterbalance: true,
   balanced: false,
   completion_code: "C0MPLETE",

@@ -66,7 +66,8 @@ export const Study = {
       $("sy-start").focus();
     } else if (v.stage === "questionnaire") {
       $("sy-questions").hidden = false;
-      $("sy-q-title").textContent = `About "${b.name}"`;
+      // No block: the final questionnaire, after the last one.
+      $("sy-q-title").textContent = b ? `About "${b.name}"` : "Last questions";
       this.items(v.questionnaire);
     } else if (v.stage === "finished") {
       $("sy-finish").hidden = false;

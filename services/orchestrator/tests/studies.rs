@@ -207,7 +207,8 @@ async fn own_questionnaire(f: &Fixture) {
         "name": "asks",
         "blocks": [{"name": "see", "mode": "watch", "agent": "planner", "seeds": [5],
                     "questionnaire": [{"id": "agent", "text": "Did it help?", "max": 5}]}],
-        "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}]
+        "questionnaire": [{"id": "trust", "text": "Trust?", "max": 5}],
+        "final_questionnaire": [{"id": "prefer", "text": "Again?", "max": 2}]
     }));
     f.studies
         .create_study(Request::new(v1::CreateStudyRequest {
@@ -231,8 +232,50 @@ async fn own_questionnaire(f: &Fixture) {
         .unwrap_err();
     assert_eq!(refused.code(), Code::InvalidArgument);
     assert!(refused.message().contains("agent"), "{refused:?}");
-    let done = f.answer(&code, &[("agent", 4)]).await;
+    // Then the final questionnaire: no block, its own items only.
+    let last = f.answer(&code, &[("agent", 4)]).await;
+    assert_eq!(
+        (last.stage(), last.block),
+        (v1::ParticipantStage::Questionnaire, None)
+    );
+    let refused = f
+        .advance(&code, answers(&[("agent", 4)]))
+        .await
+        .unwrap_err();
+    assert_eq!(refused.code(), Code::InvalidArgument, "{refused:?}");
+    let done = f.answer(&code, &[("prefer", 2)]).await;
     assert_eq!(done.stage(), v1::ParticipantStage::Finished);
+    // The export names the final questionnaire's block.
+    let export = v1::ExportStudyRequest {
+        study: "asks".into(),
+        format: v1::ExportFormat::Csv as i32,
+    };
+    let mut chunks = f
+        .studies
+        .export_study(Request::new(export))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut csv = Vec::new();
+    while let Some(chunk) = chunks.next().await {
+        let chunk = chunk.unwrap();
+        if chunk.file == "answers.csv" {
+            csv.extend(chunk.data);
+        }
+    }
+    let csv = String::from_utf8(csv).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let picked: Vec<(&str, &str, &str, &str)> =
+        rows.iter().map(|r| (r[1], r[2], r[3], r[4])).collect();
+    assert_eq!(
+        picked,
+        [("0", "see", "agent", "4"), ("-2", "final", "prefer", "2")],
+        "{csv}"
+    );
 }
 
 async fn suite(store: Datastore) {

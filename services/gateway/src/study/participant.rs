@@ -11,7 +11,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
-use tandem_proto::study::{ItemJson, questionnaire_of, stage_name};
+use tandem_proto::study::{FINAL, ItemJson, questionnaire_of, stage_name};
 use tandem_proto::v1;
 use tandem_proto::v1::advance_request::Move;
 
@@ -97,6 +97,7 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         .unwrap_or(0);
     let blocks_done = match stage {
         v1::ParticipantStage::Finished => study.blocks.len(),
+        v1::ParticipantStage::Questionnaire if p.block.is_none() => study.blocks.len(),
         v1::ParticipantStage::Questionnaire => at + 1,
         v1::ParticipantStage::Block => at,
         _ => 0,
@@ -112,12 +113,15 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         blocks_done,
         episode: p.episode,
         trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
-        questionnaire: match (stage, p.block) {
-            (v1::ParticipantStage::Questionnaire, Some(b)) => questionnaire_of(study, b as usize)
+        // At the questionnaire stage no block means the final one.
+        questionnaire: if stage == v1::ParticipantStage::Questionnaire {
+            let block = p.block.map_or(FINAL, |b| b as i32);
+            questionnaire_of(study, block)
                 .iter()
                 .map(Into::into)
-                .collect(),
-            _ => Vec::new(),
+                .collect()
+        } else {
+            Vec::new()
         },
         completion_code: finished.then(|| study.completion_code.clone()),
         redirect_url: Some(study.redirect_url.clone()).filter(|u| finished && !u.is_empty()),
@@ -340,7 +344,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_questionnaire_shown_is_the_blocks_own_else_the_studys() {
+    fn the_questionnaire_shown_is_the_blocks_own_else_the_studys_and_last_the_final() {
         let json: StudyJson = serde_json::from_value(serde_json::json!({
             "name": "asks",
             "blocks": [
@@ -348,14 +352,15 @@ mod tests {
                 {"name": "with", "mode": "shared",
                  "questionnaire": [{"id": "agent", "text": "Did it help?"}]}
             ],
-            "questionnaire": [{"id": "trust", "text": "Trust?"}]
+            "questionnaire": [{"id": "trust", "text": "Trust?"}],
+            "final_questionnaire": [{"id": "prefer", "text": "Which did you prefer?"}]
         }))
         .unwrap();
         let study = v1::StudyDefinition::from(&json);
-        let at = |stage: v1::ParticipantStage, block: u32| {
+        let at = |stage: v1::ParticipantStage, block: Option<u32>| {
             let p = v1::Participant {
                 stage: stage as i32,
-                block: Some(block),
+                block,
                 order: vec![0, 1],
                 ..v1::Participant::default()
             };
@@ -366,10 +371,11 @@ mod tests {
                 .collect();
             ids
         };
-        assert_eq!(at(v1::ParticipantStage::Questionnaire, 0), ["trust"]);
-        assert_eq!(at(v1::ParticipantStage::Questionnaire, 1), ["agent"]);
+        assert_eq!(at(v1::ParticipantStage::Questionnaire, Some(0)), ["trust"]);
+        assert_eq!(at(v1::ParticipantStage::Questionnaire, Some(1)), ["agent"]);
+        assert_eq!(at(v1::ParticipantStage::Questionnaire, None), ["prefer"]);
         assert!(
-            at(v1::ParticipantStage::Block, 1).is_empty(),
+            at(v1::ParticipantStage::Block, Some(1)).is_empty(),
             "only in its stage"
         );
     }

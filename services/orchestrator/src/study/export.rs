@@ -9,7 +9,7 @@ use tokio::sync::mpsc;
 use tonic::Status;
 
 use super::rows::StudyRow;
-use super::rules::PRACTICE;
+use super::rules::{FINAL, PRACTICE};
 use super::store::StudyStore;
 use crate::datastore::Datastore;
 
@@ -170,7 +170,11 @@ pub async fn run(
             usize::try_from(b).ok().and_then(|b| def.blocks.get(b))
         }
     };
-    let block_name = |b: i32| block(b).map(|b| b.name.clone()).unwrap_or_default();
+    let block_name = |b: i32| match block(b) {
+        Some(block) => block.name.clone(),
+        None if b == FINAL => "final".to_owned(),
+        None => String::new(),
+    };
     send(tx, "README.md", README.replace("{ext}", ext).as_bytes()).await?;
     let definition = serde_json::to_vec_pretty(&StudyJson::from(def)).unwrap_or_default();
     send(tx, "study.json", &definition).await?;

@@ -3,14 +3,12 @@
 
 use std::collections::{HashMap, HashSet};
 
+pub use tandem_proto::study::{FINAL, PRACTICE};
 use tandem_proto::study::{REALTIME_GRACE_MS, TICK_MS, questionnaire_of};
 use tandem_proto::v1;
 use tonic::Status;
 
 use crate::config::TrialConfig;
-
-/// The `block` of the practice in the datastore and the API.
-pub const PRACTICE: i32 = -1;
 
 /// Blocks in a study at most.
 const MAX_BLOCKS: usize = 32;
@@ -70,6 +68,7 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
         validate_block(&what, block)?;
     }
     validate_items("questionnaire", &def.questionnaire)?;
+    validate_items("final_questionnaire", &def.final_questionnaire)?;
     for (i, block) in def.blocks.iter().enumerate() {
         validate_items(&format!("blocks[{i}].questionnaire"), &block.questionnaire)?;
     }
@@ -325,10 +324,12 @@ pub fn progress(
             };
             return at(stage, Some(index), episode, running.map(|t| t.0.clone()));
         }
-        let asked = usize::try_from(index).map_or(&[][..], |b| questionnaire_of(def, b));
-        if index != PRACTICE && !asked.is_empty() && !answered.contains(&index) {
+        if !questionnaire_of(def, index).is_empty() && !answered.contains(&index) {
             return at(v1::ParticipantStage::Questionnaire, Some(index), 0, None);
         }
+    }
+    if !def.final_questionnaire.is_empty() && !answered.contains(&FINAL) {
+        return at(v1::ParticipantStage::Questionnaire, Some(FINAL), 0, None);
     }
     at(v1::ParticipantStage::Finished, None, 0, None)
 }

@@ -250,9 +250,7 @@ impl StudyService {
         else {
             return Err(due(&progress, "answers"));
         };
-        let items = usize::try_from(block).map_or(&[][..], |b| {
-            tandem_proto::study::questionnaire_of(&study.definition, b)
-        });
+        let items = tandem_proto::study::questionnaire_of(&study.definition, block);
         for item in items {
             let Some(&value) = answers.values.get(&item.id) else {
                 return Err(Status::invalid_argument(format!(

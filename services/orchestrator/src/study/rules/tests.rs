@@ -178,6 +178,51 @@ fn a_block_with_its_own_questionnaire_asks_it_and_others_ask_the_studys() {
 }
 
 #[test]
+fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
+    let mut d = study(false);
+    d.final_questionnaire = vec![v1::QuestionnaireItem {
+        id: "prefer".into(),
+        text: "Which part did you prefer?".into(),
+        min: 1,
+        max: 3,
+        ..v1::QuestionnaireItem::default()
+    }];
+    validate(&d).unwrap();
+    let order = order_for(&d, 0);
+    let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
+    let played = [
+        t("p", PRACTICE, 0),
+        t("a", 0, 0),
+        t("b", 0, 1),
+        t("c", 1, 0),
+        t("d", 2, 0),
+    ];
+    let blocks: HashSet<i32> = [0, 1].into();
+    let last = progress(&d, &order, true, &played, &blocks);
+    assert_eq!(
+        (last.stage, last.block),
+        (v1::ParticipantStage::Questionnaire, Some(2)),
+        "the last block's own questionnaire first"
+    );
+    let mut answered: HashSet<i32> = [0, 1, 2].into();
+    let last = progress(&d, &order, true, &played, &answered);
+    assert_eq!(
+        (last.stage, last.block),
+        (v1::ParticipantStage::Questionnaire, Some(FINAL))
+    );
+    answered.insert(FINAL);
+    let done = progress(&d, &order, true, &played, &answered);
+    assert_eq!(done.stage, v1::ParticipantStage::Finished);
+    d.final_questionnaire[0].text.clear();
+    let e = validate(&d).unwrap_err();
+    assert!(
+        e.message().starts_with("final_questionnaire[0]"),
+        "{}",
+        e.message()
+    );
+}
+
+#[test]
 fn an_episode_trial_is_the_participants_and_labelled() {
     let d = study(false);
     let manual = spec_of(&d.blocks[0], "p-7", "trust-1", 0, 1);
