@@ -21,6 +21,24 @@ fn study(counterbalance: bool) -> v1::StudyDefinition {
     v1::StudyDefinition::from(&json)
 }
 
+/// A 1..`max` item.
+fn item(id: &str, text: &str, max: u32) -> v1::QuestionnaireItem {
+    v1::QuestionnaireItem {
+        id: id.into(),
+        text: text.into(),
+        min: 1,
+        max,
+        ..v1::QuestionnaireItem::default()
+    }
+}
+
+/// Asserts `def` is refused with a message naming `field` first.
+fn refused_naming(def: &v1::StudyDefinition, field: &str) {
+    let e = validate(def).unwrap_err();
+    assert_eq!(e.code(), tonic::Code::InvalidArgument, "{field}");
+    assert!(e.message().starts_with(field), "{field}: {}", e.message());
+}
+
 /// A field's name and a change that spoils it.
 type Spoil = (&'static str, fn(&mut v1::StudyDefinition));
 
@@ -41,9 +59,7 @@ fn a_valid_study_passes_and_each_bad_field_is_named() {
     for (field, spoil) in cases {
         let mut d = study(false);
         spoil(&mut d);
-        let e = validate(&d).unwrap_err();
-        assert_eq!(e.code(), tonic::Code::InvalidArgument, "{field}");
-        assert!(e.message().starts_with(field), "{field}: {}", e.message());
+        refused_naming(&d, field);
     }
     let mut d = study(false);
     d.blocks[0].layouts = vec![v1::Layout { trees: vec![1, 2] }];
@@ -120,8 +136,7 @@ fn balanced_orders_put_each_block_after_each_other_equally_often() {
     }
     let mut d = study(false);
     d.balanced = true;
-    let e = validate(&d).unwrap_err();
-    assert!(e.message().starts_with("balanced"), "{}", e.message());
+    refused_naming(&d, "balanced");
 }
 
 #[test]
@@ -129,13 +144,7 @@ fn a_block_with_its_own_questionnaire_asks_it_and_others_ask_the_studys() {
     let mut d = study(false);
     // The study asks nothing; block 1 asks its own item.
     d.questionnaire.clear();
-    d.blocks[1].questionnaire = vec![v1::QuestionnaireItem {
-        id: "agent".into(),
-        text: "Did the agent help?".into(),
-        min: 1,
-        max: 5,
-        ..v1::QuestionnaireItem::default()
-    }];
+    d.blocks[1].questionnaire = vec![item("agent", "Did the agent help?", 5)];
     validate(&d).unwrap();
     let order = order_for(&d, 0);
     let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
@@ -161,32 +170,16 @@ fn a_block_with_its_own_questionnaire_asks_it_and_others_ask_the_studys() {
 
     let mut bad = d.clone();
     bad.blocks[1].questionnaire[0].max = 1;
-    let e = validate(&bad).unwrap_err();
-    assert!(
-        e.message().starts_with("blocks[1].questionnaire[0]"),
-        "{}",
-        e.message()
-    );
+    refused_naming(&bad, "blocks[1].questionnaire[0]");
     let mut practice = d.clone();
     practice.practice.as_mut().unwrap().questionnaire = d.blocks[1].questionnaire.clone();
-    let e = validate(&practice).unwrap_err();
-    assert!(
-        e.message().starts_with("practice.questionnaire"),
-        "{}",
-        e.message()
-    );
+    refused_naming(&practice, "practice.questionnaire");
 }
 
 #[test]
 fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
     let mut d = study(false);
-    d.final_questionnaire = vec![v1::QuestionnaireItem {
-        id: "prefer".into(),
-        text: "Which part did you prefer?".into(),
-        min: 1,
-        max: 3,
-        ..v1::QuestionnaireItem::default()
-    }];
+    d.final_questionnaire = vec![item("prefer", "Which part did you prefer?", 3)];
     validate(&d).unwrap();
     let order = order_for(&d, 0);
     let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
@@ -202,7 +195,7 @@ fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
     assert_eq!(
         (last.stage, last.block),
         (v1::ParticipantStage::Questionnaire, Some(2)),
-        "the last block's own questionnaire first"
+        "the last block's questionnaire first"
     );
     let mut answered: HashSet<i32> = [0, 1, 2].into();
     let last = progress(&d, &order, true, &played, &answered);
@@ -214,12 +207,7 @@ fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
     let done = progress(&d, &order, true, &played, &answered);
     assert_eq!(done.stage, v1::ParticipantStage::Finished);
     d.final_questionnaire[0].text.clear();
-    let e = validate(&d).unwrap_err();
-    assert!(
-        e.message().starts_with("final_questionnaire[0]"),
-        "{}",
-        e.message()
-    );
+    refused_naming(&d, "final_questionnaire[0]");
 }
 
 #[test]
