@@ -38,6 +38,7 @@ wire_enum! {
     JobState => "JOB_STATE_" [Unspecified, Queued, Running, Succeeded, Failed, Cancelled],
     Operation => "OPERATION_" [Unspecified, None, Cut, Deposit],
     Fallback => "FALLBACK_" [Unspecified, Human, Hold, Planner],
+    AgentRule => "AGENT_RULE_" [Unspecified, Guarded, Blocked, Greedy],
     StudyMode => "STUDY_MODE_" [Unspecified, Manual, Shared, Watch],
     ParticipantStage => "PARTICIPANT_STAGE_" [Unspecified, Consent, Practice, Block, Questionnaire, Finished],
     ExportFormat => "EXPORT_FORMAT_" [Unspecified, Csv, Jsonl],
@@ -92,6 +93,7 @@ mod tests {
         round_trip::<v1::Action>();
         round_trip::<v1::Event>();
         round_trip::<v1::Fallback>();
+        round_trip::<v1::AgentRule>();
         round_trip::<v1::TrialState>();
         round_trip::<v1::TrialOutcome>();
         round_trip::<v1::TrialKind>();

@@ -2,7 +2,7 @@
 //! their wire forms, in one place for every service and client.
 
 use tandem_env::human::Preset;
-use tandem_env::{Action, ConfigError, GridConfig, HumanAction, R1Scale};
+use tandem_env::{Action, ConfigError, GridConfig, GuardRule, HumanAction, R1Scale};
 
 use crate::v1;
 
@@ -118,6 +118,25 @@ pub fn r1_scale_from_wire(value: i32) -> Result<Option<R1Scale>, i32> {
         v1::R1Scale::Unspecified => Ok(None),
         v1::R1Scale::Literal => Ok(Some(R1Scale::Literal)),
         v1::R1Scale::Normalised => Ok(Some(R1Scale::Normalised)),
+    }
+}
+
+/// The wire enum of an agent's rule.
+pub fn rule_to_wire(rule: GuardRule) -> v1::AgentRule {
+    match rule {
+        GuardRule::Guarded => v1::AgentRule::Guarded,
+        GuardRule::Blocked => v1::AgentRule::Blocked,
+        GuardRule::Greedy => v1::AgentRule::Greedy,
+    }
+}
+
+/// The rule of a wire value (UNSPECIFIED is the default,
+/// [`GuardRule::Guarded`]); `Err` with the value for one outside the enum.
+pub fn rule_from_wire(value: i32) -> Result<GuardRule, i32> {
+    match v1::AgentRule::try_from(value).map_err(|_| value)? {
+        v1::AgentRule::Unspecified | v1::AgentRule::Guarded => Ok(GuardRule::Guarded),
+        v1::AgentRule::Blocked => Ok(GuardRule::Blocked),
+        v1::AgentRule::Greedy => Ok(GuardRule::Greedy),
     }
 }
 

@@ -303,6 +303,7 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
                 seed: Some(5),
                 agent: Some(v1::AgentSpec {
                     kind: Some(v1::agent_spec::Kind::Planner(true)),
+                    ..Default::default()
                 }),
                 record: true,
                 ..v1::TrialSpec::default()

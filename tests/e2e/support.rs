@@ -344,6 +344,7 @@ pub fn preset(p: v1::HumanPreset) -> Option<v1::HumanSpec> {
 pub fn model(version: &str) -> Option<v1::AgentSpec> {
     Some(v1::AgentSpec {
         kind: Some(v1::agent_spec::Kind::ModelVersion(version.to_owned())),
+        ..Default::default()
     })
 }
 

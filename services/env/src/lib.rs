@@ -14,6 +14,7 @@ mod config;
 mod error;
 mod event;
 mod grid;
+mod guard;
 pub mod human;
 mod layout;
 mod manual;
@@ -38,6 +39,7 @@ pub use grid::{
     BLOCKED_PENALTY, Blocked, CARRY_COST, GOAL_REWARD, GridWorld, MOVE_REWARD, Status,
     TRAPPED_PENALTY, TREE_REWARD,
 };
+pub use guard::{GuardRule, LoopGuard};
 pub use layout::{Layout, sample_into};
 pub use manual::{ManualStep, manual_step, manual_tick_limit};
 pub use metrics::EpisodeMetrics;

@@ -289,7 +289,10 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
     let spec = v1::TrialSpec {
         seed: req.seed,
         human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-        agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+        agent: agent.map(|k| v1::AgentSpec {
+            kind: Some(k),
+            ..Default::default()
+        }),
         assist: Some(v1::AssistSettings {
             c1: req.c1.unwrap_or(10.0),
             c2: req.c2.unwrap_or(10.0),

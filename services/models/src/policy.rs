@@ -178,4 +178,9 @@ impl GreedyPolicy for Policy {
     fn greedy(&mut self, features: &[f32]) -> Action {
         self.act(features)
     }
+
+    fn preference(&mut self, features: &[f32]) -> [f32; 4] {
+        let logits = self.logits(features);
+        std::array::from_fn(|i| logits[i])
+    }
 }

@@ -7,11 +7,11 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, Layout};
+use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, GuardRule, Layout};
 use tandem_proto::v1;
 use tandem_proto::wire::{
     grid_from_wire, grid_to_wire, json_to_struct, preset_from_wire, preset_to_wire,
-    r1_scale_from_wire, r1_scale_to_wire, struct_to_json,
+    r1_scale_from_wire, r1_scale_to_wire, rule_from_wire, rule_to_wire, struct_to_json,
 };
 use tonic::Status;
 
@@ -62,6 +62,9 @@ pub enum AgentConfig {
     Model {
         /// `name:version`, `name`, or `latest`.
         version: String,
+        /// How its preferences become actions.
+        #[serde(default)]
+        rule: GuardRule,
     },
     /// The exact planner.
     Planner,
@@ -197,6 +200,11 @@ impl TrialConfig {
                 } else {
                     limits::name("agent.model_version", v)?.to_owned()
                 },
+                rule: rule_from_wire(spec.agent.as_ref().map_or(0, |a| a.rule)).map_err(|v| {
+                    Status::invalid_argument(format!(
+                        "agent.rule {v} is not a rule (1 guarded, 2 blocked, 3 greedy)"
+                    ))
+                })?,
             },
         };
         if human == HumanConfig::None && agent == AgentConfig::None {
@@ -289,12 +297,16 @@ impl TrialConfig {
                 }))
             }
         };
-        let agent = match &self.agent {
-            AgentConfig::None => None,
-            AgentConfig::Model { version } => {
-                Some(v1::agent_spec::Kind::ModelVersion(version.clone()))
-            }
-            AgentConfig::Planner => Some(v1::agent_spec::Kind::Planner(true)),
+        let (agent, rule) = match &self.agent {
+            AgentConfig::None => (None, v1::AgentRule::Unspecified),
+            AgentConfig::Model { version, rule } => (
+                Some(v1::agent_spec::Kind::ModelVersion(version.clone())),
+                rule_to_wire(*rule),
+            ),
+            AgentConfig::Planner => (
+                Some(v1::agent_spec::Kind::Planner(true)),
+                v1::AgentRule::Unspecified,
+            ),
         };
         v1::TrialSpec {
             grid: Some(grid_to_wire(&self.grid)),
@@ -303,7 +315,10 @@ impl TrialConfig {
             }),
             seed: Some(self.seed),
             human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-            agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+            agent: agent.map(|k| v1::AgentSpec {
+                kind: Some(k),
+                rule: rule as i32,
+            }),
             assist: Some(assist_to_proto(&self.assist)),
             human_timeout: self.human_timeout().map(|d| prost_types::Duration {
                 seconds: d.as_secs() as i64,

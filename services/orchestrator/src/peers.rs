@@ -270,13 +270,14 @@ impl Peers {
             .map_err(|_| Status::internal(format!("encoder: z1 has {} values", answer.z1.len())))
     }
 
-    /// The agent's action for `features`, tried for up to
-    /// [`PEER_STEP_BUDGET`].
+    /// The agent's log-probabilities of the four actions for `features`,
+    /// tried for up to [`PEER_STEP_BUDGET`]; the trial's
+    /// [`LoopGuard`](tandem_env::LoopGuard) chooses from them.
     ///
     /// # Errors
     /// UNAVAILABLE without an agent, an [`unreachable`] one, or the agent's
     /// error.
-    pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<Action, Status> {
+    pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<[f32; 4], Status> {
         let agent = self
             .agent
             .as_ref()
@@ -313,9 +314,17 @@ impl Peers {
         .await;
         hop("agent", started, answer.is_ok());
         let answer = answer?;
+        if let Ok(log_probs) = <[f32; 4]>::try_from(answer.log_probs.as_slice()) {
+            return Ok(log_probs);
+        }
+        // An agent that sends no log-probabilities: only its action is
+        // preferred.
         let index = tandem_proto::action_index(answer.action());
-        Action::from_index(i64::from(index))
-            .map_err(|_| Status::internal("agent: the answer has no action"))
+        let action = Action::from_index(i64::from(index))
+            .map_err(|_| Status::internal("agent: the answer has no action"))?;
+        let mut preference = [f32::NEG_INFINITY; 4];
+        preference[action.index()] = 0.0;
+        Ok(preference)
     }
 
     /// Whether a surrogate (a Stage I policy) for `world`'s grid is loaded.

@@ -8,7 +8,9 @@ use std::sync::{Arc, Mutex, RwLock};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tandem_env::human::{Human, Replay};
-use tandem_env::{DEFAULT_STATE_LIMIT, GridWorld, Layout, Solution, human_action_from_index};
+use tandem_env::{
+    DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, human_action_from_index,
+};
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tokio_util::task::TaskTracker;
@@ -131,7 +133,7 @@ impl Trials {
         let agent = match &config.agent {
             AgentConfig::None => AgentSource::None,
             AgentConfig::Planner => AgentSource::Planner(solve(&world).await?),
-            AgentConfig::Model { version } => {
+            AgentConfig::Model { version, .. } => {
                 let model = self.peers.resolve(version, &config.grid).await?;
                 if model.shared && !self.peers.has_surrogate(&world) {
                     return Err(Status::unavailable(
@@ -202,8 +204,13 @@ impl Trials {
         let site = config
             .site()
             .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
+        let rule = match &config.agent {
+            AgentConfig::Model { rule, .. } => *rule,
+            AgentConfig::None | AgentConfig::Planner => GuardRule::Greedy,
+        };
         let runner = Runner {
             handle: Arc::clone(&handle),
+            guard: LoopGuard::new(rule, config.grid),
             world,
             site,
             peers: self.peers.clone(),

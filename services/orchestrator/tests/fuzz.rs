@@ -54,7 +54,12 @@ fn spec() -> impl Strategy<Value = v1::TrialSpec> {
         any::<bool>().prop_map(v1::agent_spec::Kind::Planner),
         "[a-z:0-9]{0,12}".prop_map(v1::agent_spec::Kind::ModelVersion),
     ])
-    .prop_map(|kind| kind.map(|k| v1::AgentSpec { kind: Some(k) }));
+    .prop_map(|kind| {
+        kind.map(|k| v1::AgentSpec {
+            kind: Some(k),
+            ..Default::default()
+        })
+    });
     let assist = prop::option::of((edge_f64(), edge_f64(), any::<bool>(), edge_f64(), -2i32..5))
         .prop_map(|a| {
             a.map(

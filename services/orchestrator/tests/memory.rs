@@ -21,6 +21,7 @@ fn planner_trial(record: bool, seed: u64) -> StartTrialRequest {
             seed: Some(seed),
             agent: Some(v1::AgentSpec {
                 kind: Some(v1::agent_spec::Kind::Planner(true)),
+                ..Default::default()
             }),
             record,
             ..v1::TrialSpec::default()

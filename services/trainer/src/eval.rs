@@ -6,7 +6,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tandem_env::human::GreedyPolicy;
-use tandem_env::{GridConfig, GridWorld, Layout, plan, write_features};
+use tandem_env::{GridConfig, GridWorld, GuardRule, Layout, LoopGuard, plan, write_features};
+
+use crate::failure::{FailureCounts, TraceStep, classify};
 
 /// How a policy did on a set of layouts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -19,6 +21,9 @@ pub struct EvalSummary {
     pub return_ratio: f64,
     /// Mean episode length.
     pub mean_steps: f64,
+    /// The episodes that did not reach the goal, by cause.
+    #[serde(default)]
+    pub failures: FailureCounts,
 }
 
 /// `n` distinct layouts from generator `seed` (fewer if the grid has fewer
@@ -67,27 +72,44 @@ impl EvalSet {
     }
 }
 
-/// Plays one greedy episode per layout and compares with the optimum.
-pub fn evaluate<P: GreedyPolicy + ?Sized>(policy: &mut P, set: &EvalSet) -> EvalSummary {
+/// Plays one greedy episode per layout, the policy's choices kept out of
+/// loops by `rule`, and compares with the optimum.
+pub fn evaluate<P: GreedyPolicy + ?Sized>(
+    policy: &mut P,
+    set: &EvalSet,
+    rule: GuardRule,
+) -> EvalSummary {
     let config = &set.config;
     let mut features = vec![0.0; config.feature_len()];
+    let mut guard = LoopGuard::new(rule, *config);
+    let mut trace = Vec::new();
     let mut summary = EvalSummary {
         episodes: set.layouts.len(),
         ..EvalSummary::default()
     };
     for (layout, &optimum) in set.layouts.iter().zip(&set.optima) {
         let mut world = GridWorld::new(*config, layout);
+        guard.reset();
+        trace.clear();
         let mut total = 0i64;
         let mut success = false;
         while !world.is_done() {
             write_features(&world, &mut features);
-            let action = policy.greedy(&features);
+            let from = world.position();
+            let action = guard.choose(from, &policy.preference(&features));
             let outcome = world
                 .step(action)
                 .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+            guard.record(from, action, outcome.event);
+            trace.push(TraceStep {
+                from,
+                action,
+                event: outcome.event,
+            });
             total += i64::from(outcome.reward);
             success = outcome.success();
         }
+        summary.failures.record(classify(&trace, success));
         summary.success_rate += f64::from(u8::from(success));
         summary.return_ratio += total as f64 / optimum;
         summary.mean_steps += f64::from(world.steps());

@@ -3,6 +3,7 @@
 
 pub mod cvae;
 pub mod eval;
+pub mod failure;
 pub mod humans;
 pub mod jobs;
 pub mod ppo;
@@ -11,4 +12,5 @@ pub mod record;
 pub mod report;
 pub mod shaping;
 pub mod shared;
+pub mod stats;
 pub mod tch_ref;

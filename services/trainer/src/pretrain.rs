@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 use tandem_env::arm::{MachineConfig, Site};
-use tandem_env::{Action, GridConfig, VecEnv};
+use tandem_env::{Action, GridConfig, GuardRule, VecEnv};
 use tandem_models::{ActorCritic, Policy};
 
 use crate::eval::{EvalSet, EvalSummary, distinct_layouts, evaluate};
@@ -144,7 +144,7 @@ pub fn pretrain(
         curve.push(p.clone());
         let last = p.steps >= p.total_steps;
         if config.validate_every > 0 && (updates % config.validate_every == 0 || last) {
-            let summary = evaluate(&mut GreedyNet::new(net), &validation);
+            let summary = evaluate(&mut GreedyNet::new(net), &validation, GuardRule::Greedy);
             let score = (summary.success_rate, summary.return_ratio);
             tracing::info!(
                 steps = p.steps,
@@ -162,7 +162,7 @@ pub fn pretrain(
         on_update(p)
     });
     let net = best.map_or_else(|| ppo.net().clone(), |(_, _, net)| net);
-    let eval = evaluate(&mut GreedyNet::new(&net), &test);
+    let eval = evaluate(&mut GreedyNet::new(&net), &test, GuardRule::Greedy);
     Pretrained {
         net,
         progress,
@@ -191,17 +191,26 @@ impl tandem_env::human::GreedyPolicy for GreedyNet<'_> {
     fn greedy(&mut self, features: &[f32]) -> Action {
         Action::ALL[self.net.greedy(features, &mut self.tape)]
     }
+
+    fn preference(&mut self, features: &[f32]) -> [f32; 4] {
+        let logits = self
+            .net
+            .actor()
+            .forward(self.net.params(), features, 1, &mut self.tape);
+        std::array::from_fn(|i| logits[i])
+    }
 }
 
-/// Evaluates a saved policy (used by `tandem eval`).
+/// Evaluates a saved policy under `rule` (used by `tandem eval`).
 pub fn evaluate_policy(
     policy: &mut Policy,
     grid: &GridConfig,
     layouts: usize,
     seed: u64,
+    rule: GuardRule,
 ) -> EvalSummary {
     let set = EvalSet::new(grid, distinct_layouts(grid, layouts, seed));
-    evaluate(policy, &set)
+    evaluate(policy, &set, rule)
 }
 
 /// The Stage I configuration a policy was trained with, read from its

@@ -20,14 +20,24 @@ mod referee;
 
 use serde::Serialize;
 use tandem_env::human::Preset;
-use tandem_env::{Action, DEFAULT_STATE_LIMIT, GridWorld, HumanAction, Layout, Solution, cosine};
+use tandem_env::{
+    Action, DEFAULT_STATE_LIMIT, GridConfig, GridWorld, GuardRule, HumanAction, Layout, Solution,
+    cosine,
+};
 use tandem_models::ActorCritic;
 use tandem_models::fused::Tape;
 
+use crate::eval::distinct_layouts;
+use crate::failure::FailureCounts;
 use crate::ppo::log_softmax;
 use crate::shared::Setup;
+use crate::stats::Effect;
 
 pub use referee::{EpisodeResult, Referee, TestEpisode};
+
+/// Seed of the validation layouts the copilot's α is chosen on (plus a
+/// run's seed), never the test layouts.
+pub const VALIDATION_SEED: u64 = 50_000;
 
 /// The α values the copilot is tried with.
 pub const COPILOT_ALPHAS: [f64; 8] = [0.1, 0.3, 0.5, 0.7, 0.9, 0.97, 0.99, 0.999];
@@ -163,37 +173,45 @@ pub fn trial_follow_counts(start: &GridWorld, steps: &[PlayedStep]) -> Option<Fo
     Some(counts)
 }
 
-/// The copilot's action: the kept action of the Stage I policy closest to
-/// the human's (cosine, then probability), the best one without a proposal.
+/// The copilot's preference over the four actions: the Stage I policy's
+/// actions whose probability is at least `(1 − α)` times the best one's come
+/// first, closest to the human's first (cosine, then probability); the rest
+/// after them by probability. Without a proposal: the policy's own order. Its
+/// first action is the copilot's choice; a [`LoopGuard`](tandem_env::LoopGuard)
+/// reads the rest.
 pub fn copilot(
     surrogate: &ActorCritic,
     tape: &mut Tape,
     grid_features: &[f32],
     human: HumanAction,
     alpha: f64,
-) -> Action {
+) -> [f32; 4] {
     let logits = surrogate
         .actor()
         .forward(surrogate.params(), grid_features, 1, tape);
     let mut lp = [0.0f32; 4];
     log_softmax(logits, &mut lp);
-    let best = (0..4).fold(0, |b, i| if lp[i] > lp[b] { i } else { b });
-    let Some(h) = human else {
-        return Action::ALL[best];
+    let best = lp.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let floor = f64::from(best) + (1.0 - alpha).max(1e-12).ln();
+    // Sort keys, larger first: kept, closeness to the human, probability.
+    let key = |i: usize| {
+        let kept = human.is_some() && f64::from(lp[i]) >= floor;
+        let closeness = human.map_or(0.0, |h| cosine(Action::ALL[i], h));
+        (kept, if kept { closeness } else { 0.0 }, lp[i])
     };
-    let floor = f64::from(lp[best]) + (1.0 - alpha).max(1e-12).ln();
-    let score = |i: usize| (cosine(Action::ALL[i], h), lp[i]);
-    let mut choice = best;
-    for (i, &l) in lp.iter().enumerate() {
-        if f64::from(l) >= floor {
-            let (c, p) = score(i);
-            let (bc, bp) = score(choice);
-            if c > bc || (c == bc && p > bp) {
-                choice = i;
-            }
-        }
+    let mut order = [0usize, 1, 2, 3];
+    order.sort_by(|&a, &b| {
+        let (ka, kb) = (key(a), key(b));
+        kb.0.cmp(&ka.0)
+            .then(kb.1.total_cmp(&ka.1))
+            .then(kb.2.total_cmp(&ka.2))
+            .then(a.cmp(&b))
+    });
+    let mut preference = [0.0f32; 4];
+    for (rank, &i) in order.iter().enumerate() {
+        preference[i] = (4 - rank) as f32;
     }
-    Action::ALL[choice]
+    preference
 }
 
 /// Means over the episodes of one team with one human.
@@ -234,6 +252,20 @@ pub struct ShapingRow {
     pub sd_return: f64,
     /// Mean ΣR1 / optimum.
     pub r1_ratio: f64,
+    /// Mean exact optimum of the episodes' layouts.
+    pub mean_optimum: f64,
+    /// The shortfall of mean ΣR1 from the mean optimum on finished episodes,
+    /// Σ(optimum − ΣR1) over them / all episodes …
+    pub regret_finished: f64,
+    /// … and on unfinished ones: `mean_optimum − mean_r1` is their sum.
+    pub regret_failed: f64,
+    /// Unfinished episodes by cause, with the rate's interval.
+    pub failures: FailureCounts,
+    /// `follow | optimal` per episode, averaged over the episodes with such a
+    /// proposal (the pooled rate weighs a long episode more).
+    pub episode_follow_optimal: Option<f64>,
+    /// `follow | not optimal` per episode, likewise.
+    pub episode_follow_not_optimal: Option<f64>,
     /// Every episode.
     pub results: Vec<EpisodeResult>,
 }
@@ -245,9 +277,24 @@ impl ShapingRow {
         let n = results.len().max(1) as f64;
         let sum = |f: &dyn Fn(&EpisodeResult) -> f64| results.iter().map(f).sum::<f64>();
         let mut follow = FollowCounts::default();
+        let mut failures = FailureCounts::default();
         for r in &results {
             follow.add(&r.follow);
+            failures.record(r.failure);
         }
+        let per_episode = |rate: &dyn Fn(&FollowCounts) -> Option<f64>| {
+            let rates: Vec<f64> = results.iter().filter_map(|r| rate(&r.follow)).collect();
+            (has_agent && !rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
+        };
+        let regret = |finished: bool| {
+            sum(&|r| {
+                if r.success == finished {
+                    (r.optimum - r.r1) as f64
+                } else {
+                    0.0
+                }
+            }) / n
+        };
         let mean_return = sum(&|r| r.return_) / n;
         let var = sum(&|r| (r.return_ - mean_return).powi(2)) / (n - 1.0).max(1.0);
         Self {
@@ -274,6 +321,12 @@ impl ShapingRow {
                     0.0
                 }
             }) / n,
+            mean_optimum: sum(&|r| r.optimum as f64) / n,
+            regret_finished: regret(true),
+            regret_failed: regret(false),
+            failures,
+            episode_follow_optimal: per_episode(&FollowCounts::follow_optimal),
+            episode_follow_not_optimal: per_episode(&FollowCounts::follow_not_optimal),
             results,
         }
     }
@@ -294,6 +347,29 @@ pub fn test_episodes(layouts: &[Layout], humans: &[Preset], seed: u64) -> Vec<Te
         }
     }
     out
+}
+
+/// Validation episodes for `tests`: as many distinct layouts as the tests
+/// have (at least 100), drawn from `seed` and never one of the tests'
+/// layouts, each with every human of the tests.
+pub fn validation_for(grid: &GridConfig, tests: &[TestEpisode], seed: u64) -> Vec<TestEpisode> {
+    let mut humans: Vec<Preset> = Vec::new();
+    let mut taken: Vec<&[u8]> = Vec::new();
+    for t in tests {
+        if !humans.contains(&t.human) {
+            humans.push(t.human);
+        }
+        if !taken.contains(&t.layout.trees()) {
+            taken.push(t.layout.trees());
+        }
+    }
+    let want = taken.len().max(100);
+    let layouts: Vec<Layout> = distinct_layouts(grid, want + taken.len(), seed)
+        .into_iter()
+        .filter(|l| !taken.contains(&l.trees()))
+        .take(want)
+        .collect();
+    test_episodes(&layouts, &humans, seed)
 }
 
 /// Plays `tests` with `team` and summarises them per human, in the order the
@@ -318,47 +394,109 @@ pub fn score(referee: &mut Referee<'_>, team: Team<'_>, tests: &[TestEpisode]) -
         .collect()
 }
 
-/// The copilot's α with the highest mean return over all `tests`, and its
-/// rows.
-pub fn best_copilot(referee: &mut Referee<'_>, tests: &[TestEpisode]) -> (f64, Vec<ShapingRow>) {
-    let mut best: Option<(f64, f64, Vec<ShapingRow>)> = None;
+/// The copilot's α with the highest mean return over `validation`, never
+/// the test episodes.
+pub fn best_copilot_alpha(referee: &mut Referee<'_>, validation: &[TestEpisode]) -> f64 {
+    let mut best: Option<(f64, f64)> = None;
     for alpha in COPILOT_ALPHAS {
-        let rows = score(referee, Team::Copilot(alpha), tests);
+        let rows = score(referee, Team::Copilot(alpha), validation);
         let total: f64 = rows.iter().map(|r| r.mean_return * r.episodes as f64).sum();
-        if best.as_ref().is_none_or(|(_, t, _)| total > *t) {
-            best = Some((alpha, total, rows));
+        if best.is_none_or(|(_, t)| total > t) {
+            best = Some((alpha, total));
         }
     }
-    let (alpha, _, rows) = best.unwrap_or_else(|| unreachable!("COPILOT_ALPHAS is not empty"));
-    (alpha, rows)
+    best.map_or(COPILOT_ALPHAS[0], |(alpha, _)| alpha)
+}
+
+/// The shared team against one of its members with one human: ΣR1 per
+/// episode, paired over the common episodes.
+#[derive(Debug, Clone, Serialize)]
+pub struct MemberEffect {
+    /// The human.
+    pub human: Preset,
+    /// The member ([`Team::key`]: `human_alone`, `agent_alone`, `copilot`).
+    pub member: &'static str,
+    /// Mean ΣR1 of π_sh minus the member's, with its 95 % t interval over
+    /// the episodes.
+    pub effect: Effect,
+    /// `beats` (the interval above 0), `loses` (below), `tie` (0 inside).
+    pub verdict: &'static str,
 }
 
 /// A shared policy beside its three baselines on the same tests.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
-    /// The copilot's best α.
+    /// How every agent turned its preferences into actions.
+    pub guard: GuardRule,
+    /// The copilot's α, chosen on the validation episodes.
     pub copilot_alpha: f64,
     /// Rows: the shared policy, the same policy with `a_H` masked, the human
     /// alone, the agent alone, the copilot; each per human.
     pub rows: Vec<ShapingRow>,
+    /// π_sh against each member, per human.
+    pub members: Vec<MemberEffect>,
 }
 
-/// Scores `policy` and the three baselines on `tests`.
-pub fn compare(setup: &Setup, policy: &ActorCritic, tests: &[TestEpisode]) -> Comparison {
-    let mut referee = Referee::new(setup);
+impl Comparison {
+    /// The row of `team` with `human`.
+    pub fn row(&self, team: &str, human: Preset) -> Option<&ShapingRow> {
+        self.rows
+            .iter()
+            .find(|r| r.team == team && r.human == human)
+    }
+}
+
+/// Scores `policy` and the three baselines on `tests`, every agent choosing
+/// under `rule`; the copilot's α is chosen on `validation`.
+pub fn compare(
+    setup: &Setup,
+    policy: &ActorCritic,
+    tests: &[TestEpisode],
+    validation: &[TestEpisode],
+    rule: GuardRule,
+) -> Comparison {
+    let mut referee = Referee::new(setup, rule);
+    let copilot_alpha = best_copilot_alpha(&mut referee, validation);
     let mut rows = Vec::new();
     for team in [
         Team::Shared(policy),
         Team::Masked(policy),
         Team::HumanAlone,
         Team::AgentAlone,
+        Team::Copilot(copilot_alpha),
     ] {
         rows.extend(score(&mut referee, team, tests));
     }
-    let (copilot_alpha, copilot) = best_copilot(&mut referee, tests);
-    rows.extend(copilot);
+    let mut members = Vec::new();
+    for shared in rows.iter().filter(|r| r.team == "shared") {
+        for member in ["human_alone", "agent_alone", "copilot"] {
+            let Some(other) = rows
+                .iter()
+                .find(|r| r.team == member && r.human == shared.human)
+            else {
+                continue;
+            };
+            let r1 = |row: &ShapingRow| row.results.iter().map(|r| r.r1 as f64).collect::<Vec<_>>();
+            let effect = Effect::paired(&r1(shared), &r1(other));
+            let verdict = if effect.low > 0.0 {
+                "beats"
+            } else if effect.high < 0.0 {
+                "loses"
+            } else {
+                "tie"
+            };
+            members.push(MemberEffect {
+                human: shared.human,
+                member,
+                effect,
+                verdict,
+            });
+        }
+    }
     Comparison {
+        guard: rule,
         copilot_alpha,
         rows,
+        members,
     }
 }

@@ -145,7 +145,7 @@ fn a_tiny_training_run_learns_the_task() {
     let mut tape = Tape::default();
     let mut greedy = |net: &ActorCritic| {
         let mut policy = |f: &[f32]| tandem_env::Action::ALL[net.greedy(f, &mut tape)];
-        evaluate(&mut policy, &set)
+        evaluate(&mut policy, &set, tandem_env::GuardRule::Greedy)
     };
     let before = greedy(&untrained);
     let result = pretrain(&config, |_| true);

@@ -87,7 +87,7 @@ fn the_shipped_stage_one_policy_meets_its_targets_on_held_out_layouts() {
         distinct_layouts(&config.grid, config.eval_layouts, config.eval_seed),
     );
     assert_eq!(set.layouts().len(), 200);
-    let summary = evaluate(&mut policy, &set);
+    let summary = evaluate(&mut policy, &set, tandem_env::GuardRule::Greedy);
     assert!(summary.success_rate >= 0.97, "{summary:?}");
     assert!(summary.return_ratio >= 0.95, "{summary:?}");
 }
@@ -120,7 +120,7 @@ fn the_shipped_shared_policy_takes_good_advice_that_blind_policies_do_not() {
     let (shared, setup) = shipped_shared_setup();
     let layouts = distinct_layouts(&setup.grid, 60, 4242);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Medium], 9);
-    let mut referee = Referee::new(&setup);
+    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
     let with = score(&mut referee, Team::Shared(shared.net()), &tests);
     let masked = score(&mut referee, Team::Masked(shared.net()), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
@@ -148,7 +148,7 @@ fn the_baselines_behave_as_their_definitions_say() {
     let (_, setup) = shipped_shared_setup();
     let layouts = distinct_layouts(&setup.grid, 30, 99);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Random], 3);
-    let mut referee = Referee::new(&setup);
+    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
     let alone = score(&mut referee, Team::HumanAlone, &tests);
     let (expert, random) = (&alone[0], &alone[1]);
     assert_eq!(expert.success_rate, 1.0, "{expert:?}");
@@ -206,7 +206,7 @@ fn short_stage_three_run(
     setup.z1 = config.z1;
     let layouts = distinct_layouts(&setup.grid, 60, layout_seed);
     let tests = test_episodes(&layouts, &[human], seed);
-    let mut referee = Referee::new(&setup);
+    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
     let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
     ShortRun {

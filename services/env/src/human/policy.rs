@@ -12,6 +12,15 @@ use crate::observation::write_features;
 pub trait GreedyPolicy: Send {
     /// The action for a feature vector (DESIGN §2 layout).
     fn greedy(&mut self, features: &[f32]) -> Action;
+
+    /// How much the policy prefers each action (higher is preferred), for a
+    /// [`LoopGuard`](crate::LoopGuard) to choose from; by default only the
+    /// greedy action is preferred.
+    fn preference(&mut self, features: &[f32]) -> [f32; 4] {
+        let mut p = [0.0; 4];
+        p[self.greedy(features).index()] = 1.0;
+        p
+    }
 }
 
 impl<F: FnMut(&[f32]) -> Action + Send> GreedyPolicy for F {

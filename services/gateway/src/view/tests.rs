@@ -123,6 +123,7 @@ fn trial_views_name_the_mode_and_the_operator() {
     let mut shared = trial();
     shared.spec.as_mut().unwrap().agent = Some(v1::AgentSpec {
         kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+        ..Default::default()
     });
     shared.agent_version = "shared:1".into();
     let v = TrialView::new(&shared);

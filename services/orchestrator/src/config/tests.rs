@@ -11,6 +11,7 @@ fn shared() -> v1::TrialSpec {
         }),
         agent: Some(v1::AgentSpec {
             kind: Some(v1::agent_spec::Kind::ModelVersion(String::new())),
+            ..Default::default()
         }),
         assist: Some(v1::AssistSettings {
             c1: 10.0,
@@ -38,7 +39,8 @@ fn a_shared_spec_round_trips_with_defaults_filled_in() {
     assert_eq!(
         c.agent,
         AgentConfig::Model {
-            version: "latest".into()
+            version: "latest".into(),
+            rule: tandem_env::GuardRule::Guarded,
         }
     );
     assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));

@@ -219,7 +219,10 @@ pub fn spec_of(
         layout,
         seed,
         human,
-        agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+        agent: agent.map(|k| v1::AgentSpec {
+            kind: Some(k),
+            ..Default::default()
+        }),
         assist: block.assist,
         human_timeout,
         record: true,

@@ -81,8 +81,8 @@ impl Runner {
         degraded: bool,
     ) -> Result<Decision, tonic::Status> {
         match self.peers.decide(features, pin).await {
-            Ok(agent) => Ok(Decision {
-                agent: Some(agent),
+            Ok(preference) => Ok(Decision {
+                agent: Some(self.guard.choose(self.world.position(), &preference)),
                 z1,
                 degraded,
             }),

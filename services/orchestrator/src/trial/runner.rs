@@ -8,8 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
-    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep, Status,
-    agreement_reward, assist_step, describe, human_action_index, manual_step, manual_tick_limit,
+    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, LoopGuard, Observation,
+    OptionStep, Status, agreement_reward, assist_step, describe, human_action_index, manual_step,
+    manual_tick_limit,
 };
 use tandem_models::fused::Tape;
 use tandem_proto::names::name;
@@ -55,6 +56,8 @@ pub struct Runner {
     pub handle: Arc<TrialHandle>,
     /// The world, at its start.
     pub world: GridWorld,
+    /// What a model agent remembers of the episode to stay out of loops.
+    pub guard: LoopGuard,
     /// The machine on the trial's grid: each step's options and their time.
     pub site: Site,
     /// Peers.
@@ -315,6 +318,7 @@ impl Runner {
             (Some(agent), _) => {
                 let s = assist_step(&mut self.world, assist, human, agent, rng)
                     .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+                self.guard.record(from, s.executed, s.grid.event);
                 metrics.record(&s);
                 options = Some(describe(
                     &self.site,

@@ -85,6 +85,11 @@ pub struct StartArgs {
     /// `planner`, or `none` (a manual trial).
     #[arg(long, default_value = "latest")]
     agent: String,
+    /// How a model agent acts on its policy: `guarded` (never a blocked
+    /// action again, the least-tried way out of a cell it comes back to),
+    /// `blocked`, or `greedy` (the paper's argmax).
+    #[arg(long, default_value = "guarded")]
+    agent_rule: tandem_env::GuardRule,
     /// Replay the human actions of these recorded trials instead of --human.
     #[arg(long, value_delimiter = ',')]
     replay: Vec<String>,
@@ -155,7 +160,10 @@ impl StartArgs {
         v1::TrialSpec {
             seed: self.seed,
             human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-            agent: agent.map(|k| v1::AgentSpec { kind: Some(k) }),
+            agent: agent.map(|k| v1::AgentSpec {
+                kind: Some(k),
+                rule: tandem_proto::wire::rule_to_wire(self.agent_rule) as i32,
+            }),
             assist: Some(v1::AssistSettings {
                 c1: self.c1,
                 c2: self.c2,

@@ -198,6 +198,7 @@ pub(super) fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::Tria
         human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
         agent: Some(v1::AgentSpec {
             kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+            ..Default::default()
         }),
         record: true,
         ..v1::TrialSpec::default()

@@ -7,14 +7,15 @@ mod scenarios;
 use anyhow::{Context, Result};
 use serde_json::json;
 use tandem_env::human::Preset;
-use tandem_env::{GridConfig, GridWorld, Layout, Observation};
+use tandem_env::{GridConfig, GridWorld, GuardRule, Layout, Observation};
 use tandem_models::{Cvae, Policy};
 use tandem_proto::v1::Stage;
 use tandem_trainer::cvae::{CvaeConfig, build_windows, encode_windows};
 use tandem_trainer::eval::{EvalSummary, distinct_layouts};
 use tandem_trainer::pretrain::{PretrainConfig, evaluate_policy};
 use tandem_trainer::shaping::{
-    Comparison, Referee, ShapingRow, Team, compare, score, test_episodes,
+    Comparison, Referee, ShapingRow, Team, TestEpisode, VALIDATION_SEED, compare, score,
+    test_episodes, validation_for,
 };
 use tandem_trainer::shared::{Setup, SharedConfig};
 
@@ -226,7 +227,13 @@ pub async fn run_seed(
 
     let layouts = distinct_layouts(&grid, budget.held_out, HELD_OUT_SEED);
     let stage1 = StageOne {
-        held_out: evaluate_policy(&mut surrogate, &grid, budget.held_out, HELD_OUT_SEED),
+        held_out: evaluate_policy(
+            &mut surrogate,
+            &grid,
+            budget.held_out,
+            HELD_OUT_SEED,
+            GuardRule::Greedy,
+        ),
         examples: examples(&mut surrogate, &grid, &layouts),
         job: stage1_job,
     };
@@ -277,7 +284,7 @@ pub async fn run_seed(
             z1: scenario.z1,
         };
         let tests = test_episodes(&layouts, &[scenario.eval_human], seed);
-        let mut referee = Referee::new(&setup);
+        let mut referee = Referee::new(&setup, GuardRule::default());
         let shared = first(score(&mut referee, Team::Shared(policy.net()), &tests))?;
         let stage_one = first(score(&mut referee, Team::AgentAlone, &tests))?;
         if scenario.key == MAIN {
@@ -322,11 +329,22 @@ pub async fn run_seed(
         &STAGE_FOUR_HUMANS[1..],
         seed,
     );
-    let fixed = compare(&setup, policy.net(), &fixed_tests);
+    let rule = GuardRule::default();
+    let validate = |tests: &[TestEpisode]| validation_for(&grid, tests, VALIDATION_SEED + seed);
+    let fixed = compare(
+        &setup,
+        policy.net(),
+        &fixed_tests,
+        &validate(&fixed_tests),
+        rule,
+    );
+    let held_out_tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, seed + 1);
     let held_out = compare(
         &setup,
         policy.net(),
-        &test_episodes(&layouts, &STAGE_FOUR_HUMANS, seed + 1),
+        &held_out_tests,
+        &validate(&held_out_tests),
+        rule,
     );
     Ok(SeedRun {
         seed,

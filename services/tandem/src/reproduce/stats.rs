@@ -3,24 +3,8 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 use serde::Serialize;
-use statrs::distribution::{ContinuousCDF, StudentsT};
 
-/// The confidence level of every interval in the report.
-pub const CONFIDENCE: f64 = 0.95;
-
-/// Mean and sample standard deviation (0 for one value; NaN for none).
-pub fn mean_sd(values: &[f64]) -> (f64, f64) {
-    let n = values.len() as f64;
-    if values.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let mean = values.iter().sum::<f64>() / n;
-    if values.len() < 2 {
-        return (mean, 0.0);
-    }
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    (mean, var.sqrt())
-}
+pub use tandem_trainer::stats::{CONFIDENCE, Effect, mean_sd};
 
 /// `mean ± sd` with `digits` decimals.
 pub fn pm(values: &[f64], digits: usize) -> String {
@@ -29,58 +13,6 @@ pub fn pm(values: &[f64], digits: usize) -> String {
         "—".to_owned()
     } else {
         format!("{m:.digits$} ± {s:.digits$}")
-    }
-}
-
-/// A paired effect over seeds: the per-seed differences `a − b`, their mean
-/// and its two-sided t interval.
-#[derive(Debug, Clone, Serialize)]
-pub struct Effect {
-    /// Per-seed differences.
-    pub differences: Vec<f64>,
-    /// Their mean.
-    pub mean: f64,
-    /// Lower end of the interval (NaN with fewer than two seeds).
-    pub low: f64,
-    /// Upper end.
-    pub high: f64,
-}
-
-impl Effect {
-    /// The effect of `a` over `b`, seed by seed (pairs with a NaN dropped).
-    pub fn paired(a: &[f64], b: &[f64]) -> Self {
-        let differences: Vec<f64> = a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| x - y)
-            .filter(|d| d.is_finite())
-            .collect();
-        let (mean, sd) = mean_sd(&differences);
-        let n = differences.len();
-        let (low, high) = if n < 2 {
-            (f64::NAN, f64::NAN)
-        } else {
-            let t = StudentsT::new(0.0, 1.0, (n - 1) as f64)
-                .map(|d| d.inverse_cdf(0.5 + CONFIDENCE / 2.0))
-                .unwrap_or(f64::NAN);
-            let half = t * sd / (n as f64).sqrt();
-            (mean - half, mean + half)
-        };
-        Self {
-            differences,
-            mean,
-            low,
-            high,
-        }
-    }
-
-    /// The interval as text.
-    pub fn interval(&self) -> String {
-        if self.low.is_nan() {
-            "— (needs ≥ 2 seeds)".to_owned()
-        } else {
-            format!("[{:.4}, {:.4}]", self.low, self.high)
-        }
     }
 }
 
@@ -154,14 +86,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_interval_is_the_t_interval_of_the_differences() {
-        // Differences 1, 2, 3: mean 2, sd 1, t(0.975, 2) = 4.3027.
-        let e = Effect::paired(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]);
-        assert!((e.mean - 2.0).abs() < 1e-12);
-        let half = 4.302_652_7 / 3f64.sqrt();
-        assert!((e.low - (2.0 - half)).abs() < 1e-5, "{e:?}");
-        assert!((e.high - (2.0 + half)).abs() < 1e-5, "{e:?}");
-        assert_eq!(Verdict::of(&e, true), Verdict::Inconclusive, "0 is inside");
+    fn the_verdict_reads_the_interval() {
+        let inside = Effect::paired(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]);
+        assert_eq!(
+            Verdict::of(&inside, true),
+            Verdict::Inconclusive,
+            "0 is inside"
+        );
         let clear = Effect::paired(&[2.0, 2.1, 2.2], &[1.0, 1.0, 1.0]);
         assert_eq!(Verdict::of(&clear, true), Verdict::Supported);
         assert_eq!(Verdict::of(&clear, false), Verdict::NotSupported);

@@ -4,13 +4,16 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, ensure};
 use clap::Args;
+use tandem_env::GuardRule;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::pretrain::evaluate_policy;
-use tandem_trainer::shaping::{Comparison, compare, test_episodes};
+use tandem_trainer::shaping::{
+    Comparison, VALIDATION_SEED, compare, test_episodes, validation_for,
+};
 use tandem_trainer::shared::{SharedConfig, Z1Mode};
 
-use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_rows};
+use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_members, print_rows};
 
 use crate::env::{ConfigArg, load_layout};
 
@@ -35,6 +38,12 @@ pub struct EvalArgs {
     /// For a shared policy: zero z1 before the policy sees it.
     #[arg(long)]
     zero_z1: bool,
+    /// How the agent turns its policy's preferences into actions: `guarded`
+    /// (never a blocked or out-of-bounds action again, the least-tried way
+    /// out of a cell it comes back to; what the platform's agent does),
+    /// `blocked` (only the first half), or `greedy` (the paper's argmax).
+    #[arg(long, default_value = "guarded")]
+    guard: GuardRule,
     /// For a shared policy: the paper's Stage IV tables instead — this many
     /// tests per human on one fixed start layout (`--layout`, else the first
     /// held-out layout of `--seed`), each test listed, with the AA/HA/executed
@@ -52,7 +61,7 @@ pub struct EvalArgs {
     config: ConfigArg,
 }
 
-/// Prints `{"success_rate","return_ratio","mean_steps"}`.
+/// Prints `{"success_rate","return_ratio","mean_steps","failures"}`.
 pub fn run(args: &EvalArgs) -> Result<()> {
     ensure!(args.layouts > 0, "--layouts must be at least 1");
     let mut policy = Policy::load(&args.policy)
@@ -66,8 +75,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         return stage_four(args, &policy, &grid);
     }
     policy.manifest().check(&grid, InputLayout::Grid)?;
-    let summary = evaluate_policy(&mut policy, &grid, args.layouts, args.seed);
+    let summary = evaluate_policy(&mut policy, &grid, args.layouts, args.seed, args.guard);
     if args.json {
+        let (low, high) = summary.failures.interval();
         println!(
             "{}",
             serde_json::json!({
@@ -75,12 +85,20 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 "return_ratio": summary.return_ratio,
                 "mean_steps": summary.mean_steps,
                 "layouts": summary.episodes,
+                "guard": args.guard,
+                "failures": summary.failures,
+                "failure_interval": [low, high],
             })
         );
     } else {
         println!(
-            "{} layouts: success {:.3}, return ratio {:.3}, mean steps {:.1}",
-            summary.episodes, summary.success_rate, summary.return_ratio, summary.mean_steps
+            "{} layouts ({}): success {:.3}, return ratio {:.3}, mean steps {:.1}; failures {}",
+            summary.episodes,
+            args.guard.name(),
+            summary.success_rate,
+            summary.return_ratio,
+            summary.mean_steps,
+            summary.failures.describe()
         );
     }
     Ok(())
@@ -108,19 +126,22 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
             None => distinct_layouts(grid, 1, args.seed).remove(0),
         };
         let tests = test_episodes(&vec![layout.clone(); n], &STAGE_FOUR_HUMANS, args.seed);
-        let comparison = compare(&setup, policy.net(), &tests);
+        let validation = validation_for(grid, &tests, VALIDATION_SEED + args.seed);
+        let comparison = compare(&setup, policy.net(), &tests, &validation, args.guard);
         if args.json {
             println!("{}", serde_json::to_string(&comparison)?);
         } else {
             println!("start layout {}", serde_json::to_string(&layout)?);
             print_paper_tables(&comparison);
             print_rows(&comparison.rows);
+            print_members(&comparison);
         }
         return Ok(());
     }
     let layouts = distinct_layouts(grid, args.layouts, args.seed);
     let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed);
-    let comparison = compare(&setup, policy.net(), &tests);
+    let validation = validation_for(grid, &tests, VALIDATION_SEED + args.seed);
+    let comparison = compare(&setup, policy.net(), &tests, &validation, args.guard);
     if args.json {
         println!("{}", serde_json::to_string(&comparison)?);
     } else {
@@ -133,6 +154,7 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
             comparison.copilot_alpha
         );
         print_rows(&comparison.rows);
+        print_members(&comparison);
     }
     Ok(())
 }

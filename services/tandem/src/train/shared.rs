@@ -6,13 +6,13 @@ use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
 use tandem_env::human::Preset;
-use tandem_env::{AssistConfig, GridConfig, R1Scale};
+use tandem_env::{AssistConfig, GridConfig, GuardRule, R1Scale};
 use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::humans::HumanSource;
 use tandem_trainer::record::replay_table;
 use tandem_trainer::report::{plot_curves, write_csv};
-use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes};
+use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes, validation_for};
 use tandem_trainer::shared::{Init, Setup, SharedConfig, Z1Mode, train_shared};
 
 use super::cvae::read_records;
@@ -149,12 +149,23 @@ fn rate(r: Option<f64>) -> String {
 /// Prints shaping rows for people.
 pub fn print_rows(rows: &[ShapingRow]) {
     println!(
-        "{:<20} {:<12} {:>5} {:>8} {:>6} {:>8} {:>8} {:>9} {:>8} {:>8}",
-        "team", "human", "eps", "success", "steps", "f|opt", "f|¬opt", "ΣR1", "ΣR2", "return"
+        "{:<20} {:<12} {:>5} {:>8} {:>6} {:>8} {:>8} {:>9} {:>8} {:>8} {:>9} {:>9}  failures",
+        "team",
+        "human",
+        "eps",
+        "success",
+        "steps",
+        "f|opt",
+        "f|¬opt",
+        "ΣR1",
+        "ΣR2",
+        "return",
+        "regret✓",
+        "regret✗"
     );
     for r in rows {
         println!(
-            "{:<20} {:<12} {:>5} {:>8.3} {:>6.1} {:>8} {:>8} {:>9.1} {:>8.2} {:>8.1}",
+            "{:<20} {:<12} {:>5} {:>8.3} {:>6.1} {:>8} {:>8} {:>9.1} {:>8.2} {:>8.1} {:>9.2} {:>9.2}  {}",
             r.label,
             r.human.name(),
             r.episodes,
@@ -164,7 +175,37 @@ pub fn print_rows(rows: &[ShapingRow]) {
             rate(r.follow_not_optimal),
             r.mean_r1,
             r.mean_r2,
-            r.mean_return
+            r.mean_return,
+            r.regret_finished,
+            r.regret_failed,
+            r.failures.describe()
+        );
+    }
+}
+
+/// π_sh against each member, per human: the paired ΣR1 difference with its
+/// interval, and for the expert the share of the exact optimum.
+pub fn print_members(c: &Comparison) {
+    println!(
+        "\nπ_sh − member, mean ΣR1 per episode (paired over the same episodes, 95 % t interval; copilot α = {} from validation layouts; agents {}):",
+        c.copilot_alpha,
+        c.guard.name()
+    );
+    for m in &c.members {
+        println!(
+            "  {:<12} − {:<12} {:>+9.2} {:<24} {}",
+            m.human.name(),
+            m.member,
+            m.effect.mean,
+            m.effect.interval(),
+            m.verdict
+        );
+    }
+    for r in c.rows.iter().filter(|r| r.team == "shared") {
+        println!(
+            "  {:<12} π_sh ΣR1 / exact optimum {:.4}",
+            r.human.name(),
+            r.mean_r1 / r.mean_optimum
         );
     }
 }
@@ -284,7 +325,14 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     // Held-out layouts: a stream the training never samples from.
     let layouts = distinct_layouts(&grid, args.tests, 1_000_000 + args.seed);
     let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed + 1);
-    let comparison = compare(&setup, &trained.net, &tests);
+    let validation = validation_for(&grid, &tests, 2_000_000 + args.seed);
+    let comparison = compare(
+        &setup,
+        &trained.net,
+        &tests,
+        &validation,
+        GuardRule::default(),
+    );
     let mut metrics = comparison_metrics(&comparison);
     metrics.insert("spr".to_owned(), trained.progress.spr);
     metrics.insert("steps".to_owned(), trained.progress.steps as f64);

@@ -142,6 +142,8 @@ pub fn pretrain(
             &config.grid,
             config.eval_layouts,
             config.eval_seed,
+            // As the candidate's own figure was measured in training.
+            tandem_env::GuardRule::Greedy,
         )
         .return_ratio)
     })
@@ -208,7 +210,11 @@ pub fn shared(
     let layouts = distinct_layouts(&setup.grid, SHARED_GATE_LAYOUTS, SHARED_GATE_SEED);
     let tests = test_episodes(&layouts, &gate_humans(humans), seed);
     let mean_return = |net: &tandem_models::ActorCritic| {
-        let rows = score(&mut Referee::new(setup), Team::Shared(net), &tests);
+        let rows = score(
+            &mut Referee::new(setup, tandem_env::GuardRule::default()),
+            Team::Shared(net),
+            &tests,
+        );
         let episodes: usize = rows.iter().map(|r| r.episodes).sum();
         rows.iter()
             .map(|r| r.mean_return * r.episodes as f64)

@@ -310,6 +310,7 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &Arc<JobHandle>
                     kind: Some(v1::agent_spec::Kind::ModelVersion(
                         config.model_version.clone(),
                     )),
+                    ..Default::default()
                 }),
                 record: config.record,
                 labels: [("job".to_owned(), job.job().id)].into_iter().collect(),

@@ -8,11 +8,14 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tandem_env::human::Preset;
 use tandem_env::{
-    DEFAULT_STATE_LIMIT, GridWorld, Layout, Solution, human_action_index, write_features,
+    DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, human_action_index,
+    write_features,
 };
+use tandem_models::ActorCritic;
 use tandem_models::fused::Tape;
 
-use crate::shared::{Observer, Seat, Setup, greedy};
+use crate::failure::{FailureCause, TraceStep, classify};
+use crate::shared::{Observer, Seat, Setup};
 
 use super::*;
 
@@ -39,6 +42,8 @@ pub struct EpisodeResult {
     pub optimum: i64,
     /// Reached the goal.
     pub success: bool,
+    /// Why it did not, if it did not.
+    pub failure: Option<FailureCause>,
     /// The agent's actions (the paper's AA sequence; the human's for the
     /// human alone).
     pub aa: Vec<i8>,
@@ -62,6 +67,8 @@ pub struct TestEpisode {
 /// Plays episodes of one setup, with the layouts' solutions cached.
 pub struct Referee<'s> {
     setup: &'s Setup,
+    guard: LoopGuard,
+    trace: Vec<TraceStep>,
     observer: Observer,
     tape: Tape,
     features: Vec<f32>,
@@ -70,10 +77,12 @@ pub struct Referee<'s> {
 }
 
 impl<'s> Referee<'s> {
-    /// A referee for `setup`.
-    pub fn new(setup: &'s Setup) -> Self {
+    /// A referee for `setup` whose agents choose under `rule`.
+    pub fn new(setup: &'s Setup, rule: GuardRule) -> Self {
         Self {
             setup,
+            guard: LoopGuard::new(rule, setup.grid),
+            trace: Vec::new(),
             observer: Observer::new(setup),
             tape: Tape::default(),
             features: vec![0.0; setup.feature_len()],
@@ -109,10 +118,12 @@ impl<'s> Referee<'s> {
             optimum: solution.as_ref().map_or(0, |s| s.optimal_return()),
             ..EpisodeResult::default()
         };
+        self.trace.clear();
         match team {
             Team::HumanAlone => self.play_alone(&mut seat, &mut out),
             _ => self.play_team(team, solution.as_deref(), &mut seat, &mut out),
         }
+        out.failure = classify(&self.trace, out.success);
         out
     }
 
@@ -129,10 +140,16 @@ impl<'s> Referee<'s> {
                 out.executed.push(-1);
                 continue;
             };
+            let from = seat.world.position();
             let grid_step = seat
                 .world
                 .step(a)
                 .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+            self.trace.push(TraceStep {
+                from,
+                action: a,
+                event: grid_step.event,
+            });
             out.aa.push(a as i8);
             out.executed.push(a as i8);
             out.ha_interactions += 1;
@@ -154,22 +171,23 @@ impl<'s> Referee<'s> {
         out: &mut EpisodeResult,
     ) {
         let setup = self.setup;
+        self.guard.reset();
         while !seat.world.is_done() {
             self.observer.observe(seat, &mut self.features);
             let human = seat.pending();
             let optimal = solution.and_then(|s| s.optimal_actions(&seat.world));
-            let agent = match team {
+            let preference = match team {
                 Team::HumanAlone => unreachable!("played by play_alone"),
-                Team::Shared(net) => greedy(net, &mut self.tape, &self.features),
+                Team::Shared(net) => logits(net, &mut self.tape, &self.features),
                 Team::Masked(net) => {
                     let onehot = self.features.len() - tandem_env::HUMAN_ONEHOT_LEN;
                     self.features[onehot..].fill(0.0);
                     self.features[onehot] = 1.0;
-                    greedy(net, &mut self.tape, &self.features)
+                    logits(net, &mut self.tape, &self.features)
                 }
                 Team::AgentAlone => {
                     write_features(&seat.world, &mut self.grid_features);
-                    greedy(&setup.surrogate, &mut self.tape, &self.grid_features)
+                    logits(&setup.surrogate, &mut self.tape, &self.grid_features)
                 }
                 Team::Copilot(alpha) => {
                     write_features(&seat.world, &mut self.grid_features);
@@ -182,10 +200,18 @@ impl<'s> Referee<'s> {
                     )
                 }
             };
+            let from = seat.world.position();
+            let agent = self.guard.choose(from, &preference);
             if let (Some(h), Some(best)) = (human, optimal) {
                 out.follow.record(best, h, agent);
             }
             let step = seat.step(&setup.assist, agent);
+            self.guard.record(from, step.executed, step.grid.event);
+            self.trace.push(TraceStep {
+                from,
+                action: step.executed,
+                event: step.grid.event,
+            });
             out.aa.push(agent as i8);
             out.ha.push(human_action_index(human));
             out.executed.push(step.executed as i8);
@@ -199,4 +225,10 @@ impl<'s> Referee<'s> {
         out.return_ = m.return_;
         out.success = m.success;
     }
+}
+
+/// A network's action logits for one feature row.
+fn logits(net: &ActorCritic, tape: &mut Tape, features: &[f32]) -> [f32; 4] {
+    let row = net.actor().forward(net.params(), features, 1, tape);
+    std::array::from_fn(|i| row[i])
 }

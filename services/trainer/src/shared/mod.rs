@@ -21,7 +21,6 @@ use crate::humans::{HumanPool, HumanSource, PoolError};
 use crate::ppo::{LrSchedule, Ppo, PpoConfig, Progress, VecEnvironment};
 
 pub use env::AssistVecEnv;
-pub(crate) use tandem_models::seat::greedy;
 pub use tandem_models::seat::{Observer, Seat, Setup, Z1Mode};
 
 /// Where `π_sh`'s weights start.
