@@ -353,6 +353,67 @@ fn shared_and_autonomous_trials_record_what_they_stream() {
     });
 }
 
+/// The shipped Stage I policy, acting greedily (the paper's argmax), never
+/// finishes two of the layouts its agent plays on the orchestrator: on seed
+/// 111's it repeats a blocked action, on seed 63's it circles. Under the
+/// default rule (the loop guard) the same trials reach the goal; the rule
+/// travels in the spec and back, and the CLI names it too.
+#[test]
+fn the_agent_acts_under_the_loop_guard_unless_the_trial_asks_for_greedy() {
+    with_platform(|p| async move {
+        let channel = p.channel.clone();
+        let autonomous = |seed: u64, rule: v1::AgentRule| v1::TrialSpec {
+            seed: Some(seed),
+            agent: Some(v1::AgentSpec {
+                kind: Some(v1::agent_spec::Kind::ModelVersion("pretrain:1".into())),
+                rule: rule as i32,
+            }),
+            ..v1::TrialSpec::default()
+        };
+        for (seed, looping_event) in [(111, "collision"), (63, "move")] {
+            let (greedy, steps, ended) =
+                run_watched(&channel, autonomous(seed, v1::AgentRule::Greedy)).await;
+            assert_eq!(ended.outcome(), v1::TrialOutcome::Truncated, "seed {seed}");
+            let rule = greedy
+                .spec
+                .as_ref()
+                .and_then(|s| s.agent.as_ref())
+                .map(|a| a.rule());
+            assert_eq!(rule, Some(v1::AgentRule::Greedy));
+            let last = steps.last().unwrap();
+            assert_eq!(
+                tandem_proto::names::name_of::<v1::Event>(last.event),
+                looping_event
+            );
+            let (_, steps, ended) =
+                run_watched(&channel, autonomous(seed, v1::AgentRule::Unspecified)).await;
+            assert_eq!(ended.outcome(), v1::TrialOutcome::Goal, "seed {seed}");
+            assert!(steps.len() < 50, "seed {seed}: {} steps", steps.len());
+        }
+        let mut bad = autonomous(1, v1::AgentRule::Greedy);
+        bad.agent.as_mut().unwrap().rule = 99;
+        let status = refused(&channel, bad).await;
+        assert_eq!(status.code(), Code::InvalidArgument);
+        assert!(status.message().contains("agent.rule 99"), "{status:?}");
+        // The CLI: `--agent-rule greedy` loops on seed 63, the default does not.
+        for (rule, outcome) in [(Some("greedy"), "truncated"), (None, "goal")] {
+            let mut args = vec!["trial", "start", "--human", "none", "--agent", "pretrain"];
+            args.extend(["--seed", "63", "--no-record", "--watch"]);
+            if let Some(r) = rule {
+                args.extend(["--agent-rule", r]);
+            }
+            let out = cli(&p.addr, &args).await;
+            assert!(out.status.success(), "{out:?}");
+            let text = String::from_utf8_lossy(&out.stdout);
+            let last = text.lines().last().unwrap_or_default();
+            assert!(last.contains(outcome), "{rule:?}: {last}");
+        }
+        let out = cli(&p.addr, &["trial", "start", "--agent-rule", "sideways"]).await;
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("unknown agent rule"));
+    });
+}
+
 async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
     let dir = std::path::Path::new(SHIPPED).join(dir);
     let open = authed(channel.clone(), Bearer::default());

@@ -112,12 +112,8 @@ impl LoopGuard {
         self.rule
     }
 
-    /// Forgets everything: a new episode.
+    /// Forgets everything: a new episode (or, inside one, a new state).
     pub fn reset(&mut self) {
-        self.forget();
-    }
-
-    fn forget(&mut self) {
         self.tried.fill([0; 4]);
         self.blocked.fill([false; 4]);
     }
@@ -126,7 +122,7 @@ impl LoopGuard {
     /// a store changes the state, so what was learnt before no longer holds.
     pub fn record(&mut self, from: (u16, u16), action: Action, event: Event) {
         match event {
-            Event::Cut | Event::Store | Event::Goal | Event::Trapped => self.forget(),
+            Event::Cut | Event::Store | Event::Goal | Event::Trapped => self.reset(),
             Event::Move | Event::OutOfBounds | Event::Collision => {
                 let cell = self.config.cell_index(from.0, from.1);
                 let a = action.index();

@@ -142,8 +142,21 @@ impl Observer {
 
     /// Asks the human, encodes `z1`, writes `features ++ z1 ++ onehot(a_H + 1)`.
     pub fn observe(&mut self, seat: &mut Seat, out: &mut [f32]) {
-        let human = seat.human.act(&seat.world, &mut seat.rng);
-        seat.pending = human;
+        self.observe_as(seat, out, false);
+    }
+
+    /// Asks the human, but shows the policy "no action" instead of its
+    /// proposal, in `onehot(a_H + 1)` and in the history `z1` is encoded
+    /// from alike: the human-blind twin of a shared team. The seat keeps
+    /// the real proposal (the override and `R2` read it).
+    pub fn observe_masked(&mut self, seat: &mut Seat, out: &mut [f32]) {
+        self.observe_as(seat, out, true);
+    }
+
+    fn observe_as(&mut self, seat: &mut Seat, out: &mut [f32], masked: bool) {
+        let proposal = seat.human.act(&seat.world, &mut seat.rng);
+        seat.pending = proposal;
+        let human = if masked { None } else { proposal };
         write_features(&seat.world, &mut self.grid_features);
         let optimum = greedy(&self.surrogate, &mut self.tape, &self.grid_features);
         let step = WindowStep {

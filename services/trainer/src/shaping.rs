@@ -47,9 +47,9 @@ pub const COPILOT_ALPHAS: [f64; 8] = [0.1, 0.3, 0.5, 0.7, 0.9, 0.97, 0.99, 0.999
 pub enum Team<'a> {
     /// A shared policy `π_sh` (greedy) on `features ++ z1 ++ onehot(a_H + 1)`.
     Shared(&'a ActorCritic),
-    /// The same shared policy shown "no action" whatever the human proposes:
-    /// what the policy does without `a_H` (a human-blind twin on the same
-    /// episodes).
+    /// The same shared policy shown "no action" whatever the human proposes,
+    /// in its input and in the history its `z1` is encoded from: what the
+    /// policy does without `a_H` (a human-blind twin on the same episodes).
     Masked(&'a ActorCritic),
     /// The human's actions are executed.
     HumanAlone,
@@ -381,13 +381,22 @@ pub fn score(referee: &mut Referee<'_>, team: Team<'_>, tests: &[TestEpisode]) -
             humans.push(t.human);
         }
     }
+    // Played layout by layout, so each layout is solved once however many
+    // humans play it (the referee keeps a bounded cache of solutions).
+    let mut order: Vec<usize> = (0..tests.len()).collect();
+    order.sort_by(|&a, &b| tests[a].layout.trees().cmp(tests[b].layout.trees()));
+    let mut played: Vec<Option<EpisodeResult>> = vec![None; tests.len()];
+    for i in order {
+        played[i] = Some(referee.play(team, &tests[i]));
+    }
     humans
         .into_iter()
         .map(|human| {
             let results = tests
                 .iter()
-                .filter(|t| t.human == human)
-                .map(|t| referee.play(team, t))
+                .zip(&mut played)
+                .filter(|(t, _)| t.human == human)
+                .filter_map(|(_, r)| r.take())
                 .collect();
             ShapingRow::new(team, human, results)
         })

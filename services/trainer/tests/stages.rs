@@ -3,15 +3,17 @@
 
 use std::path::PathBuf;
 
-use tandem_env::GridConfig;
 use tandem_env::human::Preset;
+use tandem_env::{GridConfig, GuardRule};
 use tandem_models::{Cvae, InputLayout, Policy};
 use tandem_trainer::cvae::{CvaeConfig, ProbeReport, build_windows, linear_probe, train_cvae};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
 use tandem_trainer::humans::HumanSource;
 use tandem_trainer::pretrain::PretrainConfig;
 use tandem_trainer::record::record_manual;
-use tandem_trainer::shaping::{Referee, ShapingRow, Team, score, test_episodes};
+use tandem_trainer::shaping::{
+    Referee, ShapingRow, Team, compare, score, test_episodes, validation_for,
+};
 use tandem_trainer::shared::{Setup, SharedConfig, SharedTrained, train_shared};
 
 fn asset(name: &str) -> PathBuf {
@@ -87,7 +89,7 @@ fn the_shipped_stage_one_policy_meets_its_targets_on_held_out_layouts() {
         distinct_layouts(&config.grid, config.eval_layouts, config.eval_seed),
     );
     assert_eq!(set.layouts().len(), 200);
-    let summary = evaluate(&mut policy, &set, tandem_env::GuardRule::Greedy);
+    let summary = evaluate(&mut policy, &set, GuardRule::Greedy);
     assert!(summary.success_rate >= 0.97, "{summary:?}");
     assert!(summary.return_ratio >= 0.95, "{summary:?}");
 }
@@ -111,6 +113,77 @@ fn rate(rows: &[ShapingRow], human: Preset) -> f64 {
     row.follow_optimal.unwrap()
 }
 
+/// The shipped Stage I policy, acting greedily as the paper's does, leaves
+/// some of these layouts unfinished, and for both reasons the loop guard
+/// exists (a blocked action repeated, circling); under the guard it finishes
+/// every one, and loses no return on the others.
+#[test]
+fn the_loop_guard_finishes_what_the_greedy_stage_one_policy_loops_on() {
+    let grid = GridConfig::default();
+    let set = EvalSet::new(&grid, distinct_layouts(&grid, 1000, 101));
+    let mut policy = shipped_stage_one();
+    let greedy = evaluate(&mut policy, &set, GuardRule::Greedy);
+    let guarded = evaluate(&mut policy, &set, GuardRule::Guarded);
+    let f = greedy.failures;
+    assert!(f.blocked_repeat > 0 && f.circling > 0, "{greedy:?}");
+    assert_eq!(guarded.failures.total(), 0, "{guarded:?}");
+    assert_eq!(guarded.success_rate, 1.0);
+    assert!(
+        guarded.return_ratio > greedy.return_ratio,
+        "{guarded:?} {greedy:?}"
+    );
+    // Ruling out blocked actions alone leaves the circles.
+    let blocked = evaluate(&mut policy, &set, GuardRule::Blocked);
+    assert_eq!(blocked.failures.blocked_repeat, 0, "{blocked:?}");
+    assert!(blocked.failures.circling > 0, "{blocked:?}");
+}
+
+/// On common episodes (same layouts, same human draws) the shipped team —
+/// `π_sh` under the loop guard — scores more ΣR1 than the agent alone and
+/// than the copilot (α chosen on other layouts), with a paired interval
+/// above zero for the good humans, finishes every episode, and stays within
+/// 1 % of the exact optimum.
+#[test]
+fn the_shipped_team_beats_the_agent_alone_and_the_copilot() {
+    let (shared, setup) = shipped_shared_setup();
+    let layouts = distinct_layouts(&setup.grid, 200, 5151);
+    let humans = [Preset::Expert, Preset::LeastNoisy, Preset::Medium];
+    let tests = test_episodes(&layouts, &humans, 17);
+    let validation = validation_for(&setup.grid, &tests, 77);
+    assert!(
+        validation
+            .iter()
+            .all(|v| !layouts.iter().any(|l| l == &v.layout)),
+        "the copilot's α is never chosen on a test layout"
+    );
+    let c = compare(
+        &setup,
+        shared.net(),
+        &tests,
+        &validation,
+        GuardRule::Guarded,
+    );
+    for m in c.members.iter().filter(|m| m.member != "human_alone") {
+        assert!(m.effect.mean > 0.0, "{m:?}");
+        if m.human != Preset::Medium {
+            assert_eq!(m.verdict, "beats", "{m:?}");
+        }
+    }
+    for human in humans {
+        let team = c.row("shared", human).unwrap();
+        assert_eq!(team.failures.total(), 0, "{team:?}");
+        assert!(
+            team.mean_r1 >= 0.99 * team.mean_optimum,
+            "{human}: {}",
+            team.mean_r1
+        );
+        let alone = c.row("human_alone", human).unwrap();
+        if human != Preset::Expert {
+            assert!(team.mean_r1 > alone.mean_r1, "{human}");
+        }
+    }
+}
+
 /// A policy that ignores `a_H` follows optimal proposals exactly as often as
 /// its masked twin; the shipped `π_sh` must follow them clearly more often
 /// than that twin and than the human-blind Stage I policy, on the same
@@ -120,7 +193,7 @@ fn the_shipped_shared_policy_takes_good_advice_that_blind_policies_do_not() {
     let (shared, setup) = shipped_shared_setup();
     let layouts = distinct_layouts(&setup.grid, 60, 4242);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Medium], 9);
-    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
+    let mut referee = Referee::new(&setup, GuardRule::default());
     let with = score(&mut referee, Team::Shared(shared.net()), &tests);
     let masked = score(&mut referee, Team::Masked(shared.net()), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
@@ -148,7 +221,7 @@ fn the_baselines_behave_as_their_definitions_say() {
     let (_, setup) = shipped_shared_setup();
     let layouts = distinct_layouts(&setup.grid, 30, 99);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Random], 3);
-    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
+    let mut referee = Referee::new(&setup, GuardRule::default());
     let alone = score(&mut referee, Team::HumanAlone, &tests);
     let (expert, random) = (&alone[0], &alone[1]);
     assert_eq!(expert.success_rate, 1.0, "{expert:?}");
@@ -206,7 +279,7 @@ fn short_stage_three_run(
     setup.z1 = config.z1;
     let layouts = distinct_layouts(&setup.grid, 60, layout_seed);
     let tests = test_episodes(&layouts, &[human], seed);
-    let mut referee = Referee::new(&setup, tandem_env::GuardRule::default());
+    let mut referee = Referee::new(&setup, GuardRule::default());
     let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
     ShortRun {

@@ -40,7 +40,7 @@ fn a_shared_spec_round_trips_with_defaults_filled_in() {
         c.agent,
         AgentConfig::Model {
             version: "latest".into(),
-            rule: tandem_env::GuardRule::Guarded,
+            rule: GuardRule::Guarded,
         }
     );
     assert_eq!(c.assist.override_p, Some(DEFAULT_OVERRIDE_P));

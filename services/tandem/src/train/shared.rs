@@ -203,9 +203,11 @@ pub fn print_members(c: &Comparison) {
     }
     for r in c.rows.iter().filter(|r| r.team == "shared") {
         println!(
-            "  {:<12} π_sh ΣR1 / exact optimum {:.4}",
+            "  {:<12} π_sh ΣR1 / exact optimum {:.4}; per-episode means: follow | optimal {}, follow | not optimal {}",
             r.human.name(),
-            r.mean_r1 / r.mean_optimum
+            r.mean_r1 / r.mean_optimum,
+            rate(r.episode_follow_optimal),
+            rate(r.episode_follow_not_optimal)
         );
     }
 }

@@ -6,8 +6,8 @@
 
 use std::path::{Path, PathBuf};
 
-use tandem_env::GridConfig;
 use tandem_env::human::Preset;
+use tandem_env::{GridConfig, GuardRule};
 use tandem_models::{Cvae, Features, Policy};
 use tandem_proto::v1::{Evaluation, ModelVersion};
 use tandem_registry::{Promotion, Publication};
@@ -143,7 +143,7 @@ pub fn pretrain(
             config.eval_layouts,
             config.eval_seed,
             // As the candidate's own figure was measured in training.
-            tandem_env::GuardRule::Greedy,
+            GuardRule::Greedy,
         )
         .return_ratio)
     })
@@ -211,7 +211,7 @@ pub fn shared(
     let tests = test_episodes(&layouts, &gate_humans(humans), seed);
     let mean_return = |net: &tandem_models::ActorCritic| {
         let rows = score(
-            &mut Referee::new(setup, tandem_env::GuardRule::default()),
+            &mut Referee::new(setup, GuardRule::default()),
             Team::Shared(net),
             &tests,
         );

@@ -173,18 +173,17 @@ impl<'s> Referee<'s> {
         let setup = self.setup;
         self.guard.reset();
         while !seat.world.is_done() {
-            self.observer.observe(seat, &mut self.features);
+            if matches!(team, Team::Masked(_)) {
+                self.observer.observe_masked(seat, &mut self.features);
+            } else {
+                self.observer.observe(seat, &mut self.features);
+            }
             let human = seat.pending();
             let optimal = solution.and_then(|s| s.optimal_actions(&seat.world));
             let preference = match team {
                 Team::HumanAlone => unreachable!("played by play_alone"),
                 Team::Shared(net) => logits(net, &mut self.tape, &self.features),
-                Team::Masked(net) => {
-                    let onehot = self.features.len() - tandem_env::HUMAN_ONEHOT_LEN;
-                    self.features[onehot..].fill(0.0);
-                    self.features[onehot] = 1.0;
-                    logits(net, &mut self.tape, &self.features)
-                }
+                Team::Masked(net) => logits(net, &mut self.tape, &self.features),
                 Team::AgentAlone => {
                     write_features(&seat.world, &mut self.grid_features);
                     logits(&setup.surrogate, &mut self.tape, &self.grid_features)

@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
+use tandem_trainer::failure::FailureCounts;
 use tandem_trainer::shaping::ShapingRow;
 
 use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, STAGE_FOUR_HUMANS, SeedRun, row};
@@ -139,7 +140,7 @@ pub(super) fn stage_four(
     )?;
     writeln!(
         md,
-        "| human | team | success | follow \\| optimal | follow \\| not optimal | ΣR1 | ΣR2 | return |\n| --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| human | team | success | unfinished (all seeds) | follow \\| optimal | follow \\| not optimal | ΣR1 | ΣR2 | return |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     )?;
     for human in STAGE_FOUR_HUMANS {
         for team in ["shared", "masked", "human_alone", "agent_alone", "copilot"] {
@@ -153,12 +154,19 @@ pub(super) fn stage_four(
             let v = |f: &dyn Fn(&ShapingRow) -> f64, d| {
                 pm(&rows.iter().map(|r| f(r)).collect::<Vec<_>>(), d)
             };
+            let mut failures = FailureCounts::default();
+            for r in &rows {
+                for e in &r.results {
+                    failures.record(e.failure);
+                }
+            }
             writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 human.name(),
                 team,
                 v(&|r| r.success_rate, 3),
+                failures.describe(),
                 v(&|r| rate(r.follow_optimal), 3),
                 v(&|r| rate(r.follow_not_optimal), 3),
                 v(&|r| r.mean_r1, 0),
@@ -232,6 +240,28 @@ pub(super) fn team_verdicts(md: &mut String, runs: &[SeedRun]) -> Result<()> {
             "- {}: π_sh {team:.0}, human alone {alone:.0}, agent alone {agent:.0} — {word}.",
             human.name()
         )?;
+        for member in ["human_alone", "agent_alone", "copilot"] {
+            let seeds: Vec<String> = runs
+                .iter()
+                .flat_map(|r| &r.stage4.held_out.members)
+                .filter(|m| m.human == human && m.member == member)
+                .map(|m| {
+                    format!(
+                        "{:+.2} {} {}",
+                        m.effect.mean,
+                        m.effect.interval(),
+                        m.verdict
+                    )
+                })
+                .collect();
+            if !seeds.is_empty() {
+                writeln!(
+                    md,
+                    "  - π_sh − {member}, paired over the episodes, per seed: {}",
+                    seeds.join("; ")
+                )?;
+            }
+        }
     }
     writeln!(md)?;
     Ok(())
