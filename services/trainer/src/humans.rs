@@ -13,11 +13,15 @@ use std::str::FromStr;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 use tandem_env::human::{Human, Noisy, Preset, Replay};
+use tandem_env::{GridWorld, HumanAction};
 
 /// One kind of simulated training human.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum HumanSource {
+    /// No human: never a proposal. Training with it makes a shared policy's
+    /// human-blind twin (`a_H` always "no action"; DESIGN §3, "Teachers").
+    None,
     /// A preset of DESIGN §4.
     Preset(Preset),
     /// The replay table of the recorded trials.
@@ -36,6 +40,7 @@ impl HumanSource {
 impl fmt::Display for HumanSource {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            HumanSource::None => f.write_str("none"),
             HumanSource::Preset(p) => f.write_str(p.name()),
             HumanSource::Replay => f.write_str("replay"),
             HumanSource::NoisyReplay(p) => write!(f, "noisy-replay:{p}"),
@@ -46,7 +51,7 @@ impl fmt::Display for HumanSource {
 /// A human source that could not be parsed.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error(
-    "unknown human {0:?}: expected expert, least-noisy, medium, random, replay or noisy-replay:P (0 <= P <= 1)"
+    "unknown human {0:?}: expected none, expert, least-noisy, medium, random, replay or noisy-replay:P (0 <= P <= 1)"
 )]
 pub struct UnknownHuman(pub String);
 
@@ -54,8 +59,10 @@ impl FromStr for HumanSource {
     type Err = UnknownHuman;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        if s == "replay" {
-            return Ok(HumanSource::Replay);
+        match s {
+            "none" => return Ok(HumanSource::None),
+            "replay" => return Ok(HumanSource::Replay),
+            _ => {}
         }
         if let Some(p) = s.strip_prefix("noisy-replay:") {
             return match p.parse::<f64>() {
@@ -147,6 +154,7 @@ impl HumanPool {
                 .unwrap_or_else(|| unreachable!("checked when the pool was built"))
         };
         match source {
+            HumanSource::None => Box::new(NoHuman),
             HumanSource::Preset(p) => p.build(),
             HumanSource::Replay => Box::new(table()),
             HumanSource::NoisyReplay(p) => Box::new(Noisy::new(p, table())),
@@ -164,16 +172,26 @@ impl HumanPool {
     }
 }
 
+/// The human of [`HumanSource::None`]: never proposes.
+struct NoHuman;
+
+impl Human for NoHuman {
+    fn act(&mut self, _: &GridWorld, _: &mut dyn Rng) -> HumanAction {
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn sources_parse_and_print_back() {
-        let list = parse_humans("expert, medium,replay,noisy-replay:0.5").unwrap();
+        let list = parse_humans("none,expert, medium,replay,noisy-replay:0.5").unwrap();
         assert_eq!(
             list,
             [
+                HumanSource::None,
                 HumanSource::Preset(Preset::Expert),
                 HumanSource::Preset(Preset::Medium),
                 HumanSource::Replay,
@@ -181,7 +199,15 @@ mod tests {
             ]
         );
         let names: Vec<String> = list.iter().map(ToString::to_string).collect();
-        assert_eq!(names, ["expert", "medium", "replay", "noisy-replay:0.5"]);
+        assert_eq!(
+            names,
+            ["none", "expert", "medium", "replay", "noisy-replay:0.5"]
+        );
+        let pool = HumanPool::new(vec![HumanSource::None], None).unwrap();
+        let grid = tandem_env::GridConfig::default();
+        let mut rng = rand::rng();
+        let world = GridWorld::new(grid, &tandem_env::Layout::sample(&grid, &mut rng));
+        assert_eq!(pool.draw(&mut rng).act(&world, &mut rng), None);
         assert!(parse_humans("expert,genius").is_err());
         assert!("noisy-replay:2".parse::<HumanSource>().is_err());
         let json = serde_json::to_string(&list).unwrap();

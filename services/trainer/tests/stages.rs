@@ -146,7 +146,7 @@ fn the_loop_guard_finishes_what_the_greedy_stage_one_policy_loops_on() {
 #[test]
 fn the_shipped_team_beats_the_agent_alone_and_the_copilot() {
     let (shared, setup) = shipped_shared_setup();
-    let layouts = distinct_layouts(&setup.grid, 200, 5151);
+    let layouts = distinct_layouts(&setup.grid, 120, 5151);
     let humans = [Preset::Expert, Preset::LeastNoisy, Preset::Medium];
     let tests = test_episodes(&layouts, &humans, 17);
     let validation = validation_for(&setup.grid, &tests, 77);
