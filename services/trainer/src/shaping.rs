@@ -14,7 +14,13 @@
 //! - the copilot of Reddy, Dragan and Levine (RSS 2018): of the Stage I
 //!   policy's actions keep those whose probability is at least `(1 − α)` times
 //!   the best one's and execute the kept action closest to the human's (no
-//!   proposal: the best); no training, `α` swept and the best reported.
+//!   proposal: the best); no training, `α` chosen on validation layouts
+//!   that are never test layouts ([`validation_for`]).
+//!
+//! Every agent acts through a [`LoopGuard`](tandem_env::LoopGuard) of the
+//! comparison's rule; each team's ΣR1 against π_sh's is a paired difference
+//! over the common episodes ([`MemberEffect`]), and unfinished episodes are
+//! counted by cause apart from the regret on finished ones.
 
 mod referee;
 
