@@ -356,8 +356,9 @@ pub fn test_episodes(layouts: &[Layout], humans: &[Preset], seed: u64) -> Vec<Te
 }
 
 /// Validation episodes for `tests`: as many distinct layouts as the tests
-/// have (at least 100), drawn from `seed` and never one of the tests'
-/// layouts, each with every human of the tests.
+/// have episodes per human (so ten tests on one fixed layout are validated
+/// on ten layouts), drawn from `seed` and never one of the tests' layouts,
+/// each with every human of the tests.
 pub fn validation_for(grid: &GridConfig, tests: &[TestEpisode], seed: u64) -> Vec<TestEpisode> {
     let mut humans: Vec<Preset> = Vec::new();
     let mut taken: Vec<&[u8]> = Vec::new();
@@ -369,7 +370,7 @@ pub fn validation_for(grid: &GridConfig, tests: &[TestEpisode], seed: u64) -> Ve
             taken.push(t.layout.trees());
         }
     }
-    let want = taken.len().max(100);
+    let want = taken.len().max(tests.len() / humans.len().max(1));
     let layouts: Vec<Layout> = distinct_layouts(grid, want + taken.len(), seed)
         .into_iter()
         .filter(|l| !taken.contains(&l.trees()))
