@@ -221,7 +221,9 @@ fn the_baselines_behave_as_their_definitions_say() {
     let (_, setup) = shipped_shared_setup();
     let layouts = distinct_layouts(&setup.grid, 30, 99);
     let tests = test_episodes(&layouts, &[Preset::Expert, Preset::Random], 3);
-    let mut referee = Referee::new(&setup, GuardRule::default());
+    // The baselines as defined, acting greedily: the loop guard would take
+    // another way out of a cell the human's action already led out of.
+    let mut referee = Referee::new(&setup, GuardRule::Greedy);
     let alone = score(&mut referee, Team::HumanAlone, &tests);
     let (expert, random) = (&alone[0], &alone[1]);
     assert_eq!(expert.success_rate, 1.0, "{expert:?}");
@@ -279,7 +281,10 @@ fn short_stage_three_run(
     setup.z1 = config.z1;
     let layouts = distinct_layouts(&setup.grid, 60, layout_seed);
     let tests = test_episodes(&layouts, &[human], seed);
-    let mut referee = Referee::new(&setup, GuardRule::default());
+    // What the training learned, scored as the policy acts on its own: a
+    // briefly trained policy circles, and the guard's ways out of a circle
+    // are not the policy's choices.
+    let mut referee = Referee::new(&setup, GuardRule::Greedy);
     let shared = score(&mut referee, Team::Shared(&trained.net), &tests);
     let blind = score(&mut referee, Team::AgentAlone, &tests);
     ShortRun {
