@@ -107,11 +107,6 @@ impl LoopGuard {
         }
     }
 
-    /// The rule it applies.
-    pub fn rule(&self) -> GuardRule {
-        self.rule
-    }
-
     /// Forgets everything: a new episode (or, inside one, a new state).
     pub fn reset(&mut self) {
         self.tried.fill([0; 4]);
