@@ -43,5 +43,6 @@ pub fn info(model: &LoadedModel) -> ModelInfo {
         kind: "policy".to_owned(),
         input_len: model.model.input_len() as u32,
         grid: Some(grid_to_wire(&model.model.manifest().features.grid)),
+        history_len: 0,
     }
 }

@@ -6,7 +6,9 @@ use std::sync::Arc;
 
 use tandem_env::{GridConfig, HumanAction, Observation, human_action_from_index};
 use tandem_models::fused::Tape;
-use tandem_models::{Cvae, HISTORY, MANIFEST_FILE, Manifest, ModelError, WindowStep, error_class};
+use tandem_models::{
+    Cvae, ErrorClass, MANIFEST_FILE, MAX_HISTORY, Manifest, ModelError, WindowStep,
+};
 use tandem_proto::action_index;
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
@@ -43,16 +45,21 @@ impl EncoderModel {
         Ok(Self { grid, cvae })
     }
 
-    /// The encoder input for one request's history.
+    /// The encoder input for one request's history (its last `n_h` steps,
+    /// padded at the front when fewer, by the window rule of
+    /// [`Cvae::write_window`]).
     fn window(&self, history: &[HistoryStep]) -> Result<Vec<f32>, String> {
-        if history.is_empty() || history.len() > HISTORY {
+        if history.is_empty() || history.len() > MAX_HISTORY {
             return Err(format!(
-                "history has {} steps, expected 1 or {HISTORY}",
-                history.len()
+                "history has {} steps, expected 1 to {MAX_HISTORY} (this encoder reads the last {})",
+                history.len(),
+                self.cvae.spec().history
             ));
         }
         let g = &self.grid;
-        let mut steps = Vec::with_capacity(HISTORY);
+        let n_h = self.cvae.spec().history;
+        let history = &history[history.len().saturating_sub(n_h)..];
+        let mut steps = Vec::with_capacity(n_h);
         for h in history {
             let state = h.state.as_ref().ok_or("a history step has no state")?;
             let s3: Vec<i16> = state
@@ -81,8 +88,8 @@ impl EncoderModel {
                 human,
                 human_action_from_index(i64::from(action_index(h.surrogate_action()))),
             ) {
-                (None, _) => 3,
-                (Some(_), Ok(Some(optimum))) => error_class(human, optimum),
+                (None, _) => ErrorClass::NoAction,
+                (Some(_), Ok(Some(optimum))) => ErrorClass::of(human, optimum),
                 (Some(_), _) => {
                     return Err(
                         "a step with a human action needs the surrogate's action".to_owned()
@@ -94,14 +101,6 @@ impl EncoderModel {
                 human,
                 features,
             });
-        }
-        if steps.len() < HISTORY {
-            let first = WindowStep {
-                error: 3,
-                human: None,
-                features: steps[0].features.clone(),
-            };
-            steps.insert(0, first);
         }
         let mut input = vec![0.0; self.cvae.spec().encoder_inputs()];
         self.cvae.write_window(&steps, &mut input);
@@ -223,6 +222,7 @@ impl Encoder for EncoderService {
             kind: "cvae".to_owned(),
             input_len: e.model.cvae.spec().encoder_inputs() as u32,
             grid: Some(grid_to_wire(&e.model.grid)),
+            history_len: e.model.cvae.spec().history as u32,
         }))
     }
 }

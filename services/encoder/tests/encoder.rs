@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use tandem_encoder::{EncoderModel, EncoderSlot, serve};
 use tandem_env::{Action, GridConfig, GridWorld, Layout, Observation};
-use tandem_models::{Cvae, WindowStep, error_class};
+use tandem_models::{Cvae, ErrorClass, WindowStep};
 use tandem_proto::action_from_index;
 use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
@@ -109,18 +109,49 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
     };
     let want = local.encode(&[
         WindowStep {
-            error: error_class(Some(Action::Front), Action::Right),
+            error: ErrorClass::of(Some(Action::Front), Action::Right),
             human: Some(Action::Front),
             features: features(&first),
         },
         WindowStep {
-            error: 3,
+            error: ErrorClass::NoAction,
             human: None,
             features: features(&second),
         },
     ]);
     assert_eq!(z.z1, want.to_vec());
     assert_eq!(z.model_version, "cvae:1");
+    let info = encoder.info(InfoRequest {}).await.unwrap().into_inner();
+    assert_eq!(
+        info.history_len, 2,
+        "the shipped encoder reads the paper's n_h"
+    );
+
+    // A longer history is read from its last n_h steps, as a client that
+    // kept more than this encoder's n_h sends it.
+    let mut longer = vec![history[1].clone(), history[1].clone()];
+    longer.extend(history.clone());
+    let z_longer = encoder
+        .encode(EncodeRequest {
+            id: 5,
+            history: longer,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(z_longer.z1, want.to_vec());
+    let too_long = encoder
+        .encode(EncodeRequest {
+            id: 6,
+            history: vec![history[1].clone(); 65],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(too_long.code(), Code::InvalidArgument);
+    assert!(
+        too_long.message().contains("expected 1 to 64"),
+        "{too_long:?}"
+    );
 
     // A stream with a malformed request in the middle stays open.
     let requests = vec![

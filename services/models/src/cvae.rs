@@ -1,5 +1,7 @@
 //! The cVAE of Stage II (DESIGN §5): encoder `q(z1 | ē, ā, s̄)` and decoder
-//! `p(ē, ā | s̄, z1)` over windows of `n_h = 2` steps.
+//! `p(ē, ā | s̄, z1)` over windows of `n_h` steps (the paper's 2, or any
+//! history length up to [`MAX_HISTORY`]; the window rule is in
+//! [`crate::window`]).
 //!
 //! Both are tanh MLPs in the fused layout, so the trained encoder runs on the
 //! fused engine at inference (the encoder service needs no libtorch); training
@@ -8,14 +10,15 @@
 //!
 //! A window step is `onehot(e, 4) ++ onehot(a_H + 1, 5) ++ grid features`,
 //! where `e` is the human's angular error against the surrogate optimal action
-//! (0°, 90°, 180°, or "none" when the human took no action).
+//! (0°, 90°, 180°, or "none" when the human took no action). The history
+//! length is not stored apart: it is the encoder's input width over a step's.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
-use tandem_env::{Action, GridConfig, HumanAction, Z1_LEN, angle_error};
+use tandem_env::{GridConfig, Z1_LEN};
 
 use crate::actor_critic::layer_slots;
 use crate::checkpoint::{Checkpoint, Slot, save_checkpoint};
@@ -23,34 +26,9 @@ use crate::error::ModelError;
 use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
 use crate::manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
-
-/// Steps of history per window (`n_h`).
-pub const HISTORY: usize = 2;
-/// Error classes: 0°, 90°, 180°, none.
-pub const ERROR_CLASSES: usize = 4;
-/// Action classes: none, left, right, front, back.
-pub const ACTION_CLASSES: usize = 5;
-
-/// The error class of a human action against the surrogate optimum.
-pub fn error_class(human: HumanAction, surrogate: Action) -> usize {
-    match angle_error(human, surrogate) {
-        None => 3,
-        Some(deg) if deg < 45.0 => 0,
-        Some(deg) if deg < 135.0 => 1,
-        Some(_) => 2,
-    }
-}
-
-/// One step of a window: the error class, the human action, the grid features.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WindowStep {
-    /// [`error_class`].
-    pub error: usize,
-    /// The human's action.
-    pub human: HumanAction,
-    /// Grid features of the state the human acted in.
-    pub features: Vec<f32>,
-}
+use crate::window::{
+    ACTION_CLASSES, ERROR_CLASSES, MAX_HISTORY, PAPER_HISTORY, WindowStep, action_class, padded,
+};
 
 /// The shape of a cVAE.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,15 +39,23 @@ pub struct CvaeSpec {
     pub z_dim: usize,
     /// Hidden widths of encoder and decoder.
     pub hidden: Vec<usize>,
+    /// Steps of history per window (`n_h`).
+    pub history: usize,
 }
 
 impl CvaeSpec {
-    /// The paper's cVAE for a grid: `d_z1 = 5`, 2×64 hidden.
+    /// The paper's cVAE for a grid: `d_z1 = 5`, 2×64 hidden, `n_h = 2`.
     pub fn paper(grid: &GridConfig) -> Self {
+        Self::with_history(grid, PAPER_HISTORY)
+    }
+
+    /// The paper's cVAE over `history` steps (clamped to 1..=[`MAX_HISTORY`]).
+    pub fn with_history(grid: &GridConfig, history: usize) -> Self {
         Self {
             grid_features: grid.feature_len(),
             z_dim: Z1_LEN,
             hidden: vec![64, 64],
+            history: history.clamp(1, MAX_HISTORY),
         }
     }
 
@@ -80,17 +66,17 @@ impl CvaeSpec {
 
     /// Encoder input: the whole window.
     pub fn encoder_inputs(&self) -> usize {
-        HISTORY * self.step_len()
+        self.history * self.step_len()
     }
 
     /// Decoder input: the window's states and `z1`.
     pub fn decoder_inputs(&self) -> usize {
-        HISTORY * self.grid_features + self.z_dim
+        self.history * self.grid_features + self.z_dim
     }
 
     /// Decoder output: logits of each step's error and action.
     pub fn decoder_outputs(&self) -> usize {
-        HISTORY * (ERROR_CLASSES + ACTION_CLASSES)
+        self.history * (ERROR_CLASSES + ACTION_CLASSES)
     }
 }
 
@@ -167,17 +153,21 @@ impl Cvae {
         &mut self.params
     }
 
-    /// Writes one window's encoder input into `out`.
+    /// Writes the encoder input of the window ending with `steps` (the last
+    /// 1..=`n_h` steps of a trial, oldest first; fewer are padded at the
+    /// front as [`padded`] does) into `out`.
     ///
     /// # Panics
-    /// If `steps` is not [`HISTORY`] long or features have the wrong length.
+    /// If `steps` is empty or longer than `n_h`, or features have the wrong
+    /// length.
     pub fn write_window(&self, steps: &[WindowStep], out: &mut [f32]) {
-        assert_eq!(steps.len(), HISTORY);
+        let window = padded(steps, self.spec.history)
+            .unwrap_or_else(|| panic!("a window holds 1..={} steps", self.spec.history));
         let step_len = self.spec.step_len();
-        for (step, row) in steps.iter().zip(out.chunks_exact_mut(step_len)) {
+        for (step, row) in window.iter().zip(out.chunks_exact_mut(step_len)) {
             row.fill(0.0);
-            row[step.error] = 1.0;
-            row[ERROR_CLASSES + step.human.map_or(0, |a| a.index() + 1)] = 1.0;
+            row[step.error.index()] = 1.0;
+            row[ERROR_CLASSES + action_class(step.human)] = 1.0;
             row[ERROR_CLASSES + ACTION_CLASSES..].copy_from_slice(&step.features);
         }
     }
@@ -200,7 +190,7 @@ impl Cvae {
         }
     }
 
-    /// `z1 = μ` for one window.
+    /// `z1 = μ` for the window ending with `steps` (see [`Cvae::write_window`]).
     pub fn encode(&mut self, steps: &[WindowStep]) -> [f32; Z1_LEN] {
         let mut input = vec![0.0; self.spec.encoder_inputs()];
         self.write_window(steps, &mut input);
@@ -289,6 +279,17 @@ impl Cvae {
             .iter()
             .filter(|l| l.name.starts_with("encoder."))
             .collect();
+        let step_len = ERROR_CLASSES + ACTION_CLASSES + grid.feature_len();
+        let inputs = encoder_layers.first().map_or(0, |l| l.inputs);
+        let history = inputs / step_len;
+        if history == 0 || history > MAX_HISTORY || inputs % step_len != 0 {
+            return Err(ModelError::Manifest {
+                path: manifest_path,
+                message: format!(
+                    "the encoder reads {inputs} inputs: not a window of 1..={MAX_HISTORY} steps of {step_len}"
+                ),
+            });
+        }
         let spec = CvaeSpec {
             grid_features: grid.feature_len(),
             z_dim: encoder_layers.last().map_or(0, |l| l.outputs / 2),
@@ -296,6 +297,7 @@ impl Cvae {
                 .iter()
                 .map(|l| l.outputs)
                 .collect(),
+            history,
         };
         let mut rng = rand::rngs::SmallRng::seed_from_u64(0);
         let mut cvae = Self::new(spec, &mut rng);

@@ -15,14 +15,19 @@ mod init;
 mod manifest;
 mod policy;
 pub mod seat;
+mod window;
 
 pub use actor_critic::{ActorCritic, ActorCriticSpec, argmax};
 pub use checkpoint::{
     Checkpoint, LoadedTensor, MANIFEST_FILE, Slot, WEIGHTS_FILE, parse_tensors, read_tensors,
     save_checkpoint, write_tensors,
 };
-pub use cvae::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class};
+pub use cvae::{Cvae, CvaeSpec};
 pub use error::ModelError;
 pub use init::orthogonal;
 pub use manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
 pub use policy::{Policy, architecture, save_policy};
+pub use window::{
+    ACTION_CLASSES, ERROR_CLASSES, ErrorClass, History, MAX_HISTORY, PAPER_HISTORY, WindowStep,
+    action_class, padded,
+};

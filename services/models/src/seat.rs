@@ -4,7 +4,8 @@
 //! `tandem/Assist-v0` play it.
 //!
 //! Each step the human proposes `a_H` for the current state; the encoder turns
-//! the last two steps of `(error, a_H, state)` into `z1`; the shared policy
+//! the last `n_h` steps of `(error, a_H, state)` into `z1` (the window rule
+//! of [`crate::window`]); the shared policy
 //! reads `features ++ z1 ++ onehot(a_H + 1)`. The error is measured against
 //! the Stage I policy, the surrogate optimum.
 
@@ -17,7 +18,7 @@ use tandem_env::{
 };
 
 use crate::fused::Tape;
-use crate::{ActorCritic, Cvae, Features, WindowStep, error_class};
+use crate::{ActorCritic, Cvae, ErrorClass, Features, History, PAPER_HISTORY, WindowStep};
 
 /// How `z1` reaches the policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -65,7 +66,7 @@ pub struct Seat {
     /// The randomness of the human and of the override.
     pub rng: ChaCha8Rng,
     pending: HumanAction,
-    previous: Option<WindowStep>,
+    history: History,
     z1: [f32; Z1_LEN],
     metrics: EpisodeMetrics,
 }
@@ -78,7 +79,7 @@ impl Seat {
             human,
             rng,
             pending: None,
-            previous: None,
+            history: History::new(PAPER_HISTORY),
             z1: [0.0; Z1_LEN],
             metrics: EpisodeMetrics::default(),
         }
@@ -89,7 +90,7 @@ impl Seat {
         self.world = GridWorld::new(*self.world.config(), layout);
         self.human = human;
         self.pending = None;
-        self.previous = None;
+        self.history.clear();
         self.z1 = [0.0; Z1_LEN];
         self.metrics = EpisodeMetrics::default();
     }
@@ -160,23 +161,23 @@ impl Observer {
         write_features(&seat.world, &mut self.grid_features);
         let optimum = greedy(&self.surrogate, &mut self.tape, &self.grid_features);
         let step = WindowStep {
-            error: error_class(human, optimum),
+            error: ErrorClass::of(human, optimum),
             human,
             features: self.grid_features.clone(),
         };
         if let Some(cvae) = &mut self.cvae {
-            let first = seat.previous.take().unwrap_or_else(|| WindowStep {
-                error: 3,
-                human: None,
-                features: step.features.clone(),
-            });
-            let z = cvae.encode(&[first, step.clone()]);
+            let history = cvae.spec().history;
+            if seat.history.len() != history {
+                seat.history = History::new(history);
+            }
+            seat.history.push(step);
+            let window = seat.history.window().unwrap_or_default();
+            let z = cvae.encode(&window);
             seat.z1 = match self.z1 {
                 Z1Mode::On => z,
                 Z1Mode::Zeroed => [0.0; Z1_LEN],
             };
         }
-        seat.previous = Some(step);
         write_assist_features(&seat.world, &seat.z1, human, out);
     }
 }

@@ -6,8 +6,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tandem_env::{Action, GridConfig, human_action_from_index};
 use tandem_models::{
-    ActorCritic, ActorCriticSpec, Cvae, CvaeSpec, Features, InputLayout, ModelError, Policy,
-    WindowStep, save_policy,
+    ActorCritic, ActorCriticSpec, Cvae, CvaeSpec, ErrorClass, Features, InputLayout, ModelError,
+    Policy, WindowStep, save_policy,
 };
 use tempfile::TempDir;
 
@@ -118,14 +118,45 @@ fn a_cvae_round_trips_and_is_not_a_policy() {
     assert_eq!(manifest.features.layout, InputLayout::CvaeWindow);
     assert_eq!(loaded.params(), cvae.params());
     let step = |a: i64, e: usize| WindowStep {
-        error: e,
+        error: ErrorClass::from_index(e).unwrap(),
         human: human_action_from_index(a).unwrap(),
         features: vec![0.5; 40],
     };
     let window = [step(-1, 3), step(2, 0)];
     assert_eq!(loaded.encode(&window), cvae.encode(&window));
     assert_ne!(cvae.encode(&window), cvae.encode(&[step(1, 1), step(0, 2)]));
+    // A trial's first step is padded with "no action" in its own state.
+    assert_eq!(
+        cvae.encode(&window[1..]),
+        cvae.encode(&[step(-1, 3), step(2, 0)])
+    );
     assert!(Policy::load(dir.path()).is_err(), "a cVAE is not a policy");
     let other = GridConfig { n_r: 4, ..grid };
     assert!(Cvae::load(dir.path(), &other).is_err());
+}
+
+#[test]
+fn a_cvae_over_a_longer_history_keeps_its_history_length() {
+    let grid = GridConfig::default();
+    let dir = TempDir::new().unwrap();
+    let spec = CvaeSpec::with_history(&grid, 16);
+    let mut cvae = Cvae::new(spec.clone(), &mut ChaCha8Rng::seed_from_u64(4));
+    cvae.save(dir.path(), &grid, serde_json::json!({}), BTreeMap::new())
+        .unwrap();
+    let (mut loaded, manifest) = Cvae::load(dir.path(), &grid).unwrap();
+    assert_eq!(loaded.spec(), &spec);
+    assert_eq!(manifest.features.len, 16 * (4 + 5 + 40));
+    let step = |a: i64, e: usize, f: f32| WindowStep {
+        error: ErrorClass::from_index(e).unwrap(),
+        human: human_action_from_index(a).unwrap(),
+        features: vec![f; 40],
+    };
+    let window: Vec<WindowStep> = (0..16)
+        .map(|i| step(i % 4, (i % 3) as usize, 0.1))
+        .collect();
+    assert_eq!(loaded.encode(&window), cvae.encode(&window));
+    // The oldest step is read: a window that differs only there differs.
+    let mut changed = window.clone();
+    changed[0] = step(-1, 3, 0.9);
+    assert_ne!(cvae.encode(&changed), cvae.encode(&window));
 }

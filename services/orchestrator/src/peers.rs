@@ -8,8 +8,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use tandem_env::{Action, GridConfig, GridWorld, HUMAN_ONEHOT_LEN, Z1_LEN, write_features};
-use tandem_models::Policy;
 use tandem_models::fused::Tape;
+use tandem_models::{MAX_HISTORY, PAPER_HISTORY, Policy};
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::{
@@ -158,6 +158,9 @@ pub struct ResolvedModel {
     /// Whether the policy reads `z1` and `a_H` (a shared policy) or only
     /// the grid (a Stage I policy).
     pub shared: bool,
+    /// The steps of history each encoding carries: the encoder's `n_h` when
+    /// the trial started (0 for a Stage I policy).
+    pub history: usize,
 }
 
 /// Everything a trial asks outside itself.
@@ -224,6 +227,7 @@ impl Peers {
                 )));
             }
         };
+        let mut history = 0;
         if shared {
             let encoder = self.encoder.as_ref().ok_or_else(|| {
                 Status::unavailable("a shared policy needs z1, and there is no encoder service")
@@ -233,11 +237,17 @@ impl Peers {
                 .await?
                 .into_inner();
             check_grid(&cvae, grid, "cVAE")?;
+            // An encoder from before the field existed reads the paper's 2.
+            history = match cvae.history_len as usize {
+                0 => PAPER_HISTORY,
+                n => n.min(MAX_HISTORY),
+            };
         }
         Ok(ResolvedModel {
             version: info.version,
             pin,
             shared,
+            history,
         })
     }
 

@@ -1,35 +1,46 @@
 //! Stage II: the cVAE from recorded trials (DESIGN §5), trained on `tch`.
 //!
-//! Each window is two consecutive steps of one trial (the first step of a
-//! trial is paired with a padding step: no action, error "none", the same
-//! state). The error is the human's angle to the surrogate optimal action of
-//! the Stage I policy. Inputs get white noise while training (the paper's
-//! "white noise for better training"); the loss is the reconstruction
-//! cross-entropy of both steps' error and action plus the KL to `N(0, I)`.
+//! Each window is the last `n_h` steps of one trial, the window rule of
+//! `tandem_models::History` (a trial's first steps are padded: no action,
+//! error "none", the first state). The error is the human's angle to the
+//! surrogate optimal action of the Stage I policy. Inputs get white noise
+//! while training (the paper's "white noise for better training"); the loss
+//! is the reconstruction cross-entropy of every step's error and action plus
+//! the KL to `N(0, I)`. With `balance` each epoch draws as many training
+//! windows of every human label (random trials are several times longer than
+//! an expert's, so unbalanced windows are mostly a random human's).
 
 mod probe;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use crate::tch_ref::to_vec;
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tandem_env::human::GreedyPolicy;
 use tandem_env::{GridConfig, HumanAction, human_action_from_index};
 use tandem_models::fused::Mlp;
 use tandem_models::{
-    ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, HISTORY, WindowStep, error_class,
+    ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, ErrorClass, History, MAX_HISTORY, PAPER_HISTORY,
+    WindowStep, action_class,
 };
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
 use crate::record::{StepRecord, trials};
 
-pub use probe::{ProbeReport, encode_windows, linear_probe, metrics, probe};
+pub use probe::{ProbeReport, encode_windows, metrics, probe};
 
-/// Stage II settings (the paper's: lr 5e-4, batch 5, 70/30 split).
+/// The history length Stage II trains with unless told: the paper's, which
+/// the probe sweep in the README's "What z1 knows" kept (with the
+/// reconstruction objective a longer window makes the likelihood-ratio
+/// reference better and the trained z1 no better).
+pub const DEFAULT_HISTORY: usize = PAPER_HISTORY;
+
+/// Stage II settings (the paper's: lr 5e-4, batch 5, 70/30 split; its
+/// `n_h = 2` is `history: 2`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CvaeConfig {
@@ -50,6 +61,10 @@ pub struct CvaeConfig {
     /// Where libtorch trains: `cpu` (the default, and the fastest at batch
     /// 5), `cuda`, or `auto` (CUDA when a GPU is present).
     pub device: String,
+    /// Steps of history per window, `n_h` (1..=64; the paper's is 2).
+    pub history: usize,
+    /// Draw as many training windows of every human label each epoch.
+    pub balance: bool,
 }
 
 impl Default for CvaeConfig {
@@ -63,6 +78,20 @@ impl Default for CvaeConfig {
             kl_weight: 1.0,
             seed: 0,
             device: "cpu".to_owned(),
+            history: DEFAULT_HISTORY,
+            balance: true,
+        }
+    }
+}
+
+impl CvaeConfig {
+    /// The paper's Stage II: `n_h = 2`, windows as they come (the default
+    /// draws as many windows of every human).
+    pub fn paper() -> Self {
+        Self {
+            history: PAPER_HISTORY,
+            balance: false,
+            ..Self::default()
         }
     }
 }
@@ -70,12 +99,16 @@ impl Default for CvaeConfig {
 /// Windows built from recorded trials.
 #[derive(Debug, Clone)]
 pub struct Windows {
+    /// Steps per window, `n_h`.
+    pub history: usize,
     /// Encoder inputs, `n × encoder_inputs`.
     pub inputs: Vec<f32>,
-    /// Decoder conditions (both steps' grid features), `n × 2F`.
+    /// Decoder conditions (every step's grid features), `n × n_h·F`.
     pub states: Vec<f32>,
-    /// Targets: error and action class of each step, `n × 4`.
+    /// Targets: error and action class of each step, `n × 2·n_h`.
     pub targets: Vec<i64>,
+    /// How many of each window's first steps are padding (a trial's start).
+    pub padding: Vec<usize>,
     /// Index of each window's trial in `trials`.
     pub trial: Vec<usize>,
     /// Trial identifiers.
@@ -93,6 +126,17 @@ impl Windows {
     /// Whether there are no windows.
     pub fn is_empty(&self) -> bool {
         self.trial.is_empty()
+    }
+
+    /// The error class of step `step` (0 = oldest) of window `i`.
+    pub fn error(&self, i: usize, step: usize) -> ErrorClass {
+        let class = self.targets[i * 2 * self.history + 2 * step] as usize;
+        ErrorClass::from_index(class).unwrap_or(ErrorClass::NoAction)
+    }
+
+    /// The action class (0 none, `a + 1`) of step `step` of window `i`.
+    pub fn action(&self, i: usize, step: usize) -> usize {
+        self.targets[i * 2 * self.history + 2 * step + 1] as usize
     }
 }
 
@@ -112,6 +156,17 @@ pub enum CvaeError {
     /// The device is unknown or absent.
     #[error("device {0:?}: expected cpu, cuda (with a GPU present) or auto")]
     Device(String),
+    /// The history length is out of range.
+    #[error("history {0}: expected 1..={MAX_HISTORY} steps")]
+    History(usize),
+    /// The windows were built for another history than the configuration's.
+    #[error("the windows hold {windows} steps, the configuration asks for {config}")]
+    HistoryMismatch {
+        /// The configuration's history.
+        config: usize,
+        /// The windows'.
+        windows: usize,
+    },
     /// Too little data to split into training and validation trials.
     #[error("need at least 2 trials to split into training and validation, got {0}")]
     TooFewTrials(usize),
@@ -120,16 +175,22 @@ pub enum CvaeError {
     Torch(#[from] tch::TchError),
 }
 
-/// Builds the windows, labelling errors with the surrogate's greedy action.
+/// Builds the windows of `history` steps, labelling errors with the
+/// surrogate's greedy action.
 ///
 /// # Errors
-/// [`CvaeError::BadRecord`] for records that do not fit `grid`.
+/// [`CvaeError::BadRecord`] for records that do not fit `grid`,
+/// [`CvaeError::History`] for a history out of range.
 pub fn build_windows(
     grid: &GridConfig,
     records: &[StepRecord],
     surrogate: &mut dyn GreedyPolicy,
+    history: usize,
 ) -> Result<Windows, CvaeError> {
-    let spec = CvaeSpec::paper(grid);
+    if !(1..=MAX_HISTORY).contains(&history) {
+        return Err(CvaeError::History(history));
+    }
+    let spec = CvaeSpec::with_history(grid, history);
     let f = grid.feature_len();
     let trial_ids = trials(records);
     let trial_index: HashMap<&str, usize> = trial_ids
@@ -138,12 +199,14 @@ pub fn build_windows(
         .map(|(i, t)| (t.as_str(), i))
         .collect();
     let mut labels = vec![String::new(); trial_ids.len()];
-    let mut previous: Vec<Option<WindowStep>> = vec![None; trial_ids.len()];
+    let mut histories = vec![History::new(history); trial_ids.len()];
     let cvae = Cvae::new(spec.clone(), &mut ChaCha8Rng::seed_from_u64(0));
     let mut out = Windows {
+        history,
         inputs: Vec::new(),
         states: Vec::new(),
         targets: Vec::new(),
+        padding: Vec::new(),
         trial: Vec::new(),
         trials: trial_ids.clone(),
         labels: Vec::new(),
@@ -169,32 +232,28 @@ pub fn build_windows(
         let mut features = vec![0.0; f];
         r.observation().write_features(grid, &mut features);
         let surrogate_action = surrogate.greedy(&features);
-        let step = WindowStep {
-            error: error_class(human, surrogate_action),
-            human,
-            features,
-        };
         let t = trial_index[r.trial.as_str()];
         labels[t] = r.human.clone();
-        let first = previous[t].take().unwrap_or_else(|| WindowStep {
-            error: 3,
-            human: None,
-            features: step.features.clone(),
+        let trial_history = &mut histories[t];
+        trial_history.push(WindowStep {
+            error: ErrorClass::of(human, surrogate_action),
+            human,
+            features,
         });
-        let window = [first, step];
+        let window = trial_history
+            .window()
+            .unwrap_or_else(|| unreachable!("a step was just pushed"));
         cvae.write_window(&window, &mut row);
         out.inputs.extend_from_slice(&row);
         for s in &window {
             out.states.extend_from_slice(&s.features);
         }
         for s in &window {
-            out.targets.push(s.error as i64);
-            out.targets
-                .push(s.human.map_or(0, |a| a.index() as i64 + 1));
+            out.targets.push(s.error.index() as i64);
+            out.targets.push(action_class(s.human) as i64);
         }
+        out.padding.push(trial_history.padding());
         out.trial.push(t);
-        let [_, step] = window;
-        previous[t] = Some(step);
     }
     out.labels = labels;
     Ok(out)
@@ -290,10 +349,8 @@ impl TchCvae {
         let logits = Self::mlp(&self.decoder, &Tensor::cat(&[s, &z], 1));
         let mut recon = Tensor::zeros([], (Kind::Float, x.device()));
         let mut col = 0i64;
-        for (head, classes) in [ERROR_CLASSES, ACTION_CLASSES, ERROR_CLASSES, ACTION_CLASSES]
-            .into_iter()
-            .enumerate()
-        {
+        let heads = (0..spec.history).flat_map(|_| [ERROR_CLASSES, ACTION_CLASSES]);
+        for (head, classes) in heads.enumerate() {
             let part = logits.narrow(1, col, classes as i64);
             let target = y.narrow(1, head as i64, 1).squeeze_dim(1);
             recon += part.cross_entropy_for_logits(&target);
@@ -321,6 +378,29 @@ impl TchCvae {
                 .copy_from_slice(&to_vec(b));
         }
     }
+}
+
+/// The windows `idx` grouped by their trial's human label.
+fn windows_by_label(windows: &Windows, idx: &[usize]) -> Vec<Vec<usize>> {
+    let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for &i in idx {
+        groups
+            .entry(windows.labels[windows.trial[i]].as_str())
+            .or_default()
+            .push(i);
+    }
+    groups.into_values().collect()
+}
+
+/// `total` windows drawn with replacement, as many from every group.
+fn balanced_draw(groups: &[Vec<usize>], total: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let per_group = total.div_ceil(groups.len().max(1));
+    let mut out = Vec::with_capacity(per_group * groups.len());
+    for g in groups {
+        out.extend((0..per_group).map(|_| g[rng.random_range(0..g.len())]));
+    }
+    out.shuffle(rng);
+    out
 }
 
 /// Rows `idx` of a row-major `[n × width]` buffer as a tensor on `device`.
@@ -363,6 +443,12 @@ pub fn train_cvae(
     if n_trials < 2 {
         return Err(CvaeError::TooFewTrials(n_trials));
     }
+    if config.history != windows.history {
+        return Err(CvaeError::HistoryMismatch {
+            config: config.history,
+            windows: windows.history,
+        });
+    }
     let device = device(&config.device)?;
     tch::manual_seed(config.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
@@ -377,15 +463,19 @@ pub fn train_cvae(
     let (train_idx, val_idx): (Vec<usize>, Vec<usize>) =
         (0..windows.len()).partition(|&i| train_trials[windows.trial[i]]);
 
-    let spec = CvaeSpec::paper(grid);
+    let spec = CvaeSpec::with_history(grid, windows.history);
     let mut cvae = Cvae::new(spec.clone(), &mut rng);
     let net = TchCvae::new(&cvae, device);
     let mut opt = nn::Adam::default().build(&net.vs, config.learning_rate)?;
-    let (xw, sw) = (spec.encoder_inputs(), HISTORY * spec.grid_features);
+    let (xw, sw, yw) = (
+        spec.encoder_inputs(),
+        spec.history * spec.grid_features,
+        2 * spec.history,
+    );
     let val = (
         gather(&windows.inputs, xw, &val_idx, device),
         gather(&windows.states, sw, &val_idx, device),
-        gather(&windows.targets, 2 * HISTORY, &val_idx, device),
+        gather(&windows.targets, yw, &val_idx, device),
     );
     let val_loss = |net: &TchCvae| -> f64 {
         tch::no_grad(|| {
@@ -396,15 +486,20 @@ pub fn train_cvae(
     let initial_val_loss = val_loss(&net);
     let mut train_curve = Vec::with_capacity(config.epochs);
     let mut val_curve = Vec::with_capacity(config.epochs);
+    let by_label = windows_by_label(windows, &train_idx);
     let mut shuffled = train_idx.clone();
     for epoch in 0..config.epochs {
-        shuffled.shuffle(&mut rng);
+        if config.balance {
+            shuffled = balanced_draw(&by_label, train_idx.len(), &mut rng);
+        } else {
+            shuffled.shuffle(&mut rng);
+        }
         let mut total = 0.0;
         let mut batches = 0usize;
         for batch in shuffled.chunks(config.batch_size) {
             let x = gather(&windows.inputs, xw, batch, device);
             let s = gather(&windows.states, sw, batch, device);
-            let y = gather(&windows.targets, 2 * HISTORY, batch, device);
+            let y = gather(&windows.targets, yw, batch, device);
             let x = &x + x.randn_like() * config.noise_std;
             let s = &s + s.randn_like() * config.noise_std;
             let loss = net.loss(&spec, &x, &s, &y, true, config.kl_weight);

@@ -2,6 +2,8 @@
 //! agent (or the planner), the stand-in's action when a peer cannot be
 //! reached, and, for a client actor, the decision for each possible key.
 
+use std::collections::VecDeque;
+
 use futures_util::future::try_join_all;
 use tandem_env::{
     Action, HumanAction, Z1_LEN, assist_feature_len, write_assist_features, write_features,
@@ -29,7 +31,7 @@ impl Runner {
     pub(super) async fn decide(
         &self,
         human: HumanAction,
-        previous: &Option<v1::HistoryStep>,
+        past: &VecDeque<v1::HistoryStep>,
         current: &v1::HistoryStep,
     ) -> Result<Decision, tonic::Status> {
         match &self.agent {
@@ -50,8 +52,8 @@ impl Runner {
                     .await
             }
             AgentSource::Model(model) => {
-                let mut history = Vec::with_capacity(2);
-                history.extend(previous.iter().cloned());
+                let mut history = Vec::with_capacity(past.len() + 1);
+                history.extend(past.iter().cloned());
                 history.push(v1::HistoryStep {
                     human_action: human_to_wire(human) as i32,
                     ..current.clone()
@@ -103,7 +105,7 @@ impl Runner {
     /// Decisions for each possible proposal, indexed by `a_H + 1`.
     pub(super) async fn decide_all(
         &self,
-        previous: &Option<v1::HistoryStep>,
+        past: &VecDeque<v1::HistoryStep>,
         current: &v1::HistoryStep,
     ) -> Result<Vec<Decision>, tonic::Status> {
         let candidates: Vec<HumanAction> =
@@ -112,13 +114,13 @@ impl Runner {
             try_join_all(
                 candidates
                     .into_iter()
-                    .map(|h| self.decide(h, previous, current)),
+                    .map(|h| self.decide(h, past, current)),
             )
             .await
         } else {
             // The agent's action does not depend on the proposal; a
             // stand-in's may.
-            let d = self.decide(None, previous, current).await?;
+            let d = self.decide(None, past, current).await?;
             if d.degraded {
                 Ok(candidates
                     .into_iter()

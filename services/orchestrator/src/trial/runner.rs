@@ -1,5 +1,6 @@
 //! The task that runs a trial, tick by tick (see the module above).
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -84,7 +85,12 @@ impl Runner {
         let mut cancel = handle.cancel.subscribe();
         let mut tape = Tape::default();
         let mut metrics = EpisodeMetrics::default();
-        let mut previous: Option<v1::HistoryStep> = None;
+        // The steps before this one the encoder reads (its n_h − 1 last).
+        let kept = match &self.agent {
+            AgentSource::Model(m) => m.history.saturating_sub(1),
+            _ => 0,
+        };
+        let mut past: VecDeque<v1::HistoryStep> = VecDeque::with_capacity(kept);
         let mut client = ClientState {
             session: None,
             frames: None,
@@ -136,7 +142,7 @@ impl Runner {
                     started = Instant::now();
                     (
                         None,
-                        self.decide(None, &previous, &current)
+                        self.decide(None, &past, &current)
                             .instrument(step_span.clone())
                             .await,
                     )
@@ -149,14 +155,14 @@ impl Runner {
                     started = Instant::now();
                     (
                         a,
-                        self.decide(a, &previous, &current)
+                        self.decide(a, &past, &current)
                             .instrument(step_span.clone())
                             .await,
                     )
                 }
                 HumanSource::Client(_) => {
                     let options = self
-                        .decide_all(&previous, &current)
+                        .decide_all(&past, &current)
                         .instrument(step_span.clone())
                         .await;
                     let options = match options {
@@ -250,10 +256,15 @@ impl Runner {
                 }
             }
             tracing::trace!(trial = %handle.id, step = tick, micros = started.elapsed().as_micros() as u64, "step");
-            previous = Some(v1::HistoryStep {
-                human_action: human_to_wire(human) as i32,
-                ..current
-            });
+            if kept > 0 {
+                if past.len() == kept {
+                    past.pop_front();
+                }
+                past.push_back(v1::HistoryStep {
+                    human_action: human_to_wire(human) as i32,
+                    ..current
+                });
+            }
             tick += 1;
         };
         let ended_us = now_us();

@@ -65,7 +65,7 @@ pub struct StageOne {
 /// Stage II of one seed.
 #[derive(Debug)]
 pub struct StageTwo {
-    /// The cVAE on expert and random trials.
+    /// The cVAE on trials of all four presets.
     pub mixed: FinishedJob,
     /// The cVAE on the expert's trials only.
     pub expert: FinishedJob,
@@ -161,23 +161,23 @@ pub async fn run_seed(
         "seed {seed}: Stage II (recording trials, cVAE jobs)"
     ));
     let label = format!("seed-{seed}");
-    let expert_ids = platform
-        .record_trials(
-            Preset::Expert,
-            budget.trials_per_human,
-            seed * 10_000,
-            &label,
-        )
-        .await?;
-    let random_ids = platform
-        .record_trials(
-            Preset::Random,
-            budget.trials_per_human,
-            seed * 10_000 + 5_000,
-            &label,
-        )
-        .await?;
-    let all_ids: Vec<String> = expert_ids.iter().chain(&random_ids).cloned().collect();
+    // Every preset's trials, so the encoder sees (and the probe scores) a
+    // contrast between all four humans; Scenario 1's encoder keeps the
+    // paper's expert-only data.
+    let mut by_preset = Vec::with_capacity(Preset::ALL.len());
+    for (k, preset) in Preset::ALL.into_iter().enumerate() {
+        let ids = platform
+            .record_trials(
+                preset,
+                budget.trials_per_human,
+                seed * 10_000 + 2_500 * k as u64,
+                &label,
+            )
+            .await?;
+        by_preset.push((preset, ids));
+    }
+    let expert_ids = by_preset[0].1.clone();
+    let all_ids: Vec<String> = by_preset.into_iter().flat_map(|(_, ids)| ids).collect();
     let cvae_config = json!(CvaeConfig {
         epochs: budget.cvae_epochs,
         seed,
@@ -209,7 +209,7 @@ pub async fn run_seed(
     let (mut mixed_cvae, _) = Cvae::load(&mixed_dir, &grid)?;
     let (expert_cvae, _) = Cvae::load(&expert_dir, &grid)?;
     let records = platform.records(&all_ids).await?;
-    let windows = build_windows(&grid, &records, &mut surrogate)?;
+    let windows = build_windows(&grid, &records, &mut surrogate, mixed_cvae.spec().history)?;
     let z = encode_windows(&mut mixed_cvae, &windows);
     let (points, pca_share) = pca2(&z, mixed_cvae.spec().z_dim);
     let pca = points

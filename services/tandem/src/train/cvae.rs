@@ -7,7 +7,9 @@ use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
-use tandem_trainer::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
+use tandem_trainer::cvae::{
+    CvaeConfig, DEFAULT_HISTORY, ProbeReport, build_windows, metrics, train_cvae,
+};
 use tandem_trainer::record::StepRecord;
 use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
 
@@ -34,6 +36,12 @@ pub struct CvaeArgs {
     /// Where libtorch trains: cpu, cuda or auto.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Steps of history per window, `n_h` (1 to 64; the paper's is 2).
+    #[arg(long, default_value_t = DEFAULT_HISTORY)]
+    history: usize,
+    /// Train on windows as they come instead of as many of every human.
+    #[arg(long)]
+    unbalanced: bool,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -62,9 +70,17 @@ pub fn read_records(path: &Path) -> Result<Vec<StepRecord>> {
 struct Summary {
     trials: usize,
     windows: usize,
+    history: usize,
     initial_val_loss: f64,
     final_val_loss: f64,
-    probe_accuracy: Option<f64>,
+    /// The humans the probe tells apart.
+    classes: Vec<String>,
+    held_out_windows: usize,
+    /// Balanced accuracy on held-out trials: the trained z1 and its references.
+    probe_trained: Option<f64>,
+    probe_untrained: Option<f64>,
+    probe_raw_window: Option<f64>,
+    probe_likelihood_ratio: Option<f64>,
     out: String,
 }
 
@@ -79,17 +95,19 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
     let mut surrogate = Policy::load(&args.surrogate)
         .with_context(|| format!("loading surrogate {}", args.surrogate.display()))?;
     surrogate.manifest().check(&grid, InputLayout::Grid)?;
-    let windows = build_windows(&grid, &records, &mut surrogate)?;
     let config = CvaeConfig {
         epochs: args.epochs,
         seed: args.seed,
         device: args.device.clone(),
+        history: args.history,
+        balance: !args.unbalanced,
         ..CvaeConfig::default()
     };
+    let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;
     let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
         tracing::info!(epoch, train, val, "cvae epoch");
     })?;
-    let probes = ProbeReport::new(&mut trained, &windows, "expert");
+    let probes = ProbeReport::new(&mut trained, &windows);
     let training = serde_json::json!({ "stage": "cvae", "config": config, "data": args.data });
     trained
         .cvae
@@ -130,24 +148,38 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
     let summary = Summary {
         trials: windows.trials.len(),
         windows: windows.len(),
+        history: config.history,
         initial_val_loss: trained.initial_val_loss,
         final_val_loss: trained.val_loss.last().copied().unwrap_or(f64::NAN),
-        probe_accuracy: probes.trained,
+        classes: probes.classes.clone(),
+        held_out_windows: probes.held_out_windows,
+        probe_trained: probes.trained,
+        probe_untrained: probes.untrained,
+        probe_raw_window: probes.raw_window,
+        probe_likelihood_ratio: probes.likelihood_ratio,
         out: args.out.display().to_string(),
     };
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
+        let show = |p: Option<f64>| p.map_or("n/a".to_owned(), |p| format!("{p:.3}"));
         println!(
-            "Stage II: {} windows from {} trials; validation loss {:.3} -> {:.3}; expert-vs-random probe {}; saved to {}",
+            "Stage II: {} windows of {} steps from {} trials; validation loss {:.3} -> {:.3}; saved to {}",
             summary.windows,
+            summary.history,
             summary.trials,
             summary.initial_val_loss,
             summary.final_val_loss,
-            probes
-                .trained
-                .map_or("n/a".to_owned(), |p| format!("{p:.3}")),
             summary.out
+        );
+        println!(
+            "who the human is ({}), balanced accuracy on {} held-out windows: z1 {}, untrained encoder {}, raw window {}, likelihood ratio {}",
+            summary.classes.join(" / "),
+            summary.held_out_windows,
+            show(probes.trained),
+            show(probes.untrained),
+            show(probes.raw_window),
+            show(probes.likelihood_ratio),
         );
     }
     Ok(())

@@ -1,28 +1,31 @@
-//! What the trained encoder knows: linear probes of z1 against the human
-//! and the error classes, beside an untrained encoder's (Stage II's report).
+//! What the trained encoder knows (DESIGN §5): a probe of who the human is
+//! (one class per human label, the four presets in the reproduction) read
+//! from `z1`, scored by **balanced** accuracy on held-out trials, beside
+//! three references — an untrained encoder of the same shape, the raw
+//! window, and a likelihood-ratio classifier that knows the presets'
+//! definitions (the best any encoder of that history could do).
+//!
+//! Balanced accuracy is the mean of the per-class recalls: human types differ
+//! in trial length (a random human's trial is several times an expert's), so
+//! plain accuracy rewards the majority guess. The probe itself is a
+//! multinomial logistic regression fitted on the training trials' windows
+//! with class weights that make every class count alike.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tandem_models::{Cvae, ERROR_CLASSES, HISTORY};
+use tandem_env::Action;
+use tandem_env::human::Preset;
+use tandem_models::{ACTION_CLASSES, Cvae, ERROR_CLASSES, ErrorClass};
 
 use super::*;
 
-/// Accuracy of a logistic-regression probe on `z1` telling windows of humans
-/// whose label contains `positive` from the others, trained on the training
-/// trials' windows and scored on the validation trials'. `None` when either
-/// side lacks one of the classes.
-pub fn linear_probe(trained: &mut CvaeTrained, windows: &Windows, positive: &str) -> Option<f64> {
-    let z = encode_windows(&mut trained.cvae, windows);
-    probe(
-        &z,
-        trained.cvae.spec().z_dim,
-        windows,
-        &trained.train_trials,
-        positive,
-    )
-}
+/// Seed of the untrained reference encoder.
+pub(crate) const UNTRAINED_SEED: u64 = 0x5EED;
+
+/// Passes of full-batch gradient descent the probe's regression takes.
+const PROBE_ITERATIONS: usize = 1_000;
 
 /// `z1` (the encoder's mean) of every window, row-major `n × z_dim`.
 pub fn encode_windows(cvae: &mut Cvae, windows: &Windows) -> Vec<f32> {
@@ -31,27 +34,29 @@ pub fn encode_windows(cvae: &mut Cvae, windows: &Windows) -> Vec<f32> {
     z
 }
 
-/// What a linear probe reads, beside the trained `z1`: the references that
-/// say whether `z1` carries anything about who the human is.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The probe's balanced accuracy on the trained encoder's `z1` and on its
+/// three references, all on the same held-out trials.
+#[derive(Debug, Clone, PartialEq)]
 pub struct ProbeReport {
+    /// The classes told apart (human labels, sorted).
+    pub classes: Vec<String>,
+    /// Held-out windows scored.
+    pub held_out_windows: usize,
     /// On the trained encoder's `z1`.
     pub trained: Option<f64>,
     /// On the `z1` of an untrained encoder of the same shape.
     pub untrained: Option<f64>,
-    /// On the window's raw error classes (one-hot, both steps).
-    pub error_classes: Option<f64>,
-    /// On the trained `z1` averaged over the last 5 windows of the trial (a
-    /// longer history through the same `n_h = 2` encoder).
-    pub mean_z1_5: Option<f64>,
-    /// The same over the last 10 windows.
-    pub mean_z1_10: Option<f64>,
+    /// On the raw window's error and action classes (one-hot, every step).
+    pub raw_window: Option<f64>,
+    /// The likelihood-ratio classifier over the window's error classes with
+    /// the presets' definitions; `None` when a label is not a preset.
+    pub likelihood_ratio: Option<f64>,
 }
 
 impl ProbeReport {
-    /// Probes `positive` against the rest with the trained encoder and the
-    /// references.
-    pub fn new(trained: &mut CvaeTrained, windows: &Windows, positive: &str) -> Self {
+    /// Probes who the human is from the trained encoder and the references,
+    /// fitted on `trained.train_trials` and scored on the other trials.
+    pub fn new(trained: &mut CvaeTrained, windows: &Windows) -> Self {
         let z_dim = trained.cvae.spec().z_dim;
         let split = &trained.train_trials;
         let z = encode_windows(&mut trained.cvae, windows);
@@ -60,36 +65,27 @@ impl ProbeReport {
             &mut ChaCha8Rng::seed_from_u64(UNTRAINED_SEED),
         );
         let untrained = encode_windows(&mut fresh, windows);
-        let errors = error_onehots(windows);
+        let raw_dim = windows.history * (ERROR_CLASSES + ACTION_CLASSES);
+        let held_out = (0..windows.len())
+            .filter(|&i| !split[windows.trial[i]])
+            .count();
         Self {
-            trained: probe(&z, z_dim, windows, split, positive),
-            untrained: probe(&untrained, z_dim, windows, split, positive),
-            error_classes: probe(&errors, 2 * ERROR_CLASSES, windows, split, positive),
-            mean_z1_5: probe(
-                &running_mean(&z, z_dim, windows, 5),
-                z_dim,
-                windows,
-                split,
-                positive,
-            ),
-            mean_z1_10: probe(
-                &running_mean(&z, z_dim, windows, 10),
-                z_dim,
-                windows,
-                split,
-                positive,
-            ),
+            classes: classes(windows),
+            held_out_windows: held_out,
+            trained: probe(&z, z_dim, windows, split),
+            untrained: probe(&untrained, z_dim, windows, split),
+            raw_window: probe(&raw_window(windows), raw_dim, windows, split),
+            likelihood_ratio: likelihood_ratio(windows, split),
         }
     }
 
     /// The manifest's metric names and values (absent probes left out).
     pub fn metrics(&self) -> Vec<(&'static str, f64)> {
         [
-            ("probe_accuracy_expert_vs_random", self.trained),
-            ("probe_untrained_expert_vs_random", self.untrained),
-            ("probe_error_classes_expert_vs_random", self.error_classes),
-            ("probe_mean_z1_5_expert_vs_random", self.mean_z1_5),
-            ("probe_mean_z1_10_expert_vs_random", self.mean_z1_10),
+            ("probe_balanced_accuracy", self.trained),
+            ("probe_untrained", self.untrained),
+            ("probe_raw_window", self.raw_window),
+            ("probe_likelihood_ratio", self.likelihood_ratio),
         ]
         .into_iter()
         .filter_map(|(k, v)| v.map(|v| (k, v)))
@@ -97,101 +93,247 @@ impl ProbeReport {
     }
 }
 
-/// Seed of the untrained reference encoder.
-pub(super) const UNTRAINED_SEED: u64 = 0x5EED;
+/// The distinct human labels of `windows`' trials, sorted.
+fn classes(windows: &Windows) -> Vec<String> {
+    let mut labels: Vec<String> = windows.labels.clone();
+    labels.sort();
+    labels.dedup();
+    labels
+}
 
-/// One-hot error classes of both steps of every window.
-pub(super) fn error_onehots(windows: &Windows) -> Vec<f32> {
-    let mut out = vec![0.0f32; windows.len() * 2 * ERROR_CLASSES];
+/// One-hot error and action classes of every step of every window.
+fn raw_window(windows: &Windows) -> Vec<f32> {
+    let width = ERROR_CLASSES + ACTION_CLASSES;
+    let dim = windows.history * width;
+    let mut out = vec![0.0f32; windows.len() * dim];
     for i in 0..windows.len() {
-        for step in 0..HISTORY {
-            let class = windows.targets[i * 2 * HISTORY + 2 * step] as usize;
-            out[i * 2 * ERROR_CLASSES + step * ERROR_CLASSES + class] = 1.0;
+        for step in 0..windows.history {
+            let row = &mut out[i * dim + step * width..i * dim + (step + 1) * width];
+            row[windows.error(i, step).index()] = 1.0;
+            row[ERROR_CLASSES + windows.action(i, step)] = 1.0;
         }
     }
     out
 }
 
-/// Each window's `z` averaged with the previous `k − 1` windows of its
-/// trial (fewer at a trial's start); windows are in step order per trial.
-pub(super) fn running_mean(z: &[f32], dim: usize, windows: &Windows, k: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; z.len()];
-    let mut recent: HashMap<usize, Vec<usize>> = HashMap::new();
-    for i in 0..windows.len() {
-        let last = recent.entry(windows.trial[i]).or_default();
-        last.push(i);
-        if last.len() > k {
-            last.remove(0);
-        }
-        for &j in last.iter() {
-            for d in 0..dim {
-                out[i * dim + d] += z[j * dim + d] / last.len() as f32;
-            }
-        }
-    }
-    out
+/// Each window's class index in [`classes`].
+fn class_of(windows: &Windows) -> (Vec<String>, Vec<usize>) {
+    let classes = classes(windows);
+    let index: BTreeMap<&str, usize> = classes
+        .iter()
+        .enumerate()
+        .map(|(k, c)| (c.as_str(), k))
+        .collect();
+    let of = (0..windows.len())
+        .map(|i| index[windows.labels[windows.trial[i]].as_str()])
+        .collect();
+    (classes, of)
 }
 
-/// Accuracy of a logistic-regression probe on row-major `features` (`dim`
-/// wide) telling windows of humans whose label contains `positive` from the
-/// others, trained on the windows of the trials `train_trials` marks and
-/// scored on the rest. `None` when either side lacks one of the classes.
+/// Mean per-class recall of `predicted` against `truth` over `windows`;
+/// `None` when a class has no window there.
+fn balanced_accuracy(
+    truth: &[usize],
+    predicted: impl Fn(usize) -> usize,
+    windows: &[usize],
+    classes: usize,
+) -> Option<f64> {
+    let mut seen = vec![0usize; classes];
+    let mut right = vec![0usize; classes];
+    for &i in windows {
+        seen[truth[i]] += 1;
+        if predicted(i) == truth[i] {
+            right[truth[i]] += 1;
+        }
+    }
+    if seen.contains(&0) {
+        return None;
+    }
+    let recall: f64 = right
+        .iter()
+        .zip(&seen)
+        .map(|(&r, &n)| r as f64 / n as f64)
+        .sum();
+    Some(recall / classes as f64)
+}
+
+/// Balanced accuracy of a class-weighted multinomial logistic regression on
+/// row-major `features` (`dim` wide) telling the windows' human labels
+/// apart, fitted on the windows of the trials `train_trials` marks and
+/// scored on the rest. `None` with fewer than two labels or a label missing
+/// from either side.
 pub fn probe(
     features: &[f32],
     dim: usize,
     windows: &Windows,
     train_trials: &[bool],
-    positive: &str,
 ) -> Option<f64> {
-    let z = features;
-    let z_dim = dim;
-    let label = |i: usize| windows.labels[windows.trial[i]].contains(positive);
+    let (classes, truth) = class_of(windows);
+    let k = classes.len();
+    if k < 2 {
+        return None;
+    }
     let (train, test): (Vec<usize>, Vec<usize>) =
         (0..windows.len()).partition(|&i| train_trials[windows.trial[i]]);
-    for side in [&train, &test] {
-        let pos = side.iter().filter(|&&i| label(i)).count();
-        if pos == 0 || pos == side.len() {
-            return None;
-        }
-    }
-    // Standardise, then full-batch gradient descent on the logistic loss.
-    let mut mean = vec![0.0f64; z_dim];
-    let mut sd = vec![0.0f64; z_dim];
+    let mut per_class = vec![0usize; k];
     for &i in &train {
-        for k in 0..z_dim {
-            mean[k] += f64::from(z[i * z_dim + k]) / train.len() as f64;
-        }
+        per_class[truth[i]] += 1;
     }
+    if per_class.contains(&0) {
+        return None;
+    }
+    // Standardise on the training windows.
+    let mut mean = vec![0.0f64; dim];
+    let mut var = vec![0.0f64; dim];
     for &i in &train {
-        for k in 0..z_dim {
-            sd[k] += (f64::from(z[i * z_dim + k]) - mean[k]).powi(2) / train.len() as f64;
+        for d in 0..dim {
+            mean[d] += f64::from(features[i * dim + d]);
         }
     }
-    let feature =
-        |i: usize, k: usize| (f64::from(z[i * z_dim + k]) - mean[k]) / (sd[k].sqrt() + 1e-9);
-    let mut w = vec![0.0f64; z_dim + 1];
-    for _ in 0..2_000 {
-        let mut g = vec![0.0f64; z_dim + 1];
-        for &i in &train {
-            let logit = w[z_dim] + (0..z_dim).map(|k| w[k] * feature(i, k)).sum::<f64>();
-            let err = 1.0 / (1.0 + (-logit).exp()) - f64::from(u8::from(label(i)));
-            for (k, gk) in g.iter_mut().take(z_dim).enumerate() {
-                *gk += err * feature(i, k);
-            }
-            g[z_dim] += err;
-        }
-        for k in 0..=z_dim {
-            w[k] -= 0.5 * g[k] / train.len() as f64;
+    mean.iter_mut().for_each(|m| *m /= train.len() as f64);
+    for &i in &train {
+        for d in 0..dim {
+            var[d] += (f64::from(features[i * dim + d]) - mean[d]).powi(2);
         }
     }
-    let correct = test
+    let scale: Vec<f64> = var
         .iter()
-        .filter(|&&i| {
-            let logit = w[z_dim] + (0..z_dim).map(|k| w[k] * feature(i, k)).sum::<f64>();
-            (logit > 0.0) == label(i)
+        .map(|v| 1.0 / ((v / train.len() as f64).sqrt() + 1e-9))
+        .collect();
+    let row = |i: usize| -> Vec<f64> {
+        (0..dim)
+            .map(|d| (f64::from(features[i * dim + d]) - mean[d]) * scale[d])
+            .collect()
+    };
+    let train_rows: Vec<Vec<f64>> = train.iter().map(|&i| row(i)).collect();
+    // Every class weighs alike: a window's weight is 1 / (k · its class's
+    // share of the training windows).
+    let weight: Vec<f64> = per_class
+        .iter()
+        .map(|&n| train.len() as f64 / (k as f64 * n as f64))
+        .collect();
+    // w: k × (dim + 1), the last column the bias.
+    let mut w = vec![0.0f64; k * (dim + 1)];
+    let logits = |w: &[f64], x: &[f64]| -> Vec<f64> {
+        (0..k)
+            .map(|c| {
+                let wc = &w[c * (dim + 1)..(c + 1) * (dim + 1)];
+                wc[dim] + x.iter().zip(wc).map(|(a, b)| a * b).sum::<f64>()
+            })
+            .collect()
+    };
+    let mut grad = vec![0.0f64; w.len()];
+    for _ in 0..PROBE_ITERATIONS {
+        grad.fill(0.0);
+        for (x, &i) in train_rows.iter().zip(&train) {
+            let l = logits(&w, x);
+            let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let exp: Vec<f64> = l.iter().map(|v| (v - max).exp()).collect();
+            let sum: f64 = exp.iter().sum();
+            for c in 0..k {
+                let err = (exp[c] / sum - f64::from(u8::from(c == truth[i]))) * weight[truth[i]];
+                let g = &mut grad[c * (dim + 1)..(c + 1) * (dim + 1)];
+                for (gd, xd) in g.iter_mut().zip(x) {
+                    *gd += err * xd;
+                }
+                g[dim] += err;
+            }
+        }
+        for (wi, gi) in w.iter_mut().zip(&grad) {
+            *wi -= 0.5 * gi / train.len() as f64;
+        }
+    }
+    let predict = |i: usize| {
+        let l = logits(&w, &row(i));
+        (0..k)
+            .max_by(|&a, &b| l[a].total_cmp(&l[b]))
+            .unwrap_or_default()
+    };
+    balanced_accuracy(&truth, predict, &test, k)
+}
+
+/// How the exact planner's action (which the expert-based presets follow)
+/// lies to the surrogate's (against which the errors are measured): the
+/// shares of aligned, perpendicular and opposite, read off the training
+/// trials of the human labelled `expert`, whose every action is the
+/// planner's (one pseudo-count each; all aligned without such trials).
+fn planner_offsets(windows: &Windows, train_trials: &[bool]) -> [f64; 3] {
+    let mut counts = [1.0f64; 3];
+    let mut any = false;
+    let last = windows.history - 1;
+    for i in 0..windows.len() {
+        let t = windows.trial[i];
+        if train_trials[t] && windows.labels[t] == Preset::Expert.name() {
+            if let Some(k) = [
+                ErrorClass::Aligned,
+                ErrorClass::Perpendicular,
+                ErrorClass::Opposite,
+            ]
+            .iter()
+            .position(|&e| e == windows.error(i, last))
+            {
+                counts[k] += 1.0;
+                any = true;
+            }
+        }
+    }
+    if !any {
+        return [1.0, 0.0, 0.0];
+    }
+    let total: f64 = counts.iter().sum();
+    counts.map(|c| c / total)
+}
+
+/// The probability of an error class (against the surrogate) under
+/// `preset`'s definition ([`Preset::proposal_probability`]), with the
+/// planner's action at each of the three offsets from the surrogate's in
+/// the shares `offsets` (every direction is alike by symmetry, so the
+/// surrogate's action is taken to be `Left`).
+fn class_probability(preset: Preset, class: ErrorClass, offsets: &[f64; 3]) -> f64 {
+    let surrogate = Action::Left;
+    [Action::Left, Action::Front, Action::Right]
+        .into_iter()
+        .zip(offsets)
+        .map(|(planner, share)| {
+            let p: f64 = std::iter::once(None)
+                .chain(Action::ALL.map(Some))
+                .filter(|&a| ErrorClass::of(a, surrogate) == class)
+                .map(|a| preset.proposal_probability(a, Some(planner)))
+                .sum();
+            share * p
         })
-        .count();
-    Some(correct as f64 / test.len() as f64)
+        .sum()
+}
+
+/// Balanced accuracy of the likelihood-ratio classifier: each held-out
+/// window goes to the preset under whose definition its (unpadded) error
+/// classes are likeliest, with equal priors. `None` when a label is not a
+/// preset's name or a preset is missing from the held-out trials.
+fn likelihood_ratio(windows: &Windows, train_trials: &[bool]) -> Option<f64> {
+    let (classes, truth) = class_of(windows);
+    let presets: Vec<Preset> = classes
+        .iter()
+        .map(|c| c.parse().ok())
+        .collect::<Option<_>>()?;
+    let offsets = planner_offsets(windows, train_trials);
+    let log_p: Vec<[f64; ERROR_CLASSES]> = presets
+        .iter()
+        .map(|&p| ErrorClass::ALL.map(|e| class_probability(p, e, &offsets).max(1e-12).ln()))
+        .collect();
+    let test: Vec<usize> = (0..windows.len())
+        .filter(|&i| !train_trials[windows.trial[i]])
+        .collect();
+    let predict = |i: usize| {
+        let score = |k: usize| -> f64 {
+            (windows.padding[i]..windows.history)
+                .map(|step| log_p[k][windows.error(i, step).index()])
+                .sum()
+        };
+        (0..presets.len())
+            .max_by(|&a, &b| score(a).total_cmp(&score(b)).then(b.cmp(&a)))
+            .unwrap_or_default()
+    };
+    balanced_accuracy(&truth, predict, &test, presets.len())
 }
 
 /// Metrics for the manifest.
@@ -206,9 +348,53 @@ pub fn metrics(trained: &CvaeTrained, probes: &ProbeReport) -> BTreeMap<String, 
             "final_train_loss".to_owned(),
             trained.train_loss.last().copied().unwrap_or(f64::NAN),
         ),
+        ("history".to_owned(), trained.cvae.spec().history as f64),
     ]);
     for (k, v) in probes.metrics() {
         m.insert(k.to_owned(), v);
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_class_probabilities_follow_each_presets_definition() {
+        let aligned = [1.0, 0.0, 0.0];
+        let p = |preset, class| class_probability(preset, class, &aligned);
+        for preset in Preset::ALL {
+            let total: f64 = ErrorClass::ALL.iter().map(|&e| p(preset, e)).sum();
+            assert!((total - 1.0).abs() < 1e-12, "{preset}: {total}");
+        }
+        // Medium: idle 0.2, then half the time a uniformly perturbed action.
+        assert!((p(Preset::Medium, ErrorClass::NoAction) - 0.2).abs() < 1e-12);
+        assert!((p(Preset::Medium, ErrorClass::Aligned) - 0.8 * 0.625).abs() < 1e-12);
+        assert!((p(Preset::Medium, ErrorClass::Perpendicular) - 0.8 * 0.25).abs() < 1e-12);
+        // Random: idle 0.3, then uniform.
+        assert!((p(Preset::Random, ErrorClass::Opposite) - 0.7 * 0.25).abs() < 1e-12);
+        assert_eq!(p(Preset::Expert, ErrorClass::Opposite), 0.0);
+        // Where the planner's action is perpendicular to the surrogate's, the
+        // expert's action shows as a 90° error, and the random human's
+        // errors do not move.
+        let tied = [0.0, 1.0, 0.0];
+        let q = |preset, class| class_probability(preset, class, &tied);
+        assert!((q(Preset::Expert, ErrorClass::Perpendicular) - 0.8).abs() < 1e-12);
+        assert_eq!(
+            q(Preset::Random, ErrorClass::Aligned),
+            p(Preset::Random, ErrorClass::Aligned)
+        );
+    }
+
+    #[test]
+    fn balanced_accuracy_is_the_mean_recall_not_the_share_right() {
+        // Nine windows of class 0, one of class 1; always guessing 0 is 90 %
+        // right but tells nothing: balanced accuracy 0.5.
+        let truth = [0, 0, 0, 0, 0, 0, 0, 0, 0, 1];
+        let all: Vec<usize> = (0..10).collect();
+        assert_eq!(balanced_accuracy(&truth, |_| 0, &all, 2), Some(0.5));
+        assert_eq!(balanced_accuracy(&truth, |i| truth[i], &all, 2), Some(1.0));
+        assert_eq!(balanced_accuracy(&truth, |_| 0, &all[..9], 2), None);
+    }
 }

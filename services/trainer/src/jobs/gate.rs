@@ -6,16 +6,17 @@
 
 use std::path::{Path, PathBuf};
 
-use tandem_env::human::Preset;
+use tandem_env::human::{GreedyPolicy, Preset};
 use tandem_env::{GridConfig, GuardRule};
 use tandem_models::{Cvae, Features, Policy};
 use tandem_proto::v1::{Evaluation, ModelVersion};
 use tandem_registry::{Promotion, Publication};
 
-use crate::cvae::{CvaeTrained, Windows, encode_windows, probe};
+use crate::cvae::{CvaeTrained, Windows, build_windows, encode_windows, probe};
 use crate::eval::distinct_layouts;
 use crate::humans::HumanSource;
 use crate::pretrain::{PretrainConfig, evaluate_policy};
+use crate::record::StepRecord;
 use crate::shaping::{Referee, Team, score, test_episodes};
 use crate::shared::Setup;
 
@@ -149,35 +150,44 @@ pub fn pretrain(
     })
 }
 
-/// Stage II: the linear probe's accuracy telling expert windows from the
-/// others on the job's validation trials, from the candidate's `z1` and from
-/// the live encoder's.
+/// Stage II: the probe's balanced accuracy telling the job's humans apart
+/// on its validation trials, from the candidate's `z1` and from the live
+/// encoder's (over windows of the live encoder's own history, built from
+/// the same records, so both are scored on the same trials).
 pub fn cvae(
     name: &str,
     grid: &GridConfig,
     trained: &CvaeTrained,
-    windows: &Windows,
+    data: StageTwoData<'_>,
     accuracy: Option<f64>,
     live: Option<&LiveModel>,
 ) -> Verdict {
-    Verdict::new(
-        name,
-        "probe_accuracy_expert_vs_random",
-        accuracy,
-        live,
-        |dir| {
-            let (mut cvae, _) = Cvae::load(dir, grid).map_err(|e| e.to_string())?;
-            let z = encode_windows(&mut cvae, windows);
-            probe(
-                &z,
-                cvae.spec().z_dim,
-                windows,
-                &trained.train_trials,
-                "expert",
-            )
+    Verdict::new(name, "probe_balanced_accuracy", accuracy, live, |dir| {
+        let (mut cvae, _) = Cvae::load(dir, grid).map_err(|e| e.to_string())?;
+        let history = cvae.spec().history;
+        let rebuilt;
+        let windows = if history == data.windows.history {
+            data.windows
+        } else {
+            rebuilt = build_windows(grid, data.records, data.surrogate, history)
+                .map_err(|e| e.to_string())?;
+            &rebuilt
+        };
+        let z = encode_windows(&mut cvae, windows);
+        probe(&z, cvae.spec().z_dim, windows, &trained.train_trials)
             .ok_or_else(|| "the probe lacks a class".to_owned())
-        },
-    )
+    })
+}
+
+/// What a Stage II job trained on: its records, the windows built from them,
+/// and the surrogate that labelled their errors.
+pub struct StageTwoData<'a> {
+    /// The records.
+    pub records: &'a [StepRecord],
+    /// The candidate's windows.
+    pub windows: &'a Windows,
+    /// The surrogate optimum.
+    pub surrogate: &'a mut dyn GreedyPolicy,
 }
 
 /// The preset humans a Stage III gate plays with: the job's own presets, or

@@ -173,7 +173,7 @@ async fn run_cvae(
         let job = trainer;
         let mut surrogate = Policy::load(&surrogate_dir)?;
         let grid = grid_of(&surrogate);
-        let windows = build_windows(&grid, &records, &mut surrogate)?;
+        let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;
         let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
             job.report(JobProgress {
                 step: epoch as u64,
@@ -183,21 +183,19 @@ async fn run_cvae(
                 ..JobProgress::default()
             });
         })?;
-        let probes = ProbeReport::new(&mut trained, &windows, "expert");
+        let probes = ProbeReport::new(&mut trained, &windows);
         let mut m = metrics(&trained, &probes);
         m.insert("trials".to_owned(), trial_count as f64);
         m.insert("windows".to_owned(), windows.len() as f64);
         let training =
             serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
         trained.cvae.save(&out, &grid, training, m.clone())?;
-        let verdict = gate::cvae(
-            &name,
-            &grid,
-            &trained,
-            &windows,
-            probes.trained,
-            live.as_ref(),
-        );
+        let data = gate::StageTwoData {
+            records: &records,
+            windows: &windows,
+            surrogate: &mut surrogate,
+        };
+        let verdict = gate::cvae(&name, &grid, &trained, data, probes.trained, live.as_ref());
         Ok((m, verdict))
     })
     .await?;

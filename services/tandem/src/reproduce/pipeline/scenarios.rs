@@ -21,7 +21,7 @@ pub const HELD_OUT_SEED: u64 = 7;
 pub struct Budget {
     /// Stage I environment steps.
     pub pretrain_steps: u64,
-    /// Stage II recorded trials per human (expert and random).
+    /// Stage II recorded trials per human (each of the four presets).
     pub trials_per_human: usize,
     /// Stage II epochs.
     pub cvae_epochs: usize,
@@ -64,7 +64,7 @@ impl Budget {
 /// Which Stage II encoder a Stage III run reads `z1` from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoder {
-    /// Trained on expert and random trials.
+    /// Trained on trials of all four presets.
     Mixed,
     /// Trained on the expert's trials only (the paper's "fine-tuned to the
     /// expert human"; mismatched for a noisy human).

@@ -151,7 +151,7 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         .collect();
     plot_bands(
         &dir.join("stage2_loss.png"),
-        "Stage II: cVAE loss on expert + random trials (mean ± SD over seeds)",
+        "Stage II: cVAE loss on trials of all four humans (mean ± SD over seeds)",
         "epoch (from 0)",
         "loss (reconstruction + KL)",
         &[
@@ -166,34 +166,25 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         "![Stage II losses](stage2_loss.png) ([CSV](stage2_loss.csv))\n"
     )?;
     let probes = [
+        ("probe_balanced_accuracy", "trained encoder's z1"),
+        ("probe_untrained", "untrained encoder of the same shape"),
         (
-            "probe_accuracy_expert_vs_random",
-            "trained encoder's z1 (n_h = 2)",
+            "probe_raw_window",
+            "the raw window's error and action classes",
         ),
         (
-            "probe_untrained_expert_vs_random",
-            "untrained encoder of the same shape",
-        ),
-        (
-            "probe_error_classes_expert_vs_random",
-            "the window's raw error classes",
-        ),
-        (
-            "probe_mean_z1_5_expert_vs_random",
-            "trained z1 averaged over the last 5 windows",
-        ),
-        (
-            "probe_mean_z1_10_expert_vs_random",
-            "trained z1 averaged over the last 10 windows",
+            "probe_likelihood_ratio",
+            "likelihood-ratio classifier with the presets' definitions",
         ),
     ];
     let mut csv = Csv::create(dir, "stage2_probe.csv", &["seed", "probe", "accuracy"])?;
     writeln!(
         md,
-        "A linear probe (logistic regression) tells expert from random windows; trained on the cVAE's training trials, scored on its held-out trials. {} windows per seed.\n",
+        "A probe (multinomial logistic regression, classes weighted alike) tells the recorded humans apart from one window of {} steps; fitted on the cVAE's training trials, scored by **balanced** accuracy (the mean of the per-human recalls; chance is one over the number of humans) on its held-out trials. {} windows per seed.\n",
+        pm(&per_seed(runs, |r| r.stage2.mixed.metric("history")), 0),
         pm(&per_seed(runs, |r| r.stage2.windows as f64), 0)
     )?;
-    writeln!(md, "| probe on | accuracy |\n| --- | --- |")?;
+    writeln!(md, "| probe on | balanced accuracy |\n| --- | --- |")?;
     for (key, label) in probes {
         for r in runs {
             csv.row([
@@ -211,7 +202,7 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
     csv.finish()?;
     writeln!(
         md,
-        "\nThe encoder's n_h stays the paper's 2 (the platform's encoder, policy inputs and wire format are built for it); the longer-history rows average its z1 over more windows of the same trial — a longer history through the same encoder, not a retrained one.\n"
+        "\nThe references: an untrained encoder of the same shape (what the architecture gives for free), a probe on the raw window's error and action classes, and a likelihood-ratio classifier that knows the presets' definitions (idle and noise rates) and scores each window's error classes under each; the trained z1 earns its place only above the first and near the last.\n"
     )?;
     let mut csv = Csv::create(dir, "stage2_pca.csv", &["seed", "human", "pc1", "pc2"])?;
     for r in runs {

@@ -180,7 +180,7 @@ pub fn write(dir: &Path, info: &RunInfo, runs: &[SeedRun]) -> Result<Vec<Hypothe
             "stage1_return_ratio": r.stage1.held_out.return_ratio,
             "stage1_final_mean_reward": r.stage1.job.curve.last().map(|p| p.mean_reward),
             "stage2_final_val_loss": r.stage2.mixed.metric("final_val_loss"),
-            "stage2_probe": r.stage2.mixed.metric("probe_accuracy_expert_vs_random"),
+            "stage2_probe": r.stage2.mixed.metric("probe_balanced_accuracy"),
             "stage3_auc": SCENARIOS.iter().map(|s| (s.key, auc(&r.run(s.key).job.curve))).collect::<std::collections::BTreeMap<_, _>>(),
             "stage4_platform": r.stage4.platform.job.metrics,
         })).collect::<Vec<_>>(),
