@@ -54,7 +54,7 @@ impl Preset {
     pub fn build(self) -> Box<dyn Human> {
         let idle = self.idle();
         match self.noise() {
-            Some(p) if p == 0.0 => Box::new(Idle::new(idle, Expert::new())),
+            Some(0.0) => Box::new(Idle::new(idle, Expert::new())),
             Some(p) => Box::new(Idle::new(idle, Noisy::new(p, Expert::new()))),
             None => Box::new(Idle::new(idle, RandomHuman)),
         }
