@@ -27,7 +27,7 @@ use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
 use crate::manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
 use crate::window::{
-    ACTION_CLASSES, ERROR_CLASSES, MAX_HISTORY, PAPER_HISTORY, WindowStep, action_class, padded,
+    ACTION_CLASSES, ERROR_CLASSES, MAX_HISTORY, PAPER_HISTORY, WindowStep, action_class,
 };
 
 /// The shape of a cVAE.
@@ -155,16 +155,20 @@ impl Cvae {
 
     /// Writes the encoder input of the window ending with `steps` (the last
     /// 1..=`n_h` steps of a trial, oldest first; fewer are padded at the
-    /// front as [`padded`] does) into `out`.
+    /// front as [`crate::padded`] does, without copying them) into `out`.
     ///
     /// # Panics
     /// If `steps` is empty or longer than `n_h`, or features have the wrong
     /// length.
     pub fn write_window(&self, steps: &[WindowStep], out: &mut [f32]) {
-        let window = padded(steps, self.spec.history)
-            .unwrap_or_else(|| panic!("a window holds 1..={} steps", self.spec.history));
+        let n_h = self.spec.history;
+        let (Some(first), true) = (steps.first(), steps.len() <= n_h) else {
+            panic!("a window holds 1..={n_h} steps, not {}", steps.len());
+        };
+        let pad = WindowStep::padding(first);
+        let rows = std::iter::repeat_n(&pad, n_h - steps.len()).chain(steps);
         let step_len = self.spec.step_len();
-        for (step, row) in window.iter().zip(out.chunks_exact_mut(step_len)) {
+        for (step, row) in rows.zip(out.chunks_exact_mut(step_len)) {
             row.fill(0.0);
             row[step.error.index()] = 1.0;
             row[ERROR_CLASSES + action_class(step.human)] = 1.0;

@@ -171,8 +171,7 @@ impl Observer {
                 seat.history = History::new(history);
             }
             seat.history.push(step);
-            let window = seat.history.window().unwrap_or_default();
-            let z = cvae.encode(&window);
+            let z = cvae.encode(seat.history.steps());
             seat.z1 = match self.z1 {
                 Z1Mode::On => z,
                 Z1Mode::Zeroed => [0.0; Z1_LEN],

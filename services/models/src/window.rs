@@ -146,6 +146,12 @@ impl History {
         self.steps.clear();
     }
 
+    /// The steps kept (up to `n_h`, oldest first, unpadded): what
+    /// [`Cvae::write_window`](crate::Cvae::write_window) reads.
+    pub fn steps(&mut self) -> &[WindowStep] {
+        self.steps.make_contiguous()
+    }
+
     /// The window now: `n_h` steps, padded at the front; `None` before the
     /// first step.
     pub fn window(&self) -> Option<Vec<WindowStep>> {
@@ -206,6 +212,7 @@ mod tests {
         assert_eq!(h.padding(), 0);
         let features: Vec<f32> = w.iter().map(|s| s.features[0]).collect();
         assert_eq!(features, [3.0, 4.0, 5.0]);
+        assert_eq!(h.steps(), &w[..], "a full history is its own window");
         h.clear();
         assert!(h.is_empty());
         assert_eq!(padded(&[], 2), None);
