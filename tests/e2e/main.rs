@@ -18,6 +18,7 @@ mod browser_study;
 mod browser_support;
 mod config;
 mod faults;
+mod history;
 mod logins;
 mod metrics;
 mod promotion;

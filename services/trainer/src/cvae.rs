@@ -6,7 +6,8 @@
 //! surrogate optimal action of the Stage I policy. Inputs get white noise
 //! while training (the paper's "white noise for better training"); the loss
 //! is the reconstruction cross-entropy of every step's error and action plus
-//! the KL to `N(0, I)`. With `balance` each epoch draws as many training
+//! the KL to `N(0, I)` (or, with [`Objective::Predict`], of the trial's next
+//! `n_h` steps instead of the window's own). With `balance` each epoch draws as many training
 //! windows of every human label (random trials are several times longer than
 //! an expert's, so unbalanced windows are mostly a random human's).
 
@@ -39,6 +40,38 @@ pub use probe::{ProbeReport, encode_windows, metrics, probe};
 /// reference better and the trained z1 no better).
 pub const DEFAULT_HISTORY: usize = PAPER_HISTORY;
 
+/// What the decoder is asked to produce from `z1`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// The paper's: the errors and actions of the window `z1` was encoded
+    /// from, given its states.
+    #[default]
+    Reconstruct,
+    /// The errors and actions of the trial's next `n_h` steps, given their
+    /// states: what the window says of those steps is only who the human
+    /// is, so that is what `z1` must carry. Windows without `n_h` later
+    /// steps in their trial do not train.
+    Predict,
+}
+
+/// An objective name that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown objective {0:?}: expected reconstruct or predict")]
+pub struct UnknownObjective(pub String);
+
+impl std::str::FromStr for Objective {
+    type Err = UnknownObjective;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "reconstruct" => Ok(Objective::Reconstruct),
+            "predict" => Ok(Objective::Predict),
+            other => Err(UnknownObjective(other.to_owned())),
+        }
+    }
+}
+
 /// Stage II settings (the paper's: lr 5e-4, batch 5, 70/30 split; its
 /// `n_h = 2` is `history: 2`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -65,6 +98,8 @@ pub struct CvaeConfig {
     pub history: usize,
     /// Draw as many training windows of every human label each epoch.
     pub balance: bool,
+    /// What the decoder produces from `z1`.
+    pub objective: Objective,
 }
 
 impl Default for CvaeConfig {
@@ -80,6 +115,7 @@ impl Default for CvaeConfig {
             device: "cpu".to_owned(),
             history: DEFAULT_HISTORY,
             balance: true,
+            objective: Objective::Reconstruct,
         }
     }
 }
@@ -109,6 +145,8 @@ pub struct Windows {
     pub targets: Vec<i64>,
     /// How many of each window's first steps are padding (a trial's start).
     pub padding: Vec<usize>,
+    /// The window of the same trial ending `n_h` steps later, if any.
+    pub next: Vec<Option<usize>>,
     /// Index of each window's trial in `trials`.
     pub trial: Vec<usize>,
     /// Trial identifiers.
@@ -132,6 +170,25 @@ impl Windows {
     pub fn error(&self, i: usize, step: usize) -> ErrorClass {
         let class = self.targets[i * 2 * self.history + 2 * step] as usize;
         ErrorClass::from_index(class).unwrap_or(ErrorClass::NoAction)
+    }
+
+    /// The distinct human labels of the trials (sorted), and each window's
+    /// index among them.
+    pub fn classes(&self) -> (Vec<String>, Vec<usize>) {
+        let mut classes = self.labels.clone();
+        classes.sort();
+        classes.dedup();
+        let index: BTreeMap<&str, usize> = classes
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (c.as_str(), k))
+            .collect();
+        let of = self
+            .trial
+            .iter()
+            .map(|&t| index[self.labels[t].as_str()])
+            .collect();
+        (classes, of)
     }
 
     /// The action class (0 none, `a + 1`) of step `step` of window `i`.
@@ -167,6 +224,12 @@ pub enum CvaeError {
         /// The windows'.
         windows: usize,
     },
+    /// No training or no validation window has the steps its objective
+    /// decodes (trials shorter than `n_h + 1` steps, with `predict`).
+    #[error(
+        "no training or no validation window has a later window of its trial to predict: record longer trials or shorten the history"
+    )]
+    NoPairs,
     /// Too little data to split into training and validation trials.
     #[error("need at least 2 trials to split into training and validation, got {0}")]
     TooFewTrials(usize),
@@ -200,6 +263,7 @@ pub fn build_windows(
         .collect();
     let mut labels = vec![String::new(); trial_ids.len()];
     let mut histories = vec![History::new(history); trial_ids.len()];
+    let mut by_trial: Vec<Vec<usize>> = vec![Vec::new(); trial_ids.len()];
     let cvae = Cvae::new(spec.clone(), &mut ChaCha8Rng::seed_from_u64(0));
     let mut out = Windows {
         history,
@@ -207,6 +271,7 @@ pub fn build_windows(
         states: Vec::new(),
         targets: Vec::new(),
         padding: Vec::new(),
+        next: Vec::new(),
         trial: Vec::new(),
         trials: trial_ids.clone(),
         labels: Vec::new(),
@@ -253,7 +318,14 @@ pub fn build_windows(
             out.targets.push(action_class(s.human) as i64);
         }
         out.padding.push(trial_history.padding());
+        by_trial[t].push(out.trial.len());
         out.trial.push(t);
+    }
+    out.next = vec![None; out.trial.len()];
+    for indices in &by_trial {
+        for (&i, &later) in indices.iter().zip(indices.iter().skip(history)) {
+            out.next[i] = Some(later);
+        }
     }
     out.labels = labels;
     Ok(out)
@@ -380,16 +452,16 @@ impl TchCvae {
     }
 }
 
-/// The windows `idx` grouped by their trial's human label.
+/// The windows `idx` grouped by their trial's human label (labels without
+/// such a window left out).
 fn windows_by_label(windows: &Windows, idx: &[usize]) -> Vec<Vec<usize>> {
-    let mut groups: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    let (classes, of) = windows.classes();
+    let mut groups = vec![Vec::new(); classes.len()];
     for &i in idx {
-        groups
-            .entry(windows.labels[windows.trial[i]].as_str())
-            .or_default()
-            .push(i);
+        groups[of[i]].push(i);
     }
-    groups.into_values().collect()
+    groups.retain(|g| !g.is_empty());
+    groups
 }
 
 /// `total` windows drawn with replacement, as many from every group.
@@ -460,8 +532,20 @@ pub fn train_cvae(
     for &t in &order[..n_train] {
         train_trials[t] = true;
     }
-    let (train_idx, val_idx): (Vec<usize>, Vec<usize>) =
-        (0..windows.len()).partition(|&i| train_trials[windows.trial[i]]);
+    // Each training pair: the window z1 is encoded from, and the window
+    // whose states and classes the decoder is given and asked for.
+    let target = |i: usize| match config.objective {
+        Objective::Reconstruct => Some(i),
+        Objective::Predict => windows.next[i],
+    };
+    let (train_idx, val_idx): (Vec<usize>, Vec<usize>) = (0..windows.len())
+        .filter(|&i| target(i).is_some())
+        .partition(|&i| train_trials[windows.trial[i]]);
+    let targets_of =
+        |idx: &[usize]| -> Vec<usize> { idx.iter().filter_map(|&i| target(i)).collect() };
+    if train_idx.is_empty() || val_idx.is_empty() {
+        return Err(CvaeError::NoPairs);
+    }
 
     let spec = CvaeSpec::with_history(grid, windows.history);
     let mut cvae = Cvae::new(spec.clone(), &mut rng);
@@ -472,10 +556,11 @@ pub fn train_cvae(
         spec.history * spec.grid_features,
         2 * spec.history,
     );
+    let val_targets = targets_of(&val_idx);
     let val = (
         gather(&windows.inputs, xw, &val_idx, device),
-        gather(&windows.states, sw, &val_idx, device),
-        gather(&windows.targets, yw, &val_idx, device),
+        gather(&windows.states, sw, &val_targets, device),
+        gather(&windows.targets, yw, &val_targets, device),
     );
     let val_loss = |net: &TchCvae| -> f64 {
         tch::no_grad(|| {
@@ -497,9 +582,10 @@ pub fn train_cvae(
         let mut total = 0.0;
         let mut batches = 0usize;
         for batch in shuffled.chunks(config.batch_size) {
+            let decoded = targets_of(batch);
             let x = gather(&windows.inputs, xw, batch, device);
-            let s = gather(&windows.states, sw, batch, device);
-            let y = gather(&windows.targets, yw, batch, device);
+            let s = gather(&windows.states, sw, &decoded, device);
+            let y = gather(&windows.targets, yw, &decoded, device);
             let x = &x + x.randn_like() * config.noise_std;
             let s = &s + s.randn_like() * config.noise_std;
             let loss = net.loss(&spec, &x, &s, &y, true, config.kl_weight);
@@ -521,4 +607,60 @@ pub fn train_cvae(
         val_loss: val_curve,
         train_trials,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use tandem_env::Action;
+    use tandem_env::human::Preset;
+
+    use super::*;
+    use crate::record::record_manual;
+
+    /// A surrogate that always says "left".
+    struct Left;
+
+    impl GreedyPolicy for Left {
+        fn greedy(&mut self, _features: &[f32]) -> Action {
+            Action::Left
+        }
+    }
+
+    #[test]
+    fn windows_know_their_padding_and_the_window_n_h_steps_later() {
+        let grid = GridConfig::default();
+        let mut records = Vec::new();
+        for (preset, seed) in [(Preset::Expert, 3), (Preset::Random, 4)] {
+            records.extend(record_manual(
+                &grid,
+                preset.build().as_mut(),
+                preset.name(),
+                1,
+                seed,
+                None,
+            ));
+        }
+        let windows = build_windows(&grid, &records, &mut Left, 3).unwrap();
+        assert_eq!(windows.len(), records.len());
+        assert_eq!(windows.classes().0, ["expert", "random"]);
+        for t in 0..2 {
+            let own: Vec<usize> = (0..windows.len())
+                .filter(|&i| windows.trial[i] == t)
+                .collect();
+            assert_eq!(&windows.padding[own[0]..own[0] + 3], [2, 1, 0]);
+            for (k, &i) in own.iter().enumerate() {
+                assert_eq!(
+                    windows.next[i],
+                    own.get(k + 3).copied(),
+                    "trial {t}, step {k}"
+                );
+            }
+        }
+        assert!(matches!(
+            build_windows(&grid, &records, &mut Left, 65),
+            Err(CvaeError::History(65))
+        ));
+        assert_eq!("predict".parse(), Ok(Objective::Predict));
+        assert!("forecast".parse::<Objective>().is_err());
+    }
 }

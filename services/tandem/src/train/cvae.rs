@@ -8,7 +8,7 @@ use clap::Args;
 use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::cvae::{
-    CvaeConfig, DEFAULT_HISTORY, ProbeReport, build_windows, metrics, train_cvae,
+    CvaeConfig, DEFAULT_HISTORY, Objective, ProbeReport, build_windows, metrics, train_cvae,
 };
 use tandem_trainer::record::StepRecord;
 use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
@@ -42,6 +42,14 @@ pub struct CvaeArgs {
     /// Train on windows as they come instead of as many of every human.
     #[arg(long)]
     unbalanced: bool,
+    /// What the decoder produces from z1: `reconstruct` (the paper's: the
+    /// window's own errors and actions) or `predict` (the trial's next n_h
+    /// steps').
+    #[arg(long, default_value = "reconstruct")]
+    objective: Objective,
+    /// Weight of the KL term.
+    #[arg(long, default_value_t = 1.0)]
+    kl_weight: f64,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -101,6 +109,8 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
         device: args.device.clone(),
         history: args.history,
         balance: !args.unbalanced,
+        objective: args.objective,
+        kl_weight: args.kl_weight,
         ..CvaeConfig::default()
     };
     let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;

@@ -70,7 +70,7 @@ impl ProbeReport {
             .filter(|&i| !split[windows.trial[i]])
             .count();
         Self {
-            classes: classes(windows),
+            classes: windows.classes().0,
             held_out_windows: held_out,
             trained: probe(&z, z_dim, windows, split),
             untrained: probe(&untrained, z_dim, windows, split),
@@ -93,14 +93,6 @@ impl ProbeReport {
     }
 }
 
-/// The distinct human labels of `windows`' trials, sorted.
-fn classes(windows: &Windows) -> Vec<String> {
-    let mut labels: Vec<String> = windows.labels.clone();
-    labels.sort();
-    labels.dedup();
-    labels
-}
-
 /// One-hot error and action classes of every step of every window.
 fn raw_window(windows: &Windows) -> Vec<f32> {
     let width = ERROR_CLASSES + ACTION_CLASSES;
@@ -114,20 +106,6 @@ fn raw_window(windows: &Windows) -> Vec<f32> {
         }
     }
     out
-}
-
-/// Each window's class index in [`classes`].
-fn class_of(windows: &Windows) -> (Vec<String>, Vec<usize>) {
-    let classes = classes(windows);
-    let index: BTreeMap<&str, usize> = classes
-        .iter()
-        .enumerate()
-        .map(|(k, c)| (c.as_str(), k))
-        .collect();
-    let of = (0..windows.len())
-        .map(|i| index[windows.labels[windows.trial[i]].as_str()])
-        .collect();
-    (classes, of)
 }
 
 /// Mean per-class recall of `predicted` against `truth` over `windows`;
@@ -168,7 +146,7 @@ pub fn probe(
     windows: &Windows,
     train_trials: &[bool],
 ) -> Option<f64> {
-    let (classes, truth) = class_of(windows);
+    let (classes, truth) = windows.classes();
     let k = classes.len();
     if k < 2 {
         return None;
@@ -310,7 +288,7 @@ fn class_probability(preset: Preset, class: ErrorClass, offsets: &[f64; 3]) -> f
 /// classes are likeliest, with equal priors. `None` when a label is not a
 /// preset's name or a preset is missing from the held-out trials.
 fn likelihood_ratio(windows: &Windows, train_trials: &[bool]) -> Option<f64> {
-    let (classes, truth) = class_of(windows);
+    let (classes, truth) = windows.classes();
     let presets: Vec<Preset> = classes
         .iter()
         .map(|c| c.parse().ok())
