@@ -1061,7 +1061,7 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
         let gate = done.evaluation.as_ref().expect("the job's gate");
         assert_eq!(
             (gate.metric.as_str(), gate.live_version),
-            ("probe_accuracy_expert_vs_random", 1),
+            ("probe_balanced_accuracy", 1),
             "{gate:?}"
         );
         assert_eq!(gate.promoted, gate.candidate > gate.live, "{gate:?}");

@@ -34,11 +34,10 @@ use crate::record::{StepRecord, trials};
 
 pub use probe::{ProbeReport, encode_windows, metrics, probe};
 
-/// The history length Stage II trains with unless told: the paper's, which
-/// the probe sweep in the README's "What z1 knows" kept (with the
-/// reconstruction objective a longer window makes the likelihood-ratio
-/// reference better and the trained z1 no better).
-pub const DEFAULT_HISTORY: usize = PAPER_HISTORY;
+/// The history length Stage II trains with unless told, chosen by the probe
+/// sweep in the README's "What z1 knows" (with [`Objective::Predict`] and a
+/// KL weight of 0.01: 16 steps told the humans apart best of 2, 8, 16, 32).
+pub const DEFAULT_HISTORY: usize = 16;
 
 /// What the decoder is asked to produce from `z1`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -46,12 +45,12 @@ pub const DEFAULT_HISTORY: usize = PAPER_HISTORY;
 pub enum Objective {
     /// The paper's: the errors and actions of the window `z1` was encoded
     /// from, given its states.
-    #[default]
     Reconstruct,
     /// The errors and actions of the trial's next `n_h` steps, given their
     /// states: what the window says of those steps is only who the human
     /// is, so that is what `z1` must carry. Windows without `n_h` later
     /// steps in their trial do not train.
+    #[default]
     Predict,
 }
 
@@ -110,23 +109,28 @@ impl Default for CvaeConfig {
             learning_rate: 5e-4,
             train_fraction: 0.7,
             noise_std: 0.05,
-            kl_weight: 1.0,
+            // Chosen by the sweep: at 1 (the paper's) z1 collapses to almost
+            // nothing under the predictive objective.
+            kl_weight: 0.01,
             seed: 0,
             device: "cpu".to_owned(),
             history: DEFAULT_HISTORY,
             balance: true,
-            objective: Objective::Reconstruct,
+            objective: Objective::Predict,
         }
     }
 }
 
 impl CvaeConfig {
-    /// The paper's Stage II: `n_h = 2`, windows as they come (the default
-    /// draws as many windows of every human).
+    /// The paper's Stage II: `n_h = 2`, windows as they come, the window
+    /// reconstructed, the KL at full weight (the default differs in all four,
+    /// by measurement).
     pub fn paper() -> Self {
         Self {
             history: PAPER_HISTORY,
             balance: false,
+            objective: Objective::Reconstruct,
+            kl_weight: 1.0,
             ..Self::default()
         }
     }

@@ -384,7 +384,17 @@ fn the_design_hyper_parameters_are_the_defaults() {
     assert_eq!(cvae.train_fraction, 0.7);
     let spec = tandem_models::CvaeSpec::paper(&GridConfig::default());
     assert_eq!((spec.history, spec.z_dim), (2, 5));
-    assert_eq!(CvaeConfig::paper().history, 2);
+    // The paper's Stage II stays one call away; the default differs by
+    // measurement (README, "What z1 knows").
+    let paper = CvaeConfig::paper();
+    assert_eq!(
+        (paper.history, paper.kl_weight, paper.balance),
+        (2, 1.0, false)
+    );
+    assert_eq!(
+        paper.objective,
+        tandem_trainer::cvae::Objective::Reconstruct
+    );
     let shared = SharedConfig::default();
     let p = &shared.ppo;
     assert_eq!((p.batch_size, p.learning_rate), (64, 1e-4));

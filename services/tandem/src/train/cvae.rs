@@ -8,7 +8,7 @@ use clap::Args;
 use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::cvae::{
-    CvaeConfig, DEFAULT_HISTORY, Objective, ProbeReport, build_windows, metrics, train_cvae,
+    CvaeConfig, Objective, ProbeReport, build_windows, metrics, train_cvae,
 };
 use tandem_trainer::record::StepRecord;
 use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
@@ -36,20 +36,21 @@ pub struct CvaeArgs {
     /// Where libtorch trains: cpu, cuda or auto.
     #[arg(long, default_value = "cpu")]
     device: String,
-    /// Steps of history per window, `n_h` (1 to 64; the paper's is 2).
-    #[arg(long, default_value_t = DEFAULT_HISTORY)]
-    history: usize,
+    /// Steps of history per window, `n_h` (1 to 64; the paper's is 2;
+    /// default: Stage II's, 16).
+    #[arg(long)]
+    history: Option<usize>,
     /// Train on windows as they come instead of as many of every human.
     #[arg(long)]
     unbalanced: bool,
     /// What the decoder produces from z1: `reconstruct` (the paper's: the
     /// window's own errors and actions) or `predict` (the trial's next n_h
-    /// steps').
-    #[arg(long, default_value = "reconstruct")]
-    objective: Objective,
-    /// Weight of the KL term.
-    #[arg(long, default_value_t = 1.0)]
-    kl_weight: f64,
+    /// steps'; the default).
+    #[arg(long)]
+    objective: Option<Objective>,
+    /// Weight of the KL term (the paper's is 1; default 0.01).
+    #[arg(long)]
+    kl_weight: Option<f64>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -103,15 +104,16 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
     let mut surrogate = Policy::load(&args.surrogate)
         .with_context(|| format!("loading surrogate {}", args.surrogate.display()))?;
     surrogate.manifest().check(&grid, InputLayout::Grid)?;
+    let defaults = CvaeConfig::default();
     let config = CvaeConfig {
         epochs: args.epochs,
         seed: args.seed,
         device: args.device.clone(),
-        history: args.history,
         balance: !args.unbalanced,
-        objective: args.objective,
-        kl_weight: args.kl_weight,
-        ..CvaeConfig::default()
+        history: args.history.unwrap_or(defaults.history),
+        objective: args.objective.unwrap_or(defaults.objective),
+        kl_weight: args.kl_weight.unwrap_or(defaults.kl_weight),
+        ..defaults
     };
     let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;
     let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
