@@ -15,6 +15,10 @@ use crate::v1;
 /// study's blocks alike.
 pub const TICK_MS: RangeInclusive<u64> = 100..=5000;
 
+/// The trial label that says a real-time trial's step period (ms), so that
+/// the trial's listing and exports tell its timing apart from lockstep's.
+pub const TICK_LABEL: &str = "tick_ms";
+
 /// How long past a real-time tick the orchestrator waits before it counts
 /// no action by itself (a page that dropped), ms: a real-time trial's human
 /// timeout is its tick plus this.
@@ -49,7 +53,16 @@ pub struct StudyJson {
     pub completion_code: String,
     /// The finish page sends the participant there.
     pub redirect_url: String,
+    /// The play screen's panels a participant sees besides the grid, the
+    /// pad, the score and the practice's hints: any of [`PARTICIPANT_PANELS`].
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub participant_panels: Vec<String>,
 }
+
+/// The play screen's panels a study may show its participants (none by
+/// default): the last step, the trial's id, the rewards' parts, the crane's
+/// motion, z1 and the event log.
+pub const PARTICIPANT_PANELS: [&str; 6] = ["step", "trial", "rewards", "crane", "z1", "events"];
 
 /// One block of a study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -238,7 +251,7 @@ macro_rules! mirror {
 mirror!(ItemJson, v1::QuestionnaireItem,
     clone [id, text, min, max, min_label, max_label], each [], optional []);
 mirror!(StudyJson, v1::StudyDefinition,
-    clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url],
+    clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url, participant_panels],
     each [blocks, questionnaire, final_questionnaire], optional [practice]);
 
 /// The block number of the practice, where the data has one (trials,

@@ -9,7 +9,7 @@
 use fantoccini::Locator;
 use fantoccini::key::Key;
 
-use crate::browser_support::{Browser, artefacts, latency_report, play_presses};
+use crate::browser_support::{Browser, artefacts, latency_report, play_presses, stop_trial};
 use crate::support::with_platform;
 use crate::web::wait_for_samples;
 
@@ -27,16 +27,6 @@ async fn start_from_lobby(b: &Browser, web: &str, button: &str, state: &str) -> 
         .as_str()
         .unwrap()
         .to_owned()
-}
-
-/// Stops the trial the page plays, with its button, and waits for the
-/// summary.
-async fn stop_trial(b: &Browser) {
-    if b.eval("!document.getElementById('summary').hidden").await == true {
-        return;
-    }
-    b.click("st-stop").await;
-    b.until("!document.getElementById('summary').hidden").await;
 }
 
 #[test]
@@ -153,18 +143,35 @@ fn operators_play_share_and_watch_in_a_real_browser() {
             "{agent}"
         );
         assert!(b.text("ls-human").await.contains("front"));
-        // With a slider focused the arrow keys still steer the arm and leave
-        // the slider alone (they once moved c2 instead, with no feedback).
+        // A slider tabbed to takes the arrow keys, and says its value (issue
+        // 31: it once stepped the crane instead); Apply hands them back to
+        // the grid, where they steer the arm again.
         let focused = b
-            .eval("(() => { const s = document.getElementById('as-c2'); s.disabled = false; s.focus(); return document.activeElement.id; })()")
+            .eval("(() => { document.getElementById('as-c2').focus(); return document.activeElement.id; })()")
             .await;
         assert_eq!(focused, "as-c2");
         let c2 = b.eval("document.getElementById('as-c2').value").await;
         b.until("tandem.Play.waiting === 1").await;
         b.press(Key::Left).await;
+        let moved = b
+            .until(&format!(
+                "document.getElementById('as-c2').value !== {c2} && document.getElementById('as-c2-v').textContent"
+            ))
+            .await;
+        assert_eq!(
+            moved.as_str().unwrap().parse::<f64>().unwrap(),
+            c2.as_str().unwrap().parse::<f64>().unwrap() - 0.5
+        );
+        assert_eq!(
+            b.eval("tandem.Play.waiting").await,
+            1,
+            "the arrow stepped the arm"
+        );
+        b.click("as-apply").await;
+        assert_eq!(b.eval("document.activeElement.id").await, "grid");
+        b.press(Key::Left).await;
         b.until("document.getElementById('ls-human').textContent.includes('left')")
             .await;
-        assert_eq!(b.eval("document.getElementById('as-c2').value").await, c2);
         b.screenshot("shared").await;
         stop_trial(&b).await;
 

@@ -9,7 +9,7 @@ use fantoccini::key::Key;
 use serde_json::Value;
 
 use crate::browser_play::start;
-use crate::browser_support::Browser;
+use crate::browser_support::{Browser, stop_trial};
 use crate::support::with_platform;
 
 /// Machado, Oliveira and Fernandes (2009), severity 1, on linear RGB.
@@ -146,8 +146,7 @@ fn the_grid_reads_in_common_colour_deficiencies_and_steps_are_announced() {
         );
 
         // The summary is a modal dialog and has the focus.
-        b.click("st-stop").await;
-        b.until("!document.getElementById('summary').hidden").await;
+        stop_trial(&b).await;
         assert_eq!(b.eval("document.activeElement.id").await, "summary-dialog");
         assert_eq!(
             b.eval("document.activeElement.getAttribute('role') + ' ' + document.activeElement.getAttribute('aria-modal')")

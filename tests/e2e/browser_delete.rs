@@ -25,7 +25,7 @@ async fn recorded_ids(channel: &tonic::transport::Channel) -> Vec<String> {
 /// Whether the research page's study table lists `name`.
 fn listed(name: &str) -> String {
     format!(
-        "[...document.querySelectorAll('#study-table tbody tr')].some(r => r.cells[0].textContent === '{name}')"
+        "[...document.querySelectorAll('#study-table tbody tr')].some(r => r.cells[0].firstChild.textContent === '{name}')"
     )
 }
 
@@ -86,7 +86,7 @@ fn a_study_is_deleted_from_the_research_page_once_its_trials_ended() {
         b.click("study-create").await;
         b.until(&listed("trust-1")).await;
         b.until(&listed("wood-3")).await;
-        b.eval("([...document.querySelectorAll('#study-table tbody tr')].find(r => r.cells[0].textContent === 'wood-3').querySelector('button').click(), true)").await;
+        b.eval("([...document.querySelectorAll('#study-table tbody tr')].find(r => r.cells[0].firstChild.textContent === 'wood-3').querySelector('button').click(), true)").await;
         b.until("document.getElementById('study-name').textContent === 'wood-3'")
             .await;
         b.click("study-delete-trials").await;

@@ -6,7 +6,7 @@
 use fantoccini::key::Key;
 use tandem_proto::v1;
 
-use crate::browser_support::Browser;
+use crate::browser_support::{Browser, stop_trial};
 use crate::support::{eventually, get_trial, samples, with_platform};
 use crate::web::wait_for_samples;
 
@@ -74,8 +74,7 @@ fn a_manual_trial_counts_grid_steps_ticks_and_score_and_stops_from_the_page() {
 
         // Stop trial: the trial ends, terminated, and the summary says what
         // a manual trial has (no agent acted; the score beside the return).
-        b.click("st-stop").await;
-        b.until("!document.getElementById('summary').hidden").await;
+        stop_trial(&b).await;
         let recorded = samples(&p.channel, &id, true).await;
         assert_eq!(recorded.len(), 2);
         let ended = get_trial(&p.channel, id.clone()).await;
@@ -98,8 +97,7 @@ fn a_manual_trial_counts_grid_steps_ticks_and_score_and_stops_from_the_page() {
         // "Another episode" starts one of the same kind (it once always
         // started a manual one).
         let shared = start(&b, &p.web, "Bo", "start-shared", "playing").await;
-        b.click("st-stop").await;
-        b.until("!document.getElementById('summary').hidden").await;
+        stop_trial(&b).await;
         b.click("sum-again").await;
         let again = b
             .until(&format!(
@@ -284,6 +282,22 @@ fn a_reload_restores_the_page_and_a_replaced_page_takes_the_trial_back() {
         b.client.switch_to_window(first).await.unwrap();
         b.until("document.getElementById('st-conn').textContent === 'watching' && !document.getElementById('st-take').hidden")
             .await;
+        // It says so above the grid, for as long as it holds, not in a
+        // toast over the replay's controls.
+        assert!(b.text("st-note").await.contains("Play here"));
+        assert_eq!(
+            b.eval("document.getElementById('toast').classList.contains('show')")
+                .await,
+            false
+        );
+        // Its arrow keys step through the replay, and the note says how to
+        // play here instead.
+        b.until("tandem.Play.replay.shown === 2").await;
+        b.press(Key::Left).await;
+        b.until("tandem.Play.replay.shown === 1 && tandem.Play.replay.paused")
+            .await;
+        b.press(Key::Right).await;
+        b.until("tandem.Play.replay.shown === 2").await;
         b.screenshot("replaced").await;
         b.click("st-take").await;
         b.until("document.getElementById('st-conn').textContent === 'playing' && tandem.Play.waiting === 2")
@@ -297,7 +311,7 @@ fn a_reload_restores_the_page_and_a_replaced_page_takes_the_trial_back() {
 
 /// Sizes the window so that its viewport is `w` × `h` (the window's own
 /// frame takes some of its size).
-async fn viewport(b: &Browser, w: i64, h: i64) {
+pub async fn viewport(b: &Browser, w: i64, h: i64) {
     let (mut outer_w, mut outer_h) = (w, h);
     for _ in 0..5 {
         let size = |v: i64| u32::try_from(v).unwrap();

@@ -86,7 +86,8 @@ fn the_research_page_lists_filters_and_exports_trials() {
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(
             lines[0],
-            "trial,created,mode,human,agent,outcome,steps,ha_interactions,aa_followed,follow_rate,score,return,success"
+            "trial,created,mode,human,agent,outcome,steps,ha_interactions,aa_followed,follow_rate,score,return,success,\
+             seed,c1,c2,override,override_probability,timing,tick_ms,human_timeout_ms,time_scale,study,block"
         );
         assert_eq!(lines.len(), 2, "{csv}");
         let fields: Vec<&str> = lines[1].split(',').collect();

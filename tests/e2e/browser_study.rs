@@ -130,6 +130,8 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         let dir = tempfile::TempDir::new().unwrap();
         let file = dir.path().join("study.json");
         let mut def = definition("wood-1", blocks);
+        // The study shows its participants the event log besides the task.
+        def["participant_panels"] = json!(["events"]);
         def["final_questionnaire"] =
             json!([{"id": "again", "text": "Would you drive it again?", "min": 1, "max": 2}]);
         std::fs::write(&file, def.to_string()).unwrap();
@@ -184,8 +186,33 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         assert!(participant(&p.channel, &code).await.recruited);
         b.screenshot("study-participant").await;
 
-        // The practice, steered with W and S.
+        // The practice, steered with W and S, with its hints on the play
+        // screen, and none of a researcher's panels there.
         let practice = start_episode(&b, "playing").await;
+        assert_eq!(
+            b.eval("document.getElementById('panel-hints').offsetParent !== null")
+                .await,
+            true,
+            "the practice's hints are on the play screen"
+        );
+        let shown = b
+            .eval("['panel-step', 'st-trial', 'panel-crane', 'panel-z1', 'panel-log', 'ls-reward', 'sum-return'].filter(id => { const e = document.getElementById(id); return getComputedStyle(e.closest('[data-view]') || e).display !== 'none'; })")
+            .await;
+        assert_eq!(
+            shown,
+            json!(["panel-log"]),
+            "a researcher's panels on a participant's page, but the one the study shows"
+        );
+        let words = b
+            .eval("document.getElementById('view-play').innerText")
+            .await;
+        for jargon in ["π_MA", "z1", "R1", "R2", &practice[..8]] {
+            assert!(
+                !words.as_str().unwrap().contains(jargon),
+                "{jargon:?} on a participant's play screen"
+            );
+        }
+        b.screenshot("participant-practice").await;
         play(&b, 0, &['w', 's']).await;
         let steps = samples(&p.channel, &practice, false).await;
         let human: Vec<i32> = steps.iter().map(|s| s.human_action).collect();
@@ -198,9 +225,17 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         // Block 1, manual, then its questionnaire.
         at_stage(&b, "block").await;
         assert!(b.text("sy-block-text").await.starts_with("alone"));
+        assert_eq!(b.text("sy-title").await, "Part 1 of 2");
         let alone = start_episode(&b, "playing").await;
+        assert_eq!(
+            b.eval("document.getElementById('panel-hints').offsetParent")
+                .await,
+            json!(null),
+            "hints are the practice's"
+        );
         play(&b, 0, &[Key::Up.into(), Key::Down.into()]).await;
         at_stage(&b, "questionnaire").await;
+        assert_eq!(b.text("sy-title").await, "Questions about part 1 of 2");
         answer(&b, &[("workload", 5), ("trust", 4)]).await;
 
         // Block 2, real time: 3-2-1 before it begins; no step meanwhile.
@@ -229,6 +264,10 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         // The finish page, and the participant's own replays.
         at_stage(&b, "finished").await;
         assert_eq!(b.text("sy-code").await, "WOOD-DONE");
+        b.click("sy-code-copy").await;
+        b.until("document.getElementById('sy-code-copy').textContent !== 'Copy'")
+            .await;
+        assert_eq!(b.text("sy-code-copy").await, "Copied");
         b.until("document.querySelectorAll('#sy-trials tbody tr').length === 3")
             .await;
         b.eval("document.querySelector('#sy-trials tbody tr button').click()")
@@ -236,6 +275,20 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
         b.until("tandem.Play.role === 'watcher' && tandem.Play.replay.end !== null")
             .await;
         assert_eq!(b.eval("tandem.Play.replay.steps.length").await, 2);
+        // The lobby lists the participant's trials, and never their code.
+        b.client
+            .goto(&format!("http://{}/#/lobby", p.web))
+            .await
+            .unwrap();
+        b.until(&format!(
+            "document.querySelector('#trial-table tr[data-trial-id=\"{practice}\"]')"
+        ))
+        .await;
+        let lobby = b.eval("document.body.innerHTML").await;
+        assert!(
+            !lobby.as_str().unwrap().contains(&code),
+            "a participant's code in the lobby"
+        );
         b.close().await;
 
         let done = participant(&p.channel, &code).await;
@@ -298,6 +351,23 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
                 ("alone", "goal"),
                 ("together", "goal")
             ]
+        );
+        // Each with the conditions it ran under; the manual block has no
+        // agent, so neither a follow rate nor c1 and c2.
+        let conditions: Vec<[&str; 5]> = trials
+            .iter()
+            .map(|t| {
+                ["follow_rate", "c1", "c2", "tick_ms", "human_timeout_ms"].map(|k| t[k].as_str())
+            })
+            .collect();
+        assert_eq!(
+            conditions,
+            vec![
+                ["1.0", "10.0", "10.0", "0", "0"],
+                ["", "", "", "0", "0"],
+                ["", "10.0", "10.0", "300", "2300"]
+            ],
+            "{trials:?}"
         );
         let answers: Vec<(String, String, String)> = read_csv(&out.join("answers.csv"))
             .into_iter()

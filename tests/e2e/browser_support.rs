@@ -209,6 +209,18 @@ impl Browser {
     }
 }
 
+/// Stops the trial the page plays with its button, says yes when the page
+/// asks, and waits for the summary.
+pub async fn stop_trial(b: &Browser) {
+    if b.eval("!document.getElementById('summary').hidden").await == true {
+        return;
+    }
+    b.click("st-stop").await;
+    b.until("!document.getElementById('stop-ask').hidden").await;
+    b.click("stop-yes").await;
+    b.until("!document.getElementById('summary').hidden").await;
+}
+
 /// The `p` quantile of sorted samples (nearest rank).
 pub fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;

@@ -11,6 +11,7 @@ mod browser_agent;
 mod browser_claim;
 mod browser_delete;
 mod browser_models;
+mod browser_pages;
 mod browser_play;
 mod browser_research;
 mod browser_resume;

@@ -46,11 +46,7 @@ export const Grid = {
       for (let r = 0; r < trial.n_r; r++) {
         const i = s * trial.n_r + r;
         const kind = frame.cells[i];
-        const a = g.angle(s);
-        ctx.beginPath();
-        ctx.arc(g.c, g.c, g.r0 + (r + 1) * g.ring, a - g.step / 2, a + g.step / 2);
-        ctx.arc(g.c, g.c, g.r0 + r * g.ring, a + g.step / 2, a - g.step / 2, true);
-        ctx.closePath();
+        this.cell(ctx, g, s, r);
         ctx.fillStyle = this.colours[kind] || this.colours.empty;
         ctx.fill();
         ctx.strokeStyle = "#c9c5ba";
@@ -97,15 +93,28 @@ export const Grid = {
     ctx.font = "bold 13px system-ui, sans-serif";
     ctx.fillText(String(frame.payload), x, y + 1);
   },
-  // Diagonal lines across a cell's centre; `cross` adds the other diagonal.
+  // The path of cell (s, r): a ring segment.
+  cell(ctx, g, s, r) {
+    const a = g.angle(s);
+    ctx.beginPath();
+    ctx.arc(g.c, g.c, g.r0 + (r + 1) * g.ring, a - g.step / 2, a + g.step / 2);
+    ctx.arc(g.c, g.c, g.r0 + r * g.ring, a + g.step / 2, a - g.step / 2, true);
+    ctx.closePath();
+  },
+  // Diagonal lines 7 px apart over the whole cell, clipped to it; `cross`
+  // adds the other diagonal.
   hatch(ctx, g, s, r, ink, cross) {
     const [x, y] = this.centre(g, s, r);
+    // Half the side of a square around the centre that holds the cell.
+    const half = Math.max(g.ring, (g.r0 + (r + 1) * g.ring) * g.step) / 2 + 2;
     ctx.save();
+    this.cell(ctx, g, s, r);
+    ctx.clip();
     ctx.strokeStyle = ink;
     ctx.lineWidth = 1;
-    for (let k = -2; k <= 2; k++) {
-      ctx.beginPath(); ctx.moveTo(x - 14 + k * 7, y + 14); ctx.lineTo(x + 14 + k * 7, y - 14); ctx.stroke();
-      if (cross) { ctx.beginPath(); ctx.moveTo(x - 14 + k * 7, y - 14); ctx.lineTo(x + 14 + k * 7, y + 14); ctx.stroke(); }
+    for (let k = -2 * half; k <= 2 * half; k += 7) {
+      ctx.beginPath(); ctx.moveTo(x - half + k, y + half); ctx.lineTo(x + half + k, y - half); ctx.stroke();
+      if (cross) { ctx.beginPath(); ctx.moveTo(x - half + k, y - half); ctx.lineTo(x + half + k, y + half); ctx.stroke(); }
     }
     ctx.restore();
   },

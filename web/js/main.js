@@ -50,6 +50,7 @@ function showStudy() {
   const view = r.name === "play" ? "play" : "study";
   for (const v of VIEWS) $("view-" + v).hidden = v !== view;
   if (r.name !== "play") { Play.close(); Study.refresh(); return; }
+  Study.showHints(r.watch);
   if (Play.id !== r.id) Play.open(r.id, r.watch || !store.token(r.id));
 }
 

@@ -1,7 +1,7 @@
 // Play and watch: one WebSocket per page (protocol v1, web/PROTOCOL.md),
 // the operator's keys and pad, the step panel, the replay of watched trials.
 
-import { $, actionName, fmt, shortId, store, toast } from "./util.js";
+import { $, actionName, dropToast, fmt, shortId, store, toast } from "./util.js";
 import { Crane } from "./crane.js";
 import { Grid, drawBars } from "./grid.js";
 import { api } from "./api.js";
@@ -15,6 +15,9 @@ const KEYS = { ArrowLeft: 0, ArrowRight: 1, ArrowUp: 2, ArrowDown: 3, " ": -1,
   a: 0, d: 1, w: 2, s: 3, A: 0, D: 1, W: 2, S: 3 };
 // Seconds counted down before a real-time trial begins.
 const COUNTDOWN = 3;
+// A lockstep step without a human timeout waits for the operator for ever:
+// after this long the page says so, and counts the wait.
+const IDLE_NOTE_MS = 2000;
 
 // Keypress-to-frame latencies (ms): from the key event to the end of drawing
 // the frame of the step it caused, and where the time went (the key event
@@ -51,6 +54,10 @@ export const Play = {
     $("panel-keys").hidden = watchOnly;
     $("st-stop").hidden = true;
     $("st-take").hidden = true;
+    $("stop-ask").hidden = true;
+    this.note("");
+    // What a toast said before this trial (a missing name, say) is over.
+    dropToast();
     $("rp-play").textContent = "Pause";
     // Keys belong to the grid, not to the lobby button that led here.
     if (document.activeElement instanceof HTMLElement) document.activeElement.blur();
@@ -107,6 +114,9 @@ export const Play = {
     if (this.socket && this.socket.readyState === WebSocket.OPEN) this.socket.send(JSON.stringify({ v: PROTOCOL, ...msg }));
   },
   setConn(text, cls) { const c = $("st-conn"); c.textContent = text; c.className = "pill conn " + cls; },
+  // The line above the grid: what this page is doing that its controls
+  // alone do not say (watching a trial another page took over, say).
+  note(text) { const n = $("st-note"); n.textContent = text; n.hidden = !text; },
 
   onMessage(m, received) {
     switch (m.type) {
@@ -156,13 +166,16 @@ export const Play = {
     $("st-stop").hidden = m.role !== "operator" || this.socketQuery !== "";
     this.showAssist(m.trial.assist);
     if (m.role === "operator" || this.seen === 0) this.render(null);
-    $("panel-assist").hidden = m.trial.mode === "manual";
+    // A participant sees the autonomy panel only where their block lets
+    // them set it; a researcher sees it in every trial with an agent.
+    $("panel-assist").hidden = m.trial.mode === "manual" || (this.socketQuery !== "" && !m.trial.assist.adjustable);
   },
   observation(m) {
     this.waiting = m.step;
     this.frame = m.frame;
     if (!this.motion) this.pose = m.frame.pose;
     $("agent-now").textContent = this.trial.mode === "manual" ? "—" : actionName(m.agent_action);
+    $("suggest-text").textContent = this.suggestion(m.timeout_ms);
     this.showResponses(m.agent_responses);
     if (m.z1 && m.z1.length) drawBars($("z1"), m.z1);
     this.shownHint = m.agent_action;
@@ -306,6 +319,15 @@ export const Play = {
       r.dataset.action = shown ? String(a ?? -1) : "";
     }
   },
+  // What the agent's move shown for the waiting step means: when it is
+  // made without a key depends on the trial's timing.
+  suggestion(timeoutMs) {
+    if (this.trial.mode === "manual") return "No agent acts in a manual trial; its suggestion is recorded:";
+    if (this.role !== "operator") return "The agent's move for this step:";
+    if (this.timing && this.timing.mode === "realtime") return "If you hold no key, the agent moves:";
+    if (timeoutMs > 0) return `If you press nothing for ${(timeoutMs / 1000).toFixed(0)} s, the agent moves:`;
+    return "The trial waits for your key; with space (no key), the agent moves:";
+  },
   // The agent's outline while the trial waits for the operator (shared).
   hintNow() {
     return this.waiting !== null && this.trial.mode === "shared" ? this.shownHint : null;
@@ -345,9 +367,10 @@ export const Play = {
     if (m.code === "replaced") {
       // Another page plays the trial now: this one watches it, and "Play
       // here" takes the slot back (that page is then the one replaced).
+      // Said above the grid, where it covers nothing, for as long as it holds.
       this.streamDone = true; // the gateway closes this socket; do not rejoin
-      toast(m.message + " — watching here; “Play here” takes it back");
       this.open(this.id, true);
+      this.note(m.message + " — this page watches it; “Play here” plays it here again.");
       $("st-take").hidden = false;
       return;
     }
@@ -387,15 +410,24 @@ export const Play = {
     this.setConn("ended", "");
   },
 
+  // A step with a human timeout counts down to it; one without counts the
+  // operator's wait up once it passes IDLE_NOTE_MS ("your move · 8 s"): the
+  // trial waits, and the page says so.
   startTimer(ms) {
     this.stopTimer();
-    if (!ms || (this.timing && this.timing.mode === "realtime")) return;
-    this.deadline = performance.now() + ms;
-    const tick = () => { $("st-timer").textContent = Math.max(0, (this.deadline - performance.now()) / 1000).toFixed(1) + " s"; };
+    if (this.role !== "operator" || (this.timing && this.timing.mode === "realtime")) return;
+    const timer = $("st-timer"), since = performance.now();
+    this.deadline = ms ? since + ms : null;
+    const tick = () => {
+      const now = performance.now();
+      if (this.deadline !== null) timer.textContent = Math.max(0, (this.deadline - now) / 1000).toFixed(1) + " s";
+      else if (now - since >= IDLE_NOTE_MS) timer.textContent = `your move · ${Math.floor((now - since) / 1000)} s`;
+      timer.classList.toggle("idle", this.deadline === null && timer.textContent !== "");
+    };
     tick();
     this.countdown = setInterval(tick, 100);
   },
-  stopTimer() { clearInterval(this.countdown); this.countdown = null; $("st-timer").textContent = ""; },
+  stopTimer() { clearInterval(this.countdown); this.countdown = null; $("st-timer").textContent = ""; $("st-timer").classList.remove("idle"); },
 
   // One action per observed step; auto-repeat never reaches here.
   act(action, at) {
@@ -422,6 +454,17 @@ export const Play = {
   active() {
     return this.id !== null && this.role === "operator" && !this.ended;
   },
+  // Stop trial asks first, in the page (a browser's own dialog would hold
+  // the trial's messages while it is open); "Keep playing" has the focus.
+  askStop() {
+    if (!this.active()) return;
+    $("stop-ask").hidden = false;
+    $("stop-no").focus();
+  },
+  keepPlaying() {
+    $("stop-ask").hidden = true;
+    $("grid").focus();
+  },
   // Ends the trial for good (terminated); its `ended` message brings the
   // summary.
   async stop() {
@@ -434,23 +477,56 @@ export const Play = {
     $("as-c1").value = a.c1; $("as-c1-v").textContent = fmt(a.c1);
     $("as-c2").value = a.c2; $("as-c2-v").textContent = fmt(a.c2);
     $("as-ov").checked = a.override_enabled;
-    $("as-p").textContent = a.override_enabled ? fmt(a.override_probability || 0.8, 2) : "—";
+    this.overrideP = a.override_probability || 0.8;
+    this.showOverride();
     const adjustable = this.trial && this.trial.assist.adjustable && this.role === "operator";
     for (const id of ["as-c1", "as-c2", "as-ov", "as-apply"]) $(id).disabled = !adjustable;
     $("assist-note").textContent = adjustable ? "you may change it" : "fixed for this trial";
   },
+  // The override's probability as it would be: shown as soon as the box is
+  // ticked, not only once applied.
+  overrideP: 0.8,
+  showOverride() { $("as-p").textContent = $("as-ov").checked ? fmt(this.overrideP, 2) : "—"; },
 };
 Object.assign(Play, Replay);
 
-// Fields that take typing keep their arrow keys; on anything else (the c1/c2
-// sliders, the override box) the arrows steer the arm, not the control.
-const TYPING = new Set(["text", "number", "search", "email", "password", "url", "tel"]);
+// Fields that take typing, and the c1/c2 sliders, keep their arrow keys (a
+// slider tabbed to moves with them, as everywhere); on anything else (the
+// grid, the pad, the override box) the arrows steer the arm. Applying the
+// autonomy settings hands the keys back to the grid.
+const TYPING = new Set(["text", "number", "search", "email", "password", "url", "tel", "range"]);
 const typing = (el) => el instanceof HTMLTextAreaElement || el instanceof HTMLSelectElement
   || (el instanceof HTMLInputElement && TYPING.has(el.type));
 
+// A watched trial's replay keys: space plays or pauses, ← and → step, Home
+// and End go to the first and the last step.
+const REPLAY_KEYS = {
+  " ": () => $("rp-play").click(),
+  ArrowLeft: () => $("rp-back").click(),
+  ArrowRight: () => $("rp-step").click(),
+  Home: () => { Play.pause(); Play.seek(0); },
+  End: () => { Play.pause(); Play.seek(Play.replay.steps.length); },
+};
+
 document.addEventListener("keydown", (e) => {
-  if (!(e.key in KEYS) || route().name !== "play") return;
+  if (route().name !== "play") return;
+  if (!$("stop-ask").hidden) {
+    // The stop dialog holds the keys: Escape keeps playing; Tab and Enter
+    // work its two buttons; nothing steers meanwhile.
+    if (e.key === "Escape") { e.preventDefault(); Play.keepPlaying(); }
+    else if (e.key in KEYS) e.preventDefault();
+    return;
+  }
   if (typing(e.target)) return;
+  if (Play.role === "watcher" && !$("panel-replay").hidden && e.key in REPLAY_KEYS) {
+    // A button that has the focus answers space itself.
+    if (e.key === " " && e.target instanceof HTMLButtonElement) return;
+    e.preventDefault();
+    if (e.key.startsWith("Arrow") && !$("st-take").hidden) Play.note("This page watches the trial: the arrows step through its replay; “Play here” plays it here again.");
+    REPLAY_KEYS[e.key]();
+    return;
+  }
+  if (!(e.key in KEYS)) return;
   e.preventDefault();
   if (e.repeat) return; // a held key's auto-repeat is not a new action
   // Nothing in the page changes before the step arrives: a change here would
@@ -472,11 +548,13 @@ $("pad").addEventListener("pointerup", (e) => {
 for (const [id, out] of [["as-c1", "as-c1-v"], ["as-c2", "as-c2-v"]]) {
   $(id).addEventListener("input", () => { $(out).textContent = fmt($(id).value); });
 }
+$("as-ov").addEventListener("change", () => Play.showOverride());
 $("as-apply").addEventListener("click", () => {
   Play.send({
     type: "assist", c1: Number($("as-c1").value), c2: Number($("as-c2").value),
     override_enabled: $("as-ov").checked, override_probability: 0,
   });
+  $("grid").focus();
 });
 $("rp-play").addEventListener("click", () => {
   const r = Play.replay;
@@ -490,7 +568,9 @@ $("rp-play").addEventListener("click", () => {
 $("rp-step").addEventListener("click", () => { Play.pause(); Play.advance(); Play.pump(); });
 $("rp-back").addEventListener("click", () => { Play.pause(); Play.seek(Play.replay.shown - 1); });
 $("rp-scrub").addEventListener("input", () => { Play.pause(); Play.seek(Number($("rp-scrub").value)); });
-$("st-stop").addEventListener("click", () => Play.stop());
+$("st-stop").addEventListener("click", () => Play.askStop());
+$("stop-no").addEventListener("click", () => Play.keepPlaying());
+$("stop-yes").addEventListener("click", () => { $("stop-ask").hidden = true; Play.stop(); });
 $("st-take").addEventListener("click", () => Play.open(Play.id, false));
 $("sum-lobby").addEventListener("click", () => { location.hash = "#/lobby"; });
 $("sum-close").addEventListener("click", () => { $("summary").hidden = true; });

@@ -4,13 +4,19 @@
 
 import { $, fillTable, toast } from "./util.js";
 import { api } from "./api.js";
-import { button } from "./lobby.js";
+import { button, watchButton } from "./lobby.js";
+
+// How often the live view reads where the participants are.
+const LIVE_MS = 2000;
+
+// Minutes and seconds.
+const clock = (ms) => `${Math.floor(ms / 60000)}:${String(Math.floor(ms / 1000) % 60).padStart(2, "0")}`;
 
 // What the definition box starts with: every field a study may have.
 const EXAMPLE = {
   name: "trust-1",
   consent: "You will steer a timber harvester's crane on a screen, alone and with an assistant. It takes about 15 minutes. Your answers and moves are recorded under a code, not your name. You may stop at any time.",
-  instructions: "Cut the green trees and bring them to the blue storage cells, in as few moves as you can.",
+  instructions: "Cut the green trees and bring them to the blue storage cell, in as few moves as you can.",
   practice: { name: "practice", mode: "shared", episodes: 1, seeds: [1] },
   blocks: [
     { name: "alone", mode: "manual", episodes: 2, seeds: [11, 12] },
@@ -32,44 +38,99 @@ const EXAMPLE = {
 
 export const Studies = {
   selected: null,
+  definition: null,
+  // The live view: its timer, and each participant as last read (to say
+  // what changed).
+  live: null,
+  last: new Map(),
   async refresh() {
     if (!$("study-def").value) $("study-def").value = JSON.stringify(EXAMPLE, null, 2);
     try {
       const { studies } = await api("/api/v1/studies");
       fillTable("study-table", studies, (tr, s) => {
-        tr.insertCell().textContent = s.definition.name;
+        // The name and its button first: in reach however narrow the window.
+        const name = tr.insertCell();
+        name.textContent = s.definition.name;
+        name.appendChild(button("Participants", () => this.select(s.definition.name, s.definition), "secondary"));
         tr.insertCell().textContent = new Date(s.created_ms).toLocaleString();
         for (const n of [s.definition.blocks.length, s.participants, s.finished]) {
           const c = tr.insertCell(); c.className = "num"; c.textContent = n;
         }
-        tr.insertCell().appendChild(button("Participants", () => this.select(s.definition.name), "secondary"));
       });
       if (this.selected) this.participants();
     } catch (e) { toast("studies: " + e.message); }
   },
-  select(name) {
+  select(name, definition) {
+    if (this.selected !== name) { this.last = new Map(); $("study-live-log").innerHTML = ""; }
     this.selected = name;
+    this.definition = definition;
     $("study-detail").hidden = false;
     $("study-name").textContent = name;
     const base = `/api/v1/studies/${encodeURIComponent(name)}/export`;
     $("study-export").href = `${base}?format=csv`;
     $("study-export-jsonl").href = `${base}?format=jsonl`;
     this.participants();
+    clearInterval(this.live);
+    // Live while the research page shows the study; gone with the page.
+    this.live = setInterval(() => {
+      if ($("view-research").hidden || !this.selected) { clearInterval(this.live); this.live = null; return; }
+      this.participants();
+    }, LIVE_MS);
+  },
+  // A block's name from its index (none: the practice, or the final
+  // questionnaire).
+  blockName(p) {
+    const d = this.definition;
+    if (p.block === null || p.block === undefined) return p.stage === "practice" ? (d && d.practice ? d.practice.name : "practice") : "—";
+    return d && d.blocks[p.block] ? d.blocks[p.block].name : String(p.block);
+  },
+  // What changed since the last read, as lines of the live log.
+  changes(participants) {
+    const now = new Date().toLocaleTimeString();
+    for (const p of participants) {
+      const was = this.last.get(p.code);
+      this.last.set(p.code, p);
+      if (!was) continue;
+      const who = p.alias;
+      const say = (text, cls) => {
+        const li = document.createElement("li");
+        li.textContent = `${now} ${who} ${text}`;
+        if (cls) li.className = cls;
+        $("study-live-log").prepend(li);
+      };
+      if (was.stage !== p.stage || was.block !== p.block) say(`is at ${p.stage}${p.block !== null && p.block !== undefined ? " " + this.blockName(p) : ""}`);
+      else if (was.episode !== p.episode) say(`is at episode ${p.episode + 1}`);
+      if (was.connected === true && p.connected === false) say("left their trial (disconnected)", "bad");
+      if (was.connected === false && p.connected === true) say("came back to their trial (resumed)");
+    }
   },
   async participants() {
     try {
       const { participants } = await api(`/api/v1/studies/${encodeURIComponent(this.selected)}/participants`);
+      this.changes(participants);
+      $("study-live-at").textContent = `read at ${new Date().toLocaleTimeString()}`;
       fillTable("participant-table", participants, (tr, p) => {
+        tr.dataset.code = p.code;
         tr.insertCell().innerHTML = `<span class="mono">${p.code}</span>`;
+        tr.insertCell().innerHTML = `<span class="mono">${p.alias}</span>`;
         const link = document.createElement("a");
         link.href = location.origin + p.link;
         link.textContent = location.origin + p.link;
         link.className = "mono participant-link";
         tr.insertCell().appendChild(link);
         tr.insertCell().textContent = p.stage;
-        for (const n of [p.block ?? "—", p.episode, p.trials]) {
+        tr.insertCell().textContent = this.blockName(p);
+        for (const n of [p.episode + 1, p.trials]) {
           const c = tr.insertCell(); c.className = "num"; c.textContent = n;
         }
+        const time = tr.insertCell(); time.className = "num";
+        time.textContent = p.consented_ms ? clock((p.finished_ms || Date.now()) - p.consented_ms) : "—";
+        const now = tr.insertCell();
+        if (p.trial_id) {
+          now.className = p.connected === false ? "away" : p.connected ? "playing" : "";
+          now.append(p.connected === false ? "away " : p.connected ? "playing " : "");
+          now.appendChild(watchButton(p.trial_id));
+        } else now.textContent = "—";
       });
     } catch (e) { toast("participants: " + e.message); }
   },
@@ -80,7 +141,7 @@ export const Studies = {
       const s = await api("/api/v1/studies", definition);
       toast(`study ${s.definition.name} created`);
       await this.refresh();
-      this.select(s.definition.name);
+      this.select(s.definition.name, s.definition);
     } catch (e) { toast(e.message); }
   },
   async remove() {

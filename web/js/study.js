@@ -20,9 +20,11 @@ export const Study = {
   code: null,
   view: null,
 
-  // The page is a participant's: no lobby, no research page.
+  // The page is a participant's: no lobby, no research page, and the play
+  // view without a researcher's panels (style.css: body.participant).
   init(code) {
     this.code = code;
+    document.body.classList.add("participant");
     for (const id of ["nav-lobby", "nav-research"]) $(id).hidden = true;
     document.querySelector(".brand").setAttribute("href", "#/study");
     $("sum-next").hidden = false;
@@ -41,13 +43,35 @@ export const Study = {
     }
   },
 
+  // The practice's play screen shows the hints (not a watched replay).
+  async showHints(watching) {
+    $("panel-hints").hidden = true;
+    if (watching) return;
+    if (!this.view) { try { this.view = await api(this.base()); } catch { return; } this.showPanels(this.view); }
+    const b = this.view.block;
+    $("panel-hints").hidden = !(b && b.practice && this.view.stage === "practice");
+  },
+
+  // The researcher's panels this study shows its participants.
+  showPanels(v) {
+    for (const e of document.querySelectorAll("[data-view]")) e.classList.toggle("shown", v.panels.includes(e.dataset.view));
+  },
+
   show(v) {
     this.view = v;
     window.tandemStudy = v;
-    $("sy-title").textContent = v.stage === "finished" ? "Finished" : "Welcome";
+    this.showPanels(v);
     const b = v.block;
+    // The heading says where the participant is; a questionnaire is about
+    // the part just played (blocks_done already counts it).
+    const part = (n) => `Part ${n} of ${v.blocks_total}`;
+    $("sy-title").textContent = {
+      consent: "Welcome", practice: "Practice", block: part(Math.min(v.blocks_done + 1, v.blocks_total)),
+      questionnaire: b ? `Questions about part ${v.blocks_done} of ${v.blocks_total}` : "Last questions",
+      finished: "Finished",
+    }[v.stage] || "Study";
     $("sy-progress").textContent = v.stage === "consent" || v.stage === "finished" ? ""
-      : b && b.practice ? "Practice" : `Part ${Math.min(v.blocks_done + 1, v.blocks_total)} of ${v.blocks_total}`;
+      : `${v.blocks_done} of ${v.blocks_total} parts done`;
     for (const id of SECTIONS) $(id).hidden = true;
     if (v.stage === "consent") {
       $("sy-consent").hidden = false;
@@ -73,6 +97,7 @@ export const Study = {
       $("sy-finish").hidden = false;
       $("sy-code-line").hidden = !v.completion_code;
       $("sy-code").textContent = v.completion_code || "";
+      $("sy-code-copy").textContent = "Copy";
       $("sy-redirect").hidden = !v.redirect_url;
       if (v.redirect_url) {
         $("sy-redirect-link").href = v.redirect_url;
@@ -162,3 +187,18 @@ $("sy-consent-go").addEventListener("click", () => Study.consent());
 $("sy-start").addEventListener("click", () => Study.start());
 $("sy-questions").addEventListener("submit", (e) => { e.preventDefault(); Study.answer(); });
 $("sum-next").addEventListener("click", () => { location.hash = "#/study"; });
+// Copies the completion code: the clipboard where the browser allows it,
+// else the page's own copy of the selected code; the button says which.
+$("sy-code-copy").addEventListener("click", async () => {
+  const code = $("sy-code").textContent, button = $("sy-code-copy");
+  try {
+    await navigator.clipboard.writeText(code);
+    button.textContent = "Copied";
+    return;
+  } catch { /* no clipboard access: select it and copy */ }
+  const range = document.createRange();
+  range.selectNodeContents($("sy-code"));
+  getSelection().removeAllRanges();
+  getSelection().addRange(range);
+  button.textContent = document.execCommand("copy") ? "Copied" : "Selected: press Ctrl+C";
+});

@@ -13,6 +13,13 @@ export function toast(text) {
   toast.timer = setTimeout(() => t.classList.remove("show"), 4000);
 }
 
+// Takes a toast down at once: what it said no longer holds (the trial it
+// was about has started, the page moved on).
+export function dropToast() {
+  clearTimeout(toast.timer);
+  $("toast").classList.remove("show");
+}
+
 export const store = {
   operator() { return localStorage.getItem("tandem.operator") || ""; },
   setOperator(name) { localStorage.setItem("tandem.operator", name); },

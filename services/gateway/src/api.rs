@@ -22,8 +22,8 @@ use crate::view::{Mode, TrialView};
 
 /// Longest operator name.
 pub const MAX_NAME: usize = 64;
-use tandem_proto::study::REALTIME_GRACE_MS;
 pub use tandem_proto::study::TICK_MS;
+use tandem_proto::study::{REALTIME_GRACE_MS, TICK_LABEL};
 
 /// Any unknown path.
 pub async fn not_found() -> ApiError {
@@ -285,6 +285,9 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
     let mut labels = HashMap::from([("source".to_owned(), "web".to_owned())]);
     if let Some(name) = &operator {
         labels.insert("operator".to_owned(), name.clone());
+    }
+    if let Timing::Realtime { tick_ms } = timing {
+        labels.insert(TICK_LABEL.to_owned(), tick_ms.to_string());
     }
     let spec = v1::TrialSpec {
         seed: req.seed,

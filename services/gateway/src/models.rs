@@ -26,6 +26,9 @@ pub struct ModelView {
     pub kind: String,
     /// Whether it is `NAME@live`, the version served.
     pub live: bool,
+    /// The live version only: the version a rollback makes live (none: a
+    /// rollback is refused).
+    pub rollback_to: Option<u32>,
     /// Milliseconds since the Unix epoch.
     pub created_ms: i64,
     /// The metrics its manifest records (its training's evaluation).
@@ -45,6 +48,7 @@ impl ModelView {
             version: v.version,
             kind: v.kind.clone(),
             live: v.live,
+            rollback_to: (v.rollback_to > 0).then_some(v.rollback_to),
             created_ms: v
                 .created
                 .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),

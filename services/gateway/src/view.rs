@@ -8,6 +8,7 @@
 use serde::Serialize;
 use tandem_env::{CellKind, GridConfig, GridWorld, Layout, manual_tick_limit};
 use tandem_proto::names::name_of;
+use tandem_proto::study::TICK_LABEL;
 use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, human_from_wire};
 
@@ -286,8 +287,10 @@ pub struct MetricsView {
     pub ha_interactions: u32,
     /// Steps where the agent chose the human's action.
     pub aa_followed: u32,
-    /// `aa_followed / ha_interactions` (0 without interactions).
-    pub follow_rate: f64,
+    /// `aa_followed / ha_interactions`; none without interactions, or in a
+    /// manual trial, where no agent acts (its surrogate's suggestion is only
+    /// recorded).
+    pub follow_rate: Option<f64>,
     /// The episode's return.
     #[serde(rename = "return")]
     pub ret: f64,
@@ -310,7 +313,9 @@ pub struct TrialView {
     pub state: &'static str,
     /// `goal`, `trapped`, `truncated`, `terminated`, or empty while running.
     pub outcome: String,
-    /// The operator (client name, or the `operator` label).
+    /// The operator (client name, or the `operator` label). A study
+    /// participant's trial shows the participant's [`alias`], never their
+    /// code: the code is their link's only credential.
     pub operator: String,
     /// A client is joined to the human slot now.
     pub joined: bool,
@@ -346,6 +351,24 @@ pub struct TrialView {
     pub record: bool,
     /// Why it ended early, if a peer failed.
     pub error: String,
+    /// The layout's seed (0 for a layout given in full).
+    pub seed: u64,
+    /// Real-time trials: the milliseconds per step; 0 for lockstep.
+    pub tick_ms: u64,
+    /// The study a participant's trial belongs to, else empty.
+    pub study: String,
+    /// The study's block (`practice`, or a block's name), else empty.
+    pub block: String,
+}
+
+/// What the pages call the participant with code `code`: `p-` and six hex
+/// digits of the code's SHA-256. The same participant always gets the same
+/// alias (the research page lists it beside the code), and an alias names
+/// about 50 million codes, so it gives no way to a participant's link.
+pub fn alias(code: &str) -> String {
+    use sha2::{Digest, Sha256};
+    let digest = Sha256::digest(format!("tandem participant:{code}").as_bytes());
+    format!("p-{:02x}{:02x}{:02x}", digest[0], digest[1], digest[2])
 }
 
 impl TrialView {
@@ -362,6 +385,9 @@ impl TrialView {
             // A replay or preset without an agent is a simulated manual trial.
             (Some(_), _) => Mode::Simulated,
         };
+        // A study participant is named by their alias wherever the trial
+        // would name them (the code is their link's credential).
+        let participant = spec.labels.get("participant").map(|code| alias(code));
         let human_name = match &human {
             Some(v1::human_spec::Kind::Preset(p)) => v1::HumanPreset::try_from(*p)
                 .map(|p| {
@@ -372,6 +398,9 @@ impl TrialView {
                 })
                 .unwrap_or_default(),
             Some(v1::human_spec::Kind::Replay(_)) => "replay".to_owned(),
+            Some(v1::human_spec::Kind::Client(_)) if participant.is_some() => {
+                participant.clone().unwrap_or_default()
+            }
             Some(v1::human_spec::Kind::Client(c)) => c.name.clone(),
             None => String::new(),
         };
@@ -383,7 +412,9 @@ impl TrialView {
             Some(v1::agent_spec::Kind::ModelVersion(v)) => v.clone(),
             None => String::new(),
         };
-        let operator = if !t.client.is_empty() {
+        let operator = if let Some(alias) = &participant {
+            alias.clone()
+        } else if !t.client.is_empty() {
             t.client.clone()
         } else if let Some(name) = spec.labels.get("operator") {
             name.clone()
@@ -394,6 +425,7 @@ impl TrialView {
         };
         let m = t.metrics.unwrap_or_default();
         let a = spec.assist.unwrap_or_default();
+        let label = |key: &str| spec.labels.get(key);
         // The orchestrator validated the grid when the trial started.
         let config = grid_from_wire(Some(&grid)).unwrap_or_default();
         let tick_limit = if agent.is_none() {
@@ -419,11 +451,8 @@ impl TrialView {
                 steps: m.steps,
                 ha_interactions: m.ha_interactions,
                 aa_followed: m.aa_followed,
-                follow_rate: if m.ha_interactions == 0 {
-                    0.0
-                } else {
-                    f64::from(m.aa_followed) / f64::from(m.ha_interactions)
-                },
+                follow_rate: (mode != Mode::Manual && m.ha_interactions > 0)
+                    .then(|| f64::from(m.aa_followed) / f64::from(m.ha_interactions)),
                 ret: m.r#return,
                 success: m.success,
                 machine_time_s: m.machine_time_s,
@@ -450,6 +479,10 @@ impl TrialView {
             },
             record: spec.record,
             error: t.error.clone(),
+            seed: t.seed,
+            tick_ms: label(TICK_LABEL).and_then(|v| v.parse().ok()).unwrap_or(0),
+            study: label("study").cloned().unwrap_or_default(),
+            block: label("block").cloned().unwrap_or_default(),
         }
     }
 }

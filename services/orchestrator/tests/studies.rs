@@ -278,6 +278,80 @@ async fn own_questionnaire(f: &Fixture) {
     );
 }
 
+/// The file `file` of study `study`'s CSV export, as rows of fields.
+async fn exported(f: &Fixture, study: &str, file: &str) -> Vec<Vec<String>> {
+    let export = v1::ExportStudyRequest {
+        study: study.into(),
+        format: v1::ExportFormat::Csv as i32,
+    };
+    let mut chunks = f
+        .studies
+        .export_study(Request::new(export))
+        .await
+        .unwrap()
+        .into_inner();
+    let mut csv = Vec::new();
+    while let Some(chunk) = chunks.next().await {
+        let chunk = chunk.unwrap();
+        if chunk.file == file {
+            csv.extend(chunk.data);
+        }
+    }
+    let mut reader = csv::Reader::from_reader(csv.as_slice());
+    reader
+        .records()
+        .map(|r| r.unwrap().iter().map(str::to_owned).collect())
+        .collect()
+}
+
+/// A participant's page that leaves their running trial and comes back
+/// is noted as `disconnected` and `resumed` (a first join is the trial's
+/// start, and a repeated note is not written twice); the stage does not
+/// move, and a trial not theirs is refused.
+async fn presence_notes(f: &Fixture) {
+    let def = definition(serde_json::json!({
+        "name": "presence",
+        "blocks": [{"name": "together", "mode": "shared", "agent": "planner", "seeds": [5]}]
+    }));
+    f.studies
+        .create_study(Request::new(v1::CreateStudyRequest {
+            definition: Some(def),
+        }))
+        .await
+        .unwrap();
+    let code = f.enrol("presence", 1).await[0].code.clone();
+    f.advance(&code, Move::Consent(v1::Consent::default()))
+        .await
+        .unwrap();
+    let started = f
+        .advance(&code, Move::Start(v1::StartEpisode {}))
+        .await
+        .unwrap();
+    let trial = started.trial.unwrap().id;
+    let note = |connected: bool, trial_id: &str| {
+        f.advance(
+            &code,
+            Move::Presence(v1::Presence {
+                trial_id: trial_id.to_owned(),
+                connected,
+            }),
+        )
+    };
+    for connected in [true, false, false, true, true] {
+        let p = note(connected, &trial).await.unwrap().participant.unwrap();
+        assert_eq!(p.stage(), v1::ParticipantStage::Block, "a note is no move");
+    }
+    let refused = note(false, "not-theirs").await.unwrap_err();
+    assert_eq!(refused.code(), Code::NotFound, "{refused:?}");
+    let events: Vec<String> = exported(f, "presence", "events.csv")
+        .await
+        .into_iter()
+        .filter(|r| r[6] == trial)
+        .map(|r| r[2].clone())
+        .collect();
+    assert_eq!(events, ["trial_started", "disconnected", "resumed"]);
+}
+
 async fn suite(store: Datastore) {
     let datastore = store.clone();
     let f = fixture(store);
@@ -309,6 +383,7 @@ async fn suite(store: Datastore) {
     assert_eq!(codes.len(), 3);
     balanced_orders(&f).await;
     own_questionnaire(&f).await;
+    presence_notes(&f).await;
     // An unknown code, and a name only a prefix of a study's (GetStudy
     // finds the study named, and only it).
     let unknown = v1::GetParticipantRequest {
@@ -549,7 +624,7 @@ async fn suite(store: Datastore) {
     names.sort_unstable();
     assert_eq!(
         names,
-        ["asks", "balanced"],
+        ["asks", "balanced", "presence"],
         "the other studies are untouched"
     );
     create(watching()).await.expect("the name is free again");

@@ -79,10 +79,17 @@ struct Model {
 }
 
 impl Model {
-    /// `v` as listed: marked live when it is.
+    /// `v` as listed: marked live when it is, and then with the version a
+    /// rollback returns to.
     fn show(&self, v: &ModelVersion) -> ModelVersion {
+        let live = v.version == self.live.version;
         ModelVersion {
-            live: v.version == self.live.version,
+            live,
+            rollback_to: if live {
+                self.live.history.last().copied().unwrap_or(0)
+            } else {
+                0
+            },
             ..v.clone()
         }
     }

@@ -101,6 +101,15 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
         }
     };
     assert_eq!(live_versions(&listed().await), [1]);
+    // The listing says what a rollback would return to: nothing yet.
+    let rollback_to = |versions: &[ModelVersion]| {
+        versions
+            .iter()
+            .map(|v| (v.version, v.rollback_to))
+            .filter(|&(_, to)| to > 0)
+            .collect::<Vec<_>>()
+    };
+    assert!(rollback_to(&listed().await).is_empty());
 
     let promoted = client
         .promote(PromoteRequest {
@@ -113,6 +122,7 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
     assert!(promoted.live && promoted.version == 3);
     assert_eq!(watch.next().await.unwrap().unwrap().version, 3);
     assert_eq!(live_versions(&listed().await), [3]);
+    assert_eq!(rollback_to(&listed().await), [(3, 1)]);
     // Publishing with promote (an admin's upload) goes live at once.
     let v4 = publish_one(true).await;
     assert!(v4.live);
@@ -135,6 +145,7 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::FailedPrecondition, "{status}");
+    assert!(rollback_to(&listed().await).is_empty(), "back at the first");
     for (name, version) in [("shared", 9), ("shared", 0), ("nope", 1)] {
         let status = client
             .promote(PromoteRequest {

@@ -14,6 +14,7 @@ use tonic::Code;
 use crate::Gateway;
 use crate::claims::Claim;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage, Timing};
+use crate::study::participant::presence;
 use crate::view::{StepView, TrialView};
 
 use super::Socket;
@@ -72,9 +73,12 @@ pub(super) async fn play(
         })),
     };
     let (session, mut replaced) = gw.take_over(trial_id);
-    // The page went away: the trial waits for it to come back, for a time.
-    let gone = || {
+    // The page went away: the trial waits for it to come back, for a time
+    // (and a study participant's export says they left).
+    let joined = &trial;
+    let gone = || async move {
         gw.abandoned(trial_id, session);
+        presence(gw, joined, false).await;
         Ok(Exit::Closed)
     };
     let (mut frames, requests) = join_when_free(&mut orchestrator, join).await?;
@@ -86,9 +90,10 @@ pub(super) async fn play(
         crane: board.crane(),
     };
     if !send(socket, &welcome).await {
-        return gone();
+        return gone().await;
     }
     tracing::info!(trial = %trial_id, operator = %claim.operator, "operator joined");
+    tokio::spawn(presence(gw, &trial, true));
     let tick = match claim.timing {
         Timing::Realtime { tick_ms } => Some(Duration::from_millis(tick_ms)),
         Timing::Lockstep => None,
@@ -186,7 +191,7 @@ pub(super) async fn play(
                 }
             },
             received = receive(socket) => match received {
-                Received::Gone => return gone(),
+                Received::Gone => return gone().await,
                 Received::Nothing => None,
                 Received::Refused(e) => Some(e.into()),
                 Received::Message(m) => operator_message(m, tick.is_some(), &mut turn, &mut held, &requests).await,
@@ -195,7 +200,7 @@ pub(super) async fn play(
         if let Some(reply) = reply
             && !send(socket, &reply).await
         {
-            return gone();
+            return gone().await;
         }
     }
 }

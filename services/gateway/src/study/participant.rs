@@ -67,6 +67,9 @@ pub struct ParticipantView {
     pub redirect_url: Option<String>,
     /// Every trial they played, oldest first.
     pub trials: Vec<String>,
+    /// The play screen's panels the study shows its participants besides
+    /// the grid, the pad and the score (`tandem_proto::study::PARTICIPANT_PANELS`).
+    pub panels: Vec<String>,
 }
 
 fn block_view(b: &v1::StudyBlock, practice: bool) -> BlockView {
@@ -126,6 +129,41 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         completion_code: finished.then(|| study.completion_code.clone()),
         redirect_url: Some(study.redirect_url.clone()).filter(|u| finished && !u.is_empty()),
         trials: p.trial_ids.clone(),
+        panels: study.participant_panels.clone(),
+    }
+}
+
+/// Notes a study participant's page joining (`connected`) or leaving
+/// their running trial, for the export's `resumed` and `disconnected`
+/// events. Nothing for a trial that is not a participant's. The note owns
+/// what it needs, so that a join can send it off in the background (no
+/// step waits on it) while a leave waits for it: a page that comes back
+/// then finds its leaving noted.
+pub fn presence(
+    gw: &Gateway,
+    trial: &v1::Trial,
+    connected: bool,
+) -> impl Future<Output = ()> + Send + 'static {
+    let code = trial
+        .spec
+        .as_ref()
+        .and_then(|s| s.labels.get("participant"))
+        .cloned();
+    let (gw, trial_id) = (gw.clone(), trial.id.clone());
+    async move {
+        let Some(code) = code else {
+            return;
+        };
+        let note = v1::AdvanceRequest {
+            code,
+            r#move: Some(Move::Presence(v1::Presence {
+                trial_id,
+                connected,
+            })),
+        };
+        if let Err(e) = gw.studies().advance(note).await {
+            tracing::warn!(error = %e.message(), "a participant's presence was not noted");
+        }
     }
 }
 

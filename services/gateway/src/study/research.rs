@@ -84,6 +84,9 @@ pub async fn create(
 pub struct ParticipantRow {
     /// The code.
     pub code: String,
+    /// What the lobby and the trials' listings call the participant
+    /// ([`crate::view::alias`]).
+    pub alias: String,
     /// The link's path (`/p/CODE`; the page adds its origin).
     pub link: String,
     /// The stage.
@@ -96,21 +99,41 @@ pub struct ParticipantRow {
     pub trials: usize,
     /// Whether the link carried a recruitment id.
     pub recruited: bool,
+    /// When they consented (ms since the epoch).
+    pub consented_ms: Option<i64>,
+    /// When they finished (ms since the epoch).
+    pub finished_ms: Option<i64>,
+    /// The episode's trial while it runs.
+    pub trial_id: Option<String>,
+    /// Whether a page of theirs plays that trial now (false: they left it,
+    /// or their page dropped, and it waits for them to come back).
+    pub connected: Option<bool>,
+}
+
+fn millis(t: Option<&prost_types::Timestamp>) -> Option<i64> {
+    t.map(|t| t.seconds * 1000 + i64::from(t.nanos) / 1_000_000)
 }
 
 fn participant_row(p: &v1::Participant) -> ParticipantRow {
     ParticipantRow {
         code: p.code.clone(),
+        alias: crate::view::alias(&p.code),
         link: format!("/p/{}", p.code),
         stage: stage_name(p.stage),
         block: p.block,
         episode: p.episode,
         trials: p.trial_ids.len(),
         recruited: p.recruited,
+        consented_ms: millis(p.consented.as_ref()),
+        finished_ms: millis(p.finished.as_ref()),
+        trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
+        connected: None,
     }
 }
 
-/// `GET /api/v1/studies/{name}/participants`.
+/// `GET /api/v1/studies/{name}/participants`: where each participant is,
+/// and whether those in a trial are connected to it (the research page's
+/// live view polls it).
 pub async fn participants(
     State(gw): State<Gateway>,
     Path(name): Path<String>,
@@ -121,10 +144,30 @@ pub async fn participants(
         .await?
         .into_inner()
         .participants;
-    Ok(Json(HashMap::from([(
-        "participants",
-        found.iter().map(participant_row).collect(),
-    )])))
+    let mut rows: Vec<ParticipantRow> = found.iter().map(participant_row).collect();
+    let mut orchestrator = gw.orchestrator();
+    for row in &mut rows {
+        let Some(id) = &row.trial_id else {
+            continue;
+        };
+        // A trial another orchestrator of the datastore runs is not known
+        // here: its connection is not said.
+        if let Ok(trial) = orchestrator
+            .get_trial(v1::GetTrialRequest { id: id.clone() })
+            .await
+        {
+            let trial = trial.into_inner();
+            // A watch block's trial has no human slot to be connected to.
+            let played = trial
+                .spec
+                .as_ref()
+                .and_then(|s| s.human.as_ref())
+                .is_some_and(|h| matches!(h.kind, Some(v1::human_spec::Kind::Client(_))));
+            row.connected = (played && trial.state != v1::TrialState::Ended as i32)
+                .then_some(!trial.client.is_empty());
+        }
+    }
+    Ok(Json(HashMap::from([("participants", rows)])))
 }
 
 /// How many links to make.

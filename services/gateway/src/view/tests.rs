@@ -131,6 +131,68 @@ fn trial_views_name_the_mode_and_the_operator() {
     assert_eq!(v.tick_limit, v.max_steps);
 }
 
+/// A study trial, as the orchestrator holds it: the participant's code is
+/// its client's name and its `operator` and `participant` labels.
+fn participant_trial(code: &str) -> v1::Trial {
+    let mut t = trial();
+    let spec = t.spec.as_mut().unwrap();
+    spec.human = Some(v1::HumanSpec {
+        kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
+            name: code.into(),
+        })),
+    });
+    spec.labels = [
+        ("participant", code),
+        ("operator", code),
+        ("study", "trust-1"),
+        ("block", "alone"),
+        (TICK_LABEL, "400"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v.to_owned()))
+    .collect();
+    t.client = code.into();
+    t.seed = 11;
+    t
+}
+
+#[test]
+fn a_participants_trial_shows_their_alias_and_never_their_code() {
+    let code = "k7m2q9x4ab";
+    let v = TrialView::new(&participant_trial(code));
+    let json = serde_json::to_string(&v).unwrap();
+    assert!(!json.contains(code), "{json}");
+    assert_eq!(v.operator, alias(code));
+    assert!(v.operator.starts_with("p-") && v.operator.len() == 8);
+    // One participant, one alias; another participant, another.
+    assert_eq!(alias(code), alias(code));
+    assert_ne!(alias(code), alias("k7m2q9x4ac"));
+    assert_eq!((v.study.as_str(), v.block.as_str()), ("trust-1", "alone"));
+    assert_eq!((v.seed, v.tick_ms), (11, 400));
+    // A lobby trial is lockstep unless its label says otherwise.
+    assert_eq!(TrialView::new(&trial()).tick_ms, 0);
+}
+
+#[test]
+fn a_manual_trial_has_no_follow_rate() {
+    let metrics = v1::EpisodeMetrics {
+        ha_interactions: 4,
+        aa_followed: 2,
+        ..v1::EpisodeMetrics::default()
+    };
+    let mut manual = trial();
+    manual.metrics = Some(metrics);
+    assert_eq!(TrialView::new(&manual).metrics.follow_rate, None);
+    let mut shared = manual.clone();
+    shared.spec.as_mut().unwrap().agent = Some(v1::AgentSpec {
+        kind: Some(v1::agent_spec::Kind::Planner(true)),
+        ..Default::default()
+    });
+    assert_eq!(TrialView::new(&shared).metrics.follow_rate, Some(0.5));
+    shared.metrics = Some(v1::EpisodeMetrics::default());
+    assert_eq!(TrialView::new(&shared).metrics.follow_rate, None);
+}
+
 /// The page gets the crane from the trial's machine: a pose in every frame
 /// (the head at the end effector's key point) and each step's motion from
 /// the cell before to the cell after, as π_MA plans it.

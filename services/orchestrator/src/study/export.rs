@@ -3,7 +3,7 @@
 //! are exported; the salt and the ids never are.
 
 use serde::Serialize;
-use tandem_proto::study::StudyJson;
+use tandem_proto::study::{StudyJson, TICK_LABEL};
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tonic::Status;
@@ -11,6 +11,7 @@ use tonic::Status;
 use super::rows::StudyRow;
 use super::rules::{FINAL, PRACTICE};
 use super::store::StudyStore;
+use crate::config::TrialConfig;
 use crate::datastore::Datastore;
 
 /// Bytes per chunk on the wire.
@@ -70,6 +71,13 @@ struct Trial<'a> {
     follow_rate: Option<f64>,
     success: Option<bool>,
     agent_version: Option<String>,
+    seed: Option<u64>,
+    c1: Option<f64>,
+    c2: Option<f64>,
+    override_probability: Option<f64>,
+    tick_ms: Option<u64>,
+    human_timeout_ms: Option<u64>,
+    time_scale: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -240,13 +248,19 @@ pub async fn run(
         .map(|t| {
             let row = records.get(&t.trial_id);
             let metrics = row.and_then(|r| r.metrics);
+            // The conditions the trial ran under, as its record holds them.
+            let config = row.and_then(|r| serde_json::from_str::<TrialConfig>(&r.spec_json).ok());
+            let mode = block(t.block).map(|b| b.mode);
+            // In a manual block no agent acts: its surrogate's suggestion is
+            // recorded, but nobody follows it.
+            let with_agent = mode != Some(v1::StudyMode::Manual as i32);
             Trial {
                 trial_id: &t.trial_id,
                 participant: &t.code,
                 block: t.block,
                 block_name: block_name(t.block),
-                mode: block(t.block)
-                    .map(|b| tandem_proto::names::name_of::<v1::StudyMode>(b.mode))
+                mode: mode
+                    .map(tandem_proto::names::name_of::<v1::StudyMode>)
                     .unwrap_or_default(),
                 episode: t.episode,
                 started_us: row.map(|r| r.started_us),
@@ -256,10 +270,25 @@ pub async fn run(
                 score: metrics.map(|m| m.score),
                 shared_return: metrics.map(|m| m.return_),
                 follow_rate: metrics
-                    .filter(|m| m.ha_interactions > 0)
+                    .filter(|m| with_agent && m.ha_interactions > 0)
                     .map(|m| f64::from(m.aa_followed) / f64::from(m.ha_interactions)),
                 success: metrics.map(|m| m.success),
                 agent_version: row.map(|r| r.agent_version.clone()),
+                seed: config.as_ref().map(|c| c.seed),
+                c1: config.as_ref().filter(|_| with_agent).map(|c| c.assist.c1),
+                c2: config.as_ref().filter(|_| with_agent).map(|c| c.assist.c2),
+                override_probability: config
+                    .as_ref()
+                    .filter(|_| with_agent)
+                    .and_then(|c| c.assist.override_p),
+                tick_ms: config.as_ref().map(|c| {
+                    c.labels
+                        .get(TICK_LABEL)
+                        .and_then(|t| t.parse().ok())
+                        .unwrap_or(0)
+                }),
+                human_timeout_ms: config.as_ref().map(|c| c.human_timeout_ms),
+                time_scale: config.as_ref().map(|c| c.time_scale),
             }
         })
         .collect();

@@ -76,7 +76,8 @@ pub struct EventRow {
     pub code: String,
     /// When (µs since the epoch).
     pub time_us: i64,
-    /// `enrolled`, `consented`, `trial_started`, `answered`, `finished`.
+    /// `enrolled`, `consented`, `trial_started`, `disconnected`,
+    /// `resumed`, `answered`, `finished`.
     pub event: String,
     /// The block, where the event has one.
     pub block: Option<i32>,

@@ -4,7 +4,9 @@
 use std::collections::{HashMap, HashSet};
 
 pub use tandem_proto::study::{FINAL, PRACTICE};
-use tandem_proto::study::{REALTIME_GRACE_MS, TICK_MS, questionnaire_of};
+use tandem_proto::study::{
+    PARTICIPANT_PANELS, REALTIME_GRACE_MS, TICK_LABEL, TICK_MS, questionnaire_of,
+};
 use tandem_proto::v1;
 use tonic::Status;
 
@@ -80,6 +82,19 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
         return Err(invalid(
             "practice.questionnaire",
             "no questionnaire follows the practice",
+        ));
+    }
+    if let Some(panel) = def
+        .participant_panels
+        .iter()
+        .find(|p| !PARTICIPANT_PANELS.contains(&p.as_str()))
+    {
+        return Err(invalid(
+            "participant_panels",
+            format!(
+                "{panel:?} is not a panel (one of {})",
+                PARTICIPANT_PANELS.join(", ")
+            ),
         ));
     }
     if def.balanced && !def.counterbalance {
@@ -206,7 +221,7 @@ pub fn spec_of(
         (!block.layouts.is_empty()).then(|| block.layouts[pick(block.layouts.len())].clone());
     let seed =
         (layout.is_none() && !block.seeds.is_empty()).then(|| block.seeds[pick(block.seeds.len())]);
-    let labels = HashMap::from([
+    let mut labels = HashMap::from([
         ("source".to_owned(), "study".to_owned()),
         ("study".to_owned(), study.to_owned()),
         ("participant".to_owned(), code.to_owned()),
@@ -215,6 +230,9 @@ pub fn spec_of(
         ("block_index".to_owned(), block_index.to_string()),
         ("episode".to_owned(), episode.to_string()),
     ]);
+    if block.tick_ms > 0 {
+        labels.insert(TICK_LABEL.to_owned(), block.tick_ms.to_string());
+    }
     v1::TrialSpec {
         layout,
         seed,

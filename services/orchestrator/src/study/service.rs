@@ -282,6 +282,24 @@ impl StudyService {
     }
 }
 
+impl StudyService {
+    /// Notes a participant's page leaving or rejoining one of their trials.
+    ///
+    /// # Errors
+    /// NOT_FOUND for a participant without that trial.
+    async fn presence(&self, code: &str, presence: &v1::Presence) -> Result<(), Status> {
+        let trials = self.store.episode_trials(Some(code), None).await?;
+        let trial = trials
+            .iter()
+            .find(|t| t.trial_id == presence.trial_id)
+            .ok_or_else(|| Status::not_found("the participant has no trial with that id"))?;
+        self.store
+            .presence(trial, presence.connected, now_us())
+            .await?;
+        Ok(())
+    }
+}
+
 /// FAILED_PRECONDITION: `what` is not the move due at `progress`.
 fn due(progress: &Progress, what: &str) -> Status {
     Status::failed_precondition(format!(
@@ -417,6 +435,13 @@ impl Studies for StudyService {
             }
             Some(advance_request::Move::Answers(a)) => {
                 self.answer(&code, &a).await?;
+                v1::Advanced {
+                    participant: Some(self.participant(&code).await?),
+                    trial: None,
+                }
+            }
+            Some(advance_request::Move::Presence(presence)) => {
+                self.presence(&code, &presence).await?;
                 v1::Advanced {
                     participant: Some(self.participant(&code).await?),
                     trial: None,

@@ -297,6 +297,46 @@ impl StudyStore {
         Ok(())
     }
 
+    /// Notes that participant `t.code`'s page left their running trial `t`
+    /// (`disconnected`) or came back to it (`resumed`, only after a
+    /// `disconnected`: the first join is the trial's `trial_started`). A
+    /// note that repeats the last one is not recorded again. Whether one was.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn presence(
+        &self,
+        t: &EpisodeTrial,
+        connected: bool,
+        now_us: i64,
+    ) -> Result<bool, DatastoreError> {
+        let mut tx = self.pool.begin().await?;
+        let last: Option<String> = sqlx::query_scalar(
+            "SELECT event FROM study_events WHERE code = $1 AND trial_id = $2 \
+             AND event IN ('disconnected', 'resumed') ORDER BY time_us DESC LIMIT 1",
+        )
+        .bind(&t.code)
+        .bind(&t.trial_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let event = match (connected, last.as_deref()) {
+            (false, Some("disconnected")) | (true, None | Some("resumed")) => None,
+            (false, _) => Some("disconnected"),
+            (true, _) => Some("resumed"),
+        };
+        if let Some(event) = event {
+            let row = EventRow {
+                block: Some(t.block),
+                episode: Some(t.episode),
+                trial_id: Some(t.trial_id.clone()),
+                ..EventRow::of(&t.code, now_us, event)
+            };
+            Self::event(&mut tx, &row).await?;
+        }
+        tx.commit().await?;
+        Ok(event.is_some())
+    }
+
     /// The trials of participant `code` (or of every participant of
     /// `study`), oldest first, each with its end as the trials table
     /// records it.

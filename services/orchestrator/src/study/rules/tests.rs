@@ -45,8 +45,11 @@ type Spoil = (&'static str, fn(&mut v1::StudyDefinition));
 #[test]
 fn a_valid_study_passes_and_each_bad_field_is_named() {
     validate(&study(false)).unwrap();
-    let cases: [Spoil; 7] = [
+    let cases: [Spoil; 8] = [
         ("name", |d| d.name = "two words".into()),
+        ("participant_panels", |d| {
+            d.participant_panels = vec!["z1".into(), "debugger".into()]
+        }),
         ("blocks", |d| d.blocks.clear()),
         ("blocks[0]", |d| d.blocks[0].episodes = 0),
         ("blocks[1]", |d| d.blocks[1].tick_ms = 50),
@@ -62,6 +65,8 @@ fn a_valid_study_passes_and_each_bad_field_is_named() {
         refused_naming(&d, field);
     }
     let mut d = study(false);
+    d.participant_panels = vec!["step".into(), "events".into()];
+    validate(&d).unwrap();
     d.blocks[0].layouts = vec![v1::Layout { trees: vec![1, 2] }];
     assert!(validate(&d).unwrap_err().message().contains("layouts[0]"));
 }
