@@ -103,6 +103,16 @@ fn the_research_page_fits_the_window_with_real_data_in_every_table() {
         )
         .await;
         let shared = shared["id"].as_str().unwrap().to_owned();
+        // A simulated trial of the shared policy: its agent is `shared:1`.
+        let (policy, _) = start(
+            &web,
+            json!({"mode": "simulated", "operator": "Ann", "human": "medium", "seed": 9}),
+        )
+        .await;
+        assert!(
+            policy["agent"].as_str().unwrap().starts_with("shared"),
+            "{policy}"
+        );
 
         // The participant's code: not in the trials' listing, which names
         // them by their alias, the alias the research page lists.
@@ -178,7 +188,7 @@ fn the_research_page_fits_the_window_with_real_data_in_every_table() {
         b.click("jobs-refresh").await;
         b.until("document.querySelectorAll('#job-table td.result li').length > 1")
             .await;
-        b.until("document.querySelectorAll('#research-trials tbody tr').length >= 4")
+        b.until("document.querySelectorAll('#research-trials tbody tr').length >= 5")
             .await;
         b.until("document.querySelectorAll('#model-table tbody tr').length > 0")
             .await;
