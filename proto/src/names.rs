@@ -40,7 +40,8 @@ wire_enum! {
     Fallback => "FALLBACK_" [Unspecified, Human, Hold, Planner],
     AgentRule => "AGENT_RULE_" [Unspecified, Guarded, Blocked, Greedy],
     StudyMode => "STUDY_MODE_" [Unspecified, Manual, Shared, Watch],
-    ParticipantStage => "PARTICIPANT_STAGE_" [Unspecified, Consent, Practice, Block, Questionnaire, Finished],
+    ParticipantStage => "PARTICIPANT_STAGE_" [Unspecified, Consent, Practice, Block, Questionnaire, Finished, Withdrawn],
+    ItemKind => "ITEM_KIND_" [Unspecified, Scale, Text, Choice, Choices],
     ExportFormat => "EXPORT_FORMAT_" [Unspecified, Csv, Jsonl],
 }
 

@@ -123,7 +123,8 @@ impl Default for BlockJson {
     }
 }
 
-/// One questionnaire item: an integer scale.
+/// One questionnaire item: an integer scale (the default), free text, or
+/// one or several options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ItemJson {
@@ -131,6 +132,10 @@ pub struct ItemJson {
     pub id: String,
     /// The question.
     pub text: String,
+    /// `scale` (the default), `text`, `choice` (one option) or `choices`
+    /// (any of them).
+    #[serde(skip_serializing_if = "ItemKindJson::is_scale")]
+    pub kind: ItemKindJson,
     /// The scale's lowest answer.
     pub min: u32,
     /// The scale's highest answer.
@@ -139,6 +144,12 @@ pub struct ItemJson {
     pub min_label: String,
     /// What the highest means.
     pub max_label: String,
+    /// A choice's options.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub options: Vec<String>,
+    /// An attention check's expected answer.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub expect: String,
 }
 
 impl Default for ItemJson {
@@ -146,11 +157,94 @@ impl Default for ItemJson {
         Self {
             id: String::new(),
             text: String::new(),
+            kind: ItemKindJson::Scale,
             min: 1,
             max: 7,
             min_label: String::new(),
             max_label: String::new(),
+            options: Vec::new(),
+            expect: String::new(),
         }
+    }
+}
+
+impl From<&ItemJson> for v1::QuestionnaireItem {
+    fn from(i: &ItemJson) -> Self {
+        Self {
+            id: i.id.clone(),
+            text: i.text.clone(),
+            min: i.min,
+            max: i.max,
+            min_label: i.min_label.clone(),
+            max_label: i.max_label.clone(),
+            kind: i.kind.wire() as i32,
+            options: i.options.clone(),
+            expect: i.expect.clone(),
+        }
+    }
+}
+
+impl From<&v1::QuestionnaireItem> for ItemJson {
+    fn from(i: &v1::QuestionnaireItem) -> Self {
+        Self {
+            id: i.id.clone(),
+            text: i.text.clone(),
+            kind: ItemKindJson::of(item_kind(i)),
+            min: i.min,
+            max: i.max,
+            min_label: i.min_label.clone(),
+            max_label: i.max_label.clone(),
+            options: i.options.clone(),
+            expect: i.expect.clone(),
+        }
+    }
+}
+
+/// A questionnaire item's kind as JSON names it (another name is refused
+/// when the definition is read).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ItemKindJson {
+    /// An integer scale from `min` to `max`.
+    #[default]
+    Scale,
+    /// Free text.
+    Text,
+    /// One of the options.
+    Choice,
+    /// Any of the options.
+    Choices,
+}
+
+impl ItemKindJson {
+    fn is_scale(&self) -> bool {
+        *self == Self::Scale
+    }
+
+    fn wire(self) -> v1::ItemKind {
+        match self {
+            Self::Scale => v1::ItemKind::Scale,
+            Self::Text => v1::ItemKind::Text,
+            Self::Choice => v1::ItemKind::Choice,
+            Self::Choices => v1::ItemKind::Choices,
+        }
+    }
+
+    fn of(kind: v1::ItemKind) -> Self {
+        match kind {
+            v1::ItemKind::Text => Self::Text,
+            v1::ItemKind::Choice => Self::Choice,
+            v1::ItemKind::Choices => Self::Choices,
+            v1::ItemKind::Scale | v1::ItemKind::Unspecified => Self::Scale,
+        }
+    }
+}
+
+/// An item's kind, with an unset one as the scale it means.
+pub fn item_kind(item: &v1::QuestionnaireItem) -> v1::ItemKind {
+    match v1::ItemKind::try_from(item.kind).unwrap_or(v1::ItemKind::Unspecified) {
+        v1::ItemKind::Unspecified => v1::ItemKind::Scale,
+        kind => kind,
     }
 }
 
@@ -248,8 +342,6 @@ macro_rules! mirror {
     };
 }
 
-mirror!(ItemJson, v1::QuestionnaireItem,
-    clone [id, text, min, max, min_label, max_label], each [], optional []);
 mirror!(StudyJson, v1::StudyDefinition,
     clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url, participant_panels],
     each [blocks, questionnaire, final_questionnaire], optional [practice]);
@@ -284,6 +376,37 @@ pub fn stage_name(stage: i32) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn item_kinds_survive_json_and_the_wire_and_an_unknown_one_is_refused() {
+        let text = r#"{"name": "kinds", "blocks": [{"name": "a", "mode": "manual"}],
+            "questionnaire": [{"id": "trust", "text": "Trust?"},
+                {"id": "why", "kind": "text", "text": "Why?"},
+                {"id": "check", "kind": "choice", "text": "Pick b", "options": ["a", "b"], "expect": "b"},
+                {"id": "used", "kind": "choices", "text": "With?", "options": ["keys", "pad"]}]}"#;
+        let json: StudyJson = serde_json::from_str(text).unwrap();
+        let wire = v1::StudyDefinition::from(&json);
+        let kinds: Vec<v1::ItemKind> = wire.questionnaire.iter().map(item_kind).collect();
+        assert_eq!(
+            kinds,
+            [
+                v1::ItemKind::Scale,
+                v1::ItemKind::Text,
+                v1::ItemKind::Choice,
+                v1::ItemKind::Choices
+            ]
+        );
+        assert_eq!(wire.questionnaire[2].expect, "b");
+        assert_eq!(StudyJson::from(&wire), json);
+        let back = serde_json::to_value(StudyJson::from(&wire)).unwrap();
+        assert!(
+            back["questionnaire"][0].get("kind").is_none(),
+            "a scale says no kind"
+        );
+        let slider = text.replace(r#""kind": "text""#, r#""kind": "slider""#);
+        let e = serde_json::from_str::<StudyJson>(&slider).unwrap_err();
+        assert!(e.to_string().contains("slider"), "{e}");
+    }
 
     #[test]
     fn a_definition_survives_json_and_the_wire() {

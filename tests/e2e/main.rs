@@ -10,6 +10,7 @@ mod browser_access;
 mod browser_agent;
 mod browser_claim;
 mod browser_delete;
+mod browser_lab;
 mod browser_models;
 mod browser_pages;
 mod browser_play;

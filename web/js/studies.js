@@ -28,8 +28,12 @@ const EXAMPLE = {
     { id: "trust", text: "How much did you trust the machine?", min: 1, max: 7, min_label: "not at all", max_label: "completely" },
   ],
   final_questionnaire: [
-    { id: "prefer", text: "Which part did you prefer: alone (1) or together (2)?", min: 1, max: 2, min_label: "alone", max_label: "together" },
+    { id: "prefer", kind: "choice", text: "Which part did you prefer?", options: ["alone", "together"] },
+    { id: "attention", kind: "choice", text: "To show that you read this, pick “blue”.", options: ["red", "green", "blue"], expect: "blue" },
+    { id: "steered", kind: "choices", text: "What did you steer with?", options: ["arrow keys", "W A S D", "the on-screen pad"] },
+    { id: "comments", kind: "text", text: "Anything else you would like to tell us? (optional)" },
   ],
+  participant_panels: [],
   counterbalance: true,
   balanced: false,
   completion_code: "C0MPLETE",
@@ -98,9 +102,11 @@ export const Studies = {
         if (cls) li.className = cls;
         $("study-live-log").prepend(li);
       };
-      if (was.stage !== p.stage || was.block !== p.block) say(`is at ${p.stage}${p.block !== null && p.block !== undefined ? " " + this.blockName(p) : ""}`);
+      const inBlock = ["block", "questionnaire"].includes(p.stage) && p.block !== null && p.block !== undefined;
+      if (was.stage !== p.stage || was.block !== p.block) say(`is at ${p.stage}${inBlock ? " " + this.blockName(p) : ""}`);
       else if (was.episode !== p.episode) say(`is at episode ${p.episode + 1}`);
-      if (was.connected === true && p.connected === false) say("left their trial (disconnected)", "bad");
+      // Left: seen in their trial, or not seen since it started.
+      if (was.connected !== false && p.connected === false) say("left their trial (disconnected)", "bad");
       if (was.connected === false && p.connected === true) say("came back to their trial (resumed)");
     }
   },
@@ -124,7 +130,7 @@ export const Studies = {
           const c = tr.insertCell(); c.className = "num"; c.textContent = n;
         }
         const time = tr.insertCell(); time.className = "num";
-        time.textContent = p.consented_ms ? clock((p.finished_ms || Date.now()) - p.consented_ms) : "—";
+        time.textContent = p.consented_ms ? clock((p.finished_ms || p.withdrawn_ms || Date.now()) - p.consented_ms) : "—";
         const now = tr.insertCell();
         if (p.trial_id) {
           now.className = p.connected === false ? "away" : p.connected ? "playing" : "";

@@ -14,7 +14,9 @@ import { Play } from "./play.js";
 // (Prolific, MTurk, SONA, a lab's own): kept by the platform as a salted hash.
 const RECRUITMENT_PARAMS = ["PROLIFIC_PID", "workerId", "participant_id", "pid"];
 
-const SECTIONS = ["sy-consent", "sy-block", "sy-questions", "sy-finish"];
+const SECTIONS = ["sy-consent", "sy-block", "sy-questions", "sy-finish", "sy-withdrawn"];
+// The longest free-text answer (the orchestrator's limit).
+const MAX_TEXT = 2000;
 
 export const Study = {
   code: null,
@@ -68,12 +70,18 @@ export const Study = {
     $("sy-title").textContent = {
       consent: "Welcome", practice: "Practice", block: part(Math.min(v.blocks_done + 1, v.blocks_total)),
       questionnaire: b ? `Questions about part ${v.blocks_done} of ${v.blocks_total}` : "Last questions",
-      finished: "Finished",
+      finished: "Finished", withdrawn: "Withdrawn",
     }[v.stage] || "Study";
-    $("sy-progress").textContent = v.stage === "consent" || v.stage === "finished" ? ""
+    $("sy-progress").textContent = ["consent", "finished", "withdrawn"].includes(v.stage) ? ""
       : `${v.blocks_done} of ${v.blocks_total} parts done`;
     for (const id of SECTIONS) $(id).hidden = true;
-    if (v.stage === "consent") {
+    // Withdrawing is offered from the consent on, until the end.
+    $("sy-withdraw-box").hidden = ["consent", "finished", "withdrawn"].includes(v.stage);
+    $("sy-withdraw-ask").hidden = true;
+    $("sy-withdraw").hidden = false;
+    if (v.stage === "withdrawn") {
+      $("sy-withdrawn").hidden = false;
+    } else if (v.stage === "consent") {
       $("sy-consent").hidden = false;
       $("sy-consent-text").textContent = v.consent || "Take part in this study?";
       $("sy-agree").checked = false;
@@ -107,16 +115,44 @@ export const Study = {
     this.past(v.stage === "finished" || v.stage === "questionnaire");
   },
 
-  // One radio group per item: its scale from min to max, its two ends' labels.
+  // One field per item: a scale's radio group from min to max with its two
+  // ends' labels, a text box, one radio per option, or one box per option.
   items(items) {
     const box = $("sy-items");
     box.innerHTML = "";
     for (const it of items) {
       const field = document.createElement("fieldset");
       field.className = "item";
+      field.dataset.kind = it.kind || "scale";
       const legend = document.createElement("legend");
       legend.textContent = it.text;
       field.appendChild(legend);
+      if (it.kind === "text") {
+        const text = document.createElement("textarea");
+        text.name = `q-${it.id}`;
+        text.rows = 3;
+        text.maxLength = MAX_TEXT;
+        field.appendChild(text);
+        box.appendChild(field);
+        continue;
+      }
+      if (it.kind === "choice" || it.kind === "choices") {
+        const list = document.createElement("div");
+        list.className = "options";
+        for (const option of it.options) {
+          const l = document.createElement("label");
+          const input = document.createElement("input");
+          input.type = it.kind === "choice" ? "radio" : "checkbox";
+          input.name = `q-${it.id}`;
+          input.value = option;
+          if (it.kind === "choice") input.required = true;
+          l.append(input, option);
+          list.appendChild(l);
+        }
+        field.appendChild(list);
+        box.appendChild(field);
+        continue;
+      }
       const scale = document.createElement("div");
       scale.className = "scale";
       const end = (text) => { const s = document.createElement("span"); s.className = "end"; s.textContent = text; return s; };
@@ -172,9 +208,12 @@ export const Study = {
   async answer() {
     const answers = {};
     for (const it of this.view.questionnaire) {
-      const picked = document.querySelector(`input[name="q-${it.id}"]:checked`);
+      const name = `q-${it.id}`;
+      if (it.kind === "text") { answers[it.id] = document.querySelector(`textarea[name="${name}"]`).value; continue; }
+      if (it.kind === "choices") { answers[it.id] = [...document.querySelectorAll(`input[name="${name}"]:checked`)].map((i) => i.value); continue; }
+      const picked = document.querySelector(`input[name="${name}"]:checked`);
       if (!picked) { toast("please answer every question"); return; }
-      answers[it.id] = Number(picked.value);
+      answers[it.id] = it.kind === "choice" ? picked.value : Number(picked.value);
     }
     try {
       this.show(await api(`${this.base()}/answers`, { answers }));
@@ -184,6 +223,12 @@ export const Study = {
 
 $("sy-agree").addEventListener("change", () => { $("sy-consent-go").disabled = !$("sy-agree").checked; });
 $("sy-consent-go").addEventListener("click", () => Study.consent());
+// Withdrawing asks first, in the page; what they did until now stays.
+$("sy-withdraw").addEventListener("click", () => { $("sy-withdraw").hidden = true; $("sy-withdraw-ask").hidden = false; $("sy-withdraw-no").focus(); });
+$("sy-withdraw-no").addEventListener("click", () => { $("sy-withdraw-ask").hidden = true; $("sy-withdraw").hidden = false; });
+$("sy-withdraw-yes").addEventListener("click", async () => {
+  try { Study.show(await api(`${Study.base()}/withdraw`, {})); } catch (e) { toast(e.message); }
+});
 $("sy-start").addEventListener("click", () => Study.start());
 $("sy-questions").addEventListener("submit", (e) => { e.preventDefault(); Study.answer(); });
 $("sum-next").addEventListener("click", () => { location.hash = "#/study"; });

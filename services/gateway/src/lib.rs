@@ -213,6 +213,10 @@ impl Gateway {
                 post(study::participant::answers),
             )
             .route(
+                "/api/v1/participants/{code}/withdraw",
+                post(study::participant::withdraw),
+            )
+            .route(
                 "/api/v1/participants/{code}/trials",
                 get(study::participant::trials),
             )

@@ -154,6 +154,7 @@ fn answers(values: &[(&str, u32)]) -> Move {
             .iter()
             .map(|(k, v)| ((*k).to_owned(), *v))
             .collect::<HashMap<_, _>>(),
+        ..v1::Answers::default()
     })
 }
 
@@ -307,7 +308,8 @@ async fn exported(f: &Fixture, study: &str, file: &str) -> Vec<Vec<String>> {
 /// A participant's page that leaves their running trial and comes back
 /// is noted as `disconnected` and `resumed` (a first join is the trial's
 /// start, and a repeated note is not written twice); the stage does not
-/// move, and a trial not theirs is refused.
+/// move, and a trial not theirs is refused. A withdrawal ends their trial
+/// and every move after it.
 async fn presence_notes(f: &Fixture) {
     let def = definition(serde_json::json!({
         "name": "presence",
@@ -350,6 +352,35 @@ async fn presence_notes(f: &Fixture) {
         .map(|r| r[2].clone())
         .collect();
     assert_eq!(events, ["trial_started", "disconnected", "resumed"]);
+
+    // Then they withdraw: their running trial ends, and no move is taken
+    // after it, a second withdrawal included.
+    let p = f
+        .advance(&code, Move::Withdraw(v1::Withdraw {}))
+        .await
+        .unwrap()
+        .participant
+        .unwrap();
+    assert_eq!(p.stage(), v1::ParticipantStage::Withdrawn);
+    assert!(p.withdrawn.is_some() && p.trial_id.is_empty(), "{p:?}");
+    let ended = f.ended(&trial).await;
+    assert_eq!(ended.outcome(), v1::TrialOutcome::Terminated);
+    for again in [
+        Move::Start(v1::StartEpisode {}),
+        Move::Withdraw(v1::Withdraw {}),
+    ] {
+        let refused = f.advance(&code, again).await.unwrap_err();
+        assert_eq!(refused.code(), Code::FailedPrecondition, "{refused:?}");
+    }
+    assert_eq!(
+        f.participant(&code).await.stage(),
+        v1::ParticipantStage::Withdrawn,
+        "as read again"
+    );
+    let people = exported(f, "presence", "participants.csv").await;
+    assert!(!people[0][6].is_empty(), "withdrawn_us: {people:?}");
+    let events = exported(f, "presence", "events.csv").await;
+    assert_eq!(events.last().map(|e| e[2].as_str()), Some("withdrew"));
 }
 
 async fn suite(store: Datastore) {

@@ -311,7 +311,20 @@ pub async fn episode(
 #[serde(deny_unknown_fields)]
 pub struct AnswersBody {
     /// Item id → answer.
-    pub answers: HashMap<String, u32>,
+    pub answers: HashMap<String, AnswerJson>,
+}
+
+/// One item's answer: a scale's number, a text or an option, or the
+/// options picked.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub enum AnswerJson {
+    /// A scale's number.
+    Number(u32),
+    /// A text item's text, or a choice's option.
+    Text(String),
+    /// A multiple choice's options.
+    Picked(Vec<String>),
 }
 
 /// `POST /api/v1/participants/{code}/answers`.
@@ -321,10 +334,33 @@ pub async fn answers(
     body: Result<Json<AnswersBody>, JsonRejection>,
 ) -> Result<Json<ParticipantView>, ApiError> {
     let Json(body) = body?;
-    let answers = v1::Answers {
-        values: body.answers,
-    };
+    let mut answers = v1::Answers::default();
+    for (item, answer) in body.answers {
+        match answer {
+            AnswerJson::Number(n) => {
+                answers.values.insert(item, n);
+            }
+            AnswerJson::Text(t) => {
+                answers.texts.insert(item, t);
+            }
+            AnswerJson::Picked(p) => {
+                let picked = serde_json::to_string(&p).unwrap_or_default();
+                answers.texts.insert(item, picked);
+            }
+        }
+    }
     Ok(Json(advance(&gw, &code, Move::Answers(answers)).await?.0))
+}
+
+/// `POST /api/v1/participants/{code}/withdraw`: the participant withdraws
+/// (their running trial ends, nothing more is asked); the view, at stage
+/// `withdrawn`.
+pub async fn withdraw(
+    State(gw): State<Gateway>,
+    Path(code): Path<String>,
+) -> Result<Json<ParticipantView>, ApiError> {
+    let moved = advance(&gw, &code, Move::Withdraw(v1::Withdraw {})).await?;
+    Ok(Json(moved.0))
 }
 
 /// One of the participant's past trials.

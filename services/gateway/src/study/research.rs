@@ -103,6 +103,8 @@ pub struct ParticipantRow {
     pub consented_ms: Option<i64>,
     /// When they finished (ms since the epoch).
     pub finished_ms: Option<i64>,
+    /// When they withdrew (ms since the epoch).
+    pub withdrawn_ms: Option<i64>,
     /// The episode's trial while it runs.
     pub trial_id: Option<String>,
     /// Whether a page of theirs plays that trial now (false: they left it,
@@ -126,6 +128,7 @@ fn participant_row(p: &v1::Participant) -> ParticipantRow {
         recruited: p.recruited,
         consented_ms: millis(p.consented.as_ref()),
         finished_ms: millis(p.finished.as_ref()),
+        withdrawn_ms: millis(p.withdrawn.as_ref()),
         trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
         connected: None,
     }

@@ -3,12 +3,13 @@
 //! are exported; the salt and the ids never are.
 
 use serde::Serialize;
-use tandem_proto::study::{StudyJson, TICK_LABEL};
+use tandem_proto::study::{StudyJson, TICK_LABEL, questionnaire_of};
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tonic::Status;
 
-use super::rows::StudyRow;
+use super::answers::attention;
+use super::rows::{Answer as AnswerValue, StudyRow};
 use super::rules::{FINAL, PRACTICE};
 use super::store::StudyStore;
 use crate::config::TrialConfig;
@@ -30,6 +31,7 @@ struct Participant<'a> {
     created_us: i64,
     consented_us: Option<i64>,
     finished_us: Option<i64>,
+    withdrawn_us: Option<i64>,
     recruitment_id_sha256: Option<&'a str>,
 }
 
@@ -50,7 +52,9 @@ struct Answer<'a> {
     block: i32,
     block_name: String,
     item: &'a str,
-    value: u32,
+    value: Option<u32>,
+    text: Option<&'a str>,
+    attention_passed: Option<bool>,
     answered_us: i64,
 }
 
@@ -202,6 +206,7 @@ pub async fn run(
             created_us: p.created_us,
             consented_us: p.consented_us,
             finished_us: p.finished_us,
+            withdrawn_us: p.withdrawn_us,
             recruitment_id_sha256: p.recruitment_hash.as_deref(),
         })
         .collect();
@@ -230,13 +235,24 @@ pub async fn run(
     let answers = store.answers(None, Some(name)).await?;
     let rows: Vec<Answer> = answers
         .iter()
-        .map(|a| Answer {
-            participant: &a.code,
-            block: a.block,
-            block_name: block_name(a.block),
-            item: &a.item,
-            value: a.value,
-            answered_us: a.answered_us,
+        .map(|a| {
+            let item = questionnaire_of(def, a.block)
+                .iter()
+                .find(|i| i.id == a.item);
+            let (value, text) = match &a.answer {
+                AnswerValue::Scale(n) => (Some(*n), None),
+                AnswerValue::Text(t) => (None, Some(t.as_str())),
+            };
+            Answer {
+                participant: &a.code,
+                block: a.block,
+                block_name: block_name(a.block),
+                item: &a.item,
+                value,
+                text,
+                attention_passed: item.and_then(|i| attention(i, &a.answer)),
+                answered_us: a.answered_us,
+            }
         })
         .collect();
     send(tx, &format!("answers.{ext}"), &encode(&rows, format, true)?).await?;

@@ -9,6 +9,7 @@
 //! truncated); one that was stopped or interrupted (a closed tab abandoned,
 //! a crash) is played again on a fresh trial.
 
+mod answers;
 mod codes;
 mod export;
 mod moves;

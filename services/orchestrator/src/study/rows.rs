@@ -35,6 +35,8 @@ pub struct ParticipantRow {
     pub consented_us: Option<i64>,
     /// When they finished.
     pub finished_us: Option<i64>,
+    /// When they withdrew.
+    pub withdrawn_us: Option<i64>,
 }
 
 /// One of a participant's trials: which episode it played.
@@ -64,9 +66,19 @@ pub struct AnswerRow {
     /// The item's id.
     pub item: String,
     /// The answer.
-    pub value: u32,
+    pub answer: Answer,
     /// When it was given.
     pub answered_us: i64,
+}
+
+/// One item's answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Answer {
+    /// A scale's number.
+    Scale(u32),
+    /// A text item's text, a choice's option, or a JSON array of the
+    /// options picked.
+    Text(String),
 }
 
 /// Something a participant did, and when.
@@ -132,6 +144,7 @@ impl ParticipantRow {
             consented: self.consented_us.map(timestamp),
             finished: self.finished_us.map(timestamp),
             recruited: self.recruitment_hash.is_some(),
+            withdrawn: self.withdrawn_us.map(timestamp),
         }
     }
 }

@@ -5,7 +5,7 @@ use std::collections::{HashMap, HashSet};
 
 pub use tandem_proto::study::{FINAL, PRACTICE};
 use tandem_proto::study::{
-    PARTICIPANT_PANELS, REALTIME_GRACE_MS, TICK_LABEL, TICK_MS, questionnaire_of,
+    PARTICIPANT_PANELS, REALTIME_GRACE_MS, TICK_LABEL, TICK_MS, item_kind, questionnaire_of,
 };
 use tandem_proto::v1;
 use tonic::Status;
@@ -125,14 +125,75 @@ fn validate_items(what: &str, items: &[v1::QuestionnaireItem]) -> Result<(), Sta
             return Err(invalid(&what, "the question's text is empty"));
         }
         text(&what, &item.text)?;
-        if item.min >= item.max || item.max - item.min > 100 {
-            return Err(invalid(
-                &what,
-                format!(
-                    "scale {}..{}: min below max, at most 100 apart",
-                    item.min, item.max
-                ),
-            ));
+        validate_kind(&what, item)?;
+    }
+    Ok(())
+}
+
+/// The most options a choice has, and the longest one.
+const MAX_OPTIONS: usize = 20;
+const MAX_OPTION: usize = 200;
+
+/// Checks what an item's kind needs: a scale's ends, a choice's options,
+/// and an attention check's answer among the answers the item takes.
+fn validate_kind(what: &str, item: &v1::QuestionnaireItem) -> Result<(), Status> {
+    let kind = item_kind(item);
+    match kind {
+        v1::ItemKind::Scale | v1::ItemKind::Unspecified => {
+            if item.min >= item.max || item.max - item.min > 100 {
+                return Err(invalid(
+                    what,
+                    format!(
+                        "scale {}..{}: min below max, at most 100 apart",
+                        item.min, item.max
+                    ),
+                ));
+            }
+            if !item.expect.is_empty()
+                && !item
+                    .expect
+                    .parse::<u32>()
+                    .is_ok_and(|n| (item.min..=item.max).contains(&n))
+            {
+                return Err(invalid(
+                    what,
+                    format!("expect {:?}: a number of the scale", item.expect),
+                ));
+            }
+        }
+        v1::ItemKind::Text => {
+            if !item.options.is_empty() {
+                return Err(invalid(what, "a text item has no options"));
+            }
+        }
+        v1::ItemKind::Choice | v1::ItemKind::Choices => {
+            if !(2..=MAX_OPTIONS).contains(&item.options.len()) {
+                return Err(invalid(
+                    what,
+                    format!("a choice has 2 to {MAX_OPTIONS} options"),
+                ));
+            }
+            let mut seen = HashSet::new();
+            for option in &item.options {
+                if option.trim().is_empty() || option.len() > MAX_OPTION {
+                    return Err(invalid(
+                        what,
+                        format!("options: 1 to {MAX_OPTION} bytes each"),
+                    ));
+                }
+                if !seen.insert(option) {
+                    return Err(invalid(what, format!("option {option:?} twice")));
+                }
+            }
+            if kind == v1::ItemKind::Choice
+                && !item.expect.is_empty()
+                && !item.options.contains(&item.expect)
+            {
+                return Err(invalid(
+                    what,
+                    format!("expect {:?}: one of the options", item.expect),
+                ));
+            }
         }
     }
     Ok(())

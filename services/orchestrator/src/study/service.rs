@@ -12,6 +12,7 @@ use tokio::sync::{Mutex, mpsc};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
+use super::answers;
 use super::codes::{code, hash};
 use super::export;
 use super::moves::Moves;
@@ -140,13 +141,22 @@ impl StudyService {
                 self.played(t).await?,
             ));
         }
-        let progress = rules::progress(
+        let mut progress = rules::progress(
             &study.definition,
             &p.order,
             p.consented_us.is_some(),
             &played,
             answered,
         );
+        // A withdrawal ends the study wherever the participant was; their
+        // trial is not theirs to rejoin.
+        if p.withdrawn_us.is_some() && progress.stage != v1::ParticipantStage::Finished {
+            progress = Progress {
+                stage: v1::ParticipantStage::Withdrawn,
+                trial_id: None,
+                ..progress
+            };
+        }
         if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
             let now = now_us();
             if self.store.finish(&p.code, now).await? {
@@ -251,33 +261,33 @@ impl StudyService {
             return Err(due(&progress, "answers"));
         };
         let items = tandem_proto::study::questionnaire_of(&study.definition, block);
-        for item in items {
-            let Some(&value) = answers.values.get(&item.id) else {
-                return Err(Status::invalid_argument(format!(
-                    "no answer to {:?}",
-                    item.id
-                )));
-            };
-            if !(item.min..=item.max).contains(&value) {
-                return Err(Status::invalid_argument(format!(
-                    "{:?}: {value} is outside {}..={}",
-                    item.id, item.min, item.max
-                )));
-            }
+        let given = answers::checked(items, answers)?;
+        self.store.answer(code, block, &given, now_us()).await?;
+        Ok(())
+    }
+
+    /// Withdraws a participant who consented and has not finished: their
+    /// running trial ends (terminated) and the withdrawal is recorded.
+    async fn withdraw(&self, code: &str) -> Result<(), Status> {
+        let (mut p, study) = self.participant_row(code).await?;
+        let (progress, _) = self.progress(&mut p, &study).await?;
+        if matches!(
+            progress.stage,
+            v1::ParticipantStage::Consent
+                | v1::ParticipantStage::Finished
+                | v1::ParticipantStage::Withdrawn
+        ) {
+            return Err(due(&progress, "a withdrawal"));
         }
-        if let Some(other) = answers
-            .values
-            .keys()
-            .find(|k| !items.iter().any(|i| &i.id == *k))
+        if self.store.withdraw(code, now_us()).await?
+            && let Some(trial) = progress
+                .trial_id
+                .as_deref()
+                .and_then(|id| self.trials.get(id))
         {
-            return Err(Status::invalid_argument(format!(
-                "{:?} is not an item of the questionnaire",
-                other.chars().take(64).collect::<String>()
-            )));
+            trial.terminate();
         }
-        self.store
-            .answer(code, block, &answers.values, now_us())
-            .await?;
+        tracing::info!(study = %study.definition.name, "a participant withdrew");
         Ok(())
     }
 }
@@ -435,6 +445,13 @@ impl Studies for StudyService {
             }
             Some(advance_request::Move::Answers(a)) => {
                 self.answer(&code, &a).await?;
+                v1::Advanced {
+                    participant: Some(self.participant(&code).await?),
+                    trial: None,
+                }
+            }
+            Some(advance_request::Move::Withdraw(_)) => {
+                self.withdraw(&code).await?;
                 v1::Advanced {
                     participant: Some(self.participant(&code).await?),
                     trial: None,

@@ -7,7 +7,7 @@ use sqlx::{AnyPool, Row};
 use tandem_proto::study::StudyJson;
 use tandem_proto::v1;
 
-use super::rows::{AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
+use super::rows::{Answer, AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
 use crate::datastore::{Datastore, DatastoreError, TrialRow, trial_from};
 
 mod delete;
@@ -31,6 +31,7 @@ fn participant_from(row: &AnyRow) -> Result<ParticipantRow, DatastoreError> {
         created_us: row.try_get("created_us")?,
         consented_us: row.try_get("consented_us")?,
         finished_us: row.try_get("finished_us")?,
+        withdrawn_us: row.try_get("withdrawn_us")?,
     })
 }
 
@@ -205,6 +206,7 @@ impl StudyStore {
                 created_us: now_us,
                 consented_us: None,
                 finished_us: None,
+                withdrawn_us: None,
             };
             sqlx::query(
                 "INSERT INTO participants (code, study, idx, order_json, created_us) \
@@ -402,18 +404,24 @@ impl StudyStore {
         &self,
         code: &str,
         block: i32,
-        values: &HashMap<String, u32>,
+        answers: &[(String, Answer)],
         now_us: i64,
     ) -> Result<(), DatastoreError> {
         let mut tx = self.pool.begin().await?;
-        for (item, value) in values {
+        for (item, answer) in answers {
+            let (value, text) = match answer {
+                Answer::Scale(n) => (i64::from(*n), None),
+                Answer::Text(t) => (0, Some(t.as_str())),
+            };
             sqlx::query(
-                "INSERT INTO answers (code, block, item, value, answered_us) VALUES ($1, $2, $3, $4, $5)",
+                "INSERT INTO answers (code, block, item, value, text, answered_us) \
+                 VALUES ($1, $2, $3, $4, $5, $6)",
             )
             .bind(code)
             .bind(block)
             .bind(item)
-            .bind(i64::from(*value))
+            .bind(value)
+            .bind(text)
             .bind(now_us)
             .execute(&mut *tx)
             .await
@@ -426,6 +434,20 @@ impl StudyStore {
         Self::event(&mut tx, &event).await?;
         tx.commit().await?;
         Ok(())
+    }
+
+    /// Records a withdrawal, once: whether this call did.
+    ///
+    /// # Errors
+    /// The database's error.
+    pub async fn withdraw(&self, code: &str, now_us: i64) -> Result<bool, DatastoreError> {
+        let update = sqlx::query(
+            "UPDATE participants SET withdrawn_us = $1 WHERE code = $2 AND withdrawn_us IS NULL",
+        )
+        .bind(now_us)
+        .bind(code);
+        self.changed(update, &EventRow::of(code, now_us, "withdrew"))
+            .await
     }
 
     /// Records the finish, once: whether this call did.
@@ -463,11 +485,15 @@ impl StudyStore {
             .await?;
         rows.iter()
             .map(|r| {
+                let text: Option<String> = r.try_get("text")?;
                 Ok(AnswerRow {
                     code: r.try_get("code")?,
                     block: r.try_get::<i32, _>("block")?,
                     item: r.try_get("item")?,
-                    value: count(r, "value")?,
+                    answer: match text {
+                        Some(t) => Answer::Text(t),
+                        None => Answer::Scale(count(r, "value")?),
+                    },
                     answered_us: r.try_get("answered_us")?,
                 })
             })

@@ -45,8 +45,20 @@ type Spoil = (&'static str, fn(&mut v1::StudyDefinition));
 #[test]
 fn a_valid_study_passes_and_each_bad_field_is_named() {
     validate(&study(false)).unwrap();
-    let cases: [Spoil; 8] = [
+    let cases: [Spoil; 11] = [
         ("name", |d| d.name = "two words".into()),
+        ("questionnaire[0]", |d| {
+            d.questionnaire[0].kind = v1::ItemKind::Choice as i32;
+            d.questionnaire[0].options = vec!["only".into()];
+        }),
+        ("questionnaire[0]", |d| {
+            d.questionnaire[0].kind = v1::ItemKind::Choice as i32;
+            d.questionnaire[0].options = vec!["a".into(), "b".into()];
+            d.questionnaire[0].expect = "c".into();
+        }),
+        ("questionnaire[0]", |d| {
+            d.questionnaire[0].expect = "99".into()
+        }),
         ("participant_panels", |d| {
             d.participant_panels = vec!["z1".into(), "debugger".into()]
         }),
@@ -66,6 +78,24 @@ fn a_valid_study_passes_and_each_bad_field_is_named() {
     }
     let mut d = study(false);
     d.participant_panels = vec!["step".into(), "events".into()];
+    validate(&d).unwrap();
+    // Every kind of item, an attention check among them.
+    d.questionnaire[0].kind = v1::ItemKind::Choices as i32;
+    d.questionnaire[0].options = vec!["keys".into(), "pad".into()];
+    d.questionnaire.push(v1::QuestionnaireItem {
+        id: "why".into(),
+        text: "Why?".into(),
+        kind: v1::ItemKind::Text as i32,
+        ..v1::QuestionnaireItem::default()
+    });
+    d.questionnaire.push(v1::QuestionnaireItem {
+        id: "check".into(),
+        text: "Pick b".into(),
+        kind: v1::ItemKind::Choice as i32,
+        options: vec!["a".into(), "b".into()],
+        expect: "b".into(),
+        ..v1::QuestionnaireItem::default()
+    });
     validate(&d).unwrap();
     d.blocks[0].layouts = vec![v1::Layout { trees: vec![1, 2] }];
     assert!(validate(&d).unwrap_err().message().contains("layouts[0]"));
