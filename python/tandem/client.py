@@ -328,6 +328,18 @@ class Datastore(_Part):
                         "aa_followed": t.metrics.aa_followed,
                         "started": t.started.ToDatetime() if t.HasField("started") else None,
                         "labels": dict(t.labels),
+                        # The conditions it ran under, and its study's
+                        # block (the research page's CSV has the same).
+                        "seed": t.conditions.seed,
+                        "c1": t.conditions.c1,
+                        "c2": t.conditions.c2,
+                        "override_probability": t.conditions.override_probability,
+                        "human_timeout_ms": t.conditions.human_timeout_ms,
+                        "tick_ms": t.conditions.tick_ms,
+                        "time_scale": t.conditions.time_scale,
+                        "study": t.labels.get("study", ""),
+                        "block": t.labels.get("block", ""),
+                        "participant": t.labels.get("participant", ""),
                     }
                 )
             if not page.next_page_token:

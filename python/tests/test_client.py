@@ -62,7 +62,10 @@ def test_a_client_actor_plays_a_trial_and_reads_its_steps_back(platform):
         assert {f"z1_{i}" for i in range(5)} <= set(df.columns)
         recorded = client.datastore.trials(kind="shared")
         assert trial.id in set(recorded["id"])
-        assert recorded.set_index("id").loc[trial.id, "score"] == ended.metrics.score
+        row = recorded.set_index("id").loc[trial.id]
+        assert row["score"] == ended.metrics.score
+        # The conditions it ran under, as it was started.
+        assert (row["seed"], row["c1"], row["c2"], row["tick_ms"]) == (3, 10.0, 0.0, 0)
         assert trial.id in {t.id for t in client.trials.list(state="ended")}
 
 

@@ -3,7 +3,7 @@
 //! (the task and the last step, no other researcher's panel); one closes
 //! the tab mid-episode and comes back, answers a scale, a free-text item,
 //! an attention check (one option) and a multiple choice, and finishes; the
-//! other withdraws after the practice. The researcher follows both live on
+//! other withdraws mid-episode, from the play screen. The researcher follows both live on
 //! the research page. The export holds each trial's conditions, the
 //! answers with the attention check's verdict, the withdrawal, and the
 //! disconnect and the resume.
@@ -180,9 +180,19 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
             "block",
             "No keeps him in"
         );
-        b.click("sy-withdraw").await;
-        b.click("sy-withdraw-yes").await;
+        // He starts the block's episode and withdraws from the play
+        // screen, mid-episode: the episode's trial ends with it.
+        let his = start_episode(&b, "playing").await;
+        b.until("tandem.Play.waiting === 0").await;
+        b.click("pl-withdraw").await;
+        b.click("pl-withdraw-yes").await;
         at_stage(&b, "withdrawn").await;
+        let (_, ended) = http(&web, "GET", &format!("/api/v1/trials/{his}"), None).await;
+        assert_eq!(
+            (ended["state"].as_str(), ended["outcome"].as_str()),
+            (Some("ended"), Some("terminated")),
+            "{ended}"
+        );
         assert_eq!(
             b.eval("document.getElementById('sy-withdrawn').hidden")
                 .await,

@@ -9,6 +9,7 @@ import { $, fillTable, store, toast } from "./util.js";
 import { api } from "./api.js";
 import { button } from "./lobby.js";
 import { Play } from "./play.js";
+import { route } from "./router.js";
 
 // URL parameters recruitment platforms put the participant's id in
 // (Prolific, MTurk, SONA, a lab's own): kept by the platform as a salted hash.
@@ -205,6 +206,19 @@ export const Study = {
     } catch (err) { toast(err.message); this.refresh(); }
   },
 
+  // Withdraws, from the study page or mid-episode from the play screen
+  // (the page leaves the trial first: it ends with the withdrawal, and
+  // leaving it is not to ask about).
+  async withdraw() {
+    try {
+      const v = await api(`${this.base()}/withdraw`, {});
+      $("pl-withdraw-ask").hidden = true;
+      $("pl-withdraw").hidden = false;
+      if (route().name === "play") { Play.close(); location.hash = "#/study"; }
+      this.show(v);
+    } catch (e) { toast(e.message); }
+  },
+
   async answer() {
     const answers = {};
     for (const it of this.view.questionnaire) {
@@ -226,9 +240,11 @@ $("sy-consent-go").addEventListener("click", () => Study.consent());
 // Withdrawing asks first, in the page; what they did until now stays.
 $("sy-withdraw").addEventListener("click", () => { $("sy-withdraw").hidden = true; $("sy-withdraw-ask").hidden = false; $("sy-withdraw-no").focus(); });
 $("sy-withdraw-no").addEventListener("click", () => { $("sy-withdraw-ask").hidden = true; $("sy-withdraw").hidden = false; });
-$("sy-withdraw-yes").addEventListener("click", async () => {
-  try { Study.show(await api(`${Study.base()}/withdraw`, {})); } catch (e) { toast(e.message); }
-});
+$("sy-withdraw-yes").addEventListener("click", () => Study.withdraw());
+// The same on the play screen, mid-episode: the episode ends with it.
+$("pl-withdraw").addEventListener("click", () => { $("pl-withdraw").hidden = true; $("pl-withdraw-ask").hidden = false; $("pl-withdraw-no").focus(); });
+$("pl-withdraw-no").addEventListener("click", () => { $("pl-withdraw-ask").hidden = true; $("pl-withdraw").hidden = false; $("grid").focus(); });
+$("pl-withdraw-yes").addEventListener("click", () => Study.withdraw());
 $("sy-start").addEventListener("click", () => Study.start());
 $("sy-questions").addEventListener("submit", (e) => { e.preventDefault(); Study.answer(); });
 $("sum-next").addEventListener("click", () => { location.hash = "#/study"; });

@@ -43,7 +43,21 @@ impl DatastoreService {
 
 /// The wire form of a recorded trial.
 pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
-    let labels = serde_json::from_str::<crate::config::TrialConfig>(&row.spec_json)
+    let config = serde_json::from_str::<crate::config::TrialConfig>(&row.spec_json).ok();
+    let conditions = config.as_ref().map(|c| tandem_proto::v1::TrialConditions {
+        seed: c.seed,
+        c1: c.assist.c1,
+        c2: c.assist.c2,
+        override_probability: c.assist.override_p.unwrap_or(0.0),
+        human_timeout_ms: c.human_timeout_ms,
+        tick_ms: c
+            .labels
+            .get(tandem_proto::study::TICK_LABEL)
+            .and_then(|t| t.parse().ok())
+            .unwrap_or(0),
+        time_scale: c.time_scale,
+    });
+    let labels = config
         .map(|c| c.labels.into_iter().collect())
         .unwrap_or_default();
     RecordedTrial {
@@ -56,6 +70,7 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         metrics: row.metrics.as_ref().map(metrics_to_proto),
         started: Some(timestamp(row.started_us)),
         labels,
+        conditions,
     }
 }
 

@@ -5,6 +5,7 @@ use serde::Serialize;
 use tandem_proto::v1;
 
 use tandem_proto::names::name_of;
+use tandem_proto::study::TICK_LABEL;
 
 /// A trial, as `tandem trial … --json` prints it.
 #[derive(Debug, Serialize)]
@@ -18,6 +19,21 @@ pub struct TrialRow<'a> {
     client: &'a str,
     error: &'a str,
     metrics: MetricsRow,
+    conditions: ConditionsRow<'a>,
+}
+
+/// What a trial ran under (as the research page's CSV and the Python
+/// client's `datastore.trials()` have it).
+#[derive(Debug, Serialize)]
+struct ConditionsRow<'a> {
+    c1: f64,
+    c2: f64,
+    override_probability: f64,
+    human_timeout_ms: u64,
+    tick_ms: u64,
+    time_scale: f64,
+    study: &'a str,
+    block: &'a str,
 }
 
 /// A trial's metrics.
@@ -34,6 +50,9 @@ impl<'a> TrialRow<'a> {
     /// The row of `t`.
     pub fn new(t: &'a v1::Trial) -> Self {
         let m = t.metrics.unwrap_or_default();
+        let spec = t.spec.as_ref();
+        let assist = spec.and_then(|s| s.assist).unwrap_or_default();
+        let label = |key: &str| spec.and_then(|s| s.labels.get(key));
         Self {
             id: &t.id,
             state: name_of::<v1::TrialState>(t.state),
@@ -43,6 +62,23 @@ impl<'a> TrialRow<'a> {
             seed: t.seed,
             client: &t.client,
             error: &t.error,
+            conditions: ConditionsRow {
+                c1: assist.c1,
+                c2: assist.c2,
+                // An override asked for without a probability has the default.
+                override_probability: match (assist.override_enabled, assist.override_probability) {
+                    (false, _) => 0.0,
+                    (true, p) if p > 0.0 => p,
+                    (true, _) => tandem_env::DEFAULT_OVERRIDE_P,
+                },
+                human_timeout_ms: spec.and_then(|s| s.human_timeout).map_or(0, |d| {
+                    d.seconds.max(0) as u64 * 1000 + d.nanos.max(0) as u64 / 1_000_000
+                }),
+                tick_ms: label(TICK_LABEL).and_then(|v| v.parse().ok()).unwrap_or(0),
+                time_scale: spec.map_or(0.0, |s| s.time_scale),
+                study: label("study").map_or("", String::as_str),
+                block: label("block").map_or("", String::as_str),
+            },
             metrics: MetricsRow {
                 steps: m.steps,
                 ha_interactions: m.ha_interactions,
