@@ -8,20 +8,15 @@
 //! answers with the attention check's verdict, the withdrawal, and the
 //! disconnect and the resume.
 
-use std::collections::HashMap;
-
 use fantoccini::key::Key;
 use serde_json::{Value, json};
 
-use crate::browser_study::{answer, at_stage, layout, leave, play, start_episode};
+use crate::browser_study::{
+    answer, at_stage, export_csv, layout, leave, open_first_study, play, read_csv, start_episode,
+};
 use crate::browser_support::Browser;
-use crate::support::{cli, with_platform};
+use crate::support::with_platform;
 use crate::web::http;
-
-fn read_csv(path: &std::path::Path) -> Vec<HashMap<String, String>> {
-    let mut reader = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{path:?}: {e}"));
-    reader.deserialize().map(Result::unwrap).collect()
-}
 
 /// The study: a practice, a manual and a shared block, four kinds of
 /// question after each block.
@@ -45,6 +40,23 @@ fn study() -> Value {
         "participant_panels": ["step"],
         "completion_code": "LAB-DONE"
     })
+}
+
+/// Opens participant `code`'s link in a new tab, and waits for `stage`.
+async fn open_link(
+    b: &Browser,
+    web: &str,
+    code: &str,
+    stage: &str,
+) -> fantoccini::wd::WindowHandle {
+    let tab = b.client.new_window(true).await.unwrap().handle;
+    b.client.switch_to_window(tab.clone()).await.unwrap();
+    b.client
+        .goto(&format!("http://{web}/p/{code}"))
+        .await
+        .unwrap();
+    at_stage(b, stage).await;
+    tab
 }
 
 /// Answers the four questions of a block.
@@ -89,12 +101,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
         // The researcher opens the study's live view.
         let b = Browser::start().await;
         b.open(&web, "research").await;
-        b.until("document.querySelector('#study-table tbody tr button')")
-            .await;
-        b.eval("(document.querySelector('#study-table tbody tr button').click(), true)")
-            .await;
-        b.until("document.querySelectorAll('#participant-table tbody tr').length === 2")
-            .await;
+        open_first_study(&b, 2).await;
         let research = b.client.window().await.unwrap();
         let row = |code: &str| {
             format!("document.querySelector('#participant-table tr[data-code=\"{code}\"]')")
@@ -102,13 +109,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
 
         // Ada: consent, the practice, then the manual block, where she
         // closes the tab after one key and comes back.
-        let tab = b.client.new_window(true).await.unwrap().handle;
-        b.client.switch_to_window(tab).await.unwrap();
-        b.client
-            .goto(&format!("http://{web}/p/{ada}"))
-            .await
-            .unwrap();
-        at_stage(&b, "consent").await;
+        open_link(&b, &web, &ada, "consent").await;
         b.click("sy-agree").await;
         b.click("sy-consent-go").await;
         at_stage(&b, "practice").await;
@@ -132,13 +133,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
             row(&ada)
         ))
         .await;
-        let tab = b.client.new_window(true).await.unwrap().handle;
-        b.client.switch_to_window(tab.clone()).await.unwrap();
-        b.client
-            .goto(&format!("http://{web}/p/{ada}"))
-            .await
-            .unwrap();
-        at_stage(&b, "block").await;
+        let tab = open_link(&b, &web, &ada, "block").await;
         assert_eq!(b.text("sy-start").await, "Resume");
         assert_eq!(start_episode(&b, "playing").await, alone, "the same trial");
         // The live view sees her back (the trial waits for her key).
@@ -222,6 +217,9 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
             row(&bo)
         ))
         .await;
+        // The study's counts follow as well.
+        b.until("document.querySelector('#study-table tr[data-study=\"lab-1\"]').cells[4].textContent === '1'")
+            .await;
         let log = b.text("study-live-log").await;
         assert!(
             log.contains("left their trial") && log.contains("came back"),
@@ -233,25 +231,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
         // The export.
         let dir = tempfile::TempDir::new().unwrap();
         let out = dir.path().join("export");
-        let export = cli(
-            &p.addr,
-            &[
-                "data",
-                "export",
-                "--study",
-                "lab-1",
-                "--format",
-                "csv",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        )
-        .await;
-        assert!(
-            export.status.success(),
-            "{}",
-            String::from_utf8_lossy(&export.stderr)
-        );
+        export_csv(&p.addr, "lab-1", &out).await;
         let people = read_csv(&out.join("participants.csv"));
         let withdrawn: Vec<(&str, bool)> = people
             .iter()

@@ -15,6 +15,7 @@
 use serde_json::{Value, json};
 
 use crate::browser_play::viewport;
+use crate::browser_study::{export_csv, open_first_study};
 use crate::browser_support::{Browser, stop_trial};
 use crate::support::with_platform;
 use crate::web::{http, http_full, start};
@@ -196,12 +197,7 @@ fn the_research_page_fits_the_window_with_real_data_in_every_table() {
         // Every table has rows; the page fits 1280×800 and 390×844, with its
         // buttons in reach and the trials table wider than its id column.
         b.click("studies-refresh").await;
-        b.until("document.querySelector('#study-table tbody tr button')")
-            .await;
-        b.eval("(document.querySelector('#study-table tbody tr button').click(), true)")
-            .await;
-        b.until("document.querySelectorAll('#participant-table tbody tr').length === 1")
-            .await;
+        open_first_study(&b, 1).await;
         for (w, h) in [(1280, 800), (390, 844)] {
             viewport(&b, w, h).await;
             let out = b
@@ -549,10 +545,7 @@ fn the_research_page_follows_a_study_live() {
         let (code, trial) = participant_in_a_trial(&web).await;
         let b = Browser::start().await;
         b.open(&web, "research").await;
-        b.until("document.querySelector('#study-table tbody tr button')")
-            .await;
-        b.eval("(document.querySelector('#study-table tbody tr button').click(), true)")
-            .await;
+        open_first_study(&b, 1).await;
         let row = format!("document.querySelector('#participant-table tr[data-code=\"{code}\"]')");
         // Started and not joined: away from their trial.
         b.until(&format!(
@@ -625,25 +618,7 @@ fn the_research_page_follows_a_study_live() {
         // page that came back.
         let dir = tempfile::TempDir::new().unwrap();
         let out = dir.path().join("export");
-        let export = crate::support::cli(
-            &p.addr,
-            &[
-                "data",
-                "export",
-                "--study",
-                "pages-1",
-                "--format",
-                "csv",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        )
-        .await;
-        assert!(
-            export.status.success(),
-            "{}",
-            String::from_utf8_lossy(&export.stderr)
-        );
+        export_csv(&p.addr, "pages-1", &out).await;
         let mut events = csv::Reader::from_path(out.join("events.csv")).unwrap();
         let header = events.headers().unwrap().clone();
         let (event, trial_col) = (

@@ -104,7 +104,44 @@ pub async fn leave(b: &Browser) {
     b.client.switch_to_window(fresh).await.unwrap();
 }
 
-fn read_csv(path: &std::path::Path) -> Vec<HashMap<String, String>> {
+/// Writes study `name`'s export as CSV into `out` with the CLI.
+pub async fn export_csv(addr: &str, name: &str, out: &std::path::Path) {
+    let export = cli(
+        addr,
+        &[
+            "data",
+            "export",
+            "--study",
+            name,
+            "--format",
+            "csv",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    )
+    .await;
+    assert!(
+        export.status.success(),
+        "{}",
+        String::from_utf8_lossy(&export.stderr)
+    );
+}
+
+/// Opens the research page's first study in the studies table (its
+/// participants, followed live) and waits for `rows` participants.
+pub async fn open_first_study(b: &Browser, rows: usize) {
+    b.until("document.querySelector('#study-table tbody tr button')")
+        .await;
+    b.eval("(document.querySelector('#study-table tbody tr button').click(), true)")
+        .await;
+    b.until(&format!(
+        "document.querySelectorAll('#participant-table tbody tr').length === {rows}"
+    ))
+    .await;
+}
+
+/// A CSV file's rows by column name.
+pub fn read_csv(path: &std::path::Path) -> Vec<HashMap<String, String>> {
     let mut reader = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{path:?}: {e}"));
     reader.deserialize().map(Result::unwrap).collect()
 }
@@ -300,25 +337,7 @@ fn a_participant_runs_a_whole_study_and_the_export_has_every_step_and_answer() {
 
         // The CLI's export: every recorded step, every answer.
         let out = dir.path().join("export");
-        let export = cli(
-            &p.addr,
-            &[
-                "data",
-                "export",
-                "--study",
-                "wood-1",
-                "--format",
-                "csv",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        )
-        .await;
-        assert!(
-            export.status.success(),
-            "{}",
-            String::from_utf8_lossy(&export.stderr)
-        );
+        export_csv(&p.addr, "wood-1", &out).await;
         let stored = recorded(&p.channel, &done.trial_ids).await;
         assert_eq!(stored.len(), 6, "two steps in each of three trials");
         let rows = read_csv(&out.join("steps.csv"));

@@ -52,6 +52,7 @@ export const Studies = {
     try {
       const { studies } = await api("/api/v1/studies");
       fillTable("study-table", studies, (tr, s) => {
+        tr.dataset.study = s.definition.name;
         // The name and its button first: in reach however narrow the window.
         const name = tr.insertCell();
         name.textContent = s.definition.name;
@@ -114,6 +115,12 @@ export const Studies = {
     try {
       const { participants } = await api(`/api/v1/studies/${encodeURIComponent(this.selected)}/participants`);
       this.changes(participants);
+      // The study's counts follow too.
+      const study = document.querySelector(`#study-table tr[data-study="${CSS.escape(this.selected)}"]`);
+      if (study) {
+        study.cells[3].textContent = participants.length;
+        study.cells[4].textContent = participants.filter((p) => p.stage === "finished").length;
+      }
       $("study-live-at").textContent = `read at ${new Date().toLocaleTimeString()}`;
       fillTable("participant-table", participants, (tr, p) => {
         tr.dataset.code = p.code;

@@ -247,35 +247,15 @@ async fn own_questionnaire(f: &Fixture) {
     let done = f.answer(&code, &[("prefer", 2)]).await;
     assert_eq!(done.stage(), v1::ParticipantStage::Finished);
     // The export names the final questionnaire's block.
-    let export = v1::ExportStudyRequest {
-        study: "asks".into(),
-        format: v1::ExportFormat::Csv as i32,
-    };
-    let mut chunks = f
-        .studies
-        .export_study(Request::new(export))
-        .await
-        .unwrap()
-        .into_inner();
-    let mut csv = Vec::new();
-    while let Some(chunk) = chunks.next().await {
-        let chunk = chunk.unwrap();
-        if chunk.file == "answers.csv" {
-            csv.extend(chunk.data);
-        }
-    }
-    let csv = String::from_utf8(csv).unwrap();
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
+    let rows = exported(f, "asks", "answers.csv").await;
+    let picked: Vec<(&str, &str, &str, &str)> = rows
+        .iter()
+        .map(|r| (r[1].as_str(), r[2].as_str(), r[3].as_str(), r[4].as_str()))
         .collect();
-    let picked: Vec<(&str, &str, &str, &str)> =
-        rows.iter().map(|r| (r[1], r[2], r[3], r[4])).collect();
     assert_eq!(
         picked,
         [("0", "see", "agent", "4"), ("-2", "final", "prefer", "2")],
-        "{csv}"
+        "{rows:?}"
     );
 }
 
