@@ -64,6 +64,9 @@ pub(super) async fn play(
     let mut orchestrator = gw.orchestrator();
     let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
     let view = TrialView::new(&trial);
+    // Who plays, as the pages name them: a study participant by their
+    // alias, never their code (it is their link's credential).
+    let who = view.operator.clone();
     let adjustable = view.assist.adjustable;
     let timeout_ms = (view.human_timeout_ms > 0).then_some(view.human_timeout_ms);
     let join = v1::JoinTrialRequest {
@@ -92,7 +95,7 @@ pub(super) async fn play(
     if !send(socket, &welcome).await {
         return gone().await;
     }
-    tracing::info!(trial = %trial_id, operator = %claim.operator, "operator joined");
+    tracing::info!(trial = %trial_id, operator = %who, "operator joined");
     tokio::spawn(presence(gw, &trial, true));
     let tick = match claim.timing {
         Timing::Realtime { tick_ms } => Some(Duration::from_millis(tick_ms)),
