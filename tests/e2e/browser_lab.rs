@@ -297,3 +297,60 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
         );
     });
 }
+
+/// A researcher previews the study from the research page: a participant's
+/// page in a new tab, saying it is a preview, that plays the practice and
+/// asks the questions as a participant's would, and leaves no participant
+/// in the study's listing or export.
+#[test]
+fn a_preview_plays_the_study_and_records_no_participant() {
+    with_platform(|p| async move {
+        let web = p.web.clone();
+        let (status, body) = http(&web, "POST", "/api/v1/studies", Some(study())).await;
+        assert_eq!(status, 201, "{body}");
+        let b = Browser::start().await;
+        b.open(&web, "research").await;
+        open_first_study(&b, 0).await;
+        let before = b.client.windows().await.unwrap();
+        b.click("study-preview").await;
+        let mut opened = None;
+        for _ in 0..100 {
+            let now = b.client.windows().await.unwrap();
+            opened = now.into_iter().find(|w| !before.contains(w));
+            if opened.is_some() {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+        b.client
+            .switch_to_window(opened.expect("the preview opens a tab"))
+            .await
+            .unwrap();
+        at_stage(&b, "consent").await;
+        assert_eq!(
+            b.eval("document.getElementById('sy-preview').hidden").await,
+            false
+        );
+        b.click("sy-agree").await;
+        b.click("sy-consent-go").await;
+        at_stage(&b, "practice").await;
+        start_episode(&b, "playing").await;
+        play(&b, 0, &['w', 's']).await;
+        at_stage(&b, "block").await;
+        start_episode(&b, "playing").await;
+        play(&b, 0, &[Key::Up.into(), Key::Down.into()]).await;
+        at_stage(&b, "questionnaire").await;
+        answer_all(&b, 3, "a try", "green", &[]).await;
+        at_stage(&b, "block").await;
+        b.close().await;
+
+        let (_, listed) = http(&web, "GET", "/api/v1/studies/lab-1/participants", None).await;
+        assert_eq!(listed["participants"], json!([]), "{listed}");
+        let dir = tempfile::TempDir::new().unwrap();
+        let out = dir.path().join("export");
+        export_csv(&p.addr, "lab-1", &out).await;
+        assert!(read_csv(&out.join("participants.csv")).is_empty());
+        assert!(read_csv(&out.join("trials.csv")).is_empty());
+        assert!(read_csv(&out.join("answers.csv")).is_empty());
+    });
+}

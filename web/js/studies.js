@@ -170,6 +170,13 @@ export const Studies = {
       this.refresh();
     } catch (e) { toast(e.message); }
   },
+  // A preview participant's page, in a new tab.
+  async preview() {
+    try {
+      const p = await api(`/api/v1/studies/${encodeURIComponent(this.selected)}/preview`, {});
+      window.open(location.origin + p.link, "_blank");
+    } catch (e) { toast(e.message); }
+  },
   async links() {
     const count = Number($("study-count").value);
     try {
@@ -182,4 +189,5 @@ export const Studies = {
 $("studies-refresh").addEventListener("click", () => Studies.refresh());
 $("study-create").addEventListener("click", () => Studies.create());
 $("study-links").addEventListener("click", () => Studies.links());
+$("study-preview").addEventListener("click", () => Studies.preview());
 $("study-delete").addEventListener("click", () => Studies.remove());

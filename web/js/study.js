@@ -64,6 +64,7 @@ export const Study = {
     this.view = v;
     window.tandemStudy = v;
     this.showPanels(v);
+    $("sy-preview").hidden = !v.preview;
     const b = v.block;
     // The heading says where the participant is; a questionnaire is about
     // the part just played (blocks_done already counts it).

@@ -199,6 +199,10 @@ impl Gateway {
                 "/api/v1/studies/{name}/delete",
                 post(study::research::delete),
             )
+            .route(
+                "/api/v1/studies/{name}/preview",
+                post(study::research::preview),
+            )
             .route("/api/v1/participants/{code}", get(study::participant::get))
             .route(
                 "/api/v1/participants/{code}/consent",

@@ -363,6 +363,66 @@ async fn presence_notes(f: &Fixture) {
     assert_eq!(events.last().map(|e| e[2].as_str()), Some("withdrew"));
 }
 
+/// A preview plays the whole `watching` study as a participant would (the
+/// same rules: consent, both blocks' episodes, the questionnaires, the
+/// finish) and leaves no record: no participant listed or exported, no
+/// trial recorded. `enrolled` participants are in the study beside it.
+async fn preview_leaves_no_record(f: &Fixture, datastore: &Datastore, enrolled: usize) {
+    let preview = f
+        .studies
+        .preview(Request::new(v1::PreviewRequest {
+            study: "watching".into(),
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    let code = preview.code.clone();
+    assert!(code.starts_with("preview-"), "{code}");
+    assert_eq!(preview.stage(), v1::ParticipantStage::Consent);
+    f.advance(&code, Move::Consent(v1::Consent::default()))
+        .await
+        .unwrap();
+    let mut played = Vec::new();
+    for _ in 0..2 {
+        played.push(f.watch_episode(&code).await.id);
+    }
+    f.answer(&code, &[("trust", 2)]).await;
+    played.push(f.watch_episode(&code).await.id);
+    let done = f.answer(&code, &[("trust", 4)]).await;
+    assert_eq!(done.stage(), v1::ParticipantStage::Finished);
+    assert_eq!(done.trial_ids, played);
+    let listed = f
+        .studies
+        .list_participants(Request::new(v1::ListParticipantsRequest {
+            study: "watching".into(),
+        }))
+        .await
+        .unwrap()
+        .into_inner()
+        .participants;
+    assert_eq!(listed.len(), enrolled);
+    assert!(listed.iter().all(|p| p.code != code));
+    let people = exported(f, "watching", "participants.csv").await;
+    assert!(people.iter().all(|r| r[0] != code), "{people:?}");
+    for id in &played {
+        assert!(
+            matches!(
+                datastore.trial(id).await,
+                Err(DatastoreError::UnknownTrial(_))
+            ),
+            "a preview's trial {id} was recorded"
+        );
+    }
+    let unknown = f
+        .studies
+        .preview(Request::new(v1::PreviewRequest {
+            study: "nope".into(),
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(unknown.code(), Code::NotFound);
+}
+
 async fn suite(store: Datastore) {
     let datastore = store.clone();
     let f = fixture(store);
@@ -395,6 +455,7 @@ async fn suite(store: Datastore) {
     balanced_orders(&f).await;
     own_questionnaire(&f).await;
     presence_notes(&f).await;
+    preview_leaves_no_record(&f, &datastore, codes.len()).await;
     // An unknown code, and a name only a prefix of a study's (GetStudy
     // finds the study named, and only it).
     let unknown = v1::GetParticipantRequest {

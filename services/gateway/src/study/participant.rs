@@ -20,6 +20,9 @@ use crate::api::ApiError;
 use crate::protocol::Timing;
 use crate::view::TrialView;
 
+/// What a preview participant's code starts with (the orchestrator's rule).
+const PREVIEW_PREFIX: &str = "preview-";
+
 /// The block a participant is in, as the page shows it.
 #[derive(Debug, Serialize)]
 pub struct BlockView {
@@ -70,6 +73,8 @@ pub struct ParticipantView {
     /// The play screen's panels the study shows its participants besides
     /// the grid, the pad and the score (`tandem_proto::study::PARTICIPANT_PANELS`).
     pub panels: Vec<String>,
+    /// A researcher's preview: nothing is recorded.
+    pub preview: bool,
 }
 
 fn block_view(b: &v1::StudyBlock, practice: bool) -> BlockView {
@@ -130,6 +135,7 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         redirect_url: Some(study.redirect_url.clone()).filter(|u| finished && !u.is_empty()),
         trials: p.trial_ids.clone(),
         panels: study.participant_panels.clone(),
+        preview: p.code.starts_with(PREVIEW_PREFIX),
     }
 }
 

@@ -224,6 +224,21 @@ pub struct Deleted {
     pub trials: u32,
 }
 
+/// `POST /api/v1/studies/{name}/preview`: a preview participant, to try
+/// the study as a participant would with nothing recorded (`201` its row,
+/// with the link to open).
+pub async fn preview(
+    State(gw): State<Gateway>,
+    Path(name): Path<String>,
+) -> Result<(StatusCode, Json<ParticipantRow>), ApiError> {
+    let made = gw
+        .studies()
+        .preview(v1::PreviewRequest { study: name })
+        .await?
+        .into_inner();
+    Ok((StatusCode::CREATED, Json(participant_row(&made))))
+}
+
 /// `POST /api/v1/studies/{name}/delete`: an admin's; 409 while one of its
 /// trials runs.
 pub async fn delete(

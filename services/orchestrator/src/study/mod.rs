@@ -13,6 +13,7 @@ mod answers;
 mod codes;
 mod export;
 mod moves;
+mod preview;
 mod rows;
 mod rules;
 mod service;

@@ -16,6 +16,7 @@ use super::answers;
 use super::codes::{code, hash};
 use super::export;
 use super::moves::Moves;
+use super::preview::{PREFIX, Previews, is_preview};
 use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
 use super::rules::{self, PRACTICE, Played, Progress};
 use super::store::StudyStore;
@@ -38,6 +39,8 @@ pub struct StudyService {
     moves: Arc<Moves>,
     /// One enrolment at a time: each participant gets the next index.
     enrolling: Arc<Mutex<()>>,
+    /// The previews under way (in memory only).
+    previews: Arc<Previews>,
 }
 
 /// How a trial stands, from its wire form.
@@ -62,6 +65,7 @@ impl StudyService {
             trials,
             moves: Arc::default(),
             enrolling: Arc::default(),
+            previews: Arc::default(),
         }
     }
 
@@ -78,11 +82,12 @@ impl StudyService {
     }
 
     async fn participant_row(&self, code: &str) -> Result<(ParticipantRow, StudyRow), Status> {
-        let p = self
-            .store
-            .participant(code)
-            .await?
-            .ok_or_else(|| Status::not_found("no participant with that code"))?;
+        let p = if is_preview(code) {
+            self.previews.participant(code)
+        } else {
+            self.store.participant(code).await?
+        }
+        .ok_or_else(|| Status::not_found("no participant with that code"))?;
         let study = self.study(&p.study).await?;
         Ok((p, study))
     }
@@ -94,6 +99,11 @@ impl StudyService {
     async fn played(&self, t: &EpisodeTrial) -> Result<Played, Status> {
         if let Some(handle) = self.trials.get(&t.trial_id) {
             return Ok(played_of(&handle.to_proto()));
+        }
+        // A preview's trial is in no record: gone from memory, it is
+        // played again.
+        if is_preview(&t.code) {
+            return Ok(Played::Cut);
         }
         let outcome = match &t.ended {
             Some(outcome) => outcome.clone(),
@@ -117,8 +127,17 @@ impl StudyService {
         p: &mut ParticipantRow,
         study: &StudyRow,
     ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
-        let trials = self.store.episode_trials(Some(&p.code), None).await?;
-        let answers = self.store.answers(Some(&p.code), None).await?;
+        let (trials, answers) = if is_preview(&p.code) {
+            (
+                self.previews.trials(&p.code),
+                self.previews.answers(&p.code),
+            )
+        } else {
+            (
+                self.store.episode_trials(Some(&p.code), None).await?,
+                self.store.answers(Some(&p.code), None).await?,
+            )
+        };
         let answered = answers.iter().map(|a| a.block).collect();
         self.progress_of(p, study, trials, &answered).await
     }
@@ -159,7 +178,12 @@ impl StudyService {
         }
         if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
             let now = now_us();
-            if self.store.finish(&p.code, now).await? {
+            let recorded = if is_preview(&p.code) {
+                self.previews.finish(&p.code, now)
+            } else {
+                self.store.finish(&p.code, now).await?
+            };
+            if recorded {
                 p.finished_us = Some(now);
             } else if let Some(stored) = self.store.participant(&p.code).await? {
                 // Another orchestrator of the datastore recorded it first.
@@ -207,7 +231,9 @@ impl StudyService {
             def.blocks.get(block as usize)
         }
         .ok_or_else(|| Status::internal("the participant's block is not in the study"))?;
-        let spec = rules::spec_of(spec_block, code, &def.name, block, progress.episode);
+        let mut spec = rules::spec_of(spec_block, code, &def.name, block, progress.episode);
+        // A preview's trials are not recorded.
+        spec.record &= !is_preview(code);
         let handle = self.trials.start(&spec).await?;
         let started = EpisodeTrial {
             trial_id: handle.id.clone(),
@@ -216,7 +242,9 @@ impl StudyService {
             episode: progress.episode,
             ended: None,
         };
-        if let Err(e) = self.store.started(&started, now_us()).await {
+        if is_preview(code) {
+            self.previews.started(&started);
+        } else if let Err(e) = self.store.started(&started, now_us()).await {
             handle.terminate();
             return Err(e.into());
         }
@@ -246,6 +274,10 @@ impl StudyService {
                 "recruitment_id: at most {MAX_RECRUITMENT_ID} bytes"
             )));
         }
+        if is_preview(code) {
+            self.previews.consent(code, now_us());
+            return Ok(());
+        }
         let hashed = (!id.is_empty()).then(|| hash(&study.salt, id));
         self.store
             .consent(code, hashed.as_deref(), now_us())
@@ -262,7 +294,11 @@ impl StudyService {
         };
         let items = tandem_proto::study::questionnaire_of(&study.definition, block);
         let given = answers::checked(items, answers)?;
-        self.store.answer(code, block, &given, now_us()).await?;
+        if is_preview(code) {
+            self.previews.answer(code, block, &given, now_us());
+        } else {
+            self.store.answer(code, block, &given, now_us()).await?;
+        }
         Ok(())
     }
 
@@ -279,7 +315,12 @@ impl StudyService {
         ) {
             return Err(due(&progress, "a withdrawal"));
         }
-        if self.store.withdraw(code, now_us()).await?
+        let withdrew = if is_preview(code) {
+            self.previews.withdraw(code, now_us())
+        } else {
+            self.store.withdraw(code, now_us()).await?
+        };
+        if withdrew
             && let Some(trial) = progress
                 .trial_id
                 .as_deref()
@@ -298,6 +339,10 @@ impl StudyService {
     /// # Errors
     /// NOT_FOUND for a participant without that trial.
     async fn presence(&self, code: &str, presence: &v1::Presence) -> Result<(), Status> {
+        // A preview keeps no events.
+        if is_preview(code) {
+            return Ok(());
+        }
         let trials = self.store.episode_trials(Some(code), None).await?;
         let trial = trials
             .iter()
@@ -390,6 +435,28 @@ impl Studies for StudyService {
         Ok(Response::new(v1::AddParticipantsResponse {
             participants: rows.iter().map(|p| p.to_proto(&progress, &[])).collect(),
         }))
+    }
+
+    async fn preview(
+        &self,
+        request: Request<v1::PreviewRequest>,
+    ) -> Result<Response<v1::Participant>, Status> {
+        let study = self.study(&request.into_inner().study).await?;
+        let row = ParticipantRow {
+            code: format!("{PREFIX}{}", code()),
+            study: study.definition.name.clone(),
+            index: 0,
+            order: rules::order_for(&study.definition, 0),
+            recruitment_hash: None,
+            created_us: now_us(),
+            consented_us: None,
+            finished_us: None,
+            withdrawn_us: None,
+        };
+        self.previews.create(row.clone());
+        tracing::info!(study = %row.study, "a preview of a study started");
+        let progress = rules::progress(&study.definition, &row.order, false, &[], &HashSet::new());
+        Ok(Response::new(row.to_proto(&progress, &[])))
     }
 
     async fn list_participants(
