@@ -249,17 +249,11 @@ pub fn item_kind(item: &v1::QuestionnaireItem) -> v1::ItemKind {
 }
 
 fn millis(ms: u64) -> Option<prost_types::Duration> {
-    (ms > 0).then(|| prost_types::Duration {
-        seconds: (ms / 1000) as i64,
-        nanos: ((ms % 1000) * 1_000_000) as i32,
-    })
+    (ms > 0).then(|| crate::wire::duration_from_millis(ms))
 }
 
 fn to_millis(d: Option<&prost_types::Duration>) -> u64 {
-    d.map_or(0, |d| {
-        u64::try_from(d.seconds).unwrap_or(0) * 1000
-            + u64::try_from(d.nanos).unwrap_or(0) / 1_000_000
-    })
+    d.map_or(0, crate::wire::millis_of_duration)
 }
 
 impl From<&BlockJson> for v1::StudyBlock {

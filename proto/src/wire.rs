@@ -195,6 +195,28 @@ pub fn json_to_struct(value: serde_json::Value) -> Option<prost_types::Struct> {
     }
 }
 
+/// A wire duration of `ms` milliseconds (prost-types' conversion of
+/// [`std::time::Duration`]).
+pub fn duration_from_millis(ms: u64) -> prost_types::Duration {
+    prost_types::Duration::try_from(std::time::Duration::from_millis(ms)).unwrap_or(
+        prost_types::Duration {
+            seconds: i64::MAX,
+            nanos: 0,
+        },
+    )
+}
+
+/// A wire duration in whole milliseconds; 0 for a negative one.
+pub fn millis_of_duration(d: &prost_types::Duration) -> u64 {
+    std::time::Duration::try_from(*d)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+}
+
+/// A wire timestamp in milliseconds since the Unix epoch.
+pub fn millis_of_timestamp(t: &prost_types::Timestamp) -> i64 {
+    t.seconds.saturating_mul(1000) + i64::from(t.nanos) / 1_000_000
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -276,5 +298,24 @@ mod tests {
         }
         assert_eq!(preset_from_wire(0), None);
         assert_eq!(preset_from_wire(9), None);
+    }
+
+    #[test]
+    fn milliseconds_go_to_the_wire_and_back() {
+        for ms in [0, 1, 999, 1000, 2300, 3_600_000] {
+            assert_eq!(millis_of_duration(&duration_from_millis(ms)), ms);
+        }
+        let d = duration_from_millis(2300);
+        assert_eq!((d.seconds, d.nanos), (2, 300_000_000));
+        let negative = prost_types::Duration {
+            seconds: -1,
+            nanos: 0,
+        };
+        assert_eq!(millis_of_duration(&negative), 0);
+        let t = prost_types::Timestamp {
+            seconds: 1_700_000_000,
+            nanos: 250_000_000,
+        };
+        assert_eq!(millis_of_timestamp(&t), 1_700_000_000_250);
     }
 }

@@ -12,6 +12,7 @@ use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
 use tandem_proto::v1;
+use tandem_proto::wire::duration_from_millis;
 use tandem_serving::auth::Caller;
 
 use crate::Gateway;
@@ -224,13 +225,6 @@ fn preset_of(name: &str) -> Result<v1::HumanPreset, ApiError> {
     })
 }
 
-fn millis(ms: u64) -> prost_types::Duration {
-    prost_types::Duration {
-        seconds: (ms / 1000) as i64,
-        nanos: ((ms % 1000) * 1_000_000) as i32,
-    }
-}
-
 /// The orchestrator's specification of what the lobby asked for.
 ///
 /// # Errors
@@ -279,8 +273,11 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
         _ => Some(v1::agent_spec::Kind::ModelVersion("latest".to_owned())),
     };
     let human_timeout = match timing {
-        Timing::Realtime { tick_ms } => Some(millis(tick_ms + REALTIME_GRACE_MS)),
-        Timing::Lockstep => req.human_timeout_ms.filter(|&ms| ms > 0).map(millis),
+        Timing::Realtime { tick_ms } => Some(duration_from_millis(tick_ms + REALTIME_GRACE_MS)),
+        Timing::Lockstep => req
+            .human_timeout_ms
+            .filter(|&ms| ms > 0)
+            .map(duration_from_millis),
     };
     let mut labels = HashMap::from([("source".to_owned(), "web".to_owned())]);
     if let Some(name) = &operator {

@@ -46,7 +46,8 @@ impl JobView {
             state: name_of::<v1::JobState>(j.state),
             created_ms: j
                 .created
-                .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
+                .as_ref()
+                .map_or(0, tandem_proto::wire::millis_of_timestamp),
             model_version: j.model_version.clone(),
             error: j.error.clone(),
             metrics: j.metrics.clone(),

@@ -51,7 +51,8 @@ impl ModelView {
             rollback_to: (v.rollback_to > 0).then_some(v.rollback_to),
             created_ms: v
                 .created
-                .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
+                .as_ref()
+                .map_or(0, tandem_proto::wire::millis_of_timestamp),
             metrics,
             evaluation: v.evaluation.clone(),
         }

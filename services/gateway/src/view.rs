@@ -460,15 +460,17 @@ impl TrialView {
             },
             created_ms: t
                 .created
-                .map_or(0, |c| c.seconds * 1000 + i64::from(c.nanos) / 1_000_000),
+                .as_ref()
+                .map_or(0, tandem_proto::wire::millis_of_timestamp),
             n_c: u32::from(config.n_c),
             n_r: u32::from(config.n_r),
             p_max: u32::from(config.p_max),
             max_steps: config.max_steps,
             tick_limit,
-            human_timeout_ms: spec.human_timeout.map_or(0, |d| {
-                (d.seconds.max(0) as u64) * 1000 + (d.nanos.max(0) as u64) / 1_000_000
-            }),
+            human_timeout_ms: spec
+                .human_timeout
+                .as_ref()
+                .map_or(0, tandem_proto::wire::millis_of_duration),
             time_scale: spec.time_scale,
             assist: AssistView {
                 c1: a.c1,

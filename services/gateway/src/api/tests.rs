@@ -43,7 +43,7 @@ fn realtime_trials_get_a_timeout_beyond_the_tick() {
     let mut r = req(Mode::Shared);
     r.timing = Some(Timing::Realtime { tick_ms: 300 });
     let (spec, _, _) = spec_of(&r).unwrap();
-    assert_eq!(spec.human_timeout, Some(millis(2300)));
+    assert_eq!(spec.human_timeout, Some(duration_from_millis(2300)));
     r.timing = Some(Timing::Realtime { tick_ms: 10 });
     assert_eq!(spec_of(&r).unwrap_err().status, StatusCode::BAD_REQUEST);
 }

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
 use tandem_proto::study::{StudyJson, stage_name};
 use tandem_proto::v1;
+use tandem_proto::wire::millis_of_timestamp;
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -38,9 +39,7 @@ fn study_view(s: &v1::Study) -> StudyView {
             .as_ref()
             .map(StudyJson::from)
             .unwrap_or_default(),
-        created_ms: s
-            .created
-            .map_or(0, |t| t.seconds * 1000 + i64::from(t.nanos) / 1_000_000),
+        created_ms: s.created.as_ref().map_or(0, millis_of_timestamp),
         participants: s.participants,
         finished: s.finished,
     }
@@ -112,10 +111,6 @@ pub struct ParticipantRow {
     pub connected: Option<bool>,
 }
 
-fn millis(t: Option<&prost_types::Timestamp>) -> Option<i64> {
-    t.map(|t| t.seconds * 1000 + i64::from(t.nanos) / 1_000_000)
-}
-
 fn participant_row(p: &v1::Participant) -> ParticipantRow {
     ParticipantRow {
         code: p.code.clone(),
@@ -126,9 +121,9 @@ fn participant_row(p: &v1::Participant) -> ParticipantRow {
         episode: p.episode,
         trials: p.trial_ids.len(),
         recruited: p.recruited,
-        consented_ms: millis(p.consented.as_ref()),
-        finished_ms: millis(p.finished.as_ref()),
-        withdrawn_ms: millis(p.withdrawn.as_ref()),
+        consented_ms: p.consented.as_ref().map(millis_of_timestamp),
+        finished_ms: p.finished.as_ref().map(millis_of_timestamp),
+        withdrawn_ms: p.withdrawn.as_ref().map(millis_of_timestamp),
         trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
         connected: None,
     }

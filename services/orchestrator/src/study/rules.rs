@@ -270,10 +270,7 @@ pub fn spec_of(
     };
     let human_timeout = if block.tick_ms > 0 {
         let ms = u64::from(block.tick_ms) + REALTIME_GRACE_MS;
-        Some(prost_types::Duration {
-            seconds: (ms / 1000) as i64,
-            nanos: ((ms % 1000) * 1_000_000) as i32,
-        })
+        Some(tandem_proto::wire::duration_from_millis(ms))
     } else {
         block.human_timeout
     };

@@ -71,9 +71,9 @@ impl<'a> TrialRow<'a> {
                     (true, p) if p > 0.0 => p,
                     (true, _) => tandem_env::DEFAULT_OVERRIDE_P,
                 },
-                human_timeout_ms: spec.and_then(|s| s.human_timeout).map_or(0, |d| {
-                    d.seconds.max(0) as u64 * 1000 + d.nanos.max(0) as u64 / 1_000_000
-                }),
+                human_timeout_ms: spec
+                    .and_then(|s| s.human_timeout.as_ref())
+                    .map_or(0, tandem_proto::wire::millis_of_duration),
                 tick_ms: label(TICK_LABEL).and_then(|v| v.parse().ok()).unwrap_or(0),
                 time_scale: spec.map_or(0.0, |s| s.time_scale),
                 study: label("study").map_or("", String::as_str),

@@ -171,10 +171,8 @@ impl StartArgs {
                 override_probability: self.override_p.unwrap_or(0.0),
                 r1_scale: tandem_proto::wire::r1_scale_to_wire(self.r1_scale) as i32,
             }),
-            human_timeout: (self.timeout_ms > 0).then(|| prost_types::Duration {
-                seconds: (self.timeout_ms / 1000) as i64,
-                nanos: ((self.timeout_ms % 1000) * 1_000_000) as i32,
-            }),
+            human_timeout: (self.timeout_ms > 0)
+                .then(|| tandem_proto::wire::duration_from_millis(self.timeout_ms)),
             record: !self.no_record,
             record_suggestion: true,
             labels: self.labels.iter().cloned().collect(),
