@@ -106,8 +106,8 @@ impl Default for BlockJson {
         Self {
             name: String::new(),
             mode: String::new(),
-            c1: 10.0,
-            c2: 10.0,
+            c1: tandem_env::AssistConfig::default().c1,
+            c2: tandem_env::AssistConfig::default().c2,
             override_enabled: false,
             override_probability: 0.0,
             adjustable: false,

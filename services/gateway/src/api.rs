@@ -286,6 +286,8 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
     if let Timing::Realtime { tick_ms } = timing {
         labels.insert(TICK_LABEL.to_owned(), tick_ms.to_string());
     }
+    // DESIGN §3's c = [10, 10] where the request says none.
+    let default_assist = tandem_env::AssistConfig::default();
     let spec = v1::TrialSpec {
         seed: req.seed,
         human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
@@ -294,8 +296,8 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
             ..Default::default()
         }),
         assist: Some(v1::AssistSettings {
-            c1: req.c1.unwrap_or(10.0),
-            c2: req.c2.unwrap_or(10.0),
+            c1: req.c1.unwrap_or(default_assist.c1),
+            c2: req.c2.unwrap_or(default_assist.c2),
             override_enabled: req.override_enabled.unwrap_or(false),
             override_probability: req.override_probability.unwrap_or(0.0),
             r1_scale: v1::R1Scale::Unspecified as i32,
