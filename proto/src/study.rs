@@ -15,6 +15,11 @@ use crate::v1;
 /// study's blocks alike.
 pub const TICK_MS: RangeInclusive<u64> = 100..=5000;
 
+/// What a preview participant's code starts with (`Studies/Preview`): the
+/// orchestrator keeps such a participant in memory only, and the pages say
+/// it is a preview.
+pub const PREVIEW_PREFIX: &str = "preview-";
+
 /// The trial label that says a real-time trial's step period (ms), so that
 /// the trial's listing and exports tell its timing apart from lockstep's.
 pub const TICK_LABEL: &str = "tick_ms";

@@ -42,6 +42,25 @@ fn study() -> Value {
     })
 }
 
+/// Creates the study through the research page's API with `count`
+/// participants (none for 0); their codes.
+async fn create_study(web: &str, count: u32) -> Vec<String> {
+    let (status, body) = http(web, "POST", "/api/v1/studies", Some(study())).await;
+    assert_eq!(status, 201, "{body}");
+    if count == 0 {
+        return Vec::new();
+    }
+    let path = "/api/v1/studies/lab-1/participants";
+    let (status, made) = http(web, "POST", path, Some(json!({"count": count}))).await;
+    assert_eq!(status, 201, "{made}");
+    made["participants"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["code"].as_str().unwrap().to_owned())
+        .collect()
+}
+
 /// Opens participant `code`'s link in a new tab, and waits for `stage`.
 async fn open_link(
     b: &Browser,
@@ -85,17 +104,7 @@ async fn answer_all(b: &Browser, workload: u32, why: &str, check: &str, used: &[
 fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
     with_platform(|p| async move {
         let web = p.web.clone();
-        let (status, body) = http(&web, "POST", "/api/v1/studies", Some(study())).await;
-        assert_eq!(status, 201, "{body}");
-        let path = "/api/v1/studies/lab-1/participants";
-        let (status, made) = http(&web, "POST", path, Some(json!({"count": 2}))).await;
-        assert_eq!(status, 201, "{made}");
-        let codes: Vec<String> = made["participants"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["code"].as_str().unwrap().to_owned())
-            .collect();
+        let codes = create_study(&web, 2).await;
         let (ada, bo) = (codes[0].clone(), codes[1].clone());
 
         // The researcher opens the study's live view.
@@ -306,8 +315,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
 fn a_preview_plays_the_study_and_records_no_participant() {
     with_platform(|p| async move {
         let web = p.web.clone();
-        let (status, body) = http(&web, "POST", "/api/v1/studies", Some(study())).await;
-        assert_eq!(status, 201, "{body}");
+        create_study(&web, 0).await;
         let b = Browser::start().await;
         b.open(&web, "research").await;
         open_first_study(&b, 0).await;

@@ -101,22 +101,37 @@ export const Grid = {
     ctx.arc(g.c, g.c, g.r0 + r * g.ring, a + g.step / 2, a - g.step / 2, true);
     ctx.closePath();
   },
-  // Diagonal lines 7 px apart over the whole cell, clipped to it; `cross`
+  // Diagonal lines 7 px apart over the whole cell: the cell's path filled
+  // with a repeating tile (one fill a cell, however large it is); `cross`
   // adds the other diagonal.
   hatch(ctx, g, s, r, ink, cross) {
-    const [x, y] = this.centre(g, s, r);
-    // Half the side of a square around the centre that holds the cell.
-    const half = Math.max(g.ring, (g.r0 + (r + 1) * g.ring) * g.step) / 2 + 2;
     ctx.save();
     this.cell(ctx, g, s, r);
-    ctx.clip();
-    ctx.strokeStyle = ink;
-    ctx.lineWidth = 1;
-    for (let k = -2 * half; k <= 2 * half; k += 7) {
-      ctx.beginPath(); ctx.moveTo(x - half + k, y + half); ctx.lineTo(x + half + k, y - half); ctx.stroke();
-      if (cross) { ctx.beginPath(); ctx.moveTo(x - half + k, y - half); ctx.lineTo(x + half + k, y + half); ctx.stroke(); }
-    }
+    ctx.fillStyle = this.pattern(ctx, ink, cross);
+    ctx.fill();
     ctx.restore();
+  },
+  // The hatch tiles, made once per ink, kind and pixel ratio.
+  patterns: new Map(),
+  pattern(ctx, ink, cross) {
+    const dpr = window.devicePixelRatio || 1, key = `${ink} ${cross} ${dpr}`;
+    if (!this.patterns.has(key)) {
+      const size = Math.round(7 * dpr), tile = document.createElement("canvas");
+      tile.width = tile.height = size;
+      const t = tile.getContext("2d");
+      t.strokeStyle = ink;
+      t.lineWidth = dpr;
+      // Each diagonal drawn with its neighbours' ends, so the tiles join.
+      for (const k of [-size, 0, size]) {
+        t.beginPath(); t.moveTo(k, size); t.lineTo(k + size, 0); t.stroke();
+        if (cross) { t.beginPath(); t.moveTo(k, 0); t.lineTo(k + size, size); t.stroke(); }
+      }
+      const pattern = ctx.createPattern(tile, "repeat");
+      // The grid is drawn in CSS pixels: the tile keeps its device size.
+      pattern.setTransform(new DOMMatrix().scale(1 / dpr));
+      this.patterns.set(key, pattern);
+    }
+    return this.patterns.get(key);
   },
   trees(ctx, g, s, r, n, ink, countInk) {
     const [x, y] = this.centre(g, s, r);

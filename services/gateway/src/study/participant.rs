@@ -11,7 +11,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
-use tandem_proto::study::{FINAL, ItemJson, questionnaire_of, stage_name};
+use tandem_proto::study::{FINAL, ItemJson, PREVIEW_PREFIX, questionnaire_of, stage_name};
 use tandem_proto::v1;
 use tandem_proto::v1::advance_request::Move;
 
@@ -19,9 +19,6 @@ use crate::Gateway;
 use crate::api::ApiError;
 use crate::protocol::Timing;
 use crate::view::TrialView;
-
-/// What a preview participant's code starts with (the orchestrator's rule).
-const PREVIEW_PREFIX: &str = "preview-";
 
 /// The block a participant is in, as the page shows it.
 #[derive(Debug, Serialize)]

@@ -12,6 +12,7 @@
 mod answers;
 mod codes;
 mod export;
+mod ledger;
 mod moves;
 mod preview;
 mod rows;

@@ -8,10 +8,9 @@ use std::collections::HashMap;
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use super::rows::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
+pub use tandem_proto::study::PREVIEW_PREFIX as PREFIX;
 
-/// What every preview's code starts with.
-pub const PREFIX: &str = "preview-";
+use super::rows::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
 
 /// How long a preview with no move is kept.
 const IDLE: Duration = Duration::from_secs(3600);

@@ -15,6 +15,7 @@ use tonic::{Request, Response, Status};
 use super::answers;
 use super::codes::{code, hash};
 use super::export;
+use super::ledger::Ledger;
 use super::moves::Moves;
 use super::preview::{PREFIX, Previews, is_preview};
 use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
@@ -81,13 +82,17 @@ impl StudyService {
             .ok_or_else(|| Status::not_found(format!("no study {name:?}")))
     }
 
+    /// Where participant `code`'s moves are kept.
+    fn ledger(&self, code: &str) -> Ledger<'_> {
+        Ledger::of(code, &self.store, &self.previews)
+    }
+
     async fn participant_row(&self, code: &str) -> Result<(ParticipantRow, StudyRow), Status> {
-        let p = if is_preview(code) {
-            self.previews.participant(code)
-        } else {
-            self.store.participant(code).await?
-        }
-        .ok_or_else(|| Status::not_found("no participant with that code"))?;
+        let p = self
+            .ledger(code)
+            .participant(code)
+            .await?
+            .ok_or_else(|| Status::not_found("no participant with that code"))?;
         let study = self.study(&p.study).await?;
         Ok((p, study))
     }
@@ -127,17 +132,9 @@ impl StudyService {
         p: &mut ParticipantRow,
         study: &StudyRow,
     ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
-        let (trials, answers) = if is_preview(&p.code) {
-            (
-                self.previews.trials(&p.code),
-                self.previews.answers(&p.code),
-            )
-        } else {
-            (
-                self.store.episode_trials(Some(&p.code), None).await?,
-                self.store.answers(Some(&p.code), None).await?,
-            )
-        };
+        let ledger = self.ledger(&p.code);
+        let trials = ledger.trials(&p.code).await?;
+        let answers = ledger.answers(&p.code).await?;
         let answered = answers.iter().map(|a| a.block).collect();
         self.progress_of(p, study, trials, &answered).await
     }
@@ -178,14 +175,9 @@ impl StudyService {
         }
         if progress.stage == v1::ParticipantStage::Finished && p.finished_us.is_none() {
             let now = now_us();
-            let recorded = if is_preview(&p.code) {
-                self.previews.finish(&p.code, now)
-            } else {
-                self.store.finish(&p.code, now).await?
-            };
-            if recorded {
+            if self.ledger(&p.code).finish(&p.code, now).await? {
                 p.finished_us = Some(now);
-            } else if let Some(stored) = self.store.participant(&p.code).await? {
+            } else if let Some(stored) = self.ledger(&p.code).participant(&p.code).await? {
                 // Another orchestrator of the datastore recorded it first.
                 *p = stored;
             }
@@ -242,9 +234,7 @@ impl StudyService {
             episode: progress.episode,
             ended: None,
         };
-        if is_preview(code) {
-            self.previews.started(&started);
-        } else if let Err(e) = self.store.started(&started, now_us()).await {
+        if let Err(e) = self.ledger(code).started(&started, now_us()).await {
             handle.terminate();
             return Err(e.into());
         }
@@ -274,12 +264,8 @@ impl StudyService {
                 "recruitment_id: at most {MAX_RECRUITMENT_ID} bytes"
             )));
         }
-        if is_preview(code) {
-            self.previews.consent(code, now_us());
-            return Ok(());
-        }
         let hashed = (!id.is_empty()).then(|| hash(&study.salt, id));
-        self.store
+        self.ledger(code)
             .consent(code, hashed.as_deref(), now_us())
             .await?;
         Ok(())
@@ -294,11 +280,9 @@ impl StudyService {
         };
         let items = tandem_proto::study::questionnaire_of(&study.definition, block);
         let given = answers::checked(items, answers)?;
-        if is_preview(code) {
-            self.previews.answer(code, block, &given, now_us());
-        } else {
-            self.store.answer(code, block, &given, now_us()).await?;
-        }
+        self.ledger(code)
+            .answer(code, block, &given, now_us())
+            .await?;
         Ok(())
     }
 
@@ -315,12 +299,7 @@ impl StudyService {
         ) {
             return Err(due(&progress, "a withdrawal"));
         }
-        let withdrew = if is_preview(code) {
-            self.previews.withdraw(code, now_us())
-        } else {
-            self.store.withdraw(code, now_us()).await?
-        };
-        if withdrew
+        if self.ledger(code).withdraw(code, now_us()).await?
             && let Some(trial) = progress
                 .trial_id
                 .as_deref()
@@ -331,26 +310,19 @@ impl StudyService {
         tracing::info!(study = %study.definition.name, "a participant withdrew");
         Ok(())
     }
-}
 
-impl StudyService {
     /// Notes a participant's page leaving or rejoining one of their trials.
     ///
     /// # Errors
     /// NOT_FOUND for a participant without that trial.
     async fn presence(&self, code: &str, presence: &v1::Presence) -> Result<(), Status> {
-        // A preview keeps no events.
-        if is_preview(code) {
-            return Ok(());
-        }
-        let trials = self.store.episode_trials(Some(code), None).await?;
+        let ledger = self.ledger(code);
+        let trials = ledger.trials(code).await?;
         let trial = trials
             .iter()
             .find(|t| t.trial_id == presence.trial_id)
             .ok_or_else(|| Status::not_found("the participant has no trial with that id"))?;
-        self.store
-            .presence(trial, presence.connected, now_us())
-            .await?;
+        ledger.presence(trial, presence.connected, now_us()).await?;
         Ok(())
     }
 }
@@ -500,39 +472,21 @@ impl Studies for StudyService {
         let request = request.into_inner();
         let code = request.code;
         let _one = self.moves.one_at_a_time(&code).await;
-        let advanced = match request.r#move {
+        match request.r#move {
             None => return Err(Status::invalid_argument("AdvanceRequest.move is missing")),
-            Some(advance_request::Move::Start(_)) => self.start(&code).await?,
-            Some(advance_request::Move::Consent(c)) => {
-                self.consent(&code, &c).await?;
-                v1::Advanced {
-                    participant: Some(self.participant(&code).await?),
-                    trial: None,
-                }
+            Some(advance_request::Move::Start(_)) => {
+                return Ok(Response::new(self.start(&code).await?));
             }
-            Some(advance_request::Move::Answers(a)) => {
-                self.answer(&code, &a).await?;
-                v1::Advanced {
-                    participant: Some(self.participant(&code).await?),
-                    trial: None,
-                }
-            }
-            Some(advance_request::Move::Withdraw(_)) => {
-                self.withdraw(&code).await?;
-                v1::Advanced {
-                    participant: Some(self.participant(&code).await?),
-                    trial: None,
-                }
-            }
-            Some(advance_request::Move::Presence(presence)) => {
-                self.presence(&code, &presence).await?;
-                v1::Advanced {
-                    participant: Some(self.participant(&code).await?),
-                    trial: None,
-                }
-            }
-        };
-        Ok(Response::new(advanced))
+            Some(advance_request::Move::Consent(c)) => self.consent(&code, &c).await?,
+            Some(advance_request::Move::Answers(a)) => self.answer(&code, &a).await?,
+            Some(advance_request::Move::Withdraw(_)) => self.withdraw(&code).await?,
+            Some(advance_request::Move::Presence(p)) => self.presence(&code, &p).await?,
+        }
+        // Every move but a start answers with where the participant is now.
+        Ok(Response::new(v1::Advanced {
+            participant: Some(self.participant(&code).await?),
+            trial: None,
+        }))
     }
 
     async fn delete_study(
