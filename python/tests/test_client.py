@@ -1,38 +1,12 @@
 """tandem.Client against a real `tandem up`: a trial started, played as its
 client actor, and read back as a DataFrame."""
 
-import subprocess
-import tempfile
-import threading
-
 import grpc
 import pytest
 
 import tandem
 from tandem import TandemError
 from tandem.client import action_from_wire
-
-
-@pytest.fixture(scope="module")
-def platform(tandem_bin):
-    """`tandem up` on free ports with its data in a fresh directory; its
-    gRPC address from the line it prints first."""
-    data = tempfile.TemporaryDirectory()
-    proc = subprocess.Popen(
-        [tandem_bin, "up", "--grpc=127.0.0.1:0", "--http=127.0.0.1:0", "--data", data.name],
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    line = proc.stdout.readline()
-    words = line.split()
-    assert "on" in words, f"no address in {line!r}"
-    addr = words[words.index("on") + 1]
-    # Keep draining stdout so the platform never blocks on a full pipe.
-    threading.Thread(target=proc.stdout.read, daemon=True).start()
-    yield addr
-    proc.terminate()
-    proc.wait(timeout=30)
-    data.cleanup()
 
 
 def test_a_client_actor_plays_a_trial_and_reads_its_steps_back(platform):

@@ -29,6 +29,7 @@ mod stack;
 mod study_logins;
 mod support;
 mod tls;
+mod tour;
 mod web;
 
 use std::time::Duration;

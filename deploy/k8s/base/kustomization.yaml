@@ -1,7 +1,7 @@
 # Tandem on Kubernetes: every service but the database. An overlay adds
 # PostgreSQL in the cluster (overlays/postgres) or points at one outside it
 # (overlays/external-database). The Secrets named here are the lab's to
-# create (README, "Beyond one machine"); none is in this repository.
+# create (docs/deployment.md, "Beyond one machine"); none is in this repository.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: tandem

@@ -26,7 +26,7 @@ pub const DEFAULT_OVERRIDE_P: f64 = 0.8;
 /// normalised scale counts R1 in trees (`R1 / 20`): a move is −1, a blocked
 /// action −11, a tree +10 and the goal +200 under `c1 = 10`, the same order as
 /// one step's `c2·R2`. Which one the platform defaults to is decided by the
-/// reproduction's evidence (README, "Policy shaping").
+/// reproduction's evidence (docs/learning.md, "Policy shaping").
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum R1Scale {

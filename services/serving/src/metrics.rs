@@ -7,7 +7,7 @@
 //! Kubernetes' native gRPC probes cannot speak TLS, and the service port
 //! may. It carries no data and needs no token.
 //!
-//! The names a service records are listed in the README ("Beyond one
+//! The names a service records are listed in docs/deployment.md ("Beyond one
 //! machine"); each is `tandem_…`, in seconds where it is a time.
 
 use std::net::SocketAddr;

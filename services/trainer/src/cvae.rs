@@ -35,7 +35,7 @@ use crate::record::{StepRecord, trials};
 pub use probe::{ProbeReport, encode_windows, metrics, probe};
 
 /// The history length Stage II trains with unless told, chosen by the probe
-/// sweep in the README's "What z1 knows" (with [`Objective::Predict`] and a
+/// sweep in docs/learning.md, "What z1 knows" (with [`Objective::Predict`] and a
 /// KL weight of 0.01: 16 steps told the humans apart best of 2, 8, 16, 32).
 pub const DEFAULT_HISTORY: usize = 16;
 

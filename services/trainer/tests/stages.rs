@@ -86,7 +86,7 @@ fn z1_tells_the_four_humans_apart_better_than_an_untrained_encoder() {
         probes.likelihood_ratio.unwrap(),
     );
     // Training must add something over the untrained encoder. The issue's
-    // target is 0.3 above it, not met (README, "What z1 knows": 0.05–0.10
+    // target is 0.3 above it, not met (docs/learning.md, "What z1 knows": 0.05–0.10
     // at n_h = 2); a collapsed encoder (z1 the same for everyone, 0.25)
     // falls below the untrained one's ~0.27.
     assert!(z1 > untrained, "{probes:?}");
@@ -385,7 +385,7 @@ fn the_design_hyper_parameters_are_the_defaults() {
     let spec = tandem_models::CvaeSpec::paper(&GridConfig::default());
     assert_eq!((spec.history, spec.z_dim), (2, 5));
     // The paper's Stage II stays one call away; the default differs by
-    // measurement (README, "What z1 knows").
+    // measurement (docs/learning.md, "What z1 knows").
     let paper = CvaeConfig::paper();
     assert_eq!(
         (paper.history, paper.kl_weight, paper.balance),

@@ -17,8 +17,8 @@ use super::ServerArg;
 /// `tandem study …`.
 #[derive(Debug, Subcommand)]
 pub enum StudyCommand {
-    /// Create a study from its definition (a JSON file: see the README's
-    /// "Studies").
+    /// Create a study from its definition (a JSON file: see
+    /// docs/studies.md).
     Create {
         /// The definition.
         file: std::path::PathBuf,

@@ -10,7 +10,7 @@
 
 use tandem_env::{Action, HumanAction, cosine};
 
-/// The guidance term's weight in the shipped recipe (README, "Policy
+/// The guidance term's weight in the shipped recipe (docs/learning.md, "Policy
 /// shaping": 1 and 4 gave the same figures).
 pub const GUIDE_COEF: f32 = 1.0;
 

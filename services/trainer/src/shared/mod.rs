@@ -35,7 +35,7 @@ pub enum Init {
 
 /// Stage III settings: the paper's batch 64, lr 1e-4, N = 5·10⁵, c = [10, 10]
 /// at the literal R1 scale. What DESIGN leaves open is set from the
-/// measurements in the README ("Policy shaping"): the four presets drawn per
+/// measurements in docs/learning.md ("Policy shaping"): the four presets drawn per
 /// episode (with the expert alone, following is always right and the policy
 /// learns to follow noisy humans too), a warm start softened by a
 /// temperature of 3, and GAE λ = 0.5 (the R2 signal is a tenth of the return
