@@ -1,6 +1,7 @@
 //! Compiles `tandem/v1/*.proto` with protoc (Debian's protobuf-compiler, which
 //! `./dev` installs; `PROTOC` overrides) and writes the file descriptor set
-//! that server reflection serves.
+//! that server reflection serves; `tandem/bench/v1/echo.proto`, the floor
+//! benchmark's echo, is compiled apart from that set.
 
 use std::path::PathBuf;
 
@@ -25,7 +26,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "#[derive(serde::Serialize, serde::Deserialize)]",
         )
         .compile_protos(&protos, &["."])?;
-    for proto in protos {
+    // The benchmark's echo: not in the descriptor set, as no server of
+    // Tandem's serves it.
+    let bench = ["tandem/bench/v1/echo.proto"];
+    tonic_prost_build::configure().compile_protos(&bench, &["."])?;
+    for proto in protos.iter().chain(&bench) {
         println!("cargo:rerun-if-changed={proto}");
     }
     Ok(())

@@ -14,6 +14,13 @@ pub mod v1 {
     tonic::include_proto!("tandem.v1");
 }
 
+/// `tandem.bench.v1`: the echo service `tandem bench platform --floor`
+/// serves to itself, the floor its figures are given as ratios of.
+#[allow(missing_docs, clippy::all, unused_qualifications)]
+pub mod bench {
+    tonic::include_proto!("tandem.bench.v1");
+}
+
 /// The encoded file descriptor set of every Tandem proto, for server
 /// reflection (`tonic-reflection`).
 pub const FILE_DESCRIPTOR_SET: &[u8] = tonic::include_file_descriptor_set!("tandem_descriptor");

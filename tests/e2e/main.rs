@@ -5,6 +5,7 @@
 mod abandon;
 mod accounts;
 mod auth;
+mod bench;
 mod browser;
 mod browser_access;
 mod browser_agent;
@@ -1100,20 +1101,9 @@ fn a_stock_grpc_client_uses_every_service_through_reflection_and_health() {
             env!("CARGO_MANIFEST_DIR"),
             "/../../tests/e2e/stock_client.py"
         );
-        let out = tokio::task::spawn_blocking(move || {
-            std::process::Command::new(python)
-                .arg(script)
-                .arg(addr)
-                .output()
-                .unwrap()
-        })
-        .await
-        .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let mut command = std::process::Command::new(python);
+        command.arg(script).arg(addr);
+        let out = support::succeeds(command).await;
         let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let services: Vec<&str> = summary["services"]
             .as_array()

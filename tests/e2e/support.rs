@@ -162,6 +162,24 @@ pub async fn cli(addr: &str, args: &[&str]) -> std::process::Output {
         .expect("the command's thread ends")
 }
 
+/// Runs `command` to its end off the runtime's threads and returns what it
+/// printed; fails the test, with the command's stderr and stdout, unless it
+/// exits 0.
+pub async fn succeeds(mut command: Command) -> std::process::Output {
+    let what = format!("{command:?}");
+    let output = tokio::task::spawn_blocking(move || command.output())
+        .await
+        .expect("the command's thread ends")
+        .unwrap_or_else(|e| panic!("{what} cannot start: {e}"));
+    assert!(
+        output.status.success(),
+        "{what} failed: {}\n{}",
+        String::from_utf8_lossy(&output.stderr),
+        String::from_utf8_lossy(&output.stdout)
+    );
+    output
+}
+
 /// A listening socket on a free loopback port and its address, to hand to
 /// a process ([`Process::handed`]): the address is known before the process
 /// starts, and no other process can take the port in between.

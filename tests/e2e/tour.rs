@@ -12,7 +12,7 @@ use std::process::{Command, Output};
 
 use tandem_proto::v1::{self, ListJobsRequest, ListModelsRequest};
 
-use crate::support::{Process, e2e, recorded_trials};
+use crate::support::{Process, e2e, recorded_trials, succeeds};
 
 /// The repository's root.
 fn root() -> PathBuf {
@@ -64,16 +64,7 @@ async fn run(line: &str, dir: &Path, addr: &str) -> Output {
         .current_dir(dir)
         .env("TANDEM_SERVER", addr)
         .env_remove("TANDEM_TOKEN");
-    let output = tokio::task::spawn_blocking(move || command.output().expect("bash runs"))
-        .await
-        .expect("the command's thread ends");
-    assert!(
-        output.status.success(),
-        "the tour's `{line}` failed: {}\n{}",
-        String::from_utf8_lossy(&output.stderr),
-        String::from_utf8_lossy(&output.stdout)
-    );
-    output
+    succeeds(command).await
 }
 
 /// The stdout of the one tour line that contains `needle`.
@@ -194,4 +185,36 @@ fn every_command_of_the_readme_tour_runs_and_does_what_it_says() {
 
         drop(up);
     });
+}
+
+/// Every relative link of the README and the guides in `docs/` names a
+/// file that exists (the guides were moved out of the README; a link that
+/// a later move breaks fails here).
+#[test]
+fn the_readme_and_the_guides_link_only_to_files_that_exist() {
+    let docs = root().join("docs");
+    let mut pages = vec![root().join("README.md")];
+    for entry in std::fs::read_dir(&docs).expect("docs/") {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "md") {
+            pages.push(path);
+        }
+    }
+    assert!(pages.len() > 5, "the guides are in docs/: {pages:?}");
+    let mut broken = Vec::new();
+    for page in &pages {
+        let text = std::fs::read_to_string(page).unwrap();
+        for (at, _) in text.match_indices("](") {
+            let target = &text[at + 2..];
+            let target = &target[..target.find([')', ' ']).unwrap_or(target.len())];
+            let file = target.split('#').next().unwrap_or_default();
+            if file.is_empty() || file.contains("://") {
+                continue;
+            }
+            if !page.parent().unwrap().join(file).exists() {
+                broken.push(format!("{}: {target}", page.display()));
+            }
+        }
+    }
+    assert!(broken.is_empty(), "links to nothing: {broken:?}");
 }

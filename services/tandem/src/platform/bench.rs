@@ -16,7 +16,9 @@
 //! - with `--datastore URL --orchestrators 1,2,3`: the throughput again with
 //!   that many `tandem orchestrator --replica` processes on the one
 //!   database (the `tandem up` beside them serves the agent, encoder and
-//!   registry), the trials spread over them.
+//!   registry), the trials spread over them;
+//! - with `--floor`: a bare tonic echo first, in this process
+//!   ([`super::floor`]), and every run's figures also as ratios to it.
 
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -35,6 +37,8 @@ use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 
 use tandem_serve::channel;
+
+use super::floor::{self, Floor, Ratios};
 
 /// Arguments of `tandem bench platform`.
 #[derive(Debug, Args)]
@@ -62,12 +66,16 @@ pub struct PlatformBenchArgs {
     /// replicas on it, for each number given (`1,2,3`).
     #[arg(long, value_delimiter = ',', requires = "datastore")]
     orchestrators: Vec<usize>,
+    /// First measure the floor, a bare tonic echo on this machine, and give
+    /// the figures also as ratios to it (`vs_floor`).
+    #[arg(long)]
+    floor: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub(super) struct Percentiles {
     pub(super) samples: usize,
     pub(super) p50_us: f64,
@@ -109,6 +117,17 @@ struct Report {
     /// With `--orchestrators`: the throughput with each number of replicas.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     replicas: Vec<Scaling>,
+    /// With `--floor`: the floor's own figures, measured once before the
+    /// first run (the same in every report of one run) ...
+    #[serde(skip_serializing_if = "Option::is_none")]
+    floor: Option<Floor>,
+    /// ... and this run's figures as multiples of them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    vs_floor: Option<Ratios>,
+    /// For another datastore than SQLite: its throughput over SQLite's in
+    /// the same run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    throughput_vs_sqlite: Option<f64>,
     machine: String,
 }
 
@@ -356,11 +375,30 @@ async fn idle_memory(ch: &AuthChannel, pid: u32, n: usize) -> Result<f64> {
     Ok((after - before) / 1024.0)
 }
 
-/// Runs the benchmark: on SQLite, then on `--datastore` if given.
+/// Runs the benchmark: the floor with `--floor`, on SQLite, then on
+/// `--datastore` if given.
 pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
+    let floor = if args.floor {
+        Some(floor::measure(args.concurrent, args.seconds, args.steps).await?)
+    } else {
+        None
+    };
     let mut reports = vec![measure(args, None).await?];
     if let Some(url) = &args.datastore {
-        reports.push(measure(args, Some(url)).await?);
+        let mut other = measure(args, Some(url)).await?;
+        other.throughput_vs_sqlite =
+            Some(other.throughput_steps_per_s / reports[0].throughput_steps_per_s);
+        reports.push(other);
+    }
+    if let Some(floor) = floor {
+        for report in &mut reports {
+            report.vs_floor = Some(Ratios::of(
+                &floor,
+                report.throughput_steps_per_s,
+                &report.client_step,
+            ));
+            report.floor = Some(floor.clone());
+        }
     }
     if args.json {
         match reports.as_slice() {
@@ -388,6 +426,22 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
             "idle trials      {} open trials: +{:.1} MB RSS",
             report.idle_trials, report.idle_rss_growth_mb
         );
+        if let Some(share) = report.throughput_vs_sqlite {
+            println!(
+                "                 {:.1} % of SQLite's throughput",
+                share * 100.0
+            );
+        }
+        if let (Some(floor), Some(ratio)) = (&report.floor, &report.vs_floor) {
+            println!(
+                "floor            echo {:.0} unary calls/s, ping-pong p50 {:.0} µs, p99 {:.0} µs",
+                floor.unary_calls_per_s, floor.ping_pong.p50_us, floor.ping_pong.p99_us
+            );
+            println!(
+                "vs the floor     throughput {:.2}×, client step p50 {:.2}×, p99 {:.2}×",
+                ratio.throughput, ratio.client_step_p50, ratio.client_step_p99
+            );
+        }
         for r in &report.replicas {
             println!(
                 "  {} orchestrator{}  {:.0} steps/s ({} trials)",
@@ -440,6 +494,9 @@ async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Re
         idle_trials: args.idle,
         idle_rss_growth_mb: growth,
         replicas,
+        floor: None,
+        vs_floor: None,
+        throughput_vs_sqlite: None,
         machine: crate::machine::cpu_and_cores(),
     })
 }

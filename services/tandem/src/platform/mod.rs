@@ -3,6 +3,7 @@
 //! and client commands come from `tandem-serve`.
 
 mod bench;
+mod floor;
 mod serve;
 mod soak;
 
