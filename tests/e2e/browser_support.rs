@@ -34,6 +34,41 @@ fn program(var: &str, candidates: &[&str]) -> String {
         })
 }
 
+/// Starts chromedriver on port 0 (it binds a free port itself and says
+/// which) and returns it with its port. On two busy cores chromedriver has
+/// been seen to exit at start without a word on stdout: such a start is
+/// tried again, twice, and a third failure says what it wrote on stderr.
+fn start_driver(driver_bin: &str) -> (Child, u16) {
+    use std::io::{BufRead, BufReader, Read};
+    let mut failures = Vec::new();
+    for _ in 0..3 {
+        let mut driver = Command::new(driver_bin)
+            .arg("--port=0")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("chromedriver starts");
+        let mut lines = BufReader::new(driver.stdout.take().expect("piped stdout")).lines();
+        let port = lines.by_ref().map_while(Result::ok).find_map(|line| {
+            line.split_once("started successfully on port ")
+                .and_then(|(_, rest)| rest.trim_end_matches('.').parse::<u16>().ok())
+        });
+        let mut stderr = driver.stderr.take().expect("piped stderr");
+        if let Some(port) = port {
+            // Keep draining its output so it never blocks on a full pipe.
+            std::thread::spawn(move || lines.for_each(drop));
+            std::thread::spawn(move || std::io::copy(&mut stderr, &mut std::io::sink()));
+            return (driver, port);
+        }
+        // Its stdout ended without the port: it has exited, or is about to.
+        let status = driver.wait().expect("chromedriver is reaped");
+        let mut said = String::new();
+        let _ = stderr.read_to_string(&mut said);
+        failures.push(format!("{status}: {}", said.trim()));
+    }
+    panic!("chromedriver never said its port: {failures:?}");
+}
+
 /// A chromedriver process and a headless Chromium session at 1280×800.
 pub struct Browser {
     driver: Child,
@@ -52,26 +87,7 @@ impl Browser {
             "TANDEM_CHROMIUM",
             &["/usr/bin/chromium", "/usr/bin/chromium-browser"],
         );
-        // Port 0: chromedriver binds a free port itself and says which.
-        let mut driver = Command::new(driver_bin)
-            .arg("--port=0")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("chromedriver starts");
-        let mut lines = std::io::BufRead::lines(std::io::BufReader::new(
-            driver.stdout.take().expect("piped stdout"),
-        ));
-        let port: u16 = lines
-            .by_ref()
-            .map_while(Result::ok)
-            .find_map(|line| {
-                line.split_once("started successfully on port ")
-                    .and_then(|(_, rest)| rest.trim_end_matches('.').parse().ok())
-            })
-            .expect("chromedriver says its port");
-        // Keep draining its output so it never blocks on a full pipe.
-        std::thread::spawn(move || lines.for_each(drop));
+        let (driver, port) = start_driver(&driver_bin);
         let caps: serde_json::Map<String, Value> = serde_json::from_value(json!({
             "goog:chromeOptions": {
                 "binary": chromium,
