@@ -79,6 +79,16 @@ async fn open_link(
 }
 
 /// Answers the four questions of a block.
+/// Consents and plays the practice (two keys), up to the first block.
+async fn consent_and_practice(b: &Browser) {
+    b.click("sy-agree").await;
+    b.click("sy-consent-go").await;
+    at_stage(b, "practice").await;
+    start_episode(b, "playing").await;
+    play(b, 0, &['w', 's']).await;
+    at_stage(b, "block").await;
+}
+
 async fn answer_all(b: &Browser, workload: u32, why: &str, check: &str, used: &[&str]) {
     b.until("document.querySelector('textarea[name=\"q-why\"]')")
         .await;
@@ -171,12 +181,7 @@ fn a_lab_runs_a_whole_study_with_a_withdrawal_and_follows_it_live() {
             .await
             .unwrap();
         at_stage(&b, "consent").await;
-        b.click("sy-agree").await;
-        b.click("sy-consent-go").await;
-        at_stage(&b, "practice").await;
-        start_episode(&b, "playing").await;
-        play(&b, 0, &['w', 's']).await;
-        at_stage(&b, "block").await;
+        consent_and_practice(&b).await;
         b.click("sy-withdraw").await;
         b.click("sy-withdraw-no").await;
         assert_eq!(
@@ -339,12 +344,7 @@ fn a_preview_plays_the_study_and_records_no_participant() {
             b.eval("document.getElementById('sy-preview').hidden").await,
             false
         );
-        b.click("sy-agree").await;
-        b.click("sy-consent-go").await;
-        at_stage(&b, "practice").await;
-        start_episode(&b, "playing").await;
-        play(&b, 0, &['w', 's']).await;
-        at_stage(&b, "block").await;
+        consent_and_practice(&b).await;
         start_episode(&b, "playing").await;
         play(&b, 0, &[Key::Up.into(), Key::Down.into()]).await;
         at_stage(&b, "questionnaire").await;
