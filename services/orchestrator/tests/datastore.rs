@@ -269,6 +269,47 @@ async fn sqlite_datastore() {
     );
 }
 
+/// What the bulk writes must carry through unchanged: the characters that
+/// end a column or a row in PostgreSQL's `COPY` text (tab, newline, carriage
+/// return) and its escape (backslash), in a trial id and an event, NULLs
+/// beside them, and floats at their edges.
+async fn exact(store: &Datastore) {
+    let odd = "tab\there\\back\\N\nline\r\\tend";
+    store
+        .insert_trial(&trial(odd, "shared", "medium", 400))
+        .await
+        .unwrap();
+    let mut edge = step(odd, 1);
+    edge.event = odd.to_owned();
+    edge.agent_action = None;
+    edge.after = None;
+    edge.options = None;
+    edge.r2 = 0.1 + 0.2;
+    edge.reward = -1.0e-300;
+    edge.z1 = vec![f32::MIN_POSITIVE, -0.0, 3.4e38, 1.0 / 3.0];
+    let steps = vec![step(odd, 0), edge];
+    store.append_steps(&steps).await.unwrap();
+    assert_eq!(store.steps(odd, 0).await.unwrap(), steps);
+}
+
+#[tokio::test]
+async fn sqlite_keeps_text_and_floats_exactly() {
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    exact(&store).await;
+    store.close().await;
+}
+
+#[tokio::test]
+async fn postgres_keeps_text_and_floats_exactly() {
+    let (admin, name, url) = fresh_postgres().await;
+    let store = Datastore::connect(&url).await.unwrap();
+    exact(&store).await;
+    store.close().await;
+    drop_database(&admin, &name).await;
+}
+
 /// A fresh database on the test server (`./dev test` makes sure one runs):
 /// the server's admin pool, the database's name and its URL.
 async fn fresh_postgres() -> (sqlx::AnyPool, String, String) {

@@ -3,11 +3,14 @@
 //!
 //! The two backends write steps the way each is fastest at. SQLite takes
 //! multi-row `INSERT … VALUES` statements through sqlx's `Any` pool.
-//! PostgreSQL gets a pool of its own, because `Any` binds no arrays: a whole
-//! batch of steps is one `INSERT … SELECT * FROM UNNEST($1::text[], …)` with
-//! one array per column (sqlx's advice for bulk inserts), so the server
-//! parses and plans one statement of 19 parameters per batch instead of a
-//! 1,216-parameter one per 64 rows.
+//! PostgreSQL gets a pool of its own, because `Any` has no `COPY`: a whole
+//! batch of steps is one `COPY steps FROM STDIN`, the server's bulk-load
+//! path. On this project's 2-core machine PostgreSQL 15 loaded 200,000 step
+//! rows by `COPY` in 1.8 s against 3.2 s as one `INSERT … SELECT * FROM
+//! UNNEST(…)` of an array a column (what this was before), the foreign key
+//! to `trials` checked in both (docs/benchmarks.md).
+
+use std::borrow::Cow;
 
 use sqlx::AnyPool;
 use sqlx::postgres::PgPool;
@@ -170,7 +173,8 @@ async fn sqlite_insert(
     Ok(())
 }
 
-/// PostgreSQL: every step of the batch in one statement, a column an array.
+/// PostgreSQL: every step of the batch in one `COPY steps FROM STDIN`, the
+/// server's bulk-load path, in its text format ([`copy_row`]).
 async fn postgres_steps(
     tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
     steps: &[StepRow],
@@ -178,43 +182,72 @@ async fn postgres_steps(
     if steps.is_empty() {
         return Ok(());
     }
-    let sql = format!(
-        "INSERT INTO steps ({STEP_COLUMNS}) SELECT * FROM UNNEST(\
-         $1::text[], $2::int8[], $3::text[], $4::text[], $5::int4[], $6::int4[], $7::int4[], \
-         $8::int4[], $9::text[], $10::int4[], $11::float8[], $12::float8[], $13::text[], \
-         $14::int4[], $15::int4[], $16::int8[], $17::text[], $18::text[], $19::int4[])"
-    );
-    let column = |f: &dyn Fn(&StepRow) -> i32| steps.iter().map(f).collect::<Vec<i32>>();
-    let text = |f: &dyn Fn(&StepRow) -> String| steps.iter().map(f).collect::<Vec<String>>();
-    let maybe = |f: &dyn Fn(&StepRow) -> Option<String>| steps.iter().map(f).collect::<Vec<_>>();
-    let real = |f: &dyn Fn(&StepRow) -> f64| steps.iter().map(f).collect::<Vec<f64>>();
-    sqlx::query(sqlx::AssertSqlSafe(sql))
-        .bind(text(&|s| s.trial_id.clone()))
-        .bind(steps.iter().map(|s| i64::from(s.step)).collect::<Vec<_>>())
-        .bind(text(&|s| json(&s.state)))
-        .bind(text(&|s| json(&s.trees)))
-        .bind(column(&|s| i32::from(s.human_action)))
-        .bind(
-            steps
-                .iter()
-                .map(|s| s.agent_action.map(i32::from))
-                .collect::<Vec<_>>(),
-        )
-        .bind(column(&|s| i32::from(s.executed_action)))
-        .bind(column(&|s| i32::from(s.overridden)))
-        .bind(text(&|s| json(&s.z1)))
-        .bind(column(&|s| s.r1))
-        .bind(real(&|s| s.r2))
-        .bind(real(&|s| s.reward))
-        .bind(text(&|s| s.event.clone()))
-        .bind(column(&|s| i32::from(s.terminated)))
-        .bind(column(&|s| i32::from(s.truncated)))
-        .bind(steps.iter().map(|s| s.time_us).collect::<Vec<_>>())
-        .bind(maybe(&|s| s.after.as_ref().map(json)))
-        .bind(maybe(&|s| s.options.as_ref().map(json)))
-        .bind(column(&|s| i32::from(s.degraded)))
-        .execute(&mut **tx)
-        .await
-        .map_err(conflict_or)?;
+    let mut data = String::with_capacity(steps.len() * COPY_ROW_BYTES);
+    for s in steps {
+        copy_row(&mut data, s);
+    }
+    let mut copy = tx
+        .copy_in_raw(&format!("COPY steps ({STEP_COLUMNS}) FROM STDIN"))
+        .await?;
+    // A copy dropped unfinished (an error on the way) is cancelled: sqlx
+    // sends the server CopyFail, and the transaction rolls back.
+    copy.send(data.as_bytes()).await?;
+    copy.finish().await.map_err(conflict_or)?;
     Ok(())
+}
+
+/// About what one step takes in `COPY` text (most are 300–500 bytes).
+const COPY_ROW_BYTES: usize = 512;
+
+/// Appends `s` as one line of `COPY`'s text format: the columns of
+/// [`STEP_COLUMNS`] in order, tab-separated, `\N` for NULL, text escaped.
+/// Numbers are written as Rust prints them, which PostgreSQL reads back
+/// exactly (a float's shortest round-trip form, `inf` and `NaN` included).
+fn copy_row(out: &mut String, s: &StepRow) {
+    let number = |n: &dyn std::fmt::Display| Some(Cow::Owned(n.to_string()));
+    let columns: [Option<Cow<'_, str>>; STEP_PARAMS] = [
+        Some(Cow::Borrowed(&s.trial_id)),
+        number(&s.step),
+        Some(Cow::Owned(json(&s.state))),
+        Some(Cow::Owned(json(&s.trees))),
+        number(&s.human_action),
+        s.agent_action.and_then(|a| number(&a)),
+        number(&s.executed_action),
+        number(&i32::from(s.overridden)),
+        Some(Cow::Owned(json(&s.z1))),
+        number(&s.r1),
+        number(&s.r2),
+        number(&s.reward),
+        Some(Cow::Borrowed(&s.event)),
+        number(&i32::from(s.terminated)),
+        number(&i32::from(s.truncated)),
+        number(&s.time_us),
+        s.after.as_ref().map(|a| Cow::Owned(json(a))),
+        s.options.as_ref().map(|o| Cow::Owned(json(o))),
+        number(&i32::from(s.degraded)),
+    ];
+    for (i, column) in columns.iter().enumerate() {
+        if i > 0 {
+            out.push('\t');
+        }
+        match column {
+            Some(value) => copy_text(out, value),
+            None => out.push_str("\\N"),
+        }
+    }
+    out.push('\n');
+}
+
+/// Appends `value` escaped for `COPY`'s text format: a backslash, and the
+/// tab, newline and carriage return that would end a column or a row.
+fn copy_text(out: &mut String, value: &str) {
+    for c in value.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '\t' => out.push_str("\\t"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            c => out.push(c),
+        }
+    }
 }
