@@ -6,9 +6,9 @@
 //! PostgreSQL gets a pool of its own, because `Any` has no `COPY`: a whole
 //! batch of steps is one `COPY steps FROM STDIN`, the server's bulk-load
 //! path. On this project's 2-core machine PostgreSQL 15 loaded 200,000 step
-//! rows by `COPY` in 1.8 s against 3.2 s as one `INSERT … SELECT * FROM
-//! UNNEST(…)` of an array a column (what this was before), the foreign key
-//! to `trials` checked in both (docs/benchmarks.md).
+//! rows by `COPY` in 1.4–1.6 s against 1.8–1.9 s as one `INSERT … SELECT *
+//! FROM UNNEST(…)` of an array a column (what this was before), the foreign
+//! key to `trials` checked in both (docs/benchmarks.md).
 
 use std::borrow::Cow;
 
