@@ -173,6 +173,8 @@ pub fn block_on(server: Option<String>, work: impl Future<Output = Result<()>>) 
         .enable_all()
         .build()
         .context("starting the async runtime")?;
+    // The address as it may be printed: `--server` can carry a password.
+    let server = server.as_deref().map(tandem_serving::redact::redacted);
     runtime
         .block_on(work)
         .map_err(|e| match (e.downcast_ref::<tonic::Status>(), server) {

@@ -24,6 +24,7 @@ use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_proto::v1::studies_server::StudiesServer;
 use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
+use tandem_serving::redact::redacted;
 use tandem_serving::standard_routes;
 use tandem_serving::tls::{ServerTls, client_tls};
 use tokio::net::TcpListener;
@@ -133,12 +134,12 @@ fn plain_channel(url: &str, tls: Option<ClientTlsConfig>) -> Result<Channel> {
         format!("http://{url}")
     };
     let mut endpoint = Endpoint::from_shared(url.clone())
-        .with_context(|| format!("{url:?} is not a service address"))?
+        .with_context(|| format!("{:?} is not a service address", redacted(&url)))?
         .tcp_nodelay(true);
     if let Some(tls) = tls {
         endpoint = endpoint
             .tls_config(tls)
-            .with_context(|| format!("TLS for {url}"))?;
+            .with_context(|| format!("TLS for {}", redacted(&url)))?;
     }
     Ok(endpoint.connect_lazy())
 }

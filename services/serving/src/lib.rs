@@ -21,6 +21,7 @@ use tandem_proto::FILE_DESCRIPTOR_SET;
 
 pub mod auth;
 pub mod metrics;
+pub mod redact;
 pub mod tls;
 
 /// Most requests answered as one batch on a stream.

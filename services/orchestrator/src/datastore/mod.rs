@@ -8,14 +8,12 @@
 
 mod error;
 mod records;
-mod redact;
 mod replicas;
 mod store;
 mod write;
 
 pub use error::DatastoreError;
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
-pub use redact::redacted;
 pub(crate) use store::trial_from;
 pub use store::{Backend, Datastore};
 pub(crate) use write::conflict_or;

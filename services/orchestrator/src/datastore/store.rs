@@ -4,6 +4,7 @@ use sqlx::any::{AnyPoolOptions, AnyRow};
 use sqlx::{AnyPool, Row};
 use tandem_proto::names::name;
 use tandem_proto::v1;
+use tandem_serving::redact::redacted;
 
 use super::error::DatastoreError;
 use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
@@ -56,7 +57,7 @@ impl Datastore {
         } else if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             (Backend::Postgres, url.to_owned())
         } else {
-            return Err(DatastoreError::UnsupportedUrl(super::redacted(url)));
+            return Err(DatastoreError::UnsupportedUrl(redacted(url)));
         };
         let connections = if backend == Backend::Sqlite { 4 } else { 16 };
         let sqlite = backend == Backend::Sqlite;

@@ -7,12 +7,13 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use tandem_models::Policy;
-use tandem_orchestrator::datastore::{Datastore, redacted};
+use tandem_orchestrator::datastore::Datastore;
 use tandem_orchestrator::{
     AgentPeer, Connect, EncoderPeer, Peers, Recorder, Replicas, Trials, now_us,
 };
 use tandem_registry::Registry;
 use tandem_serving::auth::AuthChannel;
+use tandem_serving::redact::redacted;
 use tandem_serving::tls::client_tls;
 use tokio::task::JoinHandle;
 

@@ -70,7 +70,14 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
         .tempdir()
         .context("creating a scratch directory")?;
     let (local, address, where_) = match &args.server {
-        Some(server) => (None, server.clone(), format!("the platform at {server}")),
+        Some(server) => (
+            None,
+            server.clone(),
+            format!(
+                "the platform at {}",
+                tandem_serving::redact::redacted(server)
+            ),
+        ),
         None => {
             // No web UI and no shipped models: every model is trained here.
             let local = App::start(&AppConfig {
