@@ -66,21 +66,39 @@ pub struct WebArgs {
     /// trials and start training jobs. With `--tokens` it has logins.
     #[arg(long)]
     open_web: bool,
+    /// Serve the web UI's logins over plain HTTP on an address other
+    /// machines reach (refused otherwise: tokens and session cookies would
+    /// cross the network in clear text), for a TLS-terminating proxy in
+    /// front of it.
+    #[arg(long)]
+    insecure_http: bool,
 }
 
 impl WebArgs {
-    /// Refuses a web UI without logins on an address other machines reach
-    /// unless `--open-web` says to: its page calls the services with the
-    /// gateway's own token, whoever loads it.
+    /// Refuses a web UI on an address other machines reach without logins
+    /// unless `--open-web` says to (its page calls the services with the
+    /// gateway's own token, whoever loads it), and one with logins
+    /// (`logins`) over plain HTTP (`https` false) unless `--insecure-http`
+    /// says to.
     ///
     /// # Errors
     /// What to do instead.
-    pub fn check(&self, addr: SocketAddr, logins: bool) -> Result<()> {
-        if !addr.ip().is_loopback() && !logins && !self.open_web {
+    pub fn check(&self, addr: SocketAddr, logins: bool, https: bool) -> Result<()> {
+        if addr.ip().is_loopback() {
+            return Ok(());
+        }
+        if !logins && !self.open_web {
             bail!(
                 "refusing to serve the web UI on {addr} with no logins: anyone who reaches it could \
                  start, play and stop trials and start training jobs. Give --tokens FILE (its \
                  tokens log in), or --open-web to serve it open"
+            );
+        }
+        if logins && !https && !self.insecure_http {
+            bail!(
+                "refusing to serve the web UI's logins over plain HTTP on {addr}: tokens and \
+                 session cookies would cross the network in clear text. Give --tls-cert and \
+                 --tls-key (HTTPS), or --insecure-http behind a proxy that terminates TLS"
             );
         }
         Ok(())
@@ -133,9 +151,9 @@ pub struct GatewayArgs {
 /// The operator web UI alone.
 pub async fn gateway_alone(args: &GatewayArgs) -> Result<()> {
     let listener = listen(args.listen).await?;
-    args.web
-        .check(listener.local_addr()?, args.tokens.is_some())?;
     let tls = args.tls.server()?;
+    args.web
+        .check(listener.local_addr()?, args.tokens.is_some(), tls.is_some())?;
     let options = GatewayOptions {
         logins: args
             .tokens

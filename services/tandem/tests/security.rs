@@ -1,8 +1,9 @@
 //! The processes' own guards: secrets stay out of what they print (a
 //! datastore URL's password is neither in `--help`, which would show an
 //! environment variable's value, nor in the error of a datastore that
-//! cannot be opened), and a server without tokens, or the web UI, does not
-//! start on an address other machines reach.
+//! cannot be opened), a server without tokens, or the web UI, does not
+//! start on an address other machines reach, and the web UI does not serve
+//! logins there over plain HTTP.
 
 use assert_cmd::Command;
 use predicates::prelude::PredicateBooleanExt;
@@ -151,4 +152,77 @@ fn tokens_are_made_listed_and_removed_from_the_command_line() {
         .assert()
         .failure()
         .stderr(contains("no token named"));
+}
+
+/// With logins, a web UI off loopback does not serve them over plain HTTP
+/// (tokens and session cookies in clear text) unless told
+/// `--insecure-http`: `up` and the gateway alone both refuse and say what
+/// to give instead; with the flag the gateway starts.
+#[test]
+fn logins_off_loopback_are_not_served_over_plain_http() {
+    let dir = tempfile::tempdir().unwrap();
+    let tokens = dir.path().join("tokens.json");
+    let tokens = tokens.to_str().unwrap();
+    tandem()
+        .args([
+            "token", "add", "ada", "--role", "operator", "--file", tokens,
+        ])
+        .assert()
+        .success();
+    let said = || {
+        contains("plain HTTP")
+            .and(contains("--tls-cert"))
+            .and(contains("--insecure-http"))
+    };
+    let up = [
+        "up",
+        "--grpc",
+        "127.0.0.1:0",
+        "--http",
+        "0.0.0.0:0",
+        "--tokens",
+        tokens,
+        "--data",
+    ];
+    fails(&up, dir.path(), &[]).stderr(said());
+    let gateway = [
+        "gateway",
+        "--listen",
+        "0.0.0.0:0",
+        "--orchestrator",
+        "http://127.0.0.1:9",
+        "--tokens",
+        tokens,
+    ];
+    tandem()
+        .args(gateway)
+        .timeout(std::time::Duration::from_secs(60))
+        .assert()
+        .failure()
+        .stderr(said());
+
+    // Told to, it serves (behind a proxy that terminates TLS, say).
+    let mut served = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(gateway)
+        .arg("--insecure-http")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = served.stdout.take().unwrap();
+    let (line, first) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = std::io::BufRead::read_line(&mut std::io::BufReader::new(stdout), &mut text);
+        let _ = line.send(text);
+    });
+    // A guard against a hang, not the signal: the line comes at start.
+    let first = first.recv_timeout(std::time::Duration::from_secs(60));
+    served.kill().unwrap();
+    served.wait().unwrap();
+    let first = first.expect("the gateway prints where it serves");
+    assert!(
+        first.starts_with("tandem gateway: on http://0.0.0.0:"),
+        "{first}"
+    );
 }

@@ -49,7 +49,11 @@ pub struct UpArgs {
 
 /// Every service in one process, on one port, until SIGINT or SIGTERM.
 pub async fn up(args: &UpArgs) -> Result<()> {
-    args.web.check(args.http, args.guard.guarded())?;
+    args.web.check(
+        args.http,
+        args.guard.guarded(),
+        args.guard.tls.tls_cert.is_some(),
+    )?;
     let app = App::start(&AppConfig {
         grpc: args.grpc,
         http: Some(args.http),
