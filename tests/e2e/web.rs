@@ -221,6 +221,13 @@ fn an_operator_plays_through_the_websocket_and_bad_messages_are_answered() {
         expect_error(&mut ws, "not_your_trial").await;
         ws.send(Message::binary(vec![1u8, 2, 3])).await.unwrap();
         expect_error(&mut ws, "bad_message").await;
+        // Over PROTOCOL.md's 4 KiB: answered, and the session goes on.
+        let long = format!(
+            r#"{{"v": 1, "type": "ping", "pad": "{}"}}"#,
+            "x".repeat(5000)
+        );
+        say_raw(&mut ws, &long).await;
+        expect_error(&mut ws, "bad_message").await;
         say(&mut ws, json!({"v": 1, "type": "ping"})).await;
         hear_type(&mut ws, "pong").await;
 

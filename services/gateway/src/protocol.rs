@@ -12,8 +12,15 @@ use crate::view::{Frame, StepView, TrialView};
 /// The protocol version every message carries.
 pub const VERSION: u32 = 1;
 
-/// Largest message a browser may send (bytes); the socket refuses more.
+/// Largest message a browser may send (bytes): a longer one is answered
+/// with `bad_message` and the session goes on.
 pub const MAX_MESSAGE: usize = 4096;
+
+/// Largest message the socket reads at all (bytes): past it the gateway
+/// closes the socket (1009, "message too big") rather than hold it in
+/// memory. Far above [`MAX_MESSAGE`], so a page that sends too much is
+/// told so first.
+pub const MAX_FRAME: usize = 64 * 1024;
 
 /// What a browser sends.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -128,6 +135,15 @@ impl ProtocolError {
 /// # Errors
 /// `bad_message` or `unsupported_version`, saying what is wrong.
 pub fn parse(text: &str) -> Result<ClientMessage, ProtocolError> {
+    if text.len() > MAX_MESSAGE {
+        return Err(ProtocolError::new(
+            ErrorCode::BadMessage,
+            format!(
+                "the message is {} bytes; a message is at most {MAX_MESSAGE}",
+                text.len()
+            ),
+        ));
+    }
     let incoming: Incoming = serde_json::from_str(text).map_err(|e| {
         ProtocolError::new(
             ErrorCode::BadMessage,
@@ -325,6 +341,17 @@ mod tests {
             assert_eq!(err.code, code, "{text}: {err}");
             assert!(!err.message.is_empty());
         }
+    }
+
+    #[test]
+    fn a_message_over_the_limit_is_refused_and_one_at_it_is_read() {
+        let ping = r#"{"v":1,"type":"ping"}"#;
+        let at_limit = format!("{ping}{}", " ".repeat(MAX_MESSAGE - ping.len()));
+        assert_eq!(parse(&at_limit).unwrap(), ClientMessage::Ping);
+        let over = format!("{at_limit} ");
+        let err = parse(&over).unwrap_err();
+        assert_eq!(err.code, ErrorCode::BadMessage);
+        assert!(err.message.contains("4097 bytes"), "{err}");
     }
 
     #[test]

@@ -32,7 +32,7 @@ use crate::Gateway;
 use crate::error::ApiError;
 use crate::login::{ParticipantPage, may_act};
 use crate::protocol::{
-    AssistView, ClientMessage, ErrorCode, MAX_MESSAGE, ProtocolError, ServerMessage, parse,
+    AssistView, ClientMessage, ErrorCode, MAX_FRAME, ProtocolError, ServerMessage, parse,
 };
 use crate::view::Board;
 
@@ -59,7 +59,7 @@ pub async fn upgrade(
         )
         .into_response();
     };
-    ws.max_message_size(MAX_MESSAGE)
+    ws.max_message_size(MAX_FRAME)
         .on_upgrade(move |socket| async move {
             metrics::gauge!("tandem_websocket_sessions").increment(1.0);
             metrics::counter!("tandem_websocket_sessions_total").increment(1);
