@@ -34,7 +34,9 @@ impl From<RegistryError> for Status {
             }
             RegistryError::TooLarge => Status::resource_exhausted(e.to_string()),
             RegistryError::NotFound { .. } => Status::not_found(e.to_string()),
-            RegistryError::NoEarlierVersion { .. } => Status::failed_precondition(e.to_string()),
+            RegistryError::NoEarlierVersion { .. } | RegistryError::OtherKind { .. } => {
+                Status::failed_precondition(e.to_string())
+            }
             RegistryError::Io { .. } => {
                 tracing::error!(error = %e, "registry I/O");
                 Status::internal("the registry could not access its files")

@@ -46,6 +46,16 @@ pub enum RegistryError {
         /// Its live version.
         version: u32,
     },
+    /// A version of another kind of model than its name holds (a cVAE
+    /// published as `shared`), which the services loading the name would
+    /// skip.
+    #[error("{name} holds another kind of model: {why}")]
+    OtherKind {
+        /// The name.
+        name: String,
+        /// What differs from the name's live version.
+        why: String,
+    },
     /// Reading or writing files failed.
     #[error("{path}: {source}")]
     Io {
@@ -145,6 +155,37 @@ pub fn check_header(name: &str, manifest_json: &str) -> Result<(), RegistryError
     describe(name, 0, manifest_json.to_owned(), 0, SystemTime::now()).map(|_| ())
 }
 
+/// Refuses `version` of `name` unless it is the kind of model the name's
+/// live version `live` is, reading the same features of the same grid:
+/// what the agent and the encoder need of every version of a name they
+/// follow. (Its network's widths and a cVAE's history length may change.)
+fn same_kind(name: &str, live: &ModelVersion, version: &str) -> Result<(), RegistryError> {
+    let parse = |json: &str| serde_json::from_str::<Manifest>(json);
+    let (Ok(live), Ok(new)) = (parse(&live.manifest_json), parse(version)) else {
+        return Err(RegistryError::InvalidModel("manifest".to_owned()));
+    };
+    let other = |why: String| RegistryError::OtherKind {
+        name: name.to_owned(),
+        why,
+    };
+    if new.kind != live.kind {
+        return Err(other(format!(
+            "{name}@live is a {} and this is a {}",
+            kind_name(live.kind),
+            kind_name(new.kind)
+        )));
+    }
+    new.check(&live.features.grid, live.features.layout)
+        .map_err(|e| other(format!("against {name}@live, {e}")))
+}
+
+fn kind_name(kind: ModelKind) -> &'static str {
+    match kind {
+        ModelKind::Policy => "policy",
+        ModelKind::Cvae => "cvae",
+    }
+}
+
 fn describe(
     name: &str,
     version: u32,
@@ -154,14 +195,10 @@ fn describe(
 ) -> Result<ModelVersion, RegistryError> {
     let manifest: Manifest = serde_json::from_str(&manifest_json)
         .map_err(|e| RegistryError::InvalidModel(format!("manifest: {e}")))?;
-    let kind = match manifest.kind {
-        ModelKind::Policy => "policy",
-        ModelKind::Cvae => "cvae",
-    };
     Ok(ModelVersion {
         name: name.to_owned(),
         version,
-        kind: kind.to_owned(),
+        kind: kind_name(manifest.kind).to_owned(),
         manifest_json,
         created: Some(created.into()),
         size_bytes: size,
@@ -243,7 +280,8 @@ impl Registry {
     /// # Errors
     /// [`RegistryError::InvalidName`], [`RegistryError::InvalidModel`] for a
     /// manifest that is not a Tandem manifest or weights that are not
-    /// safetensors, [`RegistryError::TooLarge`], [`RegistryError::Io`].
+    /// safetensors, [`RegistryError::OtherKind`] for a model unlike the
+    /// name's live one, [`RegistryError::TooLarge`], [`RegistryError::Io`].
     pub fn publish_with(
         &self,
         name: &str,
@@ -260,6 +298,9 @@ impl Registry {
             .map_err(|e| RegistryError::InvalidModel(format!("weights: {e}")))?;
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
         let model = models.entry(name.to_owned()).or_default();
+        if let Some(live) = model.find(0) {
+            same_kind(name, live, manifest_json)?;
+        }
         let version = model.versions.last().map_or(1, |v| v.version + 1);
         let goes_live = match how.promotion {
             _ if model.live.version == 0 => true,
@@ -336,7 +377,9 @@ impl Registry {
     /// Makes `name:version` live.
     ///
     /// # Errors
-    /// [`RegistryError::NotFound`], [`RegistryError::Io`].
+    /// [`RegistryError::NotFound`], [`RegistryError::OtherKind`] for a
+    /// version unlike the live one (in a registry written before that was
+    /// refused at publication), [`RegistryError::Io`].
     pub fn promote(&self, name: &str, version: u32) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
         let not_found = || RegistryError::NotFound {
@@ -344,8 +387,12 @@ impl Registry {
             version,
         };
         let model = models.get_mut(name).ok_or_else(not_found)?;
-        if version == 0 || model.find(version).is_none() {
-            return Err(not_found());
+        let target = model
+            .find(version)
+            .filter(|_| version > 0)
+            .ok_or_else(not_found)?;
+        if let Some(live) = model.find(0) {
+            same_kind(name, live, &target.manifest_json)?;
         }
         self.move_live(name, model, |live| {
             live.promote(version);

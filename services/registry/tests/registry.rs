@@ -185,6 +185,76 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
     assert_eq!(live.version, 1);
 }
 
+/// Issue 33, finding 4: the cVAE's files published as `shared` went live
+/// while the agent skipped them. A name holds one kind of model: a version
+/// of another kind, or reading another layout (Stage I's policy as
+/// `shared`), is refused at publication with FAILED_PRECONDITION and
+/// nothing is kept; one of the same kind is published. A registry written
+/// before this (the cVAE's files put under `shared/` by hand) refuses to
+/// promote it.
+#[tokio::test]
+async fn a_name_holds_one_kind_of_model() {
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn(root.path()).await;
+    let first = publish(&mut client, "shared", &asset("shared"), false)
+        .await
+        .unwrap();
+    assert!(first.live);
+    for (other, words) in [
+        ("cvae", "shared@live is a policy and this is a cvae"),
+        ("pretrain", "features"),
+    ] {
+        let status = client
+            .publish(tokio_stream::iter(chunks("shared", other, 50_000)))
+            .await
+            .unwrap_err();
+        assert_eq!(status.code(), Code::FailedPrecondition, "{other}: {status}");
+        assert!(status.message().contains(words), "{other}: {status}");
+    }
+    let listed = client
+        .list(ListModelsRequest {
+            name: "shared".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .versions;
+    assert_eq!(listed.iter().map(|v| v.version).collect::<Vec<_>>(), [1]);
+    let same = publish(&mut client, "shared", &asset("shared"), true)
+        .await
+        .unwrap();
+    assert_eq!((same.version, same.live), (2, true));
+    let _ = stop.send(());
+
+    // Version 3 of `shared` holds the cVAE, as an older registry could.
+    let planted = root.path().join("shared/3");
+    std::fs::create_dir_all(&planted).unwrap();
+    for file in ["manifest.json", "model.safetensors"] {
+        std::fs::copy(asset("cvae").join(file), planted.join(file)).unwrap();
+    }
+    let (mut client, stop) = spawn(root.path()).await;
+    let status = client
+        .promote(PromoteRequest {
+            name: "shared".into(),
+            version: 3,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(status.code(), Code::FailedPrecondition, "{status}");
+    let live = client
+        .get(GetModelRequest {
+            name: "shared".into(),
+            version: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .next()
+        .await;
+    assert!(live.is_some(), "shared@live still answers");
+    let _ = stop.send(());
+}
+
 #[tokio::test]
 async fn publish_get_list_and_watch_over_grpc() {
     let root = TempDir::new().unwrap();
