@@ -215,26 +215,22 @@ fn each_role_is_refused_what_it_may_not_do_and_allowed_what_it_may() {
         );
         // A password in `--server` is never printed back: not when the
         // server refuses the call, not when nothing answers there.
-        let with_password = format!("http://ann:s3cret@{}", up.addr);
-        let refused = cli(&with_password, &["trial", "list"]).await;
-        let told = String::from_utf8_lossy(&refused.stderr);
-        assert!(!refused.status.success(), "{told}");
-        assert!(told.contains("refused the call"), "{told}");
-        assert!(
-            told.contains("ann:***@") && !told.contains("s3cret"),
-            "{told}"
-        );
         let closed = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        let nobody = format!("http://ann:s3cret@{}", closed.local_addr().unwrap());
+        let nobody = closed.local_addr().unwrap().to_string();
         drop(closed);
-        let unreachable = cli(&nobody, &["trial", "list"]).await;
-        let told = String::from_utf8_lossy(&unreachable.stderr);
-        assert!(!unreachable.status.success(), "{told}");
-        assert!(told.contains("cannot reach Tandem"), "{told}");
-        assert!(
-            told.contains("ann:***@") && !told.contains("s3cret"),
-            "{told}"
-        );
+        for (addr, said) in [
+            (&up.addr, "refused the call"),
+            (&nobody, "cannot reach Tandem"),
+        ] {
+            let out = cli(&format!("http://ann:s3cret@{addr}"), &["trial", "list"]).await;
+            let told = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{told}");
+            assert!(told.contains(said), "{told}");
+            assert!(
+                told.contains("ann:***@") && !told.contains("s3cret"),
+                "{told}"
+            );
+        }
         up.stop().await;
     });
 }
