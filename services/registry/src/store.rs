@@ -136,7 +136,8 @@ pub struct Publication {
     pub evaluation: Option<Evaluation>,
 }
 
-fn valid_name(name: &str) -> bool {
+/// Whether `name` can name a model: 1 to 64 of `a-z`, `0-9`, `-`, `_`.
+pub fn valid_name(name: &str) -> bool {
     (1..=64).contains(&name.len())
         && name
             .bytes()

@@ -57,6 +57,25 @@ pub struct JobRequest {
 /// The roles a job's `inputs` may name.
 pub(super) const INPUT_ROLES: [&str; 2] = ["pretrain", "cvae"];
 
+/// Most tests an evaluation plays per human (the paper's Stage IV is 10).
+pub const MAX_EVAL_TESTS: usize = 10_000;
+/// Most recorded trials one job trains on.
+pub const MAX_TRIAL_IDS: usize = 100_000;
+/// Longest trial id or model version a job names (bytes).
+pub const MAX_NAME: usize = 128;
+
+/// Refuses a string field over [`MAX_NAME`] bytes, saying how long it is
+/// rather than echoing it.
+fn bounded(what: &str, value: &str) -> Result<(), Status> {
+    if value.len() > MAX_NAME {
+        return Err(Status::invalid_argument(format!(
+            "{what} is {} bytes; at most {MAX_NAME}",
+            value.len()
+        )));
+    }
+    Ok(())
+}
+
 #[derive(Debug, Clone)]
 pub(super) enum Settings {
     Pretrain(Box<PretrainConfig>),
@@ -138,11 +157,12 @@ impl JobRequest {
             }
             Stage::Eval => {
                 let c: EvalConfig = parse(config, stage)?;
-                if c.tests == 0 || c.humans.is_empty() {
-                    return Err(Status::invalid_argument(
-                        "eval needs tests > 0 and at least one human",
-                    ));
+                if c.tests == 0 || c.tests > MAX_EVAL_TESTS || c.humans.is_empty() {
+                    return Err(Status::invalid_argument(format!(
+                        "eval needs tests from 1 to {MAX_EVAL_TESTS} and at least one human"
+                    )));
                 }
+                bounded("model_version", &c.model_version)?;
                 Settings::Eval(c)
             }
             Stage::Unspecified => unreachable!("refused above"),
@@ -157,10 +177,29 @@ impl JobRequest {
         } else {
             r.publish_as.clone()
         };
+        if !tandem_registry::valid_name(&publish_as) {
+            return Err(Status::invalid_argument(format!(
+                "publish_as ({} bytes) is not a model name: 1 to 64 of a-z, 0-9, '-', '_'",
+                publish_as.len()
+            )));
+        }
         if let Some(role) = r.inputs.keys().find(|k| !INPUT_ROLES.contains(&k.as_str())) {
+            bounded("an input's role", role)?;
             return Err(Status::invalid_argument(format!(
                 "input {role:?} is not one of {INPUT_ROLES:?}"
             )));
+        }
+        for version in r.inputs.values() {
+            bounded("an input's model version", version)?;
+        }
+        if r.trial_ids.len() > MAX_TRIAL_IDS {
+            return Err(Status::invalid_argument(format!(
+                "{} trial ids; a job trains on at most {MAX_TRIAL_IDS}",
+                r.trial_ids.len()
+            )));
+        }
+        for id in &r.trial_ids {
+            bounded("a trial id", id)?;
         }
         let inputs: BTreeMap<String, String> = r
             .inputs
@@ -188,6 +227,41 @@ mod tests {
             config: json_to_struct(config),
             ..v1::StartJobRequest::default()
         }
+    }
+
+    /// Issue 33, finding 5: a 1 MB `publish_as` and an eval of 1e9 tests
+    /// were queued. Every string field a job names has a bound, said
+    /// without echoing the value, and so has an evaluation's size.
+    #[test]
+    fn oversized_fields_are_refused_without_echoing_them() {
+        let huge = "x".repeat(1 << 20);
+        let mut named = request(Stage::Pretrain, serde_json::json!({}));
+        named.publish_as = huge.clone();
+        let mut input = request(Stage::Shared, serde_json::json!({}));
+        input.inputs.insert("pretrain".into(), huge.clone());
+        let mut trial = request(Stage::Cvae, serde_json::json!({}));
+        trial.trial_ids = vec![huge.clone()];
+        let mut many = request(Stage::Cvae, serde_json::json!({}));
+        many.trial_ids = vec!["t".to_owned(); MAX_TRIAL_IDS + 1];
+        let tests = request(Stage::Eval, serde_json::json!({"tests": 1_000_000_000u64}));
+        let version = request(Stage::Eval, serde_json::json!({"model_version": huge}));
+        for (r, words) in [
+            (named, "publish_as (1048576 bytes) is not a model name"),
+            (input, "an input's model version is 1048576 bytes"),
+            (trial, "a trial id is 1048576 bytes"),
+            (many, "100001 trial ids"),
+            (tests, "tests from 1 to 10000"),
+            (version, "model_version is 1048576 bytes"),
+        ] {
+            let e = JobRequest::from_proto(&r).unwrap_err();
+            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{words}");
+            assert!(e.message().contains(words), "{words}: {e}");
+            assert!(e.message().len() < 200, "{words}: the value is echoed");
+        }
+        let mut fine = request(Stage::Pretrain, serde_json::json!({}));
+        fine.publish_as = "pretrain-b".into();
+        fine.trial_ids = vec!["t".to_owned(); MAX_TRIAL_IDS];
+        assert!(JobRequest::from_proto(&fine).is_ok());
     }
 
     /// The semi-MDP discount: accepted for Stage I with a positive unit and
