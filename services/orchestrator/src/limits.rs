@@ -7,9 +7,7 @@ use std::collections::HashMap;
 
 use tonic::Status;
 
-/// Longest trial id, model version or operator name, in bytes (trial ids are
-/// 36-character UUIDs).
-pub const MAX_NAME_BYTES: usize = 128;
+pub use tandem_serving::limits::{MAX_NAME_BYTES, name};
 
 /// Most labels on one trial.
 pub const MAX_LABELS: usize = 32;
@@ -22,20 +20,6 @@ pub const MAX_LABEL_VALUE_BYTES: usize = 1024;
 
 /// Most trial ids in one request (a replay table, samples, a deletion).
 pub const MAX_IDS: usize = 1000;
-
-/// `value` as a name of `what`: at most [`MAX_NAME_BYTES`].
-///
-/// # Errors
-/// INVALID_ARGUMENT with its length, not its text.
-pub fn name<'a>(what: &str, value: &'a str) -> Result<&'a str, Status> {
-    if value.len() > MAX_NAME_BYTES {
-        return Err(Status::invalid_argument(format!(
-            "{what} is {} bytes, more than the {MAX_NAME_BYTES} allowed",
-            value.len()
-        )));
-    }
-    Ok(value)
-}
 
 /// A list of trial ids: at most [`MAX_IDS`], each a valid name.
 ///

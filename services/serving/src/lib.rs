@@ -20,6 +20,7 @@ use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
 use tandem_proto::FILE_DESCRIPTOR_SET;
 
 pub mod auth;
+pub mod limits;
 pub mod metrics;
 pub mod redact;
 pub mod tls;

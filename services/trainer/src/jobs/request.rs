@@ -14,6 +14,7 @@ use crate::ppo::{DiscountBy, PpoConfig};
 use crate::pretrain::PretrainConfig;
 use crate::shared::SharedConfig;
 use tandem_proto::names::name;
+use tandem_serving::limits::name as bounded;
 
 /// Stage IV settings.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -61,20 +62,6 @@ pub(super) const INPUT_ROLES: [&str; 2] = ["pretrain", "cvae"];
 pub const MAX_EVAL_TESTS: usize = 10_000;
 /// Most recorded trials one job trains on.
 pub const MAX_TRIAL_IDS: usize = 100_000;
-/// Longest trial id or model version a job names (bytes).
-pub const MAX_NAME: usize = 128;
-
-/// Refuses a string field over [`MAX_NAME`] bytes, saying how long it is
-/// rather than echoing it.
-fn bounded(what: &str, value: &str) -> Result<(), Status> {
-    if value.len() > MAX_NAME {
-        return Err(Status::invalid_argument(format!(
-            "{what} is {} bytes; at most {MAX_NAME}",
-            value.len()
-        )));
-    }
-    Ok(())
-}
 
 #[derive(Debug, Clone)]
 pub(super) enum Settings {
