@@ -58,15 +58,7 @@ impl Assist {
         let assist: AssistConfig = serde_json::from_str(assist).map_err(value_error)?;
         assist.validate().map_err(value_error)?;
         let preset: Preset = human.parse().map_err(value_error)?;
-        let z1 = match z1 {
-            "on" => Z1Mode::On,
-            "zeroed" => Z1Mode::Zeroed,
-            other => {
-                return Err(value_error(format!(
-                    "z1 {other:?}: take \"on\" or \"zeroed\""
-                )));
-            }
-        };
+        let z1: Z1Mode = z1.parse().map_err(value_error)?;
         let (cvae, surrogate) = match cvae {
             Some(source) => {
                 let (cvae, _) =
@@ -88,9 +80,11 @@ impl Assist {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let layout = Layout::sample(&grid, &mut rng);
+        let mut seat = Seat::new(grid, &layout, preset.build(), rng);
+        seat.identify(preset.index());
         Ok(Self {
             observer: Observer::new(&setup),
-            seat: Seat::new(grid, &layout, preset.build(), rng),
+            seat,
             setup,
             preset,
         })
@@ -112,6 +106,7 @@ impl Assist {
         }
         let layout = layout_or_sample(&self.setup.grid, trees, &mut self.seat.rng)?;
         self.seat.reset(&layout, self.preset.build());
+        self.seat.identify(self.preset.index());
         self.observer.observe(&mut self.seat, out);
         Ok(())
     }

@@ -115,7 +115,8 @@ class AssistEnv(_RadialGridEnv):
     ++ ``z1`` ++ onehot(a_H + 1), with ``z1`` encoded by ``cvae`` (a model
     directory, the shipped ``"cvae"``, or ``None`` for zero) against the
     Stage I ``surrogate`` (``"pretrain"`` shipped). ``z1="zeroed"`` is the
-    paper's ablation. ``info`` holds the event, ``r1``, ``r2``, the human's
+    paper's ablation; ``"shuffled"`` shows the previous episode's ``z1``,
+    ``"oracle"`` a one-hot of the preset (what any ``z1`` could know at best). ``info`` holds the event, ``r1``, ``r2``, the human's
     and the agent's actions, the executed one and whether it was an override."""
 
     def __init__(

@@ -177,6 +177,33 @@ def test_assist_z1_follows_the_human_and_the_ablations_zero_it():
     assert not seen[1].any() and not seen[2].any()
 
 
+def _z1_trace(env, seed, steps=8):
+    obs, _ = env.reset(seed=seed)
+    z = [obs[40:45].copy()]
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = env.step(0)
+        if terminated or truncated:
+            break
+        z.append(obs[40:45].copy())
+    return np.array(z)
+
+
+def test_assist_oracle_z1_names_the_preset_and_shuffled_z1_is_the_last_episodes():
+    for k, human in enumerate(["expert", "least-noisy", "medium", "random"]):
+        z = _z1_trace(gym.make("tandem/Assist-v0", human=human, z1="oracle"), seed=3)
+        np.testing.assert_array_equal(z, np.tile(np.eye(5)[k], (len(z), 1)))
+    on = gym.make("tandem/Assist-v0", human="random")
+    shuffled = gym.make("tandem/Assist-v0", human="random", z1="shuffled")
+    first = _z1_trace(on, seed=4)
+    # No episode before the first: nothing to show.
+    assert not _z1_trace(shuffled, seed=4).any()
+    # The next episode (another layout) shows the previous one's z1, step by step.
+    second = _z1_trace(shuffled, seed=11)
+    n = min(len(first), len(second))
+    np.testing.assert_allclose(second[:n], first[:n], rtol=1e-6)
+    assert np.abs(_z1_trace(on, seed=11)[:n] - first[:n]).max() > 1e-3
+
+
 def test_assist_rewards_are_c1_r1_plus_c2_r2_and_override_executes_the_human():
     env = gym.make("tandem/Assist-v0", human="expert", c1=2.0, c2=3.0, override_p=1.0)
     env.reset(seed=2)

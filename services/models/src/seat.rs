@@ -20,7 +20,8 @@ use tandem_env::{
 use crate::fused::Tape;
 use crate::{ActorCritic, Cvae, ErrorClass, Features, History, PAPER_HISTORY, WindowStep};
 
-/// How `z1` reaches the policy.
+/// How `z1` reaches the policy: the encoder's code, or one of the arms
+/// that measure what it adds (DESIGN §5, "Hypotheses").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Z1Mode {
@@ -28,6 +29,50 @@ pub enum Z1Mode {
     On,
     /// Encoded but zeroed before the policy sees it (the paper's ablation).
     Zeroed,
+    /// The encoder's `z1` of another episode, step for step: the seat's
+    /// previous episode (another human draw), so `z1` keeps its values but
+    /// loses its tie to the human who is proposing.
+    Shuffled,
+    /// No encoder: a one-hot of who the human is ([`Seat::identify`]), the
+    /// upper bound of what any `z1` could tell the policy.
+    Oracle,
+}
+
+impl Z1Mode {
+    /// Every mode, in the order of its name list.
+    pub const ALL: [Z1Mode; 4] = [Z1Mode::On, Z1Mode::Zeroed, Z1Mode::Shuffled, Z1Mode::Oracle];
+
+    /// Its name (as in JSON).
+    pub fn name(self) -> &'static str {
+        match self {
+            Z1Mode::On => "on",
+            Z1Mode::Zeroed => "zeroed",
+            Z1Mode::Shuffled => "shuffled",
+            Z1Mode::Oracle => "oracle",
+        }
+    }
+}
+
+impl std::fmt::Display for Z1Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A name that is no [`Z1Mode`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown z1 mode {0:?}: expected on, zeroed, shuffled or oracle")]
+pub struct UnknownZ1Mode(pub String);
+
+impl std::str::FromStr for Z1Mode {
+    type Err = UnknownZ1Mode;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Z1Mode::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| UnknownZ1Mode(s.to_owned()))
+    }
 }
 
 /// The greedy action of a network on one feature row.
@@ -68,6 +113,12 @@ pub struct Seat {
     pending: HumanAction,
     history: History,
     z1: [f32; Z1_LEN],
+    /// Who the human is, for [`Z1Mode::Oracle`].
+    identity: Option<usize>,
+    /// This episode's encoded `z1`, step by step, and the previous
+    /// episode's, for [`Z1Mode::Shuffled`].
+    trace: Vec<[f32; Z1_LEN]>,
+    donor: Vec<[f32; Z1_LEN]>,
     metrics: EpisodeMetrics,
 }
 
@@ -81,18 +132,49 @@ impl Seat {
             pending: None,
             history: History::new(PAPER_HISTORY),
             z1: [0.0; Z1_LEN],
+            identity: None,
+            trace: Vec::new(),
+            donor: Vec::new(),
             metrics: EpisodeMetrics::default(),
         }
     }
 
-    /// Starts a new episode on `layout` with `human`, keeping the randomness.
+    /// Starts a new episode on `layout` with `human`, keeping the randomness;
+    /// the episode that ends becomes the donor of a shuffled `z1`, and the
+    /// new human is unidentified until [`Seat::identify`].
     pub fn reset(&mut self, layout: &Layout, human: Box<dyn Human>) {
         self.world = GridWorld::new(*self.world.config(), layout);
         self.human = human;
         self.pending = None;
         self.history.clear();
         self.z1 = [0.0; Z1_LEN];
+        self.identity = None;
+        if !self.trace.is_empty() {
+            self.donor = std::mem::take(&mut self.trace);
+        }
         self.metrics = EpisodeMetrics::default();
+    }
+
+    /// Says who the human is: an index below [`Z1_LEN`] (its one-hot is the
+    /// `z1` of [`Z1Mode::Oracle`]).
+    ///
+    /// # Panics
+    /// If `identity >= Z1_LEN`: a programming error.
+    pub fn identify(&mut self, identity: usize) {
+        assert!(identity < Z1_LEN, "a human identity is below {Z1_LEN}");
+        self.identity = Some(identity);
+    }
+
+    /// Gives the shuffled `z1` another episode's trace to read from (the
+    /// seat's own previous episode, unless set).
+    pub fn set_donor(&mut self, trace: Vec<[f32; Z1_LEN]>) {
+        self.donor = trace;
+    }
+
+    /// This episode's encoded `z1`, step by step (kept only for the
+    /// shuffled arm).
+    pub fn take_trace(&mut self) -> Vec<[f32; Z1_LEN]> {
+        std::mem::take(&mut self.trace)
     }
 
     /// The human's pending proposal.
@@ -165,7 +247,9 @@ impl Observer {
             human,
             features: self.grid_features.clone(),
         };
-        if let Some(cvae) = &mut self.cvae {
+        if self.z1 == Z1Mode::Oracle {
+            seat.z1 = std::array::from_fn(|i| f32::from(u8::from(seat.identity == Some(i))));
+        } else if let Some(cvae) = &mut self.cvae {
             let history = cvae.spec().history;
             if seat.history.len() != history {
                 seat.history = History::new(history);
@@ -174,9 +258,118 @@ impl Observer {
             let z = cvae.encode(seat.history.steps());
             seat.z1 = match self.z1 {
                 Z1Mode::On => z,
-                Z1Mode::Zeroed => [0.0; Z1_LEN],
+                Z1Mode::Zeroed | Z1Mode::Oracle => [0.0; Z1_LEN],
+                Z1Mode::Shuffled => {
+                    let t = seat.trace.len();
+                    seat.trace.push(z);
+                    seat.donor
+                        .get(t)
+                        .or(seat.donor.last())
+                        .copied()
+                        .unwrap_or([0.0; Z1_LEN])
+                }
             };
         }
         write_assist_features(&seat.world, &seat.z1, human, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+    use tandem_env::human::Preset;
+
+    use super::*;
+    use crate::{ActorCriticSpec, CvaeSpec};
+
+    fn setup(z1: Z1Mode) -> Setup {
+        let grid = GridConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        Setup {
+            grid,
+            assist: AssistConfig::default(),
+            surrogate: ActorCritic::new(ActorCriticSpec::paper(grid.feature_len()), &mut rng),
+            cvae: Some(Cvae::new(CvaeSpec::paper(&grid), &mut rng)),
+            z1,
+        }
+    }
+
+    /// The z1 the policy reads at each of the first `steps` steps of one
+    /// episode per seed in `seeds` (layout and randomness from the seed),
+    /// played in turn on one seat, the agent alternating left and front.
+    fn trace(z1: Z1Mode, human: Preset, seeds: &[u64], steps: usize) -> Vec<Vec<[f32; Z1_LEN]>> {
+        let setup = setup(z1);
+        let mut observer = Observer::new(&setup);
+        let mut out = vec![0.0; setup.feature_len()];
+        let grid = setup.grid;
+        let mut seat = Seat::new(
+            grid,
+            &Layout::sample(&grid, &mut ChaCha8Rng::seed_from_u64(seeds[0])),
+            human.build(),
+            ChaCha8Rng::seed_from_u64(0),
+        );
+        let mut episodes = Vec::new();
+        for &seed in seeds {
+            let layout = Layout::sample(&grid, &mut ChaCha8Rng::seed_from_u64(seed));
+            seat.reset(&layout, human.build());
+            seat.rng = ChaCha8Rng::seed_from_u64(seed);
+            seat.identify(human.index());
+            let mut zs = Vec::new();
+            for _ in 0..steps {
+                observer.observe(&mut seat, &mut out);
+                zs.push(*seat.z1());
+                assert_eq!(
+                    &out[grid.feature_len()..grid.feature_len() + Z1_LEN],
+                    seat.z1()
+                );
+                seat.step(&setup.assist, Action::ALL[(zs.len() % 2) * 2]);
+                if seat.world.is_done() {
+                    break;
+                }
+            }
+            episodes.push(zs);
+        }
+        episodes
+    }
+
+    #[test]
+    fn the_oracle_shows_who_the_human_is_and_nothing_else() {
+        for human in Preset::ALL {
+            for z in trace(Z1Mode::Oracle, human, &[3, 4], 6).concat() {
+                let mut want = [0.0; Z1_LEN];
+                want[human.index()] = 1.0;
+                assert_eq!(z, want, "{human}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_shuffled_z1_is_the_previous_episodes_step_for_step() {
+        let seeds = [5, 6, 7];
+        let on = trace(Z1Mode::On, Preset::Random, &seeds, 5);
+        let shuffled = trace(Z1Mode::Shuffled, Preset::Random, &seeds, 5);
+        // The first episode has no donor; each later one reads the last.
+        assert!(shuffled[0].iter().all(|z| z == &[0.0; Z1_LEN]));
+        for k in 1..seeds.len() {
+            for (t, z) in shuffled[k].iter().enumerate() {
+                let donor = &on[k - 1];
+                assert_eq!(z, &donor[t.min(donor.len() - 1)], "episode {k} step {t}");
+            }
+        }
+        // And it is not this episode's own z1.
+        assert_ne!(shuffled[1], on[1]);
+        // Zeroed shows zeros throughout.
+        let zeroed = trace(Z1Mode::Zeroed, Preset::Random, &seeds, 5);
+        assert!(zeroed.concat().iter().all(|z| z == &[0.0; Z1_LEN]));
+    }
+
+    #[test]
+    fn z1_modes_parse_from_their_names() {
+        for mode in Z1Mode::ALL {
+            assert_eq!(mode.name().parse::<Z1Mode>(), Ok(mode));
+            let json = serde_json::to_string(&mode).unwrap();
+            assert_eq!(json, format!("\"{mode}\""));
+        }
+        assert!("oracular".parse::<Z1Mode>().is_err());
     }
 }

@@ -31,6 +31,18 @@ pub enum HumanSource {
 }
 
 impl HumanSource {
+    /// Who this human is, for the oracle `z1` arm ([`crate::shared::Z1Mode::Oracle`]):
+    /// a preset's place in [`Preset::ALL`], and one more slot shared by
+    /// every human that is no preset.
+    pub fn identity(self) -> usize {
+        match self {
+            HumanSource::Preset(p) => p.index(),
+            HumanSource::None | HumanSource::Replay | HumanSource::NoisyReplay(_) => {
+                Preset::ALL.len()
+            }
+        }
+    }
+
     /// Whether this source needs recorded trials.
     pub fn needs_replay(self) -> bool {
         matches!(self, HumanSource::Replay | HumanSource::NoisyReplay(_))
@@ -161,14 +173,14 @@ impl HumanPool {
         }
     }
 
-    /// Draws the human of the next episode.
-    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> Box<dyn Human> {
+    /// Draws the human of the next episode, and says which source it is.
+    pub fn draw<R: Rng + ?Sized>(&self, rng: &mut R) -> (HumanSource, Box<dyn Human>) {
         let i = if self.sources.len() == 1 {
             0
         } else {
             rng.random_range(0..self.sources.len())
         };
-        self.build(self.sources[i])
+        (self.sources[i], self.build(self.sources[i]))
     }
 }
 
@@ -207,7 +219,7 @@ mod tests {
         let grid = tandem_env::GridConfig::default();
         let mut rng = rand::rng();
         let world = GridWorld::new(grid, &tandem_env::Layout::sample(&grid, &mut rng));
-        assert_eq!(pool.draw(&mut rng).act(&world, &mut rng), None);
+        assert_eq!(pool.draw(&mut rng).1.act(&world, &mut rng), None);
         assert!(parse_humans("expert,genius").is_err());
         assert!("noisy-replay:2".parse::<HumanSource>().is_err());
         let json = serde_json::to_string(&list).unwrap();

@@ -14,7 +14,7 @@ use tandem_trainer::record::{StepRecord, record_manual};
 use tandem_trainer::shaping::{
     Referee, ShapingRow, Team, compare, score, test_episodes, validation_for,
 };
-use tandem_trainer::shared::{Setup, SharedConfig, SharedTrained, train_shared};
+use tandem_trainer::shared::{Checkpoints, Setup, SharedConfig, SharedTrained, train_shared};
 
 fn asset(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -401,4 +401,63 @@ fn the_design_hyper_parameters_are_the_defaults() {
     assert_eq!(shared.steps, 500_000);
     assert_eq!(shared.assist, tandem_env::AssistConfig::default());
     assert_eq!((shared.assist.c1, shared.assist.c2), (10.0, 10.0));
+}
+
+/// Checkpoints play the policy as it stands on the same held-out episodes
+/// each time: every `every_steps` and after the last update, reported to
+/// the caller as they happen, the last one the trained policy itself.
+#[test]
+fn checkpoints_play_the_policy_as_it_stands_on_fixed_held_out_episodes() {
+    let (_, setup) = shipped_shared_setup();
+    let surrogate = shipped_stage_one();
+    let humans = [Preset::Expert, Preset::Random];
+    let config = SharedConfig {
+        steps: 10_240,
+        seed: 3,
+        humans: humans.into_iter().map(HumanSource::Preset).collect(),
+        checkpoints: Some(Checkpoints {
+            every_steps: 4_096,
+            layouts: 8,
+            seed: 99,
+        }),
+        ..SharedConfig::default()
+    };
+    let mut reported = Vec::new();
+    let trained = train_shared(
+        &config,
+        surrogate.net(),
+        0.01,
+        setup.cvae.clone(),
+        None,
+        |p, checkpoint| {
+            if let Some(c) = checkpoint {
+                assert_eq!(c.steps, p.steps);
+                reported.push(*c);
+            }
+            true
+        },
+    )
+    .unwrap();
+    let steps: Vec<u64> = trained.checkpoints.iter().map(|c| c.steps).collect();
+    assert_eq!(steps, [4_096, 8_192, 10_240], "updates of 2,048 steps");
+    assert_eq!(reported, trained.checkpoints);
+    // The last: the trained policy on 8 layouts × the training presets,
+    // scored here by the referee on its own.
+    let layouts = distinct_layouts(&setup.grid, 8, 99);
+    let tests = test_episodes(&layouts, &humans, 100);
+    let mut referee = Referee::new(&setup, GuardRule::default());
+    let rows = score(&mut referee, Team::Shared(&trained.net), &tests);
+    let episodes: usize = rows.iter().map(|r| r.episodes).sum();
+    assert_eq!(episodes, 16);
+    let mean_r1 = rows
+        .iter()
+        .map(|r| r.mean_r1 * r.episodes as f64)
+        .sum::<f64>()
+        / 16.0;
+    let last = trained.checkpoints.last().unwrap();
+    assert!(
+        (last.mean_r1 - mean_r1).abs() < 1e-9,
+        "{last:?} vs {mean_r1}"
+    );
+    assert!(last.r1_ratio > 0.5 && last.r1_ratio <= 1.0, "{last:?}");
 }

@@ -80,6 +80,11 @@ impl Preset {
         }
     }
 
+    /// Its place in [`Preset::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
     /// The preset's name, as accepted by [`FromStr`].
     pub fn name(self) -> &'static str {
         match self {
@@ -123,6 +128,14 @@ mod tests {
 
     /// What each built human proposes, counted against the exact planner,
     /// agrees with the definition classifiers are given.
+    #[test]
+    fn a_presets_index_is_its_place_in_all_and_names_round_trip() {
+        for (i, p) in Preset::ALL.into_iter().enumerate() {
+            assert_eq!(p.index(), i);
+            assert_eq!(p.name().parse::<Preset>(), Ok(p));
+        }
+    }
+
     #[test]
     fn every_preset_proposes_as_its_definition_says() {
         let grid = GridConfig::default();

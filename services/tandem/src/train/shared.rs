@@ -11,9 +11,11 @@ use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::humans::HumanSource;
 use tandem_trainer::record::replay_table;
-use tandem_trainer::report::{plot_curves, write_csv};
+use tandem_trainer::report::{plot_curves, write_csv, write_rows};
 use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes, validation_for};
-use tandem_trainer::shared::{Init, Setup, SharedConfig, Z1Mode, train_shared};
+use tandem_trainer::shared::{
+    Checkpoint, Checkpoints, Init, Setup, SharedConfig, Z1Mode, train_shared,
+};
 
 use super::cvae::read_records;
 use super::progress;
@@ -78,9 +80,19 @@ pub struct SharedArgs {
     /// `{"lr_schedule": "constant"}`); unknown fields are an error.
     #[arg(long, value_name = "JSON")]
     ppo: Option<String>,
-    /// Zero z1 before the policy sees it (the paper's ablation).
-    #[arg(long)]
+    /// What the policy reads as z1: the encoder's (on), zeros (the
+    /// paper's ablation), another episode's (shuffled), or a one-hot of
+    /// who the human is (oracle).
+    #[arg(long, default_value = "on")]
+    z1: Z1Mode,
+    /// The same as `--z1 zeroed`.
+    #[arg(long, conflicts_with = "z1")]
     zero_z1: bool,
+    /// Play the policy greedily on 50 held-out layouts with the training
+    /// presets every this many steps (and after the last update); the
+    /// curve goes to checkpoints.csv and the JSON summary.
+    #[arg(long, value_name = "STEPS")]
+    checkpoint_every: Option<u64>,
     /// Planner-guided PPO (the shipped recipe): a cross-entropy term
     /// towards the exact planner's advice for the human's proposal, at a
     /// supervised learning rate; `--ppo` still overrides.
@@ -239,6 +251,7 @@ struct Summary<'a> {
     steps: u64,
     wall_s: f64,
     spr: f64,
+    checkpoints: &'a [Checkpoint],
     comparison: &'a Comparison,
     out: String,
 }
@@ -258,7 +271,7 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     let z1 = if args.zero_z1 {
         Z1Mode::Zeroed
     } else {
-        Z1Mode::On
+        args.z1
     };
     let setup = load_setup(&grid, assist, &args.pretrained, &args.cvae, z1)?;
     let base = if args.guided {
@@ -294,6 +307,10 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         potential_shaping: args.potential_shaping,
         steps: args.steps,
         seed: args.seed,
+        checkpoints: args.checkpoint_every.map(|every_steps| Checkpoints {
+            every_steps,
+            ..Checkpoints::default()
+        }),
     };
     if let Some(path) = &args.replay {
         config.use_replay(path.display().to_string());
@@ -348,11 +365,15 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     .with_context(|| format!("saving to {}", args.out.display()))?;
     write_csv(&args.out.join("metrics.csv"), &trained.curve)?;
     plot_curves(&args.out.join("curves.png"), "Stage III", &trained.curve)?;
+    if !trained.checkpoints.is_empty() {
+        write_rows(&args.out.join("checkpoints.csv"), &trained.checkpoints)?;
+    }
     if args.json {
         let summary = Summary {
             steps: trained.progress.steps,
             wall_s: trained.progress.wall_s,
             spr: trained.progress.spr,
+            checkpoints: &trained.checkpoints,
             comparison: &comparison,
             out: args.out.display().to_string(),
         };

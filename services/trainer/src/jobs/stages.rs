@@ -254,8 +254,13 @@ async fn run_shared(
             scale,
             setup.cvae.clone(),
             replay.as_ref(),
-            |p, _| {
-                job.report(progress_of(p));
+            |p, checkpoint| {
+                job.report(JobProgress {
+                    checkpoint_r1: checkpoint.map(|c| c.mean_r1),
+                    checkpoint_success: checkpoint.map(|c| c.success_rate),
+                    checkpoint_r1_ratio: checkpoint.map(|c| c.r1_ratio),
+                    ..progress_of(p)
+                });
                 !job.is_cancelled()
             },
         )?;

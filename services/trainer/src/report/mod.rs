@@ -68,13 +68,9 @@ struct Row {
 /// # Errors
 /// [`ReportError::Write`] if the file cannot be written.
 pub fn write_csv(path: &Path, curve: &[Progress]) -> Result<(), ReportError> {
-    let err = |e: &dyn std::fmt::Display| ReportError::Write {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    };
-    let mut w = csv::Writer::from_path(path).map_err(|e| err(&e))?;
-    for p in curve {
-        w.serialize(Row {
+    write_rows(
+        path,
+        curve.iter().map(|p| Row {
             steps: p.steps,
             wall_s: p.wall_s,
             spr: p.spr,
@@ -87,8 +83,26 @@ pub fn write_csv(path: &Path, curve: &[Progress]) -> Result<(), ReportError> {
             entropy: p.loss.entropy,
             approx_kl: p.loss.approx_kl,
             clip_fraction: p.loss.clip_fraction,
-        })
-        .map_err(|e| err(&e))?;
+        }),
+    )
+}
+
+/// Writes `rows` as CSV with a header from their fields (e.g. a run's
+/// [`crate::shared::Checkpoint`]s).
+///
+/// # Errors
+/// [`ReportError::Write`] if the file cannot be written.
+pub fn write_rows<T: Serialize>(
+    path: &Path,
+    rows: impl IntoIterator<Item = T>,
+) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let mut w = csv::Writer::from_path(path).map_err(|e| err(&e))?;
+    for row in rows {
+        w.serialize(row).map_err(|e| err(&e))?;
     }
     w.flush().map_err(|e| err(&e))
 }

@@ -8,8 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tandem_env::human::Preset;
 use tandem_env::{
-    DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, human_action_index,
-    write_features,
+    DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, Z1_LEN,
+    human_action_index, write_features,
 };
 use tandem_models::ActorCritic;
 use tandem_models::fused::Tape;
@@ -74,6 +74,8 @@ pub struct Referee<'s> {
     features: Vec<f32>,
     grid_features: Vec<f32>,
     solved: Vec<(Vec<u8>, Option<Arc<Solution>>)>,
+    /// The last episode's encoded `z1`, the next one's shuffled `z1`.
+    donor: Vec<[f32; Z1_LEN]>,
 }
 
 impl<'s> Referee<'s> {
@@ -88,6 +90,7 @@ impl<'s> Referee<'s> {
             features: vec![0.0; setup.feature_len()],
             grid_features: vec![0.0; setup.grid.feature_len()],
             solved: Vec::new(),
+            donor: Vec::new(),
         }
     }
 
@@ -113,6 +116,9 @@ impl<'s> Referee<'s> {
         let mut rng = ChaCha8Rng::seed_from_u64(test.seed);
         rng.set_stream(7);
         let mut seat = Seat::new(self.setup.grid, &test.layout, test.human.build(), rng);
+        seat.identify(test.human.index());
+        // A shuffled z1 reads the previous episode this referee played.
+        seat.set_donor(std::mem::take(&mut self.donor));
         let solution = self.solution(&seat.world);
         let mut out = EpisodeResult {
             optimum: solution.as_ref().map_or(0, |s| s.optimal_return()),
@@ -124,6 +130,7 @@ impl<'s> Referee<'s> {
             _ => self.play_team(team, solution.as_deref(), &mut seat, &mut out),
         }
         out.failure = classify(&self.trace, out.success);
+        self.donor = seat.take_trace();
         out
     }
 

@@ -66,8 +66,10 @@ impl AssistVecEnv {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(i as u64);
             let layout = Layout::sample(&setup.grid, &mut rng);
-            let human = pool.draw(&mut rng);
-            seats.push(Seat::new(setup.grid, &layout, human, rng));
+            let (source, human) = pool.draw(&mut rng);
+            let mut seat = Seat::new(setup.grid, &layout, human, rng);
+            seat.identify(source.identity());
+            seats.push(seat);
         }
         let mut env = Self {
             grid: setup.grid,
@@ -156,8 +158,9 @@ impl VecEnvironment for AssistVecEnv {
                 );
                 self.finished[i] = *seat.metrics();
                 let layout = Layout::sample(&self.grid, &mut seat.rng);
-                let human = self.pool.draw(&mut seat.rng);
+                let (source, human) = self.pool.draw(&mut seat.rng);
                 seat.reset(&layout, human);
+                seat.identify(source.identity());
                 self.solve(i);
             }
             self.observe(i);

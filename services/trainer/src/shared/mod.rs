@@ -7,6 +7,7 @@
 //! the shared reward), or from scratch. DESIGN leaves the initialisation open;
 //! both are offered and the report compares them.
 
+pub mod checkpoints;
 mod env;
 pub mod guide;
 
@@ -20,6 +21,7 @@ use tandem_models::{ActorCritic, ActorCriticSpec, Cvae};
 use crate::humans::{HumanPool, HumanSource, PoolError};
 use crate::ppo::{LrSchedule, Ppo, PpoConfig, Progress, VecEnvironment};
 
+pub use checkpoints::{Checkpoint, Checkpoints};
 pub use env::AssistVecEnv;
 pub use tandem_models::seat::{Observer, Seat, Setup, Z1Mode};
 
@@ -73,6 +75,9 @@ pub struct SharedConfig {
     pub steps: u64,
     /// Seed.
     pub seed: u64,
+    /// Greedy play of the policy on held-out layouts while it trains
+    /// ([`checkpoints`]); none by default.
+    pub checkpoints: Option<Checkpoints>,
 }
 
 impl Default for SharedConfig {
@@ -98,6 +103,7 @@ impl Default for SharedConfig {
             },
             steps: 500_000,
             seed: 0,
+            checkpoints: None,
         }
     }
 }
@@ -193,12 +199,15 @@ pub struct SharedTrained {
     pub progress: Progress,
     /// Progress after every update.
     pub curve: Vec<Progress>,
+    /// The checkpoints, if the run had them.
+    pub checkpoints: Vec<Checkpoint>,
 }
 
 /// Runs Stage III with the configured humans; `replay` is the table the
 /// replay sources play from. `pretrain_reward_scale` is the reward scale the
-/// Stage I critic learned under. `on_update` sees the progress and the
-/// network after every update and returns `false` to stop.
+/// Stage I critic learned under. `on_update` sees the progress after every
+/// update, with the update's checkpoint if one was due, and returns `false`
+/// to stop.
 ///
 /// # Errors
 /// [`PoolError`] when the humans cannot be built.
@@ -208,7 +217,7 @@ pub fn train_shared(
     pretrain_reward_scale: f32,
     cvae: Option<Cvae>,
     replay: Option<&Replay>,
-    mut on_update: impl FnMut(&Progress, &ActorCritic) -> bool,
+    mut on_update: impl FnMut(&Progress, Option<&Checkpoint>) -> bool,
 ) -> Result<SharedTrained, PoolError> {
     let pool = HumanPool::new(config.humans.clone(), replay.cloned())?;
     let setup = Setup {
@@ -240,15 +249,30 @@ pub fn train_shared(
         }
         Init::Scratch => Ppo::new(learner, inputs, config.seed),
     };
+    let mut judge = config
+        .checkpoints
+        .as_ref()
+        .map(|c| checkpoints::Judge::new(c, &setup, &config.humans));
+    let mut checkpoints = Vec::new();
     let mut curve = Vec::new();
     let progress = ppo.learn(&mut env, config.steps, |p, net| {
         curve.push(p.clone());
-        on_update(p, net)
+        let due = judge.as_mut().and_then(|j| {
+            // The last update always closes the curve.
+            if p.steps >= p.total_steps {
+                Some(j.play(p.steps, net))
+            } else {
+                j.due(p.steps, net)
+            }
+        });
+        checkpoints.extend(due);
+        on_update(p, due.as_ref())
     });
     Ok(SharedTrained {
         net: ppo.net().clone(),
         progress,
         curve,
+        checkpoints,
     })
 }
 
