@@ -8,6 +8,9 @@ use statrs::distribution::{ContinuousCDF, Normal, StudentsT};
 /// The confidence level of every interval.
 pub const CONFIDENCE: f64 = 0.95;
 
+/// The power a minimum detectable effect is stated at.
+pub const POWER: f64 = 0.8;
+
 /// Mean and sample standard deviation (0 for one value; NaN for none).
 pub fn mean_sd(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
@@ -35,6 +38,11 @@ pub struct Effect {
     pub low: f64,
     /// Upper end.
     pub high: f64,
+    /// The minimum detectable effect: the smallest true mean difference
+    /// that this many pairs with this spread would find (the interval
+    /// clear of zero) with probability [`POWER`], `(t₁₋α/₂ + t_power)·sd/√n`
+    /// with `n − 1` degrees of freedom (NaN with fewer than two pairs).
+    pub detectable: f64,
 }
 
 impl Effect {
@@ -48,20 +56,25 @@ impl Effect {
             .collect();
         let (mean, sd) = mean_sd(&differences);
         let n = differences.len();
-        let (low, high) = if n < 2 {
-            (f64::NAN, f64::NAN)
+        let (low, high, detectable) = if n < 2 {
+            (f64::NAN, f64::NAN, f64::NAN)
         } else {
-            let t = StudentsT::new(0.0, 1.0, (n - 1) as f64)
-                .map(|d| d.inverse_cdf(0.5 + CONFIDENCE / 2.0))
-                .unwrap_or(f64::NAN);
-            let half = t * sd / (n as f64).sqrt();
-            (mean - half, mean + half)
+            let t = |p: f64| {
+                StudentsT::new(0.0, 1.0, (n - 1) as f64)
+                    .map(|d| d.inverse_cdf(p))
+                    .unwrap_or(f64::NAN)
+            };
+            let se = sd / (n as f64).sqrt();
+            let half = t(0.5 + CONFIDENCE / 2.0) * se;
+            let detectable = (t(0.5 + CONFIDENCE / 2.0) + t(POWER)) * se;
+            (mean - half, mean + half, detectable)
         };
         Self {
             differences,
             mean,
             low,
             high,
+            detectable,
         }
     }
 
@@ -104,6 +117,21 @@ mod tests {
         assert!((e.low - (2.0 - half)).abs() < 1e-5, "{e:?}");
         assert!((e.high - (2.0 + half)).abs() < 1e-5, "{e:?}");
         assert!(Effect::paired(&[5.0], &[1.0]).low.is_nan());
+    }
+
+    #[test]
+    fn the_detectable_effect_adds_the_powers_t_quantile() {
+        // With 2 degrees of freedom t_p = (2p − 1) / √(2p(1 − p)) exactly:
+        // t(0.8) = 0.6 / √0.32; sd 1 over 3 pairs.
+        let e = Effect::paired(&[2.0, 4.0, 6.0], &[1.0, 2.0, 3.0]);
+        let t80 = 0.6 / 0.32f64.sqrt();
+        let expected = (4.302_652_7 + t80) / 3f64.sqrt();
+        assert!((e.detectable - expected).abs() < 1e-5, "{e:?}");
+        // Four times the pairs at the same spread: about half the effect.
+        let a: Vec<f64> = (0..12).map(|i| f64::from(i % 3 + 1)).collect();
+        let smaller = Effect::paired(&a, &[0.0; 12]).detectable;
+        assert!(smaller < 0.5 * e.detectable, "{smaller}");
+        assert!(Effect::paired(&[5.0], &[1.0]).detectable.is_nan());
     }
 
     #[test]
