@@ -338,6 +338,31 @@ impl ShapingRow {
     }
 }
 
+/// Trees per cell (`[sector][ring]`) of the Stage IV start layout on the
+/// default grid: like the paper's one start layout, its optimal episode
+/// (26 steps) cuts in five cells on three trips from storage and back
+/// (in sector 2 the arm must clear ring 1 before it reaches ring 2).
+pub const STAGE_FOUR_TREES: [[i64; 3]; 8] = [
+    [0, 0, 0],
+    [0, 0, 0],
+    [0, 2, 2],
+    [0, 2, 0],
+    [0, 0, 0],
+    [0, 3, 0],
+    [0, 0, 1],
+    [0, 0, 0],
+];
+
+/// The Stage IV start layout ([`STAGE_FOUR_TREES`]) on `grid`, which must
+/// be the default grid's shape (8 sectors, 3 rings).
+///
+/// # Errors
+/// [`tandem_env::LayoutError`] on a grid of another shape.
+pub fn stage_four_layout(grid: &GridConfig) -> Result<Layout, tandem_env::LayoutError> {
+    let nested: Vec<Vec<i64>> = STAGE_FOUR_TREES.iter().map(|s| s.to_vec()).collect();
+    Layout::from_nested(grid, &nested)
+}
+
 /// The test episodes: every layout once per human, each with its own seed.
 pub fn test_episodes(layouts: &[Layout], humans: &[Preset], seed: u64) -> Vec<TestEpisode> {
     let mut out = Vec::with_capacity(layouts.len() * humans.len());
@@ -514,5 +539,35 @@ pub fn compare(
         copilot_alpha,
         rows,
         members,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem_env::Event;
+
+    #[test]
+    fn the_stage_four_layout_is_a_26_step_episode_of_three_trips_to_five_cells() {
+        let grid = GridConfig::default();
+        let layout = stage_four_layout(&grid).unwrap();
+        let mut world = GridWorld::new(grid, &layout);
+        let plan = Solution::solve(&world, DEFAULT_STATE_LIMIT).unwrap().plan();
+        let (mut stores, mut cut_cells) = (0, Vec::new());
+        for &a in &plan.actions {
+            let outcome = world.step(a).unwrap();
+            match outcome.event {
+                Event::Store | Event::Goal => stores += 1,
+                Event::Cut => cut_cells.push(world.position()),
+                _ => {}
+            }
+        }
+        assert!(world.is_done(), "the plan reaches the goal");
+        assert_eq!(plan.actions.len(), 26, "{:?}", plan.actions);
+        assert_eq!(stores, 3, "three trips");
+        cut_cells.sort_unstable();
+        cut_cells.dedup();
+        assert_eq!(cut_cells.len(), 5, "five tree cells: {cut_cells:?}");
+        assert!(stage_four_layout(&GridConfig { n_c: 6, ..grid }).is_err());
     }
 }

@@ -9,7 +9,7 @@ use tandem_models::{InputLayout, Policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::pretrain::evaluate_policy;
 use tandem_trainer::shaping::{
-    Comparison, VALIDATION_SEED, compare, test_episodes, validation_for,
+    Comparison, VALIDATION_SEED, compare, stage_four_layout, test_episodes, validation_for,
 };
 use tandem_trainer::shared::{SharedConfig, Z1Mode};
 
@@ -45,8 +45,10 @@ pub struct EvalArgs {
     #[arg(long, default_value = "guarded")]
     guard: GuardRule,
     /// For a shared policy: the paper's Stage IV tables instead — this many
-    /// tests per human on one fixed start layout (`--layout`, else the first
-    /// held-out layout of `--seed`), each test listed, with the AA/HA/executed
+    /// tests per human on one fixed start layout (`--layout`, else the
+    /// Stage IV layout like the paper's: 26 optimal steps on three trips; on
+    /// a grid of another shape the first held-out layout of `--seed`), each
+    /// test listed, with the AA/HA/executed
     /// sequences of the first.
     #[arg(long, value_name = "N")]
     tests: Option<usize>,
@@ -123,7 +125,9 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
         ensure!(n > 0, "--tests must be at least 1");
         let layout = match &args.layout {
             Some(path) => load_layout(grid, path)?,
-            None => distinct_layouts(grid, 1, args.seed).remove(0),
+            // The paper-like Stage IV layout, on a grid of its shape.
+            None => stage_four_layout(grid)
+                .unwrap_or_else(|_| distinct_layouts(grid, 1, args.seed).remove(0)),
         };
         let tests = test_episodes(&vec![layout.clone(); n], &STAGE_FOUR_HUMANS, args.seed);
         let validation = validation_for(grid, &tests, VALIDATION_SEED + args.seed);
