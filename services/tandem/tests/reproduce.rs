@@ -16,6 +16,12 @@ const TIMEOUT: Duration = Duration::from_secs(900);
 /// The two-sided 95 % Student t quantile for 1 degree of freedom (from a
 /// table, independent of the implementation's statrs).
 const T_975_DF1: f64 = 12.706_204_7;
+/// The one-sided 80 % quantile for 1 degree of freedom, tan(0.3π) (the t
+/// distribution with one degree of freedom is Cauchy's).
+const T_80_DF1: f64 = 1.376_381_9;
+
+/// Every Stage III run of a seed.
+const RUNS: usize = 21;
 
 fn reproduce(out: &Path) {
     Command::cargo_bin("tandem")
@@ -115,7 +121,7 @@ fn quick_reproduction_writes_the_whole_report_with_seed_dependent_numbers() {
         assert_ne!(a, b, "{key} is the same for both seeds");
     }
     let auc = |i: usize| seeds[i]["stage3_auc"].as_object().unwrap().clone();
-    assert_eq!(auc(0).len(), 10, "every Stage III run: {:?}", auc(0));
+    assert_eq!(auc(0).len(), RUNS, "every Stage III run: {:?}", auc(0));
     for (scenario, a) in auc(0) {
         assert_ne!(
             a,
@@ -130,8 +136,23 @@ fn quick_reproduction_writes_the_whole_report_with_seed_dependent_numbers() {
             .filter(|r| r["seed"] == seed)
             .map(|r| r["scenario"].as_str())
             .collect();
-        assert_eq!(scenarios.len(), 10, "seed {seed}: {scenarios:?}");
+        assert_eq!(scenarios.len(), RUNS, "seed {seed}: {scenarios:?}");
     }
+    // Every run has checkpoints, the last at its final step.
+    let checkpoints = csv_rows(&out.join("stage3_checkpoints.csv"));
+    let greedy_mean = |scenario: &str, seed: &str| {
+        let r1: Vec<f64> = checkpoints
+            .iter()
+            .filter(|r| r["scenario"] == scenario && r["seed"] == seed)
+            .map(|r| number(r, "mean_r1"))
+            .collect();
+        assert!(
+            r1.len() >= 2,
+            "{scenario} seed {seed}: {} checkpoints",
+            r1.len()
+        );
+        r1.iter().sum::<f64>() / r1.len() as f64
+    };
     // Stage IV's tables list every test of every human, with its sequences.
     let tests = csv_rows(&out.join("stage4_tests.csv"));
     assert_eq!(tests.len(), 2 * 3 * 3, "2 seeds × 3 humans × 3 tests");
@@ -146,7 +167,33 @@ fn quick_reproduction_writes_the_whole_report_with_seed_dependent_numbers() {
     // Each verdict is the stated rule applied to the per-seed differences.
     let runs = csv_rows(&out.join("stage3_runs.csv"));
     let rows = csv_rows(&out.join("hypotheses.csv"));
-    for h in ["H1", "H2", "H3", "H4"] {
+    let ids: std::collections::BTreeSet<&str> =
+        rows.iter().map(|r| r["hypothesis"].as_str()).collect();
+    for h in [
+        "H1",
+        "H2",
+        "H2·mix",
+        "H2·scratch",
+        "H3",
+        "H4",
+        "H4·norm",
+        "ref·oracle",
+    ] {
+        assert!(ids.contains(h), "hypotheses.csv lacks {h}: {ids:?}");
+    }
+    // H2 is measured on the checkpoints, not on the training reward.
+    for (i, seed) in ["1", "2"].into_iter().enumerate() {
+        let h2: Vec<_> = rows.iter().filter(|r| r["hypothesis"] == "H2").collect();
+        for (column, scenario) in [("a", "s1_z1"), ("b", "s1_no_z1")] {
+            let expected = greedy_mean(scenario, seed);
+            let got = number(h2[i], column);
+            assert!(
+                (got - expected).abs() < 1e-6 * (1.0 + expected.abs()),
+                "H2 {column}: {got} vs {expected}"
+            );
+        }
+    }
+    for h in ids {
         let mine: Vec<_> = rows.iter().filter(|r| r["hypothesis"] == h).collect();
         assert_eq!(mine.len(), 2, "{h}: one row per seed");
         let d: Vec<f64> = mine
@@ -165,6 +212,13 @@ fn quick_reproduction_writes_the_whole_report_with_seed_dependent_numbers() {
         assert!(
             (high - (mean + half)).abs() < 1e-6 * (1.0 + half.abs()),
             "{h}: {high}"
+        );
+        // The minimum detectable effect at 80 % power, from the same spread.
+        let detectable = (T_975_DF1 + T_80_DF1) * sd / 2f64.sqrt();
+        let got = number(mine[0], "detectable");
+        assert!(
+            (got - detectable).abs() < 1e-6 * (1.0 + detectable),
+            "{h}: detectable {got} vs {detectable}"
         );
         let verdict = mine[0]["verdict"].as_str();
         let by_interval = if high < 0.0 {

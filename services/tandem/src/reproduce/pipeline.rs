@@ -15,9 +15,9 @@ use tandem_trainer::eval::{EvalSummary, distinct_layouts};
 use tandem_trainer::pretrain::{PretrainConfig, evaluate_policy};
 use tandem_trainer::shaping::{
     Comparison, Referee, ShapingRow, Team, TestEpisode, VALIDATION_SEED, compare, score,
-    test_episodes, validation_for,
+    stage_four_layout, test_episodes, validation_for,
 };
-use tandem_trainer::shared::{Setup, SharedConfig};
+use tandem_trainer::shared::{Checkpoints, Setup, SharedConfig};
 
 use super::client::{FinishedJob, JobSpec, Platform};
 use super::stats::pca2;
@@ -259,8 +259,14 @@ pub async fn run_seed(
                 .map(|&p| tandem_trainer::humans::HumanSource::Preset(p))
                 .collect(),
             z1: scenario.z1,
+            init: scenario.init,
             steps: budget.shared_steps,
             seed,
+            checkpoints: Some(Checkpoints {
+                every_steps: budget.checkpoint_every,
+                layouts: budget.checkpoint_layouts,
+                ..Checkpoints::default()
+            }),
             ..base
         };
         let job = platform
@@ -321,9 +327,8 @@ pub async fn run_seed(
             inputs: &[],
         })
         .await?;
-    // The fixed start layout: the first held-out layout (the same for every
-    // seed, as the paper's one start layout).
-    let layout = layouts.first().context("no held-out layouts")?.clone();
+    // The fixed start layout, like the paper's one (the same for every seed).
+    let layout = stage_four_layout(&grid).context("the Stage IV start layout")?;
     let fixed_tests = test_episodes(
         &vec![layout.clone(); budget.tests],
         &STAGE_FOUR_HUMANS[1..],

@@ -1,9 +1,9 @@
-//! The reproduction's budgets and its ten Stage III scenarios: what each
-//! trains, on which humans, with which encoder.
+//! The reproduction's budgets and its Stage III scenarios: what each
+//! trains, on which humans, with which encoder, from which start.
 
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, R1Scale};
-use tandem_trainer::shared::Z1Mode;
+use tandem_trainer::shared::{Init, Z1Mode};
 
 /// The humans of the paper's Stage IV tables (and of the held-out scoring).
 pub const STAGE_FOUR_HUMANS: [Preset; 4] = [
@@ -31,6 +31,11 @@ pub struct Budget {
     pub tests: usize,
     /// Held-out layouts every model is scored on, per human.
     pub held_out: usize,
+    /// Stage III checkpoints: environment steps between two, and the
+    /// held-out layouts each is played on (with every training preset).
+    pub checkpoint_every: u64,
+    /// See `checkpoint_every`.
+    pub checkpoint_layouts: usize,
     /// Stage IV test trials per human run on the orchestrator by the
     /// trainer's eval job.
     pub platform_tests: usize,
@@ -46,6 +51,8 @@ impl Budget {
         shared_steps: 500_000,
         tests: 10,
         held_out: 200,
+        checkpoint_every: 50_000,
+        checkpoint_layouts: 50,
         platform_tests: 20,
     };
 
@@ -57,6 +64,8 @@ impl Budget {
         shared_steps: 8_192,
         tests: 3,
         held_out: 10,
+        checkpoint_every: 4_096,
+        checkpoint_layouts: 5,
         platform_tests: 2,
     };
 }
@@ -80,8 +89,10 @@ pub struct Scenario {
     pub title: &'static str,
     /// The training humans, drawn per episode.
     pub humans: &'static [Preset],
-    /// z1 on or zeroed.
+    /// What the policy reads as z1.
     pub z1: Z1Mode,
+    /// Warm start from Stage I or from scratch.
+    pub init: Init,
     /// The encoder.
     pub encoder: Encoder,
     /// `c2` (`c1` is 10).
@@ -118,6 +129,7 @@ const S1: Scenario = Scenario {
     title: "Scenario 1: expert, c = [10, 10], z1 on",
     humans: EXPERT,
     z1: Z1Mode::On,
+    init: Init::Warm,
     encoder: Encoder::Expert,
     c2: 10.0,
     override_p: None,
@@ -138,7 +150,7 @@ const S2: Scenario = Scenario {
 /// The four presets mixed, with the encoder trained on mixed trials.
 const MIX: Scenario = Scenario {
     key: "mix_literal",
-    title: "Four presets, literal R1 (the paper's PPO)",
+    title: "Four presets, literal R1, z1 on (the paper's PPO)",
     humans: ALL_PRESETS,
     encoder: Encoder::Mixed,
     ..S2
@@ -152,10 +164,29 @@ const GUIDED: Scenario = Scenario {
     ..MIX
 };
 
+/// The four presets from scratch, z1 on.
+const SCRATCH: Scenario = Scenario {
+    key: "scratch_z1",
+    title: "Four presets from scratch, z1 on",
+    init: Init::Scratch,
+    ..MIX
+};
+
+/// Scenario 2 at the normalised R1 scale, where c2 can change what is optimal.
+const S2_NORMALISED: Scenario = Scenario {
+    key: "s2_normalised",
+    title: "Scenario 2 at the normalised R1 scale, c = [10, 10]",
+    r1_scale: R1Scale::Normalised,
+    ..S2
+};
+
 /// Every Stage III run, per seed: the paper's three scenarios with their
-/// ablations, the four-preset recipe at both R1 scales, and the shipped
-/// recipe (four presets, planner-guided) with z1 and without.
-pub const SCENARIOS: [Scenario; 10] = [
+/// ablations; the four presets mixed per episode (where who proposes
+/// matters) with z1 on, zeroed, shuffled and an oracle one-hot of the
+/// human, warm-started and from scratch; the four-preset recipe at both R1
+/// scales; Scenario 2's c2 ablation at the normalised scale; and the
+/// shipped recipe (four presets, planner-guided) with the same four z1 arms.
+pub const SCENARIOS: [Scenario; 21] = [
     S1,
     Scenario {
         key: "s1_no_z1",
@@ -176,6 +207,13 @@ pub const SCENARIOS: [Scenario; 10] = [
         c2: 5.0,
         ..S2
     },
+    S2_NORMALISED,
+    Scenario {
+        key: "s2_normalised_c5",
+        title: "Scenario 2 at the normalised R1 scale, c = [10, 5]",
+        c2: 5.0,
+        ..S2_NORMALISED
+    },
     Scenario {
         key: "s3_override",
         title: "Scenario 3: expert with an 80 % override",
@@ -183,6 +221,43 @@ pub const SCENARIOS: [Scenario; 10] = [
         ..S1
     },
     MIX,
+    Scenario {
+        key: "mix_zeroed",
+        title: "Four presets, z1 zeroed",
+        z1: Z1Mode::Zeroed,
+        ..MIX
+    },
+    Scenario {
+        key: "mix_shuffled",
+        title: "Four presets, z1 of another episode (shuffled)",
+        z1: Z1Mode::Shuffled,
+        ..MIX
+    },
+    Scenario {
+        key: "mix_oracle",
+        title: "Four presets, an oracle one-hot of the human as z1",
+        z1: Z1Mode::Oracle,
+        ..MIX
+    },
+    SCRATCH,
+    Scenario {
+        key: "scratch_zeroed",
+        title: "Four presets from scratch, z1 zeroed",
+        z1: Z1Mode::Zeroed,
+        ..SCRATCH
+    },
+    Scenario {
+        key: "scratch_shuffled",
+        title: "Four presets from scratch, z1 shuffled",
+        z1: Z1Mode::Shuffled,
+        ..SCRATCH
+    },
+    Scenario {
+        key: "scratch_oracle",
+        title: "Four presets from scratch, oracle z1",
+        z1: Z1Mode::Oracle,
+        ..SCRATCH
+    },
     Scenario {
         key: "mix_normalised",
         title: "Four presets, normalised R1 (R1/20; the paper's PPO)",
@@ -194,6 +269,18 @@ pub const SCENARIOS: [Scenario; 10] = [
         key: "guided_no_z1",
         title: "The shipped recipe with z1 zeroed",
         z1: Z1Mode::Zeroed,
+        ..GUIDED
+    },
+    Scenario {
+        key: "guided_shuffled",
+        title: "The shipped recipe with z1 shuffled",
+        z1: Z1Mode::Shuffled,
+        ..GUIDED
+    },
+    Scenario {
+        key: "guided_oracle",
+        title: "The shipped recipe with an oracle z1",
+        z1: Z1Mode::Oracle,
         ..GUIDED
     },
 ];

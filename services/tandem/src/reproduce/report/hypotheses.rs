@@ -8,7 +8,7 @@ use anyhow::Result;
 use serde::Serialize;
 use tandem_proto::v1::JobProgress;
 
-use crate::reproduce::pipeline::SeedRun;
+use crate::reproduce::pipeline::{MAIN, SeedRun};
 use crate::reproduce::stats::{Effect, Verdict, mean_sd, pm};
 
 use super::*;
@@ -16,17 +16,20 @@ use super::*;
 /// One hypothesis with its evidence and verdict.
 #[derive(Debug, Clone, Serialize)]
 pub struct Hypothesis {
-    /// `H1` … `H4`.
+    /// `H1` … `H4`, a variant of one (`H2·mix`), or a reference row.
     pub id: &'static str,
-    /// The paper's claim.
+    /// The paper's claim (for a reference row: what it bounds).
     pub claim: &'static str,
     /// What is measured, per seed, as `a − b`.
     pub measure: &'static str,
+    /// A reference row: no claim of the paper, but the yardstick of one
+    /// (the oracle arm: the most any z1 could add), judged by the same rule.
+    pub reference: bool,
     /// Per-seed `a`.
     pub a: Vec<f64>,
     /// Per-seed `b`.
     pub b: Vec<f64>,
-    /// The paired effect.
+    /// The paired effect, with its interval and minimum detectable effect.
     pub effect: Effect,
     /// The side condition, in words, if any, and whether it holds.
     pub condition: Option<(String, bool)>,
@@ -40,6 +43,31 @@ pub(super) fn auc(curve: &[JobProgress]) -> f64 {
     mean_sd(&curve.iter().map(|p| p.mean_reward).collect::<Vec<_>>()).0
 }
 
+/// Mean greedy ΣR1 over a run's checkpoints (evenly spaced, so the area
+/// under the checkpoint curve per checkpoint): how well the policy played
+/// on held-out layouts while it learned.
+pub(super) fn checkpoint_auc(curve: &[JobProgress]) -> f64 {
+    mean_sd(
+        &curve
+            .iter()
+            .filter_map(|p| p.checkpoint_r1)
+            .collect::<Vec<_>>(),
+    )
+    .0
+}
+
+/// The first checkpoint's step count at which the policy reached
+/// `ratio` of the exact optimum on the held-out layouts (NaN if it never did).
+pub(super) fn steps_to(curve: &[JobProgress], ratio: f64) -> f64 {
+    curve
+        .iter()
+        .find(|p| p.checkpoint_r1_ratio.is_some_and(|r| r >= ratio))
+        .map_or(f64::NAN, |p| p.step as f64)
+}
+
+/// The ratio of the optimum [`steps_to`] is reported for.
+pub(super) const THRESHOLD: f64 = 0.95;
+
 pub(super) fn per_seed(runs: &[SeedRun], f: impl Fn(&SeedRun) -> f64) -> Vec<f64> {
     runs.iter().map(f).collect()
 }
@@ -48,7 +76,7 @@ pub(super) fn rate(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
 }
 
-/// H1–H4 from the runs.
+/// H1–H4 (with their variants and reference rows) from the runs.
 pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
     let make = |id, claim, measure, a: Vec<f64>, b: Vec<f64>, condition: Option<(String, bool)>| {
         let effect = Effect::paired(&a, &b);
@@ -57,6 +85,7 @@ pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
             id,
             claim,
             measure,
+            reference: id.starts_with("ref"),
             a,
             b,
             effect,
@@ -64,8 +93,13 @@ pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
             verdict,
         }
     };
+    let greedy = |key: &'static str| per_seed(runs, move |r| checkpoint_auc(&r.run(key).job.curve));
+    let r1 = |key: &'static str| per_seed(runs, move |r| r.run(key).shared.mean_r1);
     let s1_success = per_seed(runs, |r| r.run("s1_z1").shared.success_rate);
     let success = mean_sd(&s1_success).0;
+    const H2: &str = "z1 makes training with an expert human more efficient.";
+    const MORE: &str = "z1 makes training more efficient where who proposes matters (the four presets mixed per episode).";
+    const ORACLE: &str = "The most any z1 could add: a one-hot of who the human is.";
     vec![
         make(
             "H1",
@@ -80,26 +114,90 @@ pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
         ),
         make(
             "H2",
-            "z1 makes training with an expert human more efficient.",
-            "mean training reward over the run (area under the curve per update), Scenario 1: z1 on − z1 zeroed",
-            per_seed(runs, |r| auc(&r.run("s1_z1").job.curve)),
-            per_seed(runs, |r| auc(&r.run("s1_no_z1").job.curve)),
+            H2,
+            "mean greedy ΣR1 over the run's checkpoints on held-out layouts (area under the checkpoint curve), Scenario 1: z1 on − z1 zeroed",
+            greedy("s1_z1"),
+            greedy("s1_no_z1"),
+            None,
+        ),
+        make(
+            "H2·mix",
+            MORE,
+            "the same, four presets, warm start: z1 on − z1 zeroed",
+            greedy("mix_literal"),
+            greedy("mix_zeroed"),
+            None,
+        ),
+        make(
+            "H2·scratch",
+            MORE,
+            "the same, four presets, from scratch: z1 on − z1 zeroed",
+            greedy("scratch_z1"),
+            greedy("scratch_zeroed"),
+            None,
+        ),
+        make(
+            "H2·guided",
+            MORE,
+            "the same, the shipped recipe (four presets, planner-guided): z1 on − z1 zeroed",
+            greedy(MAIN),
+            greedy("guided_no_z1"),
+            None,
+        ),
+        make(
+            "ref·oracle",
+            ORACLE,
+            "the same, four presets, warm start: oracle one-hot − z1 zeroed",
+            greedy("mix_oracle"),
+            greedy("mix_zeroed"),
+            None,
+        ),
+        make(
+            "ref·oracle·scratch",
+            ORACLE,
+            "the same, four presets, from scratch: oracle one-hot − z1 zeroed",
+            greedy("scratch_oracle"),
+            greedy("scratch_zeroed"),
+            None,
+        ),
+        make(
+            "ref·oracle·guided",
+            ORACLE,
+            "the same, the shipped recipe: oracle one-hot − z1 zeroed",
+            greedy("guided_oracle"),
+            greedy("guided_no_z1"),
+            None,
+        ),
+        make(
+            "ref·shuffled",
+            "What z1 adds because it is tied to the human proposing, not as an input of its own.",
+            "the same, four presets, warm start: z1 on − z1 of another episode (shuffled)",
+            greedy("mix_literal"),
+            greedy("mix_shuffled"),
             None,
         ),
         make(
             "H3",
             "A mismatched (expert-tuned) z1 hurts training with a noisy human.",
-            "mean training reward over the run, Scenario 2: z1 zeroed − mismatched z1 (positive = the mismatched z1 hurt)",
-            per_seed(runs, |r| auc(&r.run("s2_no_z1").job.curve)),
-            per_seed(runs, |r| auc(&r.run("s2_mismatched").job.curve)),
+            "mean greedy ΣR1 over the run's checkpoints, Scenario 2: z1 zeroed − mismatched z1 (positive = the mismatched z1 hurt)",
+            greedy("s2_no_z1"),
+            greedy("s2_mismatched"),
             None,
         ),
         make(
             "H4",
             "With a noisy human, a lower c2 improves training.",
             "mean ΣR1 (literal, c-independent) per held-out episode with the noisy human: c = [10, 5] − c = [10, 10]",
-            per_seed(runs, |r| r.run("s2_c5").shared.mean_r1),
-            per_seed(runs, |r| r.run("s2_mismatched").shared.mean_r1),
+            r1("s2_c5"),
+            r1("s2_mismatched"),
+            None,
+        ),
+        make(
+            "H4·norm",
+            "With a noisy human, a lower c2 improves training (at the normalised R1 scale, where c2 changes what is optimal).",
+            "the same at the normalised scale: c = [10, 5] − c = [10, 10]",
+            r1("s2_normalised_c5"),
+            r1("s2_normalised"),
             None,
         ),
     ]
@@ -114,9 +212,12 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
     )?;
     writeln!(
         md,
-        "| | claim | measure (a − b) | a | b | effect | 95 % CI | verdict |"
+        "| | claim | measure (a − b) | a | b | effect | 95 % CI | MDE | verdict |"
     )?;
-    writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |")?;
+    writeln!(
+        md,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    )?;
     let mut csv = Csv::create(
         dir,
         "hypotheses.csv",
@@ -129,6 +230,7 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
             "mean",
             "ci_low",
             "ci_high",
+            "detectable",
             "verdict",
         ],
     )?;
@@ -138,7 +240,7 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
         });
         writeln!(
             md,
-            "| {} | {} | {}{} | {} | {} | {:+.4} | {} | **{}** |",
+            "| {} | {} | {}{} | {} | {} | {:+.4} | {} | {} | **{}** |",
             h.id,
             h.claim,
             cell(h.measure),
@@ -147,6 +249,7 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
             pm(&h.b, 4),
             h.effect.mean,
             h.effect.interval(),
+            detectable(&h.effect),
             h.verdict.label()
         )?;
         for (i, (a, b)) in h.a.iter().zip(&h.b).enumerate() {
@@ -159,11 +262,55 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
                 num(h.effect.mean),
                 num(h.effect.low),
                 num(h.effect.high),
+                num(h.effect.detectable),
                 h.verdict.label().to_owned(),
             ])?;
         }
     }
     csv.finish()?;
+    writeln!(md)?;
+    power(md, hs)?;
+    Ok(())
+}
+
+fn detectable(e: &Effect) -> String {
+    if e.detectable.is_nan() {
+        "—".to_owned()
+    } else {
+        format!("{:.4}", e.detectable)
+    }
+}
+
+/// Whether the z1 hypotheses could have found an effect the size of the
+/// oracle's: their minimum detectable effect against the oracle arm's.
+fn power(md: &mut String, hs: &[Hypothesis]) -> Result<()> {
+    let find = |id: &str| hs.iter().find(|h| h.id == id);
+    let seeds = hs.first().map_or(0, |h| h.effect.differences.len());
+    writeln!(
+        md,
+        "**Power.** MDE is each row's minimum detectable effect: the smallest true mean difference that {seeds} seeds with the spread measured would find (the interval clear of zero) with probability {:.0} %, `(t₀.₉₇₅ + t₀.₈)·sd/√n`. A z1 hypothesis can only be answered where its MDE is below what an oracle one-hot of the human adds:\n",
+        tandem_trainer::stats::POWER * 100.0
+    )?;
+    for (h2, oracle) in [
+        ("H2·mix", "ref·oracle"),
+        ("H2·scratch", "ref·oracle·scratch"),
+    ] {
+        let (Some(h), Some(o)) = (find(h2), find(oracle)) else {
+            continue;
+        };
+        let powered = h.effect.detectable < o.effect.mean;
+        writeln!(
+            md,
+            "- {h2}: MDE {} against the oracle's effect {:+.4} — {}.",
+            detectable(&h.effect),
+            o.effect.mean,
+            if powered {
+                "powered: an encoder as informative as the oracle would have been found"
+            } else {
+                "not powered: even an encoder as informative as the oracle could go unseen; more seeds are needed"
+            }
+        )?;
+    }
     writeln!(md)?;
     Ok(())
 }

@@ -18,7 +18,7 @@ mod testing;
 use super::stats::mean_sd;
 
 pub use hypotheses::{Hypothesis, hypotheses};
-use hypotheses::{auc, hypotheses_section, per_seed, rate};
+use hypotheses::{THRESHOLD, auc, checkpoint_auc, hypotheses_section, per_seed, rate, steps_to};
 use learning::{stage_one, stage_two};
 use shaping::stage_three;
 use shaping::{SHAPING_HEADER, shaping_csv_row};
@@ -166,7 +166,7 @@ pub fn write(dir: &Path, info: &RunInfo, runs: &[SeedRun]) -> Result<Vec<Hypothe
     hypotheses_section(&mut md, dir, &hypotheses)?;
     stage_one(&mut md, dir, runs)?;
     stage_two(&mut md, dir, runs)?;
-    stage_three(&mut md, dir, runs)?;
+    stage_three(&mut md, dir, runs, info.budget.checkpoint_every)?;
     stage_four(&mut md, dir, runs, info.budget.platform_tests)?;
     reward_scale(&mut md, dir, runs)?;
     std::fs::write(dir.join("report.md"), md).context("writing report.md")?;
@@ -182,6 +182,7 @@ pub fn write(dir: &Path, info: &RunInfo, runs: &[SeedRun]) -> Result<Vec<Hypothe
             "stage2_final_val_loss": r.stage2.mixed.metric("final_val_loss"),
             "stage2_probe": r.stage2.mixed.metric("probe_balanced_accuracy"),
             "stage3_auc": SCENARIOS.iter().map(|s| (s.key, auc(&r.run(s.key).job.curve))).collect::<std::collections::BTreeMap<_, _>>(),
+            "stage3_checkpoint_auc": SCENARIOS.iter().map(|s| (s.key, checkpoint_auc(&r.run(s.key).job.curve))).collect::<std::collections::BTreeMap<_, _>>(),
             "stage4_platform": r.stage4.platform.job.metrics,
         })).collect::<Vec<_>>(),
     });

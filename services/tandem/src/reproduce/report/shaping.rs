@@ -13,25 +13,53 @@ use crate::reproduce::stats::pm;
 
 use super::*;
 
-pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+pub(super) fn stage_three(
+    md: &mut String,
+    dir: &Path,
+    runs: &[SeedRun],
+    checkpoint_every: u64,
+) -> Result<()> {
     writeln!(md, "## Stage III: shared training\n")?;
     writeln!(
         md,
-        "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said); the `guided` runs (the shipped recipe) add a cross-entropy term towards the exact planner's advice for the human's proposal — follow it when it is optimal, else the optimal action closest to it — at lr 3e-4; the reward and the MDP are the same. Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
+        "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said); the `guided` runs (the shipped recipe) add a cross-entropy term towards the exact planner's advice for the human's proposal — follow it when it is optimal, else the optimal action closest to it — at lr 3e-4; the reward and the MDP are the same. Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. The four presets mixed per episode are the setting where z1 can matter (the agent cannot see tree counts or obstacles, the human can, and how far to trust a proposal depends on who proposes it): there z1 is on, zeroed, shuffled (the encoder's z1 of the seat's previous episode, step for step: the same values, no tie to the human proposing) or an oracle one-hot of the preset (the most any z1 could tell), each warm-started and from scratch (fresh orthogonal weights). Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
     )?;
     let mut csv = Csv::create(
         dir,
         "stage3_curves.csv",
         &["scenario", "seed", "step", "mean_reward", "spr"],
     )?;
+    let mut greedy = Csv::create(
+        dir,
+        "stage3_checkpoints.csv",
+        &[
+            "scenario",
+            "seed",
+            "step",
+            "mean_r1",
+            "success_rate",
+            "r1_ratio",
+        ],
+    )?;
     for r in runs {
         for s in &SCENARIOS {
             let lead = [s.key.to_owned(), r.seed.to_string()];
             csv.curve(&lead, &r.run(s.key).job.curve)?;
+            for p in checkpoints(&r.run(s.key).job.curve) {
+                greedy.row([
+                    s.key.to_owned(),
+                    r.seed.to_string(),
+                    p.step.to_string(),
+                    num(p.checkpoint_r1.unwrap_or(f64::NAN)),
+                    num(p.checkpoint_success.unwrap_or(f64::NAN)),
+                    num(p.checkpoint_r1_ratio.unwrap_or(f64::NAN)),
+                ])?;
+            }
         }
     }
     csv.finish()?;
-    let figures: [(&str, &str, &[&str]); 5] = [
+    greedy.finish()?;
+    let figures: [(&str, &str, &[&str]); 8] = [
         (
             "stage3_scenario1",
             "Scenario 1 (expert): with and without z1",
@@ -57,6 +85,26 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
             "Four presets: the paper's PPO against planner-guided PPO (with and without z1)",
             &[LITERAL, MAIN, "guided_no_z1"],
         ),
+        (
+            "stage3_z1_arms",
+            "Four presets, warm start: z1 on, zeroed, shuffled, oracle",
+            &[LITERAL, "mix_zeroed", "mix_shuffled", "mix_oracle"],
+        ),
+        (
+            "stage3_scratch",
+            "Four presets from scratch: z1 on, zeroed, shuffled, oracle",
+            &[
+                "scratch_z1",
+                "scratch_zeroed",
+                "scratch_shuffled",
+                "scratch_oracle",
+            ],
+        ),
+        (
+            "stage3_guided_z1_arms",
+            "The shipped recipe (planner-guided): z1 on, zeroed, shuffled, oracle",
+            &[MAIN, "guided_no_z1", "guided_shuffled", "guided_oracle"],
+        ),
     ];
     for (file, title, keys) in figures {
         for (what, f, y) in [
@@ -66,15 +114,28 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
                 "mean training return",
             ),
             ("spr", |p: &JobProgress| p.spr, "samples per second (SPR)"),
+            (
+                "greedy",
+                |p: &JobProgress| p.checkpoint_r1.unwrap_or(f64::NAN),
+                "greedy ΣR1 on held-out layouts",
+            ),
         ] {
             let bands: Vec<Band> = keys
                 .iter()
                 .enumerate()
                 .map(|(i, key)| {
-                    let curves: Vec<&[JobProgress]> = runs
+                    let curves: Vec<Vec<JobProgress>> = runs
                         .iter()
-                        .map(|r| r.run(key).job.curve.as_slice())
+                        .map(|r| {
+                            let curve = &r.run(key).job.curve;
+                            if what == "greedy" {
+                                checkpoints(curve).cloned().collect()
+                            } else {
+                                curve.clone()
+                            }
+                        })
                         .collect();
+                    let curves: Vec<&[JobProgress]> = curves.iter().map(Vec::as_slice).collect();
                     band(key, PALETTE[i], &curves, f)
                 })
                 .collect();
@@ -88,10 +149,13 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
         }
         writeln!(
             md,
-            "**{title}**\n\n![{title}]({file}_reward.png)\n![{title}, SPR]({file}_spr.png)\n"
+            "**{title}**\n\n![{title}]({file}_reward.png)\n![{title}, greedy on held-out layouts]({file}_greedy.png)\n![{title}, SPR]({file}_spr.png)\n"
         )?;
     }
-    writeln!(md, "([CSV of every curve](stage3_curves.csv))\n")?;
+    writeln!(
+        md,
+        "([CSV of every curve](stage3_curves.csv), [of every checkpoint](stage3_checkpoints.csv))\n"
+    )?;
     let mut csv = Csv::create(
         dir,
         "stage3_runs.csv",
@@ -101,6 +165,8 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
             "model_version",
             "mean_training_reward",
             "final_training_reward",
+            "checkpoint_mean_r1",
+            "steps_to_threshold",
             "spr",
             "eval_human",
             "follow_optimal",
@@ -117,11 +183,11 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
     )?;
     writeln!(
         md,
-        "| run | mean training reward | SPR | held-out human | follow \\| optimal | (Stage I) | follow \\| not optimal | (Stage I) | success | ΣR1 |"
+        "| run | mean training reward | greedy ΣR1 over the checkpoints | steps to {THRESHOLD} of the optimum | SPR | held-out human | follow \\| optimal | (Stage I) | follow \\| not optimal | (Stage I) | success | ΣR1 |"
     )?;
     writeln!(
         md,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     )?;
     for s in &SCENARIOS {
         for r in runs {
@@ -132,6 +198,8 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
                 run.job.job.model_version.clone(),
                 num(auc(&run.job.curve)),
                 num(run.job.curve.last().map_or(f64::NAN, |p| p.mean_reward)),
+                num(checkpoint_auc(&run.job.curve)),
+                num(steps_to(&run.job.curve, THRESHOLD)),
                 num(run.job.metric("spr")),
                 s.eval_human.name().to_owned(),
                 opt(run.shared.follow_optimal),
@@ -149,9 +217,11 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
         let v = |f: &dyn Fn(&SeedRun) -> f64, d| pm(&per_seed(runs, f), d);
         writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             s.title,
             v(&|r| auc(&r.run(s.key).job.curve), 1),
+            v(&|r| checkpoint_auc(&r.run(s.key).job.curve), 1),
+            v(&|r| steps_to(&r.run(s.key).job.curve, THRESHOLD), 0),
             v(&|r| r.run(s.key).job.metric("spr"), 0),
             s.eval_human.name(),
             v(&|r| rate(r.run(s.key).shared.follow_optimal), 3),
@@ -165,9 +235,15 @@ pub(super) fn stage_three(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Resu
     csv.finish()?;
     writeln!(
         md,
-        "\n([CSV](stage3_runs.csv)) Training rewards are only comparable between runs with the same c and scale.\n"
+        "\n([CSV](stage3_runs.csv)) Training rewards are only comparable between runs with the same c and scale. The checkpoints play each run's policy greedily (under the loop guard) on the same held-out layouts and human draws every {} steps and after the last update; their ΣR1 is literal, so every run's is comparable. A step count is the first checkpoint at {THRESHOLD} of the exact optimum (— where a seed's run never did).\n",
+        checkpoint_every
     )?;
     Ok(())
+}
+
+/// The updates of a curve that carry a checkpoint.
+fn checkpoints(curve: &[JobProgress]) -> impl Iterator<Item = &JobProgress> {
+    curve.iter().filter(|p| p.checkpoint_r1.is_some())
 }
 
 pub(super) fn shaping_csv_row(seed: u64, r: &ShapingRow) -> Vec<String> {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use tandem_trainer::failure::FailureCounts;
-use tandem_trainer::shaping::ShapingRow;
+use tandem_trainer::shaping::{Comparison, ShapingRow};
 
 use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, STAGE_FOUR_HUMANS, SeedRun, row};
 use crate::reproduce::stats::{mean_sd, pm};
@@ -27,7 +27,7 @@ pub(super) fn stage_four(
     };
     writeln!(
         md,
-        "One fixed start layout (the first held-out layout, the same for every seed): `{}`. Tables 2–4: the AA, HA and executed sequences of the first test per human (seed {}); −1 is \"no action\" (HA) or \"nothing moved\" (executed).\n",
+        "One fixed start layout like the paper's, the same for every seed (an optimal episode of 26 steps: five tree cells on three trips to storage): `{}`. Tables 2–4: the AA, HA and executed sequences of the first test per human (seed {}); −1 is \"no action\" (HA) or \"nothing moved\" (executed).\n",
         serde_json::to_string(&first.stage4.layout)?,
         first.seed
     )?;
@@ -138,43 +138,13 @@ pub(super) fn stage_four(
             .collect::<Vec<_>>()
             .join(", ")
     )?;
+    teams_table(md, runs, |r| &r.stage4.held_out)?;
     writeln!(
         md,
-        "| human | team | success | unfinished (all seeds) | follow \\| optimal | follow \\| not optimal | ΣR1 | ΣR2 | return |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "\nThe same teams on the fixed start layout ({} tests per human and seed, α chosen on as many validation layouts):\n",
+        first.stage4.fixed.rows.first().map_or(0, |r| r.episodes)
     )?;
-    for human in STAGE_FOUR_HUMANS {
-        for team in ["shared", "masked", "human_alone", "agent_alone", "copilot"] {
-            let rows: Vec<&ShapingRow> = runs
-                .iter()
-                .filter_map(|r| row(&r.stage4.held_out, team, human))
-                .collect();
-            if rows.is_empty() {
-                continue;
-            }
-            let v = |f: &dyn Fn(&ShapingRow) -> f64, d| {
-                pm(&rows.iter().map(|r| f(r)).collect::<Vec<_>>(), d)
-            };
-            let mut failures = FailureCounts::default();
-            for r in &rows {
-                for e in &r.results {
-                    failures.record(e.failure);
-                }
-            }
-            writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                human.name(),
-                team,
-                v(&|r| r.success_rate, 3),
-                failures.describe(),
-                v(&|r| rate(r.follow_optimal), 3),
-                v(&|r| rate(r.follow_not_optimal), 3),
-                v(&|r| r.mean_r1, 0),
-                v(&|r| r.mean_r2, 1),
-                v(&|r| r.mean_return, 0),
-            )?;
-        }
-    }
+    teams_table(md, runs, |r| &r.stage4.fixed)?;
     writeln!(
         md,
         "\n([held-out CSV](stage4_held_out.csv), [fixed-layout CSV](stage4_fixed_layout.csv))\n"
@@ -204,6 +174,56 @@ pub(super) fn stage_four(
         )?;
     }
     writeln!(md, "\n([CSV](stage4_platform.csv))\n")?;
+    Ok(())
+}
+
+/// Every team beside the others, per human: rates pooled over steps and,
+/// in brackets, the mean of the per-episode rates (one long looping episode
+/// weighs in a pooled rate as much as several short ones).
+fn teams_table(
+    md: &mut String,
+    runs: &[SeedRun],
+    of: impl Fn(&SeedRun) -> &Comparison,
+) -> Result<()> {
+    writeln!(
+        md,
+        "| human | team | success | unfinished (all seeds) | follow \\| optimal (per episode) | follow \\| not optimal (per episode) | ΣR1 | ΣR2 | return |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    )?;
+    for human in STAGE_FOUR_HUMANS {
+        for team in ["shared", "masked", "human_alone", "agent_alone", "copilot"] {
+            let rows: Vec<&ShapingRow> = runs
+                .iter()
+                .filter_map(|r| row(of(r), team, human))
+                .collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let v = |f: &dyn Fn(&ShapingRow) -> f64, d| {
+                pm(&rows.iter().map(|r| f(r)).collect::<Vec<_>>(), d)
+            };
+            let mut failures = FailureCounts::default();
+            for r in &rows {
+                for e in &r.results {
+                    failures.record(e.failure);
+                }
+            }
+            writeln!(
+                md,
+                "| {} | {} | {} | {} | {} ({}) | {} ({}) | {} | {} | {} |",
+                human.name(),
+                team,
+                v(&|r| r.success_rate, 3),
+                failures.describe(),
+                v(&|r| rate(r.follow_optimal), 3),
+                v(&|r| rate(r.episode_follow_optimal), 3),
+                v(&|r| rate(r.follow_not_optimal), 3),
+                v(&|r| rate(r.episode_follow_not_optimal), 3),
+                v(&|r| r.mean_r1, 0),
+                v(&|r| r.mean_r2, 1),
+                v(&|r| r.mean_return, 0),
+            )?;
+        }
+    }
     Ok(())
 }
 
