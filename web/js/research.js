@@ -89,10 +89,12 @@ export const Research = {
   },
   follow(id) {
     if (this.source) this.source.close();
-    const reward = [], spr = [];
+    const reward = [], spr = [], greedy = [];
     $("curve-job").textContent = shortId(id);
     drawCurve($("curve-reward"), reward, "#1d6fa5");
     drawCurve($("curve-spr"), spr, "#2f7d32");
+    drawCurve($("curve-greedy"), greedy, "#8a4baf");
+    $("curve-greedy-figure").hidden = true;
     const src = new EventSource(`/api/v1/jobs/${id}/progress`);
     this.source = src;
     src.addEventListener("progress", (e) => {
@@ -102,6 +104,12 @@ export const Research = {
       spr.push([p.step, p.spr]);
       drawCurve($("curve-reward"), reward, "#1d6fa5");
       drawCurve($("curve-spr"), spr, "#2f7d32");
+      // A Stage III job with checkpoints: the policy as it plays.
+      if (p.checkpoint_r1 != null) {
+        greedy.push([p.step, p.checkpoint_r1]);
+        $("curve-greedy-figure").hidden = false;
+        drawCurve($("curve-greedy"), greedy, "#8a4baf");
+      }
     });
     src.addEventListener("end", () => { src.close(); this.refresh(); });
     src.onerror = () => src.close();

@@ -68,8 +68,26 @@ pub struct ProgressView {
     pub spr: f64,
     /// Loss of the update.
     pub loss: f64,
+    /// Stage III with checkpoints: the mean ΣR1 of the policy played
+    /// greedily on held-out layouts after this update (null on updates
+    /// without a checkpoint).
+    pub checkpoint_r1: Option<f64>,
     /// The job's state.
     pub state: String,
+}
+
+impl From<&v1::JobProgress> for ProgressView {
+    fn from(p: &v1::JobProgress) -> Self {
+        Self {
+            step: p.step,
+            total_steps: p.total_steps,
+            mean_reward: p.mean_reward,
+            spr: p.spr,
+            loss: p.loss,
+            checkpoint_r1: p.checkpoint_r1,
+            state: name_of::<v1::JobState>(p.state),
+        }
+    }
 }
 
 /// `GET /api/v1/jobs`: every job the trainer knows, newest first.
@@ -173,20 +191,10 @@ pub async fn job_progress(
     let events = stream
         .map(|item| {
             let event = match item {
-                Ok(p) => {
-                    let view = ProgressView {
-                        step: p.step,
-                        total_steps: p.total_steps,
-                        mean_reward: p.mean_reward,
-                        spr: p.spr,
-                        loss: p.loss,
-                        state: name_of::<v1::JobState>(p.state),
-                    };
-                    Event::default()
-                        .event("progress")
-                        .json_data(view)
-                        .unwrap_or_else(|_| Event::default().event("progress"))
-                }
+                Ok(p) => Event::default()
+                    .event("progress")
+                    .json_data(ProgressView::from(&p))
+                    .unwrap_or_else(|_| Event::default().event("progress")),
                 Err(status) => Event::default().event("failed").data(status.message()),
             };
             Ok(event)
@@ -195,4 +203,27 @@ pub async fn job_progress(
             Ok(Event::default().event("end").data("{}"))
         }));
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_progress_event_carries_the_checkpoint_when_there_is_one() {
+        let mut p = v1::JobProgress {
+            step: 2048,
+            total_steps: 4096,
+            mean_reward: 12.5,
+            state: v1::JobState::Running as i32,
+            ..v1::JobProgress::default()
+        };
+        let plain = serde_json::to_value(ProgressView::from(&p)).unwrap();
+        assert_eq!(plain["checkpoint_r1"], serde_json::Value::Null);
+        assert_eq!(plain["state"], "running");
+        p.checkpoint_r1 = Some(529.25);
+        let view = serde_json::to_value(ProgressView::from(&p)).unwrap();
+        assert_eq!(view["checkpoint_r1"], 529.25);
+        assert_eq!(view["step"], 2048);
+    }
 }

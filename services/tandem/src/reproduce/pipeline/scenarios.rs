@@ -65,7 +65,7 @@ impl Budget {
         tests: 3,
         held_out: 10,
         checkpoint_every: 4_096,
-        checkpoint_layouts: 5,
+        checkpoint_layouts: 3,
         platform_tests: 2,
     };
 }
