@@ -197,6 +197,15 @@ fn operators_play_share_and_watch_in_a_real_browser() {
         // Its row shows its result: the evaluation its gate compared.
         let result = b.until("[...document.querySelectorAll('#job-table tbody tr')].filter(r => r.textContent.includes('succeeded')).map(r => r.querySelector('td.result').textContent).find(t => t !== '—')").await;
         assert!(result.as_str().unwrap().contains(' '), "{result}");
+        // A short Stage III job with checkpoints also draws how its policy
+        // plays on held-out layouts.
+        b.eval("(() => { const s = document.getElementById('job-stage'); s.value = 'shared'; s.dispatchEvent(new Event('change')); })()")
+            .await;
+        b.eval("(document.getElementById('job-config').value = '{\"steps\": 4096, \"seed\": 3, \"checkpoints\": {\"every_steps\": 2048, \"layouts\": 3}}')")
+            .await;
+        b.click("job-form-start").await;
+        b.until("!document.getElementById('curve-greedy-figure').hidden && Number(document.getElementById('curve-greedy').dataset.points) >= 2")
+            .await;
         b.screenshot("research").await;
         b.close().await;
     });
