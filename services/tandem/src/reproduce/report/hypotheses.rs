@@ -273,6 +273,19 @@ pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis])
     Ok(())
 }
 
+/// What a z1 hypothesis's power against its oracle arm says.
+fn power_word(h: &Effect, oracle: &Effect) -> &'static str {
+    if h.detectable.is_nan() {
+        "too few seeds to say"
+    } else if oracle.low.is_nan() || oracle.low <= 0.0 {
+        "not answerable: the oracle's own effect is not clear of zero, so no z1 could be shown to help at these seeds (and, if the oracle's true effect is about zero, at any number of seeds)"
+    } else if h.detectable < oracle.mean {
+        "powered: an encoder as informative as the oracle would have been found"
+    } else {
+        "not powered: the oracle's effect is real but smaller than the MDE; more seeds are needed"
+    }
+}
+
 fn detectable(e: &Effect) -> String {
     if e.detectable.is_nan() {
         "—".to_owned()
@@ -294,21 +307,18 @@ fn power(md: &mut String, hs: &[Hypothesis]) -> Result<()> {
     for (h2, oracle) in [
         ("H2·mix", "ref·oracle"),
         ("H2·scratch", "ref·oracle·scratch"),
+        ("H2·guided", "ref·oracle·guided"),
     ] {
         let (Some(h), Some(o)) = (find(h2), find(oracle)) else {
             continue;
         };
-        let powered = h.effect.detectable < o.effect.mean;
         writeln!(
             md,
-            "- {h2}: MDE {} against the oracle's effect {:+.4} — {}.",
+            "- {h2}: MDE {} against the oracle's effect {:+.4} {} — {}.",
             detectable(&h.effect),
             o.effect.mean,
-            if powered {
-                "powered: an encoder as informative as the oracle would have been found"
-            } else {
-                "not powered: even an encoder as informative as the oracle could go unseen; more seeds are needed"
-            }
+            o.effect.interval(),
+            power_word(&h.effect, &o.effect)
         )?;
     }
     writeln!(md)?;
