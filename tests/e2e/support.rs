@@ -292,6 +292,19 @@ impl Process {
         assert!(status.success(), "kill -{signal}");
     }
 
+    /// Its process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Waits (up to [`PATIENCE`]) for it to exit by itself; its status.
+    pub async fn exited(mut self) -> std::process::ExitStatus {
+        eventually("the process exits by itself", || {
+            std::future::ready(self.child.try_wait().unwrap())
+        })
+        .await
+    }
+
     /// SIGKILL, as a crash or the kernel's OOM killer would, and its reaping.
     pub fn kill(mut self) {
         self.child.kill().expect("tandem is killed");

@@ -29,4 +29,5 @@ pub use recorder::{Record, Recorder};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};
 pub use study::StudyService;
+pub use trial::LEASE_LOST;
 pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};

@@ -9,8 +9,12 @@
 //! behind it). Order is kept: `StartTrial` waits until its trial's row is
 //! committed, before any step; a trial's end is written with or after its
 //! steps. A write the database fails is retried until it is back (for up
-//! to [`OUTAGE`], the trials waiting on the full queue meanwhile); a
-//! refused batch is written again trial by trial; when the queue closes
+//! to [`OUTAGE`], the trials waiting on the full queue meanwhile), under the
+//! same batch id, so a retry of a batch whose commit went through (its
+//! answer lost with the connection) is found done, never written twice nor
+//! taken for a conflict; a refused batch is written again trial by trial; a
+//! batch refused by the lease's fence (another orchestrator took this one's
+//! trials over) is not written at all; when the queue closes
 //! (shutdown), the writer drains it before returning. For each trial it is
 //! asked to [`Recorder::track`], the writer says how many of its steps are
 //! committed (what a watcher may count on after a crash).
@@ -22,7 +26,7 @@ use std::time::Duration;
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
 
-use crate::datastore::{Datastore, DatastoreError, StepRow, TrialEnd, TrialRow};
+use crate::datastore::{Datastore, DatastoreError, StepRow, TrialEnd, TrialRow, Written, retry};
 
 /// One write.
 #[derive(Debug)]
@@ -49,8 +53,6 @@ const BATCH: usize = 4096;
 /// queue fills meanwhile and trials wait on it (backpressure), so nothing
 /// is dropped in between.
 pub const OUTAGE: Duration = Duration::from_secs(300);
-/// The longest wait between two attempts.
-const MAX_BACKOFF: Duration = Duration::from_secs(1);
 
 /// How many steps of each tracked trial are committed.
 type Durable = Arc<Mutex<HashMap<String, watch::Sender<u32>>>>;
@@ -177,7 +179,7 @@ async fn write(
         metrics::gauge!("tandem_datastore_queue_depth").set(rx.len() as f64);
         if !trials.is_empty() || !steps.is_empty() || !ends.is_empty() {
             let started = std::time::Instant::now();
-            let written = retry(|| store.write(&trials, &steps, &ends)).await;
+            let written = write_once(&store, &trials, &steps, &ends).await;
             metrics::histogram!("tandem_datastore_write_seconds")
                 .record(started.elapsed().as_secs_f64());
             match written {
@@ -188,6 +190,13 @@ async fn write(
                         let _ = ack.send(Ok(()));
                     }
                     mark_durable(&durable, &steps);
+                }
+                Err(e @ DatastoreError::Fenced(_)) => {
+                    tracing::error!(error = %e, trials = trials.len(), steps = steps.len(), ends = ends.len(), "records not written: this orchestrator's lease was taken over");
+                    for ack in acks {
+                        let _ = ack.send(Err(DatastoreError::Fenced(e.to_string())));
+                    }
+                    whole = false;
                 }
                 Err(e) => {
                     tracing::warn!(error = %e, "a batch of records was refused; writing it trial by trial");
@@ -218,7 +227,7 @@ async fn write_each(
     durable: &Durable,
 ) {
     for (row, ack) in trials.into_iter().zip(acks) {
-        let _ = ack.send(retry(|| store.write(std::slice::from_ref(&row), &[], &[])).await);
+        let _ = ack.send(write_once(store, std::slice::from_ref(&row), &[], &[]).await);
     }
     let mut by_trial: BTreeMap<String, (Vec<StepRow>, Vec<TrialEnd>)> = BTreeMap::new();
     for s in steps {
@@ -228,7 +237,7 @@ async fn write_each(
         by_trial.entry(e.id.clone()).or_default().1.push(e);
     }
     for (trial, (steps, ends)) in by_trial {
-        match retry(|| store.write(&[], &steps, &ends)).await {
+        match write_once(store, &[], &steps, &ends).await {
             Ok(()) => mark_durable(durable, &steps),
             Err(e) => {
                 tracing::error!(%trial, error = %e, steps = steps.len(), "the trial's records were not written");
@@ -261,39 +270,23 @@ fn mark_durable(durable: &Durable, steps: &[StepRow]) {
     }
 }
 
-/// Runs `attempt` until it succeeds, the database refuses it (which no
-/// retry changes), or it has failed for [`OUTAGE`]; waits 50 ms, doubling
-/// up to [`MAX_BACKOFF`], between attempts.
-async fn retry<F, Fut>(mut attempt: F) -> Result<(), DatastoreError>
-where
-    F: FnMut() -> Fut,
-    Fut: Future<Output = Result<(), DatastoreError>>,
-{
-    let started = tokio::time::Instant::now();
-    let mut delay = Duration::from_millis(50);
-    let mut n = 1u32;
-    loop {
-        match attempt().await {
-            Ok(()) => {
-                if n > 1 {
-                    tracing::info!(
-                        attempts = n,
-                        "the datastore is back; the write went through"
-                    );
-                }
-                return Ok(());
-            }
-            // Only the database failing (a lost connection, a server
-            // restarting) may pass; a refusal or a bad record will not.
-            Err(e) if !e.is_transient() || started.elapsed() >= OUTAGE => return Err(e),
-            Err(e) => {
-                if n == 1 || n.is_power_of_two() {
-                    tracing::warn!(error = %e, attempt = n, "datastore write failed; retrying");
-                }
-                tokio::time::sleep(delay).await;
-                delay = (delay * 2).min(MAX_BACKOFF);
-                n += 1;
-            }
-        }
+/// Writes one batch under one id, retried for up to [`OUTAGE`]: a retry that
+/// finds the batch committed by an earlier attempt is done (and says so in
+/// the log).
+async fn write_once(
+    store: &Datastore,
+    trials: &[TrialRow],
+    steps: &[StepRow],
+    ends: &[TrialEnd],
+) -> Result<(), DatastoreError> {
+    let id = uuid::Uuid::now_v7().to_string();
+    let written = retry(OUTAGE, || store.write_batch(&id, trials, steps, ends)).await?;
+    if written == Written::Before {
+        tracing::info!(
+            batch = %id,
+            steps = steps.len(),
+            "the datastore had committed this batch before its answer was lost; it was not written again"
+        );
     }
+    Ok(())
 }

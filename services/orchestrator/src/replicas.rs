@@ -1,16 +1,16 @@
 //! Several orchestrators on one datastore (PostgreSQL). A trial is a task in
 //! the orchestrator that started it, so its id begins with that
-//! orchestrator's name (`NAME.UUID`). Each orchestrator holds a lease in the
-//! datastore's `replicas` table with the address the others reach it at,
-//! renewed a few times a lease; a call about a trial another live
+//! orchestrator's name (`NAME.UUID`). Each orchestrator holds a lease under
+//! its name with the address the others reach it at (the datastore's
+//! [`crate::datastore::Lease`]: its epoch fences every write of its trials,
+//! and a lease that runs out has its open trials marked interrupted by the
+//! first of the others to notice); a call about a trial another live
 //! orchestrator owns is forwarded there with the caller's own credentials
-//! (see [`crate::OrchestratorService`]). When an orchestrator's lease runs
-//! out (it crashed, or was killed), the first of the others to notice marks
-//! its open trials interrupted. The datastore's migrations take a lock, so
-//! orchestrators starting together migrate once.
+//! (see [`crate::OrchestratorService`]). The datastore's migrations take a
+//! lock, so orchestrators starting together migrate once.
 
-use std::collections::{HashMap, HashSet};
-use std::sync::{Arc, Mutex, Weak};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
@@ -19,7 +19,7 @@ use tonic::transport::Channel;
 use tonic::{Request, Status};
 
 use crate::convert::now_us;
-use crate::datastore::{Datastore, DatastoreError};
+use crate::datastore::Datastore;
 
 /// How long a lease holds without being renewed, by default.
 pub const LEASE: Duration = Duration::from_secs(10);
@@ -35,10 +35,8 @@ pub const FORWARDED: &str = "x-tandem-forwarded";
 /// This orchestrator among the others on its datastore.
 pub struct Replicas {
     name: String,
-    address: String,
     store: Datastore,
     connect: Connect,
-    lease: Duration,
     channels: Mutex<HashMap<String, Channel>>,
 }
 
@@ -46,8 +44,6 @@ impl std::fmt::Debug for Replicas {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Replicas")
             .field("name", &self.name)
-            .field("address", &self.address)
-            .field("lease", &self.lease)
             .finish_non_exhaustive()
     }
 }
@@ -67,20 +63,13 @@ pub fn owner(id: &str) -> Option<&str> {
 }
 
 impl Replicas {
-    /// Orchestrator `name`, reached by the others at `address`, on `store`.
-    pub fn new(
-        name: String,
-        address: String,
-        store: Datastore,
-        connect: Connect,
-        lease: Duration,
-    ) -> Self {
+    /// Orchestrator `name` on `store` (where it holds its lease under that
+    /// name).
+    pub fn new(name: String, store: Datastore, connect: Connect) -> Self {
         Self {
             name,
-            address,
             store,
             connect,
-            lease,
             channels: Mutex::default(),
         }
     }
@@ -88,75 +77,6 @@ impl Replicas {
     /// This orchestrator's name.
     pub fn name(&self) -> &str {
         &self.name
-    }
-
-    /// Takes this orchestrator's place: marks interrupted the trials left
-    /// open by an earlier run under this name, by orchestrators whose lease
-    /// ran out, and by orchestrators from before names (ids without one);
-    /// then takes the lease and keeps renewing it. Returns the trials
-    /// marked.
-    ///
-    /// # Errors
-    /// The datastore's.
-    pub async fn join(self: &Arc<Self>) -> Result<Vec<String>, DatastoreError> {
-        let now = now_us();
-        let alive: HashSet<String> = self
-            .store
-            .live_replicas(now)
-            .await?
-            .into_iter()
-            .map(|(name, _)| name)
-            .filter(|name| *name != self.name)
-            .collect();
-        let orphans: Vec<String> = self
-            .store
-            .open_trials()
-            .await?
-            .into_iter()
-            .filter(|id| owner(id).is_none_or(|o| !alive.contains(o)))
-            .collect();
-        self.store.interrupt(&orphans, now).await?;
-        self.renew().await?;
-        let weak = Arc::downgrade(self);
-        tokio::spawn(keep_lease(weak, self.lease / 3));
-        Ok(orphans)
-    }
-
-    async fn renew(&self) -> Result<(), DatastoreError> {
-        let until = now_us() + i64::try_from(self.lease.as_micros()).unwrap_or(i64::MAX);
-        self.store
-            .renew_replica(&self.name, &self.address, until)
-            .await
-    }
-
-    /// Marks interrupted the open trials of every orchestrator whose lease
-    /// ran out (this one takes each such orchestrator from the table first,
-    /// so only one of the survivors does it).
-    async fn sweep(&self) -> Result<(), DatastoreError> {
-        let now = now_us();
-        let gone = self.store.take_expired_replicas(now).await?;
-        if gone.is_empty() {
-            return Ok(());
-        }
-        let orphans: Vec<String> = self
-            .store
-            .open_trials()
-            .await?
-            .into_iter()
-            .filter(|id| owner(id).is_some_and(|o| gone.iter().any(|g| g == o)))
-            .collect();
-        self.store.interrupt(&orphans, now).await?;
-        tracing::warn!(orchestrators = ?gone, trials = orphans.len(), "orchestrators stopped renewing their lease; their open trials are marked interrupted");
-        Ok(())
-    }
-
-    /// Gives the lease up (at shutdown, after this orchestrator's trials
-    /// ended): the others stop forwarding here at once.
-    ///
-    /// # Errors
-    /// The datastore's.
-    pub async fn leave(&self) -> Result<(), DatastoreError> {
-        self.store.remove_replica(&self.name).await
     }
 
     /// A client of the live orchestrator that owns trial `id`, if another
@@ -214,23 +134,6 @@ impl Replicas {
             }
         };
         Ok(OrchestratorClient::new(channel))
-    }
-}
-
-/// Renews the lease every `every` and sweeps the others' while this
-/// orchestrator runs (until its [`Replicas`] is dropped).
-async fn keep_lease(replicas: Weak<Replicas>, every: Duration) {
-    loop {
-        tokio::time::sleep(every).await;
-        let Some(me) = replicas.upgrade() else {
-            return;
-        };
-        if let Err(e) = me.renew().await {
-            tracing::error!(error = %e, "cannot renew this orchestrator's lease");
-        }
-        if let Err(e) = me.sweep().await {
-            tracing::error!(error = %e, "cannot check the other orchestrators' leases");
-        }
     }
 }
 

@@ -21,7 +21,7 @@ use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
 use crate::datastore::{Datastore, DatastoreError, TrialRow};
 use crate::peers::Peers;
 use crate::recorder::Recorder;
-use crate::trial::{AgentSource, HumanSource, Runner, StandIn, TrialHandle};
+use crate::trial::{AgentSource, HumanSource, Runner, StandIn, Stop, TrialHandle};
 
 /// Ended trials kept in memory; older ones are served from the datastore
 /// (or are gone, if they did not record). A recorded trial's steps leave
@@ -46,6 +46,7 @@ impl From<DatastoreError> for Status {
             }
             DatastoreError::UnsupportedUrl(_) => Status::invalid_argument(e.to_string()),
             DatastoreError::Stopped => Status::unavailable(e.to_string()),
+            DatastoreError::Fenced(_) => Status::aborted(crate::trial::LEASE_LOST),
             _ => {
                 tracing::error!(error = %e, "datastore");
                 Status::internal("the datastore failed (see the orchestrator's log)")
@@ -311,9 +312,21 @@ impl Trials {
     /// waits for the starts in flight (a trial one of them registers now is
     /// terminated as it starts).
     pub async fn shutdown(&self) {
+        self.stop_all(Stop::Terminate).await;
+    }
+
+    /// Ends every running trial because this orchestrator lost its
+    /// datastore lease ([`Stop::LeaseLost`]: outcome INTERRUPTED, as the
+    /// orchestrator that took them over recorded, and their clients told
+    /// ABORTED); refuses new trials, and waits for them to finish.
+    pub async fn lose_lease(&self) {
+        self.stop_all(Stop::LeaseLost).await;
+    }
+
+    async fn stop_all(&self, why: Stop) {
         self.closing.store(true, Ordering::Release);
         for trial in self.list() {
-            trial.terminate();
+            trial.stop(why);
         }
         self.tasks.close();
         self.tasks.wait().await;

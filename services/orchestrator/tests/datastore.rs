@@ -587,3 +587,288 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
     }
     assert!(store.steps("ghost", 0).await.unwrap().is_empty());
 }
+
+/// Leases on the datastore at `url` (issue 33): one sole holder, named when
+/// a second is refused; no replica beside it; one holder a replica name; a
+/// released lease taken again; and a replica that stalls past its lease is
+/// taken over by a live one, which ends its open trial as interrupted, after
+/// which the database refuses the stale holder's writes and renewal (its
+/// fence), and it knows its lease lost.
+async fn leases(url: &str) {
+    use std::time::Duration;
+    use tandem_orchestrator::datastore::Claim;
+    let (a, b) = (
+        Datastore::connect(url).await.unwrap(),
+        Datastore::connect(url).await.unwrap(),
+    );
+    let claim = |name: Option<&str>, lease: Duration| Claim {
+        name: name.map(str::to_owned),
+        address: name.map_or(String::new(), |n| format!("http://{n}:1")),
+        lease,
+    };
+    let long = Duration::from_secs(60);
+    let (sole, _) = a.claim(&claim(None, long)).await.unwrap();
+    for other in [claim(None, long), claim(Some("r1"), long)] {
+        let refused = b.claim(&other).await.unwrap_err();
+        assert!(matches!(refused, DatastoreError::Held(_)), "{refused}");
+        let said = refused.to_string();
+        assert!(
+            said.contains("sole orchestrator")
+                && said.contains(&format!("pid {}", std::process::id())),
+            "{said}"
+        );
+    }
+    sole.release().await.unwrap();
+
+    let short = Duration::from_millis(400);
+    let (r1, interrupted) = a.claim(&claim(Some("r1"), short)).await.unwrap();
+    assert!(interrupted.is_empty());
+    let same = b.claim(&claim(Some("r1"), long)).await.unwrap_err();
+    assert!(same.to_string().contains("replica \"r1\""), "{same}");
+    let (r2, _) = b.claim(&claim(Some("r2"), long)).await.unwrap();
+    assert!(r2.epoch() > r1.epoch(), "epochs grow");
+    assert!(matches!(
+        a.claim(&claim(None, long)).await.unwrap_err(),
+        DatastoreError::Held(_)
+    ));
+    r1.store()
+        .write(
+            &[trial("r1.t", "shared", "medium", 1)],
+            &[step("r1.t", 0)],
+            &[],
+        )
+        .await
+        .unwrap();
+    r2.store()
+        .write(
+            &[trial("r2.t", "shared", "medium", 2)],
+            &[step("r2.t", 0)],
+            &[],
+        )
+        .await
+        .unwrap();
+    assert!(r2.keep().await.unwrap().is_empty(), "r1's lease holds");
+
+    // r1 stalls past its lease: r2's next renewal takes its trial over.
+    tokio::time::sleep(short * 2).await;
+    assert_eq!(r2.keep().await.unwrap(), ["r1.t"]);
+    let t = b.trial("r1.t").await.unwrap();
+    assert_eq!(t.outcome.as_deref(), Some("interrupted"));
+    assert_eq!(b.open_trials().await.unwrap(), ["r2.t"]);
+
+    // Back, r1 is refused by the database, writes and renewal alike.
+    assert!(!r1.lost().is_cancelled());
+    let fenced = r1
+        .store()
+        .write(&[], &[step("r1.t", 1)], &[])
+        .await
+        .unwrap_err();
+    assert!(matches!(fenced, DatastoreError::Fenced(_)), "{fenced}");
+    assert!(r1.lost().is_cancelled(), "r1 knows its lease lost");
+    assert!(matches!(r1.keep().await, Err(DatastoreError::Fenced(_))));
+    assert_eq!(
+        b.steps("r1.t", 0).await.unwrap().len(),
+        1,
+        "nothing after the end"
+    );
+    assert_eq!(b.trial("r1.t").await.unwrap().ended_us, t.ended_us);
+    // r2 writes on.
+    r2.store()
+        .write(&[], &[step("r2.t", 1)], &[])
+        .await
+        .unwrap();
+    r2.release().await.unwrap();
+    a.close().await;
+    b.close().await;
+}
+
+#[tokio::test]
+async fn sqlite_leases_fence_a_stale_holder() {
+    let dir = TempDir::new().unwrap();
+    leases(&format!("sqlite://{}", dir.path().join("l.db").display())).await;
+}
+
+#[tokio::test]
+async fn postgres_leases_fence_a_stale_holder() {
+    let (admin, name, url) = fresh_postgres().await;
+    leases(&url).await;
+    drop_database(&admin, &name).await;
+}
+
+/// A batch written again under its id (a retry) is found written, on
+/// either backend: nothing twice, no conflict.
+async fn batch_ids(store: &Datastore) {
+    use tandem_orchestrator::datastore::Written;
+    let (trials, steps) = (
+        [trial("w", "shared", "medium", 1)],
+        (0..70).map(|i| step("w", i)).collect::<Vec<_>>(),
+    );
+    for expected in [Written::Now, Written::Before] {
+        assert_eq!(
+            store
+                .write_batch("batch-1", &trials, &steps, &[])
+                .await
+                .unwrap(),
+            expected
+        );
+    }
+    assert_eq!(store.steps("w", 0).await.unwrap(), steps);
+    // Another batch with the same rows is another write: a conflict.
+    assert!(matches!(
+        store.write_batch("batch-2", &trials, &[], &[]).await,
+        Err(DatastoreError::Conflict(_))
+    ));
+}
+
+#[tokio::test]
+async fn sqlite_batch_ids_make_a_retry_idempotent() {
+    let dir = TempDir::new().unwrap();
+    let store = Datastore::connect(&format!("sqlite://{}", dir.path().join("b.db").display()))
+        .await
+        .unwrap();
+    batch_ids(&store).await;
+    store.close().await;
+}
+
+#[tokio::test]
+async fn postgres_batch_ids_make_a_retry_idempotent() {
+    let (admin, name, url) = fresh_postgres().await;
+    let store = Datastore::connect(&url).await.unwrap();
+    batch_ids(&store).await;
+    store.close().await;
+    drop_database(&admin, &name).await;
+}
+
+/// A TCP proxy in front of PostgreSQL that, when armed, passes the next
+/// `COMMIT` on to the server and then drops the connection instead of
+/// passing the server's answer back: the commit happened, and the client
+/// cannot know (issue 33, finding 3).
+struct LosesCommitAnswers {
+    addr: std::net::SocketAddr,
+    armed: Arc<AtomicBool>,
+    lost: Arc<AtomicU64>,
+}
+
+impl LosesCommitAnswers {
+    async fn to(target: String) -> Self {
+        use tokio::io::{AsyncReadExt, AsyncWriteExt};
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let armed = Arc::new(AtomicBool::new(false));
+        let lost = Arc::new(AtomicU64::new(0));
+        let (arm, count) = (Arc::clone(&armed), Arc::clone(&lost));
+        tokio::spawn(async move {
+            while let Ok((client, _)) = listener.accept().await {
+                let Ok(server) = tokio::net::TcpStream::connect(&target).await else {
+                    continue;
+                };
+                let (arm, count) = (Arc::clone(&arm), Arc::clone(&count));
+                tokio::spawn(async move {
+                    let (mut client_in, mut client_out) = client.into_split();
+                    let (mut server_in, mut server_out) = server.into_split();
+                    let losing = Arc::new(AtomicBool::new(false));
+                    let lose = Arc::clone(&losing);
+                    let up = async move {
+                        let mut buf = vec![0u8; 1 << 16];
+                        loop {
+                            let n = client_in.read(&mut buf).await.unwrap_or(0);
+                            if n == 0 {
+                                return;
+                            }
+                            // A simple-protocol `COMMIT` (sqlx ends every
+                            // transaction so).
+                            if buf[..n].windows(7).any(|w| w == b"COMMIT\0")
+                                && arm.swap(false, Ordering::SeqCst)
+                            {
+                                lose.store(true, Ordering::SeqCst);
+                            }
+                            if server_out.write_all(&buf[..n]).await.is_err() {
+                                return;
+                            }
+                        }
+                    };
+                    let down = async move {
+                        let mut buf = vec![0u8; 1 << 16];
+                        loop {
+                            let n = server_in.read(&mut buf).await.unwrap_or(0);
+                            if n == 0 {
+                                return;
+                            }
+                            if losing.load(Ordering::SeqCst) {
+                                count.fetch_add(1, Ordering::SeqCst);
+                                return; // the answer dropped, the link cut
+                            }
+                            if client_out.write_all(&buf[..n]).await.is_err() {
+                                return;
+                            }
+                        }
+                    };
+                    tokio::select! {
+                        () = up => {}
+                        () = down => {}
+                    }
+                });
+            }
+        });
+        Self { addr, armed, lost }
+    }
+
+    fn lose_next_commit_answer(&self) {
+        self.armed.store(true, Ordering::SeqCst);
+    }
+
+    fn lost(&self) -> u64 {
+        self.lost.load(Ordering::SeqCst)
+    }
+}
+
+/// Finding 3 of issue 33: a StartTrial whose trial row was committed but
+/// whose answer was lost was answered ALREADY_EXISTS (the retry hit the
+/// stored row), and a batch of steps so committed was logged as not
+/// written. Now the retry finds its batch id: the trial is recorded, its
+/// steps are durable, once each.
+#[tokio::test]
+async fn a_batch_whose_commit_answer_is_lost_is_done_once_not_a_conflict() {
+    use tandem_orchestrator::{Record, Recorder};
+    let (admin, name, url) = fresh_postgres().await;
+    let server = url::Url::parse(&url).unwrap();
+    let proxy = LosesCommitAnswers::to(format!(
+        "{}:{}",
+        server.host_str().unwrap(),
+        server.port().unwrap_or(5432)
+    ))
+    .await;
+    let mut through = server.clone();
+    through.set_port(Some(proxy.addr.port())).unwrap();
+    through.set_host(Some("127.0.0.1")).unwrap();
+    // In the clear, so the proxy can see the COMMIT go by.
+    through.set_query(Some("sslmode=disable"));
+    let store = Datastore::connect(through.as_str()).await.unwrap();
+    let (recorder, writer) = Recorder::start(store.clone());
+
+    proxy.lose_next_commit_answer();
+    recorder
+        .insert_trial(trial("x", "shared", "medium", 1))
+        .await
+        .expect("the trial is recorded: the retry finds it committed");
+    assert_eq!(proxy.lost(), 1, "the trial's commit answer was lost");
+
+    let durable = recorder.track("x");
+    proxy.lose_next_commit_answer();
+    for i in 0..50 {
+        recorder.send(Record::Step(Box::new(step("x", i)))).await;
+    }
+    assert!(recorder.flush().await, "every step is written");
+    assert_eq!(proxy.lost(), 2, "the steps' commit answer was lost");
+    assert_eq!(*durable.borrow(), 50, "and every step counts as durable");
+    recorder.close(writer).await;
+    store.close().await;
+
+    let direct = Datastore::connect(&url).await.unwrap();
+    assert_eq!(
+        direct.steps("x", 0).await.unwrap(),
+        (0..50).map(|i| step("x", i)).collect::<Vec<_>>()
+    );
+    direct.close().await;
+    drop_database(&admin, &name).await;
+}

@@ -414,15 +414,30 @@ impl Stack {
             let _ = closing.await;
         });
         let mut server = tokio::spawn(server);
-        tokio::select! {
-            () = stop => {}
+        let lost = lifecycle.as_ref().map(|part| part.lease.lost());
+        let lost_lease = async {
+            match &lost {
+                Some(lost) => lost.cancelled().await,
+                None => std::future::pending().await,
+            }
+        };
+        let lease_lost = tokio::select! {
+            () = stop => false,
+            () = lost_lease => true,
             result = &mut server => {
                 return result.context("the server task failed")?.context("serving gRPC");
             }
-        }
-        tracing::info!("shutting down: ending running trials");
+        };
         if let Some(part) = &lifecycle {
-            part.trials.shutdown().await;
+            if lease_lost {
+                tracing::error!(
+                    "this orchestrator's lease on the datastore was taken over: its trials end, their clients are told, and it stops"
+                );
+                part.trials.lose_lease().await;
+            } else {
+                tracing::info!("shutting down: ending running trials");
+                part.trials.shutdown().await;
+            }
         }
         let _ = closed.send(());
         if tokio::time::timeout(DRAIN, &mut server).await.is_err() {
@@ -434,17 +449,23 @@ impl Stack {
                 store,
                 recorder,
                 writer,
-                replicas,
+                lease,
+                keeping,
                 ..
             } = part;
             recorder.close(writer).await;
-            // Its trials have ended: the others need not wait for the lease.
-            if let Some(r) = replicas
-                && let Err(e) = r.leave().await
-            {
+            keeping.cancel();
+            // Its trials have ended: the others need not wait for the lease
+            // (a lost lease is no longer this orchestrator's to give up).
+            if !lease_lost && let Err(e) = lease.release().await {
                 tracing::warn!(error = %e, "cannot give up this orchestrator's lease");
             }
             store.close().await;
+        }
+        if lease_lost {
+            anyhow::bail!(
+                "this orchestrator lost its lease on the datastore: another orchestrator took its trials over"
+            );
         }
         Ok(())
     }

@@ -21,6 +21,16 @@ pub enum DatastoreError {
     /// The datastore writer has stopped (the service is shutting down).
     #[error("the datastore writer has stopped")]
     Stopped,
+    /// This orchestrator's lease on the datastore is no longer held (it
+    /// stalled past its lease and another orchestrator took its trials
+    /// over): the database refused the write.
+    #[error(
+        "this orchestrator's lease on the datastore ({0}) was taken over; its trials are no longer its own"
+    )]
+    Fenced(String),
+    /// Another orchestrator holds the datastore.
+    #[error("{0}")]
+    Held(String),
     /// Migrating the schema failed.
     #[error("migration: {0}")]
     Migration(#[from] sqlx::migrate::MigrateError),

@@ -7,13 +7,18 @@
 //! written in transactions, so a crash loses at most the batch in flight.
 
 mod error;
+mod lease;
 mod records;
 mod replicas;
+mod retry;
 mod store;
 mod write;
 
 pub use error::DatastoreError;
+pub use lease::{Claim, Lease, SOLE};
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
+pub use retry::{READ_OUTAGE, retry};
 pub(crate) use store::trial_from;
 pub use store::{Backend, Datastore};
+pub use write::Written;
 pub(crate) use write::conflict_or;

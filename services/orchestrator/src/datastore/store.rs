@@ -1,5 +1,7 @@
 //! The sqlx implementation.
 
+use std::sync::Arc;
+
 use sqlx::any::{AnyPoolOptions, AnyRow};
 use sqlx::{AnyPool, Row};
 use tandem_proto::names::name;
@@ -7,8 +9,10 @@ use tandem_proto::v1;
 use tandem_serving::redact::redacted;
 
 use super::error::DatastoreError;
+use super::lease::Fence;
 use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
-use super::write::Writer;
+use super::retry::{READ_OUTAGE, retry};
+use super::write::{Writer, Written};
 
 /// Which database a datastore runs on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,6 +28,9 @@ pub enum Backend {
 pub struct Datastore {
     pool: AnyPool,
     writer: Writer,
+    /// The lease this handle's recording writes are fenced by (see
+    /// `lease.rs`); none for readers, tools and tests.
+    fence: Option<Arc<Fence>>,
 }
 
 /// The error recorded with an interrupted trial.
@@ -102,7 +109,19 @@ impl Datastore {
                     .await?,
             ),
         };
-        Ok(Self { pool, writer })
+        Ok(Self {
+            pool,
+            writer,
+            fence: None,
+        })
+    }
+
+    /// The same datastore, its recording writes fenced by `fence`.
+    pub(super) fn fenced(&self, fence: Arc<Fence>) -> Self {
+        Self {
+            fence: Some(fence),
+            ..self.clone()
+        }
     }
 
     /// The backend.
@@ -130,22 +149,45 @@ impl Datastore {
         self.write(&[], steps, &[]).await
     }
 
-    /// New trials, their steps, then trial ends, in one transaction (what
-    /// the trial writer commits for everything queued at once). Steps go in
-    /// as bulk inserts (see the `write` module), not a statement per row,
-    /// which is what lets one writer keep up with hundreds of trials.
+    /// New trials, their steps, then trial ends, in one transaction, under
+    /// a fresh batch id (see [`Datastore::write_batch`]).
     ///
     /// # Errors
-    /// [`DatastoreError::Conflict`] as [`Datastore::insert_trial`] and
-    /// [`Datastore::append_steps`]; [`DatastoreError::UnknownTrial`] for an
-    /// end of a trial not recorded. Nothing is written then.
+    /// As [`Datastore::write_batch`].
     pub async fn write(
         &self,
         trials: &[TrialRow],
         steps: &[StepRow],
         ends: &[TrialEnd],
     ) -> Result<(), DatastoreError> {
-        self.writer.write(trials, steps, ends).await
+        let id = uuid::Uuid::now_v7().to_string();
+        self.write_batch(&id, trials, steps, ends).await.map(drop)
+    }
+
+    /// New trials, their steps, then trial ends, in one transaction (what
+    /// the trial writer commits for everything queued at once), recorded
+    /// under `batch_id`: written again with the same id (a retry whose
+    /// first commit went through, its answer lost), it is found done and
+    /// written no second time ([`Written::Before`]). Steps go in as bulk
+    /// inserts (see the `write` module), not a statement per row, which is
+    /// what lets one writer keep up with hundreds of trials. A fenced
+    /// handle first checks its lease.
+    ///
+    /// # Errors
+    /// [`DatastoreError::Conflict`] as [`Datastore::insert_trial`] and
+    /// [`Datastore::append_steps`]; [`DatastoreError::UnknownTrial`] for an
+    /// end of a trial not recorded; [`DatastoreError::Fenced`] when the
+    /// lease was taken over. Nothing is written then.
+    pub async fn write_batch(
+        &self,
+        batch_id: &str,
+        trials: &[TrialRow],
+        steps: &[StepRow],
+        ends: &[TrialEnd],
+    ) -> Result<Written, DatastoreError> {
+        self.writer
+            .write(batch_id, self.fence.as_deref(), trials, steps, ends)
+            .await
     }
 
     /// Marks a trial ended.
@@ -174,11 +216,14 @@ impl Datastore {
     /// # Errors
     /// The database's error.
     pub async fn open_trials(&self) -> Result<Vec<String>, DatastoreError> {
-        Ok(
-            sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
-                .fetch_all(&self.pool)
-                .await?,
-        )
+        retry(READ_OUTAGE, || async {
+            Ok(
+                sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
+                    .fetch_all(&self.pool)
+                    .await?,
+            )
+        })
+        .await
     }
 
     /// Ends trials `ids` — their orchestrator stopped without ending them —
@@ -188,20 +233,9 @@ impl Datastore {
     /// # Errors
     /// The database's error.
     pub async fn interrupt(&self, ids: &[String], ended_us: i64) -> Result<(), DatastoreError> {
-        for id in ids {
-            let metrics = StepRow::metrics(&self.steps(id, 0).await?);
-            sqlx::query(
-                "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 \
-                 WHERE id = $5 AND ended_us IS NULL",
-            )
-            .bind(ended_us)
-            .bind(name(v1::TrialOutcome::Interrupted))
-            .bind(json(&metrics))
-            .bind(INTERRUPTED)
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
-        }
+        let mut tx = self.pool.begin().await?;
+        interrupt_on(&mut tx, ids, ended_us).await?;
+        tx.commit().await?;
         Ok(())
     }
 
@@ -215,11 +249,14 @@ impl Datastore {
     /// # Errors
     /// [`DatastoreError::UnknownTrial`].
     pub async fn trial(&self, id: &str) -> Result<TrialRow, DatastoreError> {
-        let row = sqlx::query("SELECT * FROM trials WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?
-            .ok_or_else(|| DatastoreError::UnknownTrial(id.to_owned()))?;
+        let row = retry(READ_OUTAGE, || async {
+            Ok(sqlx::query("SELECT * FROM trials WHERE id = $1")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?)
+        })
+        .await?
+        .ok_or_else(|| DatastoreError::UnknownTrial(id.to_owned()))?;
         trial_from(&row)
     }
 
@@ -229,7 +266,8 @@ impl Datastore {
     /// The database's error.
     pub async fn list_trials(&self, filter: &TrialFilter) -> Result<Vec<TrialRow>, DatastoreError> {
         // Unset filters compare against NULL and pass; one statement serves all.
-        let rows = sqlx::query(
+        let rows = retry(READ_OUTAGE, || async {
+            Ok(sqlx::query(
             "SELECT * FROM trials WHERE ($1 IS NULL OR started_us >= $1) AND ($2 IS NULL OR started_us < $2) \
              AND ($3 IS NULL OR kind = $3) AND ($4 IS NULL OR human = $4) AND ($5 IS NULL OR agent_version = $5) \
              ORDER BY started_us DESC, id LIMIT $6",
@@ -241,6 +279,8 @@ impl Datastore {
         .bind(&filter.agent_version)
         .bind(filter.limit.map_or(i64::MAX, i64::from))
         .fetch_all(&self.pool)
+        .await?)
+        })
         .await?;
         rows.iter().map(trial_from).collect()
     }
@@ -254,12 +294,16 @@ impl Datastore {
         trial_id: &str,
         from_step: u32,
     ) -> Result<Vec<StepRow>, DatastoreError> {
-        let rows =
-            sqlx::query("SELECT * FROM steps WHERE trial_id = $1 AND step >= $2 ORDER BY step")
-                .bind(trial_id)
-                .bind(i64::from(from_step))
-                .fetch_all(&self.pool)
-                .await?;
+        let rows = retry(READ_OUTAGE, || async {
+            Ok(
+                sqlx::query("SELECT * FROM steps WHERE trial_id = $1 AND step >= $2 ORDER BY step")
+                    .bind(trial_id)
+                    .bind(i64::from(from_step))
+                    .fetch_all(&self.pool)
+                    .await?,
+            )
+        })
+        .await?;
         rows.iter().map(step_from).collect()
     }
 
@@ -296,10 +340,13 @@ impl Datastore {
     /// # Errors
     /// The database's error.
     pub async fn step_counts(&self) -> Result<Vec<StepCount>, DatastoreError> {
-        let rows = sqlx::query(
+        let rows = retry(READ_OUTAGE, || async {
+            Ok(sqlx::query(
             "SELECT trial_id, COUNT(*) AS n, COUNT(DISTINCT step) AS d,              CAST(MAX(step) AS BIGINT) AS m FROM steps GROUP BY trial_id",
         )
         .fetch_all(&self.pool)
+        .await?)
+        })
         .await?;
         let count = |row: &AnyRow, column: &str| -> Result<u64, DatastoreError> {
             let n: i64 = row.try_get(column)?;
@@ -318,6 +365,33 @@ impl Datastore {
             })
             .collect()
     }
+}
+
+/// [`Datastore::interrupt`] on `conn` (inside a lease's transaction).
+pub(super) async fn interrupt_on(
+    conn: &mut sqlx::AnyConnection,
+    ids: &[String],
+    ended_us: i64,
+) -> Result<(), DatastoreError> {
+    for id in ids {
+        let rows = sqlx::query("SELECT * FROM steps WHERE trial_id = $1 ORDER BY step")
+            .bind(id)
+            .fetch_all(&mut *conn)
+            .await?;
+        let steps = rows.iter().map(step_from).collect::<Result<Vec<_>, _>>()?;
+        sqlx::query(
+            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 \
+             WHERE id = $5 AND ended_us IS NULL",
+        )
+        .bind(ended_us)
+        .bind(name(v1::TrialOutcome::Interrupted))
+        .bind(json(&StepRow::metrics(&steps)))
+        .bind(INTERRUPTED)
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    }
+    Ok(())
 }
 
 /// A trial's row as read from the `trials` table (also joined by the

@@ -16,6 +16,7 @@ use sqlx::AnyPool;
 use sqlx::postgres::PgPool;
 
 use super::error::DatastoreError;
+use super::lease::Fence;
 use super::records::{StepRow, TrialEnd, TrialRow};
 use super::store::json;
 
@@ -45,12 +46,41 @@ const INSERT_TRIAL: &str = "INSERT INTO trials (id, kind, human, agent_version, 
 const END_TRIAL: &str =
     "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 WHERE id = $5";
 
-/// One batch in one transaction on `$pool`: the trial rows, then the steps
-/// by `$insert_steps(&mut tx, steps)`, then the ends. The same statements
-/// and binds on either backend; only the pool's type differs.
+/// Whether a batch was written by this call or found written before.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Written {
+    /// Committed now.
+    Now,
+    /// Its id was already stored: an earlier attempt committed it (its
+    /// answer was lost), so nothing was written again.
+    Before,
+}
+
+/// Records a batch's id in its own transaction; 0 rows when it is there.
+const INSERT_BATCH: &str =
+    "INSERT INTO write_batches (id, written_us) VALUES ($1, $2) ON CONFLICT (id) DO NOTHING";
+
+/// One batch in one transaction on `$pool`: its id (a batch found written
+/// is done), the fence (`$fenced(&mut tx, fence)` says whether the lease
+/// still has its epoch), the trial rows, then the steps by
+/// `$insert_steps(&mut tx, steps)`, then the ends. The same statements and
+/// binds on either backend; only the pool's type differs.
 macro_rules! write_batch {
-    ($pool:expr, $trials:expr, $steps:expr, $ends:expr, $insert_steps:expr) => {{
+    ($pool:expr, $id:expr, $fence:expr, $trials:expr, $steps:expr, $ends:expr, $fenced:expr, $insert_steps:expr) => {{
         let mut tx = $pool.begin().await?;
+        let fresh = sqlx::query(INSERT_BATCH)
+            .bind($id)
+            .bind(written_us())
+            .execute(&mut *tx)
+            .await?;
+        if fresh.rows_affected() == 0 {
+            return Ok(Written::Before);
+        }
+        if let Some(fence) = $fence
+            && !$fenced(&mut tx, fence).await?
+        {
+            return Err(fence.refused());
+        }
         for t in $trials {
             sqlx::query(INSERT_TRIAL)
                 .bind(&t.id)
@@ -82,21 +112,51 @@ macro_rules! write_batch {
             }
         }
         tx.commit().await?;
-        Ok(())
+        Ok(Written::Now)
     }};
 }
 
+fn written_us() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
+}
+
 impl Writer {
-    /// Writes one batch: all of it, or nothing.
+    /// Writes one batch, `id`, fenced by `fence`: all of it, or nothing.
     pub(super) async fn write(
         &self,
+        id: &str,
+        fence: Option<&Fence>,
         trials: &[TrialRow],
         steps: &[StepRow],
         ends: &[TrialEnd],
-    ) -> Result<(), DatastoreError> {
+    ) -> Result<Written, DatastoreError> {
         match self {
-            Writer::Sqlite(pool) => write_batch!(pool, trials, steps, ends, sqlite_steps),
-            Writer::Postgres(pool) => write_batch!(pool, trials, steps, ends, postgres_steps),
+            Writer::Sqlite(pool) => {
+                write_batch!(
+                    pool,
+                    id,
+                    fence,
+                    trials,
+                    steps,
+                    ends,
+                    sqlite_fence,
+                    sqlite_steps
+                )
+            }
+            Writer::Postgres(pool) => {
+                write_batch!(
+                    pool,
+                    id,
+                    fence,
+                    trials,
+                    steps,
+                    ends,
+                    postgres_fence,
+                    postgres_steps
+                )
+            }
         }
     }
 
@@ -115,6 +175,36 @@ pub(crate) fn conflict_or(e: sqlx::Error) -> DatastoreError {
         }
         _ => DatastoreError::Database(e),
     }
+}
+
+/// SQLite: whether `fence`'s lease row still has its epoch. An update, so
+/// the transaction holds the write lock from here: no takeover can commit
+/// between the check and the batch.
+async fn sqlite_fence(
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    fence: &Fence,
+) -> Result<bool, DatastoreError> {
+    let held = sqlx::query("UPDATE replicas SET epoch = epoch WHERE name = $1 AND epoch = $2")
+        .bind(&fence.name)
+        .bind(fence.epoch)
+        .execute(&mut **tx)
+        .await?;
+    Ok(held.rows_affected() > 0)
+}
+
+/// PostgreSQL: the same, with the row locked `FOR SHARE` until the commit,
+/// so a takeover (which deletes the row) waits for this batch, and the
+/// holder's concurrent batches do not wait for each other.
+async fn postgres_fence(
+    tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
+    fence: &Fence,
+) -> Result<bool, DatastoreError> {
+    let held = sqlx::query("SELECT 1 FROM replicas WHERE name = $1 AND epoch = $2 FOR SHARE")
+        .bind(&fence.name)
+        .bind(fence.epoch)
+        .fetch_optional(&mut **tx)
+        .await?;
+    Ok(held.is_some())
 }
 
 /// SQLite: multi-row inserts of [`ROWS_PER_INSERT`] rows, then single rows

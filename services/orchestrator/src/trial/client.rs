@@ -8,7 +8,7 @@ use tokio::sync::watch;
 use tonic::Code;
 
 use super::runner::Runner;
-use super::{ClientEvent, FrameSender, HumanSource};
+use super::{ClientEvent, FrameSender, HumanSource, Stop};
 use crate::config::{assist_from_proto, assist_to_proto};
 use tandem_proto::wire::human_from_wire;
 
@@ -34,7 +34,7 @@ impl Runner {
         tick: u32,
         frame: v1::ObservationFrame,
         client: &mut ClientState,
-        cancel: &mut watch::Receiver<bool>,
+        cancel: &mut watch::Receiver<Option<Stop>>,
     ) -> Wait {
         let HumanSource::Client(events) = &mut self.human else {
             unreachable!("only client trials wait for a client")

@@ -28,6 +28,21 @@ use crate::peers::ResolvedModel;
 
 pub use runner::Runner;
 
+/// Why a trial is asked to end before its episode does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stop {
+    /// Ended by a caller or at shutdown (outcome TERMINATED).
+    Terminate,
+    /// This orchestrator lost its datastore lease: another one has taken the
+    /// trial over and ended it as INTERRUPTED. Nothing more of it is
+    /// written, and its client is told with ABORTED.
+    LeaseLost,
+}
+
+/// What a client actor of a trial whose orchestrator lost its lease is
+/// told, and the error its trial ends with.
+pub const LEASE_LOST: &str = "this orchestrator lost its lease on the datastore (it stalled past the lease, and another orchestrator marked its trials interrupted); the trial cannot go on: start a new one";
+
 /// Frames to a joined client actor.
 pub type FrameSender = mpsc::Sender<Result<v1::JoinTrialResponse, tonic::Status>>;
 
@@ -139,7 +154,7 @@ pub struct TrialHandle {
     /// committed after its end (the datastore serves them then).
     steps: Mutex<Option<Vec<v1::Step>>>,
     changed: watch::Sender<u64>,
-    cancel: watch::Sender<bool>,
+    cancel: watch::Sender<Option<Stop>>,
     client_events: Option<mpsc::Sender<ClientEvent>>,
     slot: Mutex<Option<u64>>,
     /// A recorded trial's committed steps ([`crate::Recorder::track`]).
@@ -185,7 +200,7 @@ impl TrialHandle {
             }),
             steps: Mutex::new(Some(Vec::new())),
             changed: watch::channel(0).0,
-            cancel: watch::channel(false).0,
+            cancel: watch::channel(None).0,
             client_events,
             slot: Mutex::new(None),
             durable,
@@ -241,7 +256,18 @@ impl TrialHandle {
 
     /// Asks the trial to end (outcome TERMINATED, if it has not ended).
     pub fn terminate(&self) {
-        self.cancel.send_replace(true);
+        self.stop(Stop::Terminate);
+    }
+
+    /// Asks the trial to end for `why`; the first reason given stands.
+    pub fn stop(&self, why: Stop) {
+        self.cancel.send_if_modified(|stop| {
+            let first = stop.is_none();
+            if first {
+                *stop = Some(why);
+            }
+            first
+        });
     }
 
     /// Steps from `from` on, and whether the trial has ended (read together,

@@ -20,7 +20,7 @@ use tracing::Instrument;
 
 use super::client::{ClientState, Wait};
 use super::decide::Decision;
-use super::{AgentSource, HumanSource, StandIn, TrialHandle};
+use super::{AgentSource, HumanSource, LEASE_LOST, StandIn, Stop, TrialHandle};
 use crate::convert::{now_us, observation_to_proto, step_to_proto};
 use crate::datastore::{StepRow, TrialEnd};
 use crate::peers::Peers;
@@ -117,8 +117,8 @@ impl Runner {
         // The state after a step is the next step's: computed once.
         let mut after: Option<Observation> = None;
         let (outcome, error) = loop {
-            if *cancel.borrow() {
-                break (v1::TrialOutcome::Terminated, String::new());
+            if let Some(stop) = *cancel.borrow() {
+                break stopped(stop);
             }
             if self.world.is_done() || tick >= max_ticks {
                 break (outcome_of(&self.world, metrics.success), String::new());
@@ -191,7 +191,9 @@ impl Runner {
                         .wait_for_client(tick, frame, &mut client, &mut cancel)
                         .await
                     {
-                        Wait::Cancelled => break (v1::TrialOutcome::Terminated, String::new()),
+                        Wait::Cancelled => {
+                            break stopped((*cancel.borrow()).unwrap_or(Stop::Terminate));
+                        }
                         Wait::Action(a) => {
                             started = Instant::now();
                             let i = a.map_or(0, |a| a.index() + 1);
@@ -275,8 +277,15 @@ impl Runner {
         metrics::counter!("tandem_trials_ended_total", "outcome" => outcome.as_str_name())
             .increment(1);
         // A recorded trial ends, for its watchers and its client, once its
-        // steps and its end are committed.
+        // steps and its end are committed. One whose lease was lost has its
+        // end in the datastore already, written by the orchestrator that
+        // took it over: nothing more of it is written.
+        let lost = *cancel.borrow() == Some(Stop::LeaseLost);
         let committed = match &self.recorder {
+            Some(recorder) if lost => {
+                recorder.untrack(&handle.id);
+                false
+            }
             Some(recorder) => {
                 recorder
                     .send(Record::End(TrialEnd {
@@ -299,11 +308,14 @@ impl Runner {
             handle.forget_steps();
         }
         if let Some(frames) = &client.frames {
-            let _ = frames
-                .send(Ok(v1::JoinTrialResponse {
+            let last = if lost {
+                Err(tonic::Status::aborted(LEASE_LOST))
+            } else {
+                Ok(v1::JoinTrialResponse {
                     kind: Some(Frame::Ended(handle.to_proto())),
-                }))
-                .await;
+                })
+            };
+            let _ = frames.send(last).await;
         }
     }
 
@@ -426,6 +438,14 @@ impl Runner {
             time_us: now_us(),
             degraded: decision.degraded,
         }
+    }
+}
+
+/// The outcome and error of a trial asked to stop.
+fn stopped(why: Stop) -> (v1::TrialOutcome, String) {
+    match why {
+        Stop::Terminate => (v1::TrialOutcome::Terminated, String::new()),
+        Stop::LeaseLost => (v1::TrialOutcome::Interrupted, LEASE_LOST.to_owned()),
     }
 }
 

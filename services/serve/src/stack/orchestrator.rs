@@ -7,15 +7,16 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use tandem_models::Policy;
-use tandem_orchestrator::datastore::Datastore;
+use tandem_orchestrator::datastore::{Claim, Datastore, Lease};
 use tandem_orchestrator::{
-    AgentPeer, Connect, EncoderPeer, Peers, Recorder, Replicas, Trials, now_us,
+    AgentPeer, Connect, EncoderPeer, LEASE, Peers, Recorder, Replicas, Trials,
 };
 use tandem_registry::Registry;
 use tandem_serving::auth::AuthChannel;
 use tandem_serving::redact::redacted;
 use tandem_serving::tls::client_tls;
 use tokio::task::JoinHandle;
+use tokio_util::sync::CancellationToken;
 
 use super::{TRUSTED_CA, followed, plain_channel};
 
@@ -48,6 +49,9 @@ pub struct OrchestratorPart {
     pub(super) recorder: Recorder,
     pub(super) writer: JoinHandle<()>,
     pub(super) replicas: Option<Arc<Replicas>>,
+    /// Its lease on the datastore, kept alive until `keeping` is cancelled.
+    pub(super) lease: Lease,
+    pub(super) keeping: CancellationToken,
 }
 
 impl OrchestratorPart {
@@ -69,28 +73,27 @@ impl OrchestratorPart {
         let store = Datastore::connect(url)
             .await
             .with_context(|| format!("opening the datastore {}", redacted(url)))?;
-        let marking = "marking the trials a stopped orchestrator left open";
-        let (interrupted, replicas) = match replica {
-            // One of several: the trials of this name's earlier run and of
-            // orchestrators whose lease ran out.
-            Some(r) => {
-                let replicas = Arc::new(Replicas::new(
-                    r.name,
-                    r.advertise,
-                    store.clone(),
-                    connect_orchestrator(),
-                    r.lease,
-                ));
-                (replicas.join().await.context(marking)?, Some(replicas))
-            }
-            // One orchestrator per datastore: a trial still open is one a
-            // stopped orchestrator never ended.
-            None => {
-                let open = store.open_trials().await.context(marking)?;
-                store.interrupt(&open, now_us()).await.context(marking)?;
-                (open, None)
-            }
+        // The sole orchestrator of the datastore, or one of several: either
+        // way it owns trials only through its lease (and the trials of the
+        // stopped holders it takes over are marked interrupted).
+        let claim = Claim {
+            name: replica.as_ref().map(|r| r.name.clone()),
+            address: replica
+                .as_ref()
+                .map(|r| r.advertise.clone())
+                .unwrap_or_default(),
+            lease: replica.as_ref().map_or(LEASE, |r| r.lease),
         };
+        let (lease, interrupted) = store
+            .claim(&claim)
+            .await
+            .context("taking this orchestrator's lease on the datastore")?;
+        // Every recording write of this orchestrator is fenced by the lease.
+        let store = lease.store().clone();
+        let keeping = CancellationToken::new();
+        tokio::spawn(lease.clone().keep_alive(keeping.clone()));
+        let replicas =
+            replica.map(|r| Arc::new(Replicas::new(r.name, store.clone(), connect_orchestrator())));
         if !interrupted.is_empty() {
             tracing::warn!(
                 trials = interrupted.len(),
@@ -122,6 +125,8 @@ impl OrchestratorPart {
             recorder,
             writer,
             replicas,
+            lease,
+            keeping,
         })
     }
 }
