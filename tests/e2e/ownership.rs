@@ -7,7 +7,6 @@
 //! the survivor recorded.
 
 use std::process::{Command, Stdio};
-use std::time::Duration;
 
 use tandem_orchestrator::datastore::Datastore;
 use tandem_proto::v1::{self, join_trial_response};

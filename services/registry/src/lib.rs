@@ -18,11 +18,13 @@ mod live;
 mod service;
 mod slot;
 mod store;
+mod upload;
 
 pub use client::{checkpoint_chunks, fetch, follow, publish};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError, valid_name};
+pub use upload::{Spooled, Upload};
 
 /// A model label split: `name` (its live version: `None`) or `name:N`;
 /// `None` for anything else (an empty name, a version that is not a number).

@@ -19,9 +19,7 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::store::{
-    MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError, check_header,
-};
+use super::store::{Promotion, Publication, Registry, RegistryError, check_header};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;
@@ -45,8 +43,8 @@ impl From<RegistryError> for Status {
     }
 }
 
-/// Uploads received at once, at most (each may hold up to
-/// [`MAX_MODEL_BYTES`] in memory until it is written).
+/// Uploads received at once, at most (each spooled to disk, up to
+/// [`crate::MAX_MODEL_BYTES`]).
 pub const MAX_UPLOADS: usize = 2;
 
 /// The gRPC service.
@@ -105,17 +103,14 @@ impl ModelRegistry for RegistryService {
                 ));
             }
         };
-        // Refused on the header, before any weights are buffered.
+        // Refused on the header, before any weights are read.
         check_header(&header.name, &header.manifest_json)?;
-        let mut weights = Vec::new();
+        // Spooled to disk as they come, their safetensors header checked as
+        // soon as it is in: junk is refused on its first chunk.
+        let mut upload = self.registry.upload()?;
         while let Some(chunk) = stream.next().await {
             match chunk?.kind {
-                Some(Kind::Data(bytes)) => {
-                    if weights.len() + bytes.len() > MAX_MODEL_BYTES {
-                        return Err(RegistryError::TooLarge.into());
-                    }
-                    weights.extend_from_slice(&bytes);
-                }
+                Some(Kind::Data(bytes)) => upload.push(&bytes).await?,
                 _ => {
                     return Err(Status::invalid_argument(
                         "only the first chunk may be a header",
@@ -123,6 +118,7 @@ impl ModelRegistry for RegistryService {
                 }
             }
         }
+        let weights = upload.finish().await?;
         let registry = Arc::clone(&self.registry);
         let how = Publication {
             promotion: if header.promote {
@@ -133,7 +129,7 @@ impl ModelRegistry for RegistryService {
             evaluation: None,
         };
         let version = tokio::task::spawn_blocking(move || {
-            registry.publish_with(&header.name, &header.manifest_json, &weights, how)
+            registry.publish_spooled(&header.name, &header.manifest_json, weights, how)
         })
         .await
         .map_err(|e| Status::internal(format!("publishing failed: {e}")))??;

@@ -11,6 +11,7 @@ use tandem_proto::v1::{Evaluation, ModelVersion};
 use tokio::sync::broadcast;
 
 use crate::live::Live;
+use crate::upload::{Spooled, Upload};
 
 /// A version's gate result, beside its checkpoint (protobuf).
 const EVALUATION_FILE: &str = "evaluation.pb";
@@ -297,6 +298,49 @@ impl Registry {
         }
         safetensors::SafeTensors::deserialize(weights)
             .map_err(|e| RegistryError::InvalidModel(format!("weights: {e}")))?;
+        self.place(name, manifest_json, weights.len() as u64, how, |file| {
+            std::fs::write(file, weights)
+        })
+    }
+
+    /// A new upload's spool, in this registry's directory (so it is moved
+    /// into place, not copied).
+    ///
+    /// # Errors
+    /// [`RegistryError::Io`].
+    pub fn upload(&self) -> Result<Upload, RegistryError> {
+        Upload::begin(&self.root)
+    }
+
+    /// [`Registry::publish_with`] for weights received as an [`Upload`]
+    /// (checked as they arrived): the spooled file is moved into place.
+    ///
+    /// # Errors
+    /// As [`Registry::publish_with`].
+    pub fn publish_spooled(
+        &self,
+        name: &str,
+        manifest_json: &str,
+        weights: Spooled,
+        how: Publication,
+    ) -> Result<ModelVersion, RegistryError> {
+        check_header(name, manifest_json)?;
+        let Spooled { path, len } = weights;
+        self.place(name, manifest_json, len, how, |file| {
+            path.persist(file).map_err(|e| e.error)
+        })
+    }
+
+    /// A new version of `name` whose weights (`len` bytes) `put` writes to
+    /// the path it is given; the rest as [`Registry::publish_with`] says.
+    fn place(
+        &self,
+        name: &str,
+        manifest_json: &str,
+        len: u64,
+        how: Publication,
+        put: impl FnOnce(&Path) -> std::io::Result<()>,
+    ) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
         let model = models.entry(name.to_owned()).or_default();
         if let Some(live) = model.find(0) {
@@ -323,7 +367,7 @@ impl Registry {
         let tmp = dir.join(format!(".{version}.partial"));
         let _ = std::fs::remove_dir_all(&tmp);
         std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-        std::fs::write(tmp.join(WEIGHTS_FILE), weights).map_err(io(&tmp))?;
+        put(&tmp.join(WEIGHTS_FILE)).map_err(io(&tmp))?;
         std::fs::write(tmp.join(MANIFEST_FILE), manifest_json).map_err(io(&tmp))?;
         if let Some(e) = &evaluation {
             std::fs::write(tmp.join(EVALUATION_FILE), e.encode_to_vec()).map_err(io(&tmp))?;
@@ -334,7 +378,7 @@ impl Registry {
             name,
             version,
             manifest_json.to_owned(),
-            weights.len() as u64,
+            len,
             SystemTime::now(),
         )?;
         described.evaluation = evaluation;

@@ -503,3 +503,82 @@ async fn uploads_are_refused_on_their_header_and_bounded_in_number() {
         h.abort();
     }
 }
+
+/// Issue 33, finding 5: a 255 MB upload with a valid manifest and junk
+/// weights was buffered whole before the safetensors header was checked.
+/// Now the weights are spooled to disk as they arrive (the spool holds what
+/// came so far while the sender is still sending), and junk is refused on
+/// its first chunk, before the upload ends.
+#[tokio::test]
+async fn weights_are_spooled_to_disk_and_junk_is_refused_on_its_first_chunk() {
+    let dir = TempDir::new().unwrap();
+    let (client, _stop) = spawn(dir.path()).await;
+    let upload = chunks("pretrain", "pretrain", 4096);
+    let (header, data) = upload.split_first().unwrap();
+    // Endless after the chunks given: only an answer before the end returns.
+    let endless =
+        |chunks: Vec<ModelChunk>| tokio_stream::iter(chunks).chain(tokio_stream::pending());
+
+    let junk = ModelChunk {
+        kind: Some(Kind::Data(vec![0xa5; 64 << 10])),
+    };
+    let refused = tokio::time::timeout(
+        Duration::from_secs(60),
+        client.clone().publish(endless(vec![header.clone(), junk])),
+    )
+    .await
+    .expect("answered on the weights' first chunk, before the upload ends")
+    .unwrap_err();
+    assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
+    assert!(refused.message().contains("safetensors"), "{refused}");
+
+    // Half a real model, the sender still sending: it is on disk.
+    let half = data.len() / 2;
+    let sent: usize = data[..half]
+        .iter()
+        .map(|c| match &c.kind {
+            Some(Kind::Data(d)) => d.len(),
+            _ => 0,
+        })
+        .sum();
+    let mut c = client.clone();
+    let first = [std::slice::from_ref(header), &data[..half]].concat();
+    let held = tokio::spawn(async move { c.publish(endless(first)).await });
+    let spool = dir.path().join(".uploads");
+    let on_disk = || -> u64 {
+        std::fs::read_dir(&spool)
+            .into_iter()
+            .flatten()
+            .filter_map(|e| e.ok()?.metadata().ok())
+            .map(|m| m.len())
+            .sum()
+    };
+    tokio::time::timeout(Duration::from_secs(60), async {
+        while on_disk() != sent as u64 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("{} of the {sent} bytes sent are on disk", on_disk()));
+    assert!(sent > 0);
+    held.abort();
+
+    // Whole, it is published, and what is served is what was sent.
+    let version = client
+        .clone()
+        .publish(tokio_stream::iter(upload))
+        .await
+        .unwrap()
+        .into_inner();
+    let served = std::fs::read(
+        dir.path()
+            .join("pretrain")
+            .join(version.version.to_string())
+            .join("model.safetensors"),
+    )
+    .unwrap();
+    assert_eq!(
+        served,
+        std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
+    );
+}

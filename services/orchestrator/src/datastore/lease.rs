@@ -86,18 +86,32 @@ struct Holder {
 }
 
 impl Holder {
+    /// This process: the machine's name and, on Linux, its pid namespace
+    /// (`nodename#pid:[…]`), so that a container restarted under the same
+    /// host name (a StatefulSet's pod; pid 1 in both) is not taken for the
+    /// one before it.
     fn this_process() -> Self {
+        let name = rustix::system::uname()
+            .nodename()
+            .to_string_lossy()
+            .into_owned();
+        let host = match std::fs::read_link("/proc/self/ns/pid") {
+            Ok(ns) => format!("{name}#{}", ns.display()),
+            Err(_) => name,
+        };
         Self {
-            host: rustix::system::uname()
-                .nodename()
-                .to_string_lossy()
-                .into_owned(),
+            host,
             pid: std::process::id(),
         }
     }
 
-    /// Whether it is a process on this machine that still runs (`false`
-    /// for one on another machine, or one that does not say).
+    /// The machine's name, as a person knows it.
+    fn machine(&self) -> &str {
+        self.host.split('#').next().unwrap_or_default()
+    }
+
+    /// Whether it is a process on this machine (and pid namespace) that
+    /// still runs; `None` for one elsewhere, or one that does not say.
     fn runs_here(&self, here: &Holder) -> Option<bool> {
         if self.host != here.host {
             return None;
@@ -146,7 +160,8 @@ impl LeaseRow {
         let until = (self.lease_until_us - now_us).max(0) / 1000;
         format!(
             "{who} (pid {} on {}; its lease runs {until} ms more unless renewed)",
-            self.holder.pid, self.holder.host
+            self.holder.pid,
+            self.holder.machine()
         )
     }
 }
@@ -423,5 +438,43 @@ impl Lease {
             .execute(self.store.pool())
             .await?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_holder_here_runs_while_its_process_does() {
+        let here = Holder::this_process();
+        assert_eq!(here.runs_here(&here), Some(true));
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        child.wait().unwrap();
+        let gone = Holder {
+            host: here.host.clone(),
+            pid,
+        };
+        assert_eq!(gone.runs_here(&here), Some(false), "a reaped child");
+        let elsewhere = Holder {
+            host: format!("{}-elsewhere", here.host),
+            pid,
+        };
+        assert_eq!(elsewhere.runs_here(&here), None, "another machine's");
+        let unknown = Holder {
+            host: here.host.clone(),
+            pid: 0,
+        };
+        assert_eq!(unknown.runs_here(&here), None, "a row that does not say");
+    }
+
+    #[test]
+    fn trials_belong_to_the_lease_their_id_names() {
+        assert!(owned_by("r1.0192", "r1"));
+        assert!(!owned_by("r1.0192", "r2"));
+        assert!(owned_by("0192-aa", SOLE));
+        assert!(!owned_by("0192-aa", "r1"));
+        assert!(!owned_by("r1.0192", SOLE));
     }
 }

@@ -28,6 +28,10 @@ pub struct Entry {
     evaluation: Option<Evaluation>,
     /// The latest progress report: step, total steps, mean reward.
     progress: Option<(u64, u64, f64)>,
+    /// Its greedy checkpoint, when it carried one (Stage III): ΣR1, success
+    /// rate, ΣR1 against the optimum.
+    #[serde(default)]
+    checkpoint: Option<(f64, f64, f64)>,
 }
 
 impl Entry {
@@ -45,6 +49,13 @@ impl Entry {
             metrics: job.metrics.clone().into_iter().collect(),
             evaluation: job.evaluation.clone(),
             progress: last.map(|p| (p.step, p.total_steps, p.mean_reward)),
+            checkpoint: last.and_then(|p| {
+                Some((
+                    p.checkpoint_r1?,
+                    p.checkpoint_success?,
+                    p.checkpoint_r1_ratio?,
+                ))
+            }),
         }
     }
 
@@ -63,6 +74,7 @@ impl Entry {
             metrics: self.metrics.into_iter().collect(),
             evaluation: self.evaluation,
         };
+        let checkpoint = self.checkpoint;
         let last = self
             .progress
             .map(|(step, total_steps, mean_reward)| JobProgress {
@@ -71,6 +83,9 @@ impl Entry {
                 total_steps,
                 mean_reward,
                 state: job.state,
+                checkpoint_r1: checkpoint.map(|c| c.0),
+                checkpoint_success: checkpoint.map(|c| c.1),
+                checkpoint_r1_ratio: checkpoint.map(|c| c.2),
                 ..JobProgress::default()
             });
         (job, last)
@@ -180,6 +195,9 @@ mod tests {
             step: 4096,
             total_steps: 3_000_000,
             mean_reward: -12.5,
+            checkpoint_r1: Some(531.5),
+            checkpoint_success: Some(0.99),
+            checkpoint_r1_ratio: Some(0.97),
             ..JobProgress::default()
         };
         let done = job("a", JobState::Succeeded);
@@ -207,6 +225,15 @@ mod tests {
         );
         let last = back[1].1.as_ref().expect("its latest progress");
         assert_eq!((last.step, last.total_steps), (4096, 3_000_000));
+        assert_eq!(
+            (
+                last.checkpoint_r1,
+                last.checkpoint_success,
+                last.checkpoint_r1_ratio
+            ),
+            (Some(531.5), Some(0.99), Some(0.97)),
+            "its checkpoint too"
+        );
         assert_eq!(back[2].0.state(), JobState::Failed);
         assert!(back[2].0.error.contains("queued"));
         // A damaged journal is an error, not an empty list.

@@ -69,14 +69,15 @@ impl Judge {
     /// presets among the training humans, or all four if none is a preset
     /// (a replay or the human-blind source).
     pub fn new(checkpoints: &Checkpoints, setup: &Setup, humans: &[HumanSource]) -> Self {
-        let mut presets: Vec<Preset> = humans
-            .iter()
-            .filter_map(|h| match h {
-                HumanSource::Preset(p) => Some(*p),
-                _ => None,
-            })
-            .collect();
-        presets.dedup();
+        // Each preset once, in the order the run first lists it.
+        let mut presets: Vec<Preset> = Vec::new();
+        for h in humans {
+            if let HumanSource::Preset(p) = h
+                && !presets.contains(p)
+            {
+                presets.push(*p);
+            }
+        }
         if presets.is_empty() {
             presets = Preset::ALL.to_vec();
         }
