@@ -116,6 +116,27 @@ async fn next_frame(
         .expect("a frame kind")
 }
 
+/// A joined client actor plays `n` steps, each a move to the right that the
+/// trial answers with its step.
+async fn play_right(
+    tx: &mpsc::Sender<JoinTrialRequest>,
+    frames: &mut tonic::Streaming<v1::JoinTrialResponse>,
+    n: usize,
+) {
+    for _ in 0..n {
+        let join_trial_response::Kind::Observation(o) = next_frame(frames).await else {
+            panic!("an observation")
+        };
+        tx.send(act(o.step, v1::Action::Right as i32))
+            .await
+            .unwrap();
+        let join_trial_response::Kind::Step(s) = next_frame(frames).await else {
+            panic!("the step")
+        };
+        assert_eq!(s.step, o.step);
+    }
+}
+
 /// A real-time trial paced by machine time: after a step the next
 /// observation comes no sooner than the step's options took on the crane,
 /// times the trial's time scale. A lockstep trial ignores the scale.

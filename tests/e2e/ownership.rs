@@ -9,14 +9,14 @@
 use std::process::{Command, Stdio};
 
 use tandem_orchestrator::datastore::Datastore;
-use tandem_proto::v1::{self, join_trial_response};
+use tandem_proto::v1;
 use tempfile::TempDir;
 use tokio_stream::StreamExt;
 
 use crate::support::{
     FreshDatabase, PATIENCE, Process, e2e, eventually, get_trial, open_join, start_client_trial,
 };
-use crate::{act, join, next_frame};
+use crate::{join, play_right};
 
 fn orchestrator_args<'a>(datastore: &'a str, cache: &'a str) -> Vec<&'a str> {
     vec![
@@ -111,18 +111,7 @@ fn a_replica_stalled_past_its_lease_is_fenced_its_client_told_and_nothing_writte
         // A client plays three steps of a trial on r1.
         let id = start_client_trial(&a).await;
         let (tx, mut frames) = open_join(a.clone(), join(&id)).await.unwrap();
-        for _ in 0..3 {
-            let join_trial_response::Kind::Observation(o) = next_frame(&mut frames).await else {
-                panic!("an observation")
-            };
-            tx.send(act(o.step, v1::Action::Right as i32))
-                .await
-                .unwrap();
-            let join_trial_response::Kind::Step(s) = next_frame(&mut frames).await else {
-                panic!("the step")
-            };
-            assert_eq!(s.step, o.step);
-        }
+        play_right(&tx, &mut frames, 3).await;
 
         // r1 stalls (SIGSTOP: swap, a paused VM) past its lease: r2 takes
         // its trial over as interrupted (read from the datastore: a call

@@ -5,8 +5,8 @@
 
 use std::time::Duration;
 
+use tandem_proto::v1;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
-use tandem_proto::v1::{self, join_trial_response};
 use tempfile::TempDir;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
@@ -14,7 +14,7 @@ use tonic::transport::Channel;
 use crate::support::{
     FreshDatabase, Process, e2e, get_trial, open_join, start_client_trial, terminate,
 };
-use crate::{act, join, next_frame};
+use crate::{join, play_right};
 
 async fn listed(channel: &Channel) -> Vec<String> {
     OrchestratorClient::new(channel.clone())
@@ -75,18 +75,7 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
         let (tx, mut frames) = open_join(b.clone(), join(&id))
             .await
             .expect("r2 forwards the join");
-        for _ in 0..3 {
-            let join_trial_response::Kind::Observation(o) = next_frame(&mut frames).await else {
-                panic!("an observation")
-            };
-            tx.send(act(o.step, v1::Action::Right as i32))
-                .await
-                .unwrap();
-            let join_trial_response::Kind::Step(s) = next_frame(&mut frames).await else {
-                panic!("the step")
-            };
-            assert_eq!(s.step, o.step);
-        }
+        play_right(&tx, &mut frames, 3).await;
         let other = start_client_trial(&c).await;
         assert!(other.starts_with("r3."), "{other}");
         for channel in [&a, &b, &c] {

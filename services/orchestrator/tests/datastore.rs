@@ -408,6 +408,24 @@ async fn postgres_over_tls_and_an_untrusted_server_is_refused() {
     drop_database(&admin, &name).await;
 }
 
+/// `HOST:PORT` of the PostgreSQL server `url` names.
+fn server_of(url: &str) -> String {
+    let server = url::Url::parse(url).unwrap();
+    format!(
+        "{}:{}",
+        server.host_str().unwrap(),
+        server.port().unwrap_or(5432)
+    )
+}
+
+/// `url`, reaching its server through the proxy at `proxy`.
+fn via(proxy: std::net::SocketAddr, url: &str) -> url::Url {
+    let mut through = url::Url::parse(url).unwrap();
+    through.set_port(Some(proxy.port())).unwrap();
+    through.set_host(Some("127.0.0.1")).unwrap();
+    through
+}
+
 /// A TCP proxy in front of the database that can be cut: every connection
 /// through it closed and new ones refused, as a server restart or a network
 /// fault does.
@@ -459,16 +477,8 @@ impl Proxy {
 async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
     use tandem_orchestrator::{Record, Recorder};
     let (admin, name, url) = fresh_postgres().await;
-    let server = url::Url::parse(&url).unwrap();
-    let proxy = Proxy::to(format!(
-        "{}:{}",
-        server.host_str().unwrap(),
-        server.port().unwrap_or(5432)
-    ))
-    .await;
-    let mut through = server.clone();
-    through.set_port(Some(proxy.addr.port())).unwrap();
-    through.set_host(Some("127.0.0.1")).unwrap();
+    let proxy = Proxy::to(server_of(&url)).await;
+    let through = via(proxy.addr, &url);
     let store = Datastore::connect(through.as_str()).await.unwrap();
     let (recorder, writer) = Recorder::start(store.clone());
     for id in ["x", "y"] {
@@ -831,16 +841,8 @@ impl LosesCommitAnswers {
 async fn a_batch_whose_commit_answer_is_lost_is_done_once_not_a_conflict() {
     use tandem_orchestrator::{Record, Recorder};
     let (admin, name, url) = fresh_postgres().await;
-    let server = url::Url::parse(&url).unwrap();
-    let proxy = LosesCommitAnswers::to(format!(
-        "{}:{}",
-        server.host_str().unwrap(),
-        server.port().unwrap_or(5432)
-    ))
-    .await;
-    let mut through = server.clone();
-    through.set_port(Some(proxy.addr.port())).unwrap();
-    through.set_host(Some("127.0.0.1")).unwrap();
+    let proxy = LosesCommitAnswers::to(server_of(&url)).await;
+    let mut through = via(proxy.addr, &url);
     // In the clear, so the proxy can see the COMMIT go by.
     through.set_query(Some("sslmode=disable"));
     let store = Datastore::connect(through.as_str()).await.unwrap();
