@@ -175,6 +175,31 @@ fn owned_by(id: &str, name: &str) -> bool {
     }
 }
 
+/// Every lease row, read in `conn`'s transaction.
+async fn leases(conn: &mut sqlx::AnyConnection) -> Result<Vec<LeaseRow>, DatastoreError> {
+    sqlx::query("SELECT name, address, lease_until_us, host, pid FROM replicas")
+        .fetch_all(&mut *conn)
+        .await?
+        .iter()
+        .map(LeaseRow::from)
+        .collect()
+}
+
+/// Ends as interrupted, at `now`, the open trials `orphaned` says nobody
+/// alive holds, in `conn`'s transaction; returns them.
+async fn end_orphans(
+    conn: &mut sqlx::AnyConnection,
+    now: i64,
+    orphaned: impl Fn(&str) -> bool,
+) -> Result<Vec<String>, DatastoreError> {
+    let open: Vec<String> = sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
+        .fetch_all(&mut *conn)
+        .await?;
+    let orphans: Vec<String> = open.into_iter().filter(|id| orphaned(id)).collect();
+    interrupt_on(conn, &orphans, now).await?;
+    Ok(orphans)
+}
+
 fn now_us() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -215,14 +240,10 @@ impl Datastore {
             .fetch_one(&mut *tx)
             .await?;
             let now = now_us();
-            let rows = sqlx::query("SELECT name, address, lease_until_us, host, pid FROM replicas")
-                .fetch_all(&mut *tx)
+            let (dead, live): (Vec<LeaseRow>, Vec<LeaseRow>) = leases(&mut tx)
                 .await?
-                .iter()
-                .map(LeaseRow::from)
-                .collect::<Result<Vec<_>, _>>()?;
-            let (dead, live): (Vec<LeaseRow>, Vec<LeaseRow>) =
-                rows.into_iter().partition(|r| r.dead(now, &here));
+                .into_iter()
+                .partition(|r| r.dead(now, &here));
             let blocking: Vec<&LeaseRow> = live
                 .iter()
                 .filter(|r| name == SOLE || r.name == SOLE || r.name == name)
@@ -234,15 +255,10 @@ impl Datastore {
                         .execute(&mut *tx)
                         .await?;
                 }
-                let open: Vec<String> =
-                    sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
-                        .fetch_all(&mut *tx)
-                        .await?;
-                let orphans: Vec<String> = open
-                    .into_iter()
-                    .filter(|id| !live.iter().any(|r| owned_by(id, &r.name)))
-                    .collect();
-                interrupt_on(&mut tx, &orphans, now).await?;
+                let orphans = end_orphans(&mut tx, now, |id| {
+                    !live.iter().any(|r| owned_by(id, &r.name))
+                })
+                .await?;
                 sqlx::query(
                     "INSERT INTO replicas (name, address, lease_until_us, epoch, host, pid) \
                      VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT (name) DO UPDATE SET \
@@ -277,35 +293,50 @@ impl Datastore {
                 return Ok((lease, orphans));
             }
             drop(tx);
-            // A holder here runs; one that renewed since the last look is
-            // alive: refuse. Otherwise wait for its lease to run out.
-            let alive = blocking.iter().any(|r| {
-                r.holder.runs_here(&here) == Some(true)
-                    || seen.get(&r.name).is_some_and(|&u| r.lease_until_us > u)
-            });
-            let described = blocking
-                .iter()
-                .map(|r| r.describe(now))
-                .collect::<Vec<_>>()
-                .join("; ");
-            if alive {
-                return Err(DatastoreError::Held(format!(
-                    "the datastore is held by {described}: stop it first, or run several orchestrators as replicas (--replica NAME, on PostgreSQL)"
-                )));
-            }
-            tracing::info!(holders = %described, "waiting for the lease of an orchestrator on another machine to run out");
-            let until = blocking
-                .iter()
-                .map(|r| r.lease_until_us)
-                .max()
-                .unwrap_or(now);
-            for r in &blocking {
-                seen.insert(r.name.clone(), r.lease_until_us);
-            }
-            let wait = u64::try_from(until - now).unwrap_or(0) + 100_000;
-            tokio::time::sleep(Duration::from_micros(wait)).await;
+            let wait = wait_or_refuse(&blocking, &mut seen, &here, now)?;
+            tokio::time::sleep(wait).await;
         }
     }
+}
+
+/// Whether a claim blocked by `blocking` waits (how long) or is refused: a
+/// holder here runs, and one that renewed since the last look (`seen`) is
+/// alive; otherwise the claim waits for their leases to run out.
+///
+/// # Errors
+/// [`DatastoreError::Held`], naming the holders.
+fn wait_or_refuse(
+    blocking: &[&LeaseRow],
+    seen: &mut HashMap<String, i64>,
+    here: &Holder,
+    now: i64,
+) -> Result<Duration, DatastoreError> {
+    let alive = blocking.iter().any(|r| {
+        r.holder.runs_here(here) == Some(true)
+            || seen.get(&r.name).is_some_and(|&u| r.lease_until_us > u)
+    });
+    let described = blocking
+        .iter()
+        .map(|r| r.describe(now))
+        .collect::<Vec<_>>()
+        .join("; ");
+    if alive {
+        return Err(DatastoreError::Held(format!(
+            "the datastore is held by {described}: stop it first, or run several orchestrators as replicas (--replica NAME, on PostgreSQL)"
+        )));
+    }
+    tracing::info!(holders = %described, "waiting for the lease of an orchestrator on another machine to run out");
+    for r in blocking {
+        seen.insert(r.name.clone(), r.lease_until_us);
+    }
+    let until = blocking
+        .iter()
+        .map(|r| r.lease_until_us)
+        .max()
+        .unwrap_or(now);
+    Ok(Duration::from_micros(
+        u64::try_from(until - now).unwrap_or(0) + 100_000,
+    ))
 }
 
 impl Lease {
@@ -356,17 +387,12 @@ impl Lease {
         if renewed.rows_affected() == 0 {
             return Err(self.fence.refused());
         }
-        let others = sqlx::query(
-            "SELECT name, address, lease_until_us, host, pid FROM replicas WHERE name <> $1",
-        )
-        .bind(&self.fence.name)
-        .fetch_all(&mut *tx)
-        .await?
-        .iter()
-        .map(LeaseRow::from)
-        .collect::<Result<Vec<_>, _>>()?;
         let mut gone = Vec::new();
-        for row in others.into_iter().filter(|r| r.dead(now, &here)) {
+        for row in leases(&mut tx)
+            .await?
+            .into_iter()
+            .filter(|r| r.name != self.fence.name && r.dead(now, &here))
+        {
             // Compared with what was read: a lease renewed meanwhile stays.
             let taken = sqlx::query("DELETE FROM replicas WHERE name = $1 AND lease_until_us = $2")
                 .bind(&row.name)
@@ -377,18 +403,14 @@ impl Lease {
                 gone.push(row);
             }
         }
-        let mut orphans = Vec::new();
-        if !gone.is_empty() {
-            let open: Vec<String> =
-                sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
-                    .fetch_all(&mut *tx)
-                    .await?;
-            orphans = open
-                .into_iter()
-                .filter(|id| gone.iter().any(|r| owned_by(id, &r.name)))
-                .collect();
-            interrupt_on(&mut tx, &orphans, now).await?;
-        }
+        let orphans = if gone.is_empty() {
+            Vec::new()
+        } else {
+            end_orphans(&mut tx, now, |id| {
+                gone.iter().any(|r| owned_by(id, &r.name))
+            })
+            .await?
+        };
         sqlx::query("DELETE FROM write_batches WHERE written_us < $1")
             .bind(now - KEEP_BATCH_IDS_US)
             .execute(&mut *tx)
@@ -467,6 +489,45 @@ mod tests {
             pid: 0,
         };
         assert_eq!(unknown.runs_here(&here), None, "a row that does not say");
+    }
+
+    #[test]
+    fn a_holder_elsewhere_is_waited_for_until_it_renews() {
+        let here = Holder::this_process();
+        let elsewhere = |lease_until_us| LeaseRow {
+            name: "r1".to_owned(),
+            address: "https://r1:50051".to_owned(),
+            lease_until_us,
+            holder: Holder {
+                host: "another-machine".to_owned(),
+                pid: 7,
+            },
+        };
+        let mut seen = HashMap::new();
+        let row = elsewhere(1_500_000);
+        let wait = wait_or_refuse(&[&row], &mut seen, &here, 1_000_000).unwrap();
+        assert_eq!(
+            wait,
+            Duration::from_millis(600),
+            "to its lease's end, and a little"
+        );
+        // Not renewed since: still waited for.
+        assert!(wait_or_refuse(&[&row], &mut seen, &here, 1_400_000).is_ok());
+        // Renewed: alive, refused, and named.
+        let renewed = elsewhere(4_000_000);
+        let refused = wait_or_refuse(&[&renewed], &mut seen, &here, 1_600_000).unwrap_err();
+        let said = refused.to_string();
+        assert!(
+            said.contains("replica \"r1\" at https://r1:50051")
+                && said.contains("pid 7 on another-machine"),
+            "{said}"
+        );
+        // A holder here that runs is refused at once.
+        let mine = LeaseRow {
+            holder: here.clone(),
+            ..elsewhere(1_500_000)
+        };
+        assert!(wait_or_refuse(&[&mine], &mut HashMap::new(), &here, 1_000_000).is_err());
     }
 
     #[test]
