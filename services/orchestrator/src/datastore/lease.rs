@@ -37,7 +37,7 @@ use super::store::{Datastore, interrupt_on};
 
 /// The lease name of a datastore's sole orchestrator (a replica's name has
 /// 1–63 characters, so none is empty).
-pub const SOLE: &str = "";
+pub(crate) const SOLE: &str = "";
 
 /// How long a recording batch's id is kept to recognise its retry.
 const KEEP_BATCH_IDS_US: i64 = 3_600_000_000;
@@ -345,19 +345,9 @@ impl Lease {
         &self.store
     }
 
-    /// The lease's name: a replica's, or [`SOLE`].
-    pub fn name(&self) -> &str {
-        &self.fence.name
-    }
-
     /// The lease's epoch.
     pub fn epoch(&self) -> i64 {
         self.fence.epoch
-    }
-
-    /// How long it holds unrenewed.
-    pub fn duration(&self) -> Duration {
-        self.duration
     }
 
     /// Cancelled once the lease is known lost (a renewal or a write was

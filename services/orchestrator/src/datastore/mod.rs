@@ -15,7 +15,7 @@ mod store;
 mod write;
 
 pub use error::DatastoreError;
-pub use lease::{Claim, Lease, SOLE};
+pub use lease::{Claim, Lease};
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use retry::{READ_OUTAGE, retry};
 pub(crate) use store::trial_from;
