@@ -39,7 +39,7 @@ use crate::ppo::log_softmax;
 use crate::shared::Setup;
 use crate::stats::Effect;
 
-pub use referee::{EpisodeResult, Referee, TestEpisode};
+pub use referee::{EpisodeResult, Referee, Solved, TestEpisode};
 
 /// Seed of the validation layouts the copilot's α is chosen on (plus a
 /// run's seed), never the test layouts.

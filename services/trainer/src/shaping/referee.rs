@@ -64,6 +64,10 @@ pub struct TestEpisode {
     pub seed: u64,
 }
 
+/// Layouts' exact solutions by their trees (`None`: too large to solve),
+/// kept by a [`Referee`] and handed on to the next one.
+pub type Solved = Vec<(Vec<u8>, Option<Arc<Solution>>)>;
+
 /// Plays episodes of one setup, with the layouts' solutions cached.
 pub struct Referee<'s> {
     setup: &'s Setup,
@@ -73,7 +77,7 @@ pub struct Referee<'s> {
     tape: Tape,
     features: Vec<f32>,
     grid_features: Vec<f32>,
-    solved: Vec<(Vec<u8>, Option<Arc<Solution>>)>,
+    solved: Solved,
     /// The last episode's encoded `z1`, the next one's shuffled `z1`.
     donor: Vec<[f32; Z1_LEN]>,
 }
@@ -92,6 +96,19 @@ impl<'s> Referee<'s> {
             solved: Vec::new(),
             donor: Vec::new(),
         }
+    }
+
+    /// The same, starting from the solutions an earlier referee kept
+    /// ([`Referee::into_solved`]), so those layouts are not solved again.
+    #[must_use]
+    pub fn with_solved(mut self, solved: Solved) -> Self {
+        self.solved = solved;
+        self
+    }
+
+    /// The solutions this referee kept.
+    pub fn into_solved(self) -> Solved {
+        self.solved
     }
 
     /// The layout's solution, solved once however many teams and humans

@@ -16,7 +16,7 @@ use tandem_models::ActorCritic;
 
 use super::{HumanSource, Setup};
 use crate::eval::distinct_layouts;
-use crate::shaping::{Referee, Team, TestEpisode, score, test_episodes};
+use crate::shaping::{Referee, Solved, Team, TestEpisode, score, test_episodes};
 
 /// When and on what a run's checkpoints are played.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -62,6 +62,8 @@ pub struct Judge {
     tests: Vec<TestEpisode>,
     every: u64,
     next: u64,
+    /// The layouts' solutions, solved at the first checkpoint only.
+    solved: Solved,
 }
 
 impl Judge {
@@ -88,6 +90,7 @@ impl Judge {
             tests: test_episodes(&layouts, &presets, checkpoints.seed + 1),
             every,
             next: every,
+            solved: Solved::new(),
         }
     }
 
@@ -100,10 +103,13 @@ impl Judge {
         Some(self.play(steps, net))
     }
 
-    /// Plays `net` on the judge's episodes.
-    pub fn play(&self, steps: u64, net: &ActorCritic) -> Checkpoint {
-        let mut referee = Referee::new(&self.setup, GuardRule::default());
+    /// Plays `net` on the judge's episodes (a fresh referee each time, so
+    /// every checkpoint plays them alike; only the solutions carry over).
+    pub fn play(&mut self, steps: u64, net: &ActorCritic) -> Checkpoint {
+        let mut referee = Referee::new(&self.setup, GuardRule::default())
+            .with_solved(std::mem::take(&mut self.solved));
         let rows = score(&mut referee, Team::Shared(net), &self.tests);
+        self.solved = referee.into_solved();
         let episodes: usize = rows.iter().map(|r| r.episodes).sum();
         let weighted = |f: fn(&crate::shaping::ShapingRow) -> f64| {
             rows.iter().map(|r| f(r) * r.episodes as f64).sum::<f64>() / episodes.max(1) as f64
