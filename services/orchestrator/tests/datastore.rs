@@ -7,9 +7,10 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use sqlx::Row;
 use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tandem_orchestrator::datastore::{
-    Backend, Datastore, DatastoreError, StepCount, StepRow, TrialFilter, TrialRow,
+    Backend, Datastore, DatastoreError, StepCount, StepRow, TrialEnd, TrialFilter, TrialRow,
 };
 use tempfile::TempDir;
 
@@ -498,7 +499,7 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
             recorder.send(Record::Step(Box::new(step(id, i)))).await;
         }
         recorder
-            .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
+            .send(Record::End(TrialEnd {
                 id: id.to_owned(),
                 ended_us: 9,
                 outcome: "truncated".to_owned(),
@@ -576,7 +577,7 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
     };
     for id in ["a", "b"] {
         recorder
-            .send(Record::End(tandem_orchestrator::datastore::TrialEnd {
+            .send(Record::End(TrialEnd {
                 id: id.to_owned(),
                 ended_us: 9,
                 outcome: "truncated".to_owned(),
@@ -682,11 +683,51 @@ async fn leases(url: &str) {
         "nothing after the end"
     );
     assert_eq!(b.trial("r1.t").await.unwrap().ended_us, t.ended_us);
-    // r2 writes on.
+    // r2 writes on, and ends its trial.
+    let end = TrialEnd {
+        id: "r2.t".into(),
+        ended_us: 9_000,
+        outcome: "terminated".into(),
+        metrics: EpisodeMetrics::default(),
+        error: String::new(),
+    };
     r2.store()
-        .write(&[], &[step("r2.t", 1)], &[])
+        .write(&[], &[step("r2.t", 1)], &[end])
         .await
         .unwrap();
+
+    // Who wrote what, read back with plain SQL: r1.t was created and
+    // stepped under r1's epoch and ended once, under r2's (the takeover);
+    // r2.t is all r2's, ended once.
+    let raw = sqlx::AnyPool::connect(url).await.unwrap();
+    for (id, creator, ender) in [
+        ("r1.t", r1.epoch(), r2.epoch()),
+        ("r2.t", r2.epoch(), r2.epoch()),
+    ] {
+        let row = sqlx::query(
+            "SELECT epoch, end_epoch, CAST(ends AS BIGINT) AS ends FROM trials WHERE id = $1",
+        )
+        .bind(id)
+        .fetch_one(&raw)
+        .await
+        .unwrap();
+        let got: (i64, Option<i64>, i64) = (
+            row.try_get("epoch").unwrap(),
+            row.try_get("end_epoch").unwrap(),
+            row.try_get("ends").unwrap(),
+        );
+        assert_eq!(got, (creator, Some(ender), 1), "{id}");
+        let epochs: Vec<i64> = sqlx::query_scalar("SELECT epoch FROM steps WHERE trial_id = $1")
+            .bind(id)
+            .fetch_all(&raw)
+            .await
+            .unwrap();
+        assert!(
+            !epochs.is_empty() && epochs.iter().all(|e| *e == creator),
+            "{id}: {epochs:?}"
+        );
+    }
+    raw.close().await;
     r2.release().await.unwrap();
     a.close().await;
     b.close().await;

@@ -185,18 +185,20 @@ async fn leases(conn: &mut sqlx::AnyConnection) -> Result<Vec<LeaseRow>, Datasto
         .collect()
 }
 
-/// Ends as interrupted, at `now`, the open trials `orphaned` says nobody
-/// alive holds, in `conn`'s transaction; returns them.
+/// Ends as interrupted, at `now` and under `epoch` (the ender's), the open
+/// trials `orphaned` says nobody alive holds, in `conn`'s transaction;
+/// returns them.
 async fn end_orphans(
     conn: &mut sqlx::AnyConnection,
     now: i64,
+    epoch: i64,
     orphaned: impl Fn(&str) -> bool,
 ) -> Result<Vec<String>, DatastoreError> {
     let open: Vec<String> = sqlx::query_scalar("SELECT id FROM trials WHERE ended_us IS NULL")
         .fetch_all(&mut *conn)
         .await?;
     let orphans: Vec<String> = open.into_iter().filter(|id| orphaned(id)).collect();
-    interrupt_on(conn, &orphans, now).await?;
+    interrupt_on(conn, &orphans, now, epoch).await?;
     Ok(orphans)
 }
 
@@ -255,7 +257,7 @@ impl Datastore {
                         .execute(&mut *tx)
                         .await?;
                 }
-                let orphans = end_orphans(&mut tx, now, |id| {
+                let orphans = end_orphans(&mut tx, now, epoch, |id| {
                     !live.iter().any(|r| owned_by(id, &r.name))
                 })
                 .await?;
@@ -396,7 +398,7 @@ impl Lease {
         let orphans = if gone.is_empty() {
             Vec::new()
         } else {
-            end_orphans(&mut tx, now, |id| {
+            end_orphans(&mut tx, now, self.fence.epoch, |id| {
                 gone.iter().any(|r| owned_by(id, &r.name))
             })
             .await?

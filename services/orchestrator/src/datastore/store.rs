@@ -234,7 +234,8 @@ impl Datastore {
     /// The database's error.
     pub async fn interrupt(&self, ids: &[String], ended_us: i64) -> Result<(), DatastoreError> {
         let mut tx = self.pool.begin().await?;
-        interrupt_on(&mut tx, ids, ended_us).await?;
+        let epoch = self.fence.as_ref().map_or(0, |f| f.epoch);
+        interrupt_on(&mut tx, ids, ended_us, epoch).await?;
         tx.commit().await?;
         Ok(())
     }
@@ -367,11 +368,13 @@ impl Datastore {
     }
 }
 
-/// [`Datastore::interrupt`] on `conn` (inside a lease's transaction).
+/// [`Datastore::interrupt`] on `conn` (inside a lease's transaction), the
+/// ends stamped with `epoch`, the interrupter's.
 pub(super) async fn interrupt_on(
     conn: &mut sqlx::AnyConnection,
     ids: &[String],
     ended_us: i64,
+    epoch: i64,
 ) -> Result<(), DatastoreError> {
     for id in ids {
         let rows = sqlx::query("SELECT * FROM steps WHERE trial_id = $1 ORDER BY step")
@@ -380,13 +383,14 @@ pub(super) async fn interrupt_on(
             .await?;
         let steps = rows.iter().map(step_from).collect::<Result<Vec<_>, _>>()?;
         sqlx::query(
-            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 \
-             WHERE id = $5 AND ended_us IS NULL",
+            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4, \
+             end_epoch = $5, ends = ends + 1 WHERE id = $6 AND ended_us IS NULL",
         )
         .bind(ended_us)
         .bind(name(v1::TrialOutcome::Interrupted))
         .bind(json(&StepRow::metrics(&steps)))
         .bind(INTERRUPTED)
+        .bind(epoch)
         .bind(id)
         .execute(&mut *conn)
         .await?;

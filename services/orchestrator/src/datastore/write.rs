@@ -29,22 +29,23 @@ pub(super) enum Writer {
     Postgres(PgPool),
 }
 
-/// Step rows per multi-row `INSERT` on SQLite (19 parameters each, well
+/// Step rows per multi-row `INSERT` on SQLite (20 parameters each, well
 /// under SQLite's 32,766 bound parameters).
 const ROWS_PER_INSERT: usize = 64;
 
 /// The columns of a step row, in the order both inserts bind them.
 const STEP_COLUMNS: &str = "trial_id, step, state_json, trees_json, human_action, agent_action, \
      executed_action, overridden, z1_json, r1, r2, reward, event, terminated, truncated, time_us, \
-     after_json, options_json, degraded";
-const STEP_PARAMS: usize = 19;
+     after_json, options_json, degraded, epoch";
+const STEP_PARAMS: usize = 20;
 
 const INSERT_TRIAL: &str = "INSERT INTO trials (id, kind, human, agent_version, spec_json, \
-     layout_json, started_us, ended_us, outcome, metrics_json) \
-     VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10)";
+     layout_json, started_us, ended_us, outcome, metrics_json, epoch, end_epoch, ends) \
+     VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)";
 
-const END_TRIAL: &str =
-    "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4 WHERE id = $5";
+/// Counts the ends written (`ends`), so a trial ended twice shows.
+const END_TRIAL: &str = "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, \
+     error = $4, end_epoch = $5, ends = ends + 1 WHERE id = $6";
 
 /// Whether a batch was written by this call or found written before.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,9 +63,10 @@ const INSERT_BATCH: &str =
 
 /// One batch in one transaction on `$pool`: its id (a batch found written
 /// is done), the fence (`$fenced(&mut tx, fence)` says whether the lease
-/// still has its epoch), the trial rows, then the steps by
-/// `$insert_steps(&mut tx, steps)`, then the ends. The same statements and
-/// binds on either backend; only the pool's type differs.
+/// still has its epoch; every row is stamped with that epoch, 0 unfenced),
+/// the trial rows, then the steps by `$insert_steps(&mut tx, steps,
+/// epoch)`, then the ends. The same statements and binds on either
+/// backend; only the pool's type differs.
 macro_rules! write_batch {
     ($pool:expr, $id:expr, $fence:expr, $trials:expr, $steps:expr, $ends:expr, $fenced:expr, $insert_steps:expr) => {{
         let mut tx = $pool.begin().await?;
@@ -76,6 +78,7 @@ macro_rules! write_batch {
         if fresh.rows_affected() == 0 {
             return Ok(Written::Before);
         }
+        let epoch = $fence.map_or(0, |f: &Fence| f.epoch);
         if let Some(fence) = $fence
             && !$fenced(&mut tx, fence).await?
         {
@@ -93,17 +96,21 @@ macro_rules! write_batch {
                 .bind(t.ended_us)
                 .bind(&t.outcome)
                 .bind(t.metrics.as_ref().map(json))
+                .bind(epoch)
+                .bind(t.outcome.as_ref().map(|_| epoch))
+                .bind(i32::from(t.outcome.is_some()))
                 .execute(&mut *tx)
                 .await
                 .map_err(conflict_or)?;
         }
-        $insert_steps(&mut tx, $steps).await?;
+        $insert_steps(&mut tx, $steps, epoch).await?;
         for end in $ends {
             let done = sqlx::query(END_TRIAL)
                 .bind(end.ended_us)
                 .bind(&end.outcome)
                 .bind(json(&end.metrics))
                 .bind(Some(&end.error).filter(|e| !e.is_empty()))
+                .bind(epoch)
                 .bind(&end.id)
                 .execute(&mut *tx)
                 .await?;
@@ -212,13 +219,14 @@ async fn postgres_fence(
 async fn sqlite_steps(
     tx: &mut sqlx::Transaction<'_, sqlx::Any>,
     steps: &[StepRow],
+    epoch: i64,
 ) -> Result<(), DatastoreError> {
     let mut chunks = steps.chunks_exact(ROWS_PER_INSERT);
     for rows in &mut chunks {
-        sqlite_insert(tx, rows).await?;
+        sqlite_insert(tx, rows, epoch).await?;
     }
     for row in chunks.remainder() {
-        sqlite_insert(tx, std::slice::from_ref(row)).await?;
+        sqlite_insert(tx, std::slice::from_ref(row), epoch).await?;
     }
     Ok(())
 }
@@ -229,6 +237,7 @@ async fn sqlite_steps(
 async fn sqlite_insert(
     tx: &mut sqlx::Transaction<'_, sqlx::Any>,
     rows: &[StepRow],
+    epoch: i64,
 ) -> Result<(), DatastoreError> {
     let row = format!("({})", vec!["?"; STEP_PARAMS].join(", "));
     let sql = format!(
@@ -257,7 +266,8 @@ async fn sqlite_insert(
             .bind(s.time_us)
             .bind(s.after.as_ref().map(json))
             .bind(s.options.as_ref().map(json))
-            .bind(i32::from(s.degraded));
+            .bind(i32::from(s.degraded))
+            .bind(epoch);
     }
     query.execute(&mut **tx).await.map_err(conflict_or)?;
     Ok(())
@@ -268,13 +278,14 @@ async fn sqlite_insert(
 async fn postgres_steps(
     tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
     steps: &[StepRow],
+    epoch: i64,
 ) -> Result<(), DatastoreError> {
     if steps.is_empty() {
         return Ok(());
     }
     let mut data = String::with_capacity(steps.len() * COPY_ROW_BYTES);
     for s in steps {
-        copy_row(&mut data, s);
+        copy_row(&mut data, s, epoch);
     }
     let mut copy = tx
         .copy_in_raw(&format!("COPY steps ({STEP_COLUMNS}) FROM STDIN"))
@@ -293,7 +304,7 @@ const COPY_ROW_BYTES: usize = 512;
 /// [`STEP_COLUMNS`] in order, tab-separated, `\N` for NULL, text escaped.
 /// Numbers are written as Rust prints them, which PostgreSQL reads back
 /// exactly (a float's shortest round-trip form, `inf` and `NaN` included).
-fn copy_row(out: &mut String, s: &StepRow) {
+fn copy_row(out: &mut String, s: &StepRow, epoch: i64) {
     let number = |n: &dyn std::fmt::Display| Some(Cow::Owned(n.to_string()));
     let columns: [Option<Cow<'_, str>>; STEP_PARAMS] = [
         Some(Cow::Borrowed(&s.trial_id)),
@@ -315,6 +326,7 @@ fn copy_row(out: &mut String, s: &StepRow) {
         s.after.as_ref().map(|a| Cow::Owned(json(a))),
         s.options.as_ref().map(|o| Cow::Owned(json(o))),
         number(&i32::from(s.degraded)),
+        number(&epoch),
     ];
     for (i, column) in columns.iter().enumerate() {
         if i > 0 {
