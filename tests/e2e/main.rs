@@ -24,6 +24,7 @@ mod faults;
 mod history;
 mod logins;
 mod metrics;
+mod nemesis;
 mod ownership;
 mod promotion;
 mod replicas;

@@ -60,6 +60,10 @@ enum BenchCommand {
     /// lost, duplicated and interrupted steps, memory over time, p99 step
     /// latency.
     Soak(platform::SoakArgs),
+    /// Faults on a seeded schedule (orchestrators killed, paused and cut
+    /// off from PostgreSQL, its backends terminated) while clients play,
+    /// then a checker of the datastore against every client's log.
+    Faults(platform::FaultsArgs),
 }
 
 fn main() -> ExitCode {
@@ -86,6 +90,9 @@ fn run(command: Command, config: &tandem_serve::ConfigArg) -> anyhow::Result<()>
             platform::run(platform::PlatformCommand::Bench(a))
         }
         Command::Bench(BenchCommand::Soak(a)) => platform::run(platform::PlatformCommand::Soak(a)),
+        Command::Bench(BenchCommand::Faults(a)) => {
+            platform::run(platform::PlatformCommand::Faults(a))
+        }
         Command::Serving(command) => command.run(),
         Command::Config(c) => tandem_serve::config::run(Cli::command(), &c, config.path()),
     }

@@ -184,12 +184,19 @@ fn start_replica(name: &str, url: &str, peers: &str) -> Result<Server> {
 
 /// Starts `command` and reads the address its first line announces.
 fn announced(mut command: Command, data: tempfile::TempDir) -> Result<Server> {
-    use std::io::{BufRead, BufReader};
     let mut child = command
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
         .context("starting tandem")?;
+    let addr = announcement(&mut child)?;
+    Ok(Server { child, addr, data })
+}
+
+/// The address a started `tandem` child announces on its first line of
+/// stdout (piped); the rest of its stdout is drained.
+pub(super) fn announcement(child: &mut Child) -> Result<String> {
+    use std::io::{BufRead, BufReader};
     let mut lines = BufReader::new(child.stdout.take().context("stdout")?).lines();
     let line = lines.next().context("tandem printed nothing")??;
     let addr = line
@@ -199,7 +206,7 @@ fn announced(mut command: Command, data: tempfile::TempDir) -> Result<Server> {
         .context("no address")?
         .to_owned();
     std::thread::spawn(move || for _ in lines {});
-    Ok(Server { child, addr, data })
+    Ok(addr)
 }
 
 pub(super) fn rss_kb(pid: u32) -> Result<f64> {
@@ -224,7 +231,7 @@ pub(super) fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::Tria
     }
 }
 
-fn client() -> Option<v1::human_spec::Kind> {
+pub(super) fn client() -> Option<v1::human_spec::Kind> {
     Some(v1::human_spec::Kind::Client(v1::ClientHuman {
         name: "bench".into(),
     }))

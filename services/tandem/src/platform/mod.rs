@@ -1,13 +1,15 @@
 //! The platform commands that need the trainer: `tandem up`, `tandem
-//! trainer`, `tandem bench platform` and `tandem bench soak`; the serving
-//! and client commands come from `tandem-serve`.
+//! trainer`, `tandem bench platform`, `tandem bench soak` and `tandem bench
+//! faults`; the serving and client commands come from `tandem-serve`.
 
 mod bench;
+mod faults;
 mod floor;
 mod serve;
 mod soak;
 
 pub use bench::PlatformBenchArgs;
+pub use faults::FaultsArgs;
 pub use serve::{App, AppConfig, TrainerArgs, UpArgs};
 pub use soak::SoakArgs;
 
@@ -22,6 +24,8 @@ pub enum PlatformCommand {
     Bench(PlatformBenchArgs),
     /// `tandem bench soak`.
     Soak(SoakArgs),
+    /// `tandem bench faults`.
+    Faults(FaultsArgs),
 }
 
 /// Runs a platform command on a multi-threaded runtime.
@@ -35,6 +39,7 @@ pub fn run(command: PlatformCommand) -> anyhow::Result<()> {
             PlatformCommand::Trainer(a) => serve::trainer_alone(&a).await,
             PlatformCommand::Bench(a) => bench::run(&a).await,
             PlatformCommand::Soak(a) => soak::run(&a).await,
+            PlatformCommand::Faults(a) => faults::run(&a).await,
         }
     })
 }

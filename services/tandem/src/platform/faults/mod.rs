@@ -1,0 +1,398 @@
+//! `tandem bench faults`: a fault suite in Jepsen's shape, on this
+//! machine's loopback. Orchestrators run as child processes on a
+//! PostgreSQL datastore (replicas, each behind its own TCP proxy) or on a
+//! SQLite file (the sole orchestrator); clients play recorded client-actor
+//! trials and watch recorded trials of simulated humans, each keeping a log
+//! of what it was told; a nemesis injects faults on a seeded schedule
+//! (`nemesis`). At the end every orchestrator is stopped and the checker
+//! (`checker`) reads the datastore and the logs and counts anomalies. The
+//! command fails when there is any.
+//!
+//! The peers the orchestrators need (agent, encoder, registry) come from a
+//! `tandem up` of their own, which the nemesis leaves alone.
+
+mod checker;
+mod clients;
+mod nemesis;
+mod proxy;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+use tandem_serve::channel;
+use tandem_serving::auth::Bearer;
+use tandem_serving::redact::redacted;
+use tokio_util::sync::CancellationToken;
+
+use self::checker::Anomalies;
+use self::nemesis::{Injected, Nemesis, Slot};
+use self::proxy::Proxy;
+use super::bench::start_server;
+
+/// How long clients have to finish their trials once the nemesis stops.
+const CLIENTS_FINISH: Duration = Duration::from_secs(120);
+
+/// The datastore under test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// Replicas on one PostgreSQL database, each behind a proxy.
+    Postgres,
+    /// The sole orchestrator on a SQLite file.
+    Sqlite,
+}
+
+/// Arguments of `tandem bench faults`.
+#[derive(Debug, Args)]
+pub struct FaultsArgs {
+    /// The datastore under test.
+    #[arg(long, value_enum, default_value_t = Backend::Postgres)]
+    datastore: Backend,
+    /// The PostgreSQL server: a fresh database is made on it for the run
+    /// (and dropped after a clean one).
+    #[arg(
+        long,
+        env = "TANDEM_TEST_POSTGRES_URL",
+        default_value = "postgres://postgres@127.0.0.1:5432/postgres"
+    )]
+    postgres: String,
+    /// Orchestrator replicas (PostgreSQL; SQLite has one).
+    #[arg(long, default_value_t = 3)]
+    replicas: usize,
+    /// The schedule's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Minutes of nemesis.
+    #[arg(long, default_value_t = 1.0)]
+    minutes: f64,
+    /// Clients playing client-actor trials at once.
+    #[arg(long, default_value_t = 4)]
+    clients: usize,
+    /// Trials of simulated humans running (and watched) at once.
+    #[arg(long, default_value_t = 4)]
+    simulated: usize,
+    /// The replicas' lease (seconds); pauses and cuts run up to 2.5 times
+    /// it.
+    #[arg(long, default_value_t = 2.0)]
+    lease_seconds: f64,
+    /// Where the orchestrators' logs, the nemesis's journal and the SQLite
+    /// file go (kept); by default a temporary directory, kept only when
+    /// anomalies are found.
+    #[arg(long)]
+    work: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    datastore: Backend,
+    orchestrators: usize,
+    seed: u64,
+    minutes: f64,
+    lease_seconds: f64,
+    client_actors: usize,
+    simulated: usize,
+    faults: Injected,
+    trials_started: usize,
+    steps_streamed: u64,
+    steps_acknowledged_durable: u64,
+    ends_seen: usize,
+    streams_broken: BTreeMap<String, u64>,
+    starts_refused: BTreeMap<String, u64>,
+    trials_stored: usize,
+    steps_stored: u64,
+    outcomes: BTreeMap<String, u64>,
+    killed_at_stop: Vec<String>,
+    anomalies: Anomalies,
+    anomalies_total: u64,
+    work: Option<PathBuf>,
+    machine: String,
+}
+
+/// A fresh PostgreSQL database for the run, and the URLs to reach it.
+struct Database {
+    admin: sqlx::AnyPool,
+    name: String,
+    url: url::Url,
+}
+
+impl Database {
+    async fn create(server: &str) -> Result<Self> {
+        sqlx::any::install_default_drivers();
+        let admin = sqlx::AnyPool::connect(server)
+            .await
+            .with_context(|| format!("connecting to PostgreSQL at {}", redacted(server)))?;
+        let name = format!("tandem_faults_{}", std::process::id());
+        for sql in [
+            format!("DROP DATABASE IF EXISTS {name}"),
+            format!("CREATE DATABASE {name}"),
+        ] {
+            sqlx::query(sqlx::AssertSqlSafe(sql))
+                .execute(&admin)
+                .await?;
+        }
+        let mut url = url::Url::parse(server)?;
+        url.set_path(&name);
+        Ok(Self { admin, name, url })
+    }
+
+    /// The database through a proxy on `port`, in the clear.
+    fn through(&self, port: u16) -> Result<String> {
+        let mut url = self.url.clone();
+        url.set_host(Some("127.0.0.1"))?;
+        url.set_port(Some(port))
+            .map_err(|()| anyhow::anyhow!("a URL without a port"))?;
+        url.query_pairs_mut().append_pair("sslmode", "disable");
+        Ok(url.into())
+    }
+
+    async fn upstream(&self) -> Result<std::net::SocketAddr> {
+        let host = self.url.host_str().unwrap_or("127.0.0.1");
+        let port = self.url.port().unwrap_or(5432);
+        tokio::net::lookup_host((host, port))
+            .await?
+            .next()
+            .with_context(|| format!("{host}:{port} resolves to nothing"))
+    }
+
+    async fn drop_it(self) -> Result<()> {
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DROP DATABASE IF EXISTS {} WITH (FORCE)",
+            self.name
+        )))
+        .execute(&self.admin)
+        .await?;
+        self.admin.close().await;
+        Ok(())
+    }
+}
+
+/// Runs the suite.
+pub async fn run(args: &FaultsArgs) -> Result<()> {
+    if !(args.minutes.is_finite() && args.minutes > 0.0) {
+        bail!("--minutes must be positive");
+    }
+    if !(args.lease_seconds.is_finite() && args.lease_seconds >= 0.5) {
+        bail!("--lease-seconds: at least 0.5");
+    }
+    if args.clients + args.simulated == 0 {
+        bail!("--clients and --simulated: at least one client");
+    }
+    let orchestrators = match args.datastore {
+        Backend::Postgres if args.replicas == 0 => bail!("--replicas: at least 1"),
+        Backend::Postgres => args.replicas,
+        Backend::Sqlite => 1,
+    };
+    let temporary = match &args.work {
+        Some(_) => None,
+        None => Some(
+            tempfile::Builder::new()
+                .prefix("tandem-faults-")
+                .tempdir()?,
+        ),
+    };
+    let work = match (&args.work, &temporary) {
+        (Some(w), _) => {
+            std::fs::create_dir_all(w)?;
+            w.clone()
+        }
+        (None, t) => t.as_ref().expect("a temporary directory").path().to_owned(),
+    };
+    let peers = start_server(None)?;
+
+    let database = match args.datastore {
+        Backend::Postgres => Some(Database::create(&args.postgres).await?),
+        Backend::Sqlite => None,
+    };
+    let mut slots = Vec::with_capacity(orchestrators);
+    for k in 0..orchestrators {
+        let slot = match &database {
+            Some(db) => {
+                let proxy = Proxy::start(db.upstream().await?).await?;
+                let url = db.through(proxy.addr.port())?;
+                let name = Some(format!("r{}", k + 1));
+                Slot::new(
+                    name,
+                    url,
+                    Some(proxy),
+                    &peers.addr,
+                    args.lease_seconds,
+                    &work,
+                )?
+            }
+            None => {
+                let url = format!("sqlite://{}", work.join("faults.db").display());
+                Slot::new(None, url, None, &peers.addr, args.lease_seconds, &work)?
+            }
+        };
+        slots.push(slot);
+    }
+    for slot in &mut slots {
+        tokio::task::block_in_place(|| slot.start())?;
+    }
+    let channels = slots
+        .iter()
+        .map(|s| channel(&s.addr, &Bearer::default()))
+        .collect::<Result<Vec<_>>>()?;
+
+    let log = Arc::new(Mutex::new(clients::Log::default()));
+    let stop = CancellationToken::new();
+    let mut clients = tokio::task::JoinSet::new();
+    for i in 0..args.clients + args.simulated {
+        let seed = (args.seed << 32) + (i as u64) * 1_000_000;
+        clients.spawn(clients::run(
+            channels.clone(),
+            i,
+            i < args.clients,
+            seed,
+            Arc::clone(&log),
+            stop.clone(),
+        ));
+    }
+
+    let admin = database.as_ref().map(|d| (d.admin.clone(), d.name.clone()));
+    let mut nemesis = Nemesis::new(slots, args.seed, args.lease_seconds, admin, &work)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
+    nemesis.run(deadline).await?;
+
+    // The clients finish the trials they are in (the orchestrators still
+    // supervised), then every orchestrator is stopped.
+    stop.cancel();
+    let settle = Instant::now() + CLIENTS_FINISH;
+    while !clients.is_empty() {
+        if Instant::now() > settle {
+            bail!(
+                "{} clients did not finish their trials within {CLIENTS_FINISH:?} of the nemesis stopping",
+                clients.len()
+            );
+        }
+        nemesis.hold(Duration::from_millis(500)).await?;
+        while let Some(done) = clients.try_join_next() {
+            done?;
+        }
+    }
+    let killed_at_stop = tokio::task::block_in_place(|| nemesis.stop_all())?;
+    for slot in &nemesis.slots {
+        if let Some(p) = &slot.proxy {
+            p.close();
+        }
+    }
+
+    let direct = match &database {
+        Some(db) => db.url.to_string(),
+        None => format!("sqlite://{}", work.join("faults.db").display()),
+    };
+    let stored = checker::read(&direct).await?;
+    let log = std::mem::take(&mut *log.lock().expect("log"));
+    let anomalies = checker::check(&stored, &log);
+    let (outcomes, steps_stored) = checker::outcomes(&stored);
+    let total = anomalies.total();
+    let kept = match temporary {
+        Some(t) if total > 0 => Some(t.keep()),
+        Some(_) => None,
+        None => Some(work),
+    };
+    if let Some(db) = database {
+        if total == 0 {
+            db.drop_it().await?;
+        } else {
+            eprintln!("the database {} is kept for a look", db.name);
+        }
+    }
+    let mut streams_broken = BTreeMap::new();
+    for t in log.trials.values() {
+        if let Some(code) = &t.broke {
+            *streams_broken.entry(code.clone()).or_default() += 1;
+        }
+    }
+    let report = Report {
+        datastore: args.datastore,
+        orchestrators,
+        seed: args.seed,
+        minutes: args.minutes,
+        lease_seconds: args.lease_seconds,
+        client_actors: args.clients,
+        simulated: args.simulated,
+        faults: nemesis.injected.clone(),
+        trials_started: log.trials.len(),
+        steps_streamed: log.trials.values().map(|t| u64::from(t.streamed)).sum(),
+        steps_acknowledged_durable: log.trials.values().map(|t| u64::from(t.durable)).sum(),
+        ends_seen: log.trials.values().filter(|t| t.end.is_some()).count(),
+        streams_broken,
+        starts_refused: log.refused_starts.clone(),
+        trials_stored: stored.len(),
+        steps_stored,
+        outcomes,
+        killed_at_stop,
+        anomalies,
+        anomalies_total: total,
+        work: kept,
+        machine: crate::machine::cpu_and_cores(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print(&report);
+    }
+    if total > 0 {
+        bail!("{total} anomalies: {:?}", report.anomalies);
+    }
+    Ok(())
+}
+
+fn print(r: &Report) {
+    let f = &r.faults;
+    println!(
+        "faults           {:?}, {} orchestrator(s), seed {}, {:.1} min, lease {} s",
+        r.datastore, r.orchestrators, r.seed, r.minutes, r.lease_seconds
+    );
+    println!(
+        "injected         {} kills, {} pauses ({} past the lease), {} cuts ({} past the lease), {} backend rounds ({} backends), {} exits restarted",
+        f.kills,
+        f.pauses,
+        f.pauses_past_lease,
+        f.cuts,
+        f.cuts_past_lease,
+        f.backend_rounds,
+        f.backends_terminated,
+        f.exits_restarted
+    );
+    println!(
+        "clients          {} client actors, {} simulated: {} trials started, {} steps streamed, {} acknowledged durable, {} ends seen",
+        r.client_actors,
+        r.simulated,
+        r.trials_started,
+        r.steps_streamed,
+        r.steps_acknowledged_durable,
+        r.ends_seen
+    );
+    println!("streams broken   {:?}", r.streams_broken);
+    println!("starts refused   {:?}", r.starts_refused);
+    println!(
+        "stored           {} trials, {} steps, {:?}",
+        r.trials_stored, r.steps_stored, r.outcomes
+    );
+    let a = &r.anomalies;
+    println!(
+        "anomalies        {}: {} durable steps missing, {} gap steps, {} steps after the end, {} two ends, {} no end, {} two owners, {} ALREADY_EXISTS",
+        r.anomalies_total,
+        a.durable_steps_missing,
+        a.gap_steps,
+        a.steps_after_end,
+        a.two_ends,
+        a.no_end,
+        a.two_owners,
+        a.already_exists
+    );
+    if let Some(w) = &r.work {
+        println!("work             {}", w.display());
+    }
+    println!("machine          {}", r.machine);
+}
