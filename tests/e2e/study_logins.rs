@@ -110,3 +110,104 @@ fn participants_need_no_login_and_reach_only_their_own_trials() {
         up.stop().await;
     });
 }
+
+/// Participant codes cannot be guessed fast (issue 33, finding 6): each
+/// client address may try [`BURST`] codes that do not exist, on the API or
+/// on the WebSocket alike, then it is answered 429 with `Retry-After`, its
+/// known codes too; another address is not slowed. Behind a trusted proxy
+/// the client is the one `X-Forwarded-For` names. A wrong code and a
+/// malformed one get the same answer.
+#[test]
+fn participant_code_guesses_are_throttled_per_client_address() {
+    use tandem_gateway::throttle::BURST;
+    e2e(async move {
+        let data = tempfile::TempDir::new().unwrap();
+        let tokens = data.path().join("tokens.json");
+        let rex = tandem_serving::auth::add_token(&tokens, "rex", Role::Researcher).unwrap();
+        let mut config = tandem::AppConfig::local(&data.path().join("platform"));
+        config.guard.tokens = Some(tokens);
+        // The test's requests come from 127.0.0.1: a proxy in front.
+        config.web.trusted_proxies = vec!["127.0.0.1".parse().unwrap()];
+        let up = crate::support::InProcess::start(&config).await;
+        let web = up.web().to_owned();
+        let cookie = login_cookie(&web, &rex).await;
+        let study = json!({"name": "guarded", "blocks": [
+            {"name": "see", "mode": "watch", "agent": "planner", "seeds": [5]}]});
+        let (status, _, body) = http_full(
+            &web,
+            "POST",
+            "/api/v1/studies",
+            &[("cookie", &cookie)],
+            Some(study),
+        )
+        .await;
+        assert_eq!(status, 201, "{body}");
+        let (status, _, made) = http_full(
+            &web,
+            "POST",
+            "/api/v1/studies/guarded/participants",
+            &[("cookie", &cookie)],
+            Some(json!({"count": 1})),
+        )
+        .await;
+        assert_eq!(status, 201, "{made}");
+        let code = made["participants"][0]["code"].as_str().unwrap().to_owned();
+        let from = |ip: &'static str| [("x-forwarded-for", ip)];
+        let get = |code: String, ip: &'static str| {
+            let web = web.clone();
+            async move {
+                http_full(
+                    &web,
+                    "GET",
+                    &format!("/api/v1/participants/{code}"),
+                    &from(ip),
+                    None,
+                )
+                .await
+            }
+        };
+
+        // A wrong code and a malformed one: the same answer, the code not
+        // echoed.
+        let (s1, _, wrong) = get("ZZZZZZZZZZZZ".into(), "198.51.100.1").await;
+        let (s2, _, junk) = get("x".into(), "198.51.100.1").await;
+        assert_eq!((s1, s2), (404, 404), "{wrong} {junk}");
+        assert_eq!(wrong, junk);
+        assert!(!wrong.to_string().contains("ZZZZ"), "{wrong}");
+        for k in 2..BURST as usize {
+            let (status, _, _) = get(format!("WRONG{k}"), "198.51.100.1").await;
+            assert_eq!(status, 404, "guess {k} is still answered");
+        }
+        let (status, headers, body) = get("ONEMORE".into(), "198.51.100.1").await;
+        assert_eq!(status, 429, "{body}");
+        let retry: u64 = headers["retry-after"].to_str().unwrap().parse().unwrap();
+        assert!((1..=3).contains(&retry), "{retry}");
+        let (status, _, _) = get(code.clone(), "198.51.100.1").await;
+        assert_eq!(
+            status, 429,
+            "a throttled address waits, even for a real code"
+        );
+
+        // Another client behind the same proxy is not slowed.
+        let (status, _, view) = get(code.clone(), "198.51.100.2").await;
+        assert_eq!(status, 200, "{view}");
+
+        // The WebSocket's participant check is charged the same way.
+        let ip = [("x-forwarded-for", "198.51.100.3")];
+        for _ in 0..BURST as usize {
+            assert_eq!(
+                try_socket_with(&web, "?participant=nobody", &ip)
+                    .await
+                    .err(),
+                Some(401)
+            );
+        }
+        assert_eq!(
+            try_socket_with(&web, &format!("?participant={code}"), &ip)
+                .await
+                .err(),
+            Some(429)
+        );
+        drop(up);
+    });
+}

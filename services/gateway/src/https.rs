@@ -49,6 +49,10 @@ pub async fn serve(
     axum_server::from_tcp(listener.into_std()?)?
         .acceptor(acceptor)
         .handle(handle)
-        .serve(gateway.router().into_make_service())
+        .serve(
+            gateway
+                .router()
+                .into_make_service_with_connect_info::<std::net::SocketAddr>(),
+        )
         .await
 }

@@ -31,9 +31,11 @@ pub mod models;
 pub mod protocol;
 mod session;
 pub mod study;
+pub mod throttle;
 pub mod view;
 
 use std::collections::HashMap;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -57,6 +59,7 @@ use crate::api::ApiError;
 use crate::claims::Claims;
 use crate::guard::Access;
 use crate::login::Logins;
+use crate::throttle::CodeGuesses;
 
 /// WebSocket sessions one gateway holds open at most, by default (each
 /// holds a gRPC stream and about 130 KB).
@@ -82,6 +85,9 @@ pub struct GatewayOptions {
     /// this long is stopped (terminated): a lockstep trial without a human
     /// timeout would otherwise wait for ever. `None`: trials wait.
     pub abandon_after: Option<Duration>,
+    /// The proxies in front of the gateway whose `X-Forwarded-For` names
+    /// the client ([`throttle`]).
+    pub trusted_proxies: Vec<IpAddr>,
 }
 
 impl Default for GatewayOptions {
@@ -92,6 +98,7 @@ impl Default for GatewayOptions {
             logins: None,
             https: false,
             abandon_after: Some(ABANDON_AFTER),
+            trusted_proxies: Vec::new(),
         }
     }
 }
@@ -125,6 +132,8 @@ struct Inner {
     max_sessions: usize,
     logins: Option<Arc<Logins>>,
     https: bool,
+    /// Failed participant code lookups per client address.
+    guesses: Arc<CodeGuesses>,
 }
 
 impl Gateway {
@@ -156,6 +165,7 @@ impl Gateway {
                 max_sessions: options.max_sessions,
                 logins: options.logins.map(Logins::new),
                 https: options.https,
+                guesses: Arc::new(CodeGuesses::new(options.trusted_proxies)),
             }),
         }
     }
@@ -203,6 +213,20 @@ impl Gateway {
                 "/api/v1/studies/{name}/preview",
                 post(study::research::preview),
             )
+            .merge(self.participant_routes())
+            .route("/api/v1/ws", get(session::upgrade))
+            .fallback(api::not_found)
+            .layer(middleware::from_fn_with_state(self.clone(), login::check))
+            .layer(middleware::from_fn_with_state(
+                Arc::clone(&self.inner.access),
+                guard::check,
+            ))
+            .with_state(self.clone())
+    }
+
+    /// A participant's routes, their code lookups throttled per address.
+    fn participant_routes(&self) -> Router<Gateway> {
+        Router::new()
             .route("/api/v1/participants/{code}", get(study::participant::get))
             .route(
                 "/api/v1/participants/{code}/consent",
@@ -224,14 +248,14 @@ impl Gateway {
                 "/api/v1/participants/{code}/trials",
                 get(study::participant::trials),
             )
-            .route("/api/v1/ws", get(session::upgrade))
-            .fallback(api::not_found)
-            .layer(middleware::from_fn_with_state(self.clone(), login::check))
-            .layer(middleware::from_fn_with_state(
-                Arc::clone(&self.inner.access),
-                guard::check,
+            .route_layer(middleware::from_fn_with_state(
+                Arc::clone(&self.inner.guesses),
+                throttle::limit,
             ))
-            .with_state(self.clone())
+    }
+
+    fn guesses(&self) -> &CodeGuesses {
+        &self.inner.guesses
     }
 
     fn orchestrator(&self) -> OrchestratorClient<AuthChannel> {
@@ -373,7 +397,11 @@ pub async fn serve(
             tracing::debug!(error = %e, "cannot set TCP_NODELAY");
         }
     });
-    axum::serve(listener, gateway.router())
+    // Each request knows its peer (the participant code throttle's key).
+    let app = gateway
+        .router()
+        .into_make_service_with_connect_info::<SocketAddr>();
+    axum::serve(listener, app)
         .with_graceful_shutdown(async move {
             shutdown.await;
             stop.send_replace(true);

@@ -85,23 +85,25 @@ fn public(path: &str) -> bool {
 #[derive(Debug, Clone)]
 pub struct ParticipantPage(pub String);
 
-/// The participant code a WebSocket request names, if it is one.
-async fn participant_page(gw: &Gateway, uri: &axum::http::Uri) -> Option<ParticipantPage> {
+/// The participant code a WebSocket request names, if it names one.
+fn participant_code(uri: &axum::http::Uri) -> Option<String> {
     if uri.path() != "/api/v1/ws" {
         return None;
     }
-    let code = uri
-        .query()?
+    uri.query()?
         .split('&')
-        .find_map(|kv| kv.strip_prefix("participant="))?;
-    let known = gw
-        .studies()
+        .find_map(|kv| kv.strip_prefix("participant="))
+        .map(str::to_owned)
+}
+
+/// Whether the studies know participant `code`.
+async fn known(gw: &Gateway, code: &str) -> bool {
+    gw.studies()
         .get_participant(tandem_proto::v1::GetParticipantRequest {
             code: code.to_owned(),
         })
         .await
-        .is_ok();
-    known.then(|| ParticipantPage(code.to_owned()))
+        .is_ok()
 }
 
 /// The role a route needs beyond being logged in.
@@ -143,8 +145,22 @@ pub async fn check(State(gw): State<Gateway>, mut request: Request, next: Next) 
             .into_response();
         }
         request.extensions_mut().insert(caller);
-    } else if let Some(page) = participant_page(&gw, &request.uri().clone()).await {
-        request.extensions_mut().insert(page);
+    } else if let Some(code) = participant_code(request.uri()) {
+        // A code guessed here is charged like one on the participant API.
+        let guesses = gw.guesses();
+        let client = match guesses.admit(&request) {
+            Ok(client) => client,
+            Err(refused) => return refused,
+        };
+        if !known(&gw, &code).await {
+            guesses.not_found(client);
+            return ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "log in first (POST /api/v1/login)",
+            )
+            .into_response();
+        }
+        request.extensions_mut().insert(ParticipantPage(code));
     } else if !public(&path) {
         return ApiError::new(
             StatusCode::UNAUTHORIZED,

@@ -57,6 +57,15 @@ pub struct WebArgs {
     /// WebSocket sessions open at once, at most.
     #[arg(long, default_value_t = MAX_SESSIONS)]
     max_sessions: usize,
+    /// The address of a proxy in front of the web UI (an ingress) whose
+    /// `X-Forwarded-For` names the client: participant code lookups are
+    /// throttled per client address. Repeatable.
+    #[arg(
+        long = "trusted-proxy",
+        env = "TANDEM_TRUSTED_PROXIES",
+        value_delimiter = ','
+    )]
+    trusted_proxies: Vec<std::net::IpAddr>,
     /// Seconds a trial waits for its operator's page to come back after it
     /// closed before the web UI stops the trial (0: it waits for ever).
     #[arg(long, default_value_t = ABANDON_AFTER.as_secs())]
@@ -116,6 +125,7 @@ impl WebArgs {
             https: false,
             abandon_after: (self.abandon_after > 0)
                 .then(|| Duration::from_secs(self.abandon_after)),
+            trusted_proxies: self.trusted_proxies.clone(),
         }
     }
 }
