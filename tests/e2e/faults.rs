@@ -311,5 +311,9 @@ fn a_job_a_killed_trainer_left_running_fails_with_the_reason() {
         let last = stream.message().await.unwrap().expect("its last progress");
         assert!(last.step > 0, "{last:?}");
         assert_eq!(last.total_steps, 100_000_000);
+        // That one message carries the final state, and the stream ends
+        // cleanly: no extra 0/0 report.
+        assert_eq!(last.state(), v1::JobState::Failed, "{last:?}");
+        assert_eq!(stream.message().await.unwrap(), None);
     });
 }
