@@ -138,6 +138,17 @@ fn code(status: &tonic::Status) -> Option<String> {
     Some(format!("{:?}", status.code()))
 }
 
+/// The next message of `stream`, or how it broke: its gRPC code, a stall
+/// past [`STALLED`], or an end before the trial's.
+async fn next<T>(stream: &mut tonic::Streaming<T>) -> Result<T, String> {
+    match tokio::time::timeout(STALLED, stream.next()).await {
+        Err(_) => Err("Stalled".into()),
+        Ok(None) => Err("EndedWithoutEnd".into()),
+        Ok(Some(Err(status))) => Err(format!("{:?}", status.code())),
+        Ok(Some(Ok(message))) => Ok(message),
+    }
+}
+
 /// Plays the trial as its client actor, cycling through the four moves.
 async fn play(
     c: &mut OrchestratorClient<AuthChannel>,
@@ -158,11 +169,9 @@ async fn play(
         Err(status) => return code(&status),
     };
     loop {
-        let frame = match tokio::time::timeout(STALLED, frames.next()).await {
-            Err(_) => return Some("Stalled".into()),
-            Ok(None) => return Some("EndedWithoutEnd".into()),
-            Ok(Some(Err(status))) => return code(&status),
-            Ok(Some(Ok(frame))) => frame,
+        let frame = match next(&mut frames).await {
+            Ok(frame) => frame,
+            Err(broke) => return Some(broke),
         };
         match frame.kind {
             Some(join_trial_response::Kind::Observation(o)) => {
@@ -204,11 +213,9 @@ async fn watch(
         Err(status) => return code(&status),
     };
     loop {
-        let event = match tokio::time::timeout(STALLED, events.next()).await {
-            Err(_) => return Some("Stalled".into()),
-            Ok(None) => return Some("EndedWithoutEnd".into()),
-            Ok(Some(Err(status))) => return code(&status),
-            Ok(Some(Ok(event))) => event,
+        let event = match next(&mut events).await {
+            Ok(event) => event,
+            Err(broke) => return Some(broke),
         };
         match event.kind {
             Some(trial_event::Kind::Step(s)) => seen.streamed = s.step + 1,
