@@ -203,10 +203,12 @@ async fn suite(store: &Datastore) {
     assert_eq!(interrupted, ["a", "c"]);
     store.interrupt(&interrupted, 7_000).await.unwrap();
     let c = store.trial("c").await.unwrap();
+    // Never before a step it holds: "c"'s last is stamped 1_000_002.
     assert_eq!(
         (c.ended_us, c.outcome.as_deref()),
-        (Some(7_000), Some("interrupted"))
+        (Some(1_000_002), Some("interrupted"))
     );
+    assert_eq!(store.trial("a").await.unwrap().ended_us, Some(7_000));
     // Steps 0, 1, 2: humans -1, 1, 2 against the agent's 2; options on
     // steps 0 and 2 (1.25 + 4 and 3.25 + 4 s).
     let m = c.metrics.unwrap();
@@ -233,8 +235,8 @@ async fn suite(store: &Datastore) {
     assert_eq!(store.trial("a").await.unwrap().metrics.unwrap().steps, 0);
     assert!(store.open_trials().await.unwrap().is_empty());
     // Marking an ended trial again keeps its end.
-    store.interrupt(&["c".to_owned()], 8_000).await.unwrap();
-    assert_eq!(store.trial("c").await.unwrap().ended_us, Some(7_000));
+    store.interrupt(&["c".to_owned()], 2_000_000).await.unwrap();
+    assert_eq!(store.trial("c").await.unwrap().ended_us, Some(1_000_002));
 }
 
 #[tokio::test]
@@ -642,10 +644,21 @@ async fn leases(url: &str) {
         a.claim(&claim(None, long)).await.unwrap_err(),
         DatastoreError::Held(_)
     ));
+    // Its step is stamped a minute ahead of the sweeper's clock (as one
+    // committed while the sweeper's transaction waited on the fence is
+    // stamped after the sweeper read its clock).
+    let ahead = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_micros() as i64
+        + 60_000_000;
     r1.store()
         .write(
             &[trial("r1.t", "shared", "medium", 1)],
-            &[step("r1.t", 0)],
+            &[StepRow {
+                time_us: ahead,
+                ..step("r1.t", 0)
+            }],
             &[],
         )
         .await
@@ -665,6 +678,7 @@ async fn leases(url: &str) {
     assert_eq!(r2.keep().await.unwrap(), ["r1.t"]);
     let t = b.trial("r1.t").await.unwrap();
     assert_eq!(t.outcome.as_deref(), Some("interrupted"));
+    assert_eq!(t.ended_us, Some(ahead), "not before the step it holds");
     assert_eq!(b.open_trials().await.unwrap(), ["r2.t"]);
 
     // Back, r1 is refused by the database, writes and renewal alike.

@@ -227,8 +227,9 @@ impl Datastore {
     }
 
     /// Ends trials `ids` — their orchestrator stopped without ending them —
-    /// as `interrupted` at `ended_us`, with the metrics of the steps they
-    /// kept; one already ended keeps its end.
+    /// as `interrupted` at `ended_us` (or at a trial's last step, when that
+    /// is later), with the metrics of the steps they kept; one already
+    /// ended keeps its end.
     ///
     /// # Errors
     /// The database's error.
@@ -382,6 +383,12 @@ pub(super) async fn interrupt_on(
             .fetch_all(&mut *conn)
             .await?;
         let steps = rows.iter().map(step_from).collect::<Result<Vec<_>, _>>()?;
+        // Never before its last recorded step: the interrupter's clock was
+        // read before its transaction could wait out the owner's last
+        // batch (the fence lets that one commit first), and a trial does
+        // not end before a step it holds.
+        let last = steps.iter().map(|s| s.time_us).max();
+        let ended_us = last.map_or(ended_us, |last| last.max(ended_us));
         sqlx::query(
             "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4, \
              end_epoch = $5, ends = ends + 1 WHERE id = $6 AND ended_us IS NULL",
