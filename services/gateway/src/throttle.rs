@@ -1,8 +1,9 @@
 //! Participant codes are a participant link's only credential (49.5 bits),
 //! so guessing them is slowed down: each client address may look up
-//! [`BURST`] codes that do not exist, then one every [`REFILL`]; past that
-//! its lookups are answered 429 with `Retry-After` until it has earned
-//! another. Only failed lookups count, so a lab whose participants share
+//! [`BURST`] codes that do not exist — on the participant API ([`limit`])
+//! or as a WebSocket's `?participant=` (the login check) — then one every
+//! [`REFILL`]; past that its lookups are answered 429 with `Retry-After`
+//! until it has earned another. Only failed lookups count, so a lab whose participants share
 //! one address (a NAT, a classroom) is never slowed by their own pages.
 //!
 //! The client address is the connection's peer, or, when the peer is one of

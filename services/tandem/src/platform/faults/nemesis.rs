@@ -93,7 +93,9 @@ impl Slot {
                 .arg("--cache")
                 .arg(&self.cache)
                 .stdout(Stdio::piped())
-                .stderr(log);
+                .stderr(log)
+                // The log is a file: no colours in it.
+                .env("NO_COLOR", "1");
             if let Some(name) = &self.name {
                 command
                     .args(["--replica", name, "--lease-seconds"])
