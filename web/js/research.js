@@ -99,9 +99,7 @@ export const Research = {
     this.source = src;
     src.addEventListener("progress", (e) => {
       const p = JSON.parse(e.data);
-      // The closing message repeats the last update with the final state.
-      const last = reward[reward.length - 1];
-      if ((p.step === 0 && p.total_steps === 0) || (last && last[0] === p.step)) return;
+      if (p.step === 0 && p.total_steps === 0) return; // the closing state message
       reward.push([p.step, p.mean_reward]);
       spr.push([p.step, p.spr]);
       drawCurve($("curve-reward"), reward, "#1d6fa5");

@@ -56,29 +56,26 @@ impl Trainer for TrainerService {
         let mut changed = handle.subscribe();
         tokio::spawn(async move {
             let mut next = 0;
-            // The last report sent, repeated with the final state when the
-            // job ends after it.
-            let mut sent: Option<JobProgress> = None;
             loop {
                 changed.borrow_and_update();
                 let (mut curve, over) = handle.curve_since(next);
                 next += curve.len();
                 if over {
                     // The last message carries the final state: the last
-                    // report itself when one is pending, else the one sent
-                    // before (a state alone for a job that never reported).
-                    let state = handle.job().state;
+                    // report itself when it is still to be sent (a job
+                    // watched after its end, or after a trainer restart),
+                    // else the state alone.
+                    let job = handle.job();
                     match curve.last_mut() {
-                        Some(last) => last.state = state,
+                        Some(last) => last.state = job.state,
                         None => curve.push(JobProgress {
-                            job_id: handle.job().id,
-                            state,
-                            ..sent.take().unwrap_or_default()
+                            job_id: job.id,
+                            state: job.state,
+                            ..JobProgress::default()
                         }),
                     }
                 }
                 for p in curve {
-                    sent = Some(p.clone());
                     if tx.send(Ok(p)).await.is_err() {
                         return;
                     }
