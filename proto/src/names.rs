@@ -43,6 +43,7 @@ wire_enum! {
     ParticipantStage => "PARTICIPANT_STAGE_" [Unspecified, Consent, Practice, Block, Questionnaire, Finished, Withdrawn],
     ItemKind => "ITEM_KIND_" [Unspecified, Scale, Text, Choice, Choices],
     ExportFormat => "EXPORT_FORMAT_" [Unspecified, Csv, Jsonl],
+    VersionEventKind => "VERSION_EVENT_KIND_" [Unspecified, Published, Promoted, Forced, Refused, RolledBack],
 }
 
 /// The short name of `value` (empty for `*_UNSPECIFIED`).
@@ -100,6 +101,7 @@ mod tests {
         round_trip::<v1::TrialKind>();
         round_trip::<v1::Stage>();
         round_trip::<v1::JobState>();
+        round_trip::<v1::VersionEventKind>();
     }
 
     #[test]

@@ -425,9 +425,14 @@ class Models(_Part):
         (dest / "model.safetensors").write_bytes(bytes(weights))
         return dest
 
-    def promote(self, name: str, version: int) -> v1.ModelVersion:
-        """Makes a version live."""
-        return self._unary("Promote", v1.PromoteRequest(name=name, version=version))
+    def promote(self, name: str, version: int, force: bool = False) -> v1.ModelVersion:
+        """Makes a version live if it passes the gate a job's candidate
+        passes (scored beside the live version, it must beat it); a refusal
+        raises FAILED_PRECONDITION with the verdict. ``force`` skips the
+        gate, and the version's history records who did."""
+        return self._unary(
+            "Promote", v1.PromoteRequest(name=name, version=version, force=force)
+        )
 
     def rollback(self, name: str) -> v1.ModelVersion:
         """Makes the previously live version live again."""

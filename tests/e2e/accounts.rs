@@ -38,7 +38,8 @@ pub async fn login_cookie(web: &str, token: &str) -> String {
 }
 
 /// Publishes an untrained Stage I net (seed 7) as the next `pretrain`
-/// version, with an admin's `token`, made live when `promote`.
+/// version, with an admin's `token`, made live when `promote` (forced: it
+/// would not pass the gate).
 pub async fn publish_untrained(addr: &str, token: &str, promote: bool) {
     let untrained = TempDir::new().unwrap();
     let net = ActorCritic::new(
@@ -57,7 +58,7 @@ pub async fn publish_untrained(addr: &str, token: &str, promote: bool) {
     let dir = untrained.path().to_str().unwrap();
     let mut args = vec!["model", "publish", "pretrain", dir, "--token", token];
     if promote {
-        args.push("--promote");
+        args.extend(["--promote", "--force"]);
     }
     let out = cli(addr, &args).await;
     assert!(out.status.success(), "{out:?}");

@@ -1,7 +1,9 @@
 //! The research page's models in headless Chromium, with logins (issue 15,
 //! defect 8): an admin promotes a candidate from the page and rolls it
 //! back; a researcher sees the same table without the buttons, and the
-//! gateway refuses the call.
+//! gateway refuses the call. A promotion passes the gate (issue 33,
+//! finding 4): the page's Promote of a worse model is refused with the
+//! verdict, and Force makes it live with the admin's name in its history.
 
 use serde_json::json;
 use tandem_proto::v1;
@@ -69,16 +71,52 @@ fn an_admin_promotes_and_rolls_back_a_model_from_the_research_page() {
         assert_eq!(status, 403, "{body}");
         assert_eq!(live(&mut registry).await, 1);
 
-        // An admin promotes it from the page, then rolls it back.
+        // An admin's Promote: the untrained net does not beat the shipped
+        // one, so the gate refuses it and the row's history says so.
         b.click("logout").await;
         b.until("!document.getElementById('view-login').hidden")
             .await;
         research_as(&b, &web, &root).await;
-        // Row 2's button promotes it, then (live) rolls the name back.
-        press_row(&b, "2", "2").await;
+        press(&b, "2", "Promote").await;
+        b.until(&format!(
+            "{}.querySelector('.history').textContent.startsWith('refused by root via ')",
+            row("2")
+        ))
+        .await;
+        let verdict = b
+            .eval(&format!(
+                "{}.querySelector('.verdict').textContent",
+                row("2")
+            ))
+            .await;
+        assert!(
+            verdict
+                .as_str()
+                .unwrap()
+                .contains("does not beat pretrain:1"),
+            "{verdict}"
+        );
+        assert_eq!(live(&mut registry).await, 1);
+        // Force makes it live, recorded as the admin's; then (live) the
+        // row's button rolls the name back.
+        press(&b, "2", "Force").await;
+        b.until(&format!("{}.classList.contains('live')", row("2")))
+            .await;
         assert_eq!(live(&mut registry).await, 2);
+        let history = b
+            .eval(&format!(
+                "{}.querySelector('.history').textContent",
+                row("2")
+            ))
+            .await;
+        assert!(
+            history.as_str().unwrap().starts_with("forced by root via "),
+            "{history}"
+        );
         b.screenshot("models-promoted").await;
-        press_row(&b, "2", "1").await;
+        press(&b, "2", "Roll back to v1").await;
+        b.until(&format!("{}.classList.contains('live')", row("1")))
+            .await;
         assert_eq!(live(&mut registry).await, 1);
         b.close().await;
         up.stop().await;
@@ -90,14 +128,16 @@ fn row(version: &str) -> String {
     format!("document.querySelector('#model-table tr[data-version=\"pretrain:{version}\"]')")
 }
 
-/// Clicks the button of `version`'s row and waits until `then_live`'s row
-/// is the live one.
-async fn press_row(b: &Browser, version: &str, then_live: &str) {
-    b.eval(&format!(
-        "({}.querySelector('button').click(), true)",
+/// Clicks the button labelled `label` in `version`'s row.
+async fn press(b: &Browser, version: &str, label: &str) {
+    b.until(&format!(
+        "[...{}.querySelectorAll('button')].some((x) => x.textContent === '{label}')",
         row(version)
     ))
     .await;
-    b.until(&format!("{}.classList.contains('live')", row(then_live)))
-        .await;
+    b.eval(&format!(
+        "([...{}.querySelectorAll('button')].find((x) => x.textContent === '{label}').click(), true)",
+        row(version)
+    ))
+    .await;
 }

@@ -446,7 +446,9 @@ async fn publish(channel: &Channel, name: &str, dir: &str) -> u32 {
     let dir = std::path::Path::new(SHIPPED).join(dir);
     let open = authed(channel.clone(), Bearer::default());
     let mut registry = ModelRegistryClient::new(open);
-    let published = tandem_registry::publish(&mut registry, name, &dir, true).await;
+    // The same weights do not beat the live version: forced past the gate.
+    let live = tandem_registry::GoLive::Forced;
+    let published = tandem_registry::publish(&mut registry, name, &dir, live).await;
     published.unwrap().version
 }
 
@@ -501,8 +503,21 @@ fn the_cli_publishes_a_checkpoint_and_lists_it() {
                 .collect::<Vec<_>>()
         };
         assert_eq!(listed().await, [(1, true), (2, false)]);
+        // The same weights do not beat shared:1 on the Stage III gate: the
+        // promotion is refused with the verdict; --force passes.
+        let out = cli(&p.addr, &["model", "promote", "shared:2"]).await;
+        assert!(!out.status.success(), "{out:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            said.contains("mean_return") && said.contains("does not beat shared:1"),
+            "{said}"
+        );
+        assert_eq!(listed().await, [(1, true), (2, false)]);
         for (args, live) in [
-            (&["model", "promote", "shared:2", "--json"][..], 2),
+            (
+                &["model", "promote", "shared:2", "--force", "--json"][..],
+                2,
+            ),
             (&["model", "rollback", "shared", "--json"][..], 1),
         ] {
             let out = cli(&p.addr, args).await;
@@ -1098,6 +1113,7 @@ fn services_run_as_separate_processes_and_the_cvae_job_pulls_trials_over_grpc() 
                 .promote(v1::PromoteRequest {
                     name: "cvae".into(),
                     version: 2,
+                    force: true,
                 })
                 .await
                 .unwrap();

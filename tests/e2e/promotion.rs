@@ -2,7 +2,9 @@
 //! the research page scored success 0.035 and the live agent used it at
 //! once). A job's model is a candidate; it goes live only when it beats the
 //! live version on the job's own evaluation, or when an admin promotes it;
-//! the page shows the candidate's numbers first.
+//! the page shows the candidate's numbers first. An admin's promotion passes
+//! the same gate unless forced, and the version's history records who
+//! forced it (issue 33, finding 4).
 
 use serde_json::json;
 use tandem_proto::v1::agent_client::AgentClient;
@@ -50,6 +52,36 @@ async fn agent_pretrain(agent: &mut AgentClient<AuthChannel>) -> String {
         .unwrap()
         .into_inner()
         .version
+}
+
+/// `pretrain:VERSION`'s history as `tandem model list --json` shows it:
+/// each entry's kind and who made it.
+async fn history_of(addr: &str, token: &str, version: u64) -> Vec<(String, String)> {
+    let out = cli(
+        addr,
+        &[
+            "model", "list", "--name", "pretrain", "--json", "--token", token,
+        ],
+    )
+    .await;
+    assert!(out.status.success(), "{out:?}");
+    let listed = String::from_utf8_lossy(&out.stdout);
+    let line = listed
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .find(|v| v["version"] == version)
+        .unwrap_or_else(|| panic!("pretrain:{version} in {listed}"));
+    line["history"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["kind"].as_str().unwrap().to_owned(),
+                e["by"].as_str().unwrap().to_owned(),
+            )
+        })
+        .collect()
 }
 
 #[test]
@@ -110,15 +142,35 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
             job.metrics.get("success_rate").copied()
         );
 
-        // A researcher may not promote; an admin promotes and rolls back.
+        // A researcher may not promote. An admin's promotion passes the
+        // gate: the candidate does not beat pretrain:1, so it is refused
+        // with the verdict; forced, it goes live, and its history says who.
         let promote = ["model", "promote", "pretrain:2", "--json"];
         let out = cli(&up.addr, &[&promote[..], &["--token", &rex]].concat()).await;
         assert!(!out.status.success(), "{out:?}");
         let said = String::from_utf8_lossy(&out.stderr);
         assert!(said.contains("admin"), "{said}");
         let out = cli(&up.addr, &[&promote[..], &["--token", &root]].concat()).await;
+        assert!(!out.status.success(), "{out:?}");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            said.contains("does not beat pretrain:1") && said.contains("force"),
+            "{said}"
+        );
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:1");
+        let forced = [&promote[..], &["--force", "--token", &root]].concat();
+        let out = cli(&up.addr, &forced).await;
         assert!(out.status.success(), "{out:?}");
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:2");
+        let history = history_of(&up.addr, &root, 2).await;
+        assert_eq!(
+            history,
+            [
+                ("published".to_owned(), format!("job {}", job.id)),
+                ("refused".to_owned(), "root".to_owned()),
+                ("forced".to_owned(), "root".to_owned()),
+            ]
+        );
         let out = cli(
             &up.addr,
             &["model", "rollback", "pretrain", "--token", &root],
@@ -137,6 +189,24 @@ fn a_jobs_model_goes_live_only_when_it_beats_the_live_one_or_an_admin_promotes_i
         assert!(gate.candidate > gate.live, "{gate:?}");
         assert_eq!(job.model_version, "pretrain:4");
         assert_eq!(agent_pretrain(&mut agent).await, "pretrain:4");
+
+        // With the untrained net live again, the first candidate beats it:
+        // the admin's promotion passes the gate without --force.
+        let out = cli(
+            &up.addr,
+            &["model", "rollback", "pretrain", "--token", &root],
+        )
+        .await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:3");
+        let out = cli(&up.addr, &[&promote[..], &["--token", &root]].concat()).await;
+        assert!(out.status.success(), "{out:?}");
+        assert_eq!(agent_pretrain(&mut agent).await, "pretrain:2");
+        let history = history_of(&up.addr, &root, 2).await;
+        assert_eq!(
+            history.last().unwrap(),
+            &("promoted".to_owned(), "root".to_owned())
+        );
         up.stop().await;
     });
 }

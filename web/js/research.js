@@ -34,13 +34,18 @@ export const Research = {
     try {
       const { models } = await api("/api/v1/models");
       fillTable("model-table", models, (tr, m) => {
+        // The latest gate that scored it: a promotion's, else its job's.
+        const scored = m.history.filter((e) => e.kind === "promoted" || e.kind === "refused").pop();
         const gate = m.evaluation;
+        const last = m.history[m.history.length - 1];
         const cells = [`${m.name}:${m.version}`, m.kind, m.live ? "live" : "candidate",
-          gate ? `${gate.metric}: ${gate.verdict}` : "—",
+          scored && scored.verdict ? scored.verdict : gate ? `${gate.metric}: ${gate.verdict}` : "—",
           gate ? fmt(gate.candidate, 3) : "—",
-          gate && gate.live_version ? `${fmt(gate.live, 3)} (v${gate.live_version})` : "—"];
+          gate && gate.live_version ? `${fmt(gate.live, 3)} (v${gate.live_version})` : "—",
+          last ? `${last.kind.replace("_", " ")} by ${last.by || "—"}` : "—"];
         cells.forEach((c, i) => { const td = tr.insertCell(); td.textContent = c; if (i === 4 || i === 5) td.className = "num"; });
         tr.cells[3].className = "verdict";
+        tr.cells[6].className = "history";
         const metrics = tr.insertCell(); metrics.className = "metrics";
         metrics.appendChild(metricList(m.metrics));
         tr.dataset.version = `${m.name}:${m.version}`;
@@ -48,8 +53,15 @@ export const Research = {
         const act = tr.insertCell();
         if (!this.admin) return;
         const done = () => this.models();
-        const failed = (e) => toast(e.message);
-        if (!m.live) act.appendChild(button("Promote", () => api(`/api/v1/models/${m.name}/promote`, { version: m.version }).then(done, failed)));
+        // A refusal is in the version's history too: show it there.
+        const failed = (e) => { toast(e.message); this.models(); };
+        const promote = (force) => api(`/api/v1/models/${m.name}/promote`, { version: m.version, force }).then(done, failed);
+        if (!m.live) {
+          // Promote passes the gate a job's candidate passes; Force skips it
+          // (recorded with who did it).
+          act.appendChild(button("Promote", () => promote(false)));
+          act.appendChild(button("Force", () => promote(true), "secondary"));
+        }
         // Only where a version was live before this one: else the registry refuses.
         else if (m.rollback_to) act.appendChild(button(`Roll back to v${m.rollback_to}`, () => api(`/api/v1/models/${m.name}/rollback`, {}).then(done, failed), "secondary"));
       });

@@ -13,7 +13,7 @@ use tandem_proto::action_index;
 use tandem_proto::v1::agent_client::AgentClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{DecideRequest, InfoRequest, PrepareRequest};
-use tandem_registry::{Registry, follow_into, publish};
+use tandem_registry::{GoLive, Registry, RegistryService, follow_into, publish};
 use tandem_serving::auth::{Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -56,7 +56,11 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let registry_addr = listener.local_addr().unwrap();
     let pending = std::future::pending();
-    tokio::spawn(tandem_registry::serve(listener, registry, pending));
+    tokio::spawn(tandem_registry::serve(
+        listener,
+        RegistryService::new(registry, None),
+        pending,
+    ));
     let mut registry = ModelRegistryClient::new(
         connect(format!("http://{registry_addr}"), Bearer::default())
             .await
@@ -92,7 +96,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         Policy::load,
     ));
     assert_eq!(
-        publish(&mut registry, "pretrain", &asset("pretrain"), false)
+        publish(&mut registry, "pretrain", &asset("pretrain"), GoLive::No)
             .await
             .unwrap()
             .version,
@@ -193,7 +197,7 @@ async fn the_agent_decides_batches_and_hot_swaps_without_a_restart() {
         Default::default(),
     )
     .unwrap();
-    let v = publish(&mut registry, "pretrain", other.path(), true)
+    let v = publish(&mut registry, "pretrain", other.path(), GoLive::Forced)
         .await
         .unwrap();
     assert_eq!(v.version, 2);

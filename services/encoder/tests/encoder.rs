@@ -11,7 +11,7 @@ use tandem_proto::action_from_index;
 use tandem_proto::v1::encoder_client::EncoderClient;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{EncodeRequest, HistoryStep, InfoRequest};
-use tandem_registry::{Publication, Registry, follow_into};
+use tandem_registry::{Approval, Publication, Registry, RegistryService, follow_into};
 use tandem_serving::auth::{Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -42,7 +42,7 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
     let pending = std::future::pending();
     tokio::spawn(tandem_registry::serve(
         listener,
-        Arc::clone(&registry),
+        RegistryService::new(Arc::clone(&registry), None),
         pending,
     ));
     let client = ModelRegistryClient::new(
@@ -195,7 +195,9 @@ async fn the_encoder_matches_the_cvae_and_follows_the_registry() {
     registry
         .publish_dir("cvae", &asset("cvae"), Publication::default())
         .unwrap();
-    registry.promote("cvae", 2).unwrap();
+    registry
+        .promote("cvae", 2, "test", Approval::Forced)
+        .unwrap();
     wait_for(&mut encoder, "cvae:2").await;
 }
 

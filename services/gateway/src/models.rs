@@ -6,11 +6,12 @@
 
 use std::collections::BTreeMap;
 
-use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Path, State};
+use axum::{Extension, Json};
 use serde::Serialize;
 use tandem_proto::v1;
+use tandem_serving::auth::{Caller, on_behalf_of};
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -35,6 +36,38 @@ pub struct ModelView {
     pub metrics: BTreeMap<String, f64>,
     /// Its job's gate, for a job's model.
     pub evaluation: Option<v1::Evaluation>,
+    /// What happened to it, oldest first (who published, promoted, forced,
+    /// rolled it back, or had a promotion refused).
+    pub history: Vec<EventView>,
+}
+
+/// One entry of a version's history as the page shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EventView {
+    /// `published`, `promoted`, `forced`, `refused` or `rolled_back`.
+    pub kind: String,
+    /// Who: a token's name, `PERSON via TOKEN` (the page's logged-in
+    /// person, through the gateway's token), `job ID`, or `anonymous
+    /// (ADDRESS)`.
+    pub by: String,
+    /// Milliseconds since the Unix epoch.
+    pub at_ms: i64,
+    /// The gate's verdict, where one ran.
+    pub verdict: Option<String>,
+}
+
+impl EventView {
+    fn new(e: &v1::VersionEvent) -> Self {
+        Self {
+            kind: tandem_proto::names::name(e.kind()),
+            by: e.by.clone(),
+            at_ms: e
+                .at
+                .as_ref()
+                .map_or(0, tandem_proto::wire::millis_of_timestamp),
+            verdict: e.evaluation.as_ref().map(|g| g.verdict.clone()),
+        }
+    }
 }
 
 impl ModelView {
@@ -55,8 +88,19 @@ impl ModelView {
                 .map_or(0, tandem_proto::wire::millis_of_timestamp),
             metrics,
             evaluation: v.evaluation.clone(),
+            history: v.history.iter().map(EventView::new).collect(),
         }
     }
+}
+
+/// `message` as a call made for the page's logged-in `caller` (none without
+/// logins), so the version's history names them.
+fn for_caller<T>(message: T, caller: Option<&Caller>) -> tonic::Request<T> {
+    let mut request = tonic::Request::new(message);
+    if let Some(caller) = caller {
+        on_behalf_of(&mut request, &caller.name);
+    }
+    request
 }
 
 /// `GET /api/v1/models`: every version, by name, newest first.
@@ -79,19 +123,29 @@ pub async fn list_models(
 pub struct PromoteBody {
     /// The version to make live.
     pub version: u32,
+    /// Past the gate (recorded in the version's history).
+    #[serde(default)]
+    pub force: bool,
 }
 
-/// `POST /api/v1/models/{name}/promote` `{"version"}`: makes that version
-/// `NAME@live`; the version now live.
+/// `POST /api/v1/models/{name}/promote` `{"version", "force"?}`: makes that
+/// version `NAME@live` if it passes the gate (or `force`); the version now
+/// live. A refusal is a 409 with the gate's verdict.
 pub async fn promote(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     Path(name): Path<String>,
     body: Result<Json<PromoteBody>, JsonRejection>,
 ) -> Result<Json<ModelView>, ApiError> {
-    let Json(PromoteBody { version }) = body?;
+    let Json(PromoteBody { version, force }) = body?;
+    let request = v1::PromoteRequest {
+        name,
+        version,
+        force,
+    };
     let live = gw
         .registry()?
-        .promote(v1::PromoteRequest { name, version })
+        .promote(for_caller(request, caller.as_deref()))
         .await?
         .into_inner();
     Ok(Json(ModelView::new(&live)))
@@ -101,11 +155,13 @@ pub async fn promote(
 /// current one live again; the version now live.
 pub async fn rollback(
     State(gw): State<Gateway>,
+    caller: Option<Extension<Caller>>,
     Path(name): Path<String>,
 ) -> Result<Json<ModelView>, ApiError> {
+    let request = v1::RollbackRequest { name };
     let live = gw
         .registry()?
-        .rollback(v1::RollbackRequest { name })
+        .rollback(for_caller(request, caller.as_deref()))
         .await?
         .into_inner();
     Ok(Json(ModelView::new(&live)))
@@ -131,10 +187,19 @@ mod tests {
                 promoted: false,
                 verdict: "does not beat".into(),
             }),
+            history: vec![v1::VersionEvent {
+                kind: v1::VersionEventKind::Forced.into(),
+                by: "root".into(),
+                ..v1::VersionEvent::default()
+            }],
             ..v1::ModelVersion::default()
         };
         let view = ModelView::new(&v);
         assert_eq!(view.metrics["success_rate"], 0.035);
+        assert_eq!(
+            (view.history[0].kind.as_str(), view.history[0].by.as_str()),
+            ("forced", "root")
+        );
         let gate = view.evaluation.unwrap();
         assert_eq!(
             (gate.live_version, gate.live, gate.promoted),

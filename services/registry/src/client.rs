@@ -29,6 +29,7 @@ pub fn checkpoint_chunks(
         manifest_json: std::fs::read_to_string(dir.join(MANIFEST_FILE))?,
         version: 0,
         promote: false,
+        force: false,
     };
     let weights = std::fs::read(dir.join(WEIGHTS_FILE))?;
     let data = weights
@@ -40,9 +41,21 @@ pub fn checkpoint_chunks(
         .collect())
 }
 
+/// Whether a publication asks to go live.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum GoLive {
+    /// A candidate (live only as the name's first version).
+    #[default]
+    No,
+    /// Live if it passes the gate, as a promotion does.
+    IfItBeatsLive,
+    /// Live past the gate (recorded in its history).
+    Forced,
+}
+
 /// Publishes the checkpoint in `dir` (`manifest.json`, `model.safetensors`)
-/// as the next version of `name`: live at once if `promote`, else a
-/// candidate (unless it is the name's first version).
+/// as the next version of `name`, going live as `live` asks (a name's first
+/// version always does).
 ///
 /// # Errors
 /// INVALID_ARGUMENT if the directory cannot be read; else the registry's
@@ -51,7 +64,7 @@ pub async fn publish(
     client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     dir: &Path,
-    promote: bool,
+    live: GoLive,
 ) -> Result<ModelVersion, Status> {
     let mut chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|e| {
         Status::invalid_argument(format!(
@@ -63,7 +76,8 @@ pub async fn publish(
         kind: Some(Kind::Header(header)),
     }) = chunks.first_mut()
     {
-        header.promote = promote;
+        header.promote = live != GoLive::No;
+        header.force = live == GoLive::Forced;
     }
     Ok(client
         .publish(tokio_stream::iter(chunks))

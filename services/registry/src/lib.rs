@@ -10,20 +10,26 @@
 //! Each name has one live version, `NAME@live` (`ROOT/NAME/live.json`), the
 //! one served; a job's model is published as a candidate and goes live only
 //! if it beat the live version on the job's evaluation, or when an admin
-//! promotes it. Subscribers (the agent, the encoder, the orchestrator's
+//! promotes it (a promotion passes the same gate unless forced, and each
+//! version keeps a history of who published, promoted, forced or rolled it
+//! back). Subscribers (the agent, the encoder, the orchestrator's
 //! surrogate) hear of each version as it goes live.
 
 mod client;
+mod history;
 mod live;
 mod service;
 mod slot;
 mod store;
 mod upload;
 
-pub use client::{checkpoint_chunks, fetch, follow, publish};
+pub use client::{GoLive, checkpoint_chunks, fetch, follow, publish};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
-pub use store::{MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError, valid_name};
+pub use store::{
+    Approval, Candidacy, Gate, MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError,
+    valid_name,
+};
 pub use upload::{Spooled, Upload};
 
 /// A model label split: `name` (its live version: `None`) or `name:N`;

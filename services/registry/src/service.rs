@@ -10,6 +10,7 @@ use tandem_proto::v1::{
     GetModelRequest, ListModelsRequest, ListModelsResponse, ModelChunk, ModelHeader, ModelVersion,
     PromoteRequest, RollbackRequest, WatchVersionsRequest,
 };
+use tandem_serving::auth::acting_person;
 use tandem_serving::{BoxStream, standard_routes};
 use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
@@ -19,7 +20,7 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::store::{Promotion, Publication, Registry, RegistryError, check_header};
+use super::store::{Approval, Gate, Promotion, Publication, Registry, RegistryError, check_header};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;
@@ -32,9 +33,10 @@ impl From<RegistryError> for Status {
             }
             RegistryError::TooLarge => Status::resource_exhausted(e.to_string()),
             RegistryError::NotFound { .. } => Status::not_found(e.to_string()),
-            RegistryError::NoEarlierVersion { .. } | RegistryError::OtherKind { .. } => {
-                Status::failed_precondition(e.to_string())
-            }
+            RegistryError::NoEarlierVersion { .. }
+            | RegistryError::OtherKind { .. }
+            | RegistryError::Refused { .. } => Status::failed_precondition(e.to_string()),
+            RegistryError::Moved { .. } => Status::aborted(e.to_string()),
             RegistryError::Io { .. } => {
                 tracing::error!(error = %e, "registry I/O");
                 Status::internal("the registry could not access its files")
@@ -51,32 +53,76 @@ pub const MAX_UPLOADS: usize = 2;
 #[derive(Debug, Clone)]
 pub struct RegistryService {
     registry: Arc<Registry>,
+    gate: Option<Arc<dyn Gate>>,
     uploads: Arc<Semaphore>,
 }
 
 impl RegistryService {
-    /// Serves `registry`.
-    pub fn new(registry: Arc<Registry>) -> Self {
+    /// Serves `registry`; promotions pass `gate` (without one, only a
+    /// forced promotion moves an alias).
+    pub fn new(registry: Arc<Registry>, gate: Option<Arc<dyn Gate>>) -> Self {
         Self {
             registry,
+            gate,
             uploads: Arc::new(Semaphore::new(MAX_UPLOADS)),
         }
     }
+
+    /// The service for a server's routes.
+    pub fn into_server(self) -> ModelRegistryServer<Self> {
+        ModelRegistryServer::new(self)
+    }
+
+    /// Makes `name:version` live if the gate lets it (or `force`), as
+    /// `by`.
+    async fn promote_as(
+        &self,
+        name: String,
+        version: u32,
+        force: bool,
+        by: String,
+    ) -> Result<ModelVersion, Status> {
+        let registry = Arc::clone(&self.registry);
+        let gate = self.gate.clone();
+        let moved = tokio::task::spawn_blocking(move || {
+            let approval = if force {
+                Approval::Forced
+            } else {
+                let gate = gate.ok_or_else(|| {
+                    Status::failed_precondition(
+                        "this registry has no gate to score a version with; force the promotion to make it live anyway",
+                    )
+                })?;
+                let candidacy = registry.candidacy(&name, version)?;
+                if candidacy.version.live {
+                    return Ok(candidacy.version);
+                }
+                Approval::Gate(gate.evaluate(&candidacy))
+            };
+            Ok(registry.promote(&name, version, &by, approval)?)
+        })
+        .await
+        .map_err(|e| Status::internal(format!("promoting failed: {e}")))?;
+        if let Ok(v) = &moved {
+            tracing::info!(name = %v.name, version = v.version, force, "promoted");
+        }
+        moved
+    }
 }
 
-/// Serves the registry alone on `listener` (with health and reflection)
-/// until `shutdown` completes.
+/// Serves `service` alone on `listener` (with health and reflection) until
+/// `shutdown` completes.
 ///
 /// # Errors
 /// The transport's error if serving fails.
 pub async fn serve(
     listener: TcpListener,
-    registry: Arc<Registry>,
+    service: RegistryService,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
     let name = <ModelRegistryServer<RegistryService> as NamedService>::NAME;
     let mut routes = standard_routes(&[name]).await;
-    routes.add_service(ModelRegistryServer::new(RegistryService::new(registry)));
+    routes.add_service(service.into_server());
     tandem_serving::serve(listener, routes.routes(), shutdown).await
 }
 
@@ -91,6 +137,7 @@ impl ModelRegistry for RegistryService {
                 "{MAX_UPLOADS} uploads are in progress; try again when one is done"
             ))
         })?;
+        let by = acting_person(&request);
         let mut stream = request.into_inner();
         let header = match stream.next().await {
             Some(Ok(ModelChunk {
@@ -120,21 +167,38 @@ impl ModelRegistry for RegistryService {
         }
         let weights = upload.finish().await?;
         let registry = Arc::clone(&self.registry);
+        // A promotion that is not forced is stored as a candidate first,
+        // then passes the gate as a Promote does.
         let how = Publication {
-            promotion: if header.promote {
-                Promotion::Live
+            promotion: if header.promote && header.force {
+                Promotion::Forced
             } else {
                 Promotion::Candidate
             },
             evaluation: None,
+            by: by.clone(),
         };
+        let (name, manifest) = (header.name.clone(), header.manifest_json);
         let version = tokio::task::spawn_blocking(move || {
-            registry.publish_spooled(&header.name, &header.manifest_json, weights, how)
+            registry.publish_spooled(&name, &manifest, weights, how)
         })
         .await
         .map_err(|e| Status::internal(format!("publishing failed: {e}")))??;
         tracing::info!(name = %version.name, version = version.version, "published");
-        Ok(Response::new(version))
+        if !header.promote || version.live {
+            return Ok(Response::new(version));
+        }
+        // Refused or not, it is stored: the answer is the version, and a
+        // refusal is in its history (a client retrying an error would
+        // publish it twice).
+        if let Err(status) = self
+            .promote_as(header.name.clone(), version.version, false, by)
+            .await
+        {
+            tracing::info!(name = %header.name, version = version.version, %status, "published, not promoted");
+        }
+        let (now, _) = self.registry.get(&header.name, version.version)?;
+        Ok(Response::new(now))
     }
 
     type GetStream = BoxStream<ModelChunk>;
@@ -157,6 +221,7 @@ impl ModelRegistry for RegistryService {
                 manifest_json: manifest,
                 version: version.version,
                 promote: false,
+                force: false,
             })),
         };
         let data: Vec<_> = weights
@@ -213,11 +278,11 @@ impl ModelRegistry for RegistryService {
         &self,
         request: Request<PromoteRequest>,
     ) -> Result<Response<ModelVersion>, Status> {
+        let by = acting_person(&request);
         let req = request.into_inner();
-        let registry = Arc::clone(&self.registry);
-        let live = tokio::task::spawn_blocking(move || registry.promote(&req.name, req.version))
-            .await
-            .map_err(|e| Status::internal(format!("promoting failed: {e}")))??;
+        let live = self
+            .promote_as(req.name, req.version, req.force, by)
+            .await?;
         Ok(Response::new(live))
     }
 
@@ -225,9 +290,10 @@ impl ModelRegistry for RegistryService {
         &self,
         request: Request<RollbackRequest>,
     ) -> Result<Response<ModelVersion>, Status> {
+        let by = acting_person(&request);
         let name = request.into_inner().name;
         let registry = Arc::clone(&self.registry);
-        let live = tokio::task::spawn_blocking(move || registry.rollback(&name))
+        let live = tokio::task::spawn_blocking(move || registry.rollback(&name, &by))
             .await
             .map_err(|e| Status::internal(format!("rolling back failed: {e}")))??;
         Ok(Response::new(live))

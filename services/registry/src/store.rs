@@ -7,9 +7,10 @@ use std::time::SystemTime;
 
 use prost::Message;
 use tandem_models::{MANIFEST_FILE, Manifest, ModelKind, WEIGHTS_FILE};
-use tandem_proto::v1::{Evaluation, ModelVersion};
+use tandem_proto::v1::{Evaluation, ModelVersion, VersionEventKind};
 use tokio::sync::broadcast;
 
+use crate::history;
 use crate::live::Live;
 use crate::upload::{Spooled, Upload};
 
@@ -56,6 +57,31 @@ pub enum RegistryError {
         name: String,
         /// What differs from the name's live version.
         why: String,
+    },
+    /// A promotion the gate refused: the version did not beat the live one
+    /// (or could not be compared with it).
+    #[error(
+        "{name}:{version} was not promoted: {verdict}; force the promotion to make it live anyway"
+    )]
+    Refused {
+        /// The name.
+        name: String,
+        /// The version refused.
+        version: u32,
+        /// The gate's verdict.
+        verdict: String,
+    },
+    /// The live version moved while the gate compared against it.
+    #[error(
+        "{name}@live moved to {name}:{live} while the gate compared against {name}:{compared}; promote again"
+    )]
+    Moved {
+        /// The name.
+        name: String,
+        /// The version live now.
+        live: u32,
+        /// The version the gate compared with.
+        compared: u32,
     },
     /// Reading or writing files failed.
     #[error("{path}: {source}")]
@@ -121,8 +147,8 @@ pub enum Promotion {
     /// A candidate (live only as the first version of its name).
     #[default]
     Candidate,
-    /// Live at once.
-    Live,
+    /// Live at once, past the gate (an admin's `--force`).
+    Forced,
     /// Live if the live version is still this one (0: none) — a job's gate
     /// compared against it, and an admin may have moved the alias meanwhile.
     IfLiveIs(u32),
@@ -135,6 +161,42 @@ pub struct Publication {
     pub promotion: Promotion,
     /// The job's gate result, kept with the version.
     pub evaluation: Option<Evaluation>,
+    /// Who publishes it, for its history (see [`tandem_proto::v1::VersionEvent`]).
+    pub by: String,
+}
+
+/// Why a promotion may move the alias.
+#[derive(Debug, Clone)]
+pub enum Approval {
+    /// The gate's evaluation against the live version it names: the
+    /// version goes live if it beat that version and that version is still
+    /// live.
+    Gate(Evaluation),
+    /// Past the gate (an admin's `--force`).
+    Forced,
+}
+
+/// A version a promotion would make live, and the live version a gate
+/// compares it with.
+#[derive(Debug, Clone)]
+pub struct Candidacy {
+    /// The version.
+    pub version: ModelVersion,
+    /// Its checkpoint directory.
+    pub dir: PathBuf,
+    /// The name's live version.
+    pub live: ModelVersion,
+    /// Its checkpoint directory.
+    pub live_dir: PathBuf,
+}
+
+/// What decides whether a version beats its name's live one before a
+/// promotion makes it live: in the platform, the trainer's gate, which
+/// scores both as a job of the version's kind scores its candidate.
+pub trait Gate: Send + Sync + std::fmt::Debug {
+    /// Scores the candidacy's version beside its live one; the
+    /// evaluation's `promoted` says whether it goes live, its verdict why.
+    fn evaluate(&self, candidacy: &Candidacy) -> Evaluation;
 }
 
 /// Whether `name` can name a model: 1 to 64 of `a-z`, `0-9`, `-`, `_`.
@@ -240,6 +302,7 @@ impl Registry {
                 described.evaluation = std::fs::read(path.join(EVALUATION_FILE))
                     .ok()
                     .and_then(|b| Evaluation::decode(b.as_slice()).ok());
+                described.history = history::load(&path);
                 model.versions.push(described);
             }
             model.versions.sort_by_key(|v| v.version);
@@ -347,10 +410,11 @@ impl Registry {
             same_kind(name, live, manifest_json)?;
         }
         let version = model.versions.last().map_or(1, |v| v.version + 1);
+        let first = model.live.version == 0;
         let goes_live = match how.promotion {
-            _ if model.live.version == 0 => true,
+            _ if first => true,
             Promotion::Candidate => false,
-            Promotion::Live => true,
+            Promotion::Forced => true,
             Promotion::IfLiveIs(expected) => expected == model.live.version,
         };
         let evaluation = how.evaluation.map(|mut e| {
@@ -372,6 +436,20 @@ impl Registry {
         if let Some(e) = &evaluation {
             std::fs::write(tmp.join(EVALUATION_FILE), e.encode_to_vec()).map_err(io(&tmp))?;
         }
+        let mut events = vec![history::entry(
+            VersionEventKind::Published,
+            &how.by,
+            evaluation.clone(),
+        )];
+        if goes_live {
+            let kind = if how.promotion == Promotion::Forced && !first {
+                VersionEventKind::Forced
+            } else {
+                VersionEventKind::Promoted
+            };
+            events.push(history::entry(kind, &how.by, None));
+        }
+        history::save(&tmp, &events).map_err(io(&tmp))?;
         let final_dir = dir.join(version.to_string());
         std::fs::rename(&tmp, &final_dir).map_err(io(&final_dir))?;
         let mut described = describe(
@@ -382,6 +460,7 @@ impl Registry {
             SystemTime::now(),
         )?;
         described.evaluation = evaluation;
+        described.history = events;
         model.versions.push(described.clone());
         if goes_live {
             self.move_live(name, model, |live| {
@@ -419,13 +498,51 @@ impl Registry {
         Ok(now)
     }
 
-    /// Makes `name:version` live.
+    /// `name:version` and the live version a gate compares it with.
     ///
     /// # Errors
     /// [`RegistryError::NotFound`], [`RegistryError::OtherKind`] for a
     /// version unlike the live one (in a registry written before that was
-    /// refused at publication), [`RegistryError::Io`].
-    pub fn promote(&self, name: &str, version: u32) -> Result<ModelVersion, RegistryError> {
+    /// refused at publication).
+    pub fn candidacy(&self, name: &str, version: u32) -> Result<Candidacy, RegistryError> {
+        let models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        let not_found = || RegistryError::NotFound {
+            name: name.to_owned(),
+            version,
+        };
+        let model = models.get(name).ok_or_else(not_found)?;
+        let target = model
+            .find(version)
+            .filter(|_| version > 0)
+            .ok_or_else(not_found)?;
+        let live = model.find(0).ok_or_else(not_found)?;
+        same_kind(name, live, &target.manifest_json)?;
+        let dir = |v: &ModelVersion| self.root.join(name).join(v.version.to_string());
+        Ok(Candidacy {
+            dir: dir(target),
+            version: model.show(target),
+            live_dir: dir(live),
+            live: model.show(live),
+        })
+    }
+
+    /// Makes `name:version` live as `approval` allows, and records who
+    /// (`by`) did it in the version's history; a refusal by the gate is
+    /// recorded too. The live version itself is left as it is.
+    ///
+    /// # Errors
+    /// [`RegistryError::NotFound`], [`RegistryError::OtherKind`] (as
+    /// [`Registry::candidacy`]), [`RegistryError::Refused`] when the gate's
+    /// evaluation did not promote it, [`RegistryError::Moved`] when the
+    /// live version is no longer the one it compared with,
+    /// [`RegistryError::Io`].
+    pub fn promote(
+        &self,
+        name: &str,
+        version: u32,
+        by: &str,
+        approval: Approval,
+    ) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
         let not_found = || RegistryError::NotFound {
             name: name.to_owned(),
@@ -439,17 +556,66 @@ impl Registry {
         if let Some(live) = model.find(0) {
             same_kind(name, live, &target.manifest_json)?;
         }
+        if version == model.live.version {
+            return Ok(model.show(target));
+        }
+        let (kind, evaluation) = match approval {
+            Approval::Forced => (VersionEventKind::Forced, None),
+            Approval::Gate(e) if e.live_version != model.live.version => {
+                return Err(RegistryError::Moved {
+                    name: name.to_owned(),
+                    live: model.live.version,
+                    compared: e.live_version,
+                });
+            }
+            Approval::Gate(e) if !e.promoted => {
+                let verdict = e.verdict.clone();
+                self.record(name, model, version, VersionEventKind::Refused, by, Some(e))?;
+                return Err(RegistryError::Refused {
+                    name: name.to_owned(),
+                    version,
+                    verdict,
+                });
+            }
+            Approval::Gate(e) => (VersionEventKind::Promoted, Some(e)),
+        };
+        self.record(name, model, version, kind, by, evaluation)?;
         self.move_live(name, model, |live| {
             live.promote(version);
         })
     }
 
-    /// Makes the version live before `name`'s current one live again.
+    /// Adds an entry to the history of `name:version` (on disk first).
+    fn record(
+        &self,
+        name: &str,
+        model: &mut Model,
+        version: u32,
+        kind: VersionEventKind,
+        by: &str,
+        evaluation: Option<Evaluation>,
+    ) -> Result<(), RegistryError> {
+        let dir = self.root.join(name).join(version.to_string());
+        let Some(v) = model.versions.iter_mut().find(|v| v.version == version) else {
+            return Err(RegistryError::NotFound {
+                name: name.to_owned(),
+                version,
+            });
+        };
+        let mut events = v.history.clone();
+        events.push(history::entry(kind, by, evaluation));
+        history::save(&dir, &events).map_err(io(&dir))?;
+        v.history = events;
+        Ok(())
+    }
+
+    /// Makes the version live before `name`'s current one live again, and
+    /// records who (`by`) did it in that version's history.
     ///
     /// # Errors
     /// [`RegistryError::NotFound`] for an unknown name,
     /// [`RegistryError::NoEarlierVersion`], [`RegistryError::Io`].
-    pub fn rollback(&self, name: &str) -> Result<ModelVersion, RegistryError> {
+    pub fn rollback(&self, name: &str, by: &str) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
         let model = models
             .get_mut(name)
@@ -463,6 +629,15 @@ impl Registry {
                 version: model.live.version,
             });
         }
+        let previous = model.live.history.last().copied().unwrap_or_default();
+        self.record(
+            name,
+            model,
+            previous,
+            VersionEventKind::RolledBack,
+            by,
+            None,
+        )?;
         self.move_live(name, model, |live| {
             live.rollback();
         })

@@ -8,10 +8,13 @@ use tandem_models::Policy;
 use tandem_proto::v1::model_chunk::Kind;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
-    GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, ModelVersion, PromoteRequest,
-    RollbackRequest, WatchVersionsRequest,
+    Evaluation, GetModelRequest, ListModelsRequest, ModelChunk, ModelHeader, ModelVersion,
+    PromoteRequest, RollbackRequest, VersionEventKind, WatchVersionsRequest,
 };
-use tandem_registry::{CHUNK_BYTES, MAX_UPLOADS, Registry, checkpoint_chunks, publish, serve};
+use tandem_registry::{
+    Approval, CHUNK_BYTES, Candidacy, Gate, GoLive, MAX_UPLOADS, Registry, RegistryError,
+    RegistryService, checkpoint_chunks, publish, serve,
+};
 use tandem_serving::auth::{AuthChannel, Bearer, connect};
 use tempfile::TempDir;
 use tokio::net::TcpListener;
@@ -31,11 +34,23 @@ async fn spawn(
     ModelRegistryClient<AuthChannel>,
     tokio::sync::oneshot::Sender<()>,
 ) {
+    spawn_gated(root, None).await
+}
+
+/// [`spawn`] with promotions passing `gate`.
+async fn spawn_gated(
+    root: &std::path::Path,
+    gate: Option<Arc<dyn Gate>>,
+) -> (
+    ModelRegistryClient<AuthChannel>,
+    tokio::sync::oneshot::Sender<()>,
+) {
     let registry = Arc::new(Registry::open(root).unwrap());
     let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(serve(listener, registry, async {
+    let service = RegistryService::new(registry, gate);
+    tokio::spawn(serve(listener, service, async {
         let _ = stopped.await;
     }));
     let client = ModelRegistryClient::new(
@@ -62,21 +77,24 @@ fn live_versions(versions: &[ModelVersion]) -> Vec<u32> {
 /// Issue 13, Found 8: a job's model went live at once. Now a later version
 /// is a candidate until promoted; promotion and rollback move `NAME@live`,
 /// the watchers (the serving services) hear each move, and the alias
-/// survives a restart.
+/// survives a restart. (Without a gate, only forced promotions move it.)
 #[tokio::test]
 async fn candidates_go_live_only_when_promoted_and_roll_back() {
     let root = TempDir::new().unwrap();
     let (mut client, stop) = spawn(root.path()).await;
     let publisher = client.clone();
-    let publish_one = |promote: bool| {
+    let publish_one = |live: GoLive| {
         let mut c = publisher.clone();
         async move {
-            publish(&mut c, "shared", &asset("shared"), promote)
+            publish(&mut c, "shared", &asset("shared"), live)
                 .await
                 .unwrap()
         }
     };
-    assert!(publish_one(false).await.live, "the first version goes live");
+    assert!(
+        publish_one(GoLive::No).await.live,
+        "the first version goes live"
+    );
     let mut watch = client
         .watch_versions(WatchVersionsRequest {
             name: "shared".into(),
@@ -85,8 +103,14 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
         .unwrap()
         .into_inner();
     assert_eq!(watch.next().await.unwrap().unwrap().version, 1);
-    assert!(!publish_one(false).await.live, "version 2 is a candidate");
-    assert!(!publish_one(false).await.live, "version 3 is a candidate");
+    assert!(
+        !publish_one(GoLive::No).await.live,
+        "version 2 is a candidate"
+    );
+    assert!(
+        !publish_one(GoLive::No).await.live,
+        "version 3 is a candidate"
+    );
     let lister = client.clone();
     let listed = || {
         let mut c = lister.clone();
@@ -110,11 +134,23 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
             .collect::<Vec<_>>()
     };
     assert!(rollback_to(&listed().await).is_empty());
+    // No gate serves beside this registry: only a forced promotion passes.
+    let ungated = client
+        .promote(PromoteRequest {
+            name: "shared".into(),
+            version: 3,
+            force: false,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(ungated.code(), Code::FailedPrecondition, "{ungated}");
+    assert!(ungated.message().contains("no gate"), "{ungated}");
 
     let promoted = client
         .promote(PromoteRequest {
             name: "shared".into(),
             version: 3,
+            force: true,
         })
         .await
         .unwrap()
@@ -123,8 +159,8 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
     assert_eq!(watch.next().await.unwrap().unwrap().version, 3);
     assert_eq!(live_versions(&listed().await), [3]);
     assert_eq!(rollback_to(&listed().await), [(3, 1)]);
-    // Publishing with promote (an admin's upload) goes live at once.
-    let v4 = publish_one(true).await;
+    // Publishing with a forced promote (an admin's upload) goes live at once.
+    let v4 = publish_one(GoLive::Forced).await;
     assert!(v4.live);
     assert_eq!(watch.next().await.unwrap().unwrap().version, 4);
     for back_to in [3, 1] {
@@ -151,6 +187,7 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
             .promote(PromoteRequest {
                 name: name.into(),
                 version,
+                force: true,
             })
             .await
             .unwrap_err();
@@ -160,6 +197,7 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
         .promote(PromoteRequest {
             name: "shared".into(),
             version: 2,
+            force: true,
         })
         .await
         .unwrap();
@@ -196,7 +234,7 @@ async fn candidates_go_live_only_when_promoted_and_roll_back() {
 async fn a_name_holds_one_kind_of_model() {
     let root = TempDir::new().unwrap();
     let (mut client, stop) = spawn(root.path()).await;
-    let first = publish(&mut client, "shared", &asset("shared"), false)
+    let first = publish(&mut client, "shared", &asset("shared"), GoLive::No)
         .await
         .unwrap();
     assert!(first.live);
@@ -220,7 +258,7 @@ async fn a_name_holds_one_kind_of_model() {
         .into_inner()
         .versions;
     assert_eq!(listed.iter().map(|v| v.version).collect::<Vec<_>>(), [1]);
-    let same = publish(&mut client, "shared", &asset("shared"), true)
+    let same = publish(&mut client, "shared", &asset("shared"), GoLive::Forced)
         .await
         .unwrap();
     assert_eq!((same.version, same.live), (2, true));
@@ -233,14 +271,17 @@ async fn a_name_holds_one_kind_of_model() {
         std::fs::copy(asset("cvae").join(file), planted.join(file)).unwrap();
     }
     let (mut client, stop) = spawn(root.path()).await;
+    // Not even forced.
     let status = client
         .promote(PromoteRequest {
             name: "shared".into(),
             version: 3,
+            force: true,
         })
         .await
         .unwrap_err();
     assert_eq!(status.code(), Code::FailedPrecondition, "{status}");
+    assert!(status.message().contains("another kind"), "{status}");
     let live = client
         .get(GetModelRequest {
             name: "shared".into(),
@@ -377,6 +418,7 @@ async fn bad_requests_get_the_right_status_and_the_service_keeps_serving() {
             manifest_json: "{}".into(),
             version: 0,
             promote: false,
+            force: false,
         })),
     };
     let mut bad_weights = good();
@@ -424,11 +466,11 @@ async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
     // The client's publish: a directory that is no checkpoint is refused
     // before anything is sent; the shipped one is version 1.
     let empty = TempDir::new().unwrap();
-    let refused = publish(&mut client, "pretrain", empty.path(), false)
+    let refused = publish(&mut client, "pretrain", empty.path(), GoLive::No)
         .await
         .unwrap_err();
     assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
-    let v = publish(&mut client, "pretrain", &asset("pretrain"), false)
+    let v = publish(&mut client, "pretrain", &asset("pretrain"), GoLive::No)
         .await
         .unwrap();
     assert_eq!((v.name.as_str(), v.version), ("pretrain", 1));
@@ -466,6 +508,7 @@ async fn uploads_are_refused_on_their_header_and_bounded_in_number() {
             manifest_json: manifest.to_owned(),
             version: 0,
             promote: false,
+            force: false,
         })),
     };
     // Streams that never end: only an answer on the header returns.
@@ -581,4 +624,203 @@ async fn weights_are_spooled_to_disk_and_junk_is_refused_on_its_first_chunk() {
         served,
         std::fs::read(asset("pretrain").join("model.safetensors")).unwrap()
     );
+}
+
+/// A gate that scores a version by its manifest's `score` metric: the
+/// registry's part of a promotion (what it refuses, records and moves),
+/// apart from how the trainer scores models.
+#[derive(Debug)]
+struct ScoreGate;
+
+fn score_of(dir: &std::path::Path) -> f64 {
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    manifest["metrics"]["score"].as_f64().unwrap()
+}
+
+impl Gate for ScoreGate {
+    fn evaluate(&self, c: &Candidacy) -> Evaluation {
+        let (candidate, live) = (score_of(&c.dir), score_of(&c.live_dir));
+        Evaluation {
+            metric: "score".into(),
+            candidate,
+            live_version: c.live.version,
+            live,
+            promoted: candidate > live,
+            verdict: format!("score {candidate} against {live}"),
+        }
+    }
+}
+
+/// The shipped `pretrain` checkpoint with `score` in its manifest's
+/// metrics.
+fn scored(score: f64) -> TempDir {
+    let dir = TempDir::new().unwrap();
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(asset("pretrain").join("manifest.json")).unwrap())
+            .unwrap();
+    manifest["metrics"]["score"] = score.into();
+    std::fs::write(dir.path().join("manifest.json"), manifest.to_string()).unwrap();
+    std::fs::copy(
+        asset("pretrain").join("model.safetensors"),
+        dir.path().join("model.safetensors"),
+    )
+    .unwrap();
+    dir
+}
+
+/// The kinds of a version's history, oldest first.
+fn kinds(v: &ModelVersion) -> Vec<VersionEventKind> {
+    v.history.iter().map(|e| e.kind()).collect()
+}
+
+/// Issue 33, finding 4: a manual promote of any loadable model went live at
+/// once. Now a promotion passes the gate (it must beat the live version),
+/// a publication with promote too; `force` skips it; each version's history
+/// says what happened and who did it, and survives a restart.
+#[tokio::test]
+async fn a_promotion_passes_the_gate_unless_forced_and_the_history_says_who() {
+    use VersionEventKind::{Forced, Promoted, Published, Refused, RolledBack};
+    let root = TempDir::new().unwrap();
+    let (mut client, stop) = spawn_gated(root.path(), Some(Arc::new(ScoreGate))).await;
+    let publisher = client.clone();
+    let put = |score: f64, live: GoLive| {
+        let mut c = publisher.clone();
+        async move {
+            publish(&mut c, "pretrain", scored(score).path(), live)
+                .await
+                .unwrap()
+        }
+    };
+    let v1 = put(1.0, GoLive::No).await;
+    assert_eq!(kinds(&v1), [Published, Promoted], "the first goes live");
+    let worse = put(0.5, GoLive::No).await;
+    let better = put(2.0, GoLive::No).await;
+    assert_eq!((worse.version, better.version), (2, 3));
+    let promote = |version: u32, force: bool| PromoteRequest {
+        name: "pretrain".into(),
+        version,
+        force,
+    };
+
+    // Worse than the live version: refused with the verdict, and recorded.
+    let refused = client.promote(promote(2, false)).await.unwrap_err();
+    assert_eq!(refused.code(), Code::FailedPrecondition, "{refused}");
+    assert!(
+        refused.message().contains("score 0.5 against 1") && refused.message().contains("force"),
+        "{refused}"
+    );
+    let listed = |client: &ModelRegistryClient<AuthChannel>| {
+        let mut c = client.clone();
+        async move {
+            c.list(ListModelsRequest {
+                name: "pretrain".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .versions
+        }
+    };
+    let now = listed(&client).await;
+    assert_eq!(live_versions(&now), [1]);
+    assert_eq!(kinds(&now[1]), [Published, Refused]);
+    let gate = now[1].history[1].evaluation.clone().unwrap();
+    assert_eq!((gate.live_version, gate.promoted), (1, false));
+    assert_eq!(now[1].history[1].by, "anonymous (127.0.0.1)");
+
+    // Better: live, by the gate.
+    let live = client
+        .promote(promote(3, false))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!((live.version, live.live), (3, true));
+    assert_eq!(kinds(&live), [Published, Promoted]);
+    assert!(live.history[1].evaluation.as_ref().unwrap().promoted);
+
+    // Forced past the gate: live, and the history says so.
+    let forced = client.promote(promote(2, true)).await.unwrap().into_inner();
+    assert_eq!((forced.version, forced.live), (2, true));
+    assert_eq!(kinds(&forced), [Published, Refused, Forced]);
+    assert_eq!(forced.history[2].by, "anonymous (127.0.0.1)");
+    assert!(forced.history[2].evaluation.is_none());
+    let back = client
+        .rollback(RollbackRequest {
+            name: "pretrain".into(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(back.version, 3);
+    assert_eq!(kinds(&back), [Published, Promoted, RolledBack]);
+
+    // A publication with promote passes the same gate: stored either way,
+    // live only if it beats the live version (or forced).
+    let low = put(0.1, GoLive::IfItBeatsLive).await;
+    assert_eq!((low.version, low.live), (4, false));
+    assert_eq!(kinds(&low), [Published, Refused]);
+    let high = put(9.0, GoLive::IfItBeatsLive).await;
+    assert_eq!((high.version, high.live), (5, true));
+    assert_eq!(kinds(&high), [Published, Promoted]);
+    let pushed = put(0.2, GoLive::Forced).await;
+    assert_eq!((pushed.version, pushed.live), (6, true));
+    assert_eq!(kinds(&pushed), [Published, Forced]);
+    let _ = stop.send(());
+
+    // The histories survive a restart.
+    let (again, _stop) = spawn(root.path()).await;
+    let after = listed(&again).await;
+    assert_eq!(
+        after.iter().map(kinds).collect::<Vec<_>>(),
+        [
+            vec![Published, Promoted],
+            vec![Published, Refused, Forced],
+            vec![Published, Promoted, RolledBack],
+            vec![Published, Refused],
+            vec![Published, Promoted],
+            vec![Published, Forced],
+        ]
+    );
+    assert_eq!(live_versions(&after), [6]);
+}
+
+/// A gate's evaluation holds only against the live version it compared
+/// with: if the alias moved meanwhile the promotion is refused as moved
+/// (ABORTED over gRPC), and nothing is recorded or moved.
+#[test]
+fn a_gate_that_compared_with_an_older_live_version_moves_nothing() {
+    let root = TempDir::new().unwrap();
+    let registry = Registry::open(root.path()).unwrap();
+    for score in [1.0, 2.0, 3.0] {
+        let dir = scored(score);
+        registry
+            .publish_dir("pretrain", dir.path(), Default::default())
+            .unwrap();
+    }
+    registry
+        .promote("pretrain", 2, "root", Approval::Forced)
+        .unwrap();
+    let stale = Evaluation {
+        live_version: 1,
+        promoted: true,
+        ..Evaluation::default()
+    };
+    let err = registry
+        .promote("pretrain", 3, "root", Approval::Gate(stale))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            RegistryError::Moved {
+                live: 2,
+                compared: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    let now = registry.list("pretrain");
+    assert_eq!(live_versions(&now), [2]);
+    assert_eq!(kinds(&now[2]), [VersionEventKind::Published]);
 }

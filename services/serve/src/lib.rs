@@ -114,15 +114,25 @@ pub enum ModelCommand {
         name: String,
         /// The checkpoint directory.
         dir: std::path::PathBuf,
-        /// Make it NAME@live at once: the services following NAME load it.
+        /// Make it NAME@live if it passes the gate (see `promote`); else it
+        /// stays a candidate and the command fails with the verdict.
         #[arg(long)]
         promote: bool,
+        /// With `--promote`: make it live without the gate (recorded in its
+        /// history, with who did it).
+        #[arg(long, requires = "promote")]
+        force: bool,
     },
-    /// Make NAME:VERSION live (an admin's command): the services following
-    /// NAME load it.
+    /// Make NAME:VERSION live (an admin's command) if it passes the gate a
+    /// job's candidate passes: scored beside NAME@live on its kind's
+    /// evaluation, it must beat it. The services following NAME load it.
     Promote {
         /// `NAME:VERSION`, e.g. `shared:4`.
         version: String,
+        /// Make it live without the gate (recorded in its history, with who
+        /// did it).
+        #[arg(long)]
+        force: bool,
     },
     /// Make the version that was live before NAME's current one live again.
     Rollback {

@@ -167,8 +167,8 @@ where
 /// Which services one server hosts.
 #[derive(Default)]
 pub struct Stack {
-    /// The model registry (on disk).
-    pub registry: Option<Arc<Registry>>,
+    /// The model registry (on disk), with its promotion gate.
+    pub registry: Option<RegistryService>,
     /// The agent.
     pub agent: Option<AgentService>,
     /// The encoder.
@@ -382,7 +382,7 @@ impl Stack {
         }
         let mut routes = standard_routes(&serving).await;
         if let Some(r) = registry {
-            routes.add_service(ModelRegistryServer::new(RegistryService::new(r)));
+            routes.add_service(r.into_server());
         }
         if let Some(agent) = agent {
             routes.add_service(agent.into_server());

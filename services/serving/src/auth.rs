@@ -81,6 +81,38 @@ pub struct Caller {
     pub role: Role,
 }
 
+/// The metadata key a front end (the gateway) sets to the name of the
+/// person it calls for, logged in there, so a service can record who acted
+/// beside who called (see [`acting_person`]).
+pub const ON_BEHALF_OF: &str = "x-tandem-on-behalf-of";
+
+/// Marks `request` as made for `person` (see [`ON_BEHALF_OF`]); a name that
+/// cannot go in a header is left out.
+pub fn on_behalf_of<T>(request: &mut tonic::Request<T>, person: &str) {
+    if let Ok(value) = person.parse() {
+        request.metadata_mut().insert(ON_BEHALF_OF, value);
+    }
+}
+
+/// Who made `request`, in words for a record: the caller's token name, or
+/// `PERSON via NAME` when an authenticated caller made it for a person (an
+/// unauthenticated one cannot claim to), or `anonymous (ADDRESS)` on a
+/// server without tokens.
+pub fn acting_person<T>(request: &tonic::Request<T>) -> String {
+    let person = request
+        .metadata()
+        .get(ON_BEHALF_OF)
+        .and_then(|v| v.to_str().ok());
+    match (request.extensions().get::<Caller>(), person) {
+        (Some(caller), Some(person)) => format!("{person} via {}", caller.name),
+        (Some(caller), None) => caller.name.clone(),
+        (None, _) => match request.remote_addr() {
+            Some(addr) => format!("anonymous ({})", addr.ip()),
+            None => "anonymous".to_owned(),
+        },
+    }
+}
+
 /// Why a token file or a token could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum AuthError {

@@ -2,8 +2,12 @@
 //! `rollback`.
 
 use anyhow::{Result, bail};
+use tandem_proto::names::name;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
-use tandem_proto::v1::{ListModelsRequest, ModelVersion, PromoteRequest, RollbackRequest};
+use tandem_proto::v1::{
+    ListModelsRequest, ModelVersion, PromoteRequest, RollbackRequest, VersionEventKind,
+};
+use tandem_registry::GoLive;
 use tandem_serving::auth::AuthChannel;
 
 use super::ServerArg;
@@ -14,12 +18,31 @@ pub async fn model(command: &ModelCommand, server: &ServerArg) -> Result<()> {
     let mut client = ModelRegistryClient::new(server.channel()?);
     match command {
         ModelCommand::List { name } => list(&mut client, name, server.json).await,
-        ModelCommand::Publish { name, dir, promote } => {
-            let version = tandem_registry::publish(&mut client, name, dir, *promote).await?;
+        ModelCommand::Publish {
+            name,
+            dir,
+            promote,
+            force,
+        } => {
+            let live = match (promote, force) {
+                (_, true) => GoLive::Forced,
+                (true, false) => GoLive::IfItBeatsLive,
+                (false, false) => GoLive::No,
+            };
+            let version = tandem_registry::publish(&mut client, name, dir, live).await?;
             print_version(&version, server.json);
+            if *promote && !version.live {
+                let why = version.history.last().and_then(|e| e.evaluation.as_ref());
+                bail!(
+                    "{}:{} is published as a candidate, not live: {}; promote it with --force to make it live anyway",
+                    version.name,
+                    version.version,
+                    why.map_or("the registry did not make it live", |e| e.verdict.as_str())
+                );
+            }
             Ok(())
         }
-        ModelCommand::Promote { version } => {
+        ModelCommand::Promote { version, force } => {
             let Some((name, Some(number))) = tandem_registry::split_label(version) else {
                 bail!("{version:?} is not NAME:VERSION (e.g. shared:4)");
             };
@@ -27,6 +50,7 @@ pub async fn model(command: &ModelCommand, server: &ServerArg) -> Result<()> {
                 .promote(PromoteRequest {
                     name: name.to_owned(),
                     version: number,
+                    force: *force,
                 })
                 .await?
                 .into_inner();
@@ -58,23 +82,46 @@ async fn list(client: &mut ModelRegistryClient<AuthChannel>, name: &str, json: b
     Ok(())
 }
 
+fn evaluation_json(e: &tandem_proto::v1::Evaluation) -> serde_json::Value {
+    serde_json::json!({
+        "metric": e.metric, "candidate": e.candidate, "live_version": e.live_version,
+        "live": e.live, "promoted": e.promoted, "verdict": e.verdict})
+}
+
 fn print_version(v: &ModelVersion, json: bool) {
     let gate = v.evaluation.as_ref();
     if json {
+        let history: Vec<_> = v
+            .history
+            .iter()
+            .map(|e| {
+                serde_json::json!({
+                    "kind": name(e.kind()), "by": e.by,
+                    "at_us": e.at.as_ref().map(tandem_orchestrator::micros),
+                    "evaluation": e.evaluation.as_ref().map(evaluation_json)})
+            })
+            .collect();
         println!(
             "{}",
             serde_json::json!({"name": v.name, "version": v.version, "kind": v.kind, "size_bytes": v.size_bytes,
                    "created_us": v.created.as_ref().map(tandem_orchestrator::micros),
                    "live": v.live,
-                   "evaluation": gate.map(|e| serde_json::json!({
-                       "metric": e.metric, "candidate": e.candidate, "live_version": e.live_version,
-                       "live": e.live, "promoted": e.promoted, "verdict": e.verdict}))})
+                   "evaluation": gate.map(evaluation_json),
+                   "history": history})
         );
     } else {
         let state = if v.live { "live" } else { "candidate" };
         let verdict = gate.map_or(String::new(), |e| format!("  {}", e.verdict));
+        let last = v.history.last().map_or(String::new(), |e| {
+            let why = e
+                .evaluation
+                .as_ref()
+                .filter(|_| e.kind() != VersionEventKind::Published)
+                .map_or(String::new(), |g| format!(": {}", g.verdict));
+            format!("  ({} by {}{why})", name(e.kind()), e.by)
+        });
         println!(
-            "{}:{}  {:<7} {:<9} {:>8} bytes{verdict}",
+            "{}:{}  {:<7} {:<9} {:>8} bytes{verdict}{last}",
             v.name, v.version, v.kind, state, v.size_bytes
         );
     }

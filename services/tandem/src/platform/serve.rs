@@ -9,10 +9,10 @@ use anyhow::{Context, Result};
 use clap::Args;
 use tandem_gateway::{Gateway, GatewayOptions};
 use tandem_proto::v1::trainer_server::TrainerServer;
-use tandem_registry::Registry;
+use tandem_registry::{Registry, RegistryService};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
 use tandem_serving::tls::ServerTls;
-use tandem_trainer::jobs::{JobContext, Jobs, Journal, TrainerService};
+use tandem_trainer::jobs::{JobContext, Jobs, Journal, PromotionGate, TrainerService};
 use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tonic::server::NamedService;
@@ -240,7 +240,7 @@ async fn every_service(
     jobs: Journal,
 ) -> Result<Stack> {
     Ok(Stack {
-        registry: Some(Arc::clone(&registry)),
+        registry: Some(gated(&registry)),
         agent: Some(agent(own.clone(), "shared", cache, Some(&registry))?),
         encoder: Some(encoder(own.clone(), "cvae", cache, Some(&registry))?),
         orchestrator: Some(
@@ -303,7 +303,7 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
     let stop = shutdown_signal();
     println!("tandem trainer: on {}{metrics}", listener.local_addr()?);
     Stack {
-        registry: Some(registry),
+        registry: Some(gated(&registry)),
         extra: vec![jobs],
         guard,
         tls: args.access.guard.tls.server()?,
@@ -311,6 +311,12 @@ pub async fn trainer_alone(args: &TrainerArgs) -> Result<()> {
     }
     .serve(listener, stop)
     .await
+}
+
+/// The registry's service, its promotions passing the trainer's gate.
+fn gated(registry: &Arc<Registry>) -> RegistryService {
+    let gate = PromotionGate::new(Arc::clone(registry));
+    RegistryService::new(Arc::clone(registry), Some(Arc::new(gate)))
 }
 
 /// The trainer's jobs, publishing to `registry`, reading trials from the

@@ -188,7 +188,8 @@ impl Platform {
     }
 
     /// Makes `label` (`name:version`) its name's live version, whatever the
-    /// job's gate said: a seed's Stage IV is served that seed's models.
+    /// gate says (forced, so the version's history records it): a seed's
+    /// Stage IV is served that seed's models.
     ///
     /// # Errors
     /// The registry's status (an admin's call on a platform with tokens).
@@ -198,6 +199,7 @@ impl Platform {
             .promote(v1::PromoteRequest {
                 name: name.to_owned(),
                 version,
+                force: true,
             })
             .await
             .with_context(|| format!("promoting {label}"))?;

@@ -2,7 +2,8 @@
 //! version live under its name on the job's own evaluation (the same
 //! layouts, humans and seeds), and it goes live only if it scores higher.
 //! Anything that cannot be compared (no evaluation, a live model of another
-//! shape) stays a candidate for an admin to promote by hand.
+//! shape) stays a candidate. An admin's promotion passes the same gates
+//! ([`super::promotion`]) unless forced.
 
 use std::path::{Path, PathBuf};
 
@@ -12,7 +13,7 @@ use tandem_models::{Cvae, Features, Policy};
 use tandem_proto::v1::{Evaluation, ModelVersion};
 use tandem_registry::{Promotion, Publication};
 
-use crate::cvae::{CvaeTrained, Windows, build_windows, encode_windows, probe};
+use crate::cvae::{Windows, build_windows, encode_windows, probe};
 use crate::eval::distinct_layouts;
 use crate::humans::HumanSource;
 use crate::pretrain::{PretrainConfig, evaluate_policy};
@@ -112,8 +113,8 @@ impl Verdict {
         Self { evaluation }
     }
 
-    /// How the candidate is published.
-    pub fn publication(&self) -> Publication {
+    /// How the candidate is published, by `by`.
+    pub fn publication(&self, by: String) -> Publication {
         Publication {
             promotion: if self.evaluation.promoted {
                 Promotion::IfLiveIs(self.evaluation.live_version)
@@ -121,7 +122,13 @@ impl Verdict {
                 Promotion::Candidate
             },
             evaluation: Some(self.evaluation.clone()),
+            by,
         }
+    }
+
+    /// The comparison, as the registry keeps it.
+    pub fn into_evaluation(self) -> Evaluation {
+        self.evaluation
     }
 }
 
@@ -151,13 +158,14 @@ pub fn pretrain(
 }
 
 /// Stage II: the probe's balanced accuracy telling the job's humans apart
-/// on its validation trials, from the candidate's `z1` and from the live
-/// encoder's (over windows of the live encoder's own history, built from
-/// the same records, so both are scored on the same trials).
+/// on its validation trials (those `train_trials` does not mark), from the
+/// candidate's `z1` and from the live encoder's (over windows of the live
+/// encoder's own history, built from the same records, so both are scored
+/// on the same trials).
 pub fn cvae(
     name: &str,
     grid: &GridConfig,
-    trained: &CvaeTrained,
+    train_trials: &[bool],
     data: StageTwoData<'_>,
     accuracy: Option<f64>,
     live: Option<&LiveModel>,
@@ -174,7 +182,7 @@ pub fn cvae(
             &rebuilt
         };
         let z = encode_windows(&mut cvae, windows);
-        probe(&z, cvae.spec().z_dim, windows, &trained.train_trials)
+        probe(&z, cvae.spec().z_dim, windows, train_trials)
             .ok_or_else(|| "the probe lacks a class".to_owned())
     })
 }
@@ -192,7 +200,7 @@ pub struct StageTwoData<'a> {
 
 /// The preset humans a Stage III gate plays with: the job's own presets, or
 /// the expert and the medium human when it trained on replays only.
-fn gate_humans(humans: &[HumanSource]) -> Vec<Preset> {
+pub(super) fn gate_humans(humans: &[HumanSource]) -> Vec<Preset> {
     let presets: Vec<Preset> = humans
         .iter()
         .filter_map(|h| match h {
@@ -256,19 +264,28 @@ mod tests {
     fn a_candidate_goes_live_only_when_it_beats_the_live_version() {
         let first = Verdict::new("m", "x", Some(0.1), None, |_| unreachable!());
         assert!(first.evaluation.promoted);
-        assert_eq!(first.publication().promotion, Promotion::IfLiveIs(0));
+        assert_eq!(
+            first.publication("job 1".into()).promotion,
+            Promotion::IfLiveIs(0)
+        );
 
         let better = Verdict::new("m", "x", Some(0.9), Some(&live(3)), |_| Ok(0.5));
         assert!(better.evaluation.promoted);
         assert_eq!(better.evaluation.live_version, 3);
-        assert_eq!(better.publication().promotion, Promotion::IfLiveIs(3));
+        assert_eq!(
+            better.publication("job 1".into()).promotion,
+            Promotion::IfLiveIs(3)
+        );
 
         for (candidate, live_score) in [(0.5, 0.5), (0.035, 0.9)] {
             let worse = Verdict::new("m", "x", Some(candidate), Some(&live(3)), |_| {
                 Ok(live_score)
             });
             assert!(!worse.evaluation.promoted, "{candidate} vs {live_score}");
-            assert_eq!(worse.publication().promotion, Promotion::Candidate);
+            assert_eq!(
+                worse.publication("job 1".into()).promotion,
+                Promotion::Candidate
+            );
             assert!(worse.evaluation.verdict.contains("does not beat m:3"));
         }
 

@@ -10,6 +10,7 @@ mod error;
 mod gate;
 mod journal;
 mod platform;
+mod promotion;
 mod request;
 mod service;
 mod stages;
@@ -31,6 +32,7 @@ pub use error::JobError;
 use journal::Entry;
 pub use journal::Journal;
 pub use platform::{pull_records, run_trial};
+pub use promotion::{CVAE_GATE_EPISODES, CVAE_GATE_SEED, PromotionGate};
 pub use service::TrainerService;
 
 /// What a job reports.

@@ -137,9 +137,10 @@ fn finish(
     if job.is_cancelled() {
         return Ok(Outcome::default());
     }
+    let by = format!("job {}", job.job().id);
     let v = context
         .registry
-        .publish_dir(&request.publish_as, dir, verdict.publication())?;
+        .publish_dir(&request.publish_as, dir, verdict.publication(by))?;
     Ok(Outcome {
         model_version: format!("{}:{}", v.name, v.version),
         metrics,
@@ -195,7 +196,14 @@ async fn run_cvae(
             windows: &windows,
             surrogate: &mut surrogate,
         };
-        let verdict = gate::cvae(&name, &grid, &trained, data, probes.trained, live.as_ref());
+        let verdict = gate::cvae(
+            &name,
+            &grid,
+            &trained.train_trials,
+            data,
+            probes.trained,
+            live.as_ref(),
+        );
         Ok((m, verdict))
     })
     .await?;

@@ -6,7 +6,7 @@ use tandem_proto::v1::Stage;
 use tonic::Code;
 
 use super::*;
-use tandem_registry::Registry;
+use tandem_registry::{Approval, Registry};
 
 fn request(inputs: &[(&str, &str)]) -> Result<JobRequest, Status> {
     JobRequest::from_proto(&v1::StartJobRequest {
@@ -53,7 +53,9 @@ fn inputs_name_the_models_a_job_builds_on() {
     // published; the later ones are candidates), then what is promoted.
     let r = request(&[]).unwrap();
     assert_eq!(input(&context, &r, "cvae").unwrap(), dir_of("cvae", 1));
-    registry.promote("cvae", 3).unwrap();
+    registry
+        .promote("cvae", 3, "test", Approval::Forced)
+        .unwrap();
     assert_eq!(input(&context, &r, "cvae").unwrap(), dir_of("cvae", 3));
     // A name: its live version; name:version: that version.
     let r = request(&[("cvae", "cvae-expert")]).unwrap();
