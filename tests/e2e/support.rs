@@ -591,8 +591,7 @@ pub async fn start_client_trial(channel: &Channel) -> String {
 pub struct FreshDatabase {
     /// Its URL.
     pub url: String,
-    admin: sqlx::AnyPool,
-    name: String,
+    database: tandem::platform::ScratchDatabase,
 }
 
 impl FreshDatabase {
@@ -600,30 +599,19 @@ impl FreshDatabase {
     pub async fn create(prefix: &str) -> Self {
         let base = std::env::var("TANDEM_TEST_POSTGRES_URL")
             .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".to_owned());
-        sqlx::any::install_default_drivers();
-        let admin = sqlx::AnyPool::connect(&base).await.unwrap_or_else(|e| {
-            panic!("PostgreSQL at {base} is needed for this test (./dev test starts one): {e}")
-        });
-        let name = format!("{prefix}_{}", std::process::id());
-        for sql in [
-            format!("DROP DATABASE IF EXISTS {name}"),
-            format!("CREATE DATABASE {name}"),
-        ] {
-            sqlx::query(sqlx::AssertSqlSafe(sql))
-                .execute(&admin)
-                .await
-                .unwrap();
-        }
-        let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
-        Self { url, admin, name }
+        let database = tandem::platform::ScratchDatabase::create(&base, prefix)
+            .await
+            .unwrap_or_else(|e| {
+                panic!(
+                    "PostgreSQL at {base} is needed for this test (./dev test starts one): {e:#}"
+                )
+            });
+        let url = database.url().to_string();
+        Self { url, database }
     }
 
     /// Drops it, whoever is still connected.
     pub async fn remove(self) {
-        let sql = format!("DROP DATABASE {} WITH (FORCE)", self.name);
-        sqlx::query(sqlx::AssertSqlSafe(sql))
-            .execute(&self.admin)
-            .await
-            .unwrap();
+        self.database.drop_it().await.unwrap();
     }
 }

@@ -5,11 +5,13 @@
 mod bench;
 mod faults;
 mod floor;
+mod scratch;
 mod serve;
 mod soak;
 
 pub use bench::PlatformBenchArgs;
 pub use faults::FaultsArgs;
+pub use scratch::ScratchDatabase;
 pub use serve::{App, AppConfig, TrainerArgs, UpArgs};
 pub use soak::SoakArgs;
 

@@ -26,13 +26,13 @@ use clap::{Args, ValueEnum};
 use serde::Serialize;
 use tandem_serve::channel;
 use tandem_serving::auth::Bearer;
-use tandem_serving::redact::redacted;
 use tokio_util::sync::CancellationToken;
 
 use self::checker::Anomalies;
 use self::nemesis::{Injected, Nemesis, Slot};
 use self::proxy::Proxy;
 use super::bench::start_server;
+use super::scratch::ScratchDatabase;
 
 /// How long clients have to finish their trials once the nemesis stops.
 const CLIENTS_FINISH: Duration = Duration::from_secs(120);
@@ -116,62 +116,24 @@ struct Report {
     machine: String,
 }
 
-/// A fresh PostgreSQL database for the run, and the URLs to reach it.
-struct Database {
-    admin: sqlx::AnyPool,
-    name: String,
-    url: url::Url,
+/// `url` through a proxy on `port`, in the clear.
+fn through(url: &url::Url, port: u16) -> Result<String> {
+    let mut url = url.clone();
+    url.set_host(Some("127.0.0.1"))?;
+    url.set_port(Some(port))
+        .map_err(|()| anyhow::anyhow!("a URL without a port"))?;
+    url.query_pairs_mut().append_pair("sslmode", "disable");
+    Ok(url.into())
 }
 
-impl Database {
-    async fn create(server: &str) -> Result<Self> {
-        sqlx::any::install_default_drivers();
-        let admin = sqlx::AnyPool::connect(server)
-            .await
-            .with_context(|| format!("connecting to PostgreSQL at {}", redacted(server)))?;
-        let name = format!("tandem_faults_{}", std::process::id());
-        for sql in [
-            format!("DROP DATABASE IF EXISTS {name}"),
-            format!("CREATE DATABASE {name}"),
-        ] {
-            sqlx::query(sqlx::AssertSqlSafe(sql))
-                .execute(&admin)
-                .await?;
-        }
-        let mut url = url::Url::parse(server)?;
-        url.set_path(&name);
-        Ok(Self { admin, name, url })
-    }
-
-    /// The database through a proxy on `port`, in the clear.
-    fn through(&self, port: u16) -> Result<String> {
-        let mut url = self.url.clone();
-        url.set_host(Some("127.0.0.1"))?;
-        url.set_port(Some(port))
-            .map_err(|()| anyhow::anyhow!("a URL without a port"))?;
-        url.query_pairs_mut().append_pair("sslmode", "disable");
-        Ok(url.into())
-    }
-
-    async fn upstream(&self) -> Result<std::net::SocketAddr> {
-        let host = self.url.host_str().unwrap_or("127.0.0.1");
-        let port = self.url.port().unwrap_or(5432);
-        tokio::net::lookup_host((host, port))
-            .await?
-            .next()
-            .with_context(|| format!("{host}:{port} resolves to nothing"))
-    }
-
-    async fn drop_it(self) -> Result<()> {
-        sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DROP DATABASE IF EXISTS {} WITH (FORCE)",
-            self.name
-        )))
-        .execute(&self.admin)
-        .await?;
-        self.admin.close().await;
-        Ok(())
-    }
+/// The address of `url`'s server.
+async fn upstream(url: &url::Url) -> Result<std::net::SocketAddr> {
+    let host = url.host_str().unwrap_or("127.0.0.1");
+    let port = url.port().unwrap_or(5432);
+    tokio::net::lookup_host((host, port))
+        .await?
+        .next()
+        .with_context(|| format!("{host}:{port} resolves to nothing"))
 }
 
 /// Runs the suite.
@@ -208,15 +170,15 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
     let peers = start_server(None)?;
 
     let database = match args.datastore {
-        Backend::Postgres => Some(Database::create(&args.postgres).await?),
+        Backend::Postgres => Some(ScratchDatabase::create(&args.postgres, "tandem_faults").await?),
         Backend::Sqlite => None,
     };
     let mut slots = Vec::with_capacity(orchestrators);
     for k in 0..orchestrators {
         let slot = match &database {
             Some(db) => {
-                let proxy = Proxy::start(db.upstream().await?).await?;
-                let url = db.through(proxy.addr.port())?;
+                let proxy = Proxy::start(upstream(db.url()).await?).await?;
+                let url = through(db.url(), proxy.addr.port())?;
                 let name = Some(format!("r{}", k + 1));
                 Slot::new(
                     name,
@@ -257,7 +219,9 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
         ));
     }
 
-    let admin = database.as_ref().map(|d| (d.admin.clone(), d.name.clone()));
+    let admin = database
+        .as_ref()
+        .map(|d| (d.admin().clone(), d.name().to_owned()));
     let mut nemesis = Nemesis::new(slots, args.seed, args.lease_seconds, admin, &work)?;
     let deadline = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
     nemesis.run(deadline).await?;
@@ -286,7 +250,7 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
     }
 
     let direct = match &database {
-        Some(db) => db.url.to_string(),
+        Some(db) => db.url().to_string(),
         None => format!("sqlite://{}", work.join("faults.db").display()),
     };
     let stored = checker::read(&direct).await?;
@@ -303,7 +267,7 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
         if total == 0 {
             db.drop_it().await?;
         } else {
-            eprintln!("the database {} is kept for a look", db.name);
+            eprintln!("the database {} is kept for a look", db.name());
         }
     }
     let mut streams_broken = BTreeMap::new();
