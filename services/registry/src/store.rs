@@ -93,6 +93,13 @@ pub enum RegistryError {
     },
 }
 
+fn not_found(name: &str, version: u32) -> RegistryError {
+    RegistryError::NotFound {
+        name: name.to_owned(),
+        version,
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RegistryError + '_ {
     move |source| RegistryError::Io {
         path: path.to_owned(),
@@ -129,6 +136,19 @@ impl Model {
             },
             ..v.clone()
         }
+    }
+
+    /// `version` (not 0) as a promotion's target: refused unless it is the
+    /// kind of model the live version is.
+    fn target(&self, name: &str, version: u32) -> Result<&ModelVersion, RegistryError> {
+        let target = self
+            .find(version)
+            .filter(|_| version > 0)
+            .ok_or_else(|| not_found(name, version))?;
+        if let Some(live) = self.find(0) {
+            same_kind(name, live, &target.manifest_json)?;
+        }
+        Ok(target)
     }
 
     fn find(&self, version: u32) -> Option<&ModelVersion> {
@@ -486,10 +506,7 @@ impl Registry {
         let now = model
             .find(0)
             .map(|v| model.show(v))
-            .ok_or_else(|| RegistryError::NotFound {
-                name: name.to_owned(),
-                version: model.live.version,
-            })?;
+            .ok_or_else(|| not_found(name, model.live.version))?;
         if moved {
             tracing::info!(name, version = now.version, "now live");
             // No subscribers is fine.
@@ -506,17 +523,9 @@ impl Registry {
     /// refused at publication).
     pub fn candidacy(&self, name: &str, version: u32) -> Result<Candidacy, RegistryError> {
         let models = self.models.lock().unwrap_or_else(|e| e.into_inner());
-        let not_found = || RegistryError::NotFound {
-            name: name.to_owned(),
-            version,
-        };
-        let model = models.get(name).ok_or_else(not_found)?;
-        let target = model
-            .find(version)
-            .filter(|_| version > 0)
-            .ok_or_else(not_found)?;
-        let live = model.find(0).ok_or_else(not_found)?;
-        same_kind(name, live, &target.manifest_json)?;
+        let model = models.get(name).ok_or_else(|| not_found(name, version))?;
+        let target = model.target(name, version)?;
+        let live = model.find(0).ok_or_else(|| not_found(name, 0))?;
         let dir = |v: &ModelVersion| self.root.join(name).join(v.version.to_string());
         Ok(Candidacy {
             dir: dir(target),
@@ -544,18 +553,10 @@ impl Registry {
         approval: Approval,
     ) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
-        let not_found = || RegistryError::NotFound {
-            name: name.to_owned(),
-            version,
-        };
-        let model = models.get_mut(name).ok_or_else(not_found)?;
-        let target = model
-            .find(version)
-            .filter(|_| version > 0)
-            .ok_or_else(not_found)?;
-        if let Some(live) = model.find(0) {
-            same_kind(name, live, &target.manifest_json)?;
-        }
+        let model = models
+            .get_mut(name)
+            .ok_or_else(|| not_found(name, version))?;
+        let target = model.target(name, version)?;
         if version == model.live.version {
             return Ok(model.show(target));
         }
@@ -597,10 +598,7 @@ impl Registry {
     ) -> Result<(), RegistryError> {
         let dir = self.root.join(name).join(version.to_string());
         let Some(v) = model.versions.iter_mut().find(|v| v.version == version) else {
-            return Err(RegistryError::NotFound {
-                name: name.to_owned(),
-                version,
-            });
+            return Err(not_found(name, version));
         };
         let mut events = v.history.clone();
         events.push(history::entry(kind, by, evaluation));
@@ -617,12 +615,7 @@ impl Registry {
     /// [`RegistryError::NoEarlierVersion`], [`RegistryError::Io`].
     pub fn rollback(&self, name: &str, by: &str) -> Result<ModelVersion, RegistryError> {
         let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
-        let model = models
-            .get_mut(name)
-            .ok_or_else(|| RegistryError::NotFound {
-                name: name.to_owned(),
-                version: 0,
-            })?;
+        let model = models.get_mut(name).ok_or_else(|| not_found(name, 0))?;
         if model.live.history.is_empty() {
             return Err(RegistryError::NoEarlierVersion {
                 name: name.to_owned(),
@@ -687,10 +680,7 @@ impl Registry {
         let v = models
             .get(name)
             .and_then(|model| model.find(version).map(|v| model.show(v)))
-            .ok_or_else(|| RegistryError::NotFound {
-                name: name.to_owned(),
-                version,
-            })?;
+            .ok_or_else(|| not_found(name, version))?;
         let dir = self.root.join(name).join(v.version.to_string());
         Ok((v, dir))
     }
