@@ -22,7 +22,7 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_proto::v1::studies_server::StudiesServer;
-use tandem_registry::{Loaded, ModelSlot, Registry, RegistryService, follow_into};
+use tandem_registry::{Loaded, ModelSlot, Publication, Registry, RegistryService, follow_into};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::redact::redacted;
 use tandem_serving::standard_routes;
@@ -67,8 +67,12 @@ const DRAIN: Duration = Duration::from_secs(3);
 pub fn publish_shipped(registry: &Registry) -> Result<()> {
     for (name, manifest, weights) in SHIPPED {
         if registry.list(name).is_empty() {
+            let shipped = Publication {
+                by: "tandem (a shipped model)".to_owned(),
+                ..Publication::default()
+            };
             let v = registry
-                .publish(name, manifest, weights)
+                .publish_with(name, manifest, weights, shipped)
                 .with_context(|| format!("publishing the shipped {name} model"))?;
             tracing::info!(name, version = v.version, "published a shipped model");
         }
