@@ -32,7 +32,7 @@ pub use error::JobError;
 use journal::Entry;
 pub use journal::Journal;
 pub use platform::{pull_records, run_trial};
-pub use promotion::{CVAE_GATE_EPISODES, CVAE_GATE_SEED, PromotionGate};
+pub use promotion::PromotionGate;
 pub use service::TrainerService;
 
 /// What a job reports.
