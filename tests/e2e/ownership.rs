@@ -116,7 +116,13 @@ fn a_replica_stalled_past_its_lease_is_fenced_its_client_told_and_nothing_writte
         // r1 stalls (SIGSTOP: swap, a paused VM) past its lease: r2 takes
         // its trial over as interrupted (read from the datastore: a call
         // through r2 would be forwarded to the stalled owner until then).
+        // Only once its three steps are stored: a step the client saw but
+        // the recorder had not yet committed is r1's to lose when fenced.
         let store = Datastore::connect(&database.url).await.unwrap();
+        eventually("r1 stores the three steps", || async {
+            (store.steps(&id, 0).await.unwrap().len() == 3).then_some(())
+        })
+        .await;
         r1.signal("STOP");
         let ended_us = eventually("r2 marks r1's trial interrupted", || async {
             let row = store.trial(&id).await.unwrap();
