@@ -20,15 +20,6 @@ pub const TICK_MS: RangeInclusive<u64> = 100..=5000;
 /// it is a preview.
 pub const PREVIEW_PREFIX: &str = "preview-";
 
-/// The trial label that says a real-time trial's step period (ms), so that
-/// the trial's listing and exports tell its timing apart from lockstep's.
-pub const TICK_LABEL: &str = "tick_ms";
-
-/// How long past a real-time tick the orchestrator waits before it counts
-/// no action by itself (a page that dropped), ms: a real-time trial's human
-/// timeout is its tick plus this.
-pub const REALTIME_GRACE_MS: u64 = 2000;
-
 /// A study definition as JSON.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -2,7 +2,10 @@
 //! their wire forms, in one place for every service and client.
 
 use tandem_env::human::Preset;
-use tandem_env::{Action, ConfigError, GridConfig, GuardRule, HumanAction, R1Scale};
+use tandem_env::{
+    Action, ConfigError, EpisodeMetrics, GridConfig, GuardRule, HumanAction, Observation,
+    Operation, OptionStep, R1Scale,
+};
 
 use crate::v1;
 
@@ -212,6 +215,60 @@ pub fn millis_of_duration(d: &prost_types::Duration) -> u64 {
         .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
 }
 
+/// A wire timestamp of `us` microseconds since the Unix epoch (the
+/// datastore's unit), before the epoch included.
+pub fn timestamp_from_micros(us: i64) -> prost_types::Timestamp {
+    prost_types::Timestamp {
+        seconds: us.div_euclid(1_000_000),
+        nanos: (us.rem_euclid(1_000_000) * 1000) as i32,
+    }
+}
+
+/// A wire timestamp in microseconds since the Unix epoch.
+pub fn micros_of_timestamp(t: &prost_types::Timestamp) -> i64 {
+    t.seconds
+        .saturating_mul(1_000_000)
+        .saturating_add(i64::from(t.nanos) / 1000)
+}
+
+/// The wire form of an observation.
+pub fn observation_to_wire(o: &Observation) -> v1::Observation {
+    v1::Observation {
+        sector: u32::from(o.pos[0]),
+        ring: u32::from(o.pos[1]),
+        payload: u32::from(o.payload),
+        s3: o.s3.iter().map(|&v| i32::from(v)).collect(),
+    }
+}
+
+/// The wire form of a step's options.
+pub fn options_to_wire(o: &OptionStep) -> v1::StepOptions {
+    let (operation, trees) = match o.operation {
+        Operation::None => (v1::Operation::None, 0),
+        Operation::Cut { trees } => (v1::Operation::Cut, trees),
+        Operation::Deposit { trees } => (v1::Operation::Deposit, trees),
+    };
+    v1::StepOptions {
+        motion_s: o.motion_s,
+        operation: operation as i32,
+        operation_trees: u32::from(trees),
+        operation_s: o.operation_s,
+    }
+}
+
+/// The wire form of episode metrics.
+pub fn metrics_to_wire(m: &EpisodeMetrics) -> v1::EpisodeMetrics {
+    v1::EpisodeMetrics {
+        steps: m.steps,
+        ha_interactions: m.ha_interactions,
+        aa_followed: m.aa_followed,
+        r#return: m.return_,
+        success: m.success,
+        machine_time_s: m.machine_time_s,
+        score: m.score,
+    }
+}
+
 /// A wire timestamp in milliseconds since the Unix epoch.
 pub fn millis_of_timestamp(t: &prost_types::Timestamp) -> i64 {
     t.seconds.saturating_mul(1000) + i64::from(t.nanos) / 1_000_000
@@ -220,6 +277,15 @@ pub fn millis_of_timestamp(t: &prost_types::Timestamp) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn microsecond_timestamps_round_trip_including_before_the_epoch() {
+        for us in [0, 1, 999_999, 1_765_000_000_123_456, -1, -1_500_000] {
+            let t = timestamp_from_micros(us);
+            assert!((0..1_000_000_000).contains(&t.nanos));
+            assert_eq!(micros_of_timestamp(&t), us);
+        }
+    }
 
     #[test]
     fn wire_actions_outside_the_enum_are_not_actions() {

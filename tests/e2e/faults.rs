@@ -196,7 +196,10 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
             // Steps decided (within the 1 s budget before their time) while
             // both peers were down, with a margin.
             let both_down = |s: &&v1::Step| {
-                let at = s.time.as_ref().map_or(0, tandem_orchestrator::micros);
+                let at = s
+                    .time
+                    .as_ref()
+                    .map_or(0, tandem_proto::wire::micros_of_timestamp);
                 at > down_at + 2_000_000 && at < back_at
             };
             let outage: Vec<&v1::Step> = steps.iter().filter(both_down).collect();

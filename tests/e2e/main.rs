@@ -906,9 +906,7 @@ fn trials_a_crash_left_open_are_marked_interrupted_with_their_steps() {
         // The integrity check: every trial's steps stored once each, none
         // missing below the last.
         let url = format!("sqlite://{}", data.path().join("tandem.db").display());
-        let store = tandem_orchestrator::datastore::Datastore::connect(&url)
-            .await
-            .unwrap();
+        let store = tandem_datastore::Datastore::connect(&url).await.unwrap();
         let counts = store.step_counts().await.unwrap();
         assert!(!counts.is_empty());
         for c in counts {

@@ -8,7 +8,7 @@
 
 use std::process::{Command, Stdio};
 
-use tandem_orchestrator::datastore::Datastore;
+use tandem_datastore::Datastore;
 use tandem_proto::v1;
 use tempfile::TempDir;
 use tokio_stream::StreamExt;

@@ -11,8 +11,8 @@ use axum::http::StatusCode;
 use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
+use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1;
-use tandem_proto::wire::duration_from_millis;
 use tandem_serving::auth::Caller;
 
 use crate::Gateway;
@@ -24,7 +24,6 @@ use crate::view::{Mode, TrialView};
 /// Longest operator name.
 pub const MAX_NAME: usize = 64;
 pub use tandem_proto::study::TICK_MS;
-use tandem_proto::study::{REALTIME_GRACE_MS, TICK_LABEL};
 
 /// Any unknown path.
 pub async fn not_found() -> ApiError {
@@ -212,13 +211,8 @@ fn fallback_of(name: Option<&str>) -> Result<v1::Fallback, ApiError> {
     }
 }
 
-fn preset_of(name: &str) -> Result<v1::HumanPreset, ApiError> {
-    v1::HumanPreset::from_str_name(&format!(
-        "HUMAN_PRESET_{}",
-        name.to_uppercase().replace('-', "_")
-    ))
-    .filter(|p| *p != v1::HumanPreset::Unspecified)
-    .ok_or_else(|| {
+fn preset_of(name: &str) -> Result<tandem_env::human::Preset, ApiError> {
+    name.to_lowercase().replace('_', "-").parse().map_err(|_| {
         ApiError::bad_request(format!(
             "unknown simulated human {name:?} (expert, least-noisy, medium, random)"
         ))
@@ -245,72 +239,61 @@ pub fn spec_of(req: &StartTrial) -> Result<(v1::TrialSpec, Option<String>, Timin
         ));
     }
     let human = match req.mode {
-        Mode::Manual | Mode::Shared => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
-            name: operator.clone().unwrap_or_default(),
-        })),
-        Mode::Simulated => Some(v1::human_spec::Kind::Preset(preset_of(
-            req.human.as_deref().unwrap_or("medium"),
-        )? as i32)),
-        Mode::Autonomous => None,
+        Mode::Manual | Mode::Shared => HumanSource::Client(operator.clone().unwrap_or_default()),
+        Mode::Simulated => {
+            HumanSource::Preset(preset_of(req.human.as_deref().unwrap_or("medium"))?)
+        }
+        Mode::Autonomous => HumanSource::None,
     };
     if req.human.is_some() && req.mode != Mode::Simulated {
         return Err(ApiError::bad_request(
             "human (a simulated preset) is for simulated trials",
         ));
     }
-    let agent = match (req.mode, req.agent.as_deref()) {
-        (Mode::Manual, None) => None,
+    let named = req.agent.as_deref().and_then(AgentSource::named);
+    let agent = match (req.mode, named) {
+        (Mode::Manual, None) => AgentSource::None,
         (Mode::Manual, Some(_)) => {
             return Err(ApiError::bad_request(
                 "a manual trial has no agent (its suggestion is recorded)",
             ));
         }
-        (_, Some("planner")) => Some(v1::agent_spec::Kind::Planner(true)),
-        (_, Some(v)) if !v.trim().is_empty() => {
-            Some(v1::agent_spec::Kind::ModelVersion(v.trim().to_owned()))
+        (Mode::Shared, Some(AgentSource::None)) => {
+            return Err(ApiError::bad_request(
+                "a shared trial needs an agent (a manual one has none)",
+            ));
         }
-        (Mode::Autonomous, _) => Some(v1::agent_spec::Kind::ModelVersion("pretrain".to_owned())),
-        _ => Some(v1::agent_spec::Kind::ModelVersion("latest".to_owned())),
+        (_, Some(agent)) => agent,
+        (_, None) => AgentSource::default_for(&human),
     };
-    let human_timeout = match timing {
-        Timing::Realtime { tick_ms } => Some(duration_from_millis(tick_ms + REALTIME_GRACE_MS)),
-        Timing::Lockstep => req
-            .human_timeout_ms
-            .filter(|&ms| ms > 0)
-            .map(duration_from_millis),
+    let request = TrialRequest::new(&human, &agent);
+    let request = match timing {
+        Timing::Realtime { tick_ms } => request.realtime(tick_ms),
+        Timing::Lockstep => request.lockstep(
+            req.human_timeout_ms
+                .filter(|&ms| ms > 0)
+                .map(std::time::Duration::from_millis),
+        ),
     };
-    let mut labels = HashMap::from([("source".to_owned(), "web".to_owned())]);
-    if let Some(name) = &operator {
-        labels.insert("operator".to_owned(), name.clone());
-    }
-    if let Timing::Realtime { tick_ms } = timing {
-        labels.insert(TICK_LABEL.to_owned(), tick_ms.to_string());
-    }
     // DESIGN §3's c = [10, 10] where the request says none.
     let default_assist = tandem_env::AssistConfig::default();
-    let spec = v1::TrialSpec {
-        seed: req.seed,
-        human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-        agent: agent.map(|k| v1::AgentSpec {
-            kind: Some(k),
-            ..Default::default()
-        }),
-        assist: Some(v1::AssistSettings {
+    let spec = request
+        .seed(req.seed)
+        .assist(Some(v1::AssistSettings {
             c1: req.c1.unwrap_or(default_assist.c1),
             c2: req.c2.unwrap_or(default_assist.c2),
             override_enabled: req.override_enabled.unwrap_or(false),
             override_probability: req.override_probability.unwrap_or(0.0),
             r1_scale: v1::R1Scale::Unspecified as i32,
-        }),
-        human_timeout,
-        record: req.record.unwrap_or(true),
-        record_suggestion: req.mode == Mode::Manual,
-        labels,
-        operator_assist: req.mode == Mode::Shared && req.adjustable.unwrap_or(true),
-        time_scale: req.time_scale.unwrap_or(0.0),
-        fallback: fallback_of(req.fallback.as_deref())? as i32,
-        ..v1::TrialSpec::default()
-    };
+        }))
+        .record(req.record.unwrap_or(true))
+        .record_suggestion(req.mode == Mode::Manual)
+        .label("source", "web")
+        .labels(operator.iter().map(|name| ("operator", name.as_str())))
+        .operator_assist(req.mode == Mode::Shared && req.adjustable.unwrap_or(true))
+        .time_scale(req.time_scale.unwrap_or(0.0))
+        .fallback(fallback_of(req.fallback.as_deref())?)
+        .build();
     Ok((spec, operator, timing))
 }
 

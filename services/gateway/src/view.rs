@@ -8,7 +8,7 @@
 use serde::Serialize;
 use tandem_env::{CellKind, GridConfig, GridWorld, Layout, manual_tick_limit};
 use tandem_proto::names::name_of;
-use tandem_proto::study::TICK_LABEL;
+use tandem_proto::trial::TICK_LABEL;
 use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, human_from_wire};
 
@@ -405,7 +405,7 @@ impl TrialView {
             None => String::new(),
         };
         let agent_name = match &agent {
-            Some(v1::agent_spec::Kind::Planner(_)) => "planner".to_owned(),
+            Some(v1::agent_spec::Kind::Planner(_)) => tandem_proto::trial::PLANNER.to_owned(),
             Some(v1::agent_spec::Kind::ModelVersion(_)) if !t.agent_version.is_empty() => {
                 t.agent_version.clone()
             }

@@ -196,7 +196,7 @@ impl TrialConfig {
             Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
             Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
                 version: if v.is_empty() {
-                    "latest".to_owned()
+                    tandem_proto::trial::LATEST.to_owned()
                 } else {
                     limits::name("agent.model_version", v)?.to_owned()
                 },
@@ -320,10 +320,9 @@ impl TrialConfig {
                 rule: rule as i32,
             }),
             assist: Some(assist_to_proto(&self.assist)),
-            human_timeout: self.human_timeout().map(|d| prost_types::Duration {
-                seconds: d.as_secs() as i64,
-                nanos: d.subsec_nanos() as i32,
-            }),
+            human_timeout: self
+                .human_timeout()
+                .and_then(|d| prost_types::Duration::try_from(d).ok()),
             record: self.record,
             record_suggestion: self.record_suggestion,
             labels: self.labels.clone().into_iter().collect(),

@@ -1,20 +1,16 @@
 //! The orchestrator: runs trials of the shared-autonomy MDP (each its own
 //! task), asks the encoder and agent services over long-lived streams,
 //! streams every step to watchers and the client actor, and records it in
-//! the datastore (SQLite by default, PostgreSQL beyond one machine).
+//! the datastore (`tandem-datastore`: SQLite by default, PostgreSQL beyond
+//! one machine).
 //!
-//! [`Trials`] is the trial lifecycle; [`OrchestratorService`] and
-//! [`DatastoreService`] are its gRPC faces; [`StudyService`] runs studies'
-//! participants through their trials.
+//! [`Trials`] is the trial lifecycle; [`OrchestratorService`] is its gRPC
+//! face; [`StudyService`] runs studies' participants through their trials.
 
 mod config;
-mod convert;
-pub mod datastore;
-mod datastore_service;
 pub mod limits;
 mod mux;
 mod peers;
-mod recorder;
 mod replicas;
 mod service;
 mod study;
@@ -22,12 +18,8 @@ mod trial;
 mod trials;
 
 pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
-pub use convert::{micros, now_us, step_to_proto, timestamp};
-pub use datastore_service::{DatastoreService, recorded_trial};
 pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
-pub use recorder::{Record, Recorder};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};
 pub use study::StudyService;
-pub use trial::LEASE_LOST;
 pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};

@@ -1,5 +1,6 @@
 //! The sizes a client controls, bounded: what one request may ask of the
-//! orchestrator and the datastore. Each limit is refused with
+//! orchestrator (names, lists of ids and pages are every service's, in
+//! `tandem_serving::limits`). Each limit is refused with
 //! INVALID_ARGUMENT and a message that says the limit, and never echoes the
 //! oversized value back.
 
@@ -7,7 +8,7 @@ use std::collections::HashMap;
 
 use tonic::Status;
 
-pub use tandem_serving::limits::{MAX_NAME_BYTES, name};
+pub use tandem_serving::limits::{MAX_IDS, MAX_NAME_BYTES, ids, name};
 
 /// Most labels on one trial.
 pub const MAX_LABELS: usize = 32;
@@ -17,26 +18,6 @@ pub const MAX_LABEL_KEY_BYTES: usize = 64;
 
 /// Longest label value, in bytes.
 pub const MAX_LABEL_VALUE_BYTES: usize = 1024;
-
-/// Most trial ids in one request (a replay table, samples, a deletion).
-pub const MAX_IDS: usize = 1000;
-
-/// A list of trial ids: at most [`MAX_IDS`], each a valid name.
-///
-/// # Errors
-/// INVALID_ARGUMENT saying which limit it passes.
-pub fn ids(what: &str, ids: &[String]) -> Result<(), Status> {
-    if ids.len() > MAX_IDS {
-        return Err(Status::invalid_argument(format!(
-            "{what} lists {} trials, more than the {MAX_IDS} one request may",
-            ids.len()
-        )));
-    }
-    for id in ids {
-        name("a trial id", id)?;
-    }
-    Ok(())
-}
 
 /// A trial's labels within their limits.
 ///

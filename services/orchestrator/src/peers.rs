@@ -198,7 +198,7 @@ impl Peers {
             .as_ref()
             .ok_or_else(|| Status::unavailable("this orchestrator has no agent service"))?;
         let mut client = agent.client.clone();
-        let (info, pin) = if version == "latest" {
+        let (info, pin) = if version == tandem_proto::trial::LATEST {
             let info = within("agent", client.info(InfoRequest {}))
                 .await?
                 .into_inner();

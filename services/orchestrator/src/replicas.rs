@@ -2,7 +2,7 @@
 //! the orchestrator that started it, so its id begins with that
 //! orchestrator's name (`NAME.UUID`). Each orchestrator holds a lease under
 //! its name with the address the others reach it at (the datastore's
-//! [`crate::datastore::Lease`]: its epoch fences every write of its trials,
+//! [`tandem_datastore::Lease`]: its epoch fences every write of its trials,
 //! and a lease that runs out has its open trials marked interrupted by the
 //! first of the others to notice); a call about a trial another live
 //! orchestrator owns is forwarded there with the caller's own credentials
@@ -13,13 +13,11 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use tandem_datastore::{Datastore, now_us};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::transport::Channel;
 use tonic::{Request, Status};
-
-use crate::convert::now_us;
-use crate::datastore::Datastore;
 
 /// How long a lease holds without being renewed, by default.
 pub const LEASE: Duration = Duration::from_secs(10);

@@ -2,6 +2,7 @@
 
 use std::sync::Arc;
 
+use tandem_datastore::{DatastoreError, StepRow, TrialRow, step_to_wire};
 use tandem_proto::names::from_name;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
@@ -10,8 +11,10 @@ use tandem_proto::v1::{
     ListTrialsResponse, StartTrialRequest, TerminateTrialRequest, Trial, TrialEvent,
     WatchTrialRequest, join_trial_request, trial_event,
 };
+use tandem_proto::wire::{metrics_to_wire, timestamp_from_micros};
 use tandem_serving::BoxStream;
 use tandem_serving::auth::{Caller, may_join};
+use tandem_serving::limits::page;
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
@@ -19,8 +22,6 @@ use tonic::transport::Channel;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::HumanConfig;
-use crate::convert::{metrics_to_proto, page, step_to_proto, timestamp};
-use crate::datastore::{DatastoreError, StepRow, TrialRow};
 use crate::limits;
 use crate::replicas::{Credentials, Replicas, credentials, forward};
 use crate::trial::{ClientEvent, JoinRefused};
@@ -128,9 +129,9 @@ pub fn trial_from_row(row: &TrialRow) -> Trial {
             trees: row.layout.iter().map(|&t| u32::from(t)).collect(),
         }),
         steps: row.metrics.map_or(0, |m| m.steps),
-        metrics: row.metrics.as_ref().map(metrics_to_proto),
-        created: Some(timestamp(row.started_us)),
-        ended: row.ended_us.map(timestamp),
+        metrics: row.metrics.as_ref().map(metrics_to_wire),
+        created: Some(timestamp_from_micros(row.started_us)),
+        ended: row.ended_us.map(timestamp_from_micros),
         agent_version: row.agent_version.clone(),
         seed: config.map_or(0, |c| c.seed),
         error: row.error.clone().unwrap_or_default(),
@@ -161,7 +162,7 @@ async fn send_stored(
         }
     };
     for step in &steps {
-        if tx.send(step_event(step_to_proto(step))).await.is_err() {
+        if tx.send(step_event(step_to_wire(step))).await.is_err() {
             return;
         }
     }

@@ -7,6 +7,7 @@ use std::sync::{Arc, Mutex, RwLock};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tandem_datastore::{Datastore, Recorder, TrialRow};
 use tandem_env::human::{Human, Replay};
 use tandem_env::{
     DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, human_action_from_index,
@@ -18,9 +19,7 @@ use tonic::Status;
 use tracing::Instrument;
 
 use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
-use crate::datastore::{Datastore, DatastoreError, TrialRow};
 use crate::peers::Peers;
-use crate::recorder::Recorder;
 use crate::trial::{AgentSource, HumanSource, Runner, StandIn, Stop, TrialHandle};
 
 /// Ended trials kept in memory; older ones are served from the datastore
@@ -34,26 +33,6 @@ pub const KEEP_ENDED_STEPS: usize = 100_000;
 
 /// Client events queued per trial.
 const CLIENT_QUEUE: usize = 64;
-
-impl From<DatastoreError> for Status {
-    fn from(e: DatastoreError) -> Self {
-        match e {
-            DatastoreError::UnknownTrial(_) => Status::not_found(e.to_string()),
-            // The database's own text (SQL, constraint names) stays in the log.
-            DatastoreError::Conflict(_) => {
-                tracing::warn!(error = %e, "datastore conflict");
-                Status::already_exists("the record conflicts with one already stored")
-            }
-            DatastoreError::UnsupportedUrl(_) => Status::invalid_argument(e.to_string()),
-            DatastoreError::Stopped => Status::unavailable(e.to_string()),
-            DatastoreError::Fenced(_) => Status::aborted(crate::trial::LEASE_LOST),
-            _ => {
-                tracing::error!(error = %e, "datastore");
-                Status::internal("the datastore failed (see the orchestrator's log)")
-            }
-        }
-    }
-}
 
 /// Every trial of one orchestrator.
 #[derive(Debug)]
@@ -163,7 +142,7 @@ impl Trials {
         };
         let agent_version = match &agent {
             AgentSource::Model(m) => m.version.clone(),
-            AgentSource::Planner(_) => "planner".to_owned(),
+            AgentSource::Planner(_) => tandem_proto::trial::PLANNER.to_owned(),
             AgentSource::None => String::new(),
         };
         let (human, client_events) = match &config.human {

@@ -6,8 +6,8 @@
 
 use proptest::prelude::*;
 use prost::Message;
+use tandem_datastore::{Datastore, DatastoreError};
 use tandem_orchestrator::TrialConfig;
-use tandem_orchestrator::datastore::{Datastore, DatastoreError};
 use tandem_proto::v1;
 
 fn edge_f64() -> impl Strategy<Value = f64> {

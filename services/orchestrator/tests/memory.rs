@@ -5,8 +5,9 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use tandem_orchestrator::datastore::Datastore;
-use tandem_orchestrator::{OrchestratorService, Peers, Recorder, Trials};
+use tandem_datastore::Datastore;
+use tandem_datastore::Recorder;
+use tandem_orchestrator::{OrchestratorService, Peers, Trials};
 use tandem_proto::v1::orchestrator_server::Orchestrator;
 use tandem_proto::v1::{self, StartTrialRequest, WatchTrialRequest, trial_event};
 use tandem_registry::ModelSlot;

@@ -8,8 +8,9 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::Duration;
 
-use tandem_orchestrator::datastore::{Datastore, DatastoreError};
-use tandem_orchestrator::{OrchestratorService, Peers, Recorder, StudyService, Trials};
+use tandem_datastore::Recorder;
+use tandem_datastore::{Datastore, DatastoreError};
+use tandem_orchestrator::{OrchestratorService, Peers, StudyService, Trials};
 use tandem_proto::study::StudyJson;
 use tandem_proto::v1::orchestrator_server::Orchestrator;
 use tandem_proto::v1::studies_server::Studies;
@@ -725,7 +726,7 @@ async fn studies_on_postgres() {
     let name = format!(
         "tandem_studies_{}_{}",
         std::process::id(),
-        tandem_orchestrator::now_us()
+        tandem_datastore::now_us()
     );
     sqlx::query(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
         .execute(&admin)

@@ -12,9 +12,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use tandem_agent::{AgentService, RegistrySource};
+use tandem_datastore::DatastoreService;
 use tandem_encoder::{EncoderModel, EncoderService};
 use tandem_models::Policy;
-use tandem_orchestrator::{DatastoreService, OrchestratorService, StudyService};
+use tandem_orchestrator::{OrchestratorService, StudyService};
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;

@@ -1,5 +1,7 @@
 //! Unit tests of `api`.
 
+use tandem_proto::wire::duration_from_millis;
+
 use super::*;
 
 fn req(mode: Mode) -> StartTrial {
@@ -36,6 +38,38 @@ fn modes_become_the_right_actors() {
     );
     let (spec, _, _) = spec_of(&req(Mode::Autonomous)).unwrap();
     assert!(spec.human.is_none());
+    assert_eq!(
+        spec.agent.unwrap().kind,
+        Some(v1::agent_spec::Kind::ModelVersion("pretrain".into())),
+        "the agent alone is the human-blind Stage I policy"
+    );
+}
+
+#[test]
+fn a_named_agent_and_human_are_the_ones_asked_for() {
+    let mut r = req(Mode::Simulated);
+    r.human = Some("Least_Noisy".into());
+    r.agent = Some(" shared:2 ".into());
+    let (spec, _, _) = spec_of(&r).unwrap();
+    assert_eq!(
+        spec.human.unwrap().kind,
+        Some(v1::human_spec::Kind::Preset(
+            v1::HumanPreset::LeastNoisy as i32
+        ))
+    );
+    assert_eq!(
+        spec.agent.unwrap().kind,
+        Some(v1::agent_spec::Kind::ModelVersion("shared:2".into()))
+    );
+    let mut r = req(Mode::Autonomous);
+    r.agent = Some("planner".into());
+    assert_eq!(
+        spec_of(&r).unwrap().0.agent.unwrap().kind,
+        Some(v1::agent_spec::Kind::Planner(true))
+    );
+    let mut r = req(Mode::Shared);
+    r.agent = Some("none".into());
+    assert!(spec_of(&r).unwrap_err().message.contains("needs an agent"));
 }
 
 #[test]

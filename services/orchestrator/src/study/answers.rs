@@ -9,7 +9,7 @@ use tandem_proto::study::item_kind;
 use tandem_proto::v1;
 use tonic::Status;
 
-use super::rows::Answer;
+use tandem_datastore::study::Answer;
 
 /// The longest free-text answer, in characters.
 pub const MAX_TEXT: usize = 2000;

@@ -3,17 +3,17 @@
 //! are exported; the salt and the ids never are.
 
 use serde::Serialize;
-use tandem_proto::study::{StudyJson, TICK_LABEL, questionnaire_of};
+use tandem_datastore::Datastore;
+use tandem_datastore::study::{Answer as AnswerValue, StudyRow, StudyStore};
+use tandem_proto::study::{StudyJson, questionnaire_of};
+use tandem_proto::trial::TICK_LABEL;
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tonic::Status;
 
 use super::answers::attention;
-use super::rows::{Answer as AnswerValue, StudyRow};
 use super::rules::{FINAL, PRACTICE};
-use super::store::StudyStore;
 use crate::config::TrialConfig;
-use crate::datastore::Datastore;
 
 /// Bytes per chunk on the wire.
 const CHUNK: usize = 64 * 1024;

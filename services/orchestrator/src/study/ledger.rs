@@ -3,10 +3,10 @@
 //! ([`super::preview`]). The service asks the ledger of a code and applies
 //! the same rules to either; this is the one place that tells them apart.
 
+use tandem_datastore::DatastoreError;
+use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow, StudyStore};
+
 use super::preview::{Previews, is_preview};
-use super::rows::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
-use super::store::StudyStore;
-use crate::datastore::DatastoreError;
 
 /// One participant's record keeper.
 #[derive(Clone, Copy)]

@@ -1,5 +1,5 @@
 //! Studies: the rules of a study, apart from where they are stored
-//! ([`store`]) and served ([`service`]).
+//! (`tandem_datastore::study`) and served ([`service`]).
 //!
 //! A participant's place is never stored: it is worked out, each time, from
 //! what is (consent, the trials of each episode and how they ended, the
@@ -15,9 +15,7 @@ mod export;
 mod ledger;
 mod moves;
 mod preview;
-mod rows;
 mod rules;
 mod service;
-mod store;
 
 pub use service::StudyService;

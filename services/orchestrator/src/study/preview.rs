@@ -8,9 +8,9 @@ use std::collections::HashMap;
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-pub use tandem_proto::study::PREVIEW_PREFIX as PREFIX;
+use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
 
-use super::rows::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
+pub use tandem_proto::study::PREVIEW_PREFIX as PREFIX;
 
 /// How long a preview with no move is kept.
 const IDLE: Duration = Duration::from_secs(3600);

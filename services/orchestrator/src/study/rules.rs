@@ -1,13 +1,15 @@
 //! What a study definition may say, the trial each episode is, the order a
 //! participant plays the blocks in, and where a participant is.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
+use std::time::Duration;
 
+use tandem_datastore::study::{EpisodeTrial, ParticipantRow};
 pub use tandem_proto::study::{FINAL, PRACTICE};
-use tandem_proto::study::{
-    PARTICIPANT_PANELS, REALTIME_GRACE_MS, TICK_LABEL, TICK_MS, item_kind, questionnaire_of,
-};
+use tandem_proto::study::{PARTICIPANT_PANELS, TICK_MS, item_kind, questionnaire_of};
+use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1;
+use tandem_proto::wire::timestamp_from_micros;
 use tonic::Status;
 
 use crate::config::TrialConfig;
@@ -226,6 +228,18 @@ fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
     if mode == v1::StudyMode::Manual && !block.agent.is_empty() {
         return Err(invalid(what, "a manual block has no agent"));
     }
+    if mode != v1::StudyMode::Manual && AgentSource::named(&block.agent) == Some(AgentSource::None)
+    {
+        return Err(invalid(
+            what,
+            "agent none: only a manual block has no agent",
+        ));
+    }
+    if let Some(timeout) = block.human_timeout
+        && Duration::try_from(timeout).is_err()
+    {
+        return Err(invalid(what, "human_timeout is negative"));
+    }
     let grid = tandem_env::GridConfig::default();
     for (i, layout) in block.layouts.iter().enumerate() {
         let trees = layout
@@ -256,58 +270,46 @@ pub fn spec_of(
     episode: u32,
 ) -> v1::TrialSpec {
     let mode = v1::StudyMode::try_from(block.mode).unwrap_or(v1::StudyMode::Unspecified);
-    let human = (mode != v1::StudyMode::Watch).then(|| v1::HumanSpec {
-        kind: Some(v1::human_spec::Kind::Client(v1::ClientHuman {
-            name: code.to_owned(),
-        })),
-    });
-    let agent = match (mode, block.agent.as_str()) {
-        (v1::StudyMode::Manual, _) => None,
-        (_, "planner") => Some(v1::agent_spec::Kind::Planner(true)),
-        (v1::StudyMode::Watch, "") => Some(v1::agent_spec::Kind::ModelVersion("pretrain".into())),
-        (_, "") => Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
-        (_, version) => Some(v1::agent_spec::Kind::ModelVersion(version.to_owned())),
-    };
-    let human_timeout = if block.tick_ms > 0 {
-        let ms = u64::from(block.tick_ms) + REALTIME_GRACE_MS;
-        Some(tandem_proto::wire::duration_from_millis(ms))
+    let human = if mode == v1::StudyMode::Watch {
+        HumanSource::None
     } else {
-        block.human_timeout
+        HumanSource::Client(code.to_owned())
+    };
+    let agent = match mode {
+        v1::StudyMode::Manual => AgentSource::None,
+        _ => AgentSource::named(&block.agent).unwrap_or_else(|| AgentSource::default_for(&human)),
+    };
+    let request = TrialRequest::new(&human, &agent);
+    let request = if block.tick_ms > 0 {
+        request.realtime(u64::from(block.tick_ms))
+    } else {
+        // A negative timeout is refused by `validate_block` before any
+        // trial of the block is asked for.
+        request.lockstep(block.human_timeout.and_then(|d| Duration::try_from(d).ok()))
     };
     let pick = |n: usize| (episode as usize) % n.max(1);
     let layout =
         (!block.layouts.is_empty()).then(|| block.layouts[pick(block.layouts.len())].clone());
     let seed =
         (layout.is_none() && !block.seeds.is_empty()).then(|| block.seeds[pick(block.seeds.len())]);
-    let mut labels = HashMap::from([
-        ("source".to_owned(), "study".to_owned()),
-        ("study".to_owned(), study.to_owned()),
-        ("participant".to_owned(), code.to_owned()),
-        ("operator".to_owned(), code.to_owned()),
-        ("block".to_owned(), block.name.clone()),
-        ("block_index".to_owned(), block_index.to_string()),
-        ("episode".to_owned(), episode.to_string()),
-    ]);
-    if block.tick_ms > 0 {
-        labels.insert(TICK_LABEL.to_owned(), block.tick_ms.to_string());
-    }
-    v1::TrialSpec {
-        layout,
-        seed,
-        human,
-        agent: agent.map(|k| v1::AgentSpec {
-            kind: Some(k),
-            ..Default::default()
-        }),
-        assist: block.assist,
-        human_timeout,
-        record: true,
-        record_suggestion: mode == v1::StudyMode::Manual,
-        labels,
-        operator_assist: mode == v1::StudyMode::Shared && block.adjustable,
-        time_scale: block.time_scale,
-        ..v1::TrialSpec::default()
-    }
+    request
+        .layout(layout)
+        .seed(seed)
+        .assist(block.assist)
+        .record(true)
+        .record_suggestion(mode == v1::StudyMode::Manual)
+        .labels([
+            ("source", "study"),
+            ("study", study),
+            ("participant", code),
+            ("operator", code),
+            ("block", &block.name),
+        ])
+        .label("block_index", block_index.to_string())
+        .label("episode", episode.to_string())
+        .operator_assist(mode == v1::StudyMode::Shared && block.adjustable)
+        .time_scale(block.time_scale)
+        .build()
 }
 
 /// The order participant number `index` plays the blocks in: as defined;
@@ -362,6 +364,32 @@ pub struct Progress {
     pub episode: u32,
     /// The episode's trial, while it runs.
     pub trial_id: Option<String>,
+}
+
+impl Progress {
+    /// The wire form of the participant `row` who is here, with their
+    /// trials.
+    pub fn participant(&self, row: &ParticipantRow, trials: &[EpisodeTrial]) -> v1::Participant {
+        v1::Participant {
+            code: row.code.clone(),
+            study: row.study.clone(),
+            index: row.index,
+            order: row.order.clone(),
+            stage: self.stage as i32,
+            block: self
+                .block
+                .filter(|&b| b != PRACTICE)
+                .and_then(|b| u32::try_from(b).ok()),
+            episode: self.episode,
+            trial_id: self.trial_id.clone().unwrap_or_default(),
+            trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
+            created: Some(timestamp_from_micros(row.created_us)),
+            consented: row.consented_us.map(timestamp_from_micros),
+            finished: row.finished_us.map(timestamp_from_micros),
+            recruited: row.recruitment_hash.is_some(),
+            withdrawn: row.withdrawn_us.map(timestamp_from_micros),
+        }
+    }
 }
 
 /// Where a participant is, from what the datastore holds: whether they

@@ -4,6 +4,8 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 
 use rand::RngExt;
+use tandem_datastore::study::{EpisodeTrial, ParticipantRow, StudyRow, StudyStore};
+use tandem_datastore::{Datastore, DatastoreError, now_us};
 use tandem_proto::names::from_name;
 use tandem_proto::v1::studies_server::{Studies, StudiesServer};
 use tandem_proto::v1::{self, advance_request};
@@ -18,11 +20,7 @@ use super::export;
 use super::ledger::Ledger;
 use super::moves::Moves;
 use super::preview::{PREFIX, Previews, is_preview};
-use super::rows::{EpisodeTrial, ParticipantRow, StudyRow};
 use super::rules::{self, PRACTICE, Played, Progress};
-use super::store::StudyStore;
-use crate::convert::now_us;
-use crate::datastore::{Datastore, DatastoreError};
 use crate::trials::Trials;
 
 /// Participant codes made at once at most.
@@ -188,7 +186,7 @@ impl StudyService {
     async fn participant(&self, code: &str) -> Result<v1::Participant, Status> {
         let (mut p, study) = self.participant_row(code).await?;
         let (progress, trials) = self.progress(&mut p, &study).await?;
-        Ok(p.to_proto(&progress, &trials))
+        Ok(progress.participant(&p, &trials))
     }
 
     async fn start(&self, code: &str) -> Result<v1::Advanced, Status> {
@@ -212,7 +210,7 @@ impl StudyService {
                 |h| h.to_proto(),
             );
             return Ok(v1::Advanced {
-                participant: Some(p.to_proto(&progress, &trials)),
+                participant: Some(progress.participant(&p, &trials)),
                 trial: Some(trial),
             });
         }
@@ -246,7 +244,7 @@ impl StudyService {
             ..progress
         };
         Ok(v1::Advanced {
-            participant: Some(p.to_proto(&progress, &trials)),
+            participant: Some(progress.participant(&p, &trials)),
             trial: Some(handle.to_proto()),
         })
     }
@@ -405,7 +403,7 @@ impl Studies for StudyService {
             .await?;
         let progress = rules::progress(&study.definition, &[], false, &[], &HashSet::new());
         Ok(Response::new(v1::AddParticipantsResponse {
-            participants: rows.iter().map(|p| p.to_proto(&progress, &[])).collect(),
+            participants: rows.iter().map(|p| progress.participant(p, &[])).collect(),
         }))
     }
 
@@ -428,7 +426,7 @@ impl Studies for StudyService {
         self.previews.create(row.clone());
         tracing::info!(study = %row.study, "a preview of a study started");
         let progress = rules::progress(&study.definition, &row.order, false, &[], &HashSet::new());
-        Ok(Response::new(row.to_proto(&progress, &[])))
+        Ok(Response::new(progress.participant(&row, &[])))
     }
 
     async fn list_participants(
@@ -452,7 +450,7 @@ impl Studies for StudyService {
             let theirs = trials.remove(&p.code).unwrap_or_default();
             let blocks = answered.remove(&p.code).unwrap_or_default();
             let (progress, theirs) = self.progress_of(&mut p, &study, theirs, &blocks).await?;
-            participants.push(p.to_proto(&progress, &theirs));
+            participants.push(progress.participant(&p, &theirs));
         }
         Ok(Response::new(v1::ListParticipantsResponse { participants }))
     }

@@ -17,13 +17,14 @@ mod runner;
 
 use std::sync::Mutex;
 
+use tandem_datastore::now_us;
 use tandem_env::human::Human;
 use tandem_env::{Action, EpisodeMetrics, GridWorld, HumanAction, Solution};
 use tandem_proto::v1::{self};
+use tandem_proto::wire::{metrics_to_wire, timestamp_from_micros};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::TrialConfig;
-use crate::convert::{metrics_to_proto, now_us, timestamp};
 use crate::peers::ResolvedModel;
 
 pub use runner::Runner;
@@ -38,10 +39,6 @@ pub enum Stop {
     /// written, and its client is told with ABORTED.
     LeaseLost,
 }
-
-/// What a client actor of a trial whose orchestrator lost its lease is
-/// told, and the error its trial ends with.
-pub const LEASE_LOST: &str = "this orchestrator lost its lease on the datastore (it stalled past the lease, and another orchestrator marked its trials interrupted); the trial cannot go on: start a new one";
 
 /// Frames to a joined client actor.
 pub type FrameSender = mpsc::Sender<Result<v1::JoinTrialResponse, tonic::Status>>;
@@ -157,7 +154,7 @@ pub struct TrialHandle {
     cancel: watch::Sender<Option<Stop>>,
     client_events: Option<mpsc::Sender<ClientEvent>>,
     slot: Mutex<Option<u64>>,
-    /// A recorded trial's committed steps ([`crate::Recorder::track`]).
+    /// A recorded trial's committed steps ([`tandem_datastore::Recorder::track`]).
     durable: Option<watch::Receiver<u32>>,
 }
 
@@ -234,9 +231,9 @@ impl TrialHandle {
                 trees: self.layout.iter().map(|&t| u32::from(t)).collect(),
             }),
             steps: p.steps,
-            metrics: Some(metrics_to_proto(&p.metrics)),
-            created: Some(timestamp(self.created_us)),
-            ended: p.ended_us.map(timestamp),
+            metrics: Some(metrics_to_wire(&p.metrics)),
+            created: Some(timestamp_from_micros(self.created_us)),
+            ended: p.ended_us.map(timestamp_from_micros),
             agent_version: self.agent_version.clone(),
             seed: self.config.seed,
             error: p.error,

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use tandem_datastore::{LEASE_LOST, Record, Recorder, StepRow, TrialEnd, now_us, step_to_wire};
 use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
@@ -20,12 +21,9 @@ use tracing::Instrument;
 
 use super::client::{ClientState, Wait};
 use super::decide::Decision;
-use super::{AgentSource, HumanSource, LEASE_LOST, StandIn, Stop, TrialHandle};
-use crate::convert::{now_us, observation_to_proto, step_to_proto};
-use crate::datastore::{StepRow, TrialEnd};
+use super::{AgentSource, HumanSource, StandIn, Stop, TrialHandle};
 use crate::peers::Peers;
-use crate::recorder::{Record, Recorder};
-use tandem_proto::wire::human_to_wire;
+use tandem_proto::wire::{human_to_wire, observation_to_wire};
 
 /// One tick's inputs to [`Runner::execute`].
 struct Tick<'a> {
@@ -132,7 +130,7 @@ impl Runner {
                 None
             };
             let current = v1::HistoryStep {
-                state: Some(observation_to_proto(&obs)),
+                state: Some(observation_to_wire(&obs)),
                 human_action: 0,
                 surrogate_action: human_to_wire(surrogate) as i32,
             };
@@ -229,7 +227,7 @@ impl Runner {
                     tracing::info!(trial = %handle.id, step = tick, "recovered: every peer answers again");
                 }
             }
-            let step = step_to_proto(&row);
+            let step = step_to_wire(&row);
             handle.push(step.clone(), metrics);
             if let Some(frames) = &client.frames
                 && frames

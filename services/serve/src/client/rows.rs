@@ -5,7 +5,7 @@ use serde::Serialize;
 use tandem_proto::v1;
 
 use tandem_proto::names::name_of;
-use tandem_proto::study::TICK_LABEL;
+use tandem_proto::trial::TICK_LABEL;
 
 /// A trial, as `tandem trial … --json` prints it.
 #[derive(Debug, Serialize)]
@@ -140,7 +140,7 @@ impl<L> StepRow<L> {
             event: name_of::<v1::Event>(s.event),
             terminated: s.terminated,
             truncated: s.truncated,
-            time_us: s.time.as_ref().map(tandem_orchestrator::micros),
+            time_us: s.time.as_ref().map(tandem_proto::wire::micros_of_timestamp),
             trees: list(serde_json::json!(s.trees)),
             human: human.to_owned(),
             degraded: s.degraded,

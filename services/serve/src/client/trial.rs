@@ -1,14 +1,16 @@
 //! `tandem trial …`: start, list, watch, stop and get trials.
 
+use std::time::Duration;
+
 use anyhow::Result;
 use clap::{Args, Subcommand, ValueEnum};
 use tandem_env::human::Preset;
+use tandem_proto::trial::{AgentSource, HumanSource, LATEST, TrialRequest};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{
     self, GetTrialRequest, ListTrialsRequest, StartTrialRequest, TerminateTrialRequest,
     WatchTrialRequest, trial_event,
 };
-use tandem_proto::wire::preset_to_wire;
 use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
 
@@ -83,7 +85,7 @@ pub struct StartArgs {
     name: String,
     /// The agent: `latest`, a model version (`shared:2`, `pretrain`),
     /// `planner`, or `none` (a manual trial).
-    #[arg(long, default_value = "latest")]
+    #[arg(long, default_value = LATEST)]
     agent: String,
     /// How a model agent acts on its policy: `guarded` (never a blocked
     /// action again, the least-tried way out of a cell it comes back to),
@@ -135,54 +137,40 @@ fn parse_label(s: &str) -> Result<(String, String), String> {
 
 impl StartArgs {
     fn spec(&self) -> v1::TrialSpec {
-        let preset = |p: Preset| Some(v1::human_spec::Kind::Preset(preset_to_wire(p) as i32));
         let human = if self.replay.is_empty() {
             match self.human {
-                HumanArg::None => None,
-                HumanArg::Client => Some(v1::human_spec::Kind::Client(v1::ClientHuman {
-                    name: self.name.clone(),
-                })),
-                HumanArg::Expert => preset(Preset::Expert),
-                HumanArg::LeastNoisy => preset(Preset::LeastNoisy),
-                HumanArg::Medium => preset(Preset::Medium),
-                HumanArg::Random => preset(Preset::Random),
+                HumanArg::None => HumanSource::None,
+                HumanArg::Client => HumanSource::Client(self.name.clone()),
+                HumanArg::Expert => HumanSource::Preset(Preset::Expert),
+                HumanArg::LeastNoisy => HumanSource::Preset(Preset::LeastNoisy),
+                HumanArg::Medium => HumanSource::Preset(Preset::Medium),
+                HumanArg::Random => HumanSource::Preset(Preset::Random),
             }
         } else {
-            Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
-                trial_ids: self.replay.clone(),
-            }))
+            HumanSource::Replay(self.replay.clone())
         };
-        let agent = match self.agent.as_str() {
-            "none" => None,
-            "planner" => Some(v1::agent_spec::Kind::Planner(true)),
-            v => Some(v1::agent_spec::Kind::ModelVersion(v.to_owned())),
-        };
-        v1::TrialSpec {
-            seed: self.seed,
-            human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-            agent: agent.map(|k| v1::AgentSpec {
-                kind: Some(k),
-                rule: tandem_proto::wire::rule_to_wire(self.agent_rule) as i32,
-            }),
-            assist: Some(v1::AssistSettings {
+        let agent =
+            AgentSource::named(&self.agent).unwrap_or_else(|| AgentSource::default_for(&human));
+        TrialRequest::new(&human, &agent)
+            .rule(self.agent_rule)
+            .seed(self.seed)
+            .assist(Some(v1::AssistSettings {
                 c1: self.c1,
                 c2: self.c2,
                 override_enabled: self.override_p.is_some(),
                 override_probability: self.override_p.unwrap_or(0.0),
                 r1_scale: tandem_proto::wire::r1_scale_to_wire(self.r1_scale) as i32,
-            }),
-            human_timeout: (self.timeout_ms > 0)
-                .then(|| tandem_proto::wire::duration_from_millis(self.timeout_ms)),
-            record: !self.no_record,
-            record_suggestion: true,
-            labels: self.labels.iter().cloned().collect(),
-            fallback: match self.fallback {
+            }))
+            .lockstep((self.timeout_ms > 0).then(|| Duration::from_millis(self.timeout_ms)))
+            .record(!self.no_record)
+            .record_suggestion(true)
+            .labels(self.labels.iter().cloned())
+            .fallback(match self.fallback {
                 FallbackArg::Human => v1::Fallback::Human,
                 FallbackArg::Hold => v1::Fallback::Hold,
                 FallbackArg::Planner => v1::Fallback::Planner,
-            } as i32,
-            ..v1::TrialSpec::default()
-        }
+            })
+            .build()
     }
 }
 
@@ -342,5 +330,27 @@ mod tests {
             v1::Fallback::Hold as i32
         );
         assert!(Cli::try_parse_from(["start", "--fallback", "agent"]).is_err());
+    }
+
+    #[test]
+    fn the_agent_is_the_one_named() {
+        let kind = |args: &[&str]| spec(args).agent.and_then(|a| a.kind);
+        let version = |v: &str| Some(v1::agent_spec::Kind::ModelVersion(v.into()));
+        assert_eq!(kind(&[]), version("latest"));
+        assert_eq!(kind(&["--agent", "shared:2"]), version("shared:2"));
+        assert_eq!(
+            kind(&["--agent", "planner"]),
+            Some(v1::agent_spec::Kind::Planner(true))
+        );
+        assert_eq!(kind(&["--agent", "none"]), None);
+        let greedy = spec(&["--agent", "pretrain", "--agent-rule", "greedy"]);
+        assert_eq!(greedy.agent.unwrap().rule, v1::AgentRule::Greedy as i32);
+        let replay = spec(&["--replay", "a,b"]).human.and_then(|h| h.kind);
+        assert_eq!(
+            replay,
+            Some(v1::human_spec::Kind::Replay(v1::ReplayHuman {
+                trial_ids: vec!["a".into(), "b".into()]
+            }))
+        );
     }
 }

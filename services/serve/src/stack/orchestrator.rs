@@ -6,11 +6,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use tandem_datastore::{Claim, Datastore, Lease, Recorder};
 use tandem_models::Policy;
-use tandem_orchestrator::datastore::{Claim, Datastore, Lease};
-use tandem_orchestrator::{
-    AgentPeer, Connect, EncoderPeer, LEASE, Peers, Recorder, Replicas, Trials,
-};
+use tandem_orchestrator::{AgentPeer, Connect, EncoderPeer, LEASE, Peers, Replicas, Trials};
 use tandem_registry::Registry;
 use tandem_serving::auth::AuthChannel;
 use tandem_serving::redact::redacted;

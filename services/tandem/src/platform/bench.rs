@@ -26,6 +26,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
+use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{
     self, JoinTrialRequest, StartTrialRequest, TerminateTrialRequest, WatchTrialRequest,
@@ -218,31 +219,20 @@ pub(super) fn rss_kb(pid: u32) -> Result<f64> {
     Ok(line.split_whitespace().nth(1).context("VmRSS")?.parse()?)
 }
 
-pub(super) fn shared(human: Option<v1::human_spec::Kind>, seed: u64) -> v1::TrialSpec {
-    v1::TrialSpec {
-        seed: Some(seed),
-        human: human.map(|k| v1::HumanSpec { kind: Some(k) }),
-        agent: Some(v1::AgentSpec {
-            kind: Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
-            ..Default::default()
-        }),
-        record: true,
-        ..v1::TrialSpec::default()
-    }
+pub(super) fn shared(human: &HumanSource, seed: u64) -> v1::TrialSpec {
+    TrialRequest::new(human, &AgentSource::Live)
+        .seed(Some(seed))
+        .record(true)
+        .build()
 }
 
-pub(super) fn client() -> Option<v1::human_spec::Kind> {
-    Some(v1::human_spec::Kind::Client(v1::ClientHuman {
-        name: "bench".into(),
-    }))
+pub(super) fn client() -> HumanSource {
+    HumanSource::Client("bench".into())
 }
 
-pub(super) fn simulated(name: &str) -> Option<v1::human_spec::Kind> {
+pub(super) fn simulated(name: &str) -> HumanSource {
     // `--human` only accepts preset names.
-    let preset = name.parse().unwrap_or(tandem_env::human::Preset::Medium);
-    Some(v1::human_spec::Kind::Preset(
-        tandem_proto::wire::preset_to_wire(preset) as i32,
-    ))
+    HumanSource::Preset(name.parse().unwrap_or(tandem_env::human::Preset::Medium))
 }
 
 pub(super) async fn start(
@@ -261,7 +251,7 @@ async fn client_steps(ch: &AuthChannel, n: usize) -> Result<(Vec<f64>, Vec<f64>)
     let mut seed = 0;
     while steps.len() < n {
         seed += 1;
-        let trial = start(&mut c, shared(client(), seed)).await?;
+        let trial = start(&mut c, shared(&client(), seed)).await?;
         let (tx, rx) = mpsc::channel(4);
         tx.send(JoinTrialRequest {
             kind: Some(join_trial_request::Kind::Join(v1::Join {
@@ -315,7 +305,11 @@ async fn watched(ch: &AuthChannel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
     while let Some(e) = events.next().await {
         match e?.kind {
             Some(trial_event::Kind::Step(s)) => {
-                times.push(s.time.as_ref().map_or(0, tandem_orchestrator::micros));
+                times.push(
+                    s.time
+                        .as_ref()
+                        .map_or(0, tandem_proto::wire::micros_of_timestamp),
+                );
             }
             Some(trial_event::Kind::Ended(_)) => break,
             Some(trial_event::Kind::Durable(_)) | None => {}
@@ -327,7 +321,7 @@ async fn watched(ch: &AuthChannel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
 async fn simulated_steps(ch: &AuthChannel, human: &str, trials: u64) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for seed in 0..trials {
-        let times = watched(ch, shared(simulated(human), seed)).await?;
+        let times = watched(ch, shared(&simulated(human), seed)).await?;
         out.extend(times.windows(2).map(|w| (w[1] - w[0]) as f64));
     }
     Ok(out)
@@ -351,7 +345,7 @@ async fn throughput(
             let mut seed = w as u64 * 1_000_000;
             while Instant::now() < deadline {
                 seed += 1;
-                steps += watched(&ch, shared(simulated(&human), seed)).await?.len();
+                steps += watched(&ch, shared(&simulated(&human), seed)).await?.len();
                 trials += 1;
             }
             Ok::<_, anyhow::Error>((steps, trials))
@@ -372,7 +366,7 @@ async fn idle_memory(ch: &AuthChannel, pid: u32, n: usize) -> Result<f64> {
     let before = rss_kb(pid)?;
     let mut ids = Vec::with_capacity(n);
     for seed in 0..n {
-        ids.push(start(&mut c, shared(client(), seed as u64)).await?.id);
+        ids.push(start(&mut c, shared(&client(), seed as u64)).await?.id);
     }
     tokio::time::sleep(Duration::from_millis(500)).await;
     let after = rss_kb(pid)?;

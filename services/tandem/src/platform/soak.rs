@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
-use tandem_orchestrator::datastore::{Datastore, TrialFilter};
+use tandem_datastore::{Datastore, TrialFilter};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{WatchTrialRequest, trial_event};
 use tandem_serve::channel;
@@ -101,7 +101,7 @@ async fn worker(
     let mut seed = first_seed;
     while Instant::now() < deadline {
         seed += 1;
-        let trial = start(&mut c, shared(simulated(&human), seed)).await?;
+        let trial = start(&mut c, shared(&simulated(&human), seed)).await?;
         let mut events = c
             .watch_trial(WatchTrialRequest {
                 id: trial.id.clone(),
@@ -114,7 +114,10 @@ async fn worker(
                 Some(trial_event::Kind::Step(s)) => {
                     seen.out_of_order += u64::from(s.step != next);
                     next = s.step + 1;
-                    let at = s.time.as_ref().map_or(0, tandem_orchestrator::micros);
+                    let at = s
+                        .time
+                        .as_ref()
+                        .map_or(0, tandem_proto::wire::micros_of_timestamp);
                     if let Some(before) = last_us.replace(at) {
                         seen.intervals.push((at - before) as f64);
                     }

@@ -8,13 +8,14 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use tandem_env::human::Preset;
+use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, Job, JobProgress, JobState, ListJobsRequest, Stage, StartJobRequest, TrialKind,
     WatchJobRequest,
 };
-use tandem_proto::wire::{json_to_struct, preset_to_wire};
+use tandem_proto::wire::json_to_struct;
 use tandem_registry::fetch;
 use tandem_serving::auth::AuthChannel;
 use tandem_trainer::jobs::pull_records;
@@ -150,17 +151,11 @@ impl Platform {
     }
 
     async fn recorded_trial(&self, human: Preset, seed: u64, label: &str) -> Result<String> {
-        let spec = v1::TrialSpec {
-            seed: Some(seed),
-            human: Some(v1::HumanSpec {
-                kind: Some(v1::human_spec::Kind::Preset(preset_to_wire(human) as i32)),
-            }),
-            record: true,
-            labels: [("reproduce".to_owned(), label.to_owned())]
-                .into_iter()
-                .collect(),
-            ..v1::TrialSpec::default()
-        };
+        let spec = TrialRequest::new(&HumanSource::Preset(human), &AgentSource::None)
+            .seed(Some(seed))
+            .record(true)
+            .label("reproduce", label)
+            .build();
         let (trial, _) = tandem_trainer::jobs::run_trial(self.channel.clone(), spec)
             .await
             .context("a Stage II trial")?;

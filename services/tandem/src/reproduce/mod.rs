@@ -161,12 +161,7 @@ fn machine() -> String {
 
 /// Today's date and time, UTC, from the system clock.
 fn date() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    prost_types::Timestamp {
-        seconds: secs as i64,
-        nanos: 0,
-    }
-    .to_string()
+    let mut now = prost_types::Timestamp::from(std::time::SystemTime::now());
+    now.nanos = 0;
+    now.to_string()
 }

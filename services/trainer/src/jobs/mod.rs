@@ -349,13 +349,7 @@ fn message(panic: &(dyn std::any::Any + Send)) -> &str {
 }
 
 fn now() -> prost_types::Timestamp {
-    let d = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    prost_types::Timestamp {
-        seconds: d.as_secs() as i64,
-        nanos: d.subsec_nanos() as i32,
-    }
+    std::time::SystemTime::now().into()
 }
 
 pub use request::{EvalConfig, JobRequest};

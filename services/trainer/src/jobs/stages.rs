@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use tandem_env::GridConfig;
 use tandem_models::{Cvae, Features, Policy, save_policy};
-use tandem_proto::v1::{self, JobProgress, TrialKind};
-use tandem_proto::wire::preset_to_wire;
+use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
+use tandem_proto::v1::{JobProgress, TrialKind};
 use tonic::Status;
 
 use super::gate::{self, LiveModel, Verdict};
@@ -308,25 +308,15 @@ async fn run_eval(config: EvalConfig, context: &JobContext, job: &Arc<JobHandle>
     let mut metrics = BTreeMap::new();
     let mut done = 0u64;
     let mut version = String::new();
+    let agent = AgentSource::named(&config.model_version).unwrap_or(AgentSource::Live);
     for &human in &config.humans {
-        let preset = preset_to_wire(human);
         let mut tests = Vec::new();
         for i in 0..config.tests {
-            let spec = v1::TrialSpec {
-                seed: Some(config.seed + i as u64),
-                human: Some(v1::HumanSpec {
-                    kind: Some(v1::human_spec::Kind::Preset(preset as i32)),
-                }),
-                agent: Some(v1::AgentSpec {
-                    kind: Some(v1::agent_spec::Kind::ModelVersion(
-                        config.model_version.clone(),
-                    )),
-                    ..Default::default()
-                }),
-                record: config.record,
-                labels: [("job".to_owned(), job.job().id)].into_iter().collect(),
-                ..v1::TrialSpec::default()
-            };
+            let spec = TrialRequest::new(&HumanSource::Preset(human), &agent)
+                .seed(Some(config.seed + i as u64))
+                .record(config.record)
+                .label("job", job.job().id)
+                .build();
             tests.push(test_trial(channel.clone(), spec));
         }
         let results = futures_util::future::try_join_all(tests).await?;

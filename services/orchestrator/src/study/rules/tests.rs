@@ -45,7 +45,7 @@ type Spoil = (&'static str, fn(&mut v1::StudyDefinition));
 #[test]
 fn a_valid_study_passes_and_each_bad_field_is_named() {
     validate(&study(false)).unwrap();
-    let cases: [Spoil; 11] = [
+    let cases: [Spoil; 13] = [
         ("name", |d| d.name = "two words".into()),
         ("questionnaire[0]", |d| {
             d.questionnaire[0].kind = v1::ItemKind::Choice as i32;
@@ -66,6 +66,13 @@ fn a_valid_study_passes_and_each_bad_field_is_named() {
         ("blocks[0]", |d| d.blocks[0].episodes = 0),
         ("blocks[1]", |d| d.blocks[1].tick_ms = 50),
         ("blocks[2]", |d| d.blocks[2].tick_ms = 400),
+        ("blocks[1]", |d| d.blocks[1].agent = "none".into()),
+        ("blocks[0]", |d| {
+            d.blocks[0].human_timeout = Some(prost_types::Duration {
+                seconds: -1,
+                nanos: 0,
+            })
+        }),
         ("questionnaire[0]", |d| d.questionnaire[0].max = 1),
         ("redirect_url", |d| {
             d.redirect_url = "javascript:alert(1)".into()
@@ -258,6 +265,12 @@ fn an_episode_trial_is_the_participants_and_labelled() {
     assert_eq!(manual.labels["participant"], "p-7");
     assert_eq!(manual.labels["block"], "alone");
     let shared = spec_of(&d.blocks[1], "p-7", "trust-1", 1, 0);
+    assert_eq!(
+        shared.agent.and_then(|a| a.kind),
+        Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
+        "a shared block without an agent plays the live shared policy"
+    );
+    assert_eq!(shared.labels["block_index"], "1");
     assert_eq!(
         shared.human_timeout.unwrap().seconds,
         2,

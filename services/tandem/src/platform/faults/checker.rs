@@ -181,7 +181,7 @@ pub fn outcomes(stored: &[Stored]) -> (BTreeMap<String, u64>, u64) {
 mod tests {
     use super::super::clients::TrialLog;
     use super::*;
-    use tandem_orchestrator::datastore::Datastore;
+    use tandem_datastore::Datastore;
 
     /// A trial row and its steps (`(step, epoch, time_us)`), written with
     /// plain SQL as any writer could.

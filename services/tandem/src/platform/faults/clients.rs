@@ -87,7 +87,7 @@ pub async fn run(
         } else {
             simulated("medium")
         };
-        let spec = shared(human, seed + n as u64);
+        let spec = shared(&human, seed + n as u64);
         let mut c = OrchestratorClient::new(ch);
         let trial = match tokio::time::timeout(STALLED, start(&mut c, spec)).await {
             Ok(Ok(trial)) => trial,

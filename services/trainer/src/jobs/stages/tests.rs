@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use tandem_proto::v1::Stage;
+use tandem_proto::v1::{self, Stage};
 use tonic::Code;
 
 use super::*;

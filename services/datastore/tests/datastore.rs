@@ -8,10 +8,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use sqlx::Row;
-use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
-use tandem_orchestrator::datastore::{
+use tandem_datastore::{
     Backend, Datastore, DatastoreError, StepCount, StepRow, TrialEnd, TrialFilter, TrialRow,
 };
+use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
 use tempfile::TempDir;
 
 fn trial(id: &str, kind: &str, human: &str, started_us: i64) -> TrialRow {
@@ -478,7 +478,7 @@ impl Proxy {
 /// lost, nothing written twice.
 #[tokio::test]
 async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
-    use tandem_orchestrator::{Record, Recorder};
+    use tandem_datastore::{Record, Recorder};
     let (admin, name, url) = fresh_postgres().await;
     let proxy = Proxy::to(server_of(&url)).await;
     let through = via(proxy.addr, &url);
@@ -544,7 +544,7 @@ async fn unsupported_urls_are_refused() {
 
 #[tokio::test]
 async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial() {
-    use tandem_orchestrator::{Record, Recorder};
+    use tandem_datastore::{Record, Recorder};
     let dir = TempDir::new().unwrap();
     let url = format!("sqlite://{}", dir.path().join("w.db").display());
     let store = Datastore::connect(&url).await.unwrap();
@@ -609,7 +609,7 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
 /// fence), and it knows its lease lost.
 async fn leases(url: &str) {
     use std::time::Duration;
-    use tandem_orchestrator::datastore::Claim;
+    use tandem_datastore::Claim;
     let (a, b) = (
         Datastore::connect(url).await.unwrap(),
         Datastore::connect(url).await.unwrap(),
@@ -763,7 +763,7 @@ async fn postgres_leases_fence_a_stale_holder() {
 /// A batch written again under its id (a retry) is found written, on
 /// either backend: nothing twice, no conflict.
 async fn batch_ids(store: &Datastore) {
-    use tandem_orchestrator::datastore::Written;
+    use tandem_datastore::Written;
     let (trials, steps) = (
         [trial("w", "shared", "medium", 1)],
         (0..70).map(|i| step("w", i)).collect::<Vec<_>>(),
@@ -894,7 +894,7 @@ impl LosesCommitAnswers {
 /// steps are durable, once each.
 #[tokio::test]
 async fn a_batch_whose_commit_answer_is_lost_is_done_once_not_a_conflict() {
-    use tandem_orchestrator::{Record, Recorder};
+    use tandem_datastore::{Record, Recorder};
     let (admin, name, url) = fresh_postgres().await;
     let proxy = LosesCommitAnswers::to(server_of(&url)).await;
     let mut through = via(proxy.addr, &url);

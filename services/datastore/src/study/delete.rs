@@ -1,7 +1,7 @@
 //! Deleting a study, with or without the trials its participants played.
 
 use super::StudyStore;
-use crate::datastore::DatastoreError;
+use crate::DatastoreError;
 
 impl StudyStore {
     /// Deletes study `name` in one transaction: its participants' answers,

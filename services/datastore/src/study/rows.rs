@@ -1,9 +1,7 @@
 //! What the study tables hold, row by row.
 
 use tandem_proto::v1;
-
-use super::rules::{PRACTICE, Progress};
-use crate::convert::timestamp;
+use tandem_proto::wire::timestamp_from_micros;
 
 /// A stored study.
 #[derive(Debug, Clone)]
@@ -46,7 +44,7 @@ pub struct EpisodeTrial {
     pub trial_id: String,
     /// The participant.
     pub code: String,
-    /// The block (`PRACTICE` for the practice).
+    /// The block (`tandem_proto::study::PRACTICE` for the practice).
     pub block: i32,
     /// The episode.
     pub episode: u32,
@@ -100,7 +98,8 @@ pub struct EventRow {
 }
 
 impl EventRow {
-    pub(super) fn of(code: &str, time_us: i64, event: &str) -> Self {
+    /// An event without a block, episode or trial.
+    pub fn of(code: &str, time_us: i64, event: &str) -> Self {
         Self {
             code: code.to_owned(),
             time_us,
@@ -117,34 +116,9 @@ impl StudyRow {
     pub fn to_proto(&self, participants: u32, finished: u32) -> v1::Study {
         v1::Study {
             definition: Some(self.definition.clone()),
-            created: Some(timestamp(self.created_us)),
+            created: Some(timestamp_from_micros(self.created_us)),
             participants,
             finished,
-        }
-    }
-}
-
-impl ParticipantRow {
-    /// The wire form: where the participant is, and their trials.
-    pub fn to_proto(&self, progress: &Progress, trials: &[EpisodeTrial]) -> v1::Participant {
-        v1::Participant {
-            code: self.code.clone(),
-            study: self.study.clone(),
-            index: self.index,
-            order: self.order.clone(),
-            stage: progress.stage as i32,
-            block: progress
-                .block
-                .filter(|&b| b != PRACTICE)
-                .and_then(|b| u32::try_from(b).ok()),
-            episode: progress.episode,
-            trial_id: progress.trial_id.clone().unwrap_or_default(),
-            trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
-            created: Some(timestamp(self.created_us)),
-            consented: self.consented_us.map(timestamp),
-            finished: self.finished_us.map(timestamp),
-            recruited: self.recruitment_hash.is_some(),
-            withdrawn: self.withdrawn_us.map(timestamp),
         }
     }
 }

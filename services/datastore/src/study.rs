@@ -1,4 +1,5 @@
-//! The study tables (`migrations/0007_studies.sql`) on the datastore's pool.
+//! The study tables (`migrations/0007_studies.sql`) on the datastore's pool:
+//! studies, participants, their episodes' trials, answers and events.
 
 use std::collections::HashMap;
 
@@ -7,10 +8,12 @@ use sqlx::{AnyPool, Row};
 use tandem_proto::study::StudyJson;
 use tandem_proto::v1;
 
-use super::rows::{Answer, AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
-use crate::datastore::{Datastore, DatastoreError, TrialRow, trial_from};
+use crate::{Datastore, DatastoreError, TrialRow, conflict_or, trial_from};
 
 mod delete;
+mod rows;
+
+pub use rows::{Answer, AnswerRow, EpisodeTrial, EventRow, ParticipantRow, StudyRow};
 
 fn count(row: &AnyRow, column: &str) -> Result<u32, DatastoreError> {
     let n: i64 = row
@@ -88,10 +91,7 @@ impl StudyStore {
         event: &EventRow,
     ) -> Result<bool, DatastoreError> {
         let mut tx = self.pool.begin().await?;
-        let done = statement
-            .execute(&mut *tx)
-            .await
-            .map_err(crate::datastore::conflict_or)?;
+        let done = statement.execute(&mut *tx).await.map_err(conflict_or)?;
         let changed = done.rows_affected() > 0;
         if changed {
             Self::event(&mut tx, event).await?;
@@ -131,7 +131,7 @@ impl StudyStore {
         .bind(study.created_us)
         .execute(&self.pool)
         .await
-        .map_err(crate::datastore::conflict_or)?;
+        .map_err(conflict_or)?;
         Ok(())
     }
 
@@ -219,7 +219,7 @@ impl StudyStore {
             .bind(now_us)
             .execute(&mut *tx)
             .await
-            .map_err(crate::datastore::conflict_or)?;
+            .map_err(conflict_or)?;
             Self::event(&mut tx, &EventRow::of(code, now_us, "enrolled")).await?;
             rows.push(row);
         }
@@ -425,7 +425,7 @@ impl StudyStore {
             .bind(now_us)
             .execute(&mut *tx)
             .await
-            .map_err(crate::datastore::conflict_or)?;
+            .map_err(conflict_or)?;
         }
         let event = EventRow {
             block: Some(block),

@@ -1,6 +1,10 @@
 //! `tandem.v1.Datastore`: recorded trials for researchers and trainers.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
+
+use serde::Deserialize;
+use tandem_env::AssistConfig;
 
 use tandem_proto::names::{from_name, name};
 use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
@@ -8,14 +12,16 @@ use tandem_proto::v1::{
     DeleteTrialsRequest, DeleteTrialsResponse, ListRecordedTrialsRequest,
     ListRecordedTrialsResponse, RecordedTrial, RetrieveSamplesRequest, Step, TrialKind,
 };
+use tandem_proto::wire::{metrics_to_wire, micros_of_timestamp, timestamp_from_micros};
 use tandem_serving::BoxStream;
+use tandem_serving::limits;
 use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-use crate::convert::{metrics_to_proto, micros, page, step_to_proto, timestamp};
-use crate::datastore::{Datastore, TrialFilter, TrialRow};
-use crate::limits;
+use crate::records::{TrialFilter, TrialRow};
+use crate::store::Datastore;
+use crate::wire::step_to_wire;
 
 /// How often a follower looks for new steps when no commit wakes it (the
 /// writer runs in another process).
@@ -41,9 +47,23 @@ impl DatastoreService {
     }
 }
 
+/// What a recorded trial's listing shows of its stored spec (the
+/// orchestrator's trial configuration as JSON: these fields of it, by the
+/// names it stores them under; the orchestrator's tests hold the two
+/// together).
+#[derive(Debug, Deserialize)]
+struct StoredSpec {
+    seed: u64,
+    assist: AssistConfig,
+    human_timeout_ms: u64,
+    labels: BTreeMap<String, String>,
+    #[serde(default)]
+    time_scale: f64,
+}
+
 /// The wire form of a recorded trial.
 pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
-    let config = serde_json::from_str::<crate::config::TrialConfig>(&row.spec_json).ok();
+    let config = serde_json::from_str::<StoredSpec>(&row.spec_json).ok();
     let conditions = config.as_ref().map(|c| tandem_proto::v1::TrialConditions {
         seed: c.seed,
         c1: c.assist.c1,
@@ -52,7 +72,7 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         human_timeout_ms: c.human_timeout_ms,
         tick_ms: c
             .labels
-            .get(tandem_proto::study::TICK_LABEL)
+            .get(tandem_proto::trial::TICK_LABEL)
             .and_then(|t| t.parse().ok())
             .unwrap_or(0),
         time_scale: c.time_scale,
@@ -67,8 +87,8 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         agent_version: row.agent_version.clone(),
         steps: row.metrics.map_or(0, |m| m.steps),
         ended: row.ended_us.is_some(),
-        metrics: row.metrics.as_ref().map(metrics_to_proto),
-        started: Some(timestamp(row.started_us)),
+        metrics: row.metrics.as_ref().map(metrics_to_wire),
+        started: Some(timestamp_from_micros(row.started_us)),
         labels,
         conditions,
     }
@@ -88,10 +108,10 @@ impl DatastoreApi for DatastoreService {
         let kind = TrialKind::try_from(r.kind).map_err(|_| {
             Status::invalid_argument(format!("kind {} is not a trial kind", r.kind))
         })?;
-        let (offset, size) = page(&r.page_token, r.page_size)?;
+        let (offset, size) = limits::page(&r.page_token, r.page_size)?;
         let filter = TrialFilter {
-            started_after_us: r.started_after.as_ref().map(micros),
-            started_before_us: r.started_before.as_ref().map(micros),
+            started_after_us: r.started_after.as_ref().map(micros_of_timestamp),
+            started_before_us: r.started_before.as_ref().map(micros_of_timestamp),
             kind: Some(name(kind)).filter(|k| !k.is_empty()),
             human: non_empty(limits::name("human", &r.human)?.to_owned()),
             agent_version: non_empty(limits::name("agent_version", &r.agent_version)?.to_owned()),
@@ -152,7 +172,7 @@ impl DatastoreApi for DatastoreService {
                     };
                     for step in &steps {
                         next = step.step + 1;
-                        if tx.send(Ok(step_to_proto(step))).await.is_err() {
+                        if tx.send(Ok(step_to_wire(step))).await.is_err() {
                             return;
                         }
                     }

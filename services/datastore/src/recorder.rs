@@ -26,7 +26,7 @@ use std::time::Duration;
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
 
-use crate::datastore::{Datastore, DatastoreError, StepRow, TrialEnd, TrialRow, Written, retry};
+use crate::{Datastore, DatastoreError, StepRow, TrialEnd, TrialRow, Written, retry};
 
 /// One write.
 #[derive(Debug)]

@@ -19,6 +19,7 @@ use super::error::DatastoreError;
 use super::lease::Fence;
 use super::records::{StepRow, TrialEnd, TrialRow};
 use super::store::json;
+use super::wire::now_us;
 
 /// Where recording writes go.
 #[derive(Debug, Clone)]
@@ -72,7 +73,7 @@ macro_rules! write_batch {
         let mut tx = $pool.begin().await?;
         let fresh = sqlx::query(INSERT_BATCH)
             .bind($id)
-            .bind(written_us())
+            .bind(now_us())
             .execute(&mut *tx)
             .await?;
         if fresh.rows_affected() == 0 {
@@ -121,12 +122,6 @@ macro_rules! write_batch {
         tx.commit().await?;
         Ok(Written::Now)
     }};
-}
-
-fn written_us() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
 }
 
 impl Writer {

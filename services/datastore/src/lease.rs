@@ -34,6 +34,7 @@ use tokio_util::sync::CancellationToken;
 
 use super::error::DatastoreError;
 use super::store::{Datastore, interrupt_on};
+use super::wire::now_us;
 
 /// The lease name of a datastore's sole orchestrator (a replica's name has
 /// 1–63 characters, so none is empty).
@@ -200,12 +201,6 @@ async fn end_orphans(
     let orphans: Vec<String> = open.into_iter().filter(|id| orphaned(id)).collect();
     interrupt_on(conn, &orphans, now, epoch).await?;
     Ok(orphans)
-}
-
-fn now_us() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
 }
 
 fn micros(d: Duration) -> i64 {
