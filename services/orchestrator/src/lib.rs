@@ -5,7 +5,7 @@
 //! one machine).
 //!
 //! [`Trials`] is the trial lifecycle; [`OrchestratorService`] is its gRPC
-//! face; [`StudyService`] runs studies' participants through their trials.
+//! face. Studies (`tandem-studies`) start their trials through either.
 
 mod config;
 pub mod limits;
@@ -13,7 +13,6 @@ mod mux;
 mod peers;
 mod replicas;
 mod service;
-mod study;
 mod trial;
 mod trials;
 
@@ -21,5 +20,4 @@ pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
 pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};
-pub use study::StudyService;
 pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};

@@ -15,7 +15,7 @@ use tandem_agent::{AgentService, RegistrySource};
 use tandem_datastore::DatastoreService;
 use tandem_encoder::{EncoderModel, EncoderService};
 use tandem_models::Policy;
-use tandem_orchestrator::{OrchestratorService, StudyService};
+use tandem_orchestrator::OrchestratorService;
 use tandem_proto::v1::agent_server::AgentServer;
 use tandem_proto::v1::datastore_server::DatastoreServer;
 use tandem_proto::v1::encoder_server::EncoderServer;
@@ -28,6 +28,7 @@ use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::redact::redacted;
 use tandem_serving::standard_routes;
 use tandem_serving::tls::{ServerTls, client_tls};
+use tandem_studies::{Local, StudyService};
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
@@ -407,7 +408,11 @@ impl Stack {
                     .into_server(),
             );
             routes.add_service(
-                StudyService::new(part.store.clone(), Arc::clone(&part.trials)).into_server(),
+                StudyService::new(
+                    part.store.clone(),
+                    Arc::new(Local(Arc::clone(&part.trials))),
+                )
+                .into_server(),
             );
         }
         for e in extra {

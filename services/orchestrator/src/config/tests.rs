@@ -148,3 +148,53 @@ fn nonsense_specs_are_invalid_arguments_naming_the_field() {
         assert!(err.message().contains(needle), "{needle}: {err}");
     }
 }
+
+/// The datastore lists a recorded trial's conditions from its stored
+/// `spec_json` by field name (`tandem_datastore::recorded_trial`): a
+/// renamed or restructured field here would silently empty them there.
+#[test]
+fn the_datastore_reads_the_conditions_of_a_stored_config() {
+    let spec = v1::TrialSpec {
+        human_timeout: Some(prost_types::Duration {
+            seconds: 2,
+            nanos: 400_000_000,
+        }),
+        labels: [("tick_ms".to_owned(), "400".to_owned())].into(),
+        time_scale: 0.5,
+        ..with_assist(v1::AssistSettings {
+            c1: 3.0,
+            c2: 7.0,
+            override_enabled: true,
+            override_probability: 0.25,
+            r1_scale: v1::R1Scale::Unspecified as i32,
+        })
+    };
+    let config = TrialConfig::from_proto(&spec, 99).unwrap();
+    let row = tandem_datastore::TrialRow {
+        id: "t".into(),
+        kind: "shared".into(),
+        human: "medium".into(),
+        agent_version: "shared:1".into(),
+        spec_json: serde_json::to_string(&config).unwrap(),
+        layout: vec![0; 24],
+        started_us: 1,
+        ended_us: None,
+        outcome: None,
+        metrics: None,
+        error: None,
+    };
+    let listed = tandem_datastore::recorded_trial(&row);
+    assert_eq!(
+        listed.conditions,
+        Some(v1::TrialConditions {
+            seed: 99,
+            c1: 3.0,
+            c2: 7.0,
+            override_probability: 0.25,
+            human_timeout_ms: 2400,
+            tick_ms: 400,
+            time_scale: 0.5,
+        })
+    );
+    assert_eq!(listed.labels["tick_ms"], "400");
+}

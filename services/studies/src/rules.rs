@@ -12,7 +12,7 @@ use tandem_proto::v1;
 use tandem_proto::wire::timestamp_from_micros;
 use tonic::Status;
 
-use crate::config::TrialConfig;
+use tandem_orchestrator::TrialConfig;
 
 /// Blocks in a study at most.
 const MAX_BLOCKS: usize = 32;

@@ -1,4 +1,4 @@
-//! `tandem.v1.Studies` over the datastore and this orchestrator's trials.
+//! `tandem.v1.Studies` over the datastore and an orchestrator's trials.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
@@ -21,7 +21,7 @@ use super::ledger::Ledger;
 use super::moves::Moves;
 use super::preview::{PREFIX, Previews, is_preview};
 use super::rules::{self, PRACTICE, Played, Progress};
-use crate::trials::Trials;
+use crate::trials::StudyTrials;
 
 /// Participant codes made at once at most.
 const MAX_ADD: u32 = 1000;
@@ -33,7 +33,7 @@ const MAX_RECRUITMENT_ID: usize = 256;
 pub struct StudyService {
     store: StudyStore,
     datastore: Datastore,
-    trials: Arc<Trials>,
+    trials: Arc<dyn StudyTrials>,
     /// One move of a participant at a time.
     moves: Arc<Moves>,
     /// One enrolment at a time: each participant gets the next index.
@@ -57,7 +57,7 @@ fn played_of(trial: &v1::Trial) -> Played {
 
 impl StudyService {
     /// Serves the studies of `datastore`, starting their trials on `trials`.
-    pub fn new(datastore: Datastore, trials: Arc<Trials>) -> Self {
+    pub fn new(datastore: Datastore, trials: Arc<dyn StudyTrials>) -> Self {
         Self {
             store: StudyStore::new(&datastore),
             datastore,
@@ -100,8 +100,8 @@ impl StudyService {
     /// (or one another orchestrator runs) is read again, and one whose
     /// record is not written yet runs.
     async fn played(&self, t: &EpisodeTrial) -> Result<Played, Status> {
-        if let Some(handle) = self.trials.get(&t.trial_id) {
-            return Ok(played_of(&handle.to_proto()));
+        if let Some(trial) = self.trials.get(&t.trial_id).await? {
+            return Ok(played_of(&trial));
         }
         // A preview's trial is in no record: gone from memory, it is
         // played again.
@@ -202,13 +202,10 @@ impl StudyService {
             return Err(due(&progress, "an episode"));
         };
         if let Some(id) = &progress.trial_id {
-            let trial = self.trials.get(id).map_or_else(
-                || v1::Trial {
-                    id: id.clone(),
-                    ..v1::Trial::default()
-                },
-                |h| h.to_proto(),
-            );
+            let trial = self.trials.get(id).await?.unwrap_or_else(|| v1::Trial {
+                id: id.clone(),
+                ..v1::Trial::default()
+            });
             return Ok(v1::Advanced {
                 participant: Some(progress.participant(&p, &trials)),
                 trial: Some(trial),
@@ -224,28 +221,30 @@ impl StudyService {
         let mut spec = rules::spec_of(spec_block, code, &def.name, block, progress.episode);
         // A preview's trials are not recorded.
         spec.record &= !is_preview(code);
-        let handle = self.trials.start(&spec).await?;
+        let trial = self.trials.start(spec).await?;
         let started = EpisodeTrial {
-            trial_id: handle.id.clone(),
+            trial_id: trial.id.clone(),
             code: code.to_owned(),
             block,
             episode: progress.episode,
             ended: None,
         };
         if let Err(e) = self.ledger(code).started(&started, now_us()).await {
-            handle.terminate();
+            if let Err(status) = self.trials.terminate(&trial.id).await {
+                tracing::warn!(trial = %trial.id, %status, "an episode's trial whose start was not recorded kept running");
+            }
             return Err(e.into());
         }
-        tracing::info!(study = %def.name, block, episode = progress.episode, trial = %handle.id, "a participant's episode started");
+        tracing::info!(study = %def.name, block, episode = progress.episode, trial = %trial.id, "a participant's episode started");
         let mut trials = trials;
         trials.push(started);
         let progress = Progress {
-            trial_id: Some(handle.id.clone()),
+            trial_id: Some(trial.id.clone()),
             ..progress
         };
         Ok(v1::Advanced {
             participant: Some(progress.participant(&p, &trials)),
-            trial: Some(handle.to_proto()),
+            trial: Some(trial),
         })
     }
 
@@ -298,12 +297,9 @@ impl StudyService {
             return Err(due(&progress, "a withdrawal"));
         }
         if self.ledger(code).withdraw(code, now_us()).await?
-            && let Some(trial) = progress
-                .trial_id
-                .as_deref()
-                .and_then(|id| self.trials.get(id))
+            && let Some(trial) = &progress.trial_id
         {
-            trial.terminate();
+            self.trials.terminate(trial).await?;
         }
         tracing::info!(study = %study.definition.name, "a participant withdrew");
         Ok(())

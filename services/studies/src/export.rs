@@ -13,7 +13,7 @@ use tonic::Status;
 
 use super::answers::attention;
 use super::rules::{FINAL, PRACTICE};
-use crate::config::TrialConfig;
+use tandem_orchestrator::TrialConfig;
 
 /// Bytes per chunk on the wire.
 const CHUNK: usize = 64 * 1024;

@@ -8,14 +8,15 @@ use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::time::Duration;
 
-use tandem_datastore::Recorder;
-use tandem_datastore::{Datastore, DatastoreError};
-use tandem_orchestrator::{OrchestratorService, Peers, StudyService, Trials};
+use tandem_datastore::{Datastore, DatastoreError, Recorder};
+use tandem_orchestrator::{OrchestratorService, Peers, Trials};
 use tandem_proto::study::StudyJson;
 use tandem_proto::v1::orchestrator_server::Orchestrator;
 use tandem_proto::v1::studies_server::Studies;
 use tandem_proto::v1::{self, advance_request::Move};
 use tandem_registry::ModelSlot;
+use tandem_serving::auth::Bearer;
+use tandem_studies::{Local, Remote, StudyService, StudyTrials};
 use tokio_stream::StreamExt;
 use tonic::{Code, Request};
 
@@ -42,7 +43,16 @@ struct Fixture {
     orchestrator: OrchestratorService,
 }
 
-fn fixture(store: Datastore) -> Fixture {
+/// How the studies reach their trials.
+#[derive(Debug, Clone, Copy)]
+enum Via {
+    /// The orchestrator's trials in this process.
+    Local,
+    /// The orchestrator's gRPC service, served on a loopback port.
+    Grpc,
+}
+
+async fn fixture(store: Datastore, via: Via) -> Fixture {
     let (recorder, _writer) = Recorder::start(store.clone());
     let peers = Peers {
         agent: None,
@@ -50,9 +60,29 @@ fn fixture(store: Datastore) -> Fixture {
         surrogate: Arc::new(ModelSlot::default()),
     };
     let trials = Arc::new(Trials::new(peers, Some(store.clone()), Some(recorder)));
+    let orchestrator = OrchestratorService::new(Arc::clone(&trials));
+    let source: Arc<dyn StudyTrials> = match via {
+        Via::Local => Arc::new(Local(trials)),
+        Via::Grpc => {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            let url = format!("http://{}", listener.local_addr().unwrap());
+            let routes = tonic::service::Routes::new(orchestrator.clone().into_server());
+            tokio::spawn(tandem_serving::serve(
+                listener,
+                routes,
+                std::future::pending(),
+            ));
+            let channel = tandem_serving::auth::connect(url, Bearer::new(None).unwrap())
+                .await
+                .unwrap();
+            Arc::new(Remote(v1::orchestrator_client::OrchestratorClient::new(
+                channel,
+            )))
+        }
+    };
     Fixture {
-        studies: StudyService::new(store, Arc::clone(&trials)),
-        orchestrator: OrchestratorService::new(trials),
+        studies: StudyService::new(store, source),
+        orchestrator,
     }
 }
 
@@ -424,9 +454,9 @@ async fn preview_leaves_no_record(f: &Fixture, datastore: &Datastore, enrolled: 
     assert_eq!(unknown.code(), Code::NotFound);
 }
 
-async fn suite(store: Datastore) {
+async fn suite(store: Datastore, via: Via) {
     let datastore = store.clone();
-    let f = fixture(store);
+    let f = fixture(store, via).await;
     let create = |d: v1::StudyDefinition| {
         let request = Request::new(v1::CreateStudyRequest {
             definition: Some(d),
@@ -709,7 +739,22 @@ async fn studies_on_sqlite() {
     let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
     tokio::time::timeout(
         Duration::from_secs(120),
-        suite(Datastore::connect(&url).await.unwrap()),
+        suite(Datastore::connect(&url).await.unwrap(), Via::Local),
+    )
+    .await
+    .expect("the suite ends");
+}
+
+/// The same suite with the studies playing their trials through the
+/// Orchestrator's gRPC service, as a studies service apart from the
+/// orchestrator does.
+#[tokio::test]
+async fn studies_through_the_orchestrators_grpc_service() {
+    let dir = tempfile::TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    tokio::time::timeout(
+        Duration::from_secs(120),
+        suite(Datastore::connect(&url).await.unwrap(), Via::Grpc),
     )
     .await
     .expect("the suite ends");
@@ -734,7 +779,7 @@ async fn studies_on_postgres() {
         .unwrap();
     let url = format!("{}/{name}", base.rsplit_once('/').unwrap().0);
     let store = Datastore::connect(&url).await.unwrap();
-    tokio::time::timeout(Duration::from_secs(120), suite(store.clone()))
+    tokio::time::timeout(Duration::from_secs(120), suite(store.clone(), Via::Local))
         .await
         .expect("the suite ends");
     store.close().await;

@@ -1,5 +1,10 @@
-//! Studies: the rules of a study, apart from where they are stored
-//! (`tandem_datastore::study`) and served ([`service`]).
+//! Studies (`tandem.v1.Studies`): the rules of a study — what a definition
+//! may say, each episode's trial, the order a participant plays the blocks
+//! in, where a participant is — participant codes, one participant's moves
+//! at a time, the questionnaires' answers and the export. Studies are
+//! stored in the datastore (`tandem_datastore::study`) and play their
+//! trials through [`StudyTrials`]: in process ([`Local`]) or through an
+//! Orchestrator over gRPC ([`Remote`]).
 //!
 //! A participant's place is never stored: it is worked out, each time, from
 //! what is (consent, the trials of each episode and how they ended, the
@@ -17,5 +22,7 @@ mod moves;
 mod preview;
 mod rules;
 mod service;
+mod trials;
 
 pub use service::StudyService;
+pub use trials::{Local, Remote, StudyTrials};
