@@ -5,7 +5,6 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use tandem_env::AssistConfig;
-
 use tandem_proto::names::{from_name, name};
 use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
 use tandem_proto::v1::{
