@@ -733,16 +733,21 @@ async fn suite(store: Datastore, via: Via) {
     create(watching()).await.expect("the name is free again");
 }
 
-#[tokio::test]
-async fn studies_on_sqlite() {
+/// The suite on a fresh SQLite file, its trials reached `via`.
+async fn on_sqlite(via: Via) {
     let dir = tempfile::TempDir::new().unwrap();
     let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
     tokio::time::timeout(
         Duration::from_secs(120),
-        suite(Datastore::connect(&url).await.unwrap(), Via::Local),
+        suite(Datastore::connect(&url).await.unwrap(), via),
     )
     .await
     .expect("the suite ends");
+}
+
+#[tokio::test]
+async fn studies_on_sqlite() {
+    on_sqlite(Via::Local).await;
 }
 
 /// The same suite with the studies playing their trials through the
@@ -750,14 +755,7 @@ async fn studies_on_sqlite() {
 /// orchestrator does.
 #[tokio::test]
 async fn studies_through_the_orchestrators_grpc_service() {
-    let dir = tempfile::TempDir::new().unwrap();
-    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
-    tokio::time::timeout(
-        Duration::from_secs(120),
-        suite(Datastore::connect(&url).await.unwrap(), Via::Grpc),
-    )
-    .await
-    .expect("the suite ends");
+    on_sqlite(Via::Grpc).await;
 }
 
 #[tokio::test]
