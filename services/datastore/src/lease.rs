@@ -33,12 +33,10 @@ use sqlx::any::AnyRow;
 use tokio_util::sync::CancellationToken;
 
 use super::error::DatastoreError;
-use super::store::{Datastore, interrupt_on};
+use super::fence::{Fence, SOLE};
+use super::interrupt::interrupt_on;
+use super::store::Datastore;
 use super::wire::now_us;
-
-/// The lease name of a datastore's sole orchestrator (a replica's name has
-/// 1–63 characters, so none is empty).
-pub(crate) const SOLE: &str = "";
 
 /// How long a recording batch's id is kept to recognise its retry.
 const KEEP_BATCH_IDS_US: i64 = 3_600_000_000;
@@ -52,31 +50,6 @@ pub struct Claim {
     pub address: String,
     /// How long the lease holds unrenewed.
     pub lease: Duration,
-}
-
-/// The epoch a holder writes under, and whether it is known lost.
-#[derive(Debug)]
-pub(super) struct Fence {
-    pub(super) name: String,
-    pub(super) epoch: i64,
-    pub(super) lost: CancellationToken,
-}
-
-impl Fence {
-    /// The refusal of a write (or renewal) under this fence; marks it lost.
-    pub(super) fn refused(&self) -> DatastoreError {
-        self.lost.cancel();
-        DatastoreError::Fenced(self.describe())
-    }
-
-    fn describe(&self) -> String {
-        let who = if self.name == SOLE {
-            "the sole orchestrator".to_owned()
-        } else {
-            format!("replica {}", self.name)
-        };
-        format!("{who}, epoch {}", self.epoch)
-    }
 }
 
 /// The process that holds (or asks for) a lease.

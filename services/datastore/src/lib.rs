@@ -14,11 +14,14 @@
 //! write; [`DatastoreService`] is its gRPC face (`tandem.v1.Datastore`).
 
 mod error;
+mod fence;
+mod interrupt;
 mod lease;
 mod recorder;
 mod records;
 mod replicas;
 mod retry;
+mod rows;
 mod service;
 mod status;
 mod store;
@@ -31,9 +34,9 @@ pub use lease::{Claim, Lease};
 pub use recorder::{Record, Recorder};
 pub use records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 pub use retry::{READ_OUTAGE, retry};
+pub(crate) use rows::trial_from;
 pub use service::{DatastoreService, recorded_trial};
 pub use status::LEASE_LOST;
-pub(crate) use store::trial_from;
 pub use store::{Backend, Datastore};
 pub use wire::{now_us, step_to_wire};
 pub use write::Written;

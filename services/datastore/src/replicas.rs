@@ -1,7 +1,7 @@
 //! The orchestrators sharing one datastore: where each is reached.
 
 use super::error::DatastoreError;
-use super::lease::SOLE;
+use super::fence::SOLE;
 use super::store::Datastore;
 
 impl Datastore {

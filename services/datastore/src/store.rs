@@ -4,14 +4,14 @@ use std::sync::Arc;
 
 use sqlx::any::{AnyPoolOptions, AnyRow};
 use sqlx::{AnyPool, Row};
-use tandem_proto::names::name;
-use tandem_proto::v1;
 use tandem_serving::redact::redacted;
 
 use super::error::DatastoreError;
-use super::lease::Fence;
+use super::fence::Fence;
+use super::interrupt::interrupt_on;
 use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 use super::retry::{READ_OUTAGE, retry};
+use super::rows::{step_from, trial_from};
 use super::write::{Writer, Written};
 
 /// Which database a datastore runs on.
@@ -33,18 +33,7 @@ pub struct Datastore {
     fence: Option<Arc<Fence>>,
 }
 
-/// The error recorded with an interrupted trial.
-const INTERRUPTED: &str = "its orchestrator stopped without ending it (a crash?)";
-
 static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
-
-pub(super) fn json<T: serde::Serialize>(value: &T) -> String {
-    serde_json::to_string(value).unwrap_or_else(|e| unreachable!("records serialise: {e}"))
-}
-
-fn parse<T: serde::de::DeserializeOwned>(text: &str, what: &str) -> Result<T, DatastoreError> {
-    serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
-}
 
 impl Datastore {
     /// Connects to `url` and migrates the schema.
@@ -367,99 +356,4 @@ impl Datastore {
             })
             .collect()
     }
-}
-
-/// [`Datastore::interrupt`] on `conn` (inside a lease's transaction), the
-/// ends stamped with `epoch`, the interrupter's.
-pub(super) async fn interrupt_on(
-    conn: &mut sqlx::AnyConnection,
-    ids: &[String],
-    ended_us: i64,
-    epoch: i64,
-) -> Result<(), DatastoreError> {
-    for id in ids {
-        let rows = sqlx::query("SELECT * FROM steps WHERE trial_id = $1 ORDER BY step")
-            .bind(id)
-            .fetch_all(&mut *conn)
-            .await?;
-        let steps = rows.iter().map(step_from).collect::<Result<Vec<_>, _>>()?;
-        // Never before its last recorded step: the interrupter's clock was
-        // read before its transaction could wait out the owner's last
-        // batch (the fence lets that one commit first), and a trial does
-        // not end before a step it holds.
-        let last = steps.iter().map(|s| s.time_us).max();
-        let ended_us = last.map_or(ended_us, |last| last.max(ended_us));
-        sqlx::query(
-            "UPDATE trials SET ended_us = $1, outcome = $2, metrics_json = $3, error = $4, \
-             end_epoch = $5, ends = ends + 1 WHERE id = $6 AND ended_us IS NULL",
-        )
-        .bind(ended_us)
-        .bind(name(v1::TrialOutcome::Interrupted))
-        .bind(json(&StepRow::metrics(&steps)))
-        .bind(INTERRUPTED)
-        .bind(epoch)
-        .bind(id)
-        .execute(&mut *conn)
-        .await?;
-    }
-    Ok(())
-}
-
-/// A trial's row as read from the `trials` table (also joined by the
-/// study tables).
-pub(crate) fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
-    let metrics: Option<String> = row.try_get("metrics_json")?;
-    let layout: String = row.try_get("layout_json")?;
-    Ok(TrialRow {
-        id: row.try_get("id")?,
-        kind: row.try_get("kind")?,
-        human: row.try_get("human")?,
-        agent_version: row.try_get("agent_version")?,
-        spec_json: row.try_get("spec_json")?,
-        layout: parse(&layout, "layout")?,
-        started_us: row.try_get("started_us")?,
-        ended_us: row.try_get("ended_us")?,
-        outcome: row.try_get("outcome")?,
-        metrics: metrics.map(|m| parse(&m, "metrics")).transpose()?,
-        error: row.try_get("error")?,
-    })
-}
-
-fn small(v: i32, what: &str) -> Result<i8, DatastoreError> {
-    i8::try_from(v).map_err(|_| DatastoreError::Corrupt(format!("{what} {v}")))
-}
-
-fn flag(row: &AnyRow, column: &str) -> Result<bool, DatastoreError> {
-    Ok(row.try_get::<i32, _>(column)? != 0)
-}
-
-fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
-    let state: String = row.try_get("state_json")?;
-    let trees: String = row.try_get("trees_json")?;
-    let z1: String = row.try_get("z1_json")?;
-    let after: Option<String> = row.try_get("after_json")?;
-    let options: Option<String> = row.try_get("options_json")?;
-    let step: i32 = row.try_get("step")?;
-    let agent: Option<i32> = row.try_get("agent_action")?;
-    Ok(StepRow {
-        trial_id: row.try_get("trial_id")?,
-        step: u32::try_from(step).map_err(|_| DatastoreError::Corrupt(format!("step {step}")))?,
-        state: parse(&state, "state")?,
-        trees: parse(&trees, "trees")?,
-        after: after.map(|a| parse(&a, "after")).transpose()?,
-        options: options.map(|o| parse(&o, "options")).transpose()?,
-        human_action: small(row.try_get("human_action")?, "human action")?,
-        agent_action: agent.map(|a| small(a, "agent action")).transpose()?,
-        executed_action: small(row.try_get("executed_action")?, "executed action")?,
-        overridden: flag(row, "overridden")?,
-        z1: parse(&z1, "z1")?,
-        r1: row.try_get("r1")?,
-        r2: row.try_get("r2")?,
-        reward: row.try_get("reward")?,
-        event: row.try_get("event")?,
-        terminated: flag(row, "terminated")?,
-        truncated: flag(row, "truncated")?,
-        time_us: row.try_get("time_us")?,
-        degraded: flag(row, "degraded")?,
-    })
 }

@@ -16,9 +16,9 @@ use sqlx::AnyPool;
 use sqlx::postgres::PgPool;
 
 use super::error::DatastoreError;
-use super::lease::Fence;
+use super::fence::Fence;
 use super::records::{StepRow, TrialEnd, TrialRow};
-use super::store::json;
+use super::rows::json;
 use super::wire::now_us;
 
 /// Where recording writes go.
