@@ -38,11 +38,11 @@ pub async fn serve(
 ) -> io::Result<()> {
     let config = RustlsConfig::from_pem(tls.cert_pem().to_vec(), tls.key_pem().to_vec()).await?;
     let handle = axum_server::Handle::new();
-    let stop = gateway.inner.stop.clone();
+    let stop = gateway.stopping();
     let closing = handle.clone();
     tokio::spawn(async move {
         shutdown.await;
-        stop.send_replace(true);
+        stop.cancel();
         closing.graceful_shutdown(None);
     });
     let acceptor = RustlsAcceptor::new(config).acceptor(NoDelay);

@@ -13,9 +13,6 @@
 //! Without a token file the web UI is open (on loopback only, see
 //! `tandem up --open-web`), and every handler sees no caller.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
-
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{Request, State};
@@ -24,39 +21,14 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
-use tandem_serving::auth::{Caller, Guard, Role};
+use tandem_serving::auth::{Caller, Role};
 
 use crate::Gateway;
 use crate::error::ApiError;
+use crate::logins::LoginsFull;
 
 /// The session cookie's name.
 pub const COOKIE_NAME: &str = "tandem_session";
-
-/// Sessions held at once, at most (a login beyond is refused until one
-/// logs out or the gateway restarts).
-pub const MAX_LOGINS: usize = 10_000;
-
-/// The token file's callers and the sessions logged in with them.
-#[derive(Debug)]
-pub struct Logins {
-    guard: Guard,
-    sessions: Mutex<HashMap<String, Caller>>,
-}
-
-impl Logins {
-    /// Logins checked against `guard` (from the token file).
-    pub fn new(guard: Guard) -> Arc<Self> {
-        Arc::new(Self {
-            guard,
-            sessions: Mutex::default(),
-        })
-    }
-
-    fn session(&self, id: &str) -> Option<Caller> {
-        let sessions = self.sessions.lock().unwrap_or_else(|e| e.into_inner());
-        sessions.get(id).cloned()
-    }
-}
 
 /// The session id in a request's cookies.
 fn session_id(headers: &HeaderMap) -> Option<&str> {
@@ -228,7 +200,7 @@ pub async fn login(
             "this gateway has no logins (it runs without --tokens)",
         )
     })?;
-    let caller = logins.guard.caller(&req.token).ok_or_else(|| {
+    let caller = logins.caller(&req.token).ok_or_else(|| {
         ApiError::new(
             StatusCode::UNAUTHORIZED,
             "the token is not one this gateway knows",
@@ -239,16 +211,14 @@ pub async fn login(
         rand::random::<u128>(),
         rand::random::<u128>()
     );
-    {
-        let mut sessions = logins.sessions.lock().unwrap_or_else(|e| e.into_inner());
-        if sessions.len() >= MAX_LOGINS {
-            return Err(ApiError::new(
+    logins
+        .insert(id.clone(), caller.clone())
+        .map_err(|LoginsFull(max)| {
+            ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
-                format!("{MAX_LOGINS} sessions are logged in; try again later"),
-            ));
-        }
-        sessions.insert(id.clone(), caller.clone());
-    }
+                format!("{max} sessions are logged in; try again later"),
+            )
+        })?;
     tracing::info!(name = %caller.name, role = %caller.role, "logged in to the web UI");
     let me = Me {
         logins: true,
@@ -261,8 +231,7 @@ pub async fn login(
 /// `POST /api/v1/logout`: ends the session.
 pub async fn logout(State(gw): State<Gateway>, headers: HeaderMap) -> Response {
     if let (Some(logins), Some(id)) = (gw.logins(), session_id(&headers)) {
-        let mut sessions = logins.sessions.lock().unwrap_or_else(|e| e.into_inner());
-        sessions.remove(id);
+        logins.remove(id);
     }
     (
         [(SET_COOKIE, cookie("", Some(0), gw.secure()))],

@@ -7,7 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::crane::CraneView;
-use crate::view::{Frame, StepView, TrialView};
+use crate::view::{AssistView, Frame, StepView, TrialView};
 
 /// The protocol version every message carries.
 pub const VERSION: u32 = 1;
@@ -174,21 +174,6 @@ pub enum Timing {
         /// The step period.
         tick_ms: u64,
     },
-}
-
-/// The autonomy settings, as the page shows them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct AssistView {
-    /// Weight of the grid reward.
-    pub c1: f64,
-    /// Weight of the agreement reward.
-    pub c2: f64,
-    /// Whether a human action may override the agent's.
-    pub override_enabled: bool,
-    /// The override probability.
-    pub override_probability: f64,
-    /// Whether the operator may change them.
-    pub adjustable: bool,
 }
 
 /// What the gateway sends.

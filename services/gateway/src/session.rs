@@ -13,31 +13,28 @@
 //! noticed) takes it over: the old session is told `replaced` and ends.
 
 mod metered;
+mod orchestrator;
 mod play;
+mod socket;
 mod watching;
-
-use std::sync::Arc;
 
 use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocketUpgrade};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use futures_util::{Sink, SinkExt, Stream};
 use tandem_proto::v1;
-use tandem_serving::auth::{AuthChannel, Caller, Role};
-use tonic::Code;
+use tandem_serving::auth::{Caller, Role};
 
 use crate::Gateway;
 use crate::error::ApiError;
 use crate::login::{ParticipantPage, may_act};
-use crate::protocol::{
-    AssistView, ClientMessage, ErrorCode, MAX_FRAME, ProtocolError, ServerMessage, parse,
-};
-use crate::view::Board;
+use crate::protocol::{ClientMessage, ErrorCode, MAX_FRAME, ProtocolError, ServerMessage};
 
-use metered::{MESSAGE_BURST, MESSAGES_PER_SECOND, Metered};
+use metered::Metered;
 use play::play;
+use socket::{Exit, Received, receive, send};
 use watching::watch_trial;
 
 /// `GET /api/v1/ws`.
@@ -50,14 +47,16 @@ pub async fn upgrade(
 ) -> Response {
     let caller = caller.map(|Extension(c)| c);
     let participant = participant.map(|Extension(p)| p);
-    let Ok(permit) = Arc::clone(&gw.inner.sessions).try_acquire_owned() else {
-        let max = gw.inner.max_sessions;
-        metrics::counter!("tandem_websocket_refused_total").increment(1);
-        return ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            format!("the gateway has its {max} sessions open; try again later"),
-        )
-        .into_response();
+    let permit = match gw.session_permit() {
+        Ok(permit) => permit,
+        Err(max) => {
+            metrics::counter!("tandem_websocket_refused_total").increment(1);
+            return ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                format!("the gateway has its {max} sessions open; try again later"),
+            )
+            .into_response();
+        }
     };
     ws.max_message_size(MAX_FRAME)
         .on_upgrade(move |socket| async move {
@@ -67,33 +66,6 @@ pub async fn upgrade(
             metrics::gauge!("tandem_websocket_sessions").decrement(1.0);
             drop(permit);
         })
-}
-
-/// What a session talks over: axum's WebSocket, or anything with its two
-/// halves (the unit tests use a pair of channels), with its page's budget
-/// of messages ([`Metered`]).
-pub trait Socket:
-    Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send
-{
-    /// Spends one message of the page's budget; false when it is spent.
-    fn admit(&mut self) -> bool;
-}
-
-impl<T> Socket for Metered<T>
-where
-    T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
-{
-    fn admit(&mut self) -> bool {
-        Metered::admit(self)
-    }
-}
-
-/// Why a session loop returned.
-enum Exit {
-    /// The browser went away (or the gateway stops): close.
-    Closed,
-    /// The trial ended (or its stream did): close after the last message.
-    Done,
 }
 
 /// An operator logged in to the web UI watches only its own trials; with
@@ -128,45 +100,6 @@ async fn may_watch(
         .map_err(|e| ProtocolError::new(ErrorCode::NotYourTrial, e.message))
 }
 
-/// What one received WebSocket message is.
-enum Received {
-    Message(ClientMessage),
-    Refused(ProtocolError),
-    Gone,
-    Nothing,
-}
-
-async fn receive(socket: &mut impl Socket) -> Received {
-    match socket.next().await {
-        None | Some(Err(_)) | Some(Ok(Message::Close(_))) => Received::Gone,
-        Some(Ok(Message::Text(_) | Message::Binary(_))) if !socket.admit() => {
-            Received::Refused(ProtocolError::new(
-                ErrorCode::RateLimited,
-                format!(
-                    "more than {MESSAGES_PER_SECOND} messages a second (bursts of {MESSAGE_BURST}); this one was dropped"
-                ),
-            ))
-        }
-        Some(Ok(Message::Text(text))) => match parse(text.as_str()) {
-            Ok(m) => Received::Message(m),
-            Err(e) => Received::Refused(e),
-        },
-        Some(Ok(Message::Binary(_))) => Received::Refused(ProtocolError::new(
-            ErrorCode::BadMessage,
-            "messages are JSON text frames",
-        )),
-        Some(Ok(Message::Ping(_) | Message::Pong(_))) => Received::Nothing,
-    }
-}
-
-/// Sends one message; false when the browser is gone.
-async fn send(socket: &mut impl Socket, message: &ServerMessage) -> bool {
-    socket
-        .send(Message::Text(message.to_text().into()))
-        .await
-        .is_ok()
-}
-
 /// Serves one socket until the page goes or the gateway stops.
 async fn run<T>(
     gw: Gateway,
@@ -177,10 +110,10 @@ async fn run<T>(
     T: Stream<Item = Result<Message, axum::Error>> + Sink<Message> + Unpin + Send,
 {
     let mut socket = Metered::new(socket);
-    let mut stop = gw.stopping();
+    let stop = gw.stopping();
     loop {
         let received = tokio::select! {
-            _ = stop.changed() => break,
+            () = stop.cancelled() => break,
             r = receive(&mut socket) => r,
         };
         let result = match received {
@@ -195,13 +128,13 @@ async fn run<T>(
             }
             Received::Message(ClientMessage::Join { trial, token }) => {
                 match gw.claims().check(&trial, &token) {
-                    Ok(claim) => play(&gw, &mut socket, &trial, claim, &mut stop).await,
+                    Ok(claim) => play(&gw, &mut socket, &trial, claim, &stop).await,
                     Err(e) => Err(ProtocolError::new(ErrorCode::NotYourTrial, e.to_string())),
                 }
             }
             Received::Message(ClientMessage::Watch { trial }) => {
                 match may_watch(&gw, caller.as_ref(), participant.as_ref(), &trial).await {
-                    Ok(()) => watch_trial(&gw, &mut socket, &trial, &mut stop).await,
+                    Ok(()) => watch_trial(&gw, &mut socket, &trial, &stop).await,
                     Err(e) => Err(e),
                 }
             }
@@ -223,68 +156,6 @@ async fn run<T>(
         }
     }
     let _ = socket.send(Message::Close(None)).await;
-}
-
-fn from_status(s: &tonic::Status) -> ProtocolError {
-    let code = match s.code() {
-        Code::NotFound => ErrorCode::NotFound,
-        Code::AlreadyExists => ErrorCode::Occupied,
-        Code::FailedPrecondition => ErrorCode::NotAllowed,
-        Code::InvalidArgument => ErrorCode::BadMessage,
-        _ => ErrorCode::Unavailable,
-    };
-    ProtocolError::new(code, s.message().to_owned())
-}
-
-/// An error frame of the orchestrator, as the page's error.
-fn from_frame(e: &v1::ErrorFrame) -> ProtocolError {
-    let code = match Code::from_i32(e.code) {
-        Code::FailedPrecondition if e.message.starts_with("action for step") => {
-            ErrorCode::WrongStep
-        }
-        Code::FailedPrecondition => ErrorCode::NotAllowed,
-        Code::InvalidArgument if e.message.starts_with("assist") => ErrorCode::InvalidSettings,
-        Code::InvalidArgument => ErrorCode::BadAction,
-        _ => ErrorCode::Unavailable,
-    };
-    ProtocolError::new(code, e.message.clone())
-}
-
-fn assist_view(a: &v1::AssistSettings, adjustable: bool) -> AssistView {
-    AssistView {
-        c1: a.c1,
-        c2: a.c2,
-        override_enabled: a.override_enabled,
-        override_probability: a.override_probability,
-        adjustable,
-    }
-}
-
-/// The wire action of a page action index (-1 none, 0..=3).
-fn wire_action(index: i8) -> Result<v1::Action, ProtocolError> {
-    tandem_proto::action_from_index(i64::from(index)).map_err(|other| {
-        ProtocolError::new(
-            ErrorCode::BadAction,
-            format!("action {other} is not one (0 left, 1 right, 2 front, 3 back, -1 none)"),
-        )
-    })
-}
-
-/// A trial and its board at the start.
-async fn load(
-    orchestrator: &mut v1::orchestrator_client::OrchestratorClient<AuthChannel>,
-    trial_id: &str,
-) -> Result<(v1::Trial, Board), ProtocolError> {
-    let trial = orchestrator
-        .get_trial(v1::GetTrialRequest {
-            id: trial_id.to_owned(),
-        })
-        .await
-        .map_err(|s| from_status(&s))?
-        .into_inner();
-    let board = Board::new(&trial)
-        .map_err(|e| ProtocolError::new(ErrorCode::Unavailable, e.to_string()))?;
-    Ok((trial, board))
 }
 
 #[cfg(test)]

@@ -13,7 +13,6 @@ use tandem_proto::v1;
 use tandem_proto::wire::{grid_from_wire, human_from_wire};
 
 use crate::crane::{CraneView, OptionsView, crane_view, motion, site_of};
-use crate::protocol::AssistView;
 use tandem_env::arm::Site;
 
 /// The world at one instant.
@@ -472,19 +471,41 @@ impl TrialView {
                 .as_ref()
                 .map_or(0, tandem_proto::wire::millis_of_duration),
             time_scale: spec.time_scale,
-            assist: AssistView {
-                c1: a.c1,
-                c2: a.c2,
-                override_enabled: a.override_enabled,
-                override_probability: a.override_probability,
-                adjustable: spec.operator_assist,
-            },
+            assist: AssistView::new(&a, spec.operator_assist),
             record: spec.record,
             error: t.error.clone(),
             seed: t.seed,
             tick_ms: label(TICK_LABEL).and_then(|v| v.parse().ok()).unwrap_or(0),
             study: label("study").cloned().unwrap_or_default(),
             block: label("block").cloned().unwrap_or_default(),
+        }
+    }
+}
+
+/// The autonomy settings, as the page shows them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AssistView {
+    /// Weight of the grid reward.
+    pub c1: f64,
+    /// Weight of the agreement reward.
+    pub c2: f64,
+    /// Whether a human action may override the agent's.
+    pub override_enabled: bool,
+    /// The override probability.
+    pub override_probability: f64,
+    /// Whether the operator may change them.
+    pub adjustable: bool,
+}
+
+impl AssistView {
+    /// The settings `a`, `adjustable` when the operator may change them.
+    pub fn new(a: &v1::AssistSettings, adjustable: bool) -> Self {
+        Self {
+            c1: a.c1,
+            c2: a.c2,
+            override_enabled: a.override_enabled,
+            override_probability: a.override_probability,
+            adjustable,
         }
     }
 }

@@ -6,19 +6,20 @@ use std::time::Duration;
 use tandem_proto::v1;
 use tandem_proto::v1::join_trial_response::Kind as Frame;
 use tandem_serving::auth::AuthChannel;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::mpsc;
 use tokio::time::Instant;
 use tokio_stream::wrappers::ReceiverStream;
+use tokio_util::sync::CancellationToken;
 use tonic::Code;
 
 use crate::Gateway;
 use crate::claims::Claim;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage, Timing};
 use crate::study::participant::presence;
-use crate::view::{StepView, TrialView};
+use crate::view::{AssistView, StepView, TrialView};
 
-use super::Socket;
-use super::*;
+use super::orchestrator::{from_frame, from_status, load, wire_action};
+use super::socket::{Exit, Received, Socket, receive, send};
 
 /// Where an operator's session stands between messages.
 #[derive(Default)]
@@ -59,7 +60,7 @@ pub(super) async fn play(
     socket: &mut impl Socket,
     trial_id: &str,
     claim: Claim,
-    stop: &mut watch::Receiver<bool>,
+    stop: &CancellationToken,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
     let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
@@ -113,7 +114,7 @@ pub(super) async fn play(
             }
         };
         let reply: Option<ServerMessage> = tokio::select! {
-            _ = stop.changed() => return Ok(Exit::Closed),
+            () = stop.cancelled() => return Ok(Exit::Closed),
             _ = &mut replaced => {
                 let gone = ProtocolError::new(
                     ErrorCode::Replaced,
@@ -172,7 +173,7 @@ pub(super) async fn play(
                         turn.waiting = None;
                         Some(ServerMessage::Step(Box::new(StepView::new(&s, &mut board))))
                     }
-                    Frame::Assist(a) => Some(ServerMessage::Assist(assist_view(&a, adjustable))),
+                    Frame::Assist(a) => Some(ServerMessage::Assist(AssistView::new(&a, adjustable))),
                     Frame::Error(e) => Some(from_frame(&e).into()),
                     Frame::Ended(t) => {
                         gw.claims().forget(&t.id);

@@ -1,20 +1,20 @@
 //! A watch session: a trial's steps from WatchTrial, forwarded to the page.
 
 use tandem_proto::v1;
-use tokio::sync::watch;
+use tokio_util::sync::CancellationToken;
 
 use crate::Gateway;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage};
 use crate::view::{StepView, TrialView};
 
-use super::Socket;
-use super::*;
+use super::orchestrator::{from_status, load};
+use super::socket::{Exit, Received, Socket, receive, send};
 
 pub(super) async fn watch_trial(
     gw: &Gateway,
     socket: &mut impl Socket,
     trial_id: &str,
-    stop: &mut watch::Receiver<bool>,
+    stop: &CancellationToken,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
     let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
@@ -37,7 +37,7 @@ pub(super) async fn watch_trial(
     }
     loop {
         let reply = tokio::select! {
-            _ = stop.changed() => return Ok(Exit::Closed),
+            () = stop.cancelled() => return Ok(Exit::Closed),
             event = events.message() => match event {
                 Ok(Some(v1::TrialEvent { kind: Some(v1::trial_event::Kind::Step(s)) })) => {
                     ServerMessage::Step(Box::new(StepView::new(&s, &mut board)))
