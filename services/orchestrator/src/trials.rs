@@ -20,7 +20,7 @@ use tracing::Instrument;
 
 use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
 use crate::peers::Peers;
-use crate::trial::{AgentSource, HumanSource, Runner, StandIn, Stop, TrialHandle};
+use crate::trial::{AgentSource, Decider, HumanSource, Runner, StandIn, Stop, TrialHandle};
 
 /// Ended trials kept in memory; older ones are served from the datastore
 /// (or are gone, if they did not record). A recorded trial's steps leave
@@ -147,11 +147,10 @@ impl Trials {
         };
         let (human, client_events) = match &config.human {
             HumanConfig::None => (HumanSource::None, None),
-            HumanConfig::Preset(p) => (HumanSource::Simulated(Mutex::new(p.build())), None),
-            HumanConfig::Replay { trial_ids } => (
-                HumanSource::Simulated(Mutex::new(self.replay(trial_ids).await?)),
-                None,
-            ),
+            HumanConfig::Preset(p) => (HumanSource::Simulated(p.build()), None),
+            HumanConfig::Replay { trial_ids } => {
+                (HumanSource::Simulated(self.replay(trial_ids).await?), None)
+            }
             HumanConfig::Client { .. } => {
                 let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
                 (HumanSource::Client(rx), Some(tx))
@@ -188,17 +187,20 @@ impl Trials {
             AgentConfig::Model { rule, .. } => *rule,
             AgentConfig::None | AgentConfig::Planner => GuardRule::Greedy,
         };
-        let runner = Runner {
-            handle: Arc::clone(&handle),
-            guard: LoopGuard::new(rule, config.grid),
-            world,
-            site,
-            peers: self.peers.clone(),
-            recorder: config.record.then(|| self.recorder.clone()).flatten(),
-            human,
+        let decider = Decider::new(
             agent,
             stand_in,
-        };
+            LoopGuard::new(rule, config.grid),
+            self.peers.clone(),
+        );
+        let runner = Runner::new(
+            Arc::clone(&handle),
+            world,
+            site,
+            config.record.then(|| self.recorder.clone()).flatten(),
+            human,
+            decider,
+        );
         self.live
             .write()
             .unwrap_or_else(|e| e.into_inner())
