@@ -70,7 +70,7 @@ function options(mode) {
   return body;
 }
 
-export async function startTrial(mode) {
+async function startTrial(mode) {
   Lobby.lastMode = mode;
   try {
     const body = options(mode);
@@ -98,6 +98,7 @@ async function claim(id) {
 }
 
 document.querySelectorAll("button.mode").forEach((b) => b.addEventListener("click", () => startTrial(b.dataset.mode)));
+Play.again = startTrial;
 $("refresh").addEventListener("click", () => Lobby.refresh());
 $("operator").addEventListener("change", operatorName);
 

@@ -5,7 +5,6 @@ import { $, actionName, dropToast, fmt, shortId, store, toast } from "./util.js"
 import { Crane } from "./crane.js";
 import { Grid, drawBars } from "./grid.js";
 import { api } from "./api.js";
-import { startTrial } from "./lobby.js";
 import { Replay } from "./replay.js";
 import { route } from "./router.js";
 
@@ -41,6 +40,9 @@ export const Play = {
   // A participant's page opens its sockets with `?participant=CODE`; the
   // trial whose start counts down first (a real-time one just made).
   socketQuery: "", countdownFor: null, counting: null,
+  // Starts another trial of the same mode ("Play again"); the lobby, which
+  // starts trials, sets it.
+  again: null,
 
   open(id, watchOnly) {
     this.close();
@@ -575,4 +577,4 @@ $("st-take").addEventListener("click", () => Play.open(Play.id, false));
 $("sum-lobby").addEventListener("click", () => { location.hash = "#/lobby"; });
 $("sum-close").addEventListener("click", () => { $("summary").hidden = true; });
 // Another episode of the same kind as the one that ended.
-$("sum-again").addEventListener("click", () => { startTrial($("summary").dataset.mode || "manual"); });
+$("sum-again").addEventListener("click", () => { Play.again?.($("summary").dataset.mode || "manual"); });

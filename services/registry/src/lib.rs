@@ -16,6 +16,7 @@
 //! surrogate) hear of each version as it goes live.
 
 mod client;
+mod error;
 mod history;
 mod live;
 mod service;
@@ -24,12 +25,10 @@ mod store;
 mod upload;
 
 pub use client::{GoLive, checkpoint_chunks, fetch, follow, publish};
+pub use error::{MAX_MODEL_BYTES, RegistryError};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
-pub use store::{
-    Approval, Candidacy, Gate, MAX_MODEL_BYTES, Promotion, Publication, Registry, RegistryError,
-    valid_name,
-};
+pub use store::{Approval, Candidacy, Gate, Promotion, Publication, Registry, valid_name};
 pub use upload::{Spooled, Upload};
 
 /// A model label split: `name` (its live version: `None`) or `name:N`;

@@ -20,7 +20,8 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::store::{Approval, Gate, Promotion, Publication, Registry, RegistryError, check_header};
+use super::error::RegistryError;
+use super::store::{Approval, Gate, Promotion, Publication, Registry, check_header};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use tokio::io::AsyncWriteExt;
 
-use crate::store::{MAX_MODEL_BYTES, RegistryError};
+use crate::error::{MAX_MODEL_BYTES, RegistryError};
 
 /// Where uploads are spooled, under the registry's root (not a model name,
 /// so the registry never lists it).

@@ -10,7 +10,7 @@ use clap::Args;
 use tandem_gateway::guard::Access;
 use tandem_gateway::{ABANDON_AFTER, Gateway, GatewayOptions, MAX_SESSIONS};
 use tandem_serving::auth::Guard;
-use tokio::sync::watch;
+use tokio_util::sync::CancellationToken;
 
 use crate::access::{ServiceAccess, TlsArgs, TokenArg};
 use crate::listen::listen;
@@ -19,20 +19,16 @@ use crate::stack::{
     OrchestratorPart, ReplicaConfig, Stack, agent, channel, encoder, shutdown_signal,
 };
 
-/// Turns `true` on SIGINT or SIGTERM (one signal for several servers).
-pub fn stop_on_signal() -> watch::Receiver<bool> {
-    let (tx, rx) = watch::channel(false);
+/// Cancelled on SIGINT or SIGTERM (one signal for several servers).
+pub fn stop_on_signal() -> CancellationToken {
+    let stop = CancellationToken::new();
     let signal = shutdown_signal();
+    let cancel = stop.clone();
     tokio::spawn(async move {
         signal.await;
-        tx.send_replace(true);
+        cancel.cancel();
     });
-    rx
-}
-
-/// Resolves once `stop` turns `true`.
-pub async fn stopped(mut stop: watch::Receiver<bool>) {
-    let _ = stop.wait_for(|s| *s).await;
+    stop
 }
 
 /// What the web UI accepts (of `tandem gateway` and `tandem up`).

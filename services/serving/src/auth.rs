@@ -17,6 +17,8 @@
 //! default on loopback; on any other address it refuses to start unless
 //! told `--insecure-open` ([`refuse_open`]).
 
+mod error;
+mod role;
 mod tokens;
 
 use std::collections::HashMap;
@@ -26,50 +28,16 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 
 use futures_util::future::{Either, Ready, ready};
-use serde::{Deserialize, Serialize};
 use tonic::Status;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
+pub use error::AuthError;
+pub use role::Role;
 pub use tokens::{TokenEntry, add_token, fresh_token, list_tokens, remove_token};
 use tokens::{digest, read_file};
-
-/// What a caller may do; each role may do what the ones before it may.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Role {
-    /// Joins its own trials as their client actor.
-    Operator,
-    /// Runs trials and jobs, reads and exports data and models.
-    Researcher,
-    /// Deletes data and publishes models.
-    Admin,
-}
-
-impl std::fmt::Display for Role {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Role::Operator => "operator",
-            Role::Researcher => "researcher",
-            Role::Admin => "admin",
-        })
-    }
-}
-
-impl std::str::FromStr for Role {
-    type Err = AuthError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "operator" => Ok(Role::Operator),
-            "researcher" => Ok(Role::Researcher),
-            "admin" => Ok(Role::Admin),
-            other => Err(AuthError::Role(other.to_owned())),
-        }
-    }
-}
 
 /// Who made a call, as the server's handlers find it in the request's
 /// extensions (absent on an open server).
@@ -111,36 +79,6 @@ pub fn acting_person<T>(request: &tonic::Request<T>) -> String {
             None => "anonymous".to_owned(),
         },
     }
-}
-
-/// Why a token file or a token could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum AuthError {
-    /// The file cannot be read or written.
-    #[error("token file {path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The error.
-        source: std::io::Error,
-    },
-    /// The file is not a token file.
-    #[error("token file {path} is not valid: {reason}")]
-    Invalid {
-        /// The file.
-        path: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A role that does not exist.
-    #[error("no role {0:?} (operator, researcher or admin)")]
-    Role(String),
-    /// A name already in the file.
-    #[error("a token named {0:?} exists; remove it first")]
-    Taken(String),
-    /// A token that cannot go in a header.
-    #[error("the token is not a valid header value")]
-    Header,
 }
 
 /// What a server checks calls against.

@@ -15,7 +15,7 @@ use tandem_serving::auth::AuthChannel;
 
 pub use data::{DataCommand, data};
 pub use job::{JobCommand, job};
-pub use model::model;
+pub use model::{ModelCommand, model};
 pub use study::{StudyCommand, study};
 pub use trial::{TrialCommand, trial};
 

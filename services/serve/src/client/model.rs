@@ -2,6 +2,7 @@
 //! `rollback`.
 
 use anyhow::{Result, bail};
+use clap::Subcommand;
 use tandem_proto::names::name;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::{
@@ -11,7 +12,50 @@ use tandem_registry::GoLive;
 use tandem_serving::auth::AuthChannel;
 
 use super::ServerArg;
-use crate::ModelCommand;
+
+/// `tandem model …`.
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// List the registry's model versions.
+    List {
+        /// Only this name.
+        #[arg(long, default_value = "")]
+        name: String,
+    },
+    /// Publish a checkpoint directory (`manifest.json`, `model.safetensors`)
+    /// as the next version of NAME: a candidate, unless `--promote` (or it is
+    /// NAME's first version).
+    Publish {
+        /// The model's name (`pretrain`, `cvae`, `shared`, …).
+        name: String,
+        /// The checkpoint directory.
+        dir: std::path::PathBuf,
+        /// Make it NAME@live if it passes the gate (see `promote`); else it
+        /// stays a candidate and the command fails with the verdict.
+        #[arg(long)]
+        promote: bool,
+        /// With `--promote`: make it live without the gate (recorded in its
+        /// history, with who did it).
+        #[arg(long, requires = "promote")]
+        force: bool,
+    },
+    /// Make NAME:VERSION live (an admin's command) if it passes the gate a
+    /// job's candidate passes: scored beside NAME@live on its kind's
+    /// evaluation, it must beat it. The services following NAME load it.
+    Promote {
+        /// `NAME:VERSION`, e.g. `shared:4`.
+        version: String,
+        /// Make it live without the gate (recorded in its history, with who
+        /// did it).
+        #[arg(long)]
+        force: bool,
+    },
+    /// Make the version that was live before NAME's current one live again.
+    Rollback {
+        /// The model's name.
+        name: String,
+    },
+}
 
 /// Runs `tandem model …`.
 pub async fn model(command: &ModelCommand, server: &ServerArg) -> Result<()> {

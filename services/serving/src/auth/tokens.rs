@@ -5,7 +5,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::{AuthError, Role};
+use super::error::AuthError;
+use super::role::Role;
 
 /// One entry of a token file.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

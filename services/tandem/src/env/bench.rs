@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tandem_env::{Action, VecEnv};
 
-use super::ConfigArg;
+use super::args::ConfigArg;
 
 /// Arguments of `tandem env bench`.
 #[derive(Debug, Args)]

@@ -1,5 +1,6 @@
 //! `tandem env …`: the grid world from the command line.
 
+mod args;
 mod bench;
 mod plan;
 mod play;
@@ -7,11 +8,10 @@ pub mod render;
 mod sample;
 mod trace;
 
-use std::path::{Path, PathBuf};
+use anyhow::Result;
+use clap::Subcommand;
 
-use anyhow::{Context, Result};
-use clap::{Args, Subcommand};
-use tandem_env::{GridConfig, Layout};
+pub use args::{ConfigArg, load_layout};
 
 /// The `env` command group.
 #[derive(Debug, Subcommand)]
@@ -37,42 +37,4 @@ pub fn run(cmd: EnvCommand) -> Result<()> {
         EnvCommand::Bench(args) => bench::run(&args),
         EnvCommand::Play(args) => play::run(&args),
     }
-}
-
-/// The `--config FILE` option shared by the commands.
-#[derive(Debug, Clone, Args)]
-pub struct ConfigArg {
-    /// Grid configuration (JSON with `n_c`, `n_r`, `p_max`, `wrap`,
-    /// `max_steps`; missing fields take the defaults).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-}
-
-impl ConfigArg {
-    /// Whether `--config` was given.
-    pub fn is_set(&self) -> bool {
-        self.config.is_some()
-    }
-
-    /// The configuration from the file, or the defaults.
-    pub fn load(&self) -> Result<GridConfig> {
-        match &self.config {
-            None => Ok(GridConfig::default()),
-            Some(path) => {
-                let text = read(path)?;
-                GridConfig::from_json(&text)
-                    .with_context(|| format!("in configuration {}", path.display()))
-            }
-        }
-    }
-}
-
-/// Reads and validates a layout file against a configuration.
-pub fn load_layout(config: &GridConfig, path: &Path) -> Result<Layout> {
-    let text = read(path)?;
-    Layout::from_json(config, &text).with_context(|| format!("in layout {}", path.display()))
-}
-
-fn read(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
 }

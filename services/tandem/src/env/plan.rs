@@ -10,7 +10,7 @@ use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{GridWorld, option_plan, plan};
 use tandem_trainer::report::plot_episode;
 
-use super::{ConfigArg, load_layout};
+use super::args::{ConfigArg, load_layout};
 
 /// Arguments of `tandem env plan`.
 #[derive(Debug, Args)]

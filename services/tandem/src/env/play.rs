@@ -15,8 +15,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tandem_env::{Action, GridConfig, GridWorld, Layout, StepOutcome, plan};
 
+use super::args::{ConfigArg, load_layout};
 use super::render::{Ink, draw};
-use super::{ConfigArg, load_layout};
 
 /// Arguments of `tandem env play`.
 #[derive(Debug, Args)]

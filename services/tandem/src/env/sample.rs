@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tandem_env::Layout;
 
-use super::ConfigArg;
+use super::args::ConfigArg;
 
 /// Arguments of `tandem env sample`.
 #[derive(Debug, Args)]

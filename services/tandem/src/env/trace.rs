@@ -8,7 +8,7 @@ use clap::Args;
 use serde::Serialize;
 use tandem_env::{Action, GridWorld, Observation};
 
-use super::{ConfigArg, load_layout};
+use super::args::{ConfigArg, load_layout};
 
 /// Arguments of `tandem env trace`.
 #[derive(Debug, Args)]

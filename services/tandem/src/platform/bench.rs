@@ -40,6 +40,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tandem_serve::channel;
 
 use super::floor::{self, Floor, Ratios};
+use super::latency::{Percentiles, percentiles};
 
 /// Arguments of `tandem bench platform`.
 #[derive(Debug, Args)]
@@ -74,33 +75,6 @@ pub struct PlatformBenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub(super) struct Percentiles {
-    pub(super) samples: usize,
-    pub(super) p50_us: f64,
-    pub(super) p99_us: f64,
-    pub(super) mean_us: f64,
-}
-
-pub(super) fn percentiles(mut v: Vec<f64>) -> Percentiles {
-    if v.is_empty() {
-        return Percentiles {
-            samples: 0,
-            p50_us: 0.0,
-            p99_us: 0.0,
-            mean_us: 0.0,
-        };
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((v.len() as f64 - 1.0) * q).round() as usize];
-    Percentiles {
-        samples: v.len(),
-        p50_us: at(0.5),
-        p99_us: at(0.99),
-        mean_us: v.iter().sum::<f64>() / v.len() as f64,
-    }
 }
 
 #[derive(Debug, Serialize)]

@@ -25,7 +25,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status, Streaming};
 
-use super::bench::{Percentiles, percentiles};
+use super::latency::{Percentiles, percentiles};
 
 /// The floor's figures.
 #[derive(Debug, Clone, Serialize)]

@@ -5,6 +5,7 @@
 mod bench;
 mod faults;
 mod floor;
+mod latency;
 mod scratch;
 mod serve;
 mod soak;

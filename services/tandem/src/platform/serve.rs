@@ -14,13 +14,13 @@ use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
 use tandem_serving::tls::ServerTls;
 use tandem_trainer::jobs::{JobContext, Jobs, Journal, PromotionGate, TrainerService};
 use tokio::net::TcpListener;
-use tokio::sync::watch;
+use tokio_util::sync::CancellationToken;
 use tonic::server::NamedService;
 
 use tandem_serve::{
     Extra, GuardArgs, MetricsArg, OrchestratorPart, ServiceAccess, Stack, WebArgs, agent, bind,
     cache_dir, channel, encoder, listen, open_registry, own_channel, publish_shipped,
-    shutdown_signal, stop_on_signal, stopped,
+    shutdown_signal, stop_on_signal,
 };
 
 /// Arguments of `tandem up`.
@@ -77,7 +77,7 @@ pub async fn up(args: &UpArgs) -> Result<()> {
         app.web.map(|w| w.to_string()).unwrap_or_default(),
         args.data.display()
     );
-    app.run_until(stopped(stop)).await?;
+    app.run_until(stop.cancelled_owned()).await?;
     println!("tandem: stopped");
     Ok(())
 }
@@ -128,7 +128,7 @@ pub struct App {
     pub grpc: SocketAddr,
     /// Where the web UI listens.
     pub web: Option<SocketAddr>,
-    stop: watch::Sender<bool>,
+    stop: CancellationToken,
     task: tokio::task::JoinHandle<Result<()>>,
 }
 
@@ -168,7 +168,8 @@ impl App {
         let web_tls = tls.clone();
         let jobs = Journal::new(data.join("jobs.json"));
         let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls, jobs).await?;
-        let (stop, stopping) = watch::channel(false);
+        let stop = CancellationToken::new();
+        let stopping = stop.clone();
         // With tokens the web UI has logins: the same file's tokens.
         let web_options = GatewayOptions {
             logins: match &config.guard.tokens {
@@ -183,14 +184,22 @@ impl App {
                 // The gateway, too, is a client of the orchestrator over gRPC.
                 Some(web) => {
                     let gateway = Gateway::with_options(own.clone(), Some(own), web_options);
-                    tokio::try_join!(stack.serve(listener, stopped(stopping.clone())), async {
-                        tandem_gateway::serve(web, gateway, web_tls.as_ref(), stopped(stopping))
+                    tokio::try_join!(
+                        stack.serve(listener, stopping.clone().cancelled_owned()),
+                        async {
+                            tandem_gateway::serve(
+                                web,
+                                gateway,
+                                web_tls.as_ref(),
+                                stopping.cancelled_owned(),
+                            )
                             .await
                             .context("web UI")
-                    })
+                        }
+                    )
                     .map(|_| ())
                 }
-                None => stack.serve(listener, stopped(stopping)).await,
+                None => stack.serve(listener, stopping.cancelled_owned()).await,
             }
         });
         Ok(Self {
@@ -220,7 +229,7 @@ impl App {
             () = stop => {}
             result = &mut self.task => return result.context("the platform task failed")?,
         }
-        self.stop.send_replace(true);
+        self.stop.cancel();
         self.task.await.context("the platform task failed")?
     }
 }

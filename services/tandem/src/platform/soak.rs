@@ -27,7 +27,8 @@ use tandem_serve::channel;
 use tandem_serving::auth::{AuthChannel, Bearer};
 use tokio_stream::StreamExt;
 
-use super::bench::{Percentiles, percentiles, rss_kb, shared, simulated, start, start_server};
+use super::bench::{rss_kb, shared, simulated, start, start_server};
+use super::latency::{Percentiles, percentiles};
 
 /// Arguments of `tandem bench soak`.
 #[derive(Debug, Args)]

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use tandem_proto::v1::{Evaluation, Job, JobProgress, JobState};
 
-use super::JobError;
+use super::error::JobError;
+use super::handle::terminal;
 
 /// One job as the journal keeps it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -94,7 +95,7 @@ impl Entry {
     /// Marks a job the previous trainer left unfinished FAILED, saying why.
     fn interrupted(mut self) -> Self {
         let state = JobState::try_from(self.state).unwrap_or_default();
-        if !super::terminal(state) {
+        if !terminal(state) {
             let was = if state == JobState::Queued {
                 "queued"
             } else {

@@ -6,8 +6,10 @@
 //! the orchestrator over gRPC — the paper's "trainer collects data remotely".
 //! With a [`Journal`] the jobs outlive the trainer process.
 
+mod context;
 mod error;
 mod gate;
+mod handle;
 mod journal;
 mod platform;
 mod promotion;
@@ -15,128 +17,23 @@ mod request;
 mod service;
 mod stages;
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
 
 use futures_util::FutureExt;
-use tandem_proto::v1::{Job, JobProgress, JobState};
-use tandem_serving::auth::AuthChannel;
-use tokio::sync::{Notify, Semaphore, watch};
+use tandem_proto::v1::{Job, JobState};
+use tokio::sync::{Notify, Semaphore};
 
-use tandem_registry::Registry;
-
+pub use context::{JobContext, Outcome};
 pub use error::JobError;
+pub use handle::{JobHandle, terminal};
 use journal::Entry;
 pub use journal::Journal;
 pub use platform::{pull_records, run_trial};
 pub use promotion::PromotionGate;
 pub use service::TrainerService;
-
-/// What a job reports.
-#[derive(Debug, Default)]
-struct Record {
-    job: Option<Job>,
-    curve: Vec<JobProgress>,
-}
-
-/// One job.
-#[derive(Debug)]
-pub struct JobHandle {
-    record: Mutex<Record>,
-    changed: watch::Sender<u64>,
-    cancelled: AtomicBool,
-    /// Tells the journal's writer that something changed.
-    dirty: Option<Arc<Notify>>,
-}
-
-impl JobHandle {
-    fn lock(&self) -> std::sync::MutexGuard<'_, Record> {
-        self.record.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// The job now.
-    pub fn job(&self) -> Job {
-        self.lock().job.clone().unwrap_or_default()
-    }
-
-    /// Progress reports from `from` on, and whether the job is over.
-    pub fn curve_since(&self, from: usize) -> (Vec<JobProgress>, bool) {
-        let r = self.lock();
-        let over = r.job.as_ref().is_some_and(|j| terminal(j.state()));
-        (r.curve.get(from..).unwrap_or_default().to_vec(), over)
-    }
-
-    /// Changes with every report.
-    pub fn subscribe(&self) -> watch::Receiver<u64> {
-        self.changed.subscribe()
-    }
-
-    /// Whether cancellation was asked for.
-    pub fn is_cancelled(&self) -> bool {
-        self.cancelled.load(Ordering::Acquire)
-    }
-
-    fn update(&self, f: impl FnOnce(&mut Job)) {
-        {
-            let mut r = self.lock();
-            if let Some(job) = r.job.as_mut() {
-                f(job);
-            }
-        }
-        self.changed();
-    }
-
-    fn changed(&self) {
-        self.changed.send_modify(|n| *n += 1);
-        if let Some(dirty) = &self.dirty {
-            dirty.notify_one();
-        }
-    }
-
-    /// The journal's entry of the job.
-    fn entry(&self) -> Option<Entry> {
-        let r = self.lock();
-        r.job.as_ref().map(|job| Entry::new(job, r.curve.last()))
-    }
-
-    /// Adds a progress report.
-    pub fn report(&self, mut p: JobProgress) {
-        {
-            let mut r = self.lock();
-            let job = r.job.clone().unwrap_or_default();
-            // The running job's latest figures, by stage (one job at a time).
-            let stage = job.stage().as_str_name();
-            p.job_id = job.id;
-            p.state = job.state;
-            metrics::gauge!("tandem_training_spr", "stage" => stage).set(p.spr);
-            metrics::gauge!("tandem_training_mean_reward", "stage" => stage).set(p.mean_reward);
-            metrics::gauge!("tandem_training_loss", "stage" => stage).set(p.loss);
-            metrics::gauge!("tandem_training_step", "stage" => stage).set(p.step as f64);
-            r.curve.push(p);
-        }
-        self.changed();
-    }
-}
-
-/// Whether a state is final.
-pub fn terminal(state: JobState) -> bool {
-    matches!(
-        state,
-        JobState::Succeeded | JobState::Failed | JobState::Cancelled
-    )
-}
-
-/// Where jobs read from and publish to.
-#[derive(Debug, Clone)]
-pub struct JobContext {
-    /// The model registry (in this process).
-    pub registry: Arc<Registry>,
-    /// The orchestrator (and its datastore service), for Stages II–IV.
-    pub orchestrator: Option<AuthChannel>,
-}
 
 /// The jobs by id, in the order they were started.
 #[derive(Debug, Default)]
@@ -186,17 +83,6 @@ pub struct Jobs {
     dirty: Option<Arc<Notify>>,
 }
 
-/// What a finished stage hands back.
-#[derive(Debug, Default)]
-pub struct Outcome {
-    /// The published `name:version`, if one.
-    pub model_version: String,
-    /// Final metrics.
-    pub metrics: BTreeMap<String, f64>,
-    /// The published candidate against the live version.
-    pub evaluation: Option<tandem_proto::v1::Evaluation>,
-}
-
 impl Jobs {
     /// Jobs over `context`, in memory only.
     pub fn new(context: JobContext) -> Self {
@@ -224,7 +110,7 @@ impl Jobs {
             let (job, last) = entry.restore();
             let id = job.id.clone();
             let handle = jobs.handle(job);
-            handle.lock().curve.extend(last);
+            handle.restore(last);
             jobs.index.insert(id, handle);
         }
         tokio::spawn(keep(journal, Arc::clone(&jobs.index), Arc::clone(&dirty)));
@@ -234,15 +120,7 @@ impl Jobs {
     }
 
     fn handle(&self, job: Job) -> Arc<JobHandle> {
-        Arc::new(JobHandle {
-            record: Mutex::new(Record {
-                job: Some(job),
-                curve: Vec::new(),
-            }),
-            changed: watch::channel(0).0,
-            cancelled: AtomicBool::new(false),
-            dirty: self.dirty.clone(),
-        })
+        Arc::new(JobHandle::new(job, self.dirty.clone()))
     }
 
     /// A job by id.
@@ -318,8 +196,7 @@ impl Jobs {
 
     /// Asks a job to stop; it ends CANCELLED after its current update.
     pub fn cancel(&self, handle: &JobHandle) {
-        handle.cancelled.store(true, Ordering::Release);
-        handle.changed.send_modify(|n| *n += 1);
+        handle.cancel();
     }
 }
 
@@ -328,7 +205,12 @@ impl Jobs {
 async fn keep(journal: Journal, index: Arc<Index>, dirty: Arc<Notify>) {
     loop {
         dirty.notified().await;
-        let entries: Vec<Entry> = index.handles().iter().filter_map(|h| h.entry()).collect();
+        let entries: Vec<Entry> = index
+            .handles()
+            .iter()
+            .filter_map(|h| h.snapshot())
+            .map(|(job, last)| Entry::new(&job, last.as_ref()))
+            .collect();
         let writer = journal.clone();
         match tokio::task::spawn_blocking(move || writer.save(&entries)).await {
             Ok(Ok(())) => {}

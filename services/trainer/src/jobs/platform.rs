@@ -16,7 +16,7 @@ use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
 use tonic::Status;
 
-use super::JobContext;
+use super::context::JobContext;
 use crate::record::StepRecord;
 use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
 

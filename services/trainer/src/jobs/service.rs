@@ -12,7 +12,9 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-use super::{JobHandle, JobRequest, Jobs};
+use super::Jobs;
+use super::handle::JobHandle;
+use super::request::JobRequest;
 
 /// The gRPC service over [`Jobs`].
 #[derive(Debug, Clone)]

@@ -10,10 +10,12 @@ use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::{JobProgress, TrialKind};
 use tonic::Status;
 
+use super::context::{JobContext, Outcome};
+use super::error::JobError;
 use super::gate::{self, LiveModel, Verdict};
+use super::handle::JobHandle;
 use super::platform::{orchestrator, pull_records, test_trial};
 use super::request::{EvalConfig, JobRequest, Settings};
-use super::{JobContext, JobError, JobHandle, Outcome};
 use crate::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
 use crate::pretrain::{PretrainConfig, pretrain};
 use crate::record::replay_table;

@@ -11,7 +11,7 @@ use tandem_proto::v1::JobProgress;
 use crate::reproduce::pipeline::{MAIN, SeedRun};
 use crate::reproduce::stats::{Effect, Verdict, mean_sd, pm};
 
-use super::*;
+use super::tables::{Csv, cell, num};
 
 /// One hypothesis with its evidence and verdict.
 #[derive(Debug, Clone, Serialize)]

@@ -8,12 +8,13 @@ use anyhow::Result;
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::{Action, GridWorld, option_episode};
 use tandem_proto::v1::JobProgress;
-use tandem_trainer::report::{Group, plot_bands, plot_scatter};
+use tandem_trainer::report::{Group, PALETTE, plot_bands, plot_scatter};
 
 use crate::reproduce::pipeline::{Example, SeedRun};
 use crate::reproduce::stats::pm;
 
-use super::*;
+use super::hypotheses::per_seed;
+use super::tables::{Csv, band, num};
 
 pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
     writeln!(

@@ -6,27 +6,19 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::Serialize;
-use tandem_proto::v1::JobProgress;
-use tandem_trainer::report::{Band, PALETTE, RGBColor};
 
 use super::pipeline::{Budget, SCENARIOS, SeedRun};
 mod hypotheses;
 mod learning;
 mod shaping;
+mod tables;
 mod testing;
 
-use super::stats::mean_sd;
-
 pub use hypotheses::{Hypothesis, hypotheses};
-use hypotheses::{THRESHOLD, auc, checkpoint_auc, hypotheses_section, per_seed, rate, steps_to};
+use hypotheses::{auc, checkpoint_auc, hypotheses_section};
 use learning::{stage_one, stage_two};
 use shaping::stage_three;
-use shaping::{SHAPING_HEADER, shaping_csv_row};
 use testing::{reward_scale, stage_four};
-
-/// The paper's Stage IV rewards per test (its Tables 5–7 averages), for the
-/// reward-scale section.
-const PAPER_TEST_REWARDS: (f64, f64) = (12.5, 24.3);
 
 /// What produced the report.
 #[derive(Debug, Clone, Serialize)]
@@ -45,90 +37,6 @@ pub struct RunInfo {
     pub quick: bool,
     /// When, UTC.
     pub date: String,
-}
-
-/// A CSV file under the report.
-struct Csv {
-    writer: csv::Writer<std::fs::File>,
-    path: String,
-}
-
-impl Csv {
-    fn create(dir: &Path, name: &str, header: &[&str]) -> Result<Self> {
-        let path = dir.join(name);
-        let mut writer = csv::Writer::from_path(&path)
-            .with_context(|| format!("creating {}", path.display()))?;
-        writer.write_record(header)?;
-        Ok(Self {
-            writer,
-            path: path.display().to_string(),
-        })
-    }
-
-    fn row<I: IntoIterator<Item = String>>(&mut self, fields: I) -> Result<()> {
-        self.writer
-            .write_record(fields.into_iter().collect::<Vec<_>>())
-            .with_context(|| format!("writing {}", self.path))
-    }
-
-    /// One row per update of a training curve: `lead` (which run it is),
-    /// then the step, the mean reward and the success rate.
-    fn curve(&mut self, lead: &[String], curve: &[JobProgress]) -> Result<()> {
-        for p in curve {
-            let point = [p.step.to_string(), num(p.mean_reward), num(p.spr)];
-            self.row(lead.iter().cloned().chain(point))?;
-        }
-        Ok(())
-    }
-
-    fn finish(mut self) -> Result<()> {
-        self.writer
-            .flush()
-            .with_context(|| format!("writing {}", self.path))
-    }
-}
-
-fn num(v: f64) -> String {
-    if v.is_nan() {
-        String::new()
-    } else {
-        format!("{v}")
-    }
-}
-
-fn opt(v: Option<f64>) -> String {
-    v.map_or_else(String::new, num)
-}
-
-/// Mean and SD over seeds of curves with the same update schedule.
-fn band(
-    label: &str,
-    color: RGBColor,
-    curves: &[&[JobProgress]],
-    f: fn(&JobProgress) -> f64,
-) -> Band {
-    let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
-    let points = (0..len)
-        .map(|i| {
-            let ys: Vec<f64> = curves.iter().map(|c| f(&c[i])).collect();
-            let (m, s) = mean_sd(&ys);
-            (curves[0][i].step as f64, m, s)
-        })
-        .collect();
-    Band {
-        label: label.to_owned(),
-        color,
-        points,
-    }
-}
-
-/// Text for a Markdown table cell (a `|` would end the cell).
-fn cell(text: &str) -> String {
-    text.replace('|', "\\|")
-}
-
-fn sequence(v: &[i8]) -> String {
-    v.iter().map(i8::to_string).collect::<Vec<_>>().join(" ")
 }
 
 /// Writes the whole report into `dir`.

@@ -5,13 +5,14 @@ use std::path::Path;
 
 use anyhow::Result;
 use tandem_proto::v1::JobProgress;
-use tandem_trainer::report::{Band, plot_bands};
+use tandem_trainer::report::{Band, PALETTE, plot_bands};
 use tandem_trainer::shaping::ShapingRow;
 
 use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, SCENARIOS, SeedRun};
 use crate::reproduce::stats::pm;
 
-use super::*;
+use super::hypotheses::{THRESHOLD, auc, checkpoint_auc, per_seed, rate, steps_to};
+use super::tables::{Csv, band, num, opt};
 
 pub(super) fn stage_three(
     md: &mut String,

@@ -10,7 +10,13 @@ use tandem_trainer::shaping::{Comparison, ShapingRow};
 use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, STAGE_FOUR_HUMANS, SeedRun, row};
 use crate::reproduce::stats::{mean_sd, pm};
 
-use super::*;
+use super::hypotheses::{per_seed, rate};
+use super::shaping::{SHAPING_HEADER, shaping_csv_row};
+use super::tables::{Csv, num, opt, sequence};
+
+/// The paper's Stage IV rewards per test (its Tables 5–7 averages), for the
+/// reward-scale section.
+const PAPER_TEST_REWARDS: (f64, f64) = (12.5, 24.3);
 
 pub(super) fn stage_four(
     md: &mut String,
