@@ -125,14 +125,6 @@ impl ActorCritic {
             .collect()
     }
 
-    /// Where tensor `name` lives in the buffer and its shape, if it exists.
-    pub fn tensor_slot(&self, name: &str) -> Option<(std::ops::Range<usize>, Vec<usize>)> {
-        self.slots()
-            .into_iter()
-            .find(|(n, _, _)| n == name)
-            .map(|(_, range, shape)| (range, shape))
-    }
-
     /// The greedy action (arg-max logit, lowest index on ties) for one feature row.
     pub fn greedy(&self, features: &[f32], tape: &mut Tape) -> usize {
         let logits = self.actor.forward(&self.params, features, 1, tape);

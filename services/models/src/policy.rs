@@ -114,15 +114,6 @@ impl Policy {
         })
     }
 
-    /// Wraps a network (e.g. one just trained) with its manifest.
-    pub fn from_parts(manifest: Manifest, net: ActorCritic) -> Self {
-        Self {
-            manifest,
-            net,
-            tape: Tape::default(),
-        }
-    }
-
     /// The manifest.
     pub fn manifest(&self) -> &Manifest {
         &self.manifest

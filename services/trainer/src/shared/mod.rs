@@ -276,11 +276,6 @@ pub fn train_shared(
     })
 }
 
-/// The input length of `π_sh` on a grid.
-pub fn shared_inputs(grid: &GridConfig) -> usize {
-    tandem_models::Features::assist(*grid).len
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
