@@ -3,7 +3,7 @@
 
 use tandem_env::human::Preset;
 use tandem_env::{
-    Action, ConfigError, EpisodeMetrics, GridConfig, GuardRule, HumanAction, Observation,
+    Action, ConfigError, EpisodeMetrics, Event, GridConfig, GuardRule, HumanAction, Observation,
     Operation, OptionStep, R1Scale,
 };
 
@@ -69,6 +69,19 @@ pub fn grid_from_wire(g: Option<&v1::GridConfig>) -> Result<GridConfig, WireErro
 pub fn action_to_wire(a: Action) -> v1::Action {
     crate::action_from_index(a.index() as i64)
         .unwrap_or_else(|_| unreachable!("every action has a wire value"))
+}
+
+/// The wire enum of a grid step's event.
+pub fn event_to_wire(e: Event) -> v1::Event {
+    match e {
+        Event::Move => v1::Event::Move,
+        Event::Cut => v1::Event::Cut,
+        Event::Store => v1::Event::Store,
+        Event::Goal => v1::Event::Goal,
+        Event::OutOfBounds => v1::Event::OutOfBounds,
+        Event::Collision => v1::Event::Collision,
+        Event::Trapped => v1::Event::Trapped,
+    }
 }
 
 /// The wire enum of a human action (UNSPECIFIED for none).
@@ -284,6 +297,24 @@ mod tests {
             let t = timestamp_from_micros(us);
             assert!((0..1_000_000_000).contains(&t.nanos));
             assert_eq!(micros_of_timestamp(&t), us);
+        }
+    }
+
+    #[test]
+    fn every_event_keeps_its_name_on_the_wire() {
+        let events = [
+            Event::Move,
+            Event::Cut,
+            Event::Store,
+            Event::Goal,
+            Event::OutOfBounds,
+            Event::Collision,
+            Event::Trapped,
+        ];
+        let wire: std::collections::HashSet<_> = events.iter().map(|&e| event_to_wire(e)).collect();
+        assert_eq!(wire.len(), events.len(), "two events share a wire value");
+        for e in events {
+            assert_eq!(crate::names::name(event_to_wire(e)), e.name());
         }
     }
 

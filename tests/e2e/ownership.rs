@@ -126,7 +126,7 @@ fn a_replica_stalled_past_its_lease_is_fenced_its_client_told_and_nothing_writte
         r1.signal("STOP");
         let ended_us = eventually("r2 marks r1's trial interrupted", || async {
             let row = store.trial(&id).await.unwrap();
-            (row.outcome.as_deref() == Some("interrupted")).then_some(row.ended_us)
+            (row.outcome == Some(v1::TrialOutcome::Interrupted)).then_some(row.ended_us)
         })
         .await
         .expect("an end time");
@@ -151,8 +151,8 @@ fn a_replica_stalled_past_its_lease_is_fenced_its_client_told_and_nothing_writte
         // no step after the end.
         let row = store.trial(&id).await.unwrap();
         assert_eq!(
-            (row.outcome.as_deref(), row.ended_us),
-            (Some("interrupted"), Some(ended_us))
+            (row.outcome, row.ended_us),
+            (Some(v1::TrialOutcome::Interrupted), Some(ended_us))
         );
         assert_eq!(
             get_trial(&b, id.clone()).await.outcome(),

@@ -1,11 +1,10 @@
 //! Ending the trials whose orchestrator stopped without ending them.
 
-use tandem_proto::names::name;
 use tandem_proto::v1;
 
 use super::error::DatastoreError;
 use super::records::StepRow;
-use super::rows::{json, step_from};
+use super::rows::{enum_text, json, step_from};
 
 /// The error recorded with an interrupted trial.
 const INTERRUPTED: &str = "its orchestrator stopped without ending it (a crash?)";
@@ -35,7 +34,7 @@ pub(super) async fn interrupt_on(
              end_epoch = $5, ends = ends + 1 WHERE id = $6 AND ended_us IS NULL",
         )
         .bind(ended_us)
-        .bind(name(v1::TrialOutcome::Interrupted))
+        .bind(enum_text(v1::TrialOutcome::Interrupted))
         .bind(json(&StepRow::metrics(&steps)))
         .bind(INTERRUPTED)
         .bind(epoch)

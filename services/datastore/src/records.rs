@@ -1,15 +1,15 @@
 //! What the datastore keeps.
 
-use serde::{Deserialize, Serialize};
 use tandem_env::{EpisodeMetrics, Observation, OptionStep};
+use tandem_proto::v1;
 
 /// A trial as recorded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrialRow {
     /// Trial id.
     pub id: String,
-    /// `manual`, `shared` or `autonomous`.
-    pub kind: String,
+    /// Manual, shared or autonomous.
+    pub kind: v1::TrialKind,
     /// The human's label (preset or operator name; empty without a human).
     pub human: String,
     /// The agent's model version (empty without an agent).
@@ -22,13 +22,12 @@ pub struct TrialRow {
     pub started_us: i64,
     /// End time, once ended.
     pub ended_us: Option<i64>,
-    /// How it ended.
-    pub outcome: Option<String>,
+    /// How it ended, once ended.
+    pub outcome: Option<v1::TrialOutcome>,
     /// The episode's metrics, once ended.
     pub metrics: Option<EpisodeMetrics>,
     /// Why it ended early, when it did (a peer failed, its orchestrator
     /// stopped).
-    #[serde(default)]
     pub error: Option<String>,
 }
 
@@ -39,8 +38,8 @@ pub struct TrialEnd {
     pub id: String,
     /// When it ended (µs since the Unix epoch).
     pub ended_us: i64,
-    /// `goal`, `trapped`, `truncated` or `terminated`.
-    pub outcome: String,
+    /// Goal, trapped, truncated or terminated.
+    pub outcome: v1::TrialOutcome,
     /// Its episode metrics.
     pub metrics: EpisodeMetrics,
     /// Why it ended early; empty when it ended by the rules or was
@@ -49,7 +48,7 @@ pub struct TrialEnd {
 }
 
 /// One recorded step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StepRow {
     /// The trial.
     pub trial_id: String,
@@ -80,8 +79,8 @@ pub struct StepRow {
     pub r2: f64,
     /// `c1 R1 + c2 R2`.
     pub reward: f64,
-    /// The event's wire name.
-    pub event: String,
+    /// What the step did.
+    pub event: v1::Event,
     /// The episode terminated at this step.
     pub terminated: bool,
     /// The episode was truncated at this step.
@@ -90,7 +89,6 @@ pub struct StepRow {
     pub time_us: i64,
     /// The agent or the encoder could not be reached: the trial's fallback
     /// stood in, or the agent saw `z1 = 0`.
-    #[serde(default)]
     pub degraded: bool,
 }
 
@@ -108,7 +106,7 @@ impl StepRow {
             }
             m.return_ += s.reward;
             m.score += i64::from(s.r1);
-            m.success |= s.event == "goal";
+            m.success |= s.event == v1::Event::Goal;
             m.machine_time_s += s.options.as_ref().map_or(0.0, OptionStep::duration);
         }
         m
@@ -137,7 +135,7 @@ pub struct TrialFilter {
     /// Started before (µs).
     pub started_before_us: Option<i64>,
     /// Trial kind.
-    pub kind: Option<String>,
+    pub kind: Option<v1::TrialKind>,
     /// Human label.
     pub human: Option<String>,
     /// Agent model version.

@@ -5,6 +5,8 @@
 use sqlx::Row;
 use sqlx::any::AnyRow;
 
+use tandem_proto::names::{WireEnum, from_name, name};
+
 use super::error::DatastoreError;
 use super::records::{StepRow, TrialRow};
 
@@ -19,6 +21,22 @@ pub(super) fn parse<T: serde::de::DeserializeOwned>(
     serde_json::from_str(text).map_err(|e| DatastoreError::Corrupt(format!("{what}: {e}")))
 }
 
+/// The column text of a wire enum's value (its short name, as people and
+/// SQL read it).
+pub(super) fn enum_text<E: WireEnum>(value: E) -> String {
+    name(value)
+}
+
+/// The wire enum a column names; a name this build does not know (or
+/// none) is corrupt.
+fn enum_from<E: WireEnum + PartialEq>(text: &str, what: &str) -> Result<E, DatastoreError> {
+    let value = from_name::<E>(text);
+    if value == E::ALL[0] {
+        return Err(DatastoreError::Corrupt(format!("{what} {text:?}")));
+    }
+    Ok(value)
+}
+
 /// A trial's row as read from the `trials` table (also joined by the
 /// study tables).
 pub(crate) fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
@@ -26,14 +44,17 @@ pub(crate) fn trial_from(row: &AnyRow) -> Result<TrialRow, DatastoreError> {
     let layout: String = row.try_get("layout_json")?;
     Ok(TrialRow {
         id: row.try_get("id")?,
-        kind: row.try_get("kind")?,
+        kind: enum_from(&row.try_get::<String, _>("kind")?, "trial kind")?,
         human: row.try_get("human")?,
         agent_version: row.try_get("agent_version")?,
         spec_json: row.try_get("spec_json")?,
         layout: parse(&layout, "layout")?,
         started_us: row.try_get("started_us")?,
         ended_us: row.try_get("ended_us")?,
-        outcome: row.try_get("outcome")?,
+        outcome: row
+            .try_get::<Option<String>, _>("outcome")?
+            .map(|o| enum_from(&o, "outcome"))
+            .transpose()?,
         metrics: metrics.map(|m| parse(&m, "metrics")).transpose()?,
         error: row.try_get("error")?,
     })
@@ -70,7 +91,7 @@ pub(super) fn step_from(row: &AnyRow) -> Result<StepRow, DatastoreError> {
         r1: row.try_get("r1")?,
         r2: row.try_get("r2")?,
         reward: row.try_get("reward")?,
-        event: row.try_get("event")?,
+        event: enum_from(&row.try_get::<String, _>("event")?, "event")?,
         terminated: flag(row, "terminated")?,
         truncated: flag(row, "truncated")?,
         time_us: row.try_get("time_us")?,

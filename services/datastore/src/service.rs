@@ -5,7 +5,6 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use tandem_env::AssistConfig;
-use tandem_proto::names::{from_name, name};
 use tandem_proto::v1::datastore_server::{Datastore as DatastoreApi, DatastoreServer};
 use tandem_proto::v1::{
     DeleteTrialsRequest, DeleteTrialsResponse, ListRecordedTrialsRequest,
@@ -81,7 +80,7 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         .unwrap_or_default();
     RecordedTrial {
         id: row.id.clone(),
-        kind: from_name::<TrialKind>(&row.kind) as i32,
+        kind: row.kind as i32,
         human: row.human.clone(),
         agent_version: row.agent_version.clone(),
         steps: row.metrics.map_or(0, |m| m.steps),
@@ -111,7 +110,7 @@ impl DatastoreApi for DatastoreService {
         let filter = TrialFilter {
             started_after_us: r.started_after.as_ref().map(micros_of_timestamp),
             started_before_us: r.started_before.as_ref().map(micros_of_timestamp),
-            kind: Some(name(kind)).filter(|k| !k.is_empty()),
+            kind: Some(kind).filter(|&k| k != TrialKind::Unspecified),
             human: non_empty(limits::name("human", &r.human)?.to_owned()),
             agent_version: non_empty(limits::name("agent_version", &r.agent_version)?.to_owned()),
             limit: Some((offset + size + 1).try_into().unwrap_or(u32::MAX)),

@@ -11,7 +11,7 @@ use super::fence::Fence;
 use super::interrupt::interrupt_on;
 use super::records::{StepCount, StepRow, TrialEnd, TrialFilter, TrialRow};
 use super::retry::{READ_OUTAGE, retry};
-use super::rows::{step_from, trial_from};
+use super::rows::{enum_text, step_from, trial_from};
 use super::write::{Writer, Written};
 
 /// Which database a datastore runs on.
@@ -187,13 +187,13 @@ impl Datastore {
         &self,
         id: &str,
         ended_us: i64,
-        outcome: &str,
+        outcome: tandem_proto::v1::TrialOutcome,
         metrics: &tandem_env::EpisodeMetrics,
     ) -> Result<(), DatastoreError> {
         let end = TrialEnd {
             id: id.to_owned(),
             ended_us,
-            outcome: outcome.to_owned(),
+            outcome,
             metrics: *metrics,
             error: String::new(),
         };
@@ -265,7 +265,7 @@ impl Datastore {
         )
         .bind(filter.started_after_us)
         .bind(filter.started_before_us)
-        .bind(&filter.kind)
+        .bind(filter.kind.map(enum_text))
         .bind(&filter.human)
         .bind(&filter.agent_version)
         .bind(filter.limit.map_or(i64::MAX, i64::from))

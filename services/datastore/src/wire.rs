@@ -3,7 +3,6 @@
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
-use tandem_proto::names::from_name;
 use tandem_proto::v1;
 use tandem_proto::wire::{observation_to_wire, options_to_wire, timestamp_from_micros};
 
@@ -37,7 +36,7 @@ pub fn step_to_wire(s: &StepRow) -> v1::Step {
         r1: s.r1,
         r2: s.r2,
         reward: s.reward,
-        event: from_name::<v1::Event>(&s.event) as i32,
+        event: s.event as i32,
         terminated: s.terminated,
         truncated: s.truncated,
         time: Some(timestamp_from_micros(s.time_us)),

@@ -18,7 +18,7 @@ use sqlx::postgres::PgPool;
 use super::error::DatastoreError;
 use super::fence::Fence;
 use super::records::{StepRow, TrialEnd, TrialRow};
-use super::rows::json;
+use super::rows::{enum_text, json};
 use super::wire::now_us;
 
 /// Where recording writes go.
@@ -88,14 +88,14 @@ macro_rules! write_batch {
         for t in $trials {
             sqlx::query(INSERT_TRIAL)
                 .bind(&t.id)
-                .bind(&t.kind)
+                .bind(enum_text(t.kind))
                 .bind(&t.human)
                 .bind(&t.agent_version)
                 .bind(&t.spec_json)
                 .bind(json(&t.layout))
                 .bind(t.started_us)
                 .bind(t.ended_us)
-                .bind(&t.outcome)
+                .bind(t.outcome.map(enum_text))
                 .bind(t.metrics.as_ref().map(json))
                 .bind(epoch)
                 .bind(t.outcome.as_ref().map(|_| epoch))
@@ -108,7 +108,7 @@ macro_rules! write_batch {
         for end in $ends {
             let done = sqlx::query(END_TRIAL)
                 .bind(end.ended_us)
-                .bind(&end.outcome)
+                .bind(enum_text(end.outcome))
                 .bind(json(&end.metrics))
                 .bind(Some(&end.error).filter(|e| !e.is_empty()))
                 .bind(epoch)
@@ -255,7 +255,7 @@ async fn sqlite_insert(
             .bind(s.r1)
             .bind(s.r2)
             .bind(s.reward)
-            .bind(&s.event)
+            .bind(enum_text(s.event))
             .bind(i32::from(s.terminated))
             .bind(i32::from(s.truncated))
             .bind(s.time_us)
@@ -314,7 +314,7 @@ fn copy_row(out: &mut String, s: &StepRow, epoch: i64) {
         number(&s.r1),
         number(&s.r2),
         number(&s.reward),
-        Some(Cow::Borrowed(&s.event)),
+        Some(Cow::Owned(enum_text(s.event))),
         number(&i32::from(s.terminated)),
         number(&i32::from(s.truncated)),
         number(&s.time_us),

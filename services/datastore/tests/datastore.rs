@@ -12,12 +12,14 @@ use tandem_datastore::{
     Backend, Datastore, DatastoreError, StepCount, StepRow, TrialEnd, TrialFilter, TrialRow,
 };
 use tandem_env::{Action, EpisodeMetrics, Observation, Operation, OptionStep};
+use tandem_proto::names::from_name;
+use tandem_proto::v1;
 use tempfile::TempDir;
 
 fn trial(id: &str, kind: &str, human: &str, started_us: i64) -> TrialRow {
     TrialRow {
         id: id.to_owned(),
-        kind: kind.to_owned(),
+        kind: from_name(kind),
         human: human.to_owned(),
         agent_version: if kind == "manual" {
             String::new()
@@ -69,7 +71,7 @@ fn step(trial_id: &str, step: u32) -> StepRow {
         r1: -7,
         r2: -1.0,
         reward: -80.0,
-        event: "move".to_owned(),
+        event: v1::Event::Move,
         terminated: false,
         truncated: step == 99,
         time_us: 1_000_000 + i64::from(step),
@@ -134,13 +136,17 @@ async fn suite(store: &Datastore) {
         score: -800,
     };
     store
-        .end_trial("b", 5_000, "truncated", &metrics)
+        .end_trial("b", 5_000, v1::TrialOutcome::Truncated, &metrics)
         .await
         .unwrap();
     let b = store.trial("b").await.unwrap();
     assert_eq!(
-        (b.ended_us, b.outcome.as_deref(), b.metrics),
-        (Some(5_000), Some("truncated"), Some(metrics))
+        (b.ended_us, b.outcome, b.metrics),
+        (
+            Some(5_000),
+            Some(v1::TrialOutcome::Truncated),
+            Some(metrics)
+        )
     );
     assert_eq!(b.layout, vec![0, 2, 0, 1]);
     assert_eq!(
@@ -148,7 +154,9 @@ async fn suite(store: &Datastore) {
         "a trial that ended by the rules has no error"
     );
     assert!(matches!(
-        store.end_trial("zz", 1, "goal", &metrics).await,
+        store
+            .end_trial("zz", 1, v1::TrialOutcome::Goal, &metrics)
+            .await,
         Err(DatastoreError::UnknownTrial(_))
     ));
     assert!(matches!(
@@ -165,7 +173,7 @@ async fn suite(store: &Datastore) {
     };
     assert_eq!(ids(store.list_trials(&alice).await.unwrap()), ["c", "a"]);
     let shared_before_300 = TrialFilter {
-        kind: Some("shared".into()),
+        kind: Some(v1::TrialKind::Shared),
         started_before_us: Some(300),
         ..TrialFilter::default()
     };
@@ -205,8 +213,8 @@ async fn suite(store: &Datastore) {
     let c = store.trial("c").await.unwrap();
     // Never before a step it holds: "c"'s last is stamped 1_000_002.
     assert_eq!(
-        (c.ended_us, c.outcome.as_deref()),
-        (Some(1_000_002), Some("interrupted"))
+        (c.ended_us, c.outcome),
+        (Some(1_000_002), Some(v1::TrialOutcome::Interrupted))
     );
     assert_eq!(store.trial("a").await.unwrap().ended_us, Some(7_000));
     // Steps 0, 1, 2: humans -1, 1, 2 against the agent's 2; options on
@@ -272,10 +280,55 @@ async fn sqlite_datastore() {
     );
 }
 
+/// A kind, outcome or event column holding a name this build does not know
+/// (another version's, or a hand edit) reads as corrupt, naming it, not as
+/// an unspecified value; the columns hold the names people read.
+#[tokio::test]
+async fn unknown_enum_names_in_the_tables_read_as_corrupt() {
+    let dir = TempDir::new().unwrap();
+    let url = format!("sqlite://{}", dir.path().join("tandem.db").display());
+    let store = Datastore::connect(&url).await.unwrap();
+    store
+        .insert_trial(&trial("t", "shared", "medium", 1))
+        .await
+        .unwrap();
+    store.append_steps(&[step("t", 0)]).await.unwrap();
+    store
+        .end_trial("t", 2, v1::TrialOutcome::Goal, &EpisodeMetrics::default())
+        .await
+        .unwrap();
+    sqlx::any::install_default_drivers();
+    let raw = sqlx::AnyPool::connect(&url).await.unwrap();
+    let text: (String, String, String) = sqlx::query_as(
+        "SELECT t.kind, t.outcome, s.event FROM trials t JOIN steps s ON s.trial_id = t.id",
+    )
+    .fetch_one(&raw)
+    .await
+    .unwrap();
+    assert_eq!(text, ("shared".into(), "goal".into(), "move".into()));
+    let corrupt = |e: DatastoreError, what: &str| match e {
+        DatastoreError::Corrupt(m) => assert!(m.contains(what), "{m}"),
+        other => panic!("expected Corrupt, got {other:?}"),
+    };
+    for (sql, what) in [
+        ("UPDATE trials SET kind = 'hybrid'", "hybrid"),
+        ("UPDATE trials SET kind = 'shared', outcome = 'won'", "won"),
+    ] {
+        sqlx::query(sql).execute(&raw).await.unwrap();
+        corrupt(store.trial("t").await.unwrap_err(), what);
+    }
+    sqlx::query("UPDATE steps SET event = 'teleport'")
+        .execute(&raw)
+        .await
+        .unwrap();
+    corrupt(store.steps("t", 0).await.unwrap_err(), "teleport");
+    raw.close().await;
+}
+
 /// What the bulk writes must carry through unchanged: the characters that
 /// end a column or a row in PostgreSQL's `COPY` text (tab, newline, carriage
-/// return) and its escape (backslash), in a trial id and an event, NULLs
-/// beside them, and floats at their edges.
+/// return) and its escape (backslash), in a trial id, NULLs beside them,
+/// and floats at their edges.
 async fn exact(store: &Datastore) {
     let odd = "tab\there\\back\\N\nline\r\\tend";
     store
@@ -283,7 +336,7 @@ async fn exact(store: &Datastore) {
         .await
         .unwrap();
     let mut edge = step(odd, 1);
-    edge.event = odd.to_owned();
+    edge.event = v1::Event::OutOfBounds;
     edge.agent_action = None;
     edge.after = None;
     edge.options = None;
@@ -504,7 +557,7 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
             .send(Record::End(TrialEnd {
                 id: id.to_owned(),
                 ended_us: 9,
-                outcome: "truncated".to_owned(),
+                outcome: v1::TrialOutcome::Truncated,
                 metrics: EpisodeMetrics::default(),
                 error: String::new(),
             }))
@@ -528,8 +581,8 @@ async fn records_queued_during_a_database_outage_are_written_when_it_returns() {
             "trial {id}: every step, once, in order"
         );
         assert_eq!(
-            direct.trial(id).await.unwrap().outcome.as_deref(),
-            Some("truncated")
+            direct.trial(id).await.unwrap().outcome,
+            Some(v1::TrialOutcome::Truncated)
         );
     }
     direct.close().await;
@@ -582,7 +635,7 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
             .send(Record::End(TrialEnd {
                 id: id.to_owned(),
                 ended_us: 9,
-                outcome: "truncated".to_owned(),
+                outcome: v1::TrialOutcome::Truncated,
                 metrics,
                 error: String::new(),
             }))
@@ -594,8 +647,8 @@ async fn the_writer_batches_everything_and_a_refused_record_costs_only_its_trial
         assert_eq!(steps, (0..150).map(|i| step(id, i)).collect::<Vec<_>>());
         let t = store.trial(id).await.unwrap();
         assert_eq!(
-            (t.ended_us, t.outcome.as_deref()),
-            (Some(9), Some("truncated"))
+            (t.ended_us, t.outcome),
+            (Some(9), Some(v1::TrialOutcome::Truncated))
         );
     }
     assert!(store.steps("ghost", 0).await.unwrap().is_empty());
@@ -677,7 +730,7 @@ async fn leases(url: &str) {
     tokio::time::sleep(short * 2).await;
     assert_eq!(r2.keep().await.unwrap(), ["r1.t"]);
     let t = b.trial("r1.t").await.unwrap();
-    assert_eq!(t.outcome.as_deref(), Some("interrupted"));
+    assert_eq!(t.outcome, Some(v1::TrialOutcome::Interrupted));
     assert_eq!(t.ended_us, Some(ahead), "not before the step it holds");
     assert_eq!(b.open_trials().await.unwrap(), ["r2.t"]);
 
@@ -701,7 +754,7 @@ async fn leases(url: &str) {
     let end = TrialEnd {
         id: "r2.t".into(),
         ended_us: 9_000,
-        outcome: "terminated".into(),
+        outcome: v1::TrialOutcome::Terminated,
         metrics: EpisodeMetrics::default(),
         error: String::new(),
     };

@@ -70,28 +70,6 @@ pub enum AgentConfig {
     Planner,
 }
 
-/// The trial kinds of the datastore.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TrialKind {
-    /// Human only (Stage II recordings).
-    Manual,
-    /// Human and agent.
-    Shared,
-    /// Agent only.
-    Autonomous,
-}
-
-impl TrialKind {
-    /// The datastore's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            TrialKind::Manual => "manual",
-            TrialKind::Shared => "shared",
-            TrialKind::Autonomous => "autonomous",
-        }
-    }
-}
-
 /// A validated trial specification.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialConfig {
@@ -261,11 +239,11 @@ impl TrialConfig {
     }
 
     /// The trial's kind.
-    pub fn kind(&self) -> TrialKind {
+    pub fn kind(&self) -> v1::TrialKind {
         match (&self.human, &self.agent) {
-            (_, AgentConfig::None) => TrialKind::Manual,
-            (HumanConfig::None, _) => TrialKind::Autonomous,
-            _ => TrialKind::Shared,
+            (_, AgentConfig::None) => v1::TrialKind::Manual,
+            (HumanConfig::None, _) => v1::TrialKind::Autonomous,
+            _ => v1::TrialKind::Shared,
         }
     }
 

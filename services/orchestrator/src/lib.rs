@@ -16,7 +16,7 @@ mod service;
 mod trial;
 mod trials;
 
-pub use config::{AgentConfig, HumanConfig, TrialConfig, TrialKind};
+pub use config::{AgentConfig, HumanConfig, TrialConfig};
 pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};

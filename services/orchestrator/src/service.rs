@@ -3,7 +3,6 @@
 use std::sync::Arc;
 
 use tandem_datastore::{DatastoreError, StepRow, TrialRow, step_to_wire};
-use tandem_proto::names::from_name;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
 use tandem_proto::v1::{
@@ -124,7 +123,7 @@ pub fn trial_from_row(row: &TrialRow) -> Trial {
         id: row.id.clone(),
         spec: config.as_ref().map(crate::config::TrialConfig::to_proto),
         state: v1::TrialState::Ended as i32,
-        outcome: from_name::<v1::TrialOutcome>(row.outcome.as_deref().unwrap_or_default()) as i32,
+        outcome: row.outcome.unwrap_or_default() as i32,
         layout: Some(v1::Layout {
             trees: row.layout.iter().map(|&t| u32::from(t)).collect(),
         }),

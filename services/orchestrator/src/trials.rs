@@ -12,6 +12,7 @@ use tandem_env::human::{Human, Replay};
 use tandem_env::{
     DEFAULT_STATE_LIMIT, GridWorld, GuardRule, Layout, LoopGuard, Solution, human_action_from_index,
 };
+use tandem_proto::names::name;
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tokio_util::task::TaskTracker;
@@ -20,7 +21,9 @@ use tracing::Instrument;
 
 use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
 use crate::peers::Peers;
-use crate::trial::{AgentSource, Decider, HumanSource, Runner, StandIn, Stop, TrialHandle};
+use crate::trial::{
+    AgentSource, ClientEvent, Decider, HumanSource, Runner, StandIn, Stop, TrialHandle,
+};
 
 /// Ended trials kept in memory; older ones are served from the datastore
 /// (or are gone, if they did not record). A recorded trial's steps leave
@@ -99,76 +102,32 @@ impl Trials {
         // trial it registers after shutdown began is ended at once (below).
         let _starting = self.tasks.token();
         let config = TrialConfig::from_proto(spec, rand::random())?;
-        if config.record && self.datastore.is_none() {
-            return Err(Status::failed_precondition(
-                "the trial asks to be recorded, and this orchestrator has no datastore",
-            ));
-        }
+        let recorder = match &self.recorder {
+            Some(r) if config.record => Some(r),
+            _ if config.record => {
+                return Err(Status::failed_precondition(
+                    "the trial asks to be recorded, and this orchestrator has no datastore",
+                ));
+            }
+            _ => None,
+        };
         let layout = match &config.layout {
             Some(trees) => Layout::from_flat(&config.grid, trees.clone())
                 .map_err(|e| Status::invalid_argument(format!("layout: {e}")))?,
             None => Layout::sample(&config.grid, &mut ChaCha8Rng::seed_from_u64(config.seed)),
         };
         let world = GridWorld::new(config.grid, &layout);
-        let agent = match &config.agent {
-            AgentConfig::None => AgentSource::None,
-            AgentConfig::Planner => AgentSource::Planner(solve(&world).await?),
-            AgentConfig::Model { version, .. } => {
-                let model = self.peers.resolve(version, &config.grid).await?;
-                if model.shared && !self.peers.has_surrogate(&world) {
-                    return Err(Status::unavailable(
-                        "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
-                    ));
-                }
-                AgentSource::Model(model)
-            }
-        };
-        if config.record_suggestion
-            && matches!(agent, AgentSource::None)
-            && !self.peers.has_surrogate(&world)
-        {
-            return Err(Status::unavailable(
-                "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
-            ));
-        }
-        let stand_in = match config.fallback {
-            Fallback::Human => StandIn::Human,
-            Fallback::Hold => StandIn::Hold,
-            // Only a trial with an agent to stand in for pays for the plan.
-            Fallback::Planner if matches!(agent, AgentSource::Model(_)) => {
-                StandIn::Planner(solve(&world).await?)
-            }
-            Fallback::Planner => StandIn::Human,
-        };
-        let agent_version = match &agent {
-            AgentSource::Model(m) => m.version.clone(),
-            AgentSource::Planner(_) => tandem_proto::trial::PLANNER.to_owned(),
-            AgentSource::None => String::new(),
-        };
-        let (human, client_events) = match &config.human {
-            HumanConfig::None => (HumanSource::None, None),
-            HumanConfig::Preset(p) => (HumanSource::Simulated(p.build()), None),
-            HumanConfig::Replay { trial_ids } => {
-                (HumanSource::Simulated(self.replay(trial_ids).await?), None)
-            }
-            HumanConfig::Client { .. } => {
-                let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
-                (HumanSource::Client(rx), Some(tx))
-            }
-        };
+        let decider = self.decider(&config, &world).await?;
+        let (human, client_events) = self.human(&config).await?;
+        let site = config
+            .site()
+            .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
         let id = format!("{}{}", self.prefix, uuid::Uuid::now_v7());
-        let recorder = match &self.recorder {
-            Some(r) if config.record => Some(r),
-            None if config.record => {
-                return Err(Status::failed_precondition("recording needs a datastore"));
-            }
-            _ => None,
-        };
         let handle = Arc::new(TrialHandle::new(
             id.clone(),
             config.clone(),
             layout.trees().to_vec(),
-            agent_version,
+            decider.version(),
             client_events,
             recorder.map(|r| r.track(&id)),
         ));
@@ -180,35 +139,84 @@ impl Trials {
                 return Err(e.into());
             }
         }
-        let site = config
-            .site()
-            .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
-        let rule = match &config.agent {
-            AgentConfig::Model { rule, .. } => *rule,
-            AgentConfig::None | AgentConfig::Planner => GuardRule::Greedy,
-        };
-        let decider = Decider::new(
-            agent,
-            stand_in,
-            LoopGuard::new(rule, config.grid),
-            self.peers.clone(),
-        );
         let runner = Runner::new(
             Arc::clone(&handle),
             world,
             site,
-            config.record.then(|| self.recorder.clone()).flatten(),
+            recorder.cloned(),
             human,
             decider,
         );
+        self.spawn(runner, &handle);
+        Ok(handle)
+    }
+
+    /// The trial's agent: its source (a model checked against the peers,
+    /// the planner, or none) and its stand-in.
+    async fn decider(&self, config: &TrialConfig, world: &GridWorld) -> Result<Decider, Status> {
+        let (agent, rule) = match &config.agent {
+            AgentConfig::None => (AgentSource::None, GuardRule::Greedy),
+            AgentConfig::Planner => (AgentSource::Planner(solve(world).await?), GuardRule::Greedy),
+            AgentConfig::Model { version, rule } => {
+                let model = self.peers.resolve(version, &config.grid).await?;
+                if model.shared && !self.peers.has_surrogate(world) {
+                    return Err(Status::unavailable(
+                        "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
+                    ));
+                }
+                (AgentSource::Model(model), *rule)
+            }
+        };
+        if config.record_suggestion
+            && matches!(agent, AgentSource::None)
+            && !self.peers.has_surrogate(world)
+        {
+            return Err(Status::unavailable(
+                "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
+            ));
+        }
+        let stand_in = match config.fallback {
+            Fallback::Human => StandIn::Human,
+            Fallback::Hold => StandIn::Hold,
+            // Only a trial with an agent to stand in for pays for the plan.
+            Fallback::Planner if matches!(agent, AgentSource::Model(_)) => {
+                StandIn::Planner(solve(world).await?)
+            }
+            Fallback::Planner => StandIn::Human,
+        };
+        let guard = LoopGuard::new(rule, config.grid);
+        Ok(Decider::new(agent, stand_in, guard, self.peers.clone()))
+    }
+
+    /// The trial's human, and the sender of a client trial's events.
+    async fn human(
+        &self,
+        config: &TrialConfig,
+    ) -> Result<(HumanSource, Option<mpsc::Sender<ClientEvent>>), Status> {
+        Ok(match &config.human {
+            HumanConfig::None => (HumanSource::None, None),
+            HumanConfig::Preset(p) => (HumanSource::Simulated(p.build()), None),
+            HumanConfig::Replay { trial_ids } => {
+                (HumanSource::Simulated(self.replay(trial_ids).await?), None)
+            }
+            HumanConfig::Client { .. } => {
+                let (tx, rx) = mpsc::channel(CLIENT_QUEUE);
+                (HumanSource::Client(rx), Some(tx))
+            }
+        })
+    }
+
+    /// Registers a started trial and runs it as a task of its own.
+    fn spawn(self: &Arc<Self>, runner: Runner, handle: &Arc<TrialHandle>) {
+        let id = handle.id.clone();
         self.live
             .write()
             .unwrap_or_else(|e| e.into_inner())
-            .insert(id.clone(), Arc::clone(&handle));
-        let kind = config.kind().name();
-        metrics::counter!("tandem_trials_started_total", "kind" => kind).increment(1);
+            .insert(id.clone(), Arc::clone(handle));
+        let kind = name(handle.config.kind());
+        metrics::counter!("tandem_trials_started_total", "kind" => kind.clone()).increment(1);
         metrics::gauge!("tandem_trials_running").increment(1.0);
-        let span = tracing::info_span!("trial", id = %id, kind = kind);
+        let span = tracing::info_span!("trial", id = %id, kind = %kind);
         let trials = Arc::clone(self);
         self.tasks.spawn(
             async move {
@@ -222,7 +230,6 @@ impl Trials {
         if self.closing.load(Ordering::Acquire) {
             handle.terminate();
         }
-        Ok(handle)
     }
 
     /// A replay human from recorded trials.
@@ -333,7 +340,7 @@ async fn solve(world: &GridWorld) -> Result<Box<Solution>, Status> {
 fn trial_row(h: &TrialHandle) -> TrialRow {
     TrialRow {
         id: h.id.clone(),
-        kind: h.config.kind().name().to_owned(),
+        kind: h.config.kind(),
         human: h.config.human.label(),
         agent_version: h.agent_version.clone(),
         spec_json: serde_json::to_string(&h.config)

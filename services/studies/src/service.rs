@@ -109,7 +109,7 @@ impl StudyService {
             return Ok(Played::Cut);
         }
         let outcome = match &t.ended {
-            Some(outcome) => outcome.clone(),
+            Some(outcome) => from_name::<v1::TrialOutcome>(outcome),
             None => match self.datastore.trial(&t.trial_id).await {
                 Ok(row) if row.ended_us.is_some() => row.outcome.unwrap_or_default(),
                 Ok(_) | Err(DatastoreError::UnknownTrial(_)) => return Ok(Played::Running),
@@ -118,7 +118,7 @@ impl StudyService {
         };
         Ok(played_of(&v1::Trial {
             state: v1::TrialState::Ended as i32,
-            outcome: from_name::<v1::TrialOutcome>(&outcome) as i32,
+            outcome: outcome as i32,
             ..v1::Trial::default()
         }))
     }

@@ -34,7 +34,7 @@ fn with_assist(assist: v1::AssistSettings) -> v1::TrialSpec {
 #[test]
 fn a_shared_spec_round_trips_with_defaults_filled_in() {
     let c = TrialConfig::from_proto(&shared(), 42).unwrap();
-    assert_eq!(c.kind(), TrialKind::Shared);
+    assert_eq!(c.kind(), v1::TrialKind::Shared);
     assert_eq!(c.seed, 42);
     assert_eq!(
         c.agent,
@@ -172,7 +172,7 @@ fn the_datastore_reads_the_conditions_of_a_stored_config() {
     let config = TrialConfig::from_proto(&spec, 99).unwrap();
     let row = tandem_datastore::TrialRow {
         id: "t".into(),
-        kind: "shared".into(),
+        kind: v1::TrialKind::Shared,
         human: "medium".into(),
         agent_version: "shared:1".into(),
         spec_json: serde_json::to_string(&config).unwrap(),

@@ -10,6 +10,7 @@ use tandem_env::{
     write_assist_features, write_features,
 };
 use tandem_models::fused::Tape;
+use tandem_proto::trial::PLANNER;
 use tandem_proto::v1;
 use tandem_proto::wire::human_to_wire;
 
@@ -125,6 +126,16 @@ impl Decider {
             stand_in,
             guard,
             peers,
+        }
+    }
+
+    /// The agent as the trial records it: the model version resolved at
+    /// the start, `planner`, or empty without an agent.
+    pub fn version(&self) -> String {
+        match &self.agent {
+            AgentSource::Model(m) => m.version.clone(),
+            AgentSource::Planner(_) => PLANNER.to_owned(),
+            AgentSource::None => String::new(),
         }
     }
 

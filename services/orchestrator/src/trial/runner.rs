@@ -13,12 +13,12 @@ use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
     Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep, Status,
-    agreement_reward, assist_step, describe, human_action_index, manual_step, manual_tick_limit,
+    StepOutcome, agreement_reward, assist_step, describe, human_action_index, manual_step,
+    manual_tick_limit,
 };
 use tandem_models::fused::Tape;
-use tandem_proto::names::name;
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
-use tandem_proto::wire::{human_to_wire, observation_to_wire};
+use tandem_proto::wire::{event_to_wire, human_to_wire, observation_to_wire};
 use tokio::sync::{mpsc, watch};
 use tracing::Instrument;
 
@@ -75,7 +75,7 @@ struct Executed {
     r1: i32,
     r2: f64,
     reward: f64,
-    event: &'static str,
+    event: v1::Event,
     terminated: bool,
     truncated: bool,
 }
@@ -268,98 +268,24 @@ impl Runner {
             surrogate,
             ..
         } = turn;
-        let (tick, human) = (self.tick, *human);
         let (from, payload) = ((obs.pos[0], obs.pos[1]), obs.payload);
-        let mut options = None;
-        let max_steps = self.handle.config.grid.max_steps;
-        let done = match (decision.agent, decision.degraded) {
-            (Some(agent), _) => {
-                let s = assist_step(&mut self.world, &self.assist, human, agent, &mut self.rng)
-                    .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
-                self.decider.record(from, s.executed, s.grid.event);
-                self.metrics.record(&s);
-                options = Some(describe(
-                    &self.site,
-                    s.executed,
-                    from,
-                    payload,
-                    &self.world,
-                    &s.grid,
-                ));
-                Executed {
-                    agent: Some(agent),
-                    executed: Some(s.executed),
-                    overridden: s.overridden,
-                    r1: s.grid.reward,
-                    r2: s.r2,
-                    reward: s.reward,
-                    event: s.grid.event.name(),
-                    terminated: s.grid.terminated,
-                    // Held steps count: the last tick may come before the
-                    // world's own step limit.
-                    truncated: s.grid.truncated || (!self.world.is_done() && tick + 1 >= max_steps),
-                }
-            }
-            (None, true) => {
-                // Degraded, holding position: nothing moves, the tick
-                // counts (as `StepRow::metrics` counts it).
-                self.metrics.steps += 1;
-                self.metrics.ha_interactions += u32::from(human.is_some());
-                Executed {
-                    agent: None,
-                    executed: None,
-                    overridden: false,
-                    r1: 0,
-                    r2: 0.0,
-                    reward: 0.0,
-                    event: "idle",
-                    terminated: false,
-                    truncated: tick + 1 >= max_steps,
-                }
-            }
-            (None, false) => {
-                // Manual: the human's action is executed; the surrogate's
-                // suggestion is recorded when asked for.
-                let suggestion = surrogate.filter(|_| self.handle.config.record_suggestion);
-                let s = manual_step(&mut self.world, human, tick)
-                    .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
-                let r1 = s.outcome.map_or(0, |o| o.reward);
-                let r2 = suggestion.map_or(0.0, |a| agreement_reward(a, human));
-                let reward = self.assist.c1 * f64::from(r1);
-                self.metrics.record_manual(&s, suggestion, reward);
-                // An idle tick moves nothing and is no option.
-                if let (Some(action), Some(outcome)) = (human, &s.outcome) {
-                    options = Some(describe(
-                        &self.site,
-                        action,
-                        from,
-                        payload,
-                        &self.world,
-                        outcome,
-                    ));
-                }
-                Executed {
-                    agent: suggestion,
-                    executed: human,
-                    overridden: false,
-                    r1,
-                    r2,
-                    reward,
-                    event: s.outcome.map_or("idle", |o| o.event.name()),
-                    terminated: s.outcome.is_some_and(|o| o.terminated),
-                    truncated: s.truncated,
-                }
-            }
+        let (done, outcome) = match (decision.agent, decision.degraded) {
+            (Some(agent), _) => self.assisted(*human, agent, from),
+            (None, true) => (self.held(*human), None),
+            (None, false) => self.manual(*human, *surrogate),
         };
+        // The step as options, timed by the crane (an idle tick is none).
+        let options = outcome
+            .map(|(action, grid)| describe(&self.site, action, from, payload, &self.world, &grid));
         self.metrics.machine_time_s += options.as_ref().map_or(0.0, OptionStep::duration);
         StepRow {
             trial_id: self.handle.id.clone(),
-            step: tick,
+            step: self.tick,
             state: obs.clone(),
             trees: self.world.trees().to_vec(),
             after: Some(Observation::of(&self.world)),
             options,
-            human_action: human_action_index(human),
+            human_action: human_action_index(*human),
             agent_action: done.agent.map(|a| a.index() as i8),
             executed_action: human_action_index(done.executed),
             overridden: done.overridden,
@@ -367,12 +293,91 @@ impl Runner {
             r1: done.r1,
             r2: done.r2,
             reward: done.reward,
-            event: done.event.to_owned(),
+            event: done.event,
             terminated: done.terminated,
             truncated: done.truncated,
             time_us: now_us(),
             degraded: decision.degraded,
         }
+    }
+
+    /// A shared (or autonomous) step: the agent's action, the human's
+    /// proposal beside it, by the `assist` rules. Returns what it did and
+    /// the move it made.
+    fn assisted(
+        &mut self,
+        human: HumanAction,
+        agent: Action,
+        from: (u16, u16),
+    ) -> (Executed, Option<(Action, StepOutcome)>) {
+        let s = assist_step(&mut self.world, &self.assist, human, agent, &mut self.rng)
+            .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+        self.decider.record(from, s.executed, s.grid.event);
+        self.metrics.record(&s);
+        let max_steps = self.handle.config.grid.max_steps;
+        let done = Executed {
+            agent: Some(agent),
+            executed: Some(s.executed),
+            overridden: s.overridden,
+            r1: s.grid.reward,
+            r2: s.r2,
+            reward: s.reward,
+            event: event_to_wire(s.grid.event),
+            terminated: s.grid.terminated,
+            // Held steps count: the last tick may come before the world's
+            // own step limit.
+            truncated: s.grid.truncated || (!self.world.is_done() && self.tick + 1 >= max_steps),
+        };
+        (done, Some((s.executed, s.grid)))
+    }
+
+    /// A degraded step holding position: nothing moves, the tick counts
+    /// (as `StepRow::metrics` counts it).
+    fn held(&mut self, human: HumanAction) -> Executed {
+        self.metrics.steps += 1;
+        self.metrics.ha_interactions += u32::from(human.is_some());
+        Executed {
+            agent: None,
+            executed: None,
+            overridden: false,
+            r1: 0,
+            r2: 0.0,
+            reward: 0.0,
+            event: v1::Event::Idle,
+            terminated: false,
+            truncated: self.tick + 1 >= self.handle.config.grid.max_steps,
+        }
+    }
+
+    /// A manual step: the human's action is executed; the surrogate's
+    /// suggestion is recorded when the trial asks for it.
+    fn manual(
+        &mut self,
+        human: HumanAction,
+        surrogate: Option<Action>,
+    ) -> (Executed, Option<(Action, StepOutcome)>) {
+        let suggestion = surrogate.filter(|_| self.handle.config.record_suggestion);
+        let s = manual_step(&mut self.world, human, self.tick)
+            .unwrap_or_else(|_| unreachable!("the loop stops when the episode ends"));
+        let r1 = s.outcome.map_or(0, |o| o.reward);
+        let r2 = suggestion.map_or(0.0, |a| agreement_reward(a, human));
+        let reward = self.assist.c1 * f64::from(r1);
+        self.metrics.record_manual(&s, suggestion, reward);
+        let done = Executed {
+            agent: suggestion,
+            executed: human,
+            overridden: false,
+            r1,
+            r2,
+            reward,
+            event: s
+                .outcome
+                .map_or(v1::Event::Idle, |o| event_to_wire(o.event)),
+            terminated: s.outcome.is_some_and(|o| o.terminated),
+            truncated: s.truncated,
+        };
+        // An idle tick moves nothing and is no option.
+        (done, human.zip(s.outcome))
     }
 
     /// The publish phase: the step to its watchers, its client and the
@@ -440,7 +445,7 @@ impl Runner {
                     .send(Record::End(TrialEnd {
                         id: handle.id.clone(),
                         ended_us,
-                        outcome: name(outcome),
+                        outcome,
                         metrics: self.metrics,
                         error: error.clone(),
                     }))

@@ -22,7 +22,7 @@ use clap::Args;
 use serde::Serialize;
 use tandem_datastore::{Datastore, TrialFilter};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
-use tandem_proto::v1::{WatchTrialRequest, trial_event};
+use tandem_proto::v1::{self, WatchTrialRequest, trial_event};
 use tandem_serve::channel;
 use tandem_serving::auth::{AuthChannel, Bearer};
 use tokio_stream::StreamExt;
@@ -208,7 +208,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
     store.close().await;
     let interrupted: Vec<&str> = rows
         .iter()
-        .filter(|t| t.outcome.as_deref() == Some("interrupted"))
+        .filter(|t| t.outcome == Some(v1::TrialOutcome::Interrupted))
         .map(|t| t.id.as_str())
         .collect();
     let (mut lost, mut streamed, mut trials) = (0, 0, 0);
