@@ -13,11 +13,12 @@ use tandem_proto::wire::{
     grid_from_wire, grid_to_wire, json_to_struct, preset_from_wire, preset_to_wire,
     r1_scale_from_wire, r1_scale_to_wire, rule_from_wire, rule_to_wire, struct_to_json,
 };
-use tonic::Status;
 
 use crate::limits;
 
+mod error;
 mod fallback;
+pub use error::SpecError;
 pub use fallback::Fallback;
 
 /// Who proposes `a_H`.
@@ -123,23 +124,21 @@ impl TrialConfig {
     /// Validates a wire specification; `seed` is used when it names none.
     ///
     /// # Errors
-    /// INVALID_ARGUMENT saying what is wrong.
-    pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, Status> {
-        let grid = grid_from_wire(spec.grid.as_ref())
-            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+    /// A [`SpecError`] saying what is wrong.
+    pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, SpecError> {
+        let grid = grid_from_wire(spec.grid.as_ref())?;
         let layout = match &spec.layout {
             Some(l) => {
                 let trees = l
                     .trees
                     .iter()
                     .map(|&t| {
-                        u8::try_from(t).map_err(|_| {
-                            Status::invalid_argument(format!("layout: {t} trees in one cell"))
-                        })
+                        u8::try_from(t)
+                            .map_err(|_| SpecError::Layout(format!("{t} trees in one cell")))
                     })
-                    .collect::<Result<Vec<u8>, Status>>()?;
+                    .collect::<Result<Vec<u8>, SpecError>>()?;
                 Layout::from_flat(&grid, trees.clone())
-                    .map_err(|e| Status::invalid_argument(format!("layout: {e}")))?;
+                    .map_err(|e| SpecError::Layout(e.to_string()))?;
                 Some(trees)
             }
             None => None,
@@ -150,17 +149,11 @@ impl TrialConfig {
                 name: limits::name("human.client.name", &c.name)?.to_owned(),
             },
             Some(v1::human_spec::Kind::Preset(p)) => {
-                HumanConfig::Preset(preset_from_wire(*p).ok_or_else(|| {
-                    Status::invalid_argument(format!(
-                        "human.preset {p} is not a preset (1 expert, 2 least-noisy, 3 medium, 4 random)"
-                    ))
-                })?)
+                HumanConfig::Preset(preset_from_wire(*p).ok_or(SpecError::Preset(*p))?)
             }
             Some(v1::human_spec::Kind::Replay(r)) => {
                 if r.trial_ids.is_empty() {
-                    return Err(Status::invalid_argument(
-                        "human.replay needs at least one recorded trial id",
-                    ));
+                    return Err(SpecError::NoReplayTrials);
                 }
                 limits::ids("human.replay", &r.trial_ids)?;
                 HumanConfig::Replay {
@@ -178,17 +171,12 @@ impl TrialConfig {
                 } else {
                     limits::name("agent.model_version", v)?.to_owned()
                 },
-                rule: rule_from_wire(spec.agent.as_ref().map_or(0, |a| a.rule)).map_err(|v| {
-                    Status::invalid_argument(format!(
-                        "agent.rule {v} is not a rule (1 guarded, 2 blocked, 3 greedy)"
-                    ))
-                })?,
+                rule: rule_from_wire(spec.agent.as_ref().map_or(0, |a| a.rule))
+                    .map_err(SpecError::Rule)?,
             },
         };
         if human == HumanConfig::None && agent == AgentConfig::None {
-            return Err(Status::invalid_argument(
-                "a trial needs a human, an agent, or both",
-            ));
+            return Err(SpecError::NoActor);
         }
         let assist = match &spec.assist {
             None => AssistConfig::default(),
@@ -197,26 +185,27 @@ impl TrialConfig {
         let timeout = match &spec.human_timeout {
             None => Duration::ZERO,
             Some(d) if d.seconds < 0 || d.nanos < 0 => {
-                return Err(Status::invalid_argument("human_timeout is negative"));
+                return Err(SpecError::NegativeTimeout);
             }
             Some(d) => Duration::new(d.seconds as u64, d.nanos as u32),
         };
         if timeout > MAX_HUMAN_TIMEOUT {
-            return Err(Status::invalid_argument(format!(
-                "human_timeout {timeout:?} is longer than {MAX_HUMAN_TIMEOUT:?}"
-            )));
+            return Err(SpecError::LongTimeout {
+                asked: timeout,
+                max: MAX_HUMAN_TIMEOUT,
+            });
         }
         let machine = match &spec.machine {
             None => MachineConfig::default(),
             Some(m) => serde_json::from_value(struct_to_json(m))
-                .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?,
+                .map_err(|e| SpecError::Machine(e.to_string()))?,
         };
-        Site::new(&grid, machine).map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
+        Site::new(&grid, machine).map_err(|e| SpecError::Machine(e.to_string()))?;
         if !(0.0..=MAX_TIME_SCALE).contains(&spec.time_scale) {
-            return Err(Status::invalid_argument(format!(
-                "time_scale {} is not between 0 and {MAX_TIME_SCALE}",
-                spec.time_scale
-            )));
+            return Err(SpecError::TimeScale {
+                asked: spec.time_scale,
+                max: MAX_TIME_SCALE,
+            });
         }
         limits::labels(&spec.labels)?;
         let fallback = Fallback::from_wire(spec.fallback)?;
@@ -320,8 +309,8 @@ impl TrialConfig {
 /// probability 0 takes the default probability (DESIGN §3).
 ///
 /// # Errors
-/// INVALID_ARGUMENT saying what is wrong.
-pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, Status> {
+/// [`SpecError::Assist`] saying what is wrong.
+pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, SpecError> {
     let assist = AssistConfig {
         c1: a.c1,
         c2: a.c2,
@@ -333,12 +322,12 @@ pub fn assist_from_proto(a: &v1::AssistSettings) -> Result<AssistConfig, Status>
                 a.override_probability
             }),
         r1_scale: r1_scale_from_wire(a.r1_scale)
-            .map_err(|v| Status::invalid_argument(format!("assist: unknown r1_scale {v}")))?
+            .map_err(|v| SpecError::Assist(format!("unknown r1_scale {v}")))?
             .unwrap_or_default(),
     };
     assist
         .validate()
-        .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
+        .map_err(|e| SpecError::Assist(e.to_string()))?;
     Ok(assist)
 }
 

@@ -13,11 +13,12 @@ mod mux;
 mod peers;
 mod replicas;
 mod service;
+mod status;
 mod trial;
 mod trials;
 
-pub use config::{AgentConfig, HumanConfig, TrialConfig};
+pub use config::{AgentConfig, HumanConfig, SpecError, TrialConfig};
 pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
 pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
 pub use service::{OrchestratorService, trial_from_row};
-pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, Trials};
+pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, StartError, Trials};

@@ -6,9 +6,9 @@
 
 use std::collections::HashMap;
 
-use tonic::Status;
+pub use tandem_serving::limits::{LimitError, MAX_IDS, MAX_NAME_BYTES, ids, name};
 
-pub use tandem_serving::limits::{MAX_IDS, MAX_NAME_BYTES, ids, name};
+use crate::config::SpecError;
 
 /// Most labels on one trial.
 pub const MAX_LABELS: usize = 32;
@@ -22,26 +22,30 @@ pub const MAX_LABEL_VALUE_BYTES: usize = 1024;
 /// A trial's labels within their limits.
 ///
 /// # Errors
-/// INVALID_ARGUMENT saying which limit they pass.
-pub fn labels(labels: &HashMap<String, String>) -> Result<(), Status> {
+/// [`SpecError::Labels`], or a [`LimitError::TooLong`] key or value.
+pub fn labels(labels: &HashMap<String, String>) -> Result<(), SpecError> {
     if labels.len() > MAX_LABELS {
-        return Err(Status::invalid_argument(format!(
-            "{} labels, more than the {MAX_LABELS} a trial may have",
-            labels.len()
-        )));
+        return Err(SpecError::Labels {
+            count: labels.len(),
+            max: MAX_LABELS,
+        });
     }
     for (key, value) in labels {
         if key.len() > MAX_LABEL_KEY_BYTES {
-            return Err(Status::invalid_argument(format!(
-                "a label key is {} bytes, more than the {MAX_LABEL_KEY_BYTES} allowed",
-                key.len()
-            )));
+            return Err(LimitError::TooLong {
+                what: "a label key".to_owned(),
+                len: key.len(),
+                max: MAX_LABEL_KEY_BYTES,
+            }
+            .into());
         }
         if value.len() > MAX_LABEL_VALUE_BYTES {
-            return Err(Status::invalid_argument(format!(
-                "label {key:?} is {} bytes, more than the {MAX_LABEL_VALUE_BYTES} allowed",
-                value.len()
-            )));
+            return Err(LimitError::TooLong {
+                what: format!("label {key:?}"),
+                len: value.len(),
+                max: MAX_LABEL_VALUE_BYTES,
+            }
+            .into());
         }
     }
     Ok(())
@@ -56,7 +60,7 @@ mod tests {
         let at = "x".repeat(MAX_NAME_BYTES);
         assert!(name("a trial id", &at).is_ok());
         let over = "y".repeat(MAX_NAME_BYTES + 1);
-        let e = name("a trial id", &over).unwrap_err();
+        let e = tonic::Status::from(name("a trial id", &over).unwrap_err());
         assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(!e.message().contains("yy"), "{}", e.message());
 
@@ -74,7 +78,8 @@ mod tests {
         many.insert("one more".into(), String::new());
         assert!(labels(&many).is_err());
         let long_value = HashMap::from([("k".to_owned(), "v".repeat(MAX_LABEL_VALUE_BYTES + 1))]);
-        let e = labels(&long_value).unwrap_err();
+        let e = tonic::Status::from(labels(&long_value).unwrap_err());
+        assert_eq!(e.code(), tonic::Code::InvalidArgument);
         assert!(!e.message().contains("vv"), "{}", e.message());
         let long_key = HashMap::from([("k".repeat(MAX_LABEL_KEY_BYTES + 1), String::new())]);
         assert!(labels(&long_key).is_err());

@@ -1,6 +1,8 @@
 //! The trials an orchestrator runs: starting one (validating its spec
 //! against the peers), finding, listing, and ending them all at shutdown.
 
+mod error;
+
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
@@ -16,11 +18,12 @@ use tandem_proto::names::name;
 use tandem_proto::v1;
 use tokio::sync::mpsc;
 use tokio_util::task::TaskTracker;
-use tonic::Status;
 use tracing::Instrument;
 
-use crate::config::{AgentConfig, Fallback, HumanConfig, TrialConfig};
+use crate::config::{AgentConfig, Fallback, HumanConfig, SpecError, TrialConfig};
 use crate::peers::Peers;
+pub use error::StartError;
+
 use crate::trial::{
     AgentSource, ClientEvent, Decider, HumanSource, Runner, StandIn, Stop, TrialHandle,
 };
@@ -90,13 +93,15 @@ impl Trials {
     /// Starts a trial.
     ///
     /// # Errors
-    /// INVALID_ARGUMENT for a spec that makes no sense, NOT_FOUND for a model
-    /// version or replay trial that does not exist, UNAVAILABLE for a peer
-    /// that is needed and missing, FAILED_PRECONDITION for a recorded trial
-    /// without a datastore or during shutdown.
-    pub async fn start(self: &Arc<Self>, spec: &v1::TrialSpec) -> Result<Arc<TrialHandle>, Status> {
+    /// A [`StartError`]: a spec that makes no sense, a model version or
+    /// replay trial that does not exist, a peer or the datastore that is
+    /// needed and missing, or shutdown.
+    pub async fn start(
+        self: &Arc<Self>,
+        spec: &v1::TrialSpec,
+    ) -> Result<Arc<TrialHandle>, StartError> {
         if self.closing.load(Ordering::Acquire) {
-            return Err(Status::unavailable("the orchestrator is shutting down"));
+            return Err(StartError::ShuttingDown);
         }
         // A start in flight counts as a task: shutdown waits for it, and a
         // trial it registers after shutdown began is ended at once (below).
@@ -105,7 +110,7 @@ impl Trials {
         let recorder = match &self.recorder {
             Some(r) if config.record => Some(r),
             _ if config.record => {
-                return Err(Status::failed_precondition(
+                return Err(StartError::NoDatastore(
                     "the trial asks to be recorded, and this orchestrator has no datastore",
                 ));
             }
@@ -113,7 +118,7 @@ impl Trials {
         };
         let layout = match &config.layout {
             Some(trees) => Layout::from_flat(&config.grid, trees.clone())
-                .map_err(|e| Status::invalid_argument(format!("layout: {e}")))?,
+                .map_err(|e| SpecError::Layout(e.to_string()))?,
             None => Layout::sample(&config.grid, &mut ChaCha8Rng::seed_from_u64(config.seed)),
         };
         let world = GridWorld::new(config.grid, &layout);
@@ -121,7 +126,7 @@ impl Trials {
         let (human, client_events) = self.human(&config).await?;
         let site = config
             .site()
-            .map_err(|e| Status::invalid_argument(format!("machine: {e}")))?;
+            .map_err(|e| SpecError::Machine(e.to_string()))?;
         let id = format!("{}{}", self.prefix, uuid::Uuid::now_v7());
         let handle = Arc::new(TrialHandle::new(
             id.clone(),
@@ -153,14 +158,18 @@ impl Trials {
 
     /// The trial's agent: its source (a model checked against the peers,
     /// the planner, or none) and its stand-in.
-    async fn decider(&self, config: &TrialConfig, world: &GridWorld) -> Result<Decider, Status> {
+    async fn decider(
+        &self,
+        config: &TrialConfig,
+        world: &GridWorld,
+    ) -> Result<Decider, StartError> {
         let (agent, rule) = match &config.agent {
             AgentConfig::None => (AgentSource::None, GuardRule::Greedy),
             AgentConfig::Planner => (AgentSource::Planner(solve(world).await?), GuardRule::Greedy),
             AgentConfig::Model { version, rule } => {
                 let model = self.peers.resolve(version, &config.grid).await?;
                 if model.shared && !self.peers.has_surrogate(world) {
-                    return Err(Status::unavailable(
+                    return Err(StartError::NoSurrogate(
                         "a shared policy needs the surrogate optimum (a Stage I policy for this grid), and none is loaded",
                     ));
                 }
@@ -171,7 +180,7 @@ impl Trials {
             && matches!(agent, AgentSource::None)
             && !self.peers.has_surrogate(world)
         {
-            return Err(Status::unavailable(
+            return Err(StartError::NoSurrogate(
                 "the trial records the surrogate's suggestion, and no Stage I policy for this grid is loaded yet",
             ));
         }
@@ -192,7 +201,7 @@ impl Trials {
     async fn human(
         &self,
         config: &TrialConfig,
-    ) -> Result<(HumanSource, Option<mpsc::Sender<ClientEvent>>), Status> {
+    ) -> Result<(HumanSource, Option<mpsc::Sender<ClientEvent>>), StartError> {
         Ok(match &config.human {
             HumanConfig::None => (HumanSource::None, None),
             HumanConfig::Preset(p) => (HumanSource::Simulated(p.build()), None),
@@ -233,10 +242,10 @@ impl Trials {
     }
 
     /// A replay human from recorded trials.
-    async fn replay(&self, trial_ids: &[String]) -> Result<Box<dyn Human>, Status> {
-        let store = self.datastore.as_ref().ok_or_else(|| {
-            Status::failed_precondition("a replay human needs the datastore, and there is none")
-        })?;
+    async fn replay(&self, trial_ids: &[String]) -> Result<Box<dyn Human>, StartError> {
+        let store = self.datastore.as_ref().ok_or(StartError::NoDatastore(
+            "a replay human needs the datastore, and there is none",
+        ))?;
         let mut table = Replay::default();
         for id in trial_ids {
             store.trial(id).await?;
@@ -325,14 +334,12 @@ impl Trials {
 ///
 /// # Errors
 /// INVALID_ARGUMENT for a layout too large to solve.
-async fn solve(world: &GridWorld) -> Result<Box<Solution>, Status> {
+async fn solve(world: &GridWorld) -> Result<Box<Solution>, StartError> {
     let w = world.clone();
     let solution = tokio::task::spawn_blocking(move || Solution::solve(&w, DEFAULT_STATE_LIMIT))
         .await
-        .map_err(|e| Status::internal(format!("planner: {e}")))?
-        .map_err(|e| {
-            Status::invalid_argument(format!("the planner cannot solve this layout: {e}"))
-        })?;
+        .map_err(|e| StartError::Planner(e.to_string()))?
+        .map_err(|e| StartError::Unsolvable(e.to_string()))?;
     Ok(Box::new(solution))
 }
 

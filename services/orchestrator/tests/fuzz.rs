@@ -98,7 +98,7 @@ proptest! {
                 let again = TrialConfig::from_proto(&config.to_proto(), 7);
                 prop_assert_eq!(again.ok(), Some(config));
             }
-            Err(status) => prop_assert_eq!(status.code(), tonic::Code::InvalidArgument),
+            Err(e) => prop_assert_eq!(tonic::Status::from(e).code(), tonic::Code::InvalidArgument),
         }
     }
 

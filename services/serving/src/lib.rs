@@ -23,6 +23,7 @@ pub mod auth;
 pub mod limits;
 pub mod metrics;
 pub mod redact;
+mod status;
 pub mod tls;
 
 /// Most requests answered as one batch on a stream.

@@ -1,11 +1,38 @@
 //! The sizes every service bounds alike: a name a client sends (a trial id,
 //! a model version, an operator name), a list of trial ids, a page of a
-//! `List…` call. Each is refused with INVALID_ARGUMENT and its length,
-//! never its text. The orchestrator's other limits are its own
-//! (`tandem_orchestrator::limits`); the trainer bounds a job's names with
-//! these.
+//! `List…` call. Each is refused with a [`LimitError`] (INVALID_ARGUMENT on
+//! the wire, `crate::status`) that says its length, never its text. The
+//! orchestrator's other limits are its own (`tandem_orchestrator::limits`);
+//! the trainer bounds a job's names with these.
 
-use tonic::Status;
+/// A request past one of the limits; the message says the limit and the
+/// size, never the value.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum LimitError {
+    /// A name or text longer than its limit.
+    #[error("{what} is {len} bytes, more than the {max} allowed")]
+    TooLong {
+        /// What it is (`a trial id`, `label "k"`).
+        what: String,
+        /// Its length in bytes.
+        len: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// More trial ids than one request may list.
+    #[error("{what} lists {count} trials, more than the {max} one request may")]
+    TooManyIds {
+        /// What lists them.
+        what: String,
+        /// How many it lists.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// A page token this service did not give.
+    #[error("page_token is not one this service gave")]
+    PageToken,
+}
 
 /// Longest trial id, model version or operator name, in bytes (trial ids are
 /// 36-character UUIDs).
@@ -14,13 +41,14 @@ pub const MAX_NAME_BYTES: usize = 128;
 /// `value` as a name of `what`: at most [`MAX_NAME_BYTES`].
 ///
 /// # Errors
-/// INVALID_ARGUMENT with its length, not its text.
-pub fn name<'a>(what: &str, value: &'a str) -> Result<&'a str, Status> {
+/// [`LimitError::TooLong`] with its length, not its text.
+pub fn name<'a>(what: &str, value: &'a str) -> Result<&'a str, LimitError> {
     if value.len() > MAX_NAME_BYTES {
-        return Err(Status::invalid_argument(format!(
-            "{what} is {} bytes, more than the {MAX_NAME_BYTES} allowed",
-            value.len()
-        )));
+        return Err(LimitError::TooLong {
+            what: what.to_owned(),
+            len: value.len(),
+            max: MAX_NAME_BYTES,
+        });
     }
     Ok(value)
 }
@@ -30,13 +58,14 @@ pub const MAX_IDS: usize = 1000;
 /// A list of trial ids: at most [`MAX_IDS`], each a valid name.
 ///
 /// # Errors
-/// INVALID_ARGUMENT saying which limit it passes.
-pub fn ids(what: &str, ids: &[String]) -> Result<(), Status> {
+/// [`LimitError::TooManyIds`], or [`LimitError::TooLong`] for an id.
+pub fn ids(what: &str, ids: &[String]) -> Result<(), LimitError> {
     if ids.len() > MAX_IDS {
-        return Err(Status::invalid_argument(format!(
-            "{what} lists {} trials, more than the {MAX_IDS} one request may",
-            ids.len()
-        )));
+        return Err(LimitError::TooManyIds {
+            what: what.to_owned(),
+            count: ids.len(),
+            max: MAX_IDS,
+        });
     }
     for id in ids {
         name("a trial id", id)?;
@@ -51,14 +80,12 @@ pub const MAX_PAGE: usize = 1000;
 /// and the page size (0 and anything over [`MAX_PAGE`] mean [`MAX_PAGE`]).
 ///
 /// # Errors
-/// INVALID_ARGUMENT for a token this service did not give.
-pub fn page(token: &str, size: u32) -> Result<(usize, usize), Status> {
+/// [`LimitError::PageToken`] for a token this service did not give.
+pub fn page(token: &str, size: u32) -> Result<(usize, usize), LimitError> {
     let offset = if token.is_empty() {
         0
     } else {
-        token
-            .parse()
-            .map_err(|_| Status::invalid_argument("page_token is not one this service gave"))?
+        token.parse().map_err(|_| LimitError::PageToken)?
     };
     let size = match size as usize {
         0 => MAX_PAGE,
@@ -76,7 +103,32 @@ mod tests {
         assert_eq!(page("", 0).unwrap(), (0, MAX_PAGE));
         assert_eq!(page("40", 20).unwrap(), (40, 20));
         assert_eq!(page("", 5000).unwrap(), (0, MAX_PAGE));
-        let err = page("abc", 10).unwrap_err();
-        assert_eq!(err.code(), tonic::Code::InvalidArgument);
+        assert_eq!(page("abc", 10), Err(LimitError::PageToken));
+        assert_eq!(page("-1", 10), Err(LimitError::PageToken));
+    }
+
+    #[test]
+    fn names_and_id_lists_are_bounded_and_refusals_do_not_echo_the_value() {
+        let at = "x".repeat(MAX_NAME_BYTES);
+        assert_eq!(name("a trial id", &at), Ok(at.as_str()));
+        let over = "y".repeat(MAX_NAME_BYTES + 1);
+        let e = name("a trial id", &over).unwrap_err();
+        assert!(!e.to_string().contains("yy"), "{e}");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "a trial id is {} bytes, more than the {MAX_NAME_BYTES} allowed",
+                MAX_NAME_BYTES + 1
+            )
+        );
+        let many = vec!["t".to_owned(); MAX_IDS + 1];
+        assert!(
+            matches!(ids("samples", &many), Err(LimitError::TooManyIds { count, .. }) if count == MAX_IDS + 1)
+        );
+        assert!(matches!(
+            ids("samples", &[over]),
+            Err(LimitError::TooLong { .. })
+        ));
+        assert_eq!(ids("samples", &many[..MAX_IDS]), Ok(()));
     }
 }

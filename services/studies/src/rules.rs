@@ -254,7 +254,7 @@ fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
     let episodes = block.layouts.len().max(block.seeds.len()).max(1) as u32;
     for episode in 0..episodes.min(block.episodes) {
         let spec = spec_of(block, "participant", "study", 0, episode);
-        TrialConfig::from_proto(&spec, 0).map_err(|s| invalid(what, s.message()))?;
+        TrialConfig::from_proto(&spec, 0).map_err(|e| invalid(what, e.to_string()))?;
     }
     Ok(())
 }

@@ -2,9 +2,9 @@
 //! it goes on with a stand-in for the agent, each such step marked
 //! `degraded`, instead of ending.
 
+use super::error::SpecError;
 use serde::{Deserialize, Serialize};
 use tandem_proto::v1;
-use tonic::Status;
 
 /// The agent's stand-in for a degraded step.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -24,15 +24,13 @@ impl Fallback {
     /// The wire value's fallback (unspecified is [`Fallback::Human`]).
     ///
     /// # Errors
-    /// INVALID_ARGUMENT for a value that names none.
-    pub fn from_wire(value: i32) -> Result<Self, Status> {
+    /// [`SpecError::Fallback`] for a value that names none.
+    pub fn from_wire(value: i32) -> Result<Self, SpecError> {
         match v1::Fallback::try_from(value) {
             Ok(v1::Fallback::Unspecified | v1::Fallback::Human) => Ok(Self::Human),
             Ok(v1::Fallback::Hold) => Ok(Self::Hold),
             Ok(v1::Fallback::Planner) => Ok(Self::Planner),
-            Err(_) => Err(Status::invalid_argument(format!(
-                "fallback {value} is not a fallback (1 human, 2 hold, 3 planner)"
-            ))),
+            Err(_) => Err(SpecError::Fallback(value)),
         }
     }
 

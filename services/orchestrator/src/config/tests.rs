@@ -143,7 +143,7 @@ fn nonsense_specs_are_invalid_arguments_naming_the_field() {
         ),
     ];
     for (spec, needle) in cases {
-        let err = TrialConfig::from_proto(&spec, 0).unwrap_err();
+        let err = tonic::Status::from(TrialConfig::from_proto(&spec, 0).unwrap_err());
         assert_eq!(err.code(), Code::InvalidArgument);
         assert!(err.message().contains(needle), "{needle}: {err}");
     }

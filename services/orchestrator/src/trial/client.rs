@@ -220,7 +220,7 @@ impl ClientLink {
                 *assist = asked;
                 Frame::Assist(assist_to_proto(assist))
             }
-            Err(status) => Frame::Error(refusal(status.code(), status.message().to_owned())),
+            Err(e) => Frame::Error(refusal(Code::InvalidArgument, e.to_string())),
         }
     }
 }
