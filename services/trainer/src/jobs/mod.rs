@@ -16,6 +16,7 @@ mod promotion;
 mod request;
 mod service;
 mod stages;
+mod status;
 
 use std::collections::HashMap;
 use std::panic::AssertUnwindSafe;
@@ -234,4 +235,4 @@ fn now() -> prost_types::Timestamp {
     std::time::SystemTime::now().into()
 }
 
-pub use request::{EvalConfig, JobRequest};
+pub use request::{EvalConfig, JobRequest, RequestError};

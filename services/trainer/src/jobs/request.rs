@@ -7,14 +7,25 @@ use serde::Deserialize;
 use tandem_env::human::Preset;
 use tandem_proto::v1::{self, Stage};
 use tandem_proto::wire::struct_to_json;
-use tonic::Status;
 
 use crate::cvae::CvaeConfig;
 use crate::ppo::{DiscountBy, PpoConfig};
 use crate::pretrain::PretrainConfig;
 use crate::shared::SharedConfig;
 use tandem_proto::names::name;
-use tandem_serving::limits::name as bounded;
+use tandem_serving::limits::{LimitError, name as bounded};
+
+/// A `StartJob` request that cannot run (INVALID_ARGUMENT on the wire,
+/// `super::status`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RequestError {
+    /// A setting that makes no sense, said in words.
+    #[error("{0}")]
+    Invalid(String),
+    /// A name or list past its limit.
+    #[error(transparent)]
+    Limit(#[from] LimitError),
+}
 
 /// Stage IV settings.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -74,9 +85,9 @@ pub(super) enum Settings {
 fn parse<T: for<'de> Deserialize<'de>>(
     config: serde_json::Value,
     stage: Stage,
-) -> Result<T, Status> {
+) -> Result<T, RequestError> {
     serde_json::from_value(config)
-        .map_err(|e| Status::invalid_argument(format!("{} job config: {e}", name(stage))))
+        .map_err(|e| RequestError::Invalid(format!("{} job config: {e}", name(stage))))
 }
 
 /// The most environment steps one job may ask for (a thousand times the
@@ -85,26 +96,27 @@ pub const MAX_JOB_STEPS: u64 = 1_000_000_000;
 
 /// A training run takes between 1 and [`MAX_JOB_STEPS`] steps with PPO
 /// settings it can run.
-fn runnable(steps: u64, ppo: &PpoConfig) -> Result<(), Status> {
+fn runnable(steps: u64, ppo: &PpoConfig) -> Result<(), RequestError> {
     if steps == 0 || steps > MAX_JOB_STEPS {
-        return Err(Status::invalid_argument(format!(
+        return Err(RequestError::Invalid(format!(
             "steps must be between 1 and {MAX_JOB_STEPS}, not {steps}"
         )));
     }
-    ppo.validate().map_err(Status::invalid_argument)
+    ppo.validate()
+        .map_err(|e| RequestError::Invalid(e.to_string()))
 }
 
 impl JobRequest {
     /// Validates a `StartJob` request.
     ///
     /// # Errors
-    /// INVALID_ARGUMENT naming what is wrong.
-    pub fn from_proto(r: &v1::StartJobRequest) -> Result<Self, Status> {
+    /// A [`RequestError`] naming what is wrong.
+    pub fn from_proto(r: &v1::StartJobRequest) -> Result<Self, RequestError> {
         let stage = Stage::try_from(r.stage)
             .ok()
             .filter(|s| *s != Stage::Unspecified)
             .ok_or_else(|| {
-                Status::invalid_argument(format!(
+                RequestError::Invalid(format!(
                     "stage {} is not one of 1 pretrain, 2 cvae, 3 shared, 4 eval",
                     r.stage
                 ))
@@ -118,9 +130,10 @@ impl JobRequest {
                 let c: PretrainConfig = parse(config, stage)?;
                 c.grid
                     .validate()
-                    .map_err(|e| Status::invalid_argument(format!("grid: {e}")))?;
+                    .map_err(|e| RequestError::Invalid(format!("grid: {e}")))?;
                 runnable(c.steps, &c.ppo)?;
-                c.timing().map_err(Status::invalid_argument)?;
+                c.timing()
+                    .map_err(|e| RequestError::Invalid(e.to_string()))?;
                 Settings::Pretrain(Box::new(c))
             }
             Stage::Cvae => Settings::Cvae(parse(config, stage)?),
@@ -128,24 +141,22 @@ impl JobRequest {
                 let c: SharedConfig = parse(config, stage)?;
                 c.assist
                     .validate()
-                    .map_err(|e| Status::invalid_argument(format!("assist: {e}")))?;
+                    .map_err(|e| RequestError::Invalid(format!("assist: {e}")))?;
                 runnable(c.steps, &c.ppo)?;
                 if c.humans.is_empty() {
-                    return Err(Status::invalid_argument(
-                        "shared training needs at least one human",
+                    return Err(RequestError::Invalid(
+                        "shared training needs at least one human".to_owned(),
                     ));
                 }
                 if c.ppo.discount_by != DiscountBy::Step {
-                    return Err(Status::invalid_argument(
-                        "ppo.discount_by: machine time is a Stage I (pretrain) setting; Stage III discounts per step",
-                    ));
+                    return Err(RequestError::Invalid("ppo.discount_by: machine time is a Stage I (pretrain) setting; Stage III discounts per step".to_owned()));
                 }
                 Settings::Shared(Box::new(c))
             }
             Stage::Eval => {
                 let c: EvalConfig = parse(config, stage)?;
                 if c.tests == 0 || c.tests > MAX_EVAL_TESTS || c.humans.is_empty() {
-                    return Err(Status::invalid_argument(format!(
+                    return Err(RequestError::Invalid(format!(
                         "eval needs tests from 1 to {MAX_EVAL_TESTS} and at least one human"
                     )));
                 }
@@ -165,14 +176,14 @@ impl JobRequest {
             r.publish_as.clone()
         };
         if !tandem_registry::valid_name(&publish_as) {
-            return Err(Status::invalid_argument(format!(
+            return Err(RequestError::Invalid(format!(
                 "publish_as ({} bytes) is not a model name: 1 to 64 of a-z, 0-9, '-', '_'",
                 publish_as.len()
             )));
         }
         if let Some(role) = r.inputs.keys().find(|k| !INPUT_ROLES.contains(&k.as_str())) {
             bounded("an input's role", role)?;
-            return Err(Status::invalid_argument(format!(
+            return Err(RequestError::Invalid(format!(
                 "input {role:?} is not one of {INPUT_ROLES:?}"
             )));
         }
@@ -180,7 +191,7 @@ impl JobRequest {
             bounded("an input's model version", version)?;
         }
         if r.trial_ids.len() > MAX_TRIAL_IDS {
-            return Err(Status::invalid_argument(format!(
+            return Err(RequestError::Invalid(format!(
                 "{} trial ids; a job trains on at most {MAX_TRIAL_IDS}",
                 r.trial_ids.len()
             )));
@@ -240,7 +251,7 @@ mod tests {
             (tests, "tests from 1 to 10000"),
             (version, "model_version is 1048576 bytes"),
         ] {
-            let e = JobRequest::from_proto(&r).unwrap_err();
+            let e = tonic::Status::from(JobRequest::from_proto(&r).unwrap_err());
             assert_eq!(e.code(), tonic::Code::InvalidArgument, "{words}");
             assert!(e.message().contains(words), "{words}: {e}");
             assert!(e.message().len() < 200, "{words}: the value is echoed");
@@ -308,7 +319,8 @@ mod tests {
             ),
         ];
         for (stage, config, words) in refused.into_iter().chain(more) {
-            let e = JobRequest::from_proto(&request(stage, config)).unwrap_err();
+            let e =
+                tonic::Status::from(JobRequest::from_proto(&request(stage, config)).unwrap_err());
             assert_eq!(e.code(), tonic::Code::InvalidArgument);
             assert!(e.message().contains(words), "{words}: {e}");
         }

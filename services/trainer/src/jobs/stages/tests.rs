@@ -9,14 +9,14 @@ use super::*;
 use tandem_registry::{Approval, Registry};
 
 fn request(inputs: &[(&str, &str)]) -> Result<JobRequest, Status> {
-    JobRequest::from_proto(&v1::StartJobRequest {
+    Ok(JobRequest::from_proto(&v1::StartJobRequest {
         stage: Stage::Shared as i32,
         inputs: inputs
             .iter()
             .map(|&(k, v)| (k.to_owned(), v.to_owned()))
             .collect(),
         ..v1::StartJobRequest::default()
-    })
+    })?)
 }
 
 fn publish(registry: &Registry, name: &str) {
