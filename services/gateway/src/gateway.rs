@@ -153,10 +153,12 @@ impl Gateway {
         &self.inner.guesses
     }
 
+    /// The orchestrator (its trials, over gRPC).
     pub(crate) fn orchestrator(&self) -> OrchestratorClient<AuthChannel> {
         self.inner.orchestrator.clone()
     }
 
+    /// The orchestrator's studies.
     pub(crate) fn studies(&self) -> StudiesClient<AuthChannel> {
         self.inner.studies.clone()
     }
@@ -177,14 +179,17 @@ impl Gateway {
             .ok_or_else(|| unavailable("registry"))
     }
 
+    /// The web UI's logins, when it has a token file.
     pub(crate) fn logins(&self) -> Option<&Logins> {
         self.inner.logins.as_deref()
     }
 
+    /// Whether the UI is served over HTTPS (its cookie is `Secure`).
     pub(crate) fn secure(&self) -> bool {
         self.inner.https
     }
 
+    /// Which operator may act in which trial.
     pub(crate) fn claims(&self) -> &Claims {
         &self.inner.claims
     }
