@@ -18,6 +18,8 @@ use tokio::sync::{mpsc, oneshot};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Code, Status, Streaming};
 
+use crate::peers::PeerError;
+
 /// A message with the id a stream matches answers by.
 pub trait Tagged: Send + 'static {
     /// The id.
@@ -49,7 +51,7 @@ pub type Opener<Req, Resp> = Box<
         + Sync,
 >;
 
-type Reply<Resp> = oneshot::Sender<Result<Resp, Status>>;
+type Reply<Resp> = oneshot::Sender<Result<Resp, PeerError>>;
 
 /// How long one call may wait for its answer.
 pub const CALL_TIMEOUT: Duration = Duration::from_secs(10);
@@ -85,36 +87,38 @@ impl<Req: Tagged, Resp: Tagged> Mux<Req, Resp> {
     /// Sends `request` and waits for its answer.
     ///
     /// # Errors
-    /// UNAVAILABLE when the stream cannot be opened or broke, with the
-    /// peer's status; DEADLINE_EXCEEDED after [`CALL_TIMEOUT`].
-    pub async fn call(&self, request: Req) -> Result<Resp, Status> {
+    /// [`PeerError::Stream`] when the stream cannot be opened or broke,
+    /// with the peer's status ([`PeerError::Refused`] if it refused this
+    /// orchestrator); [`PeerError::Timeout`] after [`CALL_TIMEOUT`].
+    pub async fn call(&self, request: Req) -> Result<Resp, PeerError> {
         let (reply, answer) = oneshot::channel();
         self.calls
             .send((request, reply))
             .await
-            .map_err(|_| Status::unavailable(format!("the {} stream is closed", self.peer)))?;
+            .map_err(|_| PeerError::Stream(format!("the {} stream is closed", self.peer)))?;
         match tokio::time::timeout(CALL_TIMEOUT, answer).await {
             Ok(Ok(result)) => result,
-            Ok(Err(_)) => Err(Status::unavailable(format!(
+            Ok(Err(_)) => Err(PeerError::Stream(format!(
                 "the {} stream ended before answering",
                 self.peer
             ))),
-            Err(_) => Err(Status::deadline_exceeded(format!(
-                "the {} did not answer within {CALL_TIMEOUT:?}",
-                self.peer
-            ))),
+            Err(_) => Err(PeerError::Timeout {
+                peer: self.peer,
+                within: CALL_TIMEOUT,
+            }),
         }
     }
 }
 
-/// A failed stream as UNAVAILABLE (the caller may retry on a fresh one),
-/// except a refusal of this orchestrator (no or a wrong token), which no
-/// retry mends.
-fn peer_failed(peer: &str, status: &Status) -> Status {
+/// A failed stream: one the caller may retry on a fresh stream, except a
+/// refusal of this orchestrator (no or a wrong token), which no retry mends.
+fn peer_failed(peer: &str, status: &Status) -> PeerError {
     let message = format!("{peer}: {}", status.message());
     match status.code() {
-        Code::Unauthenticated | Code::PermissionDenied => Status::new(status.code(), message),
-        _ => Status::unavailable(message),
+        code @ (Code::Unauthenticated | Code::PermissionDenied) => {
+            PeerError::Refused { code, message }
+        }
+        _ => PeerError::Stream(message),
     }
 }
 
@@ -143,7 +147,7 @@ async fn drive<Req: Tagged, Resp: Tagged>(
                 request.set_id(next_id);
                 pending.insert(next_id, reply);
                 if out.send(request).await.is_err() {
-                    break Status::unavailable(format!("the {peer} stream closed"));
+                    break PeerError::Stream(format!("the {peer} stream closed"));
                 }
             }
             tokio::select! {
@@ -157,12 +161,12 @@ async fn drive<Req: Tagged, Resp: Tagged>(
                             let _ = reply.send(Ok(answer));
                         }
                     }
-                    Ok(None) => break Status::unavailable(format!("the {peer} closed the stream")),
+                    Ok(None) => break PeerError::Stream(format!("the {peer} closed the stream")),
                     Err(status) => break peer_failed(peer, &status),
                 },
             }
         };
-        tracing::warn!(peer, status = %failure, in_flight = pending.len(), "stream failed");
+        tracing::warn!(peer, error = %failure, in_flight = pending.len(), "stream failed");
         for (_, reply) in pending.drain() {
             let _ = reply.send(Err(failure.clone()));
         }

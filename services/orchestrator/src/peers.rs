@@ -20,9 +20,13 @@ use tandem_proto::wire::grid_to_wire;
 use tandem_registry::ModelSlot;
 use tandem_serving::answer_status;
 use tandem_serving::auth::AuthChannel;
-use tonic::{Code, Status};
+use tonic::Code;
 
 use crate::mux::Mux;
+
+mod error;
+
+pub use error::PeerError;
 
 /// The longest a peer may take to answer one call when a trial starts (a
 /// step's calls have [`PEER_STEP_BUDGET`]). A stopped peer (SIGSTOP,
@@ -31,14 +35,17 @@ use crate::mux::Mux;
 pub const PEER_DEADLINE: Duration = Duration::from_secs(5);
 
 /// `call` within [`PEER_DEADLINE`].
-async fn within<T>(what: &str, call: impl Future<Output = Result<T, Status>>) -> Result<T, Status> {
-    tokio::time::timeout(PEER_DEADLINE, call)
+async fn within<T>(
+    peer: &'static str,
+    call: impl Future<Output = Result<T, tonic::Status>>,
+) -> Result<T, PeerError> {
+    let answer = tokio::time::timeout(PEER_DEADLINE, call)
         .await
-        .map_err(|_| {
-            Status::deadline_exceeded(format!(
-                "the {what} did not answer within {PEER_DEADLINE:?}"
-            ))
-        })?
+        .map_err(|_| PeerError::Timeout {
+            peer,
+            within: PEER_DEADLINE,
+        })?;
+    Ok(answer?)
 }
 
 /// The longest one step may spend on a peer, tries on fresh connections
@@ -63,35 +70,27 @@ fn hop(peer: &'static str, started: Instant, ok: bool) {
     }
 }
 
-/// Whether `status` says the peer could not be reached (no stream, a broken
-/// one, no answer in time), not that it answered with a refusal.
-pub fn unreachable(status: &Status) -> bool {
-    matches!(
-        status.code(),
-        Code::Unavailable | Code::DeadlineExceeded | Code::Cancelled | Code::Unknown
-    )
-}
-
 /// `call` tried until it answers or [`PEER_STEP_BUDGET`] is spent: each try
 /// after a failure goes over a fresh stream (see [`Mux`]), after a pause.
 ///
 /// # Errors
-/// The last failure, once the budget is spent; at once, an answer that is
-/// not [`unreachable`].
-async fn retried<T, F: Future<Output = Result<T, Status>>>(
-    what: &str,
+/// The last failure, once the budget is spent; at once, a failure that is
+/// not [`PeerError::unreachable`].
+async fn retried<T, F: Future<Output = Result<T, PeerError>>>(
+    peer: &'static str,
     mut call: impl FnMut() -> F,
-) -> Result<T, Status> {
+) -> Result<T, PeerError> {
     let deadline = Instant::now() + PEER_STEP_BUDGET;
     let mut pause = FIRST_RETRY_PAUSE;
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
         let failure = match tokio::time::timeout(left, call()).await {
-            Ok(Err(status)) if unreachable(&status) => status,
+            Ok(Err(e)) if e.unreachable() => e,
             Ok(answer) => return answer,
-            Err(_) => Status::deadline_exceeded(format!(
-                "the {what} did not answer within {PEER_STEP_BUDGET:?}"
-            )),
+            Err(_) => PeerError::Timeout {
+                peer,
+                within: PEER_STEP_BUDGET,
+            },
         };
         if Instant::now() + pause >= deadline {
             return Err(failure);
@@ -174,9 +173,9 @@ pub struct Peers {
     pub surrogate: Arc<ModelSlot<Policy>>,
 }
 
-fn check_grid(info: &ModelInfo, grid: &GridConfig, what: &str) -> Result<(), Status> {
+fn check_grid(info: &ModelInfo, grid: &GridConfig, what: &str) -> Result<(), PeerError> {
     if info.grid.as_ref() != Some(&grid_to_wire(grid)) {
-        return Err(Status::invalid_argument(format!(
+        return Err(PeerError::Misfit(format!(
             "the {what} {} was trained on grid {:?}, the trial's is {grid:?}",
             info.version, info.grid
         )));
@@ -190,13 +189,17 @@ impl Peers {
     /// shared policy, that the encoder serves a cVAE for it.
     ///
     /// # Errors
-    /// UNAVAILABLE without an agent (or encoder); NOT_FOUND; INVALID_ARGUMENT
-    /// for a model of another grid.
-    pub async fn resolve(&self, version: &str, grid: &GridConfig) -> Result<ResolvedModel, Status> {
+    /// [`PeerError::Absent`] without an agent (or encoder); the agent's
+    /// NOT_FOUND; [`PeerError::Misfit`] for a model of another grid.
+    pub async fn resolve(
+        &self,
+        version: &str,
+        grid: &GridConfig,
+    ) -> Result<ResolvedModel, PeerError> {
         let agent = self
             .agent
             .as_ref()
-            .ok_or_else(|| Status::unavailable("this orchestrator has no agent service"))?;
+            .ok_or(PeerError::Absent("this orchestrator has no agent service"))?;
         let mut client = agent.client.clone();
         let (info, pin) = if version == tandem_proto::trial::LATEST {
             let info = within("agent", client.info(InfoRequest {}))
@@ -221,7 +224,7 @@ impl Peers {
             n if n == plain => false,
             n if n == plain + Z1_LEN + HUMAN_ONEHOT_LEN => true,
             n => {
-                return Err(Status::invalid_argument(format!(
+                return Err(PeerError::Misfit(format!(
                     "the model {} reads {n} inputs: neither a Stage I nor a shared policy for this grid",
                     info.version
                 )));
@@ -229,9 +232,9 @@ impl Peers {
         };
         let mut history = 0;
         if shared {
-            let encoder = self.encoder.as_ref().ok_or_else(|| {
-                Status::unavailable("a shared policy needs z1, and there is no encoder service")
-            })?;
+            let encoder = self.encoder.as_ref().ok_or(PeerError::Absent(
+                "a shared policy needs z1, and there is no encoder service",
+            ))?;
             let mut client = encoder.client.clone();
             let cvae = within("encoder", client.info(InfoRequest {}))
                 .await?
@@ -254,30 +257,28 @@ impl Peers {
     /// `z1` for a window of history, tried for up to [`PEER_STEP_BUDGET`].
     ///
     /// # Errors
-    /// UNAVAILABLE without an encoder, an [`unreachable`] one, or the
-    /// encoder's error.
-    pub async fn encode(&self, history: Vec<HistoryStep>) -> Result<[f32; Z1_LEN], Status> {
+    /// [`PeerError::Absent`] without an encoder, an
+    /// [unreachable](PeerError::unreachable) one, or the encoder's error.
+    pub async fn encode(&self, history: Vec<HistoryStep>) -> Result<[f32; Z1_LEN], PeerError> {
         let encoder = self
             .encoder
             .as_ref()
-            .ok_or_else(|| Status::unavailable("no encoder service"))?;
+            .ok_or(PeerError::Absent("no encoder service"))?;
         let request = &EncodeRequest { id: 0, history };
         let started = Instant::now();
         let answer = retried("encoder", || async move {
             let answer = encoder.stream.call(request.clone()).await?;
             match answer.error.as_str() {
                 "" => Ok(answer),
-                error => Err(answer_status(answer.code, &format!("encoder: {error}"))),
+                error => Err(answer_status(answer.code, &format!("encoder: {error}")).into()),
             }
         })
         .await;
         hop("encoder", started, answer.is_ok());
         let answer = answer?;
-        answer
-            .z1
-            .as_slice()
-            .try_into()
-            .map_err(|_| Status::internal(format!("encoder: z1 has {} values", answer.z1.len())))
+        answer.z1.as_slice().try_into().map_err(|_| {
+            PeerError::Malformed(format!("encoder: z1 has {} values", answer.z1.len()))
+        })
     }
 
     /// The agent's log-probabilities of the four actions for `features`,
@@ -285,13 +286,13 @@ impl Peers {
     /// [`LoopGuard`](tandem_env::LoopGuard) chooses from them.
     ///
     /// # Errors
-    /// UNAVAILABLE without an agent, an [`unreachable`] one, or the agent's
-    /// error.
-    pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<[f32; 4], Status> {
+    /// [`PeerError::Absent`] without an agent, an
+    /// [unreachable](PeerError::unreachable) one, or the agent's error.
+    pub async fn decide(&self, features: Vec<f32>, pin: &str) -> Result<[f32; 4], PeerError> {
         let agent = self
             .agent
             .as_ref()
-            .ok_or_else(|| Status::unavailable("no agent service"))?;
+            .ok_or(PeerError::Absent("no agent service"))?;
         let request = DecideRequest {
             id: 0,
             features,
@@ -315,11 +316,9 @@ impl Peers {
                     }),
                 )
                 .await?;
-                return Err(Status::unavailable(format!(
-                    "the agent prepared {pin} again"
-                )));
+                return Err(PeerError::Repinned(pin.to_owned()));
             }
-            Err(status)
+            Err(status.into())
         })
         .await;
         hop("agent", started, answer.is_ok());
@@ -331,7 +330,7 @@ impl Peers {
         // preferred.
         let index = tandem_proto::action_index(answer.action());
         let action = Action::from_index(i64::from(index))
-            .map_err(|_| Status::internal("agent: the answer has no action"))?;
+            .map_err(|_| PeerError::Malformed("agent: the answer has no action".into()))?;
         let mut preference = [f32::NEG_INFINITY; 4];
         preference[action.index()] = 0.0;
         Ok(preference)

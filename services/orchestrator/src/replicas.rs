@@ -13,11 +13,11 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use tandem_datastore::{Datastore, now_us};
+use tandem_datastore::{Datastore, DatastoreError, now_us};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tonic::Request;
 use tonic::metadata::{Ascii, MetadataValue};
 use tonic::transport::Channel;
-use tonic::{Request, Status};
 
 /// How long a lease holds without being renewed, by default.
 pub const LEASE: Duration = Duration::from_secs(10);
@@ -25,6 +25,18 @@ pub const LEASE: Duration = Duration::from_secs(10);
 /// Opens a channel to another orchestrator's address (with the server's TLS
 /// trust); the error says why it cannot.
 pub type Connect = Arc<dyn Fn(&str) -> Result<Channel, String> + Send + Sync>;
+
+/// Why another orchestrator cannot be asked about a trial.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplicaError {
+    /// The live orchestrators cannot be read from the datastore.
+    #[error(transparent)]
+    Datastore(#[from] DatastoreError),
+    /// The owner's address cannot be used (why is logged, not told: the
+    /// address is the deployment's, not the caller's business).
+    #[error("the orchestrator that runs this trial cannot be reached")]
+    Unreachable,
+}
 
 /// The metadata key a forwarded call carries, so that its receiver answers
 /// from its own trials only.
@@ -82,9 +94,12 @@ impl Replicas {
     /// orchestrator is gone (the datastore answers for those).
     ///
     /// # Errors
-    /// UNAVAILABLE when the owner's address cannot be used, INTERNAL when
-    /// the datastore cannot be read.
-    pub async fn owner_of(&self, id: &str) -> Result<Option<OrchestratorClient<Channel>>, Status> {
+    /// [`ReplicaError::Unreachable`] when the owner's address cannot be
+    /// used, the datastore's error when it cannot be read.
+    pub async fn owner_of(
+        &self,
+        id: &str,
+    ) -> Result<Option<OrchestratorClient<Channel>>, ReplicaError> {
         let Some(owner) = owner(id).filter(|o| *o != self.name) else {
             return Ok(None);
         };
@@ -99,7 +114,7 @@ impl Replicas {
     ///
     /// # Errors
     /// As [`Replicas::owner_of`].
-    pub async fn others(&self) -> Result<Vec<OrchestratorClient<Channel>>, Status> {
+    pub async fn others(&self) -> Result<Vec<OrchestratorClient<Channel>>, ReplicaError> {
         self.live_others()
             .await?
             .iter()
@@ -107,16 +122,12 @@ impl Replicas {
             .collect()
     }
 
-    async fn live_others(&self) -> Result<Vec<(String, String)>, Status> {
-        let live = self
-            .store
-            .live_replicas(now_us())
-            .await
-            .map_err(Status::from)?;
+    async fn live_others(&self) -> Result<Vec<(String, String)>, ReplicaError> {
+        let live = self.store.live_replicas(now_us()).await?;
         Ok(live.into_iter().filter(|(n, _)| *n != self.name).collect())
     }
 
-    fn client(&self, address: &str) -> Result<OrchestratorClient<Channel>, Status> {
+    fn client(&self, address: &str) -> Result<OrchestratorClient<Channel>, ReplicaError> {
         let mut channels = self.channels.lock().unwrap_or_else(|e| e.into_inner());
         let channel = match channels.get(address) {
             Some(c) => c.clone(),
@@ -125,7 +136,7 @@ impl Replicas {
                     // Its address is the deployment's, not the caller's
                     // business: in the log only.
                     tracing::error!(%address, error = %e, "cannot open a channel to another orchestrator");
-                    Status::unavailable("the orchestrator that runs this trial cannot be reached")
+                    ReplicaError::Unreachable
                 })?;
                 channels.insert(address.to_owned(), c.clone());
                 c

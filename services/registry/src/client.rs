@@ -12,7 +12,8 @@ use tandem_proto::v1::{
 };
 use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
-use tonic::Status;
+
+use crate::error::ClientError;
 
 /// A checkpoint directory as a `Publish` stream: the header with its
 /// manifest, then the weights in chunks of at most `chunk_bytes`.
@@ -58,19 +59,19 @@ pub enum GoLive {
 /// version always does).
 ///
 /// # Errors
-/// INVALID_ARGUMENT if the directory cannot be read; else the registry's
-/// status (a bad checkpoint is its INVALID_ARGUMENT).
+/// [`ClientError::Checkpoint`] if the directory cannot be read; else the
+/// registry's status (a bad checkpoint is its INVALID_ARGUMENT).
 pub async fn publish(
     client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     dir: &Path,
     live: GoLive,
-) -> Result<ModelVersion, Status> {
-    let mut chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|e| {
-        Status::invalid_argument(format!(
-            "cannot read the checkpoint in {}: {e}",
-            dir.display()
-        ))
+) -> Result<ModelVersion, ClientError> {
+    let mut chunks = checkpoint_chunks(name, dir, crate::CHUNK_BYTES).map_err(|source| {
+        ClientError::Checkpoint {
+            dir: dir.to_owned(),
+            source,
+        }
     })?;
     if let Some(ModelChunk {
         kind: Some(Kind::Header(header)),
@@ -88,13 +89,14 @@ pub async fn publish(
 /// Downloads `name` version `version` into `cache/name/version/`.
 ///
 /// # Errors
-/// The registry's status, or INTERNAL if the cache cannot be written.
+/// The registry's status, or [`ClientError::Cache`] if the cache cannot be
+/// written.
 pub async fn fetch(
     client: &mut ModelRegistryClient<AuthChannel>,
     name: &str,
     version: u32,
     cache: &Path,
-) -> Result<PathBuf, Status> {
+) -> Result<PathBuf, ClientError> {
     let mut stream = client
         .get(GetModelRequest {
             name: name.to_owned(),
@@ -111,7 +113,7 @@ pub async fn fetch(
             None => {}
         }
     }
-    let manifest = manifest.ok_or_else(|| Status::data_loss("the registry sent no header"))?;
+    let manifest = manifest.ok_or(ClientError::NoHeader)?;
     let dir = cache.join(name).join(version.to_string());
     // Written whole into a scratch directory, then renamed into place: a
     // version is immutable, so when several fetches of it race (concurrent
@@ -130,9 +132,12 @@ pub async fn fetch(
             Err(e) => Err(e),
         }
     };
-    write().map_err(|e| {
-        tracing::error!(dir = %dir.display(), error = %e, "cannot cache a fetched model");
-        Status::internal(format!("caching {name}:{version} failed: {e}"))
+    write().map_err(|source| {
+        tracing::error!(dir = %dir.display(), error = %source, "cannot cache a fetched model");
+        ClientError::Cache {
+            label: format!("{name}:{version}"),
+            source,
+        }
     })?;
     Ok(dir)
 }
@@ -148,7 +153,7 @@ pub async fn follow(
     name: String,
     cache: PathBuf,
     mut on_version: impl FnMut(PathBuf, ModelVersion),
-) -> Result<(), Status> {
+) -> Result<(), ClientError> {
     let mut versions = client
         .watch_versions(WatchVersionsRequest { name })
         .await?

@@ -1,4 +1,5 @@
-//! Why a registry operation fails, and the size limit it checks.
+//! Why a registry operation fails, here or from another process, and the
+//! size limit it checks.
 
 use std::path::PathBuf;
 
@@ -74,6 +75,33 @@ pub enum RegistryError {
         /// The path.
         path: PathBuf,
         /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// Why a call to a registry in another process failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The checkpoint directory to publish cannot be read.
+    #[error("cannot read the checkpoint in {}: {source}", dir.display())]
+    Checkpoint {
+        /// The directory.
+        dir: PathBuf,
+        /// What reading it said.
+        source: std::io::Error,
+    },
+    /// The registry refused the call or could not be reached: its status.
+    #[error(transparent)]
+    Registry(#[from] tonic::Status),
+    /// A model's stream ended without its header.
+    #[error("the registry sent no header")]
+    NoHeader,
+    /// A fetched version could not be written into the local cache.
+    #[error("caching {label} failed: {source}")]
+    Cache {
+        /// The version, `name:version`.
+        label: String,
+        /// What writing said.
         source: std::io::Error,
     },
 }

@@ -21,11 +21,12 @@ mod history;
 mod live;
 mod service;
 mod slot;
+mod status;
 mod store;
 mod upload;
 
 pub use client::{GoLive, checkpoint_chunks, fetch, follow, publish};
-pub use error::{MAX_MODEL_BYTES, RegistryError};
+pub use error::{ClientError, MAX_MODEL_BYTES, RegistryError};
 pub use service::{CHUNK_BYTES, MAX_UPLOADS, RegistryService, serve};
 pub use slot::{Loaded, ModelSlot, SlotError, follow_into};
 pub use store::{Approval, Candidacy, Gate, Promotion, Publication, Registry, valid_name};

@@ -20,31 +20,10 @@ use tokio_stream::wrappers::errors::BroadcastStreamRecvError;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::error::RegistryError;
 use super::store::{Approval, Gate, Promotion, Publication, Registry, check_header};
 
 /// Bytes per chunk sent by `Get`.
 pub const CHUNK_BYTES: usize = 64 << 10;
-
-impl From<RegistryError> for Status {
-    fn from(e: RegistryError) -> Self {
-        match &e {
-            RegistryError::InvalidName(_) | RegistryError::InvalidModel(_) => {
-                Status::invalid_argument(e.to_string())
-            }
-            RegistryError::TooLarge => Status::resource_exhausted(e.to_string()),
-            RegistryError::NotFound { .. } => Status::not_found(e.to_string()),
-            RegistryError::NoEarlierVersion { .. }
-            | RegistryError::OtherKind { .. }
-            | RegistryError::Refused { .. } => Status::failed_precondition(e.to_string()),
-            RegistryError::Moved { .. } => Status::aborted(e.to_string()),
-            RegistryError::Io { .. } => {
-                tracing::error!(error = %e, "registry I/O");
-                Status::internal("the registry could not access its files")
-            }
-        }
-    }
-}
 
 /// Uploads received at once, at most (each spooled to disk, up to
 /// [`crate::MAX_MODEL_BYTES`]).

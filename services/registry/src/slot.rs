@@ -13,9 +13,9 @@ use std::sync::{Arc, RwLock};
 use arc_swap::ArcSwapOption;
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_serving::auth::AuthChannel;
-use tonic::Status;
 
 use crate::client::follow;
+use crate::error::ClientError;
 
 /// A model loaded from the registry, with the version it was published as.
 #[derive(Debug)]
@@ -106,14 +106,14 @@ impl<M> ModelSlot<M> {
 /// version that fails to load is logged and skipped; the previous one stays.
 ///
 /// # Errors
-/// The status that ended the watch.
+/// What ended the watch.
 pub async fn follow_into<M, E: std::fmt::Display>(
     client: ModelRegistryClient<AuthChannel>,
     name: String,
     cache: PathBuf,
     slot: Arc<ModelSlot<M>>,
     load: impl Fn(&Path) -> Result<M, E>,
-) -> Result<(), Status> {
+) -> Result<(), ClientError> {
     follow(client, name, cache, |dir, version| {
         let label = format!("{}:{}", version.name, version.version);
         match load(&dir) {

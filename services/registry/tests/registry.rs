@@ -469,7 +469,15 @@ async fn concurrent_fetches_of_a_version_never_see_a_half_written_model() {
     let refused = publish(&mut client, "pretrain", empty.path(), GoLive::No)
         .await
         .unwrap_err();
-    assert_eq!(refused.code(), Code::InvalidArgument, "{refused}");
+    assert!(
+        matches!(refused, tandem_registry::ClientError::Checkpoint { .. }),
+        "{refused}"
+    );
+    assert_eq!(
+        tonic::Status::from(refused).code(),
+        Code::InvalidArgument,
+        "a bad checkpoint is the caller's to mend"
+    );
     let v = publish(&mut client, "pretrain", &asset("pretrain"), GoLive::No)
         .await
         .unwrap();

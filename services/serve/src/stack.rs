@@ -23,12 +23,14 @@ use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::model_registry_server::ModelRegistryServer;
 use tandem_proto::v1::orchestrator_server::OrchestratorServer;
 use tandem_proto::v1::studies_server::StudiesServer;
-use tandem_registry::{Loaded, ModelSlot, Publication, Registry, RegistryService, follow_into};
+use tandem_registry::{
+    ClientError, Loaded, ModelSlot, Publication, Registry, RegistryService, follow_into,
+};
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
 use tandem_serving::redact::redacted;
 use tandem_serving::standard_routes;
 use tandem_serving::tls::{ServerTls, client_tls};
-use tandem_studies::{Local, StudyService};
+use tandem_studies::StudyService;
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
@@ -155,14 +157,14 @@ fn plain_channel(url: &str, tls: Option<ClientTlsConfig>) -> Result<Channel> {
 fn follow<F, Fut>(what: &'static str, watch: F)
 where
     F: Fn() -> Fut + Send + 'static,
-    Fut: Future<Output = Result<(), tonic::Status>> + Send + 'static,
+    Fut: Future<Output = Result<(), ClientError>> + Send + 'static,
 {
     tokio::spawn(async move {
         loop {
             match watch().await {
                 Ok(()) => tracing::info!(what, "the registry ended the watch; watching again"),
-                Err(status) => {
-                    tracing::warn!(what, %status, "cannot follow the registry; retrying")
+                Err(error) => {
+                    tracing::warn!(what, %error, "cannot follow the registry; retrying")
                 }
             }
             tokio::time::sleep(Duration::from_secs(1)).await;
@@ -372,20 +374,12 @@ impl Stack {
             tls,
         } = self;
         let mut serving: Vec<&str> = extra.iter().map(|e| e.name).collect();
-        if registry.is_some() {
-            serving.push(<ModelRegistryServer<RegistryService> as NamedService>::NAME);
-        }
-        if agent.is_some() {
-            serving.push(<AgentServer<AgentService> as NamedService>::NAME);
-        }
-        if encoder.is_some() {
-            serving.push(<EncoderServer<EncoderService> as NamedService>::NAME);
-        }
-        if orchestrator.is_some() {
-            serving.push(<OrchestratorServer<OrchestratorService> as NamedService>::NAME);
-            serving.push(<DatastoreServer<DatastoreService> as NamedService>::NAME);
-            serving.push(<StudiesServer<StudyService> as NamedService>::NAME);
-        }
+        serving.extend(names(
+            registry.is_some(),
+            agent.is_some(),
+            encoder.is_some(),
+            orchestrator.is_some(),
+        ));
         let mut routes = standard_routes(&serving).await;
         if let Some(r) = registry {
             routes.add_service(r.into_server());
@@ -397,23 +391,7 @@ impl Stack {
             routes.add_service(encoder.into_server());
         }
         if let Some(part) = &orchestrator {
-            let service = OrchestratorService::new(Arc::clone(&part.trials));
-            let service = match &part.replicas {
-                Some(r) => service.with_replicas(Arc::clone(r)),
-                None => service,
-            };
-            routes.add_service(service.into_server());
-            routes.add_service(
-                DatastoreService::new(part.store.clone(), Some(part.recorder.commits()))
-                    .into_server(),
-            );
-            routes.add_service(
-                StudyService::new(
-                    part.store.clone(),
-                    Arc::new(Local(Arc::clone(&part.trials))),
-                )
-                .into_server(),
-            );
+            part.add_services(&mut routes);
         }
         for e in extra {
             (e.add)(&mut routes);
@@ -439,15 +417,7 @@ impl Stack {
             }
         };
         if let Some(part) = &lifecycle {
-            if lease_lost {
-                tracing::error!(
-                    "this orchestrator's lease on the datastore was taken over: its trials end, their clients are told, and it stops"
-                );
-                part.trials.lose_lease().await;
-            } else {
-                tracing::info!("shutting down: ending running trials");
-                part.trials.shutdown().await;
-            }
+            part.end_trials(lease_lost).await;
         }
         let _ = closed.send(());
         if tokio::time::timeout(DRAIN, &mut server).await.is_err() {
@@ -455,22 +425,7 @@ impl Stack {
             server.abort();
         }
         if let Some(part) = lifecycle {
-            let OrchestratorPart {
-                store,
-                recorder,
-                writer,
-                lease,
-                keeping,
-                ..
-            } = part;
-            recorder.close(writer).await;
-            keeping.cancel();
-            // Its trials have ended: the others need not wait for the lease
-            // (a lost lease is no longer this orchestrator's to give up).
-            if !lease_lost && let Err(e) = lease.release().await {
-                tracing::warn!(error = %e, "cannot give up this orchestrator's lease");
-            }
-            store.close().await;
+            part.close(lease_lost).await;
         }
         if lease_lost {
             anyhow::bail!(
@@ -479,6 +434,26 @@ impl Stack {
         }
         Ok(())
     }
+}
+
+/// The gRPC names of the parts a stack serves.
+fn names(registry: bool, agent: bool, encoder: bool, orchestrator: bool) -> Vec<&'static str> {
+    let mut names = Vec::new();
+    if registry {
+        names.push(<ModelRegistryServer<RegistryService> as NamedService>::NAME);
+    }
+    if agent {
+        names.push(<AgentServer<AgentService> as NamedService>::NAME);
+    }
+    if encoder {
+        names.push(<EncoderServer<EncoderService> as NamedService>::NAME);
+    }
+    if orchestrator {
+        names.push(<OrchestratorServer<OrchestratorService> as NamedService>::NAME);
+        names.push(<DatastoreServer<DatastoreService> as NamedService>::NAME);
+        names.push(<StudiesServer<StudyService> as NamedService>::NAME);
+    }
+    names
 }
 
 /// The cache directory for fetched models under `data`.

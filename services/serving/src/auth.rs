@@ -17,6 +17,7 @@
 //! default on loopback; on any other address it refuses to start unless
 //! told `--insecure-open` ([`refuse_open`]).
 
+mod denied;
 mod error;
 mod role;
 mod tokens;
@@ -34,6 +35,7 @@ use tonic::service::Interceptor;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
+pub use denied::Denied;
 pub use error::AuthError;
 pub use role::Role;
 pub use tokens::{TokenEntry, add_token, fresh_token, list_tokens, remove_token};
@@ -134,9 +136,8 @@ impl Guard {
     /// The caller of a call to `path` with `authorization`, if it may.
     ///
     /// # Errors
-    /// UNAUTHENTICATED without a known token, PERMISSION_DENIED for a role
-    /// below the method's.
-    pub fn check(&self, path: &str, authorization: Option<&str>) -> Result<Option<Caller>, Status> {
+    /// [`Denied`]: without a known token, or for a role below the method's.
+    pub fn check(&self, path: &str, authorization: Option<&str>) -> Result<Option<Caller>, Denied> {
         let Some(tokens) = &self.tokens else {
             return Ok(None);
         };
@@ -148,17 +149,17 @@ impl Guard {
             .and_then(|h| h.split_once(' '))
             .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
             .map(|(_, token)| token)
-            .ok_or_else(|| {
-                Status::unauthenticated("this server needs a token: authorization: Bearer TOKEN")
-            })?;
+            .ok_or(Denied::NoToken)?;
         let caller = tokens
             .get(&digest(token.trim()))
-            .ok_or_else(|| Status::unauthenticated("the token is not one this server knows"))?;
+            .ok_or(Denied::UnknownToken)?;
         if caller.role < needed {
-            return Err(Status::permission_denied(format!(
-                "{path} needs the {needed} role; {:?} is {}",
-                caller.name, caller.role
-            )));
+            return Err(Denied::Role {
+                path: path.to_owned(),
+                needed,
+                name: caller.name.clone(),
+                role: caller.role,
+            });
         }
         Ok(Some(caller.clone()))
     }
@@ -184,14 +185,11 @@ pub fn required(path: &str) -> Option<Role> {
 /// other roles (and an open server's callers) in any.
 ///
 /// # Errors
-/// PERMISSION_DENIED for another operator's trial.
-pub fn may_join(caller: Option<&Caller>, client_name: &str) -> Result<(), Status> {
+/// [`Denied::OthersTrial`] for another operator's trial.
+pub fn may_join(caller: Option<&Caller>, client_name: &str) -> Result<(), Denied> {
     match caller {
         Some(c) if c.role == Role::Operator && c.name != client_name => {
-            Err(Status::permission_denied(format!(
-                "operator {:?} may join only its own trials",
-                c.name
-            )))
+            Err(Denied::OthersTrial(c.name.clone()))
         }
         _ => Ok(()),
     }
@@ -261,7 +259,10 @@ where
                 }
                 Either::Left(self.inner.call(req))
             }
-            Err(status) => Either::Right(ready(Ok(status.into_http()))),
+            Err(denied) => {
+                let status: Status = denied.into();
+                Either::Right(ready(Ok(status.into_http())))
+            }
         }
     }
 }

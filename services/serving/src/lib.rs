@@ -26,6 +26,8 @@ pub mod redact;
 mod status;
 pub mod tls;
 
+pub use status::answer_status;
+
 /// Most requests answered as one batch on a stream.
 pub const MAX_BATCH: usize = 256;
 
@@ -146,15 +148,6 @@ pub async fn serve_guarded(
             shutdown,
         )
         .await
-}
-
-/// The status of a batch answer's `error` and `code` (a code of 0, from a
-/// peer that sends none, is INVALID_ARGUMENT).
-pub fn answer_status(code: i32, message: &str) -> Status {
-    match tonic::Code::from_i32(code) {
-        tonic::Code::Ok => Status::invalid_argument(message.to_owned()),
-        code => Status::new(code, message.to_owned()),
-    }
 }
 
 /// A unary call answered by the batch path: the one response of

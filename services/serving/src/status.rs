@@ -3,11 +3,31 @@
 
 use tonic::Status;
 
+use crate::auth::Denied;
 use crate::limits::LimitError;
 
 impl From<LimitError> for Status {
     fn from(e: LimitError) -> Self {
         Status::invalid_argument(e.to_string())
+    }
+}
+
+impl From<Denied> for Status {
+    fn from(e: Denied) -> Self {
+        if e.unauthenticated() {
+            Status::unauthenticated(e.to_string())
+        } else {
+            Status::permission_denied(e.to_string())
+        }
+    }
+}
+
+/// The status of a batch answer's `error` and `code` (a code of 0, from a
+/// peer that sends none, is INVALID_ARGUMENT).
+pub fn answer_status(code: i32, message: &str) -> Status {
+    match tonic::Code::from_i32(code) {
+        tonic::Code::Ok => Status::invalid_argument(message.to_owned()),
+        code => Status::new(code, message.to_owned()),
     }
 }
 

@@ -5,17 +5,17 @@
 
 use std::collections::HashSet;
 
+use tandem_datastore::study::Answer;
 use tandem_proto::study::item_kind;
 use tandem_proto::v1;
-use tonic::Status;
 
-use tandem_datastore::study::Answer;
+use crate::error::Invalid;
 
 /// The longest free-text answer, in characters.
 pub const MAX_TEXT: usize = 2000;
 
-fn invalid(item: &str, why: impl std::fmt::Display) -> Status {
-    Status::invalid_argument(format!("{item:?}: {why}"))
+fn invalid(item: &str, why: impl std::fmt::Display) -> Invalid {
+    Invalid::new(format_args!("{item:?}"), why)
 }
 
 /// The answer to each of `items` in `answers`, checked; every item needs
@@ -23,11 +23,11 @@ fn invalid(item: &str, why: impl std::fmt::Display) -> Status {
 /// an answer to no item is refused.
 ///
 /// # Errors
-/// INVALID_ARGUMENT naming the item.
+/// [`Invalid`], naming the item.
 pub fn checked(
     items: &[v1::QuestionnaireItem],
     answers: &v1::Answers,
-) -> Result<Vec<(String, Answer)>, Status> {
+) -> Result<Vec<(String, Answer)>, Invalid> {
     let mut out = Vec::with_capacity(items.len());
     for item in items {
         let id = item.id.as_str();
@@ -37,7 +37,7 @@ pub fn checked(
                 let &value = answers
                     .values
                     .get(id)
-                    .ok_or_else(|| Status::invalid_argument(format!("no answer to {id:?}")))?;
+                    .ok_or_else(|| Invalid(format!("no answer to {id:?}")))?;
                 if !(item.min..=item.max).contains(&value) {
                     return Err(invalid(
                         id,
@@ -50,7 +50,7 @@ pub fn checked(
                 let text = answers
                     .texts
                     .get(id)
-                    .ok_or_else(|| Status::invalid_argument(format!("no answer to {id:?}")))?;
+                    .ok_or_else(|| Invalid(format!("no answer to {id:?}")))?;
                 check_text(item, kind, text)?;
                 Answer::Text(text.clone())
             }
@@ -64,7 +64,7 @@ pub fn checked(
         .chain(answers.texts.keys())
         .find(|k| !known(k))
     {
-        return Err(Status::invalid_argument(format!(
+        return Err(Invalid(format!(
             "{:?} is not an item of the questionnaire",
             other.chars().take(64).collect::<String>()
         )));
@@ -72,7 +72,7 @@ pub fn checked(
     Ok(out)
 }
 
-fn check_text(item: &v1::QuestionnaireItem, kind: v1::ItemKind, text: &str) -> Result<(), Status> {
+fn check_text(item: &v1::QuestionnaireItem, kind: v1::ItemKind, text: &str) -> Result<(), Invalid> {
     let id = item.id.as_str();
     match kind {
         v1::ItemKind::Choice if !item.options.iter().any(|o| o == text) => {
@@ -221,7 +221,7 @@ mod tests {
             (&[("trust", 3), ("extra", 1)], ok.to_vec(), "extra"),
         ];
         for (values, texts, named) in cases {
-            let e = checked(&items(), &answers(values, &texts)).unwrap_err();
+            let e = tonic::Status::from(checked(&items(), &answers(values, &texts)).unwrap_err());
             assert_eq!(e.code(), tonic::Code::InvalidArgument);
             assert!(e.message().contains(named), "{named}: {}", e.message());
         }

@@ -16,12 +16,14 @@
 
 mod answers;
 mod codes;
+mod error;
 mod export;
 mod ledger;
 mod moves;
 mod preview;
 mod rules;
 mod service;
+mod status;
 mod trials;
 
 pub use service::StudyService;

@@ -13,6 +13,7 @@ use super::decide::{Decider, Decision, Moment};
 use super::events::{ClientEvent, FrameSender};
 use super::handle::{Stop, TrialHandle};
 use crate::config::{assist_from_proto, assist_to_proto};
+use crate::peers::PeerError;
 
 /// A client trial's link to whoever holds its human slot.
 pub(super) struct ClientLink {
@@ -60,7 +61,7 @@ impl ClientLink {
         handle: &TrialHandle,
         assist: &mut AssistConfig,
         stop: &mut watch::Receiver<Option<Stop>>,
-    ) -> Result<Answer, tonic::Status> {
+    ) -> Result<Answer, PeerError> {
         let mut options = decider.decide_all(at).await?;
         let shown = &options[0];
         let agent_responses = if decider.manual() {

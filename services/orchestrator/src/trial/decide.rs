@@ -14,7 +14,7 @@ use tandem_proto::trial::PLANNER;
 use tandem_proto::v1;
 use tandem_proto::wire::human_to_wire;
 
-use crate::peers::{Peers, ResolvedModel, unreachable};
+use crate::peers::{PeerError, Peers, ResolvedModel};
 
 /// Where `a_A` comes from.
 #[derive(Debug)]
@@ -182,7 +182,7 @@ impl Decider {
         &self,
         at: &Moment<'_>,
         human: HumanAction,
-    ) -> Result<Decision, tonic::Status> {
+    ) -> Result<Decision, PeerError> {
         match &self.agent {
             AgentSource::None => Ok(Decision {
                 agent: None,
@@ -205,7 +205,7 @@ impl Decider {
                 // Without the encoder the agent still decides, on z1 = 0.
                 let (z1, lost_encoder) = match self.peers.encode(window).await {
                     Ok(z1) => (z1, false),
-                    Err(e) if unreachable(&e) => ([0.0; Z1_LEN], true),
+                    Err(e) if e.unreachable() => ([0.0; Z1_LEN], true),
                     Err(e) => return Err(e),
                 };
                 let mut features = vec![0.0; assist_feature_len(at.world)];
@@ -233,14 +233,14 @@ impl Decider {
         human: HumanAction,
         z1: Vec<f32>,
         degraded: bool,
-    ) -> Result<Decision, tonic::Status> {
+    ) -> Result<Decision, PeerError> {
         match self.peers.decide(features, pin).await {
             Ok(preference) => Ok(Decision {
                 agent: Some(self.guard.choose(world.position(), &preference)),
                 z1,
                 degraded,
             }),
-            Err(e) if unreachable(&e) => Ok(self.stand_in(world, human, z1)),
+            Err(e) if e.unreachable() => Ok(self.stand_in(world, human, z1)),
             Err(e) => Err(e),
         }
     }
@@ -255,7 +255,7 @@ impl Decider {
     }
 
     /// Decisions for each possible proposal, indexed by `a_H + 1`.
-    pub(super) async fn decide_all(&self, at: &Moment<'_>) -> Result<Vec<Decision>, tonic::Status> {
+    pub(super) async fn decide_all(&self, at: &Moment<'_>) -> Result<Vec<Decision>, PeerError> {
         let candidates: Vec<HumanAction> =
             std::iter::once(None).chain(Action::ALL.map(Some)).collect();
         if matches!(&self.agent, AgentSource::Model(m) if m.shared) {

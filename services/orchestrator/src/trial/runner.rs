@@ -26,6 +26,8 @@ use super::client::{Answer, ClientLink};
 use super::decide::{Decider, Decision, History, Moment};
 use super::events::ClientEvent;
 use super::handle::{Stop, TrialHandle};
+use crate::peers::PeerError;
+use crate::status::lease_lost;
 
 /// Where `a_H` comes from.
 pub enum HumanSource {
@@ -63,7 +65,7 @@ struct Turn {
 enum Proposal {
     Turn(Box<Turn>),
     Stopped(Stop),
-    Failed(tonic::Status),
+    Failed(PeerError),
 }
 
 /// What a tick did, for its record.
@@ -463,7 +465,7 @@ impl Runner {
         }
         if let Proposer::Client(link) = &self.human {
             link.end(if lost {
-                Err(tonic::Status::aborted(LEASE_LOST))
+                Err(lease_lost())
             } else {
                 Ok(v1::JoinTrialResponse {
                     kind: Some(Frame::Ended(handle.to_proto())),

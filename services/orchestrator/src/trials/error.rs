@@ -1,9 +1,8 @@
 //! Why a trial does not start (its gRPC status in `crate::status`).
 
-use tandem_datastore::DatastoreError;
-use tonic::Status;
-
 use crate::config::SpecError;
+use crate::peers::PeerError;
+use tandem_datastore::DatastoreError;
 
 /// A trial that could not be started.
 #[derive(Debug, thiserror::Error)]
@@ -31,7 +30,8 @@ pub enum StartError {
     /// Writing the trial's row, or reading the trials a replay plays.
     #[error(transparent)]
     Datastore(#[from] DatastoreError),
-    /// A peer's answer (the agent resolving the model version), as it is.
-    #[error("{}", .0.message())]
-    Peer(#[from] Status),
+    /// The agent (or the encoder) resolving the model version failed or
+    /// refused it.
+    #[error(transparent)]
+    Peer(#[from] PeerError),
 }

@@ -35,7 +35,10 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
     let promote = "/tandem.v1.ModelRegistry/Promote";
     let rollback = "/tandem.v1.ModelRegistry/Rollback";
     let code = |path: &str, token: Option<&str>| {
-        guard.check(path, token).map(|_| ()).map_err(|s| s.code())
+        guard
+            .check(path, token)
+            .map(|_| ())
+            .map_err(|d| Status::from(d).code())
     };
     use tonic::Code::{PermissionDenied, Unauthenticated};
     assert_eq!(code(start, None), Err(Unauthenticated));
@@ -97,7 +100,7 @@ fn tokens_are_kept_hashed_and_each_role_gets_what_it_may() {
 fn operators_join_only_their_own_trials() {
     assert!(may_join(Some(&caller("ada", Role::Operator)), "ada").is_ok());
     let e = may_join(Some(&caller("ada", Role::Operator)), "bob").unwrap_err();
-    assert_eq!(e.code(), tonic::Code::PermissionDenied);
+    assert_eq!(Status::from(e).code(), tonic::Code::PermissionDenied);
     assert!(may_join(Some(&caller("rex", Role::Researcher)), "bob").is_ok());
     assert!(may_join(None, "bob").is_ok());
 }

@@ -8,14 +8,22 @@ use tonic::Status;
 
 use crate::cvae::CvaeError;
 use crate::humans::PoolError;
+use crate::pipeline::StageError;
 
 /// A job's failure.
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
-    /// What the job needed from the platform is not there or refused (an
-    /// input model, the orchestrator, recorded trials): the status's message.
+    /// A call to the platform (the orchestrator, the datastore) was
+    /// refused or failed: the status's message.
     #[error("{}", .0.message())]
     Platform(#[from] Status),
+    /// What the job needs is not there or not usable: an input model, the
+    /// orchestrator, recorded trials to learn from.
+    #[error("{0}")]
+    Input(String),
+    /// A trial the job ran stopped streaming before it ended.
+    #[error("trial {0} ended without its metrics")]
+    Unfinished(String),
     /// A model did not load or save.
     #[error("a model could not be loaded or saved")]
     Model(#[from] ModelError),
@@ -43,6 +51,20 @@ pub enum JobError {
     /// The jobs' journal could not be read or written.
     #[error("the jobs' journal: {0}")]
     Journal(String),
+}
+
+impl From<StageError> for JobError {
+    fn from(e: StageError) -> Self {
+        match e {
+            StageError::Model(e) => Self::Model(e),
+            StageError::Cvae(e) => Self::Cvae(e),
+            StageError::Humans(e) => Self::Humans(e),
+            StageError::Settings(e) => Self::Settings(e),
+            StageError::PretrainManifest(e) => {
+                Self::Input(format!("the pretrain model's manifest: {e}"))
+            }
+        }
+    }
 }
 
 /// A registry error as a client may read it: its storage's paths withheld.

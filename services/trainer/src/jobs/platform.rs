@@ -3,6 +3,10 @@
 
 use std::collections::HashMap;
 
+use super::context::JobContext;
+use super::error::JobError;
+use crate::record::StepRecord;
+use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
 use tandem_env::{Action, GridWorld, Layout};
 use tandem_proto::action_index;
 use tandem_proto::v1::datastore_client::DatastoreClient;
@@ -14,15 +18,10 @@ use tandem_proto::v1::{
 use tandem_proto::wire::grid_from_wire;
 use tandem_serving::auth::AuthChannel;
 use tokio_stream::StreamExt;
-use tonic::Status;
 
-use super::context::JobContext;
-use crate::record::StepRecord;
-use crate::shaping::{FollowCounts, PlayedStep, trial_follow_counts};
-
-pub(super) fn orchestrator(context: &JobContext) -> Result<AuthChannel, Status> {
+pub(super) fn orchestrator(context: &JobContext) -> Result<AuthChannel, JobError> {
     context.orchestrator.clone().ok_or_else(|| {
-        Status::failed_precondition("this trainer has no orchestrator to read recorded trials from")
+        JobError::Input("this trainer has no orchestrator to read recorded trials from".into())
     })
 }
 
@@ -30,12 +29,12 @@ pub(super) fn orchestrator(context: &JobContext) -> Result<AuthChannel, Status> 
 /// pulled from the datastore over gRPC.
 ///
 /// # Errors
-/// The datastore's status; FAILED_PRECONDITION when there is nothing to pull.
+/// The datastore's status; [`JobError::Input`] when there is nothing to pull.
 pub async fn pull_records(
     channel: AuthChannel,
     trial_ids: &[String],
     kind: TrialKind,
-) -> Result<Vec<StepRecord>, Status> {
+) -> Result<Vec<StepRecord>, JobError> {
     let mut client = DatastoreClient::new(channel);
     let listed = client
         .list_trials(ListRecordedTrialsRequest {
@@ -55,9 +54,7 @@ pub async fn pull_records(
         trial_ids.to_vec()
     };
     if ids.is_empty() {
-        return Err(Status::failed_precondition(
-            "no recorded trials to learn from",
-        ));
+        return Err(JobError::Input("no recorded trials to learn from".into()));
     }
     let humans: HashMap<String, String> = listed.into_iter().map(|t| (t.id, t.human)).collect();
     let mut stream = client
@@ -94,11 +91,12 @@ pub async fn pull_records(
 /// ended trial and every step it streamed.
 ///
 /// # Errors
-/// The orchestrator's status; DATA_LOSS if the stream ends before the trial.
+/// The orchestrator's status; [`JobError::Unfinished`] if the stream ends
+/// before the trial.
 pub async fn run_trial(
     channel: AuthChannel,
     spec: v1::TrialSpec,
-) -> Result<(v1::Trial, Vec<v1::Step>), Status> {
+) -> Result<(v1::Trial, Vec<v1::Step>), JobError> {
     let mut client = OrchestratorClient::new(channel);
     let trial = client
         .start_trial(StartTrialRequest { spec: Some(spec) })
@@ -118,10 +116,7 @@ pub async fn run_trial(
             Some(trial_event::Kind::Durable(_)) | None => {}
         }
     }
-    Err(Status::data_loss(format!(
-        "trial {} ended without its metrics",
-        trial.id
-    )))
+    Err(JobError::Unfinished(trial.id))
 }
 
 /// A test trial run to its end: the trial, its metrics, and its follow
@@ -130,7 +125,7 @@ pub async fn run_trial(
 pub(super) async fn test_trial(
     channel: AuthChannel,
     spec: v1::TrialSpec,
-) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), Status> {
+) -> Result<(v1::Trial, v1::EpisodeMetrics, Option<FollowCounts>), JobError> {
     let (trial, steps) = run_trial(channel, spec).await?;
     let played: Vec<PlayedStep> = steps.iter().map(played_step).collect();
     let metrics = trial.metrics.unwrap_or_default();

@@ -56,14 +56,12 @@ pub struct Log {
 }
 
 impl Log {
-    fn refused(&mut self, status: &tonic::Status) {
-        if status.code() == tonic::Code::AlreadyExists {
-            self.already_exists.push(status.message().to_owned());
+    /// A start refused with `code` (and `message`, kept for ALREADY_EXISTS).
+    fn refused(&mut self, code: tonic::Code, message: &str) {
+        if code == tonic::Code::AlreadyExists {
+            self.already_exists.push(message.to_owned());
         }
-        *self
-            .refused_starts
-            .entry(format!("{:?}", status.code()))
-            .or_default() += 1;
+        *self.refused_starts.entry(format!("{code:?}")).or_default() += 1;
     }
 }
 
@@ -92,9 +90,13 @@ pub async fn run(
         let trial = match tokio::time::timeout(STALLED, start(&mut c, spec)).await {
             Ok(Ok(trial)) => trial,
             Ok(Err(e)) => {
-                let status = e.downcast_ref::<tonic::Status>().cloned();
-                let status = status.unwrap_or_else(|| tonic::Status::unknown(e.to_string()));
-                log.lock().expect("log").refused(&status);
+                // A failure that is no gRPC status (a broken channel) is
+                // counted as UNKNOWN.
+                let (code, message) = match e.downcast_ref::<tonic::Status>() {
+                    Some(status) => (status.code(), status.message().to_owned()),
+                    None => (tonic::Code::Unknown, e.to_string()),
+                };
+                log.lock().expect("log").refused(code, &message);
                 // Down or stalled: the next one, after a breath.
                 tokio::time::sleep(Duration::from_millis(100)).await;
                 continue;
@@ -102,7 +104,7 @@ pub async fn run(
             Err(_) => {
                 log.lock()
                     .expect("log")
-                    .refused(&tonic::Status::deadline_exceeded("stalled"));
+                    .refused(tonic::Code::DeadlineExceeded, "stalled");
                 continue;
             }
         };

@@ -8,7 +8,7 @@ use tonic::Code;
 use super::*;
 use tandem_registry::{Approval, Registry};
 
-fn request(inputs: &[(&str, &str)]) -> Result<JobRequest, Status> {
+fn request(inputs: &[(&str, &str)]) -> Result<JobRequest, tonic::Status> {
     Ok(JobRequest::from_proto(&v1::StartJobRequest {
         stage: Stage::Shared as i32,
         inputs: inputs
@@ -67,8 +67,14 @@ fn inputs_name_the_models_a_job_builds_on() {
     assert_eq!(input(&context, &r, "cvae").unwrap(), dir_of("cvae", 2));
     let missing = request(&[("cvae", "cvae:9")]).unwrap();
     let err = input(&context, &missing, "cvae").unwrap_err();
-    assert_eq!(err.code(), Code::NotFound, "{err}");
+    assert!(
+        matches!(&err, JobError::Input(m) if m.contains("the registry has no \"cvae:9\" model")),
+        "{err}"
+    );
     let bad = request(&[("cvae", "cvae:two")]).unwrap();
     let err = input(&context, &bad, "cvae").unwrap_err();
-    assert_eq!(err.code(), Code::InvalidArgument, "{err}");
+    assert!(
+        matches!(&err, JobError::Input(m) if m.contains("is not name or name:version")),
+        "{err}"
+    );
 }
