@@ -336,24 +336,57 @@ mirror!(StudyJson, v1::StudyDefinition,
     clone [name, consent, instructions, counterbalance, balanced, completion_code, redirect_url, participant_panels],
     each [blocks, questionnaire, final_questionnaire], optional [practice]);
 
-/// The block number of the practice, where the data has one (trials,
-/// events, answers).
-pub const PRACTICE: i32 = -1;
+/// The part of a study a datum belongs to (a trial, an event, an answer):
+/// the practice, one of the definition's blocks, or the final
+/// questionnaire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Part {
+    /// The practice block.
+    Practice,
+    /// Block `n` of the definition's `blocks`.
+    Block(u32),
+    /// The final questionnaire.
+    Final,
+}
 
-/// The block number of the final questionnaire's answers.
-pub const FINAL: i32 = -2;
+impl Part {
+    /// The practice's number in the tables and the export.
+    const PRACTICE: i32 = -1;
+    /// The final questionnaire's number in the tables and the export.
+    const FINAL: i32 = -2;
 
-/// What is asked after block `block`: for an index into `blocks`, the
-/// block's own questionnaire, else the study's; for [`FINAL`], the final
-/// questionnaire; nothing after the practice.
-pub fn questionnaire_of(def: &v1::StudyDefinition, block: i32) -> &[v1::QuestionnaireItem] {
-    if block == FINAL {
-        return &def.final_questionnaire;
+    /// The number the tables and the export keep: a block's index, −1 for
+    /// the practice, −2 for the final questionnaire.
+    pub fn number(self) -> i32 {
+        match self {
+            Self::Practice => Self::PRACTICE,
+            Self::Block(n) => i32::try_from(n).unwrap_or(i32::MAX),
+            Self::Final => Self::FINAL,
+        }
     }
-    match usize::try_from(block).ok().and_then(|b| def.blocks.get(b)) {
-        Some(b) if !b.questionnaire.is_empty() => &b.questionnaire,
-        Some(_) => &def.questionnaire,
-        None => &[],
+
+    /// The part numbered `n` ([`Part::number`]), if there is one.
+    pub fn from_number(n: i32) -> Option<Self> {
+        match n {
+            Self::PRACTICE => Some(Self::Practice),
+            Self::FINAL => Some(Self::Final),
+            n => u32::try_from(n).ok().map(Self::Block),
+        }
+    }
+}
+
+/// What is asked after `part`: after a block, the block's own
+/// questionnaire, else the study's; the final questionnaire; nothing after
+/// the practice (or after a block the definition does not have).
+pub fn questionnaire_of(def: &v1::StudyDefinition, part: Part) -> &[v1::QuestionnaireItem] {
+    match part {
+        Part::Final => &def.final_questionnaire,
+        Part::Practice => &[],
+        Part::Block(b) => match def.blocks.get(b as usize) {
+            Some(b) if !b.questionnaire.is_empty() => &b.questionnaire,
+            Some(_) => &def.questionnaire,
+            None => &[],
+        },
     }
 }
 
@@ -414,10 +447,12 @@ mod tests {
         assert_eq!(wire.blocks[0].mode, v1::StudyMode::Manual as i32);
         assert_eq!(wire.blocks[0].human_timeout.unwrap().nanos, 500_000_000);
         assert_eq!(wire.blocks[1].layouts[0].trees, vec![1, 0, 2]);
-        assert_eq!(questionnaire_of(&wire, 0)[0].id, "trust", "the study's");
-        assert_eq!(questionnaire_of(&wire, 1)[0].id, "agent", "the block's own");
-        assert_eq!(questionnaire_of(&wire, FINAL)[0].id, "prefer");
-        assert!(questionnaire_of(&wire, PRACTICE).is_empty());
+        let of = |part| questionnaire_of(&wire, part);
+        assert_eq!(of(Part::Block(0))[0].id, "trust", "the study's");
+        assert_eq!(of(Part::Block(1))[0].id, "agent", "the block's own");
+        assert_eq!(of(Part::Final)[0].id, "prefer");
+        assert!(of(Part::Practice).is_empty());
+        assert!(of(Part::Block(7)).is_empty(), "a block the study lacks");
         assert_eq!(StudyJson::from(&wire), json);
     }
 
@@ -426,5 +461,18 @@ mod tests {
         let e = serde_json::from_str::<StudyJson>(r#"{"name": "x", "blocks": [{"epsiodes": 2}]}"#)
             .unwrap_err();
         assert!(e.to_string().contains("epsiodes"), "{e}");
+    }
+
+    #[test]
+    fn a_part_keeps_its_number_and_only_known_numbers_are_parts() {
+        for part in [Part::Practice, Part::Final, Part::Block(0), Part::Block(31)] {
+            assert_eq!(Part::from_number(part.number()), Some(part));
+        }
+        assert_eq!(Part::Practice.number(), -1);
+        assert_eq!(Part::Final.number(), -2);
+        assert_eq!(Part::Block(3).number(), 3);
+        assert_eq!(Part::from_number(-3), None);
+        // The practice comes first, the final questionnaire last.
+        assert!(Part::Practice < Part::Block(0) && Part::Block(9) < Part::Final);
     }
 }

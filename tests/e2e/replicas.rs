@@ -6,7 +6,9 @@
 use std::time::Duration;
 
 use tandem_proto::v1;
+use tandem_proto::v1::advance_request::Move;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::studies_client::StudiesClient;
 use tempfile::TempDir;
 use tokio_stream::StreamExt;
 use tonic::transport::Channel;
@@ -26,6 +28,75 @@ async fn listed(channel: &Channel) -> Vec<String> {
         .into_iter()
         .map(|t| t.id)
         .collect()
+}
+
+/// A study's participant starts an episode through r1; asked through r2
+/// (the next call of their page may land on any replica), the running
+/// trial comes back whole — spec, state, layout — not as a bare id.
+async fn a_participants_trial_on_r1_comes_back_whole_through_r2(a: &Channel, b: &Channel) {
+    let studies = |channel: &Channel| StudiesClient::new(channel.clone());
+    let definition = v1::StudyDefinition {
+        name: "across-replicas".into(),
+        blocks: vec![v1::StudyBlock {
+            name: "with-the-planner".into(),
+            mode: v1::StudyMode::Shared as i32,
+            agent: "planner".into(),
+            episodes: 1,
+            ..v1::StudyBlock::default()
+        }],
+        ..v1::StudyDefinition::default()
+    };
+    studies(a)
+        .create_study(v1::CreateStudyRequest {
+            definition: Some(definition),
+        })
+        .await
+        .expect("a study with one shared block");
+    let code = studies(a)
+        .add_participants(v1::AddParticipantsRequest {
+            study: "across-replicas".into(),
+            count: 1,
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .participants[0]
+        .code
+        .clone();
+    let advance = |channel: &Channel, step: Move| {
+        let request = v1::AdvanceRequest {
+            code: code.clone(),
+            r#move: Some(step),
+        };
+        let mut client = studies(channel);
+        async move { client.advance(request).await.unwrap().into_inner() }
+    };
+    advance(a, Move::Consent(v1::Consent::default())).await;
+    let started = advance(a, Move::Start(v1::StartEpisode {}))
+        .await
+        .trial
+        .expect("the episode's trial");
+    assert!(started.id.starts_with("r1."), "{}", started.id);
+    let again = advance(b, Move::Start(v1::StartEpisode {}))
+        .await
+        .trial
+        .expect("the running trial");
+    assert_eq!(again.id, started.id, "the same episode, not a second trial");
+    assert_eq!(again.state(), v1::TrialState::WaitingForHuman);
+    assert_eq!(again.spec, started.spec, "the trial whole, with its spec");
+    assert_eq!(again.layout, started.layout);
+    let listed = studies(b)
+        .get_participant(v1::GetParticipantRequest { code: code.clone() })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(listed.trial_id, started.id, "r2 sees the episode running");
+    // Withdrawn through r2, the participant's trial on r1 ends.
+    advance(b, Move::Withdraw(v1::Withdraw {})).await;
+    assert_eq!(
+        get_trial(a, started.id.clone()).await.outcome(),
+        v1::TrialOutcome::Terminated
+    );
 }
 
 #[test]
@@ -100,6 +171,8 @@ fn three_orchestrators_on_one_postgres_answer_for_each_others_trials() {
         assert_eq!(steps, 3);
         assert_eq!(end.unwrap().outcome(), v1::TrialOutcome::Terminated);
         drop(tx);
+
+        a_participants_trial_on_r1_comes_back_whole_through_r2(&a, &b).await;
 
         // r1 dies with a trial open: once its lease has run out, the others
         // mark it interrupted; r3's trial runs on.

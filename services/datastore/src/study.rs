@@ -5,7 +5,7 @@ use std::collections::HashMap;
 
 use sqlx::any::AnyRow;
 use sqlx::{AnyPool, Row};
-use tandem_proto::study::StudyJson;
+use tandem_proto::study::{Part, StudyJson};
 use tandem_proto::v1;
 
 use crate::{Datastore, DatastoreError, TrialRow, conflict_or, trial_from};
@@ -20,6 +20,12 @@ fn count(row: &AnyRow, column: &str) -> Result<u32, DatastoreError> {
         .try_get::<i64, _>(column)
         .or_else(|_| row.try_get::<i32, _>(column).map(i64::from))?;
     u32::try_from(n).map_err(|_| DatastoreError::Corrupt(format!("{column} {n}")))
+}
+
+/// The part of the study `row`'s `column` numbers.
+fn part(row: &AnyRow, column: &str) -> Result<Part, DatastoreError> {
+    let n: i32 = row.try_get(column)?;
+    Part::from_number(n).ok_or_else(|| DatastoreError::Corrupt(format!("{column} {n}")))
 }
 
 fn participant_from(row: &AnyRow) -> Result<ParticipantRow, DatastoreError> {
@@ -74,7 +80,7 @@ impl StudyStore {
         .bind(&e.code)
         .bind(e.time_us)
         .bind(&e.event)
-        .bind(e.block)
+        .bind(e.block.map(Part::number))
         .bind(e.episode.map(i64::from))
         .bind(&e.trial_id)
         .execute(&mut **tx)
@@ -286,7 +292,7 @@ impl StudyStore {
         )
         .bind(&t.trial_id)
         .bind(&t.code)
-        .bind(t.block)
+        .bind(t.block.number())
         .bind(i64::from(t.episode))
         .bind(now_us);
         let event = EventRow {
@@ -367,7 +373,7 @@ impl StudyStore {
                 Ok(EpisodeTrial {
                     trial_id: r.try_get("trial_id")?,
                     code: r.try_get("code")?,
-                    block: r.try_get::<i32, _>("block")?,
+                    block: part(r, "block")?,
                     episode: count(r, "episode")?,
                     ended: r.try_get("ended")?,
                 })
@@ -403,7 +409,7 @@ impl StudyStore {
     pub async fn answer(
         &self,
         code: &str,
-        block: i32,
+        block: Part,
         answers: &[(String, Answer)],
         now_us: i64,
     ) -> Result<(), DatastoreError> {
@@ -418,7 +424,7 @@ impl StudyStore {
                  VALUES ($1, $2, $3, $4, $5, $6)",
             )
             .bind(code)
-            .bind(block)
+            .bind(block.number())
             .bind(item)
             .bind(value)
             .bind(text)
@@ -488,7 +494,7 @@ impl StudyStore {
                 let text: Option<String> = r.try_get("text")?;
                 Ok(AnswerRow {
                     code: r.try_get("code")?,
-                    block: r.try_get::<i32, _>("block")?,
+                    block: part(r, "block")?,
                     item: r.try_get("item")?,
                     answer: match text {
                         Some(t) => Answer::Text(t),
@@ -515,11 +521,15 @@ impl StudyStore {
         rows.iter()
             .map(|r| {
                 let episode: Option<i32> = r.try_get("episode")?;
+                let block: Option<i32> = r.try_get("block")?;
                 Ok(EventRow {
                     code: r.try_get("code")?,
                     time_us: r.try_get("time_us")?,
                     event: r.try_get("event")?,
-                    block: r.try_get("block")?,
+                    block: match block {
+                        Some(_) => Some(part(r, "block")?),
+                        None => None,
+                    },
                     episode: episode.and_then(|e| u32::try_from(e).ok()),
                     trial_id: r.try_get("trial_id")?,
                 })

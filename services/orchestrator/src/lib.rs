@@ -18,7 +18,10 @@ mod trial;
 mod trials;
 
 pub use config::{AgentConfig, HumanConfig, SpecError, TrialConfig};
-pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, Peers};
-pub use replicas::{Connect, FORWARDED, LEASE, Replicas, owner, valid_name};
+pub use peers::{AgentPeer, EncoderPeer, PEER_DEADLINE, PeerError, Peers};
+pub use replicas::{
+    Connect, Credentials, FORWARDED, LEASE, ReplicaError, Replicas, credentials, forward, owner,
+    valid_name,
+};
 pub use service::{OrchestratorService, trial_from_row};
 pub use trials::{KEEP_ENDED, KEEP_ENDED_STEPS, StartError, Trials};

@@ -6,6 +6,8 @@
 use tandem_datastore::DatastoreError;
 use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow, StudyStore};
 
+use tandem_proto::study::Part;
+
 use super::preview::{Previews, is_preview};
 
 /// One participant's record keeper.
@@ -82,7 +84,7 @@ impl<'a> Ledger<'a> {
     pub async fn answer(
         self,
         code: &str,
-        block: i32,
+        block: Part,
         given: &[(String, Answer)],
         now_us: i64,
     ) -> Result<(), DatastoreError> {

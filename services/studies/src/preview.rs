@@ -9,6 +9,7 @@ use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
+use tandem_proto::study::Part;
 
 pub use tandem_proto::study::PREVIEW_PREFIX as PREFIX;
 
@@ -86,7 +87,7 @@ impl Previews {
     }
 
     /// Records a block's answers.
-    pub fn answer(&self, code: &str, block: i32, given: &[(String, Answer)], now_us: i64) {
+    pub fn answer(&self, code: &str, block: Part, given: &[(String, Answer)], now_us: i64) {
         self.with(code, |p| {
             p.answers
                 .extend(given.iter().map(|(item, answer)| AnswerRow {
@@ -140,12 +141,17 @@ mod tests {
         let t = EpisodeTrial {
             trial_id: "t1".into(),
             code: "preview-a".into(),
-            block: -1,
+            block: Part::Practice,
             episode: 0,
             ended: None,
         };
         previews.started(&t);
-        previews.answer("preview-a", 0, &[("trust".into(), Answer::Scale(3))], 7);
+        previews.answer(
+            "preview-a",
+            Part::Block(0),
+            &[("trust".into(), Answer::Scale(3))],
+            7,
+        );
         assert_eq!(previews.trials("preview-a"), vec![t]);
         assert_eq!(previews.answers("preview-a")[0].answer, Answer::Scale(3));
         assert!(previews.finish("preview-a", 9) && !previews.finish("preview-a", 10));

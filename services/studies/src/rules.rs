@@ -5,14 +5,13 @@ use std::collections::HashSet;
 use std::time::Duration;
 
 use tandem_datastore::study::{EpisodeTrial, ParticipantRow};
-pub use tandem_proto::study::{FINAL, PRACTICE};
-use tandem_proto::study::{PARTICIPANT_PANELS, TICK_MS, item_kind, questionnaire_of};
+use tandem_orchestrator::TrialConfig;
+use tandem_proto::study::{PARTICIPANT_PANELS, Part, TICK_MS, item_kind, questionnaire_of};
 use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1;
 use tandem_proto::wire::timestamp_from_micros;
-use tonic::Status;
 
-use tandem_orchestrator::TrialConfig;
+use crate::error::Invalid;
 
 /// Blocks in a study at most.
 const MAX_BLOCKS: usize = 32;
@@ -23,13 +22,13 @@ const MAX_ITEMS: usize = 50;
 /// The longest text (consent, instructions, a question), in characters.
 const MAX_TEXT: usize = 20_000;
 
-fn invalid(what: &str, why: impl std::fmt::Display) -> Status {
-    Status::invalid_argument(format!("{what}: {why}"))
+fn invalid(what: &str, why: impl std::fmt::Display) -> Invalid {
+    Invalid::new(what, why)
 }
 
 /// A name that labels data (a study, an item): 1 to 64 letters, digits,
 /// `_` and `-`.
-fn identifier(what: &str, value: &str) -> Result<(), Status> {
+fn identifier(what: &str, value: &str) -> Result<(), Invalid> {
     let ok = (1..=64).contains(&value.len())
         && value
             .chars()
@@ -43,7 +42,7 @@ fn identifier(what: &str, value: &str) -> Result<(), Status> {
     Ok(())
 }
 
-fn text(what: &str, value: &str) -> Result<(), Status> {
+fn text(what: &str, value: &str) -> Result<(), Invalid> {
     if value.chars().count() > MAX_TEXT {
         return Err(invalid(what, format!("longer than {MAX_TEXT} characters")));
     }
@@ -54,8 +53,8 @@ fn text(what: &str, value: &str) -> Result<(), Status> {
 /// start, every item a scale, the redirect an http(s) URL.
 ///
 /// # Errors
-/// INVALID_ARGUMENT naming the field.
-pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
+/// [`Invalid`], naming the field.
+pub fn validate(def: &v1::StudyDefinition) -> Result<(), Invalid> {
     identifier("name", &def.name)?;
     text("consent", &def.consent)?;
     text("instructions", &def.instructions)?;
@@ -112,7 +111,7 @@ pub fn validate(def: &v1::StudyDefinition) -> Result<(), Status> {
 }
 
 /// Checks the items of one questionnaire (`what` names it in the error).
-fn validate_items(what: &str, items: &[v1::QuestionnaireItem]) -> Result<(), Status> {
+fn validate_items(what: &str, items: &[v1::QuestionnaireItem]) -> Result<(), Invalid> {
     if items.len() > MAX_ITEMS {
         return Err(invalid(what, format!("at most {MAX_ITEMS} items")));
     }
@@ -138,7 +137,7 @@ const MAX_OPTION: usize = 200;
 
 /// Checks what an item's kind needs: a scale's ends, a choice's options,
 /// and an attention check's answer among the answers the item takes.
-fn validate_kind(what: &str, item: &v1::QuestionnaireItem) -> Result<(), Status> {
+fn validate_kind(what: &str, item: &v1::QuestionnaireItem) -> Result<(), Invalid> {
     let kind = item_kind(item);
     match kind {
         v1::ItemKind::Scale | v1::ItemKind::Unspecified => {
@@ -201,7 +200,7 @@ fn validate_kind(what: &str, item: &v1::QuestionnaireItem) -> Result<(), Status>
     Ok(())
 }
 
-fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
+fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Invalid> {
     let mode = v1::StudyMode::try_from(block.mode).unwrap_or(v1::StudyMode::Unspecified);
     if mode == v1::StudyMode::Unspecified {
         return Err(invalid(what, "mode: manual, shared or watch"));
@@ -253,20 +252,19 @@ fn validate_block(what: &str, block: &v1::StudyBlock) -> Result<(), Status> {
     // Every episode's trial is one the orchestrator starts.
     let episodes = block.layouts.len().max(block.seeds.len()).max(1) as u32;
     for episode in 0..episodes.min(block.episodes) {
-        let spec = spec_of(block, "participant", "study", 0, episode);
+        let spec = spec_of(block, "participant", "study", Part::Block(0), episode);
         TrialConfig::from_proto(&spec, 0).map_err(|e| invalid(what, e.to_string()))?;
     }
     Ok(())
 }
 
-/// The trial of `episode` of `block` (number `block_index`, [`PRACTICE`]
-/// for the practice) for participant `code`: its operator is the code, and
+/// The trial of `episode` of `block` (part `block_index` of the study) for participant `code`: its operator is the code, and
 /// labels tie it to the study.
 pub fn spec_of(
     block: &v1::StudyBlock,
     code: &str,
     study: &str,
-    block_index: i32,
+    block_index: Part,
     episode: u32,
 ) -> v1::TrialSpec {
     let mode = v1::StudyMode::try_from(block.mode).unwrap_or(v1::StudyMode::Unspecified);
@@ -305,7 +303,7 @@ pub fn spec_of(
             ("operator", code),
             ("block", &block.name),
         ])
-        .label("block_index", block_index.to_string())
+        .label("block_index", block_index.number().to_string())
         .label("episode", episode.to_string())
         .operator_assist(mode == v1::StudyMode::Shared && block.adjustable)
         .time_scale(block.time_scale)
@@ -357,9 +355,8 @@ pub enum Played {
 pub struct Progress {
     /// The stage.
     pub stage: v1::ParticipantStage,
-    /// The block due ([`PRACTICE`] for the practice), in the practice, block
-    /// and questionnaire stages.
-    pub block: Option<i32>,
+    /// The part due, in the practice, block and questionnaire stages.
+    pub block: Option<Part>,
     /// The episode due, in the practice and block stages.
     pub episode: u32,
     /// The episode's trial, while it runs.
@@ -376,10 +373,10 @@ impl Progress {
             index: row.index,
             order: row.order.clone(),
             stage: self.stage as i32,
-            block: self
-                .block
-                .filter(|&b| b != PRACTICE)
-                .and_then(|b| u32::try_from(b).ok()),
+            block: match self.block {
+                Some(Part::Block(b)) => Some(b),
+                _ => None,
+            },
             episode: self.episode,
             trial_id: self.trial_id.clone().unwrap_or_default(),
             trial_ids: trials.iter().map(|t| t.trial_id.clone()).collect(),
@@ -399,8 +396,8 @@ pub fn progress(
     def: &v1::StudyDefinition,
     order: &[u32],
     consented: bool,
-    trials: &[(String, i32, u32, Played)],
-    answered: &HashSet<i32>,
+    trials: &[(String, Part, u32, Played)],
+    answered: &HashSet<Part>,
 ) -> Progress {
     let at = |stage, block, episode, trial_id| Progress {
         stage,
@@ -411,10 +408,10 @@ pub fn progress(
     if !consented {
         return at(v1::ParticipantStage::Consent, None, 0, None);
     }
-    let practice = def.practice.as_ref().map(|b| (PRACTICE, b));
+    let practice = def.practice.as_ref().map(|b| (Part::Practice, b));
     let blocks = order
         .iter()
-        .filter_map(|&i| def.blocks.get(i as usize).map(|b| (i as i32, b)));
+        .filter_map(|&i| def.blocks.get(i as usize).map(|b| (Part::Block(i), b)));
     for (index, block) in practice.into_iter().chain(blocks) {
         for episode in 0..block.episodes {
             let of_episode = trials
@@ -424,7 +421,7 @@ pub fn progress(
                 continue;
             }
             let running = of_episode.clone().find(|t| t.3 == Played::Running);
-            let stage = if index == PRACTICE {
+            let stage = if index == Part::Practice {
                 v1::ParticipantStage::Practice
             } else {
                 v1::ParticipantStage::Block
@@ -435,8 +432,13 @@ pub fn progress(
             return at(v1::ParticipantStage::Questionnaire, Some(index), 0, None);
         }
     }
-    if !def.final_questionnaire.is_empty() && !answered.contains(&FINAL) {
-        return at(v1::ParticipantStage::Questionnaire, Some(FINAL), 0, None);
+    if !def.final_questionnaire.is_empty() && !answered.contains(&Part::Final) {
+        return at(
+            v1::ParticipantStage::Questionnaire,
+            Some(Part::Final),
+            0,
+            None,
+        );
     }
     at(v1::ParticipantStage::Finished, None, 0, None)
 }

@@ -7,10 +7,12 @@ use rand::RngExt;
 use tandem_datastore::study::{EpisodeTrial, ParticipantRow, StudyRow, StudyStore};
 use tandem_datastore::{Datastore, DatastoreError, now_us};
 use tandem_proto::names::from_name;
+use tandem_proto::study::Part;
 use tandem_proto::v1::studies_server::{Studies, StudiesServer};
 use tandem_proto::v1::{self, advance_request};
 use tandem_serving::BoxStream;
 use tokio::sync::{Mutex, mpsc};
+use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
@@ -20,7 +22,7 @@ use super::export;
 use super::ledger::Ledger;
 use super::moves::Moves;
 use super::preview::{PREFIX, Previews, is_preview};
-use super::rules::{self, PRACTICE, Played, Progress};
+use super::rules::{self, Played, Progress};
 use crate::trials::StudyTrials;
 
 /// Participant codes made at once at most.
@@ -71,6 +73,16 @@ impl StudyService {
     /// The tonic server for this service.
     pub fn into_server(self) -> StudiesServer<Self> {
         StudiesServer::new(self)
+    }
+
+    /// This service acting for the caller of `request`: what it asks of
+    /// another replica's trials, it asks with the caller's credentials.
+    fn acting_for<T>(&self, request: &Request<T>) -> Self {
+        let (credentials, _) = tandem_orchestrator::credentials(request);
+        Self {
+            trials: self.trials.for_caller(credentials),
+            ..self.clone()
+        }
     }
 
     async fn study(&self, name: &str) -> Result<StudyRow, Status> {
@@ -144,7 +156,7 @@ impl StudyService {
         p: &mut ParticipantRow,
         study: &StudyRow,
         trials: Vec<EpisodeTrial>,
-        answered: &HashSet<i32>,
+        answered: &HashSet<Part>,
     ) -> Result<(Progress, Vec<EpisodeTrial>), Status> {
         let mut played = Vec::with_capacity(trials.len());
         for t in &trials {
@@ -212,10 +224,10 @@ impl StudyService {
             });
         }
         let def = &study.definition;
-        let spec_block = if block == PRACTICE {
-            def.practice.as_ref()
-        } else {
-            def.blocks.get(block as usize)
+        let spec_block = match block {
+            Part::Practice => def.practice.as_ref(),
+            Part::Block(b) => def.blocks.get(b as usize),
+            Part::Final => None,
         }
         .ok_or_else(|| Status::internal("the participant's block is not in the study"))?;
         let mut spec = rules::spec_of(spec_block, code, &def.name, block, progress.episode);
@@ -235,7 +247,7 @@ impl StudyService {
             }
             return Err(e.into());
         }
-        tracing::info!(study = %def.name, block, episode = progress.episode, trial = %trial.id, "a participant's episode started");
+        tracing::info!(study = %def.name, block = block.number(), episode = progress.episode, trial = %trial.id, "a participant's episode started");
         let mut trials = trials;
         trials.push(started);
         let progress = Progress {
@@ -429,6 +441,7 @@ impl Studies for StudyService {
         &self,
         request: Request<v1::ListParticipantsRequest>,
     ) -> Result<Response<v1::ListParticipantsResponse>, Status> {
+        let this = self.acting_for(&request);
         let name = request.into_inner().study;
         let study = self.study(&name).await?;
         // Four reads for the whole study, however many participants (and
@@ -437,7 +450,7 @@ impl Studies for StudyService {
         for t in self.store.episode_trials(None, Some(&name)).await? {
             trials.entry(t.code.clone()).or_default().push(t);
         }
-        let mut answered: HashMap<String, HashSet<i32>> = HashMap::new();
+        let mut answered: HashMap<String, HashSet<Part>> = HashMap::new();
         for a in self.store.answers(None, Some(&name)).await? {
             answered.entry(a.code).or_default().insert(a.block);
         }
@@ -445,7 +458,7 @@ impl Studies for StudyService {
         for mut p in self.store.participants(&name).await? {
             let theirs = trials.remove(&p.code).unwrap_or_default();
             let blocks = answered.remove(&p.code).unwrap_or_default();
-            let (progress, theirs) = self.progress_of(&mut p, &study, theirs, &blocks).await?;
+            let (progress, theirs) = this.progress_of(&mut p, &study, theirs, &blocks).await?;
             participants.push(progress.participant(&p, &theirs));
         }
         Ok(Response::new(v1::ListParticipantsResponse { participants }))
@@ -455,30 +468,32 @@ impl Studies for StudyService {
         &self,
         request: Request<v1::GetParticipantRequest>,
     ) -> Result<Response<v1::Participant>, Status> {
+        let this = self.acting_for(&request);
         let code = request.into_inner().code;
-        Ok(Response::new(self.participant(&code).await?))
+        Ok(Response::new(this.participant(&code).await?))
     }
 
     async fn advance(
         &self,
         request: Request<v1::AdvanceRequest>,
     ) -> Result<Response<v1::Advanced>, Status> {
+        let this = self.acting_for(&request);
         let request = request.into_inner();
         let code = request.code;
-        let _one = self.moves.one_at_a_time(&code).await;
+        let _one = this.moves.one_at_a_time(&code).await;
         match request.r#move {
             None => return Err(Status::invalid_argument("AdvanceRequest.move is missing")),
             Some(advance_request::Move::Start(_)) => {
-                return Ok(Response::new(self.start(&code).await?));
+                return Ok(Response::new(this.start(&code).await?));
             }
-            Some(advance_request::Move::Consent(c)) => self.consent(&code, &c).await?,
-            Some(advance_request::Move::Answers(a)) => self.answer(&code, &a).await?,
-            Some(advance_request::Move::Withdraw(_)) => self.withdraw(&code).await?,
-            Some(advance_request::Move::Presence(p)) => self.presence(&code, &p).await?,
+            Some(advance_request::Move::Consent(c)) => this.consent(&code, &c).await?,
+            Some(advance_request::Move::Answers(a)) => this.answer(&code, &a).await?,
+            Some(advance_request::Move::Withdraw(_)) => this.withdraw(&code).await?,
+            Some(advance_request::Move::Presence(p)) => this.presence(&code, &p).await?,
         }
         // Every move but a start answers with where the participant is now.
         Ok(Response::new(v1::Advanced {
-            participant: Some(self.participant(&code).await?),
+            participant: Some(this.participant(&code).await?),
             trial: None,
         }))
     }
@@ -487,17 +502,18 @@ impl Studies for StudyService {
         &self,
         request: Request<v1::DeleteStudyRequest>,
     ) -> Result<Response<v1::DeleteStudyResponse>, Status> {
+        let this = self.acting_for(&request);
         let request = request.into_inner();
         let name = &request.study;
-        self.study(name).await?;
+        this.study(name).await?;
         // No one enrols or moves in the study while it goes.
         let _enrolling = self.enrolling.lock().await;
         let mut _moves = Vec::new();
         for p in self.store.participants(name).await? {
             _moves.push(self.moves.one_at_a_time(&p.code).await);
         }
-        for t in self.store.episode_trials(None, Some(name)).await? {
-            if self.played(&t).await? == Played::Running {
+        for t in this.store.episode_trials(None, Some(name)).await? {
+            if this.played(&t).await? == Played::Running {
                 return Err(Status::failed_precondition(format!(
                     "trial {} of participant {} has not ended: stop it first",
                     t.trial_id, t.code
@@ -532,6 +548,7 @@ impl Studies for StudyService {
                 let _ = tx.send(Err(e)).await;
             }
         });
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        let chunks = ReceiverStream::new(rx).map(|chunk| chunk.map_err(Status::from));
+        Ok(Response::new(Box::pin(chunks)))
     }
 }

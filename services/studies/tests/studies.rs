@@ -62,7 +62,7 @@ async fn fixture(store: Datastore, via: Via) -> Fixture {
     let trials = Arc::new(Trials::new(peers, Some(store.clone()), Some(recorder)));
     let orchestrator = OrchestratorService::new(Arc::clone(&trials));
     let source: Arc<dyn StudyTrials> = match via {
-        Via::Local => Arc::new(Local(trials)),
+        Via::Local => Arc::new(Local::new(trials)),
         Via::Grpc => {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
             let url = format!("http://{}", listener.local_addr().unwrap());

@@ -1,5 +1,6 @@
 //! What the study tables hold, row by row.
 
+use tandem_proto::study::Part;
 use tandem_proto::v1;
 use tandem_proto::wire::timestamp_from_micros;
 
@@ -44,8 +45,8 @@ pub struct EpisodeTrial {
     pub trial_id: String,
     /// The participant.
     pub code: String,
-    /// The block (`tandem_proto::study::PRACTICE` for the practice).
-    pub block: i32,
+    /// The block (or the practice).
+    pub block: Part,
     /// The episode.
     pub episode: u32,
     /// The outcome the datastore records for the trial's end (empty where
@@ -59,8 +60,8 @@ pub struct EpisodeTrial {
 pub struct AnswerRow {
     /// The participant.
     pub code: String,
-    /// The block it is about.
-    pub block: i32,
+    /// The block it is about (or the final questionnaire).
+    pub block: Part,
     /// The item's id.
     pub item: String,
     /// The answer.
@@ -90,7 +91,7 @@ pub struct EventRow {
     /// `resumed`, `answered`, `finished`.
     pub event: String,
     /// The block, where the event has one.
-    pub block: Option<i32>,
+    pub block: Option<Part>,
     /// The episode, where the event has one.
     pub episode: Option<u32>,
     /// The trial, for `trial_started`.

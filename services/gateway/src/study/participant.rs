@@ -11,7 +11,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
-use tandem_proto::study::{FINAL, ItemJson, PREVIEW_PREFIX, questionnaire_of, stage_name};
+use tandem_proto::study::{ItemJson, PREVIEW_PREFIX, Part, questionnaire_of, stage_name};
 use tandem_proto::v1;
 use tandem_proto::v1::advance_request::Move;
 
@@ -120,8 +120,8 @@ pub fn view(p: &v1::Participant, study: &v1::StudyDefinition) -> ParticipantView
         trial_id: Some(p.trial_id.clone()).filter(|t| !t.is_empty()),
         // At the questionnaire stage no block means the final one.
         questionnaire: if stage == v1::ParticipantStage::Questionnaire {
-            let block = p.block.map_or(FINAL, |b| b as i32);
-            questionnaire_of(study, block)
+            let part = p.block.map_or(Part::Final, Part::Block);
+            questionnaire_of(study, part)
                 .iter()
                 .map(Into::into)
                 .collect()

@@ -6,15 +6,19 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use tandem_datastore::{Claim, Datastore, Lease, Recorder};
+use tandem_datastore::{Claim, Datastore, DatastoreService, Lease, Recorder};
 use tandem_models::Policy;
-use tandem_orchestrator::{AgentPeer, Connect, EncoderPeer, LEASE, Peers, Replicas, Trials};
+use tandem_orchestrator::{
+    AgentPeer, Connect, EncoderPeer, LEASE, OrchestratorService, Peers, Replicas, Trials,
+};
 use tandem_registry::Registry;
 use tandem_serving::auth::AuthChannel;
 use tandem_serving::redact::redacted;
 use tandem_serving::tls::client_tls;
+use tandem_studies::{Local, StudyService};
 use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
+use tonic::service::RoutesBuilder;
 
 use super::{TRUSTED_CA, followed, plain_channel};
 
@@ -126,5 +130,57 @@ impl OrchestratorPart {
             lease,
             keeping,
         })
+    }
+
+    /// Adds the orchestrator's services to `routes`: trials, the datastore,
+    /// and studies (played on this orchestrator's trials).
+    pub(super) fn add_services(&self, routes: &mut RoutesBuilder) {
+        let service = OrchestratorService::new(Arc::clone(&self.trials));
+        let service = match &self.replicas {
+            Some(r) => service.with_replicas(Arc::clone(r)),
+            None => service,
+        };
+        routes.add_service(service.into_server());
+        routes.add_service(
+            DatastoreService::new(self.store.clone(), Some(self.recorder.commits())).into_server(),
+        );
+        let trials = Local::new(Arc::clone(&self.trials)).with_replicas(self.replicas.clone());
+        let trials = Arc::new(trials);
+        routes.add_service(StudyService::new(self.store.clone(), trials).into_server());
+    }
+
+    /// Ends the running trials: on shutdown, or when the lease was lost
+    /// (their clients are told).
+    pub(super) async fn end_trials(&self, lease_lost: bool) {
+        if lease_lost {
+            tracing::error!(
+                "this orchestrator's lease on the datastore was taken over: its trials end, their clients are told, and it stops"
+            );
+            self.trials.lose_lease().await;
+        } else {
+            tracing::info!("shutting down: ending running trials");
+            self.trials.shutdown().await;
+        }
+    }
+
+    /// Writes what the recorder holds, stops keeping the lease (and gives it
+    /// up, when it was not lost), and closes the datastore.
+    pub(super) async fn close(self, lease_lost: bool) {
+        let OrchestratorPart {
+            store,
+            recorder,
+            writer,
+            lease,
+            keeping,
+            ..
+        } = self;
+        recorder.close(writer).await;
+        keeping.cancel();
+        // Its trials have ended: the others need not wait for the lease
+        // (a lost lease is no longer this orchestrator's to give up).
+        if !lease_lost && let Err(e) = lease.release().await {
+            tracing::warn!(error = %e, "cannot give up this orchestrator's lease");
+        }
+        store.close().await;
     }
 }

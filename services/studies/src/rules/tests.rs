@@ -1,6 +1,6 @@
 use std::collections::HashSet;
 
-use tandem_proto::study::StudyJson;
+use tandem_proto::study::{Part, StudyJson};
 use tandem_proto::v1;
 
 use super::*;
@@ -34,7 +34,7 @@ fn item(id: &str, text: &str, max: u32) -> v1::QuestionnaireItem {
 
 /// Asserts `def` is refused with a message naming `field` first.
 fn refused_naming(def: &v1::StudyDefinition, field: &str) {
-    let e = validate(def).unwrap_err();
+    let e = tonic::Status::from(validate(def).unwrap_err());
     assert_eq!(e.code(), tonic::Code::InvalidArgument, "{field}");
     assert!(e.message().starts_with(field), "{field}: {}", e.message());
 }
@@ -105,7 +105,7 @@ fn a_valid_study_passes_and_each_bad_field_is_named() {
     });
     validate(&d).unwrap();
     d.blocks[0].layouts = vec![v1::Layout { trees: vec![1, 2] }];
-    assert!(validate(&d).unwrap_err().message().contains("layouts[0]"));
+    assert!(validate(&d).unwrap_err().to_string().contains("layouts[0]"));
 }
 
 #[test]
@@ -189,25 +189,29 @@ fn a_block_with_its_own_questionnaire_asks_it_and_others_ask_the_studys() {
     d.blocks[1].questionnaire = vec![item("agent", "Did the agent help?", 5)];
     validate(&d).unwrap();
     let order = order_for(&d, 0);
-    let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
-    let mut played = vec![t("p", PRACTICE, 0), t("a", 0, 0), t("b", 0, 1)];
+    let t = |id: &str, b: Part, e: u32| (id.to_owned(), b, e, Played::Done);
+    let mut played = vec![
+        t("p", Part::Practice, 0),
+        t("a", Part::Block(0), 0),
+        t("b", Part::Block(0), 1),
+    ];
     let none = HashSet::new();
     let after_first = progress(&d, &order, true, &played, &none);
     assert_eq!(
         (after_first.stage, after_first.block),
-        (v1::ParticipantStage::Block, Some(1)),
+        (v1::ParticipantStage::Block, Some(Part::Block(1))),
         "block 0 asks nothing: the study asks nothing"
     );
-    played.push(t("c", 1, 0));
+    played.push(t("c", Part::Block(1), 0));
     let asked = progress(&d, &order, true, &played, &none);
     assert_eq!(
         (asked.stage, asked.block),
-        (v1::ParticipantStage::Questionnaire, Some(1))
+        (v1::ParticipantStage::Questionnaire, Some(Part::Block(1)))
     );
-    let answered: HashSet<i32> = [1].into();
+    let answered: HashSet<Part> = [Part::Block(1)].into();
     assert_eq!(
         progress(&d, &order, true, &played, &answered).block,
-        Some(2)
+        Some(Part::Block(2))
     );
 
     let mut bad = d.clone();
@@ -224,28 +228,28 @@ fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
     d.final_questionnaire = vec![item("prefer", "Which part did you prefer?", 3)];
     validate(&d).unwrap();
     let order = order_for(&d, 0);
-    let t = |id: &str, b: i32, e: u32| (id.to_owned(), b, e, Played::Done);
+    let t = |id: &str, b: Part, e: u32| (id.to_owned(), b, e, Played::Done);
     let played = [
-        t("p", PRACTICE, 0),
-        t("a", 0, 0),
-        t("b", 0, 1),
-        t("c", 1, 0),
-        t("d", 2, 0),
+        t("p", Part::Practice, 0),
+        t("a", Part::Block(0), 0),
+        t("b", Part::Block(0), 1),
+        t("c", Part::Block(1), 0),
+        t("d", Part::Block(2), 0),
     ];
-    let blocks: HashSet<i32> = [0, 1].into();
+    let blocks: HashSet<Part> = [Part::Block(0), Part::Block(1)].into();
     let last = progress(&d, &order, true, &played, &blocks);
     assert_eq!(
         (last.stage, last.block),
-        (v1::ParticipantStage::Questionnaire, Some(2)),
+        (v1::ParticipantStage::Questionnaire, Some(Part::Block(2))),
         "the last block's questionnaire first"
     );
-    let mut answered: HashSet<i32> = [0, 1, 2].into();
+    let mut answered: HashSet<Part> = [Part::Block(0), Part::Block(1), Part::Block(2)].into();
     let last = progress(&d, &order, true, &played, &answered);
     assert_eq!(
         (last.stage, last.block),
-        (v1::ParticipantStage::Questionnaire, Some(FINAL))
+        (v1::ParticipantStage::Questionnaire, Some(Part::Final))
     );
-    answered.insert(FINAL);
+    answered.insert(Part::Final);
     let done = progress(&d, &order, true, &played, &answered);
     assert_eq!(done.stage, v1::ParticipantStage::Finished);
     d.final_questionnaire[0].text.clear();
@@ -255,7 +259,7 @@ fn the_final_questionnaire_comes_after_the_last_block_and_its_questionnaire() {
 #[test]
 fn an_episode_trial_is_the_participants_and_labelled() {
     let d = study(false);
-    let manual = spec_of(&d.blocks[0], "p-7", "trust-1", 0, 1);
+    let manual = spec_of(&d.blocks[0], "p-7", "trust-1", Part::Block(0), 1);
     assert_eq!(manual.seed, Some(12), "episode 1 takes the second seed");
     assert!(manual.agent.is_none() && manual.record && manual.record_suggestion);
     let Some(v1::human_spec::Kind::Client(c)) = manual.human.and_then(|h| h.kind) else {
@@ -264,7 +268,7 @@ fn an_episode_trial_is_the_participants_and_labelled() {
     assert_eq!(c.name, "p-7");
     assert_eq!(manual.labels["participant"], "p-7");
     assert_eq!(manual.labels["block"], "alone");
-    let shared = spec_of(&d.blocks[1], "p-7", "trust-1", 1, 0);
+    let shared = spec_of(&d.blocks[1], "p-7", "trust-1", Part::Block(1), 0);
     assert_eq!(
         shared.agent.and_then(|a| a.kind),
         Some(v1::agent_spec::Kind::ModelVersion("latest".into())),
@@ -276,7 +280,7 @@ fn an_episode_trial_is_the_participants_and_labelled() {
         2,
         "tick + grace: 2.4 s"
     );
-    let watch = spec_of(&d.blocks[2], "p-7", "trust-1", 2, 0);
+    let watch = spec_of(&d.blocks[2], "p-7", "trust-1", Part::Block(2), 0);
     assert!(watch.human.is_none());
     assert_eq!(
         watch.agent.and_then(|a| a.kind),
@@ -289,7 +293,7 @@ fn progress_walks_consent_practice_blocks_questionnaires_and_replays_cut_episode
     let d = study(true);
     let order = order_for(&d, 1); // [1, 2, 0]
     let none = HashSet::new();
-    let stage = |trials: &[(String, i32, u32, Played)], answered: &HashSet<i32>| {
+    let stage = |trials: &[(String, Part, u32, Played)], answered: &HashSet<Part>| {
         progress(&d, &order, true, trials, answered)
     };
     assert_eq!(
@@ -297,46 +301,49 @@ fn progress_walks_consent_practice_blocks_questionnaires_and_replays_cut_episode
         v1::ParticipantStage::Consent
     );
     assert_eq!(stage(&[], &none).stage, v1::ParticipantStage::Practice);
-    let t = |id: &str, b: i32, e: u32, p: Played| (id.to_owned(), b, e, p);
-    let running = stage(&[t("a", PRACTICE, 0, Played::Running)], &none);
+    let t = |id: &str, b: Part, e: u32, p: Played| (id.to_owned(), b, e, p);
+    let running = stage(&[t("a", Part::Practice, 0, Played::Running)], &none);
     assert_eq!(running.trial_id.as_deref(), Some("a"));
     // A cut practice is played again: no trial runs for it now.
-    let cut = stage(&[t("a", PRACTICE, 0, Played::Cut)], &none);
+    let cut = stage(&[t("a", Part::Practice, 0, Played::Cut)], &none);
     assert_eq!(
         (cut.stage, cut.trial_id),
         (v1::ParticipantStage::Practice, None)
     );
     let mut played = vec![
-        t("a", PRACTICE, 0, Played::Cut),
-        t("b", PRACTICE, 0, Played::Done),
+        t("a", Part::Practice, 0, Played::Cut),
+        t("b", Part::Practice, 0, Played::Done),
     ];
     let first = stage(&played, &none);
     assert_eq!(
         (first.stage, first.block, first.episode),
-        (v1::ParticipantStage::Block, Some(1), 0),
+        (v1::ParticipantStage::Block, Some(Part::Block(1)), 0),
         "the rotated order starts with block 1"
     );
-    played.push(t("c", 1, 0, Played::Done));
+    played.push(t("c", Part::Block(1), 0, Played::Done));
     let q = stage(&played, &none);
     assert_eq!(
         (q.stage, q.block),
-        (v1::ParticipantStage::Questionnaire, Some(1))
+        (v1::ParticipantStage::Questionnaire, Some(Part::Block(1)))
     );
-    let answered: HashSet<i32> = [1].into();
-    assert_eq!(stage(&played, &answered).block, Some(2));
-    played.extend([t("d", 2, 0, Played::Done), t("e", 0, 0, Played::Done)]);
-    let answered: HashSet<i32> = [1, 2].into();
+    let answered: HashSet<Part> = [Part::Block(1)].into();
+    assert_eq!(stage(&played, &answered).block, Some(Part::Block(2)));
+    played.extend([
+        t("d", Part::Block(2), 0, Played::Done),
+        t("e", Part::Block(0), 0, Played::Done),
+    ]);
+    let answered: HashSet<Part> = [Part::Block(1), Part::Block(2)].into();
     let second = stage(&played, &answered);
     assert_eq!(
         (second.block, second.episode),
-        (Some(0), 1),
+        (Some(Part::Block(0)), 1),
         "block 0 has two episodes"
     );
-    played.push(t("f", 0, 1, Played::Done));
+    played.push(t("f", Part::Block(0), 1, Played::Done));
     assert_eq!(
         stage(&played, &answered).stage,
         v1::ParticipantStage::Questionnaire
     );
-    let all: HashSet<i32> = [0, 1, 2].into();
+    let all: HashSet<Part> = [Part::Block(0), Part::Block(1), Part::Block(2)].into();
     assert_eq!(stage(&played, &all).stage, v1::ParticipantStage::Finished);
 }
