@@ -6,6 +6,7 @@ pub mod eval;
 pub mod failure;
 pub mod humans;
 pub mod jobs;
+pub mod pipeline;
 pub mod ppo;
 pub mod pretrain;
 pub mod record;

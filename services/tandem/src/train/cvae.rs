@@ -7,9 +7,8 @@ use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
 use tandem_models::{InputLayout, Policy};
-use tandem_trainer::cvae::{
-    CvaeConfig, Objective, ProbeReport, build_windows, metrics, train_cvae,
-};
+use tandem_trainer::cvae::{CvaeConfig, CvaeTrained, Objective, ProbeReport, Windows};
+use tandem_trainer::pipeline::{self, CvaeStage};
 use tandem_trainer::record::StepRecord;
 use tandem_trainer::report::{BLUE, Panel, RED, plot, write_loss_csv};
 
@@ -115,18 +114,32 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
         kl_weight: args.kl_weight.unwrap_or(defaults.kl_weight),
         ..defaults
     };
-    let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;
-    let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
-        tracing::info!(epoch, train, val, "cvae epoch");
-    })?;
-    let probes = ProbeReport::new(&mut trained, &windows);
-    let training = serde_json::json!({ "stage": "cvae", "config": config, "data": args.data });
-    trained
-        .cvae
-        .save(&args.out, &grid, training, metrics(&trained, &probes))
-        .with_context(|| format!("saving to {}", args.out.display()))?;
+    let source = ("data", serde_json::json!(args.data));
+    let stage = pipeline::cvae(
+        &grid,
+        &records,
+        &mut surrogate,
+        &config,
+        (&args.out, source),
+        |epoch, train, val| {
+            tracing::info!(epoch, train, val, "cvae epoch");
+        },
+    )
+    .with_context(|| format!("training and saving to {}", args.out.display()))?;
+    let CvaeStage {
+        windows,
+        trained,
+        probes,
+        ..
+    } = stage;
+    curves(&args.out, &trained)?;
+    report(args, &windows, &trained, &probes)
+}
+
+/// The loss curves of `trained`, as `metrics.csv` and `curves.png` in `out`.
+fn curves(out: &Path, trained: &CvaeTrained) -> Result<()> {
     write_loss_csv(
-        &args.out.join("metrics.csv"),
+        &out.join("metrics.csv"),
         &trained.train_loss,
         &trained.val_loss,
     )?;
@@ -151,16 +164,21 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
             color: BLUE,
         },
     ];
-    plot(
-        &args.out.join("curves.png"),
-        "Stage II cVAE",
-        "epoch",
-        &panels,
-    )?;
+    plot(&out.join("curves.png"), "Stage II cVAE", "epoch", &panels)?;
+    Ok(())
+}
+
+/// Prints the summary: JSON, or lines for people.
+fn report(
+    args: &CvaeArgs,
+    windows: &Windows,
+    trained: &CvaeTrained,
+    probes: &ProbeReport,
+) -> Result<()> {
     let summary = Summary {
         trials: windows.trials.len(),
         windows: windows.len(),
-        history: config.history,
+        history: windows.history,
         initial_val_loss: trained.initial_val_loss,
         final_val_loss: trained.val_loss.last().copied().unwrap_or(f64::NAN),
         classes: probes.classes.clone(),

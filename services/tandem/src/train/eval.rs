@@ -7,13 +7,14 @@ use clap::Args;
 use tandem_env::GuardRule;
 use tandem_models::{InputLayout, Policy};
 use tandem_trainer::eval::distinct_layouts;
+use tandem_trainer::pipeline::SharedInputs;
 use tandem_trainer::pretrain::evaluate_policy;
 use tandem_trainer::shaping::{
     Comparison, VALIDATION_SEED, compare, stage_four_layout, test_episodes, validation_for,
 };
 use tandem_trainer::shared::{SharedConfig, Z1Mode};
 
-use super::shared::{STAGE_FOUR_HUMANS, load_setup, print_members, print_rows};
+use super::shared::{STAGE_FOUR_HUMANS, print_members, print_rows};
 
 use crate::env::{ConfigArg, load_layout};
 
@@ -120,7 +121,15 @@ fn stage_four(args: &EvalArgs, policy: &Policy, grid: &tandem_env::GridConfig) -
     } else {
         trained.z1
     };
-    let setup = load_setup(grid, trained.assist, surrogate, cvae, z1)?;
+    let setup = SharedInputs::load(surrogate, cvae, Some(grid))
+        .with_context(|| {
+            format!(
+                "loading the Stage I policy {} and the cVAE {}",
+                surrogate.display(),
+                cvae.display()
+            )
+        })?
+        .setup(&SharedConfig { z1, ..trained });
     if let Some(n) = args.tests {
         ensure!(n > 0, "--tests must be at least 1");
         let layout = match &args.layout {

@@ -1,14 +1,13 @@
 //! `tandem train pretrain`: Stage I.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
-use tandem_models::{Features, save_policy};
+use tandem_trainer::pipeline;
 use tandem_trainer::ppo::DiscountBy;
-use tandem_trainer::pretrain::{PretrainConfig, pretrain};
+use tandem_trainer::pretrain::PretrainConfig;
 use tandem_trainer::report::{plot_curves, write_csv};
 
 use super::progress;
@@ -81,30 +80,14 @@ pub fn run(args: &PretrainArgs) -> Result<()> {
     }
     config.timing().map_err(anyhow::Error::msg)?;
     let bar = progress::bar(args.steps, "stage I");
-    let result = pretrain(&config, |p| {
+    let (result, _) = pipeline::pretrain(&config, &args.out, |p| {
         progress::show(&bar, p);
         true
-    });
+    })
+    .with_context(|| format!("saving to {}", args.out.display()))?;
     bar.finish_and_clear();
     let p = &result.progress;
     let eval = &result.eval;
-    let metrics = BTreeMap::from([
-        ("success_rate".to_owned(), eval.success_rate),
-        ("return_ratio".to_owned(), eval.return_ratio),
-        ("mean_steps".to_owned(), eval.mean_steps),
-        ("eval_layouts".to_owned(), eval.episodes as f64),
-        ("steps".to_owned(), p.steps as f64),
-        ("wall_s".to_owned(), p.wall_s),
-        ("spr".to_owned(), p.spr),
-    ]);
-    save_policy(
-        &args.out,
-        &result.net,
-        Features::grid(grid),
-        serde_json::to_value(&config)?,
-        metrics,
-    )
-    .with_context(|| format!("saving to {}", args.out.display()))?;
     write_csv(&args.out.join("metrics.csv"), &result.curve)?;
     plot_curves(&args.out.join("curves.png"), "Stage I", &result.curve)?;
     let summary = Summary {

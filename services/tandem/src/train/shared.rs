@@ -1,21 +1,19 @@
 //! `tandem train shared` (Stage III) and the Stage IV table it ends with.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, ensure};
 use clap::Args;
 use serde::Serialize;
-use tandem_env::human::Preset;
+use tandem_env::human::{Preset, Replay};
 use tandem_env::{AssistConfig, GridConfig, GuardRule, R1Scale};
-use tandem_models::{Cvae, Features, InputLayout, Policy, save_policy};
 use tandem_trainer::eval::distinct_layouts;
 use tandem_trainer::humans::HumanSource;
+use tandem_trainer::pipeline::{self, Metrics, SharedInputs};
 use tandem_trainer::record::replay_table;
 use tandem_trainer::report::{plot_curves, write_csv, write_rows};
 use tandem_trainer::shaping::{Comparison, ShapingRow, compare, test_episodes, validation_for};
-use tandem_trainer::shared::{
-    Checkpoint, Checkpoints, Init, Setup, SharedConfig, Z1Mode, train_shared,
-};
+use tandem_trainer::shared::{Checkpoint, Checkpoints, Init, SharedConfig, SharedTrained, Z1Mode};
 
 use super::cvae::read_records;
 use super::progress;
@@ -115,36 +113,6 @@ pub struct SharedArgs {
     config: ConfigArg,
 }
 
-/// Loads the Stage I policy and the cVAE, checked against the grid.
-pub fn load_setup(
-    grid: &GridConfig,
-    assist: AssistConfig,
-    pretrained: &Path,
-    cvae: &Path,
-    z1: Z1Mode,
-) -> Result<Setup> {
-    let surrogate = Policy::load(pretrained)
-        .with_context(|| format!("loading Stage I policy {}", pretrained.display()))?;
-    surrogate.manifest().check(grid, InputLayout::Grid)?;
-    let (cvae, _) =
-        Cvae::load(cvae, grid).with_context(|| format!("loading cVAE {}", cvae.display()))?;
-    Ok(Setup {
-        grid: *grid,
-        assist,
-        surrogate: surrogate.net().clone(),
-        cvae: Some(cvae),
-        z1,
-    })
-}
-
-/// The reward scale the Stage I policy was trained with (its manifest).
-fn pretrain_reward_scale(dir: &Path) -> Result<f32> {
-    let policy = Policy::load(dir)?;
-    let config = tandem_trainer::pretrain::trained_config(&policy)
-        .with_context(|| format!("{}: not a Stage I manifest", dir.display()))?;
-    Ok(config.ppo.reward_scale)
-}
-
 /// Parses `warm` or `scratch`.
 fn parse_init(s: &str) -> Result<Init, String> {
     match s {
@@ -226,8 +194,8 @@ pub fn print_members(c: &Comparison) {
 
 /// Manifest metrics of a comparison: the shared policy's and the baselines'
 /// shaping figures per human.
-pub fn comparison_metrics(c: &Comparison) -> std::collections::BTreeMap<String, f64> {
-    let mut m = std::collections::BTreeMap::new();
+pub fn comparison_metrics(c: &Comparison) -> Metrics {
+    let mut m = Metrics::new();
     m.insert("copilot_alpha".to_owned(), c.copilot_alpha);
     for r in &c.rows {
         let team = r.team;
@@ -256,24 +224,9 @@ struct Summary<'a> {
     out: String,
 }
 
-/// Trains `π_sh`, scores it beside the baselines, saves.
-pub fn run(args: &SharedArgs) -> Result<()> {
-    ensure!(args.steps > 0, "--steps must be at least 1");
-    ensure!(args.tests > 0, "--tests must be at least 1");
-    let grid = args.config.load()?;
-    let assist = AssistConfig {
-        c1: args.c1,
-        c2: args.c2,
-        override_p: args.override_p,
-        r1_scale: args.r1_scale,
-    };
-    assist.validate()?;
-    let z1 = if args.zero_z1 {
-        Z1Mode::Zeroed
-    } else {
-        args.z1
-    };
-    let setup = load_setup(&grid, assist, &args.pretrained, &args.cvae, z1)?;
+/// The Stage III configuration `args` ask for on `grid`, checked: Stage
+/// III's PPO defaults (guided or not) with `--ppo`'s changes over them.
+fn config_of(args: &SharedArgs, grid: GridConfig) -> Result<SharedConfig> {
     let base = if args.guided {
         SharedConfig::default().guided()
     } else {
@@ -291,17 +244,22 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     ppo.validate()
         .map_err(anyhow::Error::msg)
         .context("--ppo")?;
-    anyhow::ensure!(
-        ppo.discount_by == tandem_trainer::ppo::DiscountBy::Step,
-        "--ppo: discount_by machine time is a Stage I (pretrain) setting; Stage III discounts per step"
-    );
     let mut config = SharedConfig {
         grid,
-        assist,
+        assist: AssistConfig {
+            c1: args.c1,
+            c2: args.c2,
+            override_p: args.override_p,
+            r1_scale: args.r1_scale,
+        },
         humans: args.humans.clone(),
         ppo,
         replay: None,
-        z1,
+        z1: if args.zero_z1 {
+            Z1Mode::Zeroed
+        } else {
+            args.z1
+        },
         init: args.init,
         init_temperature: args.init_temperature,
         potential_shaping: args.potential_shaping,
@@ -315,66 +273,43 @@ pub fn run(args: &SharedArgs) -> Result<()> {
     if let Some(path) = &args.replay {
         config.use_replay(path.display().to_string());
     }
-    let bar = progress::bar(args.steps, "stage III");
-    let pretrain_scale = pretrain_reward_scale(&args.pretrained)?;
-    let replay = match &args.replay {
-        Some(path) => {
-            let table = replay_table(&read_records(path)?);
-            ensure!(
-                !table.is_empty(),
-                "{} holds no human actions to replay",
-                path.display()
-            );
-            Some(table)
-        }
-        None => None,
+    config.check()?;
+    Ok(config)
+}
+
+/// The human actions `--replay`'s recorded trials give, if it names any.
+fn replay_of(args: &SharedArgs) -> Result<Option<Replay>> {
+    let Some(path) = &args.replay else {
+        return Ok(None);
     };
-    let trained = train_shared(
-        &config,
-        &setup.surrogate,
-        pretrain_scale,
-        setup.cvae.clone(),
-        replay.as_ref(),
-        |p, _| {
-            progress::show(&bar, p);
-            true
-        },
-    )?;
-    bar.finish_and_clear();
-    // Held-out layouts: a stream the training never samples from.
-    let layouts = distinct_layouts(&grid, args.tests, 1_000_000 + args.seed);
-    let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed + 1);
-    let validation = validation_for(&grid, &tests, 2_000_000 + args.seed);
-    let comparison = compare(
-        &setup,
-        &trained.net,
-        &tests,
-        &validation,
-        GuardRule::default(),
+    let table = replay_table(&read_records(path)?);
+    ensure!(
+        !table.is_empty(),
+        "{} holds no human actions to replay",
+        path.display()
     );
-    let mut metrics = comparison_metrics(&comparison);
-    metrics.insert("spr".to_owned(), trained.progress.spr);
-    metrics.insert("steps".to_owned(), trained.progress.steps as f64);
-    save_policy(
-        &args.out,
-        &trained.net,
-        Features::assist(grid),
-        serde_json::to_value(&config)?,
-        metrics,
-    )
-    .with_context(|| format!("saving to {}", args.out.display()))?;
+    Ok(Some(table))
+}
+
+/// The training curves and checkpoints of `trained`, into `--out`.
+fn curves(args: &SharedArgs, trained: &SharedTrained) -> Result<()> {
     write_csv(&args.out.join("metrics.csv"), &trained.curve)?;
     plot_curves(&args.out.join("curves.png"), "Stage III", &trained.curve)?;
     if !trained.checkpoints.is_empty() {
         write_rows(&args.out.join("checkpoints.csv"), &trained.checkpoints)?;
     }
+    Ok(())
+}
+
+/// Prints what training gave: the JSON summary, or the table for people.
+fn report(args: &SharedArgs, trained: &SharedTrained, comparison: &Comparison) -> Result<()> {
     if args.json {
         let summary = Summary {
             steps: trained.progress.steps,
             wall_s: trained.progress.wall_s,
             spr: trained.progress.spr,
             checkpoints: &trained.checkpoints,
-            comparison: &comparison,
+            comparison,
             out: args.out.display().to_string(),
         };
         println!("{}", serde_json::to_string(&summary)?);
@@ -389,4 +324,48 @@ pub fn run(args: &SharedArgs) -> Result<()> {
         print_rows(&comparison.rows);
     }
     Ok(())
+}
+
+/// Trains `π_sh`, scores it beside the baselines, saves.
+pub fn run(args: &SharedArgs) -> Result<()> {
+    ensure!(args.steps > 0, "--steps must be at least 1");
+    ensure!(args.tests > 0, "--tests must be at least 1");
+    let grid = args.config.load()?;
+    let config = config_of(args, grid)?;
+    let inputs =
+        SharedInputs::load(&args.pretrained, &args.cvae, Some(&grid)).with_context(|| {
+            format!(
+                "loading the Stage I policy {} and the cVAE {}",
+                args.pretrained.display(),
+                args.cvae.display()
+            )
+        })?;
+    let setup = inputs.setup(&config);
+    let replay = replay_of(args)?;
+    let bar = progress::bar(args.steps, "stage III");
+    let trained = pipeline::shared(&config, &inputs, replay.as_ref(), |p, _| {
+        progress::show(&bar, p);
+        true
+    })?;
+    bar.finish_and_clear();
+    // Held-out layouts: a stream the training never samples from.
+    let layouts = distinct_layouts(&grid, args.tests, 1_000_000 + args.seed);
+    let tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, args.seed + 1);
+    let validation = validation_for(&grid, &tests, 2_000_000 + args.seed);
+    let comparison = compare(
+        &setup,
+        &trained.net,
+        &tests,
+        &validation,
+        GuardRule::default(),
+    );
+    pipeline::save_shared(
+        &config,
+        &trained,
+        &args.out,
+        comparison_metrics(&comparison),
+    )
+    .with_context(|| format!("saving to {}", args.out.display()))?;
+    curves(args, &trained)?;
+    report(args, &trained, &comparison)
 }

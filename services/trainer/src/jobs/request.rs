@@ -9,7 +9,7 @@ use tandem_proto::v1::{self, Stage};
 use tandem_proto::wire::struct_to_json;
 
 use crate::cvae::CvaeConfig;
-use crate::ppo::{DiscountBy, PpoConfig};
+use crate::ppo::PpoConfig;
 use crate::pretrain::PretrainConfig;
 use crate::shared::SharedConfig;
 use tandem_proto::names::name;
@@ -106,6 +106,82 @@ fn runnable(steps: u64, ppo: &PpoConfig) -> Result<(), RequestError> {
         .map_err(|e| RequestError::Invalid(e.to_string()))
 }
 
+/// The settings of a `stage` job from its `config`, checked.
+fn settings(stage: Stage, config: serde_json::Value) -> Result<Settings, RequestError> {
+    Ok(match stage {
+        Stage::Pretrain => {
+            let c: PretrainConfig = parse(config, stage)?;
+            c.grid
+                .validate()
+                .map_err(|e| RequestError::Invalid(format!("grid: {e}")))?;
+            runnable(c.steps, &c.ppo)?;
+            c.timing()
+                .map_err(|e| RequestError::Invalid(e.to_string()))?;
+            Settings::Pretrain(Box::new(c))
+        }
+        Stage::Cvae => Settings::Cvae(parse(config, stage)?),
+        Stage::Shared => {
+            let c: SharedConfig = parse(config, stage)?;
+            c.check()
+                .map_err(|e| RequestError::Invalid(e.to_string()))?;
+            runnable(c.steps, &c.ppo)?;
+            Settings::Shared(Box::new(c))
+        }
+        Stage::Eval => {
+            let c: EvalConfig = parse(config, stage)?;
+            if c.tests == 0 || c.tests > MAX_EVAL_TESTS || c.humans.is_empty() {
+                return Err(RequestError::Invalid(format!(
+                    "eval needs tests from 1 to {MAX_EVAL_TESTS} and at least one human"
+                )));
+            }
+            bounded("model_version", &c.model_version)?;
+            Settings::Eval(c)
+        }
+        Stage::Unspecified => unreachable!("refused before the settings are read"),
+    })
+}
+
+/// The name a `stage` job publishes as: `asked`, or the stage's own.
+fn publish_as(stage: Stage, asked: &str) -> Result<String, RequestError> {
+    let name = match (asked, stage) {
+        ("", Stage::Pretrain) => "pretrain",
+        ("", Stage::Cvae) => "cvae",
+        ("", _) => "shared",
+        (asked, _) => asked,
+    };
+    if !tandem_registry::valid_name(name) {
+        return Err(RequestError::Invalid(format!(
+            "publish_as ({} bytes) is not a model name: 1 to 64 of a-z, 0-9, '-', '_'",
+            name.len()
+        )));
+    }
+    Ok(name.to_owned())
+}
+
+/// Checks the request's inputs (known roles, bounded versions) and trial
+/// ids (how many, each bounded).
+fn check_sources(r: &v1::StartJobRequest) -> Result<(), RequestError> {
+    if let Some(role) = r.inputs.keys().find(|k| !INPUT_ROLES.contains(&k.as_str())) {
+        bounded("an input's role", role)?;
+        return Err(RequestError::Invalid(format!(
+            "input {role:?} is not one of {INPUT_ROLES:?}"
+        )));
+    }
+    for version in r.inputs.values() {
+        bounded("an input's model version", version)?;
+    }
+    if r.trial_ids.len() > MAX_TRIAL_IDS {
+        return Err(RequestError::Invalid(format!(
+            "{} trial ids; a job trains on at most {MAX_TRIAL_IDS}",
+            r.trial_ids.len()
+        )));
+    }
+    for id in &r.trial_ids {
+        bounded("a trial id", id)?;
+    }
+    Ok(())
+}
+
 impl JobRequest {
     /// Validates a `StartJob` request.
     ///
@@ -125,80 +201,9 @@ impl JobRequest {
             .config
             .as_ref()
             .map_or(serde_json::json!({}), struct_to_json);
-        let settings = match stage {
-            Stage::Pretrain => {
-                let c: PretrainConfig = parse(config, stage)?;
-                c.grid
-                    .validate()
-                    .map_err(|e| RequestError::Invalid(format!("grid: {e}")))?;
-                runnable(c.steps, &c.ppo)?;
-                c.timing()
-                    .map_err(|e| RequestError::Invalid(e.to_string()))?;
-                Settings::Pretrain(Box::new(c))
-            }
-            Stage::Cvae => Settings::Cvae(parse(config, stage)?),
-            Stage::Shared => {
-                let c: SharedConfig = parse(config, stage)?;
-                c.assist
-                    .validate()
-                    .map_err(|e| RequestError::Invalid(format!("assist: {e}")))?;
-                runnable(c.steps, &c.ppo)?;
-                if c.humans.is_empty() {
-                    return Err(RequestError::Invalid(
-                        "shared training needs at least one human".to_owned(),
-                    ));
-                }
-                if c.ppo.discount_by != DiscountBy::Step {
-                    return Err(RequestError::Invalid("ppo.discount_by: machine time is a Stage I (pretrain) setting; Stage III discounts per step".to_owned()));
-                }
-                Settings::Shared(Box::new(c))
-            }
-            Stage::Eval => {
-                let c: EvalConfig = parse(config, stage)?;
-                if c.tests == 0 || c.tests > MAX_EVAL_TESTS || c.humans.is_empty() {
-                    return Err(RequestError::Invalid(format!(
-                        "eval needs tests from 1 to {MAX_EVAL_TESTS} and at least one human"
-                    )));
-                }
-                bounded("model_version", &c.model_version)?;
-                Settings::Eval(c)
-            }
-            Stage::Unspecified => unreachable!("refused above"),
-        };
-        let publish_as = if r.publish_as.is_empty() {
-            match stage {
-                Stage::Pretrain => "pretrain",
-                Stage::Cvae => "cvae",
-                _ => "shared",
-            }
-            .to_owned()
-        } else {
-            r.publish_as.clone()
-        };
-        if !tandem_registry::valid_name(&publish_as) {
-            return Err(RequestError::Invalid(format!(
-                "publish_as ({} bytes) is not a model name: 1 to 64 of a-z, 0-9, '-', '_'",
-                publish_as.len()
-            )));
-        }
-        if let Some(role) = r.inputs.keys().find(|k| !INPUT_ROLES.contains(&k.as_str())) {
-            bounded("an input's role", role)?;
-            return Err(RequestError::Invalid(format!(
-                "input {role:?} is not one of {INPUT_ROLES:?}"
-            )));
-        }
-        for version in r.inputs.values() {
-            bounded("an input's model version", version)?;
-        }
-        if r.trial_ids.len() > MAX_TRIAL_IDS {
-            return Err(RequestError::Invalid(format!(
-                "{} trial ids; a job trains on at most {MAX_TRIAL_IDS}",
-                r.trial_ids.len()
-            )));
-        }
-        for id in &r.trial_ids {
-            bounded("a trial id", id)?;
-        }
+        let settings = settings(stage, config)?;
+        let publish_as = publish_as(stage, &r.publish_as)?;
+        check_sources(r)?;
         let inputs: BTreeMap<String, String> = r
             .inputs
             .iter()

@@ -4,11 +4,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use tandem_env::GridConfig;
-use tandem_models::{Cvae, Features, Policy, save_policy};
+use tandem_models::Policy;
 use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::{JobProgress, TrialKind};
-use tonic::Status;
 
 use super::context::{JobContext, Outcome};
 use super::error::JobError;
@@ -16,11 +14,12 @@ use super::gate::{self, LiveModel, Verdict};
 use super::handle::JobHandle;
 use super::platform::{orchestrator, pull_records, test_trial};
 use super::request::{EvalConfig, JobRequest, Settings};
-use crate::cvae::{CvaeConfig, ProbeReport, build_windows, metrics, train_cvae};
-use crate::pretrain::{PretrainConfig, pretrain};
+use crate::cvae::CvaeConfig;
+use crate::pipeline::{self, Metrics, SharedInputs};
+use crate::pretrain::PretrainConfig;
 use crate::record::replay_table;
 use crate::shaping::FollowCounts;
-use crate::shared::{Setup, SharedConfig, train_shared};
+use crate::shared::{Checkpoint, SharedConfig};
 
 /// Runs a job to its end.
 ///
@@ -71,10 +70,10 @@ fn scratch() -> std::io::Result<tempfile::TempDir> {
 
 /// The directory of the model a job builds on in `role`: the version its
 /// request names (`name` or `name:version`), else the live version of `role`.
-fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathBuf, Status> {
+fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathBuf, JobError> {
     let named = request.inputs.get(role).map_or(role, String::as_str);
     let (name, version) = tandem_registry::split_label(named).ok_or_else(|| {
-        Status::invalid_argument(format!(
+        JobError::Input(format!(
             "input {role}: {named:?} is not name or name:version"
         ))
     })?;
@@ -83,7 +82,7 @@ fn input(context: &JobContext, request: &JobRequest, role: &str) -> Result<PathB
         .registry
         .get(name, version)
         .map(|(_, dir)| dir)
-        .map_err(|_| Status::not_found(format!("the registry has no {named:?} model ({role})")))
+        .map_err(|_| JobError::Input(format!("the registry has no {named:?} model ({role})")))
 }
 
 /// The version live under the name `request` publishes as, for the gate.
@@ -102,24 +101,12 @@ async fn run_pretrain(
     let (name, live) = (request.publish_as.clone(), live(context, request));
     let (metrics, verdict) = blocking(move || {
         let job = trainer;
-        let r = pretrain(&config, |p| {
+        let (trained, metrics) = pipeline::pretrain(&config, &out, |p| {
             job.report(progress_of(p));
             !job.is_cancelled()
-        });
-        let metrics = BTreeMap::from([
-            ("success_rate".to_owned(), r.eval.success_rate),
-            ("return_ratio".to_owned(), r.eval.return_ratio),
-            ("spr".to_owned(), r.progress.spr),
-            ("steps".to_owned(), r.progress.steps as f64),
-        ]);
-        save_policy(
-            &out,
-            &r.net,
-            Features::grid(config.grid),
-            serde_json::to_value(&config)?,
-            metrics.clone(),
-        )?;
-        let verdict = gate::pretrain(&name, &config, r.eval.return_ratio, live.as_ref());
+        })?;
+        let ratio = trained.eval.return_ratio;
+        let verdict = gate::pretrain(&name, &config, ratio, live.as_ref());
         Ok((metrics, verdict))
     })
     .await?;
@@ -150,10 +137,6 @@ fn finish(
     })
 }
 
-fn grid_of(policy: &Policy) -> GridConfig {
-    policy.manifest().features.grid
-}
-
 async fn run_cvae(
     config: CvaeConfig,
     request: &JobRequest,
@@ -175,38 +158,38 @@ async fn run_cvae(
     let (metrics, verdict) = blocking(move || {
         let job = trainer;
         let mut surrogate = Policy::load(&surrogate_dir)?;
-        let grid = grid_of(&surrogate);
-        let windows = build_windows(&grid, &records, &mut surrogate, config.history)?;
-        let mut trained = train_cvae(&grid, &windows, &config, |epoch, train, val| {
-            job.report(JobProgress {
-                step: epoch as u64,
-                total_steps: epochs,
-                loss: val,
-                mean_reward: train,
-                ..JobProgress::default()
-            });
-        })?;
-        let probes = ProbeReport::new(&mut trained, &windows);
-        let mut m = metrics(&trained, &probes);
-        m.insert("trials".to_owned(), trial_count as f64);
-        m.insert("windows".to_owned(), windows.len() as f64);
-        let training =
-            serde_json::json!({ "stage": "cvae", "config": config, "trials": trial_count });
-        trained.cvae.save(&out, &grid, training, m.clone())?;
+        let grid = surrogate.manifest().features.grid;
+        let source = ("trials", serde_json::json!(trial_count));
+        let stage = pipeline::cvae(
+            &grid,
+            &records,
+            &mut surrogate,
+            &config,
+            (&out, source),
+            |epoch, train, val| {
+                job.report(JobProgress {
+                    step: epoch as u64,
+                    total_steps: epochs,
+                    loss: val,
+                    mean_reward: train,
+                    ..JobProgress::default()
+                });
+            },
+        )?;
         let data = gate::StageTwoData {
             records: &records,
-            windows: &windows,
+            windows: &stage.windows,
             surrogate: &mut surrogate,
         };
         let verdict = gate::cvae(
             &name,
             &grid,
-            &trained.train_trials,
+            &stage.trained.train_trials,
             data,
-            probes.trained,
+            stage.probes.trained,
             live.as_ref(),
         );
-        Ok((m, verdict))
+        Ok((stage.metrics, verdict))
     })
     .await?;
     finish(context, request, job, dir.path(), metrics, &verdict)
@@ -220,10 +203,9 @@ async fn run_shared(
 ) -> JobResult {
     let needs_replay = config.humans.iter().any(|h| h.needs_replay());
     if needs_replay && request.trial_ids.is_empty() {
-        return Err(Status::invalid_argument(
-            "a replay human needs the recorded trials to replay (trial_ids)",
-        )
-        .into());
+        return Err(JobError::Input(
+            "a replay human needs the recorded trials to replay (trial_ids)".into(),
+        ));
     }
     let replay = if request.trial_ids.is_empty() {
         None
@@ -237,67 +219,37 @@ async fn run_shared(
         config.use_replay(request.trial_ids.join(","));
         Some(replay_table(&records))
     };
-    let pretrained = Policy::load(&input(context, request, "pretrain")?)?;
-    let grid = grid_of(&pretrained);
-    config.grid = grid;
-    let (cvae, _) = Cvae::load(&input(context, request, "cvae")?, &grid)?;
-    let scale = crate::pretrain::trained_config(&pretrained)
-        .map_err(|e| Status::failed_precondition(format!("the pretrain model's manifest: {e}")))?
-        .ppo
-        .reward_scale;
+    let inputs = SharedInputs::load(
+        &input(context, request, "pretrain")?,
+        &input(context, request, "cvae")?,
+        None,
+    )?;
+    config.grid = inputs.grid();
     let dir = scratch()?;
     let (out, trainer) = (dir.path().to_owned(), Arc::clone(job));
-    let shared = config.clone();
     let (name, live) = (request.publish_as.clone(), live(context, request));
     let (metrics, verdict) = blocking(move || {
-        let (job, config) = (trainer, shared);
-        let setup = Setup {
-            grid,
-            assist: config.assist,
-            surrogate: pretrained.net().clone(),
-            cvae: Some(cvae),
-            z1: config.z1,
+        let job = trainer;
+        let on_update = |p: &crate::ppo::Progress, checkpoint: Option<&Checkpoint>| {
+            job.report(JobProgress {
+                checkpoint_r1: checkpoint.map(|c| c.mean_r1),
+                checkpoint_success: checkpoint.map(|c| c.success_rate),
+                checkpoint_r1_ratio: checkpoint.map(|c| c.r1_ratio),
+                ..progress_of(p)
+            });
+            !job.is_cancelled()
         };
-        let trained = train_shared(
-            &config,
-            &setup.surrogate,
-            scale,
-            setup.cvae.clone(),
-            replay.as_ref(),
-            |p, checkpoint| {
-                job.report(JobProgress {
-                    checkpoint_r1: checkpoint.map(|c| c.mean_r1),
-                    checkpoint_success: checkpoint.map(|c| c.success_rate),
-                    checkpoint_r1_ratio: checkpoint.map(|c| c.r1_ratio),
-                    ..progress_of(p)
-                });
-                !job.is_cancelled()
-            },
-        )?;
-        let m = BTreeMap::from([
-            ("spr".to_owned(), trained.progress.spr),
-            ("steps".to_owned(), trained.progress.steps as f64),
-            (
-                "mean_return".to_owned(),
-                f64::from(trained.progress.mean_return),
-            ),
-        ]);
-        save_policy(
-            &out,
-            &trained.net,
-            Features::assist(grid),
-            serde_json::to_value(&config)?,
-            m.clone(),
-        )?;
+        let trained = pipeline::shared(&config, &inputs, replay.as_ref(), on_update)?;
+        let metrics = pipeline::save_shared(&config, &trained, &out, Metrics::new())?;
         let verdict = gate::shared(
             &name,
-            &setup,
+            &inputs.setup(&config),
             &config.humans,
             &trained.net,
             config.seed,
             live.as_ref(),
         );
-        Ok((m, verdict))
+        Ok((metrics, verdict))
     })
     .await?;
     finish(context, request, job, dir.path(), metrics, &verdict)

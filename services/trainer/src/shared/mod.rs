@@ -19,7 +19,7 @@ use tandem_env::{AssistConfig, GridConfig};
 use tandem_models::{ActorCritic, ActorCriticSpec, Cvae};
 
 use crate::humans::{HumanPool, HumanSource, PoolError};
-use crate::ppo::{LrSchedule, Ppo, PpoConfig, Progress, VecEnvironment};
+use crate::ppo::{DiscountBy, LrSchedule, Ppo, PpoConfig, Progress, VecEnvironment};
 
 pub use checkpoints::{Checkpoint, Checkpoints};
 pub use env::AssistVecEnv;
@@ -108,6 +108,22 @@ impl Default for SharedConfig {
     }
 }
 
+/// Why a Stage III configuration cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum SharedConfigError {
+    /// The assist settings are out of range.
+    #[error("assist: {0}")]
+    Assist(tandem_env::ConfigError),
+    /// No training human.
+    #[error("shared training needs at least one human")]
+    NoHumans,
+    /// Discounting by machine time (a Stage I setting).
+    #[error(
+        "ppo.discount_by: machine time is a Stage I (pretrain) setting; Stage III discounts per step"
+    )]
+    MachineTime,
+}
+
 impl SharedConfig {
     /// The same run with planner guidance ([`guide`]): the guidance term at
     /// [`guide::GUIDE_COEF`] and Adam at [`guide::GUIDED_LEARNING_RATE`]
@@ -127,6 +143,22 @@ impl SharedConfig {
         if !self.humans.iter().any(|h| h.needs_replay()) {
             self.humans = vec![HumanSource::Replay];
         }
+    }
+
+    /// Checks what Stage III needs beyond each part's own rules: a valid
+    /// assist, at least one human, and a per-step discount.
+    ///
+    /// # Errors
+    /// [`SharedConfigError`] naming what is wrong.
+    pub fn check(&self) -> Result<(), SharedConfigError> {
+        self.assist.validate().map_err(SharedConfigError::Assist)?;
+        if self.humans.is_empty() {
+            return Err(SharedConfigError::NoHumans);
+        }
+        if self.ppo.discount_by != DiscountBy::Step {
+            return Err(SharedConfigError::MachineTime);
+        }
+        Ok(())
     }
 
     /// The PPO configuration the learner runs with (reward scale per unit of
