@@ -23,6 +23,8 @@ mod assets;
 pub mod claims;
 pub mod crane;
 mod error;
+#[cfg(test)]
+mod fake;
 mod gateway;
 pub mod guard;
 mod https;

@@ -16,7 +16,7 @@ use crate::Gateway;
 use crate::claims::Claim;
 use crate::protocol::{ClientMessage, ErrorCode, ProtocolError, Role, ServerMessage, Timing};
 use crate::study::participant::presence;
-use crate::view::{AssistView, StepView, TrialView};
+use crate::view::{AssistView, Board, StepView, TrialView};
 
 use super::orchestrator::{from_frame, from_status, load, wire_action};
 use super::socket::{Exit, Received, Socket, receive, send};
@@ -55,6 +55,140 @@ impl Turn {
     }
 }
 
+/// A joined operator's side of the trial between messages: the board, the
+/// step waiting for an action, the held arrow and the real-time ticks.
+struct Player {
+    board: Board,
+    turn: Turn,
+    /// The arrow held (real time), sent at each tick.
+    held: Option<i8>,
+    /// A real-time trial's tick.
+    tick: Option<Duration>,
+    next_tick: Option<Instant>,
+    last_tick: Instant,
+    /// Whether the operator may change the assist settings.
+    adjustable: bool,
+    /// The human timeout the page counts down, if any.
+    timeout_ms: Option<u64>,
+    /// Where the operator's frames go.
+    requests: mpsc::Sender<v1::JoinTrialRequest>,
+}
+
+/// What a frame of the orchestrator's asks of the session.
+enum Next {
+    /// Go on (with this message for the page, if any).
+    Reply(Option<ServerMessage>),
+    /// The trial ended.
+    Ended(Box<v1::Trial>),
+    /// The stream ended or broke, or the operator's frames cannot be sent.
+    Gone,
+}
+
+impl Player {
+    /// The player of the trial shown as `view`, on `board`, timed by
+    /// `timing`; its frames go to `requests`.
+    fn new(
+        board: Board,
+        view: &TrialView,
+        timing: Timing,
+        requests: mpsc::Sender<v1::JoinTrialRequest>,
+    ) -> Self {
+        Self {
+            adjustable: view.assist.adjustable,
+            timeout_ms: (view.human_timeout_ms > 0).then_some(view.human_timeout_ms),
+            tick: match timing {
+                Timing::Realtime { tick_ms } => Some(Duration::from_millis(tick_ms)),
+                Timing::Lockstep => None,
+            },
+            board,
+            turn: Turn::default(),
+            held: None,
+            next_tick: None,
+            last_tick: Instant::now(),
+            requests,
+        }
+    }
+
+    /// A tick of a real-time trial: the waiting step gets the held arrow
+    /// (or no action).
+    async fn on_tick(&mut self) -> Next {
+        self.next_tick = None;
+        self.last_tick = Instant::now();
+        let Some(step) = self.turn.waiting else {
+            return Next::Reply(None);
+        };
+        let _ = self.turn.act(step);
+        // `hold` was validated when it came in.
+        let action = self
+            .held
+            .and_then(|a| wire_action(a).ok())
+            .unwrap_or(v1::Action::Unspecified);
+        let frame = v1::JoinTrialRequest {
+            kind: Some(v1::join_trial_request::Kind::Action(v1::HumanActionFrame {
+                step,
+                action: action as i32,
+            })),
+        };
+        if self.requests.send(frame).await.is_err() {
+            return Next::Gone;
+        }
+        Next::Reply(None)
+    }
+
+    /// A frame of the trial's `JoinTrial` stream, as the page sees it.
+    fn on_frame(&mut self, kind: Frame) -> Next {
+        Next::Reply(Some(match kind {
+            Frame::Observation(o) => {
+                self.turn.waiting = Some(o.step);
+                if let Some(period) = self.tick {
+                    self.next_tick = Some((self.last_tick + period).max(Instant::now()));
+                }
+                ServerMessage::Observation {
+                    step: o.step,
+                    frame: self.board.observe(&o),
+                    agent_action: crate::view::index_of(o.agent_action),
+                    agent_responses: o
+                        .agent_responses
+                        .iter()
+                        .map(|&a| crate::view::index_of(a))
+                        .collect(),
+                    z1: o.z1,
+                    timeout_ms: self.timeout_ms,
+                }
+            }
+            Frame::Step(s) => {
+                // A step the human timeout took has no action of ours.
+                self.turn.waiting = None;
+                ServerMessage::Step(Box::new(StepView::new(&s, &mut self.board)))
+            }
+            Frame::Assist(a) => ServerMessage::Assist(AssistView::new(&a, self.adjustable)),
+            Frame::Error(e) => from_frame(&e).into(),
+            Frame::Ended(t) => return Next::Ended(Box::new(t)),
+        }))
+    }
+
+    /// A message of the operator's.
+    async fn on_message(&mut self, message: ClientMessage) -> Option<ServerMessage> {
+        let realtime = self.tick.is_some();
+        operator_message(
+            message,
+            realtime,
+            &mut self.turn,
+            &mut self.held,
+            &self.requests,
+        )
+        .await
+    }
+
+    /// Until the next tick (for ever when none is due).
+    async fn until_tick(next_tick: Option<Instant>) {
+        match next_tick {
+            Some(t) => tokio::time::sleep_until(t).await,
+            None => std::future::pending().await,
+        }
+    }
+}
+
 pub(super) async fn play(
     gw: &Gateway,
     socket: &mut impl Socket,
@@ -63,13 +197,11 @@ pub(super) async fn play(
     stop: &CancellationToken,
 ) -> Result<Exit, ProtocolError> {
     let mut orchestrator = gw.orchestrator();
-    let (trial, mut board) = load(&mut orchestrator, trial_id).await?;
+    let (trial, board) = load(&mut orchestrator, trial_id).await?;
     let view = TrialView::new(&trial);
     // Who plays, as the pages name them: a study participant by their
     // alias, never their code (it is their link's credential).
     let who = view.operator.clone();
-    let adjustable = view.assist.adjustable;
-    let timeout_ms = (view.human_timeout_ms > 0).then_some(view.human_timeout_ms);
     let join = v1::JoinTrialRequest {
         kind: Some(v1::join_trial_request::Kind::Join(v1::Join {
             trial_id: trial_id.to_owned(),
@@ -86,127 +218,74 @@ pub(super) async fn play(
         Ok(Exit::Closed)
     };
     let (mut frames, requests) = join_when_free(&mut orchestrator, join).await?;
+    let mut player = Player::new(board, &view, claim.timing, requests);
     let welcome = ServerMessage::Welcome {
         role: Role::Operator,
         trial: Box::new(view),
-        frame: board.frame(),
+        frame: player.board.frame(),
         timing: Some(claim.timing),
-        crane: board.crane(),
+        crane: player.board.crane(),
     };
     if !send(socket, &welcome).await {
         return gone().await;
     }
     tracing::info!(trial = %trial_id, operator = %who, "operator joined");
     tokio::spawn(presence(gw, &trial, true));
-    let tick = match claim.timing {
-        Timing::Realtime { tick_ms } => Some(Duration::from_millis(tick_ms)),
-        Timing::Lockstep => None,
-    };
-    let mut turn = Turn::default();
-    let mut held: Option<i8> = None;
-    let mut next_tick: Option<Instant> = None;
-    let mut last_tick = Instant::now();
     loop {
-        let timer = async {
-            match next_tick {
-                Some(t) => tokio::time::sleep_until(t).await,
-                None => std::future::pending().await,
-            }
-        };
-        let reply: Option<ServerMessage> = tokio::select! {
+        let next = tokio::select! {
             () = stop.cancelled() => return Ok(Exit::Closed),
             _ = &mut replaced => {
-                let gone = ProtocolError::new(
-                    ErrorCode::Replaced,
-                    "this trial was opened on another page, which plays it now",
-                );
-                send(socket, &gone.into()).await;
                 tracing::info!(trial = %trial_id, "operator session taken over");
-                return Ok(Exit::Done);
+                let why = "this trial was opened on another page, which plays it now";
+                return farewell(socket, ErrorCode::Replaced, why).await;
             }
-            () = timer => {
-                next_tick = None;
-                last_tick = Instant::now();
-                match turn.waiting {
-                    Some(step) => {
-                        let _ = turn.act(step);
-                        // `hold` was validated when it came in.
-                        let action = held
-                            .and_then(|a| wire_action(a).ok())
-                            .unwrap_or(v1::Action::Unspecified);
-                        let frame = v1::JoinTrialRequest {
-                            kind: Some(v1::join_trial_request::Kind::Action(v1::HumanActionFrame {
-                                step,
-                                action: action as i32,
-                            })),
-                        };
-                        if requests.send(frame).await.is_err() {
-                            return Ok(Exit::Done);
-                        }
-                        None
-                    }
-                    None => None,
-                }
-            }
+            () = Player::until_tick(player.next_tick) => player.on_tick().await,
             frame = frames.message() => match frame {
-                Ok(Some(v1::JoinTrialResponse { kind: Some(kind) })) => match kind {
-                    Frame::Observation(o) => {
-                        turn.waiting = Some(o.step);
-                        if let Some(period) = tick {
-                            next_tick = Some((last_tick + period).max(Instant::now()));
-                        }
-                        Some(ServerMessage::Observation {
-                            step: o.step,
-                            frame: board.observe(&o),
-                            agent_action: crate::view::index_of(o.agent_action),
-                            agent_responses: o
-                                .agent_responses
-                                .iter()
-                                .map(|&a| crate::view::index_of(a))
-                                .collect(),
-                            z1: o.z1,
-                            timeout_ms,
-                        })
-                    }
-                    Frame::Step(s) => {
-                        // A step the human timeout took has no action of ours.
-                        turn.waiting = None;
-                        Some(ServerMessage::Step(Box::new(StepView::new(&s, &mut board))))
-                    }
-                    Frame::Assist(a) => Some(ServerMessage::Assist(AssistView::new(&a, adjustable))),
-                    Frame::Error(e) => Some(from_frame(&e).into()),
-                    Frame::Ended(t) => {
-                        gw.claims().forget(&t.id);
-                        gw.forget_operator(&t.id);
-                        let ended = ServerMessage::Ended { trial: Box::new(TrialView::new(&t)) };
-                        send(socket, &ended).await;
-                        tracing::info!(trial = %trial_id, "operator's trial ended");
-                        return Ok(Exit::Done);
-                    }
-                },
-                Ok(Some(_)) => None,
+                Ok(Some(v1::JoinTrialResponse { kind: Some(kind) })) => player.on_frame(kind),
+                Ok(Some(_)) => Next::Reply(None),
                 Ok(None) | Err(_) => {
-                    let gone = ProtocolError::new(
-                        ErrorCode::Unavailable,
-                        "the orchestrator ended the trial's stream",
-                    );
-                    send(socket, &gone.into()).await;
-                    return Ok(Exit::Done);
+                    let why = "the orchestrator ended the trial's stream";
+                    return farewell(socket, ErrorCode::Unavailable, why).await;
                 }
             },
-            received = receive(socket) => match received {
+            received = receive(socket) => Next::Reply(match received {
                 Received::Gone => return gone().await,
                 Received::Nothing => None,
                 Received::Refused(e) => Some(e.into()),
-                Received::Message(m) => operator_message(m, tick.is_some(), &mut turn, &mut held, &requests).await,
-            },
+                Received::Message(m) => player.on_message(m).await,
+            }),
         };
-        if let Some(reply) = reply
-            && !send(socket, &reply).await
-        {
-            return gone().await;
+        match next {
+            Next::Reply(Some(reply)) if !send(socket, &reply).await => return gone().await,
+            Next::Reply(_) => {}
+            Next::Ended(t) => {
+                ended(gw, socket, &t).await;
+                return Ok(Exit::Done);
+            }
+            Next::Gone => return Ok(Exit::Done),
         }
     }
+}
+
+/// Tells the page why its session ends here.
+async fn farewell(
+    socket: &mut impl Socket,
+    code: ErrorCode,
+    why: &str,
+) -> Result<Exit, ProtocolError> {
+    send(socket, &ProtocolError::new(code, why).into()).await;
+    Ok(Exit::Done)
+}
+
+/// Trial `t` ended: its claims are forgotten, and the page told.
+async fn ended(gw: &Gateway, socket: &mut impl Socket, t: &v1::Trial) {
+    gw.claims().forget(&t.id);
+    gw.forget_operator(&t.id);
+    let ended = ServerMessage::Ended {
+        trial: Box::new(TrialView::new(t)),
+    };
+    send(socket, &ended).await;
+    tracing::info!(trial = %t.id, "operator's trial ended");
 }
 
 /// How long a taking-over session waits for the old one's `JoinTrial`
