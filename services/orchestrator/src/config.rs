@@ -120,6 +120,100 @@ const MAX_HUMAN_TIMEOUT: Duration = Duration::from_secs(3600);
 /// Largest accepted `time_scale` (a hundred times slower than the machine).
 const MAX_TIME_SCALE: f64 = 100.0;
 
+/// The layout a spec names (its trees per cell), checked against `grid`.
+fn layout_from_wire(
+    grid: &GridConfig,
+    layout: Option<&v1::Layout>,
+) -> Result<Option<Vec<u8>>, SpecError> {
+    Ok(match layout {
+        Some(l) => {
+            let trees = l
+                .trees
+                .iter()
+                .map(|&t| {
+                    u8::try_from(t).map_err(|_| SpecError::Layout(format!("{t} trees in one cell")))
+                })
+                .collect::<Result<Vec<u8>, SpecError>>()?;
+            Layout::from_flat(grid, trees.clone()).map_err(|e| SpecError::Layout(e.to_string()))?;
+            Some(trees)
+        }
+        None => None,
+    })
+}
+
+/// Where a spec's `a_H` comes from.
+fn human_from_wire(spec: &v1::TrialSpec) -> Result<HumanConfig, SpecError> {
+    Ok(match spec.human.as_ref().and_then(|h| h.kind.as_ref()) {
+        None => HumanConfig::None,
+        Some(v1::human_spec::Kind::Client(c)) => HumanConfig::Client {
+            name: limits::name("human.client.name", &c.name)?.to_owned(),
+        },
+        Some(v1::human_spec::Kind::Preset(p)) => {
+            HumanConfig::Preset(preset_from_wire(*p).ok_or(SpecError::Preset(*p))?)
+        }
+        Some(v1::human_spec::Kind::Replay(r)) => {
+            if r.trial_ids.is_empty() {
+                return Err(SpecError::NoReplayTrials);
+            }
+            limits::ids("human.replay", &r.trial_ids)?;
+            HumanConfig::Replay {
+                trial_ids: r.trial_ids.clone(),
+            }
+        }
+    })
+}
+
+/// Where a spec's `a_A` comes from.
+fn agent_from_wire(spec: &v1::TrialSpec) -> Result<AgentConfig, SpecError> {
+    Ok(match spec.agent.as_ref().and_then(|a| a.kind.as_ref()) {
+        None => AgentConfig::None,
+        Some(v1::agent_spec::Kind::Planner(true)) => AgentConfig::Planner,
+        Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
+        Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
+            version: if v.is_empty() {
+                tandem_proto::trial::LATEST.to_owned()
+            } else {
+                limits::name("agent.model_version", v)?.to_owned()
+            },
+            rule: rule_from_wire(spec.agent.as_ref().map_or(0, |a| a.rule))
+                .map_err(SpecError::Rule)?,
+        },
+    })
+}
+
+/// A spec's human timeout: none (zero), or at most [`MAX_HUMAN_TIMEOUT`].
+fn timeout_from_wire(timeout: Option<&prost_types::Duration>) -> Result<Duration, SpecError> {
+    let timeout = match timeout {
+        None => Duration::ZERO,
+        Some(d) if d.seconds < 0 || d.nanos < 0 => {
+            return Err(SpecError::NegativeTimeout);
+        }
+        Some(d) => Duration::new(d.seconds as u64, d.nanos as u32),
+    };
+    if timeout > MAX_HUMAN_TIMEOUT {
+        return Err(SpecError::LongTimeout {
+            asked: timeout,
+            max: MAX_HUMAN_TIMEOUT,
+        });
+    }
+    Ok(timeout)
+}
+
+/// A spec's machine (the default one when it names none), checked to make
+/// a site of `grid`.
+fn machine_from_wire(
+    grid: &GridConfig,
+    machine: Option<&prost_types::Struct>,
+) -> Result<MachineConfig, SpecError> {
+    let machine = match machine {
+        None => MachineConfig::default(),
+        Some(m) => serde_json::from_value(struct_to_json(m))
+            .map_err(|e| SpecError::Machine(e.to_string()))?,
+    };
+    Site::new(grid, machine).map_err(|e| SpecError::Machine(e.to_string()))?;
+    Ok(machine)
+}
+
 impl TrialConfig {
     /// Validates a wire specification; `seed` is used when it names none.
     ///
@@ -127,54 +221,9 @@ impl TrialConfig {
     /// A [`SpecError`] saying what is wrong.
     pub fn from_proto(spec: &v1::TrialSpec, fresh_seed: u64) -> Result<Self, SpecError> {
         let grid = grid_from_wire(spec.grid.as_ref())?;
-        let layout = match &spec.layout {
-            Some(l) => {
-                let trees = l
-                    .trees
-                    .iter()
-                    .map(|&t| {
-                        u8::try_from(t)
-                            .map_err(|_| SpecError::Layout(format!("{t} trees in one cell")))
-                    })
-                    .collect::<Result<Vec<u8>, SpecError>>()?;
-                Layout::from_flat(&grid, trees.clone())
-                    .map_err(|e| SpecError::Layout(e.to_string()))?;
-                Some(trees)
-            }
-            None => None,
-        };
-        let human = match spec.human.as_ref().and_then(|h| h.kind.as_ref()) {
-            None => HumanConfig::None,
-            Some(v1::human_spec::Kind::Client(c)) => HumanConfig::Client {
-                name: limits::name("human.client.name", &c.name)?.to_owned(),
-            },
-            Some(v1::human_spec::Kind::Preset(p)) => {
-                HumanConfig::Preset(preset_from_wire(*p).ok_or(SpecError::Preset(*p))?)
-            }
-            Some(v1::human_spec::Kind::Replay(r)) => {
-                if r.trial_ids.is_empty() {
-                    return Err(SpecError::NoReplayTrials);
-                }
-                limits::ids("human.replay", &r.trial_ids)?;
-                HumanConfig::Replay {
-                    trial_ids: r.trial_ids.clone(),
-                }
-            }
-        };
-        let agent = match spec.agent.as_ref().and_then(|a| a.kind.as_ref()) {
-            None => AgentConfig::None,
-            Some(v1::agent_spec::Kind::Planner(true)) => AgentConfig::Planner,
-            Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
-            Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
-                version: if v.is_empty() {
-                    tandem_proto::trial::LATEST.to_owned()
-                } else {
-                    limits::name("agent.model_version", v)?.to_owned()
-                },
-                rule: rule_from_wire(spec.agent.as_ref().map_or(0, |a| a.rule))
-                    .map_err(SpecError::Rule)?,
-            },
-        };
+        let layout = layout_from_wire(&grid, spec.layout.as_ref())?;
+        let human = human_from_wire(spec)?;
+        let agent = agent_from_wire(spec)?;
         if human == HumanConfig::None && agent == AgentConfig::None {
             return Err(SpecError::NoActor);
         }
@@ -182,25 +231,8 @@ impl TrialConfig {
             None => AssistConfig::default(),
             Some(a) => assist_from_proto(a)?,
         };
-        let timeout = match &spec.human_timeout {
-            None => Duration::ZERO,
-            Some(d) if d.seconds < 0 || d.nanos < 0 => {
-                return Err(SpecError::NegativeTimeout);
-            }
-            Some(d) => Duration::new(d.seconds as u64, d.nanos as u32),
-        };
-        if timeout > MAX_HUMAN_TIMEOUT {
-            return Err(SpecError::LongTimeout {
-                asked: timeout,
-                max: MAX_HUMAN_TIMEOUT,
-            });
-        }
-        let machine = match &spec.machine {
-            None => MachineConfig::default(),
-            Some(m) => serde_json::from_value(struct_to_json(m))
-                .map_err(|e| SpecError::Machine(e.to_string()))?,
-        };
-        Site::new(&grid, machine).map_err(|e| SpecError::Machine(e.to_string()))?;
+        let timeout = timeout_from_wire(spec.human_timeout.as_ref())?;
+        let machine = machine_from_wire(&grid, spec.machine.as_ref())?;
         if !(0.0..=MAX_TIME_SCALE).contains(&spec.time_scale) {
             return Err(SpecError::TimeScale {
                 asked: spec.time_scale,

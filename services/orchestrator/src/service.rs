@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use tandem_datastore::{DatastoreError, StepRow, TrialRow, step_to_wire};
+use tandem_datastore::{Datastore, DatastoreError, StepRow, TrialRow, step_to_wire};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::orchestrator_server::{Orchestrator, OrchestratorServer};
 use tandem_proto::v1::{
@@ -23,7 +23,8 @@ use tonic::{Request, Response, Status, Streaming};
 use crate::HumanConfig;
 use crate::limits;
 use crate::replicas::{Credentials, Replicas, credentials, forward};
-use crate::trial::{ClientEvent, JoinRefused};
+use crate::status::join_refused;
+use crate::trial::{ClientEvent, TrialHandle};
 use crate::trials::Trials;
 
 /// Frames buffered per watcher or client.
@@ -61,7 +62,7 @@ impl OrchestratorService {
         forwarded: bool,
     ) -> Result<Option<OrchestratorClient<Channel>>, Status> {
         match &self.replicas {
-            Some(replicas) if !forwarded => replicas.owner_of(id).await,
+            Some(replicas) if !forwarded => Ok(replicas.owner_of(id).await?),
             _ => Ok(None),
         }
     }
@@ -142,6 +143,75 @@ fn step_event(step: v1::Step) -> Result<TrialEvent, Status> {
     Ok(TrialEvent {
         kind: Some(trial_event::Kind::Step(step)),
     })
+}
+
+/// Sends a watcher of running trial `handle` each step, how many are
+/// durable, and the end, as they come; once the trial's steps leave memory
+/// (it ended), the rest from `store`.
+async fn watch_live(
+    handle: Arc<TrialHandle>,
+    store: Option<Datastore>,
+    tx: mpsc::Sender<Result<TrialEvent, Status>>,
+) {
+    let mut changed = handle.subscribe();
+    let mut durable = handle.durable();
+    let (mut next, mut told) = (0, 0);
+    loop {
+        changed.borrow_and_update();
+        let Some((steps, ended)) = handle.steps_since(next) else {
+            // The steps left memory for the datastore (the
+            // trial ended): the rest from there.
+            if let Some(store) = store {
+                let rest = store.steps(&handle.id, next as u32).await;
+                send_stored(&tx, next as u32, rest, handle.to_proto()).await;
+            }
+            return;
+        };
+        next += steps.len();
+        for step in steps {
+            if tx.send(step_event(step)).await.is_err() {
+                return;
+            }
+        }
+        // Never more than the watcher has been sent.
+        let committed = durable
+            .as_mut()
+            .map_or(0, |d| (*d.borrow_and_update()).min(next as u32));
+        if committed > told {
+            told = committed;
+            let event = TrialEvent {
+                kind: Some(trial_event::Kind::Durable(v1::DurableSteps {
+                    steps: committed,
+                })),
+            };
+            if tx.send(Ok(event)).await.is_err() {
+                return;
+            }
+        }
+        if ended {
+            let end = TrialEvent {
+                kind: Some(trial_event::Kind::Ended(handle.to_proto())),
+            };
+            let _ = tx.send(Ok(end)).await;
+            return;
+        }
+        let more = async {
+            match durable.as_mut() {
+                Some(d) => d.changed().await.is_ok(),
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            step = changed.changed() => if step.is_err() {
+                return;
+            },
+            // The count stays readable once the writer
+            // stops tracking the trial (at its end).
+            tracked = more => if !tracked {
+                durable = None;
+            },
+        }
+    }
 }
 
 /// Sends a watcher the datastore's `steps` of an ended trial (those from
@@ -281,67 +351,7 @@ impl Orchestrator for OrchestratorService {
         let store = self.trials.datastore().cloned();
         match self.trials.get(&id) {
             Some(handle) => {
-                let mut changed = handle.subscribe();
-                let mut durable = handle.durable();
-                tokio::spawn(async move {
-                    let (mut next, mut told) = (0, 0);
-                    loop {
-                        changed.borrow_and_update();
-                        let Some((steps, ended)) = handle.steps_since(next) else {
-                            // The steps left memory for the datastore (the
-                            // trial ended): the rest from there.
-                            if let Some(store) = store {
-                                let rest = store.steps(&handle.id, next as u32).await;
-                                send_stored(&tx, next as u32, rest, handle.to_proto()).await;
-                            }
-                            return;
-                        };
-                        next += steps.len();
-                        for step in steps {
-                            if tx.send(step_event(step)).await.is_err() {
-                                return;
-                            }
-                        }
-                        // Never more than the watcher has been sent.
-                        let committed = durable
-                            .as_mut()
-                            .map_or(0, |d| (*d.borrow_and_update()).min(next as u32));
-                        if committed > told {
-                            told = committed;
-                            let event = TrialEvent {
-                                kind: Some(trial_event::Kind::Durable(v1::DurableSteps {
-                                    steps: committed,
-                                })),
-                            };
-                            if tx.send(Ok(event)).await.is_err() {
-                                return;
-                            }
-                        }
-                        if ended {
-                            let end = TrialEvent {
-                                kind: Some(trial_event::Kind::Ended(handle.to_proto())),
-                            };
-                            let _ = tx.send(Ok(end)).await;
-                            return;
-                        }
-                        let more = async {
-                            match durable.as_mut() {
-                                Some(d) => d.changed().await.is_ok(),
-                                None => std::future::pending().await,
-                            }
-                        };
-                        tokio::select! {
-                            step = changed.changed() => if step.is_err() {
-                                return;
-                            },
-                            // The count stays readable once the writer
-                            // stops tracking the trial (at its end).
-                            tracked = more => if !tracked {
-                                durable = None;
-                            },
-                        }
-                    }
-                });
+                tokio::spawn(watch_live(handle, store, tx));
             }
             None => {
                 let (trial, _) = self.recorded(&id).await?;
@@ -426,19 +436,9 @@ impl Orchestrator for OrchestratorService {
             may_join(caller.as_ref(), name)?;
         }
         let session = self.trials.session();
-        let events = handle.claim(session).map_err(|refused| match refused {
-            JoinRefused::NotAClientTrial => Status::failed_precondition(format!(
-                "trial {} has no client human to join as",
-                handle.id
-            )),
-            JoinRefused::Occupied => Status::already_exists(format!(
-                "another client holds the human slot of trial {}",
-                handle.id
-            )),
-            JoinRefused::Ended => {
-                Status::failed_precondition(format!("trial {} has ended", handle.id))
-            }
-        })?;
+        let events = handle
+            .claim(session)
+            .map_err(|refused| join_refused(refused, &handle.id))?;
         let (frames, rx) = mpsc::channel(STREAM_BUFFER);
         let errors = frames.clone();
         if events
@@ -457,39 +457,51 @@ impl Orchestrator for OrchestratorService {
             )));
         }
         tracing::info!(trial = %handle.id, session, "client joined");
-        tokio::spawn(async move {
-            while let Some(frame) = incoming.next().await {
-                let event = match frame {
-                    Ok(JoinTrialRequest {
-                        kind: Some(join_trial_request::Kind::Action(frame)),
-                    }) => ClientEvent::Action { session, frame },
-                    Ok(JoinTrialRequest {
-                        kind: Some(join_trial_request::Kind::Assist(settings)),
-                    }) => ClientEvent::Assist { session, settings },
-                    // A second join or an empty frame: an error frame, and
-                    // the stream stays open.
-                    Ok(_) => {
-                        let error = v1::ErrorFrame {
-                            code: tonic::Code::InvalidArgument as i32,
-                            message: "after `join`, only `action` and `assist` frames are accepted"
-                                .to_owned(),
-                        };
-                        let frame = JoinTrialResponse {
-                            kind: Some(v1::join_trial_response::Kind::Error(error)),
-                        };
-                        let _ = errors.try_send(Ok(frame));
-                        continue;
-                    }
-                    Err(_) => break,
-                };
-                if events.send(event).await.is_err() {
-                    break;
-                }
-            }
-            handle.release(session);
-            let _ = events.send(ClientEvent::Left { session }).await;
-            tracing::info!(trial = %handle.id, session, "client left");
-        });
+        tokio::spawn(relay(incoming, events, errors, handle, session));
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
     }
+}
+
+/// Passes a joined client's frames on to its trial (`session` of `handle`)
+/// until its stream ends, then frees the human slot. A frame that is
+/// neither an action nor an assist change gets an error frame on `errors`,
+/// and the stream stays open.
+async fn relay(
+    mut incoming: Streaming<JoinTrialRequest>,
+    events: mpsc::Sender<ClientEvent>,
+    errors: mpsc::Sender<Result<JoinTrialResponse, Status>>,
+    handle: Arc<TrialHandle>,
+    session: u64,
+) {
+    while let Some(frame) = incoming.next().await {
+        let event = match frame {
+            Ok(JoinTrialRequest {
+                kind: Some(join_trial_request::Kind::Action(frame)),
+            }) => ClientEvent::Action { session, frame },
+            Ok(JoinTrialRequest {
+                kind: Some(join_trial_request::Kind::Assist(settings)),
+            }) => ClientEvent::Assist { session, settings },
+            // A second join or an empty frame: an error frame, and
+            // the stream stays open.
+            Ok(_) => {
+                let error = v1::ErrorFrame {
+                    code: tonic::Code::InvalidArgument as i32,
+                    message: "after `join`, only `action` and `assist` frames are accepted"
+                        .to_owned(),
+                };
+                let frame = JoinTrialResponse {
+                    kind: Some(v1::join_trial_response::Kind::Error(error)),
+                };
+                let _ = errors.try_send(Ok(frame));
+                continue;
+            }
+            Err(_) => break,
+        };
+        if events.send(event).await.is_err() {
+            break;
+        }
+    }
+    handle.release(session);
+    let _ = events.send(ClientEvent::Left { session }).await;
+    tracing::info!(trial = %handle.id, session, "client left");
 }

@@ -170,6 +170,21 @@ impl Windows {
         self.trial.is_empty()
     }
 
+    /// Adds `window`, whose encoder input is `row` and first `padding`
+    /// steps padding, of trial number `trial`.
+    fn push(&mut self, row: &[f32], window: &[WindowStep], padding: usize, trial: usize) {
+        self.inputs.extend_from_slice(row);
+        for s in window {
+            self.states.extend_from_slice(&s.features);
+        }
+        for s in window {
+            self.targets.push(s.error.index() as i64);
+            self.targets.push(action_class(s.human) as i64);
+        }
+        self.padding.push(padding);
+        self.trial.push(trial);
+    }
+
     /// The error class of step `step` (0 = oldest) of window `i`.
     pub fn error(&self, i: usize, step: usize) -> ErrorClass {
         let class = self.targets[i * 2 * self.history + 2 * step] as usize;
@@ -242,6 +257,30 @@ pub enum CvaeError {
     Torch(#[from] tch::TchError),
 }
 
+/// The human's action of record `r` (number `index`), once the record is
+/// checked to fit `grid`.
+fn checked_human(
+    grid: &GridConfig,
+    index: usize,
+    r: &StepRecord,
+) -> Result<HumanAction, CvaeError> {
+    let bad = |message: String| CvaeError::BadRecord {
+        index,
+        trial: r.trial.clone(),
+        message,
+    };
+    if r.s3.len() != grid.cells()
+        || r.pos[0] >= grid.n_c
+        || r.pos[1] >= grid.n_r
+        || r.payload > grid.p_max
+    {
+        return Err(bad(
+            "the state does not fit the grid configuration".to_owned()
+        ));
+    }
+    human_action_from_index(i64::from(r.a_h)).map_err(|e| bad(e.to_string()))
+}
+
 /// Builds the windows of `history` steps, labelling errors with the
 /// surrogate's greedy action.
 ///
@@ -282,22 +321,7 @@ pub fn build_windows(
     };
     let mut row = vec![0.0; spec.encoder_inputs()];
     for (index, r) in records.iter().enumerate() {
-        let bad = |message: String| CvaeError::BadRecord {
-            index,
-            trial: r.trial.clone(),
-            message,
-        };
-        if r.s3.len() != grid.cells()
-            || r.pos[0] >= grid.n_c
-            || r.pos[1] >= grid.n_r
-            || r.payload > grid.p_max
-        {
-            return Err(bad(
-                "the state does not fit the grid configuration".to_owned()
-            ));
-        }
-        let human: HumanAction =
-            human_action_from_index(i64::from(r.a_h)).map_err(|e| bad(e.to_string()))?;
+        let human = checked_human(grid, index, r)?;
         let mut features = vec![0.0; f];
         r.observation().write_features(grid, &mut features);
         let surrogate_action = surrogate.greedy(&features);
@@ -313,17 +337,8 @@ pub fn build_windows(
             .window()
             .unwrap_or_else(|| unreachable!("a step was just pushed"));
         cvae.write_window(&window, &mut row);
-        out.inputs.extend_from_slice(&row);
-        for s in &window {
-            out.states.extend_from_slice(&s.features);
-        }
-        for s in &window {
-            out.targets.push(s.error.index() as i64);
-            out.targets.push(action_class(s.human) as i64);
-        }
-        out.padding.push(trial_history.padding());
-        by_trial[t].push(out.trial.len());
-        out.trial.push(t);
+        by_trial[t].push(out.len());
+        out.push(&row, &window, trial_history.padding(), t);
     }
     out.next = vec![None; out.trial.len()];
     for indices in &by_trial {
@@ -504,6 +519,76 @@ fn device(name: &str) -> Result<Device, CvaeError> {
     }
 }
 
+/// Which of `n_trials` trials train (`true`): a shuffled `fraction` of
+/// them, at least one each way.
+fn split_trials(n_trials: usize, fraction: f64, rng: &mut ChaCha8Rng) -> Vec<bool> {
+    let mut order: Vec<usize> = (0..n_trials).collect();
+    order.shuffle(rng);
+    let n_train = ((n_trials as f64 * fraction).round() as usize).clamp(1, n_trials - 1);
+    let mut train = vec![false; n_trials];
+    for &t in &order[..n_train] {
+        train[t] = true;
+    }
+    train
+}
+
+/// The training pairs of a set of windows: the window z1 is encoded from,
+/// and the window whose states and classes the decoder is given and asked
+/// for (the same one, or the trial's next under [`Objective::Predict`]).
+struct Pairs<'a> {
+    windows: &'a Windows,
+    objective: Objective,
+    device: Device,
+    /// Encoder inputs, decoder states and targets per window.
+    widths: (usize, usize, usize),
+}
+
+impl Pairs<'_> {
+    /// The window decoded for window `i`, if it has one.
+    fn target(&self, i: usize) -> Option<usize> {
+        match self.objective {
+            Objective::Reconstruct => Some(i),
+            Objective::Predict => self.windows.next[i],
+        }
+    }
+
+    /// Windows `idx` as tensors: the encoder's inputs, and their decoded
+    /// windows' states and classes.
+    fn tensors(&self, idx: &[usize]) -> (Tensor, Tensor, Tensor) {
+        let decoded: Vec<usize> = idx.iter().filter_map(|&i| self.target(i)).collect();
+        let (xw, sw, yw) = self.widths;
+        (
+            gather(&self.windows.inputs, xw, idx, self.device),
+            gather(&self.windows.states, sw, &decoded, self.device),
+            gather(&self.windows.targets, yw, &decoded, self.device),
+        )
+    }
+}
+
+/// One epoch over the windows `order`, in minibatches, inputs noised; the
+/// mean training loss.
+fn train_epoch(
+    net: &TchCvae,
+    opt: &mut nn::Optimizer,
+    spec: &CvaeSpec,
+    pairs: &Pairs<'_>,
+    order: &[usize],
+    config: &CvaeConfig,
+) -> f64 {
+    let mut total = 0.0;
+    let mut batches = 0usize;
+    for batch in order.chunks(config.batch_size) {
+        let (x, s, y) = pairs.tensors(batch);
+        let x = &x + x.randn_like() * config.noise_std;
+        let s = &s + s.randn_like() * config.noise_std;
+        let loss = net.loss(spec, &x, &s, &y, true, config.kl_weight);
+        opt.backward_step(&loss);
+        total += loss.double_value(&[]);
+        batches += 1;
+    }
+    total / batches.max(1) as f64
+}
+
 /// Trains the cVAE, splitting by trial (70/30 by default). `on_epoch` gets
 /// `(epoch, train loss, validation loss)`.
 ///
@@ -528,44 +613,29 @@ pub fn train_cvae(
     let device = device(&config.device)?;
     tch::manual_seed(config.seed as i64);
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut order: Vec<usize> = (0..n_trials).collect();
-    order.shuffle(&mut rng);
-    let n_train =
-        ((n_trials as f64 * config.train_fraction).round() as usize).clamp(1, n_trials - 1);
-    let mut train_trials = vec![false; n_trials];
-    for &t in &order[..n_train] {
-        train_trials[t] = true;
-    }
-    // Each training pair: the window z1 is encoded from, and the window
-    // whose states and classes the decoder is given and asked for.
-    let target = |i: usize| match config.objective {
-        Objective::Reconstruct => Some(i),
-        Objective::Predict => windows.next[i],
+    let train_trials = split_trials(n_trials, config.train_fraction, &mut rng);
+    let spec = CvaeSpec::with_history(grid, windows.history);
+    let pairs = Pairs {
+        windows,
+        objective: config.objective,
+        device,
+        widths: (
+            spec.encoder_inputs(),
+            spec.history * spec.grid_features,
+            2 * spec.history,
+        ),
     };
     let (train_idx, val_idx): (Vec<usize>, Vec<usize>) = (0..windows.len())
-        .filter(|&i| target(i).is_some())
+        .filter(|&i| pairs.target(i).is_some())
         .partition(|&i| train_trials[windows.trial[i]]);
-    let targets_of =
-        |idx: &[usize]| -> Vec<usize> { idx.iter().filter_map(|&i| target(i)).collect() };
     if train_idx.is_empty() || val_idx.is_empty() {
         return Err(CvaeError::NoPairs);
     }
 
-    let spec = CvaeSpec::with_history(grid, windows.history);
     let mut cvae = Cvae::new(spec.clone(), &mut rng);
     let net = TchCvae::new(&cvae, device);
     let mut opt = nn::Adam::default().build(&net.vs, config.learning_rate)?;
-    let (xw, sw, yw) = (
-        spec.encoder_inputs(),
-        spec.history * spec.grid_features,
-        2 * spec.history,
-    );
-    let val_targets = targets_of(&val_idx);
-    let val = (
-        gather(&windows.inputs, xw, &val_idx, device),
-        gather(&windows.states, sw, &val_targets, device),
-        gather(&windows.targets, yw, &val_targets, device),
-    );
+    let val = pairs.tensors(&val_idx);
     let val_loss = |net: &TchCvae| -> f64 {
         tch::no_grad(|| {
             net.loss(&spec, &val.0, &val.1, &val.2, false, config.kl_weight)
@@ -583,21 +653,7 @@ pub fn train_cvae(
         } else {
             shuffled.shuffle(&mut rng);
         }
-        let mut total = 0.0;
-        let mut batches = 0usize;
-        for batch in shuffled.chunks(config.batch_size) {
-            let decoded = targets_of(batch);
-            let x = gather(&windows.inputs, xw, batch, device);
-            let s = gather(&windows.states, sw, &decoded, device);
-            let y = gather(&windows.targets, yw, &decoded, device);
-            let x = &x + x.randn_like() * config.noise_std;
-            let s = &s + s.randn_like() * config.noise_std;
-            let loss = net.loss(&spec, &x, &s, &y, true, config.kl_weight);
-            opt.backward_step(&loss);
-            total += loss.double_value(&[]);
-            batches += 1;
-        }
-        let train = total / batches.max(1) as f64;
+        let train = train_epoch(&net, &mut opt, &spec, &pairs, &shuffled, config);
         let val = val_loss(&net);
         train_curve.push(train);
         val_curve.push(val);

@@ -11,6 +11,7 @@ use clap::Subcommand;
 use tandem_proto::study::{StudyJson, stage_name};
 use tandem_proto::v1::studies_client::StudiesClient;
 use tandem_proto::v1::{self, ExportFormat};
+use tandem_serving::auth::AuthChannel;
 
 use super::ServerArg;
 
@@ -56,124 +57,154 @@ pub enum StudyCommand {
 /// Runs `tandem study …`.
 pub async fn study(command: &StudyCommand, server: &ServerArg) -> Result<()> {
     let mut client = StudiesClient::new(server.channel()?);
+    let (client, json) = (&mut client, server.json);
     match command {
-        StudyCommand::Create { file } => {
-            let text = std::fs::read_to_string(file)
-                .with_context(|| format!("cannot read {}", file.display()))?;
-            let definition: StudyJson = serde_json::from_str(&text)
-                .with_context(|| format!("{} is not a study definition", file.display()))?;
-            let study = client
-                .create_study(v1::CreateStudyRequest {
-                    definition: Some(v1::StudyDefinition::from(&definition)),
-                })
-                .await?
-                .into_inner();
-            let def = study.definition.unwrap_or_default();
-            if server.json {
-                println!(
-                    "{}",
-                    serde_json::json!({"name": def.name, "blocks": def.blocks.len()})
-                );
-            } else {
-                println!("created study {} ({} blocks)", def.name, def.blocks.len());
-            }
-        }
-        StudyCommand::List => {
-            let studies = client
-                .list_studies(v1::ListStudiesRequest {})
-                .await?
-                .into_inner()
-                .studies;
-            for s in studies {
-                let def = s.definition.unwrap_or_default();
-                if server.json {
-                    println!(
-                        "{}",
-                        serde_json::json!({"name": def.name, "blocks": def.blocks.len(),
-                            "participants": s.participants, "finished": s.finished})
-                    );
-                } else {
-                    println!(
-                        "{:<24} {} blocks  {} participants, {} finished",
-                        def.name,
-                        def.blocks.len(),
-                        s.participants,
-                        s.finished
-                    );
-                }
-            }
-        }
+        StudyCommand::Create { file } => create(client, json, file).await,
+        StudyCommand::List => list(client, json).await,
         StudyCommand::Links {
             name,
             count,
             base_url,
-        } => {
-            let made = client
-                .add_participants(v1::AddParticipantsRequest {
-                    study: name.clone(),
-                    count: *count,
-                })
-                .await?
-                .into_inner()
-                .participants;
-            let base = base_url.trim_end_matches('/');
-            for p in made {
-                let link = format!("{base}/p/{}", p.code);
-                if server.json {
-                    println!("{}", serde_json::json!({"code": p.code, "link": link}));
-                } else {
-                    println!("{link}");
-                }
-            }
+        } => links(client, json, name, *count, base_url).await,
+        StudyCommand::Participants { name } => participants(client, json, name).await,
+        StudyCommand::Delete { name, trials } => delete(client, json, name, *trials).await,
+    }
+}
+
+/// The client every study command calls.
+type Client = StudiesClient<AuthChannel>;
+
+/// `tandem study create FILE`.
+async fn create(client: &mut Client, json: bool, file: &Path) -> Result<()> {
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let definition: StudyJson = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a study definition", file.display()))?;
+    let study = client
+        .create_study(v1::CreateStudyRequest {
+            definition: Some(v1::StudyDefinition::from(&definition)),
+        })
+        .await?
+        .into_inner();
+    let def = study.definition.unwrap_or_default();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"name": def.name, "blocks": def.blocks.len()})
+        );
+    } else {
+        println!("created study {} ({} blocks)", def.name, def.blocks.len());
+    }
+    Ok(())
+}
+
+/// `tandem study list`.
+async fn list(client: &mut Client, json: bool) -> Result<()> {
+    let studies = client
+        .list_studies(v1::ListStudiesRequest {})
+        .await?
+        .into_inner()
+        .studies;
+    for s in studies {
+        let def = s.definition.unwrap_or_default();
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({"name": def.name, "blocks": def.blocks.len(),
+                    "participants": s.participants, "finished": s.finished})
+            );
+        } else {
+            println!(
+                "{:<24} {} blocks  {} participants, {} finished",
+                def.name,
+                def.blocks.len(),
+                s.participants,
+                s.finished
+            );
         }
-        StudyCommand::Participants { name } => {
-            let found = client
-                .list_participants(v1::ListParticipantsRequest {
-                    study: name.clone(),
-                })
-                .await?
-                .into_inner()
-                .participants;
-            for p in found {
-                if server.json {
-                    println!(
-                        "{}",
-                        serde_json::json!({"code": p.code, "stage": stage_name(p.stage),
-                            "block": p.block, "episode": p.episode, "trials": p.trial_ids.len()})
-                    );
-                } else {
-                    println!(
-                        "{}  {:<13} block {:<3} episode {:<3} {} trials",
-                        p.code,
-                        stage_name(p.stage),
-                        p.block.map_or("-".to_owned(), |b| b.to_string()),
-                        p.episode,
-                        p.trial_ids.len()
-                    );
-                }
-            }
+    }
+    Ok(())
+}
+
+/// `tandem study links NAME`: `count` new participants' links under
+/// `base_url`.
+async fn links(
+    client: &mut Client,
+    json: bool,
+    name: &str,
+    count: u32,
+    base_url: &str,
+) -> Result<()> {
+    let made = client
+        .add_participants(v1::AddParticipantsRequest {
+            study: name.to_owned(),
+            count,
+        })
+        .await?
+        .into_inner()
+        .participants;
+    let base = base_url.trim_end_matches('/');
+    for p in made {
+        let link = format!("{base}/p/{}", p.code);
+        if json {
+            println!("{}", serde_json::json!({"code": p.code, "link": link}));
+        } else {
+            println!("{link}");
         }
-        StudyCommand::Delete { name, trials } => {
-            let gone = client
-                .delete_study(v1::DeleteStudyRequest {
-                    study: name.clone(),
-                    trials: *trials,
-                })
-                .await?
-                .into_inner();
-            if server.json {
-                println!(
-                    "{}",
-                    serde_json::json!({"name": name, "participants": gone.participants,
-                        "trials": gone.trials})
-                );
-            } else {
-                println!(
-                    "deleted study {name}: {} participants, {} trials",
-                    gone.participants, gone.trials
-                );
-            }
+    }
+    Ok(())
+}
+
+/// `tandem study participants NAME`.
+async fn participants(client: &mut Client, json: bool, name: &str) -> Result<()> {
+    let found = client
+        .list_participants(v1::ListParticipantsRequest {
+            study: name.to_owned(),
+        })
+        .await?
+        .into_inner()
+        .participants;
+    for p in found {
+        if json {
+            println!(
+                "{}",
+                serde_json::json!({"code": p.code, "stage": stage_name(p.stage),
+                    "block": p.block, "episode": p.episode, "trials": p.trial_ids.len()})
+            );
+        } else {
+            println!(
+                "{}  {:<13} block {:<3} episode {:<3} {} trials",
+                p.code,
+                stage_name(p.stage),
+                p.block.map_or("-".to_owned(), |b| b.to_string()),
+                p.episode,
+                p.trial_ids.len()
+            );
         }
+    }
+    Ok(())
+}
+
+/// `tandem study delete NAME`.
+async fn delete(client: &mut Client, json: bool, name: &str, trials: bool) -> Result<()> {
+    let gone = client
+        .delete_study(v1::DeleteStudyRequest {
+            study: name.to_owned(),
+            trials,
+        })
+        .await?
+        .into_inner();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"name": name, "participants": gone.participants,
+                "trials": gone.trials})
+        );
+    } else {
+        println!(
+            "deleted study {name}: {} participants, {} trials",
+            gone.participants, gone.trials
+        );
     }
     Ok(())
 }

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
-use tandem_datastore::{Datastore, TrialFilter};
+use tandem_datastore::{Datastore, StepCount, TrialFilter};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{self, WatchTrialRequest, trial_event};
 use tandem_serve::channel;
@@ -150,15 +150,11 @@ fn terminate(server: &mut super::bench::Server) -> Result<()> {
     Ok(())
 }
 
-/// Runs the soak.
-pub async fn run(args: &SoakArgs) -> Result<()> {
-    let positive = |x: f64| x.is_finite() && x > 0.0;
-    if args.concurrent == 0 || !positive(args.minutes) || !positive(args.sample_seconds) {
-        bail!("--concurrent, --minutes and --sample-seconds must be positive");
-    }
-    let mut server = start_server(None)?;
-    let pid = server.child.id();
-    let ch = channel(&server.addr, &Bearer::default())?;
+/// Keeps `--concurrent` trials running on the orchestrator at `addr` for
+/// `--minutes`, sampling the memory of process `pid`: what each worker
+/// saw, the samples, and the seconds it took.
+async fn play(args: &SoakArgs, addr: &str, pid: u32) -> Result<(Vec<Seen>, Vec<Sample>, f64)> {
+    let ch = channel(addr, &Bearer::default())?;
     let began = Instant::now();
     let deadline = began + Duration::from_secs_f64(args.minutes * 60.0);
     let mut workers = tokio::task::JoinSet::new();
@@ -191,12 +187,13 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
         t_s: elapsed,
         rss_mb: rss_kb(pid)? / 1024.0,
     });
-    terminate(&mut server)?;
+    Ok((seen, memory, elapsed))
+}
 
-    let url = format!(
-        "sqlite://{}",
-        server.data.path().join("tandem.db").display()
-    );
+/// What the datastore in `db` kept: each trial's step counts, and the
+/// trials that ended interrupted.
+async fn kept(db: &std::path::Path) -> Result<(HashMap<String, StepCount>, Vec<String>)> {
+    let url = format!("sqlite://{}", db.display());
     let store = Datastore::connect(&url).await?;
     let stored: HashMap<String, _> = store
         .step_counts()
@@ -206,11 +203,26 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
         .collect();
     let rows = store.list_trials(&TrialFilter::default()).await?;
     store.close().await;
-    let interrupted: Vec<&str> = rows
-        .iter()
+    let interrupted = rows
+        .into_iter()
         .filter(|t| t.outcome == Some(v1::TrialOutcome::Interrupted))
-        .map(|t| t.id.as_str())
+        .map(|t| t.id)
         .collect();
+    Ok((stored, interrupted))
+}
+
+/// Runs the soak.
+pub async fn run(args: &SoakArgs) -> Result<()> {
+    let positive = |x: f64| x.is_finite() && x > 0.0;
+    if args.concurrent == 0 || !positive(args.minutes) || !positive(args.sample_seconds) {
+        bail!("--concurrent, --minutes and --sample-seconds must be positive");
+    }
+    let mut server = start_server(None)?;
+    let pid = server.child.id();
+    let (seen, memory, elapsed) = play(args, &server.addr, pid).await?;
+    terminate(&mut server)?;
+
+    let (stored, interrupted) = kept(&server.data.path().join("tandem.db")).await?;
     let (mut lost, mut streamed, mut trials) = (0, 0, 0);
     let (mut intervals, mut out_of_order, mut unacknowledged) = (Vec::new(), 0, 0);
     for s in seen {
@@ -242,7 +254,7 @@ pub async fn run(args: &SoakArgs) -> Result<()> {
         interrupted_trials: interrupted.len(),
         interrupted_steps: interrupted
             .iter()
-            .filter_map(|id| stored.get(*id))
+            .filter_map(|id| stored.get(id))
             .map(|c| c.rows)
             .sum(),
         throughput_steps_per_s: streamed as f64 / elapsed,

@@ -6,7 +6,7 @@ mod pipeline;
 mod report;
 mod stats;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, ensure};
@@ -69,33 +69,7 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
         .prefix("tandem-reproduce-")
         .tempdir()
         .context("creating a scratch directory")?;
-    let (local, address, where_) = match &args.server {
-        Some(server) => (
-            None,
-            server.clone(),
-            format!(
-                "the platform at {}",
-                tandem_serving::redact::redacted(server)
-            ),
-        ),
-        None => {
-            // No web UI and no shipped models: every model is trained here.
-            let local = App::start(&AppConfig {
-                http: None,
-                shipped_models: false,
-                ..AppConfig::local(&scratch.path().join("platform"))
-            })
-            .await?;
-            let addr = local.grpc.to_string();
-            (
-                Some(local),
-                addr.clone(),
-                format!(
-                    "its own in-process platform on {addr}: SQLite datastore, on-disk registry, every service over gRPC"
-                ),
-            )
-        }
-    };
+    let (local, address, where_) = platform_of(args, scratch.path()).await?;
     let platform = Platform::new(
         channel(&address, &args.token.bearer()?)?,
         &scratch.path().join("models"),
@@ -151,6 +125,41 @@ async fn reproduce(args: &ReproduceArgs, seeds: u64, budget: Budget) -> Result<(
         info.wall_s
     );
     Ok(())
+}
+
+/// The platform the reproduction runs on: `--server`'s, or one of its own
+/// started in `scratch` (no web UI and no shipped models: every model is
+/// trained here); the address, and the platform in words for the report.
+async fn platform_of(
+    args: &ReproduceArgs,
+    scratch: &Path,
+) -> Result<(Option<App>, String, String)> {
+    Ok(match &args.server {
+        Some(server) => (
+            None,
+            server.clone(),
+            format!(
+                "the platform at {}",
+                tandem_serving::redact::redacted(server)
+            ),
+        ),
+        None => {
+            let local = App::start(&AppConfig {
+                http: None,
+                shipped_models: false,
+                ..AppConfig::local(&scratch.join("platform"))
+            })
+            .await?;
+            let addr = local.grpc.to_string();
+            (
+                Some(local),
+                addr.clone(),
+                format!(
+                    "its own in-process platform on {addr}: SQLite datastore, on-disk registry, every service over gRPC"
+                ),
+            )
+        }
+    })
 }
 
 /// The CPU, its cores and the memory.

@@ -4,6 +4,8 @@
 
 mod scenarios;
 
+use std::path::PathBuf;
+
 use anyhow::{Context, Result};
 use serde_json::json;
 use tandem_env::human::Preset;
@@ -139,104 +141,25 @@ pub async fn run_seed(
     seed: u64,
     say: &dyn Fn(&str),
 ) -> Result<SeedRun> {
-    say(&format!("seed {seed}: Stage I (pretrain job)"));
-    let pretrain_config = PretrainConfig {
-        steps: budget.pretrain_steps,
+    let work = SeedWork {
+        platform,
+        budget,
         seed,
-        ..PretrainConfig::default()
     };
-    let stage1_job = platform
-        .run_job(JobSpec {
-            stage: Stage::Pretrain,
-            config: serde_json::to_value(&pretrain_config)?,
-            trial_ids: &[],
-            publish_as: "pretrain",
-            inputs: &[],
-        })
-        .await?;
+    say(&format!("seed {seed}: Stage I (pretrain job)"));
+    let stage1_job = work.pretrain().await?;
     let pretrain_version = stage1_job.job.model_version.clone();
-    let pretrain_dir = platform.fetch(&pretrain_version).await?;
+    let mut surrogate = Policy::load(&platform.fetch(&pretrain_version).await?)?;
+    let grid = surrogate.manifest().features.grid;
 
     say(&format!(
         "seed {seed}: Stage II (recording trials, cVAE jobs)"
     ));
-    let label = format!("seed-{seed}");
-    // Every preset's trials, so the encoder sees (and the probe scores) a
-    // contrast between all four humans; Scenario 1's encoder keeps the
-    // paper's expert-only data.
-    let mut by_preset = Vec::with_capacity(Preset::ALL.len());
-    for (k, preset) in Preset::ALL.into_iter().enumerate() {
-        let ids = platform
-            .record_trials(
-                preset,
-                budget.trials_per_human,
-                seed * 10_000 + 2_500 * k as u64,
-                &label,
-            )
-            .await?;
-        by_preset.push((preset, ids));
-    }
-    let expert_ids = by_preset[0].1.clone();
-    let all_ids: Vec<String> = by_preset.into_iter().flat_map(|(_, ids)| ids).collect();
-    let cvae_config = json!(CvaeConfig {
-        epochs: budget.cvae_epochs,
-        seed,
-        ..CvaeConfig::default()
-    });
-    let inputs = [("pretrain", pretrain_version.as_str())];
-    let mixed = platform
-        .run_job(JobSpec {
-            stage: Stage::Cvae,
-            config: cvae_config.clone(),
-            trial_ids: &all_ids,
-            publish_as: "cvae",
-            inputs: &inputs,
-        })
-        .await?;
-    let expert = platform
-        .run_job(JobSpec {
-            stage: Stage::Cvae,
-            config: cvae_config,
-            trial_ids: &expert_ids,
-            publish_as: "cvae-expert",
-            inputs: &inputs,
-        })
-        .await?;
-    let mixed_dir = platform.fetch(&mixed.job.model_version).await?;
-    let expert_dir = platform.fetch(&expert.job.model_version).await?;
-    let mut surrogate = Policy::load(&pretrain_dir)?;
-    let grid = surrogate.manifest().features.grid;
-    let (mut mixed_cvae, _) = Cvae::load(&mixed_dir, &grid)?;
-    let (expert_cvae, _) = Cvae::load(&expert_dir, &grid)?;
-    let records = platform.records(&all_ids).await?;
-    let windows = build_windows(&grid, &records, &mut surrogate, mixed_cvae.spec().history)?;
-    let z = encode_windows(&mut mixed_cvae, &windows);
-    let (points, pca_share) = pca2(&z, mixed_cvae.spec().z_dim);
-    let pca = points
-        .into_iter()
-        .enumerate()
-        .map(|(i, (x, y))| (windows.labels[windows.trial[i]].clone(), x, y))
-        .collect();
-    let stage2 = StageTwo {
-        mixed,
-        expert,
-        windows: windows.len(),
-        pca,
-        pca_share,
-    };
+    let (stage2, mixed_cvae, expert_cvae) =
+        work.stage_two(&pretrain_version, &mut surrogate).await?;
 
     let layouts = distinct_layouts(&grid, budget.held_out, HELD_OUT_SEED);
-    let stage1 = StageOne {
-        held_out: evaluate_policy(
-            &mut surrogate,
-            &grid,
-            budget.held_out,
-            HELD_OUT_SEED,
-            GuardRule::Greedy,
-        ),
-        examples: examples(&mut surrogate, &grid, &layouts),
-        job: stage1_job,
-    };
+    let stage1 = stage_one(stage1_job, &mut surrogate, &layouts, budget.held_out);
 
     let mut stage3 = Vec::with_capacity(SCENARIOS.len());
     let mut main_policy = None;
@@ -246,6 +169,157 @@ pub async fn run_seed(
             Encoder::Mixed => (&stage2.mixed.job.model_version, &mixed_cvae),
             Encoder::Expert => (&stage2.expert.job.model_version, &expert_cvae),
         };
+        let setup = Setup {
+            grid,
+            assist: scenario.assist(),
+            surrogate: surrogate.net().clone(),
+            cvae: Some(cvae.clone()),
+            z1: scenario.z1,
+        };
+        let versions = [
+            ("pretrain", pretrain_version.as_str()),
+            ("cvae", cvae_version.as_str()),
+        ];
+        let (run, policy) = work
+            .stage_three(scenario, &versions, &setup, &layouts)
+            .await?;
+        if scenario.key == MAIN {
+            main_policy = Some((policy, setup, run.job.job.model_version.clone()));
+        }
+        stage3.push(run);
+    }
+
+    say(&format!("seed {seed}: Stage IV"));
+    let main = main_policy.context("the main scenario ran")?;
+    // The trials' encoder and surrogate serve the live versions: this seed's.
+    platform.promote(&pretrain_version).await?;
+    platform.promote(&stage2.mixed.job.model_version).await?;
+    platform
+        .await_encoder(&stage2.mixed.job.model_version)
+        .await?;
+    let stage4 = work.stage_four(&main, &layouts).await?;
+    Ok(SeedRun {
+        seed,
+        stage1,
+        stage2,
+        stage3,
+        stage4,
+    })
+}
+
+/// One seed on its way through the platform: each stage's jobs and what
+/// the report measures of them.
+struct SeedWork<'a> {
+    platform: &'a Platform,
+    budget: &'a Budget,
+    seed: u64,
+}
+
+impl SeedWork<'_> {
+    /// Stage I's job.
+    async fn pretrain(&self) -> Result<FinishedJob> {
+        let config = PretrainConfig {
+            steps: self.budget.pretrain_steps,
+            seed: self.seed,
+            ..PretrainConfig::default()
+        };
+        self.platform
+            .run_job(JobSpec {
+                stage: Stage::Pretrain,
+                config: serde_json::to_value(&config)?,
+                trial_ids: &[],
+                publish_as: "pretrain",
+                inputs: &[],
+            })
+            .await
+    }
+
+    /// Stage II: every preset's trials recorded, so the encoder sees (and
+    /// the probe scores) a contrast between all four humans; the cVAE jobs
+    /// on them and, for Scenario 1, on the expert's alone (the paper's
+    /// data); the mixed cVAE's z1 of every window on two principal
+    /// components. Also the two cVAEs, loaded.
+    async fn stage_two(
+        &self,
+        pretrain_version: &str,
+        surrogate: &mut Policy,
+    ) -> Result<(StageTwo, Cvae, Cvae)> {
+        let (platform, seed) = (self.platform, self.seed);
+        let label = format!("seed-{seed}");
+        let mut by_preset = Vec::with_capacity(Preset::ALL.len());
+        for (k, preset) in Preset::ALL.into_iter().enumerate() {
+            let ids = platform
+                .record_trials(
+                    preset,
+                    self.budget.trials_per_human,
+                    seed * 10_000 + 2_500 * k as u64,
+                    &label,
+                )
+                .await?;
+            by_preset.push((preset, ids));
+        }
+        let expert_ids = by_preset[0].1.clone();
+        let all_ids: Vec<String> = by_preset.into_iter().flat_map(|(_, ids)| ids).collect();
+        let mixed = self.cvae_job(pretrain_version, &all_ids, "cvae").await?;
+        let expert = self
+            .cvae_job(pretrain_version, &expert_ids, "cvae-expert")
+            .await?;
+        let grid = surrogate.manifest().features.grid;
+        let load = |dir: PathBuf| Cvae::load(&dir, &grid).map(|(cvae, _)| cvae);
+        let mut mixed_cvae = load(platform.fetch(&mixed.job.model_version).await?)?;
+        let expert_cvae = load(platform.fetch(&expert.job.model_version).await?)?;
+        let records = platform.records(&all_ids).await?;
+        let windows = build_windows(&grid, &records, surrogate, mixed_cvae.spec().history)?;
+        let z = encode_windows(&mut mixed_cvae, &windows);
+        let (points, pca_share) = pca2(&z, mixed_cvae.spec().z_dim);
+        let pca = points
+            .into_iter()
+            .enumerate()
+            .map(|(i, (x, y))| (windows.labels[windows.trial[i]].clone(), x, y))
+            .collect();
+        let stage2 = StageTwo {
+            mixed,
+            expert,
+            windows: windows.len(),
+            pca,
+            pca_share,
+        };
+        Ok((stage2, mixed_cvae, expert_cvae))
+    }
+
+    /// A cVAE job on `trial_ids`, published as `name`.
+    async fn cvae_job(
+        &self,
+        pretrain_version: &str,
+        trial_ids: &[String],
+        name: &str,
+    ) -> Result<FinishedJob> {
+        let config = json!(CvaeConfig {
+            epochs: self.budget.cvae_epochs,
+            seed: self.seed,
+            ..CvaeConfig::default()
+        });
+        self.platform
+            .run_job(JobSpec {
+                stage: Stage::Cvae,
+                config,
+                trial_ids,
+                publish_as: name,
+                inputs: &[("pretrain", pretrain_version)],
+            })
+            .await
+    }
+
+    /// Stage III's job for `scenario` on the model `versions`, then its
+    /// policy scored greedily in `setup` on `layouts` with the scenario's
+    /// human, beside the Stage I policy on the same episodes.
+    async fn stage_three(
+        &self,
+        scenario: &'static Scenario,
+        versions: &[(&str, &str)],
+        setup: &Setup,
+        layouts: &[Layout],
+    ) -> Result<(ScenarioRun, Policy)> {
         let base = if scenario.guided {
             SharedConfig::default().guided()
         } else {
@@ -260,109 +334,107 @@ pub async fn run_seed(
                 .collect(),
             z1: scenario.z1,
             init: scenario.init,
-            steps: budget.shared_steps,
-            seed,
+            steps: self.budget.shared_steps,
+            seed: self.seed,
             checkpoints: Some(Checkpoints {
-                every_steps: budget.checkpoint_every,
-                layouts: budget.checkpoint_layouts,
+                every_steps: self.budget.checkpoint_every,
+                layouts: self.budget.checkpoint_layouts,
                 ..Checkpoints::default()
             }),
             ..base
         };
-        let job = platform
+        let job = self
+            .platform
             .run_job(JobSpec {
                 stage: Stage::Shared,
                 config: serde_json::to_value(&config)?,
                 trial_ids: &[],
                 publish_as: &format!("shared-{}", scenario.key.replace('_', "-")),
-                inputs: &[
-                    ("pretrain", pretrain_version.as_str()),
-                    ("cvae", cvae_version.as_str()),
-                ],
+                inputs: versions,
             })
             .await?;
-        let policy = Policy::load(&platform.fetch(&job.job.model_version).await?)?;
-        let setup = Setup {
-            grid,
-            assist: scenario.assist(),
-            surrogate: surrogate.net().clone(),
-            cvae: Some(cvae.clone()),
-            z1: scenario.z1,
-        };
-        let tests = test_episodes(&layouts, &[scenario.eval_human], seed);
-        let mut referee = Referee::new(&setup, GuardRule::default());
+        let policy = Policy::load(&self.platform.fetch(&job.job.model_version).await?)?;
+        let tests = test_episodes(layouts, &[scenario.eval_human], self.seed);
+        let mut referee = Referee::new(setup, GuardRule::default());
         let shared = first(score(&mut referee, Team::Shared(policy.net()), &tests))?;
         let stage_one = first(score(&mut referee, Team::AgentAlone, &tests))?;
-        if scenario.key == MAIN {
-            main_policy = Some((policy, setup, job.job.model_version.clone()));
-        }
-        stage3.push(ScenarioRun {
+        let run = ScenarioRun {
             scenario,
             job,
             shared,
             stage_one,
-        });
+        };
+        Ok((run, policy))
     }
 
-    say(&format!("seed {seed}: Stage IV"));
-    let (policy, setup, version) = main_policy.context("the main scenario ran")?;
-    // The trials' encoder and surrogate serve the live versions: this seed's.
-    platform.promote(&pretrain_version).await?;
-    platform.promote(&stage2.mixed.job.model_version).await?;
-    platform
-        .await_encoder(&stage2.mixed.job.model_version)
-        .await?;
-    let platform_eval = platform
-        .run_job(JobSpec {
-            stage: Stage::Eval,
-            config: json!({
-                "model_version": version,
-                "tests": budget.platform_tests,
-                "humans": STAGE_FOUR_HUMANS,
-                "seed": 100_000 * seed,
-                "record": false,
-            }),
-            trial_ids: &[],
-            publish_as: "",
-            inputs: &[],
-        })
-        .await?;
-    // The fixed start layout, like the paper's one (the same for every seed).
-    let layout = stage_four_layout(&grid).context("the Stage IV start layout")?;
-    let fixed_tests = test_episodes(
-        &vec![layout.clone(); budget.tests],
-        &STAGE_FOUR_HUMANS[1..],
-        seed,
-    );
-    let rule = GuardRule::default();
-    let validate = |tests: &[TestEpisode]| validation_for(&grid, tests, VALIDATION_SEED + seed);
-    let fixed = compare(
-        &setup,
-        policy.net(),
-        &fixed_tests,
-        &validate(&fixed_tests),
-        rule,
-    );
-    let held_out_tests = test_episodes(&layouts, &STAGE_FOUR_HUMANS, seed + 1);
-    let held_out = compare(
-        &setup,
-        policy.net(),
-        &held_out_tests,
-        &validate(&held_out_tests),
-        rule,
-    );
-    Ok(SeedRun {
-        seed,
-        stage1,
-        stage2,
-        stage3,
-        stage4: StageFour {
-            platform: platform_eval,
+    /// Stage IV of the main policy (with its setting and version): the
+    /// trainer's eval job of test trials on the platform, then the paper's
+    /// tests on the fixed start layout and the held-out layouts, beside the
+    /// baselines.
+    async fn stage_four(
+        &self,
+        (policy, setup, version): &(Policy, Setup, String),
+        layouts: &[Layout],
+    ) -> Result<StageFour> {
+        let (budget, seed, grid) = (self.budget, self.seed, setup.grid);
+        let platform = self
+            .platform
+            .run_job(JobSpec {
+                stage: Stage::Eval,
+                config: json!({
+                    "model_version": version,
+                    "tests": budget.platform_tests,
+                    "humans": STAGE_FOUR_HUMANS,
+                    "seed": 100_000 * seed,
+                    "record": false,
+                }),
+                trial_ids: &[],
+                publish_as: "",
+                inputs: &[],
+            })
+            .await?;
+        // The fixed start layout, like the paper's one (the same for every seed).
+        let layout = stage_four_layout(&grid).context("the Stage IV start layout")?;
+        let fixed_tests = test_episodes(
+            &vec![layout.clone(); budget.tests],
+            &STAGE_FOUR_HUMANS[1..],
+            seed,
+        );
+        let validate = |tests: &[TestEpisode]| validation_for(&grid, tests, VALIDATION_SEED + seed);
+        let against = |tests: &[TestEpisode]| {
+            compare(
+                setup,
+                policy.net(),
+                tests,
+                &validate(tests),
+                GuardRule::default(),
+            )
+        };
+        let fixed = against(&fixed_tests);
+        let held_out = against(&test_episodes(layouts, &STAGE_FOUR_HUMANS, seed + 1));
+        Ok(StageFour {
+            platform,
             layout,
             fixed,
             held_out,
-        },
-    })
+        })
+    }
+}
+
+/// Stage I's `job` and its policy `surrogate`, scored greedily on
+/// `held_out` held-out layouts, with two example episodes among `layouts`.
+fn stage_one(
+    job: FinishedJob,
+    surrogate: &mut Policy,
+    layouts: &[Layout],
+    held_out: usize,
+) -> StageOne {
+    let grid = surrogate.manifest().features.grid;
+    StageOne {
+        held_out: evaluate_policy(surrogate, &grid, held_out, HELD_OUT_SEED, GuardRule::Greedy),
+        examples: examples(surrogate, &grid, layouts),
+        job,
+    }
 }
 
 fn first(rows: Vec<ShapingRow>) -> Result<ShapingRow> {

@@ -135,6 +135,111 @@ fn balanced_accuracy(
     Some(recall / classes as f64)
 }
 
+/// Each feature's mean and inverse spread over some rows, to standardise
+/// rows with.
+struct Standardiser<'a> {
+    features: &'a [f32],
+    dim: usize,
+    mean: Vec<f64>,
+    scale: Vec<f64>,
+}
+
+impl<'a> Standardiser<'a> {
+    /// Fitted on rows `rows` of row-major `features` (`dim` wide).
+    fn fit(features: &'a [f32], dim: usize, rows: &[usize]) -> Self {
+        let mut mean = vec![0.0f64; dim];
+        let mut var = vec![0.0f64; dim];
+        for &i in rows {
+            for d in 0..dim {
+                mean[d] += f64::from(features[i * dim + d]);
+            }
+        }
+        mean.iter_mut().for_each(|m| *m /= rows.len() as f64);
+        for &i in rows {
+            for d in 0..dim {
+                var[d] += (f64::from(features[i * dim + d]) - mean[d]).powi(2);
+            }
+        }
+        let scale = var
+            .iter()
+            .map(|v| 1.0 / ((v / rows.len() as f64).sqrt() + 1e-9))
+            .collect();
+        Self {
+            features,
+            dim,
+            mean,
+            scale,
+        }
+    }
+
+    /// Row `i`, standardised.
+    fn row(&self, i: usize) -> Vec<f64> {
+        (0..self.dim)
+            .map(|d| (f64::from(self.features[i * self.dim + d]) - self.mean[d]) * self.scale[d])
+            .collect()
+    }
+}
+
+/// A multinomial logistic regression over `k` classes of `dim` features:
+/// `w` is `k × (dim + 1)`, the last column the bias.
+struct Logistic {
+    k: usize,
+    dim: usize,
+    w: Vec<f64>,
+}
+
+impl Logistic {
+    /// Fitted by [`PROBE_ITERATIONS`] steps of full-batch gradient descent
+    /// on `rows`, of classes `class`, each weighing as its class's `weight`.
+    fn fit(k: usize, dim: usize, rows: &[Vec<f64>], class: &[usize], weight: &[f64]) -> Self {
+        let mut model = Self {
+            k,
+            dim,
+            w: vec![0.0f64; k * (dim + 1)],
+        };
+        let mut grad = vec![0.0f64; model.w.len()];
+        for _ in 0..PROBE_ITERATIONS {
+            grad.fill(0.0);
+            for (x, &truth) in rows.iter().zip(class) {
+                let l = model.logits(x);
+                let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let exp: Vec<f64> = l.iter().map(|v| (v - max).exp()).collect();
+                let sum: f64 = exp.iter().sum();
+                for c in 0..k {
+                    let err = (exp[c] / sum - f64::from(u8::from(c == truth))) * weight[truth];
+                    let g = &mut grad[c * (dim + 1)..(c + 1) * (dim + 1)];
+                    for (gd, xd) in g.iter_mut().zip(x) {
+                        *gd += err * xd;
+                    }
+                    g[dim] += err;
+                }
+            }
+            for (wi, gi) in model.w.iter_mut().zip(&grad) {
+                *wi -= 0.5 * gi / rows.len() as f64;
+            }
+        }
+        model
+    }
+
+    fn logits(&self, x: &[f64]) -> Vec<f64> {
+        let dim = self.dim;
+        (0..self.k)
+            .map(|c| {
+                let wc = &self.w[c * (dim + 1)..(c + 1) * (dim + 1)];
+                wc[dim] + x.iter().zip(wc).map(|(a, b)| a * b).sum::<f64>()
+            })
+            .collect()
+    }
+
+    /// The most likely class of `x`.
+    fn predict(&self, x: &[f64]) -> usize {
+        let l = self.logits(x);
+        (0..self.k)
+            .max_by(|&a, &b| l[a].total_cmp(&l[b]))
+            .unwrap_or_default()
+    }
+}
+
 /// Balanced accuracy of a class-weighted multinomial logistic regression on
 /// row-major `features` (`dim` wide) telling the windows' human labels
 /// apart, fitted on the windows of the trials `train_trials` marks and
@@ -160,74 +265,18 @@ pub fn probe(
     if per_class.contains(&0) {
         return None;
     }
-    // Standardise on the training windows.
-    let mut mean = vec![0.0f64; dim];
-    let mut var = vec![0.0f64; dim];
-    for &i in &train {
-        for d in 0..dim {
-            mean[d] += f64::from(features[i * dim + d]);
-        }
-    }
-    mean.iter_mut().for_each(|m| *m /= train.len() as f64);
-    for &i in &train {
-        for d in 0..dim {
-            var[d] += (f64::from(features[i * dim + d]) - mean[d]).powi(2);
-        }
-    }
-    let scale: Vec<f64> = var
-        .iter()
-        .map(|v| 1.0 / ((v / train.len() as f64).sqrt() + 1e-9))
-        .collect();
-    let row = |i: usize| -> Vec<f64> {
-        (0..dim)
-            .map(|d| (f64::from(features[i * dim + d]) - mean[d]) * scale[d])
-            .collect()
-    };
-    let train_rows: Vec<Vec<f64>> = train.iter().map(|&i| row(i)).collect();
+    // Standardised on the training windows.
+    let standard = Standardiser::fit(features, dim, &train);
+    let rows: Vec<Vec<f64>> = train.iter().map(|&i| standard.row(i)).collect();
+    let class: Vec<usize> = train.iter().map(|&i| truth[i]).collect();
     // Every class weighs alike: a window's weight is 1 / (k · its class's
     // share of the training windows).
     let weight: Vec<f64> = per_class
         .iter()
         .map(|&n| train.len() as f64 / (k as f64 * n as f64))
         .collect();
-    // w: k × (dim + 1), the last column the bias.
-    let mut w = vec![0.0f64; k * (dim + 1)];
-    let logits = |w: &[f64], x: &[f64]| -> Vec<f64> {
-        (0..k)
-            .map(|c| {
-                let wc = &w[c * (dim + 1)..(c + 1) * (dim + 1)];
-                wc[dim] + x.iter().zip(wc).map(|(a, b)| a * b).sum::<f64>()
-            })
-            .collect()
-    };
-    let mut grad = vec![0.0f64; w.len()];
-    for _ in 0..PROBE_ITERATIONS {
-        grad.fill(0.0);
-        for (x, &i) in train_rows.iter().zip(&train) {
-            let l = logits(&w, x);
-            let max = l.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let exp: Vec<f64> = l.iter().map(|v| (v - max).exp()).collect();
-            let sum: f64 = exp.iter().sum();
-            for c in 0..k {
-                let err = (exp[c] / sum - f64::from(u8::from(c == truth[i]))) * weight[truth[i]];
-                let g = &mut grad[c * (dim + 1)..(c + 1) * (dim + 1)];
-                for (gd, xd) in g.iter_mut().zip(x) {
-                    *gd += err * xd;
-                }
-                g[dim] += err;
-            }
-        }
-        for (wi, gi) in w.iter_mut().zip(&grad) {
-            *wi -= 0.5 * gi / train.len() as f64;
-        }
-    }
-    let predict = |i: usize| {
-        let l = logits(&w, &row(i));
-        (0..k)
-            .max_by(|&a, &b| l[a].total_cmp(&l[b]))
-            .unwrap_or_default()
-    };
-    balanced_accuracy(&truth, predict, &test, k)
+    let model = Logistic::fit(k, dim, &rows, &class, &weight);
+    balanced_accuracy(&truth, |i| model.predict(&standard.row(i)), &test, k)
 }
 
 /// How the exact planner's action (which the expert-based presets follow)

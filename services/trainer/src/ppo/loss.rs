@@ -58,6 +58,34 @@ pub struct LossStats {
     pub guide: f32,
 }
 
+impl LossStats {
+    /// Adds `other`'s terms to these.
+    pub fn add(&mut self, other: &LossStats) {
+        self.policy_loss += other.policy_loss;
+        self.value_loss += other.value_loss;
+        self.entropy += other.entropy;
+        self.loss += other.loss;
+        self.clip_fraction += other.clip_fraction;
+        self.approx_kl += other.approx_kl;
+        self.guide += other.guide;
+    }
+
+    /// These summed terms' means over `count` minibatches (themselves for
+    /// none).
+    pub fn mean(&self, count: u32) -> LossStats {
+        let k = count.max(1) as f32;
+        LossStats {
+            policy_loss: self.policy_loss / k,
+            value_loss: self.value_loss / k,
+            entropy: self.entropy / k,
+            loss: self.loss / k,
+            clip_fraction: self.clip_fraction / k,
+            approx_kl: self.approx_kl / k,
+            guide: self.guide / k,
+        }
+    }
+}
+
 /// Computes the loss and writes `∂L/∂logits` and `∂L/∂values`.
 pub fn ppo_loss(
     mb: &Minibatch<'_>,

@@ -12,14 +12,14 @@ mod config;
 mod env;
 mod gae;
 mod loss;
+mod progress;
+mod rollout;
 
-use std::collections::VecDeque;
 use std::time::Instant;
 
 use rand::seq::SliceRandom;
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 use tandem_env::Action;
 use tandem_models::fused::{Adam, AdamConfig, Tape};
 use tandem_models::{ActorCritic, ActorCriticSpec};
@@ -30,29 +30,8 @@ pub use gae::{Discount, gae};
 pub use loss::{
     LossConfig, LossStats, Minibatch, clip_grad_norm, guide_loss, log_softmax, normalize, ppo_loss,
 };
-
-/// Training progress after each update.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct Progress {
-    /// Environment steps so far.
-    pub steps: u64,
-    /// The step budget.
-    pub total_steps: u64,
-    /// Wall-clock seconds since training started.
-    pub wall_s: f64,
-    /// Sample processing rate: steps (rollout and SGD included) per second.
-    pub spr: f64,
-    /// Episodes finished so far.
-    pub episodes: u64,
-    /// Mean return of the last 100 episodes.
-    pub mean_return: f32,
-    /// Success rate of the last 100 episodes.
-    pub success_rate: f32,
-    /// Mean length of the last 100 episodes.
-    pub mean_length: f32,
-    /// Mean loss terms over the latest update.
-    pub loss: LossStats,
-}
+pub use progress::Progress;
+use rollout::{Batch, Buffers, Recent, Rollout};
 
 /// A PPO learner: the network, its optimiser, and the rollout buffers.
 pub struct Ppo {
@@ -118,23 +97,11 @@ impl Ppo {
         total_steps: u64,
         mut on_update: impl FnMut(&Progress, &ActorCritic) -> bool,
     ) -> Progress {
-        let n = env.num_envs();
-        let f = env.feature_len();
+        let (n, f) = (env.num_envs(), env.feature_len());
         let t_max = self.config.n_steps;
         let size = n * t_max;
-        let mut obs = vec![0.0f32; size * f];
-        let mut actions = vec![0u8; size];
-        let mut log_probs = vec![0.0f32; size];
-        let mut values = vec![0.0f32; size];
-        let mut rewards = vec![0.0f32; size];
-        let mut dones = vec![false; size];
-        // Each transition's discount: γ, or γ^(τ / seconds) in machine time.
-        let mut gammas = vec![self.config.gamma; size];
-        let mut advantages = vec![0.0f32; size];
-        let mut returns = vec![0.0f32; size];
-        let mut advice = vec![0u8; size];
-        let mut step_actions = vec![Action::Left; n];
-        let mut recent: VecDeque<(f32, u32, bool)> = VecDeque::with_capacity(100);
+        let mut buffers = Buffers::new(n * t_max, n, f, self.config.gamma);
+        let mut recent = Recent::default();
         let mut progress = Progress {
             total_steps,
             ..Progress::default()
@@ -149,61 +116,8 @@ impl Ppo {
             }
             // 1. Rollout with the current policy.
             for t in 0..t_max {
-                let rows = t * n..(t + 1) * n;
-                obs[rows.start * f..rows.end * f].copy_from_slice(env.features());
-                if let Some(a) = env.advice() {
-                    advice[rows.clone()].copy_from_slice(a);
-                }
-                let x = &obs[rows.start * f..rows.end * f];
-                let logits =
-                    self.net
-                        .actor()
-                        .forward(self.net.params(), x, n, &mut self.actor_tape);
-                let v = self
-                    .net
-                    .critic()
-                    .forward(self.net.params(), x, n, &mut self.critic_tape);
-                values[rows.clone()].copy_from_slice(v);
-                let mut lp = [0.0f32; 4];
-                for e in 0..n {
-                    log_softmax(&logits[e * 4..(e + 1) * 4], &mut lp);
-                    let a = sample(&lp, &mut self.rng);
-                    actions[rows.start + e] = a as u8;
-                    log_probs[rows.start + e] = lp[a];
-                    step_actions[e] = Action::ALL[a];
-                }
-                env.step(&step_actions);
-                let (term, trunc) = (env.terminated(), env.truncated());
-                if let (DiscountBy::MachineTime { seconds }, Some(tau)) =
-                    (self.config.discount_by, env.durations())
-                {
-                    for e in 0..n {
-                        gammas[rows.start + e] = self.config.gamma.powf(tau[e] / seconds);
-                    }
-                }
-                for e in 0..n {
-                    let i = rows.start + e;
-                    rewards[i] = env.rewards()[e] * self.config.reward_scale;
-                    dones[i] = term[e] || trunc[e];
-                    if dones[i] {
-                        if recent.len() == 100 {
-                            recent.pop_front();
-                        }
-                        recent.push_back(env.finished_episode(e));
-                        progress.episodes += 1;
-                    }
-                    if trunc[e] && !term[e] {
-                        // Time limits are not the MDP's: bootstrap from V(s_T).
-                        let row = &env.terminal_features()[e * f..(e + 1) * f];
-                        let v = self.net.critic().forward(
-                            self.net.params(),
-                            row,
-                            1,
-                            &mut self.critic_tape,
-                        )[0];
-                        rewards[i] += gammas[i] * v;
-                    }
-                }
+                self.act(env, &mut buffers, t * n);
+                progress.episodes += self.record(env, &mut buffers, t * n, &mut recent);
             }
             let last_values = self
                 .net
@@ -212,44 +126,16 @@ impl Ppo {
                 .to_vec();
 
             // 2. Advantages.
-            let discount = Discount {
-                gamma: self.config.gamma,
-                lambda: self.config.gae_lambda,
-            };
-            let timed = self.config.discount_by != DiscountBy::Step;
-            gae(
-                &rewards,
-                &values,
-                &dones,
-                &last_values,
-                discount,
-                timed.then_some(gammas.as_slice()),
-                (&mut advantages, &mut returns),
-            );
+            self.advantages(&mut buffers, &last_values);
 
             // 3. Update: several epochs of shuffled minibatches.
-            progress.loss = self.update(
-                &Rollout {
-                    obs: &obs,
-                    actions: &actions,
-                    log_probs: &log_probs,
-                    advantages: &advantages,
-                    returns: &returns,
-                    advice: &advice,
-                },
-                f,
-            );
+            progress.loss = self.update(&buffers.rollout(), f);
 
             // 4. Logging.
             progress.steps += size as u64;
             progress.wall_s = start.elapsed().as_secs_f64();
             progress.spr = progress.steps as f64 / progress.wall_s.max(1e-9);
-            if !recent.is_empty() {
-                let k = recent.len() as f32;
-                progress.mean_return = recent.iter().map(|r| r.0).sum::<f32>() / k;
-                progress.mean_length = recent.iter().map(|r| r.1 as f32).sum::<f32>() / k;
-                progress.success_rate = recent.iter().filter(|r| r.2).count() as f32 / k;
-            }
+            recent.report(&mut progress);
             if !on_update(&progress, &self.net) {
                 break;
             }
@@ -257,130 +143,176 @@ impl Ppo {
         progress
     }
 
+    /// One step of every environment from row `first` of the buffers on:
+    /// the observations (and advice) stored, the values, an action sampled
+    /// for each, and the environments stepped.
+    fn act<E: VecEnvironment>(&mut self, env: &mut E, buffers: &mut Buffers, first: usize) {
+        let (n, f) = (env.num_envs(), env.feature_len());
+        let rows = first..first + n;
+        buffers.obs[rows.start * f..rows.end * f].copy_from_slice(env.features());
+        if let Some(a) = env.advice() {
+            buffers.advice[rows.clone()].copy_from_slice(a);
+        }
+        let x = &buffers.obs[rows.start * f..rows.end * f];
+        let logits = self
+            .net
+            .actor()
+            .forward(self.net.params(), x, n, &mut self.actor_tape);
+        let v = self
+            .net
+            .critic()
+            .forward(self.net.params(), x, n, &mut self.critic_tape);
+        buffers.values[rows.clone()].copy_from_slice(v);
+        let mut lp = [0.0f32; 4];
+        for e in 0..n {
+            log_softmax(&logits[e * 4..(e + 1) * 4], &mut lp);
+            let a = sample(&lp, &mut self.rng);
+            buffers.actions[rows.start + e] = a as u8;
+            buffers.log_probs[rows.start + e] = lp[a];
+            buffers.step_actions[e] = Action::ALL[a];
+        }
+        env.step(&buffers.step_actions);
+    }
+
+    /// What the step just taken gave, from row `first` on: the rewards
+    /// (a truncated episode's bootstrapped from the value of its last
+    /// observation), the ends, the discounts; finished episodes go into
+    /// `recent`. Returns how many episodes finished.
+    fn record<E: VecEnvironment>(
+        &mut self,
+        env: &E,
+        buffers: &mut Buffers,
+        first: usize,
+        recent: &mut Recent,
+    ) -> u64 {
+        let (n, f) = (env.num_envs(), env.feature_len());
+        let (term, trunc) = (env.terminated(), env.truncated());
+        // Each transition's discount: γ, or γ^(τ / seconds) in machine time.
+        if let (DiscountBy::MachineTime { seconds }, Some(tau)) =
+            (self.config.discount_by, env.durations())
+        {
+            for (gamma, tau) in buffers.gammas[first..first + n].iter_mut().zip(tau) {
+                *gamma = self.config.gamma.powf(tau / seconds);
+            }
+        }
+        let mut finished = 0;
+        for e in 0..n {
+            let i = first + e;
+            buffers.rewards[i] = env.rewards()[e] * self.config.reward_scale;
+            buffers.dones[i] = term[e] || trunc[e];
+            if buffers.dones[i] {
+                recent.push(env.finished_episode(e));
+                finished += 1;
+            }
+            if trunc[e] && !term[e] {
+                // Time limits are not the MDP's: bootstrap from V(s_T).
+                let row = &env.terminal_features()[e * f..(e + 1) * f];
+                let v = self
+                    .net
+                    .critic()
+                    .forward(self.net.params(), row, 1, &mut self.critic_tape)[0];
+                buffers.rewards[i] += buffers.gammas[i] * v;
+            }
+        }
+        finished
+    }
+
+    /// GAE(λ) advantages and returns of the rollout in `buffers`.
+    fn advantages(&self, buffers: &mut Buffers, last_values: &[f32]) {
+        let discount = Discount {
+            gamma: self.config.gamma,
+            lambda: self.config.gae_lambda,
+        };
+        let timed = self.config.discount_by != DiscountBy::Step;
+        gae(
+            &buffers.rewards,
+            &buffers.values,
+            &buffers.dones,
+            last_values,
+            discount,
+            timed.then_some(buffers.gammas.as_slice()),
+            (&mut buffers.advantages, &mut buffers.returns),
+        );
+    }
+
+    /// Several epochs of shuffled minibatches over `rollout`; the loss
+    /// terms' means.
     fn update(&mut self, rollout: &Rollout<'_>, f: usize) -> LossStats {
-        let Rollout {
-            obs,
-            actions,
-            log_probs,
-            advantages,
-            returns,
-            advice,
-        } = *rollout;
-        let size = actions.len();
+        let size = rollout.actions.len();
         let b = self.config.batch_size.min(size);
+        let mut order: Vec<usize> = (0..size).collect();
+        let mut batch = Batch::new(b, f);
+        let mut sum = LossStats::default();
+        let mut count = 0u32;
+        for _ in 0..self.config.n_epochs {
+            order.shuffle(&mut self.rng);
+            for chunk in order.chunks(b) {
+                batch.gather(rollout, chunk, f);
+                if self.config.normalize_advantage {
+                    normalize(&mut batch.advantages[..chunk.len()]);
+                }
+                sum.add(&self.step(&mut batch, chunk.len(), f));
+                count += 1;
+            }
+        }
+        sum.mean(count)
+    }
+
+    /// One gradient step on the first `m` rows of `batch`: the loss, its
+    /// gradients through both networks, clipped, and Adam.
+    fn step(&mut self, batch: &mut Batch, m: usize, f: usize) -> LossStats {
         let loss_config = LossConfig {
             clip_range: self.config.clip_range,
             ent_coef: self.config.ent_coef,
             vf_coef: self.config.vf_coef,
         };
-        let mut order: Vec<usize> = (0..size).collect();
-        let mut x = vec![0.0f32; b * f];
-        let (mut mb_a, mut mb_lp, mut mb_adv, mut mb_ret, mut mb_advice) = (
-            vec![0u8; b],
-            vec![0.0f32; b],
-            vec![0.0f32; b],
-            vec![0.0f32; b],
-            vec![0u8; b],
+        let params = self.net.params();
+        let x = &batch.x[..m * f];
+        let logits = self.net.actor().forward(params, x, m, &mut self.actor_tape);
+        let values = self
+            .net
+            .critic()
+            .forward(params, x, m, &mut self.critic_tape);
+        let mut stats = ppo_loss(
+            &Minibatch {
+                logits,
+                values,
+                actions: &batch.actions[..m],
+                old_log_probs: &batch.log_probs[..m],
+                advantages: &batch.advantages[..m],
+                returns: &batch.returns[..m],
+            },
+            &loss_config,
+            &mut batch.d_logits[..m * 4],
+            &mut batch.d_values[..m],
         );
-        let mut d_logits = vec![0.0f32; b * 4];
-        let mut d_values = vec![0.0f32; b];
-        let mut mean = LossStats::default();
-        let mut count = 0u32;
-        for _ in 0..self.config.n_epochs {
-            order.shuffle(&mut self.rng);
-            for chunk in order.chunks(b) {
-                let m = chunk.len();
-                for (j, &i) in chunk.iter().enumerate() {
-                    x[j * f..(j + 1) * f].copy_from_slice(&obs[i * f..(i + 1) * f]);
-                    mb_a[j] = actions[i];
-                    mb_lp[j] = log_probs[i];
-                    mb_adv[j] = advantages[i];
-                    mb_ret[j] = returns[i];
-                    mb_advice[j] = advice[i];
-                }
-                if self.config.normalize_advantage {
-                    normalize(&mut mb_adv[..m]);
-                }
-                let params = self.net.params();
-                let logits = self
-                    .net
-                    .actor()
-                    .forward(params, &x[..m * f], m, &mut self.actor_tape);
-                let values =
-                    self.net
-                        .critic()
-                        .forward(params, &x[..m * f], m, &mut self.critic_tape);
-                let mut stats = ppo_loss(
-                    &Minibatch {
-                        logits,
-                        values,
-                        actions: &mb_a[..m],
-                        old_log_probs: &mb_lp[..m],
-                        advantages: &mb_adv[..m],
-                        returns: &mb_ret[..m],
-                    },
-                    &loss_config,
-                    &mut d_logits[..m * 4],
-                    &mut d_values[..m],
-                );
-                if self.config.guide_coef > 0.0 {
-                    stats.guide = guide_loss(
-                        logits,
-                        &mb_advice[..m],
-                        self.config.guide_coef,
-                        &mut d_logits[..m * 4],
-                    );
-                    stats.loss += self.config.guide_coef * stats.guide;
-                }
-                self.grads.fill(0.0);
-                let params = self.net.params();
-                self.net.actor().backward(
-                    params,
-                    &mut self.grads,
-                    &mut self.actor_tape,
-                    &d_logits[..m * 4],
-                );
-                self.net.critic().backward(
-                    params,
-                    &mut self.grads,
-                    &mut self.critic_tape,
-                    &d_values[..m],
-                );
-                clip_grad_norm(&mut self.grads, self.config.max_grad_norm);
-                self.adam.step(self.net.params_mut(), &self.grads);
-                mean.policy_loss += stats.policy_loss;
-                mean.value_loss += stats.value_loss;
-                mean.entropy += stats.entropy;
-                mean.loss += stats.loss;
-                mean.clip_fraction += stats.clip_fraction;
-                mean.approx_kl += stats.approx_kl;
-                mean.guide += stats.guide;
-                count += 1;
-            }
+        if self.config.guide_coef > 0.0 {
+            stats.guide = guide_loss(
+                logits,
+                &batch.advice[..m],
+                self.config.guide_coef,
+                &mut batch.d_logits[..m * 4],
+            );
+            stats.loss += self.config.guide_coef * stats.guide;
         }
-        let k = count.max(1) as f32;
-        LossStats {
-            policy_loss: mean.policy_loss / k,
-            value_loss: mean.value_loss / k,
-            entropy: mean.entropy / k,
-            loss: mean.loss / k,
-            clip_fraction: mean.clip_fraction / k,
-            approx_kl: mean.approx_kl / k,
-            guide: mean.guide / k,
-        }
+        self.grads.fill(0.0);
+        let params = self.net.params();
+        self.net.actor().backward(
+            params,
+            &mut self.grads,
+            &mut self.actor_tape,
+            &batch.d_logits[..m * 4],
+        );
+        self.net.critic().backward(
+            params,
+            &mut self.grads,
+            &mut self.critic_tape,
+            &batch.d_values[..m],
+        );
+        clip_grad_norm(&mut self.grads, self.config.max_grad_norm);
+        self.adam.step(self.net.params_mut(), &self.grads);
+        stats
     }
-}
-
-/// One rollout's buffers, `n_envs × n_steps` rows each.
-#[derive(Clone, Copy)]
-struct Rollout<'a> {
-    obs: &'a [f32],
-    actions: &'a [u8],
-    log_probs: &'a [f32],
-    advantages: &'a [f32],
-    returns: &'a [f32],
-    /// Advised actions per row (bitmasks, 0: none).
-    advice: &'a [u8],
 }
 
 /// Samples an index from log-probabilities.

@@ -3,10 +3,12 @@
 
 mod episode;
 
+use std::ops::Range;
 use std::path::Path;
 use std::sync::OnceLock;
 
 pub use episode::plot_episode;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 pub use plotters::style::{BLUE, RED, RGBColor};
 use serde::Serialize;
@@ -240,22 +242,9 @@ pub struct Band {
     pub points: Vec<(f64, f64, f64)>,
 }
 
-/// Draws bands over one axis into a 1000 × 450 PNG, with a legend.
-///
-/// # Errors
-/// [`ReportError::Write`] if drawing or encoding fails.
-pub fn plot_bands(
-    path: &Path,
-    title: &str,
-    x_desc: &str,
-    y_desc: &str,
-    bands: &[Band],
-) -> Result<(), ReportError> {
-    let err = |e: &dyn std::fmt::Display| ReportError::Write {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    };
-    let labels = font_available();
+/// The x range of `bands` (from 0 or below) and their y range with a
+/// margin, every mean ± spread in it.
+fn band_ranges(bands: &[Band]) -> (Range<f64>, Range<f64>) {
     let all = || bands.iter().flat_map(|b| b.points.iter());
     let x_hi = all().map(|p| p.0).fold(1.0f64, f64::max);
     let x_lo = all().map(|p| p.0).fold(x_hi, f64::min).min(0.0);
@@ -273,6 +262,55 @@ pub fn plot_bands(
         (0.0, 1.0)
     };
     let pad = 0.05 * (hi - lo);
+    (x_lo..x_hi, (lo - pad)..(hi + pad))
+}
+
+/// Each band as its shaded spread and its mean's line (labelled for the
+/// legend when `labels`).
+fn draw_bands<'b>(
+    chart: &mut ChartContext<'_, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    bands: &[Band],
+    labels: bool,
+) -> DrawResult<(), BitMapBackend<'b>> {
+    for band in bands {
+        let shade = band.color.mix(0.2);
+        let upper = band.points.iter().map(|p| (p.0, p.1 + p.2));
+        let lower = band.points.iter().rev().map(|p| (p.0, p.1 - p.2));
+        chart.draw_series(std::iter::once(Polygon::new(
+            upper.chain(lower).collect::<Vec<_>>(),
+            shade.filled(),
+        )))?;
+        let color = band.color;
+        let series = chart.draw_series(LineSeries::new(
+            band.points.iter().map(|p| (p.0, p.1)),
+            color.stroke_width(2),
+        ))?;
+        if labels {
+            series
+                .label(band.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
+        }
+    }
+    Ok(())
+}
+
+/// Draws bands over one axis into a 1000 × 450 PNG, with a legend.
+///
+/// # Errors
+/// [`ReportError::Write`] if drawing or encoding fails.
+pub fn plot_bands(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    bands: &[Band],
+) -> Result<(), ReportError> {
+    let err = |e: &dyn std::fmt::Display| ReportError::Write {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let labels = font_available();
+    let (x, y) = band_ranges(bands);
     let root = BitMapBackend::new(path, (1000, 450)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut builder = ChartBuilder::on(&root);
@@ -283,9 +321,7 @@ pub fn plot_bands(
     if labels {
         builder.caption(title, ("sans-serif", 20));
     }
-    let mut chart = builder
-        .build_cartesian_2d(x_lo..x_hi, (lo - pad)..(hi + pad))
-        .map_err(|e| err(&e))?;
+    let mut chart = builder.build_cartesian_2d(x, y).map_err(|e| err(&e))?;
     if labels {
         chart
             .configure_mesh()
@@ -294,29 +330,7 @@ pub fn plot_bands(
             .draw()
             .map_err(|e| err(&e))?;
     }
-    for band in bands {
-        let shade = band.color.mix(0.2);
-        let upper = band.points.iter().map(|p| (p.0, p.1 + p.2));
-        let lower = band.points.iter().rev().map(|p| (p.0, p.1 - p.2));
-        chart
-            .draw_series(std::iter::once(Polygon::new(
-                upper.chain(lower).collect::<Vec<_>>(),
-                shade.filled(),
-            )))
-            .map_err(|e| err(&e))?;
-        let color = band.color;
-        let series = chart
-            .draw_series(LineSeries::new(
-                band.points.iter().map(|p| (p.0, p.1)),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| err(&e))?;
-        if labels {
-            series
-                .label(band.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
-        }
-    }
+    draw_bands(&mut chart, bands, labels).map_err(|e| err(&e))?;
     if labels {
         chart
             .configure_series_labels()

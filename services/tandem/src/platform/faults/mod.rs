@@ -136,8 +136,8 @@ async fn upstream(url: &url::Url) -> Result<std::net::SocketAddr> {
         .with_context(|| format!("{host}:{port} resolves to nothing"))
 }
 
-/// Runs the suite.
-pub async fn run(args: &FaultsArgs) -> Result<()> {
+/// How many orchestrators `args` ask for, once the arguments are checked.
+fn orchestrators(args: &FaultsArgs) -> Result<usize> {
     if !(args.minutes.is_finite() && args.minutes > 0.0) {
         bail!("--minutes must be positive");
     }
@@ -147,11 +147,16 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
     if args.clients + args.simulated == 0 {
         bail!("--clients and --simulated: at least one client");
     }
-    let orchestrators = match args.datastore {
+    Ok(match args.datastore {
         Backend::Postgres if args.replicas == 0 => bail!("--replicas: at least 1"),
         Backend::Postgres => args.replicas,
         Backend::Sqlite => 1,
-    };
+    })
+}
+
+/// The working directory: `--work`, or a temporary one (kept only when
+/// something is found).
+fn work_dir(args: &FaultsArgs) -> Result<(Option<tempfile::TempDir>, PathBuf)> {
     let temporary = match &args.work {
         Some(_) => None,
         None => Some(
@@ -167,31 +172,30 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
         }
         (None, t) => t.as_ref().expect("a temporary directory").path().to_owned(),
     };
-    let peers = start_server(None)?;
+    Ok((temporary, work))
+}
 
-    let database = match args.datastore {
-        Backend::Postgres => Some(ScratchDatabase::create(&args.postgres, "tandem_faults").await?),
-        Backend::Sqlite => None,
-    };
+/// One slot per orchestrator, each started: on PostgreSQL each behind its
+/// own proxy to cut, on SQLite the one file.
+async fn slots(
+    args: &FaultsArgs,
+    database: Option<&ScratchDatabase>,
+    peers: &str,
+    work: &std::path::Path,
+    orchestrators: usize,
+) -> Result<Vec<Slot>> {
     let mut slots = Vec::with_capacity(orchestrators);
     for k in 0..orchestrators {
-        let slot = match &database {
+        let slot = match database {
             Some(db) => {
                 let proxy = Proxy::start(upstream(db.url()).await?).await?;
                 let url = through(db.url(), proxy.addr.port())?;
                 let name = Some(format!("r{}", k + 1));
-                Slot::new(
-                    name,
-                    url,
-                    Some(proxy),
-                    &peers.addr,
-                    args.lease_seconds,
-                    &work,
-                )?
+                Slot::new(name, url, Some(proxy), peers, args.lease_seconds, work)?
             }
             None => {
                 let url = format!("sqlite://{}", work.join("faults.db").display());
-                Slot::new(None, url, None, &peers.addr, args.lease_seconds, &work)?
+                Slot::new(None, url, None, peers, args.lease_seconds, work)?
             }
         };
         slots.push(slot);
@@ -199,13 +203,21 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
     for slot in &mut slots {
         tokio::task::block_in_place(|| slot.start())?;
     }
+    Ok(slots)
+}
+
+/// Every client (client actors first, then simulated), each playing on
+/// the orchestrators of `slots` in turn until `stop`, into `log`.
+fn spawn_clients(
+    args: &FaultsArgs,
+    slots: &[Slot],
+    log: &Arc<Mutex<clients::Log>>,
+    stop: &CancellationToken,
+) -> Result<tokio::task::JoinSet<()>> {
     let channels = slots
         .iter()
         .map(|s| channel(&s.addr, &Bearer::default()))
         .collect::<Result<Vec<_>>>()?;
-
-    let log = Arc::new(Mutex::new(clients::Log::default()));
-    let stop = CancellationToken::new();
     let mut clients = tokio::task::JoinSet::new();
     for i in 0..args.clients + args.simulated {
         let seed = (args.seed << 32) + (i as u64) * 1_000_000;
@@ -214,21 +226,19 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
             i,
             i < args.clients,
             seed,
-            Arc::clone(&log),
+            Arc::clone(log),
             stop.clone(),
         ));
     }
+    Ok(clients)
+}
 
-    let admin = database
-        .as_ref()
-        .map(|d| (d.admin().clone(), d.name().to_owned()));
-    let mut nemesis = Nemesis::new(slots, args.seed, args.lease_seconds, admin, &work)?;
-    let deadline = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
-    nemesis.run(deadline).await?;
-
-    // The clients finish the trials they are in (the orchestrators still
-    // supervised), then every orchestrator is stopped.
-    stop.cancel();
+/// Waits for the clients to finish the trials they are in, the
+/// orchestrators still supervised.
+async fn finish_clients(
+    clients: &mut tokio::task::JoinSet<()>,
+    nemesis: &mut Nemesis,
+) -> Result<()> {
     let settle = Instant::now() + CLIENTS_FINISH;
     while !clients.is_empty() {
         if Instant::now() > settle {
@@ -242,6 +252,70 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
             done?;
         }
     }
+    Ok(())
+}
+
+/// Keeps the work directory (a temporary one only when something was
+/// `found`) and, when something was, the database, for a look; where the
+/// work is kept.
+async fn keep_if_found(
+    found: bool,
+    temporary: Option<tempfile::TempDir>,
+    work: PathBuf,
+    database: Option<ScratchDatabase>,
+) -> Result<Option<PathBuf>> {
+    let kept = match temporary {
+        Some(t) if found => Some(t.keep()),
+        Some(_) => None,
+        None => Some(work),
+    };
+    if let Some(db) = database {
+        if found {
+            eprintln!("the database {} is kept for a look", db.name());
+        } else {
+            db.drop_it().await?;
+        }
+    }
+    Ok(kept)
+}
+
+/// The client streams that broke, by gRPC code.
+fn streams_broken(log: &clients::Log) -> BTreeMap<String, u64> {
+    let mut streams_broken = BTreeMap::new();
+    for t in log.trials.values() {
+        if let Some(code) = &t.broke {
+            *streams_broken.entry(code.clone()).or_default() += 1;
+        }
+    }
+    streams_broken
+}
+
+/// Runs the suite.
+pub async fn run(args: &FaultsArgs) -> Result<()> {
+    let orchestrators = orchestrators(args)?;
+    let (temporary, work) = work_dir(args)?;
+    let peers = start_server(None)?;
+
+    let database = match args.datastore {
+        Backend::Postgres => Some(ScratchDatabase::create(&args.postgres, "tandem_faults").await?),
+        Backend::Sqlite => None,
+    };
+    let slots = slots(args, database.as_ref(), &peers.addr, &work, orchestrators).await?;
+    let log = Arc::new(Mutex::new(clients::Log::default()));
+    let stop = CancellationToken::new();
+    let mut clients = spawn_clients(args, &slots, &log, &stop)?;
+
+    let admin = database
+        .as_ref()
+        .map(|d| (d.admin().clone(), d.name().to_owned()));
+    let mut nemesis = Nemesis::new(slots, args.seed, args.lease_seconds, admin, &work)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(args.minutes * 60.0);
+    nemesis.run(deadline).await?;
+
+    // The clients finish the trials they are in (the orchestrators still
+    // supervised), then every orchestrator is stopped.
+    stop.cancel();
+    finish_clients(&mut clients, &mut nemesis).await?;
     let killed_at_stop = tokio::task::block_in_place(|| nemesis.stop_all())?;
     for slot in &nemesis.slots {
         if let Some(p) = &slot.proxy {
@@ -258,24 +332,7 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
     let anomalies = checker::check(&stored, &log);
     let (outcomes, steps_stored) = checker::outcomes(&stored);
     let total = anomalies.total();
-    let kept = match temporary {
-        Some(t) if total > 0 => Some(t.keep()),
-        Some(_) => None,
-        None => Some(work),
-    };
-    if let Some(db) = database {
-        if total == 0 {
-            db.drop_it().await?;
-        } else {
-            eprintln!("the database {} is kept for a look", db.name());
-        }
-    }
-    let mut streams_broken = BTreeMap::new();
-    for t in log.trials.values() {
-        if let Some(code) = &t.broke {
-            *streams_broken.entry(code.clone()).or_default() += 1;
-        }
-    }
+    let kept = keep_if_found(total > 0, temporary, work, database).await?;
     let report = Report {
         datastore: args.datastore,
         orchestrators,
@@ -289,7 +346,7 @@ pub async fn run(args: &FaultsArgs) -> Result<()> {
         steps_streamed: log.trials.values().map(|t| u64::from(t.streamed)).sum(),
         steps_acknowledged_durable: log.trials.values().map(|t| u64::from(t.durable)).sum(),
         ends_seen: log.trials.values().filter(|t| t.end.is_some()).count(),
-        streams_broken,
+        streams_broken: streams_broken(&log),
         starts_refused: log.refused_starts.clone(),
         trials_stored: stored.len(),
         steps_stored,

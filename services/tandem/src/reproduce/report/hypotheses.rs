@@ -76,131 +76,156 @@ pub(super) fn rate(v: Option<f64>) -> f64 {
     v.unwrap_or(f64::NAN)
 }
 
+/// What a hypothesis compares: its id, the claim, the measure in words,
+/// and the two runs (Stage III scenario keys) whose per-seed `a − b` it is.
+type Comparing = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+);
+
+const H2: &str = "z1 makes training with an expert human more efficient.";
+const MORE: &str = "z1 makes training more efficient where who proposes matters (the four presets mixed per episode).";
+const ORACLE: &str = "The most any z1 could add: a one-hot of who the human is.";
+
+/// The hypotheses measured on the mean greedy ΣR1 over a run's
+/// checkpoints on held-out layouts (the area under the checkpoint curve).
+const BY_CHECKPOINTS: [Comparing; 9] = [
+    (
+        "H2",
+        H2,
+        "mean greedy ΣR1 over the run's checkpoints on held-out layouts (area under the checkpoint curve), Scenario 1: z1 on − z1 zeroed",
+        "s1_z1",
+        "s1_no_z1",
+    ),
+    (
+        "H2·mix",
+        MORE,
+        "the same, four presets, warm start: z1 on − z1 zeroed",
+        "mix_literal",
+        "mix_zeroed",
+    ),
+    (
+        "H2·scratch",
+        MORE,
+        "the same, four presets, from scratch: z1 on − z1 zeroed",
+        "scratch_z1",
+        "scratch_zeroed",
+    ),
+    (
+        "H2·guided",
+        MORE,
+        "the same, the shipped recipe (four presets, planner-guided): z1 on − z1 zeroed",
+        MAIN,
+        "guided_no_z1",
+    ),
+    (
+        "ref·oracle",
+        ORACLE,
+        "the same, four presets, warm start: oracle one-hot − z1 zeroed",
+        "mix_oracle",
+        "mix_zeroed",
+    ),
+    (
+        "ref·oracle·scratch",
+        ORACLE,
+        "the same, four presets, from scratch: oracle one-hot − z1 zeroed",
+        "scratch_oracle",
+        "scratch_zeroed",
+    ),
+    (
+        "ref·oracle·guided",
+        ORACLE,
+        "the same, the shipped recipe: oracle one-hot − z1 zeroed",
+        "guided_oracle",
+        "guided_no_z1",
+    ),
+    (
+        "ref·shuffled",
+        "What z1 adds because it is tied to the human proposing, not as an input of its own.",
+        "the same, four presets, warm start: z1 on − z1 of another episode (shuffled)",
+        "mix_literal",
+        "mix_shuffled",
+    ),
+    (
+        "H3",
+        "A mismatched (expert-tuned) z1 hurts training with a noisy human.",
+        "mean greedy ΣR1 over the run's checkpoints, Scenario 2: z1 zeroed − mismatched z1 (positive = the mismatched z1 hurt)",
+        "s2_no_z1",
+        "s2_mismatched",
+    ),
+];
+
+/// The hypotheses measured on ΣR1 (literal, c-independent) per held-out
+/// episode with the scenario's human.
+const BY_HELD_OUT: [Comparing; 2] = [
+    (
+        "H4",
+        "With a noisy human, a lower c2 improves training.",
+        "mean ΣR1 (literal, c-independent) per held-out episode with the noisy human: c = [10, 5] − c = [10, 10]",
+        "s2_c5",
+        "s2_mismatched",
+    ),
+    (
+        "H4·norm",
+        "With a noisy human, a lower c2 improves training (at the normalised R1 scale, where c2 changes what is optimal).",
+        "the same at the normalised scale: c = [10, 5] − c = [10, 10]",
+        "s2_normalised_c5",
+        "s2_normalised",
+    ),
+];
+
+/// A hypothesis judged on the per-seed `a` and `b` (and its side
+/// condition, if any).
+fn judged(
+    (id, claim, measure): (&'static str, &'static str, &'static str),
+    a: Vec<f64>,
+    b: Vec<f64>,
+    condition: Option<(String, bool)>,
+) -> Hypothesis {
+    let effect = Effect::paired(&a, &b);
+    let verdict = Verdict::of(&effect, condition.as_ref().is_none_or(|c| c.1));
+    Hypothesis {
+        id,
+        claim,
+        measure,
+        reference: id.starts_with("ref"),
+        a,
+        b,
+        effect,
+        condition,
+        verdict,
+    }
+}
+
 /// H1–H4 (with their variants and reference rows) from the runs.
 pub fn hypotheses(runs: &[SeedRun]) -> Vec<Hypothesis> {
-    let make = |id, claim, measure, a: Vec<f64>, b: Vec<f64>, condition: Option<(String, bool)>| {
-        let effect = Effect::paired(&a, &b);
-        let verdict = Verdict::of(&effect, condition.as_ref().is_none_or(|c| c.1));
-        Hypothesis {
-            id,
-            claim,
-            measure,
-            reference: id.starts_with("ref"),
-            a,
-            b,
-            effect,
-            condition,
-            verdict,
-        }
-    };
     let greedy = |key: &'static str| per_seed(runs, move |r| checkpoint_auc(&r.run(key).job.curve));
     let r1 = |key: &'static str| per_seed(runs, move |r| r.run(key).shared.mean_r1);
     let s1_success = per_seed(runs, |r| r.run("s1_z1").shared.success_rate);
     let success = mean_sd(&s1_success).0;
-    const H2: &str = "z1 makes training with an expert human more efficient.";
-    const MORE: &str = "z1 makes training more efficient where who proposes matters (the four presets mixed per episode).";
-    const ORACLE: &str = "The most any z1 could add: a one-hot of who the human is.";
-    vec![
-        make(
+    let h1 = judged(
+        (
             "H1",
             "A shared-autonomy policy can be trained with an expert human.",
             "follow | optimal of π_sh (Scenario 1) − of the human-blind Stage I policy, expert human, held-out layouts",
-            per_seed(runs, |r| rate(r.run("s1_z1").shared.follow_optimal)),
-            per_seed(runs, |r| rate(r.run("s1_z1").stage_one.follow_optimal)),
-            Some((
-                format!("π_sh's success with the expert ≥ 0.95 (mean {success:.3})"),
-                success >= 0.95,
-            )),
         ),
-        make(
-            "H2",
-            H2,
-            "mean greedy ΣR1 over the run's checkpoints on held-out layouts (area under the checkpoint curve), Scenario 1: z1 on − z1 zeroed",
-            greedy("s1_z1"),
-            greedy("s1_no_z1"),
-            None,
-        ),
-        make(
-            "H2·mix",
-            MORE,
-            "the same, four presets, warm start: z1 on − z1 zeroed",
-            greedy("mix_literal"),
-            greedy("mix_zeroed"),
-            None,
-        ),
-        make(
-            "H2·scratch",
-            MORE,
-            "the same, four presets, from scratch: z1 on − z1 zeroed",
-            greedy("scratch_z1"),
-            greedy("scratch_zeroed"),
-            None,
-        ),
-        make(
-            "H2·guided",
-            MORE,
-            "the same, the shipped recipe (four presets, planner-guided): z1 on − z1 zeroed",
-            greedy(MAIN),
-            greedy("guided_no_z1"),
-            None,
-        ),
-        make(
-            "ref·oracle",
-            ORACLE,
-            "the same, four presets, warm start: oracle one-hot − z1 zeroed",
-            greedy("mix_oracle"),
-            greedy("mix_zeroed"),
-            None,
-        ),
-        make(
-            "ref·oracle·scratch",
-            ORACLE,
-            "the same, four presets, from scratch: oracle one-hot − z1 zeroed",
-            greedy("scratch_oracle"),
-            greedy("scratch_zeroed"),
-            None,
-        ),
-        make(
-            "ref·oracle·guided",
-            ORACLE,
-            "the same, the shipped recipe: oracle one-hot − z1 zeroed",
-            greedy("guided_oracle"),
-            greedy("guided_no_z1"),
-            None,
-        ),
-        make(
-            "ref·shuffled",
-            "What z1 adds because it is tied to the human proposing, not as an input of its own.",
-            "the same, four presets, warm start: z1 on − z1 of another episode (shuffled)",
-            greedy("mix_literal"),
-            greedy("mix_shuffled"),
-            None,
-        ),
-        make(
-            "H3",
-            "A mismatched (expert-tuned) z1 hurts training with a noisy human.",
-            "mean greedy ΣR1 over the run's checkpoints, Scenario 2: z1 zeroed − mismatched z1 (positive = the mismatched z1 hurt)",
-            greedy("s2_no_z1"),
-            greedy("s2_mismatched"),
-            None,
-        ),
-        make(
-            "H4",
-            "With a noisy human, a lower c2 improves training.",
-            "mean ΣR1 (literal, c-independent) per held-out episode with the noisy human: c = [10, 5] − c = [10, 10]",
-            r1("s2_c5"),
-            r1("s2_mismatched"),
-            None,
-        ),
-        make(
-            "H4·norm",
-            "With a noisy human, a lower c2 improves training (at the normalised R1 scale, where c2 changes what is optimal).",
-            "the same at the normalised scale: c = [10, 5] − c = [10, 10]",
-            r1("s2_normalised_c5"),
-            r1("s2_normalised"),
-            None,
-        ),
-    ]
+        per_seed(runs, |r| rate(r.run("s1_z1").shared.follow_optimal)),
+        per_seed(runs, |r| rate(r.run("s1_z1").stage_one.follow_optimal)),
+        Some((
+            format!("π_sh's success with the expert ≥ 0.95 (mean {success:.3})"),
+            success >= 0.95,
+        )),
+    );
+    let by = |(id, claim, measure, a, b): Comparing, f: &dyn Fn(&'static str) -> Vec<f64>| {
+        judged((id, claim, measure), f(a), f(b), None)
+    };
+    std::iter::once(h1)
+        .chain(BY_CHECKPOINTS.into_iter().map(|c| by(c, &greedy)))
+        .chain(BY_HELD_OUT.into_iter().map(|c| by(c, &r1)))
+        .collect()
 }
 
 pub(super) fn hypotheses_section(md: &mut String, dir: &Path, hs: &[Hypothesis]) -> Result<()> {

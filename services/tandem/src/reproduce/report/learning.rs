@@ -47,6 +47,15 @@ pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         md,
         "![Stage I learning curve](stage1_curve.png) ([CSV](stage1_curve.csv))\n"
     )?;
+    held_out(md, dir, runs)?;
+    if let Some(first) = runs.first() {
+        examples(md, dir, first)?;
+    }
+    Ok(())
+}
+
+/// The Stage I policies on the held-out layouts, per seed and over them.
+fn held_out(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
     let mut csv = Csv::create(
         dir,
         "stage1_held_out.csv",
@@ -81,43 +90,46 @@ pub(super) fn stage_one(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         f(|r| r.stage1.held_out.mean_steps),
         pm(&per_seed(runs, |r| r.stage1.job.metric("spr")), 0),
     )?;
-    if let Some(first) = runs.first() {
+    Ok(())
+}
+
+/// Seed `first`'s two example episodes, drawn and described.
+fn examples(md: &mut String, dir: &Path, first: &SeedRun) -> Result<()> {
+    writeln!(
+        md,
+        "Two example episodes of seed {}'s policy (the paper's sparse and crowded examples), each drawn as the hierarchy sees it (the paper's `fig:exa1_EM_fig` and `fig:exa2_EM_fig`): key points, the envelope, the head's path along the default crane's trajectories, coloured per trip to storage, and the clusters (trees cut between two deposits) as yellow rectangles. Text drawing: `S` storage, `@` the end effector, `T`n n accessible trees, `x` trees blocked by a full head, `%` trees shadowed under the arm; actions 0 left, 1 right, 2 front, 3 back.\n",
+        first.seed
+    )?;
+    for e in &first.stage1.examples {
+        let png = format!("stage1_example_{}.png", e.kind);
+        let clusters = example_figure(&dir.join(&png), e)?;
         writeln!(
             md,
-            "Two example episodes of seed {}'s policy (the paper's sparse and crowded examples), each drawn as the hierarchy sees it (the paper's `fig:exa1_EM_fig` and `fig:exa2_EM_fig`): key points, the envelope, the head's path along the default crane's trajectories, coloured per trip to storage, and the clusters (trees cut between two deposits) as yellow rectangles. Text drawing: `S` storage, `@` the end effector, `T`n n accessible trees, `x` trees blocked by a full head, `%` trees shadowed under the arm; actions 0 left, 1 right, 2 front, 3 back.\n",
-            first.seed
+            "![{} example: options and clusters]({png}) — {} cluster(s): {}.\n",
+            e.kind,
+            clusters.len(),
+            clusters.join("; ")
         )?;
-        for e in &first.stage1.examples {
-            let png = format!("stage1_example_{}.png", e.kind);
-            let clusters = example_figure(&dir.join(&png), e)?;
-            writeln!(
-                md,
-                "![{} example: options and clusters]({png}) — {} cluster(s): {}.\n",
-                e.kind,
-                clusters.len(),
-                clusters.join("; ")
-            )?;
-            writeln!(
-                md,
-                "**{}** layout ({} trees): {} in {} steps, ΣR1 {} of the optimum {}.\n\n```text\n{}\n```\nactions: `{}`\n",
-                e.kind,
-                e.trees,
-                if e.success {
-                    "goal reached"
-                } else {
-                    "goal not reached"
-                },
-                e.actions.len(),
-                e.r1,
-                e.optimum,
-                e.drawing,
-                e.actions
-                    .iter()
-                    .map(usize::to_string)
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )?;
-        }
+        writeln!(
+            md,
+            "**{}** layout ({} trees): {} in {} steps, ΣR1 {} of the optimum {}.\n\n```text\n{}\n```\nactions: `{}`\n",
+            e.kind,
+            e.trees,
+            if e.success {
+                "goal reached"
+            } else {
+                "goal not reached"
+            },
+            e.actions.len(),
+            e.r1,
+            e.optimum,
+            e.drawing,
+            e.actions
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(" ")
+        )?;
     }
     Ok(())
 }
@@ -166,6 +178,12 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         md,
         "![Stage II losses](stage2_loss.png) ([CSV](stage2_loss.csv))\n"
     )?;
+    probes(md, dir, runs)?;
+    latent_map(md, dir, runs)
+}
+
+/// The probes of who the human is, on z1 and its three references.
+fn probes(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
     let probes = [
         ("probe_balanced_accuracy", "trained encoder's z1"),
         ("probe_untrained", "untrained encoder of the same shape"),
@@ -205,6 +223,12 @@ pub(super) fn stage_two(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result
         md,
         "\nThe references: an untrained encoder of the same shape (what the architecture gives for free), a probe on the raw window's error and action classes, and a likelihood-ratio classifier that knows the presets' definitions (idle and noise rates) and scores each window's error classes under each; the trained z1 earns its place only above the first and near the last.\n"
     )?;
+    Ok(())
+}
+
+/// z1 of every window on its first two principal components: every seed's
+/// as CSV, the first seed's drawn.
+fn latent_map(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
     let mut csv = Csv::create(dir, "stage2_pca.csv", &["seed", "human", "pc1", "pc2"])?;
     for r in runs {
         for (h, x, y) in &r.stage2.pca {

@@ -8,7 +8,7 @@ use tandem_proto::v1::JobProgress;
 use tandem_trainer::report::{Band, PALETTE, plot_bands};
 use tandem_trainer::shaping::ShapingRow;
 
-use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, SCENARIOS, SeedRun};
+use crate::reproduce::pipeline::{LITERAL, MAIN, NORMALISED, SCENARIOS, Scenario, SeedRun};
 use crate::reproduce::stats::pm;
 
 use super::hypotheses::{THRESHOLD, auc, checkpoint_auc, per_seed, rate, steps_to};
@@ -25,6 +25,13 @@ pub(super) fn stage_three(
         md,
         "PPO on the assist MDP (batch 64, lr 1e-4, the platform's Stage III defaults otherwise: warm start from Stage I at temperature 3, GAE λ 0.5, literal R1 unless said); the `guided` runs (the shipped recipe) add a cross-entropy term towards the exact planner's advice for the human's proposal — follow it when it is optimal, else the optimal action closest to it — at lr 3e-4; the reward and the MDP are the same. Scenario 1 and 3 train with the expert preset, Scenario 2 with the noisy `medium` preset (noisy(0.5, expert) — the paper's Appendix B perturbation); the paper's z1 \"fine-tuned to the expert\" is a cVAE trained on the expert's trials only, so in Scenario 2 it is mismatched. The four presets mixed per episode are the setting where z1 can matter (the agent cannot see tree counts or obstacles, the human can, and how far to trust a proposal depends on who proposes it): there z1 is on, zeroed, shuffled (the encoder's z1 of the seat's previous episode, step for step: the same values, no tie to the human proposing) or an oracle one-hot of the preset (the most any z1 could tell), each warm-started and from scratch (fresh orthogonal weights). Each run is then scored greedily on the held-out layouts with its scenario's human, beside the Stage I policy on the same episodes.\n"
     )?;
+    curve_files(dir, runs)?;
+    figures(md, dir, runs)?;
+    runs_table(md, dir, runs, checkpoint_every)
+}
+
+/// Every run's training curve and greedy checkpoints, as CSV.
+fn curve_files(dir: &Path, runs: &[SeedRun]) -> Result<()> {
     let mut csv = Csv::create(
         dir,
         "stage3_curves.csv",
@@ -60,54 +67,62 @@ pub(super) fn stage_three(
     }
     csv.finish()?;
     greedy.finish()?;
-    let figures: [(&str, &str, &[&str]); 8] = [
-        (
-            "stage3_scenario1",
-            "Scenario 1 (expert): with and without z1",
-            &["s1_z1", "s1_no_z1"],
-        ),
-        (
-            "stage3_scenario2",
-            "Scenario 2 (noisy): mismatched z1, zeroed, c = [10, 5]",
-            &["s2_mismatched", "s2_no_z1", "s2_c5"],
-        ),
-        (
-            "stage3_scenario3",
-            "Scenario 3: expert with and without an 80 % override",
-            &["s1_z1", "s3_override"],
-        ),
-        (
-            "stage3_recipe",
-            "Four presets: literal against normalised R1",
-            &[LITERAL, NORMALISED],
-        ),
-        (
-            "stage3_guided",
-            "Four presets: the paper's PPO against planner-guided PPO (with and without z1)",
-            &[LITERAL, MAIN, "guided_no_z1"],
-        ),
-        (
-            "stage3_z1_arms",
-            "Four presets, warm start: z1 on, zeroed, shuffled, oracle",
-            &[LITERAL, "mix_zeroed", "mix_shuffled", "mix_oracle"],
-        ),
-        (
-            "stage3_scratch",
-            "Four presets from scratch: z1 on, zeroed, shuffled, oracle",
-            &[
-                "scratch_z1",
-                "scratch_zeroed",
-                "scratch_shuffled",
-                "scratch_oracle",
-            ],
-        ),
-        (
-            "stage3_guided_z1_arms",
-            "The shipped recipe (planner-guided): z1 on, zeroed, shuffled, oracle",
-            &[MAIN, "guided_no_z1", "guided_shuffled", "guided_oracle"],
-        ),
-    ];
-    for (file, title, keys) in figures {
+    Ok(())
+}
+
+/// The Stage III figures: file, title, and the runs drawn in each.
+const FIGURES: [(&str, &str, &[&str]); 8] = [
+    (
+        "stage3_scenario1",
+        "Scenario 1 (expert): with and without z1",
+        &["s1_z1", "s1_no_z1"],
+    ),
+    (
+        "stage3_scenario2",
+        "Scenario 2 (noisy): mismatched z1, zeroed, c = [10, 5]",
+        &["s2_mismatched", "s2_no_z1", "s2_c5"],
+    ),
+    (
+        "stage3_scenario3",
+        "Scenario 3: expert with and without an 80 % override",
+        &["s1_z1", "s3_override"],
+    ),
+    (
+        "stage3_recipe",
+        "Four presets: literal against normalised R1",
+        &[LITERAL, NORMALISED],
+    ),
+    (
+        "stage3_guided",
+        "Four presets: the paper's PPO against planner-guided PPO (with and without z1)",
+        &[LITERAL, MAIN, "guided_no_z1"],
+    ),
+    (
+        "stage3_z1_arms",
+        "Four presets, warm start: z1 on, zeroed, shuffled, oracle",
+        &[LITERAL, "mix_zeroed", "mix_shuffled", "mix_oracle"],
+    ),
+    (
+        "stage3_scratch",
+        "Four presets from scratch: z1 on, zeroed, shuffled, oracle",
+        &[
+            "scratch_z1",
+            "scratch_zeroed",
+            "scratch_shuffled",
+            "scratch_oracle",
+        ],
+    ),
+    (
+        "stage3_guided_z1_arms",
+        "The shipped recipe (planner-guided): z1 on, zeroed, shuffled, oracle",
+        &[MAIN, "guided_no_z1", "guided_shuffled", "guided_oracle"],
+    ),
+];
+
+/// Each figure's bands over the seeds (training return, SPR, greedy ΣR1),
+/// drawn and linked.
+fn figures(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+    for (file, title, keys) in FIGURES {
         for (what, f, y) in [
             (
                 "reward",
@@ -157,6 +172,12 @@ pub(super) fn stage_three(
         md,
         "([CSV of every curve](stage3_curves.csv), [of every checkpoint](stage3_checkpoints.csv))\n"
     )?;
+    Ok(())
+}
+
+/// The runs' table: training, checkpoints and the held-out scores beside
+/// Stage I's, each seed in the CSV and mean ± spread in the report.
+fn runs_table(md: &mut String, dir: &Path, runs: &[SeedRun], checkpoint_every: u64) -> Result<()> {
     let mut csv = Csv::create(
         dir,
         "stage3_runs.csv",
@@ -192,28 +213,7 @@ pub(super) fn stage_three(
     )?;
     for s in &SCENARIOS {
         for r in runs {
-            let run = r.run(s.key);
-            csv.row([
-                s.key.to_owned(),
-                r.seed.to_string(),
-                run.job.job.model_version.clone(),
-                num(auc(&run.job.curve)),
-                num(run.job.curve.last().map_or(f64::NAN, |p| p.mean_reward)),
-                num(checkpoint_auc(&run.job.curve)),
-                num(steps_to(&run.job.curve, THRESHOLD)),
-                num(run.job.metric("spr")),
-                s.eval_human.name().to_owned(),
-                opt(run.shared.follow_optimal),
-                opt(run.shared.follow_not_optimal),
-                num(run.shared.success_rate),
-                num(run.shared.mean_r1),
-                num(run.shared.mean_r2),
-                num(run.shared.mean_return),
-                opt(run.stage_one.follow_optimal),
-                opt(run.stage_one.follow_not_optimal),
-                num(run.stage_one.success_rate),
-                num(run.stage_one.mean_r1),
-            ])?;
+            csv.row(run_row(s, r))?;
         }
         let v = |f: &dyn Fn(&SeedRun) -> f64, d| pm(&per_seed(runs, f), d);
         writeln!(
@@ -240,6 +240,32 @@ pub(super) fn stage_three(
         checkpoint_every
     )?;
     Ok(())
+}
+
+/// The CSV row of seed run `r`'s run of scenario `s`.
+fn run_row(s: &Scenario, r: &SeedRun) -> [String; 19] {
+    let run = r.run(s.key);
+    [
+        s.key.to_owned(),
+        r.seed.to_string(),
+        run.job.job.model_version.clone(),
+        num(auc(&run.job.curve)),
+        num(run.job.curve.last().map_or(f64::NAN, |p| p.mean_reward)),
+        num(checkpoint_auc(&run.job.curve)),
+        num(steps_to(&run.job.curve, THRESHOLD)),
+        num(run.job.metric("spr")),
+        s.eval_human.name().to_owned(),
+        opt(run.shared.follow_optimal),
+        opt(run.shared.follow_not_optimal),
+        num(run.shared.success_rate),
+        num(run.shared.mean_r1),
+        num(run.shared.mean_r2),
+        num(run.shared.mean_return),
+        opt(run.stage_one.follow_optimal),
+        opt(run.stage_one.follow_not_optimal),
+        num(run.stage_one.success_rate),
+        num(run.stage_one.mean_r1),
+    ]
 }
 
 /// The updates of a curve that carry a checkpoint.

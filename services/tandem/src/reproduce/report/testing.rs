@@ -37,6 +37,15 @@ pub(super) fn stage_four(
         serde_json::to_string(&first.stage4.layout)?,
         first.seed
     )?;
+    sequences(md, first)?;
+    tests_csv(dir, runs)?;
+    paper_tables(md, first)?;
+    comparisons(md, dir, runs)?;
+    platform_job(md, dir, runs, platform_tests)
+}
+
+/// Tables 2–4: the sequences of the first test per human of seed `first`.
+fn sequences(md: &mut String, first: &SeedRun) -> Result<()> {
     for r in crate::reproduce::pipeline::shared_rows(&first.stage4.fixed) {
         if let Some(e) = r.results.first() {
             writeln!(
@@ -49,6 +58,11 @@ pub(super) fn stage_four(
             )?;
         }
     }
+    Ok(())
+}
+
+/// Every seed's tests on the fixed layout, as CSV.
+fn tests_csv(dir: &Path, runs: &[SeedRun]) -> Result<()> {
     let mut tests = Csv::create(
         dir,
         "stage4_tests.csv",
@@ -90,6 +104,11 @@ pub(super) fn stage_four(
         }
     }
     tests.finish()?;
+    Ok(())
+}
+
+/// Tables 5–7: seed `first`'s tests per human, with their averages.
+fn paper_tables(md: &mut String, first: &SeedRun) -> Result<()> {
     writeln!(
         md,
         "Tables 5–7 (seed {}; every seed's tests in [stage4_tests.csv](stage4_tests.csv)):\n",
@@ -123,6 +142,15 @@ pub(super) fn stage_four(
             row.success_rate
         )?;
     }
+    Ok(())
+}
+
+/// Every team on the held-out layouts and the fixed one, as CSV and
+/// tables, and the verdicts.
+fn comparisons(md: &mut String, dir: &Path, runs: &[SeedRun]) -> Result<()> {
+    let Some(first) = runs.first() else {
+        return Ok(());
+    };
     let mut held = Csv::create(dir, "stage4_held_out.csv", &SHAPING_HEADER)?;
     let mut fixed = Csv::create(dir, "stage4_fixed_layout.csv", &SHAPING_HEADER)?;
     for r in runs {
@@ -156,6 +184,16 @@ pub(super) fn stage_four(
         "\n([held-out CSV](stage4_held_out.csv), [fixed-layout CSV](stage4_fixed_layout.csv))\n"
     )?;
     team_verdicts(md, runs)?;
+    Ok(())
+}
+
+/// The trainer's Stage IV job on the platform: its metrics over the seeds.
+fn platform_job(
+    md: &mut String,
+    dir: &Path,
+    runs: &[SeedRun],
+    platform_tests: usize,
+) -> Result<()> {
     let mut platform = Csv::create(dir, "stage4_platform.csv", &["seed", "metric", "value"])?;
     let mut keys: Vec<String> = Vec::new();
     for r in runs {
