@@ -10,7 +10,7 @@ use tandem_proto::v1::studies_client::StudiesClient;
 
 use crate::browser_study::{definition, layout};
 use crate::browser_support::Browser;
-use crate::support::{cli, recorded_trials, terminate, with_platform};
+use crate::support::{cli, enrol, recorded_trials, terminate, with_platform};
 use crate::web::http;
 
 /// The ids of the trials the datastore lists.
@@ -46,17 +46,7 @@ fn a_study_is_deleted_from_the_research_page_once_its_trials_ended() {
         // Its participant consents and starts the practice: a trial that
         // waits for them.
         let mut studies = StudiesClient::new(p.channel.clone());
-        let code = studies
-            .add_participants(v1::AddParticipantsRequest {
-                study: "wood-3".into(),
-                count: 1,
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .participants[0]
-            .code
-            .clone();
+        let code = enrol(&p.channel, "wood-3").await;
         let advance = |m: v1::advance_request::Move| v1::AdvanceRequest {
             code: code.clone(),
             r#move: Some(m),

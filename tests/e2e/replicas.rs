@@ -14,7 +14,7 @@ use tokio_stream::StreamExt;
 use tonic::transport::Channel;
 
 use crate::support::{
-    FreshDatabase, Process, e2e, get_trial, open_join, start_client_trial, terminate,
+    FreshDatabase, Process, e2e, enrol, get_trial, open_join, start_client_trial, terminate,
 };
 use crate::{join, play_right};
 
@@ -52,17 +52,7 @@ async fn a_participants_trial_on_r1_comes_back_whole_through_r2(a: &Channel, b: 
         })
         .await
         .expect("a study with one shared block");
-    let code = studies(a)
-        .add_participants(v1::AddParticipantsRequest {
-            study: "across-replicas".into(),
-            count: 1,
-        })
-        .await
-        .unwrap()
-        .into_inner()
-        .participants[0]
-        .code
-        .clone();
+    let code = enrol(a, "across-replicas").await;
     let advance = |channel: &Channel, step: Move| {
         let request = v1::AdvanceRequest {
             code: code.clone(),

@@ -11,6 +11,7 @@ use std::time::Duration;
 use command_fds::{CommandFdExt, FdMapping};
 use tandem_proto::v1::datastore_client::DatastoreClient;
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
+use tandem_proto::v1::studies_client::StudiesClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, JoinTrialRequest, RetrieveSamplesRequest, StartTrialRequest, WatchTrialRequest,
@@ -433,6 +434,21 @@ pub async fn get_trial(channel: &Channel, id: impl Into<String>) -> v1::Trial {
         .await
         .expect("the trial is known")
         .into_inner()
+}
+
+/// A new participant of `study` over `channel`: their code.
+pub async fn enrol(channel: &Channel, study: &str) -> String {
+    StudiesClient::new(channel.clone())
+        .add_participants(v1::AddParticipantsRequest {
+            study: study.to_owned(),
+            count: 1,
+        })
+        .await
+        .expect("the study enrols a participant")
+        .into_inner()
+        .participants
+        .remove(0)
+        .code
 }
 
 /// Terminates trial `id`, which must exist, over `channel` (a plain

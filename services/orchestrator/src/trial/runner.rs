@@ -12,7 +12,7 @@ use tandem_datastore::{LEASE_LOST, Record, Recorder, StepRow, TrialEnd, now_us, 
 use tandem_env::arm::Site;
 use tandem_env::human::Human;
 use tandem_env::{
-    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep, Status,
+    Action, AssistConfig, EpisodeMetrics, GridWorld, HumanAction, Observation, OptionStep,
     StepOutcome, agreement_reward, assist_step, describe, human_action_index, manual_step,
     manual_tick_limit,
 };
@@ -484,10 +484,12 @@ fn stopped(why: Stop) -> (v1::TrialOutcome, String) {
     }
 }
 
+/// How an episode that ended in `world` came out (`success`: at the goal).
 fn outcome_of(world: &GridWorld, success: bool) -> v1::TrialOutcome {
+    use tandem_env::Status as Episode;
     match world.status() {
-        Status::Terminated if success => v1::TrialOutcome::Goal,
-        Status::Terminated => v1::TrialOutcome::Trapped,
+        Episode::Terminated if success => v1::TrialOutcome::Goal,
+        Episode::Terminated => v1::TrialOutcome::Trapped,
         _ => v1::TrialOutcome::Truncated,
     }
 }
