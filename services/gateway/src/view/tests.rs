@@ -1,5 +1,7 @@
 //! Unit tests of `view`.
 
+use tandem_proto::trial::TICK_LABEL;
+
 use super::*;
 
 /// Trees at (1, 0) shadow (1, 1); (2, 0) is free.
