@@ -196,10 +196,7 @@ fn trials_go_on_degraded_while_the_agent_and_encoder_are_down_and_recover() {
             // Steps decided (within the 1 s budget before their time) while
             // both peers were down, with a margin.
             let both_down = |s: &&v1::Step| {
-                let at = s
-                    .time
-                    .as_ref()
-                    .map_or(0, tandem_proto::wire::micros_of_timestamp);
+                let at = s.time.as_ref().map_or(0, tandem_wire::micros_of_timestamp);
                 at > down_at + 2_000_000 && at < back_at
             };
             let outage: Vec<&v1::Step> = steps.iter().filter(both_down).collect();
@@ -261,7 +258,7 @@ fn a_job_a_killed_trainer_left_running_fails_with_the_reason() {
         let channel = first.channel().await;
         let pretrain = |steps: u64| StartJobRequest {
             stage: v1::Stage::Pretrain as i32,
-            config: tandem_proto::wire::json_to_struct(serde_json::json!({ "steps": steps })),
+            config: tandem_wire::json_to_struct(serde_json::json!({ "steps": steps })),
             ..StartJobRequest::default()
         };
         let (done, _) = run_job(&channel, pretrain(2048)).await;

@@ -1258,7 +1258,7 @@ fn tandem_up_records_into_postgresql_when_the_url_says_so() {
 fn the_stage_four_job_reports_the_shaping_metrics() {
     with_platform(|p| async move {
         let channel = p.channel.clone();
-        let config = tandem_proto::wire::json_to_struct(serde_json::json!({
+        let config = tandem_wire::json_to_struct(serde_json::json!({
             "tests": 8, "humans": ["expert", "random"], "record": false
         }));
         let (done, progress) = run_job(

@@ -176,7 +176,7 @@ fn every_service_serves_metrics_that_move_with_its_work() {
             &trainer.channel().await,
             StartJobRequest {
                 stage: v1::Stage::Pretrain as i32,
-                config: tandem_proto::wire::json_to_struct(serde_json::json!({ "steps": 2048 })),
+                config: tandem_wire::json_to_struct(serde_json::json!({ "steps": 2048 })),
                 ..StartJobRequest::default()
             },
         )

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use tandem_models::{ModelError, Policy};
 use tandem_proto::v1::ModelInfo;
-use tandem_proto::wire::grid_to_wire;
 use tandem_registry::{Loaded, SlotError};
+use tandem_wire::grid_to_wire;
 
 /// A loaded policy version.
 pub type LoadedModel = Loaded<Policy>;

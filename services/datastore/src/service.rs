@@ -10,9 +10,9 @@ use tandem_proto::v1::{
     DeleteTrialsRequest, DeleteTrialsResponse, ListRecordedTrialsRequest,
     ListRecordedTrialsResponse, RecordedTrial, RetrieveSamplesRequest, Step, TrialKind,
 };
-use tandem_proto::wire::{metrics_to_wire, micros_of_timestamp, timestamp_from_micros};
 use tandem_serving::BoxStream;
 use tandem_serving::limits;
+use tandem_wire::{metrics_to_wire, micros_of_timestamp, timestamp_from_micros};
 use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
@@ -70,7 +70,7 @@ pub fn recorded_trial(row: &TrialRow) -> RecordedTrial {
         human_timeout_ms: c.human_timeout_ms,
         tick_ms: c
             .labels
-            .get(tandem_proto::trial::TICK_LABEL)
+            .get(tandem_wire::trial::TICK_LABEL)
             .and_then(|t| t.parse().ok())
             .unwrap_or(0),
         time_scale: c.time_scale,

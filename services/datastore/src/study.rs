@@ -5,8 +5,8 @@ use std::collections::HashMap;
 
 use sqlx::any::AnyRow;
 use sqlx::{AnyPool, Row};
-use tandem_proto::study::{Part, StudyJson};
 use tandem_proto::v1;
+use tandem_wire::study::{Part, StudyJson};
 
 use crate::{Datastore, DatastoreError, TrialRow, conflict_or, trial_from};
 

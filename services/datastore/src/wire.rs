@@ -4,7 +4,7 @@
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use tandem_proto::v1;
-use tandem_proto::wire::{observation_to_wire, options_to_wire, timestamp_from_micros};
+use tandem_wire::{observation_to_wire, options_to_wire, timestamp_from_micros};
 
 use crate::records::StepRow;
 

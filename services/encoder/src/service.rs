@@ -12,9 +12,9 @@ use tandem_models::{
 use tandem_proto::action_index;
 use tandem_proto::v1::encoder_server::{Encoder, EncoderServer};
 use tandem_proto::v1::{EncodeRequest, EncodeResponse, HistoryStep, InfoRequest, ModelInfo};
-use tandem_proto::wire::grid_to_wire;
 use tandem_registry::{Loaded, ModelSlot};
 use tandem_serving::{BoxStream, batched, single, standard_routes};
+use tandem_wire::grid_to_wire;
 use tokio::net::TcpListener;
 use tonic::server::NamedService;
 use tonic::{Request, Response, Status, Streaming};

@@ -11,9 +11,9 @@ use axum::http::StatusCode;
 use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
-use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1;
 use tandem_serving::auth::Caller;
+use tandem_wire::trial::{AgentSource, HumanSource, TrialRequest};
 
 use crate::Gateway;
 pub use crate::error::ApiError;
@@ -23,7 +23,7 @@ use crate::view::{Mode, TrialView};
 
 /// Longest operator name.
 pub const MAX_NAME: usize = 64;
-pub use tandem_proto::study::TICK_MS;
+pub use tandem_wire::study::TICK_MS;
 
 /// Any unknown path.
 pub async fn not_found() -> ApiError {

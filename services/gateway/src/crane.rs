@@ -5,7 +5,7 @@
 use serde::Serialize;
 use tandem_env::arm::{MachineConfig, Site};
 use tandem_proto::v1;
-use tandem_proto::wire::struct_to_json;
+use tandem_wire::struct_to_json;
 
 /// Samples of one step's motion sent to the page (end points included).
 pub const MOTION_SAMPLES: usize = 24;

@@ -14,7 +14,7 @@ use futures_util::{Stream, StreamExt};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
 use tandem_proto::v1;
-use tandem_proto::wire::json_to_struct;
+use tandem_wire::json_to_struct;
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -47,7 +47,7 @@ impl JobView {
             created_ms: j
                 .created
                 .as_ref()
-                .map_or(0, tandem_proto::wire::millis_of_timestamp),
+                .map_or(0, tandem_wire::millis_of_timestamp),
             model_version: j.model_version.clone(),
             error: j.error.clone(),
             metrics: j.metrics.clone(),

@@ -61,10 +61,7 @@ impl EventView {
         Self {
             kind: tandem_proto::names::name(e.kind()),
             by: e.by.clone(),
-            at_ms: e
-                .at
-                .as_ref()
-                .map_or(0, tandem_proto::wire::millis_of_timestamp),
+            at_ms: e.at.as_ref().map_or(0, tandem_wire::millis_of_timestamp),
             verdict: e.evaluation.as_ref().map(|g| g.verdict.clone()),
         }
     }
@@ -85,7 +82,7 @@ impl ModelView {
             created_ms: v
                 .created
                 .as_ref()
-                .map_or(0, tandem_proto::wire::millis_of_timestamp),
+                .map_or(0, tandem_wire::millis_of_timestamp),
             metrics,
             evaluation: v.evaluation.clone(),
             history: v.history.iter().map(EventView::new).collect(),

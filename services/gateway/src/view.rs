@@ -9,7 +9,7 @@ use serde::Serialize;
 use tandem_env::{CellKind, GridConfig, GridWorld, Layout};
 use tandem_proto::names::name_of;
 use tandem_proto::v1;
-use tandem_proto::wire::{grid_from_wire, human_from_wire};
+use tandem_wire::{grid_from_wire, human_from_wire};
 
 use crate::crane::{CraneView, OptionsView, crane_view, motion, site_of};
 use tandem_env::arm::Site;

@@ -9,7 +9,7 @@ use tandem_env::arm::{MachineConfig, Site};
 use tandem_env::human::Preset;
 use tandem_env::{AssistConfig, DEFAULT_OVERRIDE_P, GridConfig, GuardRule, Layout};
 use tandem_proto::v1;
-use tandem_proto::wire::{
+use tandem_wire::{
     grid_from_wire, grid_to_wire, json_to_struct, preset_from_wire, preset_to_wire,
     r1_scale_from_wire, r1_scale_to_wire, rule_from_wire, rule_to_wire, struct_to_json,
 };
@@ -171,7 +171,7 @@ fn agent_from_wire(spec: &v1::TrialSpec) -> Result<AgentConfig, SpecError> {
         Some(v1::agent_spec::Kind::Planner(false)) => AgentConfig::None,
         Some(v1::agent_spec::Kind::ModelVersion(v)) => AgentConfig::Model {
             version: if v.is_empty() {
-                tandem_proto::trial::LATEST.to_owned()
+                tandem_wire::trial::LATEST.to_owned()
             } else {
                 limits::name("agent.model_version", v)?.to_owned()
             },

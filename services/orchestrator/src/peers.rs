@@ -16,10 +16,10 @@ use tandem_proto::v1::{
     DecideRequest, DecideResponse, EncodeRequest, EncodeResponse, HistoryStep, InfoRequest,
     ModelInfo, PrepareRequest,
 };
-use tandem_proto::wire::grid_to_wire;
 use tandem_registry::ModelSlot;
 use tandem_serving::answer_status;
 use tandem_serving::auth::AuthChannel;
+use tandem_wire::grid_to_wire;
 use tonic::Code;
 
 use crate::mux::Mux;
@@ -201,7 +201,7 @@ impl Peers {
             .as_ref()
             .ok_or(PeerError::Absent("this orchestrator has no agent service"))?;
         let mut client = agent.client.clone();
-        let (info, pin) = if version == tandem_proto::trial::LATEST {
+        let (info, pin) = if version == tandem_wire::trial::LATEST {
             let info = within("agent", client.info(InfoRequest {}))
                 .await?
                 .into_inner();

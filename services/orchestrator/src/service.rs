@@ -12,10 +12,10 @@ use tandem_proto::v1::{
     ListTrialsResponse, StartTrialRequest, TerminateTrialRequest, Trial, TrialEvent,
     WatchTrialRequest, join_trial_request,
 };
-use tandem_proto::wire::{metrics_to_wire, timestamp_from_micros};
 use tandem_serving::BoxStream;
 use tandem_serving::auth::{Caller, may_join};
 use tandem_serving::limits::page;
+use tandem_wire::{metrics_to_wire, timestamp_from_micros};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;

@@ -6,8 +6,8 @@
 use std::collections::HashSet;
 
 use tandem_datastore::study::Answer;
-use tandem_proto::study::item_kind;
 use tandem_proto::v1;
+use tandem_wire::study::item_kind;
 
 use crate::error::Invalid;
 

@@ -6,9 +6,9 @@ use serde::Serialize;
 use tandem_datastore::study::{Answer as AnswerValue, EpisodeTrial, StudyRow, StudyStore};
 use tandem_datastore::{Datastore, StepRow, TrialRow};
 use tandem_orchestrator::TrialConfig;
-use tandem_proto::study::{Part, StudyJson, questionnaire_of};
-use tandem_proto::trial::TICK_LABEL;
 use tandem_proto::v1;
+use tandem_wire::study::{Part, StudyJson, questionnaire_of};
+use tandem_wire::trial::TICK_LABEL;
 use tokio::sync::mpsc;
 
 use super::answers::attention;

@@ -6,7 +6,7 @@
 use tandem_datastore::DatastoreError;
 use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow, StudyStore};
 
-use tandem_proto::study::Part;
+use tandem_wire::study::Part;
 
 use super::preview::{Previews, is_preview};
 

@@ -9,9 +9,9 @@ use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use tandem_datastore::study::{Answer, AnswerRow, EpisodeTrial, ParticipantRow};
-use tandem_proto::study::Part;
+use tandem_wire::study::Part;
 
-pub use tandem_proto::study::PREVIEW_PREFIX as PREFIX;
+pub use tandem_wire::study::PREVIEW_PREFIX as PREFIX;
 
 /// How long a preview with no move is kept.
 const IDLE: Duration = Duration::from_secs(3600);

@@ -6,10 +6,10 @@ use std::time::Duration;
 
 use tandem_datastore::study::{EpisodeTrial, ParticipantRow};
 use tandem_orchestrator::TrialConfig;
-use tandem_proto::study::{PARTICIPANT_PANELS, Part, TICK_MS, item_kind, questionnaire_of};
-use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1;
-use tandem_proto::wire::timestamp_from_micros;
+use tandem_wire::study::{PARTICIPANT_PANELS, Part, TICK_MS, item_kind, questionnaire_of};
+use tandem_wire::timestamp_from_micros;
+use tandem_wire::trial::{AgentSource, HumanSource, TrialRequest};
 
 use crate::error::Invalid;
 

@@ -7,10 +7,10 @@ use rand::RngExt;
 use tandem_datastore::study::{EpisodeTrial, ParticipantRow, StudyRow, StudyStore};
 use tandem_datastore::{Datastore, DatastoreError, now_us};
 use tandem_proto::names::from_name;
-use tandem_proto::study::Part;
 use tandem_proto::v1::studies_server::{Studies, StudiesServer};
 use tandem_proto::v1::{self, advance_request};
 use tandem_serving::BoxStream;
+use tandem_wire::study::Part;
 use tokio::sync::{Mutex, mpsc};
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
@@ -287,7 +287,7 @@ impl StudyService {
         else {
             return Err(due(&progress, "answers"));
         };
-        let items = tandem_proto::study::questionnaire_of(&study.definition, block);
+        let items = tandem_wire::study::questionnaire_of(&study.definition, block);
         let given = answers::checked(items, answers)?;
         self.ledger(code)
             .answer(code, block, &given, now_us())
@@ -337,7 +337,7 @@ impl StudyService {
 fn due(progress: &Progress, what: &str) -> Status {
     Status::failed_precondition(format!(
         "{what} is not what the participant does now (stage {})",
-        tandem_proto::study::stage_name(progress.stage as i32)
+        tandem_wire::study::stage_name(progress.stage as i32)
     ))
 }
 

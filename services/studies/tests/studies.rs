@@ -10,13 +10,13 @@ use std::time::Duration;
 
 use tandem_datastore::{Datastore, DatastoreError, Recorder};
 use tandem_orchestrator::{OrchestratorService, Peers, Trials};
-use tandem_proto::study::StudyJson;
 use tandem_proto::v1::orchestrator_server::Orchestrator;
 use tandem_proto::v1::studies_server::Studies;
 use tandem_proto::v1::{self, advance_request::Move};
 use tandem_registry::ModelSlot;
 use tandem_serving::auth::Bearer;
 use tandem_studies::{Local, Remote, StudyService, StudyTrials};
+use tandem_wire::study::StudyJson;
 use tokio_stream::StreamExt;
 use tonic::{Code, Request};
 

@@ -1,8 +1,8 @@
 //! What the study tables hold, row by row.
 
-use tandem_proto::study::Part;
 use tandem_proto::v1;
-use tandem_proto::wire::timestamp_from_micros;
+use tandem_wire::study::Part;
+use tandem_wire::timestamp_from_micros;
 
 /// A stored study.
 #[derive(Debug, Clone)]

@@ -1,6 +1,6 @@
 //! Unit tests of `api`.
 
-use tandem_proto::wire::duration_from_millis;
+use tandem_wire::duration_from_millis;
 
 use super::*;
 

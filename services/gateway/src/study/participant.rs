@@ -11,9 +11,9 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::name_of;
-use tandem_proto::study::{ItemJson, PREVIEW_PREFIX, Part, questionnaire_of, stage_name};
 use tandem_proto::v1;
 use tandem_proto::v1::advance_request::Move;
+use tandem_wire::study::{ItemJson, PREVIEW_PREFIX, Part, questionnaire_of, stage_name};
 
 use crate::Gateway;
 use crate::api::ApiError;
@@ -68,7 +68,7 @@ pub struct ParticipantView {
     /// Every trial they played, oldest first.
     pub trials: Vec<String>,
     /// The play screen's panels the study shows its participants besides
-    /// the grid, the pad and the score (`tandem_proto::study::PARTICIPANT_PANELS`).
+    /// the grid, the pad and the score (`tandem_wire::study::PARTICIPANT_PANELS`).
     pub panels: Vec<String>,
     /// A researcher's preview: nothing is recorded.
     pub preview: bool,
@@ -416,7 +416,7 @@ pub async fn owns(gw: &Gateway, code: &str, trial: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use tandem_proto::study::StudyJson;
+    use tandem_wire::study::StudyJson;
 
     use super::*;
 

@@ -12,9 +12,9 @@ use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use tandem_proto::names::from_name;
-use tandem_proto::study::{StudyJson, stage_name};
 use tandem_proto::v1;
-use tandem_proto::wire::millis_of_timestamp;
+use tandem_wire::millis_of_timestamp;
+use tandem_wire::study::{StudyJson, stage_name};
 
 use crate::Gateway;
 use crate::api::ApiError;

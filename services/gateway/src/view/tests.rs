@@ -1,6 +1,6 @@
 //! Unit tests of `view`.
 
-use tandem_proto::trial::TICK_LABEL;
+use tandem_wire::trial::TICK_LABEL;
 
 use super::*;
 
@@ -251,7 +251,7 @@ fn frames_carry_the_cranes_pose_and_steps_its_motion() {
     assert_eq!(view.frame.pose.unwrap()[0], site.pose(2, 0)[0]);
     // A trial whose machine cannot work its grid draws no crane.
     let mut far = trial();
-    far.spec.as_mut().unwrap().machine = tandem_proto::wire::json_to_struct(
+    far.spec.as_mut().unwrap().machine = tandem_wire::json_to_struct(
         serde_json::json!({"region": {"inner_radius": 20.0, "ring_width": 1.0}}),
     );
     let board = Board::new(&far).unwrap();

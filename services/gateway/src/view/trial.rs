@@ -3,9 +3,9 @@
 
 use tandem_env::manual_tick_limit;
 use tandem_proto::names::name_of;
-use tandem_proto::trial::TICK_LABEL;
 use tandem_proto::v1;
-use tandem_proto::wire::grid_from_wire;
+use tandem_wire::grid_from_wire;
+use tandem_wire::trial::TICK_LABEL;
 
 use super::{AssistView, MetricsView, Mode, TrialView, alias};
 
@@ -45,7 +45,7 @@ fn human_name(human: Option<&v1::human_spec::Kind>, participant: Option<&str>) -
 /// resolved at the start, `version`, when known).
 fn agent_name(agent: Option<&v1::agent_spec::Kind>, version: &str) -> String {
     match agent {
-        Some(v1::agent_spec::Kind::Planner(_)) => tandem_proto::trial::PLANNER.to_owned(),
+        Some(v1::agent_spec::Kind::Planner(_)) => tandem_wire::trial::PLANNER.to_owned(),
         Some(v1::agent_spec::Kind::ModelVersion(_)) if !version.is_empty() => version.to_owned(),
         Some(v1::agent_spec::Kind::ModelVersion(v)) => v.clone(),
         None => String::new(),
@@ -133,7 +133,7 @@ impl TrialView {
             created_ms: t
                 .created
                 .as_ref()
-                .map_or(0, tandem_proto::wire::millis_of_timestamp),
+                .map_or(0, tandem_wire::millis_of_timestamp),
             n_c: u32::from(config.n_c),
             n_r: u32::from(config.n_r),
             p_max: u32::from(config.p_max),
@@ -142,7 +142,7 @@ impl TrialView {
             human_timeout_ms: spec
                 .human_timeout
                 .as_ref()
-                .map_or(0, tandem_proto::wire::millis_of_duration),
+                .map_or(0, tandem_wire::millis_of_duration),
             time_scale: spec.time_scale,
             assist: AssistView::new(&a, spec.operator_assist),
             record: spec.record,

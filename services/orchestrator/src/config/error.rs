@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use tandem_proto::wire::WireError;
 use tandem_serving::limits::LimitError;
+use tandem_wire::WireError;
 
 /// A trial specification that makes no sense.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -4,7 +4,7 @@
 
 use tandem_env::{AssistConfig, HumanAction};
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
-use tandem_proto::wire::{human_from_wire, human_to_wire};
+use tandem_wire::{human_from_wire, human_to_wire};
 use tokio::sync::{mpsc, watch};
 use tokio::time::Instant;
 use tonic::Code;

@@ -10,9 +10,9 @@ use tandem_env::{
     write_assist_features, write_features,
 };
 use tandem_models::fused::Tape;
-use tandem_proto::trial::PLANNER;
 use tandem_proto::v1;
-use tandem_proto::wire::human_to_wire;
+use tandem_wire::human_to_wire;
+use tandem_wire::trial::PLANNER;
 
 use crate::peers::{PeerError, Peers, ResolvedModel};
 

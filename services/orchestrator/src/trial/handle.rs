@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use tandem_datastore::now_us;
 use tandem_env::EpisodeMetrics;
 use tandem_proto::v1;
-use tandem_proto::wire::{metrics_to_wire, timestamp_from_micros};
+use tandem_wire::{metrics_to_wire, timestamp_from_micros};
 use tokio::sync::{mpsc, watch};
 
 use crate::config::TrialConfig;

@@ -18,7 +18,7 @@ use tandem_env::{
 };
 use tandem_models::fused::Tape;
 use tandem_proto::v1::{self, join_trial_response::Kind as Frame};
-use tandem_proto::wire::{event_to_wire, human_to_wire, observation_to_wire};
+use tandem_wire::{event_to_wire, human_to_wire, observation_to_wire};
 use tokio::sync::{mpsc, watch};
 use tracing::Instrument;
 

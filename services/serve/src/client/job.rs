@@ -6,8 +6,8 @@ use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, CancelJobRequest, ListJobsRequest, Stage, StartJobRequest, WatchJobRequest,
 };
-use tandem_proto::wire::json_to_struct;
 use tandem_serving::auth::AuthChannel;
+use tandem_wire::json_to_struct;
 use tokio_stream::StreamExt;
 
 use super::ServerArg;

@@ -141,14 +141,14 @@ fn print_version(v: &ModelVersion, json: bool) {
             .map(|e| {
                 serde_json::json!({
                     "kind": name(e.kind()), "by": e.by,
-                    "at_us": e.at.as_ref().map(tandem_proto::wire::micros_of_timestamp),
+                    "at_us": e.at.as_ref().map(tandem_wire::micros_of_timestamp),
                     "evaluation": e.evaluation.as_ref().map(evaluation_json)})
             })
             .collect();
         println!(
             "{}",
             serde_json::json!({"name": v.name, "version": v.version, "kind": v.kind, "size_bytes": v.size_bytes,
-                   "created_us": v.created.as_ref().map(tandem_proto::wire::micros_of_timestamp),
+                   "created_us": v.created.as_ref().map(tandem_wire::micros_of_timestamp),
                    "live": v.live,
                    "evaluation": gate.map(evaluation_json),
                    "history": history})

@@ -5,7 +5,7 @@ use serde::Serialize;
 use tandem_proto::v1;
 
 use tandem_proto::names::name_of;
-use tandem_proto::trial::TICK_LABEL;
+use tandem_wire::trial::TICK_LABEL;
 
 /// A trial, as `tandem trial … --json` prints it.
 #[derive(Debug, Serialize)]
@@ -73,7 +73,7 @@ impl<'a> TrialRow<'a> {
                 },
                 human_timeout_ms: spec
                     .and_then(|s| s.human_timeout.as_ref())
-                    .map_or(0, tandem_proto::wire::millis_of_duration),
+                    .map_or(0, tandem_wire::millis_of_duration),
                 tick_ms: label(TICK_LABEL).and_then(|v| v.parse().ok()).unwrap_or(0),
                 time_scale: spec.map_or(0.0, |s| s.time_scale),
                 study: label("study").map_or("", String::as_str),
@@ -140,7 +140,7 @@ impl<L> StepRow<L> {
             event: name_of::<v1::Event>(s.event),
             terminated: s.terminated,
             truncated: s.truncated,
-            time_us: s.time.as_ref().map(tandem_proto::wire::micros_of_timestamp),
+            time_us: s.time.as_ref().map(tandem_wire::micros_of_timestamp),
             trees: list(serde_json::json!(s.trees)),
             human: human.to_owned(),
             degraded: s.degraded,

@@ -8,10 +8,10 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use clap::Subcommand;
-use tandem_proto::study::{StudyJson, stage_name};
 use tandem_proto::v1::studies_client::StudiesClient;
 use tandem_proto::v1::{self, ExportFormat};
 use tandem_serving::auth::AuthChannel;
+use tandem_wire::study::{StudyJson, stage_name};
 
 use super::ServerArg;
 

@@ -5,13 +5,13 @@ use std::time::Duration;
 use anyhow::Result;
 use clap::{Args, Subcommand, ValueEnum};
 use tandem_env::human::Preset;
-use tandem_proto::trial::{AgentSource, HumanSource, LATEST, TrialRequest};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{
     self, GetTrialRequest, ListTrialsRequest, StartTrialRequest, TerminateTrialRequest,
     WatchTrialRequest, trial_event,
 };
 use tandem_serving::auth::AuthChannel;
+use tandem_wire::trial::{AgentSource, HumanSource, LATEST, TrialRequest};
 use tokio_stream::StreamExt;
 
 use super::ServerArg;
@@ -159,7 +159,7 @@ impl StartArgs {
                 c2: self.c2,
                 override_enabled: self.override_p.is_some(),
                 override_probability: self.override_p.unwrap_or(0.0),
-                r1_scale: tandem_proto::wire::r1_scale_to_wire(self.r1_scale) as i32,
+                r1_scale: tandem_wire::r1_scale_to_wire(self.r1_scale) as i32,
             }))
             .lockstep((self.timeout_ms > 0).then(|| Duration::from_millis(self.timeout_ms)))
             .record(!self.no_record)

@@ -1,7 +1,7 @@
 use std::collections::HashSet;
 
-use tandem_proto::study::{Part, StudyJson};
 use tandem_proto::v1;
+use tandem_wire::study::{Part, StudyJson};
 
 use super::*;
 

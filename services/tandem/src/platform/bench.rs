@@ -26,13 +26,13 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
-use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::orchestrator_client::OrchestratorClient;
 use tandem_proto::v1::{
     self, JoinTrialRequest, StartTrialRequest, TerminateTrialRequest, WatchTrialRequest,
     join_trial_request, join_trial_response, trial_event,
 };
 use tandem_serving::auth::{AuthChannel, Bearer};
+use tandem_wire::trial::{AgentSource, HumanSource, TrialRequest};
 use tokio::sync::mpsc;
 use tokio_stream::StreamExt;
 use tokio_stream::wrappers::ReceiverStream;
@@ -279,11 +279,7 @@ async fn watched(ch: &AuthChannel, spec: v1::TrialSpec) -> Result<Vec<i64>> {
     while let Some(e) = events.next().await {
         match e?.kind {
             Some(trial_event::Kind::Step(s)) => {
-                times.push(
-                    s.time
-                        .as_ref()
-                        .map_or(0, tandem_proto::wire::micros_of_timestamp),
-                );
+                times.push(s.time.as_ref().map_or(0, tandem_wire::micros_of_timestamp));
             }
             Some(trial_event::Kind::Ended(_)) => break,
             Some(trial_event::Kind::Durable(_)) | None => {}

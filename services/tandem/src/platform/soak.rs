@@ -115,10 +115,7 @@ async fn worker(
                 Some(trial_event::Kind::Step(s)) => {
                     seen.out_of_order += u64::from(s.step != next);
                     next = s.step + 1;
-                    let at = s
-                        .time
-                        .as_ref()
-                        .map_or(0, tandem_proto::wire::micros_of_timestamp);
+                    let at = s.time.as_ref().map_or(0, tandem_wire::micros_of_timestamp);
                     if let Some(before) = last_us.replace(at) {
                         seen.intervals.push((at - before) as f64);
                     }

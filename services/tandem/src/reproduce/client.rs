@@ -8,18 +8,18 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use tandem_env::human::Preset;
-use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::model_registry_client::ModelRegistryClient;
 use tandem_proto::v1::trainer_client::TrainerClient;
 use tandem_proto::v1::{
     self, Job, JobProgress, JobState, ListJobsRequest, Stage, StartJobRequest, TrialKind,
     WatchJobRequest,
 };
-use tandem_proto::wire::json_to_struct;
 use tandem_registry::fetch;
 use tandem_serving::auth::AuthChannel;
 use tandem_trainer::jobs::pull_records;
 use tandem_trainer::record::StepRecord;
+use tandem_wire::json_to_struct;
+use tandem_wire::trial::{AgentSource, HumanSource, TrialRequest};
 use tokio_stream::StreamExt;
 
 /// How many simulated trials run at once while Stage II records.

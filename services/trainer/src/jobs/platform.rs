@@ -15,8 +15,8 @@ use tandem_proto::v1::{
     self, ListRecordedTrialsRequest, RetrieveSamplesRequest, StartTrialRequest, TrialKind,
     WatchTrialRequest, trial_event,
 };
-use tandem_proto::wire::grid_from_wire;
 use tandem_serving::auth::AuthChannel;
+use tandem_wire::grid_from_wire;
 use tokio_stream::StreamExt;
 
 pub(super) fn orchestrator(context: &JobContext) -> Result<AuthChannel, JobError> {

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use tandem_env::human::Preset;
 use tandem_proto::v1::{self, Stage};
-use tandem_proto::wire::struct_to_json;
+use tandem_wire::struct_to_json;
 
 use crate::cvae::CvaeConfig;
 use crate::ppo::PpoConfig;
@@ -222,7 +222,7 @@ impl JobRequest {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tandem_proto::wire::json_to_struct;
+    use tandem_wire::json_to_struct;
 
     fn request(stage: Stage, config: serde_json::Value) -> v1::StartJobRequest {
         v1::StartJobRequest {

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use tandem_models::Policy;
-use tandem_proto::trial::{AgentSource, HumanSource, TrialRequest};
 use tandem_proto::v1::{JobProgress, TrialKind};
+use tandem_wire::trial::{AgentSource, HumanSource, TrialRequest};
 
 use super::context::{JobContext, Outcome};
 use super::error::JobError;

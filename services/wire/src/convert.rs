@@ -7,7 +7,7 @@ use tandem_env::{
     Operation, OptionStep, R1Scale,
 };
 
-use crate::v1;
+use tandem_proto::v1;
 
 /// The wire form of a grid configuration, every field set.
 pub fn grid_to_wire(g: &GridConfig) -> v1::GridConfig {
@@ -67,7 +67,7 @@ pub fn grid_from_wire(g: Option<&v1::GridConfig>) -> Result<GridConfig, WireErro
 
 /// The wire enum of an action.
 pub fn action_to_wire(a: Action) -> v1::Action {
-    crate::action_from_index(a.index() as i64)
+    tandem_proto::action_from_index(a.index() as i64)
         .unwrap_or_else(|_| unreachable!("every action has a wire value"))
 }
 
@@ -93,7 +93,7 @@ pub fn human_to_wire(a: HumanAction) -> v1::Action {
 /// value outside the enum.
 pub fn human_from_wire(value: i32) -> Option<HumanAction> {
     let action = v1::Action::try_from(value).ok()?;
-    tandem_env::human_action_from_index(i64::from(crate::action_index(action))).ok()
+    tandem_env::human_action_from_index(i64::from(tandem_proto::action_index(action))).ok()
 }
 
 /// The wire enum of a simulated human preset.
@@ -314,7 +314,7 @@ mod tests {
         let wire: std::collections::HashSet<_> = events.iter().map(|&e| event_to_wire(e)).collect();
         assert_eq!(wire.len(), events.len(), "two events share a wire value");
         for e in events {
-            assert_eq!(crate::names::name(event_to_wire(e)), e.name());
+            assert_eq!(tandem_proto::names::name(event_to_wire(e)), e.name());
         }
     }
 

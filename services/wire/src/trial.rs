@@ -10,8 +10,8 @@ use std::time::Duration;
 use tandem_env::GuardRule;
 use tandem_env::human::Preset;
 
-use crate::v1;
-use crate::wire::{preset_to_wire, rule_to_wire};
+use crate::{preset_to_wire, rule_to_wire};
+use tandem_proto::v1;
 
 /// The trial label that says a real-time trial's step period (ms), so that
 /// the trial's listing and exports tell its timing apart from lockstep's.

@@ -8,8 +8,8 @@ use std::ops::RangeInclusive;
 
 use serde::{Deserialize, Serialize};
 
-use crate::names::from_name;
-use crate::v1;
+use tandem_proto::names::from_name;
+use tandem_proto::v1;
 
 /// A real-time step period's bounds (ms), for the lobby's trials and a
 /// study's blocks alike.
@@ -245,11 +245,11 @@ pub fn item_kind(item: &v1::QuestionnaireItem) -> v1::ItemKind {
 }
 
 fn millis(ms: u64) -> Option<prost_types::Duration> {
-    (ms > 0).then(|| crate::wire::duration_from_millis(ms))
+    (ms > 0).then(|| crate::duration_from_millis(ms))
 }
 
 fn to_millis(d: Option<&prost_types::Duration>) -> u64 {
-    d.map_or(0, crate::wire::millis_of_duration)
+    d.map_or(0, crate::millis_of_duration)
 }
 
 impl From<&BlockJson> for v1::StudyBlock {
@@ -288,7 +288,7 @@ impl From<&v1::StudyBlock> for BlockJson {
         let assist = b.assist.unwrap_or_default();
         Self {
             name: b.name.clone(),
-            mode: crate::names::name_of::<v1::StudyMode>(b.mode),
+            mode: tandem_proto::names::name_of::<v1::StudyMode>(b.mode),
             c1: assist.c1,
             c2: assist.c2,
             override_enabled: assist.override_enabled,
@@ -393,7 +393,7 @@ pub fn questionnaire_of(def: &v1::StudyDefinition, part: Part) -> &[v1::Question
 /// The short name of a participant's stage (`consent`, `practice`, `block`,
 /// `questionnaire`, `finished`).
 pub fn stage_name(stage: i32) -> String {
-    crate::names::name_of::<v1::ParticipantStage>(stage)
+    tandem_proto::names::name_of::<v1::ParticipantStage>(stage)
 }
 
 #[cfg(test)]
