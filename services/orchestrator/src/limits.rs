@@ -60,9 +60,9 @@ mod tests {
         let at = "x".repeat(MAX_NAME_BYTES);
         assert!(name("a trial id", &at).is_ok());
         let over = "y".repeat(MAX_NAME_BYTES + 1);
-        let e = tonic::Status::from(name("a trial id", &over).unwrap_err());
-        assert_eq!(e.code(), tonic::Code::InvalidArgument);
-        assert!(!e.message().contains("yy"), "{}", e.message());
+        // Refused as INVALID_ARGUMENT (serving's status.rs), without the value.
+        let e = name("a trial id", &over).unwrap_err().to_string();
+        assert!(!e.contains("yy"), "{e}");
 
         let mut list: Vec<String> = (0..MAX_IDS).map(|i| i.to_string()).collect();
         assert!(ids("samples", &list).is_ok());
@@ -78,9 +78,8 @@ mod tests {
         many.insert("one more".into(), String::new());
         assert!(labels(&many).is_err());
         let long_value = HashMap::from([("k".to_owned(), "v".repeat(MAX_LABEL_VALUE_BYTES + 1))]);
-        let e = tonic::Status::from(labels(&long_value).unwrap_err());
-        assert_eq!(e.code(), tonic::Code::InvalidArgument);
-        assert!(!e.message().contains("vv"), "{}", e.message());
+        let e = labels(&long_value).unwrap_err().to_string();
+        assert!(!e.contains("vv"), "{e}");
         let long_key = HashMap::from([("k".repeat(MAX_LABEL_KEY_BYTES + 1), String::new())]);
         assert!(labels(&long_key).is_err());
     }

@@ -14,7 +14,8 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio::net::TcpListener;
 use tonic::service::{Routes, RoutesBuilder};
 use tonic::{Status, Streaming};
-use tonic_health::ServingStatus;
+// A service's health, not a call's `tonic::Status`.
+use tonic_health::ServingStatus as Health;
 use tonic_reflection::server::v1::{ServerReflection, ServerReflectionServer};
 
 use tandem_proto::FILE_DESCRIPTOR_SET;
@@ -97,9 +98,7 @@ where
 pub async fn standard_routes(serving: &[&str]) -> RoutesBuilder {
     let (health, health_service) = tonic_health::server::health_reporter();
     for name in serving {
-        health
-            .set_service_status(*name, ServingStatus::Serving)
-            .await;
+        health.set_service_status(*name, Health::Serving).await;
     }
     let mut routes = RoutesBuilder::default();
     routes

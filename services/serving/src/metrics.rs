@@ -19,6 +19,8 @@ use axum::routing::get;
 use metrics_exporter_prometheus::{BuildError, Matcher, PrometheusBuilder, PrometheusHandle};
 use tokio::net::TcpListener;
 use tonic::service::Routes;
+// A service's health, not a call's `tonic::Status`.
+use tonic_health::ServingStatus as Health;
 
 /// Step-hop and write latencies: from 50 µs (an in-process forward pass) to
 /// 10 s (a peer that times out).
@@ -84,9 +86,7 @@ pub async fn serve(addr: SocketAddr, serving: &[&str]) -> Result<SocketAddr, Met
         .map_err(|source| MetricsError::Bind { addr, source })?;
     let (health, health_service) = tonic_health::server::health_reporter();
     for name in serving {
-        health
-            .set_service_status(*name, tonic_health::ServingStatus::Serving)
-            .await;
+        health.set_service_status(*name, Health::Serving).await;
     }
     let app = Routes::new(health_service).into_axum_router().route(
         "/metrics",

@@ -221,9 +221,11 @@ mod tests {
             (&[("trust", 3), ("extra", 1)], ok.to_vec(), "extra"),
         ];
         for (values, texts, named) in cases {
-            let e = tonic::Status::from(checked(&items(), &answers(values, &texts)).unwrap_err());
-            assert_eq!(e.code(), tonic::Code::InvalidArgument);
-            assert!(e.message().contains(named), "{named}: {}", e.message());
+            // An `Invalid`: INVALID_ARGUMENT on the wire (status.rs).
+            let e = checked(&items(), &answers(values, &texts))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(named), "{named}: {e}");
         }
     }
 

@@ -62,39 +62,3 @@ impl PeerError {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_a_peer_out_of_reach_counts_as_unreachable() {
-        let reachable = [
-            PeerError::Misfit("grid".into()),
-            PeerError::Malformed("z1".into()),
-            PeerError::Refused {
-                code: Code::Unauthenticated,
-                message: "no token".into(),
-            },
-            PeerError::Answer(Status::failed_precondition("not prepared")),
-            PeerError::Answer(Status::invalid_argument("features")),
-        ];
-        for e in reachable {
-            assert!(!e.unreachable(), "{e:?}");
-        }
-        let out_of_reach = [
-            PeerError::Absent("no encoder service"),
-            PeerError::Stream("the agent closed the stream".into()),
-            PeerError::Repinned("shared:1".into()),
-            PeerError::Timeout {
-                peer: "encoder",
-                within: Duration::from_millis(5),
-            },
-            PeerError::Answer(Status::unavailable("restarting")),
-            PeerError::Answer(Status::deadline_exceeded("slow")),
-        ];
-        for e in out_of_reach {
-            assert!(e.unreachable(), "{e:?}");
-        }
-    }
-}

@@ -256,10 +256,10 @@ mod tests {
             (tests, "tests from 1 to 10000"),
             (version, "model_version is 1048576 bytes"),
         ] {
-            let e = tonic::Status::from(JobRequest::from_proto(&r).unwrap_err());
-            assert_eq!(e.code(), tonic::Code::InvalidArgument, "{words}");
-            assert!(e.message().contains(words), "{words}: {e}");
-            assert!(e.message().len() < 200, "{words}: the value is echoed");
+            // A `RequestError`: INVALID_ARGUMENT on the wire (status.rs).
+            let e = JobRequest::from_proto(&r).unwrap_err().to_string();
+            assert!(e.contains(words), "{words}: {e}");
+            assert!(e.len() < 200, "{words}: the value is echoed");
         }
         let mut fine = request(Stage::Pretrain, serde_json::json!({}));
         fine.publish_as = "pretrain-b".into();
@@ -324,10 +324,10 @@ mod tests {
             ),
         ];
         for (stage, config, words) in refused.into_iter().chain(more) {
-            let e =
-                tonic::Status::from(JobRequest::from_proto(&request(stage, config)).unwrap_err());
-            assert_eq!(e.code(), tonic::Code::InvalidArgument);
-            assert!(e.message().contains(words), "{words}: {e}");
+            let e = JobRequest::from_proto(&request(stage, config))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(words), "{words}: {e}");
         }
     }
 }

@@ -11,3 +11,17 @@ impl From<RequestError> for Status {
         Status::invalid_argument(e.to_string())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refused_request_is_an_invalid_argument_with_its_reason() {
+        let status = Status::from(RequestError::Invalid(
+            "steps must be between 1 and 9".into(),
+        ));
+        assert_eq!(status.code(), tonic::Code::InvalidArgument);
+        assert_eq!(status.message(), "steps must be between 1 and 9");
+    }
+}
