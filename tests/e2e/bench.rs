@@ -50,5 +50,14 @@ fn the_platform_bench_measures_its_floor_and_reports_ratios_to_it() {
             f(&report["client_step"]["p99_us"]) / f(&floor["ping_pong"]["p99_us"])
         ));
         assert!(f(&report["client_step"]["samples"]) >= 60.0);
+        // The server's CPU a step: something, and never more than the
+        // machine's cores could give it over the run.
+        let cpu = f(&report["server_cpu_us_per_step"]);
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        assert!(cpu > 0.0, "{report}");
+        assert!(
+            cpu * f(&report["throughput_steps_per_s"]) <= cores * 1e6 * 1.05,
+            "more CPU than {cores} cores: {report}"
+        );
     });
 }

@@ -5,6 +5,7 @@
 //! down gracefully: running trials end (outcome TERMINATED), their steps are
 //! flushed to the datastore, then the server stops.
 
+use std::future;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
@@ -27,11 +28,13 @@ use tandem_registry::{
     ClientError, Loaded, ModelSlot, Publication, Registry, RegistryService, follow_into,
 };
 use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed};
+use tandem_serving::pipe::{PipeIncoming, serve_pipe};
 use tandem_serving::redact::redacted;
 use tandem_serving::standard_routes;
 use tandem_serving::tls::{ServerTls, client_tls};
 use tandem_studies::StudyService;
 use tokio::net::TcpListener;
+use tokio_util::sync::CancellationToken;
 use tonic::server::NamedService;
 use tonic::service::RoutesBuilder;
 use tonic::transport::{Channel, ClientTlsConfig, Endpoint};
@@ -189,6 +192,9 @@ pub struct Stack {
     pub guard: Guard,
     /// The certificate it serves TLS with, if any.
     pub tls: Option<ServerTls>,
+    /// This process's own calls to the stack (see [`tandem_serving::pipe`]), served beside
+    /// the listener with the same routes and guard.
+    pub pipe: Option<PipeIncoming>,
 }
 
 /// A service added to a [`Stack`] from outside: its gRPC name (marked
@@ -372,6 +378,7 @@ impl Stack {
             extra,
             guard,
             tls,
+            pipe,
         } = self;
         let mut serving: Vec<&str> = extra.iter().map(|e| e.name).collect();
         serving.extend(names(
@@ -397,16 +404,31 @@ impl Stack {
             (e.add)(&mut routes);
         }
         let lifecycle = orchestrator;
-        let (closed, closing) = tokio::sync::oneshot::channel::<()>();
-        let server = tandem_serving::serve_guarded(listener, routes.routes(), guard, tls, async {
-            let _ = closing.await;
+        let routes = routes.routes();
+        let closing = CancellationToken::new();
+        // The pipe's callers are this process's own services; it stops with
+        // them, after the listener (below).
+        let own_calls = pipe.map(|incoming| {
+            let served = serve_pipe(incoming, routes.clone(), guard.clone(), future::pending());
+            tokio::spawn(async move {
+                if let Err(error) = served.await {
+                    tracing::error!(%error, "serving this process's own calls failed");
+                }
+            })
         });
+        let server = tandem_serving::serve_guarded(
+            listener,
+            routes,
+            guard,
+            tls,
+            closing.clone().cancelled_owned(),
+        );
         let mut server = tokio::spawn(server);
         let lost = lifecycle.as_ref().map(|part| part.lease.lost());
         let lost_lease = async {
             match &lost {
                 Some(lost) => lost.cancelled().await,
-                None => std::future::pending().await,
+                None => future::pending().await,
             }
         };
         let lease_lost = tokio::select! {
@@ -419,10 +441,13 @@ impl Stack {
         if let Some(part) = &lifecycle {
             part.end_trials(lease_lost).await;
         }
-        let _ = closed.send(());
+        closing.cancel();
         if tokio::time::timeout(DRAIN, &mut server).await.is_err() {
             tracing::info!("connections still open after {DRAIN:?}; closing them");
             server.abort();
+        }
+        if let Some(own_calls) = own_calls {
+            own_calls.abort();
         }
         if let Some(part) = lifecycle {
             part.close(lease_lost).await;

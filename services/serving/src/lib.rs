@@ -23,6 +23,7 @@ use tandem_proto::FILE_DESCRIPTOR_SET;
 pub mod auth;
 pub mod limits;
 pub mod metrics;
+pub mod pipe;
 pub mod redact;
 mod status;
 pub mod tls;

@@ -86,6 +86,10 @@ struct Report {
     simulated_step: Percentiles,
     throughput_steps_per_s: f64,
     throughput_trials: usize,
+    /// The server's CPU time (every thread) over the throughput run, per
+    /// step: what a step costs the platform, which the 2-core machine's
+    /// scheduling of the clients beside it moves less than the rate.
+    server_cpu_us_per_step: f64,
     human: String,
     idle_trials: usize,
     idle_rss_growth_mb: f64,
@@ -299,12 +303,25 @@ async fn simulated_steps(ch: &AuthChannel, human: &str, trials: u64) -> Result<V
 
 /// Steps per second and trials over `concurrent` trials at a time, spread
 /// over the orchestrators of `chs`.
+/// What a throughput run did.
+struct Flow {
+    steps: usize,
+    trials: usize,
+    seconds: f64,
+}
+
+impl Flow {
+    fn steps_per_s(&self) -> f64 {
+        self.steps as f64 / self.seconds
+    }
+}
+
 async fn throughput(
     chs: &[AuthChannel],
     human: &str,
     concurrent: usize,
     seconds: f64,
-) -> Result<(f64, usize)> {
+) -> Result<Flow> {
     let deadline = Instant::now() + Duration::from_secs_f64(seconds);
     let began = Instant::now();
     let mut workers = Vec::new();
@@ -327,7 +344,29 @@ async fn throughput(
         steps += s;
         trials += t;
     }
-    Ok((steps as f64 / began.elapsed().as_secs_f64(), trials))
+    Ok(Flow {
+        steps,
+        trials,
+        seconds: began.elapsed().as_secs_f64(),
+    })
+}
+
+/// The CPU time process `pid` has used, all its threads, user and system
+/// (`/proc/PID/stat`, in the kernel's ABI ticks of 1/100 s).
+fn cpu_seconds(pid: u32) -> Result<f64> {
+    cpu_of_stat(&std::fs::read_to_string(format!("/proc/{pid}/stat"))?)
+}
+
+/// [`cpu_seconds`] of a `/proc/PID/stat` line.
+fn cpu_of_stat(stat: &str) -> Result<f64> {
+    // The command name, in parentheses, may hold spaces and parentheses:
+    // fields count from after its last `)` (utime and stime are the 14th
+    // and 15th).
+    let after_name = stat.rsplit_once(')').context("no command name")?.1;
+    let mut fields = after_name.split_whitespace().skip(11);
+    let mut ticks = || -> Result<f64> { Ok(fields.next().context("short stat")?.parse()?) };
+    let (user, system) = (ticks()?, ticks()?);
+    Ok((user + system) / 100.0)
 }
 
 async fn idle_memory(ch: &AuthChannel, pid: u32, n: usize) -> Result<f64> {
@@ -390,8 +429,12 @@ pub async fn run(args: &PlatformBenchArgs) -> Result<()> {
         p("cycle", &report.cycle);
         p("simulated step", &report.simulated_step);
         println!(
-            "throughput       {:.0} steps/s over {} concurrent trials, {} humans ({} trials)",
-            report.throughput_steps_per_s, args.concurrent, args.human, report.throughput_trials
+            "throughput       {:.0} steps/s over {} concurrent trials, {} humans ({} trials), {:.0} µs of server CPU a step",
+            report.throughput_steps_per_s,
+            args.concurrent,
+            args.human,
+            report.throughput_trials,
+            report.server_cpu_us_per_step
         );
         println!(
             "idle trials      {} open trials: +{:.1} MB RSS",
@@ -438,13 +481,15 @@ async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Re
     client_steps(&ch, 200).await?;
     let (steps, cycles) = client_steps(&ch, args.steps).await?;
     let simulated = simulated_steps(&ch, &args.human, 30).await?;
-    let (rate, trials) = throughput(
+    let cpu_before = cpu_seconds(server.child.id())?;
+    let flow = throughput(
         std::slice::from_ref(&ch),
         &args.human,
         args.concurrent,
         args.seconds,
     )
     .await?;
+    let cpu = cpu_seconds(server.child.id())? - cpu_before;
     let mut replicas = Vec::new();
     if let Some(url) = datastore {
         for &n in &args.orchestrators {
@@ -459,8 +504,9 @@ async fn measure(args: &PlatformBenchArgs, datastore: Option<&str>) -> Result<Re
         client_step: percentiles(steps),
         cycle: percentiles(cycles),
         simulated_step: percentiles(simulated),
-        throughput_steps_per_s: rate,
-        throughput_trials: trials,
+        throughput_steps_per_s: flow.steps_per_s(),
+        throughput_trials: flow.trials,
+        server_cpu_us_per_step: cpu * 1e6 / flow.steps as f64,
         human: args.human.clone(),
         idle_trials: args.idle,
         idle_rss_growth_mb: growth,
@@ -496,10 +542,13 @@ async fn scaling(args: &PlatformBenchArgs, url: &str, peers: &str, n: usize) -> 
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }
-    let (rate, trials) = throughput(&chs, &args.human, args.concurrent, args.seconds).await?;
+    let flow = throughput(&chs, &args.human, args.concurrent, args.seconds).await?;
     Ok(Scaling {
         orchestrators: n,
-        throughput_steps_per_s: rate,
-        throughput_trials: trials,
+        throughput_steps_per_s: flow.steps_per_s(),
+        throughput_trials: flow.trials,
     })
 }
+
+#[cfg(test)]
+mod tests;

@@ -10,7 +10,8 @@ use clap::Args;
 use tandem_gateway::{Gateway, GatewayOptions};
 use tandem_proto::v1::trainer_server::TrainerServer;
 use tandem_registry::{Registry, RegistryService};
-use tandem_serving::auth::{AuthChannel, Bearer, Guard, fresh_token};
+use tandem_serving::auth::{AuthChannel, Bearer, Guard, authed, fresh_token};
+use tandem_serving::pipe;
 use tandem_serving::tls::ServerTls;
 use tandem_trainer::jobs::{JobContext, Jobs, Journal, PromotionGate, TrainerService};
 use tokio::net::TcpListener;
@@ -161,13 +162,22 @@ impl App {
             .datastore
             .clone()
             .unwrap_or_else(|| format!("sqlite://{}", data.join("tandem.db").display()));
-        // The services reach each other over gRPC on the shared port, as
-        // they would across machines.
+        // The services reach each other over gRPC, as they would across
+        // machines: on the shared port, and the orchestrator's calls of
+        // every step through memory (the same HTTP/2, guard and token).
         let tls = config.guard.tls.server()?;
-        let own = own_channel(grpc, &Bearer::new(own_token.as_deref())?, tls.as_ref())?;
+        let bearer = Bearer::new(own_token.as_deref())?;
+        let (pipe, own_calls) = pipe::pipe();
+        let own = Own {
+            network: own_channel(grpc, &bearer, tls.as_ref())?,
+            pipe: authed(pipe.channel(), bearer),
+        };
         let web_tls = tls.clone();
         let jobs = Journal::new(data.join("jobs.json"));
-        let stack = every_service(registry, &url, &own, &cache_dir(data), guard, tls, jobs).await?;
+        let mut stack =
+            every_service(registry, &url, &own, &cache_dir(data), guard, tls, jobs).await?;
+        stack.pipe = Some(own_calls);
+        let own = own.network;
         let stop = CancellationToken::new();
         let stopping = stop.clone();
         // With tokens the web UI has logins: the same file's tokens.
@@ -234,15 +244,22 @@ impl App {
     }
 }
 
+/// How the services of one [`App`] call each other.
+struct Own {
+    /// Over the stack's own address.
+    network: AuthChannel,
+    /// Through memory ([`pipe`]): the orchestrator's calls of every step.
+    pipe: AuthChannel,
+}
+
 /// Every gRPC service in one stack (an [`App`]):
-/// they reach each other over gRPC on `own`, the stack's own address, as
-/// they would across machines; the agent follows `shared`, the encoder
-/// `cvae`, the orchestrator's surrogate `pretrain`; `guard` checks every
-/// call.
+/// they reach each other over gRPC on `own`, as they would across
+/// machines; the agent follows `shared`, the encoder `cvae`, the
+/// orchestrator's surrogate `pretrain`; `guard` checks every call.
 async fn every_service(
     registry: Arc<Registry>,
     url: &str,
-    own: &AuthChannel,
+    own: &Own,
     cache: &Path,
     guard: Guard,
     tls: Option<ServerTls>,
@@ -250,23 +267,34 @@ async fn every_service(
 ) -> Result<Stack> {
     Ok(Stack {
         registry: Some(gated(&registry)),
-        agent: Some(agent(own.clone(), "shared", cache, Some(&registry))?),
-        encoder: Some(encoder(own.clone(), "cvae", cache, Some(&registry))?),
+        agent: Some(agent(
+            own.network.clone(),
+            "shared",
+            cache,
+            Some(&registry),
+        )?),
+        encoder: Some(encoder(
+            own.network.clone(),
+            "cvae",
+            cache,
+            Some(&registry),
+        )?),
         orchestrator: Some(
             OrchestratorPart::new(
                 url,
-                Some(own.clone()),
-                Some(own.clone()),
-                Some(own.clone()),
+                Some(own.pipe.clone()),
+                Some(own.pipe.clone()),
+                Some(own.network.clone()),
                 cache,
                 Some(&registry),
                 None,
             )
             .await?,
         ),
-        extra: vec![trainer(registry, Some(own.clone()), jobs)?],
+        extra: vec![trainer(registry, Some(own.network.clone()), jobs)?],
         guard,
         tls,
+        pipe: None,
     })
 }
 
