@@ -166,7 +166,14 @@ async fn drive<Req: Tagged, Resp: Tagged>(
                 },
             }
         };
-        tracing::warn!(peer, error = %failure, in_flight = pending.len(), "stream failed");
+        // With nothing in flight no call lost anything (a peer that is
+        // going away, as at shutdown): the next call opens a fresh stream,
+        // and warns if it cannot.
+        if pending.is_empty() {
+            tracing::debug!(peer, error = %failure, "stream ended with no call in flight");
+        } else {
+            tracing::warn!(peer, error = %failure, in_flight = pending.len(), "stream failed");
+        }
         for (_, reply) in pending.drain() {
             let _ = reply.send(Err(failure.clone()));
         }
