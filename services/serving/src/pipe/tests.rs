@@ -16,22 +16,29 @@ use crate::standard_routes;
 /// A hang fails the test instead of stalling the run.
 const LIMIT: Duration = Duration::from_secs(60);
 
+/// A pipe's server task.
+type Server = tokio::task::JoinHandle<Result<(), tonic::transport::Error>>;
+
 /// A server on a fresh pipe, guarded by `guard`, serving health (the agent
 /// marked SERVING) and reflection until `stop` is cancelled.
-async fn served(
-    guard: Guard,
-    stop: &CancellationToken,
-) -> (
-    Pipe,
-    tokio::task::JoinHandle<Result<(), tonic::transport::Error>>,
-) {
+async fn served(guard: Guard, stop: &CancellationToken) -> (Pipe, Server) {
     let (pipe, incoming) = pipe();
     let routes = standard_routes(&["tandem.v1.Agent"]).await.routes();
-    let stopped = stop.clone().cancelled_owned();
+    let until = stop.clone().cancelled_owned();
     (
         pipe,
-        tokio::spawn(serve_pipe(incoming, routes, guard, stopped)),
+        tokio::spawn(serve_pipe(incoming, routes, guard, until)),
     )
+}
+
+/// Stops the server and waits for it to end cleanly.
+async fn stopped(stop: &CancellationToken, server: Server) {
+    stop.cancel();
+    tokio::time::timeout(LIMIT, server)
+        .await
+        .expect("the server does not stop")
+        .unwrap()
+        .unwrap();
 }
 
 #[tokio::test]
@@ -67,24 +74,14 @@ async fn calls_through_the_pipe_are_answered_and_guarded_as_on_the_network() {
     })
     .await
     .expect("the calls through the pipe hang");
-    stop.cancel();
-    tokio::time::timeout(LIMIT, server)
-        .await
-        .expect("the server does not stop")
-        .unwrap()
-        .unwrap();
+    stopped(&stop, server).await;
 }
 
 #[tokio::test]
 async fn once_the_server_has_stopped_a_call_is_unavailable() {
     let stop = CancellationToken::new();
     let (pipe, server) = served(Guard::open(), &stop).await;
-    stop.cancel();
-    tokio::time::timeout(LIMIT, server)
-        .await
-        .expect("the server does not stop")
-        .unwrap()
-        .unwrap();
+    stopped(&stop, server).await;
     let failed = tokio::time::timeout(
         LIMIT,
         HealthClient::new(pipe.channel()).check(HealthCheckRequest::default()),
