@@ -87,8 +87,8 @@ struct Report {
     throughput_steps_per_s: f64,
     throughput_trials: usize,
     /// The server's CPU time (every thread) over the throughput run, per
-    /// step: what a step costs the platform, which the 2-core machine's
-    /// scheduling of the clients beside it moves less than the rate.
+    /// step: what a step costs the platform, without the share of the
+    /// machine its clients (and, on PostgreSQL, the database) take.
     server_cpu_us_per_step: f64,
     human: String,
     idle_trials: usize,
