@@ -192,8 +192,8 @@ pub struct Stack {
     pub guard: Guard,
     /// The certificate it serves TLS with, if any.
     pub tls: Option<ServerTls>,
-    /// This process's own calls to the stack (see [`tandem_serving::pipe`]), served beside
-    /// the listener with the same routes and guard.
+    /// This process's own calls to the stack (see [`tandem_serving::pipe`]),
+    /// served beside the listener with the same routes and guard.
     pub pipe: Option<PipeIncoming>,
 }
 

@@ -2,8 +2,9 @@
 //! HTTP/2, the same guard and the same tokens as between machines, but the
 //! bytes go through an in-process pipe instead of the kernel's loopback
 //! TCP. `tandem up`'s orchestrator reaches its agent and encoder this way:
-//! on loopback each of a step's frames cost a send, a receive and a
-//! wake-up in the kernel (about a seventh of the server's time under load).
+//! on loopback each of a step's frames cost a send and a receive in the
+//! kernel (which, with the threads' wake-ups, took about a seventh of the
+//! server's time under load).
 //!
 //! [`pipe`] makes both ends: a [`Pipe`], from which clients open
 //! [`Channel`]s (each connection a fresh [`tokio::io::duplex`]), and the
