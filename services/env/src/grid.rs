@@ -46,7 +46,7 @@ pub enum Status {
 }
 
 /// One grid world: the configuration, the trees left, and the end effector.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, PartialEq, Eq)]
 pub struct GridWorld {
     config: GridConfig,
     /// Trees per cell now, sector-major.
@@ -63,6 +63,52 @@ pub struct GridWorld {
     payload: u8,
     steps: u32,
     status: Status,
+}
+
+/// By hand rather than derived, for `clone_from`: restoring a world from a
+/// saved one reuses its buffers, which the planner does for every edge it
+/// explores.
+impl Clone for GridWorld {
+    fn clone(&self) -> Self {
+        Self {
+            config: self.config,
+            trees: self.trees.clone(),
+            initial: self.initial.clone(),
+            first_tree_ring: self.first_tree_ring.clone(),
+            trees_left: self.trees_left,
+            sector: self.sector,
+            ring: self.ring,
+            payload: self.payload,
+            steps: self.steps,
+            status: self.status,
+        }
+    }
+
+    fn clone_from(&mut self, source: &Self) {
+        // Destructured, so a new field cannot be forgotten here.
+        let Self {
+            config,
+            trees,
+            initial,
+            first_tree_ring,
+            trees_left,
+            sector,
+            ring,
+            payload,
+            steps,
+            status,
+        } = source;
+        self.config = *config;
+        self.trees.clone_from(trees);
+        self.initial.clone_from(initial);
+        self.first_tree_ring.clone_from(first_tree_ring);
+        self.trees_left = *trees_left;
+        self.sector = *sector;
+        self.ring = *ring;
+        self.payload = *payload;
+        self.steps = *steps;
+        self.status = *status;
+    }
 }
 
 impl GridWorld {

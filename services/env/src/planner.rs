@@ -18,6 +18,7 @@
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+use std::collections::hash_map::Entry;
 
 use rustc_hash::FxHashMap;
 
@@ -262,6 +263,9 @@ impl Solution {
 
     /// Breadth-first enumeration of the reachable states and their edges.
     fn explore(&mut self, world: &GridWorld, limit: usize) -> Result<(), PlanError> {
+        // `base` holds the state being expanded, set once; `scratch` steps
+        // from a copy of it, and only actions that are not blocked step.
+        let mut base = world.clone();
         let mut scratch = world.clone();
         let (s0, r0) = world.position();
         let mut trees = world.trees().to_vec();
@@ -270,12 +274,15 @@ impl Solution {
         let mut keys = vec![start_key];
         let mut next = 0usize;
         while next < keys.len() {
-            let key = keys[next];
-            let (s, r, p) = self.decode(key, &mut trees);
-            let from = potential_of(p, trees.iter().map(|&t| u32::from(t)).sum());
+            let (s, r, p) = self.decode(keys[next], &mut trees);
+            base.set_state(&trees, s, r, p);
+            let from = potential_raw(&base);
             let mut edges = [Edge::Dead; 4];
             for (edge, &action) in edges.iter_mut().zip(&Action::ALL) {
-                scratch.set_state(&trees, s, r, p);
+                if base.blocked(action).is_some() {
+                    continue;
+                }
+                scratch.clone_from(&base);
                 let outcome = scratch
                     .step(action)
                     .unwrap_or_else(|_| unreachable!("scratch episodes are running"));
@@ -286,14 +293,14 @@ impl Solution {
                         let to = potential_raw(&scratch);
                         let (ns, nr) = scratch.position();
                         let next_key = self.key(scratch.trees(), ns, nr, scratch.payload());
-                        let id = match self.index.get(&next_key) {
-                            Some(&id) => id,
-                            None => {
+                        let id = match self.index.entry(next_key) {
+                            Entry::Occupied(e) => *e.get(),
+                            Entry::Vacant(e) => {
                                 if keys.len() >= limit {
                                     return Err(PlanError::TooLarge { limit });
                                 }
                                 let id = keys.len() as u32;
-                                self.index.insert(next_key, id);
+                                e.insert(id);
                                 keys.push(next_key);
                                 id
                             }

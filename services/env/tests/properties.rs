@@ -108,6 +108,29 @@ proptest! {
         }
     }
 
+    /// The planner restores its scratch world with `clone_from` before every
+    /// edge: after any walk, it must be the saved world again in every field
+    /// (compared by `PartialEq`, which covers them all) and step as it does.
+    #[test]
+    fn clone_from_restores_a_world_that_has_moved_on(
+        seed in any::<u64>(),
+        walk in proptest::collection::vec(action(), 1..40),
+        probe in action(),
+    ) {
+        let saved = sampled_world(GridConfig::default(), seed);
+        let mut other = sampled_world(GridConfig::default(), seed ^ 0x5eed);
+        for &a in &walk {
+            if other.step(a).unwrap().done() {
+                break;
+            }
+        }
+        other.clone_from(&saved);
+        prop_assert_eq!(&other, &saved);
+        let mut fresh = saved.clone();
+        prop_assert_eq!(other.step(probe).unwrap(), fresh.step(probe).unwrap());
+        prop_assert_eq!(&other, &fresh);
+    }
+
     #[test]
     fn the_plan_replayed_through_step_gives_exactly_its_return(seed in any::<u64>(), wrap in any::<bool>()) {
         let config = GridConfig { wrap, ..GridConfig::default() };
