@@ -4,7 +4,8 @@
 //! `tandem_models::History` (a trial's first steps are padded: no action,
 //! error "none", the first state). The error is the human's angle to the
 //! surrogate optimal action of the Stage I policy. Inputs get white noise
-//! while training (the paper's "white noise for better training"); the loss
+//! while training (the paper's "white noise for better training"), the grid
+//! features more than the one-hot classes (see [`CvaeConfig::state_noise_std`]); the loss
 //! is the reconstruction cross-entropy of every step's error and action plus
 //! the KL to `N(0, I)` (or, with [`Objective::Predict`], of the trial's next
 //! `n_h` steps instead of the window's own). With `balance` each epoch draws as many training
@@ -80,8 +81,16 @@ pub struct CvaeConfig {
     pub learning_rate: f64,
     /// Fraction of trials used for training (the rest validate).
     pub train_fraction: f64,
-    /// Standard deviation of the white noise added to inputs in training.
+    /// Standard deviation of the white noise added in training to the
+    /// one-hot error and action classes.
     pub noise_std: f64,
+    /// Standard deviation of the white noise added in training to the grid
+    /// features (the encoder's window and the decoder's states). A trial's
+    /// states say which layout it is, so without it the networks learn the
+    /// training trials' layouts: the validation loss rises from the second
+    /// epoch, and `z1` carries the layout instead of the human. Chosen by
+    /// the sweep in docs/learning.md, "What z1 knows".
+    pub state_noise_std: f64,
     /// Weight of the KL term.
     pub kl_weight: f64,
     /// Seed of the split, the shuffles and the noise.
@@ -105,6 +114,7 @@ impl Default for CvaeConfig {
             learning_rate: 5e-4,
             train_fraction: 0.7,
             noise_std: 0.05,
+            state_noise_std: 1.0,
             // Chosen by the sweep: at 1 (the paper's) z1 collapses to almost
             // nothing under the predictive objective.
             kl_weight: 0.01,
@@ -119,15 +129,17 @@ impl Default for CvaeConfig {
 
 impl CvaeConfig {
     /// The paper's Stage II: `n_h = 2`, windows as they come, the window
-    /// reconstructed, the KL at full weight (the default differs in all four,
-    /// by measurement).
+    /// reconstructed, the KL at full weight, one noise for every input (the
+    /// default differs in all five, by measurement).
     pub fn paper() -> Self {
+        let defaults = Self::default();
         Self {
             history: PAPER_HISTORY,
             balance: false,
             objective: Objective::Reconstruct,
             kl_weight: 1.0,
-            ..Self::default()
+            state_noise_std: defaults.noise_std,
+            ..defaults
         }
     }
 }

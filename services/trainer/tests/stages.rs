@@ -28,8 +28,10 @@ fn shipped_stage_one() -> Policy {
 
 /// Stage II's test data: trials of each preset.
 const TRIALS_PER_HUMAN: usize = 30;
-/// How far below the likelihood-ratio classifier's it may be (the target
-/// is 0.05; 0.03–0.04 measured at n_h = 2).
+/// How far below the likelihood-ratio classifier's it may be. The target is
+/// 0.05 and is met with the full budget (docs/learning.md, "What z1 knows":
+/// +0.017 on eight seeds, 60 trials a human, 20 epochs); this test's 30
+/// trials and 6 epochs measured 0.09 below.
 const Z1_BELOW_LIKELIHOOD_RATIO: f64 = 0.15;
 
 /// Simulated manual trials of every preset, `trials` each.
@@ -86,14 +88,43 @@ fn z1_tells_the_four_humans_apart_better_than_an_untrained_encoder() {
         probes.likelihood_ratio.unwrap(),
     );
     // Training must add something over the untrained encoder. The issue's
-    // target is 0.3 above it, not met (docs/learning.md, "What z1 knows": 0.05–0.10
-    // at n_h = 2); a collapsed encoder (z1 the same for everyone, 0.25)
-    // falls below the untrained one's ~0.27.
+    // target is 0.3 above it, more than even the likelihood-ratio
+    // classifier is (docs/learning.md, "What z1 knows": +0.14 and +0.12);
+    // a collapsed encoder (z1 the same for everyone, 0.25) falls below the
+    // untrained one's ~0.27.
     assert!(z1 > untrained, "{probes:?}");
     assert!(z1 >= lr - Z1_BELOW_LIKELIHOOD_RATIO, "{probes:?}");
     assert!(probes.raw_window.unwrap() > 0.25, "{probes:?}");
     let keys: Vec<&str> = probes.metrics().iter().map(|(k, _)| *k).collect();
     assert_eq!(keys.len(), 4, "{keys:?}");
+}
+
+/// The noise on the grid features keeps Stage II off the training trials'
+/// layouts: with the paper's small noise on every input the networks learn
+/// which layout a window is from, and the validation loss is worse after
+/// the same epochs on the same windows and seed. A trainer that left the
+/// features' noise at the classes' (or did not apply it) fails.
+#[test]
+fn noise_on_the_grid_features_keeps_the_cvae_from_learning_the_layouts() {
+    let grid = GridConfig::default();
+    let records = four_humans(&grid, TRIALS_PER_HUMAN, 21);
+    let config = CvaeConfig {
+        epochs: 6,
+        seed: 5,
+        ..CvaeConfig::default()
+    };
+    let paper_noise = CvaeConfig {
+        state_noise_std: config.noise_std,
+        ..config.clone()
+    };
+    assert!(config.state_noise_std > paper_noise.state_noise_std);
+    let windows = build_windows(&grid, &records, &mut shipped_stage_one(), config.history).unwrap();
+    let last_val = |config: &CvaeConfig| {
+        let trained = train_cvae(&grid, &windows, config, |_, _, _| {}).unwrap();
+        *trained.val_loss.last().unwrap()
+    };
+    let (noised, paper) = (last_val(&config), last_val(&paper_noise));
+    assert!(noised < paper, "validation loss {noised} against {paper}");
 }
 
 #[test]
@@ -395,6 +426,8 @@ fn the_design_hyper_parameters_are_the_defaults() {
         paper.objective,
         tandem_trainer::cvae::Objective::Reconstruct
     );
+    // One white noise for every input, the paper's 0.05.
+    assert_eq!((paper.noise_std, paper.state_noise_std), (0.05, 0.05));
     let shared = SharedConfig::default();
     let p = &shared.ppo;
     assert_eq!((p.batch_size, p.learning_rate), (64, 1e-4));

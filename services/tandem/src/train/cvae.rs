@@ -50,6 +50,10 @@ pub struct CvaeArgs {
     /// Weight of the KL term (the paper's is 1; default 0.01).
     #[arg(long)]
     kl_weight: Option<f64>,
+    /// Standard deviation of the training noise on the grid features (the
+    /// paper's is the classes', 0.05; default 1).
+    #[arg(long)]
+    state_noise_std: Option<f64>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -112,6 +116,7 @@ pub fn run(args: &CvaeArgs) -> Result<()> {
         history: args.history.unwrap_or(defaults.history),
         objective: args.objective.unwrap_or(defaults.objective),
         kl_weight: args.kl_weight.unwrap_or(defaults.kl_weight),
+        state_noise_std: args.state_noise_std.unwrap_or(defaults.state_noise_std),
         ..defaults
     };
     let source = ("data", serde_json::json!(args.data));

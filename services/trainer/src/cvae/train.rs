@@ -215,6 +215,27 @@ impl Pairs<'_> {
     }
 }
 
+/// The standard deviation of the training noise on each column of the
+/// encoder's input, `[1 × encoder_inputs]`: each step's one-hot classes get
+/// `noise_std`, its grid features `state_noise_std`.
+fn encoder_noise(spec: &CvaeSpec, config: &CvaeConfig, device: Device) -> Tensor {
+    let classes = ERROR_CLASSES + ACTION_CLASSES;
+    let step: Vec<f32> = (0..spec.step_len())
+        .map(|c| {
+            let std = if c < classes {
+                config.noise_std
+            } else {
+                config.state_noise_std
+            };
+            std as f32
+        })
+        .collect();
+    Tensor::from_slice(&step)
+        .repeat([spec.history as i64])
+        .unsqueeze(0)
+        .to_device(device)
+}
+
 /// One epoch over the windows `order`, in minibatches, inputs noised; the
 /// mean training loss.
 fn train_epoch(
@@ -227,10 +248,11 @@ fn train_epoch(
 ) -> f64 {
     let mut total = 0.0;
     let mut batches = 0usize;
+    let x_noise = encoder_noise(spec, config, pairs.device);
     for batch in order.chunks(config.batch_size) {
         let (x, s, y) = pairs.tensors(batch);
-        let x = &x + x.randn_like() * config.noise_std;
-        let s = &s + s.randn_like() * config.noise_std;
+        let x = &x + x.randn_like() * &x_noise;
+        let s = &s + s.randn_like() * config.state_noise_std;
         let loss = net.loss(spec, &x, &s, &y, true, config.kl_weight);
         opt.backward_step(&loss);
         total += loss.double_value(&[]);
@@ -317,4 +339,30 @@ pub fn train_cvae(
         val_loss: val_curve,
         train_trials,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grid_features_get_their_own_noise_and_the_classes_theirs() {
+        let spec = CvaeSpec::with_history(&GridConfig::default(), 3);
+        let config = CvaeConfig {
+            noise_std: 0.05,
+            state_noise_std: 2.0,
+            ..CvaeConfig::default()
+        };
+        let noise = to_vec(&encoder_noise(&spec, &config, Device::Cpu));
+        assert_eq!(noise.len(), spec.encoder_inputs());
+        let classes = ERROR_CLASSES + ACTION_CLASSES;
+        for (c, &std) in noise.iter().enumerate() {
+            let expected = if c % spec.step_len() < classes {
+                0.05
+            } else {
+                2.0
+            };
+            assert_eq!(std, expected, "column {c}");
+        }
+    }
 }
