@@ -27,7 +27,7 @@ use crate::fused::{LayerSpec, Mlp, Tape};
 use crate::init::orthogonal;
 use crate::manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
 use crate::window::{
-    ACTION_CLASSES, ERROR_CLASSES, MAX_HISTORY, PAPER_HISTORY, WindowStep, action_class,
+    ERROR_CLASSES, MAX_HISTORY, PAPER_HISTORY, STEP_CLASSES, WindowStep, action_class,
 };
 
 /// The shape of a cVAE.
@@ -61,7 +61,7 @@ impl CvaeSpec {
 
     /// Per-step width of the encoder input.
     pub fn step_len(&self) -> usize {
-        ERROR_CLASSES + ACTION_CLASSES + self.grid_features
+        STEP_CLASSES + self.grid_features
     }
 
     /// Encoder input: the whole window.
@@ -76,7 +76,7 @@ impl CvaeSpec {
 
     /// Decoder output: logits of each step's error and action.
     pub fn decoder_outputs(&self) -> usize {
-        self.history * (ERROR_CLASSES + ACTION_CLASSES)
+        self.history * STEP_CLASSES
     }
 }
 
@@ -172,7 +172,7 @@ impl Cvae {
             row.fill(0.0);
             row[step.error.index()] = 1.0;
             row[ERROR_CLASSES + action_class(step.human)] = 1.0;
-            row[ERROR_CLASSES + ACTION_CLASSES..].copy_from_slice(&step.features);
+            row[STEP_CLASSES..].copy_from_slice(&step.features);
         }
     }
 
@@ -283,7 +283,7 @@ impl Cvae {
             .iter()
             .filter(|l| l.name.starts_with("encoder."))
             .collect();
-        let step_len = ERROR_CLASSES + ACTION_CLASSES + grid.feature_len();
+        let step_len = STEP_CLASSES + grid.feature_len();
         let inputs = encoder_layers.first().map_or(0, |l| l.inputs);
         let history = inputs / step_len;
         if history == 0 || history > MAX_HISTORY || inputs % step_len != 0 {

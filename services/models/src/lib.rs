@@ -28,6 +28,6 @@ pub use init::orthogonal;
 pub use manifest::{FORMAT, Features, InputLayout, LayerEntry, Manifest, ModelKind};
 pub use policy::{Policy, architecture, save_policy};
 pub use window::{
-    ACTION_CLASSES, ERROR_CLASSES, ErrorClass, History, MAX_HISTORY, PAPER_HISTORY, WindowStep,
-    action_class, padded,
+    ACTION_CLASSES, ERROR_CLASSES, ErrorClass, History, MAX_HISTORY, PAPER_HISTORY, STEP_CLASSES,
+    WindowStep, action_class, padded,
 };

@@ -22,6 +22,10 @@ pub const ERROR_CLASSES: usize = 4;
 /// Action classes: none, left, right, front, back.
 pub const ACTION_CLASSES: usize = 5;
 
+/// The one-hot classes at the head of every window step (error, then
+/// action); the step's grid features follow them.
+pub const STEP_CLASSES: usize = ERROR_CLASSES + ACTION_CLASSES;
+
 /// The human's angular error against the surrogate optimal action (DESIGN §3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ErrorClass {

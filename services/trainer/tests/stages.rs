@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use tandem_env::human::Preset;
 use tandem_env::{GridConfig, GuardRule};
 use tandem_models::{Cvae, InputLayout, Policy};
-use tandem_trainer::cvae::{CvaeConfig, ProbeReport, build_windows, train_cvae};
+use tandem_trainer::cvae::{CvaeConfig, ProbeReport, Windows, build_windows, train_cvae};
 use tandem_trainer::eval::{EvalSet, distinct_layouts, evaluate};
 use tandem_trainer::humans::HumanSource;
 use tandem_trainer::pretrain::PretrainConfig;
@@ -33,6 +33,13 @@ const TRIALS_PER_HUMAN: usize = 30;
 /// +0.017 on eight seeds, 60 trials a human, 20 epochs); this test's 30
 /// trials and 6 epochs measured 0.09 below.
 const Z1_BELOW_LIKELIHOOD_RATIO: f64 = 0.15;
+
+/// Stage II's test windows of `history` steps: `TRIALS_PER_HUMAN` simulated
+/// trials of every preset, errors against the shipped Stage I policy.
+fn stage_two_windows(grid: &GridConfig, history: usize) -> Windows {
+    let records = four_humans(grid, TRIALS_PER_HUMAN, 21);
+    build_windows(grid, &records, &mut shipped_stage_one(), history).unwrap()
+}
 
 /// Simulated manual trials of every preset, `trials` each.
 fn four_humans(grid: &GridConfig, trials: usize, seed: u64) -> Vec<StepRecord> {
@@ -61,14 +68,12 @@ fn four_humans(grid: &GridConfig, trials: usize, seed: u64) -> Vec<StepRecord> {
 #[test]
 fn z1_tells_the_four_humans_apart_better_than_an_untrained_encoder() {
     let grid = GridConfig::default();
-    let mut surrogate = shipped_stage_one();
-    let records = four_humans(&grid, TRIALS_PER_HUMAN, 21);
     let config = CvaeConfig {
         epochs: 6,
         seed: 5,
         ..CvaeConfig::default()
     };
-    let windows = build_windows(&grid, &records, &mut surrogate, config.history).unwrap();
+    let windows = stage_two_windows(&grid, config.history);
     assert_eq!(windows.trials.len(), 4 * TRIALS_PER_HUMAN);
     let mut trained = train_cvae(&grid, &windows, &config, |_, _, _| {}).unwrap();
     let last = *trained.val_loss.last().unwrap();
@@ -107,7 +112,6 @@ fn z1_tells_the_four_humans_apart_better_than_an_untrained_encoder() {
 #[test]
 fn noise_on_the_grid_features_keeps_the_cvae_from_learning_the_layouts() {
     let grid = GridConfig::default();
-    let records = four_humans(&grid, TRIALS_PER_HUMAN, 21);
     let config = CvaeConfig {
         epochs: 6,
         seed: 5,
@@ -118,7 +122,7 @@ fn noise_on_the_grid_features_keeps_the_cvae_from_learning_the_layouts() {
         ..config.clone()
     };
     assert!(config.state_noise_std > paper_noise.state_noise_std);
-    let windows = build_windows(&grid, &records, &mut shipped_stage_one(), config.history).unwrap();
+    let windows = stage_two_windows(&grid, config.history);
     let last_val = |config: &CvaeConfig| {
         let trained = train_cvae(&grid, &windows, config, |_, _, _| {}).unwrap();
         *trained.val_loss.last().unwrap()

@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tandem_env::GridConfig;
 use tandem_models::fused::Mlp;
-use tandem_models::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES};
+use tandem_models::{ACTION_CLASSES, Cvae, CvaeSpec, ERROR_CLASSES, STEP_CLASSES};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
@@ -219,10 +219,9 @@ impl Pairs<'_> {
 /// encoder's input, `[1 × encoder_inputs]`: each step's one-hot classes get
 /// `noise_std`, its grid features `state_noise_std`.
 fn encoder_noise(spec: &CvaeSpec, config: &CvaeConfig, device: Device) -> Tensor {
-    let classes = ERROR_CLASSES + ACTION_CLASSES;
     let step: Vec<f32> = (0..spec.step_len())
         .map(|c| {
-            let std = if c < classes {
+            let std = if c < STEP_CLASSES {
                 config.noise_std
             } else {
                 config.state_noise_std
@@ -355,9 +354,8 @@ mod tests {
         };
         let noise = to_vec(&encoder_noise(&spec, &config, Device::Cpu));
         assert_eq!(noise.len(), spec.encoder_inputs());
-        let classes = ERROR_CLASSES + ACTION_CLASSES;
         for (c, &std) in noise.iter().enumerate() {
-            let expected = if c % spec.step_len() < classes {
+            let expected = if c % spec.step_len() < STEP_CLASSES {
                 0.05
             } else {
                 2.0
